@@ -1,0 +1,1 @@
+"""Readers and writers. Algorithm modules never import from here."""

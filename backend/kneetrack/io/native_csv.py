@@ -1,0 +1,102 @@
+"""kneetrack's native CSV: one row per sample, columns exactly
+``t, thigh_acc_x..z, thigh_gyr_x..z, shank_acc_x..z, shank_gyr_x..z``
+(t in s, acc in m/s^2, gyr in rad/s). See docs/formats.md."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from kneetrack.columns import ANGLE_COLUMNS, NATIVE_COLUMNS, segment_columns
+from kneetrack.errors import FormatError
+from kneetrack.recording import Recording, Side
+
+
+def _read_table(path: Path) -> pd.DataFrame:
+    try:
+        return pd.read_csv(path, engine="pyarrow", comment=None)
+    except FileNotFoundError:
+        raise FormatError("file not found.", source=str(path)) from None
+    except Exception:
+        pass  # fall back to the C engine for its line-numbered error messages
+    try:
+        return pd.read_csv(path)
+    except pd.errors.EmptyDataError:
+        raise FormatError("the file is empty; expected a header line and one row per sample.", source=str(path)) from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise FormatError(f"not a readable CSV ({exc}).", source=str(path)) from None
+
+
+def read_native_csv(path: str | Path, side: Side = "right") -> Recording:
+    """Read a native kneetrack CSV into a validated :class:`Recording`."""
+    path = Path(path)
+    df = _read_table(path)
+    df.columns = [str(c).strip() for c in df.columns]
+    missing = [c for c in NATIVE_COLUMNS if c not in df.columns]
+    if missing:
+        raise FormatError(
+            f"missing column(s) {', '.join(missing)}. A native kneetrack CSV has exactly the columns "
+            f"{','.join(NATIVE_COLUMNS)}; for other files use --format or a column mapping (see docs/formats.md).",
+            source=str(path),
+        )
+    if len(df) == 0:
+        raise FormatError("the file has a header but no samples.", source=str(path))
+    non_numeric = [c for c in NATIVE_COLUMNS if not pd.api.types.is_numeric_dtype(df[c])]
+    if non_numeric:
+        col = non_numeric[0]
+        bad = pd.to_numeric(df[col], errors="coerce").isna() & df[col].notna()
+        line = int(np.argmax(bad.to_numpy())) + 2 if bad.any() else "?"
+        raise FormatError(
+            f"column {col} is not numeric (first bad value {df[col][bad].iloc[0]!r} on line {line}).",
+            source=str(path),
+        )
+    return Recording(
+        t_s=df["t"].to_numpy(np.float64),
+        thigh_acc_m_s2=df[segment_columns("thigh", "acc")].to_numpy(np.float64),
+        thigh_gyr_rad_s=df[segment_columns("thigh", "gyr")].to_numpy(np.float64),
+        shank_acc_m_s2=df[segment_columns("shank", "acc")].to_numpy(np.float64),
+        shank_gyr_rad_s=df[segment_columns("shank", "gyr")].to_numpy(np.float64),
+        side=side,
+        meta={"source": str(path), "format": "native"},
+    )
+
+
+def recording_to_frame(rec: Recording) -> pd.DataFrame:
+    data = np.column_stack(
+        [rec.t_s, rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s]
+    )
+    return pd.DataFrame(data, columns=list(NATIVE_COLUMNS))
+
+
+def write_native_csv(rec: Recording, path: str | Path) -> None:
+    """Write ``rec`` as a native CSV (9 significant digits; lossless for sensor data)."""
+    recording_to_frame(rec).to_csv(path, index=False, float_format="%.9g")
+
+
+def write_angle_csv(t_s: np.ndarray, knee_flexion_deg: np.ndarray, path: str | Path) -> None:
+    """Write ``t,knee_flexion_deg`` (one row per sample)."""
+    pd.DataFrame({ANGLE_COLUMNS[0]: t_s, ANGLE_COLUMNS[1]: knee_flexion_deg}).to_csv(
+        path, index=False, float_format="%.6f"
+    )
+
+
+def read_angle_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read a ``t,knee_flexion_deg`` CSV (an estimate or a reference at any rate)."""
+    path = Path(path)
+    df = _read_table(path)
+    df.columns = [str(c).strip() for c in df.columns]
+    if list(df.columns[:2]) != list(ANGLE_COLUMNS) and not set(ANGLE_COLUMNS) <= set(df.columns):
+        raise FormatError(
+            f"expected columns t,knee_flexion_deg, found {','.join(map(str, df.columns))}.", source=str(path)
+        )
+    t = pd.to_numeric(df["t"], errors="coerce").to_numpy(float)
+    a = pd.to_numeric(df["knee_flexion_deg"], errors="coerce").to_numpy(float)
+    ok = np.isfinite(t) & np.isfinite(a)
+    if ok.sum() < 2:
+        raise FormatError("fewer than 2 numeric rows of t,knee_flexion_deg.", source=str(path))
+    t, a = t[ok], a[ok]
+    if (np.diff(t) <= 0).any():
+        raise FormatError("time column t is not strictly increasing; sort the rows.", source=str(path))
+    return t, a

@@ -1,0 +1,26 @@
+"""Shared pytest fixtures."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def shared_data_dir() -> Path | None:
+    """../shared/data beside the checkout (or $KNEETRACK_SHARED/data), if present."""
+    for cand in (os.environ.get("KNEETRACK_SHARED"), REPO.parent / "shared", Path("/work/shared")):
+        if cand and (Path(cand) / "data").is_dir():
+            return Path(cand) / "data"
+    return None
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    d = shared_data_dir()
+    if d is None:
+        pytest.skip("../shared/data is not present on this machine (validation data is not shipped with the repo)")
+    return d
