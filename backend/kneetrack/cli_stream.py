@@ -1,0 +1,85 @@
+"""``kneetrack stream FILE --url ws://HOST:PORT/ws/sessions/ID/ingest [--rate 1.0]``:
+replay a recorded file as a sensor gateway would (see docs/protocol.md)."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+
+from kneetrack.errors import InputError
+
+
+def _read(path: str, fmt: str, side: str):
+    try:
+        from kneetrack.io.loaders import read_recording
+    except ImportError:
+        read_recording = None
+    if read_recording is not None:
+        try:
+            return read_recording(path, format=fmt, side=side)
+        except TypeError:
+            return read_recording(path)
+    from kneetrack.io.native_csv import read_native_csv
+
+    return read_native_csv(path, side=side)
+
+
+def _print_event(ev: dict) -> None:
+    kind = ev.get("type")
+    if kind == "error":
+        print(f"kneetrack stream: server: {ev.get('message')}", file=sys.stderr)
+    elif kind == "gap":
+        print(f"kneetrack stream: server reports missing packets {ev.get('first_missing_seq')}.."
+              f"{ev.get('last_missing_seq')}", file=sys.stderr)
+    elif kind == "reconnecting":
+        print(f"kneetrack stream: connection lost ({ev.get('reason')}); reconnecting and resuming", file=sys.stderr)
+    elif kind == "time_offset":
+        print(f"kneetrack stream: the session already holds later samples; shifting device time by "
+              f"{ev['time_offset_s']:+.3f} s", file=sys.stderr)
+
+
+def run(args: argparse.Namespace) -> int:
+    from kneetrack.service.live.gateway import Gateway
+
+    if not args.url.startswith(("ws://", "wss://")):
+        raise InputError(f"--url must be a WebSocket URL like ws://127.0.0.1:8000/ws/sessions/1/ingest, got {args.url!r}.")
+    if args.rate < 0:
+        raise InputError("--rate must be 0 (as fast as possible) or a positive speed factor (1 = real time).")
+    rec = _read(args.file, args.format, args.side)
+    gw = Gateway(rec, args.url, rate=args.rate, packet_ms=args.packet_ms, binary=args.binary,
+                 retries=args.retries, drop_after_packets=args.drop_after, on_event=_print_event)
+    try:
+        report = asyncio.run(gw.run())
+    except ConnectionError as exc:
+        print(f"kneetrack stream: error: {exc}", file=sys.stderr)
+        return 1
+    summary = {
+        "samples": report.n_samples, "packets": report.n_packets, "packets_sent": report.packets_sent,
+        "reconnects": report.reconnects, "first_seq": report.first_seq, "last_acked_seq": report.last_acked_seq,
+        "server_n_samples": report.server_n_samples, "gaps": len(report.gaps), "errors": len(report.errors),
+        "elapsed_s": round(report.elapsed_s, 3),
+    }
+    print(json.dumps(summary))
+    complete = report.last_acked_seq is not None and report.last_acked_seq >= report.first_seq + report.n_packets - 1
+    return 0 if complete else 1
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "stream", help="replay a recording to a live session as a sensor gateway would",
+        description="Replay FILE to a live session's ingest WebSocket in packets, in real time by default. "
+                    "Reconnects and resumes from the last acknowledged packet if the connection drops.")
+    p.add_argument("file", help="recording (native kneetrack CSV or any format `kneetrack process` reads)")
+    p.add_argument("--url", required=True, help="ws://HOST:PORT/ws/sessions/ID/ingest")
+    p.add_argument("--rate", type=float, default=1.0, help="speed factor: 1 = real time, 5 = five times faster, "
+                   "0 = as fast as possible (default 1)")
+    p.add_argument("--packet-ms", type=float, default=20.0, help="samples per packet, in ms of device time (default 20)")
+    p.add_argument("--binary", action="store_true", help="send the compact binary frame instead of JSON")
+    p.add_argument("--format", default="auto", help="input format (default auto)")
+    p.add_argument("--side", choices=("left", "right"), default="right", help="measured leg (default right)")
+    p.add_argument("--retries", type=int, default=20, help="reconnect attempts in a row before giving up")
+    p.add_argument("--drop-after", type=int, default=None, metavar="N",
+                   help="testing aid: cut the connection once after N packets, then reconnect and resume")
+    p.set_defaults(func=run)

@@ -1,0 +1,205 @@
+"""A sensor gateway in software: replays a :class:`Recording` to an ingest WebSocket
+as a phone or laptop bridging the two IMUs would (``kneetrack stream`` uses it).
+
+Packets of ``packet_ms`` of samples are sent when their last sample "has been
+measured" (device time / ``rate`` after the start); ``rate=0`` sends as fast as
+acks allow. Unacked packets are kept; after a dropped connection the gateway
+reconnects, reads ``resume_from_seq`` from the server's ``welcome`` and resends
+from there, so nothing is lost or duplicated.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from kneetrack.recording import Recording
+from kneetrack.service.live import protocol as P
+
+
+@dataclass
+class StreamReport:
+    n_packets: int = 0
+    n_samples: int = 0
+    packets_sent: int = 0  # including resends
+    reconnects: int = 0
+    last_acked_seq: int | None = None
+    server_n_samples: int | None = None
+    first_seq: int | None = None
+    time_offset_s: float = 0.0
+    gaps: list = field(default_factory=list)
+    errors: list = field(default_factory=list)
+    elapsed_s: float = 0.0
+    send_times: dict = field(default_factory=dict)  # seq -> wall time of the first send (benchmarks)
+
+
+def packetize(rec: Recording, packet_ms: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Split a recording into (t_s, (n, 12) values) packets of ``packet_ms`` of samples."""
+    n_per = max(1, int(round(packet_ms / 1000.0 * rec.sampling_rate_hz)))
+    values = np.column_stack([rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s])
+    return [(rec.t_s[i:i + n_per], values[i:i + n_per]) for i in range(0, len(rec), n_per)]
+
+
+class Gateway:
+    def __init__(self, rec: Recording, url: str, *, rate: float = 1.0, packet_ms: float = 20.0,
+                 binary: bool = False, max_unacked: int = 500, retries: int = 20,
+                 drop_after_packets: int | None = None, on_event: Callable[[dict], None] | None = None,
+                 devices: dict | None = None):
+        if rate < 0:
+            raise ValueError("rate must be >= 0 (0 = as fast as possible)")
+        self.rec = rec
+        self.url = url
+        self.rate = rate
+        self.binary = binary
+        self.max_unacked = max_unacked
+        self.retries = retries
+        self.drop_after_packets = drop_after_packets
+        self.on_event = on_event or (lambda ev: None)
+        self.devices = devices or {"thigh": "replay-thigh", "shank": "replay-shank"}
+        self.packets = packetize(rec, packet_ms)
+        self.report = StreamReport(n_packets=len(self.packets), n_samples=len(rec))
+        self._acked_index = -1  # highest packet index acked
+        self._ack_event = asyncio.Event()
+        self._t0_wall: float | None = None
+
+    # seq of packet i is first_seq + i
+    def _index(self, seq: int | None) -> int:
+        return -1 if seq is None else seq - self.report.first_seq
+
+    def _encode(self, i: int) -> str | bytes:
+        t, v = self.packets[i]
+        t = t + self.report.time_offset_s
+        seq = self.report.first_seq + i
+        return P.encode_binary_samples(seq, t, v) if self.binary else P.encode_samples_json(seq, t, v)
+
+    async def run(self) -> StreamReport:
+        from websockets.asyncio.client import connect
+
+        start = time.monotonic()
+        attempts = 0
+        while True:
+            try:
+                async with connect(self.url, max_size=None, open_timeout=10, ping_interval=20) as ws:
+                    attempts = 0
+                    done = await self._session(ws)
+                    if done:
+                        break
+            except (OSError, asyncio.TimeoutError, ConnectionError) as exc:
+                self._fail_or_wait(attempts, exc)
+            except Exception as exc:  # websockets.ConnectionClosed and friends
+                if type(exc).__module__.startswith("websockets"):
+                    self._fail_or_wait(attempts, exc)
+                else:
+                    raise
+            attempts += 1
+            self.report.reconnects += 1
+            await asyncio.sleep(min(2.0, 0.1 * 2 ** min(attempts, 5)))
+        self.report.elapsed_s = time.monotonic() - start
+        return self.report
+
+    def _fail_or_wait(self, attempts: int, exc: Exception) -> None:
+        if attempts >= self.retries:
+            raise ConnectionError(f"cannot stream to {self.url}: {exc}") from None
+        self.on_event({"type": "reconnecting", "reason": str(exc)})
+
+    async def _session(self, ws) -> bool:
+        """One connection: hello/welcome, then send from the resume point. True when all acked."""
+        await ws.send(P.hello_message(self.rec.sampling_rate_hz, self.rec.side, devices=self.devices,
+                                      gateway="kneetrack stream"))
+        welcome = await self._read_welcome(ws)
+        self._apply_welcome(welcome)
+        start_index = self._acked_index + 1
+        receiver = asyncio.create_task(self._receive(ws))
+        try:
+            sent_here = 0
+            for i in range(start_index, len(self.packets)):
+                await self._pace(i)
+                while i - self._acked_index > self.max_unacked and not receiver.done():
+                    self._ack_event.clear()
+                    await asyncio.wait([receiver, asyncio.create_task(self._ack_event.wait())],
+                                       return_when=asyncio.FIRST_COMPLETED, timeout=1.0)
+                if receiver.done():
+                    receiver.result()  # raises the connection error
+                    return False
+                seq = self.report.first_seq + i
+                self.report.send_times.setdefault(seq, time.time())
+                await ws.send(self._encode(i))
+                self.report.packets_sent += 1
+                sent_here += 1
+                if self.drop_after_packets and sent_here >= self.drop_after_packets and i < len(self.packets) - 1:
+                    self.drop_after_packets = None  # drop once, as a flaky network would
+                    ws.transport.abort()
+                    return False
+            await ws.send(json.dumps({"type": "bye"}))
+            await asyncio.wait_for(receiver, timeout=30)
+            return self._acked_index >= len(self.packets) - 1
+        finally:
+            receiver.cancel()
+
+    async def _read_welcome(self, ws) -> dict:
+        while True:
+            msg = json.loads(await asyncio.wait_for(ws.recv(), timeout=10))
+            if msg.get("type") == "welcome":
+                return msg
+            self._handle(msg)
+            if msg.get("type") == "error" and msg.get("fatal"):
+                raise RuntimeError(f"server refused the stream: {msg.get('message')}")
+
+    def _apply_welcome(self, welcome: dict) -> None:
+        server_next = welcome.get("resume_from_seq")
+        if self.report.first_seq is None:  # a new stream continues the session's numbering
+            self.report.first_seq = int(server_next or 0)
+            last_t = welcome.get("t_s")
+            if last_t is not None and welcome.get("n_samples", 0) > 0 and self.rec.t_s[0] <= last_t:
+                dt = 1.0 / self.rec.sampling_rate_hz
+                self.report.time_offset_s = float(last_t + dt - self.rec.t_s[0])
+                self.on_event({"type": "time_offset", "time_offset_s": self.report.time_offset_s})
+        self._acked_index = max(self._acked_index, self._index(server_next - 1 if server_next is not None else None))
+
+    async def _pace(self, i: int) -> None:
+        if self.rate == 0:
+            return
+        t_rel = float(self.packets[i][0][-1] - self.packets[0][0][0]) / self.rate
+        if self._t0_wall is None:
+            self._t0_wall = time.monotonic() - t_rel
+        delay = self._t0_wall + t_rel - time.monotonic()
+        if delay > 0:
+            await asyncio.sleep(delay)
+
+    async def _receive(self, ws) -> None:
+        async for raw in ws:
+            if isinstance(raw, bytes):
+                continue
+            msg = json.loads(raw)
+            self._handle(msg)
+            if msg.get("type") == "bye":
+                return
+
+    def _handle(self, msg: dict) -> None:
+        kind = msg.get("type")
+        if kind == "ack":
+            self._acked_index = max(self._acked_index, self._index(msg["seq"]))
+            self.report.last_acked_seq = msg["seq"]
+            self.report.server_n_samples = msg.get("n_samples")
+            self._ack_event.set()
+        elif kind == "bye":
+            self.report.last_acked_seq = msg.get("last_seq")
+            self.report.server_n_samples = msg.get("n_samples")
+            self._acked_index = max(self._acked_index, self._index(msg.get("last_seq")))
+        elif kind == "gap":
+            self.report.gaps.append(msg)
+            self.on_event(msg)
+        elif kind == "error":
+            self.report.errors.append(msg)
+            self.on_event(msg)
+        else:
+            self.on_event(msg)
+
+
+async def stream_recording(rec: Recording, url: str, **kw) -> StreamReport:
+    return await Gateway(rec, url, **kw).run()

@@ -1,0 +1,127 @@
+"""The live hub: one :class:`LiveSession` per session id and the fan-out to viewers.
+
+Each viewer owns a bounded queue and a relay task that sends from it (websockets'
+broadcast pattern). Publishing never awaits: it drops a message string into every
+viewer's queue; when a queue is full the *oldest* message is dropped for that viewer
+only and the viewer is told how many it missed. Storage never goes through these queues.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from pathlib import Path
+from typing import Any
+
+from kneetrack.service.live import protocol as P
+from kneetrack.service.live.session import DEFAULT_HOOKS, Hooks, LiveSession
+
+log = logging.getLogger(__name__)
+
+VIEWER_QUEUE_MESSAGES = 256  # ~5 s of 50 Hz angle messages
+
+
+class Viewer:
+    """A bounded outbox for one browser."""
+
+    def __init__(self, maxsize: int = VIEWER_QUEUE_MESSAGES):
+        self.queue: asyncio.Queue[str] = asyncio.Queue(maxsize)
+        self.dropped = 0
+        self._dropped_reported = 0
+
+    def put(self, message: str) -> None:
+        """Never blocks: a full queue loses its oldest message."""
+        if self.queue.full():
+            try:
+                self.queue.get_nowait()
+            except asyncio.QueueEmpty:  # pragma: no cover - single-threaded, cannot happen
+                pass
+            self.dropped += 1
+        self.queue.put_nowait(message)
+
+    async def next_messages(self) -> list[str]:
+        """Wait for the next message; returns it preceded by a lag warning if some were dropped."""
+        msg = await self.queue.get()
+        out = []
+        if self.dropped > self._dropped_reported:
+            n = self.dropped - self._dropped_reported
+            self._dropped_reported = self.dropped
+            out.append(P.error_message(
+                "viewer_lagging", f"this screen could not keep up; {n} message(s) were skipped "
+                "(the recording itself is complete).", n_dropped=n, n_dropped_total=self.dropped))
+        out.append(msg)
+        return out
+
+
+class LiveHub:
+    """Registry of live sessions; created once per app (``app.state.live_hub``).
+
+    Args:
+        settings: the service settings (``data_dir`` is used) or None with ``data_dir`` given.
+        data_dir: where live streams go (``<data_dir>/live/session-<id>/``).
+        hooks: service callbacks (session lookup, storing a recording); see :class:`Hooks`.
+    """
+
+    def __init__(self, settings: Any = None, *, data_dir: str | Path | None = None, hooks: Hooks | None = None,
+                 viewer_queue_messages: int = VIEWER_QUEUE_MESSAGES):
+        base = Path(data_dir if data_dir is not None else getattr(settings, "data_dir", "./kneetrack-data"))
+        self.root = base / "live"
+        self.root.mkdir(parents=True, exist_ok=True)
+        self.hooks = hooks or DEFAULT_HOOKS
+        self.viewer_queue_messages = viewer_queue_messages
+        self._sessions: dict[int, LiveSession] = {}
+        self._viewers: dict[int, set[Viewer]] = {}
+        self._open_lock = asyncio.Lock()
+
+    async def session_exists(self, session_id: int) -> bool:
+        return (await asyncio.to_thread(self.hooks.session_info, session_id)) is not None
+
+    async def get(self, session_id: int) -> LiveSession:
+        """The live state of a session, loaded from disk on first use (after a restart too)."""
+        sess = self._sessions.get(session_id)
+        if sess is not None:
+            return sess
+        async with self._open_lock:
+            sess = self._sessions.get(session_id)
+            if sess is None:
+                directory = self.root / f"session-{session_id}"
+                sess = await asyncio.to_thread(
+                    LiveSession, session_id, directory, lambda m, sid=session_id: self.publish(sid, m), self.hooks)
+                self._sessions[session_id] = sess
+        await sess.resume_after_restart()
+        return sess
+
+    def peek(self, session_id: int) -> LiveSession | None:
+        return self._sessions.get(session_id)
+
+    async def resume_all(self) -> None:
+        """Open every session that has a stored live stream (call from the app's lifespan)."""
+        for d in sorted(self.root.glob("session-*")):
+            try:
+                await self.get(int(d.name.split("-", 1)[1]))
+            except (ValueError, OSError):
+                log.exception("could not reopen live session %s", d)
+
+    # ------------------------------------------------------------------ fan-out
+    def add_viewer(self, session_id: int) -> Viewer:
+        viewer = Viewer(self.viewer_queue_messages)
+        self._viewers.setdefault(session_id, set()).add(viewer)
+        return viewer
+
+    def remove_viewer(self, session_id: int, viewer: Viewer) -> None:
+        self._viewers.get(session_id, set()).discard(viewer)
+
+    def n_viewers(self, session_id: int) -> int:
+        return len(self._viewers.get(session_id, ()))
+
+    def publish(self, session_id: int, message: str) -> None:
+        for viewer in tuple(self._viewers.get(session_id, ())):
+            viewer.put(message)
+
+    async def close(self) -> None:
+        for sess in list(self._sessions.values()):
+            try:
+                await sess.close()
+            except Exception:  # closing must go on for the other sessions
+                log.exception("closing live session %s", sess.session_id)
+        self._sessions.clear()

@@ -1,0 +1,174 @@
+"""The gateway side: ``WS /ws/sessions/{id}/ingest``.
+
+A receiver task reads frames into a small bounded queue (back-pressure to the
+gateway, never dropping); the handler takes them in order, puts packets through
+the :class:`~kneetrack.service.live.session.Sequencer`, appends them to the raw
+store, acks, and only then hands them to the phase machine/estimator.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+
+from starlette.websockets import WebSocket, WebSocketDisconnect
+
+from kneetrack.service.live import protocol as P
+from kneetrack.service.live.session import LiveSession
+
+log = logging.getLogger(__name__)
+
+INBOX_FRAMES = 64
+CLOSE_REPLACED = 4409
+CLOSE_PROTOCOL = 4400
+
+
+class _Closed(Exception):
+    pass
+
+
+async def _receiver(ws: WebSocket, inbox: asyncio.Queue) -> None:
+    try:
+        while True:
+            msg = await ws.receive()
+            await inbox.put(msg)
+            if msg["type"] == "websocket.disconnect":
+                return
+    except (WebSocketDisconnect, RuntimeError):
+        await inbox.put({"type": "websocket.disconnect"})
+
+
+class IngestConnection:
+    """One gateway connection to one live session."""
+
+    def __init__(self, ws: WebSocket, sess: LiveSession):
+        self.ws = ws
+        self.sess = sess
+        self.hello: P.Hello | None = None
+        self.token = object()
+
+    async def send(self, text: str) -> None:
+        try:
+            await self.ws.send_text(text)
+        except (WebSocketDisconnect, RuntimeError, OSError):
+            raise _Closed() from None
+
+    async def run(self) -> None:
+        sess = self.sess
+        previous = getattr(sess, "_gateway_conn", None)
+        sess._gateway_conn = self
+        sess.gateway_token = self.token
+        if previous is not None:  # a reconnecting gateway replaces a half-dead connection
+            await previous.close(CLOSE_REPLACED, "another gateway connection took over this session")
+        sess.set_gateway(True)
+        inbox: asyncio.Queue = asyncio.Queue(INBOX_FRAMES)
+        receiver = asyncio.create_task(_receiver(self.ws, inbox))
+        try:
+            await self._loop(inbox)
+        except _Closed:
+            pass
+        finally:
+            receiver.cancel()
+            if sess.gateway_token is self.token:
+                async with sess.lock:
+                    sess.sequencer.reset_pending()  # unacked; the gateway resends them on resume
+                sess._gateway_conn = None
+                sess.gateway_token = None
+                sess.set_gateway(False)
+
+    async def close(self, code: int, reason: str) -> None:
+        try:
+            await self.ws.send_text(P.error_message("replaced", reason, fatal=True))
+            await self.ws.close(code=code, reason=reason[:120])
+        except Exception:  # already gone
+            pass
+
+    async def _loop(self, inbox: asyncio.Queue) -> None:
+        sess = self.sess
+        while sess.gateway_token is self.token:
+            timeout = sess.sequencer.time_to_expiry(time.monotonic())
+            try:
+                msg = await (asyncio.wait_for(inbox.get(), timeout) if timeout is not None else inbox.get())
+            except (asyncio.TimeoutError, TimeoutError):
+                await self._expire(force=False)
+                continue
+            if msg["type"] == "websocket.disconnect":
+                return
+            try:
+                if msg.get("bytes") is not None:
+                    item = P.parse_binary_samples(msg["bytes"], self.hello)
+                else:
+                    item = P.parse_ingest_text(msg.get("text") or "", self.hello)
+            except P.ProtocolError as exc:
+                await self.send(P.error_message(exc.code, str(exc), seq=exc.seq))
+                continue
+            if sess.gateway_token is not self.token:
+                return
+            if isinstance(item, P.Hello):
+                await self._hello(item)
+            elif isinstance(item, P.SampleBatch):
+                await self._samples(item)
+            else:  # Bye: everything held is final
+                await self._expire(force=True)
+                await self.send(P.dumps({"type": "bye", "last_seq": sess.sequencer.acked,
+                                         "n_samples": sess.store.n_samples}))
+                await self.ws.close(code=1000)
+                return
+
+    async def _hello(self, hello: P.Hello) -> None:
+        try:
+            self.sess.check_hello(hello)
+        except P.ProtocolError as exc:
+            await self.send(P.error_message(exc.code, str(exc), fatal=True))
+            await self.ws.close(code=CLOSE_PROTOCOL)
+            raise _Closed() from None
+        self.hello = hello
+        async with self.sess.lock:
+            self.sess.accept_hello(hello)
+            self.sess.sequencer.reset_pending()
+        await self.send(self.sess.welcome())
+
+    async def _samples(self, batch: P.SampleBatch) -> None:
+        async with self.sess.lock:
+            ready, gaps, duplicate = self.sess.sequencer.offer(batch, time.monotonic())
+            await self._deliver(ready, gaps, ack=True, duplicate=duplicate)
+
+    async def _expire(self, *, force: bool) -> None:
+        async with self.sess.lock:
+            ready, gaps = self.sess.sequencer.expire(time.monotonic(), force=force)
+            await self._deliver(ready, gaps, ack=bool(ready or gaps))
+
+    async def _deliver(self, ready: list[P.SampleBatch], gaps: list[tuple], *, ack: bool,
+                       duplicate: bool = False) -> None:
+        """Store (gaps first), process, then ack: storage always happens before processing."""
+        stored = self._store(ready, gaps)
+        for b in stored:  # before any await: a closing socket cannot leave a stored packet unprocessed
+            try:
+                self.sess.process(b)
+            except Exception as exc:  # a processing bug must not stop storage
+                log.exception("live processing failed for session %s", self.sess.session_id)
+                self.sess.publish(P.error_message("processing_failed", f"live processing failed ({exc}); "
+                                                  "samples are still being stored."))
+        for g in gaps:
+            await self.send(P.dumps({"type": "gap", "first_missing_seq": g[0], "last_missing_seq": g[1]}))
+        if ack:
+            await self.send(self._ack(duplicate=duplicate))
+
+    def _store(self, ready: list[P.SampleBatch], gaps: list[tuple]) -> list[P.SampleBatch]:
+        """Gaps are recorded before the packets that follow them; storage before processing."""
+        sess = self.sess
+        for first, last in gaps:
+            sess.record_gap(first, last)
+        return [b for b in ready if sess.store_batch(b)]
+
+    def _ack(self, *, duplicate: bool = False) -> str:
+        msg = {"type": "ack", "seq": self.sess.sequencer.acked, "n_samples": self.sess.store.n_samples}
+        if duplicate:
+            msg["duplicate"] = True
+        return P.dumps(msg)
+
+
+async def handle_ingest(ws: WebSocket, sess: LiveSession) -> None:
+    """Serve one gateway connection (the socket is already accepted)."""
+    await IngestConnection(ws, sess).run()

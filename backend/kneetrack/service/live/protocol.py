@@ -1,0 +1,314 @@
+"""Live-stream messages: parsing what gateways and browsers send, building what
+the server sends. No I/O here; see docs/protocol.md for the wire format.
+
+Every message is a JSON object with a ``type``; ingest sample batches may also
+come as one compact binary frame (:func:`encode_binary_samples`), which is
+the same batch without the JSON cost at 1000 Hz.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+# ------------------------------------------------------------------ constants
+CHANNELS = ("thigh_acc", "thigh_gyr", "shank_acc", "shank_gyr")
+N_CHANNELS = 12  # 4 sensors quantities x 3 axes, in CHANNELS order
+MAX_BATCH_SAMPLES = 20_000
+MAX_SAMPLE_RATE_HZ = 4000.0
+
+BINARY_MAGIC = b"KTB1"
+# magic (4s), seq (uint64), n samples (uint32); then n float64 t, then n x 12 float32 values
+_BINARY_HEADER = struct.Struct("<4sQI")
+BINARY_HEADER_BYTES = _BINARY_HEADER.size  # 16
+
+GRAVITY_M_S2 = 9.81
+_ACC_SCALE = {"m/s^2": 1.0, "m/s2": 1.0, "g": GRAVITY_M_S2}
+_GYR_SCALE = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
+
+PHASE_REQUESTS = ("still", "aa", "live", "stop", "accept", "redo")
+
+
+class ProtocolError(ValueError):
+    """A message that cannot be understood; ``code`` is machine-readable, the text is for people."""
+
+    def __init__(self, message: str, *, code: str = "bad_message", seq: int | None = None):
+        self.code = code
+        self.seq = seq
+        super().__init__(message)
+
+
+# ------------------------------------------------------------------ gateway -> server
+@dataclass(frozen=True)
+class Hello:
+    """The first message of an ingest connection."""
+
+    sample_rate_hz: float
+    side: str = "right"
+    acc_unit: str = "m/s^2"
+    gyr_unit: str = "rad/s"
+    devices: dict = field(default_factory=dict)
+    gateway: str | None = None
+
+    def to_meta(self) -> dict:
+        return {
+            "sample_rate_hz": self.sample_rate_hz,
+            "side": self.side,
+            "units": {"acc": self.acc_unit, "gyr": self.gyr_unit},
+            "devices": dict(self.devices),
+            "gateway": self.gateway,
+        }
+
+
+@dataclass(frozen=True)
+class SampleBatch:
+    """One packet of samples, converted to SI units.
+
+    Attributes:
+        seq: the gateway's packet sequence number.
+        t_s: (n,) device time in s, strictly increasing.
+        values: (n, 12) thigh_acc xyz (m/s^2), thigh_gyr xyz (rad/s), shank_acc xyz, shank_gyr xyz.
+    """
+
+    seq: int
+    t_s: np.ndarray
+    values: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    @property
+    def thigh_acc_m_s2(self) -> np.ndarray:
+        return self.values[:, 0:3]
+
+    @property
+    def thigh_gyr_rad_s(self) -> np.ndarray:
+        return self.values[:, 3:6]
+
+    @property
+    def shank_acc_m_s2(self) -> np.ndarray:
+        return self.values[:, 6:9]
+
+    @property
+    def shank_gyr_rad_s(self) -> np.ndarray:
+        return self.values[:, 9:12]
+
+
+@dataclass(frozen=True)
+class Bye:
+    """The gateway has sent everything (end of file / session over)."""
+
+
+def _number(obj: dict, key: str, *, required: bool = True, default: Any = None) -> Any:
+    if key not in obj:
+        if required:
+            raise ProtocolError(f"'{key}' is missing from the {obj.get('type')!r} message.")
+        return default
+    val = obj[key]
+    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+        raise ProtocolError(f"'{key}' must be a finite number, got {val!r}.")
+    return val
+
+
+def parse_hello(obj: dict) -> Hello:
+    rate = float(_number(obj, "sample_rate_hz"))
+    if not 1.0 <= rate <= MAX_SAMPLE_RATE_HZ:
+        raise ProtocolError(f"sample_rate_hz must be between 1 and {MAX_SAMPLE_RATE_HZ:.0f}, got {rate}.")
+    side = obj.get("side", "right")
+    if side not in ("left", "right"):
+        raise ProtocolError(f"side must be 'left' or 'right', got {side!r}.")
+    units = obj.get("units") or {}
+    if not isinstance(units, dict):
+        raise ProtocolError("units must be an object like {\"acc\": \"m/s^2\", \"gyr\": \"rad/s\"}.")
+    acc_unit = units.get("acc", "m/s^2")
+    gyr_unit = units.get("gyr", "rad/s")
+    if acc_unit not in _ACC_SCALE:
+        raise ProtocolError(f"units.acc must be one of {sorted(_ACC_SCALE)}, got {acc_unit!r}.", code="bad_units")
+    if gyr_unit not in _GYR_SCALE:
+        raise ProtocolError(f"units.gyr must be one of {sorted(_GYR_SCALE)}, got {gyr_unit!r}.", code="bad_units")
+    devices = obj.get("devices") or {}
+    if not isinstance(devices, dict):
+        raise ProtocolError("devices must be an object like {\"thigh\": \"id\", \"shank\": \"id\"}.")
+    gateway = obj.get("gateway")
+    return Hello(
+        sample_rate_hz=rate, side=side, acc_unit=acc_unit, gyr_unit=gyr_unit,
+        devices={str(k): str(v) for k, v in devices.items()},
+        gateway=str(gateway) if gateway is not None else None,
+    )
+
+
+def _seq(obj: dict) -> int:
+    seq = obj.get("seq")
+    if isinstance(seq, bool) or not isinstance(seq, int) or seq < 0:
+        raise ProtocolError(f"'seq' must be a non-negative integer, got {seq!r}.", code="bad_seq")
+    return seq
+
+
+def check_batch(seq: int, t_s: np.ndarray, values: np.ndarray) -> None:
+    """Refuse a batch that is empty, too large, non-finite or not increasing in time."""
+    n = len(t_s)
+    if n == 0:
+        raise ProtocolError("a samples message needs at least one sample.", code="bad_samples", seq=seq)
+    if n > MAX_BATCH_SAMPLES:
+        raise ProtocolError(
+            f"{n} samples in one message; send at most {MAX_BATCH_SAMPLES} (e.g. 20 ms packets).",
+            code="bad_samples", seq=seq,
+        )
+    if not (np.isfinite(t_s).all() and np.isfinite(values).all()):
+        raise ProtocolError("samples contain NaN or inf; drop or repair those samples on the gateway.",
+                            code="bad_samples", seq=seq)
+    if n > 1 and (np.diff(t_s) <= 0).any():
+        raise ProtocolError("t is not strictly increasing inside the batch; sort samples by device time.",
+                            code="bad_time", seq=seq)
+
+
+def parse_samples_json(obj: dict, hello: Hello) -> SampleBatch:
+    seq = _seq(obj)
+    try:
+        t_s = np.asarray(obj["t"], dtype=np.float64)
+        cols = [np.asarray(obj[c], dtype=np.float64) for c in CHANNELS]
+    except KeyError as exc:
+        raise ProtocolError(f"samples message is missing {exc.args[0]!r}; it needs t, "
+                            + ", ".join(CHANNELS) + ".", code="bad_samples", seq=seq) from None
+    except (TypeError, ValueError):
+        raise ProtocolError("t and the sensor arrays must hold numbers only.", code="bad_samples", seq=seq) from None
+    n = len(t_s) if t_s.ndim == 1 else -1
+    if n < 0:
+        raise ProtocolError("t must be a flat list of times in s.", code="bad_samples", seq=seq)
+    for name, c in zip(CHANNELS, cols):
+        if c.shape != (n, 3):
+            raise ProtocolError(f"{name} must be {n} rows of [x, y, z] (one per time stamp), got shape "
+                                f"{c.shape}.", code="bad_samples", seq=seq)
+    values = np.concatenate(cols, axis=1) if n else np.zeros((0, N_CHANNELS))
+    check_batch(seq, t_s, values)
+    return SampleBatch(seq, t_s, to_si(values, hello))
+
+
+def to_si(values: np.ndarray, hello: Hello) -> np.ndarray:
+    """Scale (n, 12) values from the gateway's units to m/s^2 and rad/s (returns a new array)."""
+    acc, gyr = _ACC_SCALE[hello.acc_unit], _GYR_SCALE[hello.gyr_unit]
+    if acc == 1.0 and gyr == 1.0:
+        return np.array(values, dtype=np.float64, copy=True)
+    scale = np.array([acc] * 3 + [gyr] * 3 + [acc] * 3 + [gyr] * 3)
+    return values * scale
+
+
+def parse_ingest_text(text: str, hello: Hello | None) -> Hello | SampleBatch | Bye:
+    """Parse one text frame from a gateway. ``hello`` is None until the gateway has sent one."""
+    obj = parse_json_object(text)
+    kind = obj["type"]
+    if kind == "hello":
+        return parse_hello(obj)
+    if kind == "samples":
+        if hello is None:
+            raise ProtocolError("send a 'hello' (sample_rate_hz, units, side, devices) before samples.",
+                                code="no_hello")
+        return parse_samples_json(obj, hello)
+    if kind == "bye":
+        return Bye()
+    raise ProtocolError(f"unknown message type {kind!r}; a gateway sends hello, samples or bye.",
+                        code="unknown_type")
+
+
+def parse_json_object(text: str) -> dict:
+    try:
+        obj = json.loads(text)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ProtocolError(f"not valid JSON ({exc}).") from None
+    if not isinstance(obj, dict) or not isinstance(obj.get("type"), str):
+        raise ProtocolError("every message must be a JSON object with a string 'type'.")
+    return obj
+
+
+def parse_binary_samples(data: bytes, hello: Hello | None) -> SampleBatch:
+    """Parse the compact binary frame (see :func:`encode_binary_samples`)."""
+    if hello is None:
+        raise ProtocolError("send a 'hello' text message before binary sample frames.", code="no_hello")
+    if len(data) < BINARY_HEADER_BYTES:
+        raise ProtocolError("binary frame shorter than its 16-byte header.", code="bad_binary")
+    magic, seq, n = _BINARY_HEADER.unpack_from(data)
+    if magic != BINARY_MAGIC:
+        raise ProtocolError(f"binary frame must start with {BINARY_MAGIC!r}, got {magic!r}.", code="bad_binary")
+    want = BINARY_HEADER_BYTES + n * 8 + n * N_CHANNELS * 4
+    if len(data) != want:
+        raise ProtocolError(f"binary frame for {n} samples must be {want} bytes, got {len(data)}.",
+                            code="bad_binary", seq=seq)
+    t_s = np.frombuffer(data, dtype="<f8", count=n, offset=BINARY_HEADER_BYTES).astype(np.float64)
+    values = np.frombuffer(data, dtype="<f4", count=n * N_CHANNELS, offset=BINARY_HEADER_BYTES + 8 * n)
+    values = values.astype(np.float64).reshape(n, N_CHANNELS)
+    check_batch(seq, t_s, values)
+    return SampleBatch(seq, t_s, to_si(values, hello))
+
+
+# ------------------------------------------------------------------ client-side encoders
+def encode_binary_samples(seq: int, t_s: np.ndarray, values: np.ndarray) -> bytes:
+    """Binary frame: b"KTB1", uint64 seq, uint32 n (little-endian), n float64 t, n x 12 float32."""
+    t_s = np.ascontiguousarray(t_s, dtype="<f8")
+    values = np.ascontiguousarray(values, dtype="<f4")
+    if values.shape != (len(t_s), N_CHANNELS):
+        raise ValueError(f"values must be (n, {N_CHANNELS}), got {values.shape}")
+    return _BINARY_HEADER.pack(BINARY_MAGIC, seq, len(t_s)) + t_s.tobytes() + values.tobytes()
+
+
+def encode_samples_json(seq: int, t_s: np.ndarray, values: np.ndarray) -> str:
+    """The JSON ``samples`` message for (n,) t and (n, 12) values."""
+    msg: dict[str, Any] = {"type": "samples", "seq": int(seq), "t": np.asarray(t_s, float).tolist()}
+    values = np.asarray(values, float)
+    for i, name in enumerate(CHANNELS):
+        msg[name] = values[:, 3 * i:3 * i + 3].tolist()
+    return json.dumps(msg, separators=(",", ":"))
+
+
+def hello_message(sample_rate_hz: float, side: str = "right", *, devices: dict | None = None,
+                  gateway: str | None = None) -> str:
+    return dumps({"type": "hello", "sample_rate_hz": sample_rate_hz, "side": side,
+                  "units": {"acc": "m/s^2", "gyr": "rad/s"}, "devices": devices or {}, "gateway": gateway})
+
+
+# ------------------------------------------------------------------ server -> clients
+def dumps(obj: dict) -> str:
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False)
+
+
+def error_message(code: str, message: str, *, fatal: bool = False, **extra: Any) -> str:
+    return dumps({"type": "error", "code": code, "message": message, "fatal": fatal, **extra})
+
+
+def angle_message(t_s: np.ndarray, knee_flexion_deg: np.ndarray) -> str:
+    """``{"type":"angle","t":[...],"knee_flexion_deg":[...]}``; t to 1 us, angle to 1e-4 deg."""
+    return dumps({
+        "type": "angle",
+        "t": np.round(np.asarray(t_s, float), 6).tolist(),
+        "knee_flexion_deg": np.round(np.asarray(knee_flexion_deg, float), 4).tolist(),
+    })
+
+
+def parse_phase_request(body: Any) -> str:
+    if not isinstance(body, dict) or body.get("phase") not in PHASE_REQUESTS:
+        got = body.get("phase") if isinstance(body, dict) else body
+        raise ProtocolError(f"phase must be one of {', '.join(PHASE_REQUESTS)}; got {got!r}.",
+                            code="bad_phase")
+    return body["phase"]
+
+
+def json_safe(value: Any) -> Any:
+    """Turn numpy scalars/arrays and non-finite floats into plain JSON values (None for NaN)."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        f = float(value)
+        return f if math.isfinite(f) else None
+    return value

@@ -1,0 +1,131 @@
+"""HTTP and WebSocket routes of the live feature (thin: parse, call the hub, answer).
+
+The service app includes ``router`` and creates ``app.state.live_hub = LiveHub(settings, hooks=...)``
+in its lifespan; :func:`kneetrack.service.live.app.create_live_app` does the same standalone.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from typing import Literal
+
+from fastapi import APIRouter, HTTPException, Request, WebSocket
+from pydantic import BaseModel
+from starlette.websockets import WebSocketDisconnect, WebSocketState
+
+from kneetrack.service.live import protocol as P
+from kneetrack.service.live.hub import LiveHub, Viewer
+from kneetrack.service.live.ingest import handle_ingest
+from kneetrack.service.live.session import PhaseConflict
+
+log = logging.getLogger(__name__)
+router = APIRouter(tags=["live"])
+CLOSE_UNKNOWN_SESSION = 4404
+
+
+class PhaseRequest(BaseModel):
+    phase: Literal["still", "aa", "live", "stop", "accept", "redo"]
+
+
+def _hub(conn: Request | WebSocket) -> LiveHub:
+    hub = getattr(conn.app.state, "live_hub", None)
+    if hub is None:
+        raise HTTPException(503, detail="live streaming is not set up on this server (no live hub).")
+    return hub
+
+
+async def _session_or_404(hub: LiveHub, session_id: int):
+    if not await hub.session_exists(session_id):
+        raise HTTPException(404, detail=f"session {session_id} does not exist.")
+    return await hub.get(session_id)
+
+
+@router.get("/api/sessions/{session_id}/live")
+async def get_live_state(session_id: int, request: Request) -> dict:
+    """Current live state: phase, gateway connected, samples received, calibration, recording id."""
+    hub = _hub(request)
+    sess = await _session_or_404(hub, session_id)
+    return P.json_safe({**sess.snapshot(), "n_viewers": hub.n_viewers(session_id)})
+
+
+@router.post("/api/sessions/{session_id}/live/phase")
+async def set_live_phase(session_id: int, body: PhaseRequest, request: Request) -> dict:
+    """Drive the live session: still (10 s), aa (20 s), accept/redo the calibration, live, stop."""
+    hub = _hub(request)
+    sess = await _session_or_404(hub, session_id)
+    try:
+        return P.json_safe(await sess.request_phase(body.phase))
+    except PhaseConflict as exc:
+        raise HTTPException(409, detail=str(exc)) from None
+
+
+async def _reject_unknown(ws: WebSocket, hub: LiveHub, session_id: int) -> bool:
+    if await hub.session_exists(session_id):
+        return False
+    await ws.send_text(P.error_message("unknown_session", f"session {session_id} does not exist.", fatal=True))
+    await ws.close(code=CLOSE_UNKNOWN_SESSION)
+    return True
+
+
+@router.websocket("/ws/sessions/{session_id}/ingest")
+async def ingest_socket(ws: WebSocket, session_id: int) -> None:
+    """Sensor gateway stream: hello, then samples (JSON or binary); acks, gaps, resume."""
+    hub = _hub(ws)
+    await ws.accept()
+    if await _reject_unknown(ws, hub, session_id):
+        return
+    sess = await hub.get(session_id)
+    await handle_ingest(ws, sess)
+
+
+async def _relay(ws: WebSocket, viewer: Viewer) -> None:
+    while True:
+        for msg in await viewer.next_messages():
+            await ws.send_text(msg)
+
+
+async def _viewer_receiver(ws: WebSocket) -> None:
+    """Viewers only listen; a ``ping`` gets a ``pong``-free ack via the state; anything else is an error."""
+    while True:
+        msg = await ws.receive()
+        if msg["type"] == "websocket.disconnect":
+            return
+        text = msg.get("text")
+        try:
+            obj = P.parse_json_object(text or "")
+        except P.ProtocolError as exc:
+            await ws.send_text(P.error_message("bad_message", str(exc)))
+            continue
+        if obj["type"] != "ping":
+            await ws.send_text(P.error_message(
+                "unknown_type", f"unknown message type {obj['type']!r}; viewers only listen (or send ping)."))
+
+
+@router.websocket("/ws/sessions/{session_id}/live")
+async def live_socket(ws: WebSocket, session_id: int) -> None:
+    """Browser view: phase, calibration, angle (25-50 Hz), stride and error messages."""
+    hub = _hub(ws)
+    await ws.accept()
+    if await _reject_unknown(ws, hub, session_id):
+        return
+    sess = await hub.get(session_id)
+    viewer = hub.add_viewer(session_id)
+    viewer.put(sess.phase_message())
+    if sess.calibration is not None:
+        viewer.put(P.dumps(P.json_safe({"type": "calibration", "stage": "result",
+                                        "status": sess.calibration_status,
+                                        "quality": sess.calibration.get("quality")})))
+    tasks = [asyncio.create_task(_relay(ws, viewer)), asyncio.create_task(_viewer_receiver(ws))]
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        hub.remove_viewer(session_id, viewer)
+        if ws.client_state == WebSocketState.CONNECTED:
+            try:
+                await ws.close()
+            except (RuntimeError, WebSocketDisconnect):
+                pass

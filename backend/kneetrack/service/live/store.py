@@ -1,0 +1,142 @@
+"""Append-only raw sample storage for one live session (blocking file I/O, small and fast).
+
+``stream.bin`` is a sequence of records, one per accepted packet::
+
+    b"KTR1", uint64 seq, uint32 n, uint32 crc32(payload)   (20-byte header, little-endian)
+    payload: n x 13 float64 rows  t_s, thigh_acc xyz, thigh_gyr xyz, shank_acc xyz, shank_gyr xyz (SI)
+
+Each packet is written (one ``write`` syscall, so it is in the OS page cache and survives a crash of
+the server process) before anything else is done with it; ``fsync`` runs at most every
+``fsync_interval_s``. On open, a torn last record (the process died mid-write) is cut off.
+``state.json`` beside it holds the session's phase, calibration and gap log (atomically replaced).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from kneetrack.recording import Recording
+
+_MAGIC = b"KTR1"
+_HEADER = struct.Struct("<4sQII")
+_ROW = 13
+
+
+class StreamStore:
+    """The raw stream file of one session segment plus the session's state file."""
+
+    def __init__(self, directory: Path, *, fsync_interval_s: float = 1.0):
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.path = self.directory / "stream.bin"
+        self.state_path = self.directory / "state.json"
+        self.fsync_interval_s = fsync_interval_s
+        self.n_samples = 0
+        self.last_seq: int | None = None
+        self.last_t_s: float | None = None
+        self.first_t_s: float | None = None
+        self._recover()
+        self._fh = open(self.path, "ab", buffering=0)
+        self._last_fsync = time.monotonic()
+
+    # ------------------------------------------------------------------ writing
+    def append(self, seq: int, t_s: np.ndarray, values: np.ndarray) -> None:
+        """Append one packet ((n,) t and (n, 12) SI values)."""
+        payload = np.column_stack([t_s, values]).astype("<f8", copy=False).tobytes()
+        self._fh.write(_HEADER.pack(_MAGIC, seq, len(t_s), zlib.crc32(payload)) + payload)
+        self.n_samples += len(t_s)
+        self.last_seq = seq
+        if self.first_t_s is None:
+            self.first_t_s = float(t_s[0])
+        self.last_t_s = float(t_s[-1])
+        now = time.monotonic()
+        if now - self._last_fsync >= self.fsync_interval_s:
+            os.fsync(self._fh.fileno())
+            self._last_fsync = now
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            os.fsync(self._fh.fileno())
+            self._fh.close()
+
+    # ------------------------------------------------------------------ reading
+    def _records(self, data: bytes):
+        pos = 0
+        while pos + _HEADER.size <= len(data):
+            magic, seq, n, crc = _HEADER.unpack_from(data, pos)
+            end = pos + _HEADER.size + n * _ROW * 8
+            if magic != _MAGIC or end > len(data):
+                return
+            payload = data[pos + _HEADER.size:end]
+            if zlib.crc32(payload) != crc:
+                return
+            yield end, seq, np.frombuffer(payload, dtype="<f8").reshape(n, _ROW)
+            pos = end
+
+    def _recover(self) -> None:
+        if not self.path.exists():
+            return
+        data = self.path.read_bytes()
+        good_end = 0
+        for end, seq, rows in self._records(data):
+            good_end = end
+            self.n_samples += len(rows)
+            self.last_seq = int(seq)
+            if self.first_t_s is None:
+                self.first_t_s = float(rows[0, 0])
+            self.last_t_s = float(rows[-1, 0])
+        if good_end < len(data):
+            with open(self.path, "r+b") as fh:  # a torn last write: keep every complete packet
+                fh.truncate(good_end)
+
+    def read_rows(self, start_sample: int = 0) -> np.ndarray:
+        """All stored samples from ``start_sample`` on, as an (n, 13) float64 array."""
+        self._fh.flush()
+        data = self.path.read_bytes()
+        chunks = [rows for _, _, rows in self._records(data)]
+        if not chunks:
+            return np.zeros((0, _ROW))
+        return np.concatenate(chunks)[start_sample:]
+
+    def read_recording(self, side: str, meta: dict | None = None, start_sample: int = 0) -> Recording | None:
+        rows = self.read_rows(start_sample)
+        if len(rows) < 2:
+            return None
+        return rows_to_recording(rows, side, meta)
+
+    # ------------------------------------------------------------------ state
+    def load_state(self) -> dict:
+        try:
+            return json.loads(self.state_path.read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            return {}
+
+    def save_state(self, state: dict) -> None:
+        tmp = self.state_path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(state, indent=1, allow_nan=False))
+        os.replace(tmp, self.state_path)
+
+    def archive(self, name: str) -> Path:
+        """Close the current stream file, rename it to ``name`` and start an empty one."""
+        self.close()
+        target = self.directory / name
+        os.replace(self.path, target)
+        self.n_samples, self.first_t_s, self.last_t_s = 0, None, None  # last_seq carries on
+        self._fh = open(self.path, "ab", buffering=0)
+        return target
+
+
+def rows_to_recording(rows: np.ndarray, side: str, meta: dict | None = None) -> Recording:
+    """(n, 13) stored rows -> :class:`Recording` (unit checks skipped: the gateway declared units)."""
+    return Recording(
+        t_s=rows[:, 0], thigh_acc_m_s2=rows[:, 1:4], thigh_gyr_rad_s=rows[:, 4:7],
+        shank_acc_m_s2=rows[:, 7:10], shank_gyr_rad_s=rows[:, 10:13],
+        side=side, meta=dict(meta or {}), check_units=False,
+    )

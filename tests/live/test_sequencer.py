@@ -1,0 +1,71 @@
+"""Sequence handling: in-order delivery, duplicates, reordering, declared gaps."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings, strategies as st
+
+from kneetrack.service.live.protocol import SampleBatch
+from kneetrack.service.live.session import Sequencer
+
+
+def _b(seq: int) -> SampleBatch:
+    return SampleBatch(seq, np.array([seq * 0.02]), np.zeros((1, 12)))
+
+
+def _seqs(batches):
+    return [b.seq for b in batches]
+
+
+def test_in_order_and_duplicates():
+    s = Sequencer(None)
+    assert _seqs(s.offer(_b(5), 0.0)[0]) == [5]  # the first packet sets the start
+    assert _seqs(s.offer(_b(6), 0.0)[0]) == [6]
+    ready, gaps, dup = s.offer(_b(6), 0.0)
+    assert ready == [] and gaps == [] and dup
+    assert s.acked == 6 and s.next_seq == 7
+
+
+def test_out_of_order_is_reordered_without_gap():
+    s = Sequencer(0)
+    assert s.offer(_b(2), 0.0)[0] == []
+    assert s.acked == 0  # not acked while 1 is missing
+    ready, gaps, dup = s.offer(_b(1), 0.05)
+    assert _seqs(ready) == [1, 2] and gaps == [] and not dup
+
+
+def test_gap_declared_after_hold_time_and_late_packet_is_duplicate():
+    s = Sequencer(0, hold_s=0.2)
+    s.offer(_b(3), 10.0)
+    assert s.time_to_expiry(10.1) > 0
+    ready, gaps = s.expire(10.25)
+    assert gaps == [(1, 2)] and _seqs(ready) == [3]
+    assert s.offer(_b(2), 10.3)[2]  # too late: treated as already handled
+
+
+def test_gap_declared_when_too_many_held():
+    s = Sequencer(0, max_pending=4)
+    for q in range(3, 8):
+        ready, gaps, _ = s.offer(_b(q), 0.0)
+    assert gaps == [(1, 2)] and _seqs(ready) == [3, 4, 5, 6, 7]
+
+
+def test_reset_pending_forgets_unacked_packets():
+    s = Sequencer(0)
+    s.offer(_b(2), 0.0)
+    s.reset_pending()
+    assert s.acked == 0 and s.expire(100.0, force=True) == ([], [])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.integers(0, 3), min_size=1, max_size=40), st.randoms())
+def test_any_local_shuffle_with_resends_delivers_each_packet_once_in_order(jitter, rnd):
+    n = len(jitter)
+    order = sorted(range(1, n + 1), key=lambda q: q + jitter[q - 1])  # packets displaced by <= 3
+    resend = [q for q in order if rnd.random() < 0.3]
+    s = Sequencer(0)
+    out = []
+    for q in order + resend:
+        out += _seqs(s.offer(_b(q), 0.0)[0])
+    out += _seqs(s.expire(0.0, force=True)[0])
+    assert out == list(range(1, n + 1))
