@@ -1,0 +1,44 @@
+"""``kneetrack evaluate EST.csv REF.csv``: RMSE (raw and offset-aligned), Pearson r, time offset."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("evaluate", help="score an estimated knee angle against a reference",
+                       description="Compare two t,knee_flexion_deg CSV files (the reference at any rate).")
+    p.add_argument("estimate", help="estimated angle CSV (t,knee_flexion_deg)")
+    p.add_argument("reference", help="reference angle CSV (t,knee_flexion_deg), e.g. 200 Hz motion capture")
+    p.add_argument("--no-time-align", action="store_true", help="do not estimate and remove a time offset")
+    p.add_argument("--max-lag", type=float, default=0.5, help="largest time offset searched, s (default 0.5)")
+    p.add_argument("--window", type=float, default=None, help="also score consecutive windows of this length (s)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from kneetrack.evaluation import compare, windowed
+    from kneetrack.io.native_csv import read_angle_csv
+
+    t_e, e = read_angle_csv(args.estimate)
+    t_r, r = read_angle_csv(args.reference)
+    kw = {"align_time": not args.no_time_align, "max_lag_s": args.max_lag}
+    res = compare(t_e, e, t_r, r, **kw)
+    if args.window:
+        wins = windowed(t_e, e, t_r, r, window_s=args.window, **kw)
+        res["windows"] = wins
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return 0
+    print(f"RMSE (raw)             {res['rmse_deg']:8.2f} deg")
+    print(f"RMSE (offset-aligned)  {res['rmse_offset_aligned_deg']:8.2f} deg   (offset {res['offset_deg']:+.2f} deg)")
+    print(f"Pearson r              {res['pearson_r']:8.4f}")
+    print(f"time offset            {res['time_offset_s'] * 1000:8.1f} ms")
+    print(f"samples compared       {res['n']:8d}")
+    for i, w in enumerate(res.get("windows", [])):
+        print(f"  window {i}: {w['t_start_s']:.1f}-{w['t_end_s']:.1f} s  RMSE {w['rmse_deg']:.2f}  "
+              f"aligned {w['rmse_offset_aligned_deg']:.2f}  r {w['pearson_r']:.4f}")
+    return 0

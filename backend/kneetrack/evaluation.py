@@ -1,0 +1,121 @@
+"""Evaluation against a reference angle (Jakob et al. 2013, section 3.4): RMSE, Pearson r,
+the paper's offset alignment (mean of the minima), resampling of a reference recorded at
+another rate, and time-offset estimation by cross-correlation. Pure numpy/scipy."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.signal import find_peaks
+
+from kneetrack.errors import InputError
+
+
+def rmse(a: np.ndarray, b: np.ndarray) -> float:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.sqrt(np.mean((a - b) ** 2)))
+
+
+def pearson_r(a: np.ndarray, b: np.ndarray) -> float:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    a, b = a - a.mean(), b - b.mean()
+    den = np.sqrt(np.sum(a * a) * np.sum(b * b))
+    return float(np.sum(a * b) / den) if den > 0 else float("nan")
+
+
+def resample(t_src_s: np.ndarray, x_src: np.ndarray, t_new_s: np.ndarray) -> np.ndarray:
+    """Linear interpolation of x_src(t_src) at t_new; NaN outside the source's time range."""
+    t_src_s, x_src, t_new_s = (np.asarray(v, float) for v in (t_src_s, x_src, t_new_s))
+    out = np.interp(t_new_s, t_src_s, x_src)
+    out[(t_new_s < t_src_s[0]) | (t_new_s > t_src_s[-1])] = np.nan
+    return out
+
+
+def mean_of_minima(x_deg: np.ndarray, sampling_rate_hz: float, min_prominence_deg: float = 5.0) -> float:
+    """Mean value of the local minima of an angle trace (the extension minima of each cycle).
+
+    Falls back to the global minimum when the trace has no pronounced minimum."""
+    x = np.asarray(x_deg, float)
+    prom = max(min_prominence_deg, 0.2 * (np.percentile(x, 95) - np.percentile(x, 5)))
+    idx, _ = find_peaks(-x, prominence=prom, distance=max(1, int(0.25 * sampling_rate_hz)))
+    return float(x[idx].mean()) if len(idx) else float(x.min())
+
+
+def offset_by_minima(est_deg: np.ndarray, ref_deg: np.ndarray, sampling_rate_hz: float) -> float:
+    """The paper's amplitude offset: mean of the estimate's minima minus the reference's."""
+    return mean_of_minima(est_deg, sampling_rate_hz) - mean_of_minima(ref_deg, sampling_rate_hz)
+
+
+def estimate_time_offset(est: np.ndarray, ref: np.ndarray, sampling_rate_hz: float,
+                         max_lag_s: float = 0.5) -> float:
+    """Lag tau (s) maximising the correlation of est(t) with ref(t - tau), with sub-sample
+    (parabolic) refinement. Positive: the estimate trails the reference. Both on one grid."""
+    a = np.asarray(est, float) - np.nanmean(est)
+    b = np.asarray(ref, float) - np.nanmean(ref)
+    n = len(a)
+    max_lag = int(min(max_lag_s * sampling_rate_hz, n // 2))
+    nfft = 1 << int(np.ceil(np.log2(2 * n)))
+    cc = np.fft.irfft(np.fft.rfft(a, nfft) * np.conj(np.fft.rfft(b, nfft)), nfft)
+    lags = np.arange(-max_lag, max_lag + 1)
+    vals = cc[lags % nfft]
+    i = int(np.argmax(vals))
+    frac = 0.0
+    if 0 < i < len(vals) - 1:
+        y0, y1, y2 = vals[i - 1], vals[i], vals[i + 1]
+        den = y0 - 2 * y1 + y2
+        frac = 0.5 * (y0 - y2) / den if den != 0 else 0.0
+    return float((lags[i] + frac) / sampling_rate_hz)
+
+
+def compare(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_deg: np.ndarray, *,
+            align_time: bool = True, max_lag_s: float = 0.5) -> dict[str, Any]:
+    """Score an estimate against a reference at any rate.
+
+    The reference is resampled onto the estimate's time base (overlap only); with
+    ``align_time`` a constant time offset is estimated by cross-correlation and removed
+    first. Returns RMSE raw and after the paper's offset alignment, Pearson r, the time
+    offset and the amplitude offset.
+    """
+    t_est_s, est_deg = np.asarray(t_est_s, float), np.asarray(est_deg, float)
+    t_ref_s, ref_deg = np.asarray(t_ref_s, float), np.asarray(ref_deg, float)
+    fs = 1.0 / float(np.median(np.diff(t_est_s)))
+    ref_on_est = resample(t_ref_s, ref_deg, t_est_s)
+    ok = np.isfinite(ref_on_est)
+    if ok.sum() < max(10, int(0.5 * fs)):
+        raise InputError(
+            "the reference and the estimate overlap in time for less than 0.5 s; check that the "
+            "reference's t column is on the same clock as the recording (seconds)."
+        )
+    tau = 0.0
+    if align_time:
+        tau = estimate_time_offset(est_deg[ok], ref_on_est[ok], fs, max_lag_s)
+        ref_on_est = resample(t_ref_s + tau, ref_deg, t_est_s)
+        ok = np.isfinite(ref_on_est)
+    e, r = est_deg[ok], ref_on_est[ok]
+    off = offset_by_minima(e, r, fs)
+    return {
+        "rmse_deg": rmse(e, r),
+        "rmse_offset_aligned_deg": rmse(e - off, r),
+        "pearson_r": pearson_r(e, r),
+        "time_offset_s": tau,
+        "offset_deg": off,
+        "n": int(ok.sum()),
+        "t_start_s": float(t_est_s[ok][0]),
+        "t_end_s": float(t_est_s[ok][-1]),
+    }
+
+
+def windowed(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_deg: np.ndarray,
+             window_s: float = 10.0, **kw: Any) -> list[dict[str, Any]]:
+    """``compare`` over consecutive windows of ``window_s`` (the paper evaluated 10 s)."""
+    t_est_s = np.asarray(t_est_s, float)
+    out = []
+    t0 = max(t_est_s[0], np.min(t_ref_s))
+    t_end = min(t_est_s[-1], np.max(t_ref_s))
+    dt = float(np.median(np.diff(t_est_s)))
+    while t0 + window_s <= t_end + 1.5 * dt:
+        m = (t_est_s >= t0) & (t_est_s < t0 + window_s)
+        out.append(compare(t_est_s[m], np.asarray(est_deg)[m], t_ref_s, ref_deg, **kw))
+        t0 += window_s
+    return out

@@ -1,0 +1,190 @@
+"""Calibration from the motion itself, when no still/AA trials exist.
+
+1. Flexion axis of each segment (in its sensor frame) from the hinge constraint
+   |w_thigh x j_thigh| = |w_shank x j_shank| (Seel, Schauer & Raisch 2012), least squares.
+2. The relative sign of the two axes: for a hinge, the world vertical, the axis and their
+   cross product form one frame shared by both segments; the knee-centre acceleration seen
+   from either sensor must be the same vector in it (linear least squares in the two lever
+   arms). The wrong sign mirrors one segment and leaves a large residual.
+3. The zero: the vertical during a standing period (>= 1 s quiet, straight legs) when the
+   recording has one; otherwise the trial's mean vertical, with the angle then shifted so
+   its 1st percentile is 0 deg (and a warning says so).
+4. The overall sign (which way is flexion): the knee flexes far more than it hyperextends.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from kneetrack.calibration import Calibration
+from kneetrack.errors import CalibrationError
+from kneetrack.recording import GRAVITY_M_S2, Recording
+from kneetrack.rotations import unit
+
+_MAX_FIT_SAMPLES = 20000
+
+
+def find_standing(rec: Recording, min_duration_s: float = 1.0, max_gyr_rad_s: float = 0.25,
+                  max_acc_dev_m_s2: float = 1.5) -> tuple[float, float] | None:
+    """First period of at least ``min_duration_s`` where both sensors are quiet."""
+    fs = rec.sampling_rate_hz
+    w = max(1, int(0.2 * fs))
+    kernel = np.ones(w) / w
+    quiet = np.ones(len(rec), bool)
+    for seg in ("thigh", "shank"):
+        g = np.convolve(np.linalg.norm(rec.gyr(seg), axis=1), kernel, mode="same")
+        a = np.convolve(np.abs(np.linalg.norm(rec.acc(seg), axis=1) - GRAVITY_M_S2), kernel, mode="same")
+        quiet &= (g < max_gyr_rad_s) & (a < max_acc_dev_m_s2)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], quiet.astype(int), [0]])))
+    for start, stop in zip(edges[::2], edges[1::2]):
+        if rec.t_s[stop - 1] - rec.t_s[start] >= min_duration_s:
+            return float(rec.t_s[start]), float(rec.t_s[stop - 1])
+    return None
+
+
+def _sph(p: np.ndarray) -> np.ndarray:
+    return np.array([np.cos(p[0]) * np.cos(p[1]), np.cos(p[0]) * np.sin(p[1]), np.sin(p[0])])
+
+
+def _to_sph(j: np.ndarray) -> np.ndarray:
+    j = unit(j)
+    return np.array([np.arcsin(np.clip(j[2], -1, 1)), np.arctan2(j[1], j[0])])
+
+
+def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Unit flexion axes (j1, j2) in the two sensor frames and the RMS residual (rad/s)."""
+    from scipy.optimize import least_squares
+
+    def residual(p: np.ndarray) -> np.ndarray:
+        j1, j2 = _sph(p[:2]), _sph(p[2:])
+        return np.linalg.norm(np.cross(w1, j1), axis=1) - np.linalg.norm(np.cross(w2, j2), axis=1)
+
+    def principal(w: np.ndarray) -> np.ndarray:
+        return np.linalg.eigh(w.T @ w)[1][:, -1]
+
+    best = None
+    starts = [(principal(w1), principal(w2))]
+    rng = np.random.default_rng(0)
+    starts += [(unit(principal(w1) + 0.3 * rng.standard_normal(3)), unit(principal(w2) + 0.3 * rng.standard_normal(3)))
+               for _ in range(3)]
+    for j1, j2 in starts:
+        sol = least_squares(residual, np.concatenate([_to_sph(j1), _to_sph(j2)]), method="lm")
+        if best is None or sol.cost < best.cost:
+            best = sol
+    rms = float(np.sqrt(2 * best.cost / len(w1)))
+    return _sph(best.x[:2]), _sph(best.x[2:]), rms
+
+
+def _verticals(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
+    """Per-sample world vertical in each sensor frame (VQF 6-D, identity mounting)."""
+    from kneetrack.fusion.estimator import _SegmentInclination, FusionParams
+
+    out = []
+    for seg in ("thigh", "shank"):
+        inc = _SegmentInclination(np.eye(3), rec.sampling_rate_hz, FusionParams())
+        out.append(inc.step(rec.acc(seg), rec.gyr(seg)))
+    return out[0], out[1]
+
+
+def _common_frame(g: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(n, 3, 3): rows j, vertical-perpendicular-to-j, and their cross product."""
+    zp = unit(g - np.outer(g @ j, j))
+    k = np.cross(j, zp)
+    return np.stack([np.broadcast_to(j, zp.shape), zp, k], axis=1)
+
+
+def axis_sign_residuals(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.ndarray, g2: np.ndarray,
+                        idx: np.ndarray) -> tuple[float, float]:
+    """RMS mismatch (m/s^2) of the knee-centre acceleration seen from both sensors, for the
+    shank axis j2 and for -j2 (lever arms fitted by least squares for each)."""
+    fs = rec.sampling_rate_hz
+
+    def gamma(w: np.ndarray) -> np.ndarray:
+        dw = np.gradient(w, 1.0 / fs, axis=0)
+        def skew(v):
+            z = np.zeros(len(v))
+            return np.stack([np.stack([z, -v[:, 2], v[:, 1]], -1), np.stack([v[:, 2], z, -v[:, 0]], -1),
+                             np.stack([-v[:, 1], v[:, 0], z], -1)], 1)
+        W = skew(w)
+        return skew(dw) + W @ W
+
+    G1, G2 = gamma(rec.thigh_gyr_rad_s)[idx], gamma(rec.shank_gyr_rad_s)[idx]
+    a1, a2 = rec.thigh_acc_m_s2[idx], rec.shank_acc_m_s2[idx]
+    B1 = _common_frame(g1[idx], j1)
+    res = []
+    for s in (1.0, -1.0):
+        B2 = _common_frame(g2[idx], s * j2)
+        A = np.concatenate([B1 @ G1, -(B2 @ G2)], axis=2).reshape(-1, 6)
+        b = (np.einsum("nij,nj->ni", B2, a2) - np.einsum("nij,nj->ni", B1, a1)).reshape(-1)
+        x, *_ = np.linalg.lstsq(A, b, rcond=None)
+        res.append(float(np.sqrt(np.mean((A @ x - b) ** 2))))
+    return res[0], res[1]
+
+
+def _segment_rotation(j: np.ndarray, vertical: np.ndarray) -> np.ndarray:
+    """Sensor -> segment rotation with rows x = j, y = z x x, z = vertical perpendicular to j."""
+    z = unit(vertical - np.dot(vertical, j) * j)
+    return np.stack([j, np.cross(z, j), z])
+
+
+def calibrate_from_motion(rec: Recording) -> Calibration:
+    """A Calibration (source "motion") estimated from the trial itself."""
+    w1, w2 = rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s
+    moving = (np.linalg.norm(w1, axis=1) + np.linalg.norm(w2, axis=1)) > 0.5
+    if moving.sum() < max(200, 2.0 * rec.sampling_rate_hz):
+        raise CalibrationError(
+            "the recording has too little knee motion to find the flexion axis from the motion itself "
+            f"({moving.sum()} moving samples). Record the still-standing and AA-rotation calibration "
+            "trials, or a trial with at least a few strides or squats."
+        )
+    idx = np.flatnonzero(moving)
+    if len(idx) > _MAX_FIT_SAMPLES:
+        idx = idx[np.linspace(0, len(idx) - 1, _MAX_FIT_SAMPLES).astype(int)]
+    j1, j2, rms = fit_hinge_axes(w1[idx], w2[idx])
+    g1, g2 = _verticals(rec)
+    res_pos, res_neg = axis_sign_residuals(rec, j1, j2, g1, g2, idx[:: max(1, len(idx) // 5000)])
+    if res_neg < res_pos:
+        j2 = -j2
+    standing = find_standing(rec)
+    warnings: list[str] = []
+    if standing is not None:
+        m = (rec.t_s >= standing[0]) & (rec.t_s <= standing[1])
+        v1, v2 = rec.thigh_acc_m_s2[m].mean(0), rec.shank_acc_m_s2[m].mean(0)
+    else:
+        v1, v2 = g1.mean(0), g2.mean(0)
+        warnings.append("no standing period found: the angle's zero was set to its 1st percentile "
+                        "(record 1-2 s of quiet standing at the start for an absolute zero).")
+    R1, R2 = _segment_rotation(j1, v1), _segment_rotation(j2, v2)
+    from kneetrack.fusion.estimator import flexion_from_verticals
+
+    eta = np.degrees(flexion_from_verticals(g1 @ R1.T, g2 @ R2.T))
+    ref = 0.0 if standing is not None else np.median(eta)
+    if np.percentile(eta, 99) - ref < ref - np.percentile(eta, 1):
+        R1 = np.diag([-1.0, -1.0, 1.0]) @ R1
+        R2 = np.diag([-1.0, -1.0, 1.0]) @ R2
+    w_rms = float(np.sqrt(np.mean(np.sum(w1[idx] ** 2, 1))))
+    rel = rms / max(w_rms, 1e-9)
+    sign_margin = abs(res_pos - res_neg) / max(res_pos, res_neg, 1e-9)
+    confidence = float(np.clip(1.0 - 2.0 * rel, 0.0, 1.0) * np.clip(sign_margin * 2.0, 0.0, 1.0))
+    quality = {
+        "source": "motion",
+        "hinge_fit_rms_deg_s": float(np.degrees(rms)),
+        "hinge_fit_relative": rel,
+        "axis_sign_residual_m_s2": [res_pos, res_neg] if res_pos <= res_neg else [res_neg, res_pos],
+        "standing_s": list(standing) if standing else None,
+        "confidence": confidence,
+        "confidence_label": "high" if confidence > 0.6 else "medium" if confidence > 0.3 else "low",
+        "warnings": warnings,
+        "flexion_axis_thigh_sensor": (R1[0]).tolist(),
+        "flexion_axis_shank_sensor": (R2[0]).tolist(),
+    }
+    return Calibration(R1, R2, side=rec.side, quality=quality, source="motion")
+
+
+def finalize_motion_angle(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> tuple[np.ndarray, list[str]]:
+    """Zero without a standing period: shift so the 1st percentile is 0 deg."""
+    if cal.quality.get("standing_s") is None:
+        return angle_deg - np.percentile(angle_deg, 1), []
+    return angle_deg, []

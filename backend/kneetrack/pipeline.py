@@ -1,0 +1,115 @@
+"""One entry point from recordings to knee angles: ``process``.
+
+Methods: ``"paper"`` (Jakob et al. 2013: functional calibration, one EKF per segment,
+eq. 15) and ``"fusion"`` (the default: causal VQF inclinations and the hinge constraint;
+works with a still+AA calibration or calibrates itself from the motion). Pure: no I/O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from kneetrack.calibration import Calibration, calibrate
+from kneetrack.errors import CalibrationError, InputError
+from kneetrack.recording import Recording
+
+METHODS = ("fusion", "paper")
+
+
+@dataclass(frozen=True)
+class KneeAngleResult:
+    t_s: np.ndarray
+    knee_flexion_deg: np.ndarray
+    method: str
+    calibration: Calibration
+    health: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def calibration_quality(self) -> dict[str, Any]:
+        return _json_safe(self.calibration.quality)
+
+    def summary(self) -> dict[str, Any]:
+        a = self.knee_flexion_deg
+        return {
+            "method": self.method,
+            "n_samples": int(len(a)),
+            "duration_s": float(self.t_s[-1] - self.t_s[0]) if len(a) else 0.0,
+            "sampling_rate_hz": float(1.0 / np.median(np.diff(self.t_s))) if len(a) > 1 else None,
+            "min_deg": float(np.min(a)),
+            "max_deg": float(np.max(a)),
+            "range_deg": float(np.ptp(a)),
+            "mean_deg": float(np.mean(a)),
+            "calibration_source": self.calibration.source,
+            "calibration_quality": self.calibration_quality,
+            "health": _json_safe(self.health),
+            "warnings": list(self.warnings),
+        }
+
+
+def _json_safe(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items() if not str(k).startswith("_")}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        return obj.item()
+    return obj
+
+
+def _resolve_calibration(trial: Recording, still: Recording | None, aa: Recording | None,
+                         calibration: Calibration | None, method: str) -> tuple[Calibration, list[str]]:
+    if calibration is not None:
+        return calibration, []
+    if still is not None and aa is not None:
+        return calibrate(still, aa, side=trial.side), []
+    if (still is None) != (aa is None):
+        missing = "--aa (the AA-rotation)" if aa is None else "--still (the still-standing trial)"
+        raise CalibrationError(
+            f"a calibration needs both the still-standing and the AA-rotation trial; {missing} is missing. "
+            "Give both, or neither to let the fusion method calibrate from the motion itself."
+        )
+    if method == "paper":
+        raise CalibrationError(
+            "the paper method needs the still-standing and AA-rotation calibration trials (--still and --aa). "
+            "Use --method fusion to calibrate from the motion itself."
+        )
+    from kneetrack.fusion.motion_calibration import calibrate_from_motion
+
+    cal = calibrate_from_motion(trial)
+    return cal, list(cal.quality.get("warnings", []))
+
+
+def process(trial: Recording, still: Recording | None = None, aa: Recording | None = None, *,
+            method: str = "fusion", calibration: Calibration | None = None, params: dict | None = None,
+            progress: Callable[[float], None] | None = None) -> KneeAngleResult:
+    """Knee flexion (deg, positive in flexion) for every sample of ``trial``."""
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}.")
+    params = dict(params or {})
+    report = progress or (lambda f: None)
+    report(0.0)
+    cal, warnings = _resolve_calibration(trial, still, aa, calibration, method)
+    report(0.2)
+    if method == "paper":
+        from kneetrack.paper_method import knee_angle_paper
+
+        angle_deg, health = knee_angle_paper(trial, cal, params)
+    else:
+        from kneetrack.fusion import StreamingKneeEstimator
+
+        est = StreamingKneeEstimator(cal, trial.sampling_rate_hz, params.get("fusion"))
+        angle_deg = est.batch(trial)
+        health = est.health
+        if cal.source == "motion":
+            from kneetrack.fusion.motion_calibration import finalize_motion_angle
+
+            angle_deg, more = finalize_motion_angle(trial, angle_deg, cal)
+            warnings += more
+    report(1.0)
+    return KneeAngleResult(trial.t_s, angle_deg, method, cal, health, warnings)

@@ -1,0 +1,53 @@
+"""Section 3.4 evaluation: RMSE, r, offset by minima, resampling, time offset."""
+
+import numpy as np
+import pytest
+
+from kneetrack.evaluation import compare, estimate_time_offset, offset_by_minima, pearson_r, resample, rmse, windowed
+
+
+def gait_like(t):
+    return 30 + 25 * np.sin(2 * np.pi * t) + 8 * np.sin(4 * np.pi * t + 0.5)
+
+
+def test_rmse_and_r_known():
+    a = np.array([0.0, 1.0, 2.0, 3.0])
+    assert rmse(a, a + 2.0) == pytest.approx(2.0)
+    assert pearson_r(a, 3 * a + 1) == pytest.approx(1.0)
+    assert pearson_r(a, -a) == pytest.approx(-1.0)
+
+
+def test_offset_by_minima_recovers_constant_offset():
+    t = np.arange(0, 10, 0.001)
+    assert offset_by_minima(gait_like(t) + 7.5, gait_like(t), 1000.0) == pytest.approx(7.5, abs=1e-6)
+
+
+def test_time_offset_is_recovered_subsample():
+    fs = 1000.0
+    t = np.arange(0, 10, 1 / fs)
+    tau = 0.0234
+    est = gait_like(t - tau)  # the estimate trails the reference by tau
+    assert estimate_time_offset(est, gait_like(t), fs) == pytest.approx(tau, abs=2e-4)
+
+
+def test_compare_resamples_200hz_reference_and_aligns():
+    t_est = np.arange(0, 12, 0.001)
+    t_ref = np.arange(0.5, 11.5, 0.005)  # 200 Hz mocap over a shorter window
+    est = gait_like(t_est - 0.015) + 4.0
+    res = compare(t_est, est, t_ref, gait_like(t_ref))
+    assert res["time_offset_s"] == pytest.approx(0.015, abs=1e-3)
+    assert res["offset_deg"] == pytest.approx(4.0, abs=0.1)
+    assert res["rmse_deg"] == pytest.approx(4.0, abs=0.1)
+    assert res["rmse_offset_aligned_deg"] < 0.1
+    assert res["pearson_r"] > 0.9999
+
+
+def test_resample_is_nan_outside():
+    out = resample(np.array([0.0, 1.0]), np.array([0.0, 10.0]), np.array([-1.0, 0.5, 2.0]))
+    assert np.isnan(out[0]) and out[1] == 5.0 and np.isnan(out[2])
+
+
+def test_windowed_gives_10s_windows():
+    t = np.arange(0, 30, 0.002)
+    wins = windowed(t, gait_like(t), t, gait_like(t), window_s=10.0)
+    assert len(wins) == 3 and all(w["rmse_deg"] < 1e-6 for w in wins)

@@ -1,0 +1,67 @@
+"""The recording model refuses bad input with messages that say how to fix it."""
+
+import numpy as np
+import pytest
+
+from kneetrack.errors import InputError
+from kneetrack.recording import Recording
+
+
+def make(n=200, acc_scale=1.0, gyr_scale=1.0, **over):
+    rng = np.random.default_rng(1)
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1)) + 0.05 * rng.standard_normal((n, 3))
+    gyr = 0.5 * rng.standard_normal((n, 3))
+    kw = dict(t_s=np.arange(n) / 100.0, thigh_acc_m_s2=acc * acc_scale, thigh_gyr_rad_s=gyr * gyr_scale,
+              shank_acc_m_s2=acc.copy(), shank_gyr_rad_s=gyr.copy())
+    kw.update(over)
+    return Recording(**kw)
+
+
+def test_valid_recording_is_immutable_and_copied():
+    acc = np.tile([0.0, 0.0, 9.81], (10, 1))
+    rec = Recording(np.arange(10) / 100, acc, np.zeros((10, 3)), acc, np.zeros((10, 3)))
+    acc[0, 0] = 99.0
+    assert rec.thigh_acc_m_s2[0, 0] == 0.0
+    with pytest.raises(ValueError):
+        rec.thigh_acc_m_s2[0, 0] = 1.0
+    assert rec.sampling_rate_hz == pytest.approx(100.0)
+
+
+def test_acc_in_g_is_refused():
+    with pytest.raises(InputError, match="units of g"):
+        make(acc_scale=1 / 9.81)
+
+
+def test_gyro_in_deg_s_is_refused():
+    with pytest.raises(InputError, match="deg/s"):
+        make(gyr_scale=180 / np.pi * 10)
+
+
+def test_free_acceleration_is_refused():
+    n = 100
+    with pytest.raises(InputError, match="gravity"):
+        make(thigh_acc_m_s2=np.full((n, 3), 0.1), n=n)
+
+
+def test_nan_is_refused_with_position():
+    acc = np.tile([0.0, 0.0, 9.81], (50, 1))
+    acc[17, 1] = np.nan
+    with pytest.raises(InputError, match="sample 17"):
+        make(n=50, shank_acc_m_s2=acc)
+
+
+def test_non_monotonic_time_is_refused():
+    t = np.arange(50) / 100.0
+    t[30] = t[29]
+    with pytest.raises(InputError, match="strictly increasing"):
+        make(n=50, t_s=t)
+
+
+def test_unequal_lengths_are_refused():
+    with pytest.raises(InputError, match="samples but t has"):
+        make(n=50, shank_gyr_rad_s=np.zeros((49, 3)))
+
+
+def test_wrong_shape_is_refused():
+    with pytest.raises(InputError, match="shape"):
+        make(n=50, shank_gyr_rad_s=np.zeros((50, 2)))
