@@ -46,19 +46,19 @@ class _SegmentInclination:
         self.R_pre: np.ndarray | None = None
 
     def step(self, acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray) -> np.ndarray:
-        acc_seg = acc_m_s2 @ self.R_seg_sensor.T
-        gyr_seg = gyr_rad_s @ self.R_seg_sensor.T
+        acc_seg = _rotate_rows(self.R_seg_sensor, acc_m_s2)
+        gyr_seg = _rotate_rows(self.R_seg_sensor, gyr_rad_s)
         if self.R_pre is None:
             self.R_pre = rotation_aligning(acc_seg[0], Z_UP)
         R_in = self.R_pre
         out = self.vqf.updateBatch(
-            np.ascontiguousarray(gyr_seg @ R_in.T), np.ascontiguousarray(acc_seg @ R_in.T)
+            np.ascontiguousarray(_rotate_rows(R_in, gyr_seg)), np.ascontiguousarray(_rotate_rows(R_in, acc_seg))
         )
         q = out["quat6D"]  # input frame -> earth
         w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
         # vertical in input-frame coordinates = third row of R(q)
         g_in = np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1)
-        return g_in @ R_in  # back to segment coordinates (R_pre^T g)
+        return _rotate_rows(R_in.T, g_in)  # back to segment coordinates (R_pre^T g)
 
     def get_state(self) -> dict[str, Any]:
         return {"vqf": copy.deepcopy(self.vqf.state), "R_pre": None if self.R_pre is None else self.R_pre.copy()}
@@ -66,6 +66,12 @@ class _SegmentInclination:
     def set_state(self, state: dict[str, Any]) -> None:
         self.vqf.state = copy.deepcopy(state["vqf"])
         self.R_pre = None if state["R_pre"] is None else np.array(state["R_pre"], float)
+
+
+def _rotate_rows(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(R @ v_i) for each row v_i, element-wise (no BLAS), so any packet split of the
+    data gives bit-identical results."""
+    return v[:, 0:1] * R[:, 0] + v[:, 1:2] * R[:, 1] + v[:, 2:3] * R[:, 2]
 
 
 def flexion_from_verticals(g_thigh: np.ndarray, g_shank: np.ndarray) -> np.ndarray:

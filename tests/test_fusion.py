@@ -1,0 +1,94 @@
+"""The fusion estimator: stream equals batch for any packet split; a known hinge motion
+gives the known angle; calibration from the motion recovers it without still/AA."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from kneetrack.calibration import Calibration
+from kneetrack.fusion import StreamingKneeEstimator
+from kneetrack.pipeline import process
+from kneetrack.recording import Recording
+from kneetrack.rotations import rot_x, rot_y
+
+FS = 500.0
+MOUNT_T = Rotation.from_euler("xyz", [80, -15, 100], degrees=True).as_matrix()
+MOUNT_S = Rotation.from_euler("xyz", [-70, 10, -40], degrees=True).as_matrix()
+
+
+def hinge_motion(dur=20.0, stand=2.0, seed=0, side="right"):
+    """Thigh swinging at the hip (flexion + a little abduction), knee flexing as a hinge,
+    a 2 s stand at the start; IMU signals by differentiating positions."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(dur * FS)) / FS
+    ramp = np.clip((t - stand) / 1.0, 0, 1)
+    f = 0.9
+    hip = ramp * (np.radians(10) + np.radians(22) * np.sin(2 * np.pi * f * t))
+    abd = ramp * np.radians(4) * np.sin(2 * np.pi * f * t + 1.0)
+    knee = ramp * (np.radians(32) - np.radians(30) * np.cos(2 * np.pi * f * t - 0.8)) + np.radians(0.0)
+    R_t = np.array([rot_x(h) @ rot_y(a) for h, a in zip(hip, abd)])
+    R_s = np.array([Rt @ rot_x(-k) for Rt, k in zip(R_t, knee)])
+    knee_c = np.einsum("nij,j->ni", R_t, [0, 0, -0.45])
+    p_t = np.einsum("nij,j->ni", R_t, [0.07, 0.0, -0.22])
+    p_s = knee_c + np.einsum("nij,j->ni", R_s, [0.04, 0.05, -0.15])
+    out = {}
+    for seg, R, p, M in (("thigh", R_t, p_t, MOUNT_T), ("shank", R_s, p_s, MOUNT_S)):
+        R_ws = R @ M
+        dR = np.einsum("nji,njk->nik", R_ws[:-1], R_ws[1:])
+        w = Rotation.from_matrix(dR).as_rotvec() * FS
+        w = np.vstack([w[:1], 0.5 * (w[1:] + w[:-1]), w[-1:]])
+        acc_w = np.gradient(np.gradient(p, t, axis=0), t, axis=0) + [0, 0, 9.81]
+        out[seg + "_acc"] = np.einsum("nji,nj->ni", R_ws, acc_w) + 0.02 * rng.standard_normal((len(t), 3))
+        out[seg + "_gyr"] = w + np.radians(0.1) * rng.standard_normal((len(t), 3))
+    rec = Recording(t, out["thigh_acc"], out["thigh_gyr"], out["shank_acc"], out["shank_gyr"], side=side)
+    return rec, np.degrees(knee)
+
+
+CAL = Calibration(MOUNT_T, MOUNT_S, side="right", source="test")  # sensor -> segment
+
+
+def test_known_hinge_motion_with_true_calibration():
+    rec, truth = hinge_motion()
+    est = StreamingKneeEstimator(CAL, FS).batch(rec)
+    err = est - truth
+    assert np.sqrt(np.mean(err[int(3 * FS):] ** 2)) < 1.0
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.lists(st.integers(1, 1500), min_size=1, max_size=12))
+def test_stream_equals_batch_for_any_packet_split(cuts):
+    rec, _ = hinge_motion(dur=6.0)
+    batch = StreamingKneeEstimator(CAL, FS).batch(rec)
+    est = StreamingKneeEstimator(CAL, FS)
+    edges = np.unique(np.clip(np.cumsum(cuts), 0, len(rec)))
+    parts, start = [], 0
+    for stop in list(edges) + [len(rec)]:
+        if stop > start:
+            parts.append(est.step(rec.thigh_acc_m_s2[start:stop], rec.thigh_gyr_rad_s[start:stop],
+                                  rec.shank_acc_m_s2[start:stop], rec.shank_gyr_rad_s[start:stop]))
+            start = stop
+    assert np.array_equal(np.concatenate(parts), batch)
+
+
+def test_state_roundtrip_resumes_exactly():
+    rec, _ = hinge_motion(dur=4.0)
+    full = StreamingKneeEstimator(CAL, FS).batch(rec)
+    a = StreamingKneeEstimator(CAL, FS)
+    h = len(rec) // 2
+    a.step(rec.thigh_acc_m_s2[:h], rec.thigh_gyr_rad_s[:h], rec.shank_acc_m_s2[:h], rec.shank_gyr_rad_s[:h])
+    b = StreamingKneeEstimator(CAL, FS)
+    b.set_state(a.get_state())
+    rest = b.step(rec.thigh_acc_m_s2[h:], rec.thigh_gyr_rad_s[h:], rec.shank_acc_m_s2[h:], rec.shank_gyr_rad_s[h:])
+    assert np.array_equal(rest, full[h:])
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_calibration_from_motion_recovers_angle_and_sign(side):
+    rec, truth = hinge_motion(side=side, seed=2)
+    res = process(rec)  # no still/AA: calibrate from the motion
+    assert res.calibration.source == "motion"
+    err = res.knee_flexion_deg - truth
+    assert np.sqrt(np.mean(err[int(3 * FS):] ** 2)) < 2.0
+    assert res.health["acc_rejected_fraction"] < 0.05
