@@ -1,0 +1,71 @@
+"""``kneetrack serve`` and ``kneetrack demo``: run the session service with uvicorn."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("serve", help="run the coach's dashboard and API server",
+                              description="Run the kneetrack web service (API at /docs, dashboard at /). "
+                                          "Settings also come from KNEETRACK_* environment variables.")
+    _common(p)
+    p.add_argument("--host", default="127.0.0.1", help="interface to listen on (0.0.0.0 for all; default %(default)s)")
+    p.set_defaults(func=_serve)
+
+    d = subparsers.add_parser("demo", help="run the server with the sample session loaded and processed",
+                              description="Start the server with sample_sessions/athlete-01 loaded as one athlete "
+                                          "and session, already processed (idempotent on restart).")
+    _common(d)
+    d.add_argument("--host", default="127.0.0.1", help="interface to listen on (default %(default)s)")
+    d.add_argument("--samples", type=Path, default=None,
+                   help="folder of sample sessions (default: the repo's sample_sessions/)")
+    d.set_defaults(func=_demo)
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--port", type=int, default=8000, help="TCP port (default %(default)s)")
+    p.add_argument("--data-dir", type=Path, default=None,
+                   help="uploads, results and the SQLite database (default $KNEETRACK_DATA_DIR or ./kneetrack-data)")
+    p.add_argument("--database-url", default=None, help="SQLAlchemy URL (default SQLite in the data dir)")
+    p.add_argument("--max-upload-mb", type=float, default=None, help="largest upload accepted (default 600)")
+
+
+def _settings(args: argparse.Namespace):
+    from kneetrack.service.settings import Settings
+
+    overrides = {}
+    if args.data_dir is not None:
+        overrides["data_dir"] = args.data_dir
+    if args.database_url:
+        overrides["database_url"] = args.database_url
+    if args.max_upload_mb is not None:
+        overrides["max_upload_mb"] = args.max_upload_mb
+    return Settings(**overrides)
+
+
+def _run(app, host: str, port: int) -> int:
+    import uvicorn
+
+    print(f"kneetrack: open http://{host if host != '0.0.0.0' else '127.0.0.1'}:{port}/ "
+          f"(API docs at /docs); Ctrl+C to stop")
+    uvicorn.run(app, host=host, port=port, log_level=os.environ.get("KNEETRACK_LOG_LEVEL", "info"))
+    return 0
+
+
+def _serve(args: argparse.Namespace) -> int:
+    from kneetrack.service.app import create_app
+
+    settings = _settings(args)
+    print(f"kneetrack: data in {settings.data_dir} ({settings.database_kind})")
+    return _run(create_app(settings), args.host, args.port)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from kneetrack.service.demo import create_demo_app
+
+    settings = _settings(args)
+    print(f"kneetrack: demo data in {settings.data_dir}")
+    return _run(create_demo_app(settings, samples_dir=args.samples), args.host, args.port)

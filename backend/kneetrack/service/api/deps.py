@@ -1,0 +1,43 @@
+"""``Annotated`` dependency aliases for the routes (shared resources live on
+``app.state``, created in the lifespan)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Iterator
+
+from fastapi import Depends, Request
+from sqlalchemy.orm import Session as DbSession
+from sqlalchemy.orm import sessionmaker
+
+from kneetrack.service.db import session_scope
+from kneetrack.service.jobs import JobRunner
+from kneetrack.service.settings import Settings
+from kneetrack.service.storage import FileStore
+
+
+def _settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def _factory(request: Request) -> sessionmaker[DbSession]:
+    return request.app.state.sessionmaker
+
+
+def _db(request: Request) -> Iterator[DbSession]:
+    with session_scope(request.app.state.sessionmaker) as db:
+        yield db
+
+
+def _store(request: Request) -> FileStore:
+    return request.app.state.store
+
+
+def _jobs(request: Request) -> JobRunner:
+    return request.app.state.jobs
+
+
+SettingsDep = Annotated[Settings, Depends(_settings)]
+SessionFactoryDep = Annotated[sessionmaker[DbSession], Depends(_factory)]
+DbDep = Annotated[DbSession, Depends(_db)]
+StoreDep = Annotated[FileStore, Depends(_store)]
+JobsDep = Annotated[JobRunner, Depends(_jobs)]

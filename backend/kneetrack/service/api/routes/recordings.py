@@ -1,0 +1,56 @@
+from __future__ import annotations
+
+from fastapi import APIRouter, Query, Request
+from fastapi.responses import JSONResponse, Response
+
+from kneetrack.service import crud, results, schemas, uploads
+from kneetrack.service.api.deps import DbDep, JobsDep, StoreDep
+
+router = APIRouter(prefix="/recordings", tags=["recordings"])
+
+_REFERENCE_BODY = {"requestBody": {"required": True, "content": {"multipart/form-data": {"schema": {
+    "type": "object", "required": ["file"],
+    "properties": {"file": {"type": "string", "format": "binary",
+                            "description": "CSV with columns t,knee_flexion_deg (any rate)"}}}}}}}
+
+
+@router.get("/{recording_id}", response_model=schemas.RecordingPublic)
+def get_recording(recording_id: int, db: DbDep):
+    return crud.recording_public(crud.get_recording(db, recording_id))
+
+
+@router.get("/{recording_id}/knee-angle", response_model=schemas.KneeAngleSeries,
+            responses={200: {"content": {"text/csv": {}}}})
+def knee_angle(recording_id: int, db: DbDep, store: StoreDep,
+               max_points: int | None = Query(default=None, ge=2, le=2_000_000),
+               format: str = Query(default="json", pattern="^(json|csv)$")):
+    rec = crud.get_recording(db, recording_id)
+    if format == "csv":
+        return Response(results.knee_angle_csv(store, rec), media_type="text/csv", headers={
+            "Content-Disposition": f'attachment; filename="recording-{rec.id}-knee-angle.csv"'})
+    return results.knee_angle_json(store, rec, max_points)
+
+
+@router.get("/{recording_id}/strides", response_model=schemas.StridesPublic)
+def strides(recording_id: int, db: DbDep, store: StoreDep):
+    return results.strides_json(store, crud.get_recording(db, recording_id))
+
+
+@router.post("/{recording_id}/reprocess", status_code=202, response_model=schemas.RecordingQueued)
+def reprocess(recording_id: int, db: DbDep, jobs: JobsDep, body: schemas.ReprocessRequest | None = None):
+    rec = crud.request_reprocess(db, crud.get_recording(db, recording_id), body or schemas.ReprocessRequest())
+    db.commit()
+    jobs.submit(rec.id)
+    return {"id": rec.id, "status": rec.status}
+
+
+@router.post("/{recording_id}/reference", openapi_extra=_REFERENCE_BODY)
+async def upload_reference(recording_id: int, request: Request):
+    """Store a reference angle (e.g. motion capture) and score the estimate against it."""
+    out = await uploads.upload_reference(request, recording_id)
+    return JSONResponse(out, status_code=202 if out.get("status") == "pending" else 200)
+
+
+@router.get("/{recording_id}/reference", response_model=schemas.ReferencePublic)
+def get_reference(recording_id: int, db: DbDep, store: StoreDep):
+    return results.reference_json(store, crud.get_recording(db, recording_id))

@@ -1,0 +1,55 @@
+from __future__ import annotations
+
+from fastapi import APIRouter, Request
+
+from kneetrack.service import crud, schemas, uploads
+from kneetrack.service.api.deps import DbDep
+
+router = APIRouter(prefix="/sessions", tags=["sessions"])
+
+_UPLOAD_BODY = {
+    "requestBody": {
+        "required": True,
+        "content": {"multipart/form-data": {"schema": {
+            "type": "object",
+            "required": ["role"],
+            "properties": {
+                "file": {"type": "string", "format": "binary",
+                         "description": "One file: native CSV or a single-file format"},
+                "thigh": {"type": "string", "format": "binary", "description": "Thigh sensor file (pair)"},
+                "shank": {"type": "string", "format": "binary", "description": "Shank sensor file (pair)"},
+                "role": {"type": "string", "enum": ["still", "aa", "trial", "continuous"]},
+                "motion": {"type": "string", "description": "Free label, e.g. running, squats"},
+                "format": {"type": "string", "default": "auto"},
+                "method": {"type": "string", "enum": ["fusion", "paper"], "default": "fusion"},
+                "columns": {"type": "string", "description": "Generic CSV column mapping"},
+                "acc_unit": {"type": "string", "enum": ["g", "m/s2"]},
+                "gyr_unit": {"type": "string", "enum": ["deg/s", "rad/s"]},
+                "rate_hz": {"type": "number"},
+            },
+        }}},
+    }
+}
+
+
+@router.post("", status_code=201, response_model=schemas.SessionPublic)
+def create_session(body: schemas.SessionCreate, db: DbDep):
+    return crud.session_public(db, crud.create_session(db, body))
+
+
+@router.get("", response_model=list[schemas.SessionPublic])
+def list_sessions(db: DbDep, athlete_id: int | None = None):
+    return [crud.session_public(db, s) for s in crud.list_sessions(db, athlete_id)]
+
+
+@router.get("/{session_id}", response_model=schemas.SessionDetail)
+def get_session(session_id: int, db: DbDep):
+    return crud.session_detail(db, crud.get_session(db, session_id))
+
+
+@router.post("/{session_id}/recordings", status_code=202, response_model=schemas.RecordingQueued,
+             openapi_extra=_UPLOAD_BODY,
+             responses={413: {"description": "Upload larger than KNEETRACK_MAX_UPLOAD_MB"}})
+async def upload_recording(session_id: int, request: Request):
+    """Upload one recording (streamed to disk, stored with sha256, then processed in the background)."""
+    return await uploads.upload_recording(request, session_id)

@@ -1,0 +1,123 @@
+"""``create_app(settings)``: the FastAPI application factory.
+
+Shared resources (engine, session factory, file store, job runner, live hub)
+are created in the lifespan, never at import; migrations run on startup.
+"""
+
+from __future__ import annotations
+
+import logging
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import APIRouter, FastAPI
+from fastapi.responses import FileResponse, HTMLResponse
+from fastapi.staticfiles import StaticFiles
+from starlette.concurrency import run_in_threadpool
+
+import kneetrack
+from kneetrack.service.api.routes import athletes, health, recordings, sessions
+from kneetrack.service.db import make_engine, make_sessionmaker, run_migrations
+from kneetrack.service.errors import NotFound, install_error_handlers
+from kneetrack.service.jobs import JobRunner
+from kneetrack.service.settings import Settings, get_settings
+from kneetrack.service.storage import FileStore
+
+log = logging.getLogger("kneetrack.service")
+
+try:  # the live package (issue 6) is optional: the app works without it
+    from kneetrack.service.live.routes import router as live_router
+    from kneetrack.service.live.hub import LiveHub
+except ImportError as _exc:  # pragma: no cover - depends on the checkout
+    live_router, LiveHub = None, None
+    _LIVE_IMPORT_ERROR = str(_exc)
+else:
+    _LIVE_IMPORT_ERROR = ""
+
+
+def plotly_js_path() -> Path | None:
+    try:
+        import plotly
+    except ImportError:
+        return None
+    path = Path(plotly.__file__).resolve().parent / "package_data" / "plotly.min.js"
+    return path if path.exists() else None
+
+
+def _make_lifespan(settings: Settings):
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        engine = make_engine(settings)
+        if settings.run_migrations:
+            await run_in_threadpool(run_migrations, engine)
+        factory = make_sessionmaker(engine)
+        store = FileStore(settings.data_dir)
+        jobs = JobRunner(factory, store, workers=settings.workers)
+        app.state.settings, app.state.engine, app.state.sessionmaker = settings, engine, factory
+        app.state.store, app.state.jobs = store, jobs
+        app.state.live_hub = None
+        if LiveHub is not None:
+            from kneetrack.service.live_hooks import ServiceLiveHooks
+
+            app.state.live_hub = LiveHub(settings, hooks=ServiceLiveHooks(factory, store, jobs).as_hooks())
+        if settings.resume_jobs:
+            await run_in_threadpool(jobs.resume_unfinished)
+        try:
+            yield
+        finally:
+            hub = app.state.live_hub
+            close = getattr(hub, "close", None) or getattr(hub, "aclose", None)
+            if close is not None:
+                res = close()
+                if hasattr(res, "__await__"):
+                    await res
+            await run_in_threadpool(jobs.shutdown)
+            engine.dispose()
+
+    return lifespan
+
+
+def _static_router() -> APIRouter:
+    router = APIRouter(include_in_schema=False)
+
+    @router.get("/vendor/plotly.min.js")
+    def plotly_js():
+        path = plotly_js_path()
+        if path is None:
+            raise NotFound("File", "/vendor/plotly.min.js (install the 'plotly' Python package)")
+        return FileResponse(path, media_type="application/javascript",
+                            headers={"Cache-Control": "public, max-age=86400"})
+
+    return router
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or get_settings()
+    app = FastAPI(
+        title="kneetrack",
+        version=kneetrack.__version__,
+        description="Knee flexion angle from thigh + shank IMUs: athletes, sessions, uploads, results.",
+        lifespan=_make_lifespan(settings),
+    )
+    app.state.settings = settings
+    install_error_handlers(app)
+    app.include_router(health.router)
+    api = APIRouter(prefix="/api")
+    for module in (athletes, sessions, recordings):
+        api.include_router(module.router)
+    app.include_router(api)
+    if live_router is not None:
+        app.include_router(live_router)
+    elif _LIVE_IMPORT_ERROR:
+        log.info("live streaming disabled: %s", _LIVE_IMPORT_ERROR)
+    app.include_router(_static_router())
+    frontend = Path(settings.frontend_dir)
+    if frontend.is_dir():
+        app.mount("/", StaticFiles(directory=frontend, html=True), name="frontend")
+    else:
+        @app.get("/", include_in_schema=False)
+        def no_frontend():
+            return HTMLResponse(f"<h1>kneetrack</h1><p>The dashboard files were not found at {frontend}. "
+                                "The API is at <a href='/docs'>/docs</a>.</p>")
+    return app

@@ -1,0 +1,221 @@
+"""Service functions behind the routes: database reads/writes and the
+conversion of ORM rows to the public schemas. No HTTP here."""
+
+from __future__ import annotations
+
+import datetime as dt
+from typing import Any
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session as DbSession
+
+from kneetrack.service import schemas
+from kneetrack.service.errors import BadRequest, Conflict, NotFound
+from kneetrack.service.jobs import INPUT_ROLES, mark_queued
+from kneetrack.service.models import Athlete, Recording, Session, StoredFile
+from kneetrack.service.processing import METHODS, ROLES
+from kneetrack.service.storage import FileStore, ReceivedForm
+
+
+def _utc(value: dt.datetime) -> dt.datetime:
+    """SQLite returns naive datetimes; they are UTC."""
+    return value if value.tzinfo else value.replace(tzinfo=dt.timezone.utc)
+
+
+# ------------------------------------------------------------------ athletes
+def athlete_public(db: DbSession, a: Athlete) -> schemas.AthletePublic:
+    n = db.scalar(select(func.count(Session.id)).where(Session.athlete_id == a.id)) or 0
+    return schemas.AthletePublic(id=a.id, name=a.name, notes=a.notes or "", side=a.side,
+                                 created_at=_utc(a.created_at), n_sessions=n)
+
+
+def create_athlete(db: DbSession, body: schemas.AthleteCreate) -> Athlete:
+    a = Athlete(name=body.name, notes=body.notes, side=body.side)
+    db.add(a)
+    db.flush()
+    return a
+
+
+def list_athletes(db: DbSession, q: str | None) -> list[Athlete]:
+    stmt = select(Athlete).order_by(Athlete.name, Athlete.id)
+    if q and q.strip():
+        stmt = stmt.where(func.lower(Athlete.name).contains(q.strip().lower()))
+    return list(db.scalars(stmt))
+
+
+def get_athlete(db: DbSession, athlete_id: int) -> Athlete:
+    a = db.get(Athlete, athlete_id)
+    if a is None:
+        raise NotFound("Athlete", athlete_id)
+    return a
+
+
+def athlete_detail(db: DbSession, a: Athlete) -> schemas.AthleteDetail:
+    base = athlete_public(db, a)
+    return schemas.AthleteDetail(**base.model_dump(), sessions=[session_public(db, s) for s in a.sessions])
+
+
+# ------------------------------------------------------------------ sessions
+def session_public(db: DbSession, s: Session) -> schemas.SessionPublic:
+    n = db.scalar(select(func.count(Recording.id)).where(Recording.session_id == s.id)) or 0
+    cal = None
+    if s.calibration is not None:
+        cal = schemas.CalibrationPublic(still_recording_id=s.calibration_still_id,
+                                        aa_recording_id=s.calibration_aa_id, quality=s.calibration_quality or {})
+    return schemas.SessionPublic(id=s.id, athlete_id=s.athlete_id, athlete_name=s.athlete.name, date=s.date,
+                                 notes=s.notes or "", side=s.side, created_at=_utc(s.created_at),
+                                 calibration=cal, n_recordings=n)
+
+
+def create_session(db: DbSession, body: schemas.SessionCreate) -> Session:
+    get_athlete(db, body.athlete_id)
+    s = Session(athlete_id=body.athlete_id, date=body.date, notes=body.notes, side=body.side)
+    db.add(s)
+    db.flush()
+    return s
+
+
+def list_sessions(db: DbSession, athlete_id: int | None) -> list[Session]:
+    stmt = select(Session).order_by(Session.date, Session.id)
+    if athlete_id is not None:
+        get_athlete(db, athlete_id)
+        stmt = stmt.where(Session.athlete_id == athlete_id)
+    return list(db.scalars(stmt))
+
+
+def get_session(db: DbSession, session_id: int) -> Session:
+    s = db.get(Session, session_id)
+    if s is None:
+        raise NotFound("Session", session_id)
+    return s
+
+
+def session_detail(db: DbSession, s: Session) -> schemas.SessionDetail:
+    base = session_public(db, s)
+    return schemas.SessionDetail(**base.model_dump(), recordings=[recording_public(r) for r in s.recordings])
+
+
+# ---------------------------------------------------------------- recordings
+def recording_public(r: Recording) -> schemas.RecordingPublic:
+    return schemas.RecordingPublic(
+        id=r.id, session_id=r.session_id, role=r.role, motion=r.motion or "", format=r.format,
+        method=r.method, status=r.status, progress_pct=float(r.progress_pct or 0.0), error=r.error,
+        created_at=_utc(r.created_at), updated_at=_utc(r.updated_at),
+        files=[schemas.FilePublic(name=f.name, size_bytes=f.size_bytes, sha256=f.sha256)
+               for f in r.files if f.role in INPUT_ROLES],
+        calibration_quality=r.calibration_quality, conversion=r.conversion, summary=r.summary,
+        health=r.health, warnings=[str(w) for w in (r.warnings or [])], reference=r.reference_metrics,
+    )
+
+
+def get_recording(db: DbSession, recording_id: int) -> Recording:
+    r = db.get(Recording, recording_id)
+    if r is None:
+        raise NotFound("Recording", recording_id)
+    return r
+
+
+_READER_OPTION_FIELDS = ("columns", "acc_unit", "gyr_unit", "rate_hz")
+
+
+def validate_upload_form(form: ReceivedForm) -> dict[str, Any]:
+    """Check the form fields and files of an upload; returns the recording's settings."""
+    f = form.fields
+    role = f.get("role", "").strip().lower()
+    if not role:
+        raise BadRequest("Say what the recording is: form field 'role' = still, aa, trial or continuous.")
+    if role not in ROLES:
+        raise BadRequest(f"Unknown role '{role}'. Use still (standing still), aa (the AA rotation), trial "
+                         "(a movement) or continuous (everything in one recording).")
+    method = f.get("method", "fusion").strip().lower() or "fusion"
+    if method not in METHODS:
+        raise BadRequest(f"Unknown method '{method}'. Use 'fusion' (default) or 'paper'.")
+    fields = {x.field for x in form.files}
+    if not form.files:
+        raise BadRequest("No file received. Send one file as 'file', or the two sensors as 'thigh' and 'shank'.")
+    if "file" in fields and fields & {"thigh", "shank"}:
+        raise BadRequest("Send either one file ('file') or a thigh + shank pair, not both.")
+    if "file" not in fields and fields != {"thigh", "shank"}:
+        missing = ({"thigh", "shank"} - fields).pop()
+        raise BadRequest(f"The {missing} file is missing: a sensor pair needs both 'thigh' and 'shank'.")
+    empty = [x.filename for x in form.files if x.size_bytes == 0]
+    if empty:
+        raise BadRequest(f"The file {empty[0]} is empty (0 bytes). Choose the exported recording, not a placeholder.")
+    reader_options: dict[str, Any] = {}
+    for key in _READER_OPTION_FIELDS:
+        if f.get(key):
+            reader_options[key] = f[key]
+    if "rate_hz" in reader_options:
+        try:
+            reader_options["rate_hz"] = float(reader_options["rate_hz"])
+        except ValueError:
+            raise BadRequest(f"rate_hz must be a number, got '{reader_options['rate_hz']}'.") from None
+    return {"role": role, "method": method, "motion": f.get("motion", "")[:100],
+            "format": (f.get("format", "auto").strip() or "auto")[:40], "reader_options": reader_options}
+
+
+def create_recording(db: DbSession, store: FileStore, session_id: int, form: ReceivedForm,
+                     settings_: dict[str, Any]) -> Recording:
+    """A recording row owning the staged files (moved into the data dir)."""
+    get_session(db, session_id)
+    r = Recording(session_id=session_id, params={}, warnings=[], status="queued", job_generation=1,
+                  **settings_)
+    db.add(r)
+    db.flush()
+    dest = store.input_dir(r.id)
+    for staged in form.files:
+        path = store.adopt(staged, dest)
+        r.files.append(StoredFile(role=staged.field, name=staged.filename, rel_path=store.relpath(path),
+                                  size_bytes=staged.size_bytes, sha256=staged.sha256))
+    db.flush()
+    form.discard()
+    return r
+
+
+def request_reprocess(db: DbSession, r: Recording, body: schemas.ReprocessRequest) -> Recording:
+    if r.status in ("queued",) and body.method == r.method and body.params is None and body.format is None:
+        return r
+    r.method = body.method
+    if body.params is not None:
+        r.params = dict(body.params)
+    if body.format is not None:
+        r.format = body.format.strip() or "auto"
+    if body.reader_options is not None:
+        unknown = set(body.reader_options) - set(_READER_OPTION_FIELDS)
+        if unknown:
+            raise BadRequest(f"Unknown reader option(s) {', '.join(sorted(unknown))}; "
+                             f"use {', '.join(_READER_OPTION_FIELDS)}.")
+        r.reader_options = dict(body.reader_options)
+    if r.role in ("still", "aa") and body.method == "paper":
+        raise BadRequest("A calibration recording has no method to choose; reprocess it with method 'fusion'.")
+    mark_queued(r)
+    if r.role in ("still", "aa"):
+        s = r.session
+        if r.id in (s.calibration_still_id, s.calibration_aa_id):
+            s.calibration_still_id = s.calibration_aa_id = None  # force a fresh calibration
+    db.flush()
+    return r
+
+
+def add_reference(db: DbSession, store: FileStore, r: Recording, form: ReceivedForm) -> StoredFile:
+    staged = [x for x in form.files if x.field == "file"]
+    if not staged:
+        raise BadRequest("Send the reference angle as a CSV file in the form field 'file' (columns t,knee_flexion_deg).")
+    if staged[0].size_bytes == 0:
+        raise BadRequest(f"The reference file {staged[0].filename} is empty.")
+    n = sum(1 for f in r.files if f.role.startswith("reference"))
+    path = store.adopt(staged[0], store.reference_dir(r.id), name=f"{n + 1:03d}__{staged[0].filename}")
+    sf = StoredFile(role="reference", name=staged[0].filename, rel_path=store.relpath(path),
+                    size_bytes=staged[0].size_bytes, sha256=staged[0].sha256)
+    r.files.append(sf)
+    db.flush()
+    form.discard()
+    return sf
+
+
+def require_done(r: Recording) -> None:
+    if r.status == "done":
+        return
+    if r.status == "failed":
+        raise Conflict(f"Recording {r.id} failed to process, so it has no results: {r.error}")
+    raise Conflict(f"Recording {r.id} is still {r.status} ({r.progress_pct:.0f} %); try again when it is done.")

@@ -1,0 +1,82 @@
+"""Domain errors of the service, each carrying its HTTP meaning, and the one
+handler that maps them (and kneetrack's own input errors) to JSON."""
+
+from __future__ import annotations
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from kneetrack.errors import KneetrackError
+
+
+class ServiceError(Exception):
+    """Base: ``status_code`` and a message a coach understands."""
+
+    status_code = 400
+
+    def __init__(self, message: str):
+        self.message = message
+        super().__init__(message)
+
+
+class NotFound(ServiceError):
+    status_code = 404
+
+    def __init__(self, what: str, ident: object):
+        super().__init__(f"{what} {ident} does not exist.")
+
+
+class BadRequest(ServiceError):
+    status_code = 400
+
+
+class Unprocessable(ServiceError):
+    status_code = 422
+
+
+class UploadTooLarge(ServiceError):
+    status_code = 413
+
+    def __init__(self, limit_bytes: int):
+        mb = limit_bytes / (1024 * 1024)
+        super().__init__(
+            f"The upload is larger than the server's limit of {mb:g} MB. Split the recording, or ask the "
+            "administrator to raise KNEETRACK_MAX_UPLOAD_MB."
+        )
+
+
+class Conflict(ServiceError):
+    status_code = 409
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    @app.exception_handler(ServiceError)
+    async def _service_error(_: Request, exc: ServiceError) -> JSONResponse:
+        return JSONResponse({"detail": exc.message}, status_code=exc.status_code)
+
+    @app.exception_handler(KneetrackError)
+    async def _kneetrack_error(_: Request, exc: KneetrackError) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=422)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
+        return JSONResponse(
+            {"detail": validation_message(exc.errors()), "errors": _json_safe_errors(exc.errors())},
+            status_code=422,
+        )
+
+
+def validation_message(errors: list[dict]) -> str:
+    """One readable sentence from pydantic's error list, e.g.
+    "side: Input should be 'left' or 'right'."."""
+    parts = []
+    for err in errors:
+        loc = [str(p) for p in err.get("loc", ()) if p not in ("body", "query", "path", "form")]
+        where = ".".join(loc) or "request"
+        parts.append(f"{where}: {err.get('msg', 'invalid value')}")
+    return "; ".join(parts) + "." if parts else "The request is invalid."
+
+
+def _json_safe_errors(errors: list[dict]) -> list[dict]:
+    return [{"loc": [str(p) for p in e.get("loc", ())], "msg": str(e.get("msg", ""))} for e in errors]

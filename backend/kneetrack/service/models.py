@@ -1,0 +1,107 @@
+"""SQLAlchemy 2.0 ORM models. JSON columns hold the core's JSON-safe reports
+(summary, quality, health); angle series live in files (see storage.py)."""
+
+from __future__ import annotations
+
+import datetime as dt
+from typing import Any
+
+from sqlalchemy import JSON, BigInteger, Boolean, Date, DateTime, Float, ForeignKey, Integer, String, Text
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+
+def utcnow() -> dt.datetime:
+    return dt.datetime.now(dt.timezone.utc)
+
+
+class Base(DeclarativeBase):
+    type_annotation_map = {dict[str, Any]: JSON, list[Any]: JSON}
+
+
+class Athlete(Base):
+    __tablename__ = "athletes"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(200), index=True)
+    notes: Mapped[str] = mapped_column(Text, default="")
+    side: Mapped[str] = mapped_column(String(5), default="right")
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    sessions: Mapped[list["Session"]] = relationship(
+        back_populates="athlete", cascade="all, delete-orphan", order_by="Session.date"
+    )
+
+
+class Session(Base):
+    __tablename__ = "sessions"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    athlete_id: Mapped[int] = mapped_column(ForeignKey("athletes.id", ondelete="CASCADE"), index=True)
+    date: Mapped[dt.date] = mapped_column(Date)
+    notes: Mapped[str] = mapped_column(Text, default="")
+    side: Mapped[str] = mapped_column(String(5), default="right")
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    # The accepted calibration (Calibration.to_dict()), its quality and where it came from.
+    calibration: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    calibration_quality: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    calibration_still_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    calibration_aa_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    # Incremented on every accepted calibration; trials remember the version they used.
+    calibration_version: Mapped[int] = mapped_column(Integer, default=0)
+
+    athlete: Mapped[Athlete] = relationship(back_populates="sessions")
+    recordings: Mapped[list["Recording"]] = relationship(
+        back_populates="session", cascade="all, delete-orphan", order_by="Recording.id"
+    )
+
+
+class Recording(Base):
+    __tablename__ = "recordings"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    session_id: Mapped[int] = mapped_column(ForeignKey("sessions.id", ondelete="CASCADE"), index=True)
+    role: Mapped[str] = mapped_column(String(20))
+    motion: Mapped[str] = mapped_column(String(100), default="")
+    format: Mapped[str] = mapped_column(String(40), default="auto")
+    method: Mapped[str] = mapped_column(String(20), default="fusion")
+    params: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    reader_options: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    status: Mapped[str] = mapped_column(String(20), default="queued", index=True)
+    progress_pct: Mapped[float] = mapped_column(Float, default=0.0)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    updated_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow, onupdate=utcnow)
+    # Results (null until processed)
+    parsed: Mapped[bool] = mapped_column(Boolean, default=False)
+    summary: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    calibration_quality: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    conversion: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    health: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    warnings: Mapped[list[Any]] = mapped_column(JSON, default=list)
+    reference_metrics: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    result_method: Mapped[str | None] = mapped_column(String(20), nullable=True)
+    calibration_version_used: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    # Incremented on every (re)queue; a job only writes results for the generation it claimed.
+    job_generation: Mapped[int] = mapped_column(Integer, default=0)
+
+    session: Mapped[Session] = relationship(back_populates="recordings")
+    files: Mapped[list["StoredFile"]] = relationship(
+        back_populates="recording", cascade="all, delete-orphan", order_by="StoredFile.id"
+    )
+
+
+class StoredFile(Base):
+    """One file as received: ``role`` is file|thigh|shank (inputs) or reference."""
+
+    __tablename__ = "stored_files"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    recording_id: Mapped[int] = mapped_column(ForeignKey("recordings.id", ondelete="CASCADE"), index=True)
+    role: Mapped[str] = mapped_column(String(20))
+    name: Mapped[str] = mapped_column(String(255))
+    rel_path: Mapped[str] = mapped_column(String(500))
+    size_bytes: Mapped[int] = mapped_column(BigInteger)
+    sha256: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    recording: Mapped[Recording] = relationship(back_populates="files")

@@ -1,0 +1,254 @@
+"""What a background job does with stored files: read them, run the kneetrack
+core, summarise. No database and no HTTP here (jobs.py does the bookkeeping)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from kneetrack.errors import CalibrationError, InputError
+from kneetrack.recording import Recording
+
+GAIT_MOTIONS = ("walk", "jog", "run", "gait", "sprint", "treadmill")
+REPETITION_MOTIONS = ("squat", "jump", "lunge", "hop", "repetition", "rep")
+ROLES = ("still", "aa", "trial", "continuous")
+METHODS = ("fusion", "paper")
+
+
+@dataclass
+class JobInput:
+    role: str
+    motion: str
+    method: str
+    params: dict[str, Any]
+    format: str
+    reader_options: dict[str, Any]
+    side: str
+    files: dict[str, Path]  # "file" or "thigh" + "shank"
+    calibration: dict[str, Any] | None = None  # the session's accepted Calibration.to_dict()
+
+
+@dataclass
+class JobOutput:
+    t_s: np.ndarray
+    knee_flexion_deg: np.ndarray
+    method: str
+    summary: dict[str, Any]
+    strides: dict[str, Any]
+    calibration_quality: dict[str, Any] | None = None
+    health: dict[str, Any] | None = None
+    warnings: list[str] = field(default_factory=list)
+    conversion: dict[str, Any] | None = None
+
+
+def json_safe(value: Any) -> Any:
+    """Numpy scalars/arrays -> Python; NaN/inf -> None (JSON has no NaN)."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        f = float(value)
+        return f if math.isfinite(f) else None
+    if value is None or isinstance(value, (int, str)):
+        return value
+    return str(value)
+
+
+# ------------------------------------------------------------------ reading
+def load_recording(files: dict[str, Path], fmt: str, side: str, reader_options: dict[str, Any]
+                   ) -> tuple[Recording, dict[str, Any]]:
+    """Read stored input files into a Recording (+ the reader's conversion report)."""
+    try:
+        from kneetrack.io.loaders import read_recording
+    except ImportError:
+        read_recording = None
+    if read_recording is not None:
+        if "file" in files:
+            rec, report = read_recording(files["file"], format=fmt, side=side, **reader_options)
+        else:
+            rec, report = read_recording(thigh=files["thigh"], shank=files["shank"], format=fmt,
+                                         side=side, **reader_options)
+        return rec, json_safe(report or {})
+    # Fallback while the readers package is not installed: native CSV only.
+    from kneetrack.io.native_csv import read_native_csv
+
+    if "file" not in files or fmt not in ("auto", "native"):
+        raise InputError("this server can only read kneetrack's native CSV (one file with columns "
+                         "t,thigh_acc_x,...,shank_gyr_z); convert the files with `kneetrack convert` first.")
+    rec = read_native_csv(files["file"], side=side)
+    return rec, {"format": "native"}
+
+
+def basic_summary(t_s: np.ndarray, angle_deg: np.ndarray | None, n_samples: int) -> dict[str, Any]:
+    t_s = np.asarray(t_s, float)
+    out: dict[str, Any] = {
+        "n_samples": int(n_samples),
+        "duration_s": float(t_s[-1] - t_s[0]) if len(t_s) > 1 else 0.0,
+        "sampling_rate_hz": float(1.0 / np.median(np.diff(t_s))) if len(t_s) > 1 else None,
+        "min_deg": None, "max_deg": None, "range_deg": None, "mean_deg": None,
+        "strides": None, "repetitions": None,
+    }
+    if angle_deg is not None and len(angle_deg):
+        a = np.asarray(angle_deg, float)
+        a = a[np.isfinite(a)]
+        if len(a):
+            out.update(min_deg=float(a.min()), max_deg=float(a.max()), range_deg=float(a.max() - a.min()),
+                       mean_deg=float(a.mean()))
+    return out
+
+
+def motion_kind(motion: str) -> str:
+    """'gait', 'repetitions' or 'auto' from the coach's motion label."""
+    label = (motion or "").lower()
+    if any(k in label for k in GAIT_MOTIONS):
+        return "gait"
+    if any(k in label for k in REPETITION_MOTIONS):
+        return "repetitions"
+    return "auto"
+
+
+def analyse_cycles(kind: str, t_s: np.ndarray, angle_deg: np.ndarray, rec: Recording,
+                   shank_axis: np.ndarray | None) -> dict[str, Any]:
+    """Stride or repetition analysis (kneetrack.strides) as the API's JSON."""
+    try:
+        from kneetrack import strides
+    except ImportError:
+        return {"kind": "none", "items": [], "cycle": None, "summary": None}
+    result = strides.analyse(kind, t_s, angle_deg, rec.shank_gyr_rad_s, shank_axis=shank_axis)
+    return json_safe(result)
+
+
+def _shank_axis(calibration: Any) -> np.ndarray | None:
+    """The flexion axis in shank-sensor coordinates, if the calibration exposes it."""
+    axis = getattr(calibration, "flexion_axis_shank", None)
+    if axis is None:
+        R = getattr(calibration, "R_segment_sensor_shank", None)
+        axis = None if R is None else np.asarray(R, float)[0, :]
+    if axis is None:
+        return None
+    axis = np.asarray(axis, float)
+    return axis if axis.shape == (3,) and np.all(np.isfinite(axis)) else None
+
+
+# --------------------------------------------------------------- processing
+def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
+    """Process one stored recording according to its role (see the module doc of jobs.py)."""
+    from kneetrack.pipeline import process
+
+    if job.role not in ROLES:
+        raise InputError(f"unknown role {job.role!r}; use one of {', '.join(ROLES)}.")
+    if job.method not in METHODS:
+        raise InputError(f"unknown method {job.method!r}; use 'fusion' or 'paper'.")
+    progress(0.02)
+    rec, conversion = load_recording(job.files, job.format, job.side, job.reader_options)
+    progress(0.10)
+
+    def sub_progress(frac: float) -> None:
+        progress(0.10 + 0.80 * min(max(float(frac), 0.0), 1.0))
+
+    warnings: list[str] = []
+    calibration = None
+    params = dict(job.params or {})
+    if job.role == "continuous":
+        params.setdefault("calibration", "auto")
+        result = process(rec, method=job.method, params=params, progress=sub_progress)
+    elif job.role == "trial":
+        if job.calibration is not None:
+            from kneetrack.calibration import Calibration
+
+            calibration = Calibration.from_dict(job.calibration)
+            result = process(rec, calibration=calibration, method=job.method, params=params or None,
+                             progress=sub_progress)
+        elif job.method == "paper":
+            raise CalibrationError(
+                "The paper method needs this session's still-standing and AA-rotation recordings. Upload "
+                "them (role 'still' and 'aa') and this trial is processed again automatically, or reprocess "
+                "it with method 'fusion'."
+            )
+        else:
+            warnings.append("No accepted calibration in this session yet: processed calibration-free "
+                            "(fusion). It is reprocessed automatically when still + AA are uploaded.")
+            result = process(rec, method=job.method, params=params or None, progress=sub_progress)
+    else:  # still / aa: a calibration-free angle as a sanity check (about 0 deg when standing)
+        try:
+            result = process(rec, method="fusion", params=params or None, progress=sub_progress)
+        except Exception as exc:  # the recording is still usable for calibration
+            return JobOutput(
+                t_s=np.asarray(rec.t_s, float), knee_flexion_deg=np.full(len(rec), np.nan), method="none",
+                summary=basic_summary(rec.t_s, None, len(rec)),
+                strides={"kind": "none", "items": [], "cycle": None, "summary": None},
+                warnings=[f"No knee angle for this calibration recording ({exc})."], conversion=conversion,
+            )
+
+    t_s = np.asarray(result.t_s, float)
+    angle = np.asarray(result.knee_flexion_deg, float)
+    progress(0.92)
+    kind = motion_kind(job.motion) if job.role in ("trial", "continuous") else "none"
+    cal_for_axis = getattr(result, "calibration", None) or calibration
+    cycles = (analyse_cycles(kind, t_s, angle, rec, _shank_axis(cal_for_axis)) if kind != "none"
+              else {"kind": "none", "items": [], "cycle": None, "summary": None})
+    summary = basic_summary(t_s, angle, len(rec))
+    core_summary = json_safe(result.summary()) if hasattr(result, "summary") else {}
+    for key, value in (core_summary or {}).items():
+        summary.setdefault(key, value)
+    if cycles.get("kind") == "gait":
+        summary["strides"] = cycles.get("summary")
+    elif cycles.get("kind") == "repetitions":
+        summary["repetitions"] = cycles.get("summary")
+    return JobOutput(
+        t_s=t_s, knee_flexion_deg=angle, method=str(getattr(result, "method", job.method)),
+        summary=summary, strides=cycles,
+        calibration_quality=json_safe(getattr(result, "calibration_quality", None)),
+        health=json_safe(getattr(result, "health", None)),
+        warnings=warnings + [str(w) for w in (getattr(result, "warnings", None) or [])],
+        conversion=conversion,
+    )
+
+
+def calibrate_from_files(still: JobInput, aa: JobInput, side: str) -> Any:
+    """Calibration from a session's still and AA recordings (raises CalibrationError)."""
+    from kneetrack.calibration import calibrate
+
+    still_rec, _ = load_recording(still.files, still.format, side, still.reader_options)
+    aa_rec, _ = load_recording(aa.files, aa.format, side, aa.reader_options)
+    return calibrate(still_rec, aa_rec, side=side)
+
+
+# ---------------------------------------------------------------- reference
+def reference_metrics(t_est: np.ndarray, est_deg: np.ndarray, t_ref: np.ndarray, ref_deg: np.ndarray
+                      ) -> dict[str, Any]:
+    from kneetrack.evaluation import compare
+
+    return json_safe(compare(t_est, est_deg, t_ref, ref_deg))
+
+
+def reference_series(t_est: np.ndarray, est_deg: np.ndarray, t_ref: np.ndarray, ref_deg: np.ndarray,
+                     metrics: dict[str, Any]) -> dict[str, Any]:
+    """The estimate on the reference's time base after the time/offset alignment of ``compare``.
+
+    ``time_offset_s`` is the shift added to the reference time to line it up with
+    the estimate (see kneetrack.evaluation), so the estimate is read at t_ref + offset.
+    """
+    shift = float(metrics.get("time_offset_s") or 0.0)
+    t_query = np.asarray(t_ref, float) + shift
+    inside = (t_query >= t_est[0]) & (t_query <= t_est[-1])
+    est_on_ref = np.interp(t_query[inside], t_est, est_deg)
+    ref = np.asarray(ref_deg, float)[inside]
+    return {
+        "t": json_safe(np.asarray(t_ref, float)[inside]),
+        "reference_deg": json_safe(ref),
+        "estimate_deg": json_safe(est_on_ref),
+        "error_deg": json_safe(est_on_ref - ref),
+        "metrics": metrics,
+    }

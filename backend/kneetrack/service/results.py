@@ -1,0 +1,127 @@
+"""Read-side of processed recordings: angle series (decimated for plots),
+strides, reference comparison and an athlete's progress across sessions."""
+
+from __future__ import annotations
+
+import io
+from typing import Any
+
+import numpy as np
+from sqlalchemy import select
+from sqlalchemy.orm import Session as DbSession
+
+from kneetrack.service import processing
+from kneetrack.service.crud import get_athlete, require_done
+from kneetrack.service.errors import BadRequest, NotFound
+from kneetrack.service.jobs import reference_file
+from kneetrack.service.models import Recording, Session
+from kneetrack.service.storage import FileStore
+
+STRIDE_METRICS = ("peak_stance_flexion_deg", "peak_swing_flexion_deg", "range_of_motion_deg",
+                  "stride_time_s", "cadence_steps_per_min", "peak_flexion_deg")
+
+
+def decimate_minmax(t: np.ndarray, y: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarray, bool]:
+    """At most ``max_points`` samples keeping each bucket's min and max (in time order),
+    so peaks survive. Returns (t, y, decimated)."""
+    n = len(t)
+    if max_points <= 0 or n <= max_points:
+        return t, y, False
+    n_buckets = max(1, max_points // 2)
+    edges = np.linspace(0, n, n_buckets + 1).astype(int)
+    keep: list[int] = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        if b <= a:
+            continue
+        seg = y[a:b]
+        if np.all(np.isnan(seg)):
+            keep.append(a)
+            continue
+        i_min, i_max = a + int(np.nanargmin(seg)), a + int(np.nanargmax(seg))
+        keep.extend(sorted({i_min, i_max}))
+    idx = np.asarray(keep, dtype=int)
+    return t[idx], y[idx], True
+
+
+def load_angle(store: FileStore, r: Recording) -> tuple[np.ndarray, np.ndarray]:
+    require_done(r)
+    data = store.load_angle(r.id)
+    if data is None:
+        raise NotFound("Knee angle of recording", r.id)
+    return data
+
+
+def knee_angle_json(store: FileStore, r: Recording, max_points: int | None) -> dict[str, Any]:
+    t, y = load_angle(store, r)
+    n_total = len(t)
+    td, yd, decimated = decimate_minmax(t, y, max_points or 0)
+    return {"recording_id": r.id, "method": r.result_method or r.method, "t": processing.json_safe(td),
+            "knee_flexion_deg": processing.json_safe(yd), "decimated": decimated, "n_total": n_total}
+
+
+def knee_angle_csv(store: FileStore, r: Recording) -> str:
+    t, y = load_angle(store, r)
+    buf = io.StringIO()
+    buf.write("t,knee_flexion_deg\n")
+    np.savetxt(buf, np.column_stack([t, y]), delimiter=",", fmt=("%.6f", "%.6f"))
+    return buf.getvalue()
+
+
+def strides_json(store: FileStore, r: Recording) -> dict[str, Any]:
+    require_done(r)
+    data = store.load_json(r.id, "strides.json") or {"kind": "none", "items": [], "cycle": None}
+    return {"kind": data.get("kind", "none"), "items": data.get("items", []), "cycle": data.get("cycle")}
+
+
+def reference_json(store: FileStore, r: Recording) -> dict[str, Any]:
+    path = reference_file(r, store)
+    if path is None:
+        raise NotFound("Reference of recording", r.id)
+    t, y = load_angle(store, r)
+    from kneetrack.io.native_csv import read_angle_csv
+
+    t_ref, ref = read_angle_csv(path)
+    metrics = r.reference_metrics or processing.reference_metrics(t, y, t_ref, ref)
+    return processing.reference_series(t, y, t_ref, ref, metrics)
+
+
+def compute_reference(store: FileStore, r: Recording) -> dict[str, Any]:
+    """Metrics for the newest reference file (raises FormatError for a bad file)."""
+    from kneetrack.io.native_csv import read_angle_csv
+
+    path = reference_file(r, store)
+    t_ref, ref = read_angle_csv(path)
+    t, y = store.load_angle(r.id)
+    return processing.reference_metrics(t, y, t_ref, ref)
+
+
+def progress_json(db: DbSession, store: FileStore, athlete_id: int, motion: str | None, metric: str
+                  ) -> dict[str, Any]:
+    get_athlete(db, athlete_id)
+    if metric not in STRIDE_METRICS:
+        raise BadRequest(f"Unknown metric '{metric}'. Use one of {', '.join(STRIDE_METRICS)}.")
+    stmt = (select(Recording, Session).join(Session, Recording.session_id == Session.id)
+            .where(Session.athlete_id == athlete_id, Recording.status == "done",
+                   Recording.role.in_(("trial", "continuous")))
+            .order_by(Session.date, Recording.id))
+    points = []
+    for rec, ses in db.execute(stmt).all():
+        if motion and (rec.motion or "").strip().lower() != motion.strip().lower():
+            continue
+        items = (store.load_json(rec.id, "strides.json") or {}).get("items", [])
+        values = np.array([_metric_value(it, metric) for it in items], dtype=float)
+        values = values[np.isfinite(values)]
+        if not len(values):
+            continue
+        points.append({"session_id": ses.id, "date": ses.date.isoformat(), "recording_id": rec.id,
+                       "motion": rec.motion or "", "mean": float(values.mean()),
+                       "sd": float(values.std(ddof=1)) if len(values) > 1 else 0.0, "n": int(len(values))})
+    return {"athlete_id": athlete_id, "motion": motion, "metric": metric, "points": points}
+
+
+def _metric_value(item: dict[str, Any], metric: str) -> float:
+    if metric == "cadence_steps_per_min":
+        st = item.get("stride_time_s")
+        return 120.0 / st if st else np.nan
+    v = item.get(metric)
+    return float(v) if v is not None else np.nan

@@ -1,0 +1,177 @@
+"""Pydantic schemas per direction (…Create = request body, …Public = response)."""
+
+from __future__ import annotations
+
+import datetime as dt
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+Side = Literal["left", "right"]
+Role = Literal["still", "aa", "trial", "continuous"]
+Method = Literal["fusion", "paper"]
+Status = Literal["queued", "processing", "done", "failed"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+# ------------------------------------------------------------------ athletes
+class AthleteCreate(_Strict):
+    name: str = Field(min_length=1, max_length=200)
+    notes: str = Field(default="", max_length=10_000)
+    side: Side = "right"
+
+    @field_validator("name")
+    @classmethod
+    def _name_not_blank(cls, v: str) -> str:
+        if not v.strip():
+            raise ValueError("the athlete needs a name")
+        return v.strip()
+
+
+class AthletePublic(BaseModel):
+    id: int
+    name: str
+    notes: str
+    side: Side
+    created_at: dt.datetime
+    n_sessions: int
+
+
+# ------------------------------------------------------------------ sessions
+class SessionCreate(_Strict):
+    athlete_id: int
+    date: dt.date
+    notes: str = Field(default="", max_length=10_000)
+    side: Side = "right"
+
+
+class CalibrationPublic(BaseModel):
+    status: Literal["accepted"] = "accepted"
+    still_recording_id: int | None
+    aa_recording_id: int | None
+    quality: dict[str, Any]
+
+
+class SessionPublic(BaseModel):
+    id: int
+    athlete_id: int
+    athlete_name: str
+    date: dt.date
+    notes: str
+    side: Side
+    created_at: dt.datetime
+    calibration: CalibrationPublic | None
+    n_recordings: int
+
+
+# ---------------------------------------------------------------- recordings
+class FilePublic(BaseModel):
+    name: str
+    size_bytes: int
+    sha256: str
+
+
+class RecordingQueued(BaseModel):
+    id: int
+    status: Status
+
+
+class RecordingPublic(BaseModel):
+    id: int
+    session_id: int
+    role: Role
+    motion: str
+    format: str
+    method: str
+    status: Status
+    progress_pct: float
+    error: str | None
+    created_at: dt.datetime
+    updated_at: dt.datetime
+    files: list[FilePublic]
+    calibration_quality: dict[str, Any] | None
+    conversion: dict[str, Any] | None
+    summary: dict[str, Any] | None
+    health: dict[str, Any] | None
+    warnings: list[str]
+    reference: dict[str, Any] | None
+
+
+class AthleteDetail(AthletePublic):
+    sessions: list[SessionPublic]
+
+
+class SessionDetail(SessionPublic):
+    recordings: list[RecordingPublic]
+
+
+class ReprocessRequest(_Strict):
+    method: Method = "fusion"
+    params: dict[str, Any] | None = None
+    format: str | None = Field(default=None, description="Read the stored files as this format instead.")
+    reader_options: dict[str, Any] | None = Field(
+        default=None, description="columns / acc_unit / gyr_unit / rate_hz for the reader.")
+
+
+class KneeAngleSeries(BaseModel):
+    recording_id: int
+    method: str
+    t: list[float]
+    knee_flexion_deg: list[float | None]
+    decimated: bool
+    n_total: int
+
+
+class StrideItem(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    index: int
+    t_start_s: float
+    t_end_s: float
+    range_of_motion_deg: float | None = None
+
+
+class CyclePublic(BaseModel):
+    pct: list[float]
+    mean_deg: list[float | None]
+    sd_deg: list[float | None]
+    curves_deg: list[list[float | None]]
+
+
+class StridesPublic(BaseModel):
+    kind: Literal["gait", "repetitions", "none"]
+    items: list[StrideItem]
+    cycle: CyclePublic | None
+
+
+class ReferencePublic(BaseModel):
+    t: list[float]
+    reference_deg: list[float | None]
+    estimate_deg: list[float | None]
+    error_deg: list[float | None]
+    metrics: dict[str, Any]
+
+
+class ProgressPoint(BaseModel):
+    session_id: int
+    date: dt.date
+    recording_id: int
+    motion: str
+    mean: float | None
+    sd: float | None
+    n: int
+
+
+class ProgressPublic(BaseModel):
+    athlete_id: int
+    motion: str | None
+    metric: str
+    points: list[ProgressPoint]
+
+
+class HealthPublic(BaseModel):
+    status: str
+    database: str
+    version: str

@@ -1,0 +1,52 @@
+"""The service's settings: one pydantic-settings class, read once.
+
+Every field can be set from the environment with the ``KNEETRACK_`` prefix,
+e.g. ``KNEETRACK_DATABASE_URL=postgresql+psycopg2://...`` or ``KNEETRACK_MAX_UPLOAD_MB=100``.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+def _default_frontend_dir() -> Path:
+    """The repository's ``frontend/`` (package at backend/kneetrack/service)."""
+    return Path(__file__).resolve().parents[3] / "frontend"
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="KNEETRACK_", extra="ignore")
+
+    data_dir: Path = Field(default=Path("./kneetrack-data"), description="Uploaded files, results, SQLite db.")
+    database_url: str = Field(default="", description="SQLAlchemy URL; default SQLite in data_dir.")
+    max_upload_mb: float = Field(default=600.0, gt=0, description="Largest accepted upload (all files of one request).")
+    frontend_dir: Path = Field(default_factory=_default_frontend_dir)
+    workers: int = Field(default=1, ge=1, le=16, description="Background processing threads.")
+    database_schema: str | None = Field(default=None, description="PostgreSQL schema (tests use a private one).")
+    run_migrations: bool = True
+    resume_jobs: bool = Field(default=True, description="Re-queue queued/processing recordings on startup.")
+
+    @model_validator(mode="after")
+    def _fill_defaults(self) -> "Settings":
+        self.data_dir = Path(self.data_dir).expanduser().resolve()
+        if not self.database_url:
+            self.database_url = f"sqlite:///{self.data_dir / 'kneetrack.db'}"
+        return self
+
+    @property
+    def max_upload_bytes(self) -> int:
+        return int(self.max_upload_mb * 1024 * 1024)
+
+    @property
+    def database_kind(self) -> str:
+        """'sqlite' or 'postgresql' (the dialect name, for /health)."""
+        return self.database_url.split(":", 1)[0].split("+", 1)[0]
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

@@ -1,0 +1,274 @@
+"""Files on disk. Uploads are streamed from the request straight into a
+staging folder in chunks, hashed (sha256) while written, and only then handed
+to the database and the parser, so the bytes as received are always kept.
+
+Layout under ``data_dir``::
+
+    incoming/<token>/           uploads being received (moved on success)
+    recordings/<id>/input/      the files as received (role__name)
+    recordings/<id>/results/    knee_angle.npy, strides.json
+    recordings/<id>/reference/  reference angle files as received
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, AsyncIterator, Iterable
+
+import anyio
+import numpy as np
+from python_multipart.multipart import MultipartParser, parse_options_header
+
+from kneetrack.service.errors import BadRequest, UploadTooLarge
+
+_FLUSH_BYTES = 1 << 20  # hand buffered file data to a worker thread every 1 MiB
+_MAX_FIELD_BYTES = 64 * 1024  # form fields (role, motion...) are short text
+_SAFE_NAME = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def safe_filename(name: str | None, fallback: str = "upload") -> str:
+    """The last path component with anything unusual replaced by '_'."""
+    base = os.path.basename((name or "").replace("\\", "/")).strip() or fallback
+    cleaned = _SAFE_NAME.sub("_", base).strip("._") or fallback
+    return cleaned[:150]
+
+
+@dataclass
+class StagedFile:
+    """One uploaded file part written to disk: ``field`` is the form field."""
+
+    field: str
+    filename: str
+    path: Path
+    size_bytes: int = 0
+    _hash: Any = field(default_factory=hashlib.sha256, repr=False)
+    _fh: Any = field(default=None, repr=False)
+
+    @property
+    def sha256(self) -> str:
+        return self._hash.hexdigest()
+
+
+@dataclass
+class ReceivedForm:
+    fields: dict[str, str]
+    files: list[StagedFile]
+    staging_dir: Path
+
+    def discard(self) -> None:
+        shutil.rmtree(self.staging_dir, ignore_errors=True)
+
+
+class _StreamingForm:
+    """python-multipart callbacks writing file parts to ``staging_dir``."""
+
+    def __init__(self, staging_dir: Path, file_fields: set[str], limit_bytes: int):
+        self.staging_dir = staging_dir
+        self.file_fields = file_fields
+        self.limit_bytes = limit_bytes
+        self.fields: dict[str, str] = {}
+        self.files: list[StagedFile] = []
+        self.total_file_bytes = 0
+        self._pending: list[tuple[StagedFile, bytes]] = []
+        self._pending_bytes = 0
+        self._headers: dict[bytes, bytes] = {}
+        self._hname = b""
+        self._hvalue = b""
+        self._field_name = ""
+        self._field_buf = bytearray()
+        self._file: StagedFile | None = None
+        self.error: Exception | None = None
+
+    # ------------------------------------------------------------- callbacks
+    def on_part_begin(self) -> None:
+        self._headers, self._file, self._field_buf = {}, None, bytearray()
+
+    def on_header_field(self, data: bytes, start: int, end: int) -> None:
+        self._hname += data[start:end]
+
+    def on_header_value(self, data: bytes, start: int, end: int) -> None:
+        self._hvalue += data[start:end]
+
+    def on_header_end(self) -> None:
+        self._headers[self._hname.strip().lower()] = self._hvalue.strip()
+        self._hname, self._hvalue = b"", b""
+
+    def on_headers_finished(self) -> None:
+        _, opts = parse_options_header(self._headers.get(b"content-disposition", b""))
+        name = opts.get(b"name", b"").decode("utf-8", "replace")
+        self._field_name = name
+        if b"filename" in opts:
+            if name not in self.file_fields:
+                raise BadRequest(
+                    f"Unexpected file field '{name}'. Send one file as 'file', or a pair as 'thigh' and 'shank'."
+                )
+            if any(f.field == name for f in self.files):
+                raise BadRequest(f"The file field '{name}' was sent twice; send each file once.")
+            filename = safe_filename(opts[b"filename"].decode("utf-8", "replace"), fallback=name)
+            path = self.staging_dir / f"{name}__{filename}"
+            staged = StagedFile(field=name, filename=filename, path=path)
+            staged._fh = open(path, "wb")
+            self.files.append(staged)
+            self._file = staged
+
+    def on_part_data(self, data: bytes, start: int, end: int) -> None:
+        chunk = data[start:end]
+        if self._file is None:
+            if len(self._field_buf) + len(chunk) > _MAX_FIELD_BYTES:
+                raise BadRequest(f"The form field '{self._field_name}' is too long.")
+            self._field_buf.extend(chunk)
+            return
+        self.total_file_bytes += len(chunk)
+        if self.total_file_bytes > self.limit_bytes:
+            raise UploadTooLarge(self.limit_bytes)
+        self._pending.append((self._file, chunk))
+        self._pending_bytes += len(chunk)
+
+    def on_part_end(self) -> None:
+        if self._file is None:
+            self.fields[self._field_name] = self._field_buf.decode("utf-8", "replace").strip()
+
+    # ---------------------------------------------------------------- writes
+    def flush(self) -> None:
+        """Write and hash buffered chunks (runs in a worker thread)."""
+        pending, self._pending, self._pending_bytes = self._pending, [], 0
+        for staged, chunk in pending:
+            staged._fh.write(chunk)
+            staged._hash.update(chunk)
+            staged.size_bytes += len(chunk)
+
+    def close_files(self) -> None:
+        for staged in self.files:
+            if staged._fh is not None and not staged._fh.closed:
+                staged._fh.flush()
+                os.fsync(staged._fh.fileno())
+                staged._fh.close()
+
+
+async def receive_multipart(
+    headers: Any,
+    stream: AsyncIterator[bytes],
+    staging_dir: Path,
+    *,
+    limit_bytes: int,
+    file_fields: Iterable[str],
+) -> ReceivedForm:
+    """Stream a multipart/form-data body to ``staging_dir`` (never into memory).
+
+    Raises UploadTooLarge when the files exceed ``limit_bytes`` (the partial
+    files are removed) and BadRequest for a body that is not multipart.
+    """
+    content_type = headers.get("content-type", "")
+    ctype, params = parse_options_header(content_type)
+    if ctype != b"multipart/form-data" or b"boundary" not in params:
+        raise BadRequest("Send the recording as multipart/form-data (a file upload form), not as "
+                         f"'{content_type or 'no content type'}'.")
+    declared = headers.get("content-length")
+    if declared and declared.isdigit() and int(declared) > limit_bytes + 1024 * 1024:
+        raise UploadTooLarge(limit_bytes)
+    staging_dir.mkdir(parents=True, exist_ok=False)
+    form = _StreamingForm(staging_dir, set(file_fields), limit_bytes)
+    callbacks = {name: getattr(form, name) for name in (
+        "on_part_begin", "on_header_field", "on_header_value", "on_header_end",
+        "on_headers_finished", "on_part_data", "on_part_end")}
+    parser = MultipartParser(params[b"boundary"], callbacks)
+    try:
+        async for chunk in stream:
+            parser.write(chunk)
+            if form._pending_bytes >= _FLUSH_BYTES:
+                await anyio.to_thread.run_sync(form.flush)
+        parser.finalize()
+        await anyio.to_thread.run_sync(form.flush)
+        await anyio.to_thread.run_sync(form.close_files)
+    except BaseException as exc:
+        for staged in form.files:
+            if staged._fh is not None:
+                staged._fh.close()
+        shutil.rmtree(staging_dir, ignore_errors=True)
+        if isinstance(exc, (BadRequest, UploadTooLarge)):
+            raise
+        if isinstance(exc, Exception) and "multipart" in type(exc).__module__:
+            raise BadRequest(f"The upload is not a valid multipart form ({exc}).") from None
+        raise
+    return ReceivedForm(fields=form.fields, files=form.files, staging_dir=staging_dir)
+
+
+def sha256_file(path: Path, chunk_bytes: int = 1 << 20) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(chunk_bytes), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+class FileStore:
+    """Paths and small file helpers under the data directory."""
+
+    def __init__(self, data_dir: Path):
+        self.data_dir = Path(data_dir)
+
+    def new_staging_dir(self) -> Path:
+        (self.data_dir / "incoming").mkdir(parents=True, exist_ok=True)
+        return self.data_dir / "incoming" / uuid.uuid4().hex
+
+    def recording_dir(self, recording_id: int) -> Path:
+        return self.data_dir / "recordings" / str(recording_id)
+
+    def input_dir(self, recording_id: int) -> Path:
+        return self.recording_dir(recording_id) / "input"
+
+    def results_dir(self, recording_id: int) -> Path:
+        return self.recording_dir(recording_id) / "results"
+
+    def reference_dir(self, recording_id: int) -> Path:
+        return self.recording_dir(recording_id) / "reference"
+
+    def abspath(self, rel_path: str) -> Path:
+        return self.data_dir / rel_path
+
+    def relpath(self, path: Path) -> str:
+        return Path(path).relative_to(self.data_dir).as_posix()
+
+    def adopt(self, staged: StagedFile, dest_dir: Path, name: str | None = None) -> Path:
+        """Move a staged file into ``dest_dir`` (same filesystem: a rename)."""
+        dest_dir.mkdir(parents=True, exist_ok=True)
+        dest = dest_dir / (name or staged.path.name)
+        os.replace(staged.path, dest)
+        return dest
+
+    # --------------------------------------------------------------- results
+    def save_angle(self, recording_id: int, t_s: np.ndarray, knee_flexion_deg: np.ndarray) -> Path:
+        out = self.results_dir(recording_id)
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = out / "knee_angle.tmp.npy"
+        np.save(tmp, np.vstack([np.asarray(t_s, float), np.asarray(knee_flexion_deg, float)]))
+        os.replace(tmp, out / "knee_angle.npy")
+        return out / "knee_angle.npy"
+
+    def load_angle(self, recording_id: int) -> tuple[np.ndarray, np.ndarray] | None:
+        path = self.results_dir(recording_id) / "knee_angle.npy"
+        if not path.exists():
+            return None
+        data = np.load(path)
+        return data[0], data[1]
+
+    def save_json(self, recording_id: int, name: str, obj: Any) -> None:
+        out = self.results_dir(recording_id)
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = out / f"{name}.tmp"
+        tmp.write_text(json.dumps(obj))
+        os.replace(tmp, out / name)
+
+    def load_json(self, recording_id: int, name: str) -> Any | None:
+        path = self.results_dir(recording_id) / name
+        return json.loads(path.read_text()) if path.exists() else None
+
+    def clear_results(self, recording_id: int) -> None:
+        shutil.rmtree(self.results_dir(recording_id), ignore_errors=True)

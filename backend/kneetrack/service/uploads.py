@@ -1,0 +1,68 @@
+"""Uploads: stream the body to disk (storage.receive_multipart), validate the
+form, then create the database rows in a worker thread and queue the job."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import Request
+from starlette.concurrency import run_in_threadpool
+
+from kneetrack.errors import KneetrackError
+from kneetrack.service import crud, results
+from kneetrack.service.db import session_scope
+from kneetrack.service.errors import Unprocessable
+from kneetrack.service.storage import receive_multipart
+
+RECORDING_FILE_FIELDS = ("file", "thigh", "shank")
+
+
+def _in_db(request: Request, fn, *args):
+    def run():
+        with session_scope(request.app.state.sessionmaker) as db:
+            return fn(db, *args)
+
+    return run_in_threadpool(run)
+
+
+async def upload_recording(request: Request, session_id: int) -> dict[str, Any]:
+    state = request.app.state
+    await _in_db(request, crud.get_session, session_id)  # 404 before reading the body
+    form = await receive_multipart(request.headers, request.stream(), state.store.new_staging_dir(),
+                                   limit_bytes=state.settings.max_upload_bytes, file_fields=RECORDING_FILE_FIELDS)
+    try:
+        options = crud.validate_upload_form(form)
+        rec_id = await _in_db(request, lambda db: crud.create_recording(db, state.store, session_id, form,
+                                                                         options).id)
+    finally:
+        form.discard()
+    state.jobs.submit(rec_id)
+    return {"id": rec_id, "status": "queued"}
+
+
+async def upload_reference(request: Request, recording_id: int) -> dict[str, Any]:
+    state = request.app.state
+    await _in_db(request, crud.get_recording, recording_id)
+    form = await receive_multipart(request.headers, request.stream(), state.store.new_staging_dir(),
+                                   limit_bytes=state.settings.max_upload_bytes, file_fields=("file",))
+
+    def store_and_score(db):
+        rec = crud.get_recording(db, recording_id)
+        stored = crud.add_reference(db, state.store, rec, form)
+        db.commit()  # the file is kept whatever the parse says
+        if rec.status != "done":
+            return {"status": "pending", "detail": "The reference is stored; its metrics are computed when "
+                    "the recording has finished processing.", "recording_id": rec.id}
+        try:
+            metrics = results.compute_reference(state.store, rec)
+        except KneetrackError as exc:
+            stored.role = "reference_rejected"
+            db.commit()
+            raise Unprocessable(f"The reference file could not be used: {exc}") from None
+        rec.reference_metrics = metrics
+        return metrics
+
+    try:
+        return await _in_db(request, store_and_score)
+    finally:
+        form.discard()

@@ -1,0 +1,124 @@
+"""Fixtures for the service tests: an app over SQLite in a tmp dir, and the
+same over PostgreSQL at 127.0.0.1:5432 (database ``test``) in a private schema,
+skipped with a reason when that server is not reachable."""
+
+from __future__ import annotations
+
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from kneetrack.service.app import create_app
+from kneetrack.service.settings import Settings
+
+from . import synth
+
+PG_URL = "postgresql+psycopg2://postgres@127.0.0.1:5432/test"
+
+
+def _postgres_reason() -> str | None:
+    try:
+        import psycopg2
+    except ImportError:
+        return "psycopg2 is not installed (pip install psycopg2-binary)"
+    try:
+        conn = psycopg2.connect(host="127.0.0.1", port=5432, user="postgres", dbname="test", connect_timeout=2)
+        conn.close()
+    except Exception as exc:  # noqa: BLE001 - any failure means: skip
+        return f"PostgreSQL at 127.0.0.1:5432 (database 'test', user postgres) is not reachable: {exc}".strip()
+    return None
+
+
+@pytest.fixture(scope="session")
+def pg_schema():
+    """A private schema in the test database, dropped afterwards."""
+    reason = _postgres_reason()
+    if reason:
+        pytest.skip(reason)
+    import psycopg2
+
+    name = f"kt_test_{uuid.uuid4().hex[:10]}"
+    conn = psycopg2.connect(host="127.0.0.1", port=5432, user="postgres", dbname="test")
+    conn.autocommit = True
+    conn.cursor().execute(f'CREATE SCHEMA "{name}"')
+    yield name
+    conn.cursor().execute(f'DROP SCHEMA "{name}" CASCADE')
+    conn.close()
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
+def settings_factory(request, tmp_path):
+    """Builds Settings on a tmp data dir, over SQLite or (param) PostgreSQL."""
+    if request.param == "postgresql":
+        schema = request.getfixturevalue("pg_schema")
+        # each test gets its own schema so that ids start at 1 and tests are independent
+        import psycopg2
+
+        sub = f"{schema}_{uuid.uuid4().hex[:6]}"
+        conn = psycopg2.connect(host="127.0.0.1", port=5432, user="postgres", dbname="test")
+        conn.autocommit = True
+        conn.cursor().execute(f'CREATE SCHEMA "{sub}"')
+
+        def make(**kw):
+            return Settings(data_dir=tmp_path / "data", database_url=PG_URL, database_schema=sub,
+                            frontend_dir=tmp_path / "no-frontend", **kw)
+
+        yield make
+        conn.cursor().execute(f'DROP SCHEMA "{sub}" CASCADE')
+        conn.close()
+        return
+
+    def make(**kw):
+        return Settings(data_dir=tmp_path / "data", frontend_dir=tmp_path / "no-frontend", **kw)
+
+    yield make
+
+
+@pytest.fixture
+def client(settings_factory):
+    with TestClient(create_app(settings_factory())) as c:
+        yield c
+
+
+@pytest.fixture(scope="session")
+def sample_files(tmp_path_factory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("samples")
+    walk, knee = synth.walking()
+    files = {
+        "still": synth.write(synth.still(), d / "still.csv"),
+        "aa": synth.write(synth.aa(), d / "aa.csv"),
+        "walking": synth.write(walk, d / "walking.csv"),
+    }
+    truth = d / "walking_truth.csv"
+    from kneetrack.io.native_csv import write_angle_csv
+
+    write_angle_csv(walk.t_s, knee, truth)
+    files["walking_truth"] = truth
+    return files
+
+
+def wait_for(client: TestClient, recording_id: int, timeout_s: float = 60.0, statuses=("done", "failed")) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        body = client.get(f"/api/recordings/{recording_id}").json()
+        if body["status"] in statuses:
+            return body
+        if time.monotonic() > deadline:
+            raise AssertionError(f"recording {recording_id} still {body['status']} after {timeout_s} s: {body}")
+        time.sleep(0.05)
+
+
+def new_session(client: TestClient, side: str = "right") -> int:
+    a = client.post("/api/athletes", json={"name": "Test Athlete", "side": side}).json()
+    s = client.post("/api/sessions", json={"athlete_id": a["id"], "date": "2026-03-01", "side": side}).json()
+    return s["id"]
+
+
+def upload(client: TestClient, session_id: int, path: Path, role: str, motion: str = "", **data):
+    with open(path, "rb") as fh:
+        return client.post(f"/api/sessions/{session_id}/recordings",
+                           files={"file": (path.name, fh, "text/csv")},
+                           data={"role": role, "motion": motion, **data})
