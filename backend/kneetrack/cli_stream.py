@@ -14,16 +14,12 @@ from kneetrack.errors import InputError
 def _read(path: str, fmt: str, side: str):
     try:
         from kneetrack.io.loaders import read_recording
-    except ImportError:
-        read_recording = None
-    if read_recording is not None:
-        try:
-            return read_recording(path, format=fmt, side=side)
-        except TypeError:
-            return read_recording(path)
-    from kneetrack.io.native_csv import read_native_csv
+    except ImportError:  # a checkout without the readers: native CSV only
+        from kneetrack.io.native_csv import read_native_csv
 
-    return read_native_csv(path, side=side)
+        return read_native_csv(path, side=side)
+    out = read_recording(path, format=fmt, side=side)
+    return out[0] if isinstance(out, tuple) else out
 
 
 def _print_event(ev: dict) -> None:

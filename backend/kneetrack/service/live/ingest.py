@@ -142,7 +142,7 @@ class IngestConnection:
     async def _deliver(self, ready: list[P.SampleBatch], gaps: list[tuple], *, ack: bool,
                        duplicate: bool = False) -> None:
         """Store (gaps first), process, then ack: storage always happens before processing."""
-        stored = self._store(ready, gaps)
+        stored, refused = self._store(ready, gaps)
         for b in stored:  # before any await: a closing socket cannot leave a stored packet unprocessed
             try:
                 self.sess.process(b)
@@ -152,15 +152,24 @@ class IngestConnection:
                                                   "samples are still being stored."))
         for g in gaps:
             await self.send(P.dumps({"type": "gap", "first_missing_seq": g[0], "last_missing_seq": g[1]}))
+        for msg in refused:
+            await self.send(msg)
         if ack:
             await self.send(self._ack(duplicate=duplicate))
 
-    def _store(self, ready: list[P.SampleBatch], gaps: list[tuple]) -> list[P.SampleBatch]:
-        """Gaps are recorded before the packets that follow them; storage before processing."""
+    def _store(self, ready: list[P.SampleBatch], gaps: list[tuple]) -> tuple[list[P.SampleBatch], list[str]]:
+        """Gaps are recorded before the packets that follow them. -> (stored batches, refusals)."""
         sess = self.sess
         for first, last in gaps:
             sess.record_gap(first, last)
-        return [b for b in ready if sess.store_batch(b)]
+        stored, refused = [], []
+        for b in ready:
+            err = sess.store_batch(b)
+            if err is None:
+                stored.append(b)
+            else:
+                refused.append(err)
+        return stored, refused
 
     def _ack(self, *, duplicate: bool = False) -> str:
         msg = {"type": "ack", "seq": self.sess.sequencer.acked, "n_samples": self.sess.store.n_samples}

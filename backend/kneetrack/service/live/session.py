@@ -257,17 +257,21 @@ class LiveSession:
             self.gateway_connected = connected
             self.publish(self.phase_message())
 
-    def store_batch(self, batch: P.SampleBatch) -> bool:
-        """Append a batch in seq order to the raw store (before any processing). False: refused."""
+    def store_batch(self, batch: P.SampleBatch) -> str | None:
+        """Append a batch in seq order to the raw store (before any processing).
+
+        Returns None when stored, else the error message (already sent to viewers) for the gateway.
+        """
         last_t = self.store.last_t_s
         if last_t is not None and batch.t_s[0] <= last_t:
             self.rejected += 1
-            self._error("bad_time", f"packet {batch.seq} starts at t = {batch.t_s[0]:.6f} s, not after the "
-                        f"last stored sample (t = {last_t:.6f} s); device time must increase. Packet dropped.",
-                        seq=batch.seq)
-            return False
+            msg = P.error_message("bad_time", f"packet {batch.seq} starts at t = {batch.t_s[0]:.6f} s, not after "
+                                  f"the last stored sample (t = {last_t:.6f} s); device time must increase. "
+                                  "Packet dropped.", seq=batch.seq)
+            self.publish(msg)
+            return msg
         self.store.append(batch.seq, batch.t_s, batch.values)
-        return True
+        return None
 
     def record_gap(self, first: int, last: int) -> dict:
         gap = {"first_missing_seq": first, "last_missing_seq": last, "n_packets": last - first + 1,
@@ -458,12 +462,14 @@ class LiveSession:
 
         self._estimator_pending = []
         cal = self._calibration_object()
-        rate = float(self.sample_rate_hz or 1000.0)
+        declared_hz = float(self.sample_rate_hz or 1000.0)
         live_from = self._live_from_sample
 
         def catch_up():
-            est = StreamingKneeEstimator(cal, rate)
             rows = self.store.read_rows()
+            # offline processing uses the recording's median sample interval: so does live
+            rate = 1.0 / float(np.median(np.diff(rows[:, 0]))) if len(rows) >= 100 else declared_hz
+            est = StreamingKneeEstimator(cal, rate)
             old = rows[:live_from]
             if len(old):
                 est.step(old[:, 1:4], old[:, 4:7], old[:, 7:10], old[:, 10:13])

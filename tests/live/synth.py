@@ -1,0 +1,54 @@
+"""A small continuous session for the live tests: still 10 s, AA 20 s, then knee flexion
+(hinge about the flexion axis X), gravity + noise only, sensors mounted at fixed odd angles.
+The full simulator (kneetrack.simulate) is used where it exists."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kneetrack.recording import Recording
+
+G = np.array([0.0, 0.0, 9.81])
+
+
+def _rot(axis: int, a: np.ndarray) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    R = np.zeros((len(a), 3, 3))
+    R[:, axis, axis] = 1
+    R[:, i, i], R[:, i, j], R[:, j, i], R[:, j, j] = c, -s, s, c
+    return R
+
+
+def _mount(yaw: float, roll: float) -> np.ndarray:
+    return _rot(2, np.array([yaw]))[0] @ _rot(0, np.array([roll]))[0]
+
+
+def continuous_session(rate_hz: float = 500.0, motion_s: float = 12.0, seed: int = 0,
+                       still_moves: bool = False) -> tuple[Recording, dict]:
+    """-> (recording, segments {name: (t0, t1)} plus the truth angle under key 'truth_deg')."""
+    rng = np.random.default_rng(seed)
+    seg = {"still": (0.0, 10.0), "aa": (11.0, 31.0), "motion": (32.0, 32.0 + motion_s)}
+    n = int(round((seg["motion"][1] + 0.5) * rate_hz))
+    t = np.arange(n) / rate_hz
+    abd = np.where((t >= 11.0) & (t < 31.0), np.radians(15) * (1 - np.cos(2 * np.pi * 0.5 * (t - 11.0))), 0.0)
+    in_motion = t >= 32.0
+    phase = 2 * np.pi * (t - 32.0) / 1.1
+    thigh = np.where(in_motion, np.radians(20) * np.sin(phase), 0.0)
+    knee = np.where(in_motion, np.radians(30) * (1 - np.cos(phase)), 0.0)  # 0..60 deg flexion
+    if still_moves:
+        knee = knee + np.where((t > 4) & (t < 5), np.radians(20) * np.sin(np.pi * (t - 4)), 0.0)
+    # segment -> world: abduction about Y (anterior), then pitch about X
+    R_thigh = _rot(1, -abd) @ _rot(0, thigh)  # -Y rotation: the right foot moves laterally (+X)
+    R_shank = _rot(1, -abd) @ _rot(0, thigh - knee)
+    out = {}
+    for name, R_seg, mount in (("thigh", R_thigh, _mount(0.4, 0.3)), ("shank", R_shank, _mount(-0.7, -0.2))):
+        R = R_seg @ mount  # sensor -> world
+        acc = np.einsum("nji,j->ni", R, G)  # R^T g: specific force at rest
+        dR = np.gradient(R, t, axis=0)
+        W = np.einsum("nji,njk->nik", R, dR)  # R^T dR/dt = [w]x in the sensor frame
+        gyr = np.stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]], axis=1)
+        out[name] = (acc + rng.normal(0, 0.02, acc.shape), gyr + rng.normal(0, 0.002, gyr.shape))
+    rec = Recording(t, out["thigh"][0], out["thigh"][1], out["shank"][0], out["shank"][1], side="right")
+    seg["truth_deg"] = np.degrees(knee)
+    return rec, seg
