@@ -1,0 +1,169 @@
+"""The whole live flow over a real server: still -> aa -> review -> accept -> live -> stop,
+watched by several viewers (one stuck), live angle checked against offline processing and truth."""
+
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+import pytest
+
+pytest.importorskip("kneetrack.fusion", reason="needs the causal estimator (kneetrack.fusion)")
+
+from kneetrack.calibration import Calibration  # noqa: E402
+from kneetrack.io.native_csv import read_native_csv  # noqa: E402
+from kneetrack.pipeline import process  # noqa: E402
+from kneetrack.service.live.gateway import Gateway  # noqa: E402
+
+from .conftest import ViewerLog, get_state, post_phase, wait_phase  # noqa: E402
+from .synth import continuous_session  # noqa: E402
+
+
+async def _stream(srv, sid, rec, **kw):
+    return await Gateway(rec, srv.ws(f"/ws/sessions/{sid}/ingest"), rate=0, **kw).run()
+
+
+async def _stuck_viewer(url: str):
+    """Connects and never reads: its TCP window fills and the server's sends to it block."""
+    from websockets.asyncio.client import connect
+
+    ws = await connect(url, max_queue=1, max_size=None)
+    return ws
+
+
+async def _calibrate(srv, sid, rec, seg, viewer):
+    assert (await post_phase(srv.http, sid, "still")).status_code == 200
+    await _stream(srv, sid, rec.slice_time(0.0, 10.5))
+    await wait_phase(srv.http, sid, "still_done")
+    assert (await post_phase(srv.http, sid, "aa")).status_code == 200
+    await _stream(srv, sid, rec.slice_time(10.5, 31.5), binary=True)
+    await wait_phase(srv.http, sid, "review")
+    await viewer.wait_for(lambda m: m["type"] == "calibration" and m.get("status") == "review")
+
+
+def test_full_live_session_matches_offline_processing(live_server):
+    rec, seg = continuous_session(rate_hz=500.0, motion_s=12.0)
+    sid = 11
+    url = live_server.ws(f"/ws/sessions/{sid}/live")
+
+    async def main():
+        stuck = await _stuck_viewer(url)
+        async with ViewerLog(url) as v1, ViewerLog(url) as v2:
+            await _calibrate(live_server, sid, rec, seg, v1)
+            r = await post_phase(live_server.http, sid, "live")
+            assert r.status_code == 409  # not accepted yet
+            assert (await post_phase(live_server.http, sid, "accept")).status_code == 200
+            assert (await post_phase(live_server.http, sid, "live")).json()["phase"] == "live"
+            await _stream(live_server, sid, rec.slice_time(31.5, 100.0), drop_after_packets=100)
+            t_end = float(rec.t_s[-1])
+            await v1.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - t_end) < 1e-6)
+            await v2.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - t_end) < 1e-6)
+            stop = await post_phase(live_server.http, sid, "stop")
+            assert stop.status_code == 200 and stop.json()["phase"] == "stopped"
+            state = await get_state(live_server.http, sid)
+            await stuck.close()
+            return v1, v2, state
+
+    v1, v2, state = asyncio.run(main())
+    t1, a1 = v1.angles()
+    t2, a2 = v2.angles()
+    live_t = rec.t_s[rec.t_s >= 31.5]
+    np.testing.assert_array_equal(t1, np.round(live_t, 6))  # every live sample once, in order
+    np.testing.assert_array_equal(a1, a2)  # both viewers complete despite the stuck one
+    assert state["n_viewers"] >= 2 and state["n_samples"] == 0  # a new segment starts after stop
+
+    # offline: the stored stream, processed with the accepted calibration
+    stored = read_native_csv(live_server.data_dir / "live" / f"session-{sid}" / "live-000.csv")
+    np.testing.assert_allclose(stored.t_s, rec.t_s, atol=1e-6)
+    cal = Calibration.from_dict(state["calibration"] | _saved_cal(live_server, sid))
+    offline = process(stored, calibration=cal, method="fusion")
+    m = stored.t_s >= 31.5
+    assert np.max(np.abs(offline.knee_flexion_deg[m] - a1)) < 0.1
+    # and the truth (synthetic hinge; the first seconds of motion include filter settling)
+    truth = seg["truth_deg"][rec.t_s >= 31.5]
+    assert np.sqrt(np.mean((a1 - truth) ** 2)) < 2.0
+
+    kinds = [m["type"] for m in v1.messages]
+    assert kinds[0] == "phase"
+    aa_fb = [m for m in v1.of("calibration") if m.get("stage") == "aa" and m.get("amplitude_deg") is not None]
+    assert aa_fb and aa_fb[-1]["amplitude_deg"] > 20 and aa_fb[-1]["axis_consistency"] > 0.9
+    phases = [m["phase"] for m in v1.of("phase")]
+    for p in ("still", "still_done", "aa", "calibrating", "review", "ready", "live", "stopping", "stopped"):
+        assert p in phases
+
+
+def _saved_cal(srv, sid) -> dict:
+    import json
+
+    return json.loads((srv.data_dir / "live" / f"session-{sid}" / "state.json").read_text())["calibration"]
+
+
+def test_moving_during_still_aborts_with_a_message(live_server):
+    rec, _ = continuous_session(rate_hz=200.0, motion_s=1.0, still_moves=True)
+    sid = 12
+
+    async def main():
+        async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
+            await post_phase(live_server.http, sid, "still")
+            await _stream(live_server, sid, rec.slice_time(0.0, 10.5))
+            err = await v.wait_for(lambda m: m["type"] == "error" and m["code"] == "still_moved")
+            return err, await get_state(live_server.http, sid)
+
+    err, state = asyncio.run(main())
+    assert "moved" in err["message"] and state["phase"] == "idle"
+
+
+def test_phase_conflicts_are_409_with_a_reason(live_server):
+    async def main():
+        out = {}
+        for p in ("aa", "accept", "live", "stop"):
+            r = await post_phase(live_server.http, 13, p)
+            out[p] = (r.status_code, r.json()["detail"])
+        bad = await post_phase(live_server.http, 13, "dance")
+        return out, bad.status_code
+
+    out, bad = asyncio.run(main())
+    assert all(code == 409 and len(detail) > 20 for code, detail in out.values())
+    assert bad == 422
+
+
+def test_restart_during_live_rebuilds_estimator(tmp_path):
+    from kneetrack.service.live.app import create_live_app
+
+    from .conftest import running
+
+    rec, _ = continuous_session(rate_hz=200.0, motion_s=6.0)
+    data = tmp_path / "data"
+    sid = 14
+
+    async def first(srv):
+        async with ViewerLog(srv.ws(f"/ws/sessions/{sid}/live")) as v:
+            await _calibrate(srv, sid, rec, None, v)
+            await post_phase(srv.http, sid, "accept")
+            await post_phase(srv.http, sid, "live")
+            await _stream(srv, sid, rec.slice_time(31.5, 34.0))
+            await v.wait_for(lambda m: m["type"] == "angle" and m["t"][-1] >= 33.99)
+            return v.angles()
+
+    async def second(srv):
+        async with ViewerLog(srv.ws(f"/ws/sessions/{sid}/live")) as v:
+            st = await get_state(srv.http, sid)
+            assert st["phase"] == "live"
+            await _stream(srv, sid, rec.slice_time(34.0, 100.0))
+            await v.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - rec.t_s[-1]) < 1e-6)
+            r = await post_phase(srv.http, sid, "stop")
+            return v.angles(), r.json()
+
+    with running(create_live_app(data)) as srv:
+        ta, aa = asyncio.run(first(srv))
+        port = srv.port
+    with running(create_live_app(data), port=port) as srv:
+        (tb, ab), stopped = asyncio.run(second(srv))
+    assert stopped["phase"] == "stopped"
+    stored = read_native_csv(data / "live" / f"session-{sid}" / "live-000.csv")
+    st = __import__("json").loads((data / "live" / f"session-{sid}" / "state.json").read_text())
+    offline = process(stored, calibration=Calibration.from_dict(st["calibration"]))
+    live_t = np.concatenate([ta, tb])
+    live_a = np.concatenate([aa, ab])
+    np.testing.assert_allclose(live_t, np.round(stored.t_s[stored.t_s >= 31.5], 6), atol=1e-9)
+    assert np.max(np.abs(offline.knee_flexion_deg[stored.t_s >= 31.5] - live_a)) < 0.1
