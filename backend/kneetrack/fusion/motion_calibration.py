@@ -53,13 +53,23 @@ def _to_sph(j: np.ndarray) -> np.ndarray:
     return np.array([np.arcsin(np.clip(j[2], -1, 1)), np.arctan2(j[1], j[0])])
 
 
-def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Unit flexion axes (j1, j2) in the two sensor frames and the RMS residual (rad/s)."""
+def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None, g2: np.ndarray | None = None,
+                   vertical_weight_rad_s: float = 2.0) -> tuple[np.ndarray, np.ndarray, float]:
+    """Unit flexion axes (j1, j2) in the two sensor frames and the RMS gyro residual (rad/s).
+
+    Residuals: |w1 x j1| - |w2 x j2| (Seel 2012) and, when the verticals g1, g2 (unit, in
+    each sensor frame) are given, w (g1.j1 - g2.j2): for a hinge both segments see the same
+    vertical component along the common axis. The second term removes the near-ambiguous
+    solutions of the first that tilt the axes out of the horizontal.
+    """
     from scipy.optimize import least_squares
 
     def residual(p: np.ndarray) -> np.ndarray:
         j1, j2 = _sph(p[:2]), _sph(p[2:])
-        return np.linalg.norm(np.cross(w1, j1), axis=1) - np.linalg.norm(np.cross(w2, j2), axis=1)
+        e = np.linalg.norm(np.cross(w1, j1), axis=1) - np.linalg.norm(np.cross(w2, j2), axis=1)
+        if g1 is None:
+            return e
+        return np.concatenate([e, vertical_weight_rad_s * (g1 @ j1 - g2 @ j2)])
 
     def principal(w: np.ndarray) -> np.ndarray:
         return np.linalg.eigh(w.T @ w)[1][:, -1]
@@ -70,10 +80,12 @@ def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray) -> tuple[np.ndarray, np.ndarr
     starts += [(unit(principal(w1) + 0.3 * rng.standard_normal(3)), unit(principal(w2) + 0.3 * rng.standard_normal(3)))
                for _ in range(3)]
     for j1, j2 in starts:
-        sol = least_squares(residual, np.concatenate([_to_sph(j1), _to_sph(j2)]), method="lm")
-        if best is None or sol.cost < best.cost:
-            best = sol
-    rms = float(np.sqrt(2 * best.cost / len(w1)))
+        for s2 in (1.0, -1.0):
+            sol = least_squares(residual, np.concatenate([_to_sph(j1), _to_sph(s2 * j2)]), method="lm")
+            if best is None or sol.cost < best.cost:
+                best = sol
+    e = best.fun[: len(w1)]
+    rms = float(np.sqrt(np.mean(e**2)))
     return _sph(best.x[:2]), _sph(best.x[2:]), rms
 
 
@@ -142,8 +154,8 @@ def calibrate_from_motion(rec: Recording) -> Calibration:
     idx = np.flatnonzero(moving)
     if len(idx) > _MAX_FIT_SAMPLES:
         idx = idx[np.linspace(0, len(idx) - 1, _MAX_FIT_SAMPLES).astype(int)]
-    j1, j2, rms = fit_hinge_axes(w1[idx], w2[idx])
     g1, g2 = _verticals(rec)
+    j1, j2, rms = fit_hinge_axes(w1[idx], w2[idx], unit(g1[idx]), unit(g2[idx]))
     res_pos, res_neg = axis_sign_residuals(rec, j1, j2, g1, g2, idx[:: max(1, len(idx) // 5000)])
     if res_neg < res_pos:
         j2 = -j2
