@@ -1,0 +1,32 @@
+"""Physically consistent thigh/shank IMU signals with the true knee flexion angle.
+
+Quick use::
+
+    from kneetrack.simulate import simulate_trial, random_athlete
+    trial = simulate_trial("walking", 30.0, sampling_rate_hz=1000.0, athlete=random_athlete(3), seed=1)
+    trial.recording            # kneetrack.Recording (IMU data)
+    trial.knee_flexion_deg     # (N,) truth
+    trial.events["initial_contact_s"]
+
+Modules: ``athlete`` (random athletes, mounting, IMU errors), ``kinematics`` (conventions,
+forward kinematics), ``gait`` (walking/jogging/running), ``exercises`` (still, AA, squats,
+jumps), ``imu`` (sensor signals), ``session`` (trials, sessions, continuous recordings).
+Pure numpy/scipy, no I/O.
+"""
+
+from kneetrack.simulate.athlete import Athlete, ImuErrors, SensorMount, SoftTissue, random_athlete
+from kneetrack.simulate.session import (
+    CONTINUOUS_MOTIONS,
+    DEFAULT_DURATIONS_S,
+    MOTIONS,
+    SimulatedTrial,
+    simulate_continuous,
+    simulate_session,
+    simulate_trial,
+)
+
+__all__ = [
+    "Athlete", "ImuErrors", "SensorMount", "SoftTissue", "random_athlete", "SimulatedTrial",
+    "simulate_trial", "simulate_session", "simulate_continuous", "MOTIONS", "DEFAULT_DURATIONS_S",
+    "CONTINUOUS_MOTIONS",
+]

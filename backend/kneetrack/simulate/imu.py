@@ -1,0 +1,99 @@
+"""IMU signals from segment poses.
+
+For a sensor with ``R_world_sensor = R_world_segment @ R_segment_sensor`` at
+``p = segment_origin + R_world_segment @ (position_m + soft_tissue(t))``:
+
+* gyroscope = body angular rate in the sensor frame, ``log(R_{k-1}^T R_{k+1}) / (2 dt)``
+  (central difference on the internal grid), + bias + white noise, clipped at the range;
+* accelerometer = ``R_world_sensor^T @ (d2p/dt2 + [0, 0, 9.81])`` with d2p/dt2 the central
+  second difference on the internal grid (>= 4 kHz), + bias + white noise, clipped.
+
+White noise is drawn with the rms given at 1000 Hz scaled by sqrt(rate / 1000) (constant
+noise density). Values are point samples of the internal grid (no anti-alias filter).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from kneetrack.simulate.athlete import Athlete, SoftTissue
+from kneetrack.simulate.kinematics import GRAVITY_M_S2, Poses
+
+INTERNAL_RATE_MIN_HZ = 4000.0
+TISSUE_RISE_S = 0.006  # onset time constant of the soft-tissue oscillation
+
+
+@dataclass
+class SensorTruth:
+    """Noise-free signals and the pose of one sensor at the output samples."""
+
+    acc_m_s2: np.ndarray  # (N, 3) specific force, sensor frame
+    gyr_rad_s: np.ndarray  # (N, 3) angular rate, sensor frame
+    R_world_sensor: np.ndarray  # (N, 3, 3)
+    position_m: np.ndarray  # (N, 3)
+
+
+def oversampling(sampling_rate_hz: float) -> int:
+    """Internal grid points per output sample (internal rate >= 4 kHz)."""
+    return max(1, int(np.ceil(INTERNAL_RATE_MIN_HZ / sampling_rate_hz - 1e-9)))
+
+
+def soft_tissue_m(t_s: np.ndarray, impacts: list[tuple[float, float]], tissue: SoftTissue) -> np.ndarray:
+    """(N,) displacement along ``tissue.direction``: damped oscillations after each impact
+    (t_impact_s, scale). The onset is smooth (zero displacement and velocity at impact)."""
+    out = np.zeros_like(t_s)
+    w = 2.0 * np.pi * tissue.frequency_hz
+    span = 30.0 * tissue.decay_s  # e^-30: no step at the cut
+    for t_hit, scale in impacts:
+        i0, i1 = np.searchsorted(t_s, [t_hit, t_hit + span])
+        tau = t_s[i0:i1] - t_hit
+        env = (1.0 - np.exp(-tau / TISSUE_RISE_S)) ** 2 * np.exp(-tau / tissue.decay_s)
+        out[i0:i1] += scale * tissue.amplitude_m * env * np.sin(w * tau)
+    return out
+
+
+def sensor_truth(t_s: np.ndarray, idx: np.ndarray, R_segment: np.ndarray, origin_m: np.ndarray,
+                 athlete: Athlete, segment: str, impacts: list[tuple[float, float]]) -> SensorTruth:
+    """Noise-free readings at internal-grid indices ``idx`` (each needs a neighbour on both sides)."""
+    mount = athlete.mount(segment)
+    tissue = athlete.tissue(segment)
+    dt = float(t_s[1] - t_s[0])
+    lever = mount.position_m[None, :] + soft_tissue_m(t_s, impacts, tissue)[:, None] * tissue.direction[None, :]
+    p = origin_m + np.einsum("nij,nj->ni", R_segment, lever)
+    R_ws = np.matmul(R_segment, mount.R_segment_sensor)
+    acc_world = (p[idx + 1] - 2.0 * p[idx] + p[idx - 1]) / dt**2
+    acc_world[:, 2] += GRAVITY_M_S2
+    R_out = R_ws[idx]
+    acc = np.einsum("nji,nj->ni", R_out, acc_world)
+    rel = np.matmul(np.swapaxes(R_ws[idx - 1], 1, 2), R_ws[idx + 1])
+    gyr = Rotation.from_matrix(rel).as_rotvec() / (2.0 * dt)
+    return SensorTruth(acc, gyr, R_out, p[idx])
+
+
+def add_errors(truth: SensorTruth, athlete: Athlete, segment: str, sampling_rate_hz: float,
+               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(acc_m_s2, gyr_rad_s) as the sensor reports them: bias, white noise, range clipping."""
+    err = athlete.imu(segment)
+    k = np.sqrt(sampling_rate_hz / 1000.0)
+    n = len(truth.acc_m_s2)
+    acc = truth.acc_m_s2 + err.acc_bias_m_s2 + rng.normal(0.0, err.acc_noise_m_s2 * k, (n, 3))
+    gyr = truth.gyr_rad_s + err.gyr_bias_rad_s + rng.normal(0.0, err.gyr_noise_rad_s * k, (n, 3))
+    return (np.clip(acc, -err.acc_range_m_s2, err.acc_range_m_s2),
+            np.clip(gyr, -err.gyr_range_rad_s, err.gyr_range_rad_s))
+
+
+def imu_signals(t_s: np.ndarray, idx: np.ndarray, poses: Poses, athlete: Athlete,
+                impacts: list[tuple[float, float, float]], sampling_rate_hz: float,
+                rng: np.random.Generator) -> dict[str, tuple[np.ndarray, np.ndarray, SensorTruth]]:
+    """{"thigh"|"shank": (acc_m_s2, gyr_rad_s, truth)} at the output samples."""
+    out = {}
+    for segment, R, origin, col in (("thigh", poses.R_thigh, poses.hip_m, 1), ("shank", poses.R_shank, poses.knee_m, 2)):
+        seg_impacts = [(imp[0], imp[col]) for imp in impacts]
+        truth = sensor_truth(t_s, idx, R, origin, athlete, segment, seg_impacts)
+        acc, gyr = add_errors(truth, athlete, segment, sampling_rate_hz, rng)
+        out[segment] = (acc, gyr, truth)
+    return out
+

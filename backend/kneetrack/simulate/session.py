@@ -1,0 +1,214 @@
+"""Simulated trials, sessions and continuous recordings with ground truth.
+
+A trial is made of one or more *parts* (a motion over a time range). The kinematics of
+all parts are generated on one internal grid (>= 4 kHz, a multiple of the output rate),
+postural sway is added over the whole recording, and the IMU signals are derived from the
+resulting poses in one pass, so part boundaries are as smooth as the motions themselves
+(each part starts and ends in quiet standing).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from kneetrack.errors import InputError
+from kneetrack.recording import Recording
+from kneetrack.simulate import exercises, gait
+from kneetrack.simulate.athlete import Athlete, random_athlete
+from kneetrack.simulate.imu import imu_signals, oversampling
+from kneetrack.simulate.kinematics import Kinematics, add_postural_sway, forward_kinematics
+
+MOTIONS = ("still", "aa", "walking", "jogging", "running", "squats", "jumps")
+DEFAULT_DURATIONS_S = {"still": 10.0, "aa": 20.0, "walking": 30.0, "jogging": 30.0, "running": 30.0,
+                       "squats": 30.0, "jumps": 30.0}
+CONTINUOUS_MOTIONS = ("walking", "jogging", "running", "squats", "jumps")
+MAX_RATE_HZ = 20000.0
+MAX_INTERNAL_SAMPLES = 40_000_000
+
+Generator = Callable[[np.ndarray, float, Athlete, np.random.Generator], Kinematics]
+
+
+def _generator(motion: str) -> Generator:
+    if motion in ("walking", "jogging", "running"):
+        return lambda t, d, a, r: gait.gait(motion, t, d, a, r)
+    return {"still": exercises.still, "aa": exercises.aa, "squats": exercises.squats,
+            "jumps": exercises.jumps, "standing": exercises.still}[motion]
+
+
+@dataclass(frozen=True, eq=False)
+class SimulatedTrial:
+    """A simulated recording and its ground truth.
+
+    recording: the IMU data (kneetrack.Recording, side of the athlete).
+    t_s: (N,) sample times (same as recording.t_s).
+    knee_flexion_deg, hip_flexion_deg: (N,) true joint angles.
+    events: e.g. ``initial_contact_s``, ``toe_off_s``, ``steady_cycles`` [(t0, t1)] (gait),
+        ``repetitions`` [(t0, t1)] (aa, squats, jumps), ``flight`` [(t0, t1)], ``take_off_s``,
+        ``landing_s`` (jumps); all in recording time.
+    segments: [(label, t0_s, t1_s)] the true time range of each part.
+    """
+
+    recording: Recording
+    t_s: np.ndarray
+    knee_flexion_deg: np.ndarray
+    hip_flexion_deg: np.ndarray
+    motion: str
+    athlete: Athlete
+    events: dict[str, Any]
+    segments: list[tuple[str, float, float]]
+    seed: int = 0
+    sampling_rate_hz: float = 1000.0
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+def _check_args(duration_s: float, sampling_rate_hz: float) -> None:
+    for name, val in (("duration_s", duration_s), ("sampling_rate_hz", sampling_rate_hz)):
+        if not isinstance(val, (int, float, np.floating, np.integer)) or not np.isfinite(val) or val <= 0:
+            raise InputError(f"{name} must be a positive number, got {val!r}.")
+    if sampling_rate_hz > MAX_RATE_HZ:
+        raise InputError(f"sampling_rate_hz {sampling_rate_hz:g} is above {MAX_RATE_HZ:g} Hz; choose a lower rate.")
+    if round(duration_s * sampling_rate_hz) < 2:
+        raise InputError(
+            f"{duration_s:g} s at {sampling_rate_hz:g} Hz is fewer than 2 samples; give a longer duration."
+        )
+
+
+def _check_motion(motion: str) -> None:
+    if motion not in MOTIONS:
+        raise InputError(f"unknown motion {motion!r}; choose one of {', '.join(MOTIONS)}.")
+
+
+def _shift_events(events: dict[str, Any], dt: float) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, items in events.items():
+        out[key] = [tuple(x + dt for x in it) if isinstance(it, tuple) else it + dt for it in items]
+    return out
+
+
+def _render(parts: Sequence[tuple[str, str, float]], athlete: Athlete, seed: int, sampling_rate_hz: float,
+            t0_s: float, keep_truth: bool = False) -> SimulatedTrial:
+    """Simulate consecutive parts (label, motion, duration_s) as one recording."""
+    fs = float(sampling_rate_hz)
+    total_s = float(sum(p[2] for p in parts))
+    n_out = int(round(total_s * fs))
+    k = oversampling(fs)
+    n_fine = k * (n_out - 1) + 3
+    if n_fine > MAX_INTERNAL_SAMPLES:
+        raise InputError(f"{total_s:g} s at {fs:g} Hz is too long to simulate at once; split it into shorter trials.")
+    t_rel = (np.arange(n_fine) - 1.0) / (k * fs)
+    idx = 1 + k * np.arange(n_out)
+    bounds = np.cumsum([0.0] + [p[2] for p in parts])
+    which = np.searchsorted(bounds[1:-1], t_rel, side="right")
+
+    kin = Kinematics(t_rel + t0_s, np.zeros((n_fine, 3)), np.zeros((n_fine, 3)), np.zeros((n_fine, 3)),
+                     np.zeros(n_fine))
+    events: dict[str, Any] = {}
+    for i, (label, motion, dur) in enumerate(parts):
+        sel = which == i
+        code = MOTIONS.index(motion) if motion in MOTIONS else len(MOTIONS)
+        part = _generator(motion)(t_rel[sel] - bounds[i], dur, athlete, np.random.default_rng([seed, i, code]))
+        kin.pelvis_pos_m[sel], kin.pelvis_rad[sel] = part.pelvis_pos_m, part.pelvis_rad
+        kin.hip_rad[sel], kin.knee_rad[sel] = part.hip_rad, part.knee_rad
+        shift = t0_s + bounds[i]
+        kin.impacts.extend((t + shift, a, b) for t, a, b in part.impacts)
+        for key, items in _shift_events(part.events, shift).items():
+            events.setdefault(key, []).extend(items)
+    first = MOTIONS.index(parts[0][1]) if parts[0][1] in MOTIONS else len(MOTIONS)
+    add_postural_sway(kin, kin.t_s, np.random.default_rng([seed, 1000, first]))
+    poses = forward_kinematics(athlete, kin)
+    signals = imu_signals(kin.t_s, idx, poses, athlete, kin.impacts, fs, np.random.default_rng([seed, 2000, first]))
+
+    t_out = t0_s + np.arange(n_out) / fs
+    motion = parts[0][1] if len(parts) == 1 else "continuous"
+    segments = [(label, float(t0_s + bounds[i]), float(t0_s + bounds[i + 1])) for i, (label, _, _) in enumerate(parts)]
+    meta = {
+        "source": f"simulated {motion} (seed {seed})",
+        "simulated": True,
+        "motion": motion,
+        "seed": int(seed),
+        "sampling_rate_hz": fs,
+        "athlete": athlete.summary(),
+        "segments": [list(s) for s in segments],
+    }
+    rec = Recording(
+        t_s=t_out,
+        thigh_acc_m_s2=signals["thigh"][0], thigh_gyr_rad_s=signals["thigh"][1],
+        shank_acc_m_s2=signals["shank"][0], shank_gyr_rad_s=signals["shank"][1],
+        side=athlete.side, meta=meta,
+    )
+    extras: dict[str, Any] = {}
+    if keep_truth:
+        extras = {f"{seg}_truth": signals[seg][2] for seg in ("thigh", "shank")}
+        extras["poses_at_samples"] = {name: getattr(poses, name)[idx] for name in vars(poses)}
+    return SimulatedTrial(
+        recording=rec,
+        t_s=rec.t_s,
+        knee_flexion_deg=_readonly(np.rad2deg(kin.knee_rad[idx])),
+        hip_flexion_deg=_readonly(np.rad2deg(kin.hip_rad[idx, 0])),
+        motion=motion,
+        athlete=athlete,
+        events=events,
+        segments=segments,
+        seed=int(seed),
+        sampling_rate_hz=fs,
+        extras=extras,
+    )
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+def simulate_trial(motion: str, duration_s: float, sampling_rate_hz: float = 1000.0, athlete: Athlete | None = None,
+                   seed: int = 0, t0_s: float = 0.0, keep_truth: bool = False) -> SimulatedTrial:
+    """Simulate one trial of ``motion`` ("still", "aa", "walking", "jogging", "running",
+    "squats", "jumps") lasting ``duration_s`` (the whole trial, including ~1 s of quiet
+    standing at each end). ``athlete`` defaults to ``random_athlete(seed)``. Deterministic
+    for a given (motion, duration, rate, athlete, seed). ``keep_truth`` adds the noise-free
+    signals and poses to ``extras`` (for tests)."""
+    _check_motion(motion)
+    _check_args(duration_s, sampling_rate_hz)
+    if athlete is None:
+        athlete = random_athlete(seed)
+    return _render([(motion, motion, float(duration_s))], athlete, int(seed), sampling_rate_hz, float(t0_s), keep_truth)
+
+
+def simulate_session(athlete: Athlete | None = None, seed: int = 0, durations: dict[str, float] | None = None,
+                     sampling_rate_hz: float = 1000.0) -> dict[str, SimulatedTrial]:
+    """All seven motions of one athlete: motion -> SimulatedTrial (still 10 s, aa 20 s,
+    the others 30 s unless ``durations`` says otherwise)."""
+    if athlete is None:
+        athlete = random_athlete(seed)
+    durs = dict(DEFAULT_DURATIONS_S)
+    for motion, dur in (durations or {}).items():
+        _check_motion(motion)
+        durs[motion] = float(dur)
+    return {m: simulate_trial(m, durs[m], sampling_rate_hz, athlete, seed) for m in MOTIONS}
+
+
+def simulate_continuous(athlete: Athlete | None = None, seed: int = 0, motions: Sequence[str] = CONTINUOUS_MOTIONS,
+                        sampling_rate_hz: float = 1000.0, still_s: float = 10.0, aa_s: float = 20.0,
+                        motion_s: float = 30.0, settle_s: float = 3.0, transition_s: float = 2.0) -> SimulatedTrial:
+    """One recording: still, a short settle (standing), AA, then each motion preceded by a
+    standing transition. ``segments`` gives each part's true time range; every part itself
+    begins and ends with quiet standing."""
+    if athlete is None:
+        athlete = random_athlete(seed)
+    for m in motions:
+        _check_motion(m)
+    for name, val in (("still_s", still_s), ("aa_s", aa_s), ("motion_s", motion_s)):
+        _check_args(val, sampling_rate_hz)
+    parts: list[tuple[str, str, float]] = [("still", "still", still_s)]
+    if settle_s > 0:
+        parts.append(("settle", "standing", settle_s))
+    parts.append(("aa", "aa", aa_s))
+    for m in motions:
+        if transition_s > 0:
+            parts.append(("transition", "standing", transition_s))
+        parts.append((m, m, motion_s))
+    return _render(parts, athlete, int(seed), sampling_rate_hz, 0.0)

@@ -1,0 +1,318 @@
+"""Physics and plausibility checks of kneetrack.simulate (the ground-truth simulator)."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from kneetrack.errors import InputError
+from kneetrack.rotations import rot_x
+from kneetrack.simulate import MOTIONS, random_athlete, simulate_continuous, simulate_session, simulate_trial
+from kneetrack.simulate.athlete import axis_aligned_rotations
+from kneetrack.simulate.imu import sensor_truth
+from kneetrack.simulate.kinematics import forward_kinematics, smootherstep, standing
+
+G = 9.81
+
+
+def _quiet_athlete(seed: int = 0, **kw):
+    """An athlete standing with exactly straight knees (neutral pose = world axes)."""
+    return dataclasses.replace(random_athlete(seed, **kw), standing_knee_deg=0.0)
+
+
+def _fine_truth(kin, athlete, rate_hz=4000.0):
+    t = kin.t_s
+    idx = np.arange(1, len(t) - 1)
+    poses = forward_kinematics(athlete, kin)
+    thigh = sensor_truth(t, idx, poses.R_thigh, poses.hip_m, athlete, "thigh", [])
+    shank = sensor_truth(t, idx, poses.R_shank, poses.knee_m, athlete, "shank", [])
+    return idx, poses, thigh, shank
+
+
+# ----------------------------------------------------------------- gravity at rest
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_sensor_at_rest_reads_gravity_along_segment_up(seed):
+    athlete = _quiet_athlete(seed, mounting="arbitrary" if seed % 2 else "default")
+    kin = standing(np.arange(400) / 4000.0, athlete)
+    _, _, thigh, shank = _fine_truth(kin, athlete)
+    for seg, truth in (("thigh", thigh), ("shank", shank)):
+        up_in_sensor = athlete.mount(seg).R_segment_sensor.T @ np.array([0.0, 0.0, 1.0])
+        np.testing.assert_allclose(truth.acc_m_s2, np.tile(G * up_in_sensor, (len(truth.acc_m_s2), 1)), atol=1e-6)
+        np.testing.assert_allclose(truth.gyr_rad_s, 0.0, atol=1e-9)
+
+
+def test_still_trial_reads_gravity_within_bias_and_sway():
+    athlete = random_athlete(5)
+    trial = simulate_trial("still", 10.0, 200.0, athlete=athlete, seed=5)
+    for seg in ("thigh", "shank"):
+        mean_acc = trial.recording.acc(seg).mean(axis=0)
+        expected = athlete.mount(seg).R_segment_sensor.T @ np.array([0.0, 0.0, G])
+        assert np.linalg.norm(mean_acc - expected) < 0.5, seg
+        mean_gyr = trial.recording.gyr(seg).mean(axis=0)
+        np.testing.assert_allclose(mean_gyr, athlete.imu(seg).gyr_bias_rad_s, atol=np.deg2rad(0.3))
+
+
+# ----------------------------------------------------------------- gyroscope
+def _integrate_gyro(R0: np.ndarray, gyr_rad_s: np.ndarray, dt: float) -> np.ndarray:
+    """Body-rate integration with the trapezoidal rate per step."""
+    R = Rotation.from_matrix(R0)
+    mid = 0.5 * (gyr_rad_s[1:] + gyr_rad_s[:-1]) * dt
+    for step in Rotation.from_rotvec(mid):  # small test arrays only
+        R = R * step
+    return R.as_matrix()
+
+
+def test_gyro_of_pure_hip_flexion_integrates_to_prescribed_rotation():
+    athlete = _quiet_athlete(3)
+    fs = 4000.0
+    t = np.arange(int(1.2 * fs) + 2) / fs - 1 / fs
+    kin = standing(t, athlete)
+    flex = np.deg2rad(60.0) * smootherstep((t - 0.1) / 1.0)
+    kin.hip_rad[:, 0] = flex
+    idx, poses, thigh, shank = _fine_truth(kin, athlete)
+    R_ss = athlete.thigh_mount.R_segment_sensor
+    R_end = _integrate_gyro(R_ss, thigh.gyr_rad_s, 1 / fs)
+    expected = rot_x(flex[idx[-1]]) @ R_ss
+    err_deg = np.rad2deg(Rotation.from_matrix(R_end.T @ expected).magnitude())
+    assert err_deg < 0.01
+    # the rate itself: |omega| equals d(flex)/dt and points along the segment x axis
+    rate = np.gradient(flex, 1 / fs)[idx]
+    np.testing.assert_allclose(R_ss @ thigh.gyr_rad_s.T, np.vstack([rate, 0 * rate, 0 * rate]), atol=1e-4)
+
+
+@pytest.mark.parametrize("motion", ["aa", "running"])
+def test_gyro_integration_follows_orientation_in_complex_motion(motion):
+    trial = simulate_trial(motion, 8.0, 1000.0, seed=11, keep_truth=True)
+    for seg in ("thigh", "shank"):
+        truth = trial.extras[f"{seg}_truth"]
+        R_end = _integrate_gyro(truth.R_world_sensor[0], truth.gyr_rad_s, 1e-3)
+        err_deg = np.rad2deg(Rotation.from_matrix(R_end.T @ truth.R_world_sensor[-1]).magnitude())
+        assert err_deg < 0.5, (seg, err_deg)
+
+
+# ----------------------------------------------------------------- accelerometer
+@pytest.mark.parametrize("motion", ["walking", "running", "jumps", "squats"])
+def test_specific_force_equals_differentiated_position_plus_gravity(motion):
+    fs = 2000.0  # the simulator works on a 4 kHz grid; difference its positions at 0.5 ms
+    trial = simulate_trial(motion, 8.0, fs, seed=4, keep_truth=True)
+    for seg in ("thigh", "shank"):
+        truth = trial.extras[f"{seg}_truth"]
+        p = truth.position_m
+        acc_world = (p[2:] - 2 * p[1:-1] + p[:-2]) * fs**2 + np.array([0.0, 0.0, G])
+        acc_sensor = np.einsum("nji,nj->ni", truth.R_world_sensor[1:-1], acc_world)
+        err = acc_sensor - truth.acc_m_s2[1:-1]
+        assert np.sqrt(np.mean(err**2)) < 0.05, seg
+        assert np.abs(err).max() < 0.05 * np.abs(truth.acc_m_s2).max() + 0.2, seg
+        # the recorded signal is the truth plus bias and small noise
+        rec_err = trial.recording.acc(seg) - truth.acc_m_s2 - trial.athlete.imu(seg).acc_bias_m_s2
+        assert 0.02 * np.sqrt(2) < np.std(rec_err) < 0.1 * np.sqrt(2)
+
+
+def test_jump_flight_is_ballistic():
+    trial = simulate_trial("jumps", 20.0, 1000.0, seed=2)
+    assert len(trial.events["flight"]) >= 3
+    for t0, t1 in trial.events["flight"]:
+        assert 0.3 < t1 - t0 < 0.55
+        m = (trial.t_s > t0 + 0.02) & (trial.t_s < t1 - 0.02)
+        for seg in ("thigh", "shank"):
+            mag = np.linalg.norm(trial.recording.acc(seg)[m], axis=1)
+            assert np.median(mag) < 2.0, seg
+    # standing between jumps reads gravity
+    m = trial.t_s < 0.8
+    assert abs(np.median(np.linalg.norm(trial.recording.acc("thigh")[m], axis=1)) - G) < 0.3
+
+
+# ----------------------------------------------------------------- truth ranges
+def _cycle_stats(trial):
+    out = []
+    for t0, t1 in trial.events["steady_cycles"]:
+        m = (trial.t_s >= t0) & (trial.t_s < t1)
+        k = trial.knee_flexion_deg[m]
+        pct = np.linspace(0, 100, len(k), endpoint=False)
+        st = pct < 30
+        sw = pct >= 50
+        out.append((k[0], k[st].max(), pct[st][np.argmax(k[st])], k[sw].max(), pct[sw][np.argmax(k[sw])],
+                    trial.hip_flexion_deg[m]))
+    return out
+
+
+GAIT_RANGES = {  # stance peak, swing peak (deg), stance peak %, swing peak %
+    "walking": ((12, 24), (54, 70), (8, 22), (64, 80)),
+    "jogging": ((26, 45), (75, 100), (8, 25), (60, 78)),
+    "running": ((35, 50), (90, 115), (8, 25), (60, 78)),
+}
+
+
+@pytest.mark.parametrize("motion", ["walking", "jogging", "running"])
+@pytest.mark.parametrize("seed", [0, 7])
+def test_gait_knee_truth_has_published_shape(motion, seed):
+    trial = simulate_trial(motion, 15.0, 200.0, seed=seed)
+    (st_lo, st_hi), (sw_lo, sw_hi), (stp_lo, stp_hi), (swp_lo, swp_hi) = GAIT_RANGES[motion]
+    stats = _cycle_stats(trial)
+    assert len(stats) >= 8
+    peaks = []
+    for ic, st, st_pct, sw, sw_pct, hip in stats:
+        assert st_lo <= st <= st_hi and sw_lo <= sw <= sw_hi
+        assert stp_lo <= st_pct <= stp_hi and swp_lo <= sw_pct <= swp_hi
+        assert ic < st - 5
+        peaks.append(sw)
+        if motion == "walking":
+            assert 20 <= hip[0] <= 36 and -18 <= hip.min() <= -6
+    assert np.std(peaks) > 0.3  # no two strides are equal
+    t_c = np.diff(trial.events["initial_contact_s"])
+    assert 0.005 < np.std(t_c) / np.mean(t_c) < 0.05
+
+
+def test_walking_stride_time_and_standing_ends():
+    trial = simulate_trial("walking", 20.0, 100.0, seed=3)
+    stride = np.diff(trial.events["initial_contact_s"]).mean()
+    assert 1.0 <= stride <= 1.25
+    for m in (trial.t_s < 0.95, trial.t_s > trial.t_s[-1] - 0.95):
+        assert np.ptp(trial.knee_flexion_deg[m]) < 1.5
+        assert np.ptp(trial.recording.gyr("shank")[m], axis=0).max() < 0.1
+
+
+def test_exercise_truth_ranges():
+    athlete = random_athlete(9)
+    sq = simulate_trial("squats", 20.0, 200.0, athlete=athlete, seed=1)
+    for t0, t1 in sq.events["repetitions"]:
+        m = (sq.t_s >= t0) & (sq.t_s < t1)
+        assert 75 <= sq.knee_flexion_deg[m].max() <= 105
+        assert 60 <= sq.hip_flexion_deg[m].max() <= 95
+        assert 2.5 * 0.9 <= t1 - t0 <= 3.5 * 1.1
+    jp = simulate_trial("jumps", 20.0, 200.0, athlete=athlete, seed=1)
+    for (t0, t1), (f0, f1) in zip(jp.events["repetitions"], jp.events["flight"]):
+        before = (jp.t_s >= t0) & (jp.t_s < f0)
+        after = (jp.t_s >= f1) & (jp.t_s < t1)
+        during = (jp.t_s >= f0) & (jp.t_s < f1)
+        assert 54 <= jp.knee_flexion_deg[before].max() <= 100
+        assert 36 <= jp.knee_flexion_deg[after].max() <= 77
+        assert jp.knee_flexion_deg[during].max() < 20
+    aa = simulate_trial("aa", 20.0, 200.0, athlete=athlete, seed=1)
+    assert aa.knee_flexion_deg.max() < 4.0 and aa.knee_flexion_deg.min() > -1.0
+    assert len(aa.events["repetitions"]) >= 6
+    still = simulate_trial("still", 10.0, 200.0, athlete=athlete, seed=1)
+    assert np.ptp(still.knee_flexion_deg) < 2.0
+
+
+# ----------------------------------------------------------------- legs, seeds, sizes
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_both_legs_give_positive_flexion_in_the_sensor_data(side):
+    athlete = random_athlete(4, side=side, mounting="aligned")
+    trial = simulate_trial("walking", 6.0, 1000.0, athlete=athlete, seed=4, keep_truth=True)
+    assert trial.recording.side == side
+    assert trial.knee_flexion_deg.max() > 50
+    # knee flexion rate = thigh x-rate - shank x-rate (sensor frame = segment frame here)
+    rel = trial.extras["thigh_truth"].gyr_rad_s[:, 0] - trial.extras["shank_truth"].gyr_rad_s[:, 0]
+    integ = np.rad2deg(np.cumsum(rel) * 1e-3)
+    truth = trial.knee_flexion_deg - trial.knee_flexion_deg[0]
+    assert np.corrcoef(integ, truth)[0, 1] > 0.99
+    assert np.abs(integ - truth).max() < 8.0
+
+
+def test_deterministic_for_a_seed_and_different_between_seeds():
+    a = simulate_trial("running", 5.0, 250.0, seed=21)
+    b = simulate_trial("running", 5.0, 250.0, seed=21)
+    c = simulate_trial("running", 5.0, 250.0, seed=22)
+    np.testing.assert_array_equal(a.recording.shank_acc_m_s2, b.recording.shank_acc_m_s2)
+    np.testing.assert_array_equal(a.knee_flexion_deg, b.knee_flexion_deg)
+    assert not np.allclose(a.knee_flexion_deg, c.knee_flexion_deg)
+    same_athlete = simulate_trial("running", 5.0, 250.0, athlete=a.athlete, seed=23)
+    assert not np.allclose(a.recording.thigh_gyr_rad_s, same_athlete.recording.thigh_gyr_rad_s)
+
+
+def test_random_athletes_are_in_range_and_vary():
+    rots = axis_aligned_rotations()
+    lengths = []
+    for seed in range(30):
+        ath = random_athlete(seed)
+        assert 0.38 <= ath.thigh_length_m <= 0.50 and 0.36 <= ath.shank_length_m <= 0.48
+        lengths.append(ath.thigh_length_m)
+        for seg in ("thigh", "shank"):
+            R = ath.mount(seg).R_segment_sensor
+            np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+            mis = min(np.rad2deg(Rotation.from_matrix(b.T @ R).magnitude()) for b in rots)
+            assert mis <= 20.0 + 1e-6
+            assert np.all(np.abs(np.rad2deg(ath.imu(seg).gyr_bias_rad_s)) <= 2.0)
+        assert ath.thigh_mount.position_m[2] < -0.15 and ath.shank_mount.position_m[2] < 0
+    assert np.std(lengths) > 0.02
+    assert len(rots) == 24 and len({tuple(np.round(r, 6).ravel()) for r in rots}) == 24
+
+
+@pytest.mark.parametrize("duration_s,rate_hz", [(12.3, 250.0), (5.0, 1000.0), (3.0, 60.0), (2.5, 4000.0)])
+def test_durations_and_rates_are_honoured(duration_s, rate_hz):
+    trial = simulate_trial("walking", duration_s, rate_hz, seed=1)
+    assert len(trial.recording) == round(duration_s * rate_hz)
+    assert trial.recording.sampling_rate_hz == pytest.approx(rate_hz, rel=1e-9)
+    assert trial.t_s[0] == 0.0
+    shifted = simulate_trial("still", 2.0, rate_hz, seed=1, t0_s=100.0)
+    assert shifted.t_s[0] == 100.0
+
+
+def test_ranges_are_clipped():
+    base = random_athlete(6)
+    imu = dataclasses.replace(base.shank_imu, gyr_range_rad_s=3.0)
+    tissue = dataclasses.replace(base.shank_tissue, amplitude_m=0.02)
+    athlete = dataclasses.replace(base, shank_imu=imu, shank_tissue=tissue)
+    trial = simulate_trial("running", 5.0, 1000.0, athlete=athlete, seed=6)
+    acc, gyr = trial.recording.shank_acc_m_s2, trial.recording.shank_gyr_rad_s
+    assert np.abs(acc).max() == pytest.approx(16 * G)
+    assert np.abs(gyr).max() == pytest.approx(3.0)
+    assert (np.abs(acc) >= 16 * G - 1e-9).sum() > 5
+
+
+def test_bad_arguments_raise_input_errors():
+    with pytest.raises(InputError, match="unknown motion"):
+        simulate_trial("swimming", 5.0)
+    with pytest.raises(InputError, match="positive"):
+        simulate_trial("walking", -1.0)
+    with pytest.raises(InputError, match="positive"):
+        simulate_trial("walking", 5.0, sampling_rate_hz=0)
+    with pytest.raises(InputError):
+        random_athlete(1, side="middle")
+
+
+# ----------------------------------------------------------------- sessions
+def test_continuous_segments_have_the_true_ranges():
+    trial = simulate_continuous(seed=3, motions=("walking", "jumps"), sampling_rate_hz=200.0,
+                                still_s=5.0, aa_s=10.0, motion_s=12.0, settle_s=2.0, transition_s=2.0)
+    labels = [s[0] for s in trial.segments]
+    assert labels == ["still", "settle", "aa", "transition", "walking", "transition", "jumps"]
+    durs = [5.0, 2.0, 10.0, 2.0, 12.0, 2.0, 12.0]
+    np.testing.assert_allclose([s[2] - s[1] for s in trial.segments], durs)
+    assert trial.segments[0][1] == 0.0
+    for a, b in zip(trial.segments[:-1], trial.segments[1:]):
+        assert a[2] == pytest.approx(b[1])
+    assert len(trial.recording) == round(sum(durs) * 200.0)
+    seg = {s[0]: s for s in trial.segments}
+    def part(label):
+        return (trial.t_s >= seg[label][1]) & (trial.t_s < seg[label][2])
+    assert trial.knee_flexion_deg[part("still")].max() < 3
+    assert trial.knee_flexion_deg[part("walking")].max() > 50
+    assert trial.knee_flexion_deg[part("aa")].max() < 4
+    assert all(seg["jumps"][1] < t < seg["jumps"][2] for t, _ in trial.events["flight"])
+    assert all(seg["walking"][1] < t < seg["walking"][2] for t in trial.events["initial_contact_s"])
+    # no spike at the part boundaries (all parts meet in quiet standing)
+    for _, t0, _ in trial.segments[1:]:
+        m = np.abs(trial.t_s - t0) < 0.3
+        assert np.abs(np.linalg.norm(trial.recording.acc("shank")[m], axis=1) - G).max() < 1.0
+
+
+def test_session_has_all_motions_with_default_durations():
+    session = simulate_session(random_athlete(2), seed=2, sampling_rate_hz=50.0)
+    assert set(session) == set(MOTIONS)
+    assert session["still"].recording.duration_s == pytest.approx(10.0 - 1 / 50.0)
+    assert session["aa"].recording.duration_s == pytest.approx(20.0 - 1 / 50.0)
+    assert session["jumps"].recording.duration_s == pytest.approx(30.0 - 1 / 50.0)
+    assert session["walking"].recording.meta["motion"] == "walking"
+
+
+def test_thirty_seconds_at_1000hz_is_fast():
+    simulate_trial("walking", 2.0, 1000.0, seed=0)  # warm-up
+    t = time.perf_counter()
+    simulate_trial("running", 30.0, 1000.0, seed=1)
+    assert time.perf_counter() - t < 3.0
