@@ -43,8 +43,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--url must be a WebSocket URL like ws://127.0.0.1:8000/ws/sessions/1/ingest, got {args.url!r}.")
     if args.rate < 0:
         raise InputError("--rate must be 0 (as fast as possible) or a positive speed factor (1 = real time).")
-    rec = _read(args.file, args.format, args.side)
-    gw = Gateway(rec, args.url, rate=args.rate, packet_ms=args.packet_ms, binary=args.binary,
+    rec = _read(args.file, args.format, args.side or "right")
+    gw = Gateway(rec, args.url, rate=args.rate, packet_ms=args.packet_ms, binary=args.binary, side=args.side,
                  retries=args.retries, drop_after_packets=args.drop_after, on_event=_print_event)
     try:
         report = asyncio.run(gw.run())
@@ -74,7 +74,8 @@ def register(subparsers) -> None:
     p.add_argument("--packet-ms", type=float, default=20.0, help="samples per packet, in ms of device time (default 20)")
     p.add_argument("--binary", action="store_true", help="send the compact binary frame instead of JSON")
     p.add_argument("--format", default="auto", help="input format (default auto)")
-    p.add_argument("--side", choices=("left", "right"), default="right", help="measured leg (default right)")
+    p.add_argument("--side", choices=("left", "right"), default=None,
+                   help="measured leg (default: the session's side)")
     p.add_argument("--retries", type=int, default=20, help="reconnect attempts in a row before giving up")
     p.add_argument("--drop-after", type=int, default=None, metavar="N",
                    help="testing aid: cut the connection once after N packets, then reconnect and resume")

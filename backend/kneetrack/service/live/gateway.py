@@ -49,7 +49,7 @@ class Gateway:
     def __init__(self, rec: Recording, url: str, *, rate: float = 1.0, packet_ms: float = 20.0,
                  binary: bool = False, max_unacked: int = 500, retries: int = 20,
                  drop_after_packets: int | None = None, on_event: Callable[[dict], None] | None = None,
-                 devices: dict | None = None):
+                 devices: dict | None = None, side: str | None = None):
         if rate < 0:
             raise ValueError("rate must be >= 0 (0 = as fast as possible)")
         self.rec = rec
@@ -61,6 +61,7 @@ class Gateway:
         self.drop_after_packets = drop_after_packets
         self.on_event = on_event or (lambda ev: None)
         self.devices = devices or {"thigh": "replay-thigh", "shank": "replay-shank"}
+        self.side = side  # None: let the server use the session's side
         self.packets = packetize(rec, packet_ms)
         self.report = StreamReport(n_packets=len(self.packets), n_samples=len(rec))
         self._acked_index = -1  # highest packet index acked
@@ -109,7 +110,7 @@ class Gateway:
 
     async def _session(self, ws) -> bool:
         """One connection: hello/welcome, then send from the resume point. True when all acked."""
-        await ws.send(P.hello_message(self.rec.sampling_rate_hz, self.rec.side, devices=self.devices,
+        await ws.send(P.hello_message(self.rec.sampling_rate_hz, self.side, devices=self.devices,
                                       gateway="kneetrack stream"))
         welcome = await self._read_welcome(ws)
         self._apply_welcome(welcome)

@@ -87,6 +87,8 @@ class LiveHub:
                 directory = self.root / f"session-{session_id}"
                 sess = await asyncio.to_thread(
                     LiveSession, session_id, directory, lambda m, sid=session_id: self.publish(sid, m), self.hooks)
+                info = await asyncio.to_thread(self.hooks.session_info, session_id) or {}
+                sess.db_side = info.get("side")
                 self._sessions[session_id] = sess
         await sess.resume_after_restart()
         return sess

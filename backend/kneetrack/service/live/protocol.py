@@ -49,7 +49,7 @@ class Hello:
     """The first message of an ingest connection."""
 
     sample_rate_hz: float
-    side: str = "right"
+    side: str | None = None  # None: the session's side (default right)
     acc_unit: str = "m/s^2"
     gyr_unit: str = "rad/s"
     devices: dict = field(default_factory=dict)
@@ -119,8 +119,8 @@ def parse_hello(obj: dict) -> Hello:
     rate = float(_number(obj, "sample_rate_hz"))
     if not 1.0 <= rate <= MAX_SAMPLE_RATE_HZ:
         raise ProtocolError(f"sample_rate_hz must be between 1 and {MAX_SAMPLE_RATE_HZ:.0f}, got {rate}.")
-    side = obj.get("side", "right")
-    if side not in ("left", "right"):
+    side = obj.get("side")
+    if side not in ("left", "right", None):
         raise ProtocolError(f"side must be 'left' or 'right', got {side!r}.")
     units = obj.get("units") or {}
     if not isinstance(units, dict):
@@ -264,7 +264,7 @@ def encode_samples_json(seq: int, t_s: np.ndarray, values: np.ndarray) -> str:
     return json.dumps(msg, separators=(",", ":"))
 
 
-def hello_message(sample_rate_hz: float, side: str = "right", *, devices: dict | None = None,
+def hello_message(sample_rate_hz: float, side: str | None = None, *, devices: dict | None = None,
                   gateway: str | None = None) -> str:
     return dumps({"type": "hello", "sample_rate_hz": sample_rate_hz, "side": side,
                   "units": {"acc": "m/s^2", "gyr": "rad/s"}, "devices": devices or {}, "gateway": gateway})

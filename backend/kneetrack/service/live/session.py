@@ -151,6 +151,7 @@ class LiveSession:
         self.message: str = st.get("message", "")
         last_seq = self.store.last_seq if self.store.last_seq is not None else st.get("last_seq")
         self.sequencer = Sequencer(last_seq)
+        self.db_side: str | None = None  # the session's side in the service database, if known
         self.gateway_connected = False
         self.gateway_token: object | None = None
         self.lock = asyncio.Lock()  # serialises packet handling between a gateway and its replacement
@@ -228,7 +229,11 @@ class LiveSession:
 
     # ------------------------------------------------------------------ gateway
     def check_hello(self, hello: P.Hello) -> None:
-        """A gateway (re)connecting must describe the same stream as before."""
+        """A gateway (re)connecting must describe the same stream as before (and the session's leg)."""
+        if hello.side and self.db_side and hello.side != self.db_side:
+            raise P.ProtocolError(
+                f"the gateway says the {hello.side} leg but this session is for the {self.db_side} leg; "
+                "fix the gateway's side (or leave it out to use the session's).", code="hello_mismatch")
         if self.meta is None or self.store.n_samples == 0:
             return
         if abs(hello.sample_rate_hz - self.meta["sample_rate_hz"]) > 1e-6 * self.meta["sample_rate_hz"]:
@@ -236,7 +241,7 @@ class LiveSession:
                 f"this session's stream runs at {self.meta['sample_rate_hz']} Hz; the gateway now says "
                 f"{hello.sample_rate_hz} Hz. Stop the session (phase stop) before changing the rate.",
                 code="hello_mismatch")
-        if hello.side != self.meta["side"]:
+        if hello.side and hello.side != self.meta["side"]:
             raise P.ProtocolError(
                 f"this session's stream is for the {self.meta['side']} leg; the gateway now says {hello.side}.",
                 code="hello_mismatch")
@@ -244,6 +249,7 @@ class LiveSession:
     def accept_hello(self, hello: P.Hello) -> None:
         if self.meta is None or self.store.n_samples == 0:
             self.meta = hello.to_meta()
+            self.meta["side"] = hello.side or self.db_side or "right"
             self.save()
 
     def welcome(self) -> str:

@@ -1,0 +1,94 @@
+"""The live routes inside the real service app: unknown sessions, and a live stream that
+becomes a recording processed by the service with the same angles as the live view."""
+
+from __future__ import annotations
+
+import asyncio
+import io
+import json
+import time
+
+import httpx
+import numpy as np
+import pytest
+
+pytest.importorskip("kneetrack.fusion", reason="needs the causal estimator (kneetrack.fusion)")
+app_mod = pytest.importorskip("kneetrack.service.app", reason="needs the service app")
+
+from kneetrack.service.live.gateway import Gateway  # noqa: E402
+from kneetrack.service.settings import Settings  # noqa: E402
+
+from .conftest import ViewerLog, post_phase, running, wait_phase  # noqa: E402
+from .synth import continuous_session  # noqa: E402
+
+
+@pytest.fixture
+def service(tmp_path):
+    settings = Settings(data_dir=tmp_path / "data", frontend_dir=tmp_path / "no-frontend")
+    with running(app_mod.create_app(settings)) as srv:
+        yield srv
+
+
+def _wait_done(base: str, rec_id: int, timeout_s: float = 60.0) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        body = httpx.get(f"{base}/api/recordings/{rec_id}").json()
+        if body["status"] in ("done", "failed") or time.monotonic() > deadline:
+            return body
+        time.sleep(0.1)
+
+
+def test_unknown_session_is_404_and_closed(service):
+    from websockets.asyncio.client import connect
+
+    assert httpx.post(f"{service.http}/api/sessions/999/live/phase", json={"phase": "still"}).status_code == 404
+    assert httpx.get(f"{service.http}/api/sessions/999/live").status_code == 404
+
+    async def main():
+        async with connect(service.ws("/ws/sessions/999/ingest")) as ws:
+            msg = json.loads(await ws.recv())
+            await ws.wait_closed()
+            return msg, ws.close_code
+
+    msg, code = asyncio.run(main())
+    assert msg["code"] == "unknown_session" and code == 4404
+
+
+def test_stopped_stream_is_a_recording_with_the_live_angles(service):
+    base = service.http
+    a = httpx.post(f"{base}/api/athletes", json={"name": "Live Athlete", "side": "right"}).json()
+    s = httpx.post(f"{base}/api/sessions", json={"athlete_id": a["id"], "date": "2026-03-01", "side": "right"}).json()
+    sid = s["id"]
+    rec, seg = continuous_session(rate_hz=200.0, motion_s=10.0)
+
+    async def stream(part, **kw):
+        return await Gateway(part, service.ws(f"/ws/sessions/{sid}/ingest"), rate=0, **kw).run()
+
+    async def main():
+        async with ViewerLog(service.ws(f"/ws/sessions/{sid}/live")) as v:
+            await post_phase(base, sid, "still")
+            await stream(rec.slice_time(0.0, 10.5))
+            await wait_phase(base, sid, "still_done")
+            await post_phase(base, sid, "aa")
+            await stream(rec.slice_time(10.5, 31.5))
+            await wait_phase(base, sid, "review")
+            await post_phase(base, sid, "accept")
+            await post_phase(base, sid, "live")
+            await stream(rec.slice_time(31.5, 100.0))
+            await v.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - rec.t_s[-1]) < 1e-6)
+            r = await post_phase(base, sid, "stop")
+            return v.angles(), r.json()
+
+    (t_live, a_live), stopped = asyncio.run(main())
+    assert stopped["phase"] == "stopped" and stopped["recording_id"] is not None
+    body = _wait_done(base, stopped["recording_id"])
+    assert body["status"] == "done", body
+    assert body["role"] == "trial" and body["motion"] == "live"
+    csv = httpx.get(f"{base}/api/recordings/{stopped['recording_id']}/knee-angle", params={"format": "csv"}).text
+    off = np.loadtxt(io.StringIO(csv), delimiter=",", skiprows=1)
+    m = off[:, 0] >= 31.5 - 1e-9
+    np.testing.assert_allclose(off[m, 0], t_live, atol=1e-5)
+    assert np.max(np.abs(off[m, 1] - a_live)) < 0.1
+    sess = httpx.get(f"{base}/api/sessions/{sid}").json()
+    roles = sorted(r["role"] for r in sess["recordings"])
+    assert roles == ["aa", "still", "trial"]
