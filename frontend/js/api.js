@@ -1,0 +1,103 @@
+// The HTTP client for the kneetrack service (docs/briefs/api.md). Every error
+// becomes an ApiError whose message is the server's `detail`, ready to show.
+
+export class ApiError extends Error {
+  constructor(status, message) {
+    super(message);
+    this.name = "ApiError";
+    this.status = status;
+  }
+}
+
+/** Turn a FastAPI error body into one readable sentence. */
+export function detailMessage(body, status) {
+  const detail = body && body.detail;
+  if (typeof detail === "string" && detail) return detail;
+  if (Array.isArray(detail) && detail.length) {
+    // 422 validation errors: [{loc: [...], msg: "..."}]
+    return detail.map((d) => {
+      const loc = (d.loc || []).filter((p) => p !== "body" && p !== "query").join(".");
+      return loc ? `${loc}: ${d.msg}` : d.msg;
+    }).join("; ");
+  }
+  if (status === 413) return "The file is larger than the server accepts.";
+  if (status === 404) return "Not found: it may have been deleted.";
+  return `The server answered with an error (HTTP ${status}).`;
+}
+
+async function parseBody(response) {
+  const type = response.headers.get("content-type") || "";
+  if (type.includes("application/json")) return response.json();
+  return response.text();
+}
+
+/** fetch + JSON + error mapping. `json` is sent as a JSON body, `form` as multipart. */
+export async function request(method, path, { json, form, query } = {}) {
+  const qs = query ? new URLSearchParams(
+    Object.entries(query).filter(([, v]) => v !== undefined && v !== null && v !== "")).toString() : "";
+  const url = qs ? `${path}?${qs}` : path;
+  const init = { method, headers: { Accept: "application/json" } };
+  if (json !== undefined) {
+    init.headers["Content-Type"] = "application/json";
+    init.body = JSON.stringify(json);
+  } else if (form !== undefined) {
+    init.body = form;
+  }
+  let response;
+  try {
+    response = await fetch(url, init);
+  } catch (err) {
+    throw new ApiError(0, "Cannot reach the kneetrack server. Is it still running?");
+  }
+  const body = await parseBody(response).catch(() => null);
+  if (!response.ok) throw new ApiError(response.status, detailMessage(body, response.status));
+  return body;
+}
+
+/** Multipart upload with upload progress (fetch has none): resolves to the JSON body. */
+export function uploadForm(path, form, onProgress) {
+  return new Promise((resolve, reject) => {
+    const xhr = new XMLHttpRequest();
+    xhr.open("POST", path);
+    xhr.setRequestHeader("Accept", "application/json");
+    xhr.upload.addEventListener("progress", (ev) => {
+      if (ev.lengthComputable && onProgress) onProgress(ev.loaded / ev.total);
+    });
+    xhr.addEventListener("load", () => {
+      let body = null;
+      try { body = JSON.parse(xhr.responseText); } catch { body = null; }
+      if (xhr.status >= 200 && xhr.status < 300) resolve(body);
+      else reject(new ApiError(xhr.status, detailMessage(body, xhr.status)));
+    });
+    xhr.addEventListener("error", () => reject(new ApiError(0, "The upload was interrupted: cannot reach the server.")));
+    xhr.send(form);
+  });
+}
+
+export const api = {
+  health: () => request("GET", "/health"),
+  listAthletes: (q) => request("GET", "/api/athletes", { query: { q } }),
+  createAthlete: (body) => request("POST", "/api/athletes", { json: body }),
+  getAthlete: (id) => request("GET", `/api/athletes/${id}`),
+  listSessions: (athleteId) => request("GET", "/api/sessions", { query: { athlete_id: athleteId } }),
+  createSession: (body) => request("POST", "/api/sessions", { json: body }),
+  getSession: (id) => request("GET", `/api/sessions/${id}`),
+  uploadRecording: (sessionId, form, onProgress) =>
+    uploadForm(`/api/sessions/${sessionId}/recordings`, form, onProgress),
+  getRecording: (id) => request("GET", `/api/recordings/${id}`),
+  kneeAngle: (id, maxPoints = 6000, method) =>
+    request("GET", `/api/recordings/${id}/knee-angle`, { query: { max_points: maxPoints, method } }),
+  kneeAngleCsvUrl: (id) => `/api/recordings/${id}/knee-angle?format=csv`,
+  strides: (id) => request("GET", `/api/recordings/${id}/strides`),
+  reprocess: (id, method, params) => request("POST", `/api/recordings/${id}/reprocess`, { json: params ? { method, params } : { method } }),
+  uploadReference: (id, file) => {
+    const form = new FormData();
+    form.append("file", file);
+    return request("POST", `/api/recordings/${id}/reference`, { form });
+  },
+  reference: (id) => request("GET", `/api/recordings/${id}/reference`),
+  progress: (athleteId, motion, metric) =>
+    request("GET", `/api/athletes/${athleteId}/progress`, { query: { motion, metric } }),
+  livePhase: (sessionId, phase) => request("POST", `/api/sessions/${sessionId}/live/phase`, { json: { phase } }),
+  liveState: (sessionId) => request("GET", `/api/sessions/${sessionId}/live`),
+};

@@ -1,0 +1,145 @@
+// Plotly figure builders. The builders are pure (data in, {data, layout} out) so
+// they can be tested without drawing; draw() is the only function touching Plotly.
+
+// Colour-blind-safe pair (blue / orange) plus dash styles, so that colour is
+// never the only thing telling two traces apart.
+export const COLORS = ["#1f5fbf", "#c85a00", "#2b8a3e", "#7a3db8"];
+export const DASHES = ["solid", "dash", "dot", "dashdot"];
+const REFERENCE_COLOR = "#111111";
+const ERROR_COLOR = "#b3261e";
+
+const FONT = { family: "system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif", size: 15, color: "#1b2430" };
+
+export function baseLayout(extra = {}) {
+  return {
+    font: FONT,
+    paper_bgcolor: "#ffffff",
+    plot_bgcolor: "#ffffff",
+    margin: { l: 64, r: 24, t: 16, b: 48 },
+    legend: { orientation: "h", x: 0, y: 1.02, yanchor: "bottom" },
+    hovermode: "x unified",
+    ...extra,
+  };
+}
+
+function axis(title, extra = {}) {
+  return { title: { text: title }, gridcolor: "#e3e7ee", zerolinecolor: "#b8c0cc", ...extra };
+}
+
+/**
+ * Knee angle over time. `series`: [{name, t, y}] (first is the estimate);
+ * `reference`: optional {t, reference_deg, error_deg} drawn as in the paper's
+ * Figure 5 (reference with the estimate, error trace in a panel below).
+ */
+export function angleFigure(series, reference = null) {
+  const data = series.map((s, i) => ({
+    type: "scatter",
+    mode: "lines",
+    name: s.name,
+    x: s.t,
+    y: s.y,
+    line: { color: COLORS[i % COLORS.length], width: 2, dash: DASHES[i % DASHES.length] },
+    hovertemplate: "%{y:.1f}°<extra>" + s.name + "</extra>",
+  }));
+  const layout = baseLayout({
+    xaxis: axis("Time (s)", { rangeslider: { visible: true, thickness: 0.08 } }),
+    yaxis: axis("Knee flexion (°)"),
+  });
+  if (reference) {
+    data.push({
+      type: "scatter", mode: "lines", name: "Reference (mocap)", x: reference.t, y: reference.reference_deg,
+      line: { color: REFERENCE_COLOR, width: 1.5, dash: "dot" },
+      hovertemplate: "%{y:.1f}°<extra>reference</extra>",
+    });
+    data.push({
+      type: "scatter", mode: "lines", name: "Error (estimate − reference)", x: reference.t, y: reference.error_deg,
+      yaxis: "y2", line: { color: ERROR_COLOR, width: 1.2 },
+      hovertemplate: "%{y:.1f}°<extra>error</extra>",
+    });
+    layout.yaxis = axis("Knee flexion (°)", { domain: [0.34, 1] });
+    layout.yaxis2 = axis("Error (°)", { domain: [0, 0.24], zeroline: true });
+    layout.xaxis.anchor = "y2";
+  }
+  return { data, layout };
+}
+
+/** Band trace pair for mean ± SD (upper then lower, filled between). */
+export function bandTraces(pct, mean, sd, name, color) {
+  const upper = mean.map((m, i) => m + sd[i]);
+  const lower = mean.map((m, i) => m - sd[i]);
+  return [
+    { type: "scatter", mode: "lines", x: pct, y: upper, line: { width: 0 }, hoverinfo: "skip", showlegend: false, name: `${name} +SD` },
+    { type: "scatter", mode: "lines", x: pct, y: lower, line: { width: 0 }, fill: "tonexty",
+      fillcolor: hexToRgba(color, 0.18), hoverinfo: "skip", name: `${name} ± SD` },
+  ];
+}
+
+export function hexToRgba(hex, alpha) {
+  const v = hex.replace("#", "");
+  const r = parseInt(v.slice(0, 2), 16), g = parseInt(v.slice(2, 4), 16), b = parseInt(v.slice(4, 6), 16);
+  return `rgba(${r},${g},${b},${alpha})`;
+}
+
+/**
+ * Strides on a 0–100 % cycle. `cycles`: [{name, pct, mean_deg, sd_deg, curves_deg}].
+ * Individual strides are thin lines, the mean is bold, ± SD a shaded band.
+ */
+export function cycleFigure(cycles, { showCurves = true } = {}) {
+  const data = [];
+  cycles.forEach((c, i) => {
+    const color = COLORS[i % COLORS.length];
+    if (showCurves) {
+      (c.curves_deg || []).forEach((curve, k) => data.push({
+        type: "scatter", mode: "lines", x: c.pct, y: curve, name: `${c.name} strides`,
+        legendgroup: `curves${i}`, showlegend: k === 0, hoverinfo: "skip",
+        line: { color: hexToRgba(color, 0.25), width: 1 },
+      }));
+    }
+    data.push(...bandTraces(c.pct, c.mean_deg, c.sd_deg, c.name, color));
+    data.push({
+      type: "scatter", mode: "lines", x: c.pct, y: c.mean_deg, name: `${c.name} mean`,
+      line: { color, width: 3, dash: DASHES[i % DASHES.length] },
+      hovertemplate: "%{x:.0f} %: %{y:.1f}°<extra>" + c.name + "</extra>",
+    });
+  });
+  return { data, layout: baseLayout({ xaxis: axis("Gait cycle (%)", { range: [0, 100] }), yaxis: axis("Knee flexion (°)") }) };
+}
+
+/** Progress of one metric across sessions: mean with ± SD error bars. */
+export function progressFigure(points, metricLabel) {
+  const sorted = [...points].sort((a, b) => String(a.date).localeCompare(String(b.date)));
+  return {
+    data: [{
+      type: "scatter", mode: "lines+markers", name: metricLabel,
+      x: sorted.map((p) => p.date), y: sorted.map((p) => p.mean),
+      error_y: { type: "data", array: sorted.map((p) => p.sd ?? 0), visible: true, color: COLORS[0] },
+      marker: { size: 11, color: COLORS[0], symbol: "circle" }, line: { color: COLORS[0], width: 2 },
+      text: sorted.map((p) => `n = ${p.n}`),
+      hovertemplate: "%{x}: %{y:.1f} (%{text})<extra></extra>",
+    }],
+    layout: baseLayout({ xaxis: axis("Session date", { type: "date" }), yaxis: axis(metricLabel), hovermode: "closest" }),
+  };
+}
+
+/** Empty live trace, filled with Plotly.extendTraces. */
+export function liveFigure(windowS = 10) {
+  return {
+    data: [{ type: "scatter", mode: "lines", name: "Knee flexion", x: [], y: [], line: { color: COLORS[0], width: 3 } }],
+    layout: baseLayout({
+      xaxis: axis("Time (s)", { range: [0, windowS] }),
+      yaxis: axis("Knee flexion (°)", { range: [-10, 100] }),
+      showlegend: false, hovermode: false, margin: { l: 64, r: 16, t: 8, b: 44 },
+    }),
+  };
+}
+
+export const PLOT_CONFIG = { responsive: true, displaylogo: false, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
+
+/** Draw (or redraw) a figure in `el`. Shows a readable message when Plotly is missing. */
+export function draw(el, figure, config = PLOT_CONFIG) {
+  if (!window.Plotly) {
+    el.textContent = "Plotting library not loaded (/vendor/plotly.min.js); the numbers below are still valid.";
+    return null;
+  }
+  return window.Plotly.react(el, figure.data, figure.layout, config);
+}

@@ -1,0 +1,149 @@
+// Athletes list (search, create) and one athlete's page (sessions, create session).
+import { api } from "../api.js";
+import { h, mount } from "../dom.js";
+import { date } from "../format.js";
+import { href } from "../router.js";
+
+/** Table of athletes (pure). */
+export function athleteTable(athletes) {
+  if (!athletes.length) {
+    return h("p", { class: "empty" }, "No athletes match. Add one with the form on the right.");
+  }
+  return h("table", { class: "table", "aria-label": "Athletes" },
+    h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "Name"), h("th", { scope: "col" }, "Side"),
+      h("th", { scope: "col", class: "num" }, "Sessions"), h("th", { scope: "col" }, "Notes"), h("th", { scope: "col" }, "Added"))),
+    h("tbody", {}, athletes.map((a) => h("tr", {},
+      h("td", {}, h("a", { href: href(`/athletes/${a.id}`), class: "strong-link" }, a.name)),
+      h("td", {}, a.side || "–"),
+      h("td", { class: "num" }, String(a.n_sessions ?? 0)),
+      h("td", { class: "muted" }, a.notes || ""),
+      h("td", {}, date(a.created_at))))));
+}
+
+/** Table of sessions (pure). */
+export function sessionTable(sessions) {
+  if (!sessions.length) return h("p", { class: "empty" }, "No sessions yet. Create the first one with the form.");
+  const sorted = [...sessions].sort((a, b) => String(b.date).localeCompare(String(a.date)));
+  return h("table", { class: "table", "aria-label": "Sessions" },
+    h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "Date"), h("th", { scope: "col" }, "Side"),
+      h("th", { scope: "col", class: "num" }, "Recordings"), h("th", { scope: "col" }, "Calibration"),
+      h("th", { scope: "col" }, "Notes"), h("th", { scope: "col" }, h("span", { class: "visually-hidden" }, "Actions")))),
+    h("tbody", {}, sorted.map((s) => h("tr", {},
+      h("td", {}, h("a", { href: href(`/sessions/${s.id}`), class: "strong-link" }, date(s.date))),
+      h("td", {}, s.side || "–"),
+      h("td", { class: "num" }, String(s.n_recordings ?? (s.recordings || []).length)),
+      h("td", {}, calibrationText(s.calibration)),
+      h("td", { class: "muted" }, s.notes || ""),
+      h("td", { class: "actions" }, h("a", { class: "btn btn-small", href: href(`/sessions/${s.id}/live`) }, "Live"))))));
+}
+
+export function calibrationText(calibration) {
+  if (calibration && calibration.status === "accepted") {
+    return h("span", { class: "badge badge-done" }, h("span", { "aria-hidden": "true" }, "✓"), " Calibrated");
+  }
+  return h("span", { class: "badge badge-queued" }, h("span", { "aria-hidden": "true" }, "○"), " Not calibrated");
+}
+
+function field(label, input, hint) {
+  const id = input.id;
+  return h("div", { class: "field" }, h("label", { for: id }, label), input, hint ? h("p", { class: "hint" }, hint) : null);
+}
+
+function errorSlot(id) {
+  return h("p", { class: "form-error", id, role: "alert", hidden: true });
+}
+
+function showError(slot, message) {
+  slot.textContent = message ? `⚠ ${message}` : "";
+  slot.hidden = !message;
+}
+
+export async function athletesView(root, route, ctx) {
+  ctx.setCrumbs([{ label: "Athletes" }]);
+  const listSlot = h("div", { class: "list-slot", "aria-live": "polite" }, h("p", { class: "loading" }, "Loading athletes…"));
+  const search = h("input", { id: "athlete-search", type: "search", placeholder: "Search by name…", autocomplete: "off", value: route.query.q || "" });
+  const nameInput = h("input", { id: "athlete-name", name: "name", required: true, autocomplete: "off", maxlength: 200 });
+  const sideSelect = h("select", { id: "athlete-side", name: "side" },
+    h("option", { value: "right" }, "Right"), h("option", { value: "left" }, "Left"));
+  const notesInput = h("textarea", { id: "athlete-notes", name: "notes", rows: 2 });
+  const err = errorSlot("athlete-error");
+
+  let timer = null;
+  async function refresh() {
+    try {
+      const athletes = await api.listAthletes(search.value.trim() || undefined);
+      mount(listSlot, athleteTable(athletes));
+      ctx.announce(`${athletes.length} athlete${athletes.length === 1 ? "" : "s"} shown`);
+    } catch (e) {
+      mount(listSlot, h("p", { class: "form-error" }, `⚠ ${e.message}`));
+    }
+  }
+  search.addEventListener("input", () => { clearTimeout(timer); timer = setTimeout(refresh, 200); });
+
+  const form = h("form", { class: "card form", "aria-labelledby": "new-athlete-title", novalidate: true },
+    h("h2", { id: "new-athlete-title" }, "Add an athlete"),
+    field("Name", nameInput),
+    field("Measured leg", sideSelect, "The leg carrying the thigh and shank sensors."),
+    field("Notes (optional)", notesInput),
+    err,
+    h("button", { type: "submit", class: "btn btn-primary" }, "Add athlete"));
+  form.addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    showError(err, "");
+    const name = nameInput.value.trim();
+    if (!name) { showError(err, "Please enter the athlete's name."); nameInput.focus(); return; }
+    try {
+      const athlete = await api.createAthlete({ name, side: sideSelect.value, notes: notesInput.value.trim() || undefined });
+      ctx.toast(`Added ${athlete.name}.`);
+      location.hash = href(`/athletes/${athlete.id}`);
+    } catch (e) { showError(err, e.message); }
+  });
+
+  mount(root,
+    h("div", { class: "page-head" }, h("h1", {}, "Athletes"),
+      h("p", { class: "lede" }, "Pick an athlete to see their sessions, upload recordings or start a live session.")),
+    h("div", { class: "grid-2-1" },
+      h("section", { class: "card", "aria-labelledby": "athletes-title" },
+        h("div", { class: "card-head" }, h("h2", { id: "athletes-title" }, "All athletes"),
+          h("div", { class: "search" }, h("label", { for: "athlete-search", class: "visually-hidden" }, "Search athletes"), search)),
+        listSlot),
+      form));
+  await refresh();
+}
+
+export async function athleteView(root, route, ctx) {
+  const athlete = await api.getAthlete(route.params.id);
+  ctx.setCrumbs([{ label: "Athletes", href: href("/athletes") }, { label: athlete.name }]);
+  const today = new Date().toISOString().slice(0, 10);
+  const dateInput = h("input", { id: "session-date", type: "date", required: true, value: today });
+  const sideSelect = h("select", { id: "session-side" },
+    h("option", { value: "right", selected: athlete.side !== "left" }, "Right"),
+    h("option", { value: "left", selected: athlete.side === "left" }, "Left"));
+  const notesInput = h("input", { id: "session-notes", placeholder: "e.g. treadmill, new shoes", autocomplete: "off" });
+  const err = errorSlot("session-error");
+  const form = h("form", { class: "card form", "aria-labelledby": "new-session-title", novalidate: true },
+    h("h2", { id: "new-session-title" }, "New session"),
+    field("Date", dateInput), field("Measured leg", sideSelect), field("Notes (optional)", notesInput), err,
+    h("button", { type: "submit", class: "btn btn-primary" }, "Create session"));
+  form.addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    showError(err, "");
+    if (!dateInput.value) { showError(err, "Please choose the session's date."); dateInput.focus(); return; }
+    try {
+      const session = await api.createSession({ athlete_id: athlete.id, date: dateInput.value, side: sideSelect.value,
+        notes: notesInput.value.trim() || undefined });
+      ctx.toast(`Session of ${date(session.date)} created.`);
+      location.hash = href(`/sessions/${session.id}`);
+    } catch (e) { showError(err, e.message); }
+  });
+  mount(root,
+    h("div", { class: "page-head" },
+      h("div", {}, h("h1", {}, athlete.name),
+        h("p", { class: "lede" }, `${athlete.side ? `${athlete.side[0].toUpperCase()}${athlete.side.slice(1)} leg` : ""}${athlete.notes ? ` · ${athlete.notes}` : ""}`)),
+      h("div", { class: "head-actions" },
+        h("a", { class: "btn", href: href(`/athletes/${athlete.id}/progress`) }, "📈 Progress across sessions"))),
+    h("div", { class: "grid-2-1" },
+      h("section", { class: "card", "aria-labelledby": "sessions-title" }, h("h2", { id: "sessions-title" }, "Sessions"),
+        sessionTable(athlete.sessions || [])),
+      form));
+}

@@ -1,0 +1,208 @@
+// Review one recording: knee angle over time (zoom/pan/range slider), strides
+// on a 0–100 % cycle with mean ± SD, metrics, calibration quality, method,
+// reference (mocap) comparison with RMSE and r, CSV export, reprocess, compare.
+import { api, ApiError } from "../api.js";
+import { h, mount } from "../dom.js";
+import { cleanMessage, date, duration, meanSd, METHOD_LABELS, num, progressBar, ROLE_LABELS, statusBadge } from "../format.js";
+import { angleFigure, cycleFigure, draw } from "../plots.js";
+import { href } from "../router.js";
+import { qualityList } from "./session.js";
+
+/** Metric cards for a recording summary (pure). Each card: label, value, unit, detail. */
+export function metricCards(summary) {
+  if (!summary) return [];
+  const cards = [];
+  const ms = (mean, sd, digits = 1) => ({ value: num(mean, digits), sd: typeof sd === "number" ? num(sd, digits) : null });
+  const st = summary.strides;
+  if (st && st.count) {
+    cards.push({ key: "peak_stance", label: "Peak flexion, stance", ...ms(st.peak_stance_flexion_deg_mean, st.peak_stance_flexion_deg_sd), unit: "°", detail: `mean ± SD, ${st.count} strides` });
+    cards.push({ key: "peak_swing", label: "Peak flexion, swing", ...ms(st.peak_swing_flexion_deg_mean, st.peak_swing_flexion_deg_sd), unit: "°", detail: `mean ± SD, ${st.count} strides` });
+    cards.push({ key: "rom", label: "Range of motion", value: num(st.range_of_motion_deg_mean), unit: "°", detail: "mean per stride" });
+    cards.push({ key: "cadence", label: "Cadence", value: num(st.cadence_steps_per_min, 0), unit: "steps/min", detail: `stride ${meanSd(st.stride_time_s_mean, st.stride_time_s_sd, 2)} s` });
+    cards.push({ key: "strides", label: "Strides", value: String(st.count), unit: "", detail: "detected" });
+  }
+  const reps = summary.repetitions;
+  if (reps && reps.count) {
+    cards.push({ key: "peak_rep", label: "Peak flexion per rep.", ...ms(reps.peak_flexion_deg_mean, reps.peak_flexion_deg_sd), unit: "°", detail: "mean ± SD" });
+    cards.push({ key: "reps", label: "Repetitions", value: String(reps.count), unit: "", detail: "detected" });
+  }
+  cards.push({ key: "range", label: "Angle range", value: `${num(summary.min_deg)} – ${num(summary.max_deg)}`, unit: "°", detail: `mean ${num(summary.mean_deg)}°` });
+  cards.push({ key: "duration", label: "Duration", value: duration(summary.duration_s), unit: "", detail: `${num(summary.sampling_rate_hz, 0)} Hz · ${summary.n_samples} samples` });
+  return cards;
+}
+
+export function metricGrid(cards) {
+  return h("div", { class: "metrics", role: "list" }, cards.map((c) => h("div", { class: "metric", role: "listitem", "data-metric": c.key },
+    h("div", { class: "metric-label" }, c.label),
+    h("div", { class: "metric-value" }, c.value, c.sd ? h("span", { class: "metric-sd" }, ` ± ${c.sd}`) : null,
+      c.unit ? h("span", { class: "metric-unit" }, ` ${c.unit}`) : null),
+    h("div", { class: "metric-detail" }, c.detail))));
+}
+
+/** Per-stride (or per-repetition) table (pure). */
+export function strideTable(strides) {
+  if (!strides || !strides.items || !strides.items.length) return h("p", { class: "muted" }, "No strides or repetitions detected in this recording.");
+  const gait = strides.kind === "gait";
+  return h("div", { class: "table-scroll" }, h("table", { class: "table compact", "aria-label": gait ? "Strides" : "Repetitions" },
+    h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "#"), h("th", { scope: "col", class: "num" }, "Start (s)"),
+      gait ? [h("th", { scope: "col", class: "num" }, "Stride time (s)"), h("th", { scope: "col", class: "num" }, "Stance peak (°)"),
+        h("th", { scope: "col", class: "num" }, "Swing peak (°)")] : h("th", { scope: "col", class: "num" }, "Peak flexion (°)"),
+      h("th", { scope: "col", class: "num" }, "ROM (°)"))),
+    h("tbody", {}, strides.items.map((s) => h("tr", {}, h("td", {}, String(s.index + 1)), h("td", { class: "num" }, num(s.t_start_s, 2)),
+      gait ? [h("td", { class: "num" }, num(s.stride_time_s, 2)), h("td", { class: "num" }, num(s.peak_stance_flexion_deg)),
+        h("td", { class: "num" }, num(s.peak_swing_flexion_deg))] : h("td", { class: "num" }, num(s.peak_flexion_deg)),
+      h("td", { class: "num" }, num(s.range_of_motion_deg)))))));
+}
+
+/** RMSE / r panel for a reference comparison (pure). */
+export function referenceStats(ref) {
+  if (!ref) return null;
+  const items = [
+    ["RMSE", `${num(ref.rmse_deg, 2)}°`],
+    ["RMSE after offset removal", `${num(ref.rmse_offset_aligned_deg, 2)}°`],
+    ["Pearson r", num(ref.pearson_r, 3)],
+    ["Offset", `${num(ref.offset_deg, 2)}°`],
+    ["Time shift", `${num(ref.time_offset_s, 3)} s`],
+    ["Samples compared", String(ref.n ?? "–")],
+  ];
+  return h("dl", { class: "kv kv-inline", id: "reference-stats" }, items.flatMap(([k, v]) => [h("dt", {}, k), h("dd", {}, v)]));
+}
+
+/** The recording of the same files processed with another method, if any (pure). */
+export function methodTwin(rec, recordings) {
+  const key = (r) => (r.files || []).map((f) => f.sha256).sort().join(",");
+  const mine = key(rec);
+  if (!mine) return null;
+  return recordings.find((r) => r.id !== rec.id && r.status === "done" && r.method !== rec.method && key(r) === mine) || null;
+}
+
+export function recordingTitle(rec) {
+  return `${rec.motion ? rec.motion[0].toUpperCase() + rec.motion.slice(1) : ROLE_LABELS[rec.role] || rec.role} · recording #${rec.id}`;
+}
+
+export async function recordingView(root, route, ctx) {
+  const id = route.params.id;
+  let rec = await api.getRecording(id);
+  const session = await api.getSession(rec.session_id).catch(() => null);
+  ctx.setCrumbs([{ label: "Athletes", href: href("/athletes") },
+    session ? { label: session.athlete_name || "Athlete", href: href(`/athletes/${session.athlete_id}`) } : null,
+    session ? { label: `Session ${date(session.date)}`, href: href(`/sessions/${session.id}`) } : null,
+    { label: `Recording #${id}` }].filter(Boolean));
+
+  if (rec.status === "queued" || rec.status === "processing") {
+    const slot = h("div", {});
+    const renderWaiting = () => mount(slot, h("section", { class: "card waiting" },
+      h("h2", {}, statusBadge(rec)), progressBar(rec.progress_pct), h("p", { class: "hint" }, "This page updates by itself when processing finishes.")));
+    renderWaiting();
+    mount(root, h("div", { class: "page-head" }, h("h1", {}, recordingTitle(rec))), slot);
+    const timer = setInterval(async () => {
+      try {
+        rec = await api.getRecording(id);
+        if (rec.status === "done" || rec.status === "failed") { clearInterval(timer); ctx.announce(`Recording ${id}: ${rec.status}`); ctx.rerender(); return; }
+        renderWaiting();
+      } catch (e) { ctx.toast(e.message, "error"); }
+    }, 800);
+    ctx.onCleanup(() => clearInterval(timer));
+    return;
+  }
+
+  const methodSelect = h("select", { id: "reprocess-method" }, Object.entries(METHOD_LABELS).map(([v, t]) =>
+    h("option", { value: v, selected: v !== rec.method }, t)));
+  const reprocessErr = h("p", { class: "form-error", role: "alert", hidden: true });
+  const reprocessButton = h("button", { type: "button", class: "btn", id: "reprocess" }, "Reprocess");
+  reprocessButton.addEventListener("click", async () => {
+    reprocessErr.hidden = true;
+    try { await api.reprocess(id, methodSelect.value); ctx.toast(`Reprocessing with ${METHOD_LABELS[methodSelect.value]}…`); ctx.rerender(); }
+    catch (e) { reprocessErr.textContent = `⚠ ${e.message}`; reprocessErr.hidden = false; }
+  });
+  const reprocessBox = h("div", { class: "inline-form" }, h("label", { for: "reprocess-method" }, "Method"), methodSelect, reprocessButton, reprocessErr);
+
+  if (rec.status === "failed") {
+    mount(root, h("div", { class: "page-head" }, h("h1", {}, recordingTitle(rec))),
+      h("section", { class: "card error-card", role: "alert" }, h("h2", {}, statusBadge(rec)),
+        h("p", { class: "error-text" }, cleanMessage(rec.error) || "Processing failed."),
+        h("p", {}, "The uploaded files are kept on the server: ", (rec.files || []).map((f) => f.name).join(", ") || "–",
+          ". After fixing the cause (e.g. the session's calibration), reprocess:"), reprocessBox));
+    return;
+  }
+
+  // done
+  const [angle, strides, reference] = await Promise.all([
+    api.kneeAngle(id, 8000),
+    api.strides(id).catch(() => null),
+    rec.reference ? api.reference(id).catch((e) => (e instanceof ApiError && e.status === 404 ? null : Promise.reject(e))) : Promise.resolve(null),
+  ]);
+  const anglePlot = h("div", { class: "plot plot-tall", id: "angle-plot", role: "img",
+    "aria-label": `Knee flexion angle over ${duration(rec.summary && rec.summary.duration_s)}${reference ? ", with the reference angle and the error" : ""}` });
+  const cyclePlot = h("div", { class: "plot", id: "cycle-plot", role: "img", "aria-label": "Knee flexion over the normalised cycle, mean plus or minus SD" });
+
+  const refInput = h("input", { type: "file", id: "reference-file", class: "file-input", accept: ".csv,text/csv" });
+  const refErr = h("p", { class: "form-error", role: "alert", hidden: true });
+  refInput.addEventListener("change", async () => {
+    if (!refInput.files.length) return;
+    refErr.hidden = true;
+    try { await api.uploadReference(id, refInput.files[0]); ctx.toast("Reference attached."); ctx.rerender(); }
+    catch (e) { refErr.textContent = `⚠ ${refInput.files[0].name}: ${e.message}`; refErr.hidden = false; }
+  });
+
+  // Other done recordings of the athlete for "compare with"
+  const compareSelect = h("select", { id: "compare-with" }, h("option", { value: "" }, "Choose a recording…"));
+  if (session) {
+    api.getAthlete(session.athlete_id).then(async (athlete) => {
+      for (const s of athlete.sessions || []) {
+        const full = s.id === session.id ? session : await api.getSession(s.id);
+        for (const r of full.recordings || []) {
+          if (r.id === rec.id || r.status !== "done") continue;
+          compareSelect.append(h("option", { value: r.id }, `${date(full.date)} · #${r.id} ${r.motion || r.role} (${r.method})`));
+        }
+      }
+    }).catch(() => {});
+  }
+  const compareButton = h("a", { class: "btn", id: "compare-go", href: "#", "aria-disabled": "true" }, "Compare");
+  compareSelect.addEventListener("change", () => {
+    compareButton.setAttribute("href", compareSelect.value ? href("/compare", { a: rec.id, b: compareSelect.value }) : "#");
+    compareButton.setAttribute("aria-disabled", compareSelect.value ? "false" : "true");
+  });
+  const twin = session ? methodTwin(rec, session.recordings || []) : null;
+  const compareMethodsLink = twin
+    ? h("a", { class: "btn", id: "compare-methods", href: href("/compare", { a: rec.id, b: twin.id }) },
+      `Compare ${rec.method} vs ${twin.method} on the same data`)
+    : h("span", { class: "hint" }, "To compare methods on this data, upload the file again with method “Both”.");
+
+  const warnings = rec.warnings && rec.warnings.length ? h("section", { class: "card warn-card", role: "note" },
+    h("h2", {}, "⚠ Warnings"), h("ul", {}, rec.warnings.map((w) => h("li", {}, w)))) : null;
+
+  mount(root,
+    h("div", { class: "page-head" },
+      h("div", {}, h("h1", {}, recordingTitle(rec)),
+        h("p", { class: "lede" }, `${ROLE_LABELS[rec.role] || rec.role} · method: `, h("strong", { id: "method-used" }, METHOD_LABELS[rec.method] || rec.method),
+          session ? ` · ${session.athlete_name || ""} · ${date(session.date)}` : "")),
+      h("div", { class: "head-actions" }, statusBadge(rec),
+        h("a", { class: "btn", id: "export-csv", href: api.kneeAngleCsvUrl(id), download: `knee_angle_recording_${id}.csv` }, "↓ Export CSV"))),
+    warnings,
+    metricGrid(metricCards(rec.summary)),
+    h("section", { class: "card", "aria-labelledby": "angle-title" },
+      h("div", { class: "card-head" }, h("h2", { id: "angle-title" }, "Knee angle over time"),
+        h("p", { class: "hint" }, angle.decimated ? `Showing ${angle.t.length} of ${angle.n_total} samples (peaks kept); drag to zoom, double-click to reset, use the slider below to pan. Export CSV for full resolution.` : "Drag to zoom, double-click to reset, use the slider below to pan.")),
+      reference ? h("div", { class: "reference-head" }, h("h3", {}, "Against the reference (mocap)"), referenceStats(reference.metrics || rec.reference)) : null,
+      anglePlot),
+    h("div", { class: "grid-2-1" },
+      h("section", { class: "card", "aria-labelledby": "cycle-title" },
+        h("h2", { id: "cycle-title" }, strides && strides.kind === "repetitions" ? "Repetitions on a 0–100 % cycle" : "Strides on a 0–100 % gait cycle"),
+        strides && strides.cycle ? cyclePlot : h("p", { class: "muted" }, "No complete cycles detected (needs gait or repetitions)."),
+        h("details", {}, h("summary", {}, "Per-stride table"), strideTable(strides))),
+      h("div", { class: "stack" },
+        h("section", { class: "card", "aria-labelledby": "cal-q-title" }, h("h2", { id: "cal-q-title" }, "Calibration quality"),
+          qualityList(rec.calibration_quality)),
+        h("section", { class: "card", "aria-labelledby": "tools-title" }, h("h2", { id: "tools-title" }, "Compare & reprocess"),
+          h("div", { class: "inline-form" }, h("label", { for: "compare-with" }, "Compare with"), compareSelect, compareButton),
+          h("p", {}, compareMethodsLink),
+          reprocessBox),
+        h("section", { class: "card", "aria-labelledby": "ref-title" }, h("h2", { id: "ref-title" }, "Reference angle (mocap)"),
+          h("p", { class: "hint" }, "CSV with columns t,knee_flexion_deg at any rate; it is aligned in time and compared."),
+          h("label", { class: "btn file-button" }, rec.reference ? "Replace reference…" : "Upload reference…", refInput), refErr),
+        rec.health ? h("section", { class: "card" }, h("h2", {}, "Sensor health"), qualityList(rec.health)) : null)));
+
+  draw(anglePlot, angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference));
+  if (strides && strides.cycle) draw(cyclePlot, cycleFigure([{ name: rec.motion || "cycle", ...strides.cycle }]));
+}

@@ -1,0 +1,226 @@
+// One session: calibration state, recordings with live status/progress, uploads.
+import { api } from "../api.js";
+import { h, mount } from "../dom.js";
+import { cleanMessage, date, duration, meanSd, num, progressBar, ROLE_LABELS, statusBadge } from "../format.js";
+import { href } from "../router.js";
+import { calibrationText } from "./athletes.js";
+import { uploadPanel } from "./upload.js";
+
+// Reference (mocap) files waiting for their recording to finish processing.
+// Kept outside the view so they are still sent if the coach navigates away.
+const pendingReferences = new Map(); // recordingId -> {file, onState}
+let referenceTimer = null;
+
+export function queueReference(recordingId, file, onState) {
+  pendingReferences.set(recordingId, { file, onState, state: "waiting" });
+  if (!referenceTimer) referenceTimer = setInterval(sendReadyReferences, 1000);
+}
+
+export function referenceState(recordingId) {
+  const p = pendingReferences.get(recordingId);
+  return p ? p.state : null;
+}
+
+async function sendReadyReferences() {
+  for (const [id, pending] of pendingReferences) {
+    if (pending.state !== "waiting") continue;
+    try {
+      const rec = await api.getRecording(id);
+      if (rec.status === "failed") { pending.state = "failed"; pending.error = "recording failed"; }
+      if (rec.status !== "done") continue;
+      pending.state = "sending";
+      await api.uploadReference(id, pending.file);
+      pending.state = "attached";
+    } catch (e) {
+      pending.state = "failed"; pending.error = e.message;
+    }
+    pending.onState && pending.onState(pending);
+  }
+  if (![...pendingReferences.values()].some((p) => p.state === "waiting" || p.state === "sending")) {
+    clearInterval(referenceTimer); referenceTimer = null;
+  }
+}
+
+/** The key numbers of a recording in one short cell (pure). */
+export function keyMetrics(rec) {
+  const s = rec.summary;
+  if (!s) return "";
+  if (s.strides && s.strides.count) {
+    return `${s.strides.count} strides · swing peak ${meanSd(s.strides.peak_swing_flexion_deg_mean, s.strides.peak_swing_flexion_deg_sd)}°`;
+  }
+  if (s.repetitions && s.repetitions.count) {
+    return `${s.repetitions.count} reps · peak ${meanSd(s.repetitions.peak_flexion_deg_mean, s.repetitions.peak_flexion_deg_sd)}°`;
+  }
+  return `range ${num(s.min_deg)} to ${num(s.max_deg)}°`;
+}
+
+/** Recordings table (pure apart from the checkbox callback). */
+export function recordingsTable(recordings, { selected = new Set(), onSelect } = {}) {
+  if (!recordings.length) return h("p", { class: "empty" }, "No recordings yet. Drop files in “Add recordings” below or run a live session.");
+  return h("table", { class: "table recordings", "aria-label": "Recordings" },
+    h("thead", {}, h("tr", {},
+      h("th", { scope: "col" }, h("span", { class: "visually-hidden" }, "Select for comparison")),
+      h("th", { scope: "col" }, "#"), h("th", { scope: "col" }, "Role"), h("th", { scope: "col" }, "Motion"),
+      h("th", { scope: "col" }, "Method"), h("th", { scope: "col" }, "Status"), h("th", { scope: "col", class: "num" }, "Duration"),
+      h("th", { scope: "col" }, "Key metrics"), h("th", { scope: "col" }, h("span", { class: "visually-hidden" }, "Actions")))),
+    h("tbody", {}, recordings.map((r) => {
+      const box = h("input", { type: "checkbox", id: `select-${r.id}`, checked: selected.has(r.id), disabled: r.status !== "done",
+        "aria-label": `Select recording ${r.id} (${r.motion || r.role}) for comparison` });
+      box.addEventListener("change", () => onSelect && onSelect(r.id, box.checked));
+      const refState = referenceState(r.id);
+      return h("tr", { "data-recording-id": r.id, "data-status": r.status },
+        h("td", {}, box),
+        h("td", {}, String(r.id)),
+        h("td", {}, ROLE_LABELS[r.role] || r.role),
+        h("td", {}, r.motion || "–"),
+        h("td", {}, r.method || "–"),
+        h("td", { class: "status-cell" }, statusBadge(r),
+          r.status === "processing" || r.status === "queued" ? progressBar(r.progress_pct, `Recording ${r.id} processing`) : null,
+          r.status === "failed" && r.error ? h("p", { class: "form-error small" }, cleanMessage(r.error)) : null,
+          refState ? h("p", { class: "hint" }, `Reference: ${refState}`) : null),
+        h("td", { class: "num" }, r.summary ? duration(r.summary.duration_s) : "–"),
+        h("td", {}, keyMetrics(r)),
+        h("td", { class: "actions" },
+          h("a", { class: "btn btn-small", href: href(`/recordings/${r.id}`) }, r.status === "failed" ? "Details" : "Review")));
+    })));
+}
+
+export function calibrationCard(session) {
+  const cal = session.calibration;
+  const body = [];
+  if (cal && cal.status === "accepted") {
+    body.push(h("p", {}, "Trials in this session use the calibration from still recording #", String(cal.still_recording_id ?? "–"),
+      " and AA recording #", String(cal.aa_recording_id ?? "–"), "."));
+    body.push(qualityList(cal.quality));
+  } else {
+    body.push(h("p", {}, "Upload a still-standing and an AA-rotation recording (or calibrate in a live session). Until then trials are processed without sensor-to-segment calibration."));
+  }
+  return h("section", { class: "card", "aria-labelledby": "cal-title" },
+    h("div", { class: "card-head" }, h("h2", { id: "cal-title" }, "Calibration"), calibrationText(cal)), body);
+}
+
+const QUALITY_HEADLINES = [
+  ["status", "Overall"],
+  ["still.thigh_gyr_rms_deg_s", "Still: thigh movement (°/s RMS)"],
+  ["still.shank_gyr_rms_deg_s", "Still: shank movement (°/s RMS)"],
+  ["aa.range_deg", "AA: amplitude (°)"],
+  ["aa.axis_consistency", "AA: axis consistency"],
+  ["aa.moving_fraction", "AA: time moving"],
+];
+
+function getPath(obj, path) {
+  return path.split(".").reduce((o, k) => (o && typeof o === "object" ? o[k] : undefined), obj);
+}
+
+function fmtValue(v) {
+  if (v === null || v === undefined) return "–";
+  if (Array.isArray(v)) return v.map(fmtValue).join(", ");
+  if (typeof v === "number") return Number.isInteger(v) ? String(v) : num(v, Math.abs(v) < 10 ? 3 : 1);
+  if (typeof v === "boolean") return v ? "yes" : "no";
+  return String(v);
+}
+
+/** Flatten a nested dict into [["still thigh gyr rms deg s", "0.197"], ...] (pure). */
+export function flattenQuality(quality) {
+  const rows = [];
+  const walk = (obj, prefix) => {
+    for (const [k, v] of Object.entries(obj)) {
+      const key = prefix ? `${prefix} ${k}` : k;
+      if (v && typeof v === "object" && !Array.isArray(v)) walk(v, key);
+      else rows.push([key.replace(/_/g, " "), fmtValue(v)]);
+    }
+  };
+  walk(quality, "");
+  return rows;
+}
+
+/** Quality report: the few numbers a coach checks, then everything in a disclosure. */
+export function qualityList(quality) {
+  if (!quality || typeof quality !== "object") return h("p", { class: "muted" }, "No quality report.");
+  const headline = QUALITY_HEADLINES.map(([path, label]) => [label, getPath(quality, path)]).filter(([, v]) => v !== undefined);
+  const all = flattenQuality(quality);
+  const kv = (rows) => h("dl", { class: "kv" }, rows.flatMap(([k, v]) => [h("dt", {}, k), h("dd", {}, typeof v === "string" ? v : fmtValue(v))]));
+  if (!headline.length) return kv(all);
+  return h("div", { class: "quality" }, kv(headline.map(([k, v]) => [k, k === "Overall" ? `${v === "ok" ? "✓" : "⚠"} ${v}` : fmtValue(v)])),
+    h("details", {}, h("summary", {}, `All ${all.length} values`), kv(all)));
+}
+
+export async function sessionView(root, route, ctx) {
+  const id = route.params.id;
+  let session = await api.getSession(id);
+  ctx.setCrumbs([{ label: "Athletes", href: href("/athletes") },
+    { label: session.athlete_name || `Athlete ${session.athlete_id}`, href: href(`/athletes/${session.athlete_id}`) },
+    { label: `Session ${date(session.date)}` }]);
+  const selected = new Set();
+  const tableSlot = h("div", {});
+  const compareButton = h("button", { type: "button", class: "btn", id: "compare-selected", disabled: true }, "Compare selected (0/2)");
+  compareButton.addEventListener("click", () => {
+    const [a, b] = [...selected];
+    location.hash = href("/compare", { a, b });
+  });
+  const calSlot = h("div", {});
+
+  function renderTable() {
+    mount(tableSlot, recordingsTable(session.recordings || [], {
+      selected,
+      onSelect: (rid, on) => {
+        if (on) selected.add(rid); else selected.delete(rid);
+        while (selected.size > 2) selected.delete([...selected][0]);
+        compareButton.disabled = selected.size !== 2;
+        compareButton.textContent = `Compare selected (${selected.size}/2)`;
+        renderTable();
+      },
+    }));
+    mount(calSlot, calibrationCard(session));
+  }
+
+  let lastStatuses = "";
+  async function poll() {
+    try {
+      session = await api.getSession(id);
+      const statuses = (session.recordings || []).map((r) => `${r.id}:${r.status}:${Math.round(r.progress_pct || 0)}:${referenceState(r.id)}`).join(",");
+      if (statuses !== lastStatuses) {
+        const before = lastStatuses;
+        lastStatuses = statuses;
+        renderTable();
+        if (before) ctx.announce(describeStatuses(session.recordings || []));
+      }
+    } catch (e) { ctx.toast(e.message, "error"); }
+  }
+  const timer = setInterval(() => {
+    const busy = (session.recordings || []).some((r) => r.status === "queued" || r.status === "processing") ||
+      (session.recordings || []).some((r) => ["waiting", "sending"].includes(referenceState(r.id)));
+    if (busy) poll();
+  }, 1000);
+  ctx.onCleanup(() => clearInterval(timer));
+
+  const upload = uploadPanel(session, {
+    toast: ctx.toast,
+    onUploaded: (item, response) => {
+      if (item.reference) queueReference(response.id, item.reference, () => poll());
+      poll();
+    },
+  });
+  lastStatuses = "";
+  renderTable();
+  mount(root,
+    h("div", { class: "page-head" },
+      h("div", {}, h("h1", {}, `${session.athlete_name || "Athlete"} — ${date(session.date)}`),
+        h("p", { class: "lede" }, `${session.side === "left" ? "Left" : "Right"} leg${session.notes ? ` · ${session.notes}` : ""}`)),
+      h("div", { class: "head-actions" },
+        h("a", { class: "btn btn-primary btn-large", href: href(`/sessions/${id}/live`) }, "▶ Start live session"))),
+    h("section", { class: "card", "aria-labelledby": "recordings-title" },
+      h("div", { class: "card-head" }, h("h2", { id: "recordings-title" }, "Recordings"), compareButton),
+      tableSlot),
+    h("div", { class: "grid-2-1" }, upload, calSlot));
+}
+
+export function describeStatuses(recordings) {
+  const count = (st) => recordings.filter((r) => r.status === st).length;
+  const parts = [];
+  if (count("processing")) parts.push(`${count("processing")} processing`);
+  if (count("queued")) parts.push(`${count("queued")} queued`);
+  if (count("done")) parts.push(`${count("done")} done`);
+  if (count("failed")) parts.push(`${count("failed")} failed`);
+  return `Recordings: ${parts.join(", ") || "none"}.`;
+}

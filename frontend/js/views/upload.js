@@ -1,0 +1,186 @@
+// The upload panel: drag-and-drop (or choose) one file per recording, or a
+// thigh + shank pair; role, motion, leg side and method per recording; the
+// server's error is shown next to the file it concerns.
+import { api } from "../api.js";
+import { h, mount } from "../dom.js";
+import { bytes, cleanMessage, guessFromFilename, METHOD_LABELS, referenceTarget, ROLE_LABELS } from "../format.js";
+
+let nextItemId = 1;
+
+/** A pending upload: {files: {file} | {thigh, shank}, role, motion, side, method, reference?}. */
+export function makeItem(files, defaults) {
+  const first = files.file || files.thigh || files.shank;
+  const guess = first ? guessFromFilename(first.name) : { role: "trial", motion: "" };
+  return { key: nextItemId++, files, role: guess.role, motion: guess.motion, side: defaults.side || "right",
+    method: "fusion", reference: null, state: "pending", error: null, progressPct: 0, recordingId: null };
+}
+
+/** Split dropped files into recordings and reference (mocap) files matched by name. */
+export function planDroppedFiles(fileList, defaults) {
+  const files = [...fileList];
+  const refs = files.filter((f) => referenceTarget(f.name));
+  const data = files.filter((f) => !referenceTarget(f.name));
+  const items = data.map((f) => makeItem({ file: f }, defaults));
+  const unmatched = [];
+  for (const ref of refs) {
+    const target = referenceTarget(ref.name).toLowerCase();
+    const item = items.find((it) => it.files.file.name.toLowerCase().replace(/\.[a-z0-9]+$/, "") === target);
+    if (item) item.reference = ref; else unmatched.push(ref);
+  }
+  return { items, unmatched };
+}
+
+/** Form data for one item, as the API expects (file OR thigh + shank). */
+export function itemFormData(item, method = item.method) {
+  const form = new FormData();
+  if (item.files.file) form.append("file", item.files.file);
+  else { form.append("thigh", item.files.thigh); form.append("shank", item.files.shank); }
+  form.append("role", item.role);
+  form.append("motion", item.motion || item.role);
+  form.append("side", item.side);
+  form.append("method", method);
+  form.append("format", "auto");
+  return form;
+}
+
+function select(id, options, value, onChange) {
+  const el = h("select", { id }, Object.entries(options).map(([v, text]) =>
+    h("option", { value: v, selected: v === value }, text)));
+  el.addEventListener("change", () => onChange(el.value));
+  return el;
+}
+
+function dropzone({ id, title, hint, multiple, onFiles }) {
+  const input = h("input", { id: `${id}-input`, type: "file", multiple, class: "file-input", accept: ".csv,.txt,.bin,.mtb,.zip,.json,.parquet,*/*" });
+  input.addEventListener("change", () => { if (input.files.length) onFiles(input.files); input.value = ""; });
+  const zone = h("div", { id, class: "dropzone" },
+    h("div", { class: "dropzone-icon", "aria-hidden": "true" }, "⇪"),
+    h("p", { class: "dropzone-title" }, title),
+    h("p", { class: "hint" }, hint),
+    h("label", { class: "btn file-button" }, multiple ? "Choose files…" : "Choose file…", input));
+  for (const type of ["dragenter", "dragover"]) {
+    zone.addEventListener(type, (ev) => { ev.preventDefault(); zone.classList.add("dragging"); });
+  }
+  for (const type of ["dragleave", "drop"]) {
+    zone.addEventListener(type, (ev) => { ev.preventDefault(); zone.classList.remove("dragging"); });
+  }
+  zone.addEventListener("drop", (ev) => { if (ev.dataTransfer && ev.dataTransfer.files.length) onFiles(ev.dataTransfer.files); });
+  return zone;
+}
+
+/**
+ * Build the upload panel for a session. `onUploaded(item, response)` is called
+ * after each accepted upload (202).
+ */
+export function uploadPanel(session, { onUploaded, toast }) {
+  const defaults = { side: session.side || "right" };
+  const state = { mode: "single", items: [], pair: { thigh: null, shank: null }, notice: "" };
+  const itemsSlot = h("div", { class: "upload-items", "aria-live": "polite" });
+  const zoneSlot = h("div", { class: "zone-slot" });
+  const uploadButton = h("button", { type: "button", class: "btn btn-primary", id: "upload-all", disabled: true }, "Upload");
+
+  function renderZones() {
+    if (state.mode === "single") {
+      mount(zoneSlot, dropzone({ id: "drop-single", multiple: true, title: "Drop recording files here",
+        hint: "One file per recording with both sensors (e.g. still.csv, aa.csv, walking.csv). A matching walking_truth.csv is attached as the reference angle.",
+        onFiles: (files) => {
+          const { items, unmatched } = planDroppedFiles(files, defaults);
+          state.items.push(...items);
+          state.notice = unmatched.length ? `No recording matches ${unmatched.map((f) => f.name).join(", ")}; add reference files on the recording's page.` : "";
+          render();
+        } }));
+    } else {
+      const slot = (seg) => dropzone({ id: `drop-${seg}`, multiple: false,
+        title: state.pair[seg] ? `${seg === "thigh" ? "Thigh" : "Shank"}: ${state.pair[seg].name}` : `Drop the ${seg} sensor file`,
+        hint: state.pair[seg] ? bytes(state.pair[seg].size) : `The file recorded by the ${seg} IMU.`,
+        onFiles: (files) => {
+          state.pair[seg] = files[0];
+          if (state.pair.thigh && state.pair.shank) {
+            state.items.push(makeItem({ thigh: state.pair.thigh, shank: state.pair.shank }, defaults));
+            state.pair = { thigh: null, shank: null };
+          }
+          render();
+        } });
+      mount(zoneSlot, h("div", { class: "pair-zones" }, slot("thigh"), slot("shank")));
+    }
+  }
+
+  function itemRow(item) {
+    const names = item.files.file ? item.files.file.name : `${item.files.thigh.name} + ${item.files.shank.name}`;
+    const size = item.files.file ? item.files.file.size : item.files.thigh.size + item.files.shank.size;
+    const base = `item-${item.key}`;
+    const fileLine = h("div", { class: "item-file" }, h("span", { class: "file-name" }, names), h("span", { class: "muted" }, ` ${bytes(size)}`),
+      item.reference ? h("span", { class: "chip" }, "+ reference ", item.reference.name) : null);
+    if (item.state === "done" || item.state === "uploading") {
+      return h("li", { class: `upload-item compact state-${item.state}`, "data-file": names }, fileLine,
+        h("div", { class: "item-status", id: `${base}-status` }, item.state === "done"
+          ? h("span", { class: "badge badge-done" }, "✓ Uploaded as recording #", String(item.recordingId), ` · ${ROLE_LABELS[item.role]}`)
+          : h("span", { class: "badge badge-processing" }, "⇪ Uploading ", `${Math.round(item.progressPct)} %`)));
+    }
+    const labelled = (label, control) => h("div", { class: "item-field" }, h("label", { for: control.id }, label), control);
+    const motion = h("input", { id: `${base}-motion`, value: item.motion, placeholder: "walking", size: 10 });
+    motion.addEventListener("input", () => { item.motion = motion.value.trim(); });
+    return h("li", { class: `upload-item state-${item.state}`, "data-file": names, "aria-describedby": `${base}-status` },
+      fileLine,
+      h("div", { class: "item-fields" },
+        labelled("Role", select(`${base}-role`, ROLE_LABELS, item.role, (v) => { item.role = v; })),
+        labelled("Motion", motion),
+        labelled("Leg", select(`${base}-side`, { right: "Right", left: "Left" }, item.side, (v) => { item.side = v; })),
+        labelled("Method", select(`${base}-method`, { ...METHOD_LABELS, both: "Both (to compare)" }, item.method, (v) => { item.method = v; })),
+        h("button", { type: "button", class: "btn btn-small btn-ghost item-remove", "aria-label": `Remove ${names}`,
+          onclick: () => { state.items = state.items.filter((x) => x !== item); render(); } }, "✕ Remove")),
+      h("div", { class: "item-status", id: `${base}-status` },
+        item.state === "error" ? h("p", { class: "form-error file-error", role: "alert" }, "⚠ ", names, ": ", item.error) : null));
+  }
+
+  function render() {
+    renderZones();
+    const pending = state.items.filter((it) => it.state === "pending" || it.state === "error");
+    uploadButton.disabled = pending.length === 0;
+    uploadButton.textContent = pending.length > 1 ? `Upload ${pending.length} recordings` : "Upload";
+    const finished = state.items.filter((it) => it.state === "done");
+    mount(itemsSlot,
+      state.notice ? h("p", { class: "hint" }, state.notice) : null,
+      state.items.length ? h("ul", { class: "upload-list" }, state.items.map(itemRow)) : null,
+      finished.length ? h("button", { type: "button", class: "btn btn-small btn-ghost", id: "clear-finished",
+        onclick: () => { state.items = state.items.filter((it) => it.state !== "done"); render(); } }, `Clear ${finished.length} uploaded`) : null);
+  }
+
+  async function uploadAll() {
+    uploadButton.disabled = true;
+    for (const item of state.items.filter((it) => it.state === "pending" || it.state === "error")) {
+      item.state = "uploading"; item.error = null; render();
+      try {
+        // "both" uploads the same files twice, once per method, so the two can be compared.
+        const methods = item.method === "both" ? ["fusion", "paper"] : [item.method];
+        const ids = [];
+        for (const [k, method] of methods.entries()) {
+          const response = await api.uploadRecording(session.id, itemFormData(item, method),
+            (f) => { item.progressPct = (100 * (k + f)) / methods.length; render(); });
+          ids.push(response.id);
+          onUploaded && onUploaded(item, response);
+        }
+        item.state = "done"; item.recordingId = ids.join(" and #");
+      } catch (e) {
+        item.state = "error"; item.error = cleanMessage(e.message);
+      }
+      render();
+    }
+  }
+  uploadButton.addEventListener("click", uploadAll);
+
+  const modeName = `upload-mode-${session.id}`;
+  const modeRadio = (value, label) => {
+    const input = h("input", { type: "radio", name: modeName, id: `${modeName}-${value}`, value, checked: state.mode === value });
+    input.addEventListener("change", () => { state.mode = value; render(); });
+    return h("label", { class: "radio", for: `${modeName}-${value}` }, input, " ", label);
+  };
+  render();
+  return h("section", { class: "card", "aria-labelledby": "upload-title", id: "upload" },
+    h("h2", { id: "upload-title" }, "Add recordings"),
+    h("fieldset", { class: "segmented" }, h("legend", {}, "Files"),
+      modeRadio("single", "One file per recording"), modeRadio("pair", "Thigh + shank pair")),
+    zoneSlot, itemsSlot,
+    h("div", { class: "form-actions" }, uploadButton,
+      h("p", { class: "hint" }, "Upload a still and an AA recording first: trials then use the session's calibration.")));
+}

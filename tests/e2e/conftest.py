@@ -1,0 +1,140 @@
+"""Browser-test fixtures: a real kneetrack server on a free loopback port (tmp
+data dir, SQLite) and headless Debian Chromium driven by Playwright.
+
+Everything skips with a clear reason when Chromium, Playwright or the service
+is absent on this machine."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+SCREENSHOTS = REPO / "docs" / "screenshots"
+VIEWPORT = {"width": 1366, "height": 768}
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync", "--no-first-run"]
+SAMPLE_NAMES = ("still", "aa", "walking")
+
+
+def chromium_path() -> str | None:
+    for cand in ("/usr/bin/chromium", shutil.which("chromium"), shutil.which("chromium-browser")):
+        if cand and Path(cand).exists():
+            return cand
+    return None
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="session")
+def browser():
+    exe = chromium_path()
+    if exe is None:
+        pytest.skip("Debian's chromium is not installed (apt-get install chromium); .ci/run installs it")
+    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright for Python is not installed")
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+class LiveServer:
+    """uvicorn serving ``create_app(settings)`` in a thread."""
+
+    def __init__(self, data_dir: Path):
+        app_mod = pytest.importorskip("kneetrack.service.app", reason="the kneetrack service is not in this checkout")
+        settings_mod = pytest.importorskip("kneetrack.service.settings")
+        import uvicorn
+
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        settings = settings_mod.Settings(data_dir=data_dir, workers=2)
+        config = uvicorn.Config(app_mod.create_app(settings), host="127.0.0.1", port=self.port,
+                                log_level="warning")
+        self.server = uvicorn.Server(config)
+        self.thread = threading.Thread(target=self.server.run, daemon=True)
+
+    def start(self) -> "LiveServer":
+        self.thread.start()
+        deadline = time.monotonic() + 30
+        while not self.server.started:
+            if not self.thread.is_alive() or time.monotonic() > deadline:
+                raise RuntimeError("the kneetrack server did not start within 30 s")
+            time.sleep(0.05)
+        return self
+
+    def stop(self) -> None:
+        self.server.should_exit = True
+        self.thread.join(timeout=15)
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory):
+    srv = LiveServer(tmp_path_factory.mktemp("kneetrack-data")).start()
+    yield srv
+    srv.stop()
+
+
+def _complete(d: Path) -> bool:
+    return all((d / f"{n}.csv").is_file() for n in SAMPLE_NAMES)
+
+
+@pytest.fixture(scope="session")
+def sample_dir(tmp_path_factory) -> Path:
+    """still/aa/walking (+ walking_truth.csv) native CSVs: the repo's sample session,
+    else simulated now with kneetrack.simulate."""
+    for cand in (os.environ.get("KNEETRACK_E2E_SAMPLES"), REPO / "sample_sessions" / "athlete-01"):
+        if cand and _complete(Path(cand)):
+            return Path(cand)
+    sim = pytest.importorskip("kneetrack.simulate", reason="neither sample_sessions/athlete-01 nor kneetrack.simulate exists")
+    if not hasattr(sim, "simulate_trial"):
+        pytest.skip("kneetrack.simulate.simulate_trial is not available yet")
+    from kneetrack.io.native_csv import write_angle_csv, write_native_csv
+
+    out = tmp_path_factory.mktemp("samples")
+    athlete = sim.random_athlete(1, side="right") if hasattr(sim, "random_athlete") else None
+    for motion, dur in (("still", 12.0), ("aa", 22.0), ("walking", 25.0)):
+        trial = sim.simulate_trial(motion, dur, sampling_rate_hz=200.0, athlete=athlete, seed=3)
+        write_native_csv(trial.recording, out / f"{motion}.csv")
+        if motion == "walking":
+            write_angle_csv(trial.recording.t_s, trial.knee_flexion_deg, out / "walking_truth.csv")
+    return out
+
+
+class PageErrors(list):
+    """JavaScript errors seen by a page (uncaught exceptions and console.error)."""
+
+
+@pytest.fixture
+def page(browser):
+    context = browser.new_context(viewport=VIEWPORT, accept_downloads=True)
+    pg = context.new_page()
+    errors = PageErrors()
+    pg.on("pageerror", lambda exc: errors.append(f"uncaught: {exc}"))
+    # HTTP errors the test provokes on purpose are logged by Chromium as "Failed to load
+    # resource"; those are not script errors.
+    pg.on("console", lambda msg: errors.append(f"console.error: {msg.text}")
+          if msg.type == "error" and not msg.text.startswith("Failed to load resource") else None)
+    pg.js_errors = errors
+    yield pg
+    context.close()
+
+
+def screenshot(page, name: str, full_page: bool = False) -> Path:
+    """Save docs/screenshots/<name>.png (the README shows them)."""
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    path = SCREENSHOTS / f"{name}.png"
+    page.evaluate("() => { window.scrollTo(0, 0); const t = document.getElementById('toast'); if (t) t.hidden = true; }")
+    page.wait_for_timeout(150)
+    page.screenshot(path=str(path), full_page=full_page)
+    return path
