@@ -1,0 +1,393 @@
+"""Put a thigh and a shank :class:`SensorStream` on one time base.
+
+1. Clock: if both streams carry the same kind of device clock and it is shared
+   (Awinda PacketCounter/SampleTimeFine, synced DOT SampleTimeFine, synced NilsPod
+   counters, one file), their time stamps are used as they are; a cross-correlation
+   check of the gyroscope norms is still reported. Otherwise the start offset is
+   estimated from the cross-correlation of the two gyroscope norms (thigh and shank
+   move together), and on long recordings a clock drift is estimated from two windows.
+2. Overlap: only the time covered by both sensors is kept (the rest is reported).
+3. Gaps: gaps up to ``max_gap_s`` are linearly interpolated; a longer gap is refused
+   (``on_long_gap="error"``) or the longest stretch without long gaps is kept
+   (``on_long_gap="longest"``).
+4. Resampling: both streams are linearly interpolated onto one uniform grid
+   (default: the higher of the two nominal rates; an anti-alias low-pass is applied
+   first to a stream that is downsampled).
+
+Everything done is recorded in a JSON-safe report."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from kneetrack.errors import FormatError, InputError
+from kneetrack.io.stream import SensorStream
+
+DEFAULT_MAX_GAP_S = 0.1
+_XCORR_RATE_HZ = 50.0
+_MIN_MOTION_RAD_S = 0.15  # std of |gyr| below this: too little motion to correlate
+_MIN_XCORR_R = 0.35
+
+
+@dataclass(frozen=True)
+class SyncedPair:
+    """Both sensors on one uniform grid; ``t_s`` starts at 0 at the first common sample."""
+
+    t_s: np.ndarray
+    thigh_acc_m_s2: np.ndarray
+    thigh_gyr_rad_s: np.ndarray
+    shank_acc_m_s2: np.ndarray
+    shank_gyr_rad_s: np.ndarray
+    report: dict
+
+
+def _clock_family(s: SensorStream) -> str:
+    kind = str(s.meta.get("clock", {}).get("kind"))
+    return {"xsens_stf": "xsens", "xsens_counter": "xsens"}.get(kind, kind)
+
+
+def clocks_shared(thigh: SensorStream, shank: SensorStream) -> tuple[bool, str]:
+    """Whether the two device clocks can be compared directly, and why (not)."""
+    ct, cs = thigh.meta.get("clock", {}), shank.meta.get("clock", {})
+    if thigh.meta.get("source") == shank.meta.get("source") and thigh.meta.get("source"):
+        return True, "both sensors come from one file"
+    if _clock_family(thigh) != _clock_family(shank):
+        return False, f"different clocks ({ct.get('kind')} vs {cs.get('kind')})"
+    if ct.get("kind") != cs.get("kind"):
+        return False, f"different time columns ({ct.get('kind')} vs {cs.get('kind')})"
+    if not (ct.get("shared") and cs.get("shared")):
+        return False, f"{ct.get('kind')} clocks of separately recorded sensors are not synchronised"
+    overlap = min(thigh.t_s[-1], shank.t_s[-1]) - max(thigh.t_s[0], shank.t_s[0])
+    shorter = min(thigh.t_s[-1] - thigh.t_s[0], shank.t_s[-1] - shank.t_s[0])
+    if overlap < 0.5 * shorter:
+        return False, (
+            f"the {ct.get('kind')} time stamps overlap for only {max(overlap, 0):.2f} s of {shorter:.2f} s, "
+            "so the sensors were not recorded together on one clock"
+        )
+    return True, f"shared {ct.get('kind')} device clock"
+
+
+# ------------------------------------------------------------------ cross-correlation
+def xcorr_offset(
+    ref_t: np.ndarray, ref_sig: np.ndarray, other_t: np.ndarray, other_sig: np.ndarray,
+    *, max_lag_s: float | None = None, min_overlap_frac: float = 0.5, rate: float = _XCORR_RATE_HZ,
+) -> dict:
+    """Offset (s) to add to ``other_t`` so that 1-D signal ``other_sig`` best matches ``ref_sig``.
+
+    Normalised cross-correlation on a uniform grid at ``rate``; returns ``{"offset_s", "r", "ok", "reason"}``.
+    """
+    a_t = ref_t[0] + np.arange(int((ref_t[-1] - ref_t[0]) * rate) + 1) / rate
+    b_t = other_t[0] + np.arange(int((other_t[-1] - other_t[0]) * rate) + 1) / rate
+    a = np.interp(a_t, ref_t, ref_sig)
+    b = np.interp(b_t, other_t, other_sig)
+    out = {"offset_s": 0.0, "r": 0.0, "ok": False, "reason": ""}
+    if len(a) < 10 or len(b) < 10:
+        out["reason"] = "recordings too short to correlate"
+        return out
+    a0, b0 = a - a.mean(), b - b.mean()
+    cc = signal.correlate(a0, b0, mode="full", method="fft")
+    lags = np.arange(-(len(b) - 1), len(a))  # lag k: a[i] ~ b[i - k]
+    overlap = np.minimum(len(a), len(b) + lags) - np.maximum(0, lags)
+    valid = overlap >= min_overlap_frac * min(len(a), len(b))
+    if max_lag_s is not None:
+        valid &= np.abs(lags / rate + (a_t[0] - b_t[0])) <= max_lag_s + 1e-9
+    if not valid.any():
+        out["reason"] = "no lag leaves enough overlap"
+        return out
+    score = np.where(valid, cc / np.maximum(overlap, 1), -np.inf)
+    k = int(np.argmax(score))
+    frac = 0.0
+    if 0 < k < len(score) - 1 and np.isfinite(score[k - 1]) and np.isfinite(score[k + 1]):
+        y0, y1, y2 = score[k - 1], score[k], score[k + 1]
+        den = y0 - 2 * y1 + y2
+        frac = float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5)) if den < 0 else 0.0
+    lag = int(lags[k])
+    i0, i1 = max(0, lag), min(len(a), len(b) + lag)
+    seg_a, seg_b = a[i0:i1], b[i0 - lag : i1 - lag]
+    r = float(np.corrcoef(seg_a, seg_b)[0, 1]) if i1 - i0 > 2 and seg_a.std() > 0 and seg_b.std() > 0 else 0.0
+    # a[i] at time a_t[0] + i/rate matches b[i - lag] at time b_t[0] + (i - lag)/rate
+    offset = (a_t[0] - b_t[0]) + (lag + frac) / rate
+    ok = r >= _MIN_XCORR_R
+    out.update(offset_s=float(offset), r=r, ok=ok, reason="" if ok else f"weak correlation (r = {r:.2f} < {_MIN_XCORR_R})")
+    return out
+
+
+def _perp_norm(gyr: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(np.cross(gyr, axis), axis=1)
+
+
+def _dominant_axis(gyr: np.ndarray) -> np.ndarray:
+    _, vecs = np.linalg.eigh(gyr.T @ gyr)
+    return vecs[:, -1]
+
+
+def estimate_offset(
+    ref_t: np.ndarray, ref_gyr: np.ndarray, other_t: np.ndarray, other_gyr: np.ndarray,
+    *, max_lag_s: float | None = None,
+) -> dict:
+    """Coarse offset (s) to add to ``other_t``: cross-correlation of the angular-rate parts perpendicular
+    to each sensor's dominant rotation axis (equal for a hinge joint), falling back to the gyroscope norms.
+
+    Returns ``{"offset_s", "r", "ok", "reason", "signal", "motion_rad_s"}``.
+    """
+    na, nb = np.linalg.norm(ref_gyr, axis=1), np.linalg.norm(other_gyr, axis=1)
+    motion = float(min(np.std(na), np.std(nb)))
+    if motion < _MIN_MOTION_RAD_S:
+        return {"offset_s": 0.0, "r": 0.0, "ok": False, "signal": None, "motion_rad_s": motion, "reason": (
+            f"too little motion to correlate (std of |gyr| {motion:.3f} rad/s < {_MIN_MOTION_RAD_S}); "
+            "record a few seconds of movement (e.g. walking or knee bends) in both files")}
+    perp = xcorr_offset(ref_t, _perp_norm(ref_gyr, _dominant_axis(ref_gyr)), other_t,
+                        _perp_norm(other_gyr, _dominant_axis(other_gyr)), max_lag_s=max_lag_s)
+    norm = xcorr_offset(ref_t, na, other_t, nb, max_lag_s=max_lag_s)
+    best = perp if perp["ok"] and perp["r"] >= norm["r"] - 0.15 else norm
+    best = dict(best, signal="perpendicular_rate" if best is perp else "gyro_norm", motion_rad_s=motion)
+    return best
+
+
+def _sph(p: np.ndarray) -> np.ndarray:
+    return np.array([np.cos(p[0]) * np.cos(p[1]), np.cos(p[0]) * np.sin(p[1]), np.sin(p[0])])
+
+
+def fit_hinge_axes(gyr_a: np.ndarray, gyr_b: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Joint axes j_a, j_b (sensor frames) with |gyr_a x j_a| = |gyr_b x j_b| (hinge constraint, Seel 2012).
+
+    Returns the axes and the rms residual (rad/s).
+    """
+    from scipy.optimize import least_squares
+
+    step = max(1, len(gyr_a) // 3000)
+    ga, gb = gyr_a[::step], gyr_b[::step]
+
+    def residual(p):
+        return _perp_norm(ga, _sph(p[:2])) - _perp_norm(gb, _sph(p[2:]))
+
+    j1, j2 = _dominant_axis(ga), _dominant_axis(gb)
+    x0 = np.r_[np.arcsin(np.clip(j1[2], -1, 1)), np.arctan2(j1[1], j1[0]),
+               np.arcsin(np.clip(j2[2], -1, 1)), np.arctan2(j2[1], j2[0])]
+    sol = least_squares(residual, x0, max_nfev=200)
+    return _sph(sol.x[:2]), _sph(sol.x[2:]), float(np.sqrt(np.mean(sol.fun**2)))
+
+
+def refine_offset(ref_t, ref_gyr, other_t, other_gyr, coarse_offset_s: float, *, search_s: float = 0.3) -> dict:
+    """Refine an offset with the hinge constraint: the joint axes are fitted at the current offset, then
+    the perpendicular angular rates are correlated again within +-``search_s`` (twice)."""
+    rate = float(min(100.0, 1.0 / np.median(np.diff(ref_t))))
+    offset = coarse_offset_s
+    out = {"offset_s": offset, "r": 0.0, "ok": False, "axis_fit_rms_rad_s": None, "reason": ""}
+    for _ in range(2):
+        lo = max(ref_t[0], other_t[0] + offset)
+        hi = min(ref_t[-1], other_t[-1] + offset)
+        if hi - lo < 4.0:
+            out["reason"] = "less than 4 s of overlap"
+            return out
+        grid = lo + np.arange(int((hi - lo) * rate)) / rate
+        ga = np.column_stack([np.interp(grid, ref_t, ref_gyr[:, j]) for j in range(3)])
+        gb = np.column_stack([np.interp(grid, other_t + offset, other_gyr[:, j]) for j in range(3)])
+        ja, jb, rms = fit_hinge_axes(ga, gb)
+        est = xcorr_offset(ref_t, _perp_norm(ref_gyr, ja), other_t + offset, _perp_norm(other_gyr, jb),
+                           max_lag_s=search_s, min_overlap_frac=0.7, rate=rate)
+        if not est["ok"]:
+            out["reason"] = est["reason"]
+            return out
+        offset = offset + est["offset_s"]
+        out.update(offset_s=float(offset), r=est["r"], ok=True, axis_fit_rms_rad_s=rms)
+        search_s = min(search_s, 0.1)
+    return out
+
+
+def _estimate_drift(thigh: SensorStream, shank: SensorStream, offset_s: float) -> dict | None:
+    """Clock drift from the offsets in the first and last 40 % of the overlap (only for > 60 s)."""
+    t0 = max(thigh.t_s[0], shank.t_s[0] + offset_s)
+    t1 = min(thigh.t_s[-1], shank.t_s[-1] + offset_s)
+    if t1 - t0 < 60.0:
+        return None
+    res = []
+    for w0, w1 in ((t0, t0 + 0.4 * (t1 - t0)), (t1 - 0.4 * (t1 - t0), t1)):
+        mt = (thigh.t_s >= w0) & (thigh.t_s <= w1)
+        ms = (shank.t_s + offset_s >= w0 - 2) & (shank.t_s + offset_s <= w1 + 2)
+        e = refine_offset(thigh.t_s[mt], thigh.gyr_rad_s[mt], shank.t_s[ms] + offset_s, shank.gyr_rad_s[ms], 0.0,
+                          search_s=0.2)
+        res.append((0.5 * (w0 + w1), e))
+    (c1, e1), (c2, e2) = res
+    if not (e1["ok"] and e2["ok"]):
+        return {"drift_ppm": 0.0, "applied": False, "reason": "windows did not correlate well enough"}
+    drift = (e2["offset_s"] - e1["offset_s"]) / (c2 - c1)
+    applied = abs(drift) > 20e-6 and abs(drift) < 2e-3
+    return {"drift_ppm": float(drift * 1e6), "applied": bool(applied), "t_ref_s": float(c1),
+            "offset_at_ref_s": float(e1["offset_s"]), "window_r": [e1["r"], e2["r"]]}
+
+
+# ------------------------------------------------------------------ gaps and resampling
+def _long_gaps(t: np.ndarray, max_gap_s: float) -> list[tuple[float, float]]:
+    dt = np.diff(t)
+    idx = np.flatnonzero(dt > max_gap_s)
+    return [(float(t[i]), float(t[i + 1])) for i in idx]
+
+
+def _longest_free_interval(t0: float, t1: float, gaps: list[tuple[float, float]]) -> tuple[float, float]:
+    edges = [t0]
+    for g0, g1 in sorted(gaps):
+        edges += [g0, g1]
+    edges.append(t1)
+    pieces = [(edges[i], edges[i + 1]) for i in range(0, len(edges), 2)]
+    return max(pieces, key=lambda p: p[1] - p[0])
+
+
+def _resample(t: np.ndarray, x: np.ndarray, grid: np.ndarray, native_rate: float, rate: float) -> np.ndarray:
+    x = np.asarray(x, dtype=np.float64)
+    anti_alias = rate < 0.95 * native_rate
+    if anti_alias and len(x) > 30:
+        b, a = signal.butter(4, 0.45 * rate / (0.5 * native_rate))
+        x = signal.filtfilt(b, a, x, axis=0)
+    return np.column_stack([np.interp(grid, t, x[:, j]) for j in range(x.shape[1])])
+
+
+def _interpolated_gaps(s: SensorStream, t_map: np.ndarray, lo: float, hi: float, max_gap_s: float) -> list[dict]:
+    period = 1.0 / s.sampling_rate_hz
+    dt = np.diff(t_map)
+    idx = np.flatnonzero((dt > 1.5 * period) & (dt <= max_gap_s) & (t_map[:-1] >= lo) & (t_map[1:] <= hi))
+    return [{"t_s": float(t_map[i] - lo), "duration_s": float(dt[i])} for i in idx[:50]]
+
+
+# ------------------------------------------------------------------ the whole pipeline
+def synchronise(
+    thigh: SensorStream,
+    shank: SensorStream,
+    *,
+    rate_hz: float | None = None,
+    mode: str = "auto",
+    max_gap_s: float = DEFAULT_MAX_GAP_S,
+    on_long_gap: str = "error",
+    max_offset_s: float | None = None,
+) -> SyncedPair:
+    """Synchronise and resample a thigh and a shank stream (see the module docstring).
+
+    ``mode``: "auto" (device clock if shared, else correlation), "clock" (trust the time stamps),
+    "xcorr" (always estimate the offset), "start" (align the first samples).
+    """
+    if mode not in ("auto", "clock", "xcorr", "start"):
+        raise InputError(f"sync mode must be auto, clock, xcorr or start, got {mode!r}.")
+    if on_long_gap not in ("error", "longest"):
+        raise InputError(f"on_long_gap must be 'error' or 'longest', got {on_long_gap!r}.")
+    if rate_hz is not None and not (0 < float(rate_hz) <= 10000):
+        raise InputError(f"the output rate must be a positive number of Hz (got {rate_hz}).")
+    warnings: list[str] = []
+    shared, why = clocks_shared(thigh, shank)
+    sync: dict = {"clock_shared": shared, "clock_reason": why}
+    offset, drift = 0.0, None
+    if mode == "clock" or (mode == "auto" and shared):
+        sync["method"] = "device_clock"
+        check = refine_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s, shank.gyr_rad_s, 0.0, search_s=0.5)
+        sync["check_residual_lag_s"] = round(check["offset_s"], 4) if check["ok"] else None
+        sync["check_r"] = round(check["r"], 3)
+        if check["ok"] and abs(check["offset_s"]) > 0.1 and check["r"] > 0.7:
+            warnings.append(
+                f"the hinge-constraint check matches best with the shank shifted by {check['offset_s']:+.3f} s although "
+                "the clocks are shared; check that the two files come from the same recording"
+            )
+    elif mode == "start":
+        offset = float(thigh.t_s[0] - shank.t_s[0])
+        sync["method"] = "aligned_starts"
+        warnings.append("the two files were aligned at their first samples (no clock or correlation used)")
+    else:
+        base = float(thigh.t_s[0] - shank.t_s[0])
+        coarse = estimate_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s + base, shank.gyr_rad_s, max_lag_s=max_offset_s)
+        sync.update(method="xcorr", coarse_signal=coarse["signal"], coarse_offset_s=None, coarse_r=round(coarse["r"], 3),
+                    motion_rad_s=round(coarse["motion_rad_s"], 3))
+        if coarse["ok"]:
+            offset = base + coarse["offset_s"]
+            sync["coarse_offset_s"] = offset
+            fine = refine_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s, shank.gyr_rad_s, offset)
+            if fine["ok"]:
+                offset = fine["offset_s"]
+                sync.update(method="xcorr+hinge_refinement", refined_r=round(fine["r"], 3),
+                            axis_fit_rms_rad_s=fine["axis_fit_rms_rad_s"])
+            else:
+                warnings.append(
+                    "the time offset comes from the gyroscope-norm correlation only (the hinge refinement failed: "
+                    f"{fine.get('reason', 'too little non-sagittal motion')}); it may be off by up to ~0.2 s"
+                )
+            drift = _estimate_drift(thigh, shank, offset)
+        else:
+            offset = base
+            sync["method"] = "aligned_starts"
+            warnings.append(
+                f"could not estimate the time offset between the files ({coarse['reason']}); they were aligned at "
+                "their first samples, which is only right if both sensors started recording at the same moment"
+            )
+    shank_t = shank.t_s + offset
+    if drift and drift.get("applied"):
+        shank_t = shank.t_s + offset + (drift["drift_ppm"] * 1e-6) * (shank.t_s + offset - drift["t_ref_s"])
+    sync["offset_s"] = float(offset)
+    sync["drift"] = drift
+    return _assemble(thigh, shank, shank_t, rate_hz, max_gap_s, on_long_gap, sync, warnings)
+
+
+def _assemble(thigh, shank, shank_t, rate_hz, max_gap_s, on_long_gap, sync, warnings) -> SyncedPair:
+    lo = max(thigh.t_s[0], shank_t[0])
+    hi = min(thigh.t_s[-1], shank_t[-1])
+    if hi - lo <= 0:
+        raise FormatError(
+            f"the thigh file ({thigh.source}) and the shank file ({shank.source}) do not overlap in time after "
+            f"synchronisation ({sync.get('method')}); were they recorded in the same session?",
+            source=None,
+        )
+    long_gaps = {"thigh": _long_gaps(thigh.t_s, max_gap_s), "shank": _long_gaps(shank_t, max_gap_s)}
+    inside = {k: [(g0, g1) for g0, g1 in v if g1 > lo and g0 < hi] for k, v in long_gaps.items()}
+    gap_report: dict = {"max_interpolated_s": max_gap_s, "long_gaps": [], "action": None}
+    if inside["thigh"] or inside["shank"]:
+        seg, (g0, g1) = next((k, v[0]) for k, v in inside.items() if v)
+        src = (thigh if seg == "thigh" else shank).source
+        gap_report["long_gaps"] = [
+            {"segment": k, "t_s": float(g0 - lo), "duration_s": float(g1 - g0)} for k, v in inside.items() for g0, g1 in v
+        ][:50]
+        if on_long_gap == "error":
+            raise FormatError(
+                f"the {seg} data has a gap of {g1 - g0:.3f} s at t = {g0 - lo:.2f} s (longer than the {max_gap_s:g} s "
+                "that may be interpolated). Pass --on-long-gap longest to keep the longest stretch without such "
+                "gaps, raise --max-gap, or cut the file at the gap.",
+                source=src,
+            )
+        new_lo, new_hi = _longest_free_interval(lo, hi, inside["thigh"] + inside["shank"])
+        gap_report["action"] = f"kept the longest stretch without long gaps, {new_lo - lo:.2f}..{new_hi - lo:.2f} s"
+        warnings.append(f"{len(gap_report['long_gaps'])} long gap(s); {gap_report['action']}")
+        lo, hi = new_lo, new_hi
+        if hi - lo <= 0:
+            raise FormatError("no stretch of data without long gaps is left.", source=thigh.source)
+    rate = float(rate_hz) if rate_hz else max(thigh.sampling_rate_hz, shank.sampling_rate_hz)
+    n = int(np.floor((hi - lo) * rate + 1e-6)) + 1
+    if n < 2:
+        raise FormatError(
+            f"the thigh and shank data overlap for only {hi - lo:.3f} s; a recording needs at least 2 samples.",
+            source=thigh.source,
+        )
+    grid = lo + np.arange(n) / rate
+    out = {
+        "thigh_acc_m_s2": _resample(thigh.t_s, thigh.acc_m_s2, grid, thigh.sampling_rate_hz, rate),
+        "thigh_gyr_rad_s": _resample(thigh.t_s, thigh.gyr_rad_s, grid, thigh.sampling_rate_hz, rate),
+        "shank_acc_m_s2": _resample(shank_t, shank.acc_m_s2, grid, shank.sampling_rate_hz, rate),
+        "shank_gyr_rad_s": _resample(shank_t, shank.gyr_rad_s, grid, shank.sampling_rate_hz, rate),
+    }
+    gap_report["interpolated"] = {
+        "thigh": _interpolated_gaps(thigh, thigh.t_s, lo, hi, max_gap_s),
+        "shank": _interpolated_gaps(shank, shank_t, lo, hi, max_gap_s),
+    }
+    report = {
+        "sync": sync,
+        "gaps": gap_report,
+        "trimmed_s": {
+            "thigh_start": float(lo - thigh.t_s[0]), "thigh_end": float(thigh.t_s[-1] - hi),
+            "shank_start": float(lo - shank_t[0]), "shank_end": float(shank_t[-1] - hi),
+        },
+        "resampling": {
+            "rate_hz": rate, "method": "linear interpolation",
+            "anti_alias_lowpass": [k for k, s in (("thigh", thigh), ("shank", shank)) if rate < 0.95 * s.sampling_rate_hz],
+            "native_rates_hz": {"thigh": thigh.sampling_rate_hz, "shank": shank.sampling_rate_hz},
+        },
+        "t0_device_s": float(lo),
+        "warnings": warnings,
+    }
+    return SyncedPair(grid - lo, report=report, **out)
