@@ -30,6 +30,7 @@ class FusionParams:
     impact_threshold_m_s2: float = 3.0 * GRAVITY_M_S2  # |acc| above: impact
     free_fall_threshold_m_s2: float = 0.3 * GRAVITY_M_S2  # |acc| below: flight / free fall
     min_axis_tilt_sin: float = 0.3  # |flexion axis x vertical| below: angle ill-defined
+    initial_bias_sigma_deg_s: float = 0.2  # confidence in the calibration's gyro bias
 
 
 class _SegmentInclination:
@@ -40,16 +41,22 @@ class _SegmentInclination:
     Returns the world vertical in segment coordinates, (n, 3).
     """
 
-    def __init__(self, R_seg_sensor: np.ndarray, sampling_rate_hz: float, params: FusionParams):
+    def __init__(self, R_seg_sensor: np.ndarray, sampling_rate_hz: float, params: FusionParams,
+                 gyr_bias_rad_s: np.ndarray | None = None):
         self.R_seg_sensor = np.asarray(R_seg_sensor, float)
         self.vqf = VQF(1.0 / sampling_rate_hz, tauAcc=params.tau_acc_s, magDistRejectionEnabled=False)
         self.R_pre: np.ndarray | None = None
+        self.gyr_bias_rad_s = None if gyr_bias_rad_s is None else np.asarray(gyr_bias_rad_s, float)
+        self.bias_sigma_deg_s = params.initial_bias_sigma_deg_s
 
     def step(self, acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray) -> np.ndarray:
         acc_seg = _rotate_rows(self.R_seg_sensor, acc_m_s2)
         gyr_seg = _rotate_rows(self.R_seg_sensor, gyr_rad_s)
         if self.R_pre is None:
             self.R_pre = rotation_aligning(acc_seg[0], Z_UP)
+            if self.gyr_bias_rad_s is not None:  # known from the still-standing calibration
+                b_in = self.R_pre @ self.R_seg_sensor @ self.gyr_bias_rad_s
+                self.vqf.setBiasEstimate(np.ascontiguousarray(b_in), self.bias_sigma_deg_s)
         R_in = self.R_pre
         out = self.vqf.updateBatch(
             np.ascontiguousarray(_rotate_rows(R_in, gyr_seg)), np.ascontiguousarray(_rotate_rows(R_in, acc_seg))
@@ -94,8 +101,10 @@ class StreamingKneeEstimator:
         self.params = params or FusionParams()
         self.calibration = calibration
         self.sampling_rate_hz = float(sampling_rate_hz)
-        self._thigh = _SegmentInclination(calibration.R_jcs_thigh, sampling_rate_hz, self.params)
-        self._shank = _SegmentInclination(calibration.R_jcs_shank, sampling_rate_hz, self.params)
+        self._thigh = _SegmentInclination(calibration.R_jcs_thigh, sampling_rate_hz, self.params,
+                                          calibration.gyr_bias_thigh_rad_s)
+        self._shank = _SegmentInclination(calibration.R_jcs_shank, sampling_rate_hz, self.params,
+                                          calibration.gyr_bias_shank_rad_s)
         self._n = 0
         self._counts = {"acc_rejected": 0, "axis_ill_defined": 0}
         self.last_flags: dict[str, np.ndarray] = {}

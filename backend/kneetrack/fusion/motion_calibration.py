@@ -161,9 +161,11 @@ def calibrate_from_motion(rec: Recording) -> Calibration:
         j2 = -j2
     standing = find_standing(rec)
     warnings: list[str] = []
+    bias1 = bias2 = None
     if standing is not None:
         m = (rec.t_s >= standing[0]) & (rec.t_s <= standing[1])
         v1, v2 = rec.thigh_acc_m_s2[m].mean(0), rec.shank_acc_m_s2[m].mean(0)
+        bias1, bias2 = rec.thigh_gyr_rad_s[m].mean(0), rec.shank_gyr_rad_s[m].mean(0)
     else:
         v1, v2 = g1.mean(0), g2.mean(0)
         warnings.append("no standing period found: the angle's zero was set to its 1st percentile "
@@ -192,7 +194,8 @@ def calibrate_from_motion(rec: Recording) -> Calibration:
         "flexion_axis_thigh_sensor": (R1[0]).tolist(),
         "flexion_axis_shank_sensor": (R2[0]).tolist(),
     }
-    return Calibration(R1, R2, side=rec.side, quality=quality, source="motion")
+    return Calibration(R1, R2, side=rec.side, quality=quality, source="motion",
+                       gyr_bias_thigh_rad_s=bias1, gyr_bias_shank_rad_s=bias2)
 
 
 def finalize_motion_angle(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> tuple[np.ndarray, list[str]]:

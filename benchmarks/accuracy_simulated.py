@@ -1,0 +1,80 @@
+"""Accuracy on the simulator: per motion RMSE and Pearson r against the true knee angle.
+
+    python benchmarks/accuracy_simulated.py [--athletes 5] [--rate 1000] [--duration 30]
+
+For each simulated athlete (seeds 101, 102, ...) it simulates still (10 s), AA (20 s) and the
+five motions, then scores three estimators: the paper's method with still+AA calibration,
+the fusion method with still+AA calibration, and the fusion method calibrated from the
+motion alone. Scores as in the paper (section 3.4): RMSE after the offset alignment (mean
+of the minima) and Pearson r over consecutive 10 s windows, averaged; plus the absolute
+RMSE (no offset removed) over the whole trial. Prints a Markdown table (the README's).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from kneetrack.calibration import calibrate
+from kneetrack.evaluation import compare, windowed
+from kneetrack.pipeline import process
+from kneetrack.simulate import random_athlete, simulate_session
+
+MOTIONS = ("walking", "jogging", "running", "squats", "jumps")
+METHODS = ("paper", "fusion", "fusion-motion")
+
+
+def score(trial, est_deg):
+    w = windowed(trial.t_s, est_deg, trial.t_s, trial.knee_flexion_deg, window_s=10.0, align_time=False)
+    whole = compare(trial.t_s, est_deg, trial.t_s, trial.knee_flexion_deg, align_time=False)
+    return (np.mean([x["rmse_offset_aligned_deg"] for x in w]), np.mean([x["pearson_r"] for x in w]),
+            whole["rmse_deg"])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--athletes", type=int, default=5)
+    ap.add_argument("--rate", type=float, default=1000.0)
+    ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--first-seed", type=int, default=101)
+    args = ap.parse_args()
+    res = {(m, k): [] for m in MOTIONS for k in METHODS}
+    t0 = time.time()
+    for i in range(args.athletes):
+        seed = args.first_seed + i
+        ath = random_athlete(seed, side="right" if i % 2 == 0 else "left")
+        durations = {m: args.duration for m in MOTIONS} | {"still": 10.0, "aa": 20.0}
+        ses = simulate_session(ath, seed=seed, durations=durations, sampling_rate_hz=args.rate)
+        cal = calibrate(ses["still"].recording, ses["aa"].recording, side=ath.side)
+        for m in MOTIONS:
+            tr = ses[m]
+            res[(m, "paper")].append(score(tr, process(tr.recording, calibration=cal, method="paper").knee_flexion_deg))
+            res[(m, "fusion")].append(score(tr, process(tr.recording, calibration=cal).knee_flexion_deg))
+            res[(m, "fusion-motion")].append(score(tr, process(tr.recording).knee_flexion_deg))
+    print(f"Simulator: {args.athletes} athletes (seeds {args.first_seed}..{args.first_seed + args.athletes - 1}, "
+          f"alternating right/left legs), {args.rate:.0f} Hz, {args.duration:.0f} s trials; "
+          f"RMSE offset-aligned and r over 10 s windows, absolute RMSE over the trial. ({time.time() - t0:.0f} s)\n")
+    head = "| motion | " + " | ".join(f"{k} RMSE° | {k} r | {k} abs° " for k in METHODS) + "|"
+    print(head)
+    print("|" + "---|" * (1 + 3 * len(METHODS)))
+    means = {k: [] for k in METHODS}
+    for m in MOTIONS:
+        cells = []
+        for k in METHODS:
+            a = np.array(res[(m, k)])
+            means[k].append(a.mean(0))
+            cells.append(f"{a[:, 0].mean():.2f} | {a[:, 1].mean():.4f} | {a[:, 2].mean():.2f}")
+        print(f"| {m} | " + " | ".join(cells) + " |")
+    cells = []
+    for k in METHODS:
+        a = np.array(means[k])
+        cells.append(f"**{a[:, 0].mean():.2f}** | **{a[:, 1].mean():.4f}** | **{a[:, 2].mean():.2f}**")
+    print("| **mean** | " + " | ".join(cells) + " |")
+    worst = {k: max(np.array(res[(m, k)])[:, 0].mean() for m in MOTIONS) for k in METHODS}
+    print("\nworst motion, offset-aligned RMSE: " + ", ".join(f"{k} {v:.2f}°" for k, v in worst.items()))
+
+
+if __name__ == "__main__":
+    main()
