@@ -10,7 +10,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from kneetrack.errors import CalibrationError, InputError
+from kneetrack.errors import CalibrationError, InputError, KneetrackError
 from kneetrack.recording import Recording
 
 GAIT_MOTIONS = ("walk", "jog", "run", "gait", "sprint", "treadmill")
@@ -109,12 +109,14 @@ def basic_summary(t_s: np.ndarray, angle_deg: np.ndarray | None, n_samples: int)
 
 
 def motion_kind(motion: str) -> str:
-    """'gait', 'repetitions' or 'auto' from the coach's motion label."""
+    """The analysis for a coach's motion label: 'gait', 'jumps', 'squats' or 'auto'."""
     label = (motion or "").lower()
     if any(k in label for k in GAIT_MOTIONS):
         return "gait"
+    if any(k in label for k in ("jump", "hop")):
+        return "jumps"
     if any(k in label for k in REPETITION_MOTIONS):
-        return "repetitions"
+        return "squats"
     return "auto"
 
 
@@ -125,7 +127,15 @@ def analyse_cycles(kind: str, t_s: np.ndarray, angle_deg: np.ndarray, rec: Recor
         from kneetrack import strides
     except ImportError:
         return {"kind": "none", "items": [], "cycle": None, "summary": None}
-    result = strides.analyse(kind, t_s, angle_deg, rec.shank_gyr_rad_s, shank_axis=shank_axis)
+    same_time_base = len(t_s) == len(rec.t_s)
+    if not same_time_base and kind == "gait":
+        kind = "auto"
+    try:
+        result = strides.analyse(kind, t_s, angle_deg, rec.shank_gyr_rad_s if same_time_base else None,
+                                 shank_acc_m_s2=rec.shank_acc_m_s2 if same_time_base else None,
+                                 shank_axis=shank_axis)
+    except KneetrackError as exc:  # the angle is still worth keeping
+        return {"kind": "none", "items": [], "cycle": None, "summary": None, "error": str(exc)}
     return json_safe(result)
 
 
