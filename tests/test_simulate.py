@@ -316,3 +316,63 @@ def test_thirty_seconds_at_1000hz_is_fast():
     t = time.perf_counter()
     simulate_trial("running", 30.0, 1000.0, seed=1)
     assert time.perf_counter() - t < 3.0
+
+
+# ----------------------------------------------------------------- CLI and sample sessions
+def test_cli_writes_trial_truth_session_and_continuous(tmp_path, capsys):
+    from kneetrack.cli import main
+    from kneetrack.io.native_csv import read_angle_csv, read_native_csv
+
+    out, truth = tmp_path / "walk.csv", tmp_path / "walk_truth.csv"
+    assert main(["simulate", "--motion", "walking", "--duration", "4", "--seed", "5", "--rate", "200",
+                 "--side", "left", "--athlete-seed", "8", "-o", str(out), "--truth", str(truth)]) == 0
+    rec = read_native_csv(out, side="left")
+    t, k = read_angle_csv(truth)
+    assert len(rec) == len(t) == 800
+    lib = simulate_trial("walking", 4.0, 200.0, athlete=random_athlete(8, side="left"), seed=5)
+    np.testing.assert_allclose(k, lib.knee_flexion_deg, atol=1e-5)
+    np.testing.assert_allclose(rec.shank_gyr_rad_s, lib.recording.shank_gyr_rad_s, rtol=1e-7, atol=1e-9)
+
+    sess = tmp_path / "sess"
+    assert main(["simulate", "--session", str(sess), "--seed", "1", "--rate", "50", "--duration", "6"]) == 0
+    for motion in MOTIONS:
+        assert (sess / f"{motion}.csv").is_file() and (sess / f"{motion}_truth.csv").is_file()
+    assert len(read_native_csv(sess / "still.csv")) == 500  # still keeps its 10 s
+    assert len(read_native_csv(sess / "running.csv")) == 300
+    import json
+    assert json.loads((sess / "athlete.json").read_text())["athlete"]["seed"] == 1
+
+    cont = tmp_path / "cont" / "all.csv"
+    cont.parent.mkdir()
+    assert main(["simulate", "--continuous", "--duration", "5", "--rate", "50", "-o", str(cont)]) == 0
+    segs = json.loads((cont.parent / "segments.json").read_text())["segments"]
+    assert [s["label"] for s in segs][:3] == ["still", "settle", "aa"]
+    assert len(read_native_csv(cont)) == round(segs[-1]["t1_s"] * 50)
+
+
+def test_cli_errors_are_one_line_messages(tmp_path, capsys):
+    from kneetrack.cli import main
+
+    assert main(["simulate", "--motion", "walking"]) == 1
+    assert "-o" in capsys.readouterr().err
+    assert main(["simulate", "--motion", "walking", "-o", str(tmp_path / "x.csv"), "--rate", "-5"]) == 1
+    assert "--rate" in capsys.readouterr().err
+
+
+def test_sample_session_is_present_small_and_regenerable():
+    from conftest import REPO
+    from kneetrack.io.native_csv import read_angle_csv, read_native_csv
+
+    folder = REPO / "sample_sessions" / "athlete-01"
+    if not folder.is_dir():
+        pytest.skip("sample_sessions/athlete-01 not generated (python scripts/make_sample_sessions.py)")
+    assert sum(f.stat().st_size for f in folder.iterdir()) < 15e6
+    assert "simulated" in (folder / "README.md").read_text().lower()
+    for motion in MOTIONS:
+        rec = read_native_csv(folder / f"{motion}.csv")
+        t, _ = read_angle_csv(folder / f"{motion}_truth.csv")
+        assert len(rec) == len(t) and rec.sampling_rate_hz == pytest.approx(500.0)
+    # the files are what the simulator produces today (regenerate them after a change)
+    still = simulate_trial("still", 10.0, 500.0, athlete=random_athlete(1), seed=1)
+    np.testing.assert_allclose(read_native_csv(folder / "still.csv").thigh_acc_m_s2,
+                               still.recording.thigh_acc_m_s2, rtol=1e-7, atol=1e-8)

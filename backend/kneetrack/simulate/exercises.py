@@ -157,9 +157,11 @@ def jumps(t_s: np.ndarray, duration_s: float, athlete: Athlete, rng: np.random.G
     plans = [_jump_plan(t0, T, athlete, rng) for t0, T in _repetition_starts(duration_s, ex.jump_period_s, rng)]
     knee = np.full_like(t_s, k0)
     heel = np.zeros_like(t_s)
-    for p in plans:
-        knee += _jump_knee(t_s, p, k0)
-        heel += _heel_rise_m(t_s, p) * ((t_s >= p["t_to"] - p["heel_up"]) & (t_s < p["t_l"] + p["heel_down"]))
+    for p in plans:  # each piece is at rest outside its window
+        w = (t_s >= p["t_cm"]) & (t_s < p["t_l"] + p["land"] + p["recover"])
+        knee[w] += _jump_knee(t_s[w], p, k0)
+        w = (t_s >= p["t_to"] - p["heel_up"]) & (t_s < p["t_l"] + p["heel_down"])
+        heel[w] += _heel_rise_m(t_s[w], p)
     _sagittal_from_knee(kin, athlete, knee)
     pos = fixed_ankle_pelvis_m(athlete, kin, heel)
     for p in plans:

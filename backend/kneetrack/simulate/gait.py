@@ -105,27 +105,30 @@ def _detrend(t_s: np.ndarray, y: np.ndarray, spacing_s: float) -> np.ndarray:
         return y - np.polyval(np.polyfit(t_s - t_s[0], y, 3), t_s - t_s[0])
     inner = np.linspace(t_s[0], t_s[-1], n_inner + 2)[1:-1]
     knots = np.r_[[t_s[0]] * 4, inner, [t_s[-1]] * 4]
-    return y - make_lsq_spline(t_s, y, knots, k=3)(t_s)
+    sub = np.r_[np.arange(0, len(t_s) - 1, 16), len(t_s) - 1]  # the trend is slow: fit on a subset
+    return y - make_lsq_spline(t_s[sub], y[sub], knots, k=3)(t_s)
 
 
-def _flight_vertical_m(t_s: np.ndarray, phase: np.ndarray, duty: float) -> np.ndarray:
-    """Spring-mass vertical pelvis motion with flight phases (flight: acceleration -g)."""
-    u = np.mod(phase, 1.0)
+def _flight_vertical_m(t_s: np.ndarray, phase_of, duty: float, t0_s: float, t1_s: float) -> np.ndarray:
+    """Spring-mass vertical pelvis motion with flight phases (flight: acceleration -g),
+    integrated on a 4 kHz grid over [t0_s, t1_s] and interpolated (C2) at ``t_s``."""
+    grid = np.linspace(t0_s, t1_s, max(int((t1_s - t0_s) * 4000.0), 8) + 1)
+    u = np.mod(phase_of(grid), 1.0)
     amp = GRAVITY_M_S2 * np.pi / (4.0 * duty)  # impulse per contact = g * step time
-    acc = np.full_like(t_s, -GRAVITY_M_S2)
+    acc = np.full_like(grid, -GRAVITY_M_S2)
     for start in (0.0, 0.5):
         s = (u - start) / duty
         on = (s >= 0.0) & (s < 1.0)
         acc[on] += amp * np.sin(np.pi * s[on])
-    dt = np.diff(t_s)
+    dt = np.diff(grid)
     vel = np.r_[0.0, np.cumsum(0.5 * (acc[1:] + acc[:-1]) * dt)]
-    vel = _detrend(t_s, vel, 1.5)
+    vel = _detrend(grid, vel, 1.5)
     pos = np.r_[0.0, np.cumsum(0.5 * (vel[1:] + vel[:-1]) * dt)]
-    return _detrend(t_s, pos, 1.5)
+    return CubicSpline(grid, _detrend(grid, pos, 1.5))(np.clip(t_s, t0_s, t1_s))
 
 
 def gait(motion: str, t_s: np.ndarray, duration_s: float, athlete: Athlete, rng: np.random.Generator) -> Kinematics:
-    """Walking, jogging or running on a treadmill; ``t_s`` is local time on the internal grid."""
+    """Walking, jogging or running on a treadmill; ``t_s``: sorted local times to evaluate."""
     g = athlete.gaits[motion]
     kin = standing(t_s, athlete)
     t_c = _cycle_starts(duration_s, g.stride_s, rng)
@@ -133,7 +136,8 @@ def gait(motion: str, t_s: np.ndarray, duration_s: float, athlete: Athlete, rng:
         return kin  # too short for one stride: quiet standing
     n = len(t_c) - 1
     T = np.diff(t_c)
-    phase = CubicSpline(t_c, np.arange(n + 1, dtype=float))(t_s)
+    phase_of = CubicSpline(t_c, np.arange(n + 1, dtype=float))
+    phase = phase_of(t_s)
     u = np.mod(phase, 1.0)
     env = ramp_envelope(t_s, t_c[0], T[0], t_c[-1], T[-1])
     d = np.deg2rad
@@ -161,9 +165,7 @@ def gait(motion: str, t_s: np.ndarray, duration_s: float, athlete: Athlete, rng:
         amp = g.pelvis_vertical_m * (1.0 + _per_cycle(t_c, rng.normal(0, 0.06, n))(t_s))
         kin.pelvis_pos_m[:, 2] = -env * amp * np.cos(4 * np.pi * (phase - 0.05))
     else:
-        inside = (t_s >= t_c[0]) & (t_s <= t_c[-1])
-        z = np.zeros_like(t_s)
-        z[inside] = _flight_vertical_m(t_s[inside], phase[inside], g.stance_fraction)
+        z = _flight_vertical_m(t_s, phase_of, g.stance_fraction, t_c[0], t_c[-1])
         kin.pelvis_pos_m[:, 2] = env * z
 
     env_at = lambda t: float(ramp_envelope(np.array([t]), t_c[0], T[0], t_c[-1], T[-1])[0])

@@ -3,10 +3,10 @@
 For a sensor with ``R_world_sensor = R_world_segment @ R_segment_sensor`` at
 ``p = segment_origin + R_world_segment @ (position_m + soft_tissue(t))``:
 
-* gyroscope = body angular rate in the sensor frame, ``log(R_{k-1}^T R_{k+1}) / (2 dt)``
-  (central difference on the internal grid), + bias + white noise, clipped at the range;
+* gyroscope = body angular rate in the sensor frame, ``log(R(t-h)^T R(t+h)) / (2 h)``
+  (central difference, h <= 0.25 ms), + bias + white noise, clipped at the range;
 * accelerometer = ``R_world_sensor^T @ (d2p/dt2 + [0, 0, 9.81])`` with d2p/dt2 the central
-  second difference on the internal grid (>= 4 kHz), + bias + white noise, clipped.
+  second difference with the same h (an internal grid of >= 4 kHz), + bias + white noise, clipped.
 
 White noise is drawn with the rms given at 1000 Hz scaled by sqrt(rate / 1000) (constant
 noise density). Values are point samples of the internal grid (no anti-alias filter).
@@ -56,11 +56,13 @@ def soft_tissue_m(t_s: np.ndarray, impacts: list[tuple[float, float]], tissue: S
 
 
 def sensor_truth(t_s: np.ndarray, idx: np.ndarray, R_segment: np.ndarray, origin_m: np.ndarray,
-                 athlete: Athlete, segment: str, impacts: list[tuple[float, float]]) -> SensorTruth:
-    """Noise-free readings at internal-grid indices ``idx`` (each needs a neighbour on both sides)."""
+                 athlete: Athlete, segment: str, impacts: list[tuple[float, float]],
+                 dt_s: float | None = None) -> SensorTruth:
+    """Noise-free readings at indices ``idx`` of the (sorted) evaluation times ``t_s``; the
+    samples idx-1 and idx+1 must lie ``dt_s`` before and after (default: a uniform grid)."""
     mount = athlete.mount(segment)
     tissue = athlete.tissue(segment)
-    dt = float(t_s[1] - t_s[0])
+    dt = float(t_s[1] - t_s[0]) if dt_s is None else float(dt_s)
     lever = mount.position_m[None, :] + soft_tissue_m(t_s, impacts, tissue)[:, None] * tissue.direction[None, :]
     p = origin_m + np.einsum("nij,nj->ni", R_segment, lever)
     R_ws = np.matmul(R_segment, mount.R_segment_sensor)
@@ -85,14 +87,14 @@ def add_errors(truth: SensorTruth, athlete: Athlete, segment: str, sampling_rate
             np.clip(gyr, -err.gyr_range_rad_s, err.gyr_range_rad_s))
 
 
-def imu_signals(t_s: np.ndarray, idx: np.ndarray, poses: Poses, athlete: Athlete,
+def imu_signals(t_s: np.ndarray, idx: np.ndarray, dt_s: float, poses: Poses, athlete: Athlete,
                 impacts: list[tuple[float, float, float]], sampling_rate_hz: float,
                 rng: np.random.Generator) -> dict[str, tuple[np.ndarray, np.ndarray, SensorTruth]]:
     """{"thigh"|"shank": (acc_m_s2, gyr_rad_s, truth)} at the output samples."""
     out = {}
     for segment, R, origin, col in (("thigh", poses.R_thigh, poses.hip_m, 1), ("shank", poses.R_shank, poses.knee_m, 2)):
         seg_impacts = [(imp[0], imp[col]) for imp in impacts]
-        truth = sensor_truth(t_s, idx, R, origin, athlete, segment, seg_impacts)
+        truth = sensor_truth(t_s, idx, R, origin, athlete, segment, seg_impacts, dt_s)
         acc, gyr = add_errors(truth, athlete, segment, sampling_rate_hz, rng)
         out[segment] = (acc, gyr, truth)
     return out

@@ -1,9 +1,10 @@
 """Simulated trials, sessions and continuous recordings with ground truth.
 
 A trial is made of one or more *parts* (a motion over a time range). The kinematics of
-all parts are generated on one internal grid (>= 4 kHz, a multiple of the output rate),
-postural sway is added over the whole recording, and the IMU signals are derived from the
-resulting poses in one pass, so part boundaries are as smooth as the motions themselves
+all parts are evaluated at every output sample and at its two neighbours on an internal
+grid of >= 4 kHz (a multiple of the output rate), postural sway is added over the whole
+recording, and the IMU signals are derived from the resulting poses by central differences
+in one pass, so part boundaries are as smooth as the motions themselves
 (each part starts and ends in quiet standing).
 """
 
@@ -94,12 +95,14 @@ def _render(parts: Sequence[tuple[str, str, float]], athlete: Athlete, seed: int
     fs = float(sampling_rate_hz)
     total_s = float(sum(p[2] for p in parts))
     n_out = int(round(total_s * fs))
-    k = oversampling(fs)
-    n_fine = k * (n_out - 1) + 3
-    if n_fine > MAX_INTERNAL_SAMPLES:
+    if 3 * n_out > MAX_INTERNAL_SAMPLES:
         raise InputError(f"{total_s:g} s at {fs:g} Hz is too long to simulate at once; split it into shorter trials.")
-    t_rel = (np.arange(n_fine) - 1.0) / (k * fs)
-    idx = 1 + k * np.arange(n_out)
+    # Each output sample t is evaluated with its neighbours t -+ h on the internal grid
+    # (h = 1 / (k fs) <= 0.25 ms): the derivatives are those of a >= 4 kHz grid.
+    h_s = 1.0 / (oversampling(fs) * fs)
+    t_rel = (np.arange(n_out)[:, None] / fs + np.array([-h_s, 0.0, h_s])[None, :]).ravel()
+    n_fine = len(t_rel)
+    idx = 1 + 3 * np.arange(n_out)
     bounds = np.cumsum([0.0] + [p[2] for p in parts])
     which = np.searchsorted(bounds[1:-1], t_rel, side="right")
 
@@ -119,7 +122,8 @@ def _render(parts: Sequence[tuple[str, str, float]], athlete: Athlete, seed: int
     first = MOTIONS.index(parts[0][1]) if parts[0][1] in MOTIONS else len(MOTIONS)
     add_postural_sway(kin, kin.t_s, np.random.default_rng([seed, 1000, first]))
     poses = forward_kinematics(athlete, kin)
-    signals = imu_signals(kin.t_s, idx, poses, athlete, kin.impacts, fs, np.random.default_rng([seed, 2000, first]))
+    signals = imu_signals(kin.t_s, idx, h_s, poses, athlete, kin.impacts, fs,
+                          np.random.default_rng([seed, 2000, first]))
 
     t_out = t0_s + np.arange(n_out) / fs
     motion = parts[0][1] if len(parts) == 1 else "continuous"
