@@ -21,7 +21,6 @@ from kneetrack.simulate.kinematics import (
     GRAVITY_M_S2,
     IMPACT_SCALE,
     Kinematics,
-    ankle_offset_m,
     bump,
     fixed_ankle_pelvis_m,
     quintic,

@@ -39,28 +39,28 @@ def margin_s(duration_s: float) -> float:
     return min(1.0, 0.25 * duration_s)
 
 
-def _knee_control_points(motion: str, g: GaitParams) -> tuple[list[float], list[float], float, float]:
-    """Phase (0..1) and knee flexion (deg) control points, plus the phases of the peaks."""
+def _knee_control_points(motion: str, g: GaitParams) -> tuple[list[float], list[float]]:
+    """Phase (0..1) and knee flexion (deg) control points."""
     ic, p1, p2 = g.knee_contact_deg, g.knee_stance_peak_deg, g.knee_swing_peak_deg
     if motion == "walking":
         m = ic
         phases = [0.0, 0.07, 0.15, 0.27, 0.40, 0.50, 0.60, 0.72, 0.82, 0.90, 0.96]
         values = [ic, ic + 0.45 * (p1 - ic), p1, m + 0.45 * (p1 - m), m, m + 7.0, 0.62 * p2, p2,
                   0.72 * p2, 0.3 * p2, ic - 0.5]
-        return phases, values, 0.15, 0.72
+        return phases, values
     to = g.stance_fraction
     k_to = 0.55 * p1
     phases = [0.0, 0.08, 0.16, 0.5 * (0.16 + to), to, 0.50, 0.68, 0.82, 0.93]
     values = [ic, ic + 0.6 * (p1 - ic), p1, 0.5 * (p1 + k_to) + 2.0, k_to, 0.6 * p2, p2, 0.5 * p2, ic - 3.0]
-    return phases, values, 0.16, 0.68
+    return phases, values
 
 
 def _hip_control_points(motion: str, g: GaitParams) -> tuple[list[float], list[float]]:
     h0, e = g.hip_contact_deg, g.hip_extension_deg
     r = h0 - e
     if motion == "walking":
-        phases = [0.0, 0.2, 0.4, 0.53, 0.65, 0.75, 0.87, 0.95]
-        values = [h0, h0 - 0.35 * r, h0 - 0.75 * r, e, e + 0.25 * r, e + 0.675 * r, h0 + 3.0, h0 + 1.0]
+        phases = [0.0, 0.2, 0.4, 0.53, 0.6, 0.7, 0.8, 0.88, 0.95]  # shape of Winter's normative data
+        values = [h0, h0 - 0.22 * r, h0 - 0.65 * r, e, e + 0.12 * r, e + 0.5 * r, e + 0.85 * r, h0 + 3.0, h0 + 1.0]
         return phases, values
     to = g.stance_fraction
     phases = [0.0, 0.15, to + 0.02, 0.5, 0.65, 0.82, 0.93]
@@ -76,6 +76,27 @@ def periodic_profile(phases: list[float], values: list[float]) -> CubicSpline:
 def _periodic_gauss(u: np.ndarray, centre: float, width: float) -> np.ndarray:
     d = (u - centre + 0.5) % 1.0 - 0.5
     return np.exp(-0.5 * (d / width) ** 2)
+
+
+STANCE_PEAK_WIDTH = 0.06  # width (in cycles) of the stance-peak adjustment and variability
+SWING_PEAK_WIDTH = 0.08
+
+
+def knee_profile(motion: str, g: GaitParams):
+    """(f, stance_peak_phase, swing_peak_phase): f(u) is the knee flexion (deg) at gait phase
+    u in [0, 1), the periodic spline through the control points with its stance and swing
+    peaks adjusted to exactly the athlete's values (a spline overshoots its points a little)."""
+    kp, kv = _knee_control_points(motion, g)
+    spline = periodic_profile(kp, kv)
+    grid = np.linspace(0.0, 1.0, 2001)
+    base = spline(grid)
+    st, sw = grid < 0.35, grid >= 0.45
+    i1, i2 = np.argmax(np.where(st, base, -np.inf)), np.argmax(np.where(sw, base, -np.inf))
+    d1 = g.knee_stance_peak_deg - base[i1]
+    d2 = g.knee_swing_peak_deg - base[i2]
+    p1, p2 = float(grid[i1]), float(grid[i2])
+    w1, w2 = STANCE_PEAK_WIDTH, SWING_PEAK_WIDTH
+    return (lambda u: spline(u) + d1 * _periodic_gauss(u, p1, w1) + d2 * _periodic_gauss(u, p2, w2)), p1, p2
 
 
 def _cycle_starts(duration_s: float, stride_s: float, rng: np.random.Generator) -> np.ndarray:
@@ -142,10 +163,10 @@ def gait(motion: str, t_s: np.ndarray, duration_s: float, athlete: Athlete, rng:
     env = ramp_envelope(t_s, t_c[0], T[0], t_c[-1], T[-1])
     d = np.deg2rad
 
-    kp, kv, c1, c2 = _knee_control_points(motion, g)
-    knee_deg = periodic_profile(kp, kv)(u)
-    knee_deg += _per_cycle(t_c, np.clip(rng.normal(0, PEAK_SD_DEG, n), -3, 3))(t_s) * _periodic_gauss(u, c1, 0.06)
-    knee_deg += _per_cycle(t_c, np.clip(rng.normal(0, PEAK_SD_DEG, n), -3, 3))(t_s) * _periodic_gauss(u, c2, 0.08)
+    profile, p1, p2 = knee_profile(motion, g)
+    knee_deg = profile(u)
+    knee_deg += _per_cycle(t_c, np.clip(rng.normal(0, PEAK_SD_DEG, n), -3, 3))(t_s) * _periodic_gauss(u, p1, STANCE_PEAK_WIDTH)
+    knee_deg += _per_cycle(t_c, np.clip(rng.normal(0, PEAK_SD_DEG, n), -3, 3))(t_s) * _periodic_gauss(u, p2, SWING_PEAK_WIDTH)
     hp, hv = _hip_control_points(motion, g)
     hip_deg = periodic_profile(hp, hv)(u) + _per_cycle(t_c, np.clip(rng.normal(0, 1.0, n), -2.5, 2.5))(t_s)
 

@@ -87,15 +87,16 @@ def add_errors(truth: SensorTruth, athlete: Athlete, segment: str, sampling_rate
             np.clip(gyr, -err.gyr_range_rad_s, err.gyr_range_rad_s))
 
 
-def imu_signals(t_s: np.ndarray, idx: np.ndarray, dt_s: float, poses: Poses, athlete: Athlete,
-                impacts: list[tuple[float, float, float]], sampling_rate_hz: float,
-                rng: np.random.Generator) -> dict[str, tuple[np.ndarray, np.ndarray, SensorTruth]]:
-    """{"thigh"|"shank": (acc_m_s2, gyr_rad_s, truth)} at the output samples."""
+def sensor_truths(t_s: np.ndarray, idx: np.ndarray, dt_s: float, poses: Poses, athlete: Athlete,
+                  impacts: list[tuple[float, float, float]]) -> dict[str, SensorTruth]:
+    """{"thigh"|"shank": SensorTruth} at the samples ``idx`` of the evaluation times ``t_s``."""
     out = {}
     for segment, R, origin, col in (("thigh", poses.R_thigh, poses.hip_m, 1), ("shank", poses.R_shank, poses.knee_m, 2)):
         seg_impacts = [(imp[0], imp[col]) for imp in impacts]
-        truth = sensor_truth(t_s, idx, R, origin, athlete, segment, seg_impacts, dt_s)
-        acc, gyr = add_errors(truth, athlete, segment, sampling_rate_hz, rng)
-        out[segment] = (acc, gyr, truth)
+        out[segment] = sensor_truth(t_s, idx, R, origin, athlete, segment, seg_impacts, dt_s)
     return out
 
+
+def concat_truths(parts: list[SensorTruth]) -> SensorTruth:
+    return SensorTruth(*(np.concatenate([getattr(p, f) for p in parts]) for f in
+                         ("acc_m_s2", "gyr_rad_s", "R_world_sensor", "position_m")))

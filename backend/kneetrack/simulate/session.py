@@ -19,7 +19,7 @@ from kneetrack.errors import InputError
 from kneetrack.recording import Recording
 from kneetrack.simulate import exercises, gait
 from kneetrack.simulate.athlete import Athlete, random_athlete
-from kneetrack.simulate.imu import imu_signals, oversampling
+from kneetrack.simulate.imu import add_errors, concat_truths, oversampling, sensor_truths
 from kneetrack.simulate.kinematics import Kinematics, add_postural_sway, forward_kinematics
 
 MOTIONS = ("still", "aa", "walking", "jogging", "running", "squats", "jumps")
@@ -27,7 +27,8 @@ DEFAULT_DURATIONS_S = {"still": 10.0, "aa": 20.0, "walking": 30.0, "jogging": 30
                        "squats": 30.0, "jumps": 30.0}
 CONTINUOUS_MOTIONS = ("walking", "jogging", "running", "squats", "jumps")
 MAX_RATE_HZ = 20000.0
-MAX_INTERNAL_SAMPLES = 40_000_000
+MAX_OUTPUT_SAMPLES = 20_000_000  # ~2.5 GB of kinematics; beyond that, split the trial
+CHUNK_SAMPLES = 50_000  # output samples per pass of forward kinematics + IMU
 
 Generator = Callable[[np.ndarray, float, Athlete, np.random.Generator], Kinematics]
 
@@ -77,6 +78,12 @@ def _check_args(duration_s: float, sampling_rate_hz: float) -> None:
         )
 
 
+def _check_seed(seed: int) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"seed must be a non-negative integer, got {seed!r}.")
+    return int(seed)
+
+
 def _check_motion(motion: str) -> None:
     if motion not in MOTIONS:
         raise InputError(f"unknown motion {motion!r}; choose one of {', '.join(MOTIONS)}.")
@@ -95,7 +102,7 @@ def _render(parts: Sequence[tuple[str, str, float]], athlete: Athlete, seed: int
     fs = float(sampling_rate_hz)
     total_s = float(sum(p[2] for p in parts))
     n_out = int(round(total_s * fs))
-    if 3 * n_out > MAX_INTERNAL_SAMPLES:
+    if n_out > MAX_OUTPUT_SAMPLES:
         raise InputError(f"{total_s:g} s at {fs:g} Hz is too long to simulate at once; split it into shorter trials.")
     # Each output sample t is evaluated with its neighbours t -+ h on the internal grid
     # (h = 1 / (k fs) <= 0.25 ms): the derivatives are those of a >= 4 kHz grid.
@@ -121,9 +128,9 @@ def _render(parts: Sequence[tuple[str, str, float]], athlete: Athlete, seed: int
             events.setdefault(key, []).extend(items)
     first = MOTIONS.index(parts[0][1]) if parts[0][1] in MOTIONS else len(MOTIONS)
     add_postural_sway(kin, kin.t_s, np.random.default_rng([seed, 1000, first]))
-    poses = forward_kinematics(athlete, kin)
-    signals = imu_signals(kin.t_s, idx, h_s, poses, athlete, kin.impacts, fs,
-                          np.random.default_rng([seed, 2000, first]))
+    truths, poses = _sensor_truths_in_chunks(kin, athlete, h_s, keep_truth)
+    noise_rng = np.random.default_rng([seed, 2000, first])
+    signals = {seg: add_errors(truths[seg], athlete, seg, fs, noise_rng) + (truths[seg],) for seg in ("thigh", "shank")}
 
     t_out = t0_s + np.arange(n_out) / fs
     motion = parts[0][1] if len(parts) == 1 else "continuous"
@@ -146,7 +153,7 @@ def _render(parts: Sequence[tuple[str, str, float]], athlete: Athlete, seed: int
     extras: dict[str, Any] = {}
     if keep_truth:
         extras = {f"{seg}_truth": signals[seg][2] for seg in ("thigh", "shank")}
-        extras["poses_at_samples"] = {name: getattr(poses, name)[idx] for name in vars(poses)}
+        extras["poses_at_samples"] = poses
     return SimulatedTrial(
         recording=rec,
         t_s=rec.t_s,
@@ -160,6 +167,27 @@ def _render(parts: Sequence[tuple[str, str, float]], athlete: Athlete, seed: int
         sampling_rate_hz=fs,
         extras=extras,
     )
+
+
+def _sensor_truths_in_chunks(kin: Kinematics, athlete: Athlete, h_s: float, keep_poses: bool):
+    """Forward kinematics and noise-free sensor signals, CHUNK_SAMPLES output samples at a
+    time (bounded memory). Returns ({segment: SensorTruth}, {pose name: (N, ...) at samples})."""
+    n_out = len(kin.t_s) // 3
+    parts: dict[str, list] = {"thigh": [], "shank": []}
+    pose_parts: dict[str, list] = {}
+    for j0 in range(0, n_out, CHUNK_SAMPLES):
+        j1 = min(n_out, j0 + CHUNK_SAMPLES)
+        sl = slice(3 * j0, 3 * j1)
+        sub = Kinematics(kin.t_s[sl], kin.pelvis_pos_m[sl], kin.pelvis_rad[sl], kin.hip_rad[sl], kin.knee_rad[sl])
+        poses = forward_kinematics(athlete, sub)
+        idx = 1 + 3 * np.arange(j1 - j0)
+        for seg, truth in sensor_truths(sub.t_s, idx, h_s, poses, athlete, kin.impacts).items():
+            parts[seg].append(truth)
+        if keep_poses:
+            for name in vars(poses):
+                pose_parts.setdefault(name, []).append(getattr(poses, name)[idx])
+    truths = {seg: concat_truths(p) for seg, p in parts.items()}
+    return truths, {name: np.concatenate(p) for name, p in pose_parts.items()}
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -177,6 +205,7 @@ def simulate_trial(motion: str, duration_s: float, sampling_rate_hz: float = 100
     signals and poses to ``extras`` (for tests)."""
     _check_motion(motion)
     _check_args(duration_s, sampling_rate_hz)
+    seed = _check_seed(seed)
     if athlete is None:
         athlete = random_athlete(seed)
     return _render([(motion, motion, float(duration_s))], athlete, int(seed), sampling_rate_hz, float(t0_s), keep_truth)
@@ -186,6 +215,7 @@ def simulate_session(athlete: Athlete | None = None, seed: int = 0, durations: d
                      sampling_rate_hz: float = 1000.0) -> dict[str, SimulatedTrial]:
     """All seven motions of one athlete: motion -> SimulatedTrial (still 10 s, aa 20 s,
     the others 30 s unless ``durations`` says otherwise)."""
+    seed = _check_seed(seed)
     if athlete is None:
         athlete = random_athlete(seed)
     durs = dict(DEFAULT_DURATIONS_S)
@@ -203,6 +233,7 @@ def simulate_continuous(athlete: Athlete | None = None, seed: int = 0, motions: 
     begins and ends with quiet standing."""
     if athlete is None:
         athlete = random_athlete(seed)
+    seed = _check_seed(seed)
     for m in motions:
         _check_motion(m)
     for name, val in (("still_s", still_s), ("aa_s", aa_s), ("motion_s", motion_s)):
