@@ -122,3 +122,13 @@ def upload(client: TestClient, session_id: int, path: Path, role: str, motion: s
         return client.post(f"/api/sessions/{session_id}/recordings",
                            files={"file": (path.name, fh, "text/csv")},
                            data={"role": role, "motion": motion, **data})
+
+
+def calibrated_session(client: TestClient, sample_files: dict[str, Path]) -> int:
+    """A session whose still + AA calibration is accepted (trials then process in milliseconds)."""
+    sid = new_session(client)
+    for role in ("still", "aa"):
+        body = wait_for(client, upload(client, sid, sample_files[role], role).json()["id"])
+        assert body["status"] == "done", body
+    assert client.get(f"/api/sessions/{sid}").json()["calibration"] is not None
+    return sid

@@ -139,7 +139,7 @@ class JobRunner:
                 return None
             rec.status, rec.progress_pct, rec.error = "processing", 0.0, None
             session = rec.session
-            cal = session.calibration if rec.role == "trial" else None
+            cal = session.calibration if rec.role in ("trial", "still", "aa") else None
             return rec.job_generation, session.calibration_version, job_input(rec, self.store, cal)
 
     def _progress_writer(self, recording_id: int, generation: int) -> Callable[[float], None]:

@@ -190,16 +190,17 @@ def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
             warnings.append("No accepted calibration in this session yet: processed calibration-free "
                             "(fusion). It is reprocessed automatically when still + AA are uploaded.")
             result = process(rec, method=job.method, params=params or None, progress=sub_progress)
-    else:  # still / aa: a calibration-free angle as a sanity check (about 0 deg when standing)
-        try:
-            result = process(rec, method="fusion", params=params or None, progress=sub_progress)
-        except Exception as exc:  # the recording is still usable for calibration
-            return JobOutput(
-                t_s=np.asarray(rec.t_s, float), knee_flexion_deg=np.full(len(rec), np.nan), method="none",
-                summary=basic_summary(rec.t_s, None, len(rec)),
-                strides={"kind": "none", "items": [], "cycle": None, "summary": None},
-                warnings=[f"No knee angle for this calibration recording ({exc})."], conversion=conversion,
-            )
+    elif job.calibration is not None:  # still / aa in a calibrated session: the angle as a check
+        from kneetrack.calibration import Calibration
+
+        result = process(rec, calibration=Calibration.from_dict(job.calibration), method="fusion",
+                         progress=sub_progress)
+    else:  # still / aa before the session is calibrated: read and summarise; calibration follows
+        return JobOutput(
+            t_s=np.asarray(rec.t_s, float), knee_flexion_deg=np.full(len(rec), np.nan), method="none",
+            summary=basic_summary(rec.t_s, None, len(rec)),
+            strides={"kind": "none", "items": [], "cycle": None, "summary": None}, conversion=conversion,
+        )
 
     t_s = np.asarray(result.t_s, float)
     angle = np.asarray(result.knee_flexion_deg, float)

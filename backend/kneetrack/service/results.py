@@ -47,6 +47,9 @@ def load_angle(store: FileStore, r: Recording) -> tuple[np.ndarray, np.ndarray]:
     require_done(r)
     data = store.load_angle(r.id)
     if data is None:
+        if r.role in ("still", "aa"):
+            raise NotFound("A knee angle for calibration recording", f"{r.id} (it was read before the "
+                           "session was calibrated; reprocess it to compute one)")
         raise NotFound("Knee angle of recording", r.id)
     return data
 

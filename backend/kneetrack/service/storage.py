@@ -244,8 +244,11 @@ class FileStore:
         return dest
 
     # --------------------------------------------------------------- results
-    def save_angle(self, recording_id: int, t_s: np.ndarray, knee_flexion_deg: np.ndarray) -> Path:
+    def save_angle(self, recording_id: int, t_s: np.ndarray, knee_flexion_deg: np.ndarray) -> Path | None:
         out = self.results_dir(recording_id)
+        if not np.any(np.isfinite(knee_flexion_deg)):  # e.g. a calibration recording: no angle
+            (out / "knee_angle.npy").unlink(missing_ok=True)
+            return None
         out.mkdir(parents=True, exist_ok=True)
         tmp = out / "knee_angle.tmp.npy"
         np.save(tmp, np.vstack([np.asarray(t_s, float), np.asarray(knee_flexion_deg, float)]))
