@@ -83,6 +83,11 @@ def test_full_live_session_matches_offline_processing(live_server):
     truth = seg["truth_deg"][rec.t_s >= 31.5]
     assert np.sqrt(np.mean((a1 - truth) ** 2)) < 2.0
 
+    reps = v1.of("stride")  # the synthetic motion has no heel strikes: repetitions, 1.1 s apart
+    ends = np.array([x["t_end_s"] for x in reps])
+    assert len(reps) >= 8 and np.all(np.diff(ends) > 0)  # each once, in order
+    np.testing.assert_allclose(np.diff(ends), 1.1, atol=0.05)
+    assert all(55 < x["peak_flexion_deg"] < 65 for x in reps)
     kinds = [m["type"] for m in v1.messages]
     assert kinds[0] == "phase"
     aa_fb = [m for m in v1.of("calibration") if m.get("stage") == "aa" and m.get("amplitude_deg") is not None]
@@ -167,3 +172,50 @@ def test_restart_during_live_rebuilds_estimator(tmp_path):
     live_a = np.concatenate([aa, ab])
     np.testing.assert_allclose(live_t, np.round(stored.t_s[stored.t_s >= 31.5], 6), atol=1e-9)
     assert np.max(np.abs(offline.knee_flexion_deg[stored.t_s >= 31.5] - live_a)) < 0.1
+
+
+def test_simulated_running_angles_and_strides(live_server):
+    sim = pytest.importorskip("kneetrack.simulate", reason="needs the simulator")
+    from kneetrack import strides as S
+
+    trial = sim.simulate_continuous(seed=3, motions=("running",), sampling_rate_hz=500.0, motion_s=14.0)
+    rec = trial.recording
+    seg = {label: (t0, t1) for label, t0, t1 in trial.segments}
+    sid = 15
+    still_end, aa_end = seg["still"][1], seg["aa"][1]
+
+    async def main():
+        async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
+            await post_phase(live_server.http, sid, "still")
+            await _stream(live_server, sid, rec.slice_time(seg["still"][0], still_end))
+            await wait_phase(live_server.http, sid, "still_done")
+            await post_phase(live_server.http, sid, "aa")
+            await _stream(live_server, sid, rec.slice_time(still_end, aa_end + 0.5))
+            await wait_phase(live_server.http, sid, "review")
+            await post_phase(live_server.http, sid, "accept")
+            await post_phase(live_server.http, sid, "live")
+            await _stream(live_server, sid, rec.slice_time(aa_end + 0.5, 1e9), binary=True)
+            await v.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - rec.t_s[-1]) < 1e-6)
+            await asyncio.sleep(0.5)
+            st = (await post_phase(live_server.http, sid, "stop")).json()
+            return v, st
+
+    v, st = asyncio.run(main())
+    assert st["phase"] == "stopped"
+    t_live, a_live = v.angles()
+    m = rec.t_s >= aa_end + 0.5
+    np.testing.assert_allclose(t_live, np.round(rec.t_s[m], 6))
+    run = (rec.t_s >= seg["running"][0] + 3.0) & (rec.t_s < seg["running"][1])
+    err = a_live[run[m]] - trial.knee_flexion_deg[run]
+    assert np.sqrt(np.mean(err ** 2)) < 5.0  # the estimator's accuracy is tested elsewhere; this catches wiring
+    # strides: each once, and the same as the offline segmentation of the live angle
+    live_strides = [x for x in v.of("stride") if x["kind"] == "gait"]
+    assert len(live_strides) >= 6
+    cal = Calibration.from_dict(_saved_cal(live_server, sid))
+    off = S.analyse("gait", rec.t_s[m], a_live, rec.shank_gyr_rad_s[m], shank_acc_m_s2=rec.shank_acc_m_s2[m],
+                    shank_axis=cal.flexion_axis_shank)
+    off_ends = np.array([x["t_end_s"] for x in off["items"]])
+    for x in live_strides:
+        j = int(np.argmin(np.abs(off_ends - x["t_end_s"])))
+        assert abs(off_ends[j] - x["t_end_s"]) < 0.02
+        assert abs(off["items"][j]["peak_swing_flexion_deg"] - x["peak_swing_flexion_deg"]) < 2.0

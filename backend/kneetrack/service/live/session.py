@@ -30,7 +30,8 @@ STILL_DURATION_S = 10.0
 AA_DURATION_S = 20.0
 FEEDBACK_INTERVAL_S = 0.25  # device time between calibration feedback messages
 STILL_WINDOW_S = 1.0  # motion check window during still
-ANGLE_FLUSH_S = 0.02  # at most 50 angle messages per second per session
+ANGLE_MESSAGES_PER_S = 50.0  # angle messages per second per session, on average
+ANGLE_BURST = 3.0  # ... with up to this many back to back (absorbs packet jitter)
 
 
 class PhaseConflict(KneetrackError):
@@ -164,7 +165,7 @@ class LiveSession:
         self._live_from_sample = int(st.get("live_from_sample", 0))
         self._angles_t: list[np.ndarray] = []
         self._angles_deg: list[np.ndarray] = []
-        self._last_flush = 0.0
+        self._tokens, self._tokens_t = ANGLE_BURST, time.monotonic()
         self._flush_handle: asyncio.TimerHandle | None = None
         self._strides = LiveStrides(publish)
         self._tasks: set[asyncio.Task] = set()
@@ -435,13 +436,24 @@ class LiveSession:
     def _emit_angles(self, t_s: np.ndarray, deg: np.ndarray, rows: np.ndarray) -> None:
         self._angles_t.append(t_s)
         self._angles_deg.append(deg)
-        self._strides.add(t_s, deg, rows[:, 10:13])
+        self._strides.add(t_s, deg, rows[:, 10:13], rows[:, 7:10])
         now = time.monotonic()
-        if now - self._last_flush >= ANGLE_FLUSH_S:
+        # token bucket: 50 messages/s on average, bursts of ANGLE_BURST absorb packet jitter
+        self._tokens = min(ANGLE_BURST, self._tokens + (now - self._tokens_t) * ANGLE_MESSAGES_PER_S)
+        self._tokens_t = now
+        if self._tokens >= 1.0:
+            self._tokens -= 1.0
             self.flush_angles()
         elif self._flush_handle is None:
-            loop = asyncio.get_running_loop()
-            self._flush_handle = loop.call_later(ANGLE_FLUSH_S - (now - self._last_flush), self.flush_angles)
+            wait_s = (1.0 - self._tokens) / ANGLE_MESSAGES_PER_S
+            self._flush_handle = asyncio.get_running_loop().call_later(wait_s, self._timed_flush)
+
+    def _timed_flush(self) -> None:
+        self._flush_handle = None
+        now = time.monotonic()
+        self._tokens = max(0.0, min(ANGLE_BURST, self._tokens + (now - self._tokens_t) * ANGLE_MESSAGES_PER_S) - 1.0)
+        self._tokens_t = now
+        self.flush_angles()
 
     def flush_angles(self) -> None:
         if self._flush_handle is not None:
@@ -452,7 +464,6 @@ class LiveSession:
         t = np.concatenate(self._angles_t)
         d = np.concatenate(self._angles_deg)
         self._angles_t, self._angles_deg = [], []
-        self._last_flush = time.monotonic()
         self.publish(P.angle_message(t, d))
         self._strides.maybe_run(self._spawn)
 
@@ -491,6 +502,7 @@ class LiveSession:
             return
         pending, self._estimator_pending = self._estimator_pending, None
         self._estimator = est
+        self._strides.shank_axis = cal.flexion_axis_shank
         n_read = live_from + len(backlog)  # samples the catch-up thread saw
         todo = [backlog] if len(backlog) else []
         for start, r in pending:  # packets stored while the catch-up ran; skip what it already read

@@ -7,7 +7,7 @@
 
 Each packet is written (one ``write`` syscall, so it is in the OS page cache and survives a crash of
 the server process) before anything else is done with it; ``fsync`` runs at most every
-``fsync_interval_s``. On open, a torn last record (the process died mid-write) is cut off.
+``fsync_interval_s``, in a worker thread. On open, a torn last record (the process died mid-write) is cut off.
 ``state.json`` beside it holds the session's phase, calibration and gap log (atomically replaced).
 """
 
@@ -16,8 +16,10 @@ from __future__ import annotations
 import json
 import os
 import struct
+import threading
 import time
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +29,7 @@ from kneetrack.recording import Recording
 _MAGIC = b"KTR1"
 _HEADER = struct.Struct("<4sQII")
 _ROW = 13
+_FSYNC = ThreadPoolExecutor(max_workers=1, thread_name_prefix="live-fsync")  # never on the event loop
 
 
 class StreamStore:
@@ -45,6 +48,8 @@ class StreamStore:
         self._recover()
         self._fh = open(self.path, "ab", buffering=0)
         self._last_fsync = time.monotonic()
+        self._fsync_lock = threading.Lock()
+        self._fsync_pending = False
 
     # ------------------------------------------------------------------ writing
     def append(self, seq: int, t_s: np.ndarray, values: np.ndarray) -> None:
@@ -57,14 +62,26 @@ class StreamStore:
             self.first_t_s = float(t_s[0])
         self.last_t_s = float(t_s[-1])
         now = time.monotonic()
-        if now - self._last_fsync >= self.fsync_interval_s:
-            os.fsync(self._fh.fileno())
+        if now - self._last_fsync >= self.fsync_interval_s and not self._fsync_pending:
             self._last_fsync = now
+            self._fsync_pending = True
+            _FSYNC.submit(self._fsync)
+
+    def _fsync(self) -> None:
+        try:
+            with self._fsync_lock:
+                if not self._fh.closed:
+                    os.fsync(self._fh.fileno())
+        except (OSError, ValueError):  # closed meanwhile: close() synced it
+            pass
+        finally:
+            self._fsync_pending = False
 
     def close(self) -> None:
-        if not self._fh.closed:
-            os.fsync(self._fh.fileno())
-            self._fh.close()
+        with self._fsync_lock:
+            if not self._fh.closed:
+                os.fsync(self._fh.fileno())
+                self._fh.close()
 
     # ------------------------------------------------------------------ reading
     def _records(self, data: bytes):

@@ -13,21 +13,26 @@ from kneetrack.service.live import protocol as P
 
 log = logging.getLogger(__name__)
 
-WINDOW_S = 12.0  # seconds of history segmented each time
-RUN_EVERY_S = 1.0  # device time between segmentations
+WINDOW_S = 8.0  # seconds of history segmented each time
+RUN_EVERY_S = 2.0  # device time between segmentations (a stride is reported 0.3-2.3 s after it ends)
+MAX_RATE_HZ = 250.0  # the window is decimated to at most this rate (CPU: 20 sessions on 2 cores)
 MARGIN_S = 0.3  # a stride ending this close to the window's end may still change: wait
 
 
-def segment_window(t_s: np.ndarray, knee_deg: np.ndarray, shank_gyr_rad_s: np.ndarray) -> list[dict]:
-    """Strides/repetitions in one window as JSON-safe dicts (``kind`` gait|repetition)."""
+def segment_window(t_s: np.ndarray, knee_deg: np.ndarray, shank_gyr_rad_s: np.ndarray,
+                   shank_acc_m_s2: np.ndarray | None = None, shank_axis: np.ndarray | None = None) -> list[dict]:
+    """Strides/repetitions in one window as JSON-safe dicts with ``kind`` "gait" or "repetition"."""
     try:
         from kneetrack import strides as S
-    except ImportError:  # the strides module is not installed in this checkout
+    except ImportError:  # a checkout without the strides module: no stride messages
         return []
-    res = S.analyse(t_s, knee_deg, shank_gyr_rad_s) if hasattr(S, "analyse") else None
-    if res is None:
+    res = S.analyse("auto", t_s, knee_deg, shank_gyr_rad_s, shank_acc_m_s2=shank_acc_m_s2, shank_axis=shank_axis)
+    kind = {"gait": "gait", "repetitions": "repetition"}.get(res.get("kind"))
+    if kind is None:
         return []
-    return list(res)
+    # an excursion cut by the window's start is not a whole repetition
+    t_first = float(t_s[0]) + 0.05
+    return [{**item, "kind": kind} for item in res["items"] if item["t_start_s"] >= t_first]
 
 
 class LiveStrides:
@@ -36,28 +41,35 @@ class LiveStrides:
     def __init__(self, publish: Callable[[str], None], segment: Callable[..., list[dict]] = segment_window):
         self.publish = publish
         self.segment = segment
+        self.shank_axis: np.ndarray | None = None  # flexion axis in shank-sensor coordinates
         self.reset()
 
     def reset(self) -> None:
         self._t: list[np.ndarray] = []
         self._deg: list[np.ndarray] = []
         self._gyr: list[np.ndarray] = []
+        self._acc: list[np.ndarray] = []
         self._last_run_t: float | None = None
         self._last_end_t = -np.inf
         self._running = False
         self.count = 0
 
-    def add(self, t_s: np.ndarray, deg: np.ndarray, shank_gyr_rad_s: np.ndarray) -> None:
+    def add(self, t_s: np.ndarray, deg: np.ndarray, shank_gyr_rad_s: np.ndarray, shank_acc_m_s2: np.ndarray) -> None:
         self._t.append(np.asarray(t_s, float))
         self._deg.append(np.asarray(deg, float))
         self._gyr.append(np.asarray(shank_gyr_rad_s, float))
+        self._acc.append(np.asarray(shank_acc_m_s2, float))
 
-    def _window(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t, d, g = np.concatenate(self._t), np.concatenate(self._deg), np.concatenate(self._gyr)
+    def _window(self) -> tuple[np.ndarray, ...]:
+        t, d = np.concatenate(self._t), np.concatenate(self._deg)
+        g, a = np.concatenate(self._gyr), np.concatenate(self._acc)
         keep = t >= t[-1] - WINDOW_S
-        t, d, g = t[keep], d[keep], g[keep]
-        self._t, self._deg, self._gyr = [t], [d], [g]
-        return t, d, g
+        t, d, g, a = t[keep], d[keep], g[keep], a[keep]
+        self._t, self._deg, self._gyr, self._acc = [t], [d], [g], [a]
+        if len(t) > 2:
+            step = max(1, int(MAX_RATE_HZ and round((len(t) - 1) / (t[-1] - t[0]) / MAX_RATE_HZ)))
+            t, d, g, a = t[::step], d[::step], g[::step], a[::step]
+        return t, d, g, a
 
     def maybe_run(self, spawn: Callable[[Any], Any]) -> None:
         if self._running or not self._t:
@@ -71,9 +83,9 @@ class LiveStrides:
         self._running = True
         spawn(self._run(*self._window()))
 
-    async def _run(self, t: np.ndarray, d: np.ndarray, g: np.ndarray) -> None:
+    async def _run(self, t: np.ndarray, d: np.ndarray, g: np.ndarray, a: np.ndarray) -> None:
         try:
-            items = await asyncio.to_thread(self.segment, t, d, g)
+            items = await asyncio.to_thread(self.segment, t, d, g, a, self.shank_axis)
         except Exception:
             log.exception("live stride segmentation failed")
             items = []
