@@ -201,6 +201,44 @@ def test_exercise_truth_ranges():
 
 # ----------------------------------------------------------------- legs, seeds, sizes
 @pytest.mark.parametrize("side", ["left", "right"])
+def test_hip_sign_conventions_follow_the_side(side):
+    athlete = _quiet_athlete(2, side=side)
+    lat = 1.0 if side == "right" else -1.0
+    t = np.array([0.0, 1e-3, 2e-3])
+    kin = standing(t, athlete)
+    kin.hip_rad[:, 1] = np.deg2rad(20.0)  # abduction
+    poses = forward_kinematics(athlete, kin)
+    ankle = poses.knee_m + np.einsum("nij,j->ni", poses.R_shank, [0.0, 0.0, -athlete.shank_length_m])
+    neutral_ankle_x = forward_kinematics(athlete, standing(t, athlete)).knee_m[0, 0]  # straight leg
+    assert lat * (ankle[0, 0] - neutral_ankle_x) > 0.25 * athlete.shank_length_m  # foot moves laterally
+    kin = standing(t, athlete)
+    kin.hip_rad[:, 2] = np.deg2rad(15.0)  # internal rotation: anterior side turns medially
+    anterior = forward_kinematics(athlete, kin).R_thigh[0] @ np.array([0.0, 1.0, 0.0])
+    assert -lat * anterior[0] == pytest.approx(np.sin(np.deg2rad(15.0)))
+    kin = standing(t, athlete)
+    kin.hip_rad[:, 0] = np.deg2rad(30.0)  # flexion: knee moves anterior
+    kin.knee_rad[:] = np.deg2rad(40.0)  # knee flexion: ankle behind the knee
+    poses = forward_kinematics(athlete, kin)
+    ankle = poses.knee_m + np.einsum("nij,j->ni", poses.R_shank, [0.0, 0.0, -athlete.shank_length_m])
+    assert poses.knee_m[0, 1] - poses.hip_m[0, 1] == pytest.approx(athlete.thigh_length_m * np.sin(np.deg2rad(30.0)))
+    assert ankle[0, 1] < poses.knee_m[0, 1]
+
+
+def test_aa_lifts_the_leg_sideways_with_a_nearly_straight_knee():
+    for side, lat in (("right", 1.0), ("left", -1.0)):
+        trial = simulate_trial("aa", 10.0, 200.0, athlete=random_athlete(3, side=side), seed=3, keep_truth=True)
+        knee_x = trial.extras["poses_at_samples"]["knee_m"][:, 0]
+        lift = lat * (knee_x - knee_x[0])
+        L = trial.athlete.thigh_length_m
+        assert np.sin(np.deg2rad(20.0)) * L < lift.max() < np.sin(np.deg2rad(40.0)) * L
+        # the thigh turns about the antero-posterior axis: the shank gyro is mostly along segment y
+        gyr_seg = np.einsum("ij,nj->ni", trial.athlete.shank_mount.R_segment_sensor,
+                            trial.extras["shank_truth"].gyr_rad_s)
+        moving = np.linalg.norm(gyr_seg, axis=1) > 0.3
+        assert np.mean(np.abs(gyr_seg[moving, 1]) / np.linalg.norm(gyr_seg[moving], axis=1)) > 0.9
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
 def test_both_legs_give_positive_flexion_in_the_sensor_data(side):
     athlete = random_athlete(4, side=side, mounting="aligned")
     trial = simulate_trial("walking", 6.0, 1000.0, athlete=athlete, seed=4, keep_truth=True)
