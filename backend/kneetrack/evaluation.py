@@ -32,19 +32,31 @@ def resample(t_src_s: np.ndarray, x_src: np.ndarray, t_new_s: np.ndarray) -> np.
     return out
 
 
+def _minima(x: np.ndarray, sampling_rate_hz: float, min_prominence_deg: float) -> np.ndarray:
+    prom = max(min_prominence_deg, 0.2 * (np.percentile(x, 95) - np.percentile(x, 5)))
+    idx, _ = find_peaks(-x, prominence=prom, distance=max(1, int(0.25 * sampling_rate_hz)))
+    return idx if len(idx) else np.array([int(np.argmin(x))])
+
+
 def mean_of_minima(x_deg: np.ndarray, sampling_rate_hz: float, min_prominence_deg: float = 5.0) -> float:
     """Mean value of the local minima of an angle trace (the extension minima of each cycle).
 
     Falls back to the global minimum when the trace has no pronounced minimum."""
     x = np.asarray(x_deg, float)
-    prom = max(min_prominence_deg, 0.2 * (np.percentile(x, 95) - np.percentile(x, 5)))
-    idx, _ = find_peaks(-x, prominence=prom, distance=max(1, int(0.25 * sampling_rate_hz)))
-    return float(x[idx].mean()) if len(idx) else float(x.min())
+    return float(x[_minima(x, sampling_rate_hz, min_prominence_deg)].mean())
 
 
-def offset_by_minima(est_deg: np.ndarray, ref_deg: np.ndarray, sampling_rate_hz: float) -> float:
-    """The paper's amplitude offset: mean of the estimate's minima minus the reference's."""
-    return mean_of_minima(est_deg, sampling_rate_hz) - mean_of_minima(ref_deg, sampling_rate_hz)
+def offset_by_minima(est_deg: np.ndarray, ref_deg: np.ndarray, sampling_rate_hz: float,
+                     search_s: float = 0.1, min_prominence_deg: float = 5.0) -> float:
+    """The paper's amplitude offset: the average difference between the two systems at the
+    minima of the angle. The minima are found in the reference; at each, the estimate's
+    minimum within +-``search_s`` is paired with it (so both systems are compared at the
+    same extension events even when their ranges differ)."""
+    e, r = np.asarray(est_deg, float), np.asarray(ref_deg, float)
+    idx = _minima(r, sampling_rate_hz, min_prominence_deg)
+    h = max(1, int(search_s * sampling_rate_hz))
+    diffs = [e[max(0, i - h): i + h + 1].min() - r[i] for i in idx]
+    return float(np.mean(diffs))
 
 
 def estimate_time_offset(est: np.ndarray, ref: np.ndarray, sampling_rate_hz: float,

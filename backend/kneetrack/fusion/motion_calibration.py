@@ -54,13 +54,17 @@ def _to_sph(j: np.ndarray) -> np.ndarray:
 
 
 def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None, g2: np.ndarray | None = None,
-                   vertical_weight_rad_s: float = 2.0) -> tuple[np.ndarray, np.ndarray, float]:
+                   vertical_weight_rad_s: float = 2.0, horizontal_weight_rad_s: float = 3.0,
+                   ) -> tuple[np.ndarray, np.ndarray, float]:
     """Unit flexion axes (j1, j2) in the two sensor frames and the RMS gyro residual (rad/s).
 
     Residuals: |w1 x j1| - |w2 x j2| (Seel 2012) and, when the verticals g1, g2 (unit, in
     each sensor frame) are given, w (g1.j1 - g2.j2): for a hinge both segments see the same
     vertical component along the common axis. The second term removes the near-ambiguous
-    solutions of the first that tilt the axes out of the horizontal.
+    solutions of the first that tilt the axes out of the horizontal. A weak prior keeps the
+    axis near horizontal (``horizontal_weight_rad_s`` * g.j): the knee's flexion axis is
+    medio-lateral, horizontal in upright postures. On the real gait recordings the pure
+    hinge cost prefers axes tilted 20-40 deg (soft tissue, non-hinge knee motion, turns).
     """
     from scipy.optimize import least_squares
 
@@ -69,7 +73,8 @@ def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None,
         e = np.linalg.norm(np.cross(w1, j1), axis=1) - np.linalg.norm(np.cross(w2, j2), axis=1)
         if g1 is None:
             return e
-        return np.concatenate([e, vertical_weight_rad_s * (g1 @ j1 - g2 @ j2)])
+        return np.concatenate([e, vertical_weight_rad_s * (g1 @ j1 - g2 @ j2),
+                               horizontal_weight_rad_s * (g1 @ j1), horizontal_weight_rad_s * (g2 @ j2)])
 
     def principal(w: np.ndarray) -> np.ndarray:
         return np.linalg.eigh(w.T @ w)[1][:, -1]
@@ -182,6 +187,11 @@ def calibrate_from_motion(rec: Recording) -> Calibration:
     rel = rms / max(w_rms, 1e-9)
     sign_margin = abs(res_pos - res_neg) / max(res_pos, res_neg, 1e-9)
     confidence = float(np.clip(1.0 - 2.0 * rel, 0.0, 1.0) * np.clip(sign_margin * 2.0, 0.0, 1.0))
+    if confidence < 0.3:
+        warnings.append(
+            f"the calibration from the motion is uncertain (confidence {confidence:.2f}): the direction of the "
+            "flexion axis could not be told apart reliably (a motion that stays in one plane, such as squats, "
+            "is ambiguous). Record 10 s of still standing and a 20 s AA-rotation for a reliable calibration.")
     quality = {
         "source": "motion",
         "hinge_fit_rms_deg_s": float(np.degrees(rms)),

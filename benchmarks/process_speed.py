@@ -1,0 +1,64 @@
+"""Whole-process speed of ``kneetrack process`` on a 10-minute 1000 Hz native CSV, side by
+side with the baseline the issue names: a Python process that reads the same file with
+pandas and runs VQF's C++ filter on both segments.
+
+    python benchmarks/process_speed.py [--minutes 10] [--repeats 3]
+
+Both are run as fresh processes (interpreter start-up and imports included), alternately,
+and the median wall time of each is reported with their ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+BASELINE = r"""
+import sys, numpy as np, pandas as pd
+from vqf import VQF
+df = pd.read_csv(sys.argv[1])
+for seg in ("thigh", "shank"):
+    gyr = np.ascontiguousarray(df[[f"{seg}_gyr_x", f"{seg}_gyr_y", f"{seg}_gyr_z"]].to_numpy())
+    acc = np.ascontiguousarray(df[[f"{seg}_acc_x", f"{seg}_acc_y", f"{seg}_acc_z"]].to_numpy())
+    VQF(0.001).updateBatch(gyr, acc)
+"""
+
+
+def timed(cmd: list[str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="kt-speed-"))
+    trial = tmp / "trial.csv"
+    print(f"simulating {args.minutes:g} min of running at 1000 Hz ...", flush=True)
+    subprocess.run([sys.executable, "-m", "kneetrack.cli", "simulate", "--motion", "running", "--duration",
+                    str(args.minutes * 60), "--seed", "7", "-o", str(trial)], check=True)
+    print(f"file: {trial.stat().st_size / 1e6:.0f} MB")
+    ours = [sys.executable, "-m", "kneetrack.cli", "process", str(trial), "-o", str(tmp / "out.csv")]
+    base = [sys.executable, "-c", BASELINE, str(trial)]
+    timed(ours)  # warm the numba cache and the OS file cache
+    timed(base)
+    t_ours, t_base = [], []
+    for _ in range(args.repeats):
+        t_ours.append(timed(ours))
+        t_base.append(timed(base))
+    mo, mb = statistics.median(t_ours), statistics.median(t_base)
+    print(f"kneetrack process (fusion, calibration from the motion, writes the output CSV): {mo:.2f} s")
+    print(f"baseline (pandas read_csv + VQF C++ on both segments, no output):            {mb:.2f} s")
+    print(f"ratio kneetrack / baseline: {mo / mb:.2f}")
+
+
+if __name__ == "__main__":
+    main()
