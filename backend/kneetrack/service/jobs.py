@@ -26,6 +26,7 @@ from concurrent.futures import wait as wait_futures
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session as DbSession
 from sqlalchemy.orm import sessionmaker
@@ -235,7 +236,7 @@ class JobRunner:
 
     def _reference_metrics(self, rec: Recording, out: processing.JobOutput) -> dict | None:
         path = reference_file(rec, self.store)
-        if path is None:
+        if path is None or not np.isfinite(out.knee_flexion_deg).any():
             return None
         try:
             from kneetrack.io.native_csv import read_angle_csv
@@ -251,6 +252,9 @@ class JobRunner:
         """Calibrate the session from its newest readable still + AA pair (if both exist)."""
         with session_scope(self.factory) as db:
             session = db.get(Session, session_id)
+            if session.calibration is not None and trigger_id in (session.calibration_still_id,
+                                                                  session.calibration_aa_id):
+                return  # this recording is part of the accepted calibration (re-read for its angle)
             pair = {}
             for role in ("still", "aa"):
                 pair[role] = db.scalars(select(Recording).where(
@@ -295,13 +299,16 @@ class JobRunner:
             session.calibration_quality = quality
             session.calibration_still_id, session.calibration_aa_id = still_id, aa_id
             session.calibration_version = (session.calibration_version or 0) + 1
+            to_requeue = []
             for rid in (still_id, aa_id):
                 r = db.get(Recording, rid)
                 r.calibration_quality, r.error = quality, None
                 if r.status == "failed":
                     r.status = "done"
                 r.warnings = [w for w in (r.warnings or []) if not w.startswith("Waiting for the")]
-            to_requeue = []
+                if r.result_method == "none" and r.status in ("done", "processing"):  # read before calibration
+                    mark_queued(r)
+                    to_requeue.append(r.id)
             for r in session.recordings:
                 if r.role == "trial" and r.status in ("done", "failed") and \
                         r.calibration_version_used != session.calibration_version:

@@ -236,6 +236,19 @@ class FileStore:
     def relpath(self, path: Path) -> str:
         return Path(path).relative_to(self.data_dir).as_posix()
 
+    def stage_local_file(self, path: Path, field: str) -> ReceivedForm:
+        """Copy a file from disk into staging (hashing it), as an upload of ``field`` would."""
+        staging = self.new_staging_dir()
+        staging.mkdir(parents=True)
+        name = safe_filename(Path(path).name, fallback=field)
+        staged = StagedFile(field=field, filename=name, path=staging / f"{field}__{name}")
+        with open(path, "rb") as src, open(staged.path, "wb") as dst:
+            for chunk in iter(lambda: src.read(1 << 20), b""):
+                dst.write(chunk)
+                staged._hash.update(chunk)
+                staged.size_bytes += len(chunk)
+        return ReceivedForm(fields={}, files=[staged], staging_dir=staging)
+
     def adopt(self, staged: StagedFile, dest_dir: Path, name: str | None = None) -> Path:
         """Move a staged file into ``dest_dir`` (same filesystem: a rename)."""
         dest_dir.mkdir(parents=True, exist_ok=True)
