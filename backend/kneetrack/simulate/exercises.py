@@ -118,7 +118,7 @@ def _jump_plan(t0: float, T: float, athlete: Athlete, rng: np.random.Generator) 
         "land": 0.3 * jit(), "recover": 0.8 * jit(), "heel_up": 0.13 * jit(),
         "k_cm": np.deg2rad(ex.jump_countermove_knee_deg * jit()),
         "k_land": np.deg2rad(ex.jump_landing_knee_deg * jit()),
-        "k_to": np.deg2rad(rng.uniform(5.0, 9.0)), "k_air": np.deg2rad(rng.uniform(2.0, 6.0)),
+        "k_to": np.deg2rad(rng.uniform(5.0, 9.0)), "k_air": np.deg2rad(rng.uniform(1.0, 3.0)),
     }
     rest = T - (p["cm"] + p["push"] + p["flight"] + p["land"] + p["recover"])
     p["t_cm"] = t0 + 0.4 * max(rest, 0.2)

@@ -49,7 +49,8 @@ class SimulatedTrial:
     knee_flexion_deg, hip_flexion_deg: (N,) true joint angles.
     events: e.g. ``initial_contact_s``, ``toe_off_s``, ``steady_cycles`` [(t0, t1)] (gait),
         ``repetitions`` [(t0, t1)] (aa, squats, jumps), ``flight`` [(t0, t1)], ``take_off_s``,
-        ``landing_s`` (jumps); all in recording time.
+        ``landing_s`` (jumps); all in recording time. In a continuous recording the lists of
+        all parts are merged in time order (select a part's events with ``segments``).
     segments: [(label, t0_s, t1_s)] the true time range of each part.
     """
 
