@@ -97,6 +97,39 @@ def _shift_events(events: dict[str, Any], dt: float) -> dict[str, Any]:
     return out
 
 
+def _motion_code(motion: str) -> int:
+    return MOTIONS.index(motion) if motion in MOTIONS else len(MOTIONS)
+
+
+def _evaluation_times(n_out: int, fs: float) -> tuple[np.ndarray, float]:
+    """(3 n_out,) times relative to the first sample: each output sample t with its neighbours
+    t -+ h, h = 1 / (k fs) <= 0.25 ms, so derivatives are those of a >= 4 kHz grid."""
+    h_s = 1.0 / (oversampling(fs) * fs)
+    return (np.arange(n_out)[:, None] / fs + np.array([-h_s, 0.0, h_s])[None, :]).ravel(), h_s
+
+
+def _kinematics(parts: Sequence[tuple[str, str, float]], t_rel: np.ndarray, athlete: Athlete, seed: int,
+                t0_s: float) -> tuple[Kinematics, dict[str, Any]]:
+    """Every part's kinematics on its share of the evaluation times, plus postural sway."""
+    n = len(t_rel)
+    bounds = np.cumsum([0.0] + [p[2] for p in parts])
+    which = np.searchsorted(bounds[1:-1], t_rel, side="right")
+    kin = Kinematics(t_rel + t0_s, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n))
+    events: dict[str, Any] = {}
+    for i, (_, motion, dur) in enumerate(parts):
+        sel = which == i
+        rng = np.random.default_rng([seed, i, _motion_code(motion)])
+        part = _generator(motion)(t_rel[sel] - bounds[i], dur, athlete, rng)
+        kin.pelvis_pos_m[sel], kin.pelvis_rad[sel] = part.pelvis_pos_m, part.pelvis_rad
+        kin.hip_rad[sel], kin.knee_rad[sel] = part.hip_rad, part.knee_rad
+        shift = t0_s + bounds[i]
+        kin.impacts.extend((t + shift, a, b) for t, a, b in part.impacts)
+        for key, items in _shift_events(part.events, shift).items():
+            events.setdefault(key, []).extend(items)
+    add_postural_sway(kin, kin.t_s, np.random.default_rng([seed, 1000, _motion_code(parts[0][1])]))
+    return kin, events
+
+
 def _render(parts: Sequence[tuple[str, str, float]], athlete: Athlete, seed: int, sampling_rate_hz: float,
             t0_s: float, keep_truth: bool = False) -> SimulatedTrial:
     """Simulate consecutive parts (label, motion, duration_s) as one recording."""
@@ -105,68 +138,33 @@ def _render(parts: Sequence[tuple[str, str, float]], athlete: Athlete, seed: int
     n_out = int(round(total_s * fs))
     if n_out > MAX_OUTPUT_SAMPLES:
         raise InputError(f"{total_s:g} s at {fs:g} Hz is too long to simulate at once; split it into shorter trials.")
-    # Each output sample t is evaluated with its neighbours t -+ h on the internal grid
-    # (h = 1 / (k fs) <= 0.25 ms): the derivatives are those of a >= 4 kHz grid.
-    h_s = 1.0 / (oversampling(fs) * fs)
-    t_rel = (np.arange(n_out)[:, None] / fs + np.array([-h_s, 0.0, h_s])[None, :]).ravel()
-    n_fine = len(t_rel)
-    idx = 1 + 3 * np.arange(n_out)
-    bounds = np.cumsum([0.0] + [p[2] for p in parts])
-    which = np.searchsorted(bounds[1:-1], t_rel, side="right")
-
-    kin = Kinematics(t_rel + t0_s, np.zeros((n_fine, 3)), np.zeros((n_fine, 3)), np.zeros((n_fine, 3)),
-                     np.zeros(n_fine))
-    events: dict[str, Any] = {}
-    for i, (label, motion, dur) in enumerate(parts):
-        sel = which == i
-        code = MOTIONS.index(motion) if motion in MOTIONS else len(MOTIONS)
-        part = _generator(motion)(t_rel[sel] - bounds[i], dur, athlete, np.random.default_rng([seed, i, code]))
-        kin.pelvis_pos_m[sel], kin.pelvis_rad[sel] = part.pelvis_pos_m, part.pelvis_rad
-        kin.hip_rad[sel], kin.knee_rad[sel] = part.hip_rad, part.knee_rad
-        shift = t0_s + bounds[i]
-        kin.impacts.extend((t + shift, a, b) for t, a, b in part.impacts)
-        for key, items in _shift_events(part.events, shift).items():
-            events.setdefault(key, []).extend(items)
-    first = MOTIONS.index(parts[0][1]) if parts[0][1] in MOTIONS else len(MOTIONS)
-    add_postural_sway(kin, kin.t_s, np.random.default_rng([seed, 1000, first]))
+    t_rel, h_s = _evaluation_times(n_out, fs)
+    kin, events = _kinematics(parts, t_rel, athlete, seed, t0_s)
     truths, poses = _sensor_truths_in_chunks(kin, athlete, h_s, keep_truth)
-    noise_rng = np.random.default_rng([seed, 2000, first])
-    signals = {seg: add_errors(truths[seg], athlete, seg, fs, noise_rng) + (truths[seg],) for seg in ("thigh", "shank")}
+    noise_rng = np.random.default_rng([seed, 2000, _motion_code(parts[0][1])])
+    signals = {seg: add_errors(truths[seg], athlete, seg, fs, noise_rng) for seg in ("thigh", "shank")}
 
-    t_out = t0_s + np.arange(n_out) / fs
     motion = parts[0][1] if len(parts) == 1 else "continuous"
-    segments = [(label, float(t0_s + bounds[i]), float(t0_s + bounds[i + 1])) for i, (label, _, _) in enumerate(parts)]
-    meta = {
-        "source": f"simulated {motion} (seed {seed})",
-        "simulated": True,
-        "motion": motion,
-        "seed": int(seed),
-        "sampling_rate_hz": fs,
-        "athlete": athlete.summary(),
-        "segments": [list(s) for s in segments],
-    }
+    bounds = t0_s + np.cumsum([0.0] + [p[2] for p in parts])
+    segments = [(label, float(bounds[i]), float(bounds[i + 1])) for i, (label, _, _) in enumerate(parts)]
+    meta = {"source": f"simulated {motion} (seed {seed})", "simulated": True, "motion": motion, "seed": int(seed),
+            "sampling_rate_hz": fs, "athlete": athlete.summary(), "segments": [list(s) for s in segments]}
     rec = Recording(
-        t_s=t_out,
+        t_s=t0_s + np.arange(n_out) / fs,
         thigh_acc_m_s2=signals["thigh"][0], thigh_gyr_rad_s=signals["thigh"][1],
         shank_acc_m_s2=signals["shank"][0], shank_gyr_rad_s=signals["shank"][1],
         side=athlete.side, meta=meta,
     )
     extras: dict[str, Any] = {}
     if keep_truth:
-        extras = {f"{seg}_truth": signals[seg][2] for seg in ("thigh", "shank")}
-        extras["poses_at_samples"] = poses
+        extras = {"thigh_truth": truths["thigh"], "shank_truth": truths["shank"], "poses_at_samples": poses}
+    idx = 1 + 3 * np.arange(n_out)
     return SimulatedTrial(
-        recording=rec,
-        t_s=rec.t_s,
+        recording=rec, t_s=rec.t_s,
         knee_flexion_deg=_readonly(np.rad2deg(kin.knee_rad[idx])),
         hip_flexion_deg=_readonly(np.rad2deg(kin.hip_rad[idx, 0])),
-        motion=motion,
-        athlete=athlete,
-        events=events,
-        segments=segments,
-        seed=int(seed),
-        sampling_rate_hz=fs,
-        extras=extras,
+        motion=motion, athlete=athlete, events=events, segments=segments,
+        seed=int(seed), sampling_rate_hz=fs, extras=extras,
     )
 
 
