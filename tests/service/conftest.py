@@ -132,3 +132,16 @@ def calibrated_session(client: TestClient, sample_files: dict[str, Path]) -> int
         assert body["status"] == "done", body
     assert client.get(f"/api/sessions/{sid}").json()["calibration"] is not None
     return sid
+
+
+@pytest.fixture(scope="session")
+def sim_files(tmp_path_factory) -> dict[str, Path]:
+    """still, aa, walking and running of one simulated athlete at 100 Hz (kneetrack.simulate)."""
+    simulate = pytest.importorskip("kneetrack.simulate", reason="the simulator is not installed")
+    d = tmp_path_factory.mktemp("sim")
+    athlete = simulate.random_athlete(7)
+    out = {}
+    for motion, dur in (("still", 10.0), ("aa", 20.0), ("walking", 15.0), ("running", 15.0)):
+        tr = simulate.simulate_trial(motion, dur, sampling_rate_hz=100.0, athlete=athlete, seed=7)
+        out[motion] = synth.write(tr.recording, d / f"{motion}.csv")
+    return out
