@@ -28,8 +28,8 @@ ground-truth simulator (`kneetrack.simulate`) for one simulated athlete (seed {s
 {rows}
 
 * `<motion>.csv`: native kneetrack CSV (t in s; acc in m/s^2, specific force including gravity;
-  gyr in rad/s; each in its sensor's own frame; sensors mounted with a random orientation
-  plus up to 20 deg misalignment, with bias, noise and soft-tissue vibration).
+  gyr in rad/s; each in its sensor's own frame; each sensor mounted in a random axis-aligned
+  orientation plus up to 20 deg misalignment, with bias, noise and soft-tissue vibration).
 * `<motion>_truth.csv`: the true knee flexion angle `t,knee_flexion_deg` (flexion positive).
 * `athlete.json`: the simulated athlete (segment lengths, sensor mounting, IMU errors).
 * `events.json`: true events per motion (initial contacts, repetitions, flight phases).
