@@ -173,6 +173,10 @@ def parse_table(
     columns = _unique(split_fields(header, delim))
     kept = [(i + 1, ln) for i, ln in enumerate(lines[body_start:], start=body_start) if ln.strip()]
     notes: list[str] = []
+    if len(kept) >= 2 and text and text[-1] not in "\r\n" and _looks_cut(kept[-1][1], kept[-2][1], delim):
+        # no line break at the end and a shorter last number: the file was cut inside that number
+        notes.append(f"the last line ({kept[-1][0]}) has no line break and a shortened value (file cut?); dropped")
+        kept = kept[:-1]
     if not kept:
         raise FormatError(
             f"the header (line {header_index + 1}) is followed by no samples; the file is truncated or the export "
@@ -241,6 +245,24 @@ def fast_numeric_table(text: str, source: str, header_index: int, delimiter: str
     except Exception:
         return None
     return df
+
+
+def _decimals(field: str) -> int:
+    f = field.strip()
+    return len(f.split(".", 1)[1]) if "." in f else -1
+
+
+def _looks_cut(last: str, previous: str, delim: str) -> bool:
+    """True if a field of ``last`` has fewer decimals (or digits) than the same field of ``previous``."""
+    a, b = split_fields(last, delim), split_fields(previous, delim)
+    if len(a) < len(b):
+        return True
+    if not a:
+        return False
+    x, y = a[min(len(a), len(b)) - 1], b[min(len(a), len(b)) - 1]
+    if is_number(x) and is_number(y):
+        return _decimals(x) < _decimals(y) or (_decimals(y) < 0 and len(x.lstrip("+-")) < len(y.lstrip("+-")))
+    return False
 
 
 def _unique(names: list[str]) -> list[str]:

@@ -84,6 +84,12 @@ def _parse_format7(text, lines, src):
     row_axis = lines[2].split(",")
     table = _text.parse_table(text, src, 2, ",")  # names from the axis row; rebuilt below
     ncol = len(table.columns)
+    if not (len(row_sensor) == len(row_qty) == len(row_axis)):
+        raise FormatError(
+            f"the three APDM header rows have {len(row_sensor)}, {len(row_qty)} and {len(row_axis)} fields; they "
+            "must have the same number (one per column). The header is damaged; export the file again.",
+            source=src,
+        )
     starts = [j for j in range(1, min(ncol, len(row_sensor))) if row_sensor[j].strip().isdigit()]
     group_of = np.full(ncol, -1)
     for g, j0 in enumerate(starts):
@@ -94,6 +100,13 @@ def _parse_format7(text, lines, src):
         j1 = starts[g + 1] if g + 1 < len(starts) else min(ncol, len(row_sensor))
         cells = [c.strip() for c in row_sensor[j0 + 1 : j1] if c.strip()]
         labels.append(cells[0] if cells else row_sensor[j0].strip())
+    for j0 in starts:
+        if not (j0 < len(row_qty) and row_qty[j0].strip()):
+            raise FormatError(
+                f"APDM header column {j0 + 1}: sensor id {row_sensor[j0].strip()!r} does not start a group of "
+                "quantities (row 2 is empty there). The header is damaged; export the file again.",
+                source=src,
+            )
     names = ["Time"]
     sensors: dict[str, dict] = {lab: {"id": row_sensor[j0].strip(), "acc": {}, "gyr": {}, "units": {}}
                                 for lab, j0 in zip(labels, starts)}

@@ -19,8 +19,12 @@ def read_nilspod(path: str | Path, *, acc_unit: str | None = None, gyr_unit: str
         raise FormatError("reading NilsPod .bin needs the 'nilspodlib' package (pip install nilspodlib).", source=src)
     if not Path(path).is_file():
         raise FormatError("file not found.", source=src)
+    import warnings
+
     try:
-        ds = _load(Dataset, Path(path))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            ds = _load(Dataset, Path(path))
     except Exception as exc:  # nilspodlib raises many types for damaged files
         raise FormatError(
             f"not a readable NilsPod .bin file ({type(exc).__name__}: {str(exc)[:200]}). The file may be truncated; "
@@ -36,6 +40,12 @@ def read_nilspod(path: str | Path, *, acc_unit: str | None = None, gyr_unit: str
         )
     rate = float(info.sampling_rate_hz)
     counter = np.asarray(ds.counter, dtype=np.float64)
+    if len(counter) < 2:
+        raise FormatError(
+            f"the NilsPod file holds {len(counter)} sample(s); it is truncated or empty. Copy it from the sensor again.",
+            source=src,
+        )
+    notes = [f"nilspodlib: {str(w.message).splitlines()[0][:200]}" for w in caught]
     t = counter / rate
     acc_u = normalise_unit(acc_unit, ACC_UNITS, "accelerometer", src) or "m/s2"
     gyr_u = normalise_unit(gyr_unit, GYR_UNITS, "gyroscope", src) or "deg/s"
@@ -51,7 +61,7 @@ def read_nilspod(path: str | Path, *, acc_unit: str | None = None, gyr_unit: str
         "enabled_sensors": list(info.enabled_sensors),
     }
     return build_stream(t, np.asarray(ds.acc.data), np.asarray(ds.gyro.data), meta,
-                        acc_scale=ACC_UNITS[acc_u], gyr_scale=GYR_UNITS[gyr_u])
+                        acc_scale=ACC_UNITS[acc_u], gyr_scale=GYR_UNITS[gyr_u], notes=notes)
 
 
 def _load(dataset_cls, path: Path):
