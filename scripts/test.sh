@@ -1,6 +1,5 @@
 #!/usr/bin/env bash
-# Set up and run the test suite (the README's test command).
-set -euo pipefail
-cd "$(dirname "$0")/.."
-python3 -m pip install -q -e ".[test]"
-python3 -m pytest -q "$@"
+# Set up (a .venv with kneetrack and its test extras) and run the whole test suite.
+# This is the README's test command; .ci/run calls it.
+source "$(dirname "$0")/_env.sh" test
+exec "$PY" -m pytest -q "$@"

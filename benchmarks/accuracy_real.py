@@ -1,0 +1,74 @@
+"""Accuracy on the real recording ../shared/data/real/gaittoolbox-S02-walk (Xsens MTw, 100 Hz,
+11 s standing then walking; Vicon reference over 9.5 s). Not redistributable: run where
+../shared is present.
+
+    python benchmarks/accuracy_real.py [--shared ../shared]
+
+For each leg and each of its two shank sensors, ``kneetrack process --thigh --shank --side``
+runs as a user would (fusion, calibration from the motion: the data have no still/AA trial),
+and is scored against reference.csv with `kneetrack.evaluation.compare` (time offset by
+cross-correlation, ~2 samples here, see the data README). Beside it: the paper's EKF and
+eq. 15 run on the same motion-derived calibration (the paper's own calibration needs an
+AA-rotation, which this recording lacks).
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from kneetrack.evaluation import compare
+from kneetrack.fusion.motion_calibration import calibrate_from_motion
+from kneetrack.io.loaders import read_recording
+from kneetrack.pipeline import process
+
+PAIRS = (  # leg, thigh sensor, shank sensor, shank placement
+    ("right", "00B40C3C", "00B40C35", "mid-shank"),
+    ("right", "00B40C3C", "00B40C47", "near ankle"),
+    ("left", "00B40C45", "00B40BA5", "mid-shank"),
+    ("left", "00B40C45", "00B40C44", "near ankle"),
+)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    here = Path(__file__).resolve().parents[1]
+    ap.add_argument("--shared", default=str(here.parent / "shared"))
+    d = Path(ap.parse_args().shared) / "data" / "real" / "gaittoolbox-S02-walk"
+    if not d.is_dir():
+        sys.exit(f"{d} not found: this benchmark needs the (non-redistributable) validation data.")
+    ref = pd.read_csv(d / "reference.csv")
+    tmp = Path(tempfile.mkdtemp(prefix="kt-real-"))
+    rows = []
+    for side, th, sh, where in PAIRS:
+        f_th, f_sh = d / f"S02-Trial-Walk-1-000_{th}.txt", d / f"S02-Trial-Walk-1-000_{sh}.txt"
+        out = tmp / f"{side}_{sh}.csv"
+        subprocess.run([sys.executable, "-m", "kneetrack.cli", "process", "--thigh", str(f_th), "--shank", str(f_sh),
+                        "--side", side, "-o", str(out)], check=True)
+        est = pd.read_csv(out)
+        col = f"knee_flexion_{side}_deg"
+        m_f = compare(est["t"].to_numpy(), est["knee_flexion_deg"].to_numpy(), ref["t_s"].to_numpy(), ref[col].to_numpy())
+        rec, _ = read_recording(thigh=str(f_th), shank=str(f_sh), side=side)
+        cal = calibrate_from_motion(rec)
+        paper = process(rec, calibration=cal, method="paper")
+        m_p = compare(paper.t_s, paper.knee_flexion_deg, ref["t_s"].to_numpy(), ref[col].to_numpy())
+        rows.append((side, where, m_f, m_p, cal.quality["confidence"]))
+    print("Real data: gaittoolbox S02 walking (Xsens MTw 100 Hz), Vicon reference, 9.5 s, calibration from the motion.\n")
+    print("| leg | shank sensor | fusion RMSE° | fusion offset-aligned RMSE° | fusion r | paper EKF RMSE° | paper offset-aligned° | paper r | lag ms |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for side, where, f, p, conf in rows:
+        print(f"| {side} | {where} | {f['rmse_deg']:.2f} | {f['rmse_offset_aligned_deg']:.2f} | {f['pearson_r']:.4f} | "
+              f"{p['rmse_deg']:.2f} | {p['rmse_offset_aligned_deg']:.2f} | {p['pearson_r']:.4f} | {1000 * f['time_offset_s']:.0f} |")
+    f = np.array([[r[2]["rmse_deg"], r[2]["rmse_offset_aligned_deg"], r[2]["pearson_r"]] for r in rows]).mean(0)
+    p = np.array([[r[3]["rmse_deg"], r[3]["rmse_offset_aligned_deg"], r[3]["pearson_r"]] for r in rows]).mean(0)
+    print(f"| **mean** | | **{f[0]:.2f}** | **{f[1]:.2f}** | **{f[2]:.4f}** | **{p[0]:.2f}** | **{p[1]:.2f}** | **{p[2]:.4f}** | |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,18 @@
+# Sourced by scripts/test.sh and scripts/demo.sh: a virtual environment in .venv (created
+# on first use) with kneetrack installed in editable mode plus the given extras.
+# Needs only Python 3.10+ with pip and venv.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+PYTHON_BIN="${PYTHON:-python3}"
+if [ ! -x .venv/bin/python ]; then
+  "$PYTHON_BIN" -m venv .venv
+fi
+PY="$ROOT/.venv/bin/python"
+EXTRAS="${1:-}"
+STAMP=".venv/.kneetrack-installed${EXTRAS:+-$EXTRAS}"
+if [ ! -f "$STAMP" ] || [ pyproject.toml -nt "$STAMP" ]; then
+  "$PY" -m pip install -q --upgrade pip
+  "$PY" -m pip install -q -e ".${EXTRAS:+[$EXTRAS]}"
+  touch "$STAMP"
+fi
