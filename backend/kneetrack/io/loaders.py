@@ -96,7 +96,7 @@ def _followed_by_numbers(lines: list[str], idx: int) -> bool:
     if nxt is None:
         return True  # a header without data: let the reader say the file is truncated
     vals = [v for v in _text.split_fields(nxt, delim) if v]
-    return bool(vals) and sum(_text.is_number(v) or v.lower() == "nan" for v in vals) >= 0.5 * len(vals)
+    return bool(vals) and sum(_text.is_number(v.replace(",", ".")) or v.lower() == "nan" for v in vals) >= 0.5 * len(vals)
 
 
 def _stf_step_says_dot(lines: list[str], idx: int) -> bool:

@@ -155,6 +155,12 @@ def _mt_time(table, header_rate: float | None, src: str):
     )
 
 
+def _lost_precision(values: np.ndarray) -> bool:
+    """More than 5 % of consecutive time stamps equal: the column was rounded."""
+    v = values[np.isfinite(values)]
+    return len(v) > 10 and float(np.mean(np.diff(v) == 0)) > 0.05
+
+
 def _fill_forward_nan(v: np.ndarray) -> np.ndarray:
     """Carry the last finite value over NaNs (so unwrapping ignores blanks; blanks are re-masked after)."""
     v = np.array(v, dtype=np.float64)
@@ -266,6 +272,20 @@ def _dot_time(table, header_rate, pre, src):
     stf = _numeric_or_none(table, ("sampletimefine",))
     counter = _numeric_or_none(table, ("packetcounter",))
     synced = (pre.get("syncstatus") or "").lower() == "synced"
+    if stf is not None and counter is not None and _lost_precision(stf[1]):
+        if header_rate:
+            notes.append(
+                "SampleTimeFine repeats values (shown in scientific notation by a spreadsheet?); time taken from "
+                "PacketCounter and the output rate instead"
+            )
+            stf = None
+        else:
+            raise FormatError(
+                "SampleTimeFine repeats values (a spreadsheet probably rounded it, e.g. to 6.78E+08) and there is no "
+                "'OutputRate:' line to use PacketCounter instead. Export again from the DOT app and do not re-save "
+                "the file in a spreadsheet.",
+                source=src,
+            )
     if stf is not None:
         us, n_wraps = unwrap_counter(_fill_forward_nan(stf[1]), STF_WRAP)
         t = np.where(np.isfinite(stf[1]), us / DOT_STF_HZ, np.nan)
