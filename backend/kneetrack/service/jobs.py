@@ -199,6 +199,8 @@ class JobRunner:
 
     def _store_result(self, recording_id: int, generation: int, cal_version: int, cal_version_used: int | None,
                       out: processing.JobOutput) -> None:
+        for cached in self.store.results_dir(recording_id).glob("knee_angle.*.npy"):
+            cached.unlink(missing_ok=True)  # per-method comparisons of the previous result
         self.store.save_angle(recording_id, out.t_s, out.knee_flexion_deg)
         self.store.save_json(recording_id, "strides.json", out.strides)
         requeue_self = False

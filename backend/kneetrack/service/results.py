@@ -54,16 +54,43 @@ def load_angle(store: FileStore, r: Recording) -> tuple[np.ndarray, np.ndarray]:
     return data
 
 
-def knee_angle_json(store: FileStore, r: Recording, max_points: int | None) -> dict[str, Any]:
-    t, y = load_angle(store, r)
+def angle_by_method(store: FileStore, r: Recording, method: str | None) -> tuple[np.ndarray, np.ndarray, str]:
+    """The stored angle, or (``method`` differs from the stored result) the same recording
+    processed with ``method`` and the session's calibration, cached beside the result.
+    Runs in the route's worker thread, never on the event loop."""
+    stored_method = r.result_method or r.method
+    if method is None or method == stored_method:
+        t, y = load_angle(store, r)
+        return t, y, stored_method
+    require_done(r)
+    if r.role not in ("trial", "continuous"):
+        raise BadRequest("Only trials can be compared across methods; calibration recordings have one angle.")
+    cache = store.results_dir(r.id) / f"knee_angle.{method}.npy"
+    if cache.exists():
+        data = np.load(cache)
+        return data[0], data[1], method
+    from kneetrack.service.jobs import job_input
+
+    job = job_input(r, store, r.session.calibration if r.role == "trial" else None)
+    job.method = method
+    out = processing.run_job(job, lambda _frac: None)
+    tmp = cache.with_suffix(".tmp.npy")
+    np.save(tmp, np.vstack([out.t_s, out.knee_flexion_deg]))
+    tmp.replace(cache)
+    return out.t_s, out.knee_flexion_deg, method
+
+
+def knee_angle_json(store: FileStore, r: Recording, max_points: int | None, method: str | None = None
+                    ) -> dict[str, Any]:
+    t, y, used = angle_by_method(store, r, method)
     n_total = len(t)
     td, yd, decimated = decimate_minmax(t, y, max_points or 0)
-    return {"recording_id": r.id, "method": r.result_method or r.method, "t": processing.json_safe(td),
+    return {"recording_id": r.id, "method": used, "t": processing.json_safe(td),
             "knee_flexion_deg": processing.json_safe(yd), "decimated": decimated, "n_total": n_total}
 
 
-def knee_angle_csv(store: FileStore, r: Recording) -> str:
-    t, y = load_angle(store, r)
+def knee_angle_csv(store: FileStore, r: Recording, method: str | None = None) -> str:
+    t, y, _ = angle_by_method(store, r, method)
     buf = io.StringIO()
     buf.write("t,knee_flexion_deg\n")
     np.savetxt(buf, np.column_stack([t, y]), delimiter=",", fmt=("%.6f", "%.6f"))

@@ -23,12 +23,14 @@ def get_recording(recording_id: int, db: DbDep):
             responses={200: {"content": {"text/csv": {}}}})
 def knee_angle(recording_id: int, db: DbDep, store: StoreDep,
                max_points: int | None = Query(default=None, ge=2, le=2_000_000),
-               format: str = Query(default="json", pattern="^(json|csv)$")):
+               format: str = Query(default="json", pattern="^(json|csv)$"),
+               method: str | None = Query(default=None, pattern="^(fusion|paper)$",
+                                          description="Another method than the stored result (computed once, cached)")):
     rec = crud.get_recording(db, recording_id)
     if format == "csv":
-        return Response(results.knee_angle_csv(store, rec), media_type="text/csv", headers={
+        return Response(results.knee_angle_csv(store, rec, method), media_type="text/csv", headers={
             "Content-Disposition": f'attachment; filename="recording-{rec.id}-knee-angle.csv"'})
-    return results.knee_angle_json(store, rec, max_points)
+    return results.knee_angle_json(store, rec, max_points, method)
 
 
 @router.get("/{recording_id}/strides", response_model=schemas.StridesPublic)
