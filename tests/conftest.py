@@ -24,3 +24,9 @@ def shared_data() -> Path:
     if d is None:
         pytest.skip("../shared/data is not present on this machine (validation data is not shipped with the repo)")
     return d
+
+
+def pytest_collection_modifyitems(config, items):
+    """Run the browser tests last: Playwright's sync API keeps an asyncio loop running in the
+    main thread for the rest of the session, which would break tests that call asyncio.run."""
+    items.sort(key=lambda item: "/e2e/" in str(item.fspath).replace("\\", "/"))
