@@ -31,8 +31,26 @@ async function parseBody(response) {
   return response.text();
 }
 
-/** fetch + JSON + error mapping. `json` is sent as a JSON body, `form` as multipart. */
-export async function request(method, path, { json, form, query } = {}) {
+const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
+
+/**
+ * fetch + JSON + error mapping. `json` is sent as a JSON body, `form` as multipart.
+ * `retryNotFound`: a GET of something just created may briefly answer 404 while
+ * the server is still committing it; retry a few times before showing "not found".
+ */
+export async function request(method, path, { json, form, query, retryNotFound = false } = {}) {
+  for (let attempt = 0; retryNotFound && attempt < 4; attempt += 1) {
+    try {
+      return await requestOnce(method, path, { json, form, query });
+    } catch (e) {
+      if (!(e instanceof ApiError) || e.status !== 404) throw e;
+      await sleep(250 * (attempt + 1));
+    }
+  }
+  return requestOnce(method, path, { json, form, query });
+}
+
+async function requestOnce(method, path, { json, form, query } = {}) {
   const qs = query ? new URLSearchParams(
     Object.entries(query).filter(([, v]) => v !== undefined && v !== null && v !== "")).toString() : "";
   const url = qs ? `${path}?${qs}` : path;
@@ -78,13 +96,13 @@ export const api = {
   health: () => request("GET", "/health"),
   listAthletes: (q) => request("GET", "/api/athletes", { query: { q } }),
   createAthlete: (body) => request("POST", "/api/athletes", { json: body }),
-  getAthlete: (id) => request("GET", `/api/athletes/${id}`),
+  getAthlete: (id) => request("GET", `/api/athletes/${id}`, { retryNotFound: true }),
   listSessions: (athleteId) => request("GET", "/api/sessions", { query: { athlete_id: athleteId } }),
   createSession: (body) => request("POST", "/api/sessions", { json: body }),
-  getSession: (id) => request("GET", `/api/sessions/${id}`),
+  getSession: (id) => request("GET", `/api/sessions/${id}`, { retryNotFound: true }),
   uploadRecording: (sessionId, form, onProgress) =>
     uploadForm(`/api/sessions/${sessionId}/recordings`, form, onProgress),
-  getRecording: (id) => request("GET", `/api/recordings/${id}`),
+  getRecording: (id) => request("GET", `/api/recordings/${id}`, { retryNotFound: true }),
   kneeAngle: (id, maxPoints = 6000, method) =>
     request("GET", `/api/recordings/${id}/knee-angle`, { query: { max_points: maxPoints, method } }),
   kneeAngleCsvUrl: (id) => `/api/recordings/${id}/knee-angle?format=csv`,

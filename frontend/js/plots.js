@@ -57,7 +57,7 @@ export function angleFigure(series, reference = null) {
       hovertemplate: "%{y:.1f}°<extra>error</extra>",
     });
     layout.yaxis = axis("Knee flexion (°)", { domain: [0.34, 1] });
-    layout.yaxis2 = axis("Error (°)", { domain: [0, 0.24], zeroline: true });
+    layout.yaxis2 = axis("Error (°)", { domain: [0, 0.24], zeroline: true, nticks: 4 });
     layout.xaxis.anchor = "y2";
   }
   return { data, layout };
@@ -84,7 +84,7 @@ export function hexToRgba(hex, alpha) {
  * Strides on a 0–100 % cycle. `cycles`: [{name, pct, mean_deg, sd_deg, curves_deg}].
  * Individual strides are thin lines, the mean is bold, ± SD a shaded band.
  */
-export function cycleFigure(cycles, { showCurves = true } = {}) {
+export function cycleFigure(cycles, { showCurves = true, xTitle = "Gait cycle (%)" } = {}) {
   const data = [];
   cycles.forEach((c, i) => {
     const color = COLORS[i % COLORS.length];
@@ -102,7 +102,7 @@ export function cycleFigure(cycles, { showCurves = true } = {}) {
       hovertemplate: "%{x:.0f} %: %{y:.1f}°<extra>" + c.name + "</extra>",
     });
   });
-  return { data, layout: baseLayout({ xaxis: axis("Gait cycle (%)", { range: [0, 100] }), yaxis: axis("Knee flexion (°)") }) };
+  return { data, layout: baseLayout({ xaxis: axis(xTitle, { range: [0, 100] }), yaxis: axis("Knee flexion (°)") }) };
 }
 
 /** Progress of one metric across sessions: mean with ± SD error bars. */

@@ -58,7 +58,7 @@ class LiveServer:
 
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
-        settings = settings_mod.Settings(data_dir=data_dir, workers=2)
+        settings = settings_mod.Settings(data_dir=data_dir)  # default settings (workers=1), as `kneetrack serve`
         config = uvicorn.Config(app_mod.create_app(settings), host="127.0.0.1", port=self.port,
                                 log_level="warning")
         self.server = uvicorn.Server(config)
@@ -138,3 +138,15 @@ def screenshot(page, name: str, full_page: bool = False) -> Path:
     page.wait_for_timeout(150)
     page.screenshot(path=str(path), full_page=full_page)
     return path
+
+
+def api_call(request_context, method: str, url: str, **kwargs):
+    """An API call from a test; a 404 right after creating the parent is retried a few
+    times: the service commits after sending its 201 (FastAPI runs a yield dependency's
+    exit after the response), so an immediate follow-up may not see the new row yet."""
+    for attempt in range(6):
+        resp = request_context.fetch(url, method=method, **kwargs)
+        if resp.status != 404:
+            return resp
+        time.sleep(0.2 * (attempt + 1))
+    return resp

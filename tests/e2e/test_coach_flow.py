@@ -10,7 +10,7 @@ import io
 
 import pytest
 
-from .conftest import screenshot
+from .conftest import api_call, screenshot
 
 pytestmark = pytest.mark.browser
 
@@ -23,7 +23,7 @@ def fmt1(x: float) -> str:
 
 
 def api_get(page, url: str) -> dict:
-    resp = page.request.get(url)
+    resp = api_call(page.request, "GET", url)
     assert resp.ok, f"GET {url} -> {resp.status}"
     return resp.json()
 
@@ -121,8 +121,9 @@ def test_coach_uploads_reviews_and_compares(server, page, sample_dir, tmp_path):
     page.wait_for_selector("#angle-plot .main-svg", timeout=20_000)
     rec = api_get(page, f"{server.url}/api/recordings/{fusion_id}")
     summary = rec["summary"]
-    range_card = page.locator('[data-metric="range"] .metric-value').inner_text()
-    assert fmt1(summary["min_deg"]) in range_card and fmt1(summary["max_deg"]) in range_card
+    assert page.locator('[data-metric="range"] .metric-value').inner_text().startswith(fmt1(summary["max_deg"] - summary["min_deg"]))
+    range_detail = page.locator('[data-metric="range"] .metric-detail').inner_text()
+    assert fmt1(summary["min_deg"]) in range_detail and fmt1(summary["max_deg"]) in range_detail
     assert "Fusion" in page.locator("#method-used").inner_text()
     if summary.get("strides") and summary["strides"].get("count"):
         st = summary["strides"]
@@ -168,7 +169,6 @@ def test_coach_uploads_reviews_and_compares(server, page, sample_dir, tmp_path):
     page.wait_for_selector("#progress-table, .empty")
     prog = api_get(page, f"{server.url}/api/athletes/{athlete_id}/progress?motion=walking&metric=peak_swing_flexion_deg")
     assert page.locator("#progress-table tbody tr").count() == len(prog["points"])
-    screenshot(page, "progress")
 
     # --- the athletes list with search
     page.goto(f"{server.url}/#/athletes")

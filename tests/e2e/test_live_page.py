@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from .conftest import screenshot
+from .conftest import api_call, screenshot
 
 pytestmark = pytest.mark.browser
 
@@ -57,8 +57,8 @@ def stream_command(path, url: str) -> list[str]:
 def test_live_wizard_with_replayed_stream(server, page, sample_dir, tmp_path):
     pytest.importorskip("kneetrack.service.live.routes", reason="the live service is not in this checkout")
     athlete = page.request.post(f"{server.url}/api/athletes", data={"name": "Live Tester", "side": "right"}).json()
-    session = page.request.post(f"{server.url}/api/sessions",
-                                data={"athlete_id": athlete["id"], "date": "2026-12-05", "side": "right"}).json()
+    session = api_call(page.request, "POST", f"{server.url}/api/sessions",
+                       data={"athlete_id": athlete["id"], "date": "2026-12-05", "side": "right"}).json()
     sid = session["id"]
     path = stream_file(tmp_path, sample_dir)
 
@@ -93,7 +93,9 @@ def test_live_wizard_with_replayed_stream(server, page, sample_dir, tmp_path):
         page.wait_for_selector("#btn-accept", timeout=30_000)
         assert page.locator("#live-panel dl.kv").count() >= 1  # the quality report is shown
         screenshot(page, "live-review")
-        page.click("#btn-accept")
+        # keyboard: the wizard moves focus to its main button, so Enter accepts
+        page.wait_for_function("() => document.activeElement && document.activeElement.id === 'btn-accept'")
+        page.keyboard.press("Enter")
         # 4. live: angles arrive in the moving-window plot and as the big number
         page.click("#btn-live", timeout=10_000)
         page.wait_for_function("() => document.getElementById('live-status').dataset.state === 'live'")
@@ -112,6 +114,10 @@ def test_live_wizard_with_replayed_stream(server, page, sample_dir, tmp_path):
         except Exception:
             pass
         screenshot(page, "live")
+        page.set_viewport_size({"width": 1024, "height": 768})  # a tablet in landscape
+        page.wait_for_timeout(400)
+        screenshot(page, "live-tablet")
+        page.set_viewport_size({"width": 1366, "height": 768})
         # stop: the stream is stored as a reviewable recording
         page.click("#btn-stop")
         link = page.locator("#stopped-recording")

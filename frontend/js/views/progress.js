@@ -36,6 +36,7 @@ export async function progressView(root, route, ctx) {
     h("option", { value: k, selected: k === (route.query.metric || "peak_swing_flexion_deg") }, label)));
   const plot = h("div", { class: "plot", id: "progress-plot", role: "img", "aria-label": "Metric by session date" });
   const tableSlot = h("div", { "aria-live": "polite" });
+  const summarySlot = h("div", {});
 
   async function refresh() {
     try {
@@ -44,11 +45,17 @@ export async function progressView(root, route, ctx) {
       const points = res.points || [];
       if (!points.length) {
         plot.hidden = true;
+        mount(summarySlot);
         mount(tableSlot, h("p", { class: "empty" }, `No processed “${motionSelect.value}” recordings with this metric yet.`));
         return;
       }
       plot.hidden = false;
       draw(plot, progressFigure(points, label));
+      const sorted = [...points].sort((a, b) => String(a.date).localeCompare(String(b.date)));
+      const first = sorted[0], last = sorted[sorted.length - 1];
+      const change = last.mean - first.mean;
+      mount(summarySlot, sorted.length > 1 ? h("p", { class: "trend", id: "progress-trend" },
+        `Latest (${date(last.date)}): `, h("strong", {}, num(last.mean)), ` · ${change >= 0 ? "▲ +" : "▼ "}${num(change)} since ${date(first.date)} (${sorted.length} sessions)`) : null);
       mount(tableSlot, h("table", { class: "table compact", id: "progress-table" },
         h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "Session"), h("th", { scope: "col" }, "Recording"),
           h("th", { scope: "col", class: "num" }, "Mean"), h("th", { scope: "col", class: "num" }, "SD"), h("th", { scope: "col", class: "num" }, "n"))),
@@ -68,7 +75,7 @@ export async function progressView(root, route, ctx) {
       h("p", { class: "lede" }, "Per-stride metrics of each session: mean ± SD over the strides of each recording."))),
     h("section", { class: "card" },
       h("div", { class: "inline-form" }, h("label", { for: "progress-motion" }, "Motion"), motionSelect,
-        h("label", { for: "progress-metric" }, "Metric"), metricSelect),
+        h("label", { for: "progress-metric" }, "Metric"), metricSelect, summarySlot),
       plot, tableSlot));
   await refresh();
 }

@@ -26,7 +26,7 @@ export function metricCards(summary) {
     cards.push({ key: "peak_rep", label: "Peak flexion per rep.", ...ms(reps.peak_flexion_deg_mean, reps.peak_flexion_deg_sd), unit: "°", detail: "mean ± SD" });
     cards.push({ key: "reps", label: "Repetitions", value: String(reps.count), unit: "", detail: "detected" });
   }
-  cards.push({ key: "range", label: "Angle range", value: `${num(summary.min_deg)} – ${num(summary.max_deg)}`, unit: "°", detail: `mean ${num(summary.mean_deg)}°` });
+  cards.push({ key: "range", label: "Angle range", value: num(summary.range_deg ?? summary.max_deg - summary.min_deg), unit: "°", detail: `${num(summary.min_deg)}° to ${num(summary.max_deg)}°, mean ${num(summary.mean_deg)}°` });
   cards.push({ key: "duration", label: "Duration", value: duration(summary.duration_s), unit: "", detail: `${num(summary.sampling_rate_hz, 0)} Hz · ${summary.n_samples} samples` });
   return cards;
 }
@@ -183,9 +183,10 @@ export async function recordingView(root, route, ctx) {
     metricGrid(metricCards(rec.summary)),
     h("section", { class: "card", "aria-labelledby": "angle-title" },
       h("div", { class: "card-head" }, h("h2", { id: "angle-title" }, "Knee angle over time"),
-        h("p", { class: "hint" }, angle.decimated ? `Showing ${angle.t.length} of ${angle.n_total} samples (peaks kept); drag to zoom, double-click to reset, use the slider below to pan. Export CSV for full resolution.` : "Drag to zoom, double-click to reset, use the slider below to pan.")),
-      reference ? h("div", { class: "reference-head" }, h("h3", {}, "Against the reference (mocap)"), referenceStats(reference.metrics || rec.reference)) : null,
-      anglePlot),
+        reference ? h("div", { class: "reference-head" }, h("span", { class: "reference-label" }, "vs reference (mocap)"), referenceStats(reference.metrics || rec.reference)) : null),
+      anglePlot,
+      h("p", { class: "hint" }, "Drag to zoom, double-click to reset, drag the slider below the plot to pan.",
+        angle.decimated ? ` Showing ${angle.t.length.toLocaleString()} of ${angle.n_total.toLocaleString()} samples (peaks kept); the CSV export has them all.` : "")),
     h("div", { class: "grid-2-1" },
       h("section", { class: "card", "aria-labelledby": "cycle-title" },
         h("h2", { id: "cycle-title" }, strides && strides.kind === "repetitions" ? "Repetitions on a 0–100 % cycle" : "Strides on a 0–100 % gait cycle"),
@@ -204,5 +205,8 @@ export async function recordingView(root, route, ctx) {
         rec.health ? h("section", { class: "card" }, h("h2", {}, "Sensor health"), qualityList(rec.health)) : null)));
 
   draw(anglePlot, angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference));
-  if (strides && strides.cycle) draw(cyclePlot, cycleFigure([{ name: rec.motion || "cycle", ...strides.cycle }]));
+  if (strides && strides.cycle) {
+    draw(cyclePlot, cycleFigure([{ name: rec.motion || "cycle", ...strides.cycle }],
+      { xTitle: strides.kind === "repetitions" ? "Repetition (%)" : "Gait cycle (%)" }));
+  }
 }

@@ -42,8 +42,11 @@ async function sendReadyReferences() {
 }
 
 /** The key numbers of a recording in one short cell (pure). */
-export function keyMetrics(rec) {
+export function keyMetrics(rec, calibration = null) {
   const s = rec.summary;
+  if (calibration && (calibration.still_recording_id === rec.id || calibration.aa_recording_id === rec.id)) {
+    return "✓ used for the session's calibration";
+  }
   if (!s) return "";
   if (s.strides && s.strides.count) {
     return `${s.strides.count} strides · swing peak ${meanSd(s.strides.peak_swing_flexion_deg_mean, s.strides.peak_swing_flexion_deg_sd)}°`;
@@ -51,11 +54,12 @@ export function keyMetrics(rec) {
   if (s.repetitions && s.repetitions.count) {
     return `${s.repetitions.count} reps · peak ${meanSd(s.repetitions.peak_flexion_deg_mean, s.repetitions.peak_flexion_deg_sd)}°`;
   }
-  return `range ${num(s.min_deg)} to ${num(s.max_deg)}°`;
+  if (typeof s.min_deg !== "number") return "";
+  return `angle ${num(s.min_deg)} to ${num(s.max_deg)}°`;
 }
 
 /** Recordings table (pure apart from the checkbox callback). */
-export function recordingsTable(recordings, { selected = new Set(), onSelect } = {}) {
+export function recordingsTable(recordings, { selected = new Set(), onSelect, calibration = null } = {}) {
   if (!recordings.length) return h("p", { class: "empty" }, "No recordings yet. Drop files in “Add recordings” below or run a live session.");
   return h("table", { class: "table recordings", "aria-label": "Recordings" },
     h("thead", {}, h("tr", {},
@@ -79,7 +83,7 @@ export function recordingsTable(recordings, { selected = new Set(), onSelect } =
           r.status === "failed" && r.error ? h("p", { class: "form-error small" }, cleanMessage(r.error)) : null,
           refState ? h("p", { class: "hint" }, `Reference: ${refState}`) : null),
         h("td", { class: "num" }, r.summary ? duration(r.summary.duration_s) : "–"),
-        h("td", {}, keyMetrics(r)),
+        h("td", {}, keyMetrics(r, calibration)),
         h("td", { class: "actions" },
           h("a", { class: "btn btn-small", href: href(`/recordings/${r.id}`) }, r.status === "failed" ? "Details" : "Review")));
     })));
@@ -163,6 +167,7 @@ export async function sessionView(root, route, ctx) {
   function renderTable() {
     mount(tableSlot, recordingsTable(session.recordings || [], {
       selected,
+      calibration: session.calibration,
       onSelect: (rid, on) => {
         if (on) selected.add(rid); else selected.delete(rid);
         while (selected.size > 2) selected.delete([...selected][0]);
@@ -178,7 +183,8 @@ export async function sessionView(root, route, ctx) {
   async function poll() {
     try {
       session = await api.getSession(id);
-      const statuses = (session.recordings || []).map((r) => `${r.id}:${r.status}:${Math.round(r.progress_pct || 0)}:${referenceState(r.id)}`).join(",");
+      const statuses = (session.recordings || []).map((r) => `${r.id}:${r.status}:${Math.round(r.progress_pct || 0)}:${referenceState(r.id)}`).join(",")
+        + `|cal:${session.calibration ? `${session.calibration.status}:${session.calibration.still_recording_id}:${session.calibration.aa_recording_id}` : "none"}`;
       if (statuses !== lastStatuses) {
         const before = lastStatuses;
         lastStatuses = statuses;
@@ -187,10 +193,14 @@ export async function sessionView(root, route, ctx) {
       }
     } catch (e) { ctx.toast(e.message, "error"); }
   }
+  // Poll every second while something is queued/processing, else every 5 s
+  // (another device may upload, or the calibration may settle after the last job).
+  let ticks = 0;
   const timer = setInterval(() => {
+    ticks += 1;
     const busy = (session.recordings || []).some((r) => r.status === "queued" || r.status === "processing") ||
       (session.recordings || []).some((r) => ["waiting", "sending"].includes(referenceState(r.id)));
-    if (busy) poll();
+    if (busy || ticks % 5 === 0) poll();
   }, 1000);
   ctx.onCleanup(() => clearInterval(timer));
 

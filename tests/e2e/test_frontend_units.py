@@ -1,0 +1,124 @@
+"""The dashboard's pure JavaScript functions, run in Chromium on the served
+modules (no backend data needed). Expected values are computed here in Python
+from the inputs, not copied from the JavaScript."""
+
+from __future__ import annotations
+
+import math
+import statistics
+
+import pytest
+
+pytestmark = pytest.mark.browser
+
+
+@pytest.fixture(scope="module")
+def js(server, browser):
+    context = browser.new_context()
+    page = context.new_page()
+    errors = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    page.goto(f"{server.url}/#/athletes")
+    page.wait_for_selector("h1")
+
+    def run(module: str, body: str, arg=None):
+        return page.evaluate(f"async (arg) => {{ const m = await import('/js/{module}'); {body} }}", arg)
+
+    yield run
+    context.close()
+    assert not errors, errors
+
+
+def test_router_parses_every_page(js):
+    routes = js("router.js", "return arg.map(x => m.parseHash(x));", [
+        "", "#/athletes", "#/athletes/3", "#/athletes/3/progress", "#/sessions/5", "#/sessions/5/live",
+        "#/recordings/9", "#/compare?a=9&b=12", "#/nope/1"])
+    names = [r["name"] for r in routes]
+    assert names == ["athletes", "athletes", "athlete", "progress", "session", "live", "recording", "compare", "notfound"]
+    assert routes[2]["params"] == {"id": 3} and routes[5]["params"] == {"id": 5}
+    assert routes[7]["query"] == {"a": "9", "b": "12"}
+    assert js("router.js", "return m.href('/compare', {a: 9, b: 12, c: ''});") == "#/compare?a=9&b=12"
+
+
+def test_mean_sd_band_matches_numbers(js):
+    mean, sd = [10.0, 20.0, 35.5], [1.0, 2.5, 0.0]
+    upper, lower = js("plots.js", "const t = m.bandTraces([0, 50, 100], arg[0], arg[1], 'x', '#1f5fbf'); return [t[0].y, t[1].y];",
+                      [mean, sd])
+    assert upper == [m + s for m, s in zip(mean, sd)]
+    assert lower == [m - s for m, s in zip(mean, sd)]
+    values = [61.2, 58.9, 63.4, 60.0]
+    got = js("format.js", "return m.meanAndSd(arg);", values)
+    assert got["mean"] == pytest.approx(statistics.mean(values))
+    assert got["sd"] == pytest.approx(statistics.stdev(values))
+
+
+def test_reference_figure_has_error_panel(js):
+    fig = js("plots.js", """return m.angleFigure([{name: 'Estimate', t: [0, 1], y: [1, 2]}],
+        {t: [0, 1], reference_deg: [1.5, 2.5], error_deg: [-0.5, -0.5]});""")
+    names = [d["name"] for d in fig["data"]]
+    assert names[0] == "Estimate" and any("Reference" in n for n in names) and any("Error" in n for n in names)
+    err = next(d for d in fig["data"] if "Error" in d["name"])
+    assert err["yaxis"] == "y2" and fig["layout"]["xaxis"]["rangeslider"]["visible"] is True
+
+
+def test_file_names_give_roles_and_references(js):
+    got = js("format.js", "return arg.map(n => [m.guessFromFilename(n), m.referenceTarget(n)]);",
+             ["still.csv", "AA_rotation.csv", "walking.csv", "run-3ms_thigh.csv", "walking_truth.csv", "S02_continuous.csv"])
+    roles = [g[0]["role"] for g in got]
+    assert roles == ["still", "aa", "trial", "trial", "trial", "continuous"]
+    assert got[2][0]["motion"] == "walking"
+    assert [g[1] for g in got] == [None, None, None, None, "walking", None]
+
+
+def test_dropped_files_pair_reference_with_recording(js):
+    plan = js("views/upload.js", """
+        const files = arg.map(n => new File(['t,x'], n));
+        const p = m.planDroppedFiles(files, {side: 'left'});
+        return {items: p.items.map(i => [i.files.file.name, i.role, i.side, i.reference && i.reference.name]),
+                unmatched: p.unmatched.map(f => f.name)};""",
+              ["still.csv", "walking.csv", "walking_truth.csv", "squats_truth.csv"])
+    assert plan["items"] == [["still.csv", "still", "left", None], ["walking.csv", "trial", "left", "walking_truth.csv"]]
+    assert plan["unmatched"] == ["squats_truth.csv"]
+
+
+def test_countdown_and_decimation(js):
+    got = js("live.js", "return arg.map(([e, d]) => m.countdown(e, d));", [[0, 10], [0.2, 10], [9.99, 10], [12, 10], [None, 20]])
+    assert got == [10, math.ceil(10 - 0.2), 1, 0, 20]
+    t = [i / 1000 for i in range(1000)]
+    y = [float(i) for i in range(1000)]
+    d = js("live.js", "return m.decimate(arg[0], arg[1], 1000, 100);", [t, y])
+    assert len(d["t"]) == 100 and d["y"][:3] == [0.0, 10.0, 20.0]
+
+
+def test_every_server_phase_has_a_clear_state(js):
+    # the live service's phases (kneetrack/service/live/session.py docstring)
+    phases = ["idle", "still", "still_done", "aa", "calibrating", "review", "ready", "live", "stopping", "stopped"]
+    views = js("live.js", "return arg.map(p => m.phaseView(p));", phases)
+    states = {p: v["state"] for p, v in zip(phases, views)}
+    assert states["live"] == "live" and states["stopped"] == "stopped" and states["still"] == "calibrating"
+    assert all(v["title"] and v["icon"] for v in views), "every state needs words and an icon, not colour only"
+    assert js("live.js", "return m.phaseView('live', {connected: false}).state;") == "connecting"
+    assert js("live.js", "return m.phaseView('warp-speed').state;") == "error"
+
+
+def test_comparison_rows_difference(js):
+    a = {"min_deg": 1.0, "max_deg": 60.0, "mean_deg": 20.0, "strides": {"peak_swing_flexion_deg_mean": 61.5, "count": 10}}
+    b = {"min_deg": 2.0, "max_deg": 57.5, "mean_deg": 21.0, "strides": {"peak_swing_flexion_deg_mean": 58.0, "count": 11}}
+    rows = js("views/compare.js", "return m.comparisonRows(arg[0], arg[1], {rmse_deg: 2.0, pearson_r: 0.99}, {rmse_deg: 3.5, pearson_r: 0.97});", [a, b])
+    by_label = {r[0]: r[1:] for r in rows}
+    assert by_label["Peak flexion, swing (°)"] == [61.5, 58.0, pytest.approx(58.0 - 61.5)]
+    assert by_label["Max angle (°)"][2] == pytest.approx(57.5 - 60.0)
+    assert by_label["RMSE vs reference (°)"][2] == pytest.approx(1.5)
+    assert "Peak flexion per repetition (°)" not in by_label  # neither has repetitions
+
+
+def test_server_paths_are_shortened_in_messages(js):
+    msg = "/tmp/data/recordings/3/input/file__bad.csv: missing column t"
+    assert js("format.js", "return m.cleanMessage(arg);", msg) == "bad.csv: missing column t"
+
+
+def test_user_text_is_never_markup(js):
+    html = js("views/athletes.js", """
+        const t = m.athleteTable([{id: 1, name: '<img src=x onerror=alert(1)>', side: 'left', n_sessions: 0, notes: '<b>x</b>'}]);
+        return [t.querySelectorAll('img').length, t.querySelectorAll('b').length, t.textContent];""")
+    assert html[0] == 0 and html[1] == 0 and "<img src=x" in html[2]
