@@ -151,3 +151,22 @@ def test_generic_single_file_with_both_segments(tmp_path: Path) -> None:
     rec, report = read_recording(p, columns=cols)
     np.testing.assert_allclose(rec.shank_gyr_rad_s, rec_ref.shank_gyr_rad_s, atol=1e-6)
     assert report["sync"]["clock_reason"] == "both sensors come from one file"
+
+
+def test_mtmanager_headers_with_units(tmp_path: Path) -> None:
+    lines = MT_PAIR[1].read_text().splitlines()
+    hdr = next(k for k, ln in enumerate(lines) if ln.startswith("PacketCounter"))
+    cols = lines[hdr].split("\t")
+    gyr_idx = [k for k, c in enumerate(cols) if c.startswith("Gyr_")]
+    out = ["\t".join(c + (" (deg/s)" if c.startswith("Gyr_") else " (m/s^2)" if c.startswith("Acc_") else "")
+                      for c in cols)]
+    for ln in lines[hdr + 1 :]:
+        f = ln.split("\t")
+        for k in gyr_idx:
+            f[k] = f"{float(f[k]) * 180 / np.pi:.6f}"
+        out.append("\t".join(f))
+    p = tmp_path / "units.txt"
+    p.write_text("\n".join(lines[:hdr] + out) + "\n")
+    s = read_sensor_file(p)
+    assert s.meta["units"]["gyr"] == "deg/s" and s.meta["units"]["acc"] == "m/s2"
+    np.testing.assert_allclose(s.gyr_rad_s, read_sensor_file(MT_PAIR[1]).gyr_rad_s, atol=1e-7)

@@ -74,7 +74,7 @@ _AXIS_RE = re.compile(r"(?:^|[^a-z])([xyz])(?:$|[^a-z])")
 def _unit_in_name(name: str) -> str | None:
     n = name.lower().replace(" ", "")
     for pat, unit in (
-        (r"\(g\)|\[g\]|_g$|ing$", "g"), (r"\(mg\)|\[mg\]|_mg$", "mg"),
+        (r"\(g\)|\[g\]|_g$", "g"), (r"\(mg\)|\[mg\]|_mg$", "mg"),
         (r"m/s\^?2|m/s²|m\.s-2|ms-2|m_s2|mps2", "m/s2"),
         (r"deg/s|°/s|dps|deg_s|degs\b|degpersec", "deg/s"), (r"rad/s|rad_s|rads\b|radpersec", "rad/s"),
     ):

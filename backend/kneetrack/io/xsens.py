@@ -38,8 +38,15 @@ _DQ_NAMES = {c: (f"dq{c}", f"dq{i}") for i, c in zip("1234", "wxyz")}
 _ORIENTATION_PREFIXES = ("quat", "mat", "euler", "roll", "pitch", "yaw")
 
 
+def _strip_unit(name: str) -> str:
+    return re.sub(r"\(.*?\)|\[(?![0-9]\]).*?\]", "", name)  # 'Gyr_X (deg/s)' -> 'Gyr_X'; keeps 'Mat[1][1]'
+
+
 def _find(table: _text.TextTable, names: dict[str, tuple[str, ...]]) -> list[str] | None:
-    lookup = {norm_name(c): c for c in table.columns}
+    lookup = {}
+    for c in table.columns:
+        lookup.setdefault(norm_name(c), c)
+        lookup.setdefault(norm_name(_strip_unit(c)), c)
     found = []
     for key, cands in names.items():
         hit = next((lookup[c] for c in cands if c in lookup), None)
@@ -187,13 +194,25 @@ def _has_orientation(table) -> bool:
     return any(norm_name(c).startswith(_ORIENTATION_PREFIXES) for c in table.columns)
 
 
+def _header_unit(table, names, units_table, source) -> str | None:
+    """A unit written in the column header, e.g. 'Gyr_X (deg/s)'."""
+    from kneetrack.io.generic import _unit_in_name
+
+    cols = _find(table, names)
+    found = {_unit_in_name(c) for c in cols} - {None} if cols else set()
+    found &= set(units_table)
+    return found.pop() if len(found) == 1 else None
+
+
 def _inertial(table, acc_unit, gyr_unit, *, default_gyr: str, rate_hz: float, source: str):
     """(acc, gyr, units-dict, notes) from Acc/Gyr columns, or from dv/dq delta quantities."""
     notes: list[str] = []
     acc = _columns_3(table, _ACC_NAMES)
     gyr = _columns_3(table, _GYR_NAMES)
-    acc_u = normalise_unit(acc_unit, ACC_UNITS, "accelerometer", source) or "m/s2"
-    gyr_u = normalise_unit(gyr_unit, GYR_UNITS, "gyroscope", source) or default_gyr
+    acc_u = normalise_unit(acc_unit, ACC_UNITS, "accelerometer", source) or _header_unit(
+        table, _ACC_NAMES, ACC_UNITS, source) or "m/s2"
+    gyr_u = normalise_unit(gyr_unit, GYR_UNITS, "gyroscope", source) or _header_unit(
+        table, _GYR_NAMES, GYR_UNITS, source) or default_gyr
     if acc is None:
         dv = _columns_3(table, _DV_NAMES)
         if dv is not None:
