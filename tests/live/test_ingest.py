@@ -62,15 +62,18 @@ def test_dropped_connection_resumes_without_loss_or_duplicates(live_server):
     assert [p["connected_gateway"] for p in phases].count(False) >= 2  # viewers saw the drop
 
 
-async def _raw_session(url: str, frames: list, n_replies: int) -> list[dict]:
+async def _raw_session(url: str, frames: list, n_replies: int | None = None, until=None) -> list[dict]:
+    """Send ``frames``, then read replies: ``n_replies`` of them or until ``until(reply)``."""
     from websockets.asyncio.client import connect
 
     async with connect(url) as ws:
         out = []
         for f in frames:
             await ws.send(f)
-        while len(out) < n_replies:
+        while n_replies is None or len(out) < n_replies:
             out.append(json.loads(await asyncio.wait_for(ws.recv(), 5)))
+            if until is not None and until(out[-1]):
+                break
         return out
 
 
@@ -87,23 +90,32 @@ def test_duplicates_reordering_gaps_and_bad_time(live_server):
               _pkt(2, 0.008), _pkt(1, 0.004),      # out of order -> reordered
               _pkt(3, 0.001),                      # time goes back -> refused
               _pkt(6, 0.030, binary=True)]         # 4, 5 never come -> gap after 200 ms
-    replies = asyncio.run(_raw_session(url, frames, n_replies=10))
-    kinds = [r["type"] for r in replies]
+    replies = asyncio.run(_raw_session(url, frames, until=lambda r: r["type"] == "ack" and r["seq"] == 6))
     assert replies[0]["type"] == "welcome" and replies[0]["resume_from_seq"] is None
     acks = [r for r in replies if r["type"] == "ack"]
     assert acks[0] == {"type": "ack", "seq": 0, "n_samples": 4}
-    assert acks[1].get("duplicate") and acks[1]["seq"] == 0
-    assert acks[2]["seq"] == 0  # 2 held
-    assert acks[3]["seq"] == 2 and acks[3]["n_samples"] == 12
+    dup = [a for a in acks if a.get("duplicate")]
+    assert len(dup) == 1 and dup[0]["seq"] == 0 and dup[0]["n_samples"] == 4
+    assert [a["seq"] for a in acks] == sorted(a["seq"] for a in acks)  # cumulative
+    assert all(a["n_samples"] <= 12 for a in acks if a["seq"] <= 3)  # 6 only after the gap
     err = next(r for r in replies if r["type"] == "error")
     assert err["code"] == "bad_time" and err["seq"] == 3
     gap = next(r for r in replies if r["type"] == "gap")
     assert (gap["first_missing_seq"], gap["last_missing_seq"]) == (4, 5)
-    assert kinds.index("gap") < len(kinds) - 1 and acks[-1]["seq"] == 6 and acks[-1]["n_samples"] == 16
+    assert replies.index(gap) < replies.index(acks[-1]) and acks[-1]["n_samples"] == 16
     st = asyncio.run(get_state(live_server.http, 3))
     assert st["n_gaps"] == 1 and st["gaps"][0]["n_packets"] == 2 and st["rejected_packets"] == 1
     rows = _stored(live_server.data_dir, 3)
     assert np.all(np.diff(rows[:, 0]) > 0) and len(rows) == 16
+    np.testing.assert_allclose(rows[4:8, 0], 0.004 + np.arange(4) * 0.001)  # packet 1 before packet 2
+
+
+def test_acks_are_coalesced_but_never_late(live_server):
+    url = live_server.ws("/ws/sessions/8/ingest")
+    frames = [P.hello_message(1000.0)] + [_pkt(k, k * 0.004) for k in range(200)]
+    replies = asyncio.run(_raw_session(url, frames, until=lambda r: r["type"] == "ack" and r["seq"] == 199))
+    acks = [r for r in replies if r["type"] == "ack"]
+    assert acks[-1]["n_samples"] == 800 and len(acks) < 200  # fewer acks than packets, the last one sent
 
 
 def test_protocol_errors_are_answered_not_ignored(live_server):

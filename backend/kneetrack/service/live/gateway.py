@@ -85,7 +85,9 @@ class Gateway:
         attempts = 0
         while True:
             try:
-                async with connect(self.url, max_size=None, open_timeout=10, ping_interval=20) as ws:
+                # no permessage-deflate: sensor data hardly compresses and zlib costs both ends CPU
+                async with connect(self.url, max_size=None, open_timeout=10, ping_interval=20,
+                                   compression=None) as ws:
                     attempts = 0
                     done = await self._session(ws)
                     if done:

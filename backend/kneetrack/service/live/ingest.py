@@ -20,6 +20,7 @@ from kneetrack.service.live.session import LiveSession
 log = logging.getLogger(__name__)
 
 INBOX_FRAMES = 64
+ACK_INTERVAL_S = 0.05  # acks are cumulative: at most ~20 per second, and always within 50 ms
 CLOSE_REPLACED = 4409
 CLOSE_PROTOCOL = 4400
 
@@ -47,6 +48,8 @@ class IngestConnection:
         self.sess = sess
         self.hello: P.Hello | None = None
         self.token = object()
+        self._last_ack = 0.0
+        self._ack_due: float | None = None  # an ack owed since then
 
     async def send(self, text: str) -> None:
         try:
@@ -87,11 +90,12 @@ class IngestConnection:
     async def _loop(self, inbox: asyncio.Queue) -> None:
         sess = self.sess
         while sess.gateway_token is self.token:
-            timeout = sess.sequencer.time_to_expiry(time.monotonic())
+            timeout = self._timeout(time.monotonic())
             try:
                 msg = await (asyncio.wait_for(inbox.get(), timeout) if timeout is not None else inbox.get())
             except (asyncio.TimeoutError, TimeoutError):
                 await self._expire(force=False)
+                await self._send_ack_if_due()
                 continue
             if msg["type"] == "websocket.disconnect":
                 return
@@ -111,10 +115,25 @@ class IngestConnection:
                 await self._samples(item)
             else:  # Bye: everything held is final
                 await self._expire(force=True)
+                await self._send_ack_if_due(force=True)
                 await self.send(P.dumps({"type": "bye", "last_seq": sess.sequencer.acked,
                                          "n_samples": sess.store.n_samples}))
                 await self.ws.close(code=1000)
                 return
+
+    def _timeout(self, now: float) -> float | None:
+        waits = [w for w in (self.sess.sequencer.time_to_expiry(now),
+                             None if self._ack_due is None else max(0.0, self._ack_due - now)) if w is not None]
+        return min(waits) if waits else None
+
+    async def _send_ack_if_due(self, *, force: bool = False) -> None:
+        if self._ack_due is not None and (force or time.monotonic() >= self._ack_due):
+            await self._send_ack()
+
+    async def _send_ack(self, *, duplicate: bool = False) -> None:
+        self._ack_due = None
+        self._last_ack = time.monotonic()
+        await self.send(self._ack(duplicate=duplicate))
 
     async def _hello(self, hello: P.Hello) -> None:
         try:
@@ -154,8 +173,13 @@ class IngestConnection:
             await self.send(P.dumps({"type": "gap", "first_missing_seq": g[0], "last_missing_seq": g[1]}))
         for msg in refused:
             await self.send(msg)
-        if ack:
-            await self.send(self._ack(duplicate=duplicate))
+        if not ack:
+            return
+        now = time.monotonic()
+        if duplicate or gaps or refused or now - self._last_ack >= ACK_INTERVAL_S:
+            await self._send_ack(duplicate=duplicate)
+        elif self._ack_due is None:
+            self._ack_due = self._last_ack + ACK_INTERVAL_S
 
     def _store(self, ready: list[P.SampleBatch], gaps: list[tuple]) -> tuple[list[P.SampleBatch], list[str]]:
         """Gaps are recorded before the packets that follow them. -> (stored batches, refusals)."""

@@ -16,6 +16,11 @@ from typing import Any
 
 import numpy as np
 
+try:  # optional: ~7x faster parsing of 1000 Hz JSON packets; the standard library otherwise
+    import orjson as _orjson
+except ImportError:  # pragma: no cover - depends on the environment
+    _orjson = None
+
 # ------------------------------------------------------------------ constants
 CHANNELS = ("thigh_acc", "thigh_gyr", "shank_acc", "shank_gyr")
 N_CHANNELS = 12  # 4 sensors quantities x 3 axes, in CHANNELS order
@@ -216,8 +221,14 @@ def parse_ingest_text(text: str, hello: Hello | None) -> Hello | SampleBatch | B
 
 
 def parse_json_object(text: str) -> dict:
+    obj = None
+    if _orjson is not None:
+        try:
+            obj = _orjson.loads(text)
+        except ValueError:  # strict JSON only: let the standard parser try (NaN) and word the error
+            obj = None
     try:
-        obj = json.loads(text)
+        obj = obj if obj is not None else json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ProtocolError(f"not valid JSON ({exc}).") from None
     if not isinstance(obj, dict) or not isinstance(obj.get("type"), str):

@@ -160,6 +160,7 @@ class LiveSession:
         self._buf_t0: float | None = None
         self._next_feedback_t = 0.0
         self._still_cal = None
+        self._aa_feedback_running = False
         self._estimator = None
         self._estimator_pending: list[tuple[int, np.ndarray]] | None = None  # (first sample index, rows) during catch-up
         self._live_from_sample = int(st.get("live_from_sample", 0))
@@ -206,7 +207,8 @@ class LiveSession:
         return P.dumps(P.json_safe({"type": "phase", **self.snapshot()}))
 
     def save(self) -> None:
-        self.store.save_state(P.json_safe({
+        """Persist the state (written in order by the store's background writer)."""
+        self.store.save_state_async(P.json_safe({
             "meta": self.meta, "phase": self.phase, "calibration": self.calibration,
             "calibration_status": self.calibration_status, "recording_ids": self.recording_ids,
             "segment_index": self.segment_index, "gaps": self.gaps, "windows": self.windows,
@@ -368,20 +370,20 @@ class LiveSession:
 
     def _aa_feedback(self, elapsed: float) -> None:
         sc = self._still_cal
-        if sc is None or not self._buf:
+        if sc is None or not self._buf or self._aa_feedback_running:
             return
-        rows = np.concatenate(self._buf)
-        if len(rows) < 10:
-            return
-        self._spawn(self._aa_feedback_task(rows, sc, elapsed))
+        self._aa_feedback_running = True
+        self._spawn(self._aa_feedback_task(list(self._buf), sc, elapsed))
 
-    async def _aa_feedback_task(self, rows: np.ndarray, sc, elapsed: float) -> None:
+    async def _aa_feedback_task(self, chunks: list[np.ndarray], sc, elapsed: float) -> None:
         try:
-            q = await asyncio.to_thread(aa_feedback_numbers, rows, sc)
+            q = await asyncio.to_thread(aa_feedback_numbers, chunks, sc)
         except Exception:  # feedback is advisory; the final calibration reports real errors
             log.exception("aa feedback failed")
             return
-        if self.phase == "aa":
+        finally:
+            self._aa_feedback_running = False
+        if self.phase == "aa" and q is not None:
             self.publish(P.dumps(P.json_safe({
                 "type": "calibration", "stage": "aa", "progress": min(1.0, elapsed / AA_DURATION_S),
                 "elapsed_s": elapsed, "duration_s": AA_DURATION_S, "quality": None, **q})))
@@ -635,12 +637,16 @@ class LiveSession:
         for task in list(self._tasks):
             task.cancel()
         self.save()
-        self.store.close()
+        await asyncio.to_thread(self.store.close)
 
 
-def aa_feedback_numbers(rows: np.ndarray, still_cal) -> dict:
+def aa_feedback_numbers(chunks: list[np.ndarray], still_cal) -> dict | None:
     """Live AA feedback from the samples so far: range (deg), peak rate, axis consistency."""
     from kneetrack.calibration import aa_quality
+
+    rows = np.concatenate(chunks)
+    if len(rows) < 10:
+        return None
 
     w1 = (still_cal.R_Z_thigh @ (rows[:, 4:7] - still_cal.gyr_mean_thigh_rad_s).T).T
     w2 = (still_cal.R_Z_shank @ (rows[:, 10:13] - still_cal.gyr_mean_shank_rad_s).T).T

@@ -29,7 +29,8 @@ from kneetrack.recording import Recording
 _MAGIC = b"KTR1"
 _HEADER = struct.Struct("<4sQII")
 _ROW = 13
-_FSYNC = ThreadPoolExecutor(max_workers=1, thread_name_prefix="live-fsync")  # never on the event loop
+# one writer thread for fsync and state files: off the event loop, and state writes stay in order
+_WRITER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="live-writer")
 
 
 class StreamStore:
@@ -65,7 +66,7 @@ class StreamStore:
         if now - self._last_fsync >= self.fsync_interval_s and not self._fsync_pending:
             self._last_fsync = now
             self._fsync_pending = True
-            _FSYNC.submit(self._fsync)
+            _WRITER.submit(self._fsync)
 
     def _fsync(self) -> None:
         try:
@@ -78,6 +79,7 @@ class StreamStore:
             self._fsync_pending = False
 
     def close(self) -> None:
+        self.flush_state()
         with self._fsync_lock:
             if not self._fh.closed:
                 os.fsync(self._fh.fileno())
@@ -139,6 +141,20 @@ class StreamStore:
         tmp = self.state_path.with_suffix(".tmp")
         tmp.write_text(json.dumps(state, indent=1, allow_nan=False))
         os.replace(tmp, self.state_path)
+
+    def save_state_async(self, state: dict) -> None:
+        """Queue a state write on the writer thread (writes happen in call order)."""
+        text = json.dumps(state, indent=1, allow_nan=False)  # serialise now: the caller may change it
+        _WRITER.submit(self._write_state_text, text)
+
+    def _write_state_text(self, text: str) -> None:
+        tmp = self.state_path.with_suffix(".tmp")
+        tmp.write_text(text)
+        os.replace(tmp, self.state_path)
+
+    def flush_state(self) -> None:
+        """Wait until queued state writes are done."""
+        _WRITER.submit(lambda: None).result()
 
     def archive(self, name: str) -> Path:
         """Close the current stream file, rename it to ``name`` and start an empty one."""
