@@ -6,7 +6,7 @@
 export const STEPS = [
   { key: "still", label: "Stand still", short: "10 s" },
   { key: "aa", label: "AA rotation", short: "20 s" },
-  { key: "review", label: "Check calibration", short: "accept / redo" },
+  { key: "review", label: "Check result", short: "accept / redo" },
   { key: "live", label: "Live", short: "knee angle" },
 ];
 
@@ -20,7 +20,7 @@ export function phaseView(phase, { connected = true, gatewayConnected = true, er
   if (error) return { step: null, state: "error", icon: "✕", title: "Error" };
   switch (phase) {
     case "idle": return { step: "still", state: gatewayConnected ? "ready" : "waiting", icon: gatewayConnected ? "●" : "◌", title: gatewayConnected ? "Ready to calibrate" : "Waiting for the sensors" };
-    case "still": return { step: "still", state: "calibrating", icon: "⏱", title: "Calibrating: stand still" };
+    case "still": return { step: "still", state: "calibrating", icon: "◔", title: "Calibrating: stand still" };
     case "still_done": return { step: "aa", state: "ready", icon: "●", title: "Still standing recorded" };
     case "aa": return { step: "aa", state: "calibrating", icon: "↔", title: "Calibrating: AA rotation" };
     case "calibrating": return { step: "review", state: "calibrating", icon: "⟳", title: "Computing the calibration…" };

@@ -109,10 +109,15 @@ def test_live_wizard_with_replayed_stream(server, page, sample_dir, tmp_path):
         assert min(ys) - 1 <= current <= max(ys) + 1
         window = page.evaluate("document.getElementById('live-plot').layout.xaxis.range")
         assert window[1] - window[0] == pytest.approx(10.0, abs=0.01)
-        try:  # strides appear when the segmentation finds them (needs the strides module)
-            page.wait_for_selector("#stride-list li", timeout=8_000)
+        try:  # strides appear as the live segmentation completes them (needs kneetrack.strides)
+            page.wait_for_function("() => document.querySelectorAll('#stride-list li').length >= 6", timeout=15_000)
         except Exception:
             pass
+        n_strides = page.locator("#stride-list li").count()
+        if n_strides:  # newest first, each a whole sentence for screen readers
+            labels = page.eval_on_selector_all("#stride-list li", "ls => ls.map(l => l.getAttribute('aria-label'))")
+            numbers = [int(x.split(":")[0].split()[-1]) for x in labels]
+            assert numbers == sorted(numbers, reverse=True)
         screenshot(page, "live")
         page.set_viewport_size({"width": 1024, "height": 768})  # a tablet in landscape
         page.wait_for_timeout(400)

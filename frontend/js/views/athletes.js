@@ -141,7 +141,7 @@ export async function athleteView(root, route, ctx) {
       h("div", {}, h("h1", {}, athlete.name),
         h("p", { class: "lede" }, `${athlete.side ? `${athlete.side[0].toUpperCase()}${athlete.side.slice(1)} leg` : ""}${athlete.notes ? ` · ${athlete.notes}` : ""}`)),
       h("div", { class: "head-actions" },
-        h("a", { class: "btn", href: href(`/athletes/${athlete.id}/progress`) }, "📈 Progress across sessions"))),
+        h("a", { class: "btn", href: href(`/athletes/${athlete.id}/progress`) }, "↗ Progress across sessions"))),
     h("div", { class: "grid-2-1" },
       h("section", { class: "card", "aria-labelledby": "sessions-title" }, h("h2", { id: "sessions-title" }, "Sessions"),
         sessionTable(athlete.sessions || [])),

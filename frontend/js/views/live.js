@@ -62,6 +62,17 @@ export function strideLine(s) {
   return `Stride ${s.index + 1}: range ${num(s.range_of_motion_deg)}°`;
 }
 
+/** A stride as a list item: big peak number, the rest smaller; full sentence for screen readers. */
+export function strideItem(s) {
+  const gait = typeof s.peak_swing_flexion_deg === "number";
+  const peak = gait ? s.peak_swing_flexion_deg : (s.peak_flexion_deg ?? s.range_of_motion_deg);
+  return h("li", { class: "stride-item", "aria-label": strideLine(s) },
+    h("span", { class: "stride-n", "aria-hidden": "true" }, `#${s.index + 1}`),
+    h("span", { class: "stride-peak", "aria-hidden": "true" }, `${num(peak)}°`),
+    h("span", { class: "stride-detail", "aria-hidden": "true" },
+      gait ? `stance ${num(s.peak_stance_flexion_deg)}°` : typeof s.peak_flexion_deg === "number" ? "repetition" : "range"));
+}
+
 export async function liveView(root, route, ctx) {
   const id = route.params.id;
   const session = await api.getSession(id);
@@ -84,6 +95,7 @@ export async function liveView(root, route, ctx) {
       h("div", { class: "card angle-card" }, h("div", { class: "metric-label" }, "Knee flexion now"),
         h("div", { class: "angle-row" }, angleNumber, h("span", { class: "angle-unit" }, "°"))),
       h("div", { class: "card strides-card" }, h("h2", {}, "Peak flexion per stride"),
+        h("p", { class: "hint" }, "Large: swing peak (or a repetition's peak). Newest first."),
         h("p", { class: "hint", id: "stride-empty" }, "Strides appear here as they complete."), strideList)));
 
   // --- live trace: points are buffered and drawn once per animation frame
@@ -91,7 +103,7 @@ export async function liveView(root, route, ctx) {
   function flushPlot() {
     frame = null;
     if (!pending.t.length || !window.Plotly) return;
-    if (!plotted) { draw(plot, liveFigure(WINDOW_S)); plotted = true; }
+    if (!plotted) { draw(plot, liveFigure(WINDOW_S), { staticPlot: true, responsive: true }); plotted = true; }
     const maxPoints = WINDOW_S * DISPLAY_HZ * 1.2;
     window.Plotly.extendTraces(plot, { x: [pending.t], y: [pending.y] }, [0], maxPoints);
     window.Plotly.relayout(plot, { "xaxis.range": [Math.max(0, tLast - WINDOW_S), Math.max(WINDOW_S, tLast)] });
@@ -109,7 +121,7 @@ export async function liveView(root, route, ctx) {
   }
   function onStride(msg) {
     st.strides.push(msg);
-    strideList.prepend(h("li", { class: "stride-item" }, strideLine(msg)));
+    strideList.prepend(strideItem(msg));
     while (strideList.children.length > 12) strideList.lastChild.remove();
     document.getElementById("stride-empty")?.setAttribute("hidden", "");
   }
