@@ -130,6 +130,8 @@ def test_bad_file_fails_readably_and_keeps_the_file(client, tmp_path, settings_f
     assert rec["status"] == "failed"
     assert "column" in rec["error"].lower() or "format" in rec["error"].lower()
     assert "Traceback" not in rec["error"]
+    assert "broken.csv" in rec["error"] and "recordings/" not in rec["error"]  # the coach's name, not our path
+    assert "--" not in rec["error"]  # no command-line flags in the service's messages
     assert rec["files"][0]["sha256"] == _sha(bad)
     stored = list((client.app.state.settings.data_dir / "recordings" / str(rid) / "input").iterdir())
     assert len(stored) == 1 and stored[0].read_bytes() == bad.read_bytes()
@@ -172,3 +174,69 @@ def test_reference_upload_and_series(client, sample_files, tmp_path):
     assert again["status"] == "done" and again["reference"]["n"] > 1000
 
 
+
+
+def test_reprocess_with_reader_options_fixes_a_generic_csv(client, sample_files, tmp_path):
+    """A CSV with unusual column names and gyro in deg/s fails with a message saying what to
+    do; reprocessing with a column mapping and the unit gives the core's angle."""
+    pytest.importorskip("kneetrack.io.loaders", reason="the readers (kneetrack.io.loaders) are not installed")
+    from kneetrack.calibration import calibrate
+    from kneetrack.io.native_csv import read_native_csv
+    from kneetrack.pipeline import process
+
+    rec = read_native_csv(sample_files["walking"])
+    cols = ["time", "T_ax", "T_ay", "T_az", "T_wx", "T_wy", "T_wz", "S_ax", "S_ay", "S_az", "S_wx", "S_wy", "S_wz"]
+    data = np.column_stack([rec.t_s, rec.thigh_acc_m_s2, np.rad2deg(rec.thigh_gyr_rad_s),
+                            rec.shank_acc_m_s2, np.rad2deg(rec.shank_gyr_rad_s)])
+    path = tmp_path / "lab_export.csv"
+    np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+    sid = new_session(client)
+    for role in ("still", "aa"):
+        wait_for(client, upload(client, sid, sample_files[role], role).json()["id"])
+    rid = upload(client, sid, path, "trial", motion="walking").json()["id"]
+    first = wait_for(client, rid)
+    assert first["status"] == "failed" and "column" in first["error"].lower(), first
+    mapping = ("t=time,thigh_acc_x=T_ax,thigh_acc_y=T_ay,thigh_acc_z=T_az,thigh_gyr_x=T_wx,thigh_gyr_y=T_wy,"
+               "thigh_gyr_z=T_wz,shank_acc_x=S_ax,shank_acc_y=S_ay,shank_acc_z=S_az,shank_gyr_x=S_wx,"
+               "shank_gyr_y=S_wy,shank_gyr_z=S_wz")
+    r = client.post(f"/api/recordings/{rid}/reprocess", json={
+        "method": "fusion", "format": "generic", "reader_options": {"columns": mapping, "gyr_unit": "deg/s"}})
+    assert r.status_code == 202, r.text
+    fixed = wait_for(client, rid)
+    assert fixed["status"] == "done", fixed
+    assert fixed["files"][0]["sha256"] == _sha(path)  # the stored bytes never changed
+    cal = calibrate(read_native_csv(sample_files["still"]), read_native_csv(sample_files["aa"]), side="right")
+    direct = process(rec, calibration=cal)
+    got = client.get(f"/api/recordings/{rid}/knee-angle").json()["knee_flexion_deg"]
+    np.testing.assert_allclose(got, direct.knee_flexion_deg, atol=1e-3)
+
+
+def test_unknown_format_and_reader_option_are_refused(client, sample_files):
+    sid = new_session(client)
+    r = upload(client, sid, sample_files["walking"], "trial", format="excel")
+    assert r.status_code == 400 and "Unknown format" in r.json()["detail"] and "auto" in r.json()["detail"]
+    rid = upload(client, sid, sample_files["walking"], "trial").json()["id"]
+    r = client.post(f"/api/recordings/{rid}/reprocess", json={"reader_options": {"colour": "red"}})
+    assert r.status_code == 400 and "colour" in r.json()["detail"]
+    r = client.post(f"/api/recordings/{rid}/reprocess", json={"method": "best"})
+    assert r.status_code == 422 and "method" in r.json()["detail"]
+
+
+def test_bad_calibration_motion_fails_clearly_and_a_new_still_fixes_it(client, sample_files):
+    sid = new_session(client)
+    moving_id = upload(client, sid, sample_files["walking"], "still").json()["id"]  # walking is not standing still
+    aa_id = upload(client, sid, sample_files["aa"], "aa").json()["id"]
+    wait_for(client, moving_id), wait_for(client, aa_id)
+    client.app.state.jobs.wait_idle(60)
+    recs = {r["id"]: r for r in client.get(f"/api/sessions/{sid}").json()["recordings"]}
+    assert client.get(f"/api/sessions/{sid}").json()["calibration"] is None
+    failed = [r for r in recs.values() if r["status"] == "failed"]
+    assert len(failed) == 1 and failed[0]["error"].startswith("Calibration failed")
+    assert failed[0]["calibration_quality"]  # the numbers behind the refusal
+    good_id = upload(client, sid, sample_files["still"], "still").json()["id"]
+    assert wait_for(client, good_id)["status"] == "done"
+    client.app.state.jobs.wait_idle(60)
+    session = client.get(f"/api/sessions/{sid}").json()
+    assert session["calibration"]["still_recording_id"] == good_id
+    assert session["calibration"]["aa_recording_id"] == aa_id
+    assert client.get(f"/api/recordings/{aa_id}").json()["status"] == "done"

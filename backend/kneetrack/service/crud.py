@@ -118,6 +118,22 @@ def get_recording(db: DbSession, recording_id: int) -> Recording:
 _READER_OPTION_FIELDS = ("columns", "acc_unit", "gyr_unit", "rate_hz")
 
 
+def check_format(fmt: str) -> str:
+    """'auto' or a format the readers know (aliases allowed); a BadRequest listing them otherwise."""
+    fmt = (fmt or "auto").strip().lower() or "auto"
+    try:
+        from kneetrack.io import loaders
+    except ImportError:
+        known: tuple[str, ...] = ("native",)
+        aliases: dict[str, str] = {}
+    else:
+        known = tuple(loaders.FORMATS)
+        aliases = dict(getattr(loaders, "_FORMAT_ALIASES", {}))
+    if fmt != "auto" and fmt not in known and fmt not in aliases:
+        raise BadRequest(f"Unknown format '{fmt}'. Use auto (detect from the content) or one of {', '.join(known)}.")
+    return fmt[:40]
+
+
 def validate_upload_form(form: ReceivedForm) -> dict[str, Any]:
     """Check the form fields and files of an upload; returns the recording's settings."""
     f = form.fields
@@ -151,7 +167,7 @@ def validate_upload_form(form: ReceivedForm) -> dict[str, Any]:
         except ValueError:
             raise BadRequest(f"rate_hz must be a number, got '{reader_options['rate_hz']}'.") from None
     return {"role": role, "method": method, "motion": f.get("motion", "")[:100],
-            "format": (f.get("format", "auto").strip() or "auto")[:40], "reader_options": reader_options}
+            "format": check_format(f.get("format", "auto")), "reader_options": reader_options}
 
 
 def create_recording(db: DbSession, store: FileStore, session_id: int, form: ReceivedForm,
@@ -173,21 +189,24 @@ def create_recording(db: DbSession, store: FileStore, session_id: int, form: Rec
 
 
 def request_reprocess(db: DbSession, r: Recording, body: schemas.ReprocessRequest) -> Recording:
-    if r.status in ("queued",) and body.method == r.method and body.params is None and body.format is None:
-        return r
-    r.method = body.method
-    if body.params is not None:
-        r.params = dict(body.params)
-    if body.format is not None:
-        r.format = body.format.strip() or "auto"
     if body.reader_options is not None:
         unknown = set(body.reader_options) - set(_READER_OPTION_FIELDS)
         if unknown:
             raise BadRequest(f"Unknown reader option(s) {', '.join(sorted(unknown))}; "
                              f"use {', '.join(_READER_OPTION_FIELDS)}.")
-        r.reader_options = dict(body.reader_options)
     if r.role in ("still", "aa") and body.method == "paper":
         raise BadRequest("A calibration recording has no method to choose; reprocess it with method 'fusion'.")
+    unchanged = (body.method == r.method and body.params is None and body.format is None
+                 and body.reader_options is None)
+    if r.status == "queued" and unchanged:
+        return r  # already waiting for exactly this
+    r.method = body.method
+    if body.params is not None:
+        r.params = dict(body.params)
+    if body.format is not None:
+        r.format = check_format(body.format)
+    if body.reader_options is not None:
+        r.reader_options = dict(body.reader_options)
     mark_queued(r)
     if r.role in ("still", "aa"):
         s = r.session

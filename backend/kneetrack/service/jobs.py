@@ -171,13 +171,14 @@ class JobRunner:
             self._set_status(recording_id, generation, "queued", None)
             raise
         except KneetrackError as exc:
-            self._fail(recording_id, generation, str(exc), getattr(exc, "quality", None))
+            self._fail(recording_id, generation, processing.coach_message(str(exc), job.files),
+                       getattr(exc, "quality", None))
             return
         except Exception as exc:
             log.exception("recording %d failed", recording_id)
-            self._fail(recording_id, generation,
+            self._fail(recording_id, generation, processing.coach_message(
                        f"Processing failed unexpectedly ({type(exc).__name__}: {exc}). The uploaded files are "
-                       "kept; reprocess the recording once the problem is fixed.", None)
+                       "kept; reprocess the recording once the problem is fixed.", job.files), None)
             return
         used = cal_version if job.calibration is not None else None
         self._store_result(recording_id, generation, cal_version, used, out)
@@ -275,13 +276,16 @@ class JobRunner:
                 return
             still_in, aa_in = job_input(pair["still"], self.store), job_input(pair["aa"], self.store)
             still_id, aa_id, side = pair["still"].id, pair["aa"].id, session.side
+        files = {**{f"still_{k}": v for k, v in still_in.files.items()},
+                 **{f"aa_{k}": v for k, v in aa_in.files.items()}}
+        target = trigger_id or max(still_id, aa_id)
         try:
             cal = processing.calibrate_from_files(still_in, aa_in, side)
         except CalibrationError as exc:
-            self._calibration_failed(trigger_id or max(still_id, aa_id), str(exc), exc.quality)
+            self._calibration_failed(target, processing.coach_message(str(exc), files), exc.quality)
             return
         except KneetrackError as exc:
-            self._calibration_failed(trigger_id or max(still_id, aa_id), f"Calibration failed: {exc}", None)
+            self._calibration_failed(target, processing.coach_message(f"Calibration failed: {exc}", files), None)
             return
         self._accept_calibration(session_id, still_id, aa_id, cal)
 
