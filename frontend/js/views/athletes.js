@@ -5,9 +5,10 @@ import { date } from "../format.js";
 import { href } from "../router.js";
 
 /** Table of athletes (pure). */
-export function athleteTable(athletes) {
+export function athleteTable(athletes, { searching = false } = {}) {
   if (!athletes.length) {
-    return h("p", { class: "empty" }, "No athletes match. Add one with the form on the right.");
+    return h("p", { class: "empty" }, searching ? "No athletes match. Check the spelling, or add the athlete with the form on the right."
+      : "No athletes yet. Add the first one with the form on the right.");
   }
   return h("table", { class: "table", "aria-label": "Athletes" },
     h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "Name"), h("th", { scope: "col" }, "Side"),
@@ -58,6 +59,16 @@ function showError(slot, message) {
   slot.hidden = !message;
 }
 
+/** The three steps of a first session, for a coach who has not used kneetrack before. */
+export function gettingStarted() {
+  const step = (n, title, text) => h("li", { class: "start-step" }, h("span", { class: "step-num", "aria-hidden": "true" }, String(n)),
+    h("div", {}, h("strong", {}, title), h("p", { class: "hint" }, text)));
+  return h("section", { class: "getting-started", "aria-label": "How a session works" }, h("ol", {},
+    step(1, "Add the athlete", "Name and the leg carrying the thigh and shank sensors."),
+    step(2, "Create a session", "Then drop the recordings (still standing, AA rotation, trials) or start a live session."),
+    step(3, "Review and compare", "Knee angle, strides, peak flexion, against last week or another method.")));
+}
+
 export async function athletesView(root, route, ctx) {
   ctx.setCrumbs([{ label: "Athletes" }]);
   const listSlot = h("div", { class: "list-slot", "aria-live": "polite" }, h("p", { class: "loading" }, "Loading athletes…"));
@@ -72,7 +83,7 @@ export async function athletesView(root, route, ctx) {
   async function refresh() {
     try {
       const athletes = await api.listAthletes(search.value.trim() || undefined);
-      mount(listSlot, athleteTable(athletes));
+      mount(listSlot, athleteTable(athletes, { searching: Boolean(search.value.trim()) }));
       ctx.announce(`${athletes.length} athlete${athletes.length === 1 ? "" : "s"} shown`);
     } catch (e) {
       mount(listSlot, h("p", { class: "form-error" }, `⚠ ${e.message}`));
@@ -102,6 +113,7 @@ export async function athletesView(root, route, ctx) {
   mount(root,
     h("div", { class: "page-head" }, h("h1", {}, "Athletes"),
       h("p", { class: "lede" }, "Pick an athlete to see their sessions, upload recordings or start a live session.")),
+    gettingStarted(),
     h("div", { class: "grid-2-1" },
       h("section", { class: "card", "aria-labelledby": "athletes-title" },
         h("div", { class: "card-head" }, h("h2", { id: "athletes-title" }, "All athletes"),

@@ -76,7 +76,7 @@ export async function compareView(root, route, ctx) {
   const anglePlot = h("div", { class: "plot plot-tall", id: "compare-plot", role: "img", "aria-label": `Knee angle of ${nameA} and ${nameB}` });
   const cyclePlot = h("div", { class: "plot", id: "compare-cycle-plot", role: "img", "aria-label": "Mean gait cycles of both recordings" });
   const shift = (angle, on) => (on && angle.t.length ? angle.t.map((t) => t - angle.t[0]) : angle.t);
-  const sharedReference = A.reference && B.reference && methodTwin(A.rec, [B.rec]) ? A.reference : null;
+  const sharedReference = methodTwin(A.rec, [B.rec]) ? (A.reference || B.reference) : null;
   function drawAngles() {
     const fig = angleFigure([
       { name: nameA, t: shift(A.angle, alignStart.checked && !sharedReference), y: A.angle.knee_flexion_deg },

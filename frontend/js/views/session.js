@@ -85,7 +85,8 @@ export function recordingsTable(recordings, { selected = new Set(), onSelect, ca
         h("td", { class: "num" }, r.summary ? duration(r.summary.duration_s) : "–"),
         h("td", {}, keyMetrics(r, calibration)),
         h("td", { class: "actions" },
-          h("a", { class: "btn btn-small", href: href(`/recordings/${r.id}`) }, r.status === "failed" ? "Details" : "Review")));
+          h("a", { class: "btn btn-small", href: href(`/recordings/${r.id}`), "aria-label": `${r.status === "failed" ? "Details of" : "Review"} recording ${r.id} (${r.motion || r.role})` },
+            r.status === "failed" ? "Details" : "Review")));
     })));
 }
 
