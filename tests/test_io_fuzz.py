@@ -29,9 +29,9 @@ SOURCES = {
     "mt_tab": (DATA / "xsens_mtmanager_txt" / "MT46_01-000_00B42D4D.txt").read_bytes(),
     "mt_nan": (DATA / "xsens_mtmanager_txt" / "MT2022_ACC_GYRO_ROT_ALL_TAB_NAN_00B42D4B.txt").read_bytes(),
     "mt_semicolon": (DATA / "xsens_mtmanager_txt" / "MT2022_ACC_GYRO_ROT_MAT_SEMICOLON_00B42D4B.txt").read_bytes(),
-    "mt_awinda": _head(DATA / "xsens_mtmanager_txt" / "MT_012005D6_031-000_00B421AF.txt", 120),
+    "mt_awinda": _head(DATA / "xsens_mtmanager_txt" / "MT_012005D6_031-000_00B421AF.txt", 400),  # > 200 rows: fast parser
     "mt_old_crlf": _head(DATA / "scikit_kinematics_walking" / "walking_xsens_upperLeg.txt", 120),
-    "dot": _head(DATA / "xsens_dot_csv" / "yao_D4CA6EF177E4_20210830_170505.csv", 150),
+    "dot": _head(DATA / "xsens_dot_csv" / "yao_D4CA6EF177E4_20210830_170505.csv", 300),
     "ngimu": _head(DATA / "xio_ngimu_csv" / "short_walk.csv", 150),
     "apdm7": (DATA / "apdm_csv" / "apdm_format7.csv").read_bytes(),
     "apdm_labelled": _head(DATA / "apdm_csv" / "imuData01.csv", 80),
@@ -114,7 +114,8 @@ def damaged(draw):
             lines.insert(i, lines[i])
         else:
             pos = draw(st.integers(0, len(lines[i])))
-            junk = draw(st.binary(min_size=1, max_size=6))
+            # no digits/sign/exponent: inserting those can form another valid number, which no reader can tell
+            junk = draw(st.binary(min_size=1, max_size=6).filter(lambda b: not set(b) & set(b"0123456789.+-eE")))
             lines[i] = lines[i][:pos] + junk + lines[i][pos:]
     return name, b"".join(lines)
 

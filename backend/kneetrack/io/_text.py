@@ -184,8 +184,13 @@ def parse_table(
             source=source,
         )
     line_numbers = np.array([k for k, _ in kept], dtype=np.int64)
-    rows = [split_fields(ln, delim) for _, ln in kept]
     ncol = len(columns)
+    fast = _fast_cells(kept, delim, ncol, columns)
+    if fast is not None:
+        table = TextTable(source, lines[:header_index], columns, delim, fast, line_numbers, notes)
+        table.decimal_comma = delim != "," and _looks_decimal_comma(fast)
+        return table
+    rows = [split_fields(ln, delim) for _, ln in kept]
     lengths = np.array([len(r) for r in rows])
     # trailing empty fields (spreadsheet padding, trailing delimiter) are harmless
     rows = [_trim_trailing_empty(r, ncol) for r in rows]
@@ -230,20 +235,25 @@ def parse_table(
     return table
 
 
-def fast_numeric_table(text: str, source: str, header_index: int, delimiter: str) -> pd.DataFrame | None:
-    """Try pandas' C parser on a clean table; None if the table needs the careful path."""
-    lines = text.splitlines()
+def _fast_cells(kept: list[tuple[int, str]], delim: str, ncol: int, columns: list[str]) -> pd.DataFrame | None:
+    """pandas' C parser for the common case: every line has exactly the header's number of fields and no quotes.
+    None sends the table down the careful line-by-line path (with its line-numbered messages)."""
+    if len(kept) < 200 or len(delim) != 1 or delim == " ":
+        return None
+    body = "\n".join(ln for _, ln in kept)
+    if '"' in body:
+        return None
+    counts = np.fromiter((ln.count(delim) for _, ln in kept), dtype=np.int64, count=len(kept))
+    if not (counts == ncol - 1).all():
+        return None
     try:
-        df = pd.read_csv(
-            io.StringIO("\n".join(lines[header_index:])),
-            sep=delimiter,
-            engine="c" if len(delimiter) == 1 else "python",
-            dtype=np.float64,
-            na_values=list(_MISSING),
-            keep_default_na=True,
-        )
+        df = pd.read_csv(io.StringIO(body), sep=delim, header=None, names=list(range(ncol)), dtype=str,
+                         na_filter=False, engine="c", quoting=3, skip_blank_lines=False)
     except Exception:
         return None
+    if len(df) != len(kept):
+        return None
+    df.columns = columns
     return df
 
 
