@@ -63,9 +63,18 @@ def _json_safe(obj: Any) -> Any:
 
 
 def _resolve_calibration(trial: Recording, still: Recording | None, aa: Recording | None,
-                         calibration: Calibration | None, method: str) -> tuple[Calibration, list[str]]:
+                         calibration: Calibration | None, method: str,
+                         params: dict[str, Any]) -> tuple[Calibration, list[str]]:
     if calibration is not None:
         return calibration, []
+    if params.get("calibration") == "auto" or params.get("still_range") or params.get("aa_range"):
+        from kneetrack.segment_detect import resolve_calibration_segments
+
+        still, aa, info = resolve_calibration_segments(
+            trial, still_range=params.get("still_range"), aa_range=params.get("aa_range"))
+        cal = calibrate(still, aa, side=trial.side)
+        cal.quality["segments"] = _json_safe(info)
+        return cal, []
     if still is not None and aa is not None:
         return calibrate(still, aa, side=trial.side), []
     if (still is None) != (aa is None):
@@ -88,13 +97,19 @@ def _resolve_calibration(trial: Recording, still: Recording | None, aa: Recordin
 def process(trial: Recording, still: Recording | None = None, aa: Recording | None = None, *,
             method: str = "fusion", calibration: Calibration | None = None, params: dict | None = None,
             progress: Callable[[float], None] | None = None) -> KneeAngleResult:
-    """Knee flexion (deg, positive in flexion) for every sample of ``trial``."""
+    """Knee flexion (deg, positive in flexion) for every sample of ``trial``.
+
+    Calibration, in order: ``calibration`` (e.g. a session's accepted one); ``still`` + ``aa``
+    recordings; ``params["calibration"] == "auto"`` (or ``params["still_range"]`` /
+    ``params["aa_range"]``, (t0_s, t1_s)): the segments are found inside ``trial``; otherwise,
+    for the fusion method, from the motion itself.
+    """
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}.")
     params = dict(params or {})
     report = progress or (lambda f: None)
     report(0.0)
-    cal, warnings = _resolve_calibration(trial, still, aa, calibration, method)
+    cal, warnings = _resolve_calibration(trial, still, aa, calibration, method, params)
     report(0.2)
     if method == "paper":
         from kneetrack.paper_method import knee_angle_paper
