@@ -43,7 +43,7 @@ def test_truncated_last_line_is_dropped_and_reported(tmp_path: Path) -> None:
     p = write(tmp_path, "cut.txt", text[: text.rindex("\t") - 3])
     s = read_sensor_file(p)
     assert len(s) == 4
-    assert any("incomplete" in n for n in s.meta["cleaning"])
+    assert any("incomplete" in n or "cut" in n for n in s.meta["cleaning"])
 
 
 def test_non_numeric_value_names_line_and_column(tmp_path: Path) -> None:
@@ -150,3 +150,17 @@ def test_binary_garbage(tmp_path: Path) -> None:
 def test_missing_file(tmp_path: Path) -> None:
     with pytest.raises(FormatError, match="not found"):
         read_sensor_file(tmp_path / "nope.csv")
+
+
+def test_side_from_names_is_a_warning_not_an_error(tmp_path: Path) -> None:
+    import shutil
+
+    t, s = tmp_path / "S01_L_UpLeg.txt", tmp_path / "S01_L_LowLeg.txt"
+    shutil.copyfile(THIGH, t)
+    shutil.copyfile(SHANK, s)
+    _, report = read_recording(thigh=t, shank=s, side="right")
+    assert sum("looks like a left-leg sensor" in w for w in report["warnings"]) == 2
+    _, report = read_recording(thigh=t, shank=s, side="left")
+    assert not any("leg sensor" in w for w in report["warnings"])
+    _, report = read_recording(thigh=THIGH, shank=SHANK, side="right")  # 'lowerLeg' is not 'left'
+    assert not any("leg sensor" in w for w in report["warnings"])

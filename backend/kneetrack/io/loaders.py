@@ -342,7 +342,8 @@ def _check_segment_names(thigh: SensorStream, shank: SensorStream, side: str, *,
     for s in (thigh, shank):
         other = {"right": "left", "left": "right"}[side]
         raw = " ".join([str(s.meta.get("device_tag") or ""), Path(s.source).stem])
-        if re.search(rf"(^|[^a-z]){other}([^a-z]|$)|(^|[_\-\s]){other[0].upper()}[_\-]?(?=[A-Z][a-z])", raw, re.I):
+        if re.search(rf"(^|[^a-z]){other}([^a-z]|$)", raw, re.I) or re.search(
+                rf"(^|[_\-\s]){other[0].upper()}(_?(?=[A-Z][a-z])|_(?=[a-z]))", raw):
             warnings.append(f"{Path(s.source).name} looks like a {other}-leg sensor but --side is {side}")
     return warnings
 
