@@ -170,3 +170,29 @@ def test_stream_cli_replays_a_file(live_server, tmp_path, capsys):
     rows = _stored(live_server.data_dir, 7)
     assert len(rows) == 2000 and np.all(np.diff(rows[:, 0]) > 0)
     assert main(["stream", str(path), "--url", "http://x"]) == 1
+
+
+def test_a_new_gateway_connection_replaces_the_old_one(live_server):
+    from websockets.asyncio.client import connect
+
+    url = live_server.ws("/ws/sessions/9/ingest")
+
+    async def main():
+        old = await connect(url)
+        await old.send(P.hello_message(1000.0))
+        json.loads(await old.recv())
+        await old.send(_pkt(0, 0.0))
+        assert json.loads(await old.recv())["seq"] == 0
+        async with connect(url) as new:
+            await new.send(P.hello_message(1000.0))
+            welcome = json.loads(await new.recv())
+            replaced = json.loads(await asyncio.wait_for(old.recv(), 5))
+            await old.wait_closed()
+            await new.send(_pkt(1, 0.004))
+            ack = json.loads(await new.recv())
+        return welcome, replaced, old.close_code, ack
+
+    welcome, replaced, code, ack = asyncio.run(main())
+    assert welcome["resume_from_seq"] == 1
+    assert replaced["code"] == "replaced" and code == 4409
+    assert ack["seq"] == 1 and ack["n_samples"] == 8

@@ -73,8 +73,18 @@ class LiveHub:
         self._viewers: dict[int, set[Viewer]] = {}
         self._open_lock = asyncio.Lock()
 
-    async def session_exists(self, session_id: int) -> bool:
-        return (await asyncio.to_thread(self.hooks.session_info, session_id)) is not None
+    async def session_exists(self, session_id: int, *, wait_s: float = 1.0) -> bool:
+        """True if the service knows the session. A session created a moment ago may not be
+        committed yet when its creator connects at once: ask again for up to ``wait_s``."""
+        if session_id in self._sessions:
+            return True
+        deadline = asyncio.get_running_loop().time() + wait_s
+        while True:
+            if (await asyncio.to_thread(self.hooks.session_info, session_id)) is not None:
+                return True
+            if asyncio.get_running_loop().time() >= deadline:
+                return False
+            await asyncio.sleep(0.1)
 
     async def get(self, session_id: int) -> LiveSession:
         """The live state of a session, loaded from disk on first use (after a restart too)."""

@@ -170,7 +170,7 @@ class LiveSession:
         self._flush_handle: asyncio.TimerHandle | None = None
         self._strides = LiveStrides(publish)
         self._tasks: set[asyncio.Task] = set()
-        if self.phase in ("still", "aa", "calibrating", "stopping"):
+        if self.phase in ("still", "still_done", "aa", "calibrating", "stopping"):
             # a restart in the middle of collecting: the coach must start that step again
             self.phase, self.message = "idle", "The server restarted during calibration; start Still again."
         self._resume_live = self.phase == "live"
@@ -403,7 +403,11 @@ class LiveSession:
 
         try:
             cal = await asyncio.to_thread(work)
+            if self.phase != "calibrating":  # stopped or restarted meanwhile: the result is stale
+                return
         except (CalibrationError, KneetrackError) as exc:
+            if self.phase != "calibrating":
+                return
             q = P.json_safe(getattr(exc, "quality", {}))
             self.publish(P.dumps({"type": "calibration", "stage": "result", "status": "failed", "quality": q,
                                   "message": str(exc)}))
@@ -501,6 +505,8 @@ class LiveSession:
             log.exception("estimator start failed")
             self._error("estimator_failed", f"could not start the live estimator ({exc}).", fatal=False)
             self._set_phase("ready", "Live estimation failed to start; see the error.")
+            return
+        if self.phase != "live" or self._estimator_pending is None:  # stopped while catching up
             return
         pending, self._estimator_pending = self._estimator_pending, None
         self._estimator = est
