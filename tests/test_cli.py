@@ -1,0 +1,94 @@
+"""The kneetrack CLI as a user runs it: exact command forms, outputs, one-line errors."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from kneetrack.io.native_csv import write_angle_csv, write_native_csv
+from kneetrack.simulate import random_athlete, simulate_trial
+
+
+def run(*args, ok=True):
+    p = subprocess.run([sys.executable, "-m", "kneetrack", *map(str, args)], capture_output=True, text=True)
+    if ok:
+        assert p.returncode == 0, p.stderr
+    return p
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sess")
+    ath = random_athlete(11, side="left")
+    out = {}
+    for motion, dur in (("still", 10.0), ("aa", 20.0), ("walking", 12.0)):
+        tr = simulate_trial(motion, dur, sampling_rate_hz=200.0, athlete=ath, seed=11)
+        write_native_csv(tr.recording, d / f"{motion}.csv")
+        write_angle_csv(tr.t_s, tr.knee_flexion_deg, d / f"{motion}_truth.csv")
+        out[motion] = tr
+    return d, out
+
+
+@pytest.mark.parametrize("method", ["paper", "fusion"])
+def test_process_with_still_and_aa(session, method, tmp_path):
+    d, trials = session
+    out = tmp_path / "out.csv"
+    p = run("process", d / "walking.csv", "--still", d / "still.csv", "--aa", d / "aa.csv", "--side", "left",
+            "--method", method, "-o", out, "--json")
+    summary = json.loads(p.stdout)
+    df = pd.read_csv(out)
+    assert list(df.columns) == ["t", "knee_flexion_deg"]
+    assert len(df) == len(trials["walking"].t_s)
+    err = df["knee_flexion_deg"].to_numpy() - trials["walking"].knee_flexion_deg
+    assert np.sqrt(np.mean((err - np.median(err)) ** 2)) < 6.0
+    assert summary["calibration_quality"]["aa"]["axis_consistency"] > 0.8
+    assert summary["max_deg"] > 40
+
+
+def test_process_calibration_free_and_evaluate(session, tmp_path):
+    d, trials = session
+    out = tmp_path / "out.csv"
+    run("process", d / "walking.csv", "--side", "left", "-o", out)
+    p = run("evaluate", out, d / "walking_truth.csv", "--json")
+    res = json.loads(p.stdout)
+    assert res["pearson_r"] > 0.99 and res["rmse_offset_aligned_deg"] < 3.0
+    table = run("evaluate", out, d / "walking_truth.csv").stdout
+    assert "RMSE (offset-aligned)" in table and "Pearson r" in table
+
+
+def test_simulate_writes_truth(tmp_path):
+    run("simulate", "--motion", "walking", "--duration", "5", "--seed", "3", "--rate", "100",
+        "-o", tmp_path / "w.csv", "--truth", tmp_path / "t.csv")
+    assert len(pd.read_csv(tmp_path / "w.csv")) == len(pd.read_csv(tmp_path / "t.csv")) == 500
+
+
+def one_line_error(p):
+    assert p.returncode != 0
+    assert "Traceback" not in p.stderr
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, p.stderr
+    return lines[0]
+
+
+def test_errors_are_one_readable_line(session, tmp_path):
+    d, trials = session
+    msg = one_line_error(run("process", tmp_path / "missing.csv", "-o", tmp_path / "o.csv", ok=False))
+    assert "missing.csv" in msg
+    bad = tmp_path / "g.csv"
+    df = pd.read_csv(d / "walking.csv")
+    for c in [c for c in df.columns if "_acc_" in c]:
+        df[c] = df[c] / 9.81
+    df.to_csv(bad, index=False)
+    assert "units of g" in one_line_error(run("process", bad, "-o", tmp_path / "o.csv", ok=False))
+    assert "needs the still-standing" in one_line_error(
+        run("process", d / "walking.csv", "--method", "paper", "-o", tmp_path / "o.csv", ok=False))
+    assert "missing" in one_line_error(
+        run("process", d / "walking.csv", "--still", d / "still.csv", "-o", tmp_path / "o.csv", ok=False))
+    moved = one_line_error(run("process", d / "walking.csv", "--still", d / "walking.csv", "--aa", d / "aa.csv",
+                               "-o", tmp_path / "o.csv", ok=False))
+    assert "moved during still standing" in moved
+    assert "AA-rotation" in one_line_error(run("process", d / "walking.csv", "--still", d / "still.csv", "--aa",
+                                               d / "still.csv", "-o", tmp_path / "o.csv", ok=False))
