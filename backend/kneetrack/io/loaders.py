@@ -77,7 +77,7 @@ def detect_format(path: str | Path) -> str:
     ) or any(ln.startswith("time,") and "/angular velocity/" in ln for ln in low[:10]):
         return "apdm"
     first = next((ln for ln in lines if ln.strip()), "")
-    if [f.strip() for f in first.split(",")][: len(NATIVE_COLUMNS)] == list(NATIVE_COLUMNS):
+    if set(NATIVE_COLUMNS) <= {f.strip().strip('"') for f in first.split(",")}:
         return "native"
     if any("gyroscope x (deg/s)" in ln and "accelerometer x (g)" in ln for ln in low[:5]):
         return "ngimu"
