@@ -77,4 +77,16 @@ def test_progress_across_sessions(server, page, sample_dir, tmp_path):
     page.select_option("#progress-metric", "peak_swing_flexion_deg")
     page.wait_for_function("() => document.getElementById('progress-plot').layout.yaxis.title.text.startsWith('Peak swing')")
     screenshot(page, "progress")
+
+    # week 1 against week 3 on one plot, labelled by date
+    page.goto(f"{server.url}/#/compare?a={rec_ids[0]}&b={rec_ids[-1]}")
+    page.wait_for_selector("#compare-plot .main-svg")
+    names = page.evaluate("document.getElementById('compare-plot').data.map(d => d.name)")
+    assert "Nov 7, 2026" in names[0] and "Nov 21, 2026" in names[1]
+    starts = page.evaluate("document.getElementById('compare-plot').data.slice(0, 2).map(d => d.x[0])")
+    assert starts == [0, 0]  # "start both at 0 s" is on by default
+    angle_a = api_call(req, "GET", f"{server.url}/api/recordings/{rec_ids[0]}/knee-angle?max_points=6000").json()
+    page.uncheck("#align-start")
+    page.wait_for_function("t0 => document.getElementById('compare-plot').data[0].x[0] === t0", arg=angle_a["t"][0])
+    assert page.evaluate("document.getElementById('compare-plot').data[0].x.length") == len(angle_a["t"])
     assert not page.js_errors, page.js_errors

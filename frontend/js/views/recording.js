@@ -107,7 +107,8 @@ export async function recordingView(root, route, ctx) {
   }
 
   const methodSelect = h("select", { id: "reprocess-method" }, Object.entries(METHOD_LABELS).map(([v, t]) =>
-    h("option", { value: v, selected: v !== rec.method }, t)));
+    // a failed recording is usually retried with its own method; a done one with the other
+    h("option", { value: v, selected: rec.status === "failed" ? v === rec.method : v !== rec.method }, t)));
   const reprocessErr = h("p", { class: "form-error", role: "alert", hidden: true });
   const reprocessButton = h("button", { type: "button", class: "btn", id: "reprocess" }, "Reprocess");
   reprocessButton.addEventListener("click", async () => {

@@ -219,6 +219,11 @@ export async function sessionView(root, route, ctx) {
       h("div", {}, h("h1", {}, `${session.athlete_name || "Athlete"} — ${date(session.date)}`),
         h("p", { class: "lede" }, `${session.side === "left" ? "Left" : "Right"} leg${session.notes ? ` · ${session.notes}` : ""}`)),
       h("div", { class: "head-actions" },
+        h("button", { type: "button", class: "btn btn-large", id: "goto-upload", onclick: () => {
+          const zone = document.getElementById("upload");
+          zone.scrollIntoView({ behavior: "smooth", block: "start" });
+          zone.querySelector("input[type=file]")?.focus({ preventScroll: true });
+        } }, "⇪ Add recordings"),
         h("a", { class: "btn btn-primary btn-large", href: href(`/sessions/${id}/live`) }, "▶ Start live session"))),
     h("section", { class: "card", "aria-labelledby": "recordings-title" },
       h("div", { class: "card-head" }, h("h2", { id: "recordings-title" }, "Recordings"), compareButton),
