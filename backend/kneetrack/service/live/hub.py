@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +20,7 @@ from kneetrack.service.live.session import DEFAULT_HOOKS, Hooks, LiveSession
 log = logging.getLogger(__name__)
 
 VIEWER_QUEUE_MESSAGES = 256  # ~5 s of 50 Hz angle messages
+LOOP_SWITCH_INTERVAL_S = 0.001
 
 
 class Viewer:
@@ -72,6 +74,11 @@ class LiveHub:
         self._sessions: dict[int, LiveSession] = {}
         self._viewers: dict[int, set[Viewer]] = {}
         self._open_lock = asyncio.Lock()
+        # Worker threads (calibration, strides, the service's processing jobs) hold the GIL for up to
+        # the switch interval (5 ms by default) before the event loop gets it back: 1 ms keeps the
+        # live path's latency low at a negligible cost in throughput.
+        if sys.getswitchinterval() > LOOP_SWITCH_INTERVAL_S:
+            sys.setswitchinterval(LOOP_SWITCH_INTERVAL_S)
 
     async def session_exists(self, session_id: int, *, wait_s: float = 1.0) -> bool:
         """True if the service knows the session. A session created a moment ago may not be

@@ -88,6 +88,15 @@ class SampleBatch:
         return len(self.t_s)
 
     @property
+    def rows(self) -> np.ndarray:
+        """(n, 13) t_s then the 12 values: the layout of the raw store (computed once)."""
+        cached = self.__dict__.get("_rows")
+        if cached is None:
+            cached = np.column_stack([self.t_s, self.values])
+            object.__setattr__(self, "_rows", cached)
+        return cached
+
+    @property
     def thigh_acc_m_s2(self) -> np.ndarray:
         return self.values[:, 0:3]
 

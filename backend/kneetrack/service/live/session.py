@@ -279,7 +279,7 @@ class LiveSession:
                                   "Packet dropped.", seq=batch.seq)
             self.publish(msg)
             return msg
-        self.store.append(batch.seq, batch.t_s, batch.values)
+        self.store.append(batch.seq, batch.t_s, batch.values, batch.rows)
         return None
 
     def record_gap(self, first: int, last: int) -> dict:
@@ -294,7 +294,7 @@ class LiveSession:
     # ------------------------------------------------------------------ processing
     def process(self, batch: P.SampleBatch) -> None:
         """Everything after storage, for one stored batch, in order."""
-        rows = np.column_stack([batch.t_s, batch.values])
+        rows = batch.rows
         if self.phase in ("still", "aa"):
             self._collect(rows)
         elif self.phase == "live":

@@ -53,9 +53,11 @@ class StreamStore:
         self._fsync_pending = False
 
     # ------------------------------------------------------------------ writing
-    def append(self, seq: int, t_s: np.ndarray, values: np.ndarray) -> None:
-        """Append one packet ((n,) t and (n, 12) SI values)."""
-        payload = np.column_stack([t_s, values]).astype("<f8", copy=False).tobytes()
+    def append(self, seq: int, t_s: np.ndarray, values: np.ndarray, rows: np.ndarray | None = None) -> None:
+        """Append one packet ((n,) t and (n, 12) SI values, or the (n, 13) ``rows`` of both)."""
+        if rows is None:
+            rows = np.column_stack([t_s, values])
+        payload = rows.astype("<f8", copy=False).tobytes()
         self._fh.write(_HEADER.pack(_MAGIC, seq, len(t_s), zlib.crc32(payload)) + payload)
         self.n_samples += len(t_s)
         self.last_seq = seq
