@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import random
 import signal
 import socket
 import subprocess
@@ -67,9 +68,18 @@ def test_a_recording_left_processing_by_a_crash_is_resumed(settings_factory, sam
 
 
 def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    """A free port below the kernel's ephemeral range, where other processes' port-0 servers
+    (other test runs on this machine) do not land between our check and the server's bind."""
+    rng = random.Random()
+    for _ in range(200):
+        port = rng.randint(20000, 32000)
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    raise RuntimeError("no free port in 20000-32000")
 
 
 _SLOW_SERVER = r"""
@@ -89,13 +99,15 @@ uvicorn.run(create_app(Settings(data_dir=sys.argv[1])), host="127.0.0.1", port=i
 """
 
 
-def _wait_health(url: str, proc: subprocess.Popen, timeout_s: float = 30) -> None:
+def _wait_health(url: str, proc: subprocess.Popen, timeout_s: float = 30, fresh: bool = True) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if proc.poll() is not None:
             raise AssertionError(f"server exited with {proc.returncode}")
         try:
             if httpx.get(url + "/health", timeout=1).status_code == 200:
+                if fresh and httpx.get(url + "/api/athletes", timeout=5).json() != []:
+                    raise AssertionError(f"{url} answers but is not the server this test started")
                 return
         except httpx.HTTPError:
             pass
@@ -117,6 +129,7 @@ def test_kill_9_mid_processing_and_restart_with_the_cli(tmp_path, sample_files):
         with open(sample_files["walking"], "rb") as fh:
             r = httpx.post(f"{url}/api/sessions/{s['id']}/recordings", files={"file": ("walking.csv", fh)},
                            data={"role": "trial", "motion": "walking"})
+        assert r.status_code == 202, r.text
         rid = r.json()["id"]
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline:
@@ -136,7 +149,7 @@ def test_kill_9_mid_processing_and_restart_with_the_cli(tmp_path, sample_files):
                                "--data-dir", str(data_dir)], env=env, cwd=tmp_path,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        _wait_health(url2, server)
+        _wait_health(url2, server, fresh=False)
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
             body = httpx.get(f"{url2}/api/recordings/{rid}").json()
