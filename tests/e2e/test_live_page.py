@@ -138,3 +138,35 @@ def test_live_wizard_with_replayed_stream(server, page, sample_dir, tmp_path):
         except subprocess.TimeoutExpired:
             proc.kill()
     assert not page.js_errors, page.js_errors
+
+
+def test_moving_during_still_is_reported(server, page, sample_dir, tmp_path):
+    """Walking while the wizard asks for still standing: the server aborts the still
+    phase and the page says why, in words, and offers the still step again."""
+    pytest.importorskip("kneetrack.service.live.routes", reason="the live service is not in this checkout")
+    athlete = page.request.post(f"{server.url}/api/athletes", data={"name": "Restless Runner"}).json()
+    session = api_call(page.request, "POST", f"{server.url}/api/sessions",
+                       data={"athlete_id": athlete["id"], "date": "2026-12-06", "side": "right"}).json()
+    sid = session["id"]
+    page.goto(f"{server.url}/#/sessions/{sid}/live")
+    page.wait_for_selector("#btn-still")
+    proc = subprocess.Popen(stream_command(sample_dir / "walking.csv", f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        page.wait_for_selector("#live-status:has-text('Sensors connected')", timeout=20_000)
+        page.wait_for_timeout(600)  # let the walking start (the file begins with ~1 s of standing)
+        page.click("#btn-still")
+        err = page.locator("#live-error")
+        page.wait_for_function("() => document.getElementById('live-error').textContent.length > 20", timeout=20_000)
+        assert "moved" in err.inner_text().lower() or "still" in err.inner_text().lower()
+        page.wait_for_selector("#btn-still", timeout=10_000)  # back to step 1, ready to retry
+        assert page.locator("#live-status").get_attribute("data-state") in ("ready", "waiting")
+        assert err.inner_text().strip(), "the reason stays visible after the phase falls back"
+        screenshot(page, "live-error")
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    assert not page.js_errors, page.js_errors

@@ -129,6 +129,7 @@ export async function liveView(root, route, ctx) {
   // --- buttons
   async function request(phase) {
     mount(errorSlot);
+    st.lastError = null;
     try {
       await api.livePhase(id, phase);
     } catch (e) {
@@ -136,6 +137,7 @@ export async function liveView(root, route, ctx) {
     }
   }
   function showError(message) {
+    st.lastError = message;
     mount(errorSlot, h("p", { class: "form-error big-error" }, "⚠ ", message));
   }
   const btn = (label, phase, { primary = false, id: bid } = {}) => h("button", {
@@ -149,7 +151,8 @@ export async function liveView(root, route, ctx) {
     banner.className = `live-status state-${pv.state}`;
     banner.dataset.state = pv.state;
     mount(banner, h("span", { class: "live-icon", "aria-hidden": "true" }, pv.icon), h("span", { class: "live-title" }, pv.title),
-      st.snapshot.message && st.snapshot.message !== "Live." ? h("span", { class: "live-message" }, st.snapshot.message) : null,
+      st.snapshot.message && st.snapshot.message !== "Live." && st.snapshot.message !== st.lastError
+        ? h("span", { class: "live-message" }, st.snapshot.message) : null,
       h("span", { class: "live-gateway" }, st.snapshot.connected_gateway ? "Sensors connected" : "Sensors not connected",
         st.snapshot.n_samples && st.phase !== "live" ? ` · ${st.snapshot.n_samples.toLocaleString()} samples stored` : ""));
     mount(stepsSlot, stepsList(pv.step));
@@ -282,7 +285,8 @@ export async function liveView(root, route, ctx) {
         if (window.Plotly) window.Plotly.purge(plot);
       }
       st.phase = msg.phase;
-      if (changed) { mount(errorSlot); renderPanel(); ctx.announce(phaseView(msg.phase).title); }
+      // an error comes just before the phase falls back to idle: keep it on screen then
+      if (changed) { if (msg.phase !== "idle") { mount(errorSlot); st.lastError = null; } renderPanel(); ctx.announce(phaseView(msg.phase).title); }
       else renderBannerOnly();
     },
     onCalibration: (msg) => {
