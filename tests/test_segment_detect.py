@@ -83,3 +83,15 @@ def test_detection_does_not_depend_on_the_sampling_rate(session) -> None:
     half = rec.take(idx)
     a, b = find_calibration_segments(rec), find_calibration_segments(half)
     assert np.allclose(a["aa"], b["aa"], atol=0.25)
+
+
+@pytest.mark.parametrize("seed", [4, 9])
+def test_auto_calibration_matches_the_simulated_segments_within_half_a_second(seed):
+    from kneetrack.simulate import random_athlete, simulate_continuous
+
+    trial = simulate_continuous(random_athlete(seed), seed=seed, motions=("walking", "squats"), motion_s=12.0,
+                                sampling_rate_hz=200.0)
+    truth = {label: (a, b) for label, a, b in trial.segments if label in ("still", "aa")}
+    found = find_calibration_segments(trial.recording)
+    for label in ("still", "aa"):
+        assert np.allclose(found[label], truth[label], atol=0.5), (label, found[label], truth[label])

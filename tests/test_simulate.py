@@ -318,24 +318,35 @@ def test_bad_arguments_raise_input_errors():
 def test_continuous_segments_have_the_true_ranges():
     trial = simulate_continuous(seed=3, motions=("walking", "jumps"), sampling_rate_hz=200.0,
                                 still_s=5.0, aa_s=10.0, motion_s=12.0, settle_s=2.0, transition_s=2.0)
-    labels = [s[0] for s in trial.segments]
-    assert labels == ["still", "settle", "aa", "transition", "walking", "transition", "jumps"]
     durs = [5.0, 2.0, 10.0, 2.0, 12.0, 2.0, 12.0]
-    np.testing.assert_allclose([s[2] - s[1] for s in trial.segments], durs)
-    assert trial.segments[0][1] == 0.0
+    assert len(trial.recording) == round(sum(durs) * 200.0)
+    # segments cover the recording without gaps; the moving parts are trimmed to the motion
+    assert trial.segments[0] == ("still", 0.0, 5.0)
     for a, b in zip(trial.segments[:-1], trial.segments[1:]):
         assert a[2] == pytest.approx(b[1])
-    assert len(trial.recording) == round(sum(durs) * 200.0)
-    seg = {s[0]: s for s in trial.segments}
+    assert trial.segments[-1][2] == pytest.approx(sum(durs))
+    seg = {s[0]: s for s in trial.segments if s[0] != "standing"}
+    assert list(seg) == ["still", "aa", "walking", "jumps"]
+    parts = {"aa": (7.0, 17.0), "walking": (19.0, 31.0), "jumps": (33.0, 45.0)}
+    for label, (p0, p1) in parts.items():
+        assert p0 < seg[label][1] < seg[label][2] < p1  # inside its part, lead-in/out standing excluded
+    assert seg["aa"][1] == pytest.approx(trial.events["repetitions"][0][0])
+
     def part(label):
         return (trial.t_s >= seg[label][1]) & (trial.t_s < seg[label][2])
+    standing = np.zeros(len(trial.t_s), bool)
+    for lab, t0, t1 in trial.segments:
+        if lab == "standing":
+            standing |= (trial.t_s >= t0) & (trial.t_s < t1)
     assert trial.knee_flexion_deg[part("still")].max() < 3
+    assert trial.knee_flexion_deg[standing].max() < 5
     assert trial.knee_flexion_deg[part("walking")].max() > 50
     assert trial.knee_flexion_deg[part("aa")].max() < 4
     assert all(seg["jumps"][1] < t < seg["jumps"][2] for t, _ in trial.events["flight"])
-    assert all(seg["walking"][1] < t < seg["walking"][2] for t in trial.events["initial_contact_s"])
+    assert all(19.0 < t < 31.0 for t in trial.events["initial_contact_s"])
+    assert all(seg["walking"][1] <= a and b <= seg["walking"][2] for a, b in trial.events["steady_cycles"])
     # no spike at the part boundaries (all parts meet in quiet standing)
-    for _, t0, _ in trial.segments[1:]:
+    for t0 in (5.0, 7.0, 17.0, 19.0, 31.0, 33.0):
         m = np.abs(trial.t_s - t0) < 0.3
         assert np.abs(np.linalg.norm(trial.recording.acc("shank")[m], axis=1) - G).max() < 1.0
 
@@ -384,7 +395,7 @@ def test_cli_writes_trial_truth_session_and_continuous(tmp_path, capsys):
     cont.parent.mkdir()
     assert main(["simulate", "--continuous", "--duration", "5", "--rate", "50", "-o", str(cont)]) == 0
     segs = json.loads((cont.parent / "segments.json").read_text())["segments"]
-    assert [s["label"] for s in segs][:3] == ["still", "settle", "aa"]
+    assert [s["label"] for s in segs if s["label"] != "standing"][:3] == ["still", "aa", "walking"]
     assert len(read_native_csv(cont)) == round(segs[-1]["t1_s"] * 50)
 
 

@@ -35,6 +35,7 @@ class DetectParams:
     still_acc_std_m_s2: float = 0.25  # short-time std of |acc|
     still_acc_norm_tol_m_s2: float = 1.0  # | |acc| - g | allowed while still
     min_still_s: float = 2.0
+    still_use_s: float = 10.0  # the still segment reported: the first 10 s of quiet standing (the paper's)
     aa_window_s: float = 2.0
     aa_step_s: float = 0.25
     aa_min_rate_rad_s: float = 0.15  # mean |gyr| of each sensor in a window
@@ -68,6 +69,8 @@ def find_calibration_segments(rec: Recording, params: DetectParams | None = None
         still = _longest_run(t, quiet, min_s=p.min_still_s)
     quality: dict = {"still": None, "aa": None, "aa_windows_passed": aa_windows}
     if still is not None:
+        quality["quiet_standing"] = (float(still[0]), float(still[1]))
+        still = (still[0], min(still[1], still[0] + p.still_use_s))
         quality["still"] = _still_quality(t, (ga, gb), (aa, ab), still)
     if aa_range is not None:
         quality["aa"] = _aa_quality(t, ga_c, gb_c, aa, ab, aa_range)

@@ -10,7 +10,7 @@ in one pass, so part boundaries are as smooth as the motions themselves
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import replace, dataclass, field
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -245,4 +245,27 @@ def simulate_continuous(athlete: Athlete | None = None, seed: int = 0, motions: 
         if transition_s > 0:
             parts.append(("transition", "standing", transition_s))
         parts.append((m, m, motion_s))
-    return _render(parts, athlete, int(seed), sampling_rate_hz, 0.0)
+    trial = _render(parts, athlete, int(seed), sampling_rate_hz, 0.0)
+    return replace(trial, segments=_active_segments(trial))
+
+
+def _active_segments(trial: SimulatedTrial) -> list[tuple[str, float, float]]:
+    """Segments of a continuous session as the motions really happen: the AA part is trimmed to
+    its lifts (first to last), every other moving part to where the knee leaves its standing
+    angle by more than 2 deg; the quiet standing around them becomes "standing" segments.
+    Still keeps its own range."""
+    t, knee = trial.t_s, trial.knee_flexion_deg
+    out: list[tuple[str, float, float]] = []
+    for label, t0, t1 in trial.segments:
+        if label in ("still", "settle", "transition"):
+            out.append(("standing" if label != "still" else label, t0, t1))
+            continue
+        if label == "aa":
+            reps = [r for r in trial.events.get("repetitions", []) if t0 <= r[0] < t1]
+            a, b = (float(reps[0][0]), float(reps[-1][1])) if reps else (t0, t1)
+        else:
+            m = (t >= t0) & (t < t1)
+            moving = np.abs(knee[m] - knee[m][0]) > 2.0
+            a, b = (float(t[m][moving][0]), float(t[m][moving][-1])) if moving.any() else (t0, t1)
+        out += [("standing", t0, a), (label, a, b), ("standing", b, t1)]
+    return [s for s in out if s[2] > s[1]]
