@@ -240,3 +240,24 @@ def test_bad_calibration_motion_fails_clearly_and_a_new_still_fixes_it(client, s
     assert session["calibration"]["still_recording_id"] == good_id
     assert session["calibration"]["aa_recording_id"] == aa_id
     assert client.get(f"/api/recordings/{aa_id}").json()["status"] == "done"
+
+
+def test_continuous_upload_calibrates_itself(client, tmp_path):
+    """role=continuous: still + AA + motions in one file, calibrated with calibration=auto."""
+    simulate = pytest.importorskip("kneetrack.simulate", reason="the simulator is not installed")
+    from kneetrack.io.native_csv import write_angle_csv, write_native_csv
+
+    trial = simulate.simulate_continuous(seed=2, sampling_rate_hz=100.0, motions=("walking", "squats"),
+                                         motion_s=15.0)
+    path, truth = tmp_path / "continuous.csv", tmp_path / "continuous_truth.csv"
+    write_native_csv(trial.recording, path)
+    write_angle_csv(trial.recording.t_s, trial.knee_flexion_deg, truth)
+    sid = new_session(client)  # no still/AA uploads: the recording holds them
+    rid = upload(client, sid, path, "continuous", motion="mixed").json()["id"]
+    rec = wait_for(client, rid, timeout_s=120)
+    assert rec["status"] == "done", rec
+    assert rec["calibration_quality"]
+    with open(truth, "rb") as fh:
+        m = client.post(f"/api/recordings/{rid}/reference", files={"file": (truth.name, fh)}).json()
+    assert m["rmse_offset_aligned_deg"] < 5 and m["pearson_r"] > 0.98, m
+    assert client.get(f"/api/sessions/{sid}").json()["calibration"] is None  # the session's stays unset
