@@ -59,13 +59,13 @@ export function referenceStats(ref) {
   if (!ref) return null;
   const items = [
     ["RMSE", `${num(ref.rmse_deg, 2)}°`],
-    ["RMSE after offset removal", `${num(ref.rmse_offset_aligned_deg, 2)}°`],
+    ["RMSE, offset removed", `${num(ref.rmse_offset_aligned_deg, 2)}°`],
     ["Pearson r", num(ref.pearson_r, 3)],
     ["Offset", `${num(ref.offset_deg, 2)}°`],
     ["Time shift", `${num(ref.time_offset_s, 3)} s`],
     ["Samples compared", String(ref.n ?? "–")],
   ];
-  return h("dl", { class: "kv kv-inline", id: "reference-stats" }, items.flatMap(([k, v]) => [h("dt", {}, k), h("dd", {}, v)]));
+  return h("dl", { class: "stats", id: "reference-stats" }, items.map(([k, v]) => h("div", { class: "stat" }, h("dt", {}, k), h("dd", {}, v))));
 }
 
 /** The recording of the same files processed with another method, if any (pure). */

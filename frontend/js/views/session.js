@@ -61,11 +61,11 @@ export function keyMetrics(rec, calibration = null) {
 /** Recordings table (pure apart from the checkbox callback). */
 export function recordingsTable(recordings, { selected = new Set(), onSelect, calibration = null } = {}) {
   if (!recordings.length) return h("p", { class: "empty" }, "No recordings yet. Drop files in “Add recordings” below or run a live session.");
-  return h("table", { class: "table recordings", "aria-label": "Recordings" },
+  return h("div", { class: "table-wrap" }, h("table", { class: "table recordings", "aria-label": "Recordings" },
     h("thead", {}, h("tr", {},
       h("th", { scope: "col" }, h("span", { class: "visually-hidden" }, "Select for comparison")),
       h("th", { scope: "col" }, "#"), h("th", { scope: "col" }, "Role"), h("th", { scope: "col" }, "Motion"),
-      h("th", { scope: "col" }, "Method"), h("th", { scope: "col" }, "Status"), h("th", { scope: "col", class: "num" }, "Duration"),
+      h("th", { scope: "col", class: "opt" }, "Method"), h("th", { scope: "col" }, "Status"), h("th", { scope: "col", class: "num opt" }, "Duration"),
       h("th", { scope: "col" }, "Key metrics"), h("th", { scope: "col" }, h("span", { class: "visually-hidden" }, "Actions")))),
     h("tbody", {}, recordings.map((r) => {
       const box = h("input", { type: "checkbox", id: `select-${r.id}`, checked: selected.has(r.id), disabled: r.status !== "done",
@@ -77,17 +77,17 @@ export function recordingsTable(recordings, { selected = new Set(), onSelect, ca
         h("td", {}, String(r.id)),
         h("td", {}, ROLE_LABELS[r.role] || r.role),
         h("td", {}, r.motion || "–"),
-        h("td", {}, r.method || "–"),
+        h("td", { class: "opt" }, r.method || "–"),
         h("td", { class: "status-cell" }, statusBadge(r),
           r.status === "processing" || r.status === "queued" ? progressBar(r.progress_pct, `Recording ${r.id} processing`) : null,
           r.status === "failed" && r.error ? h("p", { class: "form-error small" }, cleanMessage(r.error)) : null,
           refState ? h("p", { class: "hint" }, `Reference: ${refState}`) : null),
-        h("td", { class: "num" }, r.summary ? duration(r.summary.duration_s) : "–"),
+        h("td", { class: "num opt" }, r.summary ? duration(r.summary.duration_s) : "–"),
         h("td", {}, keyMetrics(r, calibration)),
         h("td", { class: "actions" },
           h("a", { class: "btn btn-small", href: href(`/recordings/${r.id}`), "aria-label": `${r.status === "failed" ? "Details of" : "Review"} recording ${r.id} (${r.motion || r.role})` },
             r.status === "failed" ? "Details" : "Review")));
-    })));
+    }))));
 }
 
 export function calibrationCard(session) {
