@@ -35,13 +35,13 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(data_dir: Path, port: int) -> subprocess.Popen:
+def start_server(data_dir: Path, port: int, ws_impl: str = "auto") -> subprocess.Popen:
     script = data_dir.parent / "server.py"
     script.write_text(
         "import uvicorn\nfrom kneetrack.service.app import create_app\n"
         "from kneetrack.service.settings import Settings\n"
         f"uvicorn.run(create_app(Settings(data_dir={str(data_dir)!r}, workers=2)), host='127.0.0.1', "
-        f"port={port}, log_level='warning')\n"
+        f"port={port}, log_level='warning', ws={ws_impl!r})\n"
     )
     prefix = os.environ.get("LIVE_BENCH_SERVER_PREFIX", "").split()  # e.g. "-m cProfile -o /tmp/prof.out"
     proc = subprocess.Popen([sys.executable, *prefix, str(script)])
@@ -81,7 +81,7 @@ async def _calibrate_live(base: str, base_ws: str, sid: int, calib) -> None:
 
     from kneetrack.service.live.gateway import Gateway
 
-    async with httpx.AsyncClient(base_url=base, timeout=120) as c:
+    async with httpx.AsyncClient(base_url=base, timeout=120, limits=httpx.Limits(keepalive_expiry=2.0)) as c:
         async def phase(p: str) -> None:
             r = await c.post(f"/api/sessions/{sid}/live/phase", json={"phase": p})
             if r.status_code >= 400:
@@ -107,7 +107,7 @@ async def _calibrate_live(base: str, base_ws: str, sid: int, calib) -> None:
 def setup_sessions(base: str, port: int, n: int, calib) -> list[int]:
     import httpx
 
-    c = httpx.Client(base_url=base, timeout=60)
+    c = httpx.Client(base_url=base, timeout=60, limits=httpx.Limits(keepalive_expiry=2.0))  # < uvicorn 5 s
     a = c.post("/api/athletes", json={"name": "Benchmark", "side": "right"}).json()
     while c.get(f"/api/athletes/{a['id']}").status_code == 404:  # committed just after the reply
         time.sleep(0.05)
@@ -212,6 +212,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=20.0, help="seconds of real-time streaming per session")
     ap.add_argument("--packet-ms", type=float, default=20.0)
     ap.add_argument("--binary", action="store_true", help="compact binary frames instead of JSON")
+    ap.add_argument("--ws", default="auto", help="uvicorn WebSocket implementation (auto, websockets, "
+                    "websockets-sansio, wsproto); `kneetrack serve` uses auto")
     ap.add_argument("--compression", action="store_true",
                     help="let the clients offer permessage-deflate (browsers do; costs CPU on both ends)")
     args = ap.parse_args(argv)
@@ -220,7 +222,7 @@ def main(argv=None) -> int:
         tmp = Path(tmp_s)
         calib, run = simulate(args.duration)
         port = free_port()
-        proc = start_server(tmp / "data", port)
+        proc = start_server(tmp / "data", port, args.ws)
         try:
             t_setup = time.monotonic()
             sids = setup_sessions(f"http://127.0.0.1:{port}", port, args.sessions, calib)
