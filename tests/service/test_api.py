@@ -160,3 +160,15 @@ def test_plotly_is_served_locally(client):
     r = client.get("/vendor/plotly.min.js")
     assert r.status_code == 200 and "javascript" in r.headers["content-type"]
     assert len(r.content) > 1_000_000
+
+
+def test_segment_ranges_only_for_continuous_and_well_formed(client, sample_files):
+    sid = new_session(client)
+    r = upload(client, sid, sample_files["walking"], "trial", still_range="0:10")
+    assert r.status_code == 400 and "continuous" in r.json()["detail"]
+    r = upload(client, sid, sample_files["walking"], "continuous", still_range="ten:20")
+    assert r.status_code == 400 and "12.5:22.5" in r.json()["detail"]
+    r = upload(client, sid, sample_files["walking"], "continuous", aa_range="20:10")
+    assert r.status_code == 400 and "after the start" in r.json()["detail"]
+    r = upload(client, sid, sample_files["walking"], "trial", max_gap_s="soon")
+    assert r.status_code == 400 and "max_gap_s" in r.json()["detail"]

@@ -63,33 +63,50 @@ def server(tmp_path_factory):
             proc.kill()
 
 
-def test_large_upload_streams_to_disk(server):
-    url, proc, data_dir = server
+def _session(url: str) -> int:
     a = httpx.post(url + "/api/athletes", json={"name": "Big"}).json()
-    s = httpx.post(url + "/api/sessions", json={"athlete_id": a["id"], "date": "2026-01-01"}).json()
-    before = _peak_rss_mb(proc.pid)
-    n_mb = 80
-    digest = hashlib.sha256()
+    return httpx.post(url + "/api/sessions", json={"athlete_id": a["id"], "date": "2026-01-01"}).json()["id"]
+
+
+def test_large_upload_streams_to_disk_without_filling_memory(server):
+    url, proc, data_dir = server
+    sid = _session(url)
     boundary = "bigboundary"
-    # role "still": stored, then the reader refuses the content (fine: this test is about the upload)
+    n_mb = 80
+    before = _peak_rss_mb(proc.pid)
+    # an unknown role is refused only after the whole body was received, and nothing is processed
+    # afterwards: the peak memory is that of receiving the upload
     t0 = time.monotonic()
-    r = httpx.post(f"{url}/api/sessions/{s['id']}/recordings", content=_body(boundary, "still", n_mb, digest),
+    r = httpx.post(f"{url}/api/sessions/{sid}/recordings", content=_body(boundary, "warmup", n_mb, hashlib.sha256()),
                    headers={"content-type": f"multipart/form-data; boundary={boundary}"}, timeout=120)
     elapsed = time.monotonic() - t0
+    assert r.status_code == 400 and "Unknown role" in r.json()["detail"]
+    growth = _peak_rss_mb(proc.pid) - before
+    print(f"{n_mb} MiB upload received in {elapsed:.1f} s; server peak RSS grew by {growth:.0f} MiB")
+    assert growth < 40, growth
+    incoming = data_dir / "incoming"
+    assert not incoming.exists() or list(incoming.iterdir()) == []
+
+
+def test_large_upload_is_stored_byte_for_byte(server):
+    url, proc, data_dir = server
+    sid = _session(url)
+    boundary = "bigboundary"
+    digest = hashlib.sha256()
+    n_mb = 80
+    r = httpx.post(f"{url}/api/sessions/{sid}/recordings", content=_body(boundary, "trial", n_mb, digest),
+                   headers={"content-type": f"multipart/form-data; boundary={boundary}"}, timeout=120)
     assert r.status_code == 202, r.text
     rec = httpx.get(f"{url}/api/recordings/{r.json()['id']}").json()
     assert rec["files"][0]["size_bytes"] == n_mb * len(CHUNK)
     assert rec["files"][0]["sha256"] == digest.hexdigest()
-    growth = _peak_rss_mb(proc.pid) - before
-    print(f"{n_mb} MiB upload in {elapsed:.1f} s; server peak RSS grew by {growth:.0f} MiB")
-    # measured before the reader has loaded the file: the upload itself (reading it is the job's business)
-    assert growth < 40, growth
+    stored = data_dir / "recordings" / str(rec["id"]) / "input" / "file__big.csv"
+    assert stored.stat().st_size == n_mb * len(CHUNK)
 
 
 def test_over_the_limit_while_streaming_is_413_without_leftovers(server):
     url, proc, data_dir = server
-    a = httpx.post(url + "/api/athletes", json={"name": "Big"}).json()
-    s = httpx.post(url + "/api/sessions", json={"athlete_id": a["id"], "date": "2026-01-01"}).json()
+    s = {"id": _session(url)}
     boundary = "bigboundary"
     try:  # chunked (no Content-Length): the limit is found while streaming
         r = httpx.post(f"{url}/api/sessions/{s['id']}/recordings",

@@ -261,3 +261,10 @@ def test_continuous_upload_calibrates_itself(client, tmp_path):
         m = client.post(f"/api/recordings/{rid}/reference", files={"file": (truth.name, fh)}).json()
     assert m["rmse_offset_aligned_deg"] < 5 and m["pearson_r"] > 0.98, m
     assert client.get(f"/api/sessions/{sid}").json()["calibration"] is None  # the session's stays unset
+    # the coach can name the segments instead (what the auto finder would otherwise look for)
+    (s0, s1), (a0, a1) = [(t0, t1) for label, t0, t1 in trial.segments if label in ("still", "aa")][:2]
+    rid2 = upload(client, sid, path, "continuous", still_range=f"{s0 + 1}:{s1 - 1}",
+                  aa_range=f"{a0 + 0.5}:{a1 - 0.5}").json()["id"]
+    rec2 = wait_for(client, rid2, timeout_s=120)
+    assert rec2["status"] == "done", rec2
+    assert abs(rec2["summary"]["max_deg"] - rec["summary"]["max_deg"]) < 5

@@ -115,7 +115,19 @@ def get_recording(db: DbSession, recording_id: int) -> Recording:
     return r
 
 
-_READER_OPTION_FIELDS = ("columns", "acc_unit", "gyr_unit", "rate_hz")
+_READER_OPTION_FIELDS = ("columns", "acc_unit", "gyr_unit", "rate_hz", "sync", "max_gap_s", "on_long_gap")
+_FLOAT_OPTIONS = ("rate_hz", "max_gap_s")
+
+
+def parse_range(name: str, text: str) -> list[float]:
+    """'A:B' (seconds) -> [A, B]."""
+    try:
+        a, b = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise BadRequest(f"{name} must look like 12.5:22.5 (start and end in seconds), got '{text}'.") from None
+    if not b > a:
+        raise BadRequest(f"{name}: the end ({b:g} s) must come after the start ({a:g} s).")
+    return [a, b]
 
 
 def check_format(fmt: str) -> str:
@@ -161,21 +173,28 @@ def validate_upload_form(form: ReceivedForm) -> dict[str, Any]:
     for key in _READER_OPTION_FIELDS:
         if f.get(key):
             reader_options[key] = f[key]
-    if "rate_hz" in reader_options:
-        try:
-            reader_options["rate_hz"] = float(reader_options["rate_hz"])
-        except ValueError:
-            raise BadRequest(f"rate_hz must be a number, got '{reader_options['rate_hz']}'.") from None
+    for key in _FLOAT_OPTIONS:
+        if key in reader_options:
+            try:
+                reader_options[key] = float(reader_options[key])
+            except ValueError:
+                raise BadRequest(f"{key} must be a number, got '{reader_options[key]}'.") from None
+    params: dict[str, Any] = {}
+    for key in ("still_range", "aa_range"):
+        if f.get(key):
+            if role != "continuous":
+                raise BadRequest(f"{key} marks a segment inside a continuous recording; use it with role 'continuous'.")
+            params[key] = parse_range(key, f[key])
     return {"role": role, "method": method, "motion": f.get("motion", "")[:100],
-            "format": check_format(f.get("format", "auto")), "reader_options": reader_options}
+            "format": check_format(f.get("format", "auto")), "reader_options": reader_options, "params": params}
 
 
 def create_recording(db: DbSession, store: FileStore, session_id: int, form: ReceivedForm,
                      settings_: dict[str, Any]) -> Recording:
     """A recording row owning the staged files (moved into the data dir)."""
     get_session(db, session_id)
-    r = Recording(session_id=session_id, params={}, warnings=[], status="queued", job_generation=1,
-                  **settings_)
+    r = Recording(session_id=session_id, warnings=[], status="queued", job_generation=1,
+                  **{"params": {}, **settings_})
     db.add(r)
     db.flush()
     dest = store.input_dir(r.id)

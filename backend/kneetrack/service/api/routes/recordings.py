@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+from typing import Annotated
+
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import JSONResponse, Response
 
@@ -22,10 +24,11 @@ def get_recording(recording_id: int, db: DbDep):
 @router.get("/{recording_id}/knee-angle", response_model=schemas.KneeAngleSeries,
             responses={200: {"content": {"text/csv": {}}}})
 def knee_angle(recording_id: int, db: DbDep, store: StoreDep,
-               max_points: int | None = Query(default=None, ge=2, le=2_000_000),
-               format: str = Query(default="json", pattern="^(json|csv)$"),
-               method: str | None = Query(default=None, pattern="^(fusion|paper)$",
-                                          description="Another method than the stored result (computed once, cached)")):
+               max_points: Annotated[int | None, Query(ge=2, le=2_000_000)] = None,
+               format: Annotated[str, Query(pattern="^(json|csv)$")] = "json",
+               method: Annotated[str | None, Query(pattern="^(fusion|paper)$",
+                                                   description="Another method than the stored result "
+                                                               "(computed once, cached)")] = None):
     rec = crud.get_recording(db, recording_id)
     if format == "csv":
         return Response(results.knee_angle_csv(store, rec, method), media_type="text/csv", headers={

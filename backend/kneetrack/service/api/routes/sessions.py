@@ -26,6 +26,12 @@ _UPLOAD_BODY = {
                 "acc_unit": {"type": "string", "enum": ["g", "m/s2"]},
                 "gyr_unit": {"type": "string", "enum": ["deg/s", "rad/s"]},
                 "rate_hz": {"type": "number"},
+                "sync": {"type": "string", "enum": ["auto", "clock", "xcorr", "start"],
+                         "description": "How a thigh + shank pair is put on one clock"},
+                "max_gap_s": {"type": "number"},
+                "on_long_gap": {"type": "string", "enum": ["error", "longest"]},
+                "still_range": {"type": "string", "description": "continuous: still segment A:B in s"},
+                "aa_range": {"type": "string", "description": "continuous: AA segment C:D in s"},
             },
         }}},
     }
