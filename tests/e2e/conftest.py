@@ -36,7 +36,8 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="session")
+# package scope: the browser and the server end with tests/e2e, not with the whole run
+@pytest.fixture(scope="package")
 def browser():
     exe = chromium_path()
     if exe is None:
@@ -78,7 +79,7 @@ class LiveServer:
         self.thread.join(timeout=15)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def server(tmp_path_factory):
     srv = LiveServer(tmp_path_factory.mktemp("kneetrack-data")).start()
     yield srv
@@ -89,7 +90,7 @@ def _complete(d: Path) -> bool:
     return all((d / f"{n}.csv").is_file() for n in SAMPLE_NAMES)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def sample_dir(tmp_path_factory) -> Path:
     """still/aa/walking (+ walking_truth.csv) native CSVs: the repo's sample session,
     else simulated now with kneetrack.simulate."""
