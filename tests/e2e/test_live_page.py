@@ -88,6 +88,10 @@ def test_live_wizard_with_replayed_stream(server, page, sample_dir, tmp_path):
         page.wait_for_selector("#aa-amplitude .meter-track", timeout=15_000)
         assert "°" in page.locator("#aa-amplitude").inner_text()
         assert "%" in page.locator("#aa-axis").inner_text()
+        try:  # for the screenshot: wait until the athlete's swings register
+            page.wait_for_selector("#aa-amplitude .ok", timeout=3_000)
+        except Exception:
+            pass
         screenshot(page, "live-aa")
         # 3. result: accept
         page.wait_for_selector("#btn-accept", timeout=30_000)
