@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
+
+import numpy as np
 
 import pytest
 from fastapi.testclient import TestClient
@@ -41,6 +44,19 @@ def test_demo_loads_the_sample_session_processed_and_is_idempotent(tmp_path, sam
         for motion in ("squats", "jumps"):
             r = by_motion[motion]
             assert r["summary"]["repetitions"]["count"] == len(events[motion]["repetitions"])
+        # the same angles as the command line
+        from kneetrack.cli import main
+        from kneetrack.io.native_csv import read_angle_csv
+
+        folder = samples_dir / "athlete-01"
+        out = tmp_path / "cli_walking.csv"
+        assert main(["process", str(folder / "walking.csv"), "--still", str(folder / "still.csv"),
+                     "--aa", str(folder / "aa.csv"), "-o", str(out)]) == 0
+        t_cli, a_cli = read_angle_csv(out)
+        csv = c.get(f"/api/recordings/{by_motion['walking']['id']}/knee-angle", params={"format": "csv"}).text
+        served = np.loadtxt(io.StringIO(csv), delimiter=",", skiprows=1)
+        np.testing.assert_allclose(served[:, 0], t_cli, atol=1e-6)
+        np.testing.assert_allclose(served[:, 1], a_cli, atol=5.1e-5)  # the CLI writes 4 decimals
     with TestClient(create_demo_app(Settings(data_dir=tmp_path / "demo", frontend_dir=tmp_path / "none"),
                                     samples_dir=samples_dir)) as c:
         assert len(c.get("/api/sessions").json()) == 1
