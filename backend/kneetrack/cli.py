@@ -11,23 +11,27 @@ from kneetrack.errors import KneetrackError
 
 # Sub-command modules, each exposing ``register(subparsers)``. A module that is
 # not there (a partial checkout) is skipped rather than breaking the CLI.
-_COMMAND_MODULES = (
-    "kneetrack.cli_process",
-    "kneetrack.cli_simulate",
-    "kneetrack.cli_evaluate",
-    "kneetrack.cli_convert",
-    "kneetrack.cli_serve",
-    "kneetrack.cli_stream",
-)
+_COMMAND_MODULES = {
+    "process": "kneetrack.cli_process",
+    "simulate": "kneetrack.cli_simulate",
+    "evaluate": "kneetrack.cli_evaluate",
+    "convert": "kneetrack.cli_convert",
+    "serve": "kneetrack.cli_serve",
+    "demo": "kneetrack.cli_serve",
+    "stream": "kneetrack.cli_stream",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``command`` only that sub-command's module is imported (start-up
+    time matters for ``kneetrack process`` on big files), otherwise all of them (help)."""
     parser = argparse.ArgumentParser(
         prog="kneetrack",
         description="Knee flexion/extension angle from a thigh and a shank IMU.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in _COMMAND_MODULES:
+    names = [_COMMAND_MODULES[command]] if command in _COMMAND_MODULES else dict.fromkeys(_COMMAND_MODULES.values())
+    for name in names:
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
@@ -39,7 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv and argv[0] in _COMMAND_MODULES else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

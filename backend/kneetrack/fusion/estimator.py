@@ -59,12 +59,15 @@ class _SegmentInclination:
                 self.vqf.setBiasEstimate(np.ascontiguousarray(b_in), self.bias_sigma_deg_s)
         R_in = self.R_pre
         out = self.vqf.updateBatch(
-            np.ascontiguousarray(_rotate_rows(R_in, gyr_seg)), np.ascontiguousarray(_rotate_rows(R_in, acc_seg))
+            _rotate_rows(R_in, gyr_seg), _rotate_rows(R_in, acc_seg)
         )
         q = out["quat6D"]  # input frame -> earth
         w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
         # vertical in input-frame coordinates = third row of R(q)
-        g_in = np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1)
+        g_in = np.empty((len(q), 3))
+        g_in[:, 0] = 2 * (x * z - w * y)
+        g_in[:, 1] = 2 * (y * z + w * x)
+        g_in[:, 2] = 1 - 2 * (x * x + y * y)
         return _rotate_rows(R_in.T, g_in)  # back to segment coordinates (R_pre^T g)
 
     def get_state(self) -> dict[str, Any]:
@@ -77,8 +80,12 @@ class _SegmentInclination:
 
 def _rotate_rows(R: np.ndarray, v: np.ndarray) -> np.ndarray:
     """(R @ v_i) for each row v_i, element-wise (no BLAS), so any packet split of the
-    data gives bit-identical results."""
-    return v[:, 0:1] * R[:, 0] + v[:, 1:2] * R[:, 1] + v[:, 2:3] * R[:, 2]
+    data gives bit-identical results. Returns a C-contiguous (n, 3) array."""
+    out = np.empty((len(v), 3))
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    for i in range(3):
+        out[:, i] = x * R[i, 0] + y * R[i, 1] + z * R[i, 2]
+    return out
 
 
 def flexion_from_verticals(g_thigh: np.ndarray, g_shank: np.ndarray) -> np.ndarray:

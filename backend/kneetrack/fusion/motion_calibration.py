@@ -23,7 +23,40 @@ from kneetrack.errors import CalibrationError
 from kneetrack.recording import GRAVITY_M_S2, Recording
 from kneetrack.rotations import unit
 
-_MAX_FIT_SAMPLES = 20000
+_MAX_FIT_SAMPLES = 4000
+
+
+def _levenberg_marquardt(residual, x0: np.ndarray, iterations: int = 40, tol: float = 1e-8):
+    """Minimise sum(residual(x)^2) (a few parameters; forward-difference Jacobian).
+    Returns (x, residual vector). Small and dependency-free: scipy's import alone costs
+    more than this fit."""
+    x = np.asarray(x0, float).copy()
+    r = residual(x)
+    cost = float(r @ r)
+    lam = 1e-3
+    for _ in range(iterations):
+        h = 1e-6
+        J = np.empty((len(r), len(x)))
+        for k in range(len(x)):
+            dx = np.zeros_like(x)
+            dx[k] = h
+            J[:, k] = (residual(x + dx) - r) / h
+        g = J.T @ r
+        A = J.T @ J
+        improved = False
+        for _ in range(10):
+            step = np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), -g)
+            r_new = residual(x + step)
+            c_new = float(r_new @ r_new)
+            if c_new < cost:
+                x, r, lam, improved = x + step, r_new, max(lam / 3, 1e-9), True
+                done = cost - c_new < tol * max(cost, 1e-300)
+                cost = c_new
+                break
+            lam *= 4
+        if not improved or done:
+            break
+    return x, r
 
 
 def find_standing(rec: Recording, min_duration_s: float = 1.0, max_gyr_rad_s: float = 0.25,
@@ -66,8 +99,6 @@ def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None,
     medio-lateral, horizontal in upright postures. On the real gait recordings the pure
     hinge cost prefers axes tilted 20-40 deg (soft tissue, non-hinge knee motion, turns).
     """
-    from scipy.optimize import least_squares
-
     def residual(p: np.ndarray) -> np.ndarray:
         j1, j2 = _sph(p[:2]), _sph(p[2:])
         e = np.linalg.norm(np.cross(w1, j1), axis=1) - np.linalg.norm(np.cross(w2, j2), axis=1)
@@ -86,12 +117,12 @@ def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None,
                for _ in range(3)]
     for j1, j2 in starts:
         for s2 in (1.0, -1.0):
-            sol = least_squares(residual, np.concatenate([_to_sph(j1), _to_sph(s2 * j2)]), method="lm")
-            if best is None or sol.cost < best.cost:
-                best = sol
-    e = best.fun[: len(w1)]
+            x, r = _levenberg_marquardt(residual, np.concatenate([_to_sph(j1), _to_sph(s2 * j2)]))
+            if best is None or r @ r < best[1] @ best[1]:
+                best = (x, r)
+    e = best[1][: len(w1)]
     rms = float(np.sqrt(np.mean(e**2)))
-    return _sph(best.x[:2]), _sph(best.x[2:]), rms
+    return _sph(best[0][:2]), _sph(best[0][2:]), rms
 
 
 def _verticals(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
@@ -119,7 +150,9 @@ def axis_sign_residuals(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.n
     fs = rec.sampling_rate_hz
 
     def gamma(w: np.ndarray) -> np.ndarray:
-        dw = np.gradient(w, 1.0 / fs, axis=0)
+        dw = np.gradient(w, 1.0 / fs, axis=0)[idx]
+        w = w[idx]
+
         def skew(v):
             z = np.zeros(len(v))
             return np.stack([np.stack([z, -v[:, 2], v[:, 1]], -1), np.stack([v[:, 2], z, -v[:, 0]], -1),
@@ -127,7 +160,7 @@ def axis_sign_residuals(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.n
         W = skew(w)
         return skew(dw) + W @ W
 
-    G1, G2 = gamma(rec.thigh_gyr_rad_s)[idx], gamma(rec.shank_gyr_rad_s)[idx]
+    G1, G2 = gamma(rec.thigh_gyr_rad_s), gamma(rec.shank_gyr_rad_s)
     a1, a2 = rec.thigh_acc_m_s2[idx], rec.shank_acc_m_s2[idx]
     B1 = _common_frame(g1[idx], j1)
     res = []
@@ -146,8 +179,24 @@ def _segment_rotation(j: np.ndarray, vertical: np.ndarray) -> np.ndarray:
     return np.stack([j, np.cross(z, j), z])
 
 
+def block_average(rec: Recording, target_hz: float = 100.0) -> Recording:
+    """The recording averaged over blocks of samples down to about ``target_hz`` (the axis and
+    sign estimates need no more; it makes calibrating a 10-minute 1000 Hz trial ~10x cheaper)."""
+    k = int(rec.sampling_rate_hz // target_hz)
+    if k <= 1:
+        return rec
+    n = (len(rec) // k) * k
+
+    def avg(x: np.ndarray) -> np.ndarray:
+        return x[:n].reshape(n // k, k, *x.shape[1:]).mean(axis=1)
+
+    return Recording(avg(rec.t_s), avg(rec.thigh_acc_m_s2), avg(rec.thigh_gyr_rad_s), avg(rec.shank_acc_m_s2),
+                     avg(rec.shank_gyr_rad_s), side=rec.side, meta=rec.meta, check_units=False)
+
+
 def calibrate_from_motion(rec: Recording) -> Calibration:
     """A Calibration (source "motion") estimated from the trial itself."""
+    rec = block_average(rec)
     w1, w2 = rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s
     moving = (np.linalg.norm(w1, axis=1) + np.linalg.norm(w2, axis=1)) > 0.5
     if moving.sum() < max(200, 2.0 * rec.sampling_rate_hz):

@@ -29,9 +29,41 @@ def _read_table(path: Path) -> pd.DataFrame:
         raise FormatError(f"not a readable CSV ({exc}).", source=str(path)) from None
 
 
+def _read_fast(path: Path) -> dict[str, np.ndarray] | None:
+    """All-numeric native CSV via pyarrow (multi-threaded, no pandas); None if anything is
+    unusual, so the careful pandas path can produce a line-numbered error."""
+    try:
+        import pyarrow.csv as pacsv
+
+        table = pacsv.read_csv(path)
+    except Exception:
+        return None
+    names = [str(c).strip() for c in table.column_names]
+    if any(c not in names for c in NATIVE_COLUMNS) or table.num_rows == 0:
+        return None
+    out = {}
+    for name in NATIVE_COLUMNS:
+        col = table.column(names.index(name))
+        if not (str(col.type).startswith(("double", "float", "int"))):
+            return None
+        out[name] = col.to_numpy().astype(np.float64, copy=False)
+    return out
+
+
 def read_native_csv(path: str | Path, side: Side = "right") -> Recording:
     """Read a native kneetrack CSV into a validated :class:`Recording`."""
     path = Path(path)
+    fast = _read_fast(path)
+    if fast is not None:
+        return Recording(
+            t_s=fast["t"],
+            thigh_acc_m_s2=np.column_stack([fast[c] for c in segment_columns("thigh", "acc")]),
+            thigh_gyr_rad_s=np.column_stack([fast[c] for c in segment_columns("thigh", "gyr")]),
+            shank_acc_m_s2=np.column_stack([fast[c] for c in segment_columns("shank", "acc")]),
+            shank_gyr_rad_s=np.column_stack([fast[c] for c in segment_columns("shank", "gyr")]),
+            side=side,
+            meta={"source": str(path), "format": "native"},
+        )
     df = _read_table(path)
     df.columns = [str(c).strip() for c in df.columns]
     missing = [c for c in NATIVE_COLUMNS if c not in df.columns]
@@ -76,10 +108,17 @@ def write_native_csv(rec: Recording, path: str | Path) -> None:
 
 
 def write_angle_csv(t_s: np.ndarray, knee_flexion_deg: np.ndarray, path: str | Path) -> None:
-    """Write ``t,knee_flexion_deg`` (one row per sample)."""
-    pd.DataFrame({ANGLE_COLUMNS[0]: t_s, ANGLE_COLUMNS[1]: knee_flexion_deg}).to_csv(
-        path, index=False, float_format="%.6f"
-    )
+    """Write ``t,knee_flexion_deg`` (one row per sample; t to 1 us, the angle to 1e-4 deg).
+
+    Written with pyarrow (several times faster than pandas' formatter on long recordings)."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    table = pa.table({ANGLE_COLUMNS[0]: np.round(np.asarray(t_s, float), 6),
+                      ANGLE_COLUMNS[1]: np.round(np.asarray(knee_flexion_deg, float), 4)})
+    with open(path, "wb") as fh:
+        fh.write((",".join(ANGLE_COLUMNS) + "\n").encode())
+        pacsv.write_csv(table, fh, pacsv.WriteOptions(include_header=False))
 
 
 def read_angle_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:

@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from kneetrack.errors import FormatError, InputError
 from kneetrack.io.stream import SensorStream
@@ -88,6 +87,8 @@ def xcorr_offset(
         out["reason"] = "recordings too short to correlate"
         return out
     a0, b0 = a - a.mean(), b - b.mean()
+    from scipy import signal
+
     cc = signal.correlate(a0, b0, mode="full", method="fft")
     lags = np.arange(-(len(b) - 1), len(a))  # lag k: a[i] ~ b[i - k]
     overlap = np.minimum(len(a), len(b) + lags) - np.maximum(0, lags)
@@ -240,6 +241,8 @@ def _resample(t: np.ndarray, x: np.ndarray, grid: np.ndarray, native_rate: float
     x = np.asarray(x, dtype=np.float64)
     anti_alias = rate < 0.95 * native_rate
     if anti_alias and len(x) > 30:
+        from scipy import signal
+
         b, a = signal.butter(4, 0.45 * rate / (0.5 * native_rate))
         x = signal.filtfilt(b, a, x, axis=0)
     return np.column_stack([np.interp(grid, t, x[:, j]) for j in range(x.shape[1])])
