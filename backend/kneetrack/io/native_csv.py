@@ -108,14 +108,14 @@ def write_native_csv(rec: Recording, path: str | Path) -> None:
 
 
 def write_angle_csv(t_s: np.ndarray, knee_flexion_deg: np.ndarray, path: str | Path) -> None:
-    """Write ``t,knee_flexion_deg`` (one row per sample; t to 1 us, the angle to 1e-4 deg).
+    """Write ``t,knee_flexion_deg`` (one row per sample; t to 1 us, the angle to 1e-6 deg).
 
     Written with pyarrow (several times faster than pandas' formatter on long recordings)."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
     table = pa.table({ANGLE_COLUMNS[0]: np.round(np.asarray(t_s, float), 6),
-                      ANGLE_COLUMNS[1]: np.round(np.asarray(knee_flexion_deg, float), 4)})
+                      ANGLE_COLUMNS[1]: np.round(np.asarray(knee_flexion_deg, float), 6)})
     with open(path, "wb") as fh:
         fh.write((",".join(ANGLE_COLUMNS) + "\n").encode())
         pacsv.write_csv(table, fh, pacsv.WriteOptions(include_header=False))
