@@ -20,6 +20,7 @@ from kneetrack.service.live.session import LiveSession
 log = logging.getLogger(__name__)
 
 INBOX_FRAMES = 64
+MAX_GROUP_FRAMES = 64  # frames handled as one group when the server is behind
 ACK_INTERVAL_S = 0.05  # acks are cumulative: at most ~20 per second, and always within 50 ms
 CLOSE_REPLACED = 4409
 CLOSE_PROTOCOL = 4400
@@ -88,6 +89,8 @@ class IngestConnection:
             pass
 
     async def _loop(self, inbox: asyncio.Queue) -> None:
+        """Frames waiting in the inbox are taken together: a server that falls behind processes
+        bigger groups (one estimator step, one angle message, one ack), so it catches up."""
         sess = self.sess
         while sess.gateway_token is self.token:
             timeout = self._timeout(time.monotonic())
@@ -97,29 +100,43 @@ class IngestConnection:
                 await self._expire(force=False)
                 await self._send_ack_if_due()
                 continue
-            if msg["type"] == "websocket.disconnect":
-                return
-            try:
-                if msg.get("bytes") is not None:
-                    item = P.parse_binary_samples(msg["bytes"], self.hello)
-                else:
-                    item = P.parse_ingest_text(msg.get("text") or "", self.hello)
-            except P.ProtocolError as exc:
-                await self.send(P.error_message(exc.code, str(exc), seq=exc.seq))
-                continue
+            msgs = [msg]
+            while len(msgs) < MAX_GROUP_FRAMES and not inbox.empty():
+                msgs.append(inbox.get_nowait())
+            batches: list[P.SampleBatch] = []
+            for msg in msgs:
+                if msg["type"] == "websocket.disconnect":
+                    await self._samples(batches)
+                    return
+                try:
+                    if msg.get("bytes") is not None:
+                        item = P.parse_binary_samples(msg["bytes"], self.hello)
+                    else:
+                        item = P.parse_ingest_text(msg.get("text") or "", self.hello)
+                except P.ProtocolError as exc:
+                    await self._samples(batches)
+                    batches = []
+                    await self.send(P.error_message(exc.code, str(exc), seq=exc.seq))
+                    continue
+                if isinstance(item, P.SampleBatch):
+                    batches.append(item)
+                    continue
+                await self._samples(batches)
+                batches = []
+                if sess.gateway_token is not self.token:
+                    return
+                if isinstance(item, P.Hello):
+                    await self._hello(item)
+                else:  # Bye: everything held is final
+                    await self._expire(force=True)
+                    await self._send_ack_if_due(force=True)
+                    await self.send(P.dumps({"type": "bye", "last_seq": sess.sequencer.acked,
+                                             "n_samples": sess.store.n_samples}))
+                    await self.ws.close(code=1000)
+                    return
             if sess.gateway_token is not self.token:
                 return
-            if isinstance(item, P.Hello):
-                await self._hello(item)
-            elif isinstance(item, P.SampleBatch):
-                await self._samples(item)
-            else:  # Bye: everything held is final
-                await self._expire(force=True)
-                await self._send_ack_if_due(force=True)
-                await self.send(P.dumps({"type": "bye", "last_seq": sess.sequencer.acked,
-                                         "n_samples": sess.store.n_samples}))
-                await self.ws.close(code=1000)
-                return
+            await self._samples(batches)
 
     def _timeout(self, now: float) -> float | None:
         waits = [w for w in (self.sess.sequencer.time_to_expiry(now),
@@ -148,10 +165,22 @@ class IngestConnection:
             self.sess.sequencer.reset_pending()
         await self.send(self.sess.welcome())
 
-    async def _samples(self, batch: P.SampleBatch) -> None:
+    async def _samples(self, batches: list[P.SampleBatch]) -> None:
+        if not batches:
+            return
         async with self.sess.lock:
-            ready, gaps, duplicate = self.sess.sequencer.offer(batch, time.monotonic())
-            await self._deliver(ready, gaps, ack=True, duplicate=duplicate)
+            ready, gaps, duplicate = [], [], False
+            now = time.monotonic()
+            for batch in batches:
+                r, g, d = self.sess.sequencer.offer(batch, now)
+                if g:  # a gap is recorded between the packets it separates
+                    await self._deliver(ready, [], ack=False)
+                    ready = []
+                    gaps += g
+                    await self._deliver([], g, ack=False)
+                ready += r
+                duplicate = duplicate or d
+            await self._deliver(ready, [], ack=True, duplicate=duplicate, had_gap=bool(gaps))
 
     async def _expire(self, *, force: bool) -> None:
         async with self.sess.lock:
@@ -159,12 +188,12 @@ class IngestConnection:
             await self._deliver(ready, gaps, ack=bool(ready or gaps))
 
     async def _deliver(self, ready: list[P.SampleBatch], gaps: list[tuple], *, ack: bool,
-                       duplicate: bool = False) -> None:
+                       duplicate: bool = False, had_gap: bool = False) -> None:
         """Store (gaps first), process, then ack: storage always happens before processing."""
         stored, refused = self._store(ready, gaps)
-        for b in stored:  # before any await: a closing socket cannot leave a stored packet unprocessed
+        if stored:  # before any await: a closing socket cannot leave a stored packet unprocessed
             try:
-                self.sess.process(b)
+                self.sess.process_many(stored)
             except Exception as exc:  # a processing bug must not stop storage
                 log.exception("live processing failed for session %s", self.sess.session_id)
                 self.sess.publish(P.error_message("processing_failed", f"live processing failed ({exc}); "
@@ -176,7 +205,7 @@ class IngestConnection:
         if not ack:
             return
         now = time.monotonic()
-        if duplicate or gaps or refused or now - self._last_ack >= ACK_INTERVAL_S:
+        if duplicate or gaps or had_gap or refused or now - self._last_ack >= ACK_INTERVAL_S:
             await self._send_ack(duplicate=duplicate)
         elif self._ack_due is None:
             self._ack_due = self._last_ack + ACK_INTERVAL_S

@@ -212,6 +212,13 @@ def to_si(values: np.ndarray, hello: Hello) -> np.ndarray:
     return values * scale
 
 
+def _scale_in_place(values: np.ndarray, hello: Hello) -> np.ndarray:
+    acc, gyr = _ACC_SCALE[hello.acc_unit], _GYR_SCALE[hello.gyr_unit]
+    if acc != 1.0 or gyr != 1.0:
+        values *= np.array([acc] * 3 + [gyr] * 3 + [acc] * 3 + [gyr] * 3)
+    return values
+
+
 def parse_ingest_text(text: str, hello: Hello | None) -> Hello | SampleBatch | Bye:
     """Parse one text frame from a gateway. ``hello`` is None until the gateway has sent one."""
     obj = parse_json_object(text)
@@ -260,9 +267,9 @@ def parse_binary_samples(data: bytes, hello: Hello | None) -> SampleBatch:
                             code="bad_binary", seq=seq)
     t_s = np.frombuffer(data, dtype="<f8", count=n, offset=BINARY_HEADER_BYTES).astype(np.float64)
     values = np.frombuffer(data, dtype="<f4", count=n * N_CHANNELS, offset=BINARY_HEADER_BYTES + 8 * n)
-    values = values.astype(np.float64).reshape(n, N_CHANNELS)
+    values = values.astype(np.float64).reshape(n, N_CHANNELS)  # a fresh array: scaled in place
     check_batch(seq, t_s, values)
-    return SampleBatch(seq, t_s, to_si(values, hello))
+    return SampleBatch(seq, t_s, _scale_in_place(values, hello))
 
 
 # ------------------------------------------------------------------ client-side encoders
@@ -300,12 +307,15 @@ def error_message(code: str, message: str, *, fatal: bool = False, **extra: Any)
 
 
 def angle_message(t_s: np.ndarray, knee_flexion_deg: np.ndarray) -> str:
-    """``{"type":"angle","t":[...],"knee_flexion_deg":[...]}``; t to 1 us, angle to 1e-4 deg."""
-    return dumps({
-        "type": "angle",
-        "t": np.round(np.asarray(t_s, float), 6).tolist(),
-        "knee_flexion_deg": np.round(np.asarray(knee_flexion_deg, float), 4).tolist(),
-    })
+    """``{"type":"angle","t":[...],"knee_flexion_deg":[...]}``; t to 1 us, angle to 1e-4 deg.
+
+    A non-finite angle (the estimator could not tell) is sent as null."""
+    t = np.round(np.asarray(t_s, float), 6)
+    deg = np.round(np.asarray(knee_flexion_deg, float), 4)
+    if _orjson is not None and np.isfinite(deg).all():
+        return _orjson.dumps({"type": "angle", "t": t, "knee_flexion_deg": deg},
+                             option=_orjson.OPT_SERIALIZE_NUMPY).decode()
+    return dumps({"type": "angle", "t": t.tolist(), "knee_flexion_deg": json_safe(deg.tolist())})
 
 
 def parse_phase_request(body: Any) -> str:

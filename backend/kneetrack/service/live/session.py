@@ -294,11 +294,20 @@ class LiveSession:
     # ------------------------------------------------------------------ processing
     def process(self, batch: P.SampleBatch) -> None:
         """Everything after storage, for one stored batch, in order."""
-        rows = batch.rows
-        if self.phase in ("still", "aa"):
-            self._collect(rows)
-        elif self.phase == "live":
+        self.process_many([batch])
+
+    def process_many(self, batches: list[P.SampleBatch]) -> None:
+        """Stored batches in order; consecutive live packets go through the estimator as one step
+        (the estimator gives the same numbers for any split into packets)."""
+        if self.phase == "live":
+            rows = batches[0].rows if len(batches) == 1 else np.concatenate([b.rows for b in batches])
             self._live_rows(rows)
+            return
+        for batch in batches:
+            if self.phase in ("still", "aa"):
+                self._collect(batch.rows)
+            elif self.phase == "live":  # cannot change mid-group today; kept correct if it does
+                self._live_rows(batch.rows)
 
     # still / aa collection --------------------------------------------------
     def _collect(self, rows: np.ndarray) -> None:
