@@ -172,3 +172,13 @@ def test_segment_ranges_only_for_continuous_and_well_formed(client, sample_files
     assert r.status_code == 400 and "after the start" in r.json()["detail"]
     r = upload(client, sid, sample_files["walking"], "trial", max_gap_s="soon")
     assert r.status_code == 400 and "max_gap_s" in r.json()["detail"]
+
+
+def test_malformed_requests_get_readable_messages(client):
+    r = client.post("/api/athletes", content=b'{"name": ', headers={"content-type": "application/json"})
+    assert r.status_code == 422 and "not valid JSON" in r.json()["detail"]
+    r = client.post("/api/athletes")
+    assert r.status_code == 422 and "needs a JSON body" in r.json()["detail"]
+    r = client.get("/api/recordings/abc")
+    assert r.status_code == 422 and "recording_id" in r.json()["detail"] and "integer" in r.json()["detail"]
+    assert client.delete("/api/athletes/1").status_code == 405

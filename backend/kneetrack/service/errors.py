@@ -72,10 +72,21 @@ def validation_message(errors: list[dict]) -> str:
     "side: Input should be 'left' or 'right'."."""
     parts = []
     for err in errors:
+        kind = err.get("type", "")
+        if kind == "json_invalid":
+            ctx = err.get("ctx") or {}
+            parts.append(f"The request body is not valid JSON ({ctx.get('error', 'decode error')} at "
+                         f"character {err.get('loc', ('', '?'))[-1]})")
+            continue
         loc = [str(p) for p in err.get("loc", ()) if p not in ("body", "query", "path", "form")]
+        if not loc and kind == "missing":
+            parts.append("The request needs a JSON body (Content-Type: application/json)")
+            continue
         where = ".".join(loc) or "request"
         parts.append(f"{where}: {err.get('msg', 'invalid value')}")
-    return "; ".join(parts) + "." if parts else "The request is invalid."
+    if not parts:
+        return "The request is invalid."
+    return "; ".join(parts) + "."
 
 
 def _json_safe_errors(errors: list[dict]) -> list[dict]:
