@@ -197,3 +197,22 @@ def test_real_walking_strides_line_up_with_the_optical_reference(shared_data, si
         peaks = strides.local_maxima(knee_ref[m])
         assert int(np.sum(knee_ref[m][peaks] > 40)) == 1
         assert it["peak_swing_flexion_deg"] == pytest.approx(knee_ref[m].max(), abs=0.5)
+
+
+def test_speed_changes_in_one_recording_keep_each_bouts_strides():
+    """A continuous session (still, AA, walking, jogging, running, squats): each gait bout keeps its
+    strides (judged against its own neighbours), and none are found while standing or squatting."""
+    tr = simulate.simulate_continuous(seed=3, sampling_rate_hz=100.0,
+                                      motions=("walking", "jogging", "running", "squats"), motion_s=20.0)
+    rec = tr.recording
+    out = strides.gait_strides(rec.t_s, tr.knee_flexion_deg, rec.shank_gyr_rad_s, shank_acc_m_s2=rec.shank_acc_m_s2)
+    truth = np.asarray(tr.events["initial_contact_s"])
+    for label, t0, t1 in tr.segments:
+        n_found = sum(1 for it in out["items"] if t0 <= it["t_start_s"] < t1)
+        if label in ("walking", "jogging", "running"):
+            n_true = int(np.sum((truth >= t0) & (truth < t1)))
+            assert n_found >= n_true - 2, (label, n_found, n_true)
+        elif label in ("still", "aa", "squats"):
+            assert n_found == 0, (label, n_found)
+    err = _ic_errors_s(out["events"]["initial_contact_s"], truth)
+    assert np.percentile(np.abs(err), 90) < 0.040

@@ -39,12 +39,13 @@ class GaitParams:
     smoothing_s: centred moving-average window applied to the rate before detection.
     stride_time_range_s: plausible stride times (walking ~1.0-1.3 s, running ~0.6-0.8 s).
     swing_peak_fraction: a mid-swing peak exceeds this fraction of the typical (90th
-        percentile of the peaks) swing peak rate.
+        percentile of the peaks within +-local_window_s) swing peak rate, and
+        min_swing_rate_rad_s (86 deg/s; slow walking swings at 3-5 rad/s).
     ic_search_fraction: initial contact is searched up to this fraction of the stride
         time after mid-swing.
     stance_window_pct: the stance peak is taken within the first ... % of the cycle.
-    stride_tolerance: strides whose time differs from the median by more than this
-        fraction are rejected (turns, stops, missed events).
+    stride_tolerance: strides whose time differs from the median of their ``median_window``
+        neighbours by more than this fraction are rejected (turns, stops, missed events).
     impact_lead_s: the impact search starts this long before the rate's zero crossing.
     """
 
@@ -55,6 +56,9 @@ class GaitParams:
     stance_window_pct: float = 40.0
     stride_tolerance: float = 0.35
     impact_lead_s: float = 0.03
+    median_window: int = 7
+    min_swing_rate_rad_s: float = 1.5
+    local_window_s: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -215,12 +219,16 @@ def detect_gait_events(t_s: np.ndarray, rate_rad_s: np.ndarray, params: GaitPara
     cand = peaks_with_distance(smooth, 0.0, max(1, int(0.6 * period * fs)))
     if len(cand) == 0:
         return GaitEvents(np.zeros(0, int), np.zeros(0, int), period)
-    typical = np.percentile(smooth[cand], 90)
-    mid = cand[smooth[cand] >= params.swing_peak_fraction * typical]
+    mid = cand[_swing_peaks(t[cand], smooth[cand], params)]
     ics = []
-    search = int(params.ic_search_fraction * period * fs)
+    gaps = np.diff(mid) if len(mid) > 1 else np.zeros(0, int)
+    lo_n, hi_n = (int(round(x * fs)) for x in params.stride_time_range_s)
     for k, i in enumerate(mid):
-        stop = min(len(smooth) - 1, i + search)
+        # this stride's own length (the gap to a neighbouring swing) when plausible, else the typical one
+        near = [g for g in (gaps[k] if k < len(gaps) else None, gaps[k - 1] if k > 0 else None)
+                if g is not None and lo_n <= g <= hi_n]
+        stride_n = near[0] if near else period * fs
+        stop = min(len(smooth) - 1, i + int(params.ic_search_fraction * stride_n))
         if k + 1 < len(mid):
             stop = min(stop, mid[k + 1])
         ic = _first_negative_minimum(smooth, i, stop)
@@ -230,6 +238,18 @@ def detect_gait_events(t_s: np.ndarray, rate_rad_s: np.ndarray, params: GaitPara
             ic = _impact_near(acc_norm, smooth, i, ic, int(round(params.impact_lead_s * fs)))
         ics.append(ic)
     return GaitEvents(mid, np.asarray(ics, dtype=int), period)
+
+
+def _swing_peaks(t_peak_s: np.ndarray, height: np.ndarray, params: GaitParams) -> np.ndarray:
+    """Mask of the candidate peaks that are swings: above ``min_swing_rate_rad_s`` and above
+    ``swing_peak_fraction`` of the highest candidate within ``+-local_window_s`` (so a walking
+    bout next to a running bout keeps its own, lower, swing peaks)."""
+    keep = np.zeros(len(height), dtype=bool)
+    for k in range(len(height)):
+        near = np.abs(t_peak_s - t_peak_s[k]) <= params.local_window_s
+        ref = np.percentile(height[near], 90)
+        keep[k] = height[k] >= max(params.min_swing_rate_rad_s, params.swing_peak_fraction * ref)
+    return keep
 
 
 def _first_negative_minimum(x: np.ndarray, start: int, stop: int) -> int | None:
@@ -280,10 +300,11 @@ def gait_strides(t_s: np.ndarray, knee_flexion_deg: np.ndarray, shank_gyr_rad_s:
         times = t[ic[1:]] - t[ic[:-1]]
         lo, hi = params.stride_time_range_s
         plausible = (times >= lo) & (times <= hi)
-        med = float(np.median(times[plausible])) if plausible.any() else None
+        local = _local_median(times, plausible, params.median_window)
         for k in range(len(ic) - 1):
             i0, i1, st = ic[k], ic[k + 1], float(times[k])
-            if med is None or not plausible[k] or abs(st - med) > params.stride_tolerance * med:
+            med = local[k]
+            if not plausible[k] or not np.isfinite(med) or abs(st - med) > params.stride_tolerance * med:
                 continue
             if not np.all(np.isfinite(angle[i0:i1 + 1])):
                 continue
@@ -308,6 +329,19 @@ def gait_strides(t_s: np.ndarray, knee_flexion_deg: np.ndarray, shank_gyr_rad_s:
         "events": {"initial_contact_s": [float(x) for x in t[ic]],
                    "mid_swing_s": [float(x) for x in t[ev.mid_swing_idx]]},
     }
+
+
+def _local_median(values: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
+    """Median of the valid values among the ``window`` neighbours of each element, so that a
+    change of speed (walking, then running) is judged against its own strides."""
+    out = np.full(len(values), np.nan)
+    half = window // 2
+    for k in range(len(values)):
+        lo, hi = max(0, k - half), min(len(values), k + half + 1)
+        v = values[lo:hi][valid[lo:hi]]
+        if len(v):
+            out[k] = float(np.median(v))
+    return out
 
 
 def _mean_sd(values: list[float]) -> tuple[float | None, float | None]:
