@@ -214,7 +214,7 @@ class JobRunner:
             rec.warnings, rec.result_method = out.warnings, out.method
             if rec.role in ("trial", "continuous"):
                 rec.calibration_quality = out.calibration_quality
-            if rec.role == "trial":
+            if rec.role in ("trial", "still", "aa"):
                 rec.calibration_version_used = cal_version_used
             rec.reference_metrics = self._reference_metrics(rec, out)
             role, session_id = rec.role, rec.session_id
@@ -312,7 +312,9 @@ class JobRunner:
                 if r.status == "failed":
                     r.status = "done"
                 r.warnings = [w for w in (r.warnings or []) if not w.startswith("Waiting for the")]
-                if r.result_method == "none" and r.status in ("done", "processing"):  # read before calibration
+                # its angle (if any) came from another calibration: recompute it with this one
+                stale = r.calibration_version_used != session.calibration_version
+                if stale and r.status in ("done", "processing"):
                     mark_queued(r)
                     to_requeue.append(r.id)
             for r in session.recordings:
