@@ -268,3 +268,34 @@ def test_continuous_upload_calibrates_itself(client, tmp_path):
     rec2 = wait_for(client, rid2, timeout_s=120)
     assert rec2["status"] == "done", rec2
     assert abs(rec2["summary"]["max_deg"] - rec["summary"]["max_deg"]) < 5
+
+
+def test_the_uploaded_file_can_be_downloaded_as_received(client, sample_files):
+    sid = new_session(client)
+    rid = upload(client, sid, sample_files["walking"], "trial").json()["id"]
+    r = client.get(f"/api/recordings/{rid}/files/0")
+    assert r.status_code == 200 and r.content == sample_files["walking"].read_bytes()
+    assert "walking.csv" in r.headers["content-disposition"]
+    r = client.get(f"/api/recordings/{rid}/files/1")
+    assert r.status_code == 404 and "it has 1" in r.json()["detail"]
+
+
+def test_a_new_calibration_reprocesses_the_sessions_trials(client, sample_files, tmp_path):
+    from . import synth
+
+    sid = new_session(client)
+    for role in ("still", "aa"):
+        wait_for(client, upload(client, sid, sample_files[role], role).json()["id"])
+    trial_id = upload(client, sid, sample_files["walking"], "trial").json()["id"]
+    wait_for(client, trial_id)
+    first = client.get(f"/api/sessions/{sid}").json()["calibration"]
+    before = client.get(f"/api/recordings/{trial_id}").json()["updated_at"]
+    # a new (shorter) AA recording of the same leg replaces the session's calibration
+    new_aa = upload(client, sid, synth.write(synth.aa(duration_s=15.0), tmp_path / "aa2.csv"), "aa").json()["id"]
+    wait_for(client, new_aa)
+    client.app.state.jobs.wait_idle(60)
+    second = client.get(f"/api/sessions/{sid}").json()["calibration"]
+    assert second["aa_recording_id"] == new_aa and first["aa_recording_id"] != new_aa
+    trial = client.get(f"/api/recordings/{trial_id}").json()
+    assert trial["status"] == "done" and trial["updated_at"] > before
+    assert trial["calibration_quality"]["aa"] == second["quality"]["aa"]

@@ -257,3 +257,12 @@ def require_done(r: Recording) -> None:
     if r.status == "failed":
         raise Conflict(f"Recording {r.id} failed to process, so it has no results: {r.error}")
     raise Conflict(f"Recording {r.id} is still {r.status} ({r.progress_pct:.0f} %); try again when it is done.")
+
+
+def input_file(db: DbSession, store: FileStore, recording_id: int, file_index: int):
+    """(path, original name) of one uploaded file of a recording."""
+    r = get_recording(db, recording_id)
+    files = [f for f in r.files if f.role in INPUT_ROLES]
+    if not 0 <= file_index < len(files):
+        raise NotFound(f"File {file_index} of recording", f"{recording_id} (it has {len(files)})")
+    return store.abspath(files[file_index].rel_path), files[file_index].name

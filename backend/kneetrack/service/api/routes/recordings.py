@@ -3,7 +3,7 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
-from fastapi.responses import JSONResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, Response
 
 from kneetrack.service import crud, results, schemas, uploads
 from kneetrack.service.api.deps import DbDep, JobsDep, StoreDep
@@ -59,3 +59,11 @@ async def upload_reference(recording_id: int, request: Request):
 @router.get("/{recording_id}/reference", response_model=schemas.ReferencePublic)
 def get_reference(recording_id: int, db: DbDep, store: StoreDep):
     return results.reference_json(store, crud.get_recording(db, recording_id))
+
+
+@router.get("/{recording_id}/files/{file_index}", response_class=FileResponse,
+            responses={200: {"content": {"application/octet-stream": {}}}})
+def download_file(recording_id: int, file_index: int, db: DbDep, store: StoreDep):
+    """The uploaded file as received (``file_index`` counts the recording's ``files`` from 0)."""
+    path, name = crud.input_file(db, store, recording_id, file_index)
+    return FileResponse(path, filename=name, media_type="application/octet-stream")
