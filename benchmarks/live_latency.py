@@ -194,7 +194,12 @@ async def run_session(base_ws: str, sid: int, run, packet_ms: float, binary: boo
             await asyncio.sleep(0.05)
         wt.cancel()
         at.cancel()
-    lat = [(recv[t] - sent[t]) * 1000 for t in last_t[int(WARMUP_S * 1000 / packet_ms):] if t in recv]
+    measured = [t for t in last_t[int(WARMUP_S * 1000 / packet_ms):] if t in recv]
+    lat = [(recv[t] - sent[t]) * 1000 for t in measured]
+    if os.environ.get("LIVE_BENCH_DUMP"):
+        with open(os.environ["LIVE_BENCH_DUMP"], "a") as fh:
+            for t in measured:
+                fh.write(f"{sid},{sent[t]:.6f},{(recv[t] - sent[t]) * 1000:.3f}\n")
     results[sid] = {"latency_ms": lat, "n_sent": len(frames) * n_per, "n_viewer": n_angle_samples,
                     "n_stored": acks["n"] - n0, "missing_packets": sum(t not in recv for t in last_t)}
 

@@ -9,6 +9,7 @@ only and the viewer is told how many it missed. Storage never goes through these
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 import sys
 from pathlib import Path
@@ -79,6 +80,9 @@ class LiveHub:
         # live path's latency low at a negligible cost in throughput.
         if sys.getswitchinterval() > LOOP_SWITCH_INTERVAL_S:
             sys.setswitchinterval(LOOP_SWITCH_INTERVAL_S)
+        # A full garbage collection of a process holding FastAPI, SQLAlchemy and numpy stalls the
+        # loop for 50-130 ms (measured): freeze what exists at startup out of the collector's view.
+        gc.freeze()
 
     async def session_exists(self, session_id: int, *, wait_s: float = 1.0) -> bool:
         """True if the service knows the session. A session created a moment ago may not be

@@ -5,16 +5,25 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import random
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Callable
 
 import numpy as np
 
 from kneetrack.service.live import protocol as P
 
+try:  # imported here, not in the first worker thread: that import stalled every live session once
+    from kneetrack import strides as S
+except ImportError:  # pragma: no cover - a partial checkout
+    S = None
+
 log = logging.getLogger(__name__)
 
 WINDOW_S = 8.0  # seconds of history segmented each time
 RUN_EVERY_S = 2.0  # device time between segmentations (a stride is reported 0.3-2.3 s after it ends)
+# one shared thread: segmentations of many sessions queue up instead of fighting the event loop for the GIL
+_POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="live-strides")
 MAX_RATE_HZ = 250.0  # the window is decimated to at most this rate (CPU: 20 sessions on 2 cores)
 MARGIN_S = 0.3  # a stride ending this close to the window's end may still change: wait
 
@@ -22,9 +31,7 @@ MARGIN_S = 0.3  # a stride ending this close to the window's end may still chang
 def segment_window(t_s: np.ndarray, knee_deg: np.ndarray, shank_gyr_rad_s: np.ndarray,
                    shank_acc_m_s2: np.ndarray | None = None, shank_axis: np.ndarray | None = None) -> list[dict]:
     """Strides/repetitions in one window as JSON-safe dicts with ``kind`` "gait" or "repetition"."""
-    try:
-        from kneetrack import strides as S
-    except ImportError:  # a checkout without the strides module: no stride messages
+    if S is None:  # a checkout without the strides module: no stride messages
         return []
     res = S.analyse("auto", t_s, knee_deg, shank_gyr_rad_s, shank_acc_m_s2=shank_acc_m_s2, shank_axis=shank_axis)
     kind = {"gait": "gait", "repetitions": "repetition"}.get(res.get("kind"))
@@ -75,8 +82,8 @@ class LiveStrides:
         if self._running or not self._t:
             return
         t_end = float(self._t[-1][-1])
-        if self._last_run_t is None:
-            self._last_run_t = float(self._t[0][0])
+        if self._last_run_t is None:  # sessions started together must not segment all at once
+            self._last_run_t = float(self._t[0][0]) - random.uniform(0.0, RUN_EVERY_S)
         if t_end - self._last_run_t < RUN_EVERY_S:
             return
         self._last_run_t = t_end
@@ -85,7 +92,8 @@ class LiveStrides:
 
     async def _run(self, t: np.ndarray, d: np.ndarray, g: np.ndarray, a: np.ndarray) -> None:
         try:
-            items = await asyncio.to_thread(self.segment, t, d, g, a, self.shank_axis)
+            items = await asyncio.get_running_loop().run_in_executor(
+                _POOL, self.segment, t, d, g, a, self.shank_axis)
         except Exception:
             log.exception("live stride segmentation failed")
             items = []
