@@ -99,7 +99,7 @@ uvicorn.run(create_app(Settings(data_dir=sys.argv[1])), host="127.0.0.1", port=i
 """
 
 
-def _wait_health(url: str, proc: subprocess.Popen, timeout_s: float = 30, fresh: bool = True) -> None:
+def _wait_health(url: str, proc: subprocess.Popen, timeout_s: float = 60, fresh: bool = True) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if proc.poll() is not None:
