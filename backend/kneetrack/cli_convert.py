@@ -19,11 +19,31 @@ import json
 import sys
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
+from kneetrack.columns import NATIVE_COLUMNS
 from kneetrack.errors import InputError
-from kneetrack.io.loaders import FORMATS, read_recording
-from kneetrack.io.native_csv import write_native_csv
-from kneetrack.io.sync import DEFAULT_MAX_GAP_S
-from kneetrack.recording import Recording
+from kneetrack.io.formats import DEFAULT_MAX_GAP_S, FORMATS
+
+if TYPE_CHECKING:
+    from kneetrack.recording import Recording
+
+
+def read_recording(*args, **kwargs):
+    """kneetrack.io.loaders.read_recording, imported on first use (it pulls in every reader)."""
+    from kneetrack.io.loaders import read_recording as _read
+
+    return _read(*args, **kwargs)
+
+
+def _is_native_csv(path: str) -> bool:
+    """True when the first line is exactly the native header (then no format detection is needed)."""
+    try:
+        with open(path, "rb") as fh:
+            first = fh.readline(4096).decode("utf-8", "replace").strip().lstrip("\ufeff")
+    except OSError:
+        return False
+    return [c.strip() for c in first.split(",")] == list(NATIVE_COLUMNS)
 
 _WHICH = ("trial", "still", "aa")
 _POSITIONAL_NAMES = ("trial", "input", "file", "recording", "path")
@@ -104,7 +124,12 @@ def load_input(args: argparse.Namespace, which: str = "trial") -> tuple[Recordin
         missing = names[2] if thigh else names[1]
         raise InputError(f"{names[1]} and {names[2]} go together; {missing} is missing.")
     if path is not None:
-        return read_recording(path, **_reading_kwargs(args))
+        kw = _reading_kwargs(args)
+        if kw["format"] in ("auto", "native") and kw["rate_hz"] is None and _is_native_csv(path):
+            from kneetrack.io.native_csv import read_native_csv  # fast path: no format detection
+
+            return read_native_csv(path, side=kw["side"]), {"format": "native", "inputs": [str(path)]}
+        return read_recording(path, **kw)
     return read_recording(thigh=thigh, shank=shank, **_reading_kwargs(args))
 
 
@@ -174,6 +199,8 @@ def run_convert(args: argparse.Namespace) -> int:
         except CalibrationError as exc:
             report["calibration_segments"] = {"error": str(exc), **exc.quality}
     out = Path(args.output)
+    from kneetrack.io.native_csv import write_native_csv
+
     write_native_csv(rec, out)
     report["output"] = str(out)
     if args.report:

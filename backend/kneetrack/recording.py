@@ -38,9 +38,14 @@ def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], source: str | 
     return arr
 
 
+def _subsample(x: np.ndarray, max_n: int = 100_000) -> np.ndarray:
+    """Every k-th row, so plausibility statistics of long recordings stay cheap."""
+    return x[:: max(1, len(x) // max_n)]
+
+
 def check_acc_units(acc_m_s2: np.ndarray, label: str, source: str | None = None) -> None:
     """Refuse accelerometer data whose magnitude says it is not m/s^2 with gravity."""
-    med = float(np.median(np.linalg.norm(acc_m_s2, axis=1)))
+    med = float(np.median(np.linalg.norm(_subsample(acc_m_s2), axis=1)))
     lo, hi = _ACC_G_NORM_RANGE
     if lo <= med <= hi:
         raise InputError(
@@ -65,7 +70,7 @@ def check_acc_units(acc_m_s2: np.ndarray, label: str, source: str | None = None)
 
 def check_gyr_units(gyr_rad_s: np.ndarray, label: str, source: str | None = None) -> None:
     """Refuse gyroscope data whose magnitude says it is deg/s, not rad/s."""
-    peak = float(np.percentile(np.abs(gyr_rad_s), 99.9)) if len(gyr_rad_s) else 0.0
+    peak = float(np.percentile(np.abs(_subsample(gyr_rad_s)), 99.9)) if len(gyr_rad_s) else 0.0
     if peak > _GYR_MAX_PLAUSIBLE_RAD_S:
         raise InputError(
             f"{label} gyroscope reaches {peak:.0f} (99.9th percentile); no body segment turns that fast "

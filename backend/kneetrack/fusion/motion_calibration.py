@@ -114,7 +114,7 @@ def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None,
     starts = [(principal(w1), principal(w2))]
     rng = np.random.default_rng(0)
     starts += [(unit(principal(w1) + 0.3 * rng.standard_normal(3)), unit(principal(w2) + 0.3 * rng.standard_normal(3)))
-               for _ in range(3)]
+               for _ in range(2)]
     for j1, j2 in starts:
         for s2 in (1.0, -1.0):
             x, r = _levenberg_marquardt(residual, np.concatenate([_to_sph(j1), _to_sph(s2 * j2)]))

@@ -28,9 +28,7 @@ __all__ = [
     "FORMATS", "SensorStream", "detect_format", "read_sensor_file", "read_recording", "MULTI_SENSOR_FORMATS",
 ]
 
-FORMATS: tuple[str, ...] = (
-    "native", "xsens_dot", "mtmanager", "nilspod", "ngimu", "apdm", "opensense_sto", "generic",
-)
+from kneetrack.io.formats import FORMATS  # noqa: E402  (re-exported)
 MULTI_SENSOR_FORMATS = ("native", "apdm", "opensense_sto")
 _FORMAT_ALIASES = {"auto": "auto", "dot": "xsens_dot", "movella_dot": "xsens_dot", "xsens": "mtmanager",
                    "mt": "mtmanager", "mtw": "mtmanager", "sto": "opensense_sto", "opensense": "opensense_sto",

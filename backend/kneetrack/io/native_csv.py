@@ -7,14 +7,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from kneetrack.columns import ANGLE_COLUMNS, NATIVE_COLUMNS, segment_columns
 from kneetrack.errors import FormatError
 from kneetrack.recording import Recording, Side
 
 
-def _read_table(path: Path) -> pd.DataFrame:
+def _read_table(path: Path):
+    import pandas as pd
+
     try:
         return pd.read_csv(path, engine="pyarrow", comment=None)
     except FileNotFoundError:
@@ -33,9 +34,12 @@ def _read_fast(path: Path) -> dict[str, np.ndarray] | None:
     """All-numeric native CSV via pyarrow (multi-threaded, no pandas); None if anything is
     unusual, so the careful pandas path can produce a line-numbered error."""
     try:
+        import pyarrow as pa
         import pyarrow.csv as pacsv
 
-        table = pacsv.read_csv(path)
+        table = pacsv.read_csv(
+            path, read_options=pacsv.ReadOptions(block_size=16 << 20),
+            convert_options=pacsv.ConvertOptions(column_types={c: pa.float64() for c in NATIVE_COLUMNS}))
     except Exception:
         return None
     names = [str(c).strip() for c in table.column_names]
@@ -44,9 +48,12 @@ def _read_fast(path: Path) -> dict[str, np.ndarray] | None:
     out = {}
     for name in NATIVE_COLUMNS:
         col = table.column(names.index(name))
-        if not (str(col.type).startswith(("double", "float", "int"))):
-            return None
-        out[name] = col.to_numpy().astype(np.float64, copy=False)
+        if col.type != pa.float64() or col.null_count:
+            return None  # blanks/NaN: the careful path reports where
+        # straight from the Arrow buffers (ChunkedArray.to_numpy would import pandas)
+        out[name] = np.concatenate([
+            np.frombuffer(ch.buffers()[1], dtype=np.float64, count=len(ch), offset=ch.offset * 8)
+            for ch in col.chunks])
     return out
 
 
@@ -64,6 +71,8 @@ def read_native_csv(path: str | Path, side: Side = "right") -> Recording:
             side=side,
             meta={"source": str(path), "format": "native"},
         )
+    import pandas as pd
+
     df = _read_table(path)
     df.columns = [str(c).strip() for c in df.columns]
     missing = [c for c in NATIVE_COLUMNS if c not in df.columns]
@@ -95,7 +104,9 @@ def read_native_csv(path: str | Path, side: Side = "right") -> Recording:
     )
 
 
-def recording_to_frame(rec: Recording) -> pd.DataFrame:
+def recording_to_frame(rec: Recording):
+    import pandas as pd
+
     data = np.column_stack(
         [rec.t_s, rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s]
     )
@@ -123,6 +134,8 @@ def write_angle_csv(t_s: np.ndarray, knee_flexion_deg: np.ndarray, path: str | P
 
 def read_angle_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Read a ``t,knee_flexion_deg`` CSV (an estimate or a reference at any rate)."""
+    import pandas as pd
+
     path = Path(path)
     df = _read_table(path)
     df.columns = [str(c).strip() for c in df.columns]

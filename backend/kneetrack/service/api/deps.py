@@ -38,6 +38,8 @@ def _jobs(request: Request) -> JobRunner:
 
 SettingsDep = Annotated[Settings, Depends(_settings)]
 SessionFactoryDep = Annotated[sessionmaker[DbSession], Depends(_factory)]
-DbDep = Annotated[DbSession, Depends(_db)]
+# scope="function": commit before the response is sent, so a client that reads right after
+# a 201 finds the row (the default "request" scope would commit after the response).
+DbDep = Annotated[DbSession, Depends(_db, scope="function")]
 StoreDep = Annotated[FileStore, Depends(_store)]
 JobsDep = Annotated[JobRunner, Depends(_jobs)]
