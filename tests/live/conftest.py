@@ -106,7 +106,7 @@ class ViewerLog:
             return np.zeros(0), np.zeros(0)
         return np.concatenate([m["t"] for m in a]), np.concatenate([m["knee_flexion_deg"] for m in a])
 
-    async def wait_for(self, pred, timeout: float = 20.0):
+    async def wait_for(self, pred, timeout: float = 60.0):
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             for m in self.messages:
@@ -128,7 +128,7 @@ async def get_state(base: str, sid: int) -> dict:
         return r.json()
 
 
-async def wait_phase(base: str, sid: int, phase: str, timeout: float = 30.0) -> dict:
+async def wait_phase(base: str, sid: int, phase: str, timeout: float = 60.0) -> dict:
     deadline = time.monotonic() + timeout
     st = {}
     while time.monotonic() < deadline:

@@ -405,11 +405,21 @@ class LiveSession:
     async def _calibrate_task(self, still_t, aa_rows: np.ndarray) -> None:
         from kneetrack.calibration import calibrate
 
+        still_cal = self._still_cal
+
         def work():
+            feedback = None
+            if still_cal is not None:  # the final AA numbers, over all 20 s, whatever the timing
+                try:
+                    feedback = aa_feedback_numbers([aa_rows], still_cal)
+                except Exception:  # advisory only
+                    log.exception("final aa feedback failed")
             still_rows = self._rows_between(*still_t)
+            self._final_aa_feedback = feedback
             return calibrate(rows_to_recording(still_rows, self.side), rows_to_recording(aa_rows, self.side),
                              side=self.side)
 
+        self._final_aa_feedback = None
         try:
             cal = await asyncio.to_thread(work)
             if self.phase != "calibrating":  # stopped or restarted meanwhile: the result is stale
@@ -417,6 +427,7 @@ class LiveSession:
         except (CalibrationError, KneetrackError) as exc:
             if self.phase != "calibrating":
                 return
+            self._publish_final_aa_feedback()
             q = P.json_safe(getattr(exc, "quality", {}))
             self.publish(P.dumps({"type": "calibration", "stage": "result", "status": "failed", "quality": q,
                                   "message": str(exc)}))
@@ -428,11 +439,19 @@ class LiveSession:
             self._error("calibration_failed", f"calibration failed unexpectedly ({exc}); press Still to retry.")
             self._set_phase("idle", "Calibration failed; press Still to retry.")
             return
+        self._publish_final_aa_feedback()
         self.calibration = P.json_safe(cal.to_dict())
         self.calibration_status = "review"
         self.publish(P.dumps({"type": "calibration", "stage": "result", "status": "review",
                               "quality": self.calibration.get("quality")}))
         self._set_phase("review", "Calibration done: check the quality, then Accept or Redo.")
+
+    def _publish_final_aa_feedback(self) -> None:
+        q = getattr(self, "_final_aa_feedback", None)
+        if q is not None:
+            self.publish(P.dumps(P.json_safe({
+                "type": "calibration", "stage": "aa", "progress": 1.0, "elapsed_s": AA_DURATION_S,
+                "duration_s": AA_DURATION_S, "quality": None, **q})))
 
     def _rows_between(self, t0_s: float, t1_s: float) -> np.ndarray:
         rows = self.store.read_rows()
