@@ -11,15 +11,22 @@ import sys
 from kneetrack.errors import InputError
 
 
-def _read(path: str, fmt: str, side: str):
+def _read(args: argparse.Namespace):
+    """The recording to replay: one file, or a --thigh/--shank pair, read like `kneetrack process` does."""
     try:
-        from kneetrack.io.loaders import read_recording
+        from kneetrack.cli_convert import load_input
     except ImportError:  # a checkout without the readers: native CSV only
         from kneetrack.io.native_csv import read_native_csv
 
-        return read_native_csv(path, side=side)
-    out = read_recording(path, format=fmt, side=side)
-    return out[0] if isinstance(out, tuple) else out
+        if not args.file:
+            raise InputError("give the recording to replay (a native kneetrack CSV).")
+        return read_native_csv(args.file, side=args.side or "right")
+    ns = argparse.Namespace(
+        trial=args.file, thigh=args.thigh, shank=args.shank, format=args.format, columns=args.columns,
+        acc_unit=args.acc_unit, gyr_unit=args.gyr_unit, rate=None, sync=args.sync, side=args.side or "right",
+    )
+    rec, _report = load_input(ns, "trial")
+    return rec
 
 
 def _print_event(ev: dict) -> None:
@@ -43,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--url must be a WebSocket URL like ws://127.0.0.1:8000/ws/sessions/1/ingest, got {args.url!r}.")
     if args.rate < 0:
         raise InputError("--rate must be 0 (as fast as possible) or a positive speed factor (1 = real time).")
-    rec = _read(args.file, args.format, args.side or "right")
+    rec = _read(args)
     gw = Gateway(rec, args.url, rate=args.rate, packet_ms=args.packet_ms, binary=args.binary, side=args.side,
                  retries=args.retries, drop_after_packets=args.drop_after, on_event=_print_event)
     try:
@@ -67,13 +74,21 @@ def register(subparsers) -> None:
         "stream", help="replay a recording to a live session as a sensor gateway would",
         description="Replay FILE to a live session's ingest WebSocket in packets, in real time by default. "
                     "Reconnects and resumes from the last acknowledged packet if the connection drops.")
-    p.add_argument("file", help="recording (native kneetrack CSV or any format `kneetrack process` reads)")
+    p.add_argument("file", nargs="?", help="recording (native kneetrack CSV or any format `kneetrack process` "
+                   "reads); or give --thigh and --shank")
     p.add_argument("--url", required=True, help="ws://HOST:PORT/ws/sessions/ID/ingest")
     p.add_argument("--rate", type=float, default=1.0, help="speed factor: 1 = real time, 5 = five times faster, "
                    "0 = as fast as possible (default 1)")
     p.add_argument("--packet-ms", type=float, default=20.0, help="samples per packet, in ms of device time (default 20)")
     p.add_argument("--binary", action="store_true", help="send the compact binary frame instead of JSON")
-    p.add_argument("--format", default="auto", help="input format (default auto)")
+    p.add_argument("--thigh", metavar="FILE", help="thigh sensor export (with --shank), instead of FILE")
+    p.add_argument("--shank", metavar="FILE", help="shank sensor export (with --thigh)")
+    p.add_argument("--format", default="auto", help="input format (default: detected from the content)")
+    p.add_argument("--columns", metavar="MAP", help="column mapping for generic files (see docs/formats.md)")
+    p.add_argument("--acc-unit", choices=("m/s2", "g", "mg"), help="accelerometer unit, if not the format's")
+    p.add_argument("--gyr-unit", choices=("rad/s", "deg/s"), help="gyroscope unit, if not the format's")
+    p.add_argument("--sync", default="auto", choices=("auto", "clock", "xcorr", "start"),
+                   help="how to put two sensor files on one time base (default auto)")
     p.add_argument("--side", choices=("left", "right"), default=None,
                    help="measured leg (default: the session's side)")
     p.add_argument("--retries", type=int, default=20, help="reconnect attempts in a row before giving up")

@@ -195,3 +195,20 @@ def test_a_new_gateway_connection_replaces_the_old_one(live_server):
     assert welcome["resume_from_seq"] == 1
     assert replaced["code"] == "replaced" and code == 4409
     assert ack["seq"] == 1 and ack["n_samples"] == 8
+
+
+@pytest.mark.realdata
+def test_stream_cli_replays_a_real_sensor_pair(live_server, shared_data, capsys):
+    from kneetrack.cli import main
+
+    d = shared_data / "real" / "gaittoolbox-S02-walk"
+    if not d.is_dir():
+        pytest.skip("the gaittoolbox S02 walking files are not in ../shared/data")
+    thigh, shank = d / "S02-Trial-Walk-1-000_00B40C3C.txt", d / "S02-Trial-Walk-1-000_00B40C35.txt"
+    url = live_server.ws("/ws/sessions/20/ingest")
+    assert main(["stream", "--thigh", str(thigh), "--shank", str(shank), "--url", url, "--rate", "0",
+                 "--drop-after", "100"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    rows = _stored(live_server.data_dir, 20)
+    assert summary["reconnects"] == 1 and summary["server_n_samples"] == summary["samples"] == len(rows)
+    assert np.all(np.diff(rows[:, 0]) > 0)
