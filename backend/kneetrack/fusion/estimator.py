@@ -50,16 +50,15 @@ class _SegmentInclination:
         self.bias_sigma_deg_s = params.initial_bias_sigma_deg_s
 
     def step(self, acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray) -> np.ndarray:
-        acc_seg = _rotate_rows(self.R_seg_sensor, acc_m_s2)
-        gyr_seg = _rotate_rows(self.R_seg_sensor, gyr_rad_s)
         if self.R_pre is None:
-            self.R_pre = rotation_aligning(acc_seg[0], Z_UP)
+            self.R_pre = rotation_aligning(self.R_seg_sensor @ acc_m_s2[0], Z_UP)
+            self.R_in_sensor = self.R_pre @ self.R_seg_sensor  # sensor -> VQF input frame
             if self.gyr_bias_rad_s is not None:  # known from the still-standing calibration
-                b_in = self.R_pre @ self.R_seg_sensor @ self.gyr_bias_rad_s
+                b_in = self.R_in_sensor @ self.gyr_bias_rad_s
                 self.vqf.setBiasEstimate(np.ascontiguousarray(b_in), self.bias_sigma_deg_s)
         R_in = self.R_pre
         out = self.vqf.updateBatch(
-            _rotate_rows(R_in, gyr_seg), _rotate_rows(R_in, acc_seg)
+            _rotate_rows(self.R_in_sensor, gyr_rad_s), _rotate_rows(self.R_in_sensor, acc_m_s2)
         )
         q = out["quat6D"]  # input frame -> earth
         w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
@@ -76,6 +75,8 @@ class _SegmentInclination:
     def set_state(self, state: dict[str, Any]) -> None:
         self.vqf.state = copy.deepcopy(state["vqf"])
         self.R_pre = None if state["R_pre"] is None else np.array(state["R_pre"], float)
+        if self.R_pre is not None:
+            self.R_in_sensor = self.R_pre @ self.R_seg_sensor
 
 
 def _rotate_rows(R: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -133,9 +134,8 @@ class StreamingKneeEstimator:
 
     def _update_flags(self, ta: np.ndarray, sa: np.ndarray, g1: np.ndarray, g2: np.ndarray) -> None:
         p = self.params
-        norms = np.maximum(np.linalg.norm(ta, axis=1), np.linalg.norm(sa, axis=1))
-        low = np.minimum(np.linalg.norm(ta, axis=1), np.linalg.norm(sa, axis=1))
-        rejected = (norms > p.impact_threshold_m_s2) | (low < p.free_fall_threshold_m_s2)
+        n1, n2 = np.linalg.norm(ta, axis=1), np.linalg.norm(sa, axis=1)
+        rejected = (np.maximum(n1, n2) > p.impact_threshold_m_s2) | (np.minimum(n1, n2) < p.free_fall_threshold_m_s2)
         tilt = np.minimum(np.hypot(g1[:, 1], g1[:, 2]), np.hypot(g2[:, 1], g2[:, 2]))
         ill = tilt < p.min_axis_tilt_sin
         idx = self._n + np.arange(len(ta))

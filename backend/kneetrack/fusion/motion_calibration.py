@@ -110,16 +110,19 @@ def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None,
     def principal(w: np.ndarray) -> np.ndarray:
         return np.linalg.eigh(w.T @ w)[1][:, -1]
 
-    best = None
-    starts = [(principal(w1), principal(w2))]
+    def fit_from(j1: np.ndarray, j2: np.ndarray):
+        runs = [_levenberg_marquardt(residual, np.concatenate([_to_sph(j1), _to_sph(s2 * j2)])) for s2 in (1.0, -1.0)]
+        return min(runs, key=lambda xr: float(xr[1] @ xr[1]))
+
+    best = fit_from(principal(w1), principal(w2))
     rng = np.random.default_rng(0)
-    starts += [(unit(principal(w1) + 0.3 * rng.standard_normal(3)), unit(principal(w2) + 0.3 * rng.standard_normal(3)))
-               for _ in range(2)]
-    for j1, j2 in starts:
-        for s2 in (1.0, -1.0):
-            x, r = _levenberg_marquardt(residual, np.concatenate([_to_sph(j1), _to_sph(s2 * j2)]))
-            if best is None or r @ r < best[1] @ best[1]:
-                best = (x, r)
+    for _ in range(2):  # extra starts only when the principal-axis start fits poorly
+        if np.sqrt(np.mean(best[1][: len(w1)] ** 2)) < 0.1 * np.sqrt(np.mean(np.sum(w1**2, axis=1))):
+            break
+        cand = fit_from(unit(principal(w1) + 0.3 * rng.standard_normal(3)),
+                        unit(principal(w2) + 0.3 * rng.standard_normal(3)))
+        if cand[1] @ cand[1] < best[1] @ best[1]:
+            best = cand
     e = best[1][: len(w1)]
     rms = float(np.sqrt(np.mean(e**2)))
     return _sph(best[0][:2]), _sph(best[0][2:]), rms
@@ -196,7 +199,9 @@ def block_average(rec: Recording, target_hz: float = 100.0) -> Recording:
 
 def calibrate_from_motion(rec: Recording) -> Calibration:
     """A Calibration (source "motion") estimated from the trial itself."""
+    full = rec
     rec = block_average(rec)
+    k = max(1, int(round(full.sampling_rate_hz / rec.sampling_rate_hz)))
     w1, w2 = rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s
     moving = (np.linalg.norm(w1, axis=1) + np.linalg.norm(w2, axis=1)) > 0.5
     if moving.sum() < max(200, 2.0 * rec.sampling_rate_hz):
@@ -210,7 +215,10 @@ def calibrate_from_motion(rec: Recording) -> Calibration:
         idx = idx[np.linspace(0, len(idx) - 1, _MAX_FIT_SAMPLES).astype(int)]
     g1, g2 = _verticals(rec)
     j1, j2, rms = fit_hinge_axes(w1[idx], w2[idx], unit(g1[idx]), unit(g2[idx]))
-    res_pos, res_neg = axis_sign_residuals(rec, j1, j2, g1, g2, idx[:: max(1, len(idx) // 5000)])
+    # the sign test needs the accelerations at full rate (block means smooth the impacts away)
+    sel = idx[:: max(1, len(idx) // 5000)]
+    g1_full, g2_full = np.repeat(g1, k, axis=0), np.repeat(g2, k, axis=0)
+    res_pos, res_neg = axis_sign_residuals(full, j1, j2, g1_full, g2_full, sel * k + k // 2)
     if res_neg < res_pos:
         j2 = -j2
     standing = find_standing(rec)

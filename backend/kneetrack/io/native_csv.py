@@ -125,8 +125,11 @@ def write_angle_csv(t_s: np.ndarray, knee_flexion_deg: np.ndarray, path: str | P
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
-    table = pa.table({ANGLE_COLUMNS[0]: np.round(np.asarray(t_s, float), 6),
-                      ANGLE_COLUMNS[1]: np.round(np.asarray(knee_flexion_deg, float), 6)})
+    cols = [np.ascontiguousarray(np.round(np.asarray(v, dtype=np.float64), 6)) for v in (t_s, knee_flexion_deg)]
+    # wrap the numpy buffers directly (pa.array(ndarray) would import pandas, ~0.2 s)
+    arrays = [pa.Array.from_buffers(pa.float64(), len(c), [None, pa.foreign_buffer(c.ctypes.data, c.nbytes, base=c)])
+              for c in cols]
+    table = pa.Table.from_arrays(arrays, names=list(ANGLE_COLUMNS))
     with open(path, "wb") as fh:
         fh.write((",".join(ANGLE_COLUMNS) + "\n").encode())
         pacsv.write_csv(table, fh, pacsv.WriteOptions(include_header=False))
