@@ -149,12 +149,15 @@ def _common_frame(g: np.ndarray, j: np.ndarray) -> np.ndarray:
 def axis_sign_residuals(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.ndarray, g2: np.ndarray,
                         idx: np.ndarray) -> tuple[float, float]:
     """RMS mismatch (m/s^2) of the knee-centre acceleration seen from both sensors, for the
-    shank axis j2 and for -j2 (lever arms fitted by least squares for each)."""
+    shank axis j2 and for -j2 (lever arms fitted by least squares for each). ``g1``, ``g2``:
+    the verticals at the samples ``idx`` of ``rec``."""
     fs = rec.sampling_rate_hz
 
+    i = np.clip(idx, 1, len(rec) - 2)
+
     def gamma(w: np.ndarray) -> np.ndarray:
-        dw = np.gradient(w, 1.0 / fs, axis=0)[idx]
-        w = w[idx]
+        dw = (w[i + 1] - w[i - 1]) * (0.5 * fs)  # central difference at the selected samples only
+        w = w[i]
 
         def skew(v):
             z = np.zeros(len(v))
@@ -164,11 +167,11 @@ def axis_sign_residuals(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.n
         return skew(dw) + W @ W
 
     G1, G2 = gamma(rec.thigh_gyr_rad_s), gamma(rec.shank_gyr_rad_s)
-    a1, a2 = rec.thigh_acc_m_s2[idx], rec.shank_acc_m_s2[idx]
-    B1 = _common_frame(g1[idx], j1)
+    a1, a2 = rec.thigh_acc_m_s2[i], rec.shank_acc_m_s2[i]
+    B1 = _common_frame(g1, j1)
     res = []
     for s in (1.0, -1.0):
-        B2 = _common_frame(g2[idx], s * j2)
+        B2 = _common_frame(g2, s * j2)
         A = np.concatenate([B1 @ G1, -(B2 @ G2)], axis=2).reshape(-1, 6)
         b = (np.einsum("nij,nj->ni", B2, a2) - np.einsum("nij,nj->ni", B1, a1)).reshape(-1)
         x, *_ = np.linalg.lstsq(A, b, rcond=None)
@@ -217,8 +220,7 @@ def calibrate_from_motion(rec: Recording) -> Calibration:
     j1, j2, rms = fit_hinge_axes(w1[idx], w2[idx], unit(g1[idx]), unit(g2[idx]))
     # the sign test needs the accelerations at full rate (block means smooth the impacts away)
     sel = idx[:: max(1, len(idx) // 5000)]
-    g1_full, g2_full = np.repeat(g1, k, axis=0), np.repeat(g2, k, axis=0)
-    res_pos, res_neg = axis_sign_residuals(full, j1, j2, g1_full, g2_full, sel * k + k // 2)
+    res_pos, res_neg = axis_sign_residuals(full, j1, j2, g1[sel], g2[sel], sel * k + k // 2)
     if res_neg < res_pos:
         j2 = -j2
     standing = find_standing(rec)
