@@ -15,6 +15,7 @@ import numpy as np
 from kneetrack.calibration import Calibration, calibrate
 from kneetrack.errors import CalibrationError, InputError
 from kneetrack.recording import Recording
+from kneetrack.jsonsafe import json_safe as _json_safe
 
 METHODS = ("fusion", "paper")
 
@@ -49,17 +50,6 @@ class KneeAngleResult:
             "warnings": list(self.warnings),
         }
 
-
-def _json_safe(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items() if not str(k).startswith("_")}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
-    return obj
 
 
 def _resolve_calibration(trial: Recording, still: Recording | None, aa: Recording | None,

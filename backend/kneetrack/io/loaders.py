@@ -29,6 +29,7 @@ __all__ = [
 ]
 
 from kneetrack.io.formats import FORMATS  # noqa: E402  (re-exported)
+from kneetrack.jsonsafe import json_safe as _json_safe
 MULTI_SENSOR_FORMATS = ("native", "apdm", "opensense_sto")
 _FORMAT_ALIASES = {"auto": "auto", "dot": "xsens_dot", "movella_dot": "xsens_dot", "xsens": "mtmanager",
                    "mt": "mtmanager", "mtw": "mtmanager", "sto": "opensense_sto", "opensense": "opensense_sto",
@@ -369,17 +370,3 @@ def _stream_summary(s: SensorStream) -> dict:
     return out
 
 
-def _json_safe(x):
-    if isinstance(x, dict):
-        return {str(k): _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.ndarray):
-        return _json_safe(x.tolist())
-    return x

@@ -12,6 +12,7 @@ import numpy as np
 
 from kneetrack.errors import CalibrationError, InputError, KneetrackError
 from kneetrack.recording import Recording
+from kneetrack.jsonsafe import json_safe  # noqa: F401  (re-exported for live_hooks)
 
 GAIT_MOTIONS = ("walk", "jog", "run", "gait", "sprint", "treadmill")
 REPETITION_MOTIONS = ("squat", "jump", "lunge", "hop", "repetition", "rep")
@@ -44,25 +45,6 @@ class JobOutput:
     warnings: list[str] = field(default_factory=list)
     conversion: dict[str, Any] | None = None
 
-
-def json_safe(value: Any) -> Any:
-    """Numpy scalars/arrays -> Python; NaN/inf -> None (JSON has no NaN)."""
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        f = float(value)
-        return f if math.isfinite(f) else None
-    if value is None or isinstance(value, (int, str)):
-        return value
-    return str(value)
 
 
 _CLI_TO_FORM = (

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from kneetrack.jsonsafe import json_safe  # noqa: F401  (re-exported)
 
 try:  # optional: ~7x faster parsing of 1000 Hz JSON packets; the standard library otherwise
     import orjson as _orjson
@@ -326,19 +327,3 @@ def parse_phase_request(body: Any) -> str:
     return body["phase"]
 
 
-def json_safe(value: Any) -> Any:
-    """Turn numpy scalars/arrays and non-finite floats into plain JSON values (None for NaN)."""
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        f = float(value)
-        return f if math.isfinite(f) else None
-    return value
