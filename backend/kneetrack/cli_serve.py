@@ -51,7 +51,9 @@ def _run(app, host: str, port: int) -> int:
 
     print(f"kneetrack: open http://{host if host != '0.0.0.0' else '127.0.0.1'}:{port}/ "
           f"(API docs at /docs); Ctrl+C to stop")
-    uvicorn.run(app, host=host, port=port, log_level=os.environ.get("KNEETRACK_LOG_LEVEL", "info"))
+    # no per-message deflate: browsers offer it and it costs CPU on 1000 Hz live streams
+    uvicorn.run(app, host=host, port=port, log_level=os.environ.get("KNEETRACK_LOG_LEVEL", "info"),
+                ws_per_message_deflate=False)
     return 0
 
 
