@@ -27,6 +27,13 @@ _GYR_MAX_PLAUSIBLE_RAD_S = 40.0  # > 2000 deg/s sensor range: values are deg/s
 
 
 def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], source: str | None) -> np.ndarray:
+    """A read-only float64 copy of ``value``. An array that is already read-only float64 is
+    taken as it is (readers hand over arrays nobody else holds; the caller's writable
+    arrays are always copied, so no caller can change a Recording afterwards)."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64 and not value.flags.writeable:
+        arr = value
+        if arr.ndim == 1 + len(shape_tail) and arr.shape[1:] == shape_tail:
+            return arr
     try:
         arr = np.array(value, dtype=np.float64, copy=True)
     except (TypeError, ValueError) as exc:

@@ -95,9 +95,9 @@ def flexion_from_verticals(g_thigh: np.ndarray, g_shank: np.ndarray) -> np.ndarr
     alpha = atan2(g_y, g_z) is the angle of the vertical about x; for a hinge about x the
     shank sees the vertical turned by -flexion, so flexion = alpha_thigh - alpha_shank.
     """
-    a1 = np.arctan2(g_thigh[:, 1], g_thigh[:, 2])
-    a2 = np.arctan2(g_shank[:, 1], g_shank[:, 2])
-    return np.angle(np.exp(1j * (a1 - a2)))
+    # a1 - a2 in one atan2 of the 2-D cross and dot products of (g_y, g_z), in (-pi, pi]
+    y1, z1, y2, z2 = g_thigh[:, 1], g_thigh[:, 2], g_shank[:, 1], g_shank[:, 2]
+    return np.arctan2(y1 * z2 - z1 * y2, z1 * z2 + y1 * y2)
 
 
 class StreamingKneeEstimator:

@@ -31,8 +31,9 @@ def _read_table(path: Path):
 
 
 def _read_fast(path: Path) -> dict[str, np.ndarray] | None:
-    """All-numeric native CSV via pyarrow (multi-threaded, no pandas); None if anything is
-    unusual, so the careful pandas path can produce a line-numbered error."""
+    """All-numeric native CSV via pyarrow (multi-threaded, no pandas): {"t": (N,), "thigh_acc":
+    (N, 3), ...}, read-only arrays straight from the Arrow buffers. None if anything is unusual
+    (blanks, text, missing columns), so the careful pandas path can give a line-numbered error."""
     try:
         import pyarrow as pa
         import pyarrow.csv as pacsv
@@ -45,15 +46,23 @@ def _read_fast(path: Path) -> dict[str, np.ndarray] | None:
     names = [str(c).strip() for c in table.column_names]
     if any(c not in names for c in NATIVE_COLUMNS) or table.num_rows == 0:
         return None
+    n = table.num_rows
+    groups = {"t": ["t"]} | {f"{s}_{k}": segment_columns(s, k) for s in ("thigh", "shank") for k in ("acc", "gyr")}
     out = {}
-    for name in NATIVE_COLUMNS:
-        col = table.column(names.index(name))
-        if col.type != pa.float64() or col.null_count:
-            return None  # blanks/NaN: the careful path reports where
-        # straight from the Arrow buffers (ChunkedArray.to_numpy would import pandas)
-        out[name] = np.concatenate([
-            np.frombuffer(ch.buffers()[1], dtype=np.float64, count=len(ch), offset=ch.offset * 8)
-            for ch in col.chunks])
+    for key, cols in groups.items():
+        arr = np.empty((n, len(cols)))
+        for j, name in enumerate(cols):
+            col = table.column(names.index(name))
+            if col.type != pa.float64() or col.null_count:
+                return None  # blanks/NaN: the careful path reports where
+            start = 0
+            for ch in col.chunks:  # straight from the Arrow buffers (to_numpy would import pandas)
+                arr[start:start + len(ch), j] = np.frombuffer(ch.buffers()[1], dtype=np.float64, count=len(ch),
+                                                              offset=ch.offset * 8)
+                start += len(ch)
+        arr = arr[:, 0] if key == "t" else arr
+        arr.setflags(write=False)  # owned by nobody else: Recording takes it without a copy
+        out[key] = arr
     return out
 
 
@@ -64,10 +73,8 @@ def read_native_csv(path: str | Path, side: Side = "right") -> Recording:
     if fast is not None:
         return Recording(
             t_s=fast["t"],
-            thigh_acc_m_s2=np.column_stack([fast[c] for c in segment_columns("thigh", "acc")]),
-            thigh_gyr_rad_s=np.column_stack([fast[c] for c in segment_columns("thigh", "gyr")]),
-            shank_acc_m_s2=np.column_stack([fast[c] for c in segment_columns("shank", "acc")]),
-            shank_gyr_rad_s=np.column_stack([fast[c] for c in segment_columns("shank", "gyr")]),
+            thigh_acc_m_s2=fast["thigh_acc"], thigh_gyr_rad_s=fast["thigh_gyr"],
+            shank_acc_m_s2=fast["shank_acc"], shank_gyr_rad_s=fast["shank_gyr"],
             side=side,
             meta={"source": str(path), "format": "native"},
         )
