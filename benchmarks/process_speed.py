@@ -46,18 +46,29 @@ def main() -> None:
     subprocess.run([sys.executable, "-m", "kneetrack.cli", "simulate", "--motion", "running", "--duration",
                     str(args.minutes * 60), "--seed", "7", "-o", str(trial)], check=True)
     print(f"file: {trial.stat().st_size / 1e6:.0f} MB")
-    ours = [sys.executable, "-m", "kneetrack.cli", "process", str(trial), "-o", str(tmp / "out.csv")]
-    base = [sys.executable, "-c", BASELINE, str(trial)]
-    timed(ours)  # warm the numba cache and the OS file cache
-    timed(base)
-    t_ours, t_base = [], []
+    for motion in ("still", "aa"):  # the same athlete's calibration trials
+        subprocess.run([sys.executable, "-m", "kneetrack.cli", "simulate", "--motion", motion, "--athlete-seed", "7",
+                        "--seed", "8", "-o", str(tmp / f"{motion}.csv")], check=True, stdout=subprocess.DEVNULL)
+    runs = {
+        "kneetrack process, calibration from the motion": [
+            sys.executable, "-m", "kneetrack.cli", "process", str(trial), "-o", str(tmp / "out.csv")],
+        "kneetrack process --still --aa (10 s + 20 s files)": [
+            sys.executable, "-m", "kneetrack.cli", "process", str(trial), "--still", str(tmp / "still.csv"),
+            "--aa", str(tmp / "aa.csv"), "-o", str(tmp / "out2.csv")],
+        "baseline: pandas read_csv + VQF C++ on both segments": [sys.executable, "-c", BASELINE, str(trial)],
+    }
+    for cmd in runs.values():  # warm the OS file cache
+        timed(cmd)
+    times = {k: [] for k in runs}
     for _ in range(args.repeats):
-        t_ours.append(timed(ours))
-        t_base.append(timed(base))
-    mo, mb = statistics.median(t_ours), statistics.median(t_base)
-    print(f"kneetrack process (fusion, calibration from the motion, writes the output CSV): {mo:.2f} s")
-    print(f"baseline (pandas read_csv + VQF C++ on both segments, no output):            {mb:.2f} s")
-    print(f"ratio kneetrack / baseline: {mo / mb:.2f}")
+        for k, cmd in runs.items():
+            times[k].append(timed(cmd))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    base = med["baseline: pandas read_csv + VQF C++ on both segments"]
+    print("| run (whole process, median of %d) | wall s | ratio to baseline |" % args.repeats)
+    print("|---|---|---|")
+    for k, v in med.items():
+        print(f"| {k} | {v:.2f} | {v / base:.2f} |")
 
 
 if __name__ == "__main__":

@@ -92,3 +92,17 @@ def test_calibration_from_motion_recovers_angle_and_sign(side):
     err = res.knee_flexion_deg - truth
     assert np.sqrt(np.mean(err[int(3 * FS):] ** 2)) < 2.0
     assert res.health["acc_rejected_fraction"] < 0.05
+
+
+def test_parallel_batch_equals_serial_and_resumes():
+    """Long packets run thigh and shank in two processes: same numbers, same state after."""
+    from kneetrack.fusion.estimator import FusionParams
+
+    rec, _ = hinge_motion(dur=8.0)
+    serial = StreamingKneeEstimator(CAL, FS, FusionParams(parallel_min_samples=10**9))
+    par = StreamingKneeEstimator(CAL, FS, FusionParams(parallel_min_samples=100))
+    h = len(rec) // 2
+    args = (rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s)
+    a = np.concatenate([serial.step(*(x[:h] for x in args)), serial.step(*(x[h:] for x in args))])
+    b = np.concatenate([par.step(*(x[:h] for x in args)), par.step(*(x[h:] for x in args))])
+    assert np.array_equal(a, b)

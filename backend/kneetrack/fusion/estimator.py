@@ -8,6 +8,8 @@ same numbers for any split of the data into packets (tests/test_fusion.py checks
 from __future__ import annotations
 
 import copy
+import os
+import sys
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -31,6 +33,7 @@ class FusionParams:
     free_fall_threshold_m_s2: float = 0.3 * GRAVITY_M_S2  # |acc| below: flight / free fall
     min_axis_tilt_sin: float = 0.3  # |flexion axis x vertical| below: angle ill-defined
     initial_bias_sigma_deg_s: float = 0.2  # confidence in the calibration's gyro bias
+    parallel_min_samples: int = 200_000  # packets this long run thigh and shank on two cores
 
 
 class _SegmentInclination:
@@ -79,6 +82,14 @@ class _SegmentInclination:
             self.R_in_sensor = self.R_pre @ self.R_seg_sensor
 
 
+def _can_fork() -> bool:
+    """Fork only on Linux and only from a single-threaded process (the CLI): forking a server
+    with other threads running could copy a lock some thread holds."""
+    import threading
+
+    return hasattr(os, "fork") and sys.platform.startswith("linux") and threading.active_count() == 1
+
+
 def _rotate_rows(R: np.ndarray, v: np.ndarray) -> np.ndarray:
     """(R @ v_i) for each row v_i, element-wise (no BLAS), so any packet split of the
     data gives bit-identical results. Returns a C-contiguous (n, 3) array."""
@@ -125,12 +136,41 @@ class StreamingKneeEstimator:
         n = len(ta)
         if n == 0:
             return np.empty(0)
-        g1 = self._thigh.step(ta, tg)
-        g2 = self._shank.step(sa, sg)
+        if n >= self.params.parallel_min_samples and _can_fork():
+            g1, g2 = self._both_segments_in_parallel(ta, tg, sa, sg)
+        else:
+            g1 = self._thigh.step(ta, tg)
+            g2 = self._shank.step(sa, sg)
         angle_deg = np.degrees(flexion_from_verticals(g1, g2))
         self._update_flags(ta, sa, g1, g2)
         self._n += n
         return angle_deg
+
+    def _both_segments_in_parallel(self, ta, tg, sa, sg) -> tuple[np.ndarray, np.ndarray]:
+        """The shank filter in a forked child while the thigh runs here (VQF holds the GIL, so
+        threads would not overlap). Same arithmetic as the serial path, so the same numbers; the
+        child also hands back the shank filter's state, so streaming can continue afterwards."""
+        import pickle
+
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # child: compute, send, leave without running any parent cleanup
+            try:
+                g2 = self._shank.step(sa, sg)
+                payload = pickle.dumps((g2, self._shank.get_state()), protocol=5)
+                with os.fdopen(w, "wb") as fh:
+                    fh.write(payload)
+            finally:
+                os._exit(0)
+        os.close(w)
+        try:
+            g1 = self._thigh.step(ta, tg)
+            with os.fdopen(r, "rb") as fh:
+                g2, state = pickle.loads(fh.read())
+        finally:
+            os.waitpid(pid, 0)
+        self._shank.set_state(state)
+        return g1, g2
 
     def _update_flags(self, ta: np.ndarray, sa: np.ndarray, g1: np.ndarray, g2: np.ndarray) -> None:
         p = self.params
