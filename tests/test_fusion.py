@@ -96,8 +96,10 @@ def test_calibration_from_motion_recovers_angle_and_sign(side):
 
 def test_parallel_batch_equals_serial_and_resumes():
     """Long packets run thigh and shank in two processes: same numbers, same state after."""
-    from kneetrack.fusion.estimator import FusionParams
+    from kneetrack.fusion.estimator import FusionParams, _can_fork
 
+    if not _can_fork():
+        pytest.skip("the two-process path runs only on Linux from a single-threaded process")
     rec, _ = hinge_motion(dur=8.0)
     serial = StreamingKneeEstimator(CAL, FS, FusionParams(parallel_min_samples=10**9))
     par = StreamingKneeEstimator(CAL, FS, FusionParams(parallel_min_samples=100))
