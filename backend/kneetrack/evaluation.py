@@ -38,14 +38,6 @@ def _minima(x: np.ndarray, sampling_rate_hz: float, min_prominence_deg: float) -
     return idx if len(idx) else np.array([int(np.argmin(x))])
 
 
-def mean_of_minima(x_deg: np.ndarray, sampling_rate_hz: float, min_prominence_deg: float = 5.0) -> float:
-    """Mean value of the local minima of an angle trace (the extension minima of each cycle).
-
-    Falls back to the global minimum when the trace has no pronounced minimum."""
-    x = np.asarray(x_deg, float)
-    return float(x[_minima(x, sampling_rate_hz, min_prominence_deg)].mean())
-
-
 def offset_by_minima(est_deg: np.ndarray, ref_deg: np.ndarray, sampling_rate_hz: float,
                      search_s: float = 0.1, min_prominence_deg: float = 5.0) -> float:
     """The paper's amplitude offset: the average difference between the two systems at the

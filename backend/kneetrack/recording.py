@@ -190,9 +190,3 @@ class Recording:
             meta=self.meta,
             check_units=False,
         )
-
-    def with_side(self, side: Side) -> "Recording":
-        return Recording(
-            self.t_s, self.thigh_acc_m_s2, self.thigh_gyr_rad_s, self.shank_acc_m_s2,
-            self.shank_gyr_rad_s, side=side, meta=self.meta, check_units=False,
-        )
