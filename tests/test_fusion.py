@@ -95,16 +95,32 @@ def test_calibration_from_motion_recovers_angle_and_sign(side):
 
 
 def test_parallel_batch_equals_serial_and_resumes():
-    """Long packets run thigh and shank in two processes: same numbers, same state after."""
-    from kneetrack.fusion.estimator import FusionParams, _can_fork
+    """Long packets run thigh and shank in two processes: same numbers, same state after.
+    Run in a fresh interpreter: the fork path is used only by single-threaded processes (the
+    CLI), and by now this test process has threads from other tests."""
+    import subprocess
+    import sys
+    import textwrap
 
-    if not _can_fork():
-        pytest.skip("the two-process path runs only on Linux from a single-threaded process")
-    rec, _ = hinge_motion(dur=8.0)
-    serial = StreamingKneeEstimator(CAL, FS, FusionParams(parallel_min_samples=10**9))
-    par = StreamingKneeEstimator(CAL, FS, FusionParams(parallel_min_samples=100))
-    h = len(rec) // 2
-    args = (rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s)
-    a = np.concatenate([serial.step(*(x[:h] for x in args)), serial.step(*(x[h:] for x in args))])
-    b = np.concatenate([par.step(*(x[:h] for x in args)), par.step(*(x[h:] for x in args))])
-    assert np.array_equal(a, b)
+    script = textwrap.dedent("""
+        import numpy as np, sys
+        sys.path.insert(0, %r)
+        from test_fusion import hinge_motion, CAL, FS
+        from kneetrack.fusion import StreamingKneeEstimator
+        from kneetrack.fusion.estimator import FusionParams, _can_fork
+        if not _can_fork():
+            print("SKIP"); sys.exit(0)
+        rec, _ = hinge_motion(dur=8.0)
+        args = (rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s)
+        h = len(rec) // 2
+        out = []
+        for min_n in (10**9, 100):
+            est = StreamingKneeEstimator(CAL, FS, FusionParams(parallel_min_samples=min_n))
+            out.append(np.concatenate([est.step(*(x[:h] for x in args)), est.step(*(x[h:] for x in args))]))
+        print("EQUAL" if np.array_equal(out[0], out[1]) else "DIFFERENT")
+    """) % str(__import__("pathlib").Path(__file__).parent)
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    if res.stdout.strip() == "SKIP":
+        pytest.skip("the two-process path runs only on Linux")
+    assert res.stdout.strip() == "EQUAL"
