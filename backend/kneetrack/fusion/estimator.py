@@ -166,9 +166,13 @@ class StreamingKneeEstimator:
         try:
             g1 = self._thigh.step(ta, tg)
             with os.fdopen(r, "rb") as fh:
-                g2, state = pickle.loads(fh.read())
+                payload = fh.read()
         finally:
             os.waitpid(pid, 0)
+        try:
+            g2, state = pickle.loads(payload)
+        except Exception:  # the child failed: the shank filter here is untouched, run it here
+            return g1, self._shank.step(sa, sg)
         self._shank.set_state(state)
         return g1, g2
 
