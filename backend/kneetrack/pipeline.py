@@ -14,8 +14,8 @@ import numpy as np
 
 from kneetrack.calibration import Calibration, calibrate
 from kneetrack.errors import CalibrationError, InputError
+from kneetrack.jsonsafe import json_safe
 from kneetrack.recording import Recording
-from kneetrack.jsonsafe import json_safe as _json_safe
 
 METHODS = ("fusion", "paper")
 
@@ -31,7 +31,7 @@ class KneeAngleResult:
 
     @property
     def calibration_quality(self) -> dict[str, Any]:
-        return _json_safe(self.calibration.quality)
+        return json_safe(self.calibration.quality)
 
     def summary(self) -> dict[str, Any]:
         a = self.knee_flexion_deg
@@ -46,10 +46,9 @@ class KneeAngleResult:
             "mean_deg": float(np.mean(a)),
             "calibration_source": self.calibration.source,
             "calibration_quality": self.calibration_quality,
-            "health": _json_safe(self.health),
+            "health": json_safe(self.health),
             "warnings": list(self.warnings),
         }
-
 
 
 def _resolve_calibration(trial: Recording, still: Recording | None, aa: Recording | None,
@@ -63,7 +62,7 @@ def _resolve_calibration(trial: Recording, still: Recording | None, aa: Recordin
         still, aa, info = resolve_calibration_segments(
             trial, still_range=params.get("still_range"), aa_range=params.get("aa_range"))
         cal = calibrate(still, aa, side=trial.side)
-        cal.quality["segments"] = _json_safe(info)
+        cal.quality["segments"] = json_safe(info)
         return cal, []
     if still is not None and aa is not None:
         return calibrate(still, aa, side=trial.side), []
