@@ -24,6 +24,13 @@ from kneetrack.recording import GRAVITY_M_S2, Recording
 from kneetrack.rotations import unit
 
 _MAX_FIT_SAMPLES = 4000
+_SIGN_MARGIN_DECISIVE = 0.3  # relative residual difference above which the acceleration test decides
+_PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above which a motion is planar
+
+
+def planarity(w: np.ndarray, j: np.ndarray) -> float:
+    """Share of the angular-rate energy about axis j (1 = every rotation is about j)."""
+    return float(np.sum((w @ j) ** 2) / max(np.sum(w * w), 1e-12))
 
 
 def _levenberg_marquardt(residual, x0: np.ndarray, iterations: int = 40, tol: float = 1e-8):
@@ -221,8 +228,6 @@ def calibrate_from_motion(rec: Recording) -> Calibration:
     # the sign test needs the accelerations at full rate (block means smooth the impacts away)
     sel = idx[:: max(1, len(idx) // 5000)]
     res_pos, res_neg = axis_sign_residuals(full, j1, j2, g1[sel], g2[sel], sel * k + k // 2)
-    if res_neg < res_pos:
-        j2 = -j2
     standing = find_standing(rec)
     warnings: list[str] = []
     bias1 = bias2 = None
@@ -234,18 +239,35 @@ def calibrate_from_motion(rec: Recording) -> Calibration:
         v1, v2 = g1.mean(0), g2.mean(0)
         warnings.append("no standing period found: the angle's zero was set to its 1st percentile "
                         "(record 1-2 s of quiet standing at the start for an absolute zero).")
-    R1, R2 = _segment_rotation(j1, v1), _segment_rotation(j2, v2)
     from kneetrack.fusion.estimator import flexion_from_verticals
 
-    eta = np.degrees(flexion_from_verticals(g1 @ R1.T, g2 @ R2.T))
+    R1 = _segment_rotation(j1, v1)
+    candidates = {s: _segment_rotation(s * j2, v2) for s in (1.0, -1.0)}
+    etas = {s: np.degrees(flexion_from_verticals(g1 @ R1.T, g2 @ R2.T)) for s, R2 in candidates.items()}
+    rom = {s: float(np.percentile(e, 99) - np.percentile(e, 1)) for s, e in etas.items()}
+    planar = min(planarity(w1[idx], j1), planarity(w2[idx], j2))
+    acc_margin = abs(res_pos - res_neg) / max(res_pos, res_neg, 1e-9)
+    if planar >= _PLANAR_MOTION and acc_margin < _SIGN_MARGIN_DECISIVE:
+        # Squats, jumps: all rotation about the flexion axis, and the acceleration test undecided.
+        # With the feet on the ground thigh and shank incline in opposite directions as the knee
+        # bends: the right relative sign adds their inclinations, the wrong one nearly cancels them.
+        sign_rule = "range of motion (planar motion)"
+        s2 = max(rom, key=rom.get)
+        sign_margin = abs(rom[1.0] - rom[-1.0]) / max(rom[1.0], rom[-1.0], 1e-9)
+    else:
+        sign_rule = "knee-centre acceleration"
+        s2 = 1.0 if res_pos <= res_neg else -1.0
+        sign_margin = acc_margin
+    R2, eta = candidates[s2], etas[s2]
     ref = 0.0 if standing is not None else np.median(eta)
     if np.percentile(eta, 99) - ref < ref - np.percentile(eta, 1):
         R1 = np.diag([-1.0, -1.0, 1.0]) @ R1
         R2 = np.diag([-1.0, -1.0, 1.0]) @ R2
     w_rms = float(np.sqrt(np.mean(np.sum(w1[idx] ** 2, 1))))
     rel = rms / max(w_rms, 1e-9)
-    sign_margin = abs(res_pos - res_neg) / max(res_pos, res_neg, 1e-9)
     confidence = float(np.clip(1.0 - 2.0 * rel, 0.0, 1.0) * np.clip(sign_margin * 2.0, 0.0, 1.0))
+    if sign_rule != "knee-centre acceleration":
+        confidence = min(confidence, 0.6)  # rests on the feet being on the ground
     if confidence < 0.3:
         warnings.append(
             f"the calibration from the motion is uncertain (confidence {confidence:.2f}): the direction of the "
@@ -256,6 +278,8 @@ def calibrate_from_motion(rec: Recording) -> Calibration:
         "hinge_fit_rms_deg_s": float(np.degrees(rms)),
         "hinge_fit_relative": rel,
         "axis_sign_residual_m_s2": [res_pos, res_neg] if res_pos <= res_neg else [res_neg, res_pos],
+        "axis_sign_rule": sign_rule,
+        "planarity": planar,
         "standing_s": list(standing) if standing else None,
         "confidence": confidence,
         "confidence_label": "high" if confidence > 0.6 else "medium" if confidence > 0.3 else "low",
