@@ -124,3 +124,16 @@ def test_parallel_batch_equals_serial_and_resumes():
     if res.stdout.strip() == "SKIP":
         pytest.skip("the two-process path runs only on Linux")
     assert res.stdout.strip() == "EQUAL"
+
+
+@pytest.mark.parametrize("seed", [102, 105])
+def test_calibration_from_motion_gets_the_sign_of_squats(seed):
+    """Squats stay in one plane, where the acceleration sign test is weak (these two simulated
+    athletes fooled it); the range-of-motion rule must still give flexion positive and right."""
+    from kneetrack.simulate import random_athlete, simulate_trial
+
+    tr = simulate_trial("squats", 15.0, sampling_rate_hz=200.0, athlete=random_athlete(seed), seed=seed)
+    res = process(tr.recording)
+    err = res.knee_flexion_deg - tr.knee_flexion_deg
+    assert np.sqrt(np.mean((err - np.median(err)) ** 2)) < 2.0
+    assert res.calibration.quality["axis_sign_rule"].startswith("range of motion")
