@@ -137,3 +137,12 @@ def test_calibration_from_motion_gets_the_sign_of_squats(seed):
     err = res.knee_flexion_deg - tr.knee_flexion_deg
     assert np.sqrt(np.mean((err - np.median(err)) ** 2)) < 2.0
     assert res.calibration.quality["axis_sign_rule"].startswith("range of motion")
+
+
+def test_gaps_in_time_are_reported():
+    rec, _ = hinge_motion(dur=6.0)
+    keep = np.ones(len(rec), bool)
+    keep[1000:1200] = False  # 0.4 s of samples lost
+    res = process(rec.take(keep), calibration=CAL)
+    assert any("gap" in w and "0.40" in w for w in res.warnings)
+    assert not any("gap" in w for w in process(rec, calibration=CAL).warnings)

@@ -115,5 +115,20 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
 
             angle_deg, more = finalize_motion_angle(trial, angle_deg, cal)
             warnings += more
+    warnings += _gap_warnings(trial)
     report(1.0)
     return KneeAngleResult(trial.t_s, angle_deg, method, cal, health, warnings)
+
+
+def _gap_warnings(rec: Recording, factor: float = 5.0) -> list[str]:
+    """The filters assume a constant sample interval; say where the recording has holes."""
+    dt = np.diff(rec.t_s)
+    med = float(np.median(dt))
+    gaps = np.flatnonzero(dt > factor * med)
+    if not len(gaps):
+        return []
+    worst = int(gaps[np.argmax(dt[gaps])])
+    return [f"the recording has {len(gaps)} gap(s) longer than {factor:g} sample intervals (the longest "
+            f"{dt[worst]:.3f} s at t = {rec.t_s[worst]:.3f} s); angles right after a gap can be off for a few "
+            "seconds. Convert logger files with `kneetrack convert`, which interpolates short gaps and "
+            "refuses long ones."]
