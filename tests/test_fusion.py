@@ -146,3 +146,11 @@ def test_gaps_in_time_are_reported():
     res = process(rec.take(keep), calibration=CAL)
     assert any("gap" in w and "0.40" in w for w in res.warnings)
     assert not any("gap" in w for w in process(rec, calibration=CAL).warnings)
+
+
+def test_progress_reports_in_steps_and_changes_nothing():
+    rec, _ = hinge_motion(dur=50.0)  # 25000 samples: several packets
+    seen = []
+    with_progress = process(rec, calibration=CAL, progress=seen.append)
+    assert np.array_equal(with_progress.knee_flexion_deg, process(rec, calibration=CAL).knee_flexion_deg)
+    assert len(seen) >= 4 and seen == sorted(seen) and seen[-1] == 1.0

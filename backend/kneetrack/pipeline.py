@@ -108,7 +108,10 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
         from kneetrack.fusion import StreamingKneeEstimator
 
         est = StreamingKneeEstimator(cal, trial.sampling_rate_hz, params.get("fusion"))
-        angle_deg = est.batch(trial)
+        if progress is None:
+            angle_deg = est.batch(trial)
+        else:  # packets give the same numbers as one batch, and let the caller see progress
+            angle_deg = _in_packets(est, trial, lambda f: report(0.2 + 0.75 * f))
         health = est.health
         if cal.source == "motion":
             from kneetrack.fusion.motion_calibration import finalize_motion_angle
@@ -118,6 +121,17 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
     warnings += _gap_warnings(trial)
     report(1.0)
     return KneeAngleResult(trial.t_s, angle_deg, method, cal, health, warnings)
+
+
+def _in_packets(est: Any, rec: Recording, report: Callable[[float], None], n_packets: int = 20) -> np.ndarray:
+    step = max(10_000, -(-len(rec) // n_packets))
+    out = []
+    for start in range(0, len(rec), step):
+        sl = slice(start, start + step)
+        out.append(est.step(rec.thigh_acc_m_s2[sl], rec.thigh_gyr_rad_s[sl], rec.shank_acc_m_s2[sl],
+                            rec.shank_gyr_rad_s[sl]))
+        report(min(1.0, (start + step) / len(rec)))
+    return np.concatenate(out)
 
 
 def _gap_warnings(rec: Recording, factor: float = 5.0) -> list[str]:
