@@ -1,4 +1,4 @@
-// The HTTP client for the kneetrack service (docs/briefs/api.md). Every error
+// The HTTP client for the kneetrack service (docs/api.md). Every error
 // becomes an ApiError whose message is the server's `detail`, ready to show.
 
 export class ApiError extends Error {

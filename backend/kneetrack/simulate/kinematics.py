@@ -1,6 +1,6 @@
 """Joint kinematics containers and the forward kinematics of pelvis, thigh and shank.
 
-Conventions (docs/briefs/simulator.md): world X right, Y anterior, Z up. Segment
+Conventions (docs/method.md, "Frames and conventions"): world X right, Y anterior, Z up. Segment
 frames x right (flexion axis), y anterior, z proximal; in neutral standing they equal
 the world axes.
 
