@@ -1,7 +1,5 @@
 """``python -m kneetrack`` = the ``kneetrack`` command."""
 
-import sys
+from kneetrack.cli import console_main
 
-from kneetrack.cli import main
-
-sys.exit(main())
+console_main()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from kneetrack.errors import KneetrackError
@@ -59,7 +60,35 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # e.g. `kneetrack evaluate ... | head -1`: the reader left, not an error
+        _silence_stdout()
+        return 0
+
+
+def _silence_stdout() -> None:
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+
+
+# Commands that only read and write files: when run as the console script they leave with
+# os._exit once their output is closed, skipping the interpreter's teardown of hundreds of MB
+# of arrays (~0.1-0.2 s on a 10-minute 1000 Hz file).
+_FAST_EXIT_COMMANDS = ("process", "convert", "evaluate", "simulate")
+
+
+def console_main() -> None:
+    """Entry point of the ``kneetrack`` console script and ``python -m kneetrack``."""
+    argv = sys.argv[1:]
+    rc = main(argv)
+    if argv and argv[0] in _FAST_EXIT_COMMANDS:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except BrokenPipeError:
+            pass
+        os._exit(rc)
+    sys.exit(rc)
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console_main()

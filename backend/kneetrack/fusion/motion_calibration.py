@@ -201,7 +201,10 @@ def block_average(rec: Recording, target_hz: float = 100.0) -> Recording:
     n = (len(rec) // k) * k
 
     def avg(x: np.ndarray) -> np.ndarray:
-        return x[:n].reshape(n // k, k, *x.shape[1:]).mean(axis=1)
+        out = x[0:n:k].copy()  # strided sums: cheaper than reshape(...).mean(axis=1)
+        for i in range(1, k):
+            out += x[i:n:k]
+        return out / k
 
     return Recording(avg(rec.t_s), avg(rec.thigh_acc_m_s2), avg(rec.thigh_gyr_rad_s), avg(rec.shank_acc_m_s2),
                      avg(rec.shank_gyr_rad_s), side=rec.side, meta=rec.meta, check_units=False)
