@@ -10,6 +10,7 @@ copied and made read-only), so no algorithm can change the caller's data.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Literal, Mapping
 
 import numpy as np
@@ -159,9 +160,9 @@ class Recording:
     def __len__(self) -> int:
         return len(self.t_s)
 
-    @property
+    @cached_property
     def sampling_rate_hz(self) -> float:
-        """Nominal rate from the median sample interval."""
+        """Nominal rate from the median sample interval (computed once)."""
         return float(1.0 / np.median(np.diff(self.t_s)))
 
     @property
