@@ -63,6 +63,13 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `kneetrack evaluate ... | head -1`: the reader left, not an error
         _silence_stdout()
         return 0
+    except Exception as exc:  # a bug of ours: still one line, the traceback on request
+        if os.environ.get("KNEETRACK_DEBUG"):
+            raise
+        print(f"kneetrack {args.command}: internal error: {type(exc).__name__}: {exc} (this is a bug in "
+              "kneetrack, not in your data; rerun with KNEETRACK_DEBUG=1 for details and please report it)",
+              file=sys.stderr)
+        return 3
 
 
 def _silence_stdout() -> None:
