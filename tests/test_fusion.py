@@ -127,16 +127,24 @@ def test_parallel_batch_equals_serial_and_resumes():
 
 
 @pytest.mark.parametrize("seed", [102, 105])
-def test_calibration_from_motion_gets_the_sign_of_squats(seed):
-    """Squats stay in one plane, where the acceleration sign test is weak (these two simulated
-    athletes fooled it); the range-of-motion rule must still give flexion positive and right."""
+@pytest.mark.parametrize("force_rom", [False, True])
+def test_calibration_from_motion_gets_the_sign_of_squats(seed, force_rom, monkeypatch):
+    """Squats stay in one plane, where the acceleration sign test is weak (with the verticals of
+    a 100 Hz filter these two simulated athletes fooled it). Whichever rule decides (forced: the
+    range-of-motion rule, as when the acceleration test is undecided) flexion must come out
+    positive and right."""
+    from kneetrack.fusion import motion_calibration
     from kneetrack.simulate import random_athlete, simulate_trial
 
+    if force_rom:
+        monkeypatch.setattr(motion_calibration, "_SIGN_MARGIN_DECISIVE", 1.01)
     tr = simulate_trial("squats", 15.0, sampling_rate_hz=200.0, athlete=random_athlete(seed), seed=seed)
     res = process(tr.recording)
     err = res.knee_flexion_deg - tr.knee_flexion_deg
     assert np.sqrt(np.mean((err - np.median(err)) ** 2)) < 2.0
-    assert res.calibration.quality["axis_sign_rule"].startswith("range of motion")
+    assert abs(np.median(err)) < 3.0
+    rule = res.calibration.quality["axis_sign_rule"]
+    assert rule.startswith("range of motion") if force_rom else rule == "knee-centre acceleration"
 
 
 def test_gaps_in_time_are_reported():
@@ -154,3 +162,18 @@ def test_progress_reports_in_steps_and_changes_nothing():
     with_progress = process(rec, calibration=CAL, progress=seen.append)
     assert np.array_equal(with_progress.knee_flexion_deg, process(rec, calibration=CAL).knee_flexion_deg)
     assert len(seen) >= 4 and seen == sorted(seen) and seen[-1] == 1.0
+
+
+@pytest.mark.parametrize("with_verticals", [False, True])
+def test_axis_fit_jacobian_matches_finite_differences(with_verticals):
+    from kneetrack.fusion.motion_calibration import hinge_problem
+
+    rng = np.random.default_rng(4)
+    w1, w2 = rng.standard_normal((300, 3)), rng.standard_normal((300, 3))
+    g = rng.standard_normal((2, 300, 3))
+    g1, g2 = (g / np.linalg.norm(g, axis=2, keepdims=True)) if with_verticals else (None, None)
+    residual, jacobian = hinge_problem(w1, w2, g1, g2, 2.0, 3.0)
+    p = np.array([0.3, -1.2, -0.4, 2.0])
+    h = 1e-7
+    numeric = np.stack([(residual(p + h * e) - residual(p - h * e)) / (2 * h) for e in np.eye(4)], axis=1)
+    assert np.allclose(jacobian(p), numeric, atol=1e-5)

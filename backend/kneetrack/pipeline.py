@@ -53,7 +53,8 @@ class KneeAngleResult:
 
 def _resolve_calibration(trial: Recording, still: Recording | None, aa: Recording | None,
                          calibration: Calibration | None, method: str,
-                         params: dict[str, Any]) -> tuple[Calibration, list[str]]:
+                         params: dict[str, Any]) -> tuple[Calibration | None, list[str]]:
+    """The calibration to use; None: the fusion method calibrates from the motion itself."""
     if calibration is not None:
         return calibration, []
     if params.get("calibration") == "auto" or params.get("still_range") or params.get("aa_range"):
@@ -77,10 +78,7 @@ def _resolve_calibration(trial: Recording, still: Recording | None, aa: Recordin
             "the paper method needs the still-standing and AA-rotation calibration trials (--still and --aa). "
             "Use --method fusion to calibrate from the motion itself."
         )
-    from kneetrack.fusion.motion_calibration import calibrate_from_motion
-
-    cal = calibrate_from_motion(trial)
-    return cal, list(cal.quality.get("warnings", []))
+    return None, []
 
 
 def process(trial: Recording, still: Recording | None = None, aa: Recording | None = None, *,
@@ -99,39 +97,78 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
     report = progress or (lambda f: None)
     report(0.0)
     cal, warnings = _resolve_calibration(trial, still, aa, calibration, method, params)
-    report(0.2)
     if method == "paper":
         from kneetrack.paper_method import knee_angle_paper
 
+        report(0.2)
         angle_deg, health = knee_angle_paper(trial, cal, params)
+    elif cal is None:
+        angle_deg, cal, health = _fusion_calibrated_from_motion(trial, params.get("fusion"), report,
+                                                                in_packets=progress is not None)
+        warnings += list(cal.quality.get("warnings", []))
     else:
         from kneetrack.fusion import StreamingKneeEstimator
 
+        report(0.2)
         est = StreamingKneeEstimator(cal, trial.sampling_rate_hz, params.get("fusion"))
         if progress is None:
             angle_deg = est.batch(trial)
         else:  # packets give the same numbers as one batch, and let the caller see progress
-            angle_deg = _in_packets(est, trial, lambda f: report(0.2 + 0.75 * f))
+            angle_deg = _in_packets(est.step, trial, lambda f: report(0.2 + 0.75 * f))
         health = est.health
-        if cal.source == "motion":
+        if cal.source == "motion":  # a calibration from the motion passed in
             from kneetrack.fusion.motion_calibration import finalize_motion_angle
 
-            angle_deg, more = finalize_motion_angle(trial, angle_deg, cal)
-            warnings += more
+            angle_deg, _ = finalize_motion_angle(trial, angle_deg, cal)
     warnings += _gap_warnings(trial)
     report(1.0)
     return KneeAngleResult(trial.t_s, angle_deg, method, cal, health, warnings)
 
 
-def _in_packets(est: Any, rec: Recording, report: Callable[[float], None], n_packets: int = 20) -> np.ndarray:
-    step = max(10_000, -(-len(rec) // n_packets))
+def _fusion_calibrated_from_motion(trial: Recording, fusion_params: Any,
+                                   report: Callable[[float], None], in_packets: bool = False,
+                                   ) -> tuple[np.ndarray, Calibration, dict[str, Any]]:
+    """Calibration from the motion with one pass of the filters: they run in the sensor frames
+    (where they need no calibration), the calibration uses their verticals, and the angle is
+    the calibrated verticals' (the same as filtering again with the calibration, half the work)."""
+    from kneetrack.fusion import FusionParams, StreamingKneeEstimator
+    from kneetrack.fusion.estimator import SensorVerticals
+    from kneetrack.fusion.motion_calibration import (block_average, calibrate_from_motion,
+                                                     finalize_motion_angle, standing_bias)
+
+    fp = FusionParams(**fusion_params) if isinstance(fusion_params, dict) else fusion_params or FusionParams()
+    coarse = block_average(trial)
+    _, bias1, bias2 = standing_bias(coarse)
+    filters = SensorVerticals(trial.sampling_rate_hz, fp, bias1, bias2)
+    parts = _in_packets(filters.step, trial, lambda f: report(0.75 * f), n_packets=20 if in_packets else 1)
+    g1, g2 = (parts if isinstance(parts, tuple) else
+              (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])))
+    k = max(1, int(round(trial.sampling_rate_hz / coarse.sampling_rate_hz)))
+    at_blocks = (filters.thigh.to_sensor(g1[k // 2::k][: len(coarse)]),
+                 filters.shank.to_sensor(g2[k // 2::k][: len(coarse)]))  # the block centres
+    cal = calibrate_from_motion(trial, verticals=at_blocks, coarse=coarse)
+    report(0.9)
+    est = StreamingKneeEstimator(cal, trial.sampling_rate_hz, fp, filters=filters)
+    angle_deg = est.angles(g1, g2, trial.thigh_acc_m_s2, trial.shank_acc_m_s2)
+    angle_deg, _ = finalize_motion_angle(trial, angle_deg, cal)
+    return angle_deg, cal, est.health
+
+
+def _in_packets(step: Callable[..., Any], rec: Recording, report: Callable[[float], None], n_packets: int = 20):
+    """``step`` over the recording in about ``n_packets`` packets, reporting progress. One packet
+    (no progress wanted, or a short recording): its result as it is; else the list of results,
+    or their concatenation when they are arrays."""
+    size = max(10_000, -(-len(rec) // n_packets))
+    arrays = (rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s)
+    if size >= len(rec):
+        out = step(*arrays)
+        report(1.0)
+        return out
     out = []
-    for start in range(0, len(rec), step):
-        sl = slice(start, start + step)
-        out.append(est.step(rec.thigh_acc_m_s2[sl], rec.thigh_gyr_rad_s[sl], rec.shank_acc_m_s2[sl],
-                            rec.shank_gyr_rad_s[sl]))
-        report(min(1.0, (start + step) / len(rec)))
-    return np.concatenate(out)
+    for start in range(0, len(rec), size):
+        out.append(step(*(a[start:start + size] for a in arrays)))
+        report(min(1.0, (start + size) / len(rec)))
+    return np.concatenate(out) if isinstance(out[0], np.ndarray) else out
 
 
 def _gap_warnings(rec: Recording, factor: float = 5.0) -> list[str]:

@@ -36,50 +36,131 @@ class FusionParams:
     parallel_min_samples: int = 200_000  # packets this long run thigh and shank on two cores
 
 
-class _SegmentInclination:
-    """One segment: VQF 6-D on the sensor data rotated into the segment frame.
+class SegmentVertical:
+    """One segment: VQF 6-D on the sensor's samples turned into a levelled frame; the world
+    vertical in that frame.
 
-    The data are pre-rotated by ``R_pre @ R_seg_sensor`` where R_pre levels the first
-    accelerometer sample, so VQF starts close to the truth and needs no long convergence.
-    Returns the world vertical in segment coordinates, (n, 3).
+    The levelled frame is the sensor frame turned by ``R_level`` (the smallest rotation that
+    takes the first accelerometer sample to +Z), so the filter starts at its true inclination
+    and needs no convergence time, whatever the mounting. It does not depend on the
+    calibration, which is applied to the output (``StreamingKneeEstimator``): the filters can
+    run before the calibration is known, and calibration from the motion reuses their verticals.
+    (Turning the input matters: VQF clips its bias estimate per axis, at 2 deg/s, so it is not
+    quite rotation-equivariant, and in a levelled frame its bias estimate behaves as designed;
+    in the raw frame of a sensor whose x axis points along the leg it was seen to run away.)
     """
 
-    def __init__(self, R_seg_sensor: np.ndarray, sampling_rate_hz: float, params: FusionParams,
-                 gyr_bias_rad_s: np.ndarray | None = None):
-        self.R_seg_sensor = np.asarray(R_seg_sensor, float)
+    def __init__(self, sampling_rate_hz: float, params: FusionParams, gyr_bias_rad_s: np.ndarray | None = None):
         self.vqf = VQF(1.0 / sampling_rate_hz, tauAcc=params.tau_acc_s, magDistRejectionEnabled=False)
-        self.R_pre: np.ndarray | None = None
+        self.R_level: np.ndarray | None = None  # sensor -> levelled frame, fixed by the first sample
         self.gyr_bias_rad_s = None if gyr_bias_rad_s is None else np.asarray(gyr_bias_rad_s, float)
         self.bias_sigma_deg_s = params.initial_bias_sigma_deg_s
 
     def step(self, acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray) -> np.ndarray:
-        if self.R_pre is None:
-            self.R_pre = rotation_aligning(self.R_seg_sensor @ acc_m_s2[0], Z_UP)
-            self.R_in_sensor = self.R_pre @ self.R_seg_sensor  # sensor -> VQF input frame
-            if self.gyr_bias_rad_s is not None:  # known from the still-standing calibration
-                b_in = self.R_in_sensor @ self.gyr_bias_rad_s
-                self.vqf.setBiasEstimate(np.ascontiguousarray(b_in), self.bias_sigma_deg_s)
-        R_in = self.R_pre
-        out = self.vqf.updateBatch(
-            _rotate_rows(self.R_in_sensor, gyr_rad_s), _rotate_rows(self.R_in_sensor, acc_m_s2)
-        )
-        q = out["quat6D"]  # input frame -> earth
+        """The world vertical in the levelled frame for each sample, (n, 3)."""
+        if self.R_level is None:
+            self.R_level = rotation_aligning(acc_m_s2[0], Z_UP)
+            if self.gyr_bias_rad_s is not None:  # known from a standing period
+                self.vqf.setBiasEstimate(np.ascontiguousarray(self.R_level @ self.gyr_bias_rad_s),
+                                         self.bias_sigma_deg_s)
+        R = self.R_level
+        q = self.vqf.updateBatch(_rotate_rows(R, gyr_rad_s), _rotate_rows(R, acc_m_s2))["quat6D"]  # -> earth
         w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-        # vertical in input-frame coordinates = third row of R(q)
-        g_in = np.empty((len(q), 3))
-        g_in[:, 0] = 2 * (x * z - w * y)
-        g_in[:, 1] = 2 * (y * z + w * x)
-        g_in[:, 2] = 1 - 2 * (x * x + y * y)
-        return _rotate_rows(R_in.T, g_in)  # back to segment coordinates (R_pre^T g)
+        g = np.empty((len(q), 3))  # the vertical in input coordinates = third row of R(q)
+        np.multiply(x, z, out=g[:, 0])
+        g[:, 0] -= w * y
+        g[:, 0] *= 2.0
+        np.multiply(y, z, out=g[:, 1])
+        g[:, 1] += w * x
+        g[:, 1] *= 2.0
+        np.multiply(x, x, out=g[:, 2])
+        g[:, 2] += y * y
+        g[:, 2] *= -2.0
+        g[:, 2] += 1.0
+        return g
+
+    def to_sensor(self, g_levelled: np.ndarray) -> np.ndarray:
+        """Verticals from ``step`` in sensor coordinates."""
+        return np.asarray(g_levelled) @ self.R_level
+
+    def segment_rows(self, R_seg_sensor: np.ndarray) -> np.ndarray:
+        """The sensor -> segment rotation expressed on the levelled frame's vectors."""
+        return np.asarray(R_seg_sensor) @ self.R_level.T
 
     def get_state(self) -> dict[str, Any]:
-        return {"vqf": copy.deepcopy(self.vqf.state), "R_pre": None if self.R_pre is None else self.R_pre.copy()}
+        return {"vqf": copy.deepcopy(self.vqf.state), "R_level": None if self.R_level is None else self.R_level.copy()}
 
     def set_state(self, state: dict[str, Any]) -> None:
         self.vqf.state = copy.deepcopy(state["vqf"])
-        self.R_pre = None if state["R_pre"] is None else np.array(state["R_pre"], float)
-        if self.R_pre is not None:
-            self.R_in_sensor = self.R_pre @ self.R_seg_sensor
+        self.R_level = None if state["R_level"] is None else np.array(state["R_level"], float)
+
+
+def _rotate_rows(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(R @ v_i) for each row v_i, element-wise (no BLAS), so any packet split of the
+    data gives bit-identical results. Returns a C-contiguous (n, 3) array."""
+    out = np.empty((len(v), 3))
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    for i in range(3):
+        np.multiply(x, R[i, 0], out=out[:, i])
+        out[:, i] += y * R[i, 1]
+        out[:, i] += z * R[i, 2]
+    return out
+
+
+class SensorVerticals:
+    """The two segments' filters; long packets run thigh and shank on two cores."""
+
+    def __init__(self, sampling_rate_hz: float, params: FusionParams, gyr_bias_thigh_rad_s: np.ndarray | None = None,
+                 gyr_bias_shank_rad_s: np.ndarray | None = None):
+        self.params = params
+        self.thigh = SegmentVertical(sampling_rate_hz, params, gyr_bias_thigh_rad_s)
+        self.shank = SegmentVertical(sampling_rate_hz, params, gyr_bias_shank_rad_s)
+
+    def step(self, ta: np.ndarray, tg: np.ndarray, sa: np.ndarray, sg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if len(ta) >= self.params.parallel_min_samples and _can_fork():
+            return self._in_parallel(ta, tg, sa, sg)
+        return self.thigh.step(ta, tg), self.shank.step(sa, sg)
+
+    def _in_parallel(self, ta, tg, sa, sg) -> tuple[np.ndarray, np.ndarray]:
+        """The shank filter in a forked child while the thigh runs here (VQF holds the GIL, so
+        threads would not overlap). Same arithmetic as the serial path, so the same numbers. The
+        child writes the verticals into shared memory and hands back the shank filter's state
+        through a pipe, so streaming can continue afterwards."""
+        import mmap
+        import pickle
+
+        shared = mmap.mmap(-1, max(1, len(sa)) * 3 * 8)
+        g2 = np.frombuffer(shared, dtype=np.float64, count=len(sa) * 3).reshape(-1, 3)
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # child: compute, send, leave without running any parent cleanup
+            try:
+                g2[:] = self.shank.step(sa, sg)
+                payload = pickle.dumps(self.shank.get_state(), protocol=5)
+                with os.fdopen(w, "wb") as fh:
+                    fh.write(payload)
+            finally:
+                os._exit(0)
+        os.close(w)
+        try:
+            g1 = self.thigh.step(ta, tg)
+            with os.fdopen(r, "rb") as fh:
+                payload = fh.read()
+        finally:
+            os.waitpid(pid, 0)
+        try:
+            state = pickle.loads(payload)
+        except Exception:  # the child failed: the shank filter here is untouched, run it here
+            return g1, self.shank.step(sa, sg)
+        self.shank.set_state(state)
+        return g1, g2
+
+    def get_state(self) -> dict[str, Any]:
+        return {"thigh": self.thigh.get_state(), "shank": self.shank.get_state()}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        self.thigh.set_state(state["thigh"])
+        self.shank.set_state(state["shank"])
 
 
 def _can_fork() -> bool:
@@ -90,14 +171,22 @@ def _can_fork() -> bool:
     return hasattr(os, "fork") and sys.platform.startswith("linux") and threading.active_count() == 1
 
 
-def _rotate_rows(R: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(R @ v_i) for each row v_i, element-wise (no BLAS), so any packet split of the
-    data gives bit-identical results. Returns a C-contiguous (n, 3) array."""
-    out = np.empty((len(v), 3))
-    x, y, z = v[:, 0], v[:, 1], v[:, 2]
-    for i in range(3):
-        out[:, i] = x * R[i, 0] + y * R[i, 1] + z * R[i, 2]
-    return out
+def _row_dot(g: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """g_i . r for each row g_i, element-wise (no BLAS), so any packet split of the data
+    gives bit-identical results."""
+    return g[:, 0] * r[0] + g[:, 1] * r[1] + g[:, 2] * r[2]
+
+
+def flexion_from_sensor_verticals(g_thigh_sensor: np.ndarray, g_shank_sensor: np.ndarray, R_thigh: np.ndarray,
+                                  R_shank: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hinge knee angle (rad) and the verticals' squared length off the flexion axis (for the
+    health flag) from the verticals in each sensor's frame and the rotations from those frames
+    to the segment frames (row 0 = flexion axis): only the segment y and z components are needed."""
+    y1, z1 = _row_dot(g_thigh_sensor, R_thigh[1]), _row_dot(g_thigh_sensor, R_thigh[2])
+    y2, z2 = _row_dot(g_shank_sensor, R_shank[1]), _row_dot(g_shank_sensor, R_shank[2])
+    eta = np.arctan2(y1 * z2 - z1 * y2, z1 * z2 + y1 * y2)
+    tilt_sq = np.minimum(y1 * y1 + z1 * z1, y2 * y2 + z2 * z2)
+    return eta, tilt_sq
 
 
 def flexion_from_verticals(g_thigh: np.ndarray, g_shank: np.ndarray) -> np.ndarray:
@@ -114,16 +203,15 @@ def flexion_from_verticals(g_thigh: np.ndarray, g_shank: np.ndarray) -> np.ndarr
 class StreamingKneeEstimator:
     """Causal knee flexion from thigh and shank samples, packet by packet."""
 
-    def __init__(self, calibration: Calibration, sampling_rate_hz: float, params: FusionParams | dict | None = None):
+    def __init__(self, calibration: Calibration, sampling_rate_hz: float, params: FusionParams | dict | None = None,
+                 filters: SensorVerticals | None = None):
         if isinstance(params, dict):
             params = FusionParams(**params)
         self.params = params or FusionParams()
         self.calibration = calibration
         self.sampling_rate_hz = float(sampling_rate_hz)
-        self._thigh = _SegmentInclination(calibration.R_jcs_thigh, sampling_rate_hz, self.params,
-                                          calibration.gyr_bias_thigh_rad_s)
-        self._shank = _SegmentInclination(calibration.R_jcs_shank, sampling_rate_hz, self.params,
-                                          calibration.gyr_bias_shank_rad_s)
+        self.filters = filters or SensorVerticals(sampling_rate_hz, self.params, calibration.gyr_bias_thigh_rad_s,
+                                                  calibration.gyr_bias_shank_rad_s)
         self._n = 0
         self._counts = {"acc_rejected": 0, "axis_ill_defined": 0}
         self.last_flags: dict[str, np.ndarray] = {}
@@ -133,55 +221,28 @@ class StreamingKneeEstimator:
         """Knee flexion (deg) for each sample of the packet, (n,)."""
         ta, tg, sa, sg = (np.asarray(v, dtype=np.float64).reshape(-1, 3) for v in
                           (thigh_acc_m_s2, thigh_gyr_rad_s, shank_acc_m_s2, shank_gyr_rad_s))
-        n = len(ta)
-        if n == 0:
+        if len(ta) == 0:
             return np.empty(0)
-        if n >= self.params.parallel_min_samples and _can_fork():
-            g1, g2 = self._both_segments_in_parallel(ta, tg, sa, sg)
-        else:
-            g1 = self._thigh.step(ta, tg)
-            g2 = self._shank.step(sa, sg)
-        angle_deg = np.degrees(flexion_from_verticals(g1, g2))
-        self._update_flags(ta, sa, g1, g2)
-        self._n += n
-        return angle_deg
+        g1, g2 = self.filters.step(ta, tg, sa, sg)
+        return self.angles(g1, g2, ta, sa)
 
-    def _both_segments_in_parallel(self, ta, tg, sa, sg) -> tuple[np.ndarray, np.ndarray]:
-        """The shank filter in a forked child while the thigh runs here (VQF holds the GIL, so
-        threads would not overlap). Same arithmetic as the serial path, so the same numbers; the
-        child also hands back the shank filter's state, so streaming can continue afterwards."""
-        import pickle
+    def angles(self, g_thigh_sensor: np.ndarray, g_shank_sensor: np.ndarray, thigh_acc_m_s2: np.ndarray,
+               shank_acc_m_s2: np.ndarray) -> np.ndarray:
+        """Knee flexion (deg) from the verticals ``self.filters`` gave for these samples (in their
+        levelled frames; the filters may have run before the calibration was known, e.g. to
+        calibrate from the motion)."""
+        cal, f = self.calibration, self.filters
+        eta, tilt_sq = flexion_from_sensor_verticals(g_thigh_sensor, g_shank_sensor, f.thigh.segment_rows(cal.R_jcs_thigh),
+                                                     f.shank.segment_rows(cal.R_jcs_shank))
+        self._update_flags(thigh_acc_m_s2, shank_acc_m_s2, tilt_sq)
+        self._n += len(eta)
+        return np.degrees(eta, out=eta)
 
-        r, w = os.pipe()
-        pid = os.fork()
-        if pid == 0:  # child: compute, send, leave without running any parent cleanup
-            try:
-                g2 = self._shank.step(sa, sg)
-                payload = pickle.dumps((g2, self._shank.get_state()), protocol=5)
-                with os.fdopen(w, "wb") as fh:
-                    fh.write(payload)
-            finally:
-                os._exit(0)
-        os.close(w)
-        try:
-            g1 = self._thigh.step(ta, tg)
-            with os.fdopen(r, "rb") as fh:
-                payload = fh.read()
-        finally:
-            os.waitpid(pid, 0)
-        try:
-            g2, state = pickle.loads(payload)
-        except Exception:  # the child failed: the shank filter here is untouched, run it here
-            return g1, self._shank.step(sa, sg)
-        self._shank.set_state(state)
-        return g1, g2
-
-    def _update_flags(self, ta: np.ndarray, sa: np.ndarray, g1: np.ndarray, g2: np.ndarray) -> None:
+    def _update_flags(self, ta: np.ndarray, sa: np.ndarray, tilt_sq: np.ndarray) -> None:
         p = self.params
-        n1, n2 = np.linalg.norm(ta, axis=1), np.linalg.norm(sa, axis=1)
-        rejected = (np.maximum(n1, n2) > p.impact_threshold_m_s2) | (np.minimum(n1, n2) < p.free_fall_threshold_m_s2)
-        tilt = np.minimum(np.hypot(g1[:, 1], g1[:, 2]), np.hypot(g2[:, 1], g2[:, 2]))
-        ill = tilt < p.min_axis_tilt_sin
+        n1, n2 = np.einsum("ij,ij->i", ta, ta), np.einsum("ij,ij->i", sa, sa)  # squared norms
+        rejected = (np.maximum(n1, n2) > p.impact_threshold_m_s2**2) | (np.minimum(n1, n2) < p.free_fall_threshold_m_s2**2)
+        ill = tilt_sq < p.min_axis_tilt_sin**2
         idx = self._n + np.arange(len(ta))
         converging = idx < p.converging_s * self.sampling_rate_hz
         self._counts["acc_rejected"] += int(rejected.sum())
@@ -204,16 +265,14 @@ class StreamingKneeEstimator:
     def get_state(self) -> dict[str, Any]:
         """A copy of everything needed to resume (e.g. after a server restart)."""
         return {
-            "thigh": self._thigh.get_state(),
-            "shank": self._shank.get_state(),
+            "filters": self.filters.get_state(),
             "n": self._n,
             "counts": dict(self._counts),
             "params": asdict(self.params),
         }
 
     def set_state(self, state: dict[str, Any]) -> None:
-        self._thigh.set_state(state["thigh"])
-        self._shank.set_state(state["shank"])
+        self.filters.set_state(state["filters"])
         self._n = int(state["n"])
         self._counts = dict(state["counts"])
 

@@ -25,7 +25,9 @@ from kneetrack.rotations import unit
 
 _MAX_FIT_SAMPLES = 4000
 _SIGN_MARGIN_DECISIVE = 0.3  # relative residual difference above which the acceleration test decides
-_PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above which a motion is planar
+_PLANAR_MOTION = 0.97
+_HINGE_REL_NONE = 0.85  # hinge-fit residual / thigh rate RMS at which the fit says nothing (confidence 0)
+_SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain  # share of both gyros' energy on the flexion axis above which a motion is planar
 
 
 def planarity(w: np.ndarray, j: np.ndarray) -> float:
@@ -33,21 +35,24 @@ def planarity(w: np.ndarray, j: np.ndarray) -> float:
     return float(np.sum((w @ j) ** 2) / max(np.sum(w * w), 1e-12))
 
 
-def _levenberg_marquardt(residual, x0: np.ndarray, iterations: int = 40, tol: float = 1e-8):
-    """Minimise sum(residual(x)^2) (a few parameters; forward-difference Jacobian).
-    Returns (x, residual vector). Small and dependency-free: scipy's import alone costs
+def _levenberg_marquardt(residual, x0: np.ndarray, iterations: int = 40, tol: float = 1e-8, jacobian=None):
+    """Minimise sum(residual(x)^2) (a few parameters; ``jacobian(x)`` or a forward-difference
+    one). Returns (x, residual vector). Small and dependency-free: scipy's import alone costs
     more than this fit."""
     x = np.asarray(x0, float).copy()
     r = residual(x)
     cost = float(r @ r)
     lam = 1e-3
     for _ in range(iterations):
-        h = 1e-6
-        J = np.empty((len(r), len(x)))
-        for k in range(len(x)):
-            dx = np.zeros_like(x)
-            dx[k] = h
-            J[:, k] = (residual(x + dx) - r) / h
+        if jacobian is not None:
+            J = jacobian(x)
+        else:
+            h = 1e-6
+            J = np.empty((len(r), len(x)))
+            for k in range(len(x)):
+                dx = np.zeros_like(x)
+                dx[k] = h
+                J[:, k] = (residual(x + dx) - r) / h
         g = J.T @ r
         A = J.T @ J
         improved = False
@@ -88,9 +93,49 @@ def _sph(p: np.ndarray) -> np.ndarray:
     return np.array([np.cos(p[0]) * np.cos(p[1]), np.cos(p[0]) * np.sin(p[1]), np.sin(p[0])])
 
 
+def _sph_derivatives(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """d_sph/d(elevation), d_sph/d(azimuth)."""
+    ce, se, ca, sa = np.cos(p[0]), np.sin(p[0]), np.cos(p[1]), np.sin(p[1])
+    return np.array([-se * ca, -se * sa, ce]), np.array([-ce * sa, ce * ca, 0.0])
+
+
 def _to_sph(j: np.ndarray) -> np.ndarray:
     j = unit(j)
     return np.array([np.arcsin(np.clip(j[2], -1, 1)), np.arctan2(j[1], j[0])])
+
+
+def hinge_problem(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None, g2: np.ndarray | None,
+                  vertical_weight_rad_s: float, horizontal_weight_rad_s: float):
+    """Residual and Jacobian functions of the axis fit (parameters: elevation and azimuth of
+    j1, then of j2; see ``fit_hinge_axes``)."""
+    n1, n2 = np.einsum("ij,ij->i", w1, w1), np.einsum("ij,ij->i", w2, w2)
+
+    def residual(p: np.ndarray) -> np.ndarray:
+        j1, j2 = _sph(p[:2]), _sph(p[2:])
+        # |w x j| = sqrt(|w|^2 - (w.j)^2) for a unit j
+        e = np.sqrt(np.maximum(n1 - (w1 @ j1) ** 2, 0.0)) - np.sqrt(np.maximum(n2 - (w2 @ j2) ** 2, 0.0))
+        if g1 is None:
+            return e
+        return np.concatenate([e, vertical_weight_rad_s * (g1 @ j1 - g2 @ j2),
+                               horizontal_weight_rad_s * (g1 @ j1), horizontal_weight_rad_s * (g2 @ j2)])
+
+    def jacobian(p: np.ndarray) -> np.ndarray:
+        cols = []
+        for w, nn, q, sign in ((w1, n1, p[:2], 1.0), (w2, n2, p[2:], -1.0)):
+            wj = w @ _sph(q)
+            cross = np.maximum(np.sqrt(np.maximum(nn - wj**2, 0.0)), 1e-9)
+            cols += [sign * (-wj * (w @ d) / cross) for d in _sph_derivatives(q)]
+        J = np.stack(cols, axis=1)
+        if g1 is None:
+            return J
+        d1, d2 = _sph_derivatives(p[:2]), _sph_derivatives(p[2:])
+        z = np.zeros(len(g1))
+        vert = np.stack([g1 @ d1[0], g1 @ d1[1], -(g2 @ d2[0]), -(g2 @ d2[1])], axis=1) * vertical_weight_rad_s
+        h1 = np.stack([g1 @ d1[0], g1 @ d1[1], z, z], axis=1) * horizontal_weight_rad_s
+        h2 = np.stack([z, z, g2 @ d2[0], g2 @ d2[1]], axis=1) * horizontal_weight_rad_s
+        return np.concatenate([J, vert, h1, h2])
+
+    return residual, jacobian
 
 
 def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None, g2: np.ndarray | None = None,
@@ -106,26 +151,22 @@ def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None,
     medio-lateral, horizontal in upright postures. On the real gait recordings the pure
     hinge cost prefers axes tilted 20-40 deg (soft tissue, non-hinge knee motion, turns).
     """
-    def residual(p: np.ndarray) -> np.ndarray:
-        j1, j2 = _sph(p[:2]), _sph(p[2:])
-        e = np.linalg.norm(np.cross(w1, j1), axis=1) - np.linalg.norm(np.cross(w2, j2), axis=1)
-        if g1 is None:
-            return e
-        return np.concatenate([e, vertical_weight_rad_s * (g1 @ j1 - g2 @ j2),
-                               horizontal_weight_rad_s * (g1 @ j1), horizontal_weight_rad_s * (g2 @ j2)])
+    residual, jacobian = hinge_problem(w1, w2, g1, g2, vertical_weight_rad_s, horizontal_weight_rad_s)
 
     def principal(w: np.ndarray) -> np.ndarray:
         return np.linalg.eigh(w.T @ w)[1][:, -1]
 
     def fit_from(j1: np.ndarray, j2: np.ndarray):
-        runs = [_levenberg_marquardt(residual, np.concatenate([_to_sph(j1), _to_sph(s2 * j2)])) for s2 in (1.0, -1.0)]
+        runs = [_levenberg_marquardt(residual, np.concatenate([_to_sph(j1), _to_sph(s2 * j2)]), jacobian=jacobian)
+                for s2 in (1.0, -1.0)]
         return min(runs, key=lambda xr: float(xr[1] @ xr[1]))
 
     best = fit_from(principal(w1), principal(w2))
-    rng = np.random.default_rng(0)
+    rng = None
     for _ in range(2):  # extra starts only when the principal-axis start fits poorly
         if np.sqrt(np.mean(best[1][: len(w1)] ** 2)) < 0.1 * np.sqrt(np.mean(np.sum(w1**2, axis=1))):
             break
+        rng = rng or np.random.default_rng(0)
         cand = fit_from(unit(principal(w1) + 0.3 * rng.standard_normal(3)),
                         unit(principal(w2) + 0.3 * rng.standard_normal(3)))
         if cand[1] @ cand[1] < best[1] @ best[1]:
@@ -135,15 +176,23 @@ def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None,
     return _sph(best[0][:2]), _sph(best[0][2:]), rms
 
 
-def _verticals(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
-    """Per-sample world vertical in each sensor frame (VQF 6-D, identity mounting)."""
-    from kneetrack.fusion.estimator import _SegmentInclination, FusionParams
+def _verticals(rec: Recording, bias1: np.ndarray | None = None,
+               bias2: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Per-sample world vertical in each sensor frame (VQF 6-D)."""
+    from kneetrack.fusion.estimator import FusionParams, SensorVerticals
 
-    out = []
-    for seg in ("thigh", "shank"):
-        inc = _SegmentInclination(np.eye(3), rec.sampling_rate_hz, FusionParams())
-        out.append(inc.step(rec.acc(seg), rec.gyr(seg)))
-    return out[0], out[1]
+    f = SensorVerticals(rec.sampling_rate_hz, FusionParams(), bias1, bias2)
+    g1, g2 = f.step(rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s)
+    return f.thigh.to_sensor(g1), f.shank.to_sensor(g2)
+
+
+def standing_bias(coarse: Recording) -> tuple[tuple[float, float] | None, np.ndarray | None, np.ndarray | None]:
+    """The first standing period and the two gyros' mean (their bias) over it."""
+    standing = find_standing(coarse)
+    if standing is None:
+        return None, None, None
+    m = (coarse.t_s >= standing[0]) & (coarse.t_s <= standing[1])
+    return standing, coarse.thigh_gyr_rad_s[m].mean(0), coarse.shank_gyr_rad_s[m].mean(0)
 
 
 def _common_frame(g: np.ndarray, j: np.ndarray) -> np.ndarray:
@@ -200,21 +249,27 @@ def block_average(rec: Recording, target_hz: float = 100.0) -> Recording:
         return rec
     n = (len(rec) // k) * k
 
+    starts = np.arange(0, n, k)
+
     def avg(x: np.ndarray) -> np.ndarray:
-        out = x[0:n:k].copy()  # strided sums: cheaper than reshape(...).mean(axis=1)
-        for i in range(1, k):
-            out += x[i:n:k]
-        return out / k
+        return np.add.reduceat(x[:n], starts, axis=0) / k
 
     return Recording(avg(rec.t_s), avg(rec.thigh_acc_m_s2), avg(rec.thigh_gyr_rad_s), avg(rec.shank_acc_m_s2),
                      avg(rec.shank_gyr_rad_s), side=rec.side, meta=rec.meta, check_units=False)
 
 
-def calibrate_from_motion(rec: Recording) -> Calibration:
-    """A Calibration (source "motion") estimated from the trial itself."""
+def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarray] | None = None,
+                          coarse: Recording | None = None) -> Calibration:
+    """A Calibration (source "motion") estimated from the trial itself.
+
+    ``coarse``: ``block_average(rec)``, if already computed; ``verticals``: the world vertical in
+    each sensor frame at the samples of ``coarse`` (e.g. the full-rate filters' at the block
+    centres), if already computed.
+    """
     full = rec
-    rec = block_average(rec)
+    rec = coarse if coarse is not None else block_average(rec)
     k = max(1, int(round(full.sampling_rate_hz / rec.sampling_rate_hz)))
+    standing, bias1, bias2 = standing_bias(rec)
     w1, w2 = rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s
     moving = (np.linalg.norm(w1, axis=1) + np.linalg.norm(w2, axis=1)) > 0.5
     if moving.sum() < max(200, 2.0 * rec.sampling_rate_hz):
@@ -226,27 +281,24 @@ def calibrate_from_motion(rec: Recording) -> Calibration:
     idx = np.flatnonzero(moving)
     if len(idx) > _MAX_FIT_SAMPLES:
         idx = idx[np.linspace(0, len(idx) - 1, _MAX_FIT_SAMPLES).astype(int)]
-    g1, g2 = _verticals(rec)
+    g1, g2 = _verticals(rec, bias1, bias2) if verticals is None else verticals
     j1, j2, rms = fit_hinge_axes(w1[idx], w2[idx], unit(g1[idx]), unit(g2[idx]))
     # the sign test needs the accelerations at full rate (block means smooth the impacts away)
     sel = idx[:: max(1, len(idx) // 5000)]
     res_pos, res_neg = axis_sign_residuals(full, j1, j2, g1[sel], g2[sel], sel * k + k // 2)
-    standing = find_standing(rec)
     warnings: list[str] = []
-    bias1 = bias2 = None
     if standing is not None:
         m = (rec.t_s >= standing[0]) & (rec.t_s <= standing[1])
         v1, v2 = rec.thigh_acc_m_s2[m].mean(0), rec.shank_acc_m_s2[m].mean(0)
-        bias1, bias2 = rec.thigh_gyr_rad_s[m].mean(0), rec.shank_gyr_rad_s[m].mean(0)
     else:
         v1, v2 = g1.mean(0), g2.mean(0)
         warnings.append("no standing period found: the angle's zero was set to its 1st percentile "
                         "(record 1-2 s of quiet standing at the start for an absolute zero).")
-    from kneetrack.fusion.estimator import flexion_from_verticals
+    from kneetrack.fusion.estimator import flexion_from_sensor_verticals
 
     R1 = _segment_rotation(j1, v1)
     candidates = {s: _segment_rotation(s * j2, v2) for s in (1.0, -1.0)}
-    etas = {s: np.degrees(flexion_from_verticals(g1 @ R1.T, g2 @ R2.T)) for s, R2 in candidates.items()}
+    etas = {s: np.degrees(flexion_from_sensor_verticals(g1, g2, R1, R2)[0]) for s, R2 in candidates.items()}
     rom = {s: float(np.percentile(e, 99) - np.percentile(e, 1)) for s, e in etas.items()}
     planar = min(planarity(w1[idx], j1), planarity(w2[idx], j2))
     acc_margin = abs(res_pos - res_neg) / max(res_pos, res_neg, 1e-9)
@@ -268,7 +320,11 @@ def calibrate_from_motion(rec: Recording) -> Calibration:
         R2 = np.diag([-1.0, -1.0, 1.0]) @ R2
     w_rms = float(np.sqrt(np.mean(np.sum(w1[idx] ** 2, 1))))
     rel = rms / max(w_rms, 1e-9)
-    confidence = float(np.clip(1.0 - 2.0 * rel, 0.0, 1.0) * np.clip(sign_margin * 2.0, 0.0, 1.0))
+    # Scales set on real recordings (docs/method.md): a walk with both sensors on one leg fits the
+    # hinge to rel 0.55 with a sign margin 0.2-0.35; a thigh paired with the other leg's shank
+    # gives rel 0.73-0.76 and margin 0.04-0.05; two sensors on one shank rel 0.19, margin 0.84.
+    confidence = float(np.clip((_HINGE_REL_NONE - rel) / 0.5, 0.0, 1.0)
+                       * np.clip(sign_margin / _SIGN_MARGIN_FULL, 0.0, 1.0))
     if sign_rule != "knee-centre acceleration":
         confidence = min(confidence, 0.6)  # rests on the feet being on the ground
     if confidence < 0.3:

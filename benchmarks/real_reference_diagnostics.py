@@ -1,0 +1,111 @@
+"""Why the real walk (gaittoolbox S02) stays above 3 deg: what the gyroscopes allow at best.
+
+    python benchmarks/real_reference_diagnostics.py [--shared ../shared]
+
+Three checks, none of which uses our estimator:
+1. Gyro scale and clock: the subject turns round once (walk straight and back). The heading
+   change of every sensor from gyro integration (VQF 6-D) between the standing periods
+   before and after must be ~180 deg; the Xsens on-board (magnetometer-aided) orientation
+   gives the heading change independently.
+2. The amplitude the reference implies: the reference is regressed on the running integrals
+   of all six gyro components plus an offset and a linear drift. For a rigid hinge the two
+   coefficient vectors are the flexion axes, of unit length; a norm below 1 means the
+   reference moves less than the sensors turn.
+3. The best any rigid-hinge gyro estimate can do: unit flexion axes fitted *to the
+   reference* (the integrated relative rate about them, with offset and drift fitted too),
+   scored like the accuracy benchmark (the paper's offset at the minima). An estimator that
+   does not know the reference cannot expect to beat this floor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import least_squares
+from vqf import VQF
+
+from kneetrack.evaluation import offset_by_minima
+from kneetrack.io.loaders import read_recording
+
+PAIRS = (("right", "00B40C3C", "00B40C35", "mid-shank"), ("right", "00B40C3C", "00B40C47", "near ankle"),
+         ("left", "00B40C45", "00B40BA5", "mid-shank"), ("left", "00B40C45", "00B40C44", "near ankle"))
+SENSORS = ("00B40C3C", "00B40C47", "00B40C35", "00B40C45", "00B40C44", "00B40BA5")
+FIRST_REF_ROW = 1119  # raw row of the reference's first sample (data README)
+LAG = 2  # samples the IMUs trail the reference (data README)
+
+
+def _axis_in_world(q: np.ndarray, axis: int) -> np.ndarray:
+    w, x, y, z = q.T
+    R = np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                  np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                  np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
+    return R[:, :, axis]
+
+
+def heading_change_deg(q: np.ndarray) -> float:
+    """Turn of the sensor's z axis (horizontal while standing: x is along the segment) about
+    the vertical, first 10 s of standing to the last 1 s."""
+    v = _axis_in_world(q, 2)
+    az = np.degrees(np.unwrap(np.arctan2(v[:, 1], v[:, 0])))
+    return float(az[-100:].mean() - az[:1000].mean())
+
+
+def _sph(a: float, b: float) -> np.ndarray:
+    return np.array([np.cos(a) * np.cos(b), np.cos(a) * np.sin(b), np.sin(a)])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--shared", default=str(Path(__file__).resolve().parents[2] / "shared"))
+    d = Path(ap.parse_args().shared) / "data" / "real" / "gaittoolbox-S02-walk"
+    if not d.is_dir():
+        sys.exit(f"{d} not found: this benchmark needs the (non-redistributable) validation data.")
+    ref = pd.read_csv(d / "reference.csv")
+
+    print("1. Heading change over the walk (one turn), deg: gyro (VQF 6-D) vs Xsens on-board 9-D\n")
+    print("| sensor | gyro | on-board |\n|---|---|---|")
+    for sid in SENSORS:
+        df = pd.read_csv(d / f"S02-Trial-Walk-1-000_{sid}.txt", comment="/")
+        gyr = np.ascontiguousarray(df[["Gyr_X", "Gyr_Y", "Gyr_Z"]].to_numpy())
+        acc = np.ascontiguousarray(df[["Acc_X", "Acc_Y", "Acc_Z"]].to_numpy())
+        q6 = VQF(0.01).updateBatch(np.ascontiguousarray(gyr - gyr[:1000].mean(0)), acc)["quat6D"]
+        q9 = df[["Quat_q0", "Quat_q1", "Quat_q2", "Quat_q3"]].to_numpy()
+        print(f"| {sid} | {heading_change_deg(q6):.1f} | {heading_change_deg(q9):.1f} |")
+
+    print("\n2.-3. Per pair: coefficient norms of the free regression (rigid hinge: 1), and the floor of a\n"
+          "rigid-hinge gyro estimate with unit axes fitted to the reference (offset at the minima, deg)\n")
+    print("| leg | shank sensor | thigh coef. norm | shank coef. norm | floor RMSE° | floor with a free scale° (scale) |")
+    print("|---|---|---|---|---|---|")
+    for side, th, sh, where in PAIRS:
+        rec, _ = read_recording(thigh=str(d / f"S02-Trial-Walk-1-000_{th}.txt"),
+                                shank=str(d / f"S02-Trial-Walk-1-000_{sh}.txt"), side=side)
+        r = ref[f"knee_flexion_{side}_deg"].to_numpy()
+        n, i0, dt = len(r), FIRST_REF_ROW + LAG, 1.0 / rec.sampling_rate_hz
+        I1 = np.degrees(np.cumsum(rec.thigh_gyr_rad_s[i0:i0 + n], 0) * dt)
+        I2 = np.degrees(np.cumsum(rec.shank_gyr_rad_s[i0:i0 + n], 0) * dt)
+        t = np.arange(n) * dt
+        A = np.c_[I1, I2, np.ones(n), t]
+        c = np.linalg.lstsq(A, r, rcond=None)[0]
+        base = np.c_[np.ones(n), t]
+
+        def fitted(p: np.ndarray, scale: float = 1.0) -> np.ndarray:
+            e = scale * (I1 @ _sph(p[0], p[1]) - I2 @ _sph(p[2], p[3]))
+            return e + base @ np.linalg.lstsq(base, r - e, rcond=None)[0]
+
+        rng = np.random.default_rng(0)
+        best = min((least_squares(lambda p: fitted(p) - r, rng.uniform(-np.pi, np.pi, 4)) for _ in range(20)),
+                   key=lambda o: o.cost)
+        free = least_squares(lambda p: fitted(p[:4], p[4]) - r, np.r_[best.x, 1.0])
+        e1, e2 = fitted(best.x), fitted(free.x[:4], free.x[4])
+        rm1 = np.sqrt(np.mean((e1 - offset_by_minima(e1, r, 100.0) - r) ** 2))
+        rm2 = np.sqrt(np.mean((e2 - offset_by_minima(e2, r, 100.0) - r) ** 2))
+        print(f"| {side} | {where} | {np.linalg.norm(c[:3]):.3f} | {np.linalg.norm(c[3:6]):.3f} | {rm1:.2f} | "
+              f"{rm2:.2f} ({free.x[4]:.3f}) |")
+
+
+if __name__ == "__main__":
+    main()
