@@ -189,17 +189,6 @@ def flexion_from_sensor_verticals(g_thigh_sensor: np.ndarray, g_shank_sensor: np
     return eta, tilt_sq
 
 
-def flexion_from_verticals(g_thigh: np.ndarray, g_shank: np.ndarray) -> np.ndarray:
-    """Hinge knee angle (rad) from the world vertical in each segment frame (x = flexion axis).
-
-    alpha = atan2(g_y, g_z) is the angle of the vertical about x; for a hinge about x the
-    shank sees the vertical turned by -flexion, so flexion = alpha_thigh - alpha_shank.
-    """
-    # a1 - a2 in one atan2 of the 2-D cross and dot products of (g_y, g_z), in (-pi, pi]
-    y1, z1, y2, z2 = g_thigh[:, 1], g_thigh[:, 2], g_shank[:, 1], g_shank[:, 2]
-    return np.arctan2(y1 * z2 - z1 * y2, z1 * z2 + y1 * y2)
-
-
 class StreamingKneeEstimator:
     """Causal knee flexion from thigh and shank samples, packet by packet."""
 

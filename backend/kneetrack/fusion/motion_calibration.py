@@ -14,8 +14,6 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from kneetrack.calibration import Calibration
@@ -25,9 +23,9 @@ from kneetrack.rotations import unit
 
 _MAX_FIT_SAMPLES = 4000
 _SIGN_MARGIN_DECISIVE = 0.3  # relative residual difference above which the acceleration test decides
-_PLANAR_MOTION = 0.97
+_PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above which a motion is planar
 _HINGE_REL_NONE = 0.85  # hinge-fit residual / thigh rate RMS at which the fit says nothing (confidence 0)
-_SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain  # share of both gyros' energy on the flexion axis above which a motion is planar
+_SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain
 
 
 def planarity(w: np.ndarray, j: np.ndarray) -> float:
@@ -244,7 +242,7 @@ def _segment_rotation(j: np.ndarray, vertical: np.ndarray) -> np.ndarray:
 def block_average(rec: Recording, target_hz: float = 100.0) -> Recording:
     """The recording averaged over blocks of samples down to about ``target_hz`` (the axis and
     sign estimates need no more; it makes calibrating a 10-minute 1000 Hz trial ~10x cheaper)."""
-    k = int(rec.sampling_rate_hz // target_hz)
+    k = int(rec.sampling_rate_hz / target_hz + 1e-6)  # 999.9999 Hz (from float time stamps) is 1000
     if k <= 1:
         return rec
     n = (len(rec) // k) * k
@@ -252,7 +250,9 @@ def block_average(rec: Recording, target_hz: float = 100.0) -> Recording:
     starts = np.arange(0, n, k)
 
     def avg(x: np.ndarray) -> np.ndarray:
-        return np.add.reduceat(x[:n], starts, axis=0) / k
+        out = np.add.reduceat(x[:n], starts, axis=0)
+        out /= k
+        return out
 
     return Recording(avg(rec.t_s), avg(rec.thigh_acc_m_s2), avg(rec.thigh_gyr_rad_s), avg(rec.shank_acc_m_s2),
                      avg(rec.shank_gyr_rad_s), side=rec.side, meta=rec.meta, check_units=False)
