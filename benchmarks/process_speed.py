@@ -4,8 +4,9 @@ pandas and runs VQF's C++ filter on both segments.
 
     python benchmarks/process_speed.py [--minutes 10] [--repeats 3]
 
-Both are run as fresh processes (interpreter start-up and imports included), alternately,
-and the median wall time of each is reported with their ratio.
+All are run as fresh processes (interpreter start-up and imports included), round by round
+(the three back to back, in a rotating order); the median wall time of each is reported, and
+its ratio to the baseline within each round (median and range over the rounds).
 """
 
 from __future__ import annotations
@@ -60,16 +61,20 @@ def main() -> None:
     for cmd in runs.values():  # warm the OS file cache
         timed(cmd)
     times = {k: [] for k in runs}
-    for _ in range(args.repeats):
-        for k, cmd in runs.items():
-            times[k].append(timed(cmd))
+    base_key = "baseline: pandas read_csv + VQF C++ on both segments"
+    for i in range(args.repeats):  # each round runs all three back to back, in a rotating order
+        keys = list(runs)
+        for k in keys[i % 3:] + keys[: i % 3]:
+            times[k].append(timed(runs[k]))
     med = {k: statistics.median(v) for k, v in times.items()}
-    base = med["baseline: pandas read_csv + VQF C++ on both segments"]
-    print("| run (whole process, median of %d) | wall s | ratio to baseline |" % args.repeats)
-    print("|---|---|---|")
+    # the ratio within each round, so a machine that speeds up or slows down over the minutes
+    # of the benchmark does not bias it; its median, and its range over the rounds
+    ratios = {k: sorted(t / b for t, b in zip(v, times[base_key])) for k, v in times.items()}
+    print("| run (whole process, median of %d) | wall s | ratio to baseline (median of rounds) | range |" % args.repeats)
+    print("|---|---|---|---|")
     for k, v in med.items():
-        print(f"| {k} | {v:.2f} | {v / base:.2f} |")
-
+        r = ratios[k]
+        print(f"| {k} | {v:.2f} | {statistics.median(r):.2f} | {r[0]:.2f}–{r[-1]:.2f} |")
 
 if __name__ == "__main__":
     main()

@@ -83,27 +83,9 @@ def _silence_stdout() -> None:
 _FAST_EXIT_COMMANDS = ("process", "convert", "evaluate", "simulate")
 
 
-def _keep_freed_memory() -> None:
-    """glibc: serve arrays up to 32 MB from the heap and never hand freed heap memory back, so
-    the next arrays reuse it instead of faulting in fresh pages (a 10-minute 1000 Hz file: ~30 %
-    fewer page faults). For the short-lived file commands only; silently nothing elsewhere."""
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL("libc.so.6")
-        libc.mallopt(-3, 32 << 20)  # M_MMAP_THRESHOLD (32 MB, glibc's maximum)
-        libc.mallopt(-1, 1 << 31)  # M_TRIM_THRESHOLD
-    except (OSError, AttributeError):
-        pass
-
-
 def console_main() -> None:
     """Entry point of the ``kneetrack`` console script and ``python -m kneetrack``."""
     argv = sys.argv[1:]
-    if argv and argv[0] in _FAST_EXIT_COMMANDS:
-        _keep_freed_memory()
     rc = main(argv)
     if argv and argv[0] in _FAST_EXIT_COMMANDS:
         try:
