@@ -177,3 +177,17 @@ def test_axis_fit_jacobian_matches_finite_differences(with_verticals):
     h = 1e-7
     numeric = np.stack([(residual(p + h * e) - residual(p - h * e)) / (2 * h) for e in np.eye(4)], axis=1)
     assert np.allclose(jacobian(p), numeric, atol=1e-5)
+
+
+def test_a_quiet_period_with_a_bent_knee_is_not_taken_as_the_zero():
+    """Calibration from the motion takes the first quiet period as straight-leg standing; if the
+    knee then extends far beyond it, it was not (e.g. sitting): zero at the 1st percentile, warned."""
+    from kneetrack.fusion.motion_calibration import finalize_motion_angle
+
+    rec, truth = hinge_motion()
+    cal = Calibration(MOUNT_T, MOUNT_S, side="right", source="motion", quality={"standing_s": [0.0, 2.0]})
+    ok, warn = finalize_motion_angle(rec, truth - 5.0, cal)  # 5 deg of hyperextension: plausible
+    assert np.array_equal(ok, truth - 5.0) and warn == []
+    fixed, warn = finalize_motion_angle(rec, truth - 40.0, cal)  # standing "zero" 40 deg into flexion
+    assert np.percentile(fixed, 1) == pytest.approx(0.0, abs=1e-9)
+    assert len(warn) == 1 and "straight" in warn[0]

@@ -103,9 +103,9 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
         report(0.2)
         angle_deg, health = knee_angle_paper(trial, cal, params)
     elif cal is None:
-        angle_deg, cal, health = _fusion_calibrated_from_motion(trial, params.get("fusion"), report,
-                                                                in_packets=progress is not None)
-        warnings += list(cal.quality.get("warnings", []))
+        angle_deg, cal, health, more = _fusion_calibrated_from_motion(trial, params.get("fusion"), report,
+                                                                      in_packets=progress is not None)
+        warnings += list(cal.quality.get("warnings", [])) + more
     else:
         from kneetrack.fusion import StreamingKneeEstimator
 
@@ -119,7 +119,8 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
         if cal.source == "motion":  # a calibration from the motion passed in
             from kneetrack.fusion.motion_calibration import finalize_motion_angle
 
-            angle_deg, _ = finalize_motion_angle(trial, angle_deg, cal)
+            angle_deg, more = finalize_motion_angle(trial, angle_deg, cal)
+            warnings += more
     warnings += _gap_warnings(trial)
     report(1.0)
     return KneeAngleResult(trial.t_s, angle_deg, method, cal, health, warnings)
@@ -127,7 +128,7 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
 
 def _fusion_calibrated_from_motion(trial: Recording, fusion_params: Any,
                                    report: Callable[[float], None], in_packets: bool = False,
-                                   ) -> tuple[np.ndarray, Calibration, dict[str, Any]]:
+                                   ) -> tuple[np.ndarray, Calibration, dict[str, Any], list[str]]:
     """Calibration from the motion with one pass of the filters: they run in the sensor frames
     (where they need no calibration), the calibration uses their verticals, and the angle is
     the calibrated verticals' (the same as filtering again with the calibration, half the work)."""
@@ -150,8 +151,8 @@ def _fusion_calibrated_from_motion(trial: Recording, fusion_params: Any,
     report(0.9)
     est = StreamingKneeEstimator(cal, trial.sampling_rate_hz, fp, filters=filters)
     angle_deg = est.angles(g1, g2, trial.thigh_acc_m_s2, trial.shank_acc_m_s2)
-    angle_deg, _ = finalize_motion_angle(trial, angle_deg, cal)
-    return angle_deg, cal, est.health
+    angle_deg, warnings = finalize_motion_angle(trial, angle_deg, cal)
+    return angle_deg, cal, est.health, warnings
 
 
 def _in_packets(step: Callable[..., Any], rec: Recording, report: Callable[[float], None], n_packets: int = 20):

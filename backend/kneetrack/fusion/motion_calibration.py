@@ -26,6 +26,7 @@ _SIGN_MARGIN_DECISIVE = 0.3  # relative residual difference above which the acce
 _PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above which a motion is planar
 _HINGE_REL_NONE = 0.85  # hinge-fit residual / thigh rate RMS at which the fit says nothing (confidence 0)
 _SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain
+_MAX_HYPEREXTENSION_DEG = 15.0  # beyond the standing zero: the "standing" was not straight-legged
 
 
 def planarity(w: np.ndarray, j: np.ndarray) -> float:
@@ -351,7 +352,18 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
 
 
 def finalize_motion_angle(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> tuple[np.ndarray, list[str]]:
-    """Zero without a standing period: shift so the 1st percentile is 0 deg."""
-    if cal.quality.get("standing_s") is None:
-        return angle_deg - np.percentile(angle_deg, 1), []
+    """The zero, and any warning about it. Without a standing period: the 1st percentile is 0 deg.
+    With one, the standing posture is 0 deg, unless the knee then "hyperextends" beyond it by more
+    than a knee can (1st percentile below -15 deg): the quiet period was then not straight-leg
+    standing (sitting, a bent knee), and the zero moves to the 1st percentile."""
+    p1 = float(np.percentile(angle_deg, 1))
+    standing = cal.quality.get("standing_s")
+    if standing is None:
+        return angle_deg - p1, []
+    if p1 < -_MAX_HYPEREXTENSION_DEG:
+        return angle_deg - p1, [
+            f"the quiet period at {standing[0]:.1f}-{standing[1]:.1f} s does not look like standing with straight "
+            f"legs (the knee would then extend {-p1:.0f} deg beyond it): the angle's zero was set to its 1st "
+            "percentile instead. Start the recording with 1-2 s of quiet standing, legs straight, for an "
+            "absolute zero."]
     return angle_deg, []
