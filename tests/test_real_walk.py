@@ -38,15 +38,23 @@ def test_real_walk_follows_the_optical_reference(walk, side):
     m = compare(res.t_s, res.knee_flexion_deg, ref["t_s"].to_numpy(), ref[f"knee_flexion_{side}_deg"].to_numpy())
     assert m["pearson_r"] > 0.98
     assert m["rmse_offset_aligned_deg"] < 6.0
-    assert res.calibration.quality["confidence_label"] == "medium"
+    assert res.calibration.quality["confidence_label"] in ("medium", "high")
     assert not any("uncertain" in w for w in res.warnings)
 
 
-def test_a_thigh_and_the_other_legs_shank_get_low_confidence(walk):
-    """No single hinge joins them: the fit and the sign test say so."""
-    res = process(_pair(walk, THIGH["right"], SHANK["left"], "right"))
+@pytest.mark.parametrize("thigh,shank", [(THIGH["right"], SHANK["left"]), (THIGH["left"], SHANK["right"]),
+                                         (SHANK["right"], "00B40C44")])
+def test_sensors_that_no_knee_joins_get_low_confidence(walk, thigh, shank):
+    """A thigh with the other leg's shank, or the two shanks: the fit and the sign test say so."""
+    res = process(_pair(walk, thigh, shank, "right"))
     assert res.calibration.quality["confidence_label"] == "low"
     assert any("uncertain" in w for w in res.warnings)
+
+
+def test_confidence_does_not_depend_on_which_sensor_is_called_the_thigh(walk):
+    a = process(_pair(walk, THIGH["right"], SHANK["right"], "right")).calibration.quality
+    b = process(_pair(walk, SHANK["right"], THIGH["right"], "right")).calibration.quality
+    assert a["confidence"] == pytest.approx(b["confidence"], abs=0.02)
 
 
 def test_stream_of_the_real_walk_equals_its_batch(walk):

@@ -24,7 +24,7 @@ from kneetrack.rotations import unit
 _MAX_FIT_SAMPLES = 4000
 _SIGN_MARGIN_DECISIVE = 0.3  # relative residual difference above which the acceleration test decides
 _PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above which a motion is planar
-_HINGE_REL_NONE = 0.85  # hinge-fit residual / thigh rate RMS at which the fit says nothing (confidence 0)
+_HINGE_REL_NONE = 0.75  # hinge-fit residual / the larger gyro's rate RMS at which the fit says nothing
 _SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain
 _MAX_HYPEREXTENSION_DEG = 15.0  # beyond the standing zero: the "standing" was not straight-legged
 
@@ -319,12 +319,12 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     if np.percentile(eta, 99) - ref < ref - np.percentile(eta, 1):
         R1 = np.diag([-1.0, -1.0, 1.0]) @ R1
         R2 = np.diag([-1.0, -1.0, 1.0]) @ R2
-    w_rms = float(np.sqrt(np.mean(np.sum(w1[idx] ** 2, 1))))
+    w_rms = float(np.sqrt(max(np.mean(np.sum(w1[idx] ** 2, 1)), np.mean(np.sum(w2[idx] ** 2, 1)))))  # the larger
     rel = rms / max(w_rms, 1e-9)
-    # Scales set on real recordings (docs/method.md): a walk with both sensors on one leg fits the
-    # hinge to rel 0.55 with a sign margin 0.2-0.35; a thigh paired with the other leg's shank
-    # gives rel 0.73-0.76 and margin 0.04-0.05; two sensors on one shank rel 0.19, margin 0.84.
-    confidence = float(np.clip((_HINGE_REL_NONE - rel) / 0.5, 0.0, 1.0)
+    # Scales set on real recordings (docs/method.md): walks with both sensors on one leg fit the
+    # hinge to rel 0.37-0.40 with sign margins 0.2-0.35; a thigh paired with the other leg's shank
+    # gives rel 0.50 and margins 0.04-0.05; two shanks rel 0.67; two sensors on one shank 0.19.
+    confidence = float(np.clip((_HINGE_REL_NONE - rel) / 0.4, 0.0, 1.0)
                        * np.clip(sign_margin / _SIGN_MARGIN_FULL, 0.0, 1.0))
     if sign_rule != "knee-centre acceleration":
         confidence = min(confidence, 0.6)  # rests on the feet being on the ground
