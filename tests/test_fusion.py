@@ -191,3 +191,14 @@ def test_a_quiet_period_with_a_bent_knee_is_not_taken_as_the_zero():
     fixed, warn = finalize_motion_angle(rec, truth - 40.0, cal)  # standing "zero" 40 deg into flexion
     assert np.percentile(fixed, 1) == pytest.approx(0.0, abs=1e-9)
     assert len(warn) == 1 and "straight" in warn[0]
+
+
+def test_progress_with_calibration_from_the_motion_changes_nothing():
+    """The service asks for progress, which runs the filters in packets before calibrating from
+    the motion: the same numbers as one batch."""
+    rec, _ = hinge_motion(dur=60.0)  # 30 000 samples: three packets
+    seen = []
+    a = process(rec)
+    b = process(rec, progress=seen.append)
+    assert np.array_equal(a.knee_flexion_deg, b.knee_flexion_deg)
+    assert seen[0] == 0.0 and seen[-1] == 1.0 and len(seen) > 3 and seen == sorted(seen)
