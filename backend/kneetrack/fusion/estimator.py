@@ -21,6 +21,7 @@ from kneetrack.recording import GRAVITY_M_S2, Recording
 from kneetrack.rotations import rotation_aligning
 
 Z_UP = np.array([0.0, 0.0, 1.0])
+_CHUNK = 16_384  # samples per filter call (the same numbers for any chunking)
 
 
 @dataclass(frozen=True)
@@ -63,20 +64,23 @@ class SegmentVertical:
             if self.gyr_bias_rad_s is not None:  # known from a standing period
                 self.vqf.setBiasEstimate(np.ascontiguousarray(self.R_level @ self.gyr_bias_rad_s),
                                          self.bias_sigma_deg_s)
-        R = self.R_level
-        q = self.vqf.updateBatch(_rotate_rows(R, gyr_rad_s), _rotate_rows(R, acc_m_s2))["quat6D"]  # -> earth
-        w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-        g = np.empty((len(q), 3))  # the vertical in input coordinates = third row of R(q)
-        np.multiply(x, z, out=g[:, 0])
-        g[:, 0] -= w * y
-        g[:, 0] *= 2.0
-        np.multiply(y, z, out=g[:, 1])
-        g[:, 1] += w * x
-        g[:, 1] *= 2.0
-        np.multiply(x, x, out=g[:, 2])
-        g[:, 2] += y * y
-        g[:, 2] *= -2.0
-        g[:, 2] += 1.0
+        n = len(acc_m_s2)
+        g = np.empty((n, 3))  # the vertical in input coordinates = third row of R(q)
+        for start in range(0, n, _CHUNK):  # chunks: the filter's temporaries are reused, not faulted in anew
+            sl = slice(start, min(n, start + _CHUNK))
+            q = self.vqf.updateBatch(_rotate_rows(self.R_level, gyr_rad_s[sl]),
+                                     _rotate_rows(self.R_level, acc_m_s2[sl]))["quat6D"]  # -> earth
+            w, x, y, z, out = q[:, 0], q[:, 1], q[:, 2], q[:, 3], g[sl]
+            np.multiply(x, z, out=out[:, 0])
+            out[:, 0] -= w * y
+            out[:, 0] *= 2.0
+            np.multiply(y, z, out=out[:, 1])
+            out[:, 1] += w * x
+            out[:, 1] *= 2.0
+            np.multiply(x, x, out=out[:, 2])
+            out[:, 2] += y * y
+            out[:, 2] *= -2.0
+            out[:, 2] += 1.0
         return g
 
     def to_sensor(self, g_levelled: np.ndarray) -> np.ndarray:
@@ -174,7 +178,12 @@ def _can_fork() -> bool:
 def _row_dot(g: np.ndarray, r: np.ndarray) -> np.ndarray:
     """g_i . r for each row g_i, element-wise (no BLAS), so any packet split of the data
     gives bit-identical results."""
-    return g[:, 0] * r[0] + g[:, 1] * r[1] + g[:, 2] * r[2]
+    out = g[:, 0] * r[0]
+    tmp = g[:, 1] * r[1]
+    out += tmp
+    np.multiply(g[:, 2], r[2], out=tmp)
+    out += tmp
+    return out
 
 
 def flexion_from_sensor_verticals(g_thigh_sensor: np.ndarray, g_shank_sensor: np.ndarray, R_thigh: np.ndarray,
@@ -184,9 +193,18 @@ def flexion_from_sensor_verticals(g_thigh_sensor: np.ndarray, g_shank_sensor: np
     to the segment frames (row 0 = flexion axis): only the segment y and z components are needed."""
     y1, z1 = _row_dot(g_thigh_sensor, R_thigh[1]), _row_dot(g_thigh_sensor, R_thigh[2])
     y2, z2 = _row_dot(g_shank_sensor, R_shank[1]), _row_dot(g_shank_sensor, R_shank[2])
-    eta = np.arctan2(y1 * z2 - z1 * y2, z1 * z2 + y1 * y2)
-    tilt_sq = np.minimum(y1 * y1 + z1 * z1, y2 * y2 + z2 * z2)
-    return eta, tilt_sq
+    cross, dot, tmp = y1 * z2, z1 * z2, z1 * y2  # in place from here: fewer fresh pages
+    cross -= tmp
+    np.multiply(y1, y2, out=tmp)
+    dot += tmp
+    eta = np.arctan2(cross, dot, out=cross)
+    np.multiply(y1, y1, out=tmp)
+    np.multiply(z1, z1, out=dot)
+    tmp += dot  # |thigh vertical off the axis|^2
+    np.multiply(y2, y2, out=dot)
+    np.multiply(z2, z2, out=y1)
+    dot += y1
+    return eta, np.minimum(tmp, dot, out=tmp)
 
 
 class StreamingKneeEstimator:
@@ -232,8 +250,8 @@ class StreamingKneeEstimator:
         n1, n2 = np.einsum("ij,ij->i", ta, ta), np.einsum("ij,ij->i", sa, sa)  # squared norms
         rejected = (np.maximum(n1, n2) > p.impact_threshold_m_s2**2) | (np.minimum(n1, n2) < p.free_fall_threshold_m_s2**2)
         ill = tilt_sq < p.min_axis_tilt_sin**2
-        idx = self._n + np.arange(len(ta))
-        converging = idx < p.converging_s * self.sampling_rate_hz
+        converging = np.zeros(len(ta), bool)  # the samples with index < converging_s * rate
+        converging[: max(0, int(np.ceil(p.converging_s * self.sampling_rate_hz)) - self._n)] = True
         self._counts["acc_rejected"] += int(rejected.sum())
         self._counts["axis_ill_defined"] += int(ill.sum())
         self.last_flags = {"acc_rejected": rejected, "converging": converging, "axis_ill_defined": ill}
