@@ -39,7 +39,7 @@ def _read_fast(path: Path) -> dict[str, np.ndarray] | None:
         import pyarrow.csv as pacsv
 
         table = pacsv.read_csv(
-            path, read_options=pacsv.ReadOptions(block_size=16 << 20),
+            path, read_options=pacsv.ReadOptions(block_size=4 << 20),
             convert_options=pacsv.ConvertOptions(column_types={c: pa.float64() for c in NATIVE_COLUMNS}))
     except Exception:
         return None
@@ -63,6 +63,10 @@ def _read_fast(path: Path) -> dict[str, np.ndarray] | None:
         arr = arr[:, 0] if key == "t" else arr
         arr.setflags(write=False)  # owned by nobody else: Recording takes it without a copy
         out[key] = arr
+    del table
+    # Arrow's allocator keeps the parser's memory (about 3x the data) for reuse; hand it back,
+    # or every array allocated afterwards would be fresh memory on top of it.
+    pa.default_memory_pool().release_unused()
     return out
 
 
