@@ -239,16 +239,24 @@ class StreamingKneeEstimator:
         levelled frames; the filters may have run before the calibration was known, e.g. to
         calibrate from the motion)."""
         cal, f = self.calibration, self.filters
-        eta, tilt_sq = flexion_from_sensor_verticals(g_thigh_sensor, g_shank_sensor, f.thigh.segment_rows(cal.R_jcs_thigh),
-                                                     f.shank.segment_rows(cal.R_jcs_shank))
+        R1, R2 = f.thigh.segment_rows(cal.R_jcs_thigh), f.shank.segment_rows(cal.R_jcs_shank)
+        n = len(g_thigh_sensor)
+        eta, tilt_sq = np.empty(n), np.empty(n)
+        for start in range(0, n, _CHUNK):  # in chunks: the temporaries are reused, not faulted in anew
+            sl = slice(start, min(n, start + _CHUNK))
+            eta[sl], tilt_sq[sl] = flexion_from_sensor_verticals(g_thigh_sensor[sl], g_shank_sensor[sl], R1, R2)
         self._update_flags(thigh_acc_m_s2, shank_acc_m_s2, tilt_sq)
-        self._n += len(eta)
+        self._n += n
         return np.degrees(eta, out=eta)
 
     def _update_flags(self, ta: np.ndarray, sa: np.ndarray, tilt_sq: np.ndarray) -> None:
         p = self.params
-        n1, n2 = np.einsum("ij,ij->i", ta, ta), np.einsum("ij,ij->i", sa, sa)  # squared norms
-        rejected = (np.maximum(n1, n2) > p.impact_threshold_m_s2**2) | (np.minimum(n1, n2) < p.free_fall_threshold_m_s2**2)
+        hi, lo = p.impact_threshold_m_s2**2, p.free_fall_threshold_m_s2**2
+        rejected = np.empty(len(ta), bool)
+        for start in range(0, len(ta), _CHUNK):
+            sl = slice(start, start + _CHUNK)
+            n1, n2 = np.einsum("ij,ij->i", ta[sl], ta[sl]), np.einsum("ij,ij->i", sa[sl], sa[sl])  # squared norms
+            rejected[sl] = (np.maximum(n1, n2) > hi) | (np.minimum(n1, n2) < lo)
         ill = tilt_sq < p.min_axis_tilt_sin**2
         converging = np.zeros(len(ta), bool)  # the samples with index < converging_s * rate
         converging[: max(0, int(np.ceil(p.converging_s * self.sampling_rate_hz)) - self._n)] = True

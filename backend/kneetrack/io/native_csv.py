@@ -63,11 +63,16 @@ def _read_fast(path: Path) -> dict[str, np.ndarray] | None:
         arr = arr[:, 0] if key == "t" else arr
         arr.setflags(write=False)  # owned by nobody else: Recording takes it without a copy
         out[key] = arr
-    del table
-    # Arrow's allocator keeps the parser's memory (about 3x the data) for reuse; hand it back,
-    # or every array allocated afterwards would be fresh memory on top of it.
-    pa.default_memory_pool().release_unused()
     return out
+
+
+def _release_arrow_memory() -> None:
+    """Arrow's allocator keeps the parser's memory (about 3x the data) for reuse; hand it back
+    once the table is gone, or every array allocated afterwards is fresh memory on top of it
+    (on these machines memory past ~200 MB of a process is slow to fault in)."""
+    import pyarrow as pa
+
+    pa.default_memory_pool().release_unused()
 
 
 def read_native_csv(path: str | Path, side: Side = "right") -> Recording:
@@ -75,13 +80,15 @@ def read_native_csv(path: str | Path, side: Side = "right") -> Recording:
     path = Path(path)
     fast = _read_fast(path)
     if fast is not None:
-        return Recording(
+        rec = Recording(
             t_s=fast["t"],
             thigh_acc_m_s2=fast["thigh_acc"], thigh_gyr_rad_s=fast["thigh_gyr"],
             shank_acc_m_s2=fast["shank_acc"], shank_gyr_rad_s=fast["shank_gyr"],
             side=side,
             meta={"source": str(path), "format": "native"},
         )
+        _release_arrow_memory()
+        return rec
     import pandas as pd
 
     df = _read_table(path)
