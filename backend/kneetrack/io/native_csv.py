@@ -44,22 +44,27 @@ def _read_fast(path: Path) -> dict[str, np.ndarray] | None:
     except Exception:
         return None
     names = [str(c).strip() for c in table.column_names]
-    if any(c not in names for c in NATIVE_COLUMNS) or table.num_rows == 0:
+    if any(c not in names for c in NATIVE_COLUMNS) or table.num_rows == 0 or len(set(names)) != len(names):
         return None
+    if any(table.column(names.index(c)).type != pa.float64() or table.column(names.index(c)).null_count
+           for c in NATIVE_COLUMNS):
+        return None  # blanks/NaN: the careful path reports where
     n = table.num_rows
+    table = table.rename_columns(names)
+    _release_arrow_memory()  # the parser's buffers, before the copies below
     groups = {"t": ["t"]} | {f"{s}_{k}": segment_columns(s, k) for s in ("thigh", "shank") for k in ("acc", "gyr")}
     out = {}
     for key, cols in groups.items():
         arr = np.empty((n, len(cols)))
         for j, name in enumerate(cols):
-            col = table.column(names.index(name))
-            if col.type != pa.float64() or col.null_count:
-                return None  # blanks/NaN: the careful path reports where
             start = 0
-            for ch in col.chunks:  # straight from the Arrow buffers (to_numpy would import pandas)
+            for ch in table.column(name).chunks:  # straight from the Arrow buffers (to_numpy would import pandas)
                 arr[start:start + len(ch), j] = np.frombuffer(ch.buffers()[1], dtype=np.float64, count=len(ch),
                                                               offset=ch.offset * 8)
                 start += len(ch)
+        del ch
+        table = table.drop_columns(cols)  # each group's Arrow memory goes back as soon as it is copied
+        _release_arrow_memory()
         arr = arr[:, 0] if key == "t" else arr
         arr.setflags(write=False)  # owned by nobody else: Recording takes it without a copy
         out[key] = arr
