@@ -15,6 +15,10 @@ Three checks, none of which uses our estimator:
    reference* (the integrated relative rate about them, with offset and drift fitted too),
    scored like the accuracy benchmark (the paper's offset at the minima). An estimator that
    does not know the reference cannot expect to beat this floor.
+4. Whether those fitted axes are hinge axes: the angle between them and the axes the hinge
+   constraint itself gives (Seel 2012, our calibration from the motion), the hinge residual of
+   both, and the amplitude (regression slope on the reference) of the same rigid-hinge model
+   with each. A slope above 1 means the gyros see the knee turn more than the reference does.
 """
 
 from __future__ import annotations
@@ -28,7 +32,10 @@ import pandas as pd
 from scipy.optimize import least_squares
 from vqf import VQF
 
-from kneetrack.evaluation import offset_by_minima
+from kneetrack.calibration import Calibration
+from kneetrack.evaluation import compare, offset_by_minima
+from kneetrack.fusion.motion_calibration import _segment_rotation, calibrate_from_motion
+from kneetrack.pipeline import process
 from kneetrack.io.loaders import read_recording
 
 PAIRS = (("right", "00B40C3C", "00B40C35", "mid-shank"), ("right", "00B40C3C", "00B40C47", "near ankle"),
@@ -80,6 +87,7 @@ def main() -> None:
           "rigid-hinge gyro estimate with unit axes fitted to the reference (offset at the minima, deg)\n")
     print("| leg | shank sensor | thigh coef. norm | shank coef. norm | floor RMSE° | floor with a free scale° (scale) |")
     print("|---|---|---|---|---|---|")
+    hinge_rows = []
     for side, th, sh, where in PAIRS:
         rec, _ = read_recording(thigh=str(d / f"S02-Trial-Walk-1-000_{th}.txt"),
                                 shank=str(d / f"S02-Trial-Walk-1-000_{sh}.txt"), side=side)
@@ -105,6 +113,62 @@ def main() -> None:
         rm2 = np.sqrt(np.mean((e2 - offset_by_minima(e2, r, 100.0) - r) ** 2))
         print(f"| {side} | {where} | {np.linalg.norm(c[:3]):.3f} | {np.linalg.norm(c[3:6]):.3f} | {rm1:.2f} | "
               f"{rm2:.2f} ({free.x[4]:.3f}) |")
+
+        hinge_rows.append(_axis_check(rec, r, ref, side, where, _sph(*best.x[:2]), _sph(*best.x[2:]), e1, rm1,
+                                      I1, I2, base))
+
+    print("\n4. Hinge-constraint axes (h, our calibration from the motion) vs the axes fitted to the reference (f):\n"
+          "angle between them (thigh / shank); the shank's principal rate axis perpendicular to the standing vertical\n"
+          "(p, another IMU-only estimate): its angle to h and to f; hinge residual, amplitude (slope on the reference)\n"
+          "and RMSE of the rigid-hinge gyro model with h and f; and our estimator (kneetrack's pipeline) run with h and f\n")
+    print("| leg | shank sensor | angle h-f thigh / shank ° | shank p-h / p-f ° | hinge residual h / f °/s | "
+          "gyro model slope h / f | gyro model RMSE h / f ° | kneetrack RMSE h / f ° |")
+    print("|---|---|---|---|---|---|---|---|")
+    print("\n".join(hinge_rows))
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(min(1.0, abs(a @ b)))))
+
+
+def _axis_check(rec, r: np.ndarray, ref: pd.DataFrame, side: str, where: str, f1: np.ndarray, f2: np.ndarray,
+                e_f: np.ndarray, rm_f: float, I1: np.ndarray, I2: np.ndarray, base: np.ndarray) -> str:
+    """Check 4 for one pair: a row of the table."""
+    cal = calibrate_from_motion(rec)
+    h1, h2 = cal.R_jcs_thigh[0], cal.R_jcs_shank[0]
+    e_h = I1 @ h1 - I2 @ h2
+    e_h = np.sign(np.corrcoef(e_h, r)[0, 1]) * e_h
+    e_h = e_h + base @ np.linalg.lstsq(base, r - e_h, rcond=None)[0]
+    rm_h = np.sqrt(np.mean((e_h - offset_by_minima(e_h, r, 100.0) - r) ** 2))
+    w1, w2 = rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s
+    mv = (np.linalg.norm(w1, axis=1) + np.linalg.norm(w2, axis=1)) > 0.5
+
+    def hinge_rms_deg_s(a: np.ndarray, b: np.ndarray) -> float:
+        res = np.linalg.norm(np.cross(w1[mv], a), axis=1) - np.linalg.norm(np.cross(w2[mv], b), axis=1)
+        return float(np.degrees(np.sqrt(np.mean(res**2))))
+
+    v2 = rec.shank_acc_m_s2[:1000].mean(0)
+    v2 /= np.linalg.norm(v2)
+    w2h = w2[mv] @ (np.eye(3) - np.outer(v2, v2))
+    p2 = np.linalg.eigh(w2h.T @ w2h)[1][:, -1]
+
+    def ours_with(j1: np.ndarray, j2: np.ndarray) -> float:  # the pipeline, the axes swapped in
+        v1 = rec.thigh_acc_m_s2[:1000].mean(0)
+        R1 = _segment_rotation(np.sign(j1 @ h1) * j1, v1)
+        R2 = _segment_rotation(np.sign(j2 @ h2) * j2, rec.shank_acc_m_s2[:1000].mean(0))
+        R1, R2 = (np.diag([s, s, 1.0]) @ R for s, R in ((np.sign(R1[1] @ cal.R_jcs_thigh[1]), R1),
+                                                         (np.sign(R2[1] @ cal.R_jcs_shank[1]), R2)))
+        c = Calibration(R1, R2, side=side, quality=dict(cal.quality), source="motion",
+                        gyr_bias_thigh_rad_s=cal.gyr_bias_thigh_rad_s, gyr_bias_shank_rad_s=cal.gyr_bias_shank_rad_s)
+        res = process(rec, calibration=c)
+        m = compare(res.t_s, res.knee_flexion_deg, ref["t_s"].to_numpy(), r)
+        return m["rmse_offset_aligned_deg"]
+
+    return (f"| {side} | {where} | {_angle_deg(f1, h1):.0f} / {_angle_deg(f2, h2):.0f} | "
+            f"{_angle_deg(p2, h2):.0f} / {_angle_deg(p2, f2):.0f} | "
+            f"{hinge_rms_deg_s(h1, h2):.1f} / {hinge_rms_deg_s(f1, f2):.1f} | "
+            f"{np.polyfit(r, e_h, 1)[0]:.3f} / {np.polyfit(r, e_f, 1)[0]:.3f} | {rm_h:.2f} / {rm_f:.2f} | "
+            f"{ours_with(h1, h2):.2f} / {ours_with(f1, f2):.2f} |")
 
 
 if __name__ == "__main__":
