@@ -1,6 +1,6 @@
 """Accuracy on the simulator: per motion RMSE and Pearson r against the true knee angle.
 
-    python benchmarks/accuracy_simulated.py [--athletes 5] [--rate 1000] [--duration 30]
+    python benchmarks/accuracy_simulated.py [--athletes 5] [--rate 1000] [--duration 30] [--start-in-motion S]
 
 For each simulated athlete (seeds 101, 102, ...) it simulates still (10 s), AA (20 s) and the
 five motions, then scores three estimators: the paper's method with still+AA calibration,
@@ -20,17 +20,25 @@ import numpy as np
 from kneetrack.calibration import calibrate
 from kneetrack.evaluation import compare, windowed
 from kneetrack.pipeline import process
+from kneetrack.recording import Recording
 from kneetrack.simulate import random_athlete, simulate_session
 
 MOTIONS = ("walking", "jogging", "running", "squats", "jumps")
 METHODS = ("paper", "fusion", "fusion-motion")
 
 
-def score(trial, est_deg):
-    w = windowed(trial.t_s, est_deg, trial.t_s, trial.knee_flexion_deg, window_s=10.0, align_time=False)
-    whole = compare(trial.t_s, est_deg, trial.t_s, trial.knee_flexion_deg, align_time=False)
+def score(t_s, truth_deg, est_deg):
+    w = windowed(t_s, est_deg, t_s, truth_deg, window_s=10.0, align_time=False)
+    whole = compare(t_s, est_deg, t_s, truth_deg, align_time=False)
     return (np.mean([x["rmse_offset_aligned_deg"] for x in w]), np.mean([x["pearson_r"] for x in w]),
             whole["rmse_deg"])
+
+
+def from_s(rec: Recording, t0_s: float) -> Recording:
+    """The recording from t0_s on (a logger started while the athlete was already moving)."""
+    m = rec.t_s >= t0_s
+    return Recording(rec.t_s[m], rec.thigh_acc_m_s2[m], rec.thigh_gyr_rad_s[m], rec.shank_acc_m_s2[m],
+                     rec.shank_gyr_rad_s[m], side=rec.side)
 
 
 def main() -> None:
@@ -39,6 +47,8 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=1000.0)
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--first-seed", type=int, default=101)
+    ap.add_argument("--start-in-motion", type=float, default=0.0, metavar="S",
+                    help="drop each trial's first S seconds, so that it starts mid-motion (default 0)")
     args = ap.parse_args()
     res = {(m, k): [] for m in MOTIONS for k in METHODS}
     t0 = time.time()
@@ -50,11 +60,14 @@ def main() -> None:
         cal = calibrate(ses["still"].recording, ses["aa"].recording, side=ath.side)
         for m in MOTIONS:
             tr = ses[m]
-            res[(m, "paper")].append(score(tr, process(tr.recording, calibration=cal, method="paper").knee_flexion_deg))
-            res[(m, "fusion")].append(score(tr, process(tr.recording, calibration=cal).knee_flexion_deg))
-            res[(m, "fusion-motion")].append(score(tr, process(tr.recording).knee_flexion_deg))
+            rec, keep = from_s(tr.recording, args.start_in_motion), tr.t_s >= args.start_in_motion
+            t, truth = tr.t_s[keep], tr.knee_flexion_deg[keep]
+            res[(m, "paper")].append(score(t, truth, process(rec, calibration=cal, method="paper").knee_flexion_deg))
+            res[(m, "fusion")].append(score(t, truth, process(rec, calibration=cal).knee_flexion_deg))
+            res[(m, "fusion-motion")].append(score(t, truth, process(rec).knee_flexion_deg))
     print(f"Simulator: {args.athletes} athletes (seeds {args.first_seed}..{args.first_seed + args.athletes - 1}, "
-          f"alternating right/left legs), {args.rate:.0f} Hz, {args.duration:.0f} s trials; "
+          f"alternating right/left legs), {args.rate:.0f} Hz, {args.duration:.0f} s trials"
+          + (f" from {args.start_in_motion:g} s on (starting mid-motion)" if args.start_in_motion else "") + "; "
           f"RMSE offset-aligned and r over 10 s windows, absolute RMSE over the trial. ({time.time() - t0:.0f} s)\n")
     head = "| motion | " + " | ".join(f"{k} RMSE° | {k} r | {k} abs° " for k in METHODS) + "|"
     print(head)

@@ -56,12 +56,32 @@ def test_known_hinge_motion_with_true_calibration():
     assert np.sqrt(np.mean(err[int(3 * FS):] ** 2)) < 1.0
 
 
+CAL_BIAS = Calibration(MOUNT_T, MOUNT_S, side="right", source="test", gyr_bias_thigh_rad_s=np.zeros(3),
+                       gyr_bias_shank_rad_s=np.zeros(3))  # with a known gyro bias (zero here)
+SHORT_HOLD = {"moving_start_bias_hold_s": 1.0}
+
+
+def crop(rec: Recording, t0_s: float) -> Recording:
+    m = rec.t_s >= t0_s
+    return Recording(rec.t_s[m] - rec.t_s[m][0], rec.thigh_acc_m_s2[m], rec.thigh_gyr_rad_s[m], rec.shank_acc_m_s2[m],
+                     rec.shank_gyr_rad_s[m], side=rec.side)
+
+
+def start_case(case: str) -> tuple[Recording, Calibration, dict]:
+    """A recording that starts with 4 s at rest (longer than VQF's own averaging time, so the
+    filter must remember that it is still averaging), or in motion with a known bias (motion
+    bias estimation held for 1 s): both switch the filter mid-stream."""
+    rec, _ = hinge_motion(dur=8.0, stand=4.0)
+    return (rec, CAL, {}) if case == "rest" else (crop(rec, 5.0), CAL_BIAS, SHORT_HOLD)
+
+
+@pytest.mark.parametrize("case", ["rest", "moving"])
 @settings(max_examples=15, deadline=None)
-@given(st.lists(st.integers(1, 1500), min_size=1, max_size=12))
-def test_stream_equals_batch_for_any_packet_split(cuts):
-    rec, _ = hinge_motion(dur=6.0)
-    batch = StreamingKneeEstimator(CAL, FS).batch(rec)
-    est = StreamingKneeEstimator(CAL, FS)
+@given(cuts=st.lists(st.integers(1, 1500), min_size=1, max_size=12))
+def test_stream_equals_batch_for_any_packet_split(case, cuts):
+    rec, cal, params = start_case(case)
+    batch = StreamingKneeEstimator(cal, FS, params).batch(rec)
+    est = StreamingKneeEstimator(cal, FS, params)
     edges = np.unique(np.clip(np.cumsum(cuts), 0, len(rec)))
     parts, start = [], 0
     for stop in list(edges) + [len(rec)]:
@@ -72,16 +92,45 @@ def test_stream_equals_batch_for_any_packet_split(cuts):
     assert np.array_equal(np.concatenate(parts), batch)
 
 
-def test_state_roundtrip_resumes_exactly():
-    rec, _ = hinge_motion(dur=4.0)
-    full = StreamingKneeEstimator(CAL, FS).batch(rec)
-    a = StreamingKneeEstimator(CAL, FS)
-    h = len(rec) // 2
+@pytest.mark.parametrize(("case", "at_s"), [("rest", 0.3), ("rest", 1.5), ("rest", 3.5), ("rest", 5.0),
+                                           ("moving", 0.3), ("moving", 1.5), ("moving", 2.5)])
+def test_state_roundtrip_resumes_exactly(case, at_s):
+    """Resuming from a saved state (a server restart) before and after the switches (the rest
+    ends at 4 s, the bias hold at 1 s)."""
+    rec, cal, params = start_case(case)
+    full = StreamingKneeEstimator(cal, FS, params).batch(rec)
+    a = StreamingKneeEstimator(cal, FS, params)
+    h = int(at_s * FS)
     a.step(rec.thigh_acc_m_s2[:h], rec.thigh_gyr_rad_s[:h], rec.shank_acc_m_s2[:h], rec.shank_gyr_rad_s[:h])
-    b = StreamingKneeEstimator(CAL, FS)
+    b = StreamingKneeEstimator(cal, FS, params)
     b.set_state(a.get_state())
     rest = b.step(rec.thigh_acc_m_s2[h:], rec.thigh_gyr_rad_s[h:], rec.shank_acc_m_s2[h:], rec.shank_gyr_rad_s[h:])
     assert np.array_equal(rest, full[h:])
+
+
+def test_a_start_at_rest_averages_the_whole_rest():
+    """Standing first: the filter's vertical when the motion begins is the direction of the
+    mean acceleration over the rest (not the first sample's, nor one pulled by the motion)."""
+    from kneetrack.fusion import FusionParams
+    from kneetrack.fusion.estimator import SegmentVertical
+
+    rec, _ = hinge_motion(dur=6.0, seed=1)  # 2 s of rest, then the motion ramps up
+    f = SegmentVertical(FS, FusionParams())
+    g = f.to_sensor(f.step(rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s))
+    assert f.rest_end == pytest.approx(2.0 * FS, abs=0.05 * FS)
+    mean = rec.thigh_acc_m_s2[: f.rest_end].mean(0)
+    cos = g[f.rest_end - 1] @ mean / np.linalg.norm(g[f.rest_end - 1]) / np.linalg.norm(mean)
+    assert np.degrees(np.arccos(min(1.0, cos))) < 0.01
+
+
+def test_a_recording_that_starts_in_motion_converges():
+    rec, truth = hinge_motion(dur=30.0, seed=3)
+    m = rec.t_s >= 4.3
+    for cal in (CAL, CAL_BIAS):  # bias unknown: VQF estimates it at once; known: held for 10 s
+        est = StreamingKneeEstimator(cal, FS)
+        err = est.batch(crop(rec, 4.3)) - truth[m]
+        assert est.filters.thigh.rest_end is None and est.filters.thigh.hold_until == (0 if cal is CAL else 10 * FS)
+        assert np.sqrt(np.mean(err[int(5 * FS):] ** 2)) < 2.5
 
 
 @pytest.mark.parametrize("side", ["right", "left"])

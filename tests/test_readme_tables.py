@@ -41,3 +41,8 @@ def test_simulator_table_is_what_the_benchmark_prints() -> None:
 @pytest.mark.slow
 def test_real_table_is_what_the_benchmark_prints(shared_data) -> None:
     _assert_in_readme(_run("accuracy_real.py", "--shared", str(shared_data.parent)))
+
+
+@pytest.mark.slow
+def test_mid_motion_table_is_what_the_benchmark_prints() -> None:
+    _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5", "--duration", "40", "--start-in-motion", "10"))
