@@ -131,6 +131,14 @@ def test_a_recording_that_starts_in_motion_converges():
         err = est.batch(crop(rec, 4.3)) - truth[m]
         assert est.filters.thigh.rest_end is None and est.filters.thigh.hold_until == (0 if cal is CAL else 10 * FS)
         assert np.sqrt(np.mean(err[int(5 * FS):] ** 2)) < 2.5
+        assert est.health["converging_s"] == 5.0 and est.last_flags["converging"].sum() == 5 * FS
+
+
+def test_a_start_at_rest_is_not_flagged_converging():
+    rec, _ = hinge_motion(dur=6.0)
+    est = StreamingKneeEstimator(CAL, FS)
+    est.batch(rec)
+    assert est.health["converging_s"] == 0.0 and not est.last_flags["converging"].any()
 
 
 @pytest.mark.parametrize("side", ["right", "left"])

@@ -29,7 +29,7 @@ class FusionParams:
     """Parameters of the fusion estimator (defaults used everywhere unless stated)."""
 
     tau_acc_s: float = 3.0  # VQF accelerometer time constant
-    converging_s: float = 3.0  # health: the filter is still converging this long after start
+    converging_s: float = 5.0  # health: a filter that started in motion converges this long
     impact_threshold_m_s2: float = 3.0 * GRAVITY_M_S2  # |acc| above: impact
     free_fall_threshold_m_s2: float = 0.3 * GRAVITY_M_S2  # |acc| below: flight / free fall
     min_axis_tilt_sin: float = 0.3  # |flexion axis x vertical| below: angle ill-defined
@@ -78,6 +78,7 @@ class SegmentVertical:
         self.params = params
         self.n_samples = 0
         self.hold_until = 0  # sample index up to which motion bias estimation is off
+        self.started_at_rest: bool | None = None  # known from the first sample
         self.resting = False  # a start at rest whose end has not been seen yet
         self.rest_end: int | None = None  # sample index at which the averaging of the rest ends
         self._ts = 1.0 / sampling_rate_hz
@@ -121,7 +122,9 @@ class SegmentVertical:
         acc_norm = float(np.linalg.norm(acc0_m_s2))
         if self.gyr_bias_rad_s is not None:  # known from a standing period
             self.vqf.setBiasEstimate(np.ascontiguousarray(self.R_level @ self.gyr_bias_rad_s), self.bias_sigma_deg_s)
-        if abs(acc_norm - GRAVITY_M_S2) < p.quiet_start_acc_m_s2 and np.linalg.norm(rate) < p.quiet_start_gyr_rad_s:
+        self.started_at_rest = bool(abs(acc_norm - GRAVITY_M_S2) < p.quiet_start_acc_m_s2
+                                    and np.linalg.norm(rate) < p.quiet_start_gyr_rad_s)
+        if self.started_at_rest:
             self.resting = True  # averaging beyond the cap is never ended by VQF itself
             self.vqf.setTauAcc((self._max_rest_samples + 2) * self._ts)
         elif self.gyr_bias_rad_s is not None:  # with no bias known, VQF must estimate it from the start
@@ -187,6 +190,7 @@ class SegmentVertical:
     def get_state(self) -> dict[str, Any]:
         return {"vqf": copy.deepcopy(self.vqf.state), "R_level": None if self.R_level is None else self.R_level.copy(),
                 "n_samples": self.n_samples, "hold_until": self.hold_until, "resting": self.resting,
+                "started_at_rest": self.started_at_rest,
                 "rest_end": self.rest_end, "tau_acc_s": self.vqf.params["tauAcc"],
                 "motion_bias": self.vqf.params["motionBiasEstEnabled"]}
 
@@ -199,6 +203,7 @@ class SegmentVertical:
         self.n_samples = int(state.get("n_samples", 0))
         self.hold_until = int(state.get("hold_until", 0))
         self.resting = bool(state.get("resting", False))
+        self.started_at_rest = state.get("started_at_rest")
         self.rest_end = None if state.get("rest_end") is None else int(state["rest_end"])
 
 
@@ -361,11 +366,20 @@ class StreamingKneeEstimator:
             n1, n2 = np.einsum("ij,ij->i", ta[sl], ta[sl]), np.einsum("ij,ij->i", sa[sl], sa[sl])  # squared norms
             rejected[sl] = (np.maximum(n1, n2) > hi) | (np.minimum(n1, n2) < lo)
         ill = tilt_sq < p.min_axis_tilt_sin**2
-        converging = np.zeros(len(ta), bool)  # the samples with index < converging_s * rate
-        converging[: max(0, int(np.ceil(p.converging_s * self.sampling_rate_hz)) - self._n)] = True
+        converging = np.zeros(len(ta), bool)  # the samples with index < the converging phase
+        converging[: max(0, self._converging_samples() - self._n)] = True
         self._counts["acc_rejected"] += int(rejected.sum())
         self._counts["axis_ill_defined"] += int(ill.sum())
         self.last_flags = {"acc_rejected": rejected, "converging": converging, "axis_ill_defined": ill}
+
+    def _converging_samples(self) -> int:
+        """A filter that started at rest knows its inclination (the averaged rest); one that
+        started in motion converges for ``converging_s`` (on the simulator its error falls from
+        ~12 deg in the first 2 s to ~2 deg by 5 s: README, recordings that start mid-motion)."""
+        f = self.filters
+        if f.thigh.started_at_rest is not False and f.shank.started_at_rest is not False:
+            return 0
+        return int(np.ceil(self.params.converging_s * self.sampling_rate_hz))
 
     @property
     def health(self) -> dict[str, Any]:
@@ -373,7 +387,8 @@ class StreamingKneeEstimator:
         conf = self.calibration.quality.get("confidence")
         return {
             "n_samples": self._n,
-            "converging": self._n < self.params.converging_s * self.sampling_rate_hz,
+            "converging": self._n < self._converging_samples(),
+            "converging_s": self._converging_samples() / self.sampling_rate_hz,
             "acc_rejected_fraction": self._counts["acc_rejected"] / n,
             "axis_ill_defined_fraction": self._counts["axis_ill_defined"] / n,
             "calibration_source": self.calibration.source,
