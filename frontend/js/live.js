@@ -49,6 +49,25 @@ export function decimate(t, y, sampleRateHz, targetHz = 100) {
   return { t: outT, y: outY };
 }
 
+/**
+ * The estimator's health while live (pure). `health` carries {lastRejectT, converging}, updated
+ * from each angle message's `flags` (sample counts) with `tLast`, the message's last sample time:
+ * returns the new health and the line to show ("" when all is well).
+ */
+export function healthView(health, flags, tLast, holdS = 1.0) {
+  const next = { lastRejectT: health ? health.lastRejectT : null, converging: false };
+  if (flags) {
+    if (flags.acc_rejected > 0) next.lastRejectT = tLast;
+    next.converging = flags.converging > 0;
+  }
+  const parts = [];
+  if (next.converging) parts.push("Filter settling: the first seconds are less accurate");
+  if (next.lastRejectT !== null && tLast - next.lastRejectT < holdS) {
+    parts.push("Impact or flight: accelerometer set aside, gyroscopes only");
+  }
+  return { health: next, text: parts.join(" · ") };
+}
+
 export const MESSAGE_TYPES = ["phase", "calibration", "angle", "stride", "error"];
 
 /**

@@ -122,3 +122,20 @@ def test_user_text_is_never_markup(js):
         const t = m.athleteTable([{id: 1, name: '<img src=x onerror=alert(1)>', side: 'left', n_sessions: 0, notes: '<b>x</b>'}]);
         return [t.querySelectorAll('img').length, t.querySelectorAll('b').length, t.textContent];""")
     assert html[0] == 0 and html[1] == 0 and "<img src=x" in html[2]
+
+
+def test_live_health_line_follows_the_flags(js):
+    steps = js("live.js", """
+        let hs = null; const out = [];
+        for (const [flags, t] of arg) { const v = m.healthView(hs, flags, t); hs = v.health; out.push(v.text); }
+        return out;""", [
+        [{"acc_rejected": 0, "converging": 0}, 1.0],
+        [{"acc_rejected": 3, "converging": 0}, 1.02],   # an impact
+        [{"acc_rejected": 0, "converging": 0}, 1.9],    # still shown within 1 s of it
+        [{"acc_rejected": 0, "converging": 0}, 2.1],    # gone after 1 s
+        [{"acc_rejected": 0, "converging": 40}, 2.2],   # a filter that started in motion
+        [None, 2.3],                                    # a message without flags: nothing claimed
+    ])
+    assert steps[0] == "" and steps[3] == "" and steps[5] == ""
+    assert "accelerometer" in steps[1] and steps[2] == steps[1]
+    assert "settling" in steps[4] and "accelerometer" not in steps[4]

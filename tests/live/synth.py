@@ -25,8 +25,9 @@ def _mount(yaw: float, roll: float) -> np.ndarray:
 
 
 def continuous_session(rate_hz: float = 500.0, motion_s: float = 12.0, seed: int = 0,
-                       still_moves: bool = False) -> tuple[Recording, dict]:
-    """-> (recording, segments {name: (t0, t1)} plus the truth angle under key 'truth_deg')."""
+                       still_moves: bool = False, impacts: bool = False) -> tuple[Recording, dict]:
+    """-> (recording, segments {name: (t0, t1)} plus the truth angle under key 'truth_deg').
+    ``impacts``: a 6 ms shock (4 g on top) on the shank at the start of every motion cycle."""
     rng = np.random.default_rng(seed)
     seg = {"still": (0.0, 10.0), "aa": (11.0, 31.0), "motion": (32.0, 32.0 + motion_s)}
     n = int(round((seg["motion"][1] + 0.5) * rate_hz))
@@ -48,6 +49,9 @@ def continuous_session(rate_hz: float = 500.0, motion_s: float = 12.0, seed: int
         dR = np.gradient(R, t, axis=0)
         W = np.einsum("nji,njk->nik", R, dR)  # R^T dR/dt = [w]x in the sensor frame
         gyr = np.stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]], axis=1)
+        if impacts and name == "shank":
+            shock = in_motion & (np.mod(t - 32.0, 1.1) < 0.006)
+            acc = acc + np.where(shock[:, None], 4.0 * 9.81 * acc / np.linalg.norm(acc, axis=1)[:, None], 0.0)
         out[name] = (acc + rng.normal(0, 0.02, acc.shape), gyr + rng.normal(0, 0.002, gyr.shape))
     rec = Recording(t, out["thigh"][0], out["thigh"][1], out["shank"][0], out["shank"][1], side="right")
     seg["truth_deg"] = np.degrees(knee)

@@ -11,6 +11,7 @@ import pytest
 pytest.importorskip("kneetrack.fusion", reason="needs the causal estimator (kneetrack.fusion)")
 
 from kneetrack.calibration import Calibration  # noqa: E402
+from kneetrack.fusion import StreamingKneeEstimator  # noqa: E402
 from kneetrack.io.native_csv import read_native_csv  # noqa: E402
 from kneetrack.pipeline import process  # noqa: E402
 from kneetrack.service.live.gateway import Gateway  # noqa: E402
@@ -42,7 +43,7 @@ async def _calibrate(srv, sid, rec, seg, viewer):
 
 
 def test_full_live_session_matches_offline_processing(live_server):
-    rec, seg = continuous_session(rate_hz=500.0, motion_s=12.0)
+    rec, seg = continuous_session(rate_hz=500.0, motion_s=12.0, impacts=True)
     sid = 11
     url = live_server.ws(f"/ws/sessions/{sid}/live")
 
@@ -79,6 +80,14 @@ def test_full_live_session_matches_offline_processing(live_server):
     offline = process(stored, calibration=cal, method="fusion")
     m = stored.t_s >= 31.5
     assert np.max(np.abs(offline.knee_flexion_deg[m] - a1)) < 0.1
+    # health flags: counted per message, the same samples as offline; the stream began at rest
+    est = StreamingKneeEstimator(cal, stored.sampling_rate_hz)
+    est.batch(stored)
+    sent = [x["flags"] for x in v1.of("angle")]
+    assert all(set(f) == {"acc_rejected", "converging", "axis_ill_defined"} for f in sent)
+    assert sum(f["acc_rejected"] for f in sent) >= 10 * int(0.006 * 500)  # the shocks (10 cycles)
+    assert sum(f["acc_rejected"] for f in sent) == int(est.last_flags["acc_rejected"][m].sum())
+    assert sum(f["converging"] for f in sent) == 0
     # and the truth (synthetic hinge; the first seconds of motion include filter settling)
     truth = seg["truth_deg"][rec.t_s >= 31.5]
     assert np.sqrt(np.mean((a1 - truth) ** 2)) < 2.0

@@ -107,3 +107,6 @@ def test_phase_request_and_json_safety():
     assert P.json_safe({"a": np.float32(1.5), "b": float("nan"), "c": np.arange(2)}) == {"a": 1.5, "b": None, "c": [0, 1]}
     msg = json.loads(P.angle_message(np.array([1.0000004]), np.array([12.345678])))
     assert msg == {"type": "angle", "t": [1.0], "knee_flexion_deg": [12.3457]}
+    flagged = json.loads(P.angle_message(np.array([1.0, 1.001]), np.array([1.0, np.nan]),
+                                         {"acc_rejected": np.int64(1), "converging": 0}))
+    assert flagged["flags"] == {"acc_rejected": 1, "converging": 0} and flagged["knee_flexion_deg"] == [1.0, None]

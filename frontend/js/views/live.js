@@ -4,7 +4,7 @@
 import { api } from "../api.js";
 import { h, mount, svg } from "../dom.js";
 import { date, num } from "../format.js";
-import { countdown, decimate, LiveClient, phaseView, STEPS } from "../live.js";
+import { countdown, decimate, healthView, LiveClient, phaseView, STEPS } from "../live.js";
 import { draw, liveFigure } from "../plots.js";
 import { href } from "../router.js";
 import { qualityList } from "./session.js";
@@ -87,19 +87,21 @@ export async function liveView(root, route, ctx) {
   const panel = h("section", { class: "card live-panel", id: "live-panel", "aria-live": "polite" });
   const errorSlot = h("div", { class: "live-error", id: "live-error", role: "alert" });
   const angleNumber = h("div", { class: "angle-number", id: "current-angle", "aria-live": "off" }, "–");
+  const healthLine = h("p", { class: "hint live-health", id: "live-health" }, "");
   const strideList = h("ol", { class: "stride-list", id: "stride-list", reversed: true });
   const plot = h("div", { class: "plot plot-live", id: "live-plot", role: "img", "aria-label": "Live knee flexion angle, last 10 seconds" });
   const liveArea = h("section", { class: "live-area", "aria-label": "Live knee angle", hidden: true },
     h("div", { class: "card live-plot-card" }, plot),
     h("div", { class: "live-side" },
       h("div", { class: "card angle-card" }, h("div", { class: "metric-label" }, "Knee flexion now"),
-        h("div", { class: "angle-row" }, angleNumber, h("span", { class: "angle-unit" }, "°"))),
+        h("div", { class: "angle-row" }, angleNumber, h("span", { class: "angle-unit" }, "°")), healthLine),
       h("div", { class: "card strides-card" }, h("h2", {}, "Peak flexion per stride"),
         h("p", { class: "hint" }, "Large: swing peak (or a repetition's peak). Newest first."),
         h("p", { class: "hint", id: "stride-empty" }, "Strides appear here as they complete."), strideList)));
 
   // --- live trace: points are buffered and drawn once per animation frame
   let pending = { t: [], y: [] }, frame = null, lastAngle = null, tLast = null, plotted = false;
+  let health = null, healthText = "";
   function flushPlot() {
     frame = null;
     if (!pending.t.length || !window.Plotly) return;
@@ -109,6 +111,7 @@ export async function liveView(root, route, ctx) {
     window.Plotly.relayout(plot, { "xaxis.range": [Math.max(0, tLast - WINDOW_S), Math.max(WINDOW_S, tLast)] });
     pending = { t: [], y: [] };
     angleNumber.textContent = num(lastAngle, 0);
+    if (healthLine.textContent !== healthText) healthLine.textContent = healthText;
   }
   function onAngle(msg) {
     if (!msg.t || !msg.t.length) return;
@@ -116,6 +119,7 @@ export async function liveView(root, route, ctx) {
     pending.t.push(...d.t); pending.y.push(...d.y);
     tLast = msg.t[msg.t.length - 1];
     lastAngle = msg.knee_flexion_deg[msg.knee_flexion_deg.length - 1];
+    ({ health, text: healthText } = healthView(health, msg.flags, tLast));
     if (liveArea.hidden) { liveArea.hidden = false; }
     if (!frame) frame = requestAnimationFrame(flushPlot);
   }

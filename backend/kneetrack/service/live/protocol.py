@@ -307,16 +307,21 @@ def error_message(code: str, message: str, *, fatal: bool = False, **extra: Any)
     return dumps({"type": "error", "code": code, "message": message, "fatal": fatal, **extra})
 
 
-def angle_message(t_s: np.ndarray, knee_flexion_deg: np.ndarray) -> str:
-    """``{"type":"angle","t":[...],"knee_flexion_deg":[...]}``; t to 1 us, angle to 1e-4 deg.
+def angle_message(t_s: np.ndarray, knee_flexion_deg: np.ndarray, flags: dict[str, int] | None = None) -> str:
+    """``{"type":"angle","t":[...],"knee_flexion_deg":[...]}``; t to 1 us, angle to 1e-4 deg;
+    with ``flags``, ``"flags": {name: number of these samples flagged}`` (the estimator's health
+    flags: ``acc_rejected``, ``converging``, ``axis_ill_defined``).
 
     A non-finite angle (the estimator could not tell) is sent as null."""
     t = np.round(np.asarray(t_s, float), 6)
     deg = np.round(np.asarray(knee_flexion_deg, float), 4)
+    msg: dict[str, Any] = {"type": "angle", "t": t, "knee_flexion_deg": deg}
+    if flags is not None:
+        msg["flags"] = {str(k): int(v) for k, v in flags.items()}
     if _orjson is not None and np.isfinite(deg).all():
-        return _orjson.dumps({"type": "angle", "t": t, "knee_flexion_deg": deg},
-                             option=_orjson.OPT_SERIALIZE_NUMPY).decode()
-    return dumps({"type": "angle", "t": t.tolist(), "knee_flexion_deg": json_safe(deg.tolist())})
+        return _orjson.dumps(msg, option=_orjson.OPT_SERIALIZE_NUMPY).decode()
+    msg["t"], msg["knee_flexion_deg"] = t.tolist(), json_safe(deg.tolist())
+    return dumps(msg)
 
 
 def parse_phase_request(body: Any) -> str:

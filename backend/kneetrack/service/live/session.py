@@ -166,6 +166,7 @@ class LiveSession:
         self._live_from_sample = int(st.get("live_from_sample", 0))
         self._angles_t: list[np.ndarray] = []
         self._angles_deg: list[np.ndarray] = []
+        self._angle_flags: dict[str, int] = {}  # health-flag sample counts of the pending angles
         self._tokens, self._tokens_t = ANGLE_BURST, time.monotonic()
         self._flush_handle: asyncio.TimerHandle | None = None
         self._strides = LiveStrides(publish)
@@ -465,11 +466,14 @@ class LiveSession:
         if self._estimator is None:
             return
         deg = self._estimator.step(rows[:, 1:4], rows[:, 4:7], rows[:, 7:10], rows[:, 10:13])
-        self._emit_angles(rows[:, 0], np.asarray(deg, float), rows)
+        self._emit_angles(rows[:, 0], np.asarray(deg, float), rows, self._estimator.last_flags)
 
-    def _emit_angles(self, t_s: np.ndarray, deg: np.ndarray, rows: np.ndarray) -> None:
+    def _emit_angles(self, t_s: np.ndarray, deg: np.ndarray, rows: np.ndarray,
+                     flags: dict[str, np.ndarray] | None = None) -> None:
         self._angles_t.append(t_s)
         self._angles_deg.append(deg)
+        for name, mask in (flags or {}).items():
+            self._angle_flags[name] = self._angle_flags.get(name, 0) + int(np.count_nonzero(mask))
         self._strides.add(t_s, deg, rows[:, 10:13], rows[:, 7:10])
         now = time.monotonic()
         # token bucket: 50 messages/s on average, bursts of ANGLE_BURST absorb packet jitter
@@ -497,8 +501,8 @@ class LiveSession:
             return
         t = np.concatenate(self._angles_t)
         d = np.concatenate(self._angles_deg)
-        self._angles_t, self._angles_deg = [], []
-        self.publish(P.angle_message(t, d))
+        flags, self._angles_t, self._angles_deg, self._angle_flags = self._angle_flags, [], [], {}
+        self.publish(P.angle_message(t, d, flags))
         self._strides.maybe_run(self._spawn)
 
     def _calibration_object(self):
@@ -547,7 +551,7 @@ class LiveSession:
                 todo.append(r[skip:])
         for r in todo:
             deg = est.step(r[:, 1:4], r[:, 4:7], r[:, 7:10], r[:, 10:13])
-            self._emit_angles(r[:, 0], np.asarray(deg, float), r)
+            self._emit_angles(r[:, 0], np.asarray(deg, float), r, est.last_flags)
 
     # ------------------------------------------------------------------ phases
     async def request_phase(self, phase: str) -> dict:
