@@ -112,7 +112,7 @@ def test_a_start_at_rest_averages_the_whole_rest():
     """Standing first: the filter's vertical when the motion begins is the direction of the
     mean acceleration over the rest (not the first sample's, nor one pulled by the motion)."""
     from kneetrack.fusion import FusionParams
-    from kneetrack.fusion.estimator import SegmentVertical
+    from kneetrack.fusion.verticals import SegmentVertical
 
     rec, _ = hinge_motion(dur=6.0, seed=1)  # 2 s of rest, then the motion ramps up
     f = SegmentVertical(FS, FusionParams())
@@ -164,7 +164,8 @@ def test_parallel_batch_equals_serial_and_resumes():
         sys.path.insert(0, %r)
         from test_fusion import hinge_motion, CAL, FS
         from kneetrack.fusion import StreamingKneeEstimator
-        from kneetrack.fusion.estimator import FusionParams, _can_fork
+        from kneetrack.fusion.params import FusionParams
+        from kneetrack.fusion.verticals import _can_fork
         if not _can_fork():
             print("SKIP"); sys.exit(0)
         rec, _ = hinge_motion(dur=8.0)

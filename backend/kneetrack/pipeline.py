@@ -133,7 +133,7 @@ def _fusion_calibrated_from_motion(trial: Recording, fusion_params: Any,
     (where they need no calibration), the calibration uses their verticals, and the angle is
     the calibrated verticals' (the same as filtering again with the calibration, half the work)."""
     from kneetrack.fusion import FusionParams, StreamingKneeEstimator
-    from kneetrack.fusion.estimator import SensorVerticals
+    from kneetrack.fusion.verticals import SensorVerticals
     from kneetrack.fusion.motion_calibration import (block_average, calibrate_from_motion,
                                                      finalize_motion_angle, standing_bias)
 

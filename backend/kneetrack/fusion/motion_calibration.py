@@ -178,7 +178,8 @@ def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None,
 def _verticals(rec: Recording, bias1: np.ndarray | None = None,
                bias2: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per-sample world vertical in each sensor frame (VQF 6-D)."""
-    from kneetrack.fusion.estimator import FusionParams, SensorVerticals
+    from kneetrack.fusion.params import FusionParams
+    from kneetrack.fusion.verticals import SensorVerticals
 
     f = SensorVerticals(rec.sampling_rate_hz, FusionParams(), bias1, bias2)
     g1, g2 = f.step(rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s)
