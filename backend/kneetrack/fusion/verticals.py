@@ -25,9 +25,9 @@ class SegmentVertical:
 
     The levelled frame is the sensor frame turned by ``R_level`` (the smallest rotation that
     takes the first accelerometer sample to +Z), so the filter's frame starts level, whatever
-    the mounting. It does not depend on the
-    calibration, which is applied to the output (``StreamingKneeEstimator``): the filters can
-    run before the calibration is known, and calibration from the motion reuses their verticals.
+    the mounting. It does not depend on the calibration, which is applied to the output
+    (``StreamingKneeEstimator``): the filters can run before the calibration is known, and
+    calibration from the motion reuses their verticals.
     (Turning the input matters: VQF clips its bias estimate per axis, at 2 deg/s, so it is not
     quite rotation-equivariant, and in a levelled frame its bias estimate behaves as designed;
     in the raw frame of a sensor whose x axis points along the leg it was seen to run away.)
