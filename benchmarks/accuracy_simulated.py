@@ -1,6 +1,7 @@
 """Accuracy on the simulator: per motion RMSE and Pearson r against the true knee angle.
 
     python benchmarks/accuracy_simulated.py [--athletes 5] [--rate 1000] [--duration 30] [--start-in-motion S]
+                                            [--bias-drift OFFSET DRIFT] [--fusion-param NAME=VALUE ...]
 
 For each simulated athlete (seeds 101, 102, ...) it simulates still (10 s), AA (20 s) and the
 five motions, then scores three estimators: the paper's method with still+AA calibration,
@@ -14,14 +15,16 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import asdict
 
 import numpy as np
 
 from kneetrack.calibration import calibrate
 from kneetrack.evaluation import compare, windowed
+from kneetrack.fusion import FusionParams
 from kneetrack.pipeline import process
 from kneetrack.recording import Recording
-from kneetrack.simulate import random_athlete, simulate_session
+from kneetrack.simulate import random_athlete, simulate_session, with_gyro_bias_drift
 
 MOTIONS = ("walking", "jogging", "running", "squats", "jumps")
 METHODS = ("paper", "fusion", "fusion-motion")
@@ -41,6 +44,19 @@ def from_s(rec: Recording, t0_s: float) -> Recording:
                      rec.shank_gyr_rad_s[m], side=rec.side)
 
 
+def _fusion_params(items: list[str]) -> dict:
+    """["name=value", ...] -> FusionParams overrides, typed like the field's default."""
+    defaults = asdict(FusionParams())
+    out = {}
+    for item in items:
+        name, _, value = item.partition("=")
+        if name not in defaults:
+            raise SystemExit(f"--fusion-param: no FusionParams field {name!r}; fields: {', '.join(defaults)}")
+        kind = type(defaults[name])
+        out[name] = value.strip().lower() in ("1", "true", "yes") if kind is bool else kind(value)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--athletes", type=int, default=5)
@@ -49,7 +65,14 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=101)
     ap.add_argument("--start-in-motion", type=float, default=0.0, metavar="S",
                     help="drop each trial's first S seconds, so that it starts mid-motion (default 0)")
+    ap.add_argument("--bias-drift", type=float, nargs=2, default=None, metavar=("OFFSET", "DRIFT"),
+                    help="gyro biases of the motion trials moved by up to OFFSET deg/s since the calibration "
+                         "trials and drifting by up to DRIFT deg/s per minute (default: constant biases)")
+    ap.add_argument("--fusion-param", action="append", default=[], metavar="NAME=VALUE",
+                    help="a kneetrack.fusion.FusionParams field for both fusion runs, e.g. "
+                         "motion_bias_with_known_bias=false (repeatable)")
     args = ap.parse_args()
+    fusion = {"fusion": _fusion_params(args.fusion_param)} if args.fusion_param else None
     res = {(m, k): [] for m in MOTIONS for k in METHODS}
     t0 = time.time()
     for i in range(args.athletes):
@@ -58,16 +81,23 @@ def main() -> None:
         durations = {m: args.duration for m in MOTIONS} | {"still": 10.0, "aa": 20.0}
         ses = simulate_session(ath, seed=seed, durations=durations, sampling_rate_hz=args.rate)
         cal = calibrate(ses["still"].recording, ses["aa"].recording, side=ath.side)
+        trials = ses
+        if args.bias_drift:  # the motion trials again, later in the session, with moved biases
+            later = with_gyro_bias_drift(ath, seed, *args.bias_drift)
+            trials = simulate_session(later, seed=seed, durations=durations, sampling_rate_hz=args.rate)
         for m in MOTIONS:
-            tr = ses[m]
+            tr = trials[m]
             rec, keep = from_s(tr.recording, args.start_in_motion), tr.t_s >= args.start_in_motion
             t, truth = tr.t_s[keep], tr.knee_flexion_deg[keep]
             res[(m, "paper")].append(score(t, truth, process(rec, calibration=cal, method="paper").knee_flexion_deg))
-            res[(m, "fusion")].append(score(t, truth, process(rec, calibration=cal).knee_flexion_deg))
-            res[(m, "fusion-motion")].append(score(t, truth, process(rec).knee_flexion_deg))
+            res[(m, "fusion")].append(score(t, truth, process(rec, calibration=cal, params=fusion).knee_flexion_deg))
+            res[(m, "fusion-motion")].append(score(t, truth, process(rec, params=fusion).knee_flexion_deg))
     print(f"Simulator: {args.athletes} athletes (seeds {args.first_seed}..{args.first_seed + args.athletes - 1}, "
           f"alternating right/left legs), {args.rate:.0f} Hz, {args.duration:.0f} s trials"
-          + (f" from {args.start_in_motion:g} s on (starting mid-motion)" if args.start_in_motion else "") + "; "
+          + (f" from {args.start_in_motion:g} s on (starting mid-motion)" if args.start_in_motion else "")
+          + (f", gyro biases moved by up to {args.bias_drift[0]:g} deg/s since calibration and drifting up to "
+             f"{args.bias_drift[1]:g} deg/s per minute" if args.bias_drift else "")
+          + (f", fusion parameters {', '.join(args.fusion_param)}" if args.fusion_param else "") + "; "
           f"RMSE offset-aligned and r over 10 s windows, absolute RMSE over the trial. ({time.time() - t0:.0f} s)\n")
     head = "| motion | " + " | ".join(f"{k} RMSE° | {k} r | {k} abs° " for k in METHODS) + "|"
     print(head)

@@ -134,6 +134,14 @@ def test_a_recording_that_starts_in_motion_converges():
         assert est.health["converging_s"] == 5.0 and est.last_flags["converging"].sum() == 5 * FS
 
 
+def test_motion_bias_estimation_can_be_left_to_the_calibration():
+    rec, _ = hinge_motion(dur=4.0)
+    for cal, flag, on in ((CAL_BIAS, True, True), (CAL_BIAS, False, False), (CAL, False, True)):
+        est = StreamingKneeEstimator(cal, FS, {"motion_bias_with_known_bias": flag})
+        est.batch(rec)
+        assert est.filters.thigh.vqf.params["motionBiasEstEnabled"] is on  # without a known bias: always on
+
+
 def test_a_start_at_rest_is_not_flagged_converging():
     rec, _ = hinge_motion(dur=6.0)
     est = StreamingKneeEstimator(CAL, FS)

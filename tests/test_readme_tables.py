@@ -46,3 +46,8 @@ def test_real_table_is_what_the_benchmark_prints(shared_data) -> None:
 @pytest.mark.slow
 def test_mid_motion_table_is_what_the_benchmark_prints() -> None:
     _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5", "--duration", "40", "--start-in-motion", "10"))
+
+
+@pytest.mark.slow
+def test_bias_drift_table_is_what_the_benchmark_prints() -> None:
+    _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5", "--bias-drift", "0.3", "0.5"))

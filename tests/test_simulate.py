@@ -56,6 +56,24 @@ def test_still_trial_reads_gravity_within_bias_and_sway():
         np.testing.assert_allclose(mean_gyr, athlete.imu(seg).gyr_bias_rad_s, atol=np.deg2rad(0.3))
 
 
+def test_a_drifting_gyro_bias_is_the_offset_plus_the_drift_line():
+    """The same trial later in a session: the gyroscopes read the same plus the bias change
+    (an offset since calibration and a linear drift); nothing else changes."""
+    from kneetrack.simulate import with_gyro_bias_drift
+
+    athlete = random_athlete(5)
+    later = with_gyro_bias_drift(athlete, seed=5, offset_deg_s=0.3, drift_deg_s_per_min=0.5)
+    base, moved = (simulate_trial("walking", 20.0, 100.0, athlete=a, seed=5) for a in (athlete, later))
+    t = base.t_s - base.t_s[0]
+    for seg in ("thigh", "shank"):
+        b0, b = athlete.imu(seg), later.imu(seg)
+        assert np.all(np.abs(np.rad2deg(b.gyr_bias_rad_s - b0.gyr_bias_rad_s)) <= 0.3)
+        assert np.all(np.abs(np.rad2deg(b.gyr_bias_drift_rad_s2) * 60) <= 0.5)
+        expected = b.gyr_bias_rad_s - b0.gyr_bias_rad_s + np.outer(t, b.gyr_bias_drift_rad_s2)
+        np.testing.assert_allclose(moved.recording.gyr(seg) - base.recording.gyr(seg), expected, atol=1e-12)
+        np.testing.assert_array_equal(moved.recording.acc(seg), base.recording.acc(seg))
+
+
 # ----------------------------------------------------------------- gyroscope
 def _integrate_gyro(R0: np.ndarray, gyr_rad_s: np.ndarray, dt: float) -> np.ndarray:
     """Body-rate integration with the trapezoidal rate per step."""

@@ -23,4 +23,5 @@ class FusionParams:
     rest_end_gyr_rad_s: float = 0.3  # ... or turning this fast ends the averaging of the rest
     rest_max_average_s: float = 10.0  # ... and so does this much time
     moving_start_bias_hold_s: float = 10.0  # a start in motion: no motion bias estimation this long
+    motion_bias_with_known_bias: bool = True  # VQF's motion bias estimation also when the bias is known
     parallel_min_samples: int = 200_000  # packets this long run thigh and shank on two cores

@@ -124,7 +124,8 @@ class SegmentVertical:
         """Filter settings from sample i on (each call is a no-op unless a setting changes)."""
         if i == self.rest_end:
             self._end_averaging()
-        self.vqf.setMotionBiasEstEnabled(i >= self.hold_until)
+        known = self.gyr_bias_rad_s is not None
+        self.vqf.setMotionBiasEstEnabled(i >= self.hold_until and (self.params.motion_bias_with_known_bias or not known))
 
     def _end_averaging(self) -> None:
         """VQF's accelerometer low-pass: from the mean of the rest to steady filtering at

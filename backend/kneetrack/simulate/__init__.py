@@ -14,7 +14,7 @@ jumps), ``imu`` (sensor signals), ``session`` (trials, sessions, continuous reco
 Pure numpy/scipy, no I/O.
 """
 
-from kneetrack.simulate.athlete import Athlete, ImuErrors, SensorMount, SoftTissue, random_athlete
+from kneetrack.simulate.athlete import Athlete, ImuErrors, SensorMount, SoftTissue, random_athlete, with_gyro_bias_drift
 from kneetrack.simulate.session import (
     CONTINUOUS_MOTIONS,
     DEFAULT_DURATIONS_S,
@@ -26,7 +26,7 @@ from kneetrack.simulate.session import (
 )
 
 __all__ = [
-    "Athlete", "ImuErrors", "SensorMount", "SoftTissue", "random_athlete", "SimulatedTrial",
+    "Athlete", "ImuErrors", "SensorMount", "SoftTissue", "random_athlete", "with_gyro_bias_drift", "SimulatedTrial",
     "simulate_trial", "simulate_session", "simulate_continuous", "MOTIONS", "DEFAULT_DURATIONS_S",
     "CONTINUOUS_MOTIONS",
 ]

@@ -9,7 +9,7 @@ variants with :func:`dataclasses.replace`.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -60,10 +60,13 @@ class ImuErrors:
     acc_noise_m_s2: float = 0.05
     gyr_range_rad_s: float = float(GYR_RANGE_RAD_S)
     acc_range_m_s2: float = ACC_RANGE_M_S2
+    gyr_bias_drift_rad_s2: np.ndarray | None = None  # linear bias change per second of a trial
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "gyr_bias_rad_s", _frozen(self.gyr_bias_rad_s))
         object.__setattr__(self, "acc_bias_m_s2", _frozen(self.acc_bias_m_s2))
+        if self.gyr_bias_drift_rad_s2 is not None:
+            object.__setattr__(self, "gyr_bias_drift_rad_s2", _frozen(self.gyr_bias_drift_rad_s2))
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,7 +168,8 @@ class Athlete:
                 "acc_bias_m_s2": np.round(e.acc_bias_m_s2, 4).tolist(),
                 "gyr_noise_deg_s_at_1000hz": round(float(np.rad2deg(e.gyr_noise_rad_s)), 4),
                 "acc_noise_m_s2_at_1000hz": round(e.acc_noise_m_s2, 4),
-            }
+            } | ({} if e.gyr_bias_drift_rad_s2 is None else
+                 {"gyr_bias_drift_deg_s_per_min": np.round(np.rad2deg(e.gyr_bias_drift_rad_s2) * 60.0, 4).tolist()})
 
         return {
             "seed": self.seed,
@@ -315,3 +319,18 @@ def random_athlete(seed: int, side: Side = "right", mounting: Mounting = "defaul
         shank_tissue=_tissue(rng, 0.0005, (20.0, 30.0)),
         mounting=mounting,
     )
+
+
+def with_gyro_bias_drift(athlete: Athlete, seed: int, offset_deg_s: float = 0.3,
+                         drift_deg_s_per_min: float = 0.5) -> Athlete:
+    """The athlete later in a session: each gyroscope's bias has moved by up to ``offset_deg_s``
+    per axis since the calibration trials (warm-up, temperature), and keeps moving linearly by
+    up to ``drift_deg_s_per_min`` per axis during the trial (uniform, seeded by ``seed``). MEMS
+    gyroscopes of body-worn IMUs typically shift by tenths of a deg/s over a session."""
+    rng = np.random.default_rng([int(seed), 7919])
+
+    def drifted(err: ImuErrors) -> ImuErrors:
+        return replace(err, gyr_bias_rad_s=err.gyr_bias_rad_s + np.deg2rad(rng.uniform(-offset_deg_s, offset_deg_s, 3)),
+                       gyr_bias_drift_rad_s2=np.deg2rad(rng.uniform(-drift_deg_s_per_min, drift_deg_s_per_min, 3)) / 60.0)
+
+    return replace(athlete, thigh_imu=drifted(athlete.thigh_imu), shank_imu=drifted(athlete.shank_imu))

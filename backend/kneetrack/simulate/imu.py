@@ -83,6 +83,8 @@ def add_errors(truth: SensorTruth, athlete: Athlete, segment: str, sampling_rate
     n = len(truth.acc_m_s2)
     acc = truth.acc_m_s2 + err.acc_bias_m_s2 + rng.normal(0.0, err.acc_noise_m_s2 * k, (n, 3))
     gyr = truth.gyr_rad_s + err.gyr_bias_rad_s + rng.normal(0.0, err.gyr_noise_rad_s * k, (n, 3))
+    if err.gyr_bias_drift_rad_s2 is not None:  # the bias moves during the trial
+        gyr += np.outer(np.arange(n) / sampling_rate_hz, err.gyr_bias_drift_rad_s2)
     return (np.clip(acc, -err.acc_range_m_s2, err.acc_range_m_s2),
             np.clip(gyr, -err.gyr_range_rad_s, err.gyr_range_rad_s))
 
