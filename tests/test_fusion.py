@@ -142,6 +142,23 @@ def test_motion_bias_estimation_can_be_left_to_the_calibration():
         assert est.filters.thigh.vqf.params["motionBiasEstEnabled"] is on  # without a known bias: always on
 
 
+def test_a_recording_that_starts_in_motion_is_reported(tmp_path):
+    from kneetrack.io.native_csv import write_native_csv
+
+    rec, _ = hinge_motion(dur=12.0, seed=3)
+    assert not [w for w in process(rec, calibration=CAL_BIAS).warnings if "moving" in w]
+    moving = crop(rec, 4.3)
+    warned = [w for w in process(moving, calibration=CAL_BIAS).warnings if "starts with the athlete moving" in w]
+    assert len(warned) == 1 and "first 5 s" in warned[0]
+    write_native_csv(moving, tmp_path / "m.csv")  # and the CLI says so on stderr, the output still written
+    import subprocess
+    import sys
+    p = subprocess.run([sys.executable, "-m", "kneetrack.cli", "process", str(tmp_path / "m.csv"), "-o",
+                        str(tmp_path / "o.csv")], capture_output=True, text=True)
+    assert p.returncode == 0 and (tmp_path / "o.csv").exists()
+    assert any(ln.startswith("warning: the recording starts with the athlete moving") for ln in p.stderr.splitlines())
+
+
 def test_a_start_at_rest_is_not_flagged_converging():
     rec, _ = hinge_motion(dur=6.0)
     est = StreamingKneeEstimator(CAL, FS)

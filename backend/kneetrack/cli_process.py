@@ -52,6 +52,8 @@ def run(args: argparse.Namespace) -> int:
         params = {"calibration": "auto", "still_range": args.still_range, "aa_range": args.aa_range}
     result = process(trial, still, aa, method=args.method, params=params)
     write_angle_csv(result.t_s, result.knee_flexion_deg, args.output)
+    for w in result.warnings:  # on stderr, so a --json summary on stdout stays machine-readable
+        print(f"warning: {w}", file=sys.stderr)
     if args.json:
         summary = result.summary()
         summary["conversion"] = conversion

@@ -121,7 +121,7 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
 
             angle_deg, more = finalize_motion_angle(trial, angle_deg, cal)
             warnings += more
-    warnings += _gap_warnings(trial)
+    warnings += _gap_warnings(trial) + _moving_start_warnings(health)
     report(1.0)
     return KneeAngleResult(trial.t_s, angle_deg, method, cal, health, warnings)
 
@@ -170,6 +170,16 @@ def _in_packets(step: Callable[..., Any], rec: Recording, report: Callable[[floa
         out.append(step(*(a[start:start + size] for a in arrays)))
         report(min(1.0, (start + size) / len(rec)))
     return np.concatenate(out) if isinstance(out[0], np.ndarray) else out
+
+
+def _moving_start_warnings(health: dict[str, Any]) -> list[str]:
+    """The fusion filters started on a moving athlete (their health says how long they settle)."""
+    settle_s = float((health or {}).get("converging_s") or 0.0)
+    if settle_s <= 0:
+        return []
+    return [f"the recording starts with the athlete moving: the filters settle over its first {settle_s:.0f} s, "
+            "which are less accurate (flagged 'converging'). Start the logger before the athlete moves, with "
+            "1-2 s of standing still."]
 
 
 def _gap_warnings(rec: Recording, factor: float = 5.0) -> list[str]:
