@@ -19,6 +19,8 @@ Three checks, none of which uses our estimator:
    constraint itself gives (Seel 2012, our calibration from the motion), the hinge residual of
    both, and the amplitude (regression slope on the reference) of the same rigid-hinge model
    with each. A slope above 1 means the gyros see the knee turn more than the reference does.
+5. Whether it is the definition of flexion: the reference's own (the dominant axis of the
+   relative rotation) applied to the two IMUs' relative orientation.
 """
 
 from __future__ import annotations
@@ -87,7 +89,7 @@ def main() -> None:
           "rigid-hinge gyro estimate with unit axes fitted to the reference (offset at the minima, deg)\n")
     print("| leg | shank sensor | thigh coef. norm | shank coef. norm | floor RMSE° | floor with a free scale° (scale) |")
     print("|---|---|---|---|---|---|")
-    hinge_rows = []
+    hinge_rows, definition_rows = [], []
     for side, th, sh, where in PAIRS:
         rec, _ = read_recording(thigh=str(d / f"S02-Trial-Walk-1-000_{th}.txt"),
                                 shank=str(d / f"S02-Trial-Walk-1-000_{sh}.txt"), side=side)
@@ -116,15 +118,50 @@ def main() -> None:
 
         hinge_rows.append(_axis_check(rec, r, ref, side, where, _sph(*best.x[:2]), _sph(*best.x[2:]), e1, rm1,
                                       I1, I2, base))
+        definition_rows.append(_reference_definition(rec, r, ref, side, where))
 
     print("\n4. Hinge-constraint axes (h, our calibration from the motion) vs the axes fitted to the reference (f):\n"
           "angle between them (thigh / shank); the shank's principal rate axis perpendicular to the standing vertical\n"
           "(p, another IMU-only estimate): its angle to h and to f; hinge residual, amplitude (slope on the reference)\n"
-          "and RMSE of the rigid-hinge gyro model with h and f; and our estimator (kneetrack's pipeline) run with h and f\n")
+          "and RMSE of the rigid-hinge gyro model with h and f; and our estimator (kneetrack's pipeline) run with h and f,\n"
+          "its RMSE and slope on the reference\n")
     print("| leg | shank sensor | angle h-f thigh / shank ° | shank p-h / p-f ° | hinge residual h / f °/s | "
-          "gyro model slope h / f | gyro model RMSE h / f ° | kneetrack RMSE h / f ° |")
-    print("|---|---|---|---|---|---|---|---|")
+          "gyro model slope h / f | gyro model RMSE h / f ° | kneetrack RMSE h / f ° | kneetrack slope h / f |")
+    print("|---|---|---|---|---|---|---|---|---|")
     print("\n".join(hinge_rows))
+    print("\n5. The reference's own definition of flexion on the IMUs: the relative rotation of the two sensors\n"
+          "(VQF 6-D each, heading aligned through our flexion axes, 2 s smoothing), its rotation vector from the\n"
+          "standing posture, projected on its dominant axis over the walk (as the reference does with Vicon)\n")
+    print("| leg | shank sensor | slope on the reference | offset-aligned RMSE° | r |")
+    print("|---|---|---|---|---|")
+    print("\n".join(definition_rows))
+
+
+def _reference_definition(rec, r: np.ndarray, ref: pd.DataFrame, side: str, where: str) -> str:
+    """Check 5 for one pair: a row of the table (offline, whole-walk statistics: a diagnostic only)."""
+    from scipy.ndimage import uniform_filter1d
+    from scipy.spatial.transform import Rotation
+
+    cal = calibrate_from_motion(rec)
+    rots, axes = [], []
+    for seg, j in (("thigh", cal.R_jcs_thigh[0]), ("shank", cal.R_jcs_shank[0])):
+        f = VQF(1.0 / rec.sampling_rate_hz)
+        f.setBiasEstimate(np.ascontiguousarray(getattr(cal, f"gyr_bias_{seg}_rad_s")), 0.2)
+        q = f.updateBatch(np.ascontiguousarray(rec.gyr(seg)), np.ascontiguousarray(rec.acc(seg)))["quat6D"]
+        rots.append(Rotation.from_quat(q[:, [1, 2, 3, 0]]))
+        axes.append(rots[-1].apply(j))  # the flexion axis in the (drifting-heading) world frame
+    (a1, a2), weight = axes, np.hypot(axes[0][:, 0], axes[0][:, 1]) * np.hypot(axes[1][:, 0], axes[1][:, 1])
+    d = np.arctan2(a1[:, 1], a1[:, 0]) - np.arctan2(a2[:, 1], a2[:, 0])  # heading offset: the axes coincide
+    d = np.arctan2(uniform_filter1d(np.sin(d) * weight, 200), uniform_filter1d(np.cos(d) * weight, 200))
+    rel = rots[0].inv() * (Rotation.from_euler("z", d[:, None]) * rots[1])
+    rv = (rel * rel[200:1000].mean().inv()).as_rotvec()  # from the standing posture
+    walk = slice(FIRST_REF_ROW, FIRST_REF_ROW + len(r))
+    flex = np.degrees(rv @ np.linalg.svd(rv[walk], full_matrices=False)[2][0])
+    flex *= np.sign(np.corrcoef(flex[walk], r)[0, 1])
+    m = compare(rec.t_s, flex, ref["t_s"].to_numpy(), r)
+    lagged = flex[FIRST_REF_ROW + LAG: FIRST_REF_ROW + LAG + len(r)]
+    return (f"| {side} | {where} | {np.polyfit(r, lagged, 1)[0]:.3f} | {m['rmse_offset_aligned_deg']:.2f} | "
+            f"{m['pearson_r']:.4f} |")
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
@@ -162,13 +199,15 @@ def _axis_check(rec, r: np.ndarray, ref: pd.DataFrame, side: str, where: str, f1
                         gyr_bias_thigh_rad_s=cal.gyr_bias_thigh_rad_s, gyr_bias_shank_rad_s=cal.gyr_bias_shank_rad_s)
         res = process(rec, calibration=c)
         m = compare(res.t_s, res.knee_flexion_deg, ref["t_s"].to_numpy(), r)
-        return m["rmse_offset_aligned_deg"]
+        lagged = res.knee_flexion_deg[FIRST_REF_ROW + LAG: FIRST_REF_ROW + LAG + len(r)]
+        return m["rmse_offset_aligned_deg"], np.polyfit(r, lagged, 1)[0]
 
+    ours_h, ours_f = ours_with(h1, h2), ours_with(f1, f2)
     return (f"| {side} | {where} | {_angle_deg(f1, h1):.0f} / {_angle_deg(f2, h2):.0f} | "
             f"{_angle_deg(p2, h2):.0f} / {_angle_deg(p2, f2):.0f} | "
             f"{hinge_rms_deg_s(h1, h2):.1f} / {hinge_rms_deg_s(f1, f2):.1f} | "
             f"{np.polyfit(r, e_h, 1)[0]:.3f} / {np.polyfit(r, e_f, 1)[0]:.3f} | {rm_h:.2f} / {rm_f:.2f} | "
-            f"{ours_with(h1, h2):.2f} / {ours_with(f1, f2):.2f} |")
+            f"{ours_h[0]:.2f} / {ours_f[0]:.2f} | {ours_h[1]:.3f} / {ours_f[1]:.3f} |")
 
 
 if __name__ == "__main__":
