@@ -23,8 +23,7 @@ from kneetrack.calibration import calibrate
 from kneetrack.evaluation import compare, windowed
 from kneetrack.fusion import FusionParams
 from kneetrack.pipeline import process
-from kneetrack.recording import Recording
-from kneetrack.simulate import random_athlete, simulate_session, with_gyro_bias_drift
+from kneetrack.simulate import random_athlete, simulate_session, simulate_trial, with_gyro_bias_drift
 
 MOTIONS = ("walking", "jogging", "running", "squats", "jumps")
 METHODS = ("paper", "fusion", "fusion-motion")
@@ -35,13 +34,6 @@ def score(t_s, truth_deg, est_deg):
     whole = compare(t_s, est_deg, t_s, truth_deg, align_time=False)
     return (np.mean([x["rmse_offset_aligned_deg"] for x in w]), np.mean([x["pearson_r"] for x in w]),
             whole["rmse_deg"])
-
-
-def from_s(rec: Recording, t0_s: float) -> Recording:
-    """The recording from t0_s on (a logger started while the athlete was already moving)."""
-    m = rec.t_s >= t0_s
-    return Recording(rec.t_s[m], rec.thigh_acc_m_s2[m], rec.thigh_gyr_rad_s[m], rec.shank_acc_m_s2[m],
-                     rec.shank_gyr_rad_s[m], side=rec.side)
 
 
 def _fusion_params(items: list[str]) -> dict:
@@ -84,10 +76,11 @@ def main() -> None:
         trials = ses
         if args.bias_drift:  # the motion trials again, later in the session, with moved biases
             later = with_gyro_bias_drift(ath, seed, *args.bias_drift)
-            trials = simulate_session(later, seed=seed, durations=durations, sampling_rate_hz=args.rate)
+            trials = {m: simulate_trial(m, durations[m], args.rate, later, seed) for m in MOTIONS}
         for m in MOTIONS:
             tr = trials[m]
-            rec, keep = from_s(tr.recording, args.start_in_motion), tr.t_s >= args.start_in_motion
+            keep = tr.t_s >= args.start_in_motion  # from then on: a logger started while the athlete moved
+            rec = tr.recording.take(keep)
             t, truth = tr.t_s[keep], tr.knee_flexion_deg[keep]
             res[(m, "paper")].append(score(t, truth, process(rec, calibration=cal, method="paper").knee_flexion_deg))
             res[(m, "fusion")].append(score(t, truth, process(rec, calibration=cal, params=fusion).knee_flexion_deg))

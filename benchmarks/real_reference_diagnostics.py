@@ -116,9 +116,10 @@ def main() -> None:
         print(f"| {side} | {where} | {np.linalg.norm(c[:3]):.3f} | {np.linalg.norm(c[3:6]):.3f} | {rm1:.2f} | "
               f"{rm2:.2f} ({free.x[4]:.3f}) |")
 
-        hinge_rows.append(_axis_check(rec, r, ref, side, where, _sph(*best.x[:2]), _sph(*best.x[2:]), e1, rm1,
+        cal = calibrate_from_motion(rec)  # our axes, as `kneetrack process` finds them
+        hinge_rows.append(_axis_check(rec, cal, r, ref, side, where, _sph(*best.x[:2]), _sph(*best.x[2:]), e1, rm1,
                                       I1, I2, base))
-        definition_rows.append(_reference_definition(rec, r, ref, side, where))
+        definition_rows.append(_reference_definition(rec, cal, r, ref, side, where))
 
     print("\n4. Hinge-constraint axes (h, our calibration from the motion) vs the axes fitted to the reference (f):\n"
           "angle between them (thigh / shank); the shank's principal rate axis perpendicular to the standing vertical\n"
@@ -137,12 +138,11 @@ def main() -> None:
     print("\n".join(definition_rows))
 
 
-def _reference_definition(rec, r: np.ndarray, ref: pd.DataFrame, side: str, where: str) -> str:
+def _reference_definition(rec, cal: Calibration, r: np.ndarray, ref: pd.DataFrame, side: str, where: str) -> str:
     """Check 5 for one pair: a row of the table (offline, whole-walk statistics: a diagnostic only)."""
     from scipy.ndimage import uniform_filter1d
     from scipy.spatial.transform import Rotation
 
-    cal = calibrate_from_motion(rec)
     rots, axes = [], []
     for seg, j in (("thigh", cal.R_jcs_thigh[0]), ("shank", cal.R_jcs_shank[0])):
         f = VQF(1.0 / rec.sampling_rate_hz)
@@ -168,10 +168,10 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(min(1.0, abs(a @ b)))))
 
 
-def _axis_check(rec, r: np.ndarray, ref: pd.DataFrame, side: str, where: str, f1: np.ndarray, f2: np.ndarray,
-                e_f: np.ndarray, rm_f: float, I1: np.ndarray, I2: np.ndarray, base: np.ndarray) -> str:
+def _axis_check(rec, cal: Calibration, r: np.ndarray, ref: pd.DataFrame, side: str, where: str, f1: np.ndarray,
+                f2: np.ndarray, e_f: np.ndarray, rm_f: float, I1: np.ndarray, I2: np.ndarray,
+                base: np.ndarray) -> str:
     """Check 4 for one pair: a row of the table."""
-    cal = calibrate_from_motion(rec)
     h1, h2 = cal.R_jcs_thigh[0], cal.R_jcs_shank[0]
     e_h = I1 @ h1 - I2 @ h2
     e_h = np.sign(np.corrcoef(e_h, r)[0, 1]) * e_h

@@ -62,9 +62,8 @@ SHORT_HOLD = {"moving_start_bias_hold_s": 1.0}
 
 
 def crop(rec: Recording, t0_s: float) -> Recording:
-    m = rec.t_s >= t0_s
-    return Recording(rec.t_s[m] - rec.t_s[m][0], rec.thigh_acc_m_s2[m], rec.thigh_gyr_rad_s[m], rec.shank_acc_m_s2[m],
-                     rec.shank_gyr_rad_s[m], side=rec.side)
+    """The recording from t0_s on: one that starts in motion."""
+    return rec.take(rec.t_s >= t0_s)
 
 
 def start_case(case: str) -> tuple[Recording, Calibration, dict]:

@@ -15,11 +15,10 @@ import numpy as np
 from kneetrack.calibration import Calibration
 from kneetrack.fusion.params import FusionParams
 from kneetrack.fusion.verticals import CHUNK as _CHUNK
-from kneetrack.fusion.verticals import SegmentVertical, SensorVerticals
+from kneetrack.fusion.verticals import SensorVerticals
 from kneetrack.recording import Recording
 
-__all__ = ["FusionParams", "SegmentVertical", "SensorVerticals", "StreamingKneeEstimator",
-           "flexion_from_sensor_verticals"]
+__all__ = ["StreamingKneeEstimator", "flexion_from_sensor_verticals"]
 
 
 def _row_dot(g: np.ndarray, r: np.ndarray) -> np.ndarray:
