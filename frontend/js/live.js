@@ -24,6 +24,7 @@ export function phaseView(phase, { connected = true, gatewayConnected = true, er
     case "still_done": return { step: "aa", state: "ready", icon: "●", title: "Still standing recorded" };
     case "aa": return { step: "aa", state: "calibrating", icon: "↔", title: "Calibrating: AA rotation" };
     case "calibrating": return { step: "review", state: "calibrating", icon: "⟳", title: "Computing the calibration…" };
+    case "motion_calibrating": return { step: null, state: "calibrating", icon: "⟳", title: "Calibrating from the motion" };
     case "review": return { step: "review", state: "review", icon: "?", title: "Check the calibration" };
     case "ready": return { step: "live", state: "ready", icon: "✓", title: "Calibrated: ready to go live" };
     case "live": return { step: "live", state: "live", icon: "▶", title: "Live" };

@@ -91,8 +91,13 @@ def test_countdown_and_decimation(js):
 
 
 def test_every_server_phase_has_a_clear_state(js):
-    # the live service's phases (kneetrack/service/live/session.py docstring)
-    phases = ["idle", "still", "still_done", "aa", "calibrating", "review", "ready", "live", "stopping", "stopped"]
+    # the live service's phases, as its module docstring lists them
+    import re
+
+    from kneetrack.service.live import session
+
+    phases = sorted(set(re.findall(r"``(\w+)``", session.__doc__.split("Phases", 1)[1])))
+    assert {"idle", "still", "motion_calibrating", "live", "stopped"} <= set(phases)
     views = js("live.js", "return arg.map(p => m.phaseView(p));", phases)
     states = {p: v["state"] for p, v in zip(phases, views)}
     assert states["live"] == "live" and states["stopped"] == "stopped" and states["still"] == "calibrating"

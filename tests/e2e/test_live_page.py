@@ -174,3 +174,41 @@ def test_moving_during_still_is_reported(server, page, sample_dir, tmp_path):
         except subprocess.TimeoutExpired:
             proc.kill()
     assert not page.js_errors, page.js_errors
+
+
+def test_live_without_calibration_trials_finds_it_from_the_motion(server, page, sample_dir, tmp_path):
+    """No still/AA: the coach presses "Find it from the motion", the athlete stands, then walks;
+    the page shows the motion collected so far, then goes live with the angles from the start."""
+    pytest.importorskip("kneetrack.service.live.routes", reason="the live service is not in this checkout")
+    athlete = page.request.post(f"{server.url}/api/athletes", data={"name": "Hurried Hurdler"}).json()
+    session = api_call(page.request, "POST", f"{server.url}/api/sessions",
+                       data={"athlete_id": athlete["id"], "date": "2026-12-15", "side": "right"}).json()
+    sid = session["id"]
+    page.goto(f"{server.url}/#/sessions/{sid}/live")
+    page.wait_for_selector("#btn-motion")
+    page.click("#btn-motion")
+    page.wait_for_selector("#motion-hint")
+    assert page.locator("#live-status").get_attribute("data-state") == "calibrating"
+    # the sample walk starts with about 1 s of standing; at 5x real time the fit comes after ~1-2 s
+    proc = subprocess.Popen(stream_command(sample_dir / "walking.csv", f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        page.wait_for_selector("#motion-progress .meter-track", timeout=20_000)
+        assert " s" in page.locator("#motion-progress").inner_text()
+        screenshot(page, "live-motion-calibration")
+        page.wait_for_function("() => document.getElementById('live-status').dataset.state === 'live'", timeout=30_000)
+        page.wait_for_function("() => { const p = document.getElementById('live-plot'); return p && p.data && p.data[0].x.length > 100; }",
+                               timeout=20_000)
+        xs = page.evaluate("document.getElementById('live-plot').data[0].x")
+        assert xs[0] < 1.0, "the angles start where the calibration was asked for, not where it was found"
+        ys = page.evaluate("document.getElementById('live-plot').data[0].y")
+        assert max(ys) > 30 and min(ys) > -10, "a walking knee: flexion positive, swing peaks above 30 deg"
+        page.click("#btn-stop")
+        page.locator("#stopped-recording").wait_for(timeout=30_000)
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    assert not page.js_errors, page.js_errors

@@ -14,6 +14,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from kneetrack.calibration import Calibration
@@ -352,19 +354,41 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
                        gyr_bias_thigh_rad_s=bias1, gyr_bias_shank_rad_s=bias2)
 
 
-def finalize_motion_angle(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> tuple[np.ndarray, list[str]]:
-    """The zero, and any warning about it. Without a standing period: the 1st percentile is 0 deg.
-    With one, the standing posture is 0 deg, unless the knee then "hyperextends" beyond it by more
-    than a knee can (1st percentile below -15 deg): the quiet period was then not straight-leg
-    standing (sitting, a bent knee), and the zero moves to the 1st percentile."""
+def motion_zero_deg(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> tuple[float, list[str]]:
+    """The angle (deg) to subtract for the zero, and any warning about it. Without a standing
+    period: the 1st percentile is 0 deg. With one, the standing posture is 0 deg, unless the knee
+    then "hyperextends" beyond it by more than a knee can (1st percentile below -15 deg): the quiet
+    period was then not straight-leg standing (sitting, a bent knee), and the zero moves to the 1st
+    percentile."""
     p1 = float(np.percentile(angle_deg, 1))
     standing = cal.quality.get("standing_s")
     if standing is None:
-        return angle_deg - p1, []
+        return p1, []
     if p1 < -_MAX_HYPEREXTENSION_DEG:
-        return angle_deg - p1, [
+        return p1, [
             f"the quiet period at {standing[0]:.1f}-{standing[1]:.1f} s does not look like standing with straight "
             f"legs (the knee would then extend {-p1:.0f} deg beyond it): the angle's zero was set to its 1st "
             "percentile instead. Start the recording with 1-2 s of quiet standing, legs straight, for an "
             "absolute zero."]
-    return angle_deg, []
+    return 0.0, []
+
+
+def finalize_motion_angle(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> tuple[np.ndarray, list[str]]:
+    """The angle with its zero (``motion_zero_deg``) applied, and any warning about it. A calibration
+    whose zero is already built in (``with_zero``, as a live calibration from the first seconds of
+    motion) is left as it is."""
+    if "zero_deg" in cal.quality:
+        return angle_deg, []
+    zero, warnings = motion_zero_deg(rec, angle_deg, cal)
+    return (angle_deg - zero if zero else angle_deg), warnings
+
+
+def with_zero(cal: Calibration, zero_deg: float, warnings: list[str] | None = None) -> Calibration:
+    """The calibration with the zero built in: the shank's segment frame turned about the flexion
+    axis so that every angle it gives is ``zero_deg`` smaller (``quality["zero_deg"]`` records it,
+    and ``finalize_motion_angle`` then leaves the angle alone)."""
+    c, s = np.cos(np.radians(zero_deg)), np.sin(np.radians(zero_deg))
+    turn = np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
+    quality = dict(cal.quality, zero_deg=float(zero_deg))
+    quality["warnings"] = list(cal.quality.get("warnings", [])) + list(warnings or [])
+    return replace(cal, R_jcs_shank=turn @ np.asarray(cal.R_jcs_shank), quality=quality)

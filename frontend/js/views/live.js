@@ -80,7 +80,7 @@ export async function liveView(root, route, ctx) {
     { label: session.athlete_name || "Athlete", href: href(`/athletes/${session.athlete_id}`) },
     { label: `Session ${date(session.date)}`, href: href(`/sessions/${id}`) }, { label: "Live" }]);
   const side = session.side || "right";
-  const st = { phase: null, snapshot: {}, connected: false, still: {}, aa: {}, result: null, error: null, strides: [], rate: null };
+  const st = { phase: null, snapshot: {}, connected: false, still: {}, aa: {}, motion: {}, result: null, error: null, strides: [], rate: null };
 
   const banner = h("div", { class: "live-status", id: "live-status", role: "status", "aria-live": "polite" });
   const stepsSlot = h("div", {});
@@ -161,7 +161,7 @@ export async function liveView(root, route, ctx) {
         st.snapshot.n_samples && st.phase !== "live" ? ` · ${st.snapshot.n_samples.toLocaleString()} samples stored` : ""));
     mount(stepsSlot, stepsList(pv.step));
     const streaming = ["live", "stopping", "stopped"].includes(st.phase);
-    stepsSlot.hidden = streaming; // during live the trace gets the room
+    stepsSlot.hidden = streaming || st.phase === "motion_calibrating"; // live: the trace gets the room; no still/AA steps
     panel.classList.toggle("compact", streaming);
     const calibrated = session.calibration && session.calibration.status === "accepted";
     let content;
@@ -178,9 +178,20 @@ export async function liveView(root, route, ctx) {
             !st.snapshot.connected_gateway ? h("p", { class: "hint" }, "Waiting for the sensor gateway. Without sensors, replay a file: ",
               h("code", {}, `kneetrack stream FILE --url ws://${location.host}/ws/sessions/${id}/ingest`)) : null,
             h("div", { class: "button-row" }, focus,
-              calibrated ? h("button", { type: "button", class: "btn btn-large", id: "btn-skip", onclick: () => request("live") }, "Use the session's calibration and go live") : null)))];
+              calibrated ? h("button", { type: "button", class: "btn btn-large", id: "btn-skip", onclick: () => request("live") }, "Use the session's calibration and go live") : null),
+            h("p", { class: "hint" }, "No time for the calibration? ",
+              h("button", { type: "button", class: "btn", id: "btn-motion", onclick: () => request("motion") }, "Find it from the motion"),
+              " — the athlete stands still for 2 s, then walks, runs or squats; the angles start after about 5 s of motion.")))];
         break;
       }
+      case "motion_calibrating":
+        refs.motion = h("div", { class: "meter", id: "motion-progress" });
+        refs.motionHint = h("p", { class: "feedback", id: "motion-hint", "aria-live": "polite" }, "Stand still for 2 s, then start moving…");
+        content = [h("div", { class: "wizard-text" }, h("h2", {}, "Calibration from the motion"),
+          h("p", { class: "big-text" }, "Stand still for 2 seconds with straight legs, then walk, run or squat as usual. The knee axis is found from the first seconds of motion; the live angle then starts, from the beginning."),
+          refs.motion, refs.motionHint,
+          h("div", { class: "button-row" }, btn("Cancel: calibrate with still standing instead", "redo")))];
+        break;
       case "still":
         refs.count = h("div", { class: "countdown", id: "countdown", "aria-live": "off" }, String(countdown(st.still.elapsed_s, st.still.duration_s ?? 10)));
         refs.stillFeedback = h("p", { class: "feedback", id: "still-feedback" }, "Hold still…");
@@ -258,6 +269,10 @@ export async function liveView(root, route, ctx) {
   }
 
   function updateFeedback() {
+    if (st.phase === "motion_calibrating" && refs.motion && typeof st.motion.moving_s === "number") {
+      meter(refs.motion, "Motion so far", st.motion.moving_s, st.motion.needed_motion_s || 5, `${num(st.motion.moving_s)} s`, (st.motion.progress || 0) >= 1);
+      refs.motionHint.textContent = st.motion.hint || "Keep moving…";
+    }
     if (st.phase === "still" && refs.count) {
       refs.count.textContent = String(countdown(st.still.elapsed_s, st.still.duration_s ?? 10));
       if (typeof st.still.gyr_rms_deg_s === "number" && refs.stillFeedback) {
@@ -283,6 +298,7 @@ export async function liveView(root, route, ctx) {
       st.rate = msg.sample_rate_hz || st.rate;
       if (msg.phase === "still" && changed) st.still = {};
       if (msg.phase === "aa" && changed) st.aa = {};
+      if (msg.phase === "motion_calibrating" && changed) st.motion = {};
       if (msg.phase === "live" && changed && st.phase !== "live") {
         tLast = null; lastAngle = null; plotted = false; pending = { t: [], y: [] }; st.strides = [];
         strideList.replaceChildren(); document.getElementById("stride-empty")?.removeAttribute("hidden");
@@ -296,6 +312,7 @@ export async function liveView(root, route, ctx) {
     onCalibration: (msg) => {
       if (msg.stage === "still") Object.assign(st.still, msg);
       else if (msg.stage === "aa") Object.assign(st.aa, msg);
+      else if (msg.stage === "motion") Object.assign(st.motion, msg);
       else if (msg.stage === "result") { st.result = msg; if (st.phase === "review") renderPanel(); }
       updateFeedback();
     },

@@ -25,7 +25,7 @@ CLOSE_UNKNOWN_SESSION = 4404
 
 
 class PhaseRequest(BaseModel):
-    phase: Literal["still", "aa", "live", "stop", "accept", "redo"]
+    phase: Literal["still", "aa", "motion", "live", "stop", "accept", "redo"]
 
 
 def _hub(conn: Request | WebSocket) -> LiveHub:

@@ -4,7 +4,9 @@ goes to viewers. Runs on the event loop; every heavy step goes to a thread.
 
 Phases (``LiveSession.phase``): ``idle``, ``still`` (collecting 10 s), ``still_done``,
 ``aa`` (collecting 20 s), ``calibrating``, ``review`` (result shown, accept/redo),
-``ready`` (calibration accepted), ``live`` (angles streamed), ``stopping``, ``stopped``.
+``ready`` (calibration accepted), ``live`` (angles streamed), ``stopping``, ``stopped``;
+or, without still/AA, ``motion_calibrating`` (the calibration found from the first seconds
+of motion, then straight to ``live`` with the angles from the request on).
 Durations are measured in device time, so a replay faster than real time works.
 """
 
@@ -29,6 +31,7 @@ log = logging.getLogger(__name__)
 STILL_DURATION_S = 10.0
 AA_DURATION_S = 20.0
 FEEDBACK_INTERVAL_S = 0.25  # device time between calibration feedback messages
+MOTION_ATTEMPT_INTERVAL_S = 1.0  # device time between attempts to calibrate from the motion
 STILL_WINDOW_S = 1.0  # motion check window during still
 ANGLE_MESSAGES_PER_S = 50.0  # angle messages per second per session, on average
 ANGLE_BURST = 3.0  # ... with up to this many back to back (absorbs packet jitter)
@@ -161,6 +164,7 @@ class LiveSession:
         self._next_feedback_t = 0.0
         self._still_cal = None
         self._aa_feedback_running = False
+        self._motion_attempt_running = False
         self._estimator = None
         self._estimator_pending: list[tuple[int, np.ndarray]] | None = None  # (first sample index, rows) during catch-up
         self._live_from_sample = int(st.get("live_from_sample", 0))
@@ -171,7 +175,7 @@ class LiveSession:
         self._flush_handle: asyncio.TimerHandle | None = None
         self._strides = LiveStrides(publish)
         self._tasks: set[asyncio.Task] = set()
-        if self.phase in ("still", "still_done", "aa", "calibrating", "stopping"):
+        if self.phase in ("still", "still_done", "aa", "calibrating", "motion_calibrating", "stopping"):
             # a restart in the middle of collecting: the coach must start that step again
             self.phase, self.message = "idle", "The server restarted during calibration; start Still again."
         self._resume_live = self.phase == "live"
@@ -307,6 +311,8 @@ class LiveSession:
         for batch in batches:
             if self.phase in ("still", "aa"):
                 self._collect(batch.rows)
+            elif self.phase == "motion_calibrating":
+                self._motion_attempt(float(batch.rows[-1, 0]))
             elif self.phase == "live":  # cannot change mid-group today; kept correct if it does
                 self._live_rows(batch.rows)
 
@@ -458,6 +464,57 @@ class LiveSession:
         rows = self.store.read_rows()
         return rows[(rows[:, 0] >= t0_s) & (rows[:, 0] <= t1_s)]
 
+    # calibration from the first seconds of motion ------------------------------
+    def _motion_attempt(self, t_last: float) -> None:
+        if self._motion_attempt_running or t_last < self._next_feedback_t:
+            return
+        self._next_feedback_t = t_last + MOTION_ATTEMPT_INTERVAL_S
+        self._motion_attempt_running = True
+        self._spawn(self._motion_attempt_task())
+
+    async def _motion_attempt_task(self) -> None:
+        """One attempt on the stream since the request (in a thread); a confident calibration goes
+        live at once, and the angles since the request are sent first (the catch-up)."""
+        from kneetrack.fusion.early_calibration import EarlyCalibrationLimits, try_early_calibration
+
+        limits, start, side = EarlyCalibrationLimits(), self._live_from_sample, self.side
+
+        def work():
+            return try_early_calibration(rows_to_recording(self.store.read_rows(start), side), limits)
+
+        try:
+            status = await asyncio.to_thread(work)
+        except Exception as exc:  # a bug, not the athlete: still say something useful
+            log.exception("calibration from the motion crashed")
+            if self.phase == "motion_calibrating":
+                self._error("calibration_failed", f"calibration from the motion failed unexpectedly ({exc}); "
+                            "run Still and AA instead.")
+                self._set_phase("idle", "Calibration from the motion failed; run Still and AA instead.")
+            return
+        finally:
+            self._motion_attempt_running = False
+        if self.phase != "motion_calibrating" or self._live_from_sample != start:
+            return  # stopped or restarted meanwhile: the result is stale
+        if status.calibration is None:
+            self.publish(P.dumps(P.json_safe({"type": "calibration", "stage": "motion", "quality": None,
+                                              **status.to_message(limits)})))
+            if status.give_up:
+                msg = (f"No confident calibration after {status.elapsed_s:.0f} s ({status.message}) "
+                       "Run Still and AA instead.")
+                self._error("calibration_failed", msg)
+                self._set_phase("idle", msg)
+            elif self.store.last_t_s is not None:  # samples that came in meanwhile (a fast replay)
+                self._motion_attempt(float(self.store.last_t_s))
+            return
+        self.calibration = P.json_safe(status.calibration.to_dict())
+        self.calibration_status = "accepted"
+        self.publish(P.dumps({"type": "calibration", "stage": "result", "status": "accepted",
+                              "quality": self.calibration.get("quality")}))
+        self._estimator = None
+        self._strides.reset()
+        self._set_phase("live", "Live (calibrated from the motion).")
+        await self._start_estimator()
+
     # live ---------------------------------------------------------------------
     def _live_rows(self, rows: np.ndarray) -> None:
         if self._estimator_pending is not None:  # catch-up running in a thread
@@ -580,8 +637,17 @@ class LiveSession:
                               "quality": self.calibration.get("quality")}))
         self._spawn(self._store_calibration_recordings())
 
+    async def _req_motion(self) -> None:
+        if self.phase in ("live", "still", "aa", "calibrating", "motion_calibrating", "stopping"):
+            raise PhaseConflict(f"cannot calibrate from the motion while the session is {self.phase}.")
+        self.calibration, self.calibration_status, self._still_cal = None, "none", None
+        self._live_from_sample = self.store.n_samples
+        self._next_feedback_t = float("-inf")
+        self._set_phase("motion_calibrating", "Stand still for 2 s with straight legs, then walk, run or squat: "
+                        "the knee axis is found from the first seconds of motion.")
+
     async def _req_redo(self) -> None:
-        if self.phase not in ("review", "still_done", "idle", "ready"):
+        if self.phase not in ("review", "still_done", "idle", "ready", "motion_calibrating"):
             raise PhaseConflict(f"cannot redo the calibration while the session is {self.phase}.")
         self.calibration, self.calibration_status = None, "none"
         self._still_cal = None
@@ -598,7 +664,8 @@ class LiveSession:
                 self.calibration, self.calibration_status = info["calibration"], "accepted"
             else:
                 raise PhaseConflict("there is no accepted calibration: run Still and AA and press Accept "
-                                    "(or upload still and aa recordings to this session) before Live.")
+                                    "(or upload still and aa recordings to this session) before Live, or "
+                                    "calibrate from the motion (phase 'motion').")
         self._live_from_sample = self.store.n_samples
         self._estimator = None
         self._strides.reset()

@@ -1,0 +1,83 @@
+"""Calibration from the first seconds of motion, for live sessions without still/AA trials.
+
+Offline, the calibration from the motion sees the whole trial and sets the zero afterwards
+(``motion_calibration.finalize_motion_angle``). Live, it must be decided once, early, and then
+kept: every angle after it is streamed with that calibration. ``try_early_calibration`` is
+called on the stream so far (from the moment the coach asked for it) until it returns a
+calibration: it waits for ``min_motion_s`` of knee motion, fits the flexion axes as offline,
+and accepts only a confident fit (the axis sign is the failure that would mirror the angle).
+The zero (standing at the start, else the 1st percentile so far) is built into the returned
+calibration (``with_zero``), so processing the stored stream offline with it gives exactly the
+live angles. Pure: arrays in, a calibration or a progress report out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from kneetrack.calibration import Calibration
+from kneetrack.errors import CalibrationError
+from kneetrack.fusion.motion_calibration import calibrate_from_motion, motion_zero_deg, with_zero
+from kneetrack.recording import Recording
+
+MOVING_RAD_S = 0.5  # thigh + shank rate above which a sample counts as knee motion (as the fit's)
+
+
+@dataclass(frozen=True)
+class EarlyCalibrationLimits:
+    min_motion_s: float = 5.0  # knee motion before the first attempt (3-4 strides of walking)
+    min_confidence: float = 0.5  # calibration_from_motion's confidence needed to accept
+    give_up_after_s: float = 90.0  # stream time without a confident fit: ask for still/AA instead
+
+
+@dataclass(frozen=True)
+class EarlyCalibrationStatus:
+    """Where the attempt stands: ``calibration`` once accepted, else what is missing."""
+
+    calibration: Calibration | None
+    elapsed_s: float
+    moving_s: float
+    confidence: float | None
+    message: str
+    give_up: bool = False
+
+    def to_message(self, limits: EarlyCalibrationLimits) -> dict:
+        return {"elapsed_s": self.elapsed_s, "moving_s": self.moving_s, "needed_motion_s": limits.min_motion_s,
+                "progress": min(1.0, self.moving_s / limits.min_motion_s), "confidence": self.confidence,
+                "hint": self.message}
+
+
+def moving_seconds(rec: Recording) -> float:
+    w = np.linalg.norm(rec.thigh_gyr_rad_s, axis=1) + np.linalg.norm(rec.shank_gyr_rad_s, axis=1)
+    return float(np.count_nonzero(w > MOVING_RAD_S)) / rec.sampling_rate_hz
+
+
+def try_early_calibration(rec: Recording, limits: EarlyCalibrationLimits = EarlyCalibrationLimits(),
+                          fusion_params=None) -> EarlyCalibrationStatus:
+    """One attempt on the stream so far (``rec`` starts where the coach asked for the calibration)."""
+    from kneetrack.fusion.estimator import StreamingKneeEstimator
+
+    elapsed = float(rec.t_s[-1] - rec.t_s[0]) if len(rec) else 0.0
+    moving = moving_seconds(rec) if len(rec) > 1 else 0.0
+    late = elapsed >= limits.give_up_after_s
+    if moving < limits.min_motion_s:
+        hint = ("Start walking or running (or squats): the knee axis is found from the motion."
+                if moving < 0.5 else f"Keep moving: {moving:.1f} of {limits.min_motion_s:.0f} s of knee motion.")
+        return EarlyCalibrationStatus(None, elapsed, moving, None, hint, give_up=late)
+    try:
+        cal = calibrate_from_motion(rec)
+    except CalibrationError as exc:
+        return EarlyCalibrationStatus(None, elapsed, moving, None, str(exc), give_up=late)
+    confidence = float(cal.quality["confidence"])
+    if confidence < limits.min_confidence:
+        hint = (f"The knee axis is not certain yet (confidence {confidence:.2f}, needs {limits.min_confidence:.2f}): "
+                "keep walking or running; squats alone leave its direction ambiguous.")
+        return EarlyCalibrationStatus(None, elapsed, moving, confidence, hint, give_up=late)
+    angle = StreamingKneeEstimator(cal, rec.sampling_rate_hz, fusion_params).batch(rec)
+    zero, warnings = motion_zero_deg(rec, angle, cal)
+    fixed = with_zero(cal, zero, warnings)
+    fixed = replace(fixed, quality={**fixed.quality, "early": {"moving_s": moving, "elapsed_s": elapsed,
+                                                               "t0_s": float(rec.t_s[0])}})
+    return EarlyCalibrationStatus(fixed, elapsed, moving, confidence, "Calibrated from the motion.")
