@@ -26,6 +26,7 @@ RUN_EVERY_S = 2.0  # device time between segmentations (a stride is reported 0.3
 _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="live-strides")
 MAX_RATE_HZ = 250.0  # the window is decimated to at most this rate (CPU: 20 sessions on 2 cores)
 MARGIN_S = 0.3  # a stride ending this close to the window's end may still change: wait
+SAME_END_S = 0.1  # ends this close: the same stride seen again (windows decimate on different grids)
 
 
 def segment_window(t_s: np.ndarray, knee_deg: np.ndarray, shank_gyr_rad_s: np.ndarray,
@@ -101,7 +102,7 @@ class LiveStrides:
             self._running = False
         limit = float(t[-1]) - MARGIN_S
         for item in sorted(items, key=lambda s: s["t_end_s"]):
-            if self._last_end_t + 1e-6 < item["t_end_s"] <= limit:
+            if self._last_end_t + SAME_END_S < item["t_end_s"] <= limit:
                 self._last_end_t = item["t_end_s"]
                 self.count += 1
                 self.publish(P.dumps(P.json_safe({"type": "stride", **item, "index": self.count - 1})))
