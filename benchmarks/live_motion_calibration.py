@@ -10,7 +10,8 @@ from the request on). Beside it: the same trial calibrated from all of its motio
 (``kneetrack process`` with no calibration files). Simulator: the athletes of
 accuracy_simulated.py (seeds 101, ...), 30 s trials, scored as there (offset-aligned RMSE over
 10 s windows, absolute RMSE over the trial). Real: the gaittoolbox S02 walk, where ../shared
-is present, scored as accuracy_real.py scores it.
+is present, scored as accuracy_real.py scores it; and the real pairs without a reference, as
+the difference from the whole-trial calibration.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from kneetrack.evaluation import compare, windowed
-from kneetrack.fusion.early_calibration import try_early_calibration
+from kneetrack.fusion.early_calibration import EarlyCalibrationLimits, try_early_calibration
 from kneetrack.pipeline import process
 from kneetrack.recording import Recording
 from kneetrack.simulate import random_athlete, simulate_trial
@@ -33,13 +34,14 @@ ATTEMPT_EVERY_S = 1.0  # as the live session (MOTION_ATTEMPT_INTERVAL_S)
 
 def early(rec: Recording):
     """-> (calibration, stream seconds until it was accepted), or (None, None)."""
-    t0 = float(rec.t_s[0])
+    t0, limits, previous = float(rec.t_s[0]), EarlyCalibrationLimits(), None
     for t_end in np.arange(t0 + ATTEMPT_EVERY_S, float(rec.t_s[-1]) + 1e-9, ATTEMPT_EVERY_S):
-        status = try_early_calibration(rec.take(rec.t_s <= t_end))
+        status = try_early_calibration(rec.take(rec.t_s <= t_end), limits, previous)
         if status.calibration is not None:
             return status.calibration, float(t_end - t0)
         if status.give_up:
             break
+        previous = status.reference_for_next(previous, limits)
     return None, None
 
 
@@ -115,6 +117,41 @@ def real(shared: Path) -> None:
               f"{m_w['rmse_offset_aligned_deg']:.2f} |")
 
 
+UNLABELLED = (  # name, thigh, shank (paths under ../shared/data)
+    ("scikit-kinematics walk (Xsens, 120 Hz)", "unlabelled/scikit-kinematics-walking/walking_xsens_upperLeg.txt",
+     "unlabelled/scikit-kinematics-walking/walking_xsens_lowerLeg.txt"),
+    ("imt knee_tracking1 (Movella DOT, 60 Hz)", "unlabelled/imt-knee_tracking1/femur.csv",
+     "unlabelled/imt-knee_tracking1/tibia.csv"),
+    ("imt knee_tracking2 (Movella DOT, 60 Hz)", "unlabelled/imt-knee_tracking2/femur.csv",
+     "unlabelled/imt-knee_tracking2/tibia.csv"),
+    ("opensim MTw pair (placement undocumented)", "formats/xsens_mtmanager_txt/MT_012005D6_031-000_00B4227B.txt",
+     "formats/xsens_mtmanager_txt/MT_012005D6_031-000_00B421AF.txt"),
+)
+
+
+def unlabelled(shared: Path) -> None:
+    """Real pairs without a reference: how far the live angle is from the whole-trial one."""
+    from kneetrack.io.loaders import read_recording
+
+    d = shared / "data"
+    if not (d / "unlabelled").is_dir():
+        return
+    print("\nReal, no reference: the live angle minus the whole-trial-calibrated angle.\n")
+    print("| recording | length s | live: calibrated after (s of stream) | difference SD° (mean removed) | "
+          "max \\|difference − mean\\|° |")
+    print("|---|---|---|---|---|")
+    for name, th, sh in UNLABELLED:
+        rec, _ = read_recording(thigh=str(d / th), shank=str(d / sh), side="right")
+        cal, after_s = early(rec)
+        length = float(rec.t_s[-1] - rec.t_s[0])
+        if cal is None:
+            print(f"| {name} | {length:.0f} | not calibrated (asks for still/AA) | | |")
+            continue
+        diff = process(rec, calibration=cal).knee_flexion_deg - process(rec).knee_flexion_deg
+        diff -= diff.mean()
+        print(f"| {name} | {length:.0f} | {after_s:.0f} | {diff.std():.2f} | {np.abs(diff).max():.1f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     here = Path(__file__).resolve().parents[1]
@@ -125,6 +162,7 @@ def main() -> None:
     args = ap.parse_args()
     simulator(args.athletes, args.rate, args.first_seed)
     real(Path(args.shared))
+    unlabelled(Path(args.shared))
 
 
 if __name__ == "__main__":

@@ -16,8 +16,21 @@ def walk():
     return simulate_trial("walking", 30.0, 200.0, seed=7)
 
 
+def test_an_unstable_or_flipped_axis_is_not_accepted(walk):
+    from dataclasses import replace
+
+    rec = walk.recording
+    first = try_early_calibration(rec.take(rec.t_s <= 10.0))
+    flipped = replace(first, fit=replace(first.fit, R_jcs_shank=np.diag([-1.0, -1.0, 1.0]) @ first.fit.R_jcs_shank))
+    assert try_early_calibration(rec.take(rec.t_s <= 12.0), previous=flipped).calibration is None
+    again = try_early_calibration(rec.take(rec.t_s <= 12.0), previous=first)
+    assert again.calibration is not None and again.axis_change_deg < 5.0
+    same_motion = try_early_calibration(rec.take(rec.t_s <= 10.0), previous=first)
+    assert same_motion.calibration is None  # compared only across >= 1 s of new motion
+
+
 def test_with_zero_shifts_every_angle_by_exactly_the_zero(walk):
-    first = try_early_calibration(walk.recording).calibration
+    first = try_early_calibration(walk.recording).fit
     base = StreamingKneeEstimator(first, 200.0).batch(walk.recording)
     shifted = StreamingKneeEstimator(with_zero(first, 7.5), 200.0).batch(walk.recording)
     np.testing.assert_allclose(shifted, base - 7.5, atol=1e-9)
@@ -26,16 +39,17 @@ def test_with_zero_shifts_every_angle_by_exactly_the_zero(walk):
 def test_waits_for_motion_then_matches_the_whole_trial_calibration(walk):
     rec, truth = walk.recording, walk.knee_flexion_deg
     limits = EarlyCalibrationLimits()
-    early = None
+    early, previous = None, None
     for t_end in np.arange(1.0, 15.0, 1.0):
-        status = try_early_calibration(rec.take(rec.t_s <= t_end), limits)
+        status = try_early_calibration(rec.take(rec.t_s <= t_end), limits, previous)
         if status.calibration is None:
-            assert status.moving_s < limits.min_motion_s or (status.confidence or 0) < limits.min_confidence
             assert status.message and not status.give_up
         else:
             early = status
             break
+        previous = status.reference_for_next(previous, limits)
     assert early is not None and early.moving_s >= limits.min_motion_s and t_end <= 10.0
+    assert early.axis_change_deg <= limits.max_axis_change_deg
     live = process(rec, calibration=early.calibration).knee_flexion_deg
     whole = process(rec).knee_flexion_deg
     rmse = lambda e: float(np.sqrt(np.mean(e ** 2)))  # noqa: E731
@@ -46,7 +60,9 @@ def test_waits_for_motion_then_matches_the_whole_trial_calibration(walk):
 def test_without_standing_the_zero_is_the_first_percentile_so_far(walk):
     rec = walk.recording
     moving = rec.take(rec.t_s >= 2.0)  # the stream starts mid-walk: no standing to take the zero from
-    status = try_early_calibration(moving.take(moving.t_s <= 12.0))
+    first = try_early_calibration(moving.take(moving.t_s <= 10.0))
+    assert first.calibration is None and first.fit is not None  # nothing to compare with yet
+    status = try_early_calibration(moving.take(moving.t_s <= 12.0), previous=first)
     cal = status.calibration
     assert cal is not None and cal.quality["standing_s"] is None
     window = moving.take(moving.t_s <= 12.0)

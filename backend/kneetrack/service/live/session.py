@@ -165,6 +165,7 @@ class LiveSession:
         self._still_cal = None
         self._aa_feedback_running = False
         self._motion_attempt_running = False
+        self._motion_previous = None  # the last fit the next attempt compares with
         self._estimator = None
         self._estimator_pending: list[tuple[int, np.ndarray]] | None = None  # (first sample index, rows) during catch-up
         self._live_from_sample = int(st.get("live_from_sample", 0))
@@ -177,7 +178,7 @@ class LiveSession:
         self._tasks: set[asyncio.Task] = set()
         if self.phase in ("still", "still_done", "aa", "calibrating", "motion_calibrating", "stopping"):
             # a restart in the middle of collecting: the coach must start that step again
-            self.phase, self.message = "idle", "The server restarted during calibration; start Still again."
+            self.phase, self.message = "idle", "The server restarted during calibration; start the calibration again."
         self._resume_live = self.phase == "live"
 
     # ------------------------------------------------------------------ state
@@ -478,9 +479,10 @@ class LiveSession:
         from kneetrack.fusion.early_calibration import EarlyCalibrationLimits, try_early_calibration
 
         limits, start, side = EarlyCalibrationLimits(), self._live_from_sample, self.side
+        previous = self._motion_previous
 
         def work():
-            return try_early_calibration(rows_to_recording(self.store.read_rows(start), side), limits)
+            return try_early_calibration(rows_to_recording(self.store.read_rows(start), side), limits, previous)
 
         try:
             status = await asyncio.to_thread(work)
@@ -495,6 +497,7 @@ class LiveSession:
             self._motion_attempt_running = False
         if self.phase != "motion_calibrating" or self._live_from_sample != start:
             return  # stopped or restarted meanwhile: the result is stale
+        self._motion_previous = status.reference_for_next(previous, limits)
         if status.calibration is None:
             self.publish(P.dumps(P.json_safe({"type": "calibration", "stage": "motion", "quality": None,
                                               **status.to_message(limits)})))
@@ -642,7 +645,7 @@ class LiveSession:
             raise PhaseConflict(f"cannot calibrate from the motion while the session is {self.phase}.")
         self.calibration, self.calibration_status, self._still_cal = None, "none", None
         self._live_from_sample = self.store.n_samples
-        self._next_feedback_t = float("-inf")
+        self._next_feedback_t, self._motion_previous = float("-inf"), None
         self._set_phase("motion_calibrating", "Stand still for 2 s with straight legs, then walk, run or squat: "
                         "the knee axis is found from the first seconds of motion.")
 
