@@ -69,6 +69,17 @@ export function healthView(health, flags, tLast, holdS = 1.0) {
   return { health: next, text: parts.join(" · ") };
 }
 
+/**
+ * One line about a calibration found from the motion (pure): its confidence and any warning
+ * (e.g. no standing at the start, so the zero is the lowest angle so far); "" otherwise.
+ */
+export function motionCalibrationNote(quality) {
+  if (!quality || quality.source !== "motion") return "";
+  const conf = typeof quality.confidence === "number" ? ` (confidence ${quality.confidence.toFixed(2)})` : "";
+  const warnings = (quality.warnings || []).map((w) => w.charAt(0).toUpperCase() + w.slice(1));
+  return [`Calibrated from the motion${conf}.`, ...warnings].join(" ");
+}
+
 export const MESSAGE_TYPES = ["phase", "calibration", "angle", "stride", "error"];
 
 /**

@@ -106,6 +106,14 @@ def test_every_server_phase_has_a_clear_state(js):
     assert js("live.js", "return m.phaseView('warp-speed').state;") == "error"
 
 
+def test_motion_calibration_note(js):
+    q = {"source": "motion", "confidence": 0.934, "warnings": ["no standing period found: zero at the 1st percentile."]}
+    note = js("live.js", "return m.motionCalibrationNote(arg);", q)
+    assert note == "Calibrated from the motion (confidence 0.93). No standing period found: zero at the 1st percentile."
+    assert js("live.js", "return m.motionCalibrationNote(arg);", {"source": "still+aa", "confidence": 1}) == ""
+    assert js("live.js", "return m.motionCalibrationNote(null);") == ""
+
+
 def test_comparison_rows_difference(js):
     a = {"min_deg": 1.0, "max_deg": 60.0, "mean_deg": 20.0, "strides": {"peak_swing_flexion_deg_mean": 61.5, "count": 10}}
     b = {"min_deg": 2.0, "max_deg": 57.5, "mean_deg": 21.0, "strides": {"peak_swing_flexion_deg_mean": 58.0, "count": 11}}

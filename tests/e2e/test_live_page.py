@@ -203,6 +203,7 @@ def test_live_without_calibration_trials_finds_it_from_the_motion(server, page, 
         assert xs[0] < 1.0, "the angles start where the calibration was asked for, not where it was found"
         ys = page.evaluate("document.getElementById('live-plot').data[0].y")
         assert max(ys) > 30 and min(ys) > -10, "a walking knee: flexion positive, swing peaks above 30 deg"
+        assert "Calibrated from the motion (confidence" in page.locator("#calibration-note").inner_text()
         page.click("#btn-stop")
         page.locator("#stopped-recording").wait_for(timeout=30_000)
     finally:

@@ -4,7 +4,7 @@
 import { api } from "../api.js";
 import { h, mount, svg } from "../dom.js";
 import { date, num } from "../format.js";
-import { countdown, decimate, healthView, LiveClient, phaseView, STEPS } from "../live.js";
+import { countdown, decimate, healthView, LiveClient, motionCalibrationNote, phaseView, STEPS } from "../live.js";
 import { draw, liveFigure } from "../plots.js";
 import { href } from "../router.js";
 import { qualityList } from "./session.js";
@@ -233,10 +233,13 @@ export async function liveView(root, route, ctx) {
         content = [h("h2", {}, "4 · Live"), h("p", { class: "big-text" }, "Calibration accepted. Start the treadmill and go live."),
           h("div", { class: "button-row" }, focus, btn("↺ Redo calibration", "redo"))];
         break;
-      case "live":
+      case "live": {
         focus = btn("■ Stop and save", "stop", { primary: true });
-        content = [h("div", { class: "live-controls" }, h("span", { class: "big-text" }, "Streaming. The recording is saved when you stop."), focus)];
+        const note = motionCalibrationNote(st.result && st.result.quality);
+        content = [h("div", { class: "live-controls" }, h("span", { class: "big-text" }, "Streaming. The recording is saved when you stop."), focus),
+          note ? h("p", { class: "hint", id: "calibration-note" }, note) : null];
         break;
+      }
       case "stopping":
         content = [h("p", { class: "big-text" }, "Storing the recording…")];
         break;
@@ -313,7 +316,7 @@ export async function liveView(root, route, ctx) {
       if (msg.stage === "still") Object.assign(st.still, msg);
       else if (msg.stage === "aa") Object.assign(st.aa, msg);
       else if (msg.stage === "motion") Object.assign(st.motion, msg);
-      else if (msg.stage === "result") { st.result = msg; if (st.phase === "review") renderPanel(); }
+      else if (msg.stage === "result") { st.result = msg; if (st.phase === "review" || st.phase === "live") renderPanel(); }
       updateFeedback();
     },
     onAngle,
