@@ -18,16 +18,18 @@ MOUNT_T = Rotation.from_euler("xyz", [80, -15, 100], degrees=True).as_matrix()
 MOUNT_S = Rotation.from_euler("xyz", [-70, 10, -40], degrees=True).as_matrix()
 
 
-def hinge_motion(dur=20.0, stand=2.0, seed=0, side="right"):
-    """Thigh swinging at the hip (flexion + a little abduction), knee flexing as a hinge,
-    a 2 s stand at the start; IMU signals by differentiating positions."""
+def hinge_motion(dur=20.0, stand=2.0, seed=0, side="right", knee_deg=None):
+    """Thigh swinging at the hip (flexion + a little abduction), knee flexing as a hinge, a 2 s
+    stand at the start; IMU signals by differentiating positions. ``knee_deg(t, ramp, phase)``:
+    another knee angle (deg) than 2-62 deg from a straight-legged stand."""
     rng = np.random.default_rng(seed)
     t = np.arange(int(dur * FS)) / FS
     ramp = np.clip((t - stand) / 1.0, 0, 1)
     f = 0.9
     hip = ramp * (np.radians(10) + np.radians(22) * np.sin(2 * np.pi * f * t))
     abd = ramp * np.radians(4) * np.sin(2 * np.pi * f * t + 1.0)
-    knee = ramp * (np.radians(32) - np.radians(30) * np.cos(2 * np.pi * f * t - 0.8)) + np.radians(0.0)
+    knee = (ramp * (np.radians(32) - np.radians(30) * np.cos(2 * np.pi * f * t - 0.8)) if knee_deg is None
+            else np.radians(knee_deg(t, ramp, 2 * np.pi * f * t)))
     R_t = np.array([rot_x(h) @ rot_y(a) for h, a in zip(hip, abd)])
     R_s = np.array([Rt @ rot_x(-k) for Rt, k in zip(R_t, knee)])
     knee_c = np.einsum("nij,j->ni", R_t, [0, 0, -0.45])
@@ -273,6 +275,21 @@ def test_a_quiet_period_with_a_bent_knee_is_not_taken_as_the_zero():
     fixed, warn = finalize_motion_angle(rec, truth - 40.0, cal)  # standing "zero" 40 deg into flexion
     assert np.percentile(fixed, 1) == pytest.approx(0.0, abs=1e-9)
     assert len(warn) == 1 and "straight" in warn[0]
+
+
+def test_a_bent_quiet_start_decides_neither_the_zero_nor_the_sign():
+    """The quiet start has the knee at 40 deg; the gait-like motion goes 35 deg towards extension
+    and 20 towards flexion from there: taken as straight-leg standing, flexion would come out
+    mirrored (the larger excursion taken for flexion)."""
+    def knee(t, ramp, phase):
+        return 40.0 + ramp * (5.0 + 55.0 * np.clip(np.sin(phase), 0.0, None) ** 2 - 40.0)
+
+    rec, truth = hinge_motion(dur=30.0, knee_deg=knee)
+    result = process(rec)
+    assert result.calibration.quality["standing_s"] is None
+    assert any("straight legs" in w for w in result.warnings)
+    assert np.corrcoef(result.knee_flexion_deg, truth)[0, 1] > 0.99  # not mirrored
+    assert np.percentile(result.knee_flexion_deg, 1) == pytest.approx(0.0, abs=1e-6)
 
 
 def test_progress_with_calibration_from_the_motion_changes_nothing():

@@ -29,6 +29,7 @@ _PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above w
 _HINGE_REL_NONE = 0.75  # hinge-fit residual / the larger gyro's rate RMS at which the fit says nothing
 _SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain
 _MAX_HYPEREXTENSION_DEG = 15.0  # beyond the standing zero: the "standing" was not straight-legged
+_MAX_STANDING_TILT_DEG = 60.0  # standing vertical vs the mean vertical in motion (squats: thigh ~40 deg)
 
 
 def planarity(w: np.ndarray, j: np.ndarray) -> float:
@@ -75,6 +76,13 @@ def _levenberg_marquardt(residual, x0: np.ndarray, iterations: int = 40, tol: fl
 def find_standing(rec: Recording, min_duration_s: float = 1.0, max_gyr_rad_s: float = 0.25,
                   max_acc_dev_m_s2: float = 1.5) -> tuple[float, float] | None:
     """First period of at least ``min_duration_s`` where both sensors are quiet."""
+    periods = quiet_periods(rec, min_duration_s, max_gyr_rad_s, max_acc_dev_m_s2)
+    return periods[0] if periods else None
+
+
+def quiet_periods(rec: Recording, min_duration_s: float = 1.0, max_gyr_rad_s: float = 0.25,
+                  max_acc_dev_m_s2: float = 1.5) -> list[tuple[float, float]]:
+    """Every period of at least ``min_duration_s`` where both sensors are quiet, in order."""
     fs = rec.sampling_rate_hz
     w = max(1, int(0.2 * fs))
     kernel = np.ones(w) / w
@@ -84,10 +92,27 @@ def find_standing(rec: Recording, min_duration_s: float = 1.0, max_gyr_rad_s: fl
         a = np.convolve(np.abs(np.linalg.norm(rec.acc(seg), axis=1) - GRAVITY_M_S2), kernel, mode="same")
         quiet &= (g < max_gyr_rad_s) & (a < max_acc_dev_m_s2)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], quiet.astype(int), [0]])))
-    for start, stop in zip(edges[::2], edges[1::2]):
-        if rec.t_s[stop - 1] - rec.t_s[start] >= min_duration_s:
-            return float(rec.t_s[start]), float(rec.t_s[stop - 1])
-    return None
+    return [(float(rec.t_s[start]), float(rec.t_s[stop - 1])) for start, stop in zip(edges[::2], edges[1::2])
+            if rec.t_s[stop - 1] - rec.t_s[start] >= min_duration_s]
+
+
+def standing_on_the_leg(rec: Recording, periods: list[tuple[float, float]], g1: np.ndarray, g2: np.ndarray,
+                        moving: np.ndarray) -> tuple[tuple[float, float] | None, list[tuple[float, float]]]:
+    """The first quiet period that can be standing with the sensors on the leg, and the earlier
+    ones that cannot. A sensor strapped to a leg sees the vertical, while standing, within
+    ``_MAX_STANDING_TILT_DEG`` of its mean vertical during the motion (the segment swings about
+    upright); lying on a table before it was strapped on, it sees it about 90 deg away (a flat
+    sensor on a limb has the limb's long axis in its plane)."""
+    mean1, mean2 = unit(g1[moving].mean(0)), unit(g2[moving].mean(0))
+    cos_max = np.cos(np.radians(_MAX_STANDING_TILT_DEG))
+    rejected = []
+    for t0, t1 in periods:
+        m = (rec.t_s >= t0) & (rec.t_s <= t1)
+        v1, v2 = unit(rec.thigh_acc_m_s2[m].mean(0)), unit(rec.shank_acc_m_s2[m].mean(0))
+        if v1 @ mean1 >= cos_max and v2 @ mean2 >= cos_max:
+            return (t0, t1), rejected
+        rejected.append((t0, t1))
+    return None, rejected
 
 
 def _sph(p: np.ndarray) -> np.ndarray:
@@ -273,24 +298,37 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     full = rec
     rec = coarse if coarse is not None else block_average(rec)
     k = max(1, int(round(full.sampling_rate_hz / rec.sampling_rate_hz)))
-    standing, bias1, bias2 = standing_bias(rec)
+    _, bias1, bias2 = standing_bias(rec)  # a sensor's bias, wherever it lay still
     w1, w2 = rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s
     moving = (np.linalg.norm(w1, axis=1) + np.linalg.norm(w2, axis=1)) > 0.5
-    if moving.sum() < max(200, 2.0 * rec.sampling_rate_hz):
+    min_moving = max(200, 2.0 * rec.sampling_rate_hz)
+    if moving.sum() < min_moving:
         raise CalibrationError(
             "the recording has too little knee motion to find the flexion axis from the motion itself "
             f"({moving.sum()} moving samples). Record the still-standing and AA-rotation calibration "
             "trials, or a trial with at least a few strides or squats."
         )
+    g1, g2 = _verticals(rec, bias1, bias2) if verticals is None else verticals
+    standing, not_on_leg = standing_on_the_leg(rec, quiet_periods(rec), g1, g2, moving)
+    warnings: list[str] = []
+    t_on = None  # the sensors are on the leg from here (None: from the start)
+    if not_on_leg:
+        t_on = standing[0] if standing is not None else not_on_leg[-1][1]
+        warnings.append(
+            f"the sensors were still at {', '.join(f'{a:.1f}-{b:.1f} s' for a, b in not_on_leg)} in a posture unlike "
+            f"any in the motion (sitting or lying, or not yet strapped on, e.g. on a table): that is not the zero, "
+            f"and the axes come from the motion after {t_on:.1f} s (if the sensors were put on only then, the "
+            f"angles before it mean nothing).")
+        after = moving & (rec.t_s >= t_on)
+        if after.sum() >= min_moving:
+            moving = after
     idx = np.flatnonzero(moving)
     if len(idx) > _MAX_FIT_SAMPLES:
         idx = idx[np.linspace(0, len(idx) - 1, _MAX_FIT_SAMPLES).astype(int)]
-    g1, g2 = _verticals(rec, bias1, bias2) if verticals is None else verticals
     j1, j2, rms = fit_hinge_axes(w1[idx], w2[idx], unit(g1[idx]), unit(g2[idx]))
     # the sign test needs the accelerations at full rate (block means smooth the impacts away)
     sel = idx[:: max(1, len(idx) // 5000)]
     res_pos, res_neg = axis_sign_residuals(full, j1, j2, g1[sel], g2[sel], sel * k + k // 2)
-    warnings: list[str] = []
     if standing is not None:
         m = (rec.t_s >= standing[0]) & (rec.t_s <= standing[1])
         v1, v2 = rec.thigh_acc_m_s2[m].mean(0), rec.shank_acc_m_s2[m].mean(0)
@@ -302,7 +340,9 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
 
     R1 = _segment_rotation(j1, v1)
     candidates = {s: _segment_rotation(s * j2, v2) for s in (1.0, -1.0)}
-    etas = {s: np.degrees(flexion_from_sensor_verticals(g1, g2, R1, R2)[0]) for s, R2 in candidates.items()}
+    on_leg = slice(None) if t_on is None else rec.t_s >= t_on
+    etas = {s: np.degrees(flexion_from_sensor_verticals(g1[on_leg], g2[on_leg], R1, R2)[0])
+            for s, R2 in candidates.items()}
     rom = {s: float(np.percentile(e, 99) - np.percentile(e, 1)) for s, e in etas.items()}
     planar = min(planarity(w1[idx], j1), planarity(w2[idx], j2))
     acc_margin = abs(res_pos - res_neg) / max(res_pos, res_neg, 1e-9)
@@ -319,7 +359,19 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
         sign_margin = acc_margin
     R2, eta = candidates[s2], etas[s2]
     ref = 0.0 if standing is not None else np.median(eta)
-    if np.percentile(eta, 99) - ref < ref - np.percentile(eta, 1):
+    flip = np.percentile(eta, 99) - ref < ref - np.percentile(eta, 1)
+    beyond = -(-np.percentile(eta, 99) if flip else np.percentile(eta, 1))  # extension beyond the standing
+    if standing is not None and beyond > _MAX_HYPEREXTENSION_DEG:
+        # no knee extends that far beyond straight-leg standing: the quiet period was sitting or a bent
+        # knee, and is neither the zero nor the reference for which way is flexion
+        warnings.append(
+            f"the quiet period at {standing[0]:.1f}-{standing[1]:.1f} s does not look like standing with straight "
+            f"legs (the knee would then extend {beyond:.0f} deg beyond it): the angle's zero was set to its 1st "
+            "percentile instead. Start the recording with 1-2 s of quiet standing, legs straight, for an "
+            "absolute zero.")
+        standing, ref = None, np.median(eta)
+        flip = np.percentile(eta, 99) - ref < ref - np.percentile(eta, 1)
+    if flip:
         R1 = np.diag([-1.0, -1.0, 1.0]) @ R1
         R2 = np.diag([-1.0, -1.0, 1.0]) @ R2
     w_rms = float(np.sqrt(max(np.mean(np.sum(w1[idx] ** 2, 1)), np.mean(np.sum(w2[idx] ** 2, 1)))))  # the larger
@@ -344,6 +396,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
         "axis_sign_rule": sign_rule,
         "planarity": planar,
         "standing_s": list(standing) if standing else None,
+        "on_leg_from_s": t_on,
         "confidence": confidence,
         "confidence_label": "high" if confidence > 0.6 else "medium" if confidence > 0.3 else "low",
         "warnings": warnings,
@@ -360,7 +413,8 @@ def motion_zero_deg(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> 
     then "hyperextends" beyond it by more than a knee can (1st percentile below -15 deg): the quiet
     period was then not straight-leg standing (sitting, a bent knee), and the zero moves to the 1st
     percentile."""
-    p1 = float(np.percentile(angle_deg, 1))
+    t_on = cal.quality.get("on_leg_from_s")
+    p1 = float(np.percentile(angle_deg if t_on is None else angle_deg[rec.t_s >= t_on], 1))
     standing = cal.quality.get("standing_s")
     if standing is None:
         return p1, []
