@@ -56,3 +56,8 @@ def test_bias_drift_table_is_what_the_benchmark_prints() -> None:
 @pytest.mark.slow
 def test_live_motion_calibration_table_is_what_the_benchmark_prints(shared_data) -> None:
     _assert_in_readme(_run("live_motion_calibration.py", "--shared", str(shared_data.parent)))
+
+
+@pytest.mark.slow
+def test_table_start_table_is_what_the_benchmark_prints() -> None:
+    _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5", "--table-start", "4"))

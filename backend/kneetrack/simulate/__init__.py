@@ -10,11 +10,13 @@ Quick use::
 
 Modules: ``athlete`` (random athletes, mounting, IMU errors), ``kinematics`` (conventions,
 forward kinematics), ``gait`` (walking/jogging/running), ``exercises`` (still, AA, squats,
-jumps), ``imu`` (sensor signals), ``session`` (trials, sessions, continuous recordings).
+jumps), ``imu`` (sensor signals), ``session`` (trials, sessions, continuous recordings),
+``donning`` (a logger started with the sensors still on a table).
 Pure numpy/scipy, no I/O.
 """
 
 from kneetrack.simulate.athlete import Athlete, ImuErrors, SensorMount, SoftTissue, random_athlete, with_gyro_bias_drift
+from kneetrack.simulate.donning import with_table_start
 from kneetrack.simulate.session import (
     CONTINUOUS_MOTIONS,
     DEFAULT_DURATIONS_S,
@@ -26,7 +28,8 @@ from kneetrack.simulate.session import (
 )
 
 __all__ = [
-    "Athlete", "ImuErrors", "SensorMount", "SoftTissue", "random_athlete", "with_gyro_bias_drift", "SimulatedTrial",
+    "Athlete", "ImuErrors", "SensorMount", "SoftTissue", "random_athlete", "with_gyro_bias_drift", "with_table_start",
+    "SimulatedTrial",
     "simulate_trial", "simulate_session", "simulate_continuous", "MOTIONS", "DEFAULT_DURATIONS_S",
     "CONTINUOUS_MOTIONS",
 ]

@@ -1,0 +1,71 @@
+"""Putting the sensors on: a logger started while the sensors still lie on a table.
+
+Loggers are often started before they are strapped on. ``with_table_start`` puts in front of a
+trial ``table_s`` of both sensors lying still on a table, on their skin side (the vertical then
+points along the outward skin normal at the sensor's place: lateral or anterior), and
+``strap_s`` of turning each one smoothly into its pose at the trial's start, with gyro readings
+consistent with that turn and the trial's own sensor errors. The knee angle is undefined before
+the sensors are on the leg: the truth is NaN there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from kneetrack.recording import GRAVITY_M_S2, Recording
+from kneetrack.simulate.athlete import ImuErrors, SensorMount
+from kneetrack.simulate.session import SimulatedTrial, _shift_events
+
+_QUIET_SAMPLES = 50  # the trial's first samples (quiet standing) give the on-leg vertical
+
+
+def skin_normal_sensor(mount: SensorMount) -> np.ndarray:
+    """The outward skin normal at the sensor's place, in sensor coordinates."""
+    n = np.array([mount.position_m[0], mount.position_m[1], 0.0])
+    return mount.R_segment_sensor.T @ (n / np.linalg.norm(n))
+
+
+def _prefix(first_acc_m_s2: np.ndarray, mount: SensorMount, errors: ImuErrors, n_table: int, n_strap: int,
+            fs: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    up_on_leg = first_acc_m_s2[:_QUIET_SAMPLES].mean(0) - errors.acc_bias_m_s2
+    R_leg = Rotation.align_vectors([[0.0, 0.0, 1.0]], [up_on_leg / np.linalg.norm(up_on_leg)])[0]  # sensor -> world
+    R_table = (Rotation.from_euler("z", rng.uniform(0.0, 2.0 * np.pi))
+               * Rotation.align_vectors([[0.0, 0.0, 1.0]], [skin_normal_sensor(mount)])[0])
+    s = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, n_strap + 1) / n_strap)  # ends exactly on the leg pose
+    R = Rotation.concatenate([Rotation.concatenate([R_table] * n_table),
+                              Slerp([0.0, 1.0], Rotation.concatenate([R_table, R_leg]))(s)])
+    w = (R[:-1].inv() * R[1:]).as_rotvec() * fs  # body rates between samples
+    w = np.vstack([w[:1], w])
+    noise = np.sqrt(fs / 1000.0)
+    acc = (R.inv().apply([0.0, 0.0, GRAVITY_M_S2]) + errors.acc_bias_m_s2
+           + errors.acc_noise_m_s2 * noise * rng.standard_normal((len(R), 3)))
+    gyr = w + errors.gyr_bias_rad_s + errors.gyr_noise_rad_s * noise * rng.standard_normal((len(R), 3))
+    return acc, gyr
+
+
+def with_table_start(trial: SimulatedTrial, table_s: float = 4.0, strap_s: float = 2.0, seed: int = 0) -> SimulatedTrial:
+    """``trial`` with ``table_s`` on a table and ``strap_s`` of strapping the sensors on in front
+    (times shifted; truth NaN before the trial; ``segments`` gain "table" and "strapping")."""
+    fs = trial.sampling_rate_hz
+    n_table, n_strap = int(round(table_s * fs)), int(round(strap_s * fs))
+    if n_table < 1 or n_strap < 2:
+        raise ValueError("table_s and strap_s must each cover at least a couple of samples.")
+    rng = np.random.default_rng([int(seed), 4243])
+    rec, ath = trial.recording, trial.athlete
+    th = _prefix(rec.thigh_acc_m_s2, ath.thigh_mount, ath.thigh_imu, n_table, n_strap, fs, rng)
+    sh = _prefix(rec.shank_acc_m_s2, ath.shank_mount, ath.shank_imu, n_table, n_strap, fs, rng)
+    n = n_table + n_strap
+    dt, t0 = n / fs, float(rec.t_s[0])
+    t = np.concatenate([t0 + np.arange(n) / fs, rec.t_s + dt])
+    new = Recording(t, np.vstack([th[0], rec.thigh_acc_m_s2]), np.vstack([th[1], rec.thigh_gyr_rad_s]),
+                    np.vstack([sh[0], rec.shank_acc_m_s2]), np.vstack([sh[1], rec.shank_gyr_rad_s]),
+                    side=rec.side, meta=rec.meta, check_units=False)
+    nan = np.full(n, np.nan)
+    segments = [("table", t0, t0 + table_s), ("strapping", t0 + table_s, t0 + dt)]
+    segments += [(label, a + dt, b + dt) for label, a, b in trial.segments]
+    return replace(trial, recording=new, t_s=new.t_s, knee_flexion_deg=np.concatenate([nan, trial.knee_flexion_deg]),
+                   hip_flexion_deg=np.concatenate([nan, trial.hip_flexion_deg]),
+                   events=_shift_events(trial.events, dt), segments=segments, extras={})
