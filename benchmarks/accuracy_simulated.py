@@ -1,7 +1,7 @@
 """Accuracy on the simulator: per motion RMSE and Pearson r against the true knee angle.
 
     python benchmarks/accuracy_simulated.py [--athletes 5] [--rate 1000] [--duration 30] [--start-in-motion S]
-                                            [--bias-drift OFFSET DRIFT] [--table-start S]
+                                            [--bias-drift OFFSET DRIFT] [--table S]
                                             [--fusion-param NAME=VALUE ...]
 
 For each simulated athlete (seeds 101, 102, ...) it simulates still (10 s), AA (20 s) and the
@@ -24,11 +24,12 @@ from kneetrack.calibration import calibrate
 from kneetrack.evaluation import compare, windowed
 from kneetrack.fusion import FusionParams
 from kneetrack.pipeline import process
-from kneetrack.simulate import random_athlete, simulate_session, simulate_trial, with_gyro_bias_drift, with_table_start
+from kneetrack.simulate import (random_athlete, simulate_session, simulate_trial, with_gyro_bias_drift, with_table_end,
+                                with_table_start)
 
 MOTIONS = ("walking", "jogging", "running", "squats", "jumps")
 METHODS = ("paper", "fusion", "fusion-motion")
-TABLE_STRAP_S = 2.0  # --table-start: seconds of strapping the sensors on after the table
+TABLE_STRAP_S = 2.0  # --table: seconds of strapping the sensors on (and of taking them off)
 
 
 def score(t_s, truth_deg, est_deg):
@@ -62,9 +63,10 @@ def main() -> None:
     ap.add_argument("--bias-drift", type=float, nargs=2, default=None, metavar=("OFFSET", "DRIFT"),
                     help="gyro biases of the motion trials moved by up to OFFSET deg/s since the calibration "
                          "trials and drifting by up to DRIFT deg/s per minute (default: constant biases)")
-    ap.add_argument("--table-start", type=float, default=0.0, metavar="S",
-                    help="each motion trial recorded from S seconds of the sensors lying on a table, then 2 s of "
-                         "strapping them on (scored from the strapping's end; default 0: none)")
+    ap.add_argument("--table", type=float, default=0.0, metavar="S",
+                    help="each motion trial recorded from S seconds of the sensors lying on a table and 2 s of "
+                         "strapping them on, to 2 s of taking them off and S s on the table again (scored while "
+                         "they are on the leg; default 0: none)")
     ap.add_argument("--fusion-param", action="append", default=[], metavar="NAME=VALUE",
                     help="a kneetrack.fusion.FusionParams field for both fusion runs, e.g. "
                          "motion_bias_with_known_bias=false (repeatable)")
@@ -88,9 +90,9 @@ def main() -> None:
             rec = tr.recording.take(keep)
             t, truth = tr.t_s[keep], tr.knee_flexion_deg[keep]
             on = slice(None)
-            if args.table_start:  # the whole file is processed; scored once the sensors are on the leg
-                tr = with_table_start(tr, args.table_start, TABLE_STRAP_S, seed)
-                rec, on = tr.recording, tr.t_s >= tr.segments[1][2]
+            if args.table:  # the whole file is processed; scored while the sensors are on the leg
+                tr = with_table_end(with_table_start(tr, args.table, TABLE_STRAP_S, seed), args.table, TABLE_STRAP_S, seed)
+                rec, on = tr.recording, ~np.isnan(tr.knee_flexion_deg)
                 t, truth = tr.t_s[on], tr.knee_flexion_deg[on]
             for k, kw in (("paper", {"calibration": cal, "method": "paper"}), ("fusion", {"calibration": cal, "params": fusion}),
                           ("fusion-motion", {"params": fusion})):
@@ -100,8 +102,8 @@ def main() -> None:
           + (f" from {args.start_in_motion:g} s on (starting mid-motion)" if args.start_in_motion else "")
           + (f", gyro biases moved by up to {args.bias_drift[0]:g} deg/s since calibration and drifting up to "
              f"{args.bias_drift[1]:g} deg/s per minute" if args.bias_drift else "")
-          + (f", {args.table_start:g} s of the sensors on a table and {TABLE_STRAP_S:g} s of strapping them on "
-             "before each trial" if args.table_start else "")
+          + (f", {args.table:g} s of the sensors on a table and {TABLE_STRAP_S:g} s of strapping them on before "
+             "each trial, and the same backwards after it" if args.table else "")
           + (f", fusion parameters {', '.join(args.fusion_param)}" if args.fusion_param else "") + "; "
           f"RMSE offset-aligned and r over 10 s windows, absolute RMSE over the trial. ({time.time() - t0:.0f} s)\n")
     head = "| motion | " + " | ".join(f"{k} RMSE° | {k} r | {k} abs° " for k in METHODS) + "|"

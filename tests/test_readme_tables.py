@@ -59,5 +59,5 @@ def test_live_motion_calibration_table_is_what_the_benchmark_prints(shared_data)
 
 
 @pytest.mark.slow
-def test_table_start_table_is_what_the_benchmark_prints() -> None:
-    _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5", "--table-start", "4"))
+def test_table_table_is_what_the_benchmark_prints() -> None:
+    _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5", "--table", "4"))

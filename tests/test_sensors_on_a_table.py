@@ -30,6 +30,15 @@ def test_the_simulated_table_and_strapping_are_physical():
     np.testing.assert_allclose(out.t_s[n:], trial.t_s + n / 200.0)
     assert np.isnan(out.knee_flexion_deg[:n]).all() and not np.isnan(out.knee_flexion_deg[n:]).any()
     assert [s[0] for s in out.segments[:2]] == ["table", "strapping"]
+    from kneetrack.simulate import with_table_end
+
+    end = with_table_end(trial, TABLE_S, STRAP_S, seed=5)
+    m = len(trial.t_s)
+    off = end.t_s >= end.segments[-1][1]
+    acc = end.recording.shank_acc_m_s2[off].mean(0) - ath.shank_imu.acc_bias_m_s2
+    assert np.degrees(np.arccos(acc @ skin_normal_sensor(ath.shank_mount) / np.linalg.norm(acc))) < 1.0
+    assert np.linalg.norm(end.recording.shank_acc_m_s2[m] - trial.recording.shank_acc_m_s2[-50:].mean(0)) < 0.5
+    assert np.isnan(end.knee_flexion_deg[m:]).all() and np.all(np.diff(end.t_s) > 0)
 
 
 @pytest.mark.parametrize("motion,seed", [("walking", 1), ("walking", 2), ("running", 3), ("squats", 1)])
@@ -46,3 +55,20 @@ def test_a_table_before_strapping_is_not_taken_for_standing(motion, seed):
     assert np.sqrt(np.mean(err ** 2)) < 3.0  # absolute: the zero is the standing on the leg
     plain = process(trial.recording).knee_flexion_deg - trial.knee_flexion_deg
     assert np.sqrt(np.mean((err - err.mean()) ** 2)) < np.sqrt(np.mean((plain - plain.mean()) ** 2)) + 1.0
+
+
+@pytest.mark.parametrize("motion,seed", [("walking", 2), ("running", 2), ("squats", 2), ("jumps", 3)])
+def test_taking_the_sensors_off_before_the_logger_stops(motion, seed):
+    """The unstrapping and the table at the end are neither fitted nor in the zero and sign statistics."""
+    from kneetrack.simulate import with_table_end
+
+    trial = simulate_trial(motion, 30.0, 200.0, seed=seed)
+    out = with_table_end(with_table_start(trial, TABLE_S, STRAP_S, seed=seed), TABLE_S, STRAP_S, seed=seed)
+    on_leg = ~np.isnan(out.knee_flexion_deg)
+    assert [s[0] for s in out.segments[-2:]] == ["unstrapping", "table"]
+    result = process(out.recording)
+    q = result.calibration.quality
+    assert q["on_leg_until_s"] <= out.segments[-2][1] + 0.2  # before the unstrapping (0.2 s window smear)
+    assert sum("table" in w for w in result.warnings) == 2
+    err = result.knee_flexion_deg[on_leg] - out.knee_flexion_deg[on_leg]
+    assert np.sqrt(np.mean(err ** 2)) < 3.0

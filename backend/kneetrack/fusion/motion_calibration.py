@@ -14,7 +14,7 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -30,6 +30,7 @@ _HINGE_REL_NONE = 0.75  # hinge-fit residual / the larger gyro's rate RMS at whi
 _SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain
 _MAX_HYPEREXTENSION_DEG = 15.0  # beyond the standing zero: the "standing" was not straight-legged
 _MAX_STANDING_TILT_DEG = 60.0  # standing vertical vs the mean vertical in motion (squats: thigh ~40 deg)
+_DONNING_S = 3.0  # taking the sensors off takes this long, when no standing marks where it began
 
 
 def planarity(w: np.ndarray, j: np.ndarray) -> float:
@@ -96,23 +97,58 @@ def quiet_periods(rec: Recording, min_duration_s: float = 1.0, max_gyr_rad_s: fl
             if rec.t_s[stop - 1] - rec.t_s[start] >= min_duration_s]
 
 
-def standing_on_the_leg(rec: Recording, periods: list[tuple[float, float]], g1: np.ndarray, g2: np.ndarray,
-                        moving: np.ndarray) -> tuple[tuple[float, float] | None, list[tuple[float, float]]]:
-    """The first quiet period that can be standing with the sensors on the leg, and the earlier
-    ones that cannot. A sensor strapped to a leg sees the vertical, while standing, within
-    ``_MAX_STANDING_TILT_DEG`` of its mean vertical during the motion (the segment swings about
-    upright); lying on a table before it was strapped on, it sees it about 90 deg away (a flat
-    sensor on a limb has the limb's long axis in its plane)."""
+@dataclass(frozen=True)
+class OnLeg:
+    """When the sensors were on the leg, from the quiet periods (``on_leg_span``)."""
+
+    standing: tuple[float, float] | None  # the first quiet period that can be standing on the leg
+    t_on: float | None  # on the leg from here (None: from the start)
+    t_off: float | None  # ... until here (None: to the end)
+    fit_until: float | None  # the motion to fit ends here (before taking the sensors off)
+    before: list[tuple[float, float]]  # quiet periods before t_on that cannot be standing on the leg
+    after: list[tuple[float, float]]  # ... and after t_off
+
+    def mask(self, t_s: np.ndarray, until: float | None = None) -> np.ndarray:
+        m = np.ones(len(t_s), bool)
+        if self.t_on is not None:
+            m &= t_s >= self.t_on
+        if until is not None:
+            m &= t_s < until
+        return m
+
+
+def on_leg_span(rec: Recording, periods: list[tuple[float, float]], g1: np.ndarray, g2: np.ndarray,
+                moving: np.ndarray) -> OnLeg:
+    """Which quiet periods can be standing with the sensors on the leg. A sensor strapped to a leg
+    sees the vertical, while standing, within ``_MAX_STANDING_TILT_DEG`` of its mean vertical
+    during the motion (the segment swings about upright); lying on a table before it was strapped
+    on, or after it was taken off, it sees it about 90 deg away (a flat sensor on a limb has the
+    limb's long axis in its plane). The sensors are on the leg from the first period that can be
+    standing, until the first that cannot and is followed by none that can (sitting between
+    standing periods stays inside); the motion to fit ends with the last standing before that, or
+    ``_DONNING_S`` before it."""
     mean1, mean2 = unit(g1[moving].mean(0)), unit(g2[moving].mean(0))
     cos_max = np.cos(np.radians(_MAX_STANDING_TILT_DEG))
-    rejected = []
+    ok = []
     for t0, t1 in periods:
         m = (rec.t_s >= t0) & (rec.t_s <= t1)
         v1, v2 = unit(rec.thigh_acc_m_s2[m].mean(0)), unit(rec.shank_acc_m_s2[m].mean(0))
-        if v1 @ mean1 >= cos_max and v2 @ mean2 >= cos_max:
-            return (t0, t1), rejected
-        rejected.append((t0, t1))
-    return None, rejected
+        ok.append(bool(v1 @ mean1 >= cos_max and v2 @ mean2 >= cos_max))
+    first = next((i for i, x in enumerate(ok) if x), None)
+    last = max((i for i, x in enumerate(ok) if x), default=None)
+    start = first if first is not None else 0
+    before = periods[:start] if first is not None else [p for p, x in zip(periods, ok) if not x][:1]
+    after_i = [i for i in range(len(periods)) if not ok[i] and i > (last if last is not None else start)
+               and (first is not None or i > 0)]
+    t_on = periods[first][0] if first is not None and first > 0 else (before[0][1] if before and first is None else None)
+    t_off = periods[after_i[0]][0] if after_i else None
+    fit_until = None
+    if t_off is not None:
+        standing_before = [periods[i] for i in range(len(periods)) if ok[i] and periods[i][1] <= t_off]
+        fit_until = standing_before[-1][1] if standing_before and (t_on is None or standing_before[-1][1] > t_on) \
+            else t_off - _DONNING_S
+    return OnLeg(periods[first] if first is not None else None, t_on, t_off, fit_until, before,
+                 [periods[i] for i in after_i])
 
 
 def _sph(p: np.ndarray) -> np.ndarray:
@@ -309,19 +345,24 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
             "trials, or a trial with at least a few strides or squats."
         )
     g1, g2 = _verticals(rec, bias1, bias2) if verticals is None else verticals
-    standing, not_on_leg = standing_on_the_leg(rec, quiet_periods(rec), g1, g2, moving)
+    span = on_leg_span(rec, quiet_periods(rec), g1, g2, moving)
+    standing, t_on, t_off = span.standing, span.t_on, span.fit_until
     warnings: list[str] = []
-    t_on = None  # the sensors are on the leg from here (None: from the start)
-    if not_on_leg:
-        t_on = standing[0] if standing is not None else not_on_leg[-1][1]
+    if span.before:
         warnings.append(
-            f"the sensors were still at {', '.join(f'{a:.1f}-{b:.1f} s' for a, b in not_on_leg)} in a posture unlike "
-            f"any in the motion (sitting or lying, or not yet strapped on, e.g. on a table): that is not the zero, "
-            f"and the axes come from the motion after {t_on:.1f} s (if the sensors were put on only then, the "
-            f"angles before it mean nothing).")
-        after = moving & (rec.t_s >= t_on)
-        if after.sum() >= min_moving:
-            moving = after
+            f"the sensors were still at {', '.join(f'{a:.1f}-{b:.1f} s' for a, b in span.before)} in a posture "
+            f"unlike any in the motion (sitting or lying, or not yet strapped on, e.g. on a table): that is not the "
+            f"zero, and the axes come from the motion after {t_on:.1f} s (if the sensors were put on only then, "
+            f"the angles before it mean nothing).")
+    if span.after:
+        warnings.append(
+            f"the sensors were still at {', '.join(f'{a:.1f}-{b:.1f} s' for a, b in span.after)} in a posture "
+            f"unlike any in the motion (e.g. taken off and put on a table): the axes come from the motion before "
+            f"{t_off:.1f} s, and the angles after it mean nothing.")
+    if span.before or span.after:
+        inside = moving & span.mask(rec.t_s, t_off)
+        if inside.sum() >= min_moving:
+            moving = inside
     idx = np.flatnonzero(moving)
     if len(idx) > _MAX_FIT_SAMPLES:
         idx = idx[np.linspace(0, len(idx) - 1, _MAX_FIT_SAMPLES).astype(int)]
@@ -340,7 +381,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
 
     R1 = _segment_rotation(j1, v1)
     candidates = {s: _segment_rotation(s * j2, v2) for s in (1.0, -1.0)}
-    on_leg = slice(None) if t_on is None else rec.t_s >= t_on
+    on_leg = span.mask(rec.t_s, t_off)
     etas = {s: np.degrees(flexion_from_sensor_verticals(g1[on_leg], g2[on_leg], R1, R2)[0])
             for s, R2 in candidates.items()}
     rom = {s: float(np.percentile(e, 99) - np.percentile(e, 1)) for s, e in etas.items()}
@@ -397,6 +438,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
         "planarity": planar,
         "standing_s": list(standing) if standing else None,
         "on_leg_from_s": t_on,
+        "on_leg_until_s": t_off,
         "confidence": confidence,
         "confidence_label": "high" if confidence > 0.6 else "medium" if confidence > 0.3 else "low",
         "warnings": warnings,
@@ -413,8 +455,13 @@ def motion_zero_deg(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> 
     then "hyperextends" beyond it by more than a knee can (1st percentile below -15 deg): the quiet
     period was then not straight-leg standing (sitting, a bent knee), and the zero moves to the 1st
     percentile."""
-    t_on = cal.quality.get("on_leg_from_s")
-    p1 = float(np.percentile(angle_deg if t_on is None else angle_deg[rec.t_s >= t_on], 1))
+    t_on, t_off = cal.quality.get("on_leg_from_s"), cal.quality.get("on_leg_until_s")
+    on = np.ones(len(angle_deg), bool)
+    if t_on is not None:
+        on &= rec.t_s >= t_on
+    if t_off is not None:
+        on &= rec.t_s < t_off
+    p1 = float(np.percentile(angle_deg[on] if on.any() else angle_deg, 1))
     standing = cal.quality.get("standing_s")
     if standing is None:
         return p1, []

@@ -11,12 +11,12 @@ Quick use::
 Modules: ``athlete`` (random athletes, mounting, IMU errors), ``kinematics`` (conventions,
 forward kinematics), ``gait`` (walking/jogging/running), ``exercises`` (still, AA, squats,
 jumps), ``imu`` (sensor signals), ``session`` (trials, sessions, continuous recordings),
-``donning`` (a logger started with the sensors still on a table).
+``donning`` (a logger started with the sensors still on a table, or stopped after they are back on it).
 Pure numpy/scipy, no I/O.
 """
 
 from kneetrack.simulate.athlete import Athlete, ImuErrors, SensorMount, SoftTissue, random_athlete, with_gyro_bias_drift
-from kneetrack.simulate.donning import with_table_start
+from kneetrack.simulate.donning import with_table_end, with_table_start
 from kneetrack.simulate.session import (
     CONTINUOUS_MOTIONS,
     DEFAULT_DURATIONS_S,
@@ -29,7 +29,7 @@ from kneetrack.simulate.session import (
 
 __all__ = [
     "Athlete", "ImuErrors", "SensorMount", "SoftTissue", "random_athlete", "with_gyro_bias_drift", "with_table_start",
-    "SimulatedTrial",
+    "with_table_end",    "SimulatedTrial",
     "simulate_trial", "simulate_session", "simulate_continuous", "MOTIONS", "DEFAULT_DURATIONS_S",
     "CONTINUOUS_MOTIONS",
 ]

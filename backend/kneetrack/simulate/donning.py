@@ -1,11 +1,13 @@
-"""Putting the sensors on: a logger started while the sensors still lie on a table.
+"""Putting the sensors on and taking them off: a logger started while the sensors still lie on
+a table, or stopped only after they are back on it.
 
 Loggers are often started before they are strapped on. ``with_table_start`` puts in front of a
 trial ``table_s`` of both sensors lying still on a table, on their skin side (the vertical then
 points along the outward skin normal at the sensor's place: lateral or anterior), and
 ``strap_s`` of turning each one smoothly into its pose at the trial's start, with gyro readings
 consistent with that turn and the trial's own sensor errors. The knee angle is undefined before
-the sensors are on the leg: the truth is NaN there.
+the sensors are on the leg: the truth is NaN there. ``with_table_end`` is the same at the end:
+taking them off, then the table.
 """
 
 from __future__ import annotations
@@ -28,15 +30,20 @@ def skin_normal_sensor(mount: SensorMount) -> np.ndarray:
     return mount.R_segment_sensor.T @ (n / np.linalg.norm(n))
 
 
-def _prefix(first_acc_m_s2: np.ndarray, mount: SensorMount, errors: ImuErrors, n_table: int, n_strap: int,
-            fs: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    up_on_leg = first_acc_m_s2[:_QUIET_SAMPLES].mean(0) - errors.acc_bias_m_s2
+def _table_part(quiet_acc_m_s2: np.ndarray, mount: SensorMount, errors: ImuErrors, n_table: int, n_strap: int,
+                fs: float, rng: np.random.Generator, at_end: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Table then strapping on (or, ``at_end``, taking off then the table); ``quiet_acc_m_s2``:
+    the trial's samples next to it (quiet standing)."""
+    up_on_leg = quiet_acc_m_s2.mean(0) - errors.acc_bias_m_s2
     R_leg = Rotation.align_vectors([[0.0, 0.0, 1.0]], [up_on_leg / np.linalg.norm(up_on_leg)])[0]  # sensor -> world
     R_table = (Rotation.from_euler("z", rng.uniform(0.0, 2.0 * np.pi))
                * Rotation.align_vectors([[0.0, 0.0, 1.0]], [skin_normal_sensor(mount)])[0])
     s = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, n_strap + 1) / n_strap)  # ends exactly on the leg pose
     R = Rotation.concatenate([Rotation.concatenate([R_table] * n_table),
                               Slerp([0.0, 1.0], Rotation.concatenate([R_table, R_leg]))(s)])
+    if at_end:  # the same path backwards: off the leg, onto the table
+        R = Rotation.concatenate([Slerp([0.0, 1.0], Rotation.concatenate([R_leg, R_table]))(s),
+                                  Rotation.concatenate([R_table] * n_table)])
     w = (R[:-1].inv() * R[1:]).as_rotvec() * fs  # body rates between samples
     w = np.vstack([w[:1], w])
     noise = np.sqrt(fs / 1000.0)
@@ -55,8 +62,9 @@ def with_table_start(trial: SimulatedTrial, table_s: float = 4.0, strap_s: float
         raise ValueError("table_s and strap_s must each cover at least a couple of samples.")
     rng = np.random.default_rng([int(seed), 4243])
     rec, ath = trial.recording, trial.athlete
-    th = _prefix(rec.thigh_acc_m_s2, ath.thigh_mount, ath.thigh_imu, n_table, n_strap, fs, rng)
-    sh = _prefix(rec.shank_acc_m_s2, ath.shank_mount, ath.shank_imu, n_table, n_strap, fs, rng)
+    q = slice(None, _QUIET_SAMPLES)
+    th = _table_part(rec.thigh_acc_m_s2[q], ath.thigh_mount, ath.thigh_imu, n_table, n_strap, fs, rng)
+    sh = _table_part(rec.shank_acc_m_s2[q], ath.shank_mount, ath.shank_imu, n_table, n_strap, fs, rng)
     n = n_table + n_strap
     dt, t0 = n / fs, float(rec.t_s[0])
     t = np.concatenate([t0 + np.arange(n) / fs, rec.t_s + dt])
@@ -69,3 +77,28 @@ def with_table_start(trial: SimulatedTrial, table_s: float = 4.0, strap_s: float
     return replace(trial, recording=new, t_s=new.t_s, knee_flexion_deg=np.concatenate([nan, trial.knee_flexion_deg]),
                    hip_flexion_deg=np.concatenate([nan, trial.hip_flexion_deg]),
                    events=_shift_events(trial.events, dt), segments=segments, extras={})
+
+
+def with_table_end(trial: SimulatedTrial, table_s: float = 4.0, unstrap_s: float = 2.0, seed: int = 0) -> SimulatedTrial:
+    """``trial`` followed by ``unstrap_s`` of taking the sensors off and ``table_s`` on a table
+    (the logger stopped later; truth NaN after the trial; ``segments`` gain "unstrapping", "table")."""
+    fs = trial.sampling_rate_hz
+    n_table, n_strap = int(round(table_s * fs)), int(round(unstrap_s * fs))
+    if n_table < 1 or n_strap < 2:
+        raise ValueError("table_s and unstrap_s must each cover at least a couple of samples.")
+    rng = np.random.default_rng([int(seed), 4271])
+    rec, ath = trial.recording, trial.athlete
+    q = slice(-_QUIET_SAMPLES, None)
+    th = _table_part(rec.thigh_acc_m_s2[q], ath.thigh_mount, ath.thigh_imu, n_table, n_strap, fs, rng, at_end=True)
+    sh = _table_part(rec.shank_acc_m_s2[q], ath.shank_mount, ath.shank_imu, n_table, n_strap, fs, rng, at_end=True)
+    n, t1 = n_table + n_strap, float(rec.t_s[-1])
+    t = np.concatenate([rec.t_s, t1 + np.arange(1, n + 1) / fs])
+    new = Recording(t, np.vstack([rec.thigh_acc_m_s2, th[0]]), np.vstack([rec.thigh_gyr_rad_s, th[1]]),
+                    np.vstack([rec.shank_acc_m_s2, sh[0]]), np.vstack([rec.shank_gyr_rad_s, sh[1]]),
+                    side=rec.side, meta=rec.meta, check_units=False)
+    nan = np.full(n, np.nan)
+    t_off = t1 + 1.0 / fs
+    segments = list(trial.segments) + [("unstrapping", t_off, t_off + unstrap_s),
+                                       ("table", t_off + unstrap_s, float(t[-1]))]
+    return replace(trial, recording=new, t_s=new.t_s, knee_flexion_deg=np.concatenate([trial.knee_flexion_deg, nan]),
+                   hip_flexion_deg=np.concatenate([trial.hip_flexion_deg, nan]), segments=segments, extras={})
