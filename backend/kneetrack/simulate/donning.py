@@ -53,52 +53,54 @@ def _table_part(quiet_acc_m_s2: np.ndarray, mount: SensorMount, errors: ImuError
     return acc, gyr
 
 
-def with_table_start(trial: SimulatedTrial, table_s: float = 4.0, strap_s: float = 2.0, seed: int = 0) -> SimulatedTrial:
-    """``trial`` with ``table_s`` on a table and ``strap_s`` of strapping the sensors on in front
-    (times shifted; truth NaN before the trial; ``segments`` gain "table" and "strapping")."""
+def _both_sensors(trial: SimulatedTrial, table_s: float, strap_s: float, seed: int, at_end: bool):
+    """-> (thigh (acc, gyr), shank (acc, gyr), samples) of the table part of both sensors."""
     fs = trial.sampling_rate_hz
     n_table, n_strap = int(round(table_s * fs)), int(round(strap_s * fs))
     if n_table < 1 or n_strap < 2:
-        raise ValueError("table_s and strap_s must each cover at least a couple of samples.")
-    rng = np.random.default_rng([int(seed), 4243])
+        raise ValueError("the table and the strapping must each cover at least a couple of samples.")
+    rng = np.random.default_rng([int(seed), 4271 if at_end else 4243])
     rec, ath = trial.recording, trial.athlete
-    q = slice(None, _QUIET_SAMPLES)
-    th = _table_part(rec.thigh_acc_m_s2[q], ath.thigh_mount, ath.thigh_imu, n_table, n_strap, fs, rng)
-    sh = _table_part(rec.shank_acc_m_s2[q], ath.shank_mount, ath.shank_imu, n_table, n_strap, fs, rng)
-    n = n_table + n_strap
-    dt, t0 = n / fs, float(rec.t_s[0])
-    t = np.concatenate([t0 + np.arange(n) / fs, rec.t_s + dt])
-    new = Recording(t, np.vstack([th[0], rec.thigh_acc_m_s2]), np.vstack([th[1], rec.thigh_gyr_rad_s]),
-                    np.vstack([sh[0], rec.shank_acc_m_s2]), np.vstack([sh[1], rec.shank_gyr_rad_s]),
-                    side=rec.side, meta=rec.meta, check_units=False)
+    q = slice(-_QUIET_SAMPLES, None) if at_end else slice(None, _QUIET_SAMPLES)
+    parts = [_table_part(rec.acc(seg)[q], mount, imu, n_table, n_strap, fs, rng, at_end=at_end)
+             for seg, mount, imu in (("thigh", ath.thigh_mount, ath.thigh_imu), ("shank", ath.shank_mount, ath.shank_imu))]
+    return parts[0], parts[1], n_table + n_strap
+
+
+def _joined(trial: SimulatedTrial, t_s: np.ndarray, th, sh, n: int, at_end: bool) -> tuple[Recording, dict]:
+    rec = trial.recording
+
+    def cat(extra: np.ndarray, own: np.ndarray) -> np.ndarray:
+        return np.vstack([own, extra] if at_end else [extra, own])
+
+    new = Recording(t_s, cat(th[0], rec.thigh_acc_m_s2), cat(th[1], rec.thigh_gyr_rad_s), cat(sh[0], rec.shank_acc_m_s2),
+                    cat(sh[1], rec.shank_gyr_rad_s), side=rec.side, meta=rec.meta, check_units=False)
     nan = np.full(n, np.nan)
+    truths = {k: np.concatenate([getattr(trial, k), nan] if at_end else [nan, getattr(trial, k)])
+              for k in ("knee_flexion_deg", "hip_flexion_deg")}
+    return new, truths
+
+
+def with_table_start(trial: SimulatedTrial, table_s: float = 4.0, strap_s: float = 2.0, seed: int = 0) -> SimulatedTrial:
+    """``trial`` with ``table_s`` on a table and ``strap_s`` of strapping the sensors on in front
+    (times shifted; truth NaN before the trial; ``segments`` gain "table" and "strapping")."""
+    th, sh, n = _both_sensors(trial, table_s, strap_s, seed, at_end=False)
+    dt, t0 = n / trial.sampling_rate_hz, float(trial.t_s[0])
+    new, truths = _joined(trial, np.concatenate([t0 + np.arange(n) / trial.sampling_rate_hz, trial.t_s + dt]),
+                          th, sh, n, at_end=False)
     segments = [("table", t0, t0 + table_s), ("strapping", t0 + table_s, t0 + dt)]
     segments += [(label, a + dt, b + dt) for label, a, b in trial.segments]
-    return replace(trial, recording=new, t_s=new.t_s, knee_flexion_deg=np.concatenate([nan, trial.knee_flexion_deg]),
-                   hip_flexion_deg=np.concatenate([nan, trial.hip_flexion_deg]),
-                   events=_shift_events(trial.events, dt), segments=segments, extras={})
+    return replace(trial, recording=new, t_s=new.t_s, **truths, events=_shift_events(trial.events, dt),
+                   segments=segments, extras={})
 
 
 def with_table_end(trial: SimulatedTrial, table_s: float = 4.0, unstrap_s: float = 2.0, seed: int = 0) -> SimulatedTrial:
     """``trial`` followed by ``unstrap_s`` of taking the sensors off and ``table_s`` on a table
     (the logger stopped later; truth NaN after the trial; ``segments`` gain "unstrapping", "table")."""
-    fs = trial.sampling_rate_hz
-    n_table, n_strap = int(round(table_s * fs)), int(round(unstrap_s * fs))
-    if n_table < 1 or n_strap < 2:
-        raise ValueError("table_s and unstrap_s must each cover at least a couple of samples.")
-    rng = np.random.default_rng([int(seed), 4271])
-    rec, ath = trial.recording, trial.athlete
-    q = slice(-_QUIET_SAMPLES, None)
-    th = _table_part(rec.thigh_acc_m_s2[q], ath.thigh_mount, ath.thigh_imu, n_table, n_strap, fs, rng, at_end=True)
-    sh = _table_part(rec.shank_acc_m_s2[q], ath.shank_mount, ath.shank_imu, n_table, n_strap, fs, rng, at_end=True)
-    n, t1 = n_table + n_strap, float(rec.t_s[-1])
-    t = np.concatenate([rec.t_s, t1 + np.arange(1, n + 1) / fs])
-    new = Recording(t, np.vstack([rec.thigh_acc_m_s2, th[0]]), np.vstack([rec.thigh_gyr_rad_s, th[1]]),
-                    np.vstack([rec.shank_acc_m_s2, sh[0]]), np.vstack([rec.shank_gyr_rad_s, sh[1]]),
-                    side=rec.side, meta=rec.meta, check_units=False)
-    nan = np.full(n, np.nan)
+    th, sh, n = _both_sensors(trial, table_s, unstrap_s, seed, at_end=True)
+    fs, t1 = trial.sampling_rate_hz, float(trial.t_s[-1])
+    new, truths = _joined(trial, np.concatenate([trial.t_s, t1 + np.arange(1, n + 1) / fs]), th, sh, n, at_end=True)
     t_off = t1 + 1.0 / fs
     segments = list(trial.segments) + [("unstrapping", t_off, t_off + unstrap_s),
-                                       ("table", t_off + unstrap_s, float(t[-1]))]
-    return replace(trial, recording=new, t_s=new.t_s, knee_flexion_deg=np.concatenate([trial.knee_flexion_deg, nan]),
-                   hip_flexion_deg=np.concatenate([trial.hip_flexion_deg, nan]), segments=segments, extras={})
+                                       ("table", t_off + unstrap_s, float(new.t_s[-1]))]
+    return replace(trial, recording=new, t_s=new.t_s, **truths, segments=segments, extras={})
