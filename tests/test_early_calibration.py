@@ -79,3 +79,21 @@ def test_standing_gives_up_after_the_limit():
     status = try_early_calibration(rec, EarlyCalibrationLimits(give_up_after_s=20.0))
     assert status.calibration is None and status.give_up and status.moving_s < 0.5
     assert not try_early_calibration(rec.take(rec.t_s <= 10.0), EarlyCalibrationLimits(give_up_after_s=20.0)).give_up
+
+
+def test_sensors_strapped_on_after_the_request():
+    """The coach asks for the calibration while the sensors still lie on the table: the table and
+    the strapping-on are left out, as offline."""
+    from kneetrack.simulate import with_table_start
+
+    out = with_table_start(simulate_trial("walking", 30.0, 200.0, seed=2), 4.0, 2.0, seed=2)
+    rec, previous, limits = out.recording, None, EarlyCalibrationLimits()
+    for t_end in np.arange(1.0, 25.0, 1.0):
+        status = try_early_calibration(rec.take(rec.t_s <= t_end), limits, previous)
+        if status.calibration is not None:
+            break
+        previous = status.reference_for_next(previous, limits)
+    assert status.calibration is not None and status.calibration.quality["standing_s"][0] >= 5.9
+    on = ~np.isnan(out.knee_flexion_deg)
+    err = process(rec, calibration=status.calibration).knee_flexion_deg[on] - out.knee_flexion_deg[on]
+    assert np.sqrt(np.mean(err ** 2)) < 2.0
