@@ -126,7 +126,8 @@ def on_leg_span(rec: Recording, periods: list[tuple[float, float]], g1: np.ndarr
     limb's long axis in its plane). The sensors are on the leg from the first period that can be
     standing, until the first that cannot and is followed by none that can (sitting between
     standing periods stays inside); the motion to fit ends with the last standing before that, or
-    ``_DONNING_S`` before it."""
+    ``_DONNING_S`` before it. With no period that can be standing, only a quiet period that the
+    file starts or ends with is left out."""
     mean1, mean2 = unit(g1[moving].mean(0)), unit(g2[moving].mean(0))
     cos_max = np.cos(np.radians(_MAX_STANDING_TILT_DEG))
     ok = []
@@ -135,20 +136,24 @@ def on_leg_span(rec: Recording, periods: list[tuple[float, float]], g1: np.ndarr
         v1, v2 = unit(rec.thigh_acc_m_s2[m].mean(0)), unit(rec.shank_acc_m_s2[m].mean(0))
         ok.append(bool(v1 @ mean1 >= cos_max and v2 @ mean2 >= cos_max))
     first = next((i for i, x in enumerate(ok) if x), None)
-    last = max((i for i, x in enumerate(ok) if x), default=None)
-    start = first if first is not None else 0
-    before = periods[:start] if first is not None else [p for p, x in zip(periods, ok) if not x][:1]
-    after_i = [i for i in range(len(periods)) if not ok[i] and i > (last if last is not None else start)
-               and (first is not None or i > 0)]
-    t_on = periods[first][0] if first is not None and first > 0 else (before[0][1] if before and first is None else None)
-    t_off = periods[after_i[0]][0] if after_i else None
+    if first is not None:  # the periods that cannot be standing before the first and after the last that can
+        last = max(i for i, x in enumerate(ok) if x)
+        before_i = list(range(first))
+        after_i = [i for i in range(last + 1, len(periods)) if not ok[i]]
+    else:  # no standing at all: only a period the file starts (or ends) with can be a table
+        dt = 2.0 / rec.sampling_rate_hz
+        before_i = [0] if periods and periods[0][0] <= rec.t_s[0] + dt else []
+        after_i = [len(periods) - 1] if periods and periods[-1][1] >= rec.t_s[-1] - dt and \
+            len(periods) - 1 not in before_i else []
+    before, after = [periods[i] for i in before_i], [periods[i] for i in after_i]
+    t_on = None if not before else (periods[first][0] if first is not None else before[-1][1])
+    t_off = after[0][0] if after else None
     fit_until = None
     if t_off is not None:
-        standing_before = [periods[i] for i in range(len(periods)) if ok[i] and periods[i][1] <= t_off]
+        standing_before = [p for p, x in zip(periods, ok) if x and p[1] <= t_off]
         fit_until = standing_before[-1][1] if standing_before and (t_on is None or standing_before[-1][1] > t_on) \
             else t_off - _DONNING_S
-    return OnLeg(periods[first] if first is not None else None, t_on, t_off, fit_until, before,
-                 [periods[i] for i in after_i])
+    return OnLeg(periods[first] if first is not None else None, t_on, t_off, fit_until, before, after)
 
 
 def _sph(p: np.ndarray) -> np.ndarray:
