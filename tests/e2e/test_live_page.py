@@ -8,6 +8,7 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -54,12 +55,31 @@ def stream_command(path, url: str) -> list[str]:
     return base + ["stream", str(path), "--url", url, "--rate", str(RATE)]
 
 
-def test_live_wizard_with_replayed_stream(server, page, sample_dir, tmp_path):
+def live_session(server, page, athlete_name: str, day: str) -> int:
+    """A new athlete and right-leg session; the session id."""
     pytest.importorskip("kneetrack.service.live.routes", reason="the live service is not in this checkout")
-    athlete = page.request.post(f"{server.url}/api/athletes", data={"name": "Live Tester", "side": "right"}).json()
-    session = api_call(page.request, "POST", f"{server.url}/api/sessions",
-                       data={"athlete_id": athlete["id"], "date": "2026-12-05", "side": "right"}).json()
-    sid = session["id"]
+    athlete = page.request.post(f"{server.url}/api/athletes", data={"name": athlete_name, "side": "right"}).json()
+    return api_call(page.request, "POST", f"{server.url}/api/sessions",
+                    data={"athlete_id": athlete["id"], "date": day, "side": "right"}).json()["id"]
+
+
+@contextmanager
+def streaming(server, sid: int, path):
+    """`kneetrack stream` replaying ``path`` to the session's ingest socket while the block runs."""
+    proc = subprocess.Popen(stream_command(path, f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        yield proc
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def test_live_wizard_with_replayed_stream(server, page, sample_dir, tmp_path):
+    sid = live_session(server, page, "Live Tester", "2026-12-05")
     path = stream_file(tmp_path, sample_dir)
 
     page.goto(f"{server.url}/#/sessions/{sid}/live")
@@ -69,9 +89,7 @@ def test_live_wizard_with_replayed_stream(server, page, sample_dir, tmp_path):
     assert "Sensors not connected" in status.inner_text()
     screenshot(page, "live-waiting")
 
-    proc = subprocess.Popen(stream_command(path, f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
+    with streaming(server, sid, path):
         page.wait_for_selector("#live-status:has-text('Sensors connected')", timeout=20_000)
         # 1. still: a big countdown that runs down
         page.click("#btn-still")
@@ -135,28 +153,16 @@ def test_live_wizard_with_replayed_stream(server, page, sample_dir, tmp_path):
         screenshot(page, "live-stopped")
         link.click()
         page.wait_for_url("**#/recordings/*")
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
     assert not page.js_errors, page.js_errors
 
 
 def test_moving_during_still_is_reported(server, page, sample_dir, tmp_path):
     """Walking while the wizard asks for still standing: the server aborts the still
     phase and the page says why, in words, and offers the still step again."""
-    pytest.importorskip("kneetrack.service.live.routes", reason="the live service is not in this checkout")
-    athlete = page.request.post(f"{server.url}/api/athletes", data={"name": "Restless Runner"}).json()
-    session = api_call(page.request, "POST", f"{server.url}/api/sessions",
-                       data={"athlete_id": athlete["id"], "date": "2026-12-06", "side": "right"}).json()
-    sid = session["id"]
+    sid = live_session(server, page, "Restless Runner", "2026-12-06")
     page.goto(f"{server.url}/#/sessions/{sid}/live")
     page.wait_for_selector("#btn-still")
-    proc = subprocess.Popen(stream_command(sample_dir / "walking.csv", f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
+    with streaming(server, sid, sample_dir / "walking.csv"):
         page.wait_for_selector("#live-status:has-text('Sensors connected')", timeout=20_000)
         page.wait_for_timeout(600)  # let the walking start (the file begins with ~1 s of standing)
         page.click("#btn-still")
@@ -167,32 +173,20 @@ def test_moving_during_still_is_reported(server, page, sample_dir, tmp_path):
         assert page.locator("#live-status").get_attribute("data-state") in ("ready", "waiting")
         assert err.inner_text().strip(), "the reason stays visible after the phase falls back"
         screenshot(page, "live-error")
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
     assert not page.js_errors, page.js_errors
 
 
 def test_live_without_calibration_trials_finds_it_from_the_motion(server, page, sample_dir, tmp_path):
     """No still/AA: the coach presses "Find it from the motion", the athlete stands, then walks;
     the page shows the motion collected so far, then goes live with the angles from the start."""
-    pytest.importorskip("kneetrack.service.live.routes", reason="the live service is not in this checkout")
-    athlete = page.request.post(f"{server.url}/api/athletes", data={"name": "Hurried Hurdler"}).json()
-    session = api_call(page.request, "POST", f"{server.url}/api/sessions",
-                       data={"athlete_id": athlete["id"], "date": "2026-12-15", "side": "right"}).json()
-    sid = session["id"]
+    sid = live_session(server, page, "Hurried Hurdler", "2026-12-15")
     page.goto(f"{server.url}/#/sessions/{sid}/live")
     page.wait_for_selector("#btn-motion")
     page.click("#btn-motion")
     page.wait_for_selector("#motion-hint")
     assert page.locator("#live-status").get_attribute("data-state") == "calibrating"
     # the sample walk starts with about 1 s of standing; at 5x real time the fit comes after ~1-2 s
-    proc = subprocess.Popen(stream_command(sample_dir / "walking.csv", f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
+    with streaming(server, sid, sample_dir / "walking.csv"):
         page.wait_for_selector("#motion-progress .meter-track", timeout=20_000)
         assert " s" in page.locator("#motion-progress").inner_text()
         screenshot(page, "live-motion-calibration")
@@ -206,10 +200,4 @@ def test_live_without_calibration_trials_finds_it_from_the_motion(server, page, 
         assert "Calibrated from the motion (confidence" in page.locator("#calibration-note").inner_text()
         page.click("#btn-stop")
         page.locator("#stopped-recording").wait_for(timeout=30_000)
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
     assert not page.js_errors, page.js_errors
