@@ -21,10 +21,9 @@ import numpy as np
 
 from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
-from kneetrack.fusion.motion_calibration import calibrate_from_motion, motion_zero_deg, with_zero
+from kneetrack.fusion.motion_calibration import calibrate_from_motion, knee_moving, motion_zero_deg, with_zero
 from kneetrack.recording import Recording
-
-MOVING_RAD_S = 0.5  # thigh + shank rate above which a sample counts as knee motion (as the fit's)
+from kneetrack.rotations import unit
 
 
 @dataclass(frozen=True)
@@ -66,15 +65,14 @@ class EarlyCalibrationStatus:
 
 
 def moving_seconds(rec: Recording) -> float:
-    w = np.linalg.norm(rec.thigh_gyr_rad_s, axis=1) + np.linalg.norm(rec.shank_gyr_rad_s, axis=1)
-    return float(np.count_nonzero(w > MOVING_RAD_S)) / rec.sampling_rate_hz
+    return float(np.count_nonzero(knee_moving(rec))) / rec.sampling_rate_hz
 
 
 def axis_change_deg(a: Calibration, b: Calibration) -> float:
     """The larger angle between the two calibrations' flexion axes (thigh, shank), signed
     directions: a flipped axis sign is a change of 180 deg."""
     def angle(u: np.ndarray, v: np.ndarray) -> float:
-        return float(np.degrees(np.arccos(np.clip(np.dot(u, v) / (np.linalg.norm(u) * np.linalg.norm(v)), -1, 1))))
+        return float(np.degrees(np.arccos(np.clip(unit(u) @ unit(v), -1.0, 1.0))))
 
     return max(angle(a.R_jcs_thigh[0], b.R_jcs_thigh[0]), angle(a.R_jcs_shank[0], b.R_jcs_shank[0]))
 

@@ -22,11 +22,12 @@ import numpy as np
 
 from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
-from kneetrack.fusion.on_leg import find_standing, on_leg_span, quiet_periods
+from kneetrack.fusion.on_leg import find_standing, on_leg_mask, on_leg_span, quiet_periods
 from kneetrack.recording import Recording
 from kneetrack.rotations import unit
 
 _MAX_FIT_SAMPLES = 4000
+KNEE_MOTION_RAD_S = 0.5  # thigh + shank rate above which a sample counts as knee motion
 _SIGN_MARGIN_DECISIVE = 0.3  # relative residual difference above which the acceleration test decides
 _PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above which a motion is planar
 _HINGE_REL_NONE = 0.75  # hinge-fit residual / the larger gyro's rate RMS at which the fit says nothing
@@ -73,6 +74,12 @@ def _levenberg_marquardt(residual, x0: np.ndarray, iterations: int = 40, tol: fl
         if not improved or done:
             break
     return x, r
+
+
+def knee_moving(rec: Recording) -> np.ndarray:
+    """The samples with knee motion: thigh + shank rate above ``KNEE_MOTION_RAD_S``."""
+    rate = np.linalg.norm(rec.thigh_gyr_rad_s, axis=1) + np.linalg.norm(rec.shank_gyr_rad_s, axis=1)
+    return rate > KNEE_MOTION_RAD_S
 
 
 def _sph(p: np.ndarray) -> np.ndarray:
@@ -260,7 +267,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     k = max(1, int(round(full.sampling_rate_hz / rec.sampling_rate_hz)))
     _, bias1, bias2 = standing_bias(rec)  # a sensor's bias, wherever it lay still
     w1, w2 = rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s
-    moving = (np.linalg.norm(w1, axis=1) + np.linalg.norm(w2, axis=1)) > 0.5
+    moving = knee_moving(rec)
     min_moving = max(200, 2.0 * rec.sampling_rate_hz)
     if moving.sum() < min_moving:
         raise CalibrationError(
@@ -329,11 +336,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     if standing is not None and beyond > _MAX_HYPEREXTENSION_DEG:
         # no knee extends that far beyond straight-leg standing: the quiet period was sitting or a bent
         # knee, and is neither the zero nor the reference for which way is flexion
-        warnings.append(
-            f"the quiet period at {standing[0]:.1f}-{standing[1]:.1f} s does not look like standing with straight "
-            f"legs (the knee would then extend {beyond:.0f} deg beyond it): the angle's zero was set to its 1st "
-            "percentile instead. Start the recording with 1-2 s of quiet standing, legs straight, for an "
-            "absolute zero.")
+        warnings.append(_bent_standing_warning(standing, beyond))
         standing, ref = None, np.median(eta)
         flip = np.percentile(eta, 99) - ref < ref - np.percentile(eta, 1)
     if flip:
@@ -379,23 +382,21 @@ def motion_zero_deg(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> 
     then "hyperextends" beyond it by more than a knee can (1st percentile below -15 deg): the quiet
     period was then not straight-leg standing (sitting, a bent knee), and the zero moves to the 1st
     percentile."""
-    t_on, t_off = cal.quality.get("on_leg_from_s"), cal.quality.get("on_leg_until_s")
-    on = np.ones(len(angle_deg), bool)
-    if t_on is not None:
-        on &= rec.t_s >= t_on
-    if t_off is not None:
-        on &= rec.t_s < t_off
+    on = on_leg_mask(rec.t_s, cal.quality.get("on_leg_from_s"), cal.quality.get("on_leg_until_s"))
     p1 = float(np.percentile(angle_deg[on] if on.any() else angle_deg, 1))
     standing = cal.quality.get("standing_s")
     if standing is None:
         return p1, []
     if p1 < -_MAX_HYPEREXTENSION_DEG:
-        return p1, [
-            f"the quiet period at {standing[0]:.1f}-{standing[1]:.1f} s does not look like standing with straight "
-            f"legs (the knee would then extend {-p1:.0f} deg beyond it): the angle's zero was set to its 1st "
-            "percentile instead. Start the recording with 1-2 s of quiet standing, legs straight, for an "
-            "absolute zero."]
+        return p1, [_bent_standing_warning(standing, -p1)]
     return 0.0, []
+
+
+def _bent_standing_warning(standing: tuple[float, float], beyond_deg: float) -> str:
+    return (f"the quiet period at {standing[0]:.1f}-{standing[1]:.1f} s does not look like standing with straight "
+            f"legs (the knee would then extend {beyond_deg:.0f} deg beyond it): the angle's zero was set to its 1st "
+            "percentile instead. Start the recording with 1-2 s of quiet standing, legs straight, for an "
+            "absolute zero.")
 
 
 def finalize_motion_angle(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> tuple[np.ndarray, list[str]]:

@@ -53,12 +53,17 @@ class OnLeg:
     after: list[tuple[float, float]]  # ... and after t_off
 
     def mask(self, t_s: np.ndarray, until: float | None = None) -> np.ndarray:
-        m = np.ones(len(t_s), bool)
-        if self.t_on is not None:
-            m &= t_s >= self.t_on
-        if until is not None:
-            m &= t_s < until
-        return m
+        return on_leg_mask(t_s, self.t_on, until)
+
+
+def on_leg_mask(t_s: np.ndarray, t_on: float | None, until: float | None) -> np.ndarray:
+    """The samples from ``t_on`` (None: the start) to before ``until`` (None: the end)."""
+    m = np.ones(len(t_s), bool)
+    if t_on is not None:
+        m &= t_s >= t_on
+    if until is not None:
+        m &= t_s < until
+    return m
 
 
 def on_leg_span(rec: Recording, periods: list[tuple[float, float]], g1: np.ndarray, g2: np.ndarray,
@@ -82,8 +87,7 @@ def on_leg_span(rec: Recording, periods: list[tuple[float, float]], g1: np.ndarr
     first = next((i for i, x in enumerate(ok) if x), None)
     if first is not None:  # the periods that cannot be standing before the first and after the last that can
         last = max(i for i, x in enumerate(ok) if x)
-        before_i = list(range(first))
-        after_i = [i for i in range(last + 1, len(periods)) if not ok[i]]
+        before_i, after_i = list(range(first)), list(range(last + 1, len(periods)))
     else:  # no standing at all: only a period the file starts (or ends) with can be a table
         dt = 2.0 / rec.sampling_rate_hz
         before_i = [0] if periods and periods[0][0] <= rec.t_s[0] + dt else []
