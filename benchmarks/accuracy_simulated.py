@@ -71,6 +71,8 @@ def main() -> None:
                     help="a kneetrack.fusion.FusionParams field for both fusion runs, e.g. "
                          "motion_bias_with_known_bias=false (repeatable)")
     args = ap.parse_args()
+    if args.table and args.start_in_motion:
+        ap.error("--table and --start-in-motion describe different recordings; give one of them.")
     fusion = {"fusion": _fusion_params(args.fusion_param)} if args.fusion_param else None
     res = {(m, k): [] for m in MOTIONS for k in METHODS}
     t0 = time.time()
