@@ -143,6 +143,14 @@ def test_motion_bias_estimation_can_be_left_to_the_calibration():
         assert est.filters.thigh.vqf.params["motionBiasEstEnabled"] is on  # without a known bias: always on
 
 
+def test_bias_tracking_parameters_reach_both_filters():
+    """The bias forgetting time is ours (1000 s), not VQF's default (100 s): docs/method.md, step 1."""
+    for kw, want in (({}, (1000.0, 0.1)), ({"bias_forgetting_time_s": 100.0, "bias_sigma_motion_deg_s": 0.3}, (100.0, 0.3))):
+        est = StreamingKneeEstimator(CAL_BIAS, FS, kw)
+        for f in (est.filters.thigh, est.filters.shank):
+            assert (f.vqf.params["biasForgettingTime"], f.vqf.params["biasSigmaMotion"]) == want
+
+
 def test_a_recording_that_starts_in_motion_is_reported(tmp_path):
     from kneetrack.io.native_csv import write_native_csv
 

@@ -24,4 +24,6 @@ class FusionParams:
     rest_max_average_s: float = 10.0  # ... and so does this much time
     moving_start_bias_hold_s: float = 10.0  # a start in motion: no motion bias estimation this long
     motion_bias_with_known_bias: bool = True  # VQF's motion bias estimation also when the bias is known
+    bias_sigma_motion_deg_s: float = 0.1  # VQF biasSigmaMotion: converged bias uncertainty in motion
+    bias_forgetting_time_s: float = 1000.0  # VQF biasForgettingTime (its default: 100)
     parallel_min_samples: int = 200_000  # packets this long run thigh and shank on two cores

@@ -47,7 +47,8 @@ class SegmentVertical:
     """
 
     def __init__(self, sampling_rate_hz: float, params: FusionParams, gyr_bias_rad_s: np.ndarray | None = None):
-        self.vqf = VQF(1.0 / sampling_rate_hz, tauAcc=params.tau_acc_s, magDistRejectionEnabled=False)
+        self.vqf = VQF(1.0 / sampling_rate_hz, tauAcc=params.tau_acc_s, magDistRejectionEnabled=False,
+                       biasSigmaMotion=params.bias_sigma_motion_deg_s, biasForgettingTime=params.bias_forgetting_time_s)
         self.R_level: np.ndarray | None = None  # sensor -> levelled frame, fixed by the first sample
         self.gyr_bias_rad_s = None if gyr_bias_rad_s is None else np.asarray(gyr_bias_rad_s, float)
         self.bias_sigma_deg_s = params.initial_bias_sigma_deg_s
