@@ -218,6 +218,22 @@ def test_parallel_batch_equals_serial_and_resumes():
     assert res.stdout.strip() == "EQUAL"
 
 
+def test_no_second_process_when_only_one_cpu_is_available(monkeypatch):
+    """A process pinned to one CPU (taskset, a one-CPU cpuset) gains nothing from forking."""
+    import os
+    import sys
+
+    from kneetrack.fusion.verticals import _can_fork
+
+    if not (sys.platform.startswith("linux") and hasattr(os, "fork")):
+        pytest.skip("the two-process path runs only on Linux")
+    monkeypatch.setattr("threading.active_count", lambda: 1)  # as in the CLI
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    assert _can_fork()
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
+    assert not _can_fork()
+
+
 @pytest.mark.parametrize("seed", [102, 105])
 @pytest.mark.parametrize("force_rom", [False, True])
 def test_calibration_from_motion_gets_the_sign_of_squats(seed, force_rom, monkeypatch):
