@@ -37,6 +37,19 @@ def test_gyro_in_deg_s_is_refused():
         make(gyr_scale=180 / np.pi * 10)
 
 
+@pytest.mark.parametrize("scale, says", [(1000.0, "milliseconds: divide it by 1000"),
+                                         (1e6, "microseconds: divide it by 1e6"),
+                                         (1 / 3600.0, "minutes or hours")])
+def test_time_not_in_seconds_is_refused(scale, says):
+    with pytest.raises(InputError, match=says):
+        make(t_s=np.arange(200) / 100.0 * scale)
+
+
+@pytest.mark.parametrize("rate_hz", [10.0, 60.0, 2000.0])
+def test_plausible_rates_are_accepted(rate_hz):
+    assert make(t_s=np.arange(200) / rate_hz).sampling_rate_hz == pytest.approx(rate_hz)
+
+
 def test_free_acceleration_is_refused():
     n = 100
     with pytest.raises(InputError, match="gravity"):

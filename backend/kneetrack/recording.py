@@ -25,6 +25,7 @@ _ACC_G_NORM_RANGE = (0.5, 2.5)  # median |acc| in this range: the file is in g
 _ACC_MIN_PLAUSIBLE_M_S2 = 4.0  # median |acc| below this (and not g): gravity missing
 _ACC_MAX_PLAUSIBLE_M_S2 = 40.0  # median |acc| above this: raw counts or mg
 _GYR_MAX_PLAUSIBLE_RAD_S = 40.0  # > 2000 deg/s sensor range: values are deg/s
+_RATE_RANGE_HZ = (10.0, 100_000.0)  # body-worn IMU loggers: ~25-2000 Hz; outside, t is not in seconds
 
 
 def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], source: str | None) -> np.ndarray:
@@ -72,6 +73,28 @@ def check_acc_units(acc_m_s2: np.ndarray, label: str, source: str | None = None)
         raise InputError(
             f"{label} accelerometer has a median magnitude of {med:.1f}; that is not m/s^2 "
             "(raw counts or mg?). Convert it to m/s^2 before loading.",
+            source=source,
+        )
+
+
+def check_time_units(t_s: np.ndarray, source: str | None = None) -> None:
+    """Refuse time stamps whose sample interval says they are not in seconds (e.g. milliseconds,
+    which would otherwise read as a 1 Hz recording and give angles that mean nothing)."""
+    step = float(np.median(np.diff(_subsample(t_s))))
+    lo, hi = _RATE_RANGE_HZ
+    if step > 1.0 / lo:
+        guess = ("milliseconds: divide it by 1000" if 0.5 <= step < 500 else
+                 "microseconds: divide it by 1e6" if 500 <= step < 5e5 else "not seconds")
+        raise InputError(
+            f"consecutive time stamps differ by {step:g} (median), which in seconds would be {1.0 / step:.3g} Hz. "
+            f"The time column must be in seconds, and a knee recording needs at least {lo:g} Hz; this one "
+            f"looks like {guess} (for a generic CSV: --columns t_unit=ms).",
+            source=source,
+        )
+    if step < 1.0 / hi:
+        raise InputError(
+            f"the samples are {step:g} s apart ({1.0 / step:.3g} Hz), faster than any IMU logger: the time "
+            "column is not in seconds (minutes or hours?). Convert it to seconds.",
             source=source,
         )
 
@@ -128,6 +151,7 @@ class Recording:
         self._check_finite(src)
         self._check_time(src)
         if self.check_units:
+            check_time_units(self.t_s, src)
             for seg in ("thigh", "shank"):
                 check_acc_units(getattr(self, f"{seg}_acc_m_s2"), seg, src)
                 check_gyr_units(getattr(self, f"{seg}_gyr_rad_s"), seg, src)
