@@ -48,6 +48,19 @@ def test_process_with_still_and_aa(session, method, tmp_path):
     assert summary["max_deg"] > 40
 
 
+@pytest.mark.parametrize("method", ["paper", "fusion"])
+def test_the_wrong_side_with_still_and_aa_is_told(session, method, tmp_path):
+    """With still + AA the side sets the sign of flexion: a left leg processed as right comes out
+    mirrored, and the user is told so and how to fix it; with the right side, no such warning."""
+    d, _ = session
+    for side, told in (("right", True), ("left", False)):
+        p = run("process", d / "walking.csv", "--still", d / "still.csv", "--aa", d / "aa.csv", "--side", side,
+                "--method", method, "-o", tmp_path / f"{side}.csv")
+        assert ("bends the wrong way" in p.stderr and "--side left" in p.stderr) is told, p.stderr
+        if told:
+            assert pd.read_csv(tmp_path / f"{side}.csv")["knee_flexion_deg"].quantile(0.01) < -25
+
+
 def test_process_calibration_free_and_evaluate(session, tmp_path):
     d, trials = session
     out = tmp_path / "out.csv"

@@ -61,3 +61,8 @@ def test_live_motion_calibration_table_is_what_the_benchmark_prints(shared_data)
 @pytest.mark.slow
 def test_table_table_is_what_the_benchmark_prints() -> None:
     _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5", "--table", "4"))
+
+
+@pytest.mark.slow
+def test_side_check_table_is_what_the_benchmark_prints() -> None:
+    _assert_in_readme(_run("side_check.py"))

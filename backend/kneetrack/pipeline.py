@@ -122,6 +122,7 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
             angle_deg, more = finalize_motion_angle(trial, angle_deg, cal)
             warnings += more
     warnings += _gap_warnings(trial) + _moving_start_warnings(health)
+    warnings += [w for w in [mirrored_side_warning(angle_deg, cal)] if w]
     report(1.0)
     return KneeAngleResult(trial.t_s, angle_deg, method, cal, health, warnings)
 
@@ -180,6 +181,32 @@ def _moving_start_warnings(health: dict[str, Any]) -> list[str]:
     return [f"the recording starts with the athlete moving: the filters settle over its first {settle_s:.0f} s, "
             "which are less accurate (flagged 'converging'). Start the logger before the athlete moves, with "
             "1-2 s of standing still."]
+
+
+MIRRORED_BELOW_DEG = -25.0  # a calibrated angle whose 1st percentile is below this, and more than
+MIRRORED_RATIO = 2.0  # this many times as far from 0 as its 99th percentile, flexes negatively
+
+
+def mirrored_side_warning(angle_deg: np.ndarray, cal: Calibration,
+                          fix: str = "process again with --side {other} (in the dashboard: the session's leg)"
+                          ) -> str | None:
+    """With a still + AA calibration the side sets the sign of flexion (the calibration from
+    the motion decides it from the motion and needs no side). A knee flexes far more than it
+    hyperextends: an angle that goes 25 deg and more the wrong way, twice as far as it goes the
+    right way, was processed with the wrong side. The warning, or None."""
+    if cal.source == "motion" or len(angle_deg) < 2:
+        return None
+    finite = np.asarray(angle_deg, float)
+    finite = finite[np.isfinite(finite)]
+    if not len(finite):
+        return None
+    lo, hi = (float(v) for v in np.percentile(finite, [1, 99]))
+    if lo >= MIRRORED_BELOW_DEG or -lo <= MIRRORED_RATIO * hi:
+        return None
+    other = "left" if cal.side == "right" else "right"
+    return (f"the knee angle bends the wrong way: it goes down to {lo:.0f}° and up to only {hi:.0f}° "
+            f"(1st/99th percentile), so flexion came out negative. This looks like a {other} leg processed "
+            f"as {cal.side}: {fix.format(other=other)}.")
 
 
 def _gap_warnings(rec: Recording, factor: float = 5.0) -> list[str]:

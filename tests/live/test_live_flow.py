@@ -228,3 +228,37 @@ def test_simulated_running_angles_and_strides(live_server):
         j = int(np.argmin(np.abs(off_ends - x["t_end_s"])))
         assert abs(off_ends[j] - x["t_end_s"]) < 0.02
         assert abs(off["items"][j]["peak_swing_flexion_deg"] - x["peak_swing_flexion_deg"]) < 2.0
+
+
+@pytest.mark.parametrize("side, told", [("left", True), ("right", False)])
+def test_a_live_angle_that_bends_the_wrong_way_is_told(live_server, side, told):
+    """The synthetic leg is a right one: streamed as a left leg, the still + AA calibration mirrors
+    flexion, and the viewers are told once (non-fatal) which side it looks like and what to do."""
+    rec, seg = continuous_session(rate_hz=200.0, motion_s=12.0)
+    sid = 17 if told else 18
+    url = live_server.ws(f"/ws/sessions/{sid}/live")
+
+    async def main():
+        async with ViewerLog(url) as v:
+            assert (await post_phase(live_server.http, sid, "still")).status_code == 200
+            await _stream(live_server, sid, rec.slice_time(0.0, 10.5), side=side)
+            await wait_phase(live_server.http, sid, "still_done")
+            assert (await post_phase(live_server.http, sid, "aa")).status_code == 200
+            await _stream(live_server, sid, rec.slice_time(10.5, 31.5), side=side)
+            await wait_phase(live_server.http, sid, "review")
+            assert (await post_phase(live_server.http, sid, "accept")).status_code == 200
+            assert (await post_phase(live_server.http, sid, "live")).status_code == 200
+            await _stream(live_server, sid, rec.slice_time(31.5, 100.0), side=side)
+            t_end = float(rec.t_s[-1])
+            await v.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - t_end) < 1e-6)
+            await asyncio.sleep(0.3)
+            return v
+
+    v = asyncio.run(main())
+    _, angle = v.angles()
+    said = [m for m in v.of("error") if m["code"] == "side_mismatch"]
+    if told:
+        assert np.percentile(angle, 1) < -25  # mirrored, as the message says
+        assert len(said) == 1 and not said[0]["fatal"] and "right leg processed as left" in said[0]["message"]
+    else:
+        assert np.percentile(angle, 99) > 50 and not said

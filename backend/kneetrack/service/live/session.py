@@ -603,6 +603,7 @@ class LiveSession:
         pending, self._estimator_pending = self._estimator_pending, None
         self._estimator = est
         self._strides.shank_axis = cal.flexion_axis_shank
+        self._strides.on_window = self._side_check(cal)
         n_read = live_from + len(backlog)  # samples the catch-up thread saw
         todo = [backlog] if len(backlog) else []
         for start, r in pending:  # packets stored while the catch-up ran; skip what it already read
@@ -612,6 +613,24 @@ class LiveSession:
         for r in todo:
             deg = est.step(r[:, 1:4], r[:, 4:7], r[:, 7:10], r[:, 10:13])
             self._emit_angles(r[:, 0], np.asarray(deg, float), r, est.last_flags)
+
+    def _side_check(self, cal) -> Callable[[np.ndarray], None]:
+        """Once per live segment: tell the viewers when the angle bends the wrong way (the
+        session's leg is the other one: the still + AA calibration then mirrors flexion)."""
+        from kneetrack.pipeline import mirrored_side_warning
+
+        told = False
+
+        def check(deg: np.ndarray) -> None:
+            nonlocal told
+            if told:
+                return
+            message = mirrored_side_warning(deg, cal, fix="set the session's leg to {other} and run Still and AA again")
+            if message:
+                told = True
+                self._error("side_mismatch", message[0].upper() + message[1:], fatal=False)
+
+        return check
 
     # ------------------------------------------------------------------ phases
     async def request_phase(self, phase: str) -> dict:

@@ -50,6 +50,7 @@ class LiveStrides:
         self.publish = publish
         self.segment = segment
         self.shank_axis: np.ndarray | None = None  # flexion axis in shank-sensor coordinates
+        self.on_window: Callable[[np.ndarray], None] | None = None  # sees each window's angles (cheap checks)
         self.reset()
 
     def reset(self) -> None:
@@ -89,7 +90,10 @@ class LiveStrides:
             return
         self._last_run_t = t_end
         self._running = True
-        spawn(self._run(*self._window()))
+        window = self._window()
+        if self.on_window is not None:
+            self.on_window(window[1])
+        spawn(self._run(*window))
 
     async def _run(self, t: np.ndarray, d: np.ndarray, g: np.ndarray, a: np.ndarray) -> None:
         try:
