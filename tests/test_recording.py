@@ -50,6 +50,14 @@ def test_plausible_rates_are_accepted(rate_hz):
     assert make(t_s=np.arange(200) / rate_hz).sampling_rate_hz == pytest.approx(rate_hz)
 
 
+def test_swapped_acc_and_gyro_are_refused_as_swapped():
+    rng = np.random.default_rng(2)
+    acc = np.tile([0.0, 0.0, 9.81], (200, 1)) + 0.05 * rng.standard_normal((200, 3))
+    gyr = 0.5 * rng.standard_normal((200, 3))
+    with pytest.raises(InputError, match="look swapped"):
+        make(thigh_acc_m_s2=gyr, thigh_gyr_rad_s=acc)
+
+
 def test_free_acceleration_is_refused():
     n = 100
     with pytest.raises(InputError, match="gravity"):

@@ -99,6 +99,20 @@ def check_time_units(t_s: np.ndarray, source: str | None = None) -> None:
         )
 
 
+def check_not_swapped(acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray, label: str, source: str | None = None) -> None:
+    """Refuse a sensor whose gyroscope carries gravity and whose accelerometer does not: the two
+    channels were swapped (the unit checks alone would call the accelerometer 'in g')."""
+    acc = float(np.median(np.linalg.norm(_subsample(acc_m_s2), axis=1)))
+    gyr = float(np.median(np.linalg.norm(_subsample(gyr_rad_s), axis=1)))
+    if abs(gyr - GRAVITY_M_S2) < 3.0 and acc < _ACC_MIN_PLAUSIBLE_M_S2:  # no segment turns 170 deg/s and more half the time
+        raise InputError(
+            f"{label} gyroscope has a median magnitude of {gyr:.2f}, about gravity (9.81 m/s^2), and its "
+            f"accelerometer only {acc:.2f}: the accelerometer and gyroscope columns look swapped. Map acc_x..z "
+            "to the accelerometer and gyr_x..z to the gyroscope (generic CSV: --columns acc_x=...,gyr_x=...).",
+            source=source,
+        )
+
+
 def check_gyr_units(gyr_rad_s: np.ndarray, label: str, source: str | None = None) -> None:
     """Refuse gyroscope data whose magnitude says it is deg/s, not rad/s."""
     peak = float(np.percentile(np.abs(_subsample(gyr_rad_s)), 99.9)) if len(gyr_rad_s) else 0.0
@@ -152,6 +166,8 @@ class Recording:
         self._check_time(src)
         if self.check_units:
             check_time_units(self.t_s, src)
+            for seg in ("thigh", "shank"):
+                check_not_swapped(getattr(self, f"{seg}_acc_m_s2"), getattr(self, f"{seg}_gyr_rad_s"), seg, src)
             for seg in ("thigh", "shank"):
                 check_acc_units(getattr(self, f"{seg}_acc_m_s2"), seg, src)
                 check_gyr_units(getattr(self, f"{seg}_gyr_rad_s"), seg, src)
