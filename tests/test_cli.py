@@ -61,6 +61,26 @@ def test_the_wrong_side_with_still_and_aa_is_told(session, method, tmp_path):
             assert pd.read_csv(tmp_path / f"{side}.csv")["knee_flexion_deg"].quantile(0.01) < -25
 
 
+def test_one_sensor_given_for_both_segments_is_told(session, tmp_path):
+    """The same samples for thigh and shank are refused; nearly the same (two sensors on one
+    segment) give a knee that never bends, and a warning says why; a real trial gets none."""
+    d, _ = session
+    df = pd.read_csv(d / "walking.csv")
+    for k in ("acc", "gyr"):
+        for ax in "xyz":
+            df[f"shank_{k}_{ax}"] = df[f"thigh_{k}_{ax}"]
+    df.to_csv(tmp_path / "same.csv", index=False)
+    for extra in ([], ["--still", d / "still.csv", "--aa", d / "aa.csv"]):
+        p = run("process", tmp_path / "same.csv", *extra, "--side", "left", "-o", tmp_path / "out.csv", ok=False)
+        assert p.returncode != 0 and "identical" in p.stderr and "--thigh" in p.stderr, p.stderr
+    df["shank_gyr_x"] += 1e-3  # nearly the same: processed, with the warning
+    df.to_csv(tmp_path / "nearly.csv", index=False)
+    p = run("process", tmp_path / "nearly.csv", "--side", "left", "-o", tmp_path / "out.csv")
+    assert "hardly changes" in p.stderr and "same segment" in p.stderr, p.stderr
+    p = run("process", d / "walking.csv", "--side", "left", "-o", tmp_path / "ok.csv")
+    assert "hardly changes" not in p.stderr
+
+
 def test_process_calibration_free_and_evaluate(session, tmp_path):
     d, trials = session
     out = tmp_path / "out.csv"

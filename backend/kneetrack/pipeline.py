@@ -94,6 +94,11 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}.")
     params = dict(params or {})
+    if np.array_equal(trial.thigh_gyr_rad_s, trial.shank_gyr_rad_s) and np.array_equal(trial.thigh_acc_m_s2,
+                                                                                        trial.shank_acc_m_s2):
+        raise InputError("the thigh and shank samples are identical: the same sensor or file was given for both. "
+                         "Give the thigh sensor's file with --thigh and the shank sensor's with --shank.",
+                         source=str(trial.meta.get("source")) if trial.meta.get("source") else None)
     report = progress or (lambda f: None)
     report(0.0)
     cal, warnings = _resolve_calibration(trial, still, aa, calibration, method, params)
@@ -123,6 +128,8 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
             warnings += more
     warnings += _gap_warnings(trial) + _moving_start_warnings(health)
     warnings += [w for w in [mirrored_side_warning(angle_deg, cal)] if w]
+    if params.get("knee_motion_expected", True):
+        warnings += [w for w in [rigid_pair_warning(trial, angle_deg)] if w]
     report(1.0)
     return KneeAngleResult(trial.t_s, angle_deg, method, cal, health, warnings)
 
@@ -207,6 +214,30 @@ def mirrored_side_warning(angle_deg: np.ndarray, cal: Calibration,
     return (f"the knee angle bends the wrong way: it goes down to {lo:.0f}° and up to only {hi:.0f}° "
             f"(1st/99th percentile), so flexion came out negative. This looks like a {other} leg processed "
             f"as {cal.side}: {fix.format(other=other)}.")
+
+
+RIGID_PAIR_RANGE_DEG = 10.0  # a knee angle spanning less than this (1st-99th percentile) ...
+RIGID_PAIR_RATE_RAD_S = 1.0  # ... while a sensor turns faster than this (99th percentile)
+
+
+def rigid_pair_warning(trial: Recording, angle_deg: np.ndarray) -> str | None:
+    """Sensors that turn while the knee angle stays put: both on one segment, or one file given
+    for both. (A motion with the knee kept straight on purpose, e.g. a straight-leg raise, looks
+    the same; the message says so.) The warning, or None."""
+    finite = np.asarray(angle_deg, float)
+    finite = finite[np.isfinite(finite)]
+    if len(finite) < 2:
+        return None
+    lo, hi = (float(v) for v in np.percentile(finite, [1, 99]))
+    from kneetrack.recording import _subsample
+
+    rate = max(float(np.percentile(np.linalg.norm(_subsample(trial.gyr(seg)), axis=1), 99)) for seg in ("thigh", "shank"))
+    if hi - lo >= RIGID_PAIR_RANGE_DEG or rate <= RIGID_PAIR_RATE_RAD_S:
+        return None
+    return (f"the knee angle hardly changes ({hi - lo:.1f}° between its 1st and 99th percentile) while the sensors "
+            f"turn at up to {np.degrees(rate):.0f}°/s: the two sensors look as if they were on the same segment, or "
+            "the same file was given for both. Check which sensor is on the thigh and which on the shank (unless the "
+            "knee was kept straight on purpose, e.g. a straight-leg raise).")
 
 
 def _gap_warnings(rec: Recording, factor: float = 5.0) -> list[str]:

@@ -195,7 +195,7 @@ def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
         from kneetrack.calibration import Calibration
 
         result = process(rec, calibration=Calibration.from_dict(job.calibration), method="fusion",
-                         progress=sub_progress)
+                         params={"knee_motion_expected": False}, progress=sub_progress)
     else:  # still / aa before the session is calibrated: read and summarise; calibration follows
         return JobOutput(
             t_s=np.asarray(rec.t_s, float), knee_flexion_deg=np.full(len(rec), np.nan), method="none",
