@@ -66,3 +66,8 @@ def test_table_table_is_what_the_benchmark_prints() -> None:
 @pytest.mark.slow
 def test_side_check_table_is_what_the_benchmark_prints() -> None:
     _assert_in_readme(_run("side_check.py"))
+
+
+@pytest.mark.slow
+def test_calibration_check_table_is_what_the_benchmark_prints() -> None:
+    _assert_in_readme(_run("calibration_check.py"))

@@ -13,6 +13,7 @@ from typing import Any, Callable
 import numpy as np
 
 from kneetrack.calibration import Calibration, calibrate
+from kneetrack.checks import plausibility_warnings
 from kneetrack.errors import CalibrationError, InputError
 from kneetrack.jsonsafe import json_safe
 from kneetrack.recording import Recording
@@ -94,8 +95,8 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}.")
     params = dict(params or {})
-    if np.array_equal(trial.thigh_gyr_rad_s, trial.shank_gyr_rad_s) and np.array_equal(trial.thigh_acc_m_s2,
-                                                                                        trial.shank_acc_m_s2):
+    if params.get("knee_motion_expected", True) and np.array_equal(
+            trial.thigh_gyr_rad_s, trial.shank_gyr_rad_s) and np.array_equal(trial.thigh_acc_m_s2, trial.shank_acc_m_s2):
         raise InputError("the thigh and shank samples are identical: the same sensor or file was given for both. "
                          "Give the thigh sensor's file with --thigh and the shank sensor's with --shank.",
                          source=str(trial.meta.get("source")) if trial.meta.get("source") else None)
@@ -127,9 +128,7 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
             angle_deg, more = finalize_motion_angle(trial, angle_deg, cal)
             warnings += more
     warnings += _gap_warnings(trial) + _moving_start_warnings(health)
-    warnings += [w for w in [mirrored_side_warning(angle_deg, cal)] if w]
-    if params.get("knee_motion_expected", True):
-        warnings += [w for w in [rigid_pair_warning(trial, angle_deg)] if w]
+    warnings += plausibility_warnings(trial, angle_deg, cal, knee_motion_expected=params.get("knee_motion_expected", True))
     report(1.0)
     return KneeAngleResult(trial.t_s, angle_deg, method, cal, health, warnings)
 
@@ -188,56 +187,6 @@ def _moving_start_warnings(health: dict[str, Any]) -> list[str]:
     return [f"the recording starts with the athlete moving: the filters settle over its first {settle_s:.0f} s, "
             "which are less accurate (flagged 'converging'). Start the logger before the athlete moves, with "
             "1-2 s of standing still."]
-
-
-MIRRORED_BELOW_DEG = -25.0  # a calibrated angle whose 1st percentile is below this, and more than
-MIRRORED_RATIO = 2.0  # this many times as far from 0 as its 99th percentile, flexes negatively
-
-
-def mirrored_side_warning(angle_deg: np.ndarray, cal: Calibration,
-                          fix: str = "process again with --side {other} (in the dashboard: the session's leg)"
-                          ) -> str | None:
-    """With a still + AA calibration the side sets the sign of flexion (the calibration from
-    the motion decides it from the motion and needs no side). A knee flexes far more than it
-    hyperextends: an angle that goes 25 deg and more the wrong way, twice as far as it goes the
-    right way, was processed with the wrong side. The warning, or None."""
-    if cal.source == "motion" or len(angle_deg) < 2:
-        return None
-    finite = np.asarray(angle_deg, float)
-    finite = finite[np.isfinite(finite)]
-    if not len(finite):
-        return None
-    lo, hi = (float(v) for v in np.percentile(finite, [1, 99]))
-    if lo >= MIRRORED_BELOW_DEG or -lo <= MIRRORED_RATIO * hi:
-        return None
-    other = "left" if cal.side == "right" else "right"
-    return (f"the knee angle bends the wrong way: it goes down to {lo:.0f}° and up to only {hi:.0f}° "
-            f"(1st/99th percentile), so flexion came out negative. This looks like a {other} leg processed "
-            f"as {cal.side}: {fix.format(other=other)}.")
-
-
-RIGID_PAIR_RANGE_DEG = 10.0  # a knee angle spanning less than this (1st-99th percentile) ...
-RIGID_PAIR_RATE_RAD_S = 1.0  # ... while a sensor turns faster than this (99th percentile)
-
-
-def rigid_pair_warning(trial: Recording, angle_deg: np.ndarray) -> str | None:
-    """Sensors that turn while the knee angle stays put: both on one segment, or one file given
-    for both. (A motion with the knee kept straight on purpose, e.g. a straight-leg raise, looks
-    the same; the message says so.) The warning, or None."""
-    finite = np.asarray(angle_deg, float)
-    finite = finite[np.isfinite(finite)]
-    if len(finite) < 2:
-        return None
-    lo, hi = (float(v) for v in np.percentile(finite, [1, 99]))
-    from kneetrack.recording import _subsample
-
-    rate = max(float(np.percentile(np.linalg.norm(_subsample(trial.gyr(seg)), axis=1), 99)) for seg in ("thigh", "shank"))
-    if hi - lo >= RIGID_PAIR_RANGE_DEG or rate <= RIGID_PAIR_RATE_RAD_S:
-        return None
-    return (f"the knee angle hardly changes ({hi - lo:.1f}° between its 1st and 99th percentile) while the sensors "
-            f"turn at up to {np.degrees(rate):.0f}°/s: the two sensors look as if they were on the same segment, or "
-            "the same file was given for both. Check which sensor is on the thigh and which on the shank (unless the "
-            "knee was kept straight on purpose, e.g. a straight-leg raise).")
 
 
 def _gap_warnings(rec: Recording, factor: float = 5.0) -> list[str]:

@@ -617,7 +617,7 @@ class LiveSession:
     def _side_check(self, cal) -> Callable[[np.ndarray], None]:
         """Once per live segment: tell the viewers when the angle bends the wrong way (the
         session's leg is the other one: the still + AA calibration then mirrors flexion)."""
-        from kneetrack.pipeline import mirrored_side_warning
+        from kneetrack.checks import mirrored_side_warning
 
         told = False
 

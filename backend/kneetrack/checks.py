@@ -1,0 +1,122 @@
+"""Plausibility checks of a processed trial: results that no knee produces, so that a wrong
+input (the wrong side, two sensors on one segment, a calibration of other sensors) is told,
+not passed on as a silent wrong angle (docs/method.md, items 5-7). Pure: no I/O."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kneetrack.calibration import Calibration
+from kneetrack.recording import Recording, _subsample
+
+MIRRORED_BELOW_DEG = -25.0  # a calibrated angle whose 1st percentile is below this, and more than
+MIRRORED_RATIO = 2.0  # this many times as far from 0 as its 99th percentile, flexes negatively
+
+
+def mirrored_side_warning(angle_deg: np.ndarray, cal: Calibration,
+                          fix: str = "process again with --side {other} (in the dashboard: the session's leg)"
+                          ) -> str | None:
+    """With a still + AA calibration the side sets the sign of flexion (the calibration from
+    the motion decides it from the motion and needs no side). A knee flexes far more than it
+    hyperextends: an angle that goes 25 deg and more the wrong way, twice as far as it goes the
+    right way, was processed with the wrong side. The warning, or None."""
+    if cal.source == "motion" or len(angle_deg) < 2:
+        return None
+    finite = np.asarray(angle_deg, float)
+    finite = finite[np.isfinite(finite)]
+    if not len(finite):
+        return None
+    lo, hi = (float(v) for v in np.percentile(finite, [1, 99]))
+    if lo >= MIRRORED_BELOW_DEG or -lo <= MIRRORED_RATIO * hi:
+        return None
+    other = "left" if cal.side == "right" else "right"
+    return (f"the knee angle bends the wrong way: it goes down to {lo:.0f}° and up to only {hi:.0f}° "
+            f"(1st/99th percentile), so flexion came out negative. This looks like a {other} leg processed "
+            f"as {cal.side}: {fix.format(other=other)}.")
+
+
+RIGID_PAIR_RANGE_DEG = 10.0  # a knee angle spanning less than this (1st-99th percentile) ...
+RIGID_PAIR_RATE_RAD_S = 1.0  # ... while a sensor turns faster than this (99th percentile)
+
+
+def rigid_pair_warning(trial: Recording, angle_deg: np.ndarray) -> str | None:
+    """Sensors that turn while the knee angle stays put: both on one segment, or one file given
+    for both. (A motion with the knee kept straight on purpose, e.g. a straight-leg raise, looks
+    the same; the message says so.) The warning, or None."""
+    finite = np.asarray(angle_deg, float)
+    finite = finite[np.isfinite(finite)]
+    if len(finite) < 2:
+        return None
+    lo, hi = (float(v) for v in np.percentile(finite, [1, 99]))
+    rate = max(float(np.percentile(np.linalg.norm(_subsample(trial.gyr(seg)), axis=1), 99)) for seg in ("thigh", "shank"))
+    if hi - lo >= RIGID_PAIR_RANGE_DEG or rate <= RIGID_PAIR_RATE_RAD_S:
+        return None
+    return (f"the knee angle hardly changes ({hi - lo:.1f}° between its 1st and 99th percentile) while the sensors "
+            f"turn at up to {np.degrees(rate):.0f}°/s: the two sensors look as if they were on the same segment, or "
+            "the same file was given for both. Check which sensor is on the thigh and which on the shank (unless the "
+            "knee was kept straight on purpose, e.g. a straight-leg raise).")
+
+
+KNEE_RANGE_DEG = (-60.0, 170.0)  # no knee hyperextends or flexes beyond these
+OUT_OF_RANGE_FRACTION = 0.02  # ... for more than this fraction of the samples
+
+
+def out_of_range_warning(angle_deg: np.ndarray) -> str | None:
+    """An angle that spends time where no knee goes (beyond 170 deg of flexion or 60 deg of
+    hyperextension, e.g. near +-180 deg): the zero or the frames are not this knee's. The
+    warning, or None."""
+    a = np.asarray(angle_deg, float)
+    a = a[np.isfinite(a)]
+    if not len(a):
+        return None
+    lo, hi = KNEE_RANGE_DEG
+    out = float(np.mean((a < lo) | (a > hi)))
+    if out <= OUT_OF_RANGE_FRACTION:
+        return None
+    return (f"{100 * out:.0f}% of the knee angle lies where no knee goes (beyond {hi:.0f}° of flexion or {-lo:.0f}° of "
+            "hyperextension): the calibration does not belong to these sensors, or thigh and shank were swapped. "
+            "Check which file is the thigh's and which the shank's, and that the still + AA recordings are of these "
+            "sensors as strapped for this trial (or process without them: calibration from the motion).")
+
+
+CALIBRATION_AXIS_MISMATCH_DEG = 25.0  # still/AA flexion axis this far from the trial's own fit
+MIN_FIT_CONFIDENCE = 0.5  # ... when the trial's fit is at least this confident
+
+
+def calibration_mismatch_warning(trial: Recording, cal: Calibration) -> str | None:
+    """A still + AA calibration whose flexion axes are far from the ones the trial's own motion
+    gives (the hinge fit of the calibration from the motion): the sensors were moved or swapped
+    since the calibration, or the calibration belongs to other sensors. On the simulator the two
+    agree within 11 deg (10 athletes x 5 motions); another athlete's calibration is >= 28 deg off
+    (benchmarks/calibration_check.py). The warning, or None (also when the trial has too little
+    knee motion, or its own fit is unsure)."""
+    if cal.source == "motion":
+        return None
+    from kneetrack.errors import CalibrationError
+    from kneetrack.fusion.motion_calibration import calibrate_from_motion
+
+    try:
+        own = calibrate_from_motion(trial)
+    except CalibrationError:
+        return None
+    if (own.quality.get("confidence") or 0.0) < MIN_FIT_CONFIDENCE:
+        return None
+    off = [float(np.degrees(np.arccos(min(1.0, abs(float(a[0] @ b[0]))))))
+           for a, b in ((cal.R_jcs_thigh, own.R_jcs_thigh), (cal.R_jcs_shank, own.R_jcs_shank))]
+    if max(off) < CALIBRATION_AXIS_MISMATCH_DEG:
+        return None
+    return (f"the still + AA calibration does not fit this trial: the flexion axis this trial's own motion gives is "
+            f"{off[0]:.0f}° (thigh sensor) and {off[1]:.0f}° (shank sensor) from the calibration's. Were the sensors "
+            "moved, re-strapped or swapped since the calibration, or is it another session's? Record still and AA "
+            "again, or process without them (calibration from the motion). If nothing was moved, the AA-rotation "
+            "was probably not sideways.")
+
+
+def plausibility_warnings(trial: Recording, angle_deg: np.ndarray, cal: Calibration,
+                          knee_motion_expected: bool = True) -> list[str]:
+    """All checks of this module that apply; ``knee_motion_expected`` False for still/AA
+    recordings (a straight knee on purpose)."""
+    found = [out_of_range_warning(angle_deg), mirrored_side_warning(angle_deg, cal)]
+    if knee_motion_expected:
+        found += [rigid_pair_warning(trial, angle_deg), calibration_mismatch_warning(trial, cal)]
+    return [w for w in found if w]
