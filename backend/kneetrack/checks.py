@@ -9,6 +9,12 @@ import numpy as np
 from kneetrack.calibration import Calibration
 from kneetrack.recording import Recording, _subsample
 
+def _finite_sample(angle_deg: np.ndarray) -> np.ndarray:
+    """The finite values of every k-th sample (at most ~100 000: percentiles of long files stay cheap)."""
+    a = _subsample(np.asarray(angle_deg, float))
+    return a[np.isfinite(a)]
+
+
 MIRRORED_BELOW_DEG = -25.0  # a calibrated angle whose 1st percentile is below this, and more than
 MIRRORED_RATIO = 2.0  # this many times as far from 0 as its 99th percentile, flexes negatively
 
@@ -22,8 +28,7 @@ def mirrored_side_warning(angle_deg: np.ndarray, cal: Calibration,
     right way, was processed with the wrong side. The warning, or None."""
     if cal.source == "motion" or len(angle_deg) < 2:
         return None
-    finite = np.asarray(angle_deg, float)
-    finite = finite[np.isfinite(finite)]
+    finite = _finite_sample(angle_deg)
     if not len(finite):
         return None
     lo, hi = (float(v) for v in np.percentile(finite, [1, 99]))
@@ -43,8 +48,7 @@ def rigid_pair_warning(trial: Recording, angle_deg: np.ndarray) -> str | None:
     """Sensors that turn while the knee angle stays put: both on one segment, or one file given
     for both. (A motion with the knee kept straight on purpose, e.g. a straight-leg raise, looks
     the same; the message says so.) The warning, or None."""
-    finite = np.asarray(angle_deg, float)
-    finite = finite[np.isfinite(finite)]
+    finite = _finite_sample(angle_deg)
     if len(finite) < 2:
         return None
     lo, hi = (float(v) for v in np.percentile(finite, [1, 99]))
@@ -65,8 +69,7 @@ def out_of_range_warning(angle_deg: np.ndarray) -> str | None:
     """An angle that spends time where no knee goes (beyond 170 deg of flexion or 60 deg of
     hyperextension, e.g. near +-180 deg): the zero or the frames are not this knee's. The
     warning, or None."""
-    a = np.asarray(angle_deg, float)
-    a = a[np.isfinite(a)]
+    a = _finite_sample(angle_deg)
     if not len(a):
         return None
     lo, hi = KNEE_RANGE_DEG
@@ -81,6 +84,7 @@ def out_of_range_warning(angle_deg: np.ndarray) -> str | None:
 
 CALIBRATION_AXIS_MISMATCH_DEG = 25.0  # still/AA flexion axis this far from the trial's own fit
 MIN_FIT_CONFIDENCE = 0.5  # ... when the trial's fit is at least this confident
+CHECK_FIT_S = 120.0  # the trial's own fit uses its first 2 minutes (as good an axis, a fifth of the work on 10)
 
 
 def calibration_mismatch_warning(trial: Recording, cal: Calibration) -> str | None:
@@ -95,8 +99,9 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration) -> str | No
     from kneetrack.errors import CalibrationError
     from kneetrack.fusion.motion_calibration import calibrate_from_motion
 
+    part = trial.take(slice(0, int(np.searchsorted(trial.t_s, trial.t_s[0] + CHECK_FIT_S))))
     try:
-        own = calibrate_from_motion(trial)
+        own = calibrate_from_motion(part)
     except CalibrationError:
         return None
     if (own.quality.get("confidence") or 0.0) < MIN_FIT_CONFIDENCE:
