@@ -54,3 +54,10 @@ def test_an_angle_where_no_knee_goes_is_told():
     assert out_of_range_warning(np.r_[knee, np.full(20, 175.0)]) is None  # 1 %: a glitch, not a knee
     w = out_of_range_warning(180.0 - knee)  # a knee read from the wrong zero: near +-180 deg
     assert w is not None and "where no knee goes" in w and "swapped" in w
+
+
+def test_the_paper_methods_drift_is_not_blamed_on_the_calibration():
+    t = np.linspace(0, 10, 2001)
+    drifted = 30 + 30 * np.sin(2 * np.pi * t) + 25 * t  # the paper's EKF in running: the angle walks away
+    w = out_of_range_warning(drifted, "paper")
+    assert w is not None and "drifted" in w and "--method fusion" in w and "swapped" not in w

@@ -9,6 +9,7 @@ import numpy as np
 from kneetrack.calibration import Calibration
 from kneetrack.recording import Recording, _subsample
 
+
 def _finite_sample(angle_deg: np.ndarray) -> np.ndarray:
     """The finite values of every k-th sample (at most ~100 000: percentiles of long files stay cheap)."""
     a = _subsample(np.asarray(angle_deg, float))
@@ -65,10 +66,11 @@ KNEE_RANGE_DEG = (-60.0, 170.0)  # no knee hyperextends or flexes beyond these
 OUT_OF_RANGE_FRACTION = 0.02  # ... for more than this fraction of the samples
 
 
-def out_of_range_warning(angle_deg: np.ndarray) -> str | None:
+def out_of_range_warning(angle_deg: np.ndarray, method: str = "fusion") -> str | None:
     """An angle that spends time where no knee goes (beyond 170 deg of flexion or 60 deg of
-    hyperextension, e.g. near +-180 deg): the zero or the frames are not this knee's. The
-    warning, or None."""
+    hyperextension, e.g. near +-180 deg): with the fusion method the zero or the frames are not
+    this knee's; the paper method's own drift gets there too (jogging, running). The warning, or
+    None."""
     a = _finite_sample(angle_deg)
     if not len(a):
         return None
@@ -76,8 +78,11 @@ def out_of_range_warning(angle_deg: np.ndarray) -> str | None:
     out = float(np.mean((a < lo) | (a > hi)))
     if out <= OUT_OF_RANGE_FRACTION:
         return None
-    return (f"{100 * out:.0f}% of the knee angle lies where no knee goes (beyond {hi:.0f}° of flexion or {-lo:.0f}° of "
-            "hyperextension): the calibration does not belong to these sensors, or thigh and shank were swapped. "
+    where = f"{100 * out:.0f}% of the knee angle lies where no knee goes (beyond {hi:.0f}° of flexion or {-lo:.0f}° of hyperextension)"
+    if method == "paper":
+        return (f"{where}: the paper method's angle has drifted (it integrates the gyroscopes with the trial-mean "
+                "bias, and its angles are not corrected by the accelerometers). Use --method fusion.")
+    return (f"{where}: the calibration does not belong to these sensors, or thigh and shank were swapped. "
             "Check which file is the thigh's and which the shank's, and that the still + AA recordings are of these "
             "sensors as strapped for this trial (or process without them: calibration from the motion).")
 
@@ -117,11 +122,11 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration) -> str | No
             "was probably not sideways.")
 
 
-def plausibility_warnings(trial: Recording, angle_deg: np.ndarray, cal: Calibration,
+def plausibility_warnings(trial: Recording, angle_deg: np.ndarray, cal: Calibration, method: str = "fusion",
                           knee_motion_expected: bool = True) -> list[str]:
     """All checks of this module that apply; ``knee_motion_expected`` False for still/AA
     recordings (a straight knee on purpose)."""
-    found = [out_of_range_warning(angle_deg), mirrored_side_warning(angle_deg, cal)]
+    found = [out_of_range_warning(angle_deg, method), mirrored_side_warning(angle_deg, cal)]
     if knee_motion_expected:
         found += [rigid_pair_warning(trial, angle_deg), calibration_mismatch_warning(trial, cal)]
     return [w for w in found if w]

@@ -128,7 +128,8 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
             angle_deg, more = finalize_motion_angle(trial, angle_deg, cal)
             warnings += more
     warnings += _gap_warnings(trial) + _moving_start_warnings(health)
-    warnings += plausibility_warnings(trial, angle_deg, cal, knee_motion_expected=params.get("knee_motion_expected", True))
+    warnings += plausibility_warnings(trial, angle_deg, cal, method,
+                                      knee_motion_expected=params.get("knee_motion_expected", True))
     report(1.0)
     return KneeAngleResult(trial.t_s, angle_deg, method, cal, health, warnings)
 
