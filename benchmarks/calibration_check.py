@@ -1,7 +1,8 @@
-"""How often the calibration-mismatch warning fires (docs/method.md, "A calibration of other
-sensors"): simulated athletes' trials processed with their own still + AA calibration, with the
-previous athlete's (other sensors, other mountings), and with thigh and shank swapped in the trial
-only. It should fire on none of the own-calibration runs and, with the wrong-side and out-of-range
+"""How often the calibration-mismatch warning fires (docs/method.md, item 7, "A calibration of
+other sensors"): simulated athletes' trials processed with their own still + AA calibration, with
+the previous athlete's (other sensors, other mountings), with thigh and shank swapped in the trial
+only, and with the shank sensor turned round (180 deg about the leg) after the calibration. It
+should fire on none of the own-calibration runs and, with the wrong-side and out-of-range
 warnings, on every mismatched run whose angle is wrong.
 
     python benchmarks/calibration_check.py [--athletes 10] [--first-seed 101]
@@ -20,12 +21,22 @@ from kneetrack.recording import Recording
 from kneetrack.simulate import random_athlete, simulate_session
 
 MOTIONS = ("walking", "jogging", "running", "squats", "jumps")
-CASES = ("own calibration", "another athlete's", "thigh and shank swapped")
+CASES = ("own calibration", "another athlete's", "thigh and shank swapped", "shank sensor turned round")
 
 
 def swapped(rec: Recording) -> Recording:
     return Recording(rec.t_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s, rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s,
                      side=rec.side, meta=rec.meta)
+
+
+def shank_turned_round(rec: Recording, cal) -> Recording:
+    """The shank sensor strapped on facing the other way: turned 180 deg about the segment's long
+    axis (the still trial's vertical in its frame), which it then measures in turned coordinates."""
+    from scipy.spatial.transform import Rotation
+
+    flip = Rotation.from_rotvec(np.pi * cal.R_jcs_shank[2]).as_matrix()
+    return Recording(rec.t_s, rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2 @ flip,
+                     rec.shank_gyr_rad_s @ flip, side=rec.side, meta=rec.meta)
 
 
 def main() -> None:
@@ -50,7 +61,8 @@ def main() -> None:
         for m in MOTIONS:
             tr = ses[m]
             for case, rec, cal in ((CASES[0], tr.recording, own), (CASES[1], tr.recording, other),
-                                   (CASES[2], swapped(tr.recording), own)):
+                                   (CASES[2], swapped(tr.recording), own),
+                                   (CASES[3], shank_turned_round(tr.recording, own), own)):
                 res = process(rec, calibration=cal)
                 hit = any("does not fit this trial" in w for w in res.warnings)
                 told = hit or any(k in w for w in res.warnings for k in ("bends the wrong way", "where no knee goes"))
@@ -61,7 +73,7 @@ def main() -> None:
         previous = own
     print(f"Calibration-mismatch warning: {args.athletes} athletes (seeds {args.first_seed}.."
           f"{args.first_seed + args.athletes - 1}), still + AA calibration: the athlete's own, the previous "
-          "athlete's, and the own one with thigh and shank swapped in the trial.\n")
+          "athlete's, and the own one with thigh and shank swapped in the trial or the shank sensor turned round.\n")
     print("Mismatch warnings per motion; then the runs told by it or by the wrong-side or out-of-range warning, and the "
           "offset-aligned RMSE of the runs told and not told (median, max).\n")
     print("| trial processed with | " + " | ".join(MOTIONS) + " | all | told by any check | RMSE° told | RMSE° not told |")

@@ -61,3 +61,17 @@ def test_the_paper_methods_drift_is_not_blamed_on_the_calibration():
     drifted = 30 + 30 * np.sin(2 * np.pi * t) + 25 * t  # the paper's EKF in running: the angle walks away
     w = out_of_range_warning(drifted, "paper")
     assert w is not None and "drifted" in w and "--method fusion" in w and "swapped" not in w
+
+
+def test_a_sensor_turned_round_since_the_calibration_is_told(two_athletes):
+    from scipy.spatial.transform import Rotation
+
+    from kneetrack.recording import Recording
+
+    (trials, cal), _ = two_athletes
+    rec = trials["walking"].recording
+    flip = Rotation.from_rotvec(np.pi * cal.R_jcs_shank[2]).as_matrix()  # 180 deg about the shank
+    turned = Recording(rec.t_s, rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2 @ flip,
+                       rec.shank_gyr_rad_s @ flip, side=rec.side)
+    w = calibration_mismatch_warning(turned, cal)
+    assert w is not None and "points the other way" in w and "turned round" in w

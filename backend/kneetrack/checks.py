@@ -94,8 +94,9 @@ CHECK_FIT_S = 120.0  # the trial's own fit uses its first 2 minutes (as good an 
 
 def calibration_mismatch_warning(trial: Recording, cal: Calibration) -> str | None:
     """A still + AA calibration whose flexion axes are far from the ones the trial's own motion
-    gives (the hinge fit of the calibration from the motion): the sensors were moved or swapped
-    since the calibration, or the calibration belongs to other sensors. On the simulator the two
+    gives (the hinge fit of the calibration from the motion), or whose two axes have the other
+    relative sign (a sensor turned round): the sensors were moved or swapped since the
+    calibration, or the calibration belongs to other sensors. On the simulator the two
     agree within 11 deg (10 athletes x 5 motions); another athlete's calibration is >= 28 deg off
     (benchmarks/calibration_check.py). The warning, or None (also when the trial has too little
     knee motion, or its own fit is unsure)."""
@@ -111,10 +112,16 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration) -> str | No
         return None
     if (own.quality.get("confidence") or 0.0) < MIN_FIT_CONFIDENCE:
         return None
-    off = [float(np.degrees(np.arccos(min(1.0, abs(float(a[0] @ b[0]))))))
-           for a, b in ((cal.R_jcs_thigh, own.R_jcs_thigh), (cal.R_jcs_shank, own.R_jcs_shank))]
+    dots = [float(a[0] @ b[0]) for a, b in ((cal.R_jcs_thigh, own.R_jcs_thigh), (cal.R_jcs_shank, own.R_jcs_shank))]
+    off = [float(np.degrees(np.arccos(min(1.0, abs(d))))) for d in dots]
     if max(off) < CALIBRATION_AXIS_MISMATCH_DEG:
-        return None
+        if np.sign(dots[0]) == np.sign(dots[1]):
+            return None
+        return ("the still + AA calibration does not fit this trial: one sensor's flexion axis points the other way "
+                "than in the calibration (the two sensors' axes agree with this trial's own motion within "
+                f"{max(off):.0f}°, but with opposite relative sign), so the angle adds the two segments' inclinations "
+                "instead of subtracting them. Was a sensor turned round (strapped on facing the other way) since the "
+                "calibration? Record still and AA again, or process without them (calibration from the motion).")
     return (f"the still + AA calibration does not fit this trial: the flexion axis this trial's own motion gives is "
             f"{off[0]:.0f}° (thigh sensor) and {off[1]:.0f}° (shank sensor) from the calibration's. Were the sensors "
             "moved, re-strapped or swapped since the calibration, or is it another session's? Record still and AA "
