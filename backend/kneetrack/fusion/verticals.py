@@ -254,9 +254,9 @@ class SensorVerticals:
 
 
 def _can_fork() -> bool:
-    """Fork only on Linux and only from a single-threaded process (the CLI): forking a server
-    with other threads running could copy a lock some thread holds), and only when this process
-    may use a second CPU (pinned to one, the child would only take turns with the parent)."""
+    """Fork only on Linux, only from a single-threaded process (the CLI: forking a server with
+    other threads running could copy a lock some thread holds), and only when this process may
+    use a second CPU (pinned to one, the child would only take turns with the parent)."""
     import threading
 
     return (hasattr(os, "fork") and sys.platform.startswith("linux") and threading.active_count() == 1
