@@ -307,7 +307,9 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     else:
         v1, v2 = g1.mean(0), g2.mean(0)
         warnings.append("no standing period found: the angle's zero was set to its 1st percentile "
-                        "(record 1-2 s of quiet standing at the start for an absolute zero).")
+                        "(record 1-2 s of quiet standing at the start for an absolute zero). Which way is flexion "
+                        "then rests on the knee spending most of the time near extension, as in gait: for a "
+                        "recording that starts seated and only extends, check the sign.")
     from kneetrack.fusion.estimator import flexion_from_sensor_verticals
 
     R1 = _segment_rotation(j1, v1)
@@ -395,8 +397,9 @@ def motion_zero_deg(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> 
 def _bent_standing_warning(standing: tuple[float, float], beyond_deg: float) -> str:
     return (f"the quiet period at {standing[0]:.1f}-{standing[1]:.1f} s does not look like standing with straight "
             f"legs (the knee would then extend {beyond_deg:.0f} deg beyond it): the angle's zero was set to its 1st "
-            "percentile instead. Start the recording with 1-2 s of quiet standing, legs straight, for an "
-            "absolute zero.")
+            "percentile instead, and which way is flexion rests on the knee spending most of the time near "
+            "extension (check the sign if the recording starts seated and only extends). Start the recording "
+            "with 1-2 s of quiet standing, legs straight, for an absolute zero and a sure sign.")
 
 
 def finalize_motion_angle(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> tuple[np.ndarray, list[str]]:
