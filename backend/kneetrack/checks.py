@@ -89,6 +89,7 @@ def out_of_range_warning(angle_deg: np.ndarray, method: str = "fusion") -> str |
 
 CALIBRATION_AXIS_MISMATCH_DEG = 25.0  # still/AA flexion axis this far from the trial's own fit
 MIN_FIT_CONFIDENCE = 0.5  # ... when the trial's fit is at least this confident
+SIGN_RULE_TRUSTED = "knee-centre acceleration"
 CHECK_FIT_S = 120.0  # the trial's own fit uses its first 2 minutes (as good an axis, a fifth of the work on 10)
 
 
@@ -115,7 +116,9 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration) -> str | No
     dots = [float(a[0] @ b[0]) for a, b in ((cal.R_jcs_thigh, own.R_jcs_thigh), (cal.R_jcs_shank, own.R_jcs_shank))]
     off = [float(np.degrees(np.arccos(min(1.0, abs(d))))) for d in dots]
     if max(off) < CALIBRATION_AXIS_MISMATCH_DEG:
-        if np.sign(dots[0]) == np.sign(dots[1]):
+        # the relative sign of the trial's own fit is only trusted from the knee-centre accelerations
+        # (the range-of-motion rule of planar motions assumes the feet on the ground)
+        if np.sign(dots[0]) == np.sign(dots[1]) or own.quality.get("axis_sign_rule") != SIGN_RULE_TRUSTED:
             return None
         return ("the still + AA calibration does not fit this trial: one sensor's flexion axis points the other way "
                 "than in the calibration (the two sensors' axes agree with this trial's own motion within "
