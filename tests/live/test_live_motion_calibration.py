@@ -89,3 +89,20 @@ def test_standing_only_reports_progress_then_gives_up(live_server):
     assert not v.of("angle")
     live = asyncio.run(post_phase(live_server.http, sid, "live"))
     assert live.status_code == 409  # nothing was accepted
+
+
+def test_an_attempt_waits_for_samples_after_the_request(live_server):
+    """At 50 Hz in 20 ms packets the first packet after the request is one sample: not yet a
+    recording, so no attempt runs on it (one did, crashed, and gave up the calibration)."""
+    rec = sim.simulate_trial("still", 3.0, 50.0, seed=3).recording
+    sid = 24
+
+    async def main():
+        async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
+            assert (await post_phase(live_server.http, sid, "motion")).status_code == 200
+            await Gateway(rec, live_server.ws(f"/ws/sessions/{sid}/ingest"), rate=1.0).run()  # real time
+            await v.wait_for(lambda m: m["type"] == "error" or (m["type"] == "calibration" and m.get("stage") == "motion"))
+            return v, await get_state(live_server.http, sid)
+
+    v, state = asyncio.run(main())
+    assert state["phase"] == "motion_calibrating" and not v.of("error")

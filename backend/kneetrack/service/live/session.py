@@ -32,6 +32,7 @@ STILL_DURATION_S = 10.0
 AA_DURATION_S = 20.0
 FEEDBACK_INTERVAL_S = 0.25  # device time between calibration feedback messages
 MOTION_ATTEMPT_INTERVAL_S = 1.0  # device time between attempts to calibrate from the motion
+MOTION_ATTEMPT_MIN_SAMPLES = 10  # an attempt needs at least this many samples since the request
 STILL_WINDOW_S = 1.0  # motion check window during still
 ANGLE_MESSAGES_PER_S = 50.0  # angle messages per second per session, on average
 ANGLE_BURST = 3.0  # ... with up to this many back to back (absorbs packet jitter)
@@ -469,6 +470,8 @@ class LiveSession:
     def _motion_attempt(self, t_last: float) -> None:
         if self._motion_attempt_running or t_last < self._next_feedback_t:
             return
+        if self.store.n_samples - self._live_from_sample < MOTION_ATTEMPT_MIN_SAMPLES:
+            return  # the first packet(s) after the request: not yet a recording; the next packet tries
         self._next_feedback_t = t_last + MOTION_ATTEMPT_INTERVAL_S
         self._motion_attempt_running = True
         self._spawn(self._motion_attempt_task())
