@@ -25,7 +25,7 @@ _ACC_G_NORM_RANGE = (0.5, 2.5)  # median |acc| in this range: the file is in g
 _ACC_MIN_PLAUSIBLE_M_S2 = 4.0  # median |acc| below this (and not g): gravity missing
 _ACC_MAX_PLAUSIBLE_M_S2 = 40.0  # median |acc| above this: raw counts or mg
 _GYR_MAX_PLAUSIBLE_RAD_S = 40.0  # > 2000 deg/s sensor range: values are deg/s
-_RATE_RANGE_HZ = (10.0, 100_000.0)  # body-worn IMU loggers: ~25-2000 Hz; outside, t is not in seconds
+MIN_RATE_HZ, MAX_RATE_HZ = 10.0, 100_000.0  # body-worn IMU loggers: ~25-2000 Hz; outside, t is not in seconds
 
 
 def _as_array(name: str, value: Any, shape_tail: tuple[int, ...], source: str | None) -> np.ndarray:
@@ -81,7 +81,7 @@ def check_time_units(t_s: np.ndarray, source: str | None = None) -> None:
     """Refuse time stamps whose sample interval says they are not in seconds (e.g. milliseconds,
     which would otherwise read as a 1 Hz recording and give angles that mean nothing)."""
     step = float(np.median(np.diff(_subsample(t_s))))
-    lo, hi = _RATE_RANGE_HZ
+    lo, hi = MIN_RATE_HZ, MAX_RATE_HZ
     if step > 1.0 / lo:
         guess = ("milliseconds: divide it by 1000" if 0.5 <= step < 500 else
                  "microseconds: divide it by 1e6" if 500 <= step < 5e5 else "not seconds")

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 from kneetrack.jsonsafe import json_safe  # noqa: F401  (re-exported)
+from kneetrack.recording import MIN_RATE_HZ
 
 try:  # optional: ~7x faster parsing of 1000 Hz JSON packets; the standard library otherwise
     import orjson as _orjson
@@ -27,6 +28,7 @@ CHANNELS = ("thigh_acc", "thigh_gyr", "shank_acc", "shank_gyr")
 N_CHANNELS = 12  # 4 sensors quantities x 3 axes, in CHANNELS order
 MAX_BATCH_SAMPLES = 20_000
 MAX_SAMPLE_RATE_HZ = 4000.0
+MIN_SAMPLE_RATE_HZ = MIN_RATE_HZ  # the recordings' time check: what is stored must also process
 
 BINARY_MAGIC = b"KTB1"
 # magic (4s), seq (uint64), n samples (uint32); then n float64 t, then n x 12 float32 values
@@ -132,8 +134,9 @@ def _number(obj: dict, key: str, *, required: bool = True, default: Any = None) 
 
 def parse_hello(obj: dict) -> Hello:
     rate = float(_number(obj, "sample_rate_hz"))
-    if not 1.0 <= rate <= MAX_SAMPLE_RATE_HZ:
-        raise ProtocolError(f"sample_rate_hz must be between 1 and {MAX_SAMPLE_RATE_HZ:.0f}, got {rate}.")
+    if not MIN_SAMPLE_RATE_HZ <= rate <= MAX_SAMPLE_RATE_HZ:
+        raise ProtocolError(f"sample_rate_hz must be between {MIN_SAMPLE_RATE_HZ:.0f} and {MAX_SAMPLE_RATE_HZ:.0f} "
+                            f"(a knee angle needs at least {MIN_SAMPLE_RATE_HZ:.0f} Hz), got {rate}.")
     side = obj.get("side")
     if side not in ("left", "right", None):
         raise ProtocolError(f"side must be 'left' or 'right', got {side!r}.")
