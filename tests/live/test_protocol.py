@@ -92,6 +92,7 @@ def test_samples_before_hello_and_bad_binary():
 @pytest.mark.parametrize("hello", [
     {"type": "hello"},
     {"type": "hello", "sample_rate_hz": 0},
+    {"type": "hello", "sample_rate_hz": 5},  # below 10 Hz: the stored recording could not be processed
     {"type": "hello", "sample_rate_hz": 1000, "side": "middle"},
     {"type": "hello", "sample_rate_hz": 1000, "units": {"acc": "mg"}},
 ])
