@@ -50,6 +50,15 @@ def test_plausible_rates_are_accepted(rate_hz):
     assert make(t_s=np.arange(200) / rate_hz).sampling_rate_hz == pytest.approx(rate_hz)
 
 
+def test_a_long_recording_is_not_taken_for_milliseconds():
+    """3 h at 100 Hz: the time check uses the sample interval, not that of a subsample."""
+    n = 1_100_000
+    still = np.broadcast_to(np.array([0.0, 0.0, 9.81]), (n, 3))
+    rest = np.broadcast_to(np.zeros(3), (n, 3))
+    rec = Recording(np.arange(n) / 100.0, still, rest, still, rest)
+    assert rec.sampling_rate_hz == pytest.approx(100.0)
+
+
 def test_swapped_acc_and_gyro_are_refused_as_swapped():
     rng = np.random.default_rng(2)
     acc = np.tile([0.0, 0.0, 9.81], (200, 1)) + 0.05 * rng.standard_normal((200, 3))

@@ -77,10 +77,11 @@ def check_acc_units(acc_m_s2: np.ndarray, label: str, source: str | None = None)
         )
 
 
-def check_time_units(t_s: np.ndarray, source: str | None = None) -> None:
-    """Refuse time stamps whose sample interval says they are not in seconds (e.g. milliseconds,
-    which would otherwise read as a 1 Hz recording and give angles that mean nothing)."""
-    step = float(np.median(np.diff(_subsample(t_s))))
+def check_time_units(sampling_rate_hz: float, source: str | None = None) -> None:
+    """Refuse time stamps whose sample interval (``Recording.sampling_rate_hz``) says they are not
+    in seconds (e.g. milliseconds, which would otherwise read as a 1 Hz recording and give angles
+    that mean nothing)."""
+    step = 1.0 / sampling_rate_hz
     lo, hi = MIN_RATE_HZ, MAX_RATE_HZ
     if step > 1.0 / lo:
         guess = ("milliseconds: divide it by 1000" if 0.5 <= step < 500 else
@@ -165,7 +166,7 @@ class Recording:
         self._check_finite(src)
         self._check_time(src)
         if self.check_units:
-            check_time_units(self.t_s, src)
+            check_time_units(self.sampling_rate_hz, src)
             for seg in ("thigh", "shank"):
                 check_not_swapped(getattr(self, f"{seg}_acc_m_s2"), getattr(self, f"{seg}_gyr_rad_s"), seg, src)
             for seg in ("thigh", "shank"):
