@@ -334,7 +334,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     R2, eta = candidates[s2], etas[s2]
     ref = 0.0 if standing is not None else np.median(eta)
     flip = np.percentile(eta, 99) - ref < ref - np.percentile(eta, 1)
-    beyond = -(-np.percentile(eta, 99) if flip else np.percentile(eta, 1))  # extension beyond the standing
+    beyond = np.percentile(eta, 99) if flip else -np.percentile(eta, 1)  # extension beyond the standing
     if standing is not None and beyond > _MAX_HYPEREXTENSION_DEG:
         # no knee extends that far beyond straight-leg standing: the quiet period was sitting or a bent
         # knee, and is neither the zero nor the reference for which way is flexion
