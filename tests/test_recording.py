@@ -80,6 +80,23 @@ def test_nan_is_refused_with_position():
         make(n=50, shank_acc_m_s2=acc)
 
 
+@pytest.mark.parametrize("bad", [np.inf, -np.inf, np.nan])
+def test_every_non_finite_value_is_refused_in_every_channel(bad):
+    for name in ("thigh_acc_m_s2", "thigh_gyr_rad_s", "shank_acc_m_s2", "shank_gyr_rad_s"):
+        arr = getattr(make(n=60), name).copy()
+        arr[41, 2] = bad
+        with pytest.raises(InputError, match=f"{name} has 1 non-finite samples.*sample 41"):
+            make(n=60, **{name: arr})
+
+
+def test_huge_finite_values_are_not_called_non_finite():
+    gyr = np.zeros((60, 3))
+    gyr[10:12, 0] = 1e308  # their sum overflows; still finite samples
+    rec = Recording(np.arange(60) / 100.0, np.tile([0.0, 0.0, 9.81], (60, 1)), gyr,
+                    np.tile([0.0, 0.0, 9.81], (60, 1)), np.zeros((60, 3)), check_units=False)
+    assert rec.thigh_gyr_rad_s[10, 0] == 1e308
+
+
 def test_non_monotonic_time_is_refused():
     t = np.arange(50) / 100.0
     t[30] = t[29]

@@ -10,7 +10,6 @@ copied and made read-only), so no algorithm can change the caller's data.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
 from typing import Any, Literal, Mapping
 
 import numpy as np
@@ -52,9 +51,15 @@ def _subsample(x: np.ndarray, max_n: int = 100_000) -> np.ndarray:
     return x[:: max(1, len(x) // max_n)]
 
 
+def _median_norm(x: np.ndarray) -> float:
+    """The median row norm of a subsample of the (N, 3) array x."""
+    sub = _subsample(x)
+    return float(np.median(np.sqrt(np.einsum("ij,ij->i", sub, sub))))
+
+
 def check_acc_units(acc_m_s2: np.ndarray, label: str, source: str | None = None) -> None:
     """Refuse accelerometer data whose magnitude says it is not m/s^2 with gravity."""
-    med = float(np.median(np.linalg.norm(_subsample(acc_m_s2), axis=1)))
+    med = _median_norm(acc_m_s2)
     lo, hi = _ACC_G_NORM_RANGE
     if lo <= med <= hi:
         raise InputError(
@@ -103,8 +108,8 @@ def check_time_units(sampling_rate_hz: float, source: str | None = None) -> None
 def check_not_swapped(acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray, label: str, source: str | None = None) -> None:
     """Refuse a sensor whose gyroscope carries gravity and whose accelerometer does not: the two
     channels were swapped (the unit checks alone would call the accelerometer 'in g')."""
-    acc = float(np.median(np.linalg.norm(_subsample(acc_m_s2), axis=1)))
-    gyr = float(np.median(np.linalg.norm(_subsample(gyr_rad_s), axis=1)))
+    acc = _median_norm(acc_m_s2)
+    gyr = _median_norm(gyr_rad_s)
     if abs(gyr - GRAVITY_M_S2) < 3.0 and acc < _ACC_MIN_PLAUSIBLE_M_S2:  # no segment turns 170 deg/s and more half the time
         raise InputError(
             f"{label} gyroscope has a median magnitude of {gyr:.2f}, about gravity (9.81 m/s^2), and its "
@@ -177,6 +182,10 @@ class Recording:
     def _check_finite(self, src: str | None) -> None:
         for name in ("t_s", "thigh_acc_m_s2", "thigh_gyr_rad_s", "shank_acc_m_s2", "shank_gyr_rad_s"):
             arr = getattr(self, name)
+            with np.errstate(over="ignore", invalid="ignore"):
+                total = np.add.reduce(arr, axis=None)
+            if np.isfinite(total):
+                continue  # a NaN or inf makes the sum non-finite (so may a huge value: looked at below)
             bad = ~np.isfinite(arr)
             if bad.any():
                 row = int(np.argwhere(bad)[0][0])
@@ -196,15 +205,16 @@ class Recording:
                 f"t[{i}] = {self.t_s[i]:.6f} s. Sort the samples and remove duplicates.",
                 source=src,
             )
+        object.__setattr__(self, "_sampling_rate_hz", float(1.0 / np.median(dt)))
 
     # ----------------------------------------------------------------- helpers
     def __len__(self) -> int:
         return len(self.t_s)
 
-    @cached_property
+    @property
     def sampling_rate_hz(self) -> float:
-        """Nominal rate from the median sample interval (computed once)."""
-        return float(1.0 / np.median(np.diff(self.t_s)))
+        """Nominal rate from the median sample interval (computed once, with the time check)."""
+        return self._sampling_rate_hz
 
     @property
     def duration_s(self) -> float:

@@ -4,7 +4,9 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -144,18 +146,49 @@ def write_native_csv(rec: Recording, path: str | Path) -> None:
 def write_angle_csv(t_s: np.ndarray, knee_flexion_deg: np.ndarray, path: str | Path) -> None:
     """Write ``t,knee_flexion_deg`` (one row per sample; t to 1 us, the angle to 1e-6 deg).
 
-    Written with pyarrow (several times faster than pandas' formatter on long recordings)."""
+    Written with pyarrow (several times faster than pandas' formatter on long recordings); a
+    long recording is formatted in row blocks on the CPUs this process may use (pyarrow
+    releases the GIL), and the blocks are written in order: the same bytes as in one piece."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
     cols = [np.ascontiguousarray(np.round(np.asarray(v, dtype=np.float64), 6)) for v in (t_s, knee_flexion_deg)]
-    # wrap the numpy buffers directly (pa.array(ndarray) would import pandas, ~0.2 s)
-    arrays = [pa.Array.from_buffers(pa.float64(), len(c), [None, pa.foreign_buffer(c.ctypes.data, c.nbytes, base=c)])
-              for c in cols]
-    table = pa.Table.from_arrays(arrays, names=list(ANGLE_COLUMNS))
+
+    def formatted(rows: slice) -> Any:
+        # wrap the numpy buffers directly (pa.array(ndarray) would import pandas, ~0.2 s)
+        parts = [np.ascontiguousarray(c[rows]) for c in cols]
+        arrays = [pa.Array.from_buffers(pa.float64(), len(c), [None, pa.foreign_buffer(c.ctypes.data, c.nbytes, base=c)])
+                  for c in parts]
+        sink = pa.BufferOutputStream()
+        pacsv.write_csv(pa.Table.from_arrays(arrays, names=list(ANGLE_COLUMNS)), sink,
+                        pacsv.WriteOptions(include_header=False))
+        return sink.getvalue()
+
+    n = len(cols[0])
+    n_blocks = max(1, min(_usable_cpus(), n // _WRITE_BLOCK_MIN_ROWS))
+    edges = np.linspace(0, n, n_blocks + 1).astype(int)
+    blocks = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+    if n_blocks == 1:
+        chunks = [formatted(blocks[0])]
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(n_blocks) as pool:
+            chunks = list(pool.map(formatted, blocks))
     with open(path, "wb") as fh:
         fh.write((",".join(ANGLE_COLUMNS) + "\n").encode())
-        pacsv.write_csv(table, fh, pacsv.WriteOptions(include_header=False))
+        for chunk in chunks:
+            fh.write(chunk)
+
+
+_WRITE_BLOCK_MIN_ROWS = 200_000  # below this, a thread costs more than it saves
+
+
+def _usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def read_angle_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,37 @@
+"""The native CSV and the angle CSV: what is written reads back, the same bytes however the
+writer splits the work."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kneetrack.io import native_csv
+from kneetrack.io.native_csv import read_angle_csv, write_angle_csv
+
+
+def _angles(n: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(3)
+    return np.arange(n) / 1000.0, np.cumsum(rng.normal(0.0, 0.5, n))
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 1000, 12_345])
+def test_angle_csv_blocks_give_the_same_bytes_as_one_piece(n: int, tmp_path: Path,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    t, a = _angles(n)
+    write_angle_csv(t, a, tmp_path / "one.csv")  # below the block size: one piece
+    monkeypatch.setattr(native_csv, "_WRITE_BLOCK_MIN_ROWS", 1)
+    monkeypatch.setattr(native_csv, "_usable_cpus", lambda: 3)
+    write_angle_csv(t, a, tmp_path / "blocks.csv")
+    assert (tmp_path / "blocks.csv").read_bytes() == (tmp_path / "one.csv").read_bytes()
+    assert len((tmp_path / "blocks.csv").read_text().splitlines()) == n + 1  # the header, one line per sample
+
+
+def test_angle_csv_round_trip_to_a_microdegree(tmp_path: Path) -> None:
+    t, a = _angles(5000)
+    write_angle_csv(t, a, tmp_path / "a.csv")
+    t2, a2 = read_angle_csv(tmp_path / "a.csv")
+    assert np.max(np.abs(t2 - t)) <= 5e-7 and np.max(np.abs(a2 - a)) <= 5e-7
+    assert (tmp_path / "a.csv").read_text().splitlines()[0] == "t,knee_flexion_deg"
