@@ -205,17 +205,24 @@ def test_parallel_batch_equals_serial_and_resumes():
         rec, _ = hinge_motion(dur=8.0)
         args = (rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s)
         h = len(rec) // 2
-        out = []
+        out, here = [], []
         for min_n in (10**9, 100):
             est = StreamingKneeEstimator(CAL, FS, FusionParams(parallel_min_samples=min_n))
+            shank_step, calls = est.filters.shank.step, []
+            def counted(*a, **k):  # counts the shank filter's runs in this process (not in a child)
+                calls.append(1)
+                return shank_step(*a, **k)
+            est.filters.shank.step = counted
             out.append(np.concatenate([est.step(*(x[:h] for x in args)), est.step(*(x[h:] for x in args))]))
-        print("EQUAL" if np.array_equal(out[0], out[1]) else "DIFFERENT")
+            here.append(len(calls))
+        # serial: both packets' shank filter ran here; parallel: in the child (here only on its failure)
+        print("EQUAL" if np.array_equal(out[0], out[1]) else "DIFFERENT", *here)
     """) % str(__import__("pathlib").Path(__file__).parent)
     res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     if res.stdout.strip() == "SKIP":
         pytest.skip("the two-process path runs only on Linux")
-    assert res.stdout.strip() == "EQUAL"
+    assert res.stdout.strip() == "EQUAL 2 0"
 
 
 def test_no_second_process_when_only_one_cpu_is_available(monkeypatch):

@@ -62,14 +62,14 @@ class SegmentVertical:
         self._hold_samples = int(round(params.moving_start_bias_hold_s * sampling_rate_hz))
         self._max_rest_samples = max(1, int(round(params.rest_max_average_s * sampling_rate_hz)))
 
-    def step(self, acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray) -> np.ndarray:
-        """The world vertical in the levelled frame for each sample, (n, 3)."""
+    def step(self, acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """The world vertical in the levelled frame for each sample, (n, 3) (into ``out`` if given)."""
         n = len(acc_m_s2)
         if n == 0:
             return np.empty((0, 3))
         if self.R_level is None:
             self._start(acc_m_s2[0], gyr_rad_s[0])
-        g = np.empty((n, 3))  # the vertical in input coordinates = third row of R(q)
+        g = np.empty((n, 3)) if out is None else out  # the vertical in input coordinates = third row of R(q)
         base = self.n_samples
         if self.resting:
             self._find_rest_end(base, acc_m_s2, gyr_rad_s)
@@ -225,7 +225,7 @@ class SensorVerticals:
         pid = os.fork()
         if pid == 0:  # child: compute, send, leave without running any parent cleanup
             try:
-                g2[:] = self.shank.step(sa, sg)
+                self.shank.step(sa, sg, out=g2)
                 payload = pickle.dumps(self.shank.get_state(), protocol=5)
                 with os.fdopen(w, "wb") as fh:
                     fh.write(payload)
