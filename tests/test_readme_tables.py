@@ -39,6 +39,11 @@ def test_simulator_table_is_what_the_benchmark_prints() -> None:
 
 
 @pytest.mark.slow
+def test_cli_table_is_what_the_benchmark_prints() -> None:
+    _assert_in_readme(_run("accuracy_cli.py"))
+
+
+@pytest.mark.slow
 def test_real_table_is_what_the_benchmark_prints(shared_data) -> None:
     _assert_in_readme(_run("accuracy_real.py", "--shared", str(shared_data.parent)))
 
