@@ -148,7 +148,7 @@ def _fusion_calibrated_from_motion(trial: Recording, fusion_params: Any,
     fp = FusionParams(**fusion_params) if isinstance(fusion_params, dict) else fusion_params or FusionParams()
     coarse = block_average(trial)
     _, bias1, bias2 = standing_bias(coarse)
-    filters = SensorVerticals(trial.sampling_rate_hz, fp, bias1, bias2)
+    filters = SensorVerticals(trial.sampling_rate_hz, fp, bias1, bias2, bias_from_standing=True)
     parts = _in_packets(filters.step, trial, lambda f: report(0.75 * f), n_packets=20 if in_packets else 1)
     g1, g2 = (parts if isinstance(parts, tuple) else
               (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])))

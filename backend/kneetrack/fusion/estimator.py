@@ -64,7 +64,8 @@ class StreamingKneeEstimator:
         self.calibration = calibration
         self.sampling_rate_hz = float(sampling_rate_hz)
         self.filters = filters or SensorVerticals(sampling_rate_hz, self.params, calibration.gyr_bias_thigh_rad_s,
-                                                  calibration.gyr_bias_shank_rad_s)
+                                                  calibration.gyr_bias_shank_rad_s,
+                                                  bias_from_standing=calibration.source == "motion")
         self._n = 0
         self._counts = {"acc_rejected": 0, "axis_ill_defined": 0}
         self.last_flags: dict[str, np.ndarray] = {}

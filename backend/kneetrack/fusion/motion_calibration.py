@@ -175,7 +175,7 @@ def _verticals(rec: Recording, bias1: np.ndarray | None = None,
     from kneetrack.fusion.params import FusionParams
     from kneetrack.fusion.verticals import SensorVerticals
 
-    f = SensorVerticals(rec.sampling_rate_hz, FusionParams(), bias1, bias2)
+    f = SensorVerticals(rec.sampling_rate_hz, FusionParams(), bias1, bias2, bias_from_standing=True)
     g1, g2 = f.step(rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s)
     return f.thigh.to_sensor(g1), f.shank.to_sensor(g2)
 

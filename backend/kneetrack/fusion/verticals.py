@@ -46,12 +46,14 @@ class SegmentVertical:
     packets give the same numbers.
     """
 
-    def __init__(self, sampling_rate_hz: float, params: FusionParams, gyr_bias_rad_s: np.ndarray | None = None):
+    def __init__(self, sampling_rate_hz: float, params: FusionParams, gyr_bias_rad_s: np.ndarray | None = None,
+                 bias_from_standing: bool = False):
         self.vqf = VQF(1.0 / sampling_rate_hz, tauAcc=params.tau_acc_s, magDistRejectionEnabled=False,
                        biasSigmaMotion=params.bias_sigma_motion_deg_s, biasForgettingTime=params.bias_forgetting_time_s)
         self.R_level: np.ndarray | None = None  # sensor -> levelled frame, fixed by the first sample
         self.gyr_bias_rad_s = None if gyr_bias_rad_s is None else np.asarray(gyr_bias_rad_s, float)
-        self.bias_sigma_deg_s = params.initial_bias_sigma_deg_s
+        # how well the bias is known: from a still calibration trial, or from a standing period of the trial itself
+        self.bias_sigma_deg_s = params.standing_bias_sigma_deg_s if bias_from_standing else params.initial_bias_sigma_deg_s
         self.params = params
         self.n_samples = 0
         self.hold_until = 0  # sample index up to which motion bias estimation is off
@@ -98,7 +100,8 @@ class SegmentVertical:
         rate = np.asarray(gyr0_rad_s, float) - (0.0 if self.gyr_bias_rad_s is None else self.gyr_bias_rad_s)
         acc_norm = float(np.linalg.norm(acc0_m_s2))
         if self.gyr_bias_rad_s is not None:  # known from a standing period
-            self.vqf.setBiasEstimate(np.ascontiguousarray(self.R_level @ self.gyr_bias_rad_s), self.bias_sigma_deg_s)
+            self.vqf.setBiasEstimate(np.ascontiguousarray(self.R_level @ self.gyr_bias_rad_s),
+                                     float(np.radians(self.bias_sigma_deg_s)))  # VQF takes rad/s
         self.started_at_rest = bool(abs(acc_norm - GRAVITY_M_S2) < p.quiet_start_acc_m_s2
                                     and np.linalg.norm(rate) < p.quiet_start_gyr_rad_s)
         if self.started_at_rest:
@@ -201,10 +204,10 @@ class SensorVerticals:
     """The two segments' filters; long packets run thigh and shank on two cores."""
 
     def __init__(self, sampling_rate_hz: float, params: FusionParams, gyr_bias_thigh_rad_s: np.ndarray | None = None,
-                 gyr_bias_shank_rad_s: np.ndarray | None = None):
+                 gyr_bias_shank_rad_s: np.ndarray | None = None, bias_from_standing: bool = False):
         self.params = params
-        self.thigh = SegmentVertical(sampling_rate_hz, params, gyr_bias_thigh_rad_s)
-        self.shank = SegmentVertical(sampling_rate_hz, params, gyr_bias_shank_rad_s)
+        self.thigh = SegmentVertical(sampling_rate_hz, params, gyr_bias_thigh_rad_s, bias_from_standing)
+        self.shank = SegmentVertical(sampling_rate_hz, params, gyr_bias_shank_rad_s, bias_from_standing)
 
     def step(self, ta: np.ndarray, tg: np.ndarray, sa: np.ndarray, sg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if len(ta) >= self.params.parallel_min_samples and _can_fork():
