@@ -350,3 +350,26 @@ def test_the_known_bias_reaches_vqf_with_its_uncertainty_in_rad_s(from_standing,
     np.testing.assert_allclose(np.sqrt(np.diag(P)) / 100.0, sigma_deg_s, rtol=1e-12)
     b, _ = seg.vqf.getBiasEstimate()
     np.testing.assert_allclose(seg.R_level.T @ b, np.radians([1.0, -2.0, 0.5]), atol=1e-15)
+
+
+@pytest.mark.parametrize("bias_deg_s", [[0.0, 3.5, 0.0], [4.0, -4.0, 2.0]])
+def test_a_known_gyro_bias_above_vqfs_default_clip_is_kept(bias_deg_s):
+    """VQF clips its bias estimate per axis (biasClip, 2 deg/s by default); a larger bias, known
+    from a still trial, must survive rest and motion samples unclipped, or the rest of it is read
+    as a tilt (bias error x tau_acc)."""
+    from kneetrack.fusion.params import FusionParams
+    from kneetrack.fusion.verticals import SegmentVertical, bias_clip_deg_s
+
+    bias = np.radians(bias_deg_s)
+    params = FusionParams()
+    assert bias_clip_deg_s(params, bias) >= np.degrees(np.linalg.norm(bias)) + params.bias_clip_margin_deg_s
+    rng = np.random.default_rng(0)
+    n = int(4 * FS)
+    t = np.arange(n) / FS
+    gyr = bias + 0.002 * rng.standard_normal((n, 3))
+    gyr[n // 2:, 0] += 1.5 * np.sin(2 * np.pi * 0.8 * t[n // 2:])  # then some motion about x
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1)) + 0.02 * rng.standard_normal((n, 3))
+    seg = SegmentVertical(FS, params, bias)
+    seg.step(acc, gyr)
+    b, _ = seg.vqf.getBiasEstimate()
+    np.testing.assert_allclose(np.degrees(seg.R_level.T @ b), bias_deg_s, atol=0.3)

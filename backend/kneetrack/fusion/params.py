@@ -27,4 +27,6 @@ class FusionParams:
     motion_bias_with_known_bias: bool = True  # VQF's motion bias estimation also when the bias is known
     bias_sigma_motion_deg_s: float = 0.1  # VQF biasSigmaMotion: converged bias uncertainty in motion
     bias_forgetting_time_s: float = 1000.0  # VQF biasForgettingTime (its default: 100)
+    bias_clip_deg_s: float = 5.0  # VQF biasClip: largest gyro bias it estimates, per axis (its default: 2) ...
+    bias_clip_margin_deg_s: float = 2.0  # ... and at least a known bias's magnitude plus this
     parallel_min_samples: int = 200_000  # packets this long run thigh and shank on two cores

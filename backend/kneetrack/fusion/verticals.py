@@ -49,7 +49,8 @@ class SegmentVertical:
     def __init__(self, sampling_rate_hz: float, params: FusionParams, gyr_bias_rad_s: np.ndarray | None = None,
                  bias_from_standing: bool = False):
         self.vqf = VQF(1.0 / sampling_rate_hz, tauAcc=params.tau_acc_s, magDistRejectionEnabled=False,
-                       biasSigmaMotion=params.bias_sigma_motion_deg_s, biasForgettingTime=params.bias_forgetting_time_s)
+                       biasSigmaMotion=params.bias_sigma_motion_deg_s, biasForgettingTime=params.bias_forgetting_time_s,
+                       biasClip=bias_clip_deg_s(params, gyr_bias_rad_s))
         self.R_level: np.ndarray | None = None  # sensor -> levelled frame, fixed by the first sample
         self.gyr_bias_rad_s = None if gyr_bias_rad_s is None else np.asarray(gyr_bias_rad_s, float)
         # how well the bias is known: from a still calibration trial, or from a standing period of the trial itself
@@ -186,6 +187,15 @@ class SegmentVertical:
         self.resting = bool(state.get("resting", False))
         self.started_at_rest = state.get("started_at_rest")
         self.rest_end = None if state.get("rest_end") is None else int(state["rest_end"])
+
+
+def bias_clip_deg_s(params: FusionParams, gyr_bias_rad_s: np.ndarray | None) -> float:
+    """VQF's ``biasClip``: the largest gyro bias it estimates, per axis of the levelled frame. A
+    bias beyond it is clipped, and the rest of it is then read from the accelerometer as a tilt
+    (bias error x tau_acc; docs/method.md, step 1). At least ``params.bias_clip_deg_s``, and room
+    for a known bias plus ``params.bias_clip_margin_deg_s`` of change."""
+    known = 0.0 if gyr_bias_rad_s is None else float(np.degrees(np.linalg.norm(gyr_bias_rad_s)))
+    return max(params.bias_clip_deg_s, known + params.bias_clip_margin_deg_s)
 
 
 def _rotate_rows(R: np.ndarray, v: np.ndarray) -> np.ndarray:
