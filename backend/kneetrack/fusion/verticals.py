@@ -100,7 +100,7 @@ class SegmentVertical:
         self.R_level = rotation_aligning(acc0_m_s2, Z_UP)
         rate = np.asarray(gyr0_rad_s, float) - (0.0 if self.gyr_bias_rad_s is None else self.gyr_bias_rad_s)
         acc_norm = float(np.linalg.norm(acc0_m_s2))
-        if self.gyr_bias_rad_s is not None:  # known from a standing period
+        if self.gyr_bias_rad_s is not None:  # known: from a still trial or a standing period
             self.vqf.setBiasEstimate(np.ascontiguousarray(self.R_level @ self.gyr_bias_rad_s),
                                      float(np.radians(self.bias_sigma_deg_s)))  # VQF takes rad/s
         self.started_at_rest = bool(abs(acc_norm - GRAVITY_M_S2) < p.quiet_start_acc_m_s2
