@@ -35,3 +35,24 @@ def test_angle_csv_round_trip_to_a_microdegree(tmp_path: Path) -> None:
     t2, a2 = read_angle_csv(tmp_path / "a.csv")
     assert np.max(np.abs(t2 - t)) <= 5e-7 and np.max(np.abs(a2 - a)) <= 5e-7
     assert (tmp_path / "a.csv").read_text().splitlines()[0] == "t,knee_flexion_deg"
+
+
+def test_a_failing_block_raises_and_writes_no_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import pyarrow.csv as pacsv
+
+    calls = []
+
+    def failing(table, sink, options=None):
+        calls.append(len(table))
+        if len(calls) == 2:
+            raise ValueError("disk full")
+        return real(table, sink, options)
+
+    real = pacsv.write_csv
+    monkeypatch.setattr(pacsv, "write_csv", failing)
+    monkeypatch.setattr(native_csv, "_WRITE_BLOCK_MIN_ROWS", 1)
+    monkeypatch.setattr(native_csv, "_usable_cpus", lambda: 3)
+    t, a = _angles(300)
+    with pytest.raises(ValueError, match="disk full"):
+        write_angle_csv(t, a, tmp_path / "a.csv")
+    assert len(calls) == 3 and not (tmp_path / "a.csv").exists()

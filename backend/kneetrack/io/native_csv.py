@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import os
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -168,13 +169,24 @@ def write_angle_csv(t_s: np.ndarray, knee_flexion_deg: np.ndarray, path: str | P
     n_blocks = max(1, min(_usable_cpus(), n // _WRITE_BLOCK_MIN_ROWS))
     edges = np.linspace(0, n, n_blocks + 1).astype(int)
     blocks = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
-    if n_blocks == 1:
-        chunks = [formatted(blocks[0])]
-    else:
-        from concurrent.futures import ThreadPoolExecutor
+    chunks: list[Any] = [None] * n_blocks
 
-        with ThreadPoolExecutor(n_blocks) as pool:
-            chunks = list(pool.map(formatted, blocks))
+    def run(k: int) -> None:
+        try:
+            chunks[k] = formatted(blocks[k])
+        except BaseException as exc:  # handed to the caller below
+            chunks[k] = exc
+
+    # plain threads: concurrent.futures would import logging (~5 ms of a ~0.8 s process)
+    workers = [threading.Thread(target=run, args=(k,)) for k in range(1, n_blocks)]
+    for w in workers:
+        w.start()
+    run(0)
+    for w in workers:
+        w.join()
+    for c in chunks:
+        if isinstance(c, BaseException):
+            raise c
     with open(path, "wb") as fh:
         fh.write((",".join(ANGLE_COLUMNS) + "\n").encode())
         for chunk in chunks:
