@@ -334,16 +334,16 @@ def test_progress_with_calibration_from_the_motion_changes_nothing():
     assert seen[0] == 0.0 and seen[-1] == 1.0 and len(seen) > 3 and seen == sorted(seen)
 
 
-@pytest.mark.parametrize("from_standing, sigma_deg_s", [(False, 0.5), (True, 11.5)])
+@pytest.mark.parametrize("from_standing, sigma_deg_s", [(False, 0.5), (True, 2.0)])
 def test_the_known_bias_reaches_vqf_with_its_uncertainty_in_rad_s(from_standing, sigma_deg_s):
     """VQF's setBiasEstimate takes the uncertainty in rad/s (its state holds it as (100 x deg/s)^2):
-    a bias from a still trial is trusted to 0.5 deg/s, one from a standing period of the trial to
-    11.5 deg/s (a deg/s value passed as rad/s was 57x looser)."""
+    a bias from a still trial is trusted to 0.5 deg/s, one from the quiet periods of the trial to
+    2 deg/s (a deg/s value passed as rad/s was 57x looser)."""
     from kneetrack.fusion.params import FusionParams
     from kneetrack.fusion.verticals import SegmentVertical
 
     params = FusionParams()
-    assert (params.initial_bias_sigma_deg_s, params.standing_bias_sigma_deg_s) == (0.5, 11.5)
+    assert (params.initial_bias_sigma_deg_s, params.standing_bias_sigma_deg_s) == (0.5, 2.0)
     seg = SegmentVertical(FS, params, np.radians([1.0, -2.0, 0.5]), bias_from_standing=from_standing)
     seg._start(np.array([0.3, 0.2, 9.8]), np.zeros(3))
     P = np.asarray(seg.vqf.state["biasP"], float).reshape(3, 3)

@@ -22,7 +22,7 @@ import numpy as np
 
 from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
-from kneetrack.fusion.on_leg import find_standing, on_leg_mask, on_leg_span, quiet_periods
+from kneetrack.fusion.on_leg import on_leg_mask, on_leg_span, quiet_periods
 from kneetrack.recording import Recording
 from kneetrack.rotations import unit
 
@@ -180,13 +180,25 @@ def _verticals(rec: Recording, bias1: np.ndarray | None = None,
     return f.thigh.to_sensor(g1), f.shank.to_sensor(g2)
 
 
+_BIAS_TRIM_S = 0.3  # the ends of a quiet period left out of the bias (the motion starts or settles there)
+
+
 def standing_bias(coarse: Recording) -> tuple[tuple[float, float] | None, np.ndarray | None, np.ndarray | None]:
-    """The first standing period and the two gyros' mean (their bias) over it."""
-    standing = find_standing(coarse)
-    if standing is None:
+    """The first standing period, and the two gyros' mean (their bias) over every quiet period
+    of the recording without its first and last ``_BIAS_TRIM_S`` (a quiet period is as still on a
+    table or a chair as standing). Over the first period alone, as detected, the mean carried the
+    start of the motion: 0.8 deg/s off on average on the simulator, 0.44 with the trimmed periods
+    (docs/method.md, "Calibration from the motion")."""
+    periods = quiet_periods(coarse)
+    if not periods:
         return None, None, None
-    m = (coarse.t_s >= standing[0]) & (coarse.t_s <= standing[1])
-    return standing, coarse.thigh_gyr_rad_s[m].mean(0), coarse.shank_gyr_rad_s[m].mean(0)
+    m = np.zeros(len(coarse), bool)
+    for a, b in periods:
+        if b - a > 2 * _BIAS_TRIM_S:
+            m |= (coarse.t_s >= a + _BIAS_TRIM_S) & (coarse.t_s <= b - _BIAS_TRIM_S)
+    if not m.any():  # quiet periods too short to trim: the first one as it is
+        m = (coarse.t_s >= periods[0][0]) & (coarse.t_s <= periods[0][1])
+    return periods[0], coarse.thigh_gyr_rad_s[m].mean(0), coarse.shank_gyr_rad_s[m].mean(0)
 
 
 def _common_frame(g: np.ndarray, j: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ class FusionParams:
     free_fall_threshold_m_s2: float = 0.3 * GRAVITY_M_S2  # |acc| below: flight / free fall
     min_axis_tilt_sin: float = 0.3  # |flexion axis x vertical| below: angle ill-defined
     initial_bias_sigma_deg_s: float = 0.5  # uncertainty of a gyro bias from a still calibration trial (VQF's biasSigmaInit)
-    standing_bias_sigma_deg_s: float = 11.5  # ... of one from a standing period of the trial itself (~1 s; docs/method.md)
+    standing_bias_sigma_deg_s: float = 2.0  # ... of one from the trial's own quiet periods (docs/method.md)
     quiet_start_acc_m_s2: float = 0.5  # first sample within this of gravity ...
     quiet_start_gyr_rad_s: float = 0.1  # ... and turning slower than this: the filter starts at rest
     rest_end_acc_m_s2: float = 1.0  # after a start at rest, the first sample this far from gravity ...
