@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from kneetrack.calibration import Calibration
-from kneetrack.recording import Recording, _subsample
+from kneetrack.recording import Recording, _subsample, _subsample_norms
 
 
 def _finite_sample(angle_deg: np.ndarray) -> np.ndarray:
@@ -53,7 +53,7 @@ def rigid_pair_warning(trial: Recording, angle_deg: np.ndarray) -> str | None:
     if len(finite) < 2:
         return None
     lo, hi = (float(v) for v in np.percentile(finite, [1, 99]))
-    rate = max(float(np.percentile(np.linalg.norm(_subsample(trial.gyr(seg)), axis=1), 99)) for seg in ("thigh", "shank"))
+    rate = max(float(np.percentile(_subsample_norms(trial.gyr(seg)), 99)) for seg in ("thigh", "shank"))
     if hi - lo >= RIGID_PAIR_RANGE_DEG or rate <= RIGID_PAIR_RATE_RAD_S:
         return None
     return (f"the knee angle hardly changes ({hi - lo:.1f}° between its 1st and 99th percentile) while the sensors "

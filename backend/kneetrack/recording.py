@@ -51,10 +51,15 @@ def _subsample(x: np.ndarray, max_n: int = 100_000) -> np.ndarray:
     return x[:: max(1, len(x) // max_n)]
 
 
+def _subsample_norms(x: np.ndarray) -> np.ndarray:
+    """The row norms of a subsample (``_subsample``) of the (N, 3) array x."""
+    sub = _subsample(x)
+    return np.sqrt(np.einsum("ij,ij->i", sub, sub))
+
+
 def _median_norm(x: np.ndarray) -> float:
     """The median row norm of a subsample of the (N, 3) array x."""
-    sub = _subsample(x)
-    return float(np.median(np.sqrt(np.einsum("ij,ij->i", sub, sub))))
+    return float(np.median(_subsample_norms(x)))
 
 
 def check_acc_units(acc_m_s2: np.ndarray, label: str, source: str | None = None) -> None:

@@ -183,13 +183,15 @@ def _verticals(rec: Recording, bias1: np.ndarray | None = None,
 _BIAS_TRIM_S = 0.3  # the ends of a quiet period left out of the bias (the motion starts or settles there)
 
 
-def standing_bias(coarse: Recording) -> tuple[tuple[float, float] | None, np.ndarray | None, np.ndarray | None]:
+def standing_bias(coarse: Recording, periods: list[tuple[float, float]] | None = None,
+                  ) -> tuple[tuple[float, float] | None, np.ndarray | None, np.ndarray | None]:
     """The first standing period, and the two gyros' mean (their bias) over every quiet period
     of the recording without its first and last ``_BIAS_TRIM_S`` (a quiet period is as still on a
     table or a chair as standing). Over the first period alone, as detected, the mean carried the
     start of the motion: 0.8 deg/s off on average on the simulator, 0.44 with the trimmed periods
-    (docs/method.md, "Calibration from the motion")."""
-    periods = quiet_periods(coarse)
+    (docs/method.md, "Calibration from the motion"). ``periods``: ``quiet_periods(coarse)``, if
+    already computed."""
+    periods = quiet_periods(coarse) if periods is None else periods
     if not periods:
         return None, None, None
     m = np.zeros(len(coarse), bool)
@@ -277,7 +279,8 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     full = rec
     rec = coarse if coarse is not None else block_average(rec)
     k = max(1, int(round(full.sampling_rate_hz / rec.sampling_rate_hz)))
-    _, bias1, bias2 = standing_bias(rec)  # a sensor's bias, wherever it lay still
+    periods = quiet_periods(rec)
+    _, bias1, bias2 = standing_bias(rec, periods)  # a sensor's bias, wherever it lay still
     w1, w2 = rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s
     moving = knee_moving(rec)
     min_moving = max(200, 2.0 * rec.sampling_rate_hz)
@@ -288,7 +291,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
             "trials, or a trial with at least a few strides or squats."
         )
     g1, g2 = _verticals(rec, bias1, bias2) if verticals is None else verticals
-    span = on_leg_span(rec, quiet_periods(rec), g1, g2, moving)
+    span = on_leg_span(rec, periods, g1, g2, moving)
     standing, t_on, t_off = span.standing, span.t_on, span.fit_until
     warnings: list[str] = []
     if span.before:
