@@ -36,6 +36,21 @@ def timed(cmd: list[str]) -> float:
     return time.perf_counter() - t0
 
 
+def _bytecode_state() -> str:
+    """Whether kneetrack's modules have up-to-date .pyc files: an editable install writes none,
+    and with PYTHONDONTWRITEBYTECODE set every run compiles them again (scripts/_env.sh compiles them)."""
+    import importlib.util
+    import os
+
+    import kneetrack
+
+    root = Path(kneetrack.__file__).parent
+    sources = list(root.rglob("*.py"))
+    cached = sum(1 for f in sources if os.path.exists(importlib.util.cache_from_source(str(f)))
+                 and os.path.getmtime(importlib.util.cache_from_source(str(f))) >= os.path.getmtime(f))
+    return f"{cached} of {len(sources)} modules cached"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--minutes", type=float, default=10.0)
@@ -47,6 +62,7 @@ def main() -> None:
     subprocess.run([sys.executable, "-m", "kneetrack.cli", "simulate", "--motion", "running", "--duration",
                     str(args.minutes * 60), "--seed", "7", "-o", str(trial)], check=True)
     print(f"file: {trial.stat().st_size / 1e6:.0f} MB")
+    print(f"kneetrack's bytecode: {_bytecode_state()}")
     for motion in ("still", "aa"):  # the same athlete's calibration trials
         subprocess.run([sys.executable, "-m", "kneetrack.cli", "simulate", "--motion", motion, "--athlete-seed", "7",
                         "--seed", "8", "-o", str(tmp / f"{motion}.csv")], check=True, stdout=subprocess.DEVNULL)

@@ -16,3 +16,7 @@ if [ ! -f "$STAMP" ] || [ pyproject.toml -nt "$STAMP" ]; then
   "$PY" -m pip install -q -e ".${EXTRAS:+[$EXTRAS]}"
   touch "$STAMP"
 fi
+# Bytecode for kneetrack itself: an editable install writes none, and where PYTHONDONTWRITEBYTECODE
+# is set (as on our CI machines) every command would compile its ~60 modules again (~30 ms a run).
+# Up-to-date files are skipped, so this is quick after the first time.
+"$PY" -m compileall -q -j 0 backend/kneetrack

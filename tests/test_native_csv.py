@@ -56,3 +56,19 @@ def test_a_failing_block_raises_and_writes_no_file(tmp_path: Path, monkeypatch: 
     with pytest.raises(ValueError, match="disk full"):
         write_angle_csv(t, a, tmp_path / "a.csv")
     assert len(calls) == 3 and not (tmp_path / "a.csv").exists()
+
+
+@pytest.mark.parametrize("chunking", [[(3, 4)] * 3, [(3, 4), (3, 4), (5, 2)], [(7,), (3, 4), (2, 2, 3)]])
+def test_columns_to_rows_keeps_every_value_in_place_however_the_columns_are_chunked(chunking) -> None:
+    """The block-by-block copy out of Arrow, and its column-by-column fallback for columns that are
+    chunked differently: row i, column j is value i of column j."""
+    import pyarrow as pa
+
+    values = np.arange(21, dtype=np.float64).reshape(3, 7) + 0.5  # column j: 7 values
+    chunked = []
+    for j, sizes in enumerate(chunking):
+        edges = np.cumsum((0, *sizes))
+        chunked.append(pa.chunked_array([pa.array(values[j, a:b]) for a, b in zip(edges[:-1], edges[1:])]).chunks)
+    sliced = pa.array(np.r_[99.0, values[0]]).slice(1)  # an array with an offset into its buffer
+    chunked[0] = [sliced.slice(0, 3), sliced.slice(3)] if chunking[0] == (3, 4) else chunked[0]
+    np.testing.assert_array_equal(native_csv._columns_to_rows(chunked, 7), values.T)

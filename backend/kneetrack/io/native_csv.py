@@ -58,20 +58,37 @@ def _read_fast(path: Path) -> dict[str, np.ndarray] | None:
     groups = {"t": ["t"]} | {f"{s}_{k}": segment_columns(s, k) for s in ("thigh", "shank") for k in ("acc", "gyr")}
     out = {}
     for key, cols in groups.items():
-        arr = np.empty((n, len(cols)))
-        for j, name in enumerate(cols):
-            start = 0
-            for ch in table.column(name).chunks:  # straight from the Arrow buffers (to_numpy would import pandas)
-                arr[start:start + len(ch), j] = np.frombuffer(ch.buffers()[1], dtype=np.float64, count=len(ch),
-                                                              offset=ch.offset * 8)
-                start += len(ch)
-        del ch
+        arr = _columns_to_rows([table.column(name).chunks for name in cols], n)
         table = table.drop_columns(cols)  # each group's Arrow memory goes back as soon as it is copied
         _release_arrow_memory()
         arr = arr[:, 0] if key == "t" else arr
         arr.setflags(write=False)  # owned by nobody else: Recording takes it without a copy
         out[key] = arr
     return out
+
+
+def _columns_to_rows(chunked: list[list], n: int) -> np.ndarray:
+    """(n, k) float64 array from k float64 Arrow columns (lists of chunks), copied block by block
+    so each block of rows is written while it is in cache (3x faster than column by column)."""
+    arr = np.empty((n, len(chunked)))
+    start = 0
+    for row_block in zip(*chunked):
+        m = len(row_block[0])
+        if any(len(ch) != m for ch in row_block):  # chunked differently: one column at a time
+            start = -1
+            break
+        for j, ch in enumerate(row_block):
+            arr[start:start + m, j] = _float64_values(ch)
+        start += m
+    if start != n:
+        for j, chunks in enumerate(chunked):
+            arr[:, j] = np.concatenate([_float64_values(ch) for ch in chunks])
+    return arr
+
+
+def _float64_values(chunk) -> np.ndarray:
+    """A float64 Arrow array's values as a read-only numpy view (no nulls: checked by the caller)."""
+    return np.frombuffer(chunk.buffers()[1], dtype=np.float64, count=len(chunk), offset=chunk.offset * 8)
 
 
 def _release_arrow_memory() -> None:
