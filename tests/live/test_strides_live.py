@@ -31,3 +31,34 @@ def test_a_stride_seen_again_a_few_ms_off_is_published_once():
     asyncio.run(main())
     ends = [m["t_end_s"] for m in sent]
     assert ends == [2.1, 3.2, 4.3, 5.4] and [m["index"] for m in sent] == [0, 1, 2, 3]
+
+
+def test_no_stride_is_lost_when_the_stream_outruns_the_segmentation():
+    """A gateway sending a backlog faster than real time: the segmentation (a worker thread)
+    finishes only after 7 s more of stream have arrived. Every repetition is still published
+    once and in order, because the next window reaches back to the last run's limit."""
+    period = 1.1
+    sent: list[dict] = []
+
+    def segment(t, *_):  # every whole repetition inside the window
+        k = np.arange(np.ceil(t[0] / period), np.floor(t[-1] / period))
+        return [{"t_start_s": a * period, "t_end_s": (a + 1) * period, "kind": "repetition"} for a in k]
+
+    strides = LiveStrides(lambda m: sent.append(json.loads(m)), segment=segment)
+    pending: list = []
+
+    async def main():
+        for i in range(400):  # 40 s in packets of 0.1 s
+            t = np.arange(i * 0.1, (i + 1) * 0.1, 0.01)
+            strides.add(t, np.zeros_like(t), np.zeros((len(t), 3)), np.zeros((len(t), 3)))
+            strides.maybe_run(pending.append)
+            if pending and i % 70 == 69:  # the worker is slow: it finishes 7 s of stream later
+                await pending.pop()
+        while pending:
+            await pending.pop()
+
+    asyncio.run(main())
+    ends = [m["t_end_s"] for m in sent]
+    assert len(ends) >= 25
+    np.testing.assert_allclose(np.diff(ends), period)  # none lost, none twice
+    assert ends[0] == period and [m["index"] for m in sent] == list(range(len(sent)))

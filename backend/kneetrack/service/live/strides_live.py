@@ -26,6 +26,7 @@ RUN_EVERY_S = 2.0  # device time between segmentations (a stride is reported 0.3
 _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="live-strides")
 MAX_RATE_HZ = 250.0  # the window is decimated to at most this rate (CPU: 20 sessions on 2 cores)
 MARGIN_S = 0.3  # a stride ending this close to the window's end may still change: wait
+MAX_WINDOW_S = 30.0  # a window reaches back at most this far, however late the segmentation runs
 SAME_END_S = 0.1  # ends this close: the same stride seen again (windows decimate on different grids)
 
 
@@ -59,6 +60,7 @@ class LiveStrides:
         self._gyr: list[np.ndarray] = []
         self._acc: list[np.ndarray] = []
         self._last_run_t: float | None = None
+        self._last_limit_t: float | None = None  # strides ending up to here were considered by the last run
         self._last_end_t = -np.inf
         self._running = False
         self.count = 0
@@ -70,9 +72,16 @@ class LiveStrides:
         self._acc.append(np.asarray(shank_acc_m_s2, float))
 
     def _window(self) -> tuple[np.ndarray, ...]:
+        """The samples to segment: the last ``WINDOW_S``, and, when the stream outran the worker
+        (a gateway sending a backlog faster than real time: the runs fall further apart than
+        ``RUN_EVERY_S``), back far enough that a stride ending after the last run's limit is
+        whole in it (up to ``MAX_WINDOW_S``)."""
         t, d = np.concatenate(self._t), np.concatenate(self._deg)
         g, a = np.concatenate(self._gyr), np.concatenate(self._acc)
-        keep = t >= t[-1] - WINDOW_S
+        start = t[-1] - WINDOW_S
+        if self._last_limit_t is not None:
+            start = max(min(start, self._last_limit_t - (WINDOW_S - RUN_EVERY_S - MARGIN_S)), t[-1] - MAX_WINDOW_S)
+        keep = t >= start
         t, d, g, a = t[keep], d[keep], g[keep], a[keep]
         self._t, self._deg, self._gyr, self._acc = [t], [d], [g], [a]
         if len(t) > 2:
@@ -91,6 +100,7 @@ class LiveStrides:
         self._last_run_t = t_end
         self._running = True
         window = self._window()
+        self._last_limit_t = float(window[0][-1]) - MARGIN_S
         if self.on_window is not None:
             self.on_window(window[1])
         spawn(self._run(*window))
