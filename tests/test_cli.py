@@ -48,6 +48,21 @@ def test_process_with_still_and_aa(session, method, tmp_path):
     assert summary["max_deg"] > 40
 
 
+def test_fusion_refines_the_aa_axes_unless_told_to_keep_them(session, tmp_path):
+    """Fusion with still + AA refines the calibration's flexion axes with the trial's motion (the
+    summary says by how much); --aa-axes keeps them, and the paper method always does."""
+    d, trials = session
+    base = ["process", d / "walking.csv", "--still", d / "still.csv", "--aa", d / "aa.csv", "--side", "left", "--json"]
+    runs = {name: json.loads(run(*base, *extra, "-o", tmp_path / f"{name}.csv").stdout)
+            for name, extra in (("refined", []), ("kept", ["--aa-axes"]), ("paper", ["--method", "paper"]))}
+    refined = runs["refined"]["calibration_quality"]["flexion_axes_refined"]
+    assert 0.0 < refined["turned_deg"]["thigh"] < 25.0 and 0.0 < refined["turned_deg"]["shank"] < 25.0
+    assert "flexion_axes_refined" not in runs["kept"]["calibration_quality"]
+    assert "flexion_axes_refined" not in runs["paper"]["calibration_quality"]
+    a, b = (pd.read_csv(tmp_path / f"{n}.csv")["knee_flexion_deg"].to_numpy() for n in ("refined", "kept"))
+    assert 0.0 < np.max(np.abs(a - b)) < 3.0 and np.corrcoef(a, b)[0, 1] > 0.999
+
+
 @pytest.mark.parametrize("method", ["paper", "fusion"])
 def test_the_wrong_side_with_still_and_aa_is_told(session, method, tmp_path):
     """With still + AA the side sets the sign of flexion: a left leg processed as right comes out

@@ -4,6 +4,8 @@ not passed on as a silent wrong angle (docs/method.md, items 5-7). Pure: no I/O.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from kneetrack.calibration import Calibration
@@ -90,28 +92,24 @@ def out_of_range_warning(angle_deg: np.ndarray, method: str = "fusion") -> str |
 CALIBRATION_AXIS_MISMATCH_DEG = 25.0  # still/AA flexion axis this far from the trial's own fit
 MIN_FIT_CONFIDENCE = 0.5  # ... when the trial's fit is at least this confident
 SIGN_RULE_TRUSTED = "knee-centre acceleration"
-CHECK_FIT_S = 120.0  # the trial's own fit uses its first 2 minutes (as good an axis, a fifth of the work on 10)
+_FIT_HERE = object()  # calibration_mismatch_warning fits the trial itself
 
 
-def calibration_mismatch_warning(trial: Recording, cal: Calibration) -> str | None:
+def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = _FIT_HERE) -> str | None:
     """A still + AA calibration whose flexion axes are far from the ones the trial's own motion
     gives (the hinge fit of the calibration from the motion), or whose two axes have the other
     relative sign (a sensor turned round): the sensors were moved or swapped since the
     calibration, or the calibration belongs to other sensors. On the simulator the two
     agree within 11 deg (10 athletes x 5 motions); another athlete's calibration is >= 28 deg off
-    (benchmarks/calibration_check.py). The warning, or None (also when the trial has too little
-    knee motion, or its own fit is unsure)."""
+    (benchmarks/calibration_check.py). ``fit``: the trial's fit (``axis_refinement.trial_hinge_fit``)
+    if already computed (None: the trial had none). The warning, or None (also when the trial has
+    too little knee motion, or its own fit is unsure)."""
     if cal.source == "motion":
         return None
-    from kneetrack.errors import CalibrationError
-    from kneetrack.fusion.motion_calibration import calibrate_from_motion
+    from kneetrack.fusion.axis_refinement import trial_hinge_fit
 
-    part = trial.take(slice(0, int(np.searchsorted(trial.t_s, trial.t_s[0] + CHECK_FIT_S))))
-    try:
-        own = calibrate_from_motion(part)
-    except CalibrationError:
-        return None
-    if (own.quality.get("confidence") or 0.0) < MIN_FIT_CONFIDENCE:
+    own = trial_hinge_fit(trial) if fit is _FIT_HERE else fit
+    if own is None or (own.quality.get("confidence") or 0.0) < MIN_FIT_CONFIDENCE:
         return None
     dots = [float(a[0] @ b[0]) for a, b in ((cal.R_jcs_thigh, own.R_jcs_thigh), (cal.R_jcs_shank, own.R_jcs_shank))]
     off = [float(np.degrees(np.arccos(min(1.0, abs(d))))) for d in dots]
@@ -133,10 +131,10 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration) -> str | No
 
 
 def plausibility_warnings(trial: Recording, angle_deg: np.ndarray, cal: Calibration, method: str = "fusion",
-                          knee_motion_expected: bool = True) -> list[str]:
+                          knee_motion_expected: bool = True, fit: Any = _FIT_HERE) -> list[str]:
     """All checks of this module that apply; ``knee_motion_expected`` False for still/AA
-    recordings (a straight knee on purpose)."""
+    recordings (a straight knee on purpose); ``fit`` as for ``calibration_mismatch_warning``."""
     found = [out_of_range_warning(angle_deg, method), mirrored_side_warning(angle_deg, cal)]
     if knee_motion_expected:
-        found += [rigid_pair_warning(trial, angle_deg), calibration_mismatch_warning(trial, cal)]
+        found += [rigid_pair_warning(trial, angle_deg), calibration_mismatch_warning(trial, cal, fit)]
     return [w for w in found if w]

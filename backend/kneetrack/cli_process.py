@@ -31,6 +31,9 @@ def register(sub: Any) -> None:
     add_calibration_range_arguments(p)
     p.add_argument("--method", choices=["fusion", "paper"], default="fusion", help="estimator (default fusion)")
     p.add_argument("--side", choices=["left", "right"], default="right", help="which leg (default right)")
+    p.add_argument("--aa-axes", action="store_true",
+                   help="fusion with still + AA: keep the AA-rotation's flexion axes as they are (by default they are "
+                        "refined with the trial's own motion when its hinge fit agrees with them; docs/method.md)")
     p.add_argument("-o", "--output", required=True, help="output CSV with columns t,knee_flexion_deg")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(func=run)
@@ -50,6 +53,8 @@ def run(args: argparse.Namespace) -> int:
             raise InputError("use either calibration files (--still/--aa) or --calibration auto / "
                              "--still-range / --aa-range, not both.")
         params = {"calibration": "auto", "still_range": args.still_range, "aa_range": args.aa_range}
+    if args.aa_axes:
+        params["refine_axes"] = False
     result = process(trial, still, aa, method=args.method, params=params)
     write_angle_csv(result.t_s, result.knee_flexion_deg, args.output)
     for w in result.warnings:  # on stderr, so a --json summary on stdout stays machine-readable

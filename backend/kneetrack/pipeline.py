@@ -103,6 +103,7 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
     report = progress or (lambda f: None)
     report(0.0)
     cal, warnings = _resolve_calibration(trial, still, aa, calibration, method, params)
+    checked, fit = None, {}  # the calibration the checks judge, when not the one used, and the trial's fit if made
     if method == "paper":
         from kneetrack.paper_method import knee_angle_paper
 
@@ -115,6 +116,7 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
     else:
         from kneetrack.fusion import StreamingKneeEstimator
 
+        checked, cal, fit = cal, *_refined_axes(trial, cal, params)
         report(0.2)
         est = StreamingKneeEstimator(cal, trial.sampling_rate_hz, params.get("fusion"))
         if progress is None:
@@ -128,8 +130,8 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
             angle_deg, more = finalize_motion_angle(trial, angle_deg, cal)
             warnings += more
     warnings += _gap_warnings(trial) + _moving_start_warnings(health)
-    warnings += plausibility_warnings(trial, angle_deg, cal, method,
-                                      knee_motion_expected=params.get("knee_motion_expected", True))
+    warnings += plausibility_warnings(trial, angle_deg, checked or cal, method,
+                                      knee_motion_expected=params.get("knee_motion_expected", True), **fit)
     report(1.0)
     return KneeAngleResult(trial.t_s, angle_deg, method, cal, health, warnings)
 
@@ -161,6 +163,18 @@ def _fusion_calibrated_from_motion(trial: Recording, fusion_params: Any,
     angle_deg = est.angles(g1, g2, trial.thigh_acc_m_s2, trial.shank_acc_m_s2)
     angle_deg, warnings = finalize_motion_angle(trial, angle_deg, cal)
     return angle_deg, cal, est.health, warnings
+
+
+def _refined_axes(trial: Recording, cal: Calibration, params: dict[str, Any]) -> tuple[Calibration, dict[str, Any]]:
+    """A still + AA calibration with its flexion axes refined by the trial's own hinge fit
+    (``axis_refinement``; off with ``params["refine_axes"] = False``, and for still/AA recordings),
+    and the fit as a keyword for the plausibility checks, which compare it with the calibration."""
+    if cal.source == "motion" or not params.get("refine_axes", True) or not params.get("knee_motion_expected", True):
+        return cal, {}
+    from kneetrack.fusion.axis_refinement import refined_calibration, trial_hinge_fit
+
+    fit = trial_hinge_fit(trial)
+    return refined_calibration(cal, fit), {"fit": fit}
 
 
 def _in_packets(step: Callable[..., Any], rec: Recording, report: Callable[[float], None], n_packets: int = 20):

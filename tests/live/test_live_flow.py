@@ -73,11 +73,12 @@ def test_full_live_session_matches_offline_processing(live_server):
     np.testing.assert_array_equal(a1, a2)  # both viewers complete despite the stuck one
     assert state["n_viewers"] >= 2 and state["n_samples"] == 0  # a new segment starts after stop
 
-    # offline: the stored stream, processed with the accepted calibration
+    # offline: the stored stream, processed with the accepted calibration as it is (live keeps its axes;
+    # offline review would also refine them with the trial's own motion, docs/method.md item 8)
     stored = read_native_csv(live_server.data_dir / "live" / f"session-{sid}" / "live-000.csv")
     np.testing.assert_allclose(stored.t_s, rec.t_s, atol=1e-6)
     cal = Calibration.from_dict(state["calibration"] | _saved_cal(live_server, sid))
-    offline = process(stored, calibration=cal, method="fusion")
+    offline = process(stored, calibration=cal, method="fusion", params={"refine_axes": False})
     m = stored.t_s >= 31.5
     assert np.max(np.abs(offline.knee_flexion_deg[m] - a1)) < 0.1
     # health flags: counted per message, the same samples as offline; the stream began at rest
@@ -176,7 +177,7 @@ def test_restart_during_live_rebuilds_estimator(tmp_path):
     assert stopped["phase"] == "stopped"
     stored = read_native_csv(data / "live" / f"session-{sid}" / "live-000.csv")
     st = __import__("json").loads((data / "live" / f"session-{sid}" / "state.json").read_text())
-    offline = process(stored, calibration=Calibration.from_dict(st["calibration"]))
+    offline = process(stored, calibration=Calibration.from_dict(st["calibration"]), params={"refine_axes": False})
     live_t = np.concatenate([ta, tb])
     live_a = np.concatenate([aa, ab])
     np.testing.assert_allclose(live_t, np.round(stored.t_s[stored.t_s >= 31.5], 6), atol=1e-9)

@@ -35,9 +35,11 @@ class ServiceLiveHooks:
         with session_scope(self.factory) as db:
             if db.get(Session, session_id) is None:
                 return None
+            # processed with the calibration exactly as the live estimator used it, so the review shows the
+            # angles the coach saw live (offline processing would refine its flexion axes: docs/method.md, item 8)
             rec = Recording(session_id=session_id, role=role, motion=motion or "live", format="native",
-                            method="fusion", params={}, reader_options={}, warnings=[], status="queued",
-                            job_generation=1)
+                            method="fusion", params={"refine_axes": False}, reader_options={}, warnings=[],
+                            status="queued", job_generation=1)
             db.add(rec)
             db.flush()
             dest_dir = self.store.input_dir(rec.id)

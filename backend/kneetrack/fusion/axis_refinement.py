@@ -1,0 +1,68 @@
+"""The flexion axes of a still + AA calibration, refined with the trial's own motion.
+
+The AA-rotation gives the flexion axis only as well as the athlete swings the straight leg
+sideways; the trial's hinge fit (the calibration from the motion, Seel et al. 2012) finds the
+axis the knee actually turns about. When the fit is good and agrees with the calibration (the
+same sensors, as strapped), the fitted axis lines replace the AA-derived ones. Everything else
+stays the calibration's: each axis keeps the calibration's direction (so the side and the
+relative sign do not come from the fit), and the zero stays the still standing's vertical.
+docs/method.md, "Flexion axes refined with the trial's motion".
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from kneetrack.calibration import Calibration
+from kneetrack.recording import Recording
+
+FIT_S = 120.0  # the trial's own fit uses its first 2 minutes (as good an axis, a fifth of the work on 10)
+MAX_REFINE_DEG = 25.0  # a fitted axis farther than this from the calibration's: other sensors (checks.py warns)
+MAX_HINGE_RELATIVE = 0.55  # the fit's residual relative to the gyro rates (good fits 0.1-0.4; 0.75: no hinge)
+
+
+def trial_hinge_fit(trial: Recording) -> Calibration | None:
+    """The calibration from the motion of the trial's first ``FIT_S`` seconds, or None when it
+    has too little knee motion for one."""
+    from kneetrack.errors import CalibrationError
+    from kneetrack.fusion.motion_calibration import calibrate_from_motion
+
+    part = trial.take(slice(0, int(np.searchsorted(trial.t_s, trial.t_s[0] + FIT_S))))
+    try:
+        return calibrate_from_motion(part)
+    except CalibrationError:
+        return None
+
+
+def axis_offsets_deg(cal: Calibration, fit: Calibration) -> tuple[float, float]:
+    """Angle (deg) between the calibration's and the fit's flexion axis lines, thigh and shank."""
+    return tuple(float(np.degrees(np.arccos(min(1.0, abs(float(a[0] @ b[0]))))))
+                 for a, b in ((cal.R_jcs_thigh, fit.R_jcs_thigh), (cal.R_jcs_shank, fit.R_jcs_shank)))
+
+
+def refined_calibration(cal: Calibration, fit: Calibration | None) -> Calibration:
+    """``cal`` with the fit's flexion axis lines, or ``cal`` itself when the fit is missing, poor
+    (hinge residual above ``MAX_HINGE_RELATIVE``) or far from it (other sensors: not refined, and
+    checks.calibration_mismatch_warning says so). The still standing's vertical of each sensor is
+    ``R_jcs[2]`` (the still calibration maps it to +Z); it stays the segment's Z up to the part
+    along the new axis, so the standing posture is still 0 deg."""
+    if fit is None or cal.source == "motion" or fit.quality.get("hinge_fit_relative", np.inf) > MAX_HINGE_RELATIVE:
+        return cal
+    offsets = axis_offsets_deg(cal, fit)
+    if max(offsets) > MAX_REFINE_DEG:
+        return cal
+    from kneetrack.fusion.motion_calibration import _segment_rotation
+
+    rotations = []
+    for old, new in ((cal.R_jcs_thigh, fit.R_jcs_thigh), (cal.R_jcs_shank, fit.R_jcs_shank)):
+        j = np.asarray(new[0], float)
+        j = j if float(j @ old[0]) >= 0 else -j  # the calibration's direction (medio-lateral, to the right)
+        rotations.append(_segment_rotation(j, np.asarray(old[2], float)))
+    quality = dict(cal.quality, flexion_axes_refined={
+        "from": "the trial's hinge fit (first %g s)" % FIT_S,
+        "turned_deg": {"thigh": offsets[0], "shank": offsets[1]},
+        "hinge_fit_relative": float(fit.quality["hinge_fit_relative"]),
+    })
+    return replace(cal, R_jcs_thigh=rotations[0], R_jcs_shank=rotations[1], quality=quality)
