@@ -75,3 +75,23 @@ def test_a_sensor_turned_round_since_the_calibration_is_told(two_athletes):
                        rec.shank_gyr_rad_s @ flip, side=rec.side)
     w = calibration_mismatch_warning(turned, cal)
     assert w is not None and "points the other way" in w and "turned round" in w
+
+
+@pytest.mark.parametrize("tilt_deg, told", [(4.0, False), (16.0, True)])
+def test_a_sensor_that_slipped_since_the_still_trial_is_told(two_athletes, tilt_deg, told):
+    """The thigh sensor turned about the flexion axis since the still trial (it slipped round the
+    thigh): the axes still agree, but in the trial's standing it sees the vertical elsewhere. A few
+    degrees is how differently one stands twice; 16 deg is not."""
+    from dataclasses import replace
+
+    from kneetrack.rotations import rot_x
+
+    (trials, cal), _ = two_athletes
+    walk = trials["walking"].recording
+    slipped = replace(cal, R_jcs_thigh=rot_x(np.radians(tilt_deg)) @ cal.R_jcs_thigh)
+    res = process(walk, calibration=slipped)
+    hits = [w for w in res.warnings if "while standing" in w]
+    assert bool(hits) is told, res.warnings
+    if told:
+        assert "16° (thigh)" in hits[0] and "slip" in hits[0] and "process without them" in hits[0]
+    assert not any("flexion axis this trial's own motion gives" in w for w in res.warnings)

@@ -130,11 +130,46 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
             "was probably not sideways.")
 
 
+STANDING_VERTICAL_MISMATCH_DEG = 10.0  # a sensor's vertical in the trial's standing this far from the still trial's
+
+
+def standing_vertical_warning(trial: Recording, cal: Calibration, fit: Calibration | None) -> str | None:
+    """A still + AA calibration whose still-standing verticals (``R_jcs[2]``, sensor frames) differ
+    from the ones in the trial's own standing (the quiet period the trial's fit took as standing)
+    by more than ``STANDING_VERTICAL_MISMATCH_DEG``: a sensor slipped or was re-strapped (the zero is
+    then off by about that much), or thigh and shank were swapped. Standing twice in a session
+    changes a sensor's vertical by a few degrees at most; on the simulator by < 1 deg. The warning,
+    or None (also when the trial has no standing)."""
+    if cal.source == "motion" or fit is None or not fit.quality.get("standing_s"):
+        return None
+    t0, t1 = fit.quality["standing_s"]
+    sel = (trial.t_s >= t0) & (trial.t_s <= t1)
+    if not sel.any():
+        return None
+    off = {}
+    for seg in ("thigh", "shank"):
+        v = trial.acc(seg)[sel].mean(0)
+        up = np.asarray(getattr(cal, f"R_jcs_{seg}"))[2]
+        off[seg] = float(np.degrees(np.arccos(np.clip(v @ up / max(np.linalg.norm(v), 1e-9), -1.0, 1.0))))
+    if max(off.values()) <= STANDING_VERTICAL_MISMATCH_DEG:
+        return None
+    return (f"the still + AA calibration does not fit this trial: while standing at {t0:.1f}-{t1:.1f} s the sensors "
+            f"see the vertical {off['thigh']:.0f}° (thigh) and {off['shank']:.0f}° (shank) away from where they saw it "
+            "in the still trial. Did a sensor slip or was it re-strapped, or are thigh and shank swapped? The angle's "
+            "zero is then off by about as much. Record still and AA again, or process without them (calibration "
+            "from the motion).")
+
+
 def plausibility_warnings(trial: Recording, angle_deg: np.ndarray, cal: Calibration, method: str = "fusion",
                           knee_motion_expected: bool = True, fit: Any = _FIT_HERE) -> list[str]:
     """All checks of this module that apply; ``knee_motion_expected`` False for still/AA
     recordings (a straight knee on purpose); ``fit`` as for ``calibration_mismatch_warning``."""
     found = [out_of_range_warning(angle_deg, method), mirrored_side_warning(angle_deg, cal)]
     if knee_motion_expected:
-        found += [rigid_pair_warning(trial, angle_deg), calibration_mismatch_warning(trial, cal, fit)]
+        if fit is _FIT_HERE and cal.source != "motion":
+            from kneetrack.fusion.axis_refinement import trial_hinge_fit
+
+            fit = trial_hinge_fit(trial)
+        found += [rigid_pair_warning(trial, angle_deg),
+                  calibration_mismatch_warning(trial, cal, fit) or standing_vertical_warning(trial, cal, fit)]
     return [w for w in found if w]
