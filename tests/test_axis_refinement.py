@@ -99,3 +99,25 @@ def test_no_fit_or_a_poor_one_changes_nothing(athlete):
     # still and AA recordings themselves are processed with the calibration as it is
     still = process(rec["still"].recording, calibration=cal, params={"knee_motion_expected": False})
     assert "flexion_axes_refined" not in still.calibration.quality
+
+
+def test_a_recording_with_the_calibration_inside_fits_the_axes_after_the_aa():
+    """--calibration auto: the still and AA segments are part of the trial. The AA-rotation turns the
+    straight leg about the antero-posterior axis, which a hinge fit takes for the flexion axis; the
+    trial's fit therefore starts after the AA (and so does the axis check)."""
+    from kneetrack.pipeline import _resolve_calibration
+    from kneetrack.simulate.session import simulate_continuous
+
+    ath = random_athlete(143, side="left")
+    tr = simulate_continuous(ath, seed=143, motions=("walking", "squats"), sampling_rate_hz=200.0, motion_s=15.0)
+    rec = tr.recording
+    cal, _ = _resolve_calibration(rec, None, None, None, "fusion", {"calibration": "auto"})
+    fit, with_aa = trial_hinge_fit(rec, cal), trial_hinge_fit(rec)
+    err = {k: [_deg(getattr(f, f"R_jcs_{seg}")[0], _true_axis(ath, seg)) for seg in ("thigh", "shank")]
+           for k, f in (("after the AA", fit), ("with the AA", with_aa))}
+    assert max(err["after the AA"]) < 4.0 and max(err["after the AA"]) < max(err["with the AA"])
+    t0, t1 = cal.quality["segments"]["aa"]
+    aa_only = trial_hinge_fit(rec.take((rec.t_s >= t0) & (rec.t_s < t1)))
+    assert _deg(aa_only.R_jcs_shank[0], _true_axis(ath, "shank")) > 60.0  # what the AA would teach the fit
+    res = process(rec, params={"calibration": "auto"})
+    assert "flexion_axes_refined" in res.calibration.quality and res.warnings == []

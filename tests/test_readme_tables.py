@@ -76,3 +76,8 @@ def test_side_check_table_is_what_the_benchmark_prints() -> None:
 @pytest.mark.slow
 def test_calibration_check_table_is_what_the_benchmark_prints() -> None:
     _assert_in_readme(_run("calibration_check.py"))
+
+
+@pytest.mark.slow
+def test_axis_refinement_table_is_what_the_benchmark_prints() -> None:
+    _assert_in_readme(_run("axis_refinement.py"))

@@ -108,7 +108,7 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
         return None
     from kneetrack.fusion.axis_refinement import trial_hinge_fit
 
-    own = trial_hinge_fit(trial) if fit is _FIT_HERE else fit
+    own = trial_hinge_fit(trial, cal) if fit is _FIT_HERE else fit
     if own is None or (own.quality.get("confidence") or 0.0) < MIN_FIT_CONFIDENCE:
         return None
     dots = [float(a[0] @ b[0]) for a, b in ((cal.R_jcs_thigh, own.R_jcs_thigh), (cal.R_jcs_shank, own.R_jcs_shank))]
@@ -169,7 +169,7 @@ def plausibility_warnings(trial: Recording, angle_deg: np.ndarray, cal: Calibrat
         if fit is _FIT_HERE and cal.source != "motion":
             from kneetrack.fusion.axis_refinement import trial_hinge_fit
 
-            fit = trial_hinge_fit(trial)
+            fit = trial_hinge_fit(trial, cal)
         found += [rigid_pair_warning(trial, angle_deg),
                   calibration_mismatch_warning(trial, cal, fit) or standing_vertical_warning(trial, cal, fit)]
     return [w for w in found if w]

@@ -173,7 +173,7 @@ def _refined_axes(trial: Recording, cal: Calibration, params: dict[str, Any]) ->
         return cal, {}
     from kneetrack.fusion.axis_refinement import refined_calibration, trial_hinge_fit
 
-    fit = trial_hinge_fit(trial)
+    fit = trial_hinge_fit(trial, cal)
     return refined_calibration(cal, fit), {"fit": fit}
 
 

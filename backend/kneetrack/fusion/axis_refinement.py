@@ -23,13 +23,22 @@ MAX_REFINE_DEG = 25.0  # a fitted axis farther than this from the calibration's:
 MAX_HINGE_RELATIVE = 0.55  # the fit's residual relative to the gyro rates (good fits 0.1-0.4; 0.75: no hinge)
 
 
-def trial_hinge_fit(trial: Recording) -> Calibration | None:
+def trial_hinge_fit(trial: Recording, cal: Calibration | None = None) -> Calibration | None:
     """The calibration from the motion of the trial's first ``FIT_S`` seconds, or None when it
-    has too little knee motion for one."""
+    has too little knee motion for one. When ``cal`` was found inside the trial (``--calibration
+    auto``: ``quality["segments"]``), the fit starts after its still and AA segments: the
+    AA-rotation turns the straight leg about the antero-posterior axis, which a hinge fit would
+    take for knee motion (fitted to the AA alone, the "flexion axis" comes out ~86 deg off)."""
     from kneetrack.errors import CalibrationError
     from kneetrack.fusion.motion_calibration import calibrate_from_motion
 
-    part = trial.take(slice(0, int(np.searchsorted(trial.t_s, trial.t_s[0] + FIT_S))))
+    segments = (cal.quality.get("segments") or {}) if cal is not None else {}
+    start_s = max([float(trial.t_s[0])] + [float(segments[k][1]) for k in ("still", "aa") if segments.get(k)])
+    first = int(np.searchsorted(trial.t_s, start_s))
+    last = int(np.searchsorted(trial.t_s, trial.t_s[min(first, len(trial) - 1)] + FIT_S))
+    if last - first < 2:
+        return None
+    part = trial.take(slice(first, last))
     try:
         return calibrate_from_motion(part)
     except CalibrationError:
