@@ -125,6 +125,10 @@ def test_coach_uploads_reviews_and_compares(server, page, sample_dir, tmp_path):
     range_detail = page.locator('[data-metric="range"] .metric-detail').inner_text()
     assert fmt1(summary["min_deg"]) in range_detail and fmt1(summary["max_deg"]) in range_detail
     assert "Fusion" in page.locator("#method-used").inner_text()
+    # the session's still + AA axes, refined with this trial's motion: how far, in the calibration card
+    assert rec["calibration_quality"]["flexion_axes_refined"]["turned_deg"]["thigh"] < 25.0
+    cal_card = page.locator("section:has(#cal-q-title)").inner_text()
+    assert "Thigh axis refined by the trial's motion" in cal_card and "Shank axis refined" in cal_card
     if summary.get("strides") and summary["strides"].get("count"):
         st = summary["strides"]
         assert fmt1(st["peak_swing_flexion_deg_mean"]) in page.locator('[data-metric="peak_swing"] .metric-value').inner_text()

@@ -111,6 +111,8 @@ const QUALITY_HEADLINES = [
   ["aa.range_deg", "AA: amplitude (°)"],
   ["aa.axis_consistency", "AA: axis consistency"],
   ["aa.moving_fraction", "AA: time moving"],
+  ["flexion_axes_refined.turned_deg.thigh", "Thigh axis refined by the trial's motion (°)"],
+  ["flexion_axes_refined.turned_deg.shank", "Shank axis refined by the trial's motion (°)"],
 ];
 
 function getPath(obj, path) {
