@@ -36,7 +36,7 @@ from vqf import VQF
 
 from kneetrack.calibration import Calibration
 from kneetrack.evaluation import compare, offset_by_minima
-from kneetrack.fusion.motion_calibration import _segment_rotation, calibrate_from_motion
+from kneetrack.fusion.motion_calibration import segment_rotation, calibrate_from_motion
 from kneetrack.pipeline import process
 from kneetrack.io.loaders import read_recording
 
@@ -191,8 +191,8 @@ def _axis_check(rec, cal: Calibration, r: np.ndarray, ref: pd.DataFrame, side: s
 
     def ours_with(j1: np.ndarray, j2: np.ndarray) -> float:  # the pipeline, the axes swapped in
         v1 = rec.thigh_acc_m_s2[:1000].mean(0)
-        R1 = _segment_rotation(np.sign(j1 @ h1) * j1, v1)
-        R2 = _segment_rotation(np.sign(j2 @ h2) * j2, rec.shank_acc_m_s2[:1000].mean(0))
+        R1 = segment_rotation(np.sign(j1 @ h1) * j1, v1)
+        R2 = segment_rotation(np.sign(j2 @ h2) * j2, rec.shank_acc_m_s2[:1000].mean(0))
         R1, R2 = (np.diag([s, s, 1.0]) @ R for s, R in ((np.sign(R1[1] @ cal.R_jcs_thigh[1]), R1),
                                                          (np.sign(R2[1] @ cal.R_jcs_shank[1]), R2)))
         c = Calibration(R1, R2, side=side, quality=dict(cal.quality), source="motion",

@@ -62,15 +62,15 @@ def refined_calibration(cal: Calibration, fit: Calibration | None) -> Calibratio
     offsets = axis_offsets_deg(cal, fit)
     if max(offsets) > MAX_REFINE_DEG:
         return cal
-    from kneetrack.fusion.motion_calibration import _segment_rotation
+    from kneetrack.fusion.motion_calibration import segment_rotation
 
     rotations = []
     for old, new in ((cal.R_jcs_thigh, fit.R_jcs_thigh), (cal.R_jcs_shank, fit.R_jcs_shank)):
         j = np.asarray(new[0], float)
         j = j if float(j @ old[0]) >= 0 else -j  # the calibration's direction (medio-lateral, to the right)
-        rotations.append(_segment_rotation(j, np.asarray(old[2], float)))
+        rotations.append(segment_rotation(j, np.asarray(old[2], float)))
     quality = dict(cal.quality, flexion_axes_refined={
-        "from": "the trial's hinge fit (first %g s)" % FIT_S,
+        "from": "the trial's own hinge fit (%g s of it at most)" % FIT_S,
         "turned_deg": {"thigh": offsets[0], "shank": offsets[1]},
         "hinge_fit_relative": float(fit.quality["hinge_fit_relative"]),
     })

@@ -243,7 +243,7 @@ def axis_sign_residuals(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.n
     return res[0], res[1]
 
 
-def _segment_rotation(j: np.ndarray, vertical: np.ndarray) -> np.ndarray:
+def segment_rotation(j: np.ndarray, vertical: np.ndarray) -> np.ndarray:
     """Sensor -> segment rotation with rows x = j, y = z x x, z = vertical perpendicular to j."""
     z = unit(vertical - np.dot(vertical, j) * j)
     return np.stack([j, np.cross(z, j), z])
@@ -327,8 +327,8 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
                         "recording that starts seated and only extends, check the sign.")
     from kneetrack.fusion.estimator import flexion_from_sensor_verticals
 
-    R1 = _segment_rotation(j1, v1)
-    candidates = {s: _segment_rotation(s * j2, v2) for s in (1.0, -1.0)}
+    R1 = segment_rotation(j1, v1)
+    candidates = {s: segment_rotation(s * j2, v2) for s in (1.0, -1.0)}
     on_leg = span.mask(rec.t_s, t_off)
     etas = {s: np.degrees(flexion_from_sensor_verticals(g1[on_leg], g2[on_leg], R1, R2)[0])
             for s, R2 in candidates.items()}
