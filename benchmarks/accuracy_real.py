@@ -25,7 +25,7 @@ import pandas as pd
 
 from kneetrack.evaluation import compare
 from kneetrack.fusion.motion_calibration import calibrate_from_motion
-from kneetrack.io.loaders import read_recording
+from kneetrack.io.loaders import read_recording, read_sensor_file
 from kneetrack.pipeline import process
 
 PAIRS = (  # leg, thigh sensor, shank sensor, shank placement
@@ -68,6 +68,16 @@ def main() -> None:
     f = np.array([[r[2]["rmse_deg"], r[2]["rmse_offset_aligned_deg"], r[2]["pearson_r"]] for r in rows]).mean(0)
     p = np.array([[r[3]["rmse_deg"], r[3]["rmse_offset_aligned_deg"], r[3]["pearson_r"]] for r in rows]).mean(0)
     print(f"| **mean** | | **{f[0]:.2f}** | **{f[1]:.2f}** | **{f[2]:.4f}** | **{p[0]:.2f}** | **{p[1]:.2f}** | **{p[2]:.4f}** | |")
+    # how far a sensor's vertical moves between two standings of one session (the threshold of
+    # checks.standing_vertical_warning): the 10 s before the walk against the last 2.4 s after it
+    moved = []
+    for sensor in sorted({x for _, th, sh, _ in PAIRS for x in (th, sh)}):
+        one = read_sensor_file(d / f"S02-Trial-Walk-1-000_{sensor}.txt")
+        t = one.t_s - one.t_s[0]
+        before, after = (one.acc_m_s2[m].mean(0) for m in ((t > 0.5) & (t < 10.0), (t > 22.5) & (t < 24.9)))
+        moved.append(np.degrees(np.arccos(before @ after / np.linalg.norm(before) / np.linalg.norm(after))))
+    print(f"\nStanding before and after the walk: each sensor's vertical {min(moved):.1f}-{max(moved):.1f} deg apart "
+          f"(the standing-vertical check of a still + AA calibration warns above 10 deg).")
 
 
 if __name__ == "__main__":
