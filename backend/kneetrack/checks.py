@@ -138,8 +138,8 @@ def standing_vertical_warning(trial: Recording, cal: Calibration, fit: Calibrati
     from the ones in the trial's own standing (the quiet period the trial's fit took as standing)
     by more than ``STANDING_VERTICAL_MISMATCH_DEG``: a sensor slipped or was re-strapped (the zero is
     then off by about that much), or thigh and shank were swapped. Standing twice in a session
-    changes a sensor's vertical by a few degrees at most; on the simulator by < 1 deg. The warning,
-    or None (also when the trial has no standing)."""
+    moved the verticals by 2.6-4.9 deg on the real gaittoolbox walk (before and after it), by < 1 deg
+    on the simulator. The warning, or None (also when the trial has no standing)."""
     if cal.source == "motion" or fit is None or not fit.quality.get("standing_s"):
         return None
     t0, t1 = fit.quality["standing_s"]
