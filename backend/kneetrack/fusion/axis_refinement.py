@@ -21,6 +21,10 @@ from kneetrack.recording import Recording
 FIT_S = 120.0  # the trial's own fit uses its first 2 minutes (as good an axis, a fifth of the work on 10)
 MAX_REFINE_DEG = 25.0  # a fitted axis farther than this from the calibration's: other sensors (checks.py warns)
 MAX_HINGE_RELATIVE = 0.55  # the fit's residual relative to the gyro rates (good fits 0.1-0.4; 0.75: no hinge)
+# the axes fitted to the two halves of the motion agree within this (deg): the fit is more precise than an
+# AA-rotation (simulator: AA axes 2-5 deg off; fits' halves within 0.6 deg but for one jumps trial;
+# real gait recordings: the worse axis' halves 2.7-26 deg apart, 6 of 7 pairs above 3 deg)
+MAX_SPLIT_HALF_DEG = 3.0
 
 
 def trial_hinge_fit(trial: Recording, cal: Calibration | None = None) -> Calibration | None:
@@ -40,7 +44,7 @@ def trial_hinge_fit(trial: Recording, cal: Calibration | None = None) -> Calibra
         return None
     part = trial.take(slice(first, last))
     try:
-        return calibrate_from_motion(part)
+        return calibrate_from_motion(part, split_half=True)
     except CalibrationError:
         return None
 
@@ -53,11 +57,15 @@ def axis_offsets_deg(cal: Calibration, fit: Calibration) -> tuple[float, float]:
 
 def refined_calibration(cal: Calibration, fit: Calibration | None) -> Calibration:
     """``cal`` with the fit's flexion axis lines, or ``cal`` itself when the fit is missing, poor
-    (hinge residual above ``MAX_HINGE_RELATIVE``) or far from it (other sensors: not refined, and
+    (hinge residual above ``MAX_HINGE_RELATIVE``), imprecise (its two halves' axes more than
+    ``MAX_SPLIT_HALF_DEG`` apart) or far from it (other sensors: not refined, and
     checks.calibration_mismatch_warning says so). The still standing's vertical of each sensor is
     ``R_jcs[2]`` (the still calibration maps it to +Z); it stays the segment's Z up to the part
     along the new axis, so the standing posture is still 0 deg."""
     if fit is None or cal.source == "motion" or fit.quality.get("hinge_fit_relative", np.inf) > MAX_HINGE_RELATIVE:
+        return cal
+    split = fit.quality.get("axis_split_half_deg")
+    if split is None or max(split) > MAX_SPLIT_HALF_DEG:
         return cal
     offsets = axis_offsets_deg(cal, fit)
     if max(offsets) > MAX_REFINE_DEG:
@@ -73,5 +81,6 @@ def refined_calibration(cal: Calibration, fit: Calibration | None) -> Calibratio
         "from": "the trial's own hinge fit (%g s of it at most)" % FIT_S,
         "turned_deg": {"thigh": offsets[0], "shank": offsets[1]},
         "hinge_fit_relative": float(fit.quality["hinge_fit_relative"]),
+        "split_half_deg": {"thigh": split[0], "shank": split[1]},
     })
     return replace(cal, R_jcs_thigh=rotations[0], R_jcs_shank=rotations[1], quality=quality)

@@ -243,6 +243,18 @@ def axis_sign_residuals(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.n
     return res[0], res[1]
 
 
+def _split_half_deg(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray, g2: np.ndarray, idx: np.ndarray,
+                    min_samples: int = 200) -> list[float] | None:
+    """How precisely the motion gives the axes: the angle (deg) between the thigh axes, and between
+    the shank axes, fitted to the first and the second half of the fitted samples (in time), or
+    None when a half has fewer than ``min_samples``."""
+    half = len(idx) // 2
+    if half < min_samples:
+        return None
+    fits = [fit_hinge_axes(w1[part], w2[part], unit(g1[part]), unit(g2[part])) for part in (idx[:half], idx[half:])]
+    return [float(np.degrees(np.arccos(min(1.0, abs(float(a @ b)))))) for a, b in zip(fits[0][:2], fits[1][:2])]
+
+
 def segment_rotation(j: np.ndarray, vertical: np.ndarray) -> np.ndarray:
     """Sensor -> segment rotation with rows x = j, y = z x x, z = vertical perpendicular to j."""
     z = unit(vertical - np.dot(vertical, j) * j)
@@ -269,12 +281,13 @@ def block_average(rec: Recording, target_hz: float = 100.0) -> Recording:
 
 
 def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarray] | None = None,
-                          coarse: Recording | None = None) -> Calibration:
+                          coarse: Recording | None = None, split_half: bool = False) -> Calibration:
     """A Calibration (source "motion") estimated from the trial itself.
 
     ``coarse``: ``block_average(rec)``, if already computed; ``verticals``: the world vertical in
     each sensor frame at the samples of ``coarse`` (e.g. the full-rate filters' at the block
-    centres), if already computed.
+    centres), if already computed; ``split_half``: also fit each half of the motion, for
+    ``quality["axis_split_half_deg"]`` (how precise the axes are; two more fits).
     """
     full = rec
     rec = coarse if coarse is not None else block_average(rec)
@@ -313,6 +326,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     if len(idx) > _MAX_FIT_SAMPLES:
         idx = idx[np.linspace(0, len(idx) - 1, _MAX_FIT_SAMPLES).astype(int)]
     j1, j2, rms = fit_hinge_axes(w1[idx], w2[idx], unit(g1[idx]), unit(g2[idx]))
+    split = _split_half_deg(w1, w2, g1, g2, idx) if split_half else None
     # the sign test needs the accelerations at full rate (block means smooth the impacts away)
     sel = idx[:: max(1, len(idx) // 5000)]
     res_pos, res_neg = axis_sign_residuals(full, j1, j2, g1[sel], g2[sel], sel * k + k // 2)
@@ -380,6 +394,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
         "axis_sign_residual_m_s2": [res_pos, res_neg] if res_pos <= res_neg else [res_neg, res_pos],
         "axis_sign_rule": sign_rule,
         "planarity": planar,
+        "axis_split_half_deg": split,
         "standing_s": list(standing) if standing else None,
         "on_leg_from_s": t_on,
         "on_leg_until_s": t_off,
