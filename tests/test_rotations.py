@@ -44,3 +44,15 @@ def test_quaternion_matrix_matches_scipy():
     assert np.allclose(quat_to_matrix(wxyz), q.as_matrix())
     v = np.random.default_rng(0).standard_normal((20, 3))
     assert np.allclose(quat_rotate(wxyz, v), q.apply(v))
+
+
+def test_angle_between_directions_and_lines():
+    from kneetrack.rotations import angle_between_deg
+
+    x, y = np.array([2.0, 0.0, 0.0]), np.array([0.0, 0.5, 0.0])
+    assert angle_between_deg(x, y) == pytest.approx(90.0)
+    assert angle_between_deg(x, -x) == pytest.approx(180.0)
+    assert angle_between_deg(x, -x, lines=True) == pytest.approx(0.0)
+    tilted = np.array([np.cos(np.radians(30)), np.sin(np.radians(30)), 0.0]) * 3
+    assert angle_between_deg(x, -tilted, lines=True) == pytest.approx(30.0)
+    assert angle_between_deg(x, x * 1.0000001) == pytest.approx(0.0, abs=1e-5)  # no NaN from rounding past 1

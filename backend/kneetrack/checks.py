@@ -10,6 +10,7 @@ import numpy as np
 
 from kneetrack.calibration import Calibration
 from kneetrack.recording import Recording, _subsample, _subsample_norms
+from kneetrack.rotations import angle_between_deg
 
 
 def _finite_sample(angle_deg: np.ndarray) -> np.ndarray:
@@ -106,13 +107,13 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
     too little knee motion, or its own fit is unsure)."""
     if cal.source == "motion":
         return None
-    from kneetrack.fusion.axis_refinement import trial_hinge_fit
+    from kneetrack.fusion.axis_refinement import axis_offsets_deg, trial_hinge_fit
 
-    own = trial_hinge_fit(trial, cal) if fit is _FIT_HERE else fit
+    own = trial_hinge_fit(trial, cal, split_half=False) if fit is _FIT_HERE else fit
     if own is None or (own.quality.get("confidence") or 0.0) < MIN_FIT_CONFIDENCE:
         return None
     dots = [float(a[0] @ b[0]) for a, b in ((cal.R_jcs_thigh, own.R_jcs_thigh), (cal.R_jcs_shank, own.R_jcs_shank))]
-    off = [float(np.degrees(np.arccos(min(1.0, abs(d))))) for d in dots]
+    off = list(axis_offsets_deg(cal, own))
     if max(off) < CALIBRATION_AXIS_MISMATCH_DEG:
         # the relative sign of the trial's own fit is only trusted from the knee-centre accelerations
         # (the range-of-motion rule of planar motions assumes the feet on the ground)
@@ -146,11 +147,8 @@ def standing_vertical_warning(trial: Recording, cal: Calibration, fit: Calibrati
     sel = (trial.t_s >= t0) & (trial.t_s <= t1)
     if not sel.any():
         return None
-    off = {}
-    for seg in ("thigh", "shank"):
-        v = trial.acc(seg)[sel].mean(0)
-        up = np.asarray(getattr(cal, f"R_jcs_{seg}"))[2]
-        off[seg] = float(np.degrees(np.arccos(np.clip(v @ up / max(np.linalg.norm(v), 1e-9), -1.0, 1.0))))
+    off = {seg: angle_between_deg(trial.acc(seg)[sel].mean(0), np.asarray(getattr(cal, f"R_jcs_{seg}"))[2])
+           for seg in ("thigh", "shank")}
     if max(off.values()) <= STANDING_VERTICAL_MISMATCH_DEG:
         return None
     return (f"the still + AA calibration does not fit this trial: while standing at {t0:.1f}-{t1:.1f} s the sensors "
@@ -169,7 +167,7 @@ def plausibility_warnings(trial: Recording, angle_deg: np.ndarray, cal: Calibrat
         if fit is _FIT_HERE and cal.source != "motion":
             from kneetrack.fusion.axis_refinement import trial_hinge_fit
 
-            fit = trial_hinge_fit(trial, cal)
+            fit = trial_hinge_fit(trial, cal, split_half=False)
         found += [rigid_pair_warning(trial, angle_deg),
                   calibration_mismatch_warning(trial, cal, fit) or standing_vertical_warning(trial, cal, fit)]
     return [w for w in found if w]

@@ -12,6 +12,13 @@ def unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+def angle_between_deg(u: np.ndarray, v: np.ndarray, lines: bool = False) -> float:
+    """The angle (deg) between the directions of u and v (any length); with ``lines``, between
+    the lines they span (u and -u the same: 0..90 deg)."""
+    c = float(unit(u) @ unit(v))
+    return float(np.degrees(np.arccos(np.clip(abs(c) if lines else c, -1.0, 1.0))))
+
+
 def axis_angle_matrix(axis: np.ndarray, angle_rad: float) -> np.ndarray:
     """Rodrigues' rotation matrix about unit ``axis`` by ``angle_rad``, written out
     element by element as in Jakob et al. 2013, section 2.2 (the R_Z matrix)."""

@@ -17,6 +17,7 @@ import numpy as np
 
 from kneetrack.calibration import Calibration
 from kneetrack.recording import Recording
+from kneetrack.rotations import angle_between_deg
 
 FIT_S = 120.0  # the trial's own fit uses its first 2 minutes (as good an axis, a fifth of the work on 10)
 MAX_REFINE_DEG = 25.0  # a fitted axis farther than this from the calibration's: other sensors (checks.py warns)
@@ -27,9 +28,10 @@ MAX_HINGE_RELATIVE = 0.55  # the fit's residual relative to the gyro rates (good
 MAX_SPLIT_HALF_DEG = 3.0
 
 
-def trial_hinge_fit(trial: Recording, cal: Calibration | None = None) -> Calibration | None:
+def trial_hinge_fit(trial: Recording, cal: Calibration | None = None, split_half: bool = True) -> Calibration | None:
     """The calibration from the motion of the trial's first ``FIT_S`` seconds, or None when it
-    has too little knee motion for one. When ``cal`` was found inside the trial (``--calibration
+    has too little knee motion for one (``split_half``: with the precision that
+    ``refined_calibration`` needs; the axis checks do without). When ``cal`` was found inside the trial (``--calibration
     auto``: ``quality["segments"]``), the fit starts after its still and AA segments: the
     AA-rotation turns the straight leg about the antero-posterior axis, which a hinge fit would
     take for knee motion (fitted to the AA alone, the "flexion axis" comes out ~86 deg off)."""
@@ -44,14 +46,14 @@ def trial_hinge_fit(trial: Recording, cal: Calibration | None = None) -> Calibra
         return None
     part = trial.take(slice(first, last))
     try:
-        return calibrate_from_motion(part, split_half=True)
+        return calibrate_from_motion(part, split_half=split_half)
     except CalibrationError:
         return None
 
 
 def axis_offsets_deg(cal: Calibration, fit: Calibration) -> tuple[float, float]:
     """Angle (deg) between the calibration's and the fit's flexion axis lines, thigh and shank."""
-    return tuple(float(np.degrees(np.arccos(min(1.0, abs(float(a[0] @ b[0]))))))
+    return tuple(angle_between_deg(a[0], b[0], lines=True)
                  for a, b in ((cal.R_jcs_thigh, fit.R_jcs_thigh), (cal.R_jcs_shank, fit.R_jcs_shank)))
 
 

@@ -23,7 +23,7 @@ from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
 from kneetrack.fusion.motion_calibration import calibrate_from_motion, knee_moving, motion_zero_deg, with_zero
 from kneetrack.recording import Recording
-from kneetrack.rotations import unit
+from kneetrack.rotations import angle_between_deg
 
 
 @dataclass(frozen=True)
@@ -71,10 +71,8 @@ def moving_seconds(rec: Recording) -> float:
 def axis_change_deg(a: Calibration, b: Calibration) -> float:
     """The larger angle between the two calibrations' flexion axes (thigh, shank), signed
     directions: a flipped axis sign is a change of 180 deg."""
-    def angle(u: np.ndarray, v: np.ndarray) -> float:
-        return float(np.degrees(np.arccos(np.clip(unit(u) @ unit(v), -1.0, 1.0))))
-
-    return max(angle(a.R_jcs_thigh[0], b.R_jcs_thigh[0]), angle(a.R_jcs_shank[0], b.R_jcs_shank[0]))
+    return max(angle_between_deg(a.R_jcs_thigh[0], b.R_jcs_thigh[0]),
+               angle_between_deg(a.R_jcs_shank[0], b.R_jcs_shank[0]))
 
 
 def try_early_calibration(rec: Recording, limits: EarlyCalibrationLimits = EarlyCalibrationLimits(),

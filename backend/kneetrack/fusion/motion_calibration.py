@@ -24,7 +24,7 @@ from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
 from kneetrack.fusion.on_leg import on_leg_mask, on_leg_span, quiet_periods
 from kneetrack.recording import Recording
-from kneetrack.rotations import unit
+from kneetrack.rotations import angle_between_deg, unit
 
 _MAX_FIT_SAMPLES = 4000
 KNEE_MOTION_RAD_S = 0.5  # thigh + shank rate above which a sample counts as knee motion
@@ -252,7 +252,7 @@ def _split_half_deg(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray, g2: np.ndarr
     if half < min_samples:
         return None
     fits = [fit_hinge_axes(w1[part], w2[part], unit(g1[part]), unit(g2[part])) for part in (idx[:half], idx[half:])]
-    return [float(np.degrees(np.arccos(min(1.0, abs(float(a @ b)))))) for a, b in zip(fits[0][:2], fits[1][:2])]
+    return [angle_between_deg(a, b, lines=True) for a, b in zip(fits[0][:2], fits[1][:2])]
 
 
 def segment_rotation(j: np.ndarray, vertical: np.ndarray) -> np.ndarray:
