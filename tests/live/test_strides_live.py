@@ -8,7 +8,7 @@ import json
 
 import numpy as np
 
-from kneetrack.service.live.strides_live import LiveStrides
+from kneetrack.service.live.strides_live import WINDOW_S, LiveStrides
 
 
 def test_a_stride_seen_again_a_few_ms_off_is_published_once():
@@ -26,7 +26,7 @@ def test_a_stride_seen_again_a_few_ms_off_is_published_once():
             t = np.arange(t_end - 2.0, t_end, 0.01)
             strides.add(t, np.zeros_like(t), np.zeros((len(t), 3)), np.zeros((len(t), 3)))
             strides._last_run_t = t_end - 2.0 - 1e-9
-            await strides._run(*strides._window())
+            await strides._run(*strides._window(t_end - 8.0))
 
     asyncio.run(main())
     ends = [m["t_end_s"] for m in sent]
@@ -36,11 +36,14 @@ def test_a_stride_seen_again_a_few_ms_off_is_published_once():
 def test_no_stride_is_lost_when_the_stream_outruns_the_segmentation():
     """A gateway sending a backlog faster than real time: the segmentation (a worker thread)
     finishes only after 7 s more of stream have arrived. Every repetition is still published
-    once and in order, because the next window reaches back to the last run's limit."""
+    once and in order, because the late worker segments each window it missed."""
     period = 1.1
     sent: list[dict] = []
 
+    spans: list[float] = []
+
     def segment(t, *_):  # every whole repetition inside the window
+        spans.append(float(t[-1] - t[0]))
         k = np.arange(np.ceil(t[0] / period), np.floor(t[-1] / period))
         return [{"t_start_s": a * period, "t_end_s": (a + 1) * period, "kind": "repetition"} for a in k]
 
@@ -62,3 +65,6 @@ def test_no_stride_is_lost_when_the_stream_outruns_the_segmentation():
     assert len(ends) >= 25
     np.testing.assert_allclose(np.diff(ends), period)  # none lost, none twice
     assert ends[0] == period and [m["index"] for m in sent] == list(range(len(sent)))
+    # each window is the 8 s a worker keeping up would have segmented (a longer one could be
+    # classified differently, e.g. as repetitions when it reaches back into the AA-rotation)
+    assert max(spans) <= WINDOW_S + 1e-9 and len(spans) >= 15  # about one per 2 s of the 40 s

@@ -26,7 +26,7 @@ RUN_EVERY_S = 2.0  # device time between segmentations (a stride is reported 0.3
 _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="live-strides")
 MAX_RATE_HZ = 250.0  # the window is decimated to at most this rate (CPU: 20 sessions on 2 cores)
 MARGIN_S = 0.3  # a stride ending this close to the window's end may still change: wait
-MAX_WINDOW_S = 30.0  # a window reaches back at most this far, however late the segmentation runs
+MAX_BACKLOG_RUNS = 11  # a late worker catches up on at most this many missed runs (22 s of stream)
 SAME_END_S = 0.1  # ends this close: the same stride seen again (windows decimate on different grids)
 
 
@@ -60,7 +60,6 @@ class LiveStrides:
         self._gyr: list[np.ndarray] = []
         self._acc: list[np.ndarray] = []
         self._last_run_t: float | None = None
-        self._last_limit_t: float | None = None  # strides ending up to here were considered by the last run
         self._last_end_t = -np.inf
         self._running = False
         self.count = 0
@@ -71,17 +70,11 @@ class LiveStrides:
         self._gyr.append(np.asarray(shank_gyr_rad_s, float))
         self._acc.append(np.asarray(shank_acc_m_s2, float))
 
-    def _window(self) -> tuple[np.ndarray, ...]:
-        """The samples to segment: the last ``WINDOW_S``, and, when the stream outran the worker
-        (a gateway sending a backlog faster than real time: the runs fall further apart than
-        ``RUN_EVERY_S``), back far enough that a stride ending after the last run's limit is
-        whole in it (up to ``MAX_WINDOW_S``)."""
+    def _window(self, start_s: float) -> tuple[np.ndarray, ...]:
+        """The samples from ``start_s`` on (the history before it is dropped), decimated."""
         t, d = np.concatenate(self._t), np.concatenate(self._deg)
         g, a = np.concatenate(self._gyr), np.concatenate(self._acc)
-        start = t[-1] - WINDOW_S
-        if self._last_limit_t is not None:
-            start = max(min(start, self._last_limit_t - (WINDOW_S - RUN_EVERY_S - MARGIN_S)), t[-1] - MAX_WINDOW_S)
-        keep = t >= start
+        keep = t >= start_s
         t, d, g, a = t[keep], d[keep], g[keep], a[keep]
         self._t, self._deg, self._gyr, self._acc = [t], [d], [g], [a]
         if len(t) > 2:
@@ -97,26 +90,41 @@ class LiveStrides:
             self._last_run_t = float(self._t[0][0]) - random.uniform(0.0, RUN_EVERY_S)
         if t_end - self._last_run_t < RUN_EVERY_S:
             return
+        # the runs a worker keeping up would have made, every RUN_EVERY_S, and this one: when the stream
+        # outran the worker (a gateway sending a backlog faster than real time) each missed window is
+        # segmented as it would have been, so no stride falls out and none is classified differently
+        missed = np.arange(self._last_run_t + RUN_EVERY_S, t_end - 0.5 * RUN_EVERY_S, RUN_EVERY_S)
+        ends = [float(e) for e in missed[-MAX_BACKLOG_RUNS:]] + [t_end]
         self._last_run_t = t_end
         self._running = True
-        window = self._window()
-        self._last_limit_t = float(window[0][-1]) - MARGIN_S
+        window = self._window(ends[0] - WINDOW_S)
         if self.on_window is not None:
             self.on_window(window[1])
-        spawn(self._run(*window))
+        spawn(self._run(*window, ends=ends))
 
-    async def _run(self, t: np.ndarray, d: np.ndarray, g: np.ndarray, a: np.ndarray) -> None:
+    def _segment_runs(self, t: np.ndarray, d: np.ndarray, g: np.ndarray, a: np.ndarray,
+                      ends: list[float]) -> list[tuple[list[dict], float]]:
+        """Each run's strides (its ``WINDOW_S`` up to its end) and the end they may reach."""
+        out = []
+        for end in ends:
+            sel = (t >= end - WINDOW_S) & (t <= end)
+            if sel.sum() > 2:
+                out.append((self.segment(t[sel], d[sel], g[sel], a[sel], self.shank_axis), end - MARGIN_S))
+        return out
+
+    async def _run(self, t: np.ndarray, d: np.ndarray, g: np.ndarray, a: np.ndarray,
+                   ends: list[float] | None = None) -> None:
         try:
-            items = await asyncio.get_running_loop().run_in_executor(
-                _POOL, self.segment, t, d, g, a, self.shank_axis)
+            runs = await asyncio.get_running_loop().run_in_executor(
+                _POOL, self._segment_runs, t, d, g, a, ends or [float(t[-1])])
         except Exception:
             log.exception("live stride segmentation failed")
-            items = []
+            runs = []
         finally:
             self._running = False
-        limit = float(t[-1]) - MARGIN_S
-        for item in sorted(items, key=lambda s: s["t_end_s"]):
-            if self._last_end_t + SAME_END_S < item["t_end_s"] <= limit:
-                self._last_end_t = item["t_end_s"]
-                self.count += 1
-                self.publish(P.dumps(P.json_safe({"type": "stride", **item, "index": self.count - 1})))
+        for items, limit in runs:
+            for item in sorted(items, key=lambda s: s["t_end_s"]):
+                if self._last_end_t + SAME_END_S < item["t_end_s"] <= limit:
+                    self._last_end_t = item["t_end_s"]
+                    self.count += 1
+                    self.publish(P.dumps(P.json_safe({"type": "stride", **item, "index": self.count - 1})))
