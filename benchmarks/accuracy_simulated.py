@@ -1,7 +1,7 @@
 """Accuracy on the simulator: per motion RMSE and Pearson r against the true knee angle.
 
     python benchmarks/accuracy_simulated.py [--athletes 5] [--rate 1000] [--duration 30] [--start-in-motion S]
-                                            [--bias-drift OFFSET DRIFT] [--table S]
+                                            [--bias-drift OFFSET DRIFT] [--table S] [--tissue-rotation SCALE]
                                             [--fusion-param NAME=VALUE ...]
 
 For each simulated athlete (seeds 101, 102, ...) it simulates still (10 s), AA (20 s) and the
@@ -24,8 +24,8 @@ from kneetrack.calibration import calibrate
 from kneetrack.evaluation import compare, windowed
 from kneetrack.fusion import FusionParams
 from kneetrack.pipeline import process
-from kneetrack.simulate import (random_athlete, simulate_session, simulate_trial, with_gyro_bias_drift, with_table_end,
-                                with_table_start)
+from kneetrack.simulate import (random_athlete, simulate_session, simulate_trial, with_gyro_bias_drift,
+                                with_soft_tissue_rotation, with_table_end, with_table_start)
 
 MOTIONS = ("walking", "jogging", "running", "squats", "jumps")
 METHODS = ("paper", "fusion", "fusion-motion")
@@ -67,6 +67,9 @@ def main() -> None:
                     help="each motion trial recorded from S seconds of the sensors lying on a table and 2 s of "
                          "strapping them on, to 2 s of taking them off and S s on the table again (scored while "
                          "they are on the leg; default 0: none)")
+    ap.add_argument("--tissue-rotation", type=float, default=0.0, metavar="SCALE",
+                    help="rotational soft-tissue artefacts of the simulator (kneetrack simulate --tissue-rotation): "
+                         "1 typical, 0 none (default)")
     ap.add_argument("--fusion-param", action="append", default=[], metavar="NAME=VALUE",
                     help="a kneetrack.fusion.FusionParams field for both fusion runs, e.g. "
                          "motion_bias_with_known_bias=false (repeatable)")
@@ -78,7 +81,8 @@ def main() -> None:
     t0 = time.time()
     for i in range(args.athletes):
         seed = args.first_seed + i
-        ath = random_athlete(seed, side="right" if i % 2 == 0 else "left")
+        ath = with_soft_tissue_rotation(random_athlete(seed, side="right" if i % 2 == 0 else "left"), seed,
+                                        args.tissue_rotation)
         durations = {m: args.duration for m in MOTIONS} | {"still": 10.0, "aa": 20.0}
         ses = simulate_session(ath, seed=seed, durations=durations, sampling_rate_hz=args.rate)
         cal = calibrate(ses["still"].recording, ses["aa"].recording, side=ath.side)
@@ -106,6 +110,7 @@ def main() -> None:
              f"{args.bias_drift[1]:g} deg/s per minute" if args.bias_drift else "")
           + (f", {args.table:g} s of the sensors on a table and {TABLE_STRAP_S:g} s of strapping them on before "
              "each trial, and the same backwards after it" if args.table else "")
+          + (f", rotational soft-tissue artefacts at scale {args.tissue_rotation:g}" if args.tissue_rotation else "")
           + (f", fusion parameters {', '.join(args.fusion_param)}" if args.fusion_param else "") + "; "
           f"RMSE offset-aligned and r over 10 s windows, absolute RMSE over the trial. ({time.time() - t0:.0f} s)\n")
     head = "| motion | " + " | ".join(f"{k} RMSE° | {k} r | {k} abs° " for k in METHODS) + "|"

@@ -113,6 +113,21 @@ def test_simulate_writes_truth(tmp_path):
     assert len(pd.read_csv(tmp_path / "w.csv")) == len(pd.read_csv(tmp_path / "t.csv")) == 500
 
 
+def test_simulate_with_soft_tissue_rotation(tmp_path):
+    """--tissue-rotation changes the sensors' signals, says so in athlete.json, and a bad scale
+    is one readable line."""
+    run("simulate", "--session", tmp_path / "s", "--seed", "3", "--rate", "100", "--duration", "4",
+        "--tissue-rotation", "1")
+    info = json.loads((tmp_path / "s" / "athlete.json").read_text())
+    assert set(info["athlete"]["soft_tissue_rotation"]) == {"thigh", "shank"}
+    run("simulate", "--motion", "walking", "--duration", "4", "--seed", "3", "--rate", "100", "-o", tmp_path / "p.csv")
+    plain, turned = pd.read_csv(tmp_path / "p.csv"), pd.read_csv(tmp_path / "s" / "walking.csv")
+    assert not np.allclose(plain["thigh_gyr_x"], turned["thigh_gyr_x"])
+    msg = one_line_error(run("simulate", "--motion", "walking", "-o", tmp_path / "x.csv", "--tissue-rotation", "-1",
+                             ok=False))
+    assert "--tissue-rotation" in msg
+
+
 def one_line_error(p):
     assert p.returncode != 0
     assert "Traceback" not in p.stderr

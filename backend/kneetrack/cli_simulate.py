@@ -1,7 +1,8 @@
 """``kneetrack simulate``: simulated thigh/shank IMU recordings with the true knee angle.
 
     kneetrack simulate --motion walking --duration 30 [--seed N] [--rate 1000] [--side right]
-                       [--athlete-seed K] [--mounting default] -o walk.csv [--truth walk_truth.csv]
+                       [--athlete-seed K] [--mounting default] [--tissue-rotation 1] -o walk.csv
+                       [--truth walk_truth.csv]
     kneetrack simulate --session DIR [--seed N] [--rate R]     # all seven motions + athlete.json
     kneetrack simulate --continuous -o session.csv [--truth truth.csv] [--segments segments.json]
 """
@@ -15,7 +16,8 @@ from typing import Any
 
 from kneetrack.errors import InputError
 from kneetrack.io.native_csv import write_angle_csv, write_native_csv
-from kneetrack.simulate import MOTIONS, SimulatedTrial, random_athlete, simulate_continuous, simulate_trial
+from kneetrack.simulate import (MOTIONS, SimulatedTrial, random_athlete, simulate_continuous, simulate_trial,
+                                with_soft_tissue_rotation)
 from kneetrack.simulate.athlete import MOUNTINGS
 from kneetrack.simulate.session import DEFAULT_DURATIONS_S
 
@@ -40,6 +42,11 @@ def register(sub: Any) -> None:
     p.add_argument("--side", choices=["left", "right"], default="right", help="measured leg (default right)")
     p.add_argument("--mounting", choices=MOUNTINGS, default="default",
                    help="sensor orientation on the segment: default (axis-aligned + up to 20 deg), aligned, arbitrary")
+    p.add_argument("--tissue-rotation", type=float, default=0.0, metavar="SCALE",
+                   help="rotational soft-tissue artefacts: the sensors turn relative to the bones with the knee "
+                        "and wobble after foot strikes; 1 is the simulator's assumed typical amount (up to "
+                        "2.4 deg on the thigh at 60 deg of flexion, ~1 deg wobble at a walking heel strike), "
+                        "0 none (default). The truth stays the bones' angle")
     p.add_argument("-o", "--output", help="output native CSV (--motion, --continuous)")
     p.add_argument("--truth", help="also write the true angle as CSV t,knee_flexion_deg")
     p.add_argument("--segments", help="--continuous: where to write the parts' time ranges "
@@ -51,7 +58,10 @@ def _athlete(args: argparse.Namespace):
     seed = args.seed if args.athlete_seed is None else args.athlete_seed
     if seed < 0 or args.seed < 0:
         raise InputError("--seed and --athlete-seed must be non-negative integers.")
-    return random_athlete(seed, side=args.side, mounting=args.mounting)
+    if not args.tissue_rotation >= 0:
+        raise InputError(f"--tissue-rotation must be a scale >= 0 (1: typical, 0: none), got {args.tissue_rotation}.")
+    return with_soft_tissue_rotation(random_athlete(seed, side=args.side, mounting=args.mounting), seed,
+                                     args.tissue_rotation)
 
 
 def _write_trial(trial: SimulatedTrial, path: Path, truth: Path | None) -> None:

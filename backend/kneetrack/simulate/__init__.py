@@ -15,7 +15,8 @@ jumps), ``imu`` (sensor signals), ``session`` (trials, sessions, continuous reco
 Pure numpy/scipy, no I/O.
 """
 
-from kneetrack.simulate.athlete import Athlete, ImuErrors, SensorMount, SoftTissue, random_athlete, with_gyro_bias_drift
+from kneetrack.simulate.athlete import (Athlete, ImuErrors, SensorMount, SoftTissue, random_athlete, with_gyro_bias_drift,
+                                       with_soft_tissue_rotation)
 from kneetrack.simulate.donning import with_table_end, with_table_start
 from kneetrack.simulate.session import (
     CONTINUOUS_MOTIONS,
@@ -28,7 +29,8 @@ from kneetrack.simulate.session import (
 )
 
 __all__ = [
-    "Athlete", "ImuErrors", "SensorMount", "SoftTissue", "random_athlete", "with_gyro_bias_drift", "with_table_start",
+    "Athlete", "ImuErrors", "SensorMount", "SoftTissue", "random_athlete", "with_gyro_bias_drift", "with_soft_tissue_rotation",
+    "with_table_start",
     "with_table_end",    "SimulatedTrial",
     "simulate_trial", "simulate_session", "simulate_continuous", "MOTIONS", "DEFAULT_DURATIONS_S",
     "CONTINUOUS_MOTIONS",

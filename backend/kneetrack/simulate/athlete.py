@@ -71,19 +71,36 @@ class ImuErrors:
 
 @dataclass(frozen=True, eq=False)
 class SoftTissue:
-    """Damped oscillation of the sensor position after each foot strike.
+    """How the skin and muscle under a sensor move it relative to the bone.
 
-    amplitude_m is the displacement amplitude for a walking heel strike; other
-    motions scale it (see ``kinematics.IMPACT_SCALE``).
+    Always: a damped oscillation of the sensor position after each foot strike;
+    amplitude_m is the displacement amplitude for a walking heel strike, other motions
+    scale it (see ``kinematics.IMPACT_SCALE``).
+
+    Rotational artefacts (none unless set, see ``with_soft_tissue_rotation``): the sensor
+    turns relative to the bone by ``rotation_per_knee`` (a rotation vector in the segment
+    frame, rad per rad of knee flexion: skin sliding and muscles bulging as the knee bends)
+    and by ``wobble_rad`` about ``wobble_axis`` (segment frame), oscillating with the
+    position after each foot strike.
     """
 
     amplitude_m: float
     frequency_hz: float
     decay_s: float
     direction: np.ndarray  # (3,) unit vector in the segment frame
+    rotation_per_knee: np.ndarray | None = None  # (3,) rad per rad of knee flexion
+    wobble_rad: float = 0.0
+    wobble_axis: np.ndarray | None = None  # (3,) unit vector in the segment frame
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "direction", _frozen(self.direction))
+        for name in ("rotation_per_knee", "wobble_axis"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, _frozen(getattr(self, name)))
+
+    @property
+    def rotates(self) -> bool:
+        return self.wobble_rad != 0.0 or (self.rotation_per_knee is not None and bool(np.any(self.rotation_per_knee)))
 
 
 @dataclass(frozen=True)
@@ -171,6 +188,15 @@ class Athlete:
             } | ({} if e.gyr_bias_drift_rad_s2 is None else
                  {"gyr_bias_drift_deg_s_per_min": np.round(np.rad2deg(e.gyr_bias_drift_rad_s2) * 60.0, 4).tolist()})
 
+        def tissue(t: SoftTissue) -> dict[str, Any]:
+            if not t.rotates:
+                return {}
+            per_knee = np.zeros(3) if t.rotation_per_knee is None else t.rotation_per_knee
+            return {"rotation_deg_per_deg_knee": np.round(per_knee, 4).tolist(),
+                    "wobble_deg_walking": round(float(np.rad2deg(t.wobble_rad)), 3)} | (
+                {"wobble_axis": np.round(t.wobble_axis, 4).tolist()} if t.wobble_rad else {})
+
+        rotations = {k: tissue(t) for k, t in (("thigh", self.thigh_tissue), ("shank", self.shank_tissue))}
         return {
             "seed": self.seed,
             "side": self.side,
@@ -184,7 +210,7 @@ class Athlete:
             "shank_sensor": mount(self.shank_mount),
             "thigh_imu": imu(self.thigh_imu),
             "shank_imu": imu(self.shank_imu),
-        }
+        } | ({"soft_tissue_rotation": rotations} if any(rotations.values()) else {})
 
 
 # ----------------------------------------------------------------- drawing
@@ -334,3 +360,34 @@ def with_gyro_bias_drift(athlete: Athlete, seed: int, offset_deg_s: float = 0.3,
                        gyr_bias_drift_rad_s2=np.deg2rad(rng.uniform(-drift_deg_s_per_min, drift_deg_s_per_min, 3)) / 60.0)
 
     return replace(athlete, thigh_imu=drifted(athlete.thigh_imu), shank_imu=drifted(athlete.shank_imu))
+
+
+# Rotational soft-tissue artefacts at scale 1: how far the skin under a sensor turns
+# relative to the bone. Assumed values (the simulator's, not measured ones): per axis, up to
+# 0.04 deg per deg of knee flexion on the thigh (2.4 deg at 60 deg of flexion; the thigh's
+# muscle mass moves most) and 0.02 on the shank, and a wobble after a walking heel strike
+# of about 1 deg (thigh) and 0.5 deg (shank), scaled like the position wobble (3x in running).
+TISSUE_ROTATION_PER_KNEE_MAX = {"thigh": 0.04, "shank": 0.02}
+TISSUE_WOBBLE_DEG = {"thigh": 1.0, "shank": 0.5}
+
+
+def with_soft_tissue_rotation(athlete: Athlete, seed: int, scale: float = 1.0) -> Athlete:
+    """The athlete with rotational soft-tissue artefacts: each sensor turns relative to its
+    bone with the knee flexion (uniform per axis up to ``scale`` x TISSUE_ROTATION_PER_KNEE_MAX)
+    and wobbles after each foot strike (``scale`` x TISSUE_WOBBLE_DEG, +-30 %, about a random
+    axis), seeded by ``seed``. The true knee angle stays the bones' angle, so the sensors
+    measure something slightly different from it, as on a real leg. ``scale`` 0 changes nothing."""
+    if not np.isfinite(scale) or scale < 0:
+        raise InputError(f"the soft-tissue rotation scale must be a number >= 0, got {scale!r}.")
+    if scale == 0:
+        return athlete
+    rng = np.random.default_rng([int(seed), 7927])
+
+    def turned(t: SoftTissue, segment: str) -> SoftTissue:
+        axis = rng.normal(size=3)
+        return replace(t, rotation_per_knee=scale * rng.uniform(-1.0, 1.0, 3) * TISSUE_ROTATION_PER_KNEE_MAX[segment],
+                       wobble_rad=float(np.deg2rad(scale * TISSUE_WOBBLE_DEG[segment] * rng.uniform(0.7, 1.3))),
+                       wobble_axis=axis / np.linalg.norm(axis))
+
+    return replace(athlete, thigh_tissue=turned(athlete.thigh_tissue, "thigh"),
+                   shank_tissue=turned(athlete.shank_tissue, "shank"))

@@ -1,7 +1,8 @@
 """IMU signals from segment poses.
 
-For a sensor with ``R_world_sensor = R_world_segment @ R_segment_sensor`` at
-``p = segment_origin + R_world_segment @ (position_m + soft_tissue(t))``:
+For a sensor with ``R_world_sensor = R_world_segment @ R_skin(t) @ R_segment_sensor`` at
+``p = segment_origin + R_world_segment @ (position_m + soft_tissue(t))`` (``R_skin`` the
+rotational soft-tissue artefact, identity unless the athlete has one):
 
 * gyroscope = body angular rate in the sensor frame, ``log(R(t-h)^T R(t+h)) / (2 h)``
   (central difference, h <= 0.25 ms), + bias + white noise, clipped at the range;
@@ -41,9 +42,10 @@ def oversampling(sampling_rate_hz: float) -> int:
     return max(1, int(np.ceil(INTERNAL_RATE_MIN_HZ / sampling_rate_hz - 1e-9)))
 
 
-def soft_tissue_m(t_s: np.ndarray, impacts: list[tuple[float, float]], tissue: SoftTissue) -> np.ndarray:
-    """(N,) displacement along ``tissue.direction``: damped oscillations after each impact
-    (t_impact_s, scale). The onset is smooth (zero displacement and velocity at impact)."""
+def _impact_oscillation(t_s: np.ndarray, impacts: list[tuple[float, float]], tissue: SoftTissue,
+                        amplitude: float) -> np.ndarray:
+    """(N,) damped oscillations of ``amplitude`` after each impact (t_impact_s, scale). The
+    onset is smooth (zero displacement and velocity at impact)."""
     out = np.zeros_like(t_s)
     w = 2.0 * np.pi * tissue.frequency_hz
     span = 30.0 * tissue.decay_s  # e^-30: no step at the cut
@@ -51,21 +53,45 @@ def soft_tissue_m(t_s: np.ndarray, impacts: list[tuple[float, float]], tissue: S
         i0, i1 = np.searchsorted(t_s, [t_hit, t_hit + span])
         tau = t_s[i0:i1] - t_hit
         env = (1.0 - np.exp(-tau / TISSUE_RISE_S)) ** 2 * np.exp(-tau / tissue.decay_s)
-        out[i0:i1] += scale * tissue.amplitude_m * env * np.sin(w * tau)
+        out[i0:i1] += scale * amplitude * env * np.sin(w * tau)
     return out
+
+
+def soft_tissue_m(t_s: np.ndarray, impacts: list[tuple[float, float]], tissue: SoftTissue) -> np.ndarray:
+    """(N,) displacement along ``tissue.direction``: damped oscillations after each impact."""
+    return _impact_oscillation(t_s, impacts, tissue, tissue.amplitude_m)
+
+
+def soft_tissue_rotation(t_s: np.ndarray, impacts: list[tuple[float, float]], tissue: SoftTissue,
+                         knee_rad: np.ndarray) -> np.ndarray | None:
+    """(N, 3, 3) rotation of the sensor relative to its bone (segment frame), or None when the
+    tissue has no rotational artefact: ``rotation_per_knee`` x knee flexion, plus the wobble
+    about ``wobble_axis`` in phase with the position's oscillation."""
+    if not tissue.rotates:
+        return None
+    rotvec = np.zeros((len(t_s), 3))
+    if tissue.rotation_per_knee is not None:
+        rotvec += np.asarray(knee_rad)[:, None] * tissue.rotation_per_knee[None, :]
+    if tissue.wobble_rad:
+        rotvec += _impact_oscillation(t_s, impacts, tissue, tissue.wobble_rad)[:, None] * tissue.wobble_axis[None, :]
+    return Rotation.from_rotvec(rotvec).as_matrix()
 
 
 def sensor_truth(t_s: np.ndarray, idx: np.ndarray, R_segment: np.ndarray, origin_m: np.ndarray,
                  athlete: Athlete, segment: str, impacts: list[tuple[float, float]],
-                 dt_s: float | None = None) -> SensorTruth:
+                 dt_s: float | None = None, knee_rad: np.ndarray | None = None) -> SensorTruth:
     """Noise-free readings at indices ``idx`` of the (sorted) evaluation times ``t_s``; the
-    samples idx-1 and idx+1 must lie ``dt_s`` before and after (default: a uniform grid)."""
+    samples idx-1 and idx+1 must lie ``dt_s`` before and after (default: a uniform grid).
+    ``knee_rad`` (knee flexion at ``t_s``) is needed only for a tissue that turns with the knee."""
     mount = athlete.mount(segment)
     tissue = athlete.tissue(segment)
     dt = float(t_s[1] - t_s[0]) if dt_s is None else float(dt_s)
     lever = mount.position_m[None, :] + soft_tissue_m(t_s, impacts, tissue)[:, None] * tissue.direction[None, :]
     p = origin_m + np.einsum("nij,nj->ni", R_segment, lever)
-    R_ws = np.matmul(R_segment, mount.R_segment_sensor)
+    if tissue.rotates and knee_rad is None and tissue.rotation_per_knee is not None:
+        raise ValueError("a soft tissue that turns with the knee needs knee_rad")
+    R_skin = soft_tissue_rotation(t_s, impacts, tissue, knee_rad if knee_rad is not None else np.zeros(len(t_s)))
+    R_ws = np.matmul(R_segment if R_skin is None else np.matmul(R_segment, R_skin), mount.R_segment_sensor)
     acc_world = (p[idx + 1] - 2.0 * p[idx] + p[idx - 1]) / dt**2
     acc_world[:, 2] += GRAVITY_M_S2
     R_out = R_ws[idx]
@@ -90,12 +116,12 @@ def add_errors(truth: SensorTruth, athlete: Athlete, segment: str, sampling_rate
 
 
 def sensor_truths(t_s: np.ndarray, idx: np.ndarray, dt_s: float, poses: Poses, athlete: Athlete,
-                  impacts: list[tuple[float, float, float]]) -> dict[str, SensorTruth]:
+                  impacts: list[tuple[float, float, float]], knee_rad: np.ndarray | None = None) -> dict[str, SensorTruth]:
     """{"thigh"|"shank": SensorTruth} at the samples ``idx`` of the evaluation times ``t_s``."""
     out = {}
     for segment, R, origin, col in (("thigh", poses.R_thigh, poses.hip_m, 1), ("shank", poses.R_shank, poses.knee_m, 2)):
         seg_impacts = [(imp[0], imp[col]) for imp in impacts]
-        out[segment] = sensor_truth(t_s, idx, R, origin, athlete, segment, seg_impacts, dt_s)
+        out[segment] = sensor_truth(t_s, idx, R, origin, athlete, segment, seg_impacts, dt_s, knee_rad)
     return out
 
 

@@ -180,7 +180,7 @@ def _sensor_truths_in_chunks(kin: Kinematics, athlete: Athlete, h_s: float, keep
         sub = Kinematics(kin.t_s[sl], kin.pelvis_pos_m[sl], kin.pelvis_rad[sl], kin.hip_rad[sl], kin.knee_rad[sl])
         poses = forward_kinematics(athlete, sub)
         idx = 1 + 3 * np.arange(j1 - j0)
-        for seg, truth in sensor_truths(sub.t_s, idx, h_s, poses, athlete, kin.impacts).items():
+        for seg, truth in sensor_truths(sub.t_s, idx, h_s, poses, athlete, kin.impacts, sub.knee_rad).items():
             parts[seg].append(truth)
         if keep_poses:
             for name in vars(poses):
