@@ -95,3 +95,71 @@ def test_a_sensor_that_slipped_since_the_still_trial_is_told(two_athletes, tilt_
     if told:
         assert "16° (thigh)" in hits[0] and "slip" in hits[0] and "process without them" in hits[0]
     assert not any("flexion axis this trial's own motion gives" in w for w in res.warnings)
+
+
+def _turned_round(rec, cal):
+    from scipy.spatial.transform import Rotation
+
+    from kneetrack.recording import Recording
+
+    flip = Rotation.from_rotvec(np.pi * cal.R_jcs_shank[2]).as_matrix()  # 180 deg about the shank
+    return Recording(rec.t_s, rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2 @ flip,
+                     rec.shank_gyr_rad_s @ flip, side=rec.side)
+
+
+def test_a_sensor_turned_round_is_told_in_jumps_from_the_range_of_motion():
+    """In these jumps the knee-centre accelerations leave the trial's own relative sign undecided,
+    and the range-of-motion rule of planar motions decides it, clear-cut (one sign gives more than
+    twice the other's range): that is trusted, so the turned-round sensor is told."""
+    from kneetrack.fusion.axis_refinement import trial_hinge_fit
+    from kneetrack.fusion.motion_calibration import PLANAR_SIGN_RULE
+    from kneetrack.simulate import simulate_session
+
+    ath = random_athlete(102, side="left")
+    ses = simulate_session(ath, seed=102, durations={"jumps": 30.0})
+    cal = calibrate(ses["still"].recording, ses["aa"].recording, side="left")
+    turned = _turned_round(ses["jumps"].recording, cal)
+    fit = trial_hinge_fit(turned, cal, split_half=False)
+    assert fit.quality["axis_sign_rule"] == PLANAR_SIGN_RULE and fit.quality["axis_sign_margin"] >= 0.5
+    w = calibration_mismatch_warning(turned, cal)
+    assert w is not None and "turned round" in w
+    assert calibration_mismatch_warning(ses["jumps"].recording, cal) is None
+
+
+def _leg_swing(t_s, duration_s, athlete, rng, knee_base_deg=30.0, knee_amp_deg=30.0):
+    """Standing on the other leg, the measured leg swings forwards and back in the air (open
+    chain: thigh and shank turn the same way, which the range-of-motion rule would misread); the
+    knee bends most in the backswing."""
+    from kneetrack.simulate.kinematics import smootherstep, standing
+
+    kin = standing(t_s, athlete)
+    env = smootherstep((t_s - 1.0) / 1.5) * smootherstep((duration_s - 1.0 - t_s) / 1.5)
+    phase = 2.0 * np.pi * 0.9 * t_s
+    kin.hip_rad[:, 0] = np.deg2rad(35.0) * np.sin(phase) * env
+    kin.knee_rad = kin.knee_rad + np.deg2rad(knee_base_deg - knee_amp_deg * np.sin(phase)) * env
+    return kin
+
+
+@pytest.mark.parametrize("seed", [101, 102, 105])
+def test_leg_swings_in_the_air_are_not_mistaken_for_a_turned_sensor(monkeypatch, seed):
+    """Open-chain planar motion: the accelerations decide the relative sign (the range-of-motion
+    rule would choose the wrong one), so neither a false 'turned round' warning with the own
+    calibration nor a mirrored shank calibrated from the motion."""
+    import kneetrack.simulate.session as session
+    from kneetrack.simulate import simulate_session
+
+    side = "right" if seed % 2 else "left"
+    ath = random_athlete(seed, side=side)
+    ses = simulate_session(ath, seed=seed, durations={"squats": 5.0})
+    cal = calibrate(ses["still"].recording, ses["aa"].recording, side=side)
+    plain = session._generator
+    monkeypatch.setattr(session, "_generator", lambda m: _leg_swing if m == "swing" else plain(m))
+    monkeypatch.setattr(session, "_check_motion", lambda m: None)
+    swing = simulate_trial("swing", 20.0, 1000.0, ath, seed)
+    assert np.ptp(swing.knee_flexion_deg) > 50.0
+    res = process(swing.recording, calibration=cal)
+    assert res.warnings == []
+    own = process(swing.recording)
+    assert own.calibration.quality["axis_sign_rule"] == "knee-centre acceleration"
+    err = own.knee_flexion_deg - swing.knee_flexion_deg
+    assert np.sqrt(np.mean((err - np.median(err)) ** 2)) < 2.0

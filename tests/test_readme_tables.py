@@ -81,3 +81,8 @@ def test_calibration_check_table_is_what_the_benchmark_prints() -> None:
 @pytest.mark.slow
 def test_axis_refinement_table_is_what_the_benchmark_prints() -> None:
     _assert_in_readme(_run("axis_refinement.py"))
+
+
+@pytest.mark.slow
+def test_soft_tissue_table_is_what_the_benchmark_prints() -> None:
+    _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5", "--tissue-rotation", "1"))

@@ -95,3 +95,17 @@ def test_the_wobble_follows_each_foot_strike():
     assert np.rad2deg(diff[near].max()) > 50.0  # 2 deg at ~25 Hz rings at a few hundred deg/s
     assert np.rad2deg(diff[~near & (t < contacts[0] - 0.2)].max()) < 1e-6  # standing before the first step
     assert isinstance(tissue, SoftTissue) and tissue.rotates
+
+
+@pytest.mark.parametrize("seed", [309, 311])
+def test_calibration_from_jumps_survives_ringing_soft_tissue(seed):
+    """Jump landings make the skin under the sensors ring (the wobble). The relative sign of the
+    two flexion axes comes from the knee-centre acceleration test, whose angular accelerations
+    amplify that ringing: on full-rate signals these two athletes got the wrong sign
+    (13.6 and 16.2 deg RMSE, unwarned). Low-passed to the bones' motion, they get the right one."""
+    athlete = with_soft_tissue_rotation(random_athlete(seed, side="right"), seed, 1.0)
+    trial = simulate_trial("jumps", 30.0, 1000.0, athlete, seed)
+    res = process(trial.recording)
+    err = res.knee_flexion_deg - trial.knee_flexion_deg
+    assert np.sqrt(np.mean((err - np.median(err)) ** 2)) < 2.5
+    assert not any("uncertain" in w for w in res.warnings)

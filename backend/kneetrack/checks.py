@@ -93,6 +93,11 @@ def out_of_range_warning(angle_deg: np.ndarray, method: str = "fusion") -> str |
 CALIBRATION_AXIS_MISMATCH_DEG = 25.0  # still/AA flexion axis this far from the trial's own fit
 MIN_FIT_CONFIDENCE = 0.5  # ... when the trial's fit is at least this confident
 SIGN_RULE_TRUSTED = "knee-centre acceleration"
+# The range-of-motion rule of planar motions (it assumes the feet on the ground) is trusted only
+# when one sign gives at least twice the other's range: on the simulator it chose right in 96 of
+# 96 squats and jumps (seeds 301-312, soft-tissue scales 0-3; margins 0.56-0.90), and leg swings
+# in the air (open chain, where it would choose wrong) were decided by the accelerations.
+ROM_SIGN_MARGIN_TRUSTED = 0.5
 _FIT_HERE = object()  # calibration_mismatch_warning fits the trial itself
 
 
@@ -108,6 +113,7 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
     if cal.source == "motion":
         return None
     from kneetrack.fusion.axis_refinement import axis_offsets_deg, trial_hinge_fit
+    from kneetrack.fusion.motion_calibration import PLANAR_SIGN_RULE
 
     own = trial_hinge_fit(trial, cal, split_half=False) if fit is _FIT_HERE else fit
     if own is None or (own.quality.get("confidence") or 0.0) < MIN_FIT_CONFIDENCE:
@@ -115,9 +121,11 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
     dots = [float(a[0] @ b[0]) for a, b in ((cal.R_jcs_thigh, own.R_jcs_thigh), (cal.R_jcs_shank, own.R_jcs_shank))]
     off = list(axis_offsets_deg(cal, own))
     if max(off) < CALIBRATION_AXIS_MISMATCH_DEG:
-        # the relative sign of the trial's own fit is only trusted from the knee-centre accelerations
-        # (the range-of-motion rule of planar motions assumes the feet on the ground)
-        if np.sign(dots[0]) == np.sign(dots[1]) or own.quality.get("axis_sign_rule") != SIGN_RULE_TRUSTED:
+        # the relative sign of the trial's own fit: from the knee-centre accelerations, or from a
+        # clear-cut range-of-motion rule of planar motions
+        rule, margin = own.quality.get("axis_sign_rule"), own.quality.get("axis_sign_margin") or 0.0
+        trusted = rule == SIGN_RULE_TRUSTED or (rule == PLANAR_SIGN_RULE and margin >= ROM_SIGN_MARGIN_TRUSTED)
+        if np.sign(dots[0]) == np.sign(dots[1]) or not trusted:
             return None
         return ("the still + AA calibration does not fit this trial: one sensor's flexion axis points the other way "
                 "than in the calibration (the two sensors' axes agree with this trial's own motion within "

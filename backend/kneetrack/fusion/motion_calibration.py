@@ -5,7 +5,8 @@
 2. The relative sign of the two axes: for a hinge, the world vertical, the axis and their
    cross product form one frame shared by both segments; the knee-centre acceleration seen
    from either sensor must be the same vector in it (linear least squares in the two lever
-   arms). The wrong sign mirrors one segment and leaves a large residual.
+   arms). The wrong sign mirrors one segment and leaves a large residual. The test runs on the
+   signals low-passed at 10 Hz: the segments' motion, without the soft-tissue ringing.
 3. The zero: the vertical during a standing period (>= 1 s quiet, straight legs) when the
    recording has one; otherwise the trial's mean vertical, with the angle then shifted so
    its 1st percentile is 0 deg (and a warning says so).
@@ -19,6 +20,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+from scipy.signal import butter, sosfiltfilt
 
 from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
@@ -29,6 +31,11 @@ from kneetrack.rotations import angle_between_deg, unit
 _MAX_FIT_SAMPLES = 4000
 KNEE_MOTION_RAD_S = 0.5  # thigh + shank rate above which a sample counts as knee motion
 _SIGN_MARGIN_DECISIVE = 0.3  # relative residual difference above which the acceleration test decides
+# The sign test's rigid-body model (sensor = segment) holds for the segments' own motion, not for
+# the skin and muscle ringing under a sensor after foot strikes (15-30 Hz), which its angular
+# accelerations amplify; gait, squats and jumps move the bones below ~10 Hz.
+SIGN_TEST_LOWPASS_HZ = 10.0
+PLANAR_SIGN_RULE = "range of motion (planar motion)"
 _PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above which a motion is planar
 _HINGE_REL_NONE = 0.75  # hinge-fit residual / the larger gyro's rate RMS at which the fit says nothing
 _SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain
@@ -261,6 +268,19 @@ def segment_rotation(j: np.ndarray, vertical: np.ndarray) -> np.ndarray:
     return np.stack([j, np.cross(z, j), z])
 
 
+def low_passed(rec: Recording, cutoff_hz: float) -> Recording:
+    """``rec`` with every channel low-passed (2nd-order Butterworth, forwards and backwards, so
+    no delay), the cutoff at most 0.4 x the sampling rate."""
+    fs = rec.sampling_rate_hz
+    sos = butter(2, min(cutoff_hz, 0.4 * fs), fs=fs, output="sos")
+
+    def lp(x: np.ndarray) -> np.ndarray:
+        return sosfiltfilt(sos, x, axis=0) if len(x) > 3 * (2 * len(sos) + 1) else x
+
+    return Recording(rec.t_s, lp(rec.thigh_acc_m_s2), lp(rec.thigh_gyr_rad_s), lp(rec.shank_acc_m_s2),
+                     lp(rec.shank_gyr_rad_s), side=rec.side, meta=rec.meta, check_units=False)
+
+
 def block_average(rec: Recording, target_hz: float = 100.0) -> Recording:
     """The recording averaged over blocks of samples down to about ``target_hz`` (the axis and
     sign estimates need no more; it makes calibrating a 10-minute 1000 Hz trial ~10x cheaper)."""
@@ -289,9 +309,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     centres), if already computed; ``split_half``: also fit each half of the motion, for
     ``quality["axis_split_half_deg"]`` (how precise the axes are; two more fits).
     """
-    full = rec
     rec = coarse if coarse is not None else block_average(rec)
-    k = max(1, int(round(full.sampling_rate_hz / rec.sampling_rate_hz)))
     periods = quiet_periods(rec)
     _, bias1, bias2 = standing_bias(rec, periods)  # a sensor's bias, wherever it lay still
     w1, w2 = rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s
@@ -327,9 +345,11 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
         idx = idx[np.linspace(0, len(idx) - 1, _MAX_FIT_SAMPLES).astype(int)]
     j1, j2, rms = fit_hinge_axes(w1[idx], w2[idx], unit(g1[idx]), unit(g2[idx]))
     split = _split_half_deg(w1, w2, g1, g2, idx) if split_half else None
-    # the sign test needs the accelerations at full rate (block means smooth the impacts away)
+    # the sign test and the planarity see the segments' own motion: below SIGN_TEST_LOWPASS_HZ
+    bones = low_passed(rec, SIGN_TEST_LOWPASS_HZ)
     sel = idx[:: max(1, len(idx) // 5000)]
-    res_pos, res_neg = axis_sign_residuals(full, j1, j2, g1[sel], g2[sel], sel * k + k // 2)
+    sel = sel[(sel > 0) & (sel < len(rec) - 1)]
+    res_pos, res_neg = axis_sign_residuals(bones, j1, j2, g1[sel], g2[sel], sel)
     if standing is not None:
         m = (rec.t_s >= standing[0]) & (rec.t_s <= standing[1])
         v1, v2 = rec.thigh_acc_m_s2[m].mean(0), rec.shank_acc_m_s2[m].mean(0)
@@ -347,13 +367,13 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     etas = {s: np.degrees(flexion_from_sensor_verticals(g1[on_leg], g2[on_leg], R1, R2)[0])
             for s, R2 in candidates.items()}
     rom = {s: float(np.percentile(e, 99) - np.percentile(e, 1)) for s, e in etas.items()}
-    planar = min(planarity(w1[idx], j1), planarity(w2[idx], j2))
+    planar = min(planarity(bones.thigh_gyr_rad_s[idx], j1), planarity(bones.shank_gyr_rad_s[idx], j2))
     acc_margin = abs(res_pos - res_neg) / max(res_pos, res_neg, 1e-9)
     if planar >= _PLANAR_MOTION and acc_margin < _SIGN_MARGIN_DECISIVE:
         # Squats, jumps: all rotation about the flexion axis, and the acceleration test undecided.
         # With the feet on the ground thigh and shank incline in opposite directions as the knee
         # bends: the right relative sign adds their inclinations, the wrong one nearly cancels them.
-        sign_rule = "range of motion (planar motion)"
+        sign_rule = PLANAR_SIGN_RULE
         s2 = max(rom, key=rom.get)
         sign_margin = abs(rom[1.0] - rom[-1.0]) / max(rom[1.0], rom[-1.0], 1e-9)
     else:
@@ -393,6 +413,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
         "hinge_fit_relative": rel,
         "axis_sign_residual_m_s2": [res_pos, res_neg] if res_pos <= res_neg else [res_neg, res_pos],
         "axis_sign_rule": sign_rule,
+        "axis_sign_margin": sign_margin,
         "planarity": planar,
         "axis_split_half_deg": split,
         "standing_s": list(standing) if standing else None,
