@@ -107,6 +107,27 @@ def test_process_calibration_free_and_evaluate(session, tmp_path):
     assert "RMSE (offset-aligned)" in table and "Pearson r" in table
 
 
+HEAVY_IMPORTS = ("scipy", "pandas", "numba")  # each costs 0.3-0.6 s of start-up
+
+
+@pytest.mark.parametrize("calibration", ["motion", "still+aa"])
+def test_process_imports_nothing_heavy(session, tmp_path, calibration):
+    """``kneetrack process`` (fusion, a native CSV) must not import scipy, pandas or numba: the
+    speed target counts the whole process, and one stray ``import scipy.signal`` made it 1.6x the
+    baseline (benchmarks/process_speed.py)."""
+    d, _ = session
+    extra = [] if calibration == "motion" else ["--still", str(d / "still.csv"), "--aa", str(d / "aa.csv"),
+                                                "--side", "left"]
+    code = ("import sys; from kneetrack.cli import main; "
+            f"sys.argv = ['kneetrack', 'process', {str(d / 'walking.csv')!r}, '-o', {str(tmp_path / 'o.csv')!r}, "
+            f"*{extra!r}]\n"
+            "try:\n    main()\nexcept SystemExit as e:\n    assert not e.code, e.code\n"
+            f"print(sorted({{m.split('.')[0] for m in sys.modules}} & set({HEAVY_IMPORTS!r})))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip().splitlines()[-1] == "[]", p.stdout
+
+
 def test_simulate_writes_truth(tmp_path):
     run("simulate", "--motion", "walking", "--duration", "5", "--seed", "3", "--rate", "100",
         "-o", tmp_path / "w.csv", "--truth", tmp_path / "t.csv")

@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
 
 from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
@@ -269,13 +268,21 @@ def segment_rotation(j: np.ndarray, vertical: np.ndarray) -> np.ndarray:
 
 
 def low_passed(rec: Recording, cutoff_hz: float) -> Recording:
-    """``rec`` with every channel low-passed (2nd-order Butterworth, forwards and backwards, so
-    no delay), the cutoff at most 0.4 x the sampling rate."""
+    """``rec`` with every channel low-passed by a Gaussian kernel that halves the amplitude at
+    ``cutoff_hz`` (sigma = sqrt(ln 2 / 2) / (pi cutoff), 1/16 left at twice the cutoff, like a
+    2nd-order Butterworth run forwards and backwards); symmetric, so no delay. numpy only:
+    scipy.signal would add ~0.5 s of import to every ``kneetrack process``."""
     fs = rec.sampling_rate_hz
-    sos = butter(2, min(cutoff_hz, 0.4 * fs), fs=fs, output="sos")
+    sigma = np.sqrt(np.log(2.0) / 2.0) / (np.pi * cutoff_hz) * fs  # samples
+    half = int(np.ceil(4.0 * sigma))
+    if half < 1 or len(rec) <= 2 * half:
+        return rec
+    kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma) ** 2)
+    kernel /= kernel.sum()
 
     def lp(x: np.ndarray) -> np.ndarray:
-        return sosfiltfilt(sos, x, axis=0) if len(x) > 3 * (2 * len(sos) + 1) else x
+        padded = np.pad(x, ((half, half), (0, 0)), mode="reflect")
+        return np.stack([np.convolve(padded[:, i], kernel, mode="valid") for i in range(x.shape[1])], axis=1)
 
     return Recording(rec.t_s, lp(rec.thigh_acc_m_s2), lp(rec.thigh_gyr_rad_s), lp(rec.shank_acc_m_s2),
                      lp(rec.shank_gyr_rad_s), side=rec.side, meta=rec.meta, check_units=False)
