@@ -6,6 +6,7 @@ absolute RMSE over the trial). It also counts the runs that printed a warning: t
 correct inputs, so every warning is a false alarm.
 
     python benchmarks/accuracy_cli.py [--athletes 10] [--first-seed 601] [--mounting arbitrary] [--rate 1000]
+                                      [--tissue-rotation SCALE]
 """
 
 from __future__ import annotations
@@ -28,10 +29,10 @@ KT = [sys.executable, "-m", "kneetrack.cli"]
 METHODS = ("fusion", "fusion-motion")
 
 
-def athlete(seed: int, side: str, mounting: str, rate: float, root: Path) -> dict:
+def athlete(seed: int, side: str, mounting: str, rate: float, root: Path, tissue: float = 0.0) -> dict:
     d = root / f"athlete-{seed}"
     subprocess.run(KT + ["simulate", "--session", str(d), "--seed", str(seed), "--side", side, "--mounting", mounting,
-                         "--rate", f"{rate:g}"], check=True, capture_output=True)
+                         "--rate", f"{rate:g}", "--tissue-rotation", f"{tissue:g}"], check=True, capture_output=True)
     out = {}
     for m in MOTIONS:
         runs = {"fusion": ["--still", str(d / "still.csv"), "--aa", str(d / "aa.csv"), "--side", side],
@@ -53,13 +54,17 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=601)
     ap.add_argument("--mounting", choices=["default", "aligned", "arbitrary"], default="arbitrary")
     ap.add_argument("--rate", type=float, default=1000.0)
+    ap.add_argument("--tissue-rotation", type=float, default=0.0, metavar="SCALE",
+                    help="rotational soft-tissue artefacts (kneetrack simulate --tissue-rotation; default 0: none)")
     args = ap.parse_args()
     seeds = range(args.first_seed, args.first_seed + args.athletes)
     with tempfile.TemporaryDirectory(prefix="kt-cli-") as tmp, ThreadPoolExecutor(2) as pool:
         per_athlete = list(pool.map(lambda i_s: athlete(i_s[1], "right" if i_s[0] % 2 == 0 else "left", args.mounting,
-                                                        args.rate, Path(tmp)), enumerate(seeds)))
+                                                        args.rate, Path(tmp), args.tissue_rotation), enumerate(seeds)))
     print(f"Through the CLI: {args.athletes} simulated athletes (seeds {seeds[0]}..{seeds[-1]}, alternating right/left "
-          f"legs, {args.mounting} sensor orientations), {args.rate:.0f} Hz, 30 s trials; RMSE offset-aligned and r over "
+          f"legs, {args.mounting} sensor orientations), {args.rate:.0f} Hz, 30 s trials"
+          + (f", rotational soft-tissue artefacts at scale {args.tissue_rotation:g}" if args.tissue_rotation else "")
+          + "; RMSE offset-aligned and r over "
           "10 s windows, absolute RMSE over the trial; warnings: runs that printed one (false alarms: the inputs are "
           "correct).\n")
     print("| motion | " + " | ".join(f"{k} RMSE° | {k} r | {k} abs° | {k} warnings" for k in METHODS) + " |")
