@@ -8,6 +8,10 @@ Quick use::
     trial.knee_flexion_deg     # (N,) truth
     trial.events["initial_contact_s"]
 
+Harder athletes: ``with_gyro_bias_drift`` (biases that moved since the calibration trials) and
+``with_soft_tissue_rotation`` (sensors that turn on the skin with the knee and wobble after foot
+strikes; the truth stays the bones' angle).
+
 Modules: ``athlete`` (random athletes, mounting, IMU errors), ``kinematics`` (conventions,
 forward kinematics), ``gait`` (walking/jogging/running), ``exercises`` (still, AA, squats,
 jumps), ``imu`` (sensor signals), ``session`` (trials, sessions, continuous recordings),
