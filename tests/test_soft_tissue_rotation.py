@@ -24,7 +24,7 @@ def test_scale_zero_changes_nothing():
     assert np.array_equal(a.thigh_gyr_rad_s, b.thigh_gyr_rad_s) and np.array_equal(a.shank_acc_m_s2, b.shank_acc_m_s2)
 
 
-@pytest.mark.parametrize("bad", [-1.0, float("nan")])
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf"), 1e6])
 def test_a_negative_scale_is_refused(bad):
     with pytest.raises(InputError, match="scale"):
         with_soft_tissue_rotation(random_athlete(1), 1, bad)

@@ -18,7 +18,7 @@ from kneetrack.errors import InputError
 from kneetrack.io.native_csv import write_angle_csv, write_native_csv
 from kneetrack.simulate import (MOTIONS, SimulatedTrial, random_athlete, simulate_continuous, simulate_trial,
                                 with_soft_tissue_rotation)
-from kneetrack.simulate.athlete import MOUNTINGS
+from kneetrack.simulate.athlete import MAX_TISSUE_ROTATION_SCALE, MOUNTINGS
 from kneetrack.simulate.session import DEFAULT_DURATIONS_S
 
 
@@ -58,8 +58,9 @@ def _athlete(args: argparse.Namespace):
     seed = args.seed if args.athlete_seed is None else args.athlete_seed
     if seed < 0 or args.seed < 0:
         raise InputError("--seed and --athlete-seed must be non-negative integers.")
-    if not args.tissue_rotation >= 0:
-        raise InputError(f"--tissue-rotation must be a scale >= 0 (1: typical, 0: none), got {args.tissue_rotation}.")
+    if not 0 <= args.tissue_rotation <= MAX_TISSUE_ROTATION_SCALE:
+        raise InputError(f"--tissue-rotation must be a scale between 0 (none) and {MAX_TISSUE_ROTATION_SCALE:g} "
+                         f"(1: typical), got {args.tissue_rotation}.")
     return with_soft_tissue_rotation(random_athlete(seed, side=args.side, mounting=args.mounting), seed,
                                      args.tissue_rotation)
 

@@ -369,6 +369,7 @@ def with_gyro_bias_drift(athlete: Athlete, seed: int, offset_deg_s: float = 0.3,
 # of about 1 deg (thigh) and 0.5 deg (shank), scaled like the position wobble (3x in running).
 TISSUE_ROTATION_PER_KNEE_MAX = {"thigh": 0.04, "shank": 0.02}
 TISSUE_WOBBLE_DEG = {"thigh": 1.0, "shank": 0.5}
+MAX_TISSUE_ROTATION_SCALE = 10.0  # beyond it the "skin" turns the sensor by tens of degrees per stride
 
 
 def with_soft_tissue_rotation(athlete: Athlete, seed: int, scale: float = 1.0) -> Athlete:
@@ -377,8 +378,9 @@ def with_soft_tissue_rotation(athlete: Athlete, seed: int, scale: float = 1.0) -
     and wobbles after each foot strike (``scale`` x TISSUE_WOBBLE_DEG, +-30 %, about a random
     axis), seeded by ``seed``. The true knee angle stays the bones' angle, so the sensors
     measure something slightly different from it, as on a real leg. ``scale`` 0 changes nothing."""
-    if not np.isfinite(scale) or scale < 0:
-        raise InputError(f"the soft-tissue rotation scale must be a number >= 0, got {scale!r}.")
+    if not np.isfinite(scale) or not 0 <= scale <= MAX_TISSUE_ROTATION_SCALE:
+        raise InputError(f"the soft-tissue rotation scale must be between 0 (none) and {MAX_TISSUE_ROTATION_SCALE:g} "
+                         f"(1: the simulator's typical amount), got {scale!r}.")
     if scale == 0:
         return athlete
     rng = np.random.default_rng([int(seed), 7927])
