@@ -21,6 +21,10 @@ Three checks, none of which uses our estimator:
    with each. A slope above 1 means the gyros see the knee turn more than the reference does.
 5. Whether it is the definition of flexion: the reference's own (the dominant axis of the
    relative rotation) applied to the two IMUs' relative orientation.
+6. Whether it is our orientation filter: the same hinge angle (our axes, docs/method.md
+   step 2) from the verticals of the Xsens on-board filter (magnetometer-aided, the
+   manufacturer's) instead of ours, its slope on the reference, and the RMSE left after
+   fitting slope and offset to the reference (what no scale error explains).
 """
 
 from __future__ import annotations
@@ -89,7 +93,7 @@ def main() -> None:
           "rigid-hinge gyro estimate with unit axes fitted to the reference (offset at the minima, deg)\n")
     print("| leg | shank sensor | thigh coef. norm | shank coef. norm | floor RMSE° | floor with a free scale° (scale) |")
     print("|---|---|---|---|---|---|")
-    hinge_rows, definition_rows = [], []
+    hinge_rows, definition_rows, filter_rows = [], [], []
     for side, th, sh, where in PAIRS:
         rec, _ = read_recording(thigh=str(d / f"S02-Trial-Walk-1-000_{th}.txt"),
                                 shank=str(d / f"S02-Trial-Walk-1-000_{sh}.txt"), side=side)
@@ -120,6 +124,7 @@ def main() -> None:
         hinge_rows.append(_axis_check(rec, cal, r, ref, side, where, _sph(*best.x[:2]), _sph(*best.x[2:]), e1, rm1,
                                       I1, I2, base))
         definition_rows.append(_reference_definition(rec, cal, r, ref, side, where))
+        filter_rows.append(_onboard_filter(d, rec, th, sh, r, ref, side, where))
 
     print("\n4. Hinge-constraint axes (h, our calibration from the motion) vs the axes fitted to the reference (f):\n"
           "angle between them (thigh / shank); the shank's principal rate axis perpendicular to the standing vertical\n"
@@ -136,6 +141,38 @@ def main() -> None:
     print("| leg | shank sensor | slope on the reference | offset-aligned RMSE° | r |")
     print("|---|---|---|---|---|")
     print("\n".join(definition_rows))
+    print("\n6. Our orientation filter or the sensors? The hinge angle with our axes from our filters' verticals\n"
+          "(kneetrack process) and from the Xsens on-board filter's (9-D, magnetometer-aided): offset-aligned RMSE,\n"
+          "slope on the reference, and the RMSE left after fitting slope and offset to the reference\n")
+    print("| leg | shank sensor | ours RMSE° | ours slope | ours affine-fit RMSE° | on-board RMSE° | on-board slope | "
+          "on-board affine-fit RMSE° |")
+    print("|---|---|---|---|---|---|---|---|")
+    print("\n".join(filter_rows))
+
+
+def _onboard_filter(d: Path, rec, th: str, sh: str, r: np.ndarray, ref: pd.DataFrame, side: str, where: str) -> str:
+    from kneetrack.fusion.estimator import flexion_from_sensor_verticals
+
+    res = process(rec)
+    cal = res.calibration
+    ups = []
+    for sid in (th, sh):
+        q = pd.read_csv(d / f"S02-Trial-Walk-1-000_{sid}.txt", comment="/")[["Quat_q0", "Quat_q1", "Quat_q2",
+                                                                                 "Quat_q3"]].to_numpy()
+        w, x, y, z = q.T  # sensor -> world; the world's up (its z) in the sensor frame is the matrix's third row
+        ups.append(np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1))
+    onboard = np.degrees(flexion_from_sensor_verticals(ups[0], ups[1], np.asarray(cal.R_jcs_thigh),
+                                                       np.asarray(cal.R_jcs_shank))[0])
+    onboard = np.sign(np.corrcoef(onboard, res.knee_flexion_deg)[0, 1]) * onboard  # the same sign as ours
+    cells = []
+    for est in (res.knee_flexion_deg, onboard):
+        m = compare(res.t_s, est, ref["t_s"].to_numpy(), r)
+        lagged = est[FIRST_REF_ROW + LAG: FIRST_REF_ROW + LAG + len(r)]
+        A = np.c_[r, np.ones(len(r))]
+        coef = np.linalg.lstsq(A, lagged, rcond=None)[0]
+        cells.append(f"{m['rmse_offset_aligned_deg']:.2f} | {coef[0]:.3f} | "
+                     f"{np.sqrt(np.mean((A @ coef - lagged) ** 2)):.2f}")
+    return f"| {side} | {where} | " + " | ".join(cells) + " |"
 
 
 def _reference_definition(rec, cal: Calibration, r: np.ndarray, ref: pd.DataFrame, side: str, where: str) -> str:
