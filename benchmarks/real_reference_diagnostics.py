@@ -51,12 +51,16 @@ FIRST_REF_ROW = 1119  # raw row of the reference's first sample (data README)
 LAG = 2  # samples the IMUs trail the reference (data README)
 
 
-def _axis_in_world(q: np.ndarray, axis: int) -> np.ndarray:
+def _sensor_to_world(q: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotation matrices of scalar-first unit quaternions (N, 4)."""
     w, x, y, z = q.T
-    R = np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-                  np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-                  np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
-    return R[:, :, axis]
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
+
+
+def _axis_in_world(q: np.ndarray, axis: int) -> np.ndarray:
+    return _sensor_to_world(q)[:, :, axis]
 
 
 def heading_change_deg(q: np.ndarray) -> float:
@@ -155,12 +159,11 @@ def _onboard_filter(d: Path, rec, th: str, sh: str, r: np.ndarray, ref: pd.DataF
 
     res = process(rec)
     cal = res.calibration
-    ups = []
+    ups = []  # the world's up in each sensor frame: the third row of the sensor -> world matrix
     for sid in (th, sh):
         q = pd.read_csv(d / f"S02-Trial-Walk-1-000_{sid}.txt", comment="/")[["Quat_q0", "Quat_q1", "Quat_q2",
                                                                                  "Quat_q3"]].to_numpy()
-        w, x, y, z = q.T  # sensor -> world; the world's up (its z) in the sensor frame is the matrix's third row
-        ups.append(np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1))
+        ups.append(_sensor_to_world(q)[:, 2, :])
     onboard = np.degrees(flexion_from_sensor_verticals(ups[0], ups[1], np.asarray(cal.R_jcs_thigh),
                                                        np.asarray(cal.R_jcs_shank))[0])
     onboard = np.sign(np.corrcoef(onboard, res.knee_flexion_deg)[0, 1]) * onboard  # the same sign as ours

@@ -33,9 +33,7 @@ from kneetrack.simulate.session import (
 )
 
 __all__ = [
-    "Athlete", "ImuErrors", "SensorMount", "SoftTissue", "random_athlete", "with_gyro_bias_drift", "with_soft_tissue_rotation",
-    "with_table_start",
-    "with_table_end",    "SimulatedTrial",
-    "simulate_trial", "simulate_session", "simulate_continuous", "MOTIONS", "DEFAULT_DURATIONS_S",
-    "CONTINUOUS_MOTIONS",
+    "Athlete", "ImuErrors", "SensorMount", "SoftTissue", "random_athlete", "with_gyro_bias_drift",
+    "with_soft_tissue_rotation", "with_table_start", "with_table_end", "SimulatedTrial", "simulate_trial",
+    "simulate_session", "simulate_continuous", "MOTIONS", "DEFAULT_DURATIONS_S", "CONTINUOUS_MOTIONS",
 ]

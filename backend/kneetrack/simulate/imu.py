@@ -63,14 +63,16 @@ def soft_tissue_m(t_s: np.ndarray, impacts: list[tuple[float, float]], tissue: S
 
 
 def soft_tissue_rotation(t_s: np.ndarray, impacts: list[tuple[float, float]], tissue: SoftTissue,
-                         knee_rad: np.ndarray) -> np.ndarray | None:
+                         knee_rad: np.ndarray | None) -> np.ndarray | None:
     """(N, 3, 3) rotation of the sensor relative to its bone (segment frame), or None when the
-    tissue has no rotational artefact: ``rotation_per_knee`` x knee flexion, plus the wobble
-    about ``wobble_axis`` in phase with the position's oscillation."""
+    tissue has no rotational artefact: ``rotation_per_knee`` x knee flexion (``knee_rad`` at
+    ``t_s``), plus the wobble about ``wobble_axis`` in phase with the position's oscillation."""
     if not tissue.rotates:
         return None
     rotvec = np.zeros((len(t_s), 3))
     if tissue.rotation_per_knee is not None:
+        if knee_rad is None:
+            raise ValueError("a soft tissue that turns with the knee needs knee_rad")
         rotvec += np.asarray(knee_rad)[:, None] * tissue.rotation_per_knee[None, :]
     if tissue.wobble_rad:
         rotvec += _impact_oscillation(t_s, impacts, tissue, tissue.wobble_rad)[:, None] * tissue.wobble_axis[None, :]
@@ -88,9 +90,7 @@ def sensor_truth(t_s: np.ndarray, idx: np.ndarray, R_segment: np.ndarray, origin
     dt = float(t_s[1] - t_s[0]) if dt_s is None else float(dt_s)
     lever = mount.position_m[None, :] + soft_tissue_m(t_s, impacts, tissue)[:, None] * tissue.direction[None, :]
     p = origin_m + np.einsum("nij,nj->ni", R_segment, lever)
-    if tissue.rotates and knee_rad is None and tissue.rotation_per_knee is not None:
-        raise ValueError("a soft tissue that turns with the knee needs knee_rad")
-    R_skin = soft_tissue_rotation(t_s, impacts, tissue, knee_rad if knee_rad is not None else np.zeros(len(t_s)))
+    R_skin = soft_tissue_rotation(t_s, impacts, tissue, knee_rad)
     R_ws = np.matmul(R_segment if R_skin is None else np.matmul(R_segment, R_skin), mount.R_segment_sensor)
     acc_world = (p[idx + 1] - 2.0 * p[idx] + p[idx - 1]) / dt**2
     acc_world[:, 2] += GRAVITY_M_S2
