@@ -107,14 +107,17 @@ def _turned_round(rec, cal):
                      rec.shank_gyr_rad_s @ flip, side=rec.side)
 
 
-def test_a_sensor_turned_round_is_told_in_jumps_from_the_range_of_motion():
-    """In these jumps the knee-centre accelerations leave the trial's own relative sign undecided,
-    and the range-of-motion rule of planar motions decides it, clear-cut (one sign gives more than
+def test_a_sensor_turned_round_is_told_in_jumps_from_the_range_of_motion(monkeypatch):
+    """When the knee-centre accelerations leave the trial's own relative sign undecided (forced
+    here: since the lever arms are bounded to the leg they decide every simulated jumps trial),
+    the range-of-motion rule of planar motions decides it, clear-cut (one sign gives more than
     twice the other's range): that is trusted, so the turned-round sensor is told."""
+    from kneetrack.fusion import motion_calibration
     from kneetrack.fusion.axis_refinement import trial_hinge_fit
     from kneetrack.fusion.motion_calibration import PLANAR_SIGN_RULE
     from kneetrack.simulate import simulate_session
 
+    monkeypatch.setattr(motion_calibration, "_SIGN_MARGIN_DECISIVE", 1.01)
     ath = random_athlete(102, side="left")
     ses = simulate_session(ath, seed=102, durations={"jumps": 30.0})
     cal = calibrate(ses["still"].recording, ses["aa"].recording, side="left")

@@ -94,10 +94,10 @@ CALIBRATION_AXIS_MISMATCH_DEG = 25.0  # still/AA flexion axis this far from the 
 MIN_FIT_CONFIDENCE = 0.5  # ... when the trial's fit is at least this confident
 SIGN_RULE_TRUSTED = "knee-centre acceleration"
 # The range-of-motion rule of planar motions (it assumes the feet on the ground) is trusted only
-# when one sign gives at least twice the other's range: on the simulator it chose right in 96 of
-# 96 squats and jumps (seeds 301-312, soft-tissue scales 0-3; margins 0.56-0.90), and leg swings
-# in the air (open chain, where it would choose wrong) were decided by the accelerations.
-ROM_SIGN_MARGIN_TRUSTED = 0.5
+# when it is clear-cut (motion_calibration.ROM_SIGN_CLEAR_CUT: one sign gives at least twice the
+# other's range): on the simulator it chose right in 96 of 96 squats and jumps (seeds 301-312,
+# soft-tissue scales 0-3), and leg swings in the air (open chain, where it would choose wrong)
+# were decided by the accelerations.
 _FIT_HERE = object()  # calibration_mismatch_warning fits the trial itself
 
 
@@ -113,7 +113,8 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
     if cal.source == "motion":
         return None
     from kneetrack.fusion.axis_refinement import axis_offsets_deg, trial_hinge_fit
-    from kneetrack.fusion.motion_calibration import PLANAR_SIGN_RULE
+    from kneetrack.fusion.motion_calibration import (PLANAR_SIGN_RULE, ROM_SIGN_CLEAR_CUT, SWAPPED_ROLES_MARGIN,
+                                                     swapped_roles_warning)
 
     own = trial_hinge_fit(trial, cal, split_half=False) if fit is _FIT_HERE else fit
     if own is None or (own.quality.get("confidence") or 0.0) < MIN_FIT_CONFIDENCE:
@@ -124,7 +125,7 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
         # the relative sign of the trial's own fit: from the knee-centre accelerations, or from a
         # clear-cut range-of-motion rule of planar motions
         rule, margin = own.quality.get("axis_sign_rule"), own.quality.get("axis_sign_margin") or 0.0
-        trusted = rule == SIGN_RULE_TRUSTED or (rule == PLANAR_SIGN_RULE and margin >= ROM_SIGN_MARGIN_TRUSTED)
+        trusted = rule == SIGN_RULE_TRUSTED or (rule == PLANAR_SIGN_RULE and margin >= ROM_SIGN_CLEAR_CUT)
         if np.sign(dots[0]) == np.sign(dots[1]) or not trusted:
             return None
         return ("the still + AA calibration does not fit this trial: one sensor's flexion axis points the other way "
@@ -132,11 +133,14 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
                 f"{max(off):.0f}°, but with opposite relative sign), so the angle adds the two segments' inclinations "
                 "instead of subtracting them. Was a sensor turned round (strapped on facing the other way) since the "
                 "calibration? Record still and AA again, or process without them (calibration from the motion).")
+    roles = own.quality.get("sensor_roles_margin")
+    swapped = (" In this trial " + swapped_roles_warning(roles) + " Swap --thigh and --shank (or the columns)."
+               if roles is not None and roles <= -SWAPPED_ROLES_MARGIN else "")
     return (f"the still + AA calibration does not fit this trial: the flexion axis this trial's own motion gives is "
             f"{off[0]:.0f}° (thigh sensor) and {off[1]:.0f}° (shank sensor) from the calibration's. Were the sensors "
             "moved, re-strapped or swapped since the calibration, or is it another session's? Record still and AA "
             "again, or process without them (calibration from the motion). If nothing was moved, the AA-rotation "
-            "was probably not sideways.")
+            "was probably not sideways." + swapped)
 
 
 STANDING_VERTICAL_MISMATCH_DEG = 10.0  # a sensor's vertical in the trial's standing this far from the still trial's

@@ -5,7 +5,8 @@
 2. The relative sign of the two axes: for a hinge, the world vertical, the axis and their
    cross product form one frame shared by both segments; the knee-centre acceleration seen
    from either sensor must be the same vector in it (linear least squares in the two lever
-   arms). The wrong sign mirrors one segment and leaves a large residual. The test runs on the
+   arms, bounded to the leg: the knee below the thigh sensor and above the shank sensor). The
+   wrong sign mirrors one segment and leaves a large residual. The test runs on the
    signals low-passed at 10 Hz: the segments' motion, without the soft-tissue ringing.
 3. The zero: the vertical during a standing period (>= 1 s quiet, straight legs) when the
    recording has one; otherwise the trial's mean vertical, with the angle then shifted so
@@ -36,6 +37,11 @@ _SIGN_MARGIN_DECISIVE = 0.3  # relative residual difference above which the acce
 SIGN_TEST_LOWPASS_HZ = 10.0
 PLANAR_SIGN_RULE = "range of motion (planar motion)"
 _PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above which a motion is planar
+# The range-of-motion rule is clear-cut when one sign gives at least twice the other's range; then it
+# also decides motions a little less planar (jumps under soft tissue: 0.88-0.97), but not gait
+# (0.73-0.86 on the simulator, 0.38-0.69 on real walks), where it would choose wrong.
+ROM_SIGN_CLEAR_CUT = 0.5
+_NEARLY_PLANAR_MOTION = 0.87
 _HINGE_REL_NONE = 0.75  # hinge-fit residual / the larger gyro's rate RMS at which the fit says nothing
 _SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain
 _MAX_HYPEREXTENSION_DEG = 15.0  # beyond the standing zero: the "standing" was not straight-legged
@@ -216,11 +222,60 @@ def _common_frame(g: np.ndarray, j: np.ndarray) -> np.ndarray:
     return np.stack([np.broadcast_to(j, zp.shape), zp, k], axis=1)
 
 
+# The knee lies below the thigh sensor and above the shank sensor: along each segment's long axis
+# the fitted lever arm (sensor -> knee centre) may point the wrong way by at most this much (a
+# sensor strapped level with the knee). The wrong relative sign fits the accelerations of planar
+# motions best with the knee a metre below the shank sensor, or half a metre above the thigh one.
+LEVER_ARM_SLACK_M = 0.05
+
+
+def _bounded_lstsq(A: np.ndarray, b: np.ndarray, upper: dict[int, float], lower: dict[int, float]) -> np.ndarray:
+    """Least squares A x ~ b with x[i] <= upper[i] and x[i] >= lower[i] for the listed indices (at most
+    a few): the best feasible solution over every set of bounds held active (exact for a convex problem)."""
+    bounds = [(i, v) for i, v in upper.items()] + [(i, v) for i, v in lower.items()]
+    best, best_cost = None, np.inf
+    for mask in range(1 << len(bounds)):
+        fixed = {bounds[k][0]: bounds[k][1] for k in range(len(bounds)) if mask >> k & 1}
+        free = [i for i in range(A.shape[1]) if i not in fixed]
+        x = np.zeros(A.shape[1])
+        for i, v in fixed.items():
+            x[i] = v
+        rhs = b - A @ x
+        x[free], *_ = np.linalg.lstsq(A[:, free], rhs, rcond=None)
+        if any(x[i] > v + 1e-12 for i, v in upper.items()) or any(x[i] < v - 1e-12 for i, v in lower.items()):
+            continue
+        cost = float(np.sum((A @ x - b) ** 2))
+        if cost < best_cost:
+            best, best_cost = x, cost
+    return best
+
+
+# How much better the knee fits between the sensors the other way round (thigh sensor below it, shank
+# sensor above) before the files count as swapped: as labelled, real walks fit 0.23-0.64 better
+# and simulated trials 0.24-0.93 (soft tissue up to 2x); swapped, the same the other way.
+SWAPPED_ROLES_MARGIN = 0.2
+
+
+def _roles_margin(rms: dict[str, float]) -> float:
+    return (rms["swapped"] - rms["as given"]) / max(rms["swapped"], rms["as given"], 1e-9)
+
+
+def swapped_roles_warning(roles_margin: float) -> str:
+    return (f"the thigh and shank sensors look swapped: the accelerations put the knee above the thigh sensor and "
+            f"below the shank sensor ({-roles_margin:.0%} better fit than as labelled).")
+
+
 def axis_sign_residuals(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.ndarray, g2: np.ndarray,
-                        idx: np.ndarray) -> tuple[float, float]:
+                        idx: np.ndarray, long_axes: tuple[np.ndarray, np.ndarray] | None = None,
+                        lever_arms: dict | None = None) -> tuple[float, float]:
     """RMS mismatch (m/s^2) of the knee-centre acceleration seen from both sensors, for the
-    shank axis j2 and for -j2 (lever arms fitted by least squares for each). ``g1``, ``g2``:
-    the verticals at the samples ``idx`` of ``rec``."""
+    shank axis j2 and for -j2. ``g1``, ``g2``: the verticals at the samples ``idx`` of ``rec``.
+    The lever arms (sensor -> knee centre, constant in each sensor frame) are fitted by least
+    squares for each sign, perpendicular to the flexion axes (along a hinge axis every point is a
+    joint centre), with the knee below the thigh sensor and above the shank sensor along each
+    segment's long axis (``long_axes``, the upward direction in each sensor frame; default the
+    mean vertical), to within ``LEVER_ARM_SLACK_M``. ``lever_arms``: a dict that receives each
+    sign's fitted (thigh, shank) components along the long axes, in m (negative: below)."""
     fs = rec.sampling_rate_hz
 
     i = np.clip(idx, 1, len(rec) - 2)
@@ -238,14 +293,27 @@ def axis_sign_residuals(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.n
 
     G1, G2 = gamma(rec.thigh_gyr_rad_s), gamma(rec.shank_gyr_rad_s)
     a1, a2 = rec.thigh_acc_m_s2[i], rec.shank_acc_m_s2[i]
+    up1, up2 = long_axes if long_axes is not None else (g1.mean(0), g2.mean(0))
     B1 = _common_frame(g1, j1)
+
+    def plane(j: np.ndarray, up: np.ndarray) -> np.ndarray:  # (3, 2): the long axis and the third axis, perpendicular to j
+        u = unit(up - (up @ j) * j)
+        return np.stack([u, np.cross(j, u)], axis=1)
+
     res = []
     for s in (1.0, -1.0):
         B2 = _common_frame(g2, s * j2)
-        A = np.concatenate([B1 @ G1, -(B2 @ G2)], axis=2).reshape(-1, 6)
+        A = np.concatenate([B1 @ G1 @ plane(j1, up1), -(B2 @ G2 @ plane(s * j2, up2))], axis=2).reshape(-1, 4)
         b = (np.einsum("nij,nj->ni", B2, a2) - np.einsum("nij,nj->ni", B1, a1)).reshape(-1)
-        x, *_ = np.linalg.lstsq(A, b, rcond=None)
-        res.append(float(np.sqrt(np.mean((A @ x - b) ** 2))))
+        fits = {roles: _bounded_lstsq(A, b, upper={0 if roles == "as given" else 2: LEVER_ARM_SLACK_M},
+                                      lower={2 if roles == "as given" else 0: -LEVER_ARM_SLACK_M})
+                for roles in ("as given", "swapped")}
+        rms = {roles: float(np.sqrt(np.mean((A @ x - b) ** 2))) for roles, x in fits.items()}
+        roles = min(rms, key=rms.get)
+        res.append(rms[roles])
+        if lever_arms is not None:
+            x = fits[roles]
+            lever_arms[s] = {"m": (float(x[0]), float(x[2])), "rms": rms}
     return res[0], res[1]
 
 
@@ -356,12 +424,14 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     bones = low_passed(rec, SIGN_TEST_LOWPASS_HZ)
     sel = idx[:: max(1, len(idx) // 5000)]
     sel = sel[(sel > 0) & (sel < len(rec) - 1)]
-    res_pos, res_neg = axis_sign_residuals(bones, j1, j2, g1[sel], g2[sel], sel)
     if standing is not None:
         m = (rec.t_s >= standing[0]) & (rec.t_s <= standing[1])
         v1, v2 = rec.thigh_acc_m_s2[m].mean(0), rec.shank_acc_m_s2[m].mean(0)
     else:
         v1, v2 = g1.mean(0), g2.mean(0)
+    levers: dict = {}
+    res_pos, res_neg = axis_sign_residuals(bones, j1, j2, g1[sel], g2[sel], sel, long_axes=(v1, v2), lever_arms=levers)
+    if standing is None:
         warnings.append("no standing period found: the angle's zero was set to its 1st percentile "
                         "(record 1-2 s of quiet standing at the start for an absolute zero). Which way is flexion "
                         "then rests on the knee spending most of the time near extension, as in gait: for a "
@@ -376,13 +446,15 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     rom = {s: float(np.percentile(e, 99) - np.percentile(e, 1)) for s, e in etas.items()}
     planar = min(planarity(bones.thigh_gyr_rad_s[idx], j1), planarity(bones.shank_gyr_rad_s[idx], j2))
     acc_margin = abs(res_pos - res_neg) / max(res_pos, res_neg, 1e-9)
-    if planar >= _PLANAR_MOTION and acc_margin < _SIGN_MARGIN_DECISIVE:
-        # Squats, jumps: all rotation about the flexion axis, and the acceleration test undecided.
+    rom_margin = abs(rom[1.0] - rom[-1.0]) / max(rom[1.0], rom[-1.0], 1e-9)
+    rom_decides = planar >= _PLANAR_MOTION or (planar >= _NEARLY_PLANAR_MOTION and rom_margin >= ROM_SIGN_CLEAR_CUT)
+    if acc_margin < _SIGN_MARGIN_DECISIVE and rom_decides:
+        # Squats, jumps: (nearly) all rotation about the flexion axis, and the acceleration test undecided.
         # With the feet on the ground thigh and shank incline in opposite directions as the knee
         # bends: the right relative sign adds their inclinations, the wrong one nearly cancels them.
         sign_rule = PLANAR_SIGN_RULE
         s2 = max(rom, key=rom.get)
-        sign_margin = abs(rom[1.0] - rom[-1.0]) / max(rom[1.0], rom[-1.0], 1e-9)
+        sign_margin = rom_margin
     else:
         sign_rule = "knee-centre acceleration"
         s2 = 1.0 if res_pos <= res_neg else -1.0
@@ -414,6 +486,10 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
             f"the calibration from the motion is uncertain (confidence {confidence:.2f}): the direction of the "
             "flexion axis could not be told apart reliably (a motion that stays in one plane, such as squats, "
             "is ambiguous). Record 10 s of still standing and a 20 s AA-rotation for a reliable calibration.")
+    roles_margin = _roles_margin(levers[s2]["rms"])
+    if roles_margin <= -SWAPPED_ROLES_MARGIN:
+        warnings.append(swapped_roles_warning(roles_margin) + " The angle from the motion does not depend on it, "
+                        "but a still + AA calibration does: check which sensor is on which segment.")
     quality = {
         "source": "motion",
         "hinge_fit_rms_deg_s": float(np.degrees(rms)),
@@ -422,6 +498,11 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
         "axis_sign_rule": sign_rule,
         "axis_sign_margin": sign_margin,
         "planarity": planar,
+        "axis_sign_rom_deg": [rom[s2], rom[-s2]],  # the angle's 1-99 % range with the chosen sign, and the other
+        "knee_lever_arm_m": list(levers[s2]["m"]),  # knee centre along the thigh's, the shank's long axis from its sensor
+        # > 0: the accelerations put the knee below the thigh sensor and above the shank sensor, as labelled;
+        # < 0: the other way round (the files swapped)
+        "sensor_roles_margin": roles_margin,
         "axis_split_half_deg": split,
         "standing_s": list(standing) if standing else None,
         "on_leg_from_s": t_on,
