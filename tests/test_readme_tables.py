@@ -86,3 +86,13 @@ def test_axis_refinement_table_is_what_the_benchmark_prints() -> None:
 @pytest.mark.slow
 def test_soft_tissue_table_is_what_the_benchmark_prints() -> None:
     _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5", "--tissue-rotation", "1"))
+
+
+@pytest.mark.slow
+def test_sign_test_simulated_table_is_what_the_benchmark_prints() -> None:
+    _assert_in_readme(_run("sign_test_simulated.py"))
+
+
+@pytest.mark.slow
+def test_sign_test_real_table_is_what_the_benchmark_prints(shared_data) -> None:
+    _assert_in_readme(_run("sign_test_real.py", "--shared", str(shared_data.parent)))

@@ -18,7 +18,7 @@ before they were strapped on or after they were taken off).
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -252,12 +252,8 @@ def _bounded_lstsq(A: np.ndarray, b: np.ndarray, upper: dict[int, float], lower:
 
 # How much better the knee fits between the sensors the other way round (thigh sensor below it, shank
 # sensor above) before the files count as swapped: as labelled, real walks fit 0.23-0.64 better
-# and simulated trials 0.24-0.93 (soft tissue up to 2x); swapped, the same the other way.
+# and simulated trials 0.21-0.93 (soft tissue up to 2x); swapped, the same the other way.
 SWAPPED_ROLES_MARGIN = 0.2
-
-
-def _roles_margin(rms: dict[str, float]) -> float:
-    return (rms["swapped"] - rms["as given"]) / max(rms["swapped"], rms["as given"], 1e-9)
 
 
 def swapped_roles_warning(roles_margin: float) -> str:
@@ -265,17 +261,29 @@ def swapped_roles_warning(roles_margin: float) -> str:
             f"below the shank sensor ({-roles_margin:.0%} better fit than as labelled).")
 
 
+@dataclass(frozen=True)
+class SignTest:
+    """The knee-centre acceleration test of the relative sign: RMS mismatch (m/s^2) for the shank
+    axis +j2 and -j2, each sign's lever arms along the long axes (thigh, shank; m, negative: the
+    knee below the sensor), and how much better the knee fits between the sensors as labelled than
+    the other way round (``roles_margin`` > 0; <= -SWAPPED_ROLES_MARGIN: fitted the other way)."""
+
+    res_pos: float
+    res_neg: float
+    lever_arms_m: dict[float, tuple[float, float]]
+    roles_margin: float
+
+
 def axis_sign_residuals(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.ndarray, g2: np.ndarray,
-                        idx: np.ndarray, long_axes: tuple[np.ndarray, np.ndarray] | None = None,
-                        lever_arms: dict | None = None) -> tuple[float, float]:
+                        idx: np.ndarray, long_axes: tuple[np.ndarray, np.ndarray] | None = None) -> SignTest:
     """RMS mismatch (m/s^2) of the knee-centre acceleration seen from both sensors, for the
     shank axis j2 and for -j2. ``g1``, ``g2``: the verticals at the samples ``idx`` of ``rec``.
     The lever arms (sensor -> knee centre, constant in each sensor frame) are fitted by least
     squares for each sign, perpendicular to the flexion axes (along a hinge axis every point is a
     joint centre), with the knee below the thigh sensor and above the shank sensor along each
     segment's long axis (``long_axes``, the upward direction in each sensor frame; default the
-    mean vertical), to within ``LEVER_ARM_SLACK_M``. ``lever_arms``: a dict that receives each
-    sign's fitted (thigh, shank) components along the long axes, in m (negative: below)."""
+    mean vertical), to within ``LEVER_ARM_SLACK_M`` -- or, when that fits clearly worse for both
+    signs than the other way round, the other way round (the files swapped)."""
     fs = rec.sampling_rate_hz
 
     i = np.clip(idx, 1, len(rec) - 2)
@@ -300,21 +308,20 @@ def axis_sign_residuals(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.n
         u = unit(up - (up @ j) * j)
         return np.stack([u, np.cross(j, u)], axis=1)
 
-    res = []
+    fits, rms = {}, {}
     for s in (1.0, -1.0):
         B2 = _common_frame(g2, s * j2)
         A = np.concatenate([B1 @ G1 @ plane(j1, up1), -(B2 @ G2 @ plane(s * j2, up2))], axis=2).reshape(-1, 4)
         b = (np.einsum("nij,nj->ni", B2, a2) - np.einsum("nij,nj->ni", B1, a1)).reshape(-1)
-        fits = {roles: _bounded_lstsq(A, b, upper={0 if roles == "as given" else 2: LEVER_ARM_SLACK_M},
-                                      lower={2 if roles == "as given" else 0: -LEVER_ARM_SLACK_M})
-                for roles in ("as given", "swapped")}
-        rms = {roles: float(np.sqrt(np.mean((A @ x - b) ** 2))) for roles, x in fits.items()}
-        roles = min(rms, key=rms.get)
-        res.append(rms[roles])
-        if lever_arms is not None:
-            x = fits[roles]
-            lever_arms[s] = {"m": (float(x[0]), float(x[2])), "rms": rms}
-    return res[0], res[1]
+        for roles, (below, above) in (("as given", (0, 2)), ("swapped", (2, 0))):
+            x = _bounded_lstsq(A, b, upper={below: LEVER_ARM_SLACK_M}, lower={above: -LEVER_ARM_SLACK_M})
+            fits[s, roles], rms[s, roles] = (float(x[0]), float(x[2])), float(np.sqrt(np.mean((A @ x - b) ** 2)))
+    # which way round: decided over both signs first, so that the wrong sign cannot escape its bounds
+    # by taking the other roles
+    best = {roles: min(rms[1.0, roles], rms[-1.0, roles]) for roles in ("as given", "swapped")}
+    margin = (best["swapped"] - best["as given"]) / max(best["swapped"], best["as given"], 1e-9)
+    roles = "swapped" if margin <= -SWAPPED_ROLES_MARGIN else "as given"
+    return SignTest(rms[1.0, roles], rms[-1.0, roles], {s: fits[s, roles] for s in (1.0, -1.0)}, margin)
 
 
 def _split_half_deg(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray, g2: np.ndarray, idx: np.ndarray,
@@ -429,8 +436,8 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
         v1, v2 = rec.thigh_acc_m_s2[m].mean(0), rec.shank_acc_m_s2[m].mean(0)
     else:
         v1, v2 = g1.mean(0), g2.mean(0)
-    levers: dict = {}
-    res_pos, res_neg = axis_sign_residuals(bones, j1, j2, g1[sel], g2[sel], sel, long_axes=(v1, v2), lever_arms=levers)
+    sign_test = axis_sign_residuals(bones, j1, j2, g1[sel], g2[sel], sel, long_axes=(v1, v2))
+    res_pos, res_neg = sign_test.res_pos, sign_test.res_neg
     if standing is None:
         warnings.append("no standing period found: the angle's zero was set to its 1st percentile "
                         "(record 1-2 s of quiet standing at the start for an absolute zero). Which way is flexion "
@@ -486,7 +493,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
             f"the calibration from the motion is uncertain (confidence {confidence:.2f}): the direction of the "
             "flexion axis could not be told apart reliably (a motion that stays in one plane, such as squats, "
             "is ambiguous). Record 10 s of still standing and a 20 s AA-rotation for a reliable calibration.")
-    roles_margin = _roles_margin(levers[s2]["rms"])
+    roles_margin = sign_test.roles_margin
     if roles_margin <= -SWAPPED_ROLES_MARGIN:
         warnings.append(swapped_roles_warning(roles_margin) + " The angle from the motion does not depend on it, "
                         "but a still + AA calibration does: check which sensor is on which segment.")
@@ -499,7 +506,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
         "axis_sign_margin": sign_margin,
         "planarity": planar,
         "axis_sign_rom_deg": [rom[s2], rom[-s2]],  # the angle's 1-99 % range with the chosen sign, and the other
-        "knee_lever_arm_m": list(levers[s2]["m"]),  # knee centre along the thigh's, the shank's long axis from its sensor
+        "knee_lever_arm_m": list(sign_test.lever_arms_m[s2]),  # knee centre along the thigh's, the shank's long axis from its sensor
         # > 0: the accelerations put the knee below the thigh sensor and above the shank sensor, as labelled;
         # < 0: the other way round (the files swapped)
         "sensor_roles_margin": roles_margin,
