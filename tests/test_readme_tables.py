@@ -96,3 +96,8 @@ def test_sign_test_simulated_table_is_what_the_benchmark_prints() -> None:
 @pytest.mark.slow
 def test_sign_test_real_table_is_what_the_benchmark_prints(shared_data) -> None:
     _assert_in_readme(_run("sign_test_real.py", "--shared", str(shared_data.parent)))
+
+
+@pytest.mark.slow
+def test_sample_timing_table_is_what_the_benchmark_prints() -> None:
+    _assert_in_readme(_run("sample_timing.py"))

@@ -1,0 +1,63 @@
+"""How much of the error at low sampling rates is the samples' timing: the simulator's gyroscope
+values are point samples of the angular rate at each sample time, while the filters integrate
+each sample over the interval before it (right for loggers whose output is the average over the
+interval, such as strapdown-integrated Xsens and Movella DOT rates). With point samples the
+integrated angle then leads by half a sample. This prints, per rate, the fusion method's RMSE
+(still + AA, offset removed by the median) against the truth at the same instant and against
+the truth shifted by the best fraction of a sample.
+
+    python benchmarks/sample_timing.py [--athletes 5] [--rates 60,100,1000] [--motion running]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from kneetrack.calibration import calibrate
+from kneetrack.pipeline import process
+from kneetrack.simulate import random_athlete, simulate_session
+
+SHIFTS = np.linspace(-1.0, 1.0, 41)  # of a sample: the truth at t + shift / rate
+
+
+def rmse_by_shift(t_s: np.ndarray, truth_deg: np.ndarray, est_deg: np.ndarray, rate_hz: float) -> np.ndarray:
+    out = []
+    for frac in SHIFTS:
+        e = (est_deg - np.interp(t_s + frac / rate_hz, t_s, truth_deg))[5:-5]
+        out.append(np.sqrt(np.mean((e - np.median(e)) ** 2)))
+    return np.array(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--athletes", type=int, default=5)
+    ap.add_argument("--first-seed", type=int, default=101)
+    ap.add_argument("--rates", default="60,100,1000")
+    ap.add_argument("--motion", default="running")
+    args = ap.parse_args()
+    print(f"Fusion with still + AA, {args.motion}, {args.athletes} simulated athletes (seeds {args.first_seed}.."
+          f"{args.first_seed + args.athletes - 1}), 30 s; RMSE with the offset (median) removed, against the truth at "
+          "the sample time and at the best shift (mean over the athletes).\n")
+    print("| rate Hz | RMSE° at the sample time | best shift, samples (range) | RMSE° at that shift |")
+    print("|---|---|---|---|")
+    for rate in (float(r) for r in args.rates.split(",")):
+        curves, best = [], []
+        for i in range(args.athletes):
+            seed = args.first_seed + i
+            ath = random_athlete(seed, side="right" if i % 2 == 0 else "left")
+            ses = simulate_session(ath, seed=seed, durations={args.motion: 30.0}, sampling_rate_hz=rate)
+            cal = calibrate(ses["still"].recording, ses["aa"].recording, side=ath.side)
+            tr = ses[args.motion]
+            c = rmse_by_shift(tr.t_s, tr.knee_flexion_deg, process(tr.recording, calibration=cal).knee_flexion_deg, rate)
+            curves.append(c)
+            best.append(SHIFTS[np.argmin(c)])
+        mean = np.mean(curves, axis=0)
+        zero = mean[np.argmin(np.abs(SHIFTS))]
+        print(f"| {rate:g} | {zero:.2f} | {SHIFTS[np.argmin(mean)]:+.2f} ({min(best):+.2f} to {max(best):+.2f}) | "
+              f"{mean.min():.2f} |")
+
+
+if __name__ == "__main__":
+    main()
