@@ -87,11 +87,12 @@ def test_swapped_thigh_and_shank_files_are_told_and_the_angle_is_the_same(motion
     np.testing.assert_allclose(swapped.knee_flexion_deg, as_labelled.knee_flexion_deg, atol=0.05)
 
 
-def test_a_trial_with_swapped_sensors_against_its_calibration_says_swap_them():
+@pytest.mark.parametrize("seed, side", [(105, "left"), (109, "right")])  # told by the axes; by the standing verticals
+def test_a_trial_with_swapped_sensors_against_its_calibration_says_swap_them(seed, side):
     from kneetrack.calibration import calibrate
 
-    ses = simulate_session(random_athlete(105, side="left"), seed=105, durations={"jogging": 30.0})
-    cal = calibrate(ses["still"].recording, ses["aa"].recording, side="left")
+    ses = simulate_session(random_athlete(seed, side=side), seed=seed, durations={"jogging": 30.0})
+    cal = calibrate(ses["still"].recording, ses["aa"].recording, side=side)
     res = process(_swapped(ses["jogging"].recording), calibration=cal)
     told = [w for w in res.warnings if "does not fit this trial" in w]
     assert told and "sensors look swapped" in told[0] and "Swap --thigh and --shank" in told[0]

@@ -113,8 +113,7 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
     if cal.source == "motion":
         return None
     from kneetrack.fusion.axis_refinement import axis_offsets_deg, trial_hinge_fit
-    from kneetrack.fusion.motion_calibration import (PLANAR_SIGN_RULE, ROM_SIGN_CLEAR_CUT, SWAPPED_ROLES_MARGIN,
-                                                     swapped_roles_warning)
+    from kneetrack.fusion.motion_calibration import PLANAR_SIGN_RULE, ROM_SIGN_CLEAR_CUT
 
     own = trial_hinge_fit(trial, cal, split_half=False) if fit is _FIT_HERE else fit
     if own is None or (own.quality.get("confidence") or 0.0) < MIN_FIT_CONFIDENCE:
@@ -133,14 +132,22 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
                 f"{max(off):.0f}°, but with opposite relative sign), so the angle adds the two segments' inclinations "
                 "instead of subtracting them. Was a sensor turned round (strapped on facing the other way) since the "
                 "calibration? Record still and AA again, or process without them (calibration from the motion).")
-    roles = own.quality.get("sensor_roles_margin")
-    swapped = (" In this trial " + swapped_roles_warning(roles) + " Swap --thigh and --shank (or the columns)."
-               if roles is not None and roles <= -SWAPPED_ROLES_MARGIN else "")
     return (f"the still + AA calibration does not fit this trial: the flexion axis this trial's own motion gives is "
             f"{off[0]:.0f}° (thigh sensor) and {off[1]:.0f}° (shank sensor) from the calibration's. Were the sensors "
             "moved, re-strapped or swapped since the calibration, or is it another session's? Record still and AA "
             "again, or process without them (calibration from the motion). If nothing was moved, the AA-rotation "
-            "was probably not sideways." + swapped)
+            "was probably not sideways." + _swapped_hint(own))
+
+
+def _swapped_hint(own: Calibration) -> str:
+    """A sentence for a mismatch warning when the trial's own fit puts the knee above the thigh
+    sensor and below the shank sensor, else ""."""
+    from kneetrack.fusion.motion_calibration import SWAPPED_ROLES_MARGIN, swapped_roles_warning
+
+    roles = own.quality.get("sensor_roles_margin")
+    if roles is None or roles > -SWAPPED_ROLES_MARGIN:
+        return ""
+    return " In this trial " + swapped_roles_warning(roles) + " Swap --thigh and --shank (or the columns)."
 
 
 STANDING_VERTICAL_MISMATCH_DEG = 10.0  # a sensor's vertical in the trial's standing this far from the still trial's
@@ -167,7 +174,7 @@ def standing_vertical_warning(trial: Recording, cal: Calibration, fit: Calibrati
             f"see the vertical {off['thigh']:.0f}° (thigh) and {off['shank']:.0f}° (shank) away from where they saw it "
             "in the still trial. Did a sensor slip or was it re-strapped, or are thigh and shank swapped? The angle's "
             "zero is then off by about as much. Record still and AA again, or process without them (calibration "
-            "from the motion).")
+            "from the motion)." + _swapped_hint(fit))
 
 
 def plausibility_warnings(trial: Recording, angle_deg: np.ndarray, cal: Calibration, method: str = "fusion",
