@@ -35,8 +35,14 @@ def hinge_motion(dur=20.0, stand=2.0, seed=0, side="right", knee_deg=None):
     knee_c = np.einsum("nij,j->ni", R_t, [0, 0, -0.45])
     p_t = np.einsum("nij,j->ni", R_t, [0.07, 0.0, -0.22])
     p_s = knee_c + np.einsum("nij,j->ni", R_s, [0.04, 0.05, -0.15])
+    return imu_recording(t, (R_t, p_t), (R_s, p_s), rng, side), np.degrees(knee)
+
+
+def imu_recording(t, thigh, shank, rng, side="right"):
+    """A Recording from each segment's (world rotation, sensor position) per sample, the sensors
+    mounted MOUNT_T / MOUNT_S: rates and specific forces by differentiation, plus white noise."""
     out = {}
-    for seg, R, p, M in (("thigh", R_t, p_t, MOUNT_T), ("shank", R_s, p_s, MOUNT_S)):
+    for seg, (R, p), M in (("thigh", thigh, MOUNT_T), ("shank", shank, MOUNT_S)):
         R_ws = R @ M
         dR = np.einsum("nji,njk->nik", R_ws[:-1], R_ws[1:])
         w = Rotation.from_matrix(dR).as_rotvec() * FS
@@ -44,8 +50,7 @@ def hinge_motion(dur=20.0, stand=2.0, seed=0, side="right", knee_deg=None):
         acc_w = np.gradient(np.gradient(p, t, axis=0), t, axis=0) + [0, 0, 9.81]
         out[seg + "_acc"] = np.einsum("nji,nj->ni", R_ws, acc_w) + 0.02 * rng.standard_normal((len(t), 3))
         out[seg + "_gyr"] = w + np.radians(0.1) * rng.standard_normal((len(t), 3))
-    rec = Recording(t, out["thigh_acc"], out["thigh_gyr"], out["shank_acc"], out["shank_gyr"], side=side)
-    return rec, np.degrees(knee)
+    return Recording(t, out["thigh_acc"], out["thigh_gyr"], out["shank_acc"], out["shank_gyr"], side=side)
 
 
 CAL = Calibration(MOUNT_T, MOUNT_S, side="right", source="test")  # sensor -> segment

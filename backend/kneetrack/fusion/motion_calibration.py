@@ -25,6 +25,7 @@ import numpy as np
 from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
 from kneetrack.fusion.on_leg import on_leg_mask, on_leg_span, quiet_periods
+from kneetrack.fusion.posture import straight_leg_standing
 from kneetrack.recording import Recording
 from kneetrack.rotations import angle_between_deg, unit
 
@@ -383,7 +384,8 @@ def block_average(rec: Recording, target_hz: float = 100.0) -> Recording:
 
 
 def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarray] | None = None,
-                          coarse: Recording | None = None, split_half: bool = False) -> Calibration:
+                          coarse: Recording | None = None, split_half: bool = False,
+                          _posture: bool = True) -> Calibration:
     """A Calibration (source "motion") estimated from the trial itself.
 
     ``coarse``: ``block_average(rec)``, if already computed; ``verticals``: the world vertical in
@@ -407,6 +409,11 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     span = on_leg_span(rec, periods, g1, g2, moving)
     standing, t_on, t_off = span.standing, span.t_on, span.fit_until
     warnings: list[str] = []
+    if _posture:  # a seated start is not the zero (posture.py); _posture=False: the first quiet period, as before
+        standing, posture_warning = straight_leg_standing(rec, g1, g2, periods, standing)
+        if posture_warning:
+            warnings.append(posture_warning)
+    switched = standing != span.standing
     if span.before:
         warnings.append(
             f"the sensors were still at {', '.join(f'{a:.1f}-{b:.1f} s' for a, b in span.before)} in a posture "
@@ -473,6 +480,8 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     if standing is not None and beyond > _MAX_HYPEREXTENSION_DEG:
         # no knee extends that far beyond straight-leg standing: the quiet period was sitting or a bent
         # knee, and is neither the zero nor the reference for which way is flexion
+        if switched:  # the higher posture is no straight-leg standing either: the first quiet period, as before
+            return calibrate_from_motion(rec, verticals=(g1, g2), coarse=rec, split_half=split_half, _posture=False)
         warnings.append(_bent_standing_warning(standing, beyond))
         standing, ref = None, np.median(eta)
         flip = np.percentile(eta, 99) - ref < ref - np.percentile(eta, 1)
