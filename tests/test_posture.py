@@ -92,5 +92,8 @@ def test_two_postures_too_far_apart_to_follow_are_warned():
     assert far[1][0] - far[0][1] > 5.0
     standing, warning = straight_leg_standing(coarse, g1, g2, far, far[0])
     assert standing == far[0] and "two postures" in warning and "mirrored" in warning
+    # the first posture clearly the upright one in the motion (gait, then a seated rest): nothing to say
+    upright = coarse.thigh_acc_m_s2[(coarse.t_s > far[0][0]) & (coarse.t_s < far[0][1])].mean(0)
+    assert straight_leg_standing(coarse, g1, g2, far, far[0], motion_vertical=upright) == (far[0], None)
     # standing first: the seated posture after it is lower, nothing to say
     assert straight_leg_standing(coarse, g1, g2, periods[1:], periods[1]) == (periods[1], None)

@@ -410,7 +410,8 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     standing, t_on, t_off = span.standing, span.t_on, span.fit_until
     warnings: list[str] = []
     if _posture:  # a seated start is not the zero (posture.py); _posture=False: the first quiet period, as before
-        standing, posture_warning = straight_leg_standing(rec, g1, g2, periods, standing)
+        standing, posture_warning = straight_leg_standing(rec, g1, g2, periods, standing,
+                                                          motion_vertical=unit(g1[moving].mean(0)))
         if posture_warning:
             warnings.append(posture_warning)
     switched = standing != span.standing

@@ -22,6 +22,7 @@ TWO_POSTURES_THIGH_DEG = 45.0  # thigh verticals of two quiet periods this far a
 TWO_POSTURES_SHANK_DEG = 30.0  # ... with the shank about as upright in both (sitting, standing)
 MAX_TRANSITION_S = 5.0  # longer between two quiet periods, the height change is not integrated
 STAND_UP_M = 0.1  # the thigh sensor this much higher in the other posture: that one is standing
+UPRIGHT_MARGIN_DEG = 20.0  # ... or, height unknown, the first posture this much nearer the motion's mean thigh vertical
 
 
 def _mean_vertical(rec: Recording, seg: str, period: tuple[float, float]) -> np.ndarray:
@@ -50,7 +51,8 @@ def height_change_m(rec: Recording, g: np.ndarray, seg: str, start: tuple[float,
 
 
 def straight_leg_standing(rec: Recording, g1: np.ndarray, g2: np.ndarray, periods: list[tuple[float, float]],
-                          standing: tuple[float, float] | None) -> tuple[tuple[float, float] | None, str | None]:
+                          standing: tuple[float, float] | None, motion_vertical: np.ndarray | None = None
+                          ) -> tuple[tuple[float, float] | None, str | None]:
     """The quiet period to take as straight-leg standing, and a warning (or None).
 
     ``standing``: the first quiet period that can be standing (``on_leg``); ``g1``, ``g2``: the
@@ -58,7 +60,9 @@ def straight_leg_standing(rec: Recording, g1: np.ndarray, g2: np.ndarray, period
     period holds another posture (the thigh turned >= 45 deg, the shank within 30 deg) and the
     thigh sensor is >= 0.1 m higher there, that one is standing and ``standing`` was sitting.
     When the height cannot be followed (more than 5 s of motion in between), a warning says the
-    zero may be a seated one."""
+    zero may be a seated one, unless ``standing`` is clearly the more upright of the two: its thigh
+    vertical >= 20 deg nearer ``motion_vertical`` (the thigh's mean vertical in the motion, default
+    over the whole recording), as in gait or running with a seated rest later on."""
     if standing is None:
         return None, None
     i0 = periods.index(standing) if standing in periods else None
@@ -76,7 +80,12 @@ def straight_leg_standing(rec: Recording, g1: np.ndarray, g2: np.ndarray, period
         if (angle_between_deg(_mean_vertical(rec, "thigh", other), v1) < TWO_POSTURES_THIGH_DEG
                 or angle_between_deg(_mean_vertical(rec, "shank", other), v2) > TWO_POSTURES_SHANK_DEG):
             continue
-        if not unknown:
+        if unknown:
+            mean = motion_vertical if motion_vertical is not None else g1.mean(0)
+            if (angle_between_deg(v1, mean) + UPRIGHT_MARGIN_DEG
+                    <= angle_between_deg(_mean_vertical(rec, "thigh", other), mean)):
+                return standing, None
+        else:
             if height >= STAND_UP_M:
                 return other, None
             if height <= -STAND_UP_M:
