@@ -20,17 +20,16 @@ from pathlib import Path
 from kneetrack.fusion.motion_calibration import calibrate_from_motion
 from kneetrack.io.loaders import read_recording
 
+sys.path.insert(0, str(Path(__file__).parent))
+from accuracy_real import PAIRS  # noqa: E402  (the gaittoolbox walk's pairs of one leg)
+
 
 def pairs(shared: Path) -> list[tuple[str, Path, Path, str]]:
     g = shared / "data" / "real" / "gaittoolbox-S02-walk"
     walk = lambda i: g / f"S02-Trial-Walk-1-000_{i}.txt"  # noqa: E731
     u = shared / "data" / "unlabelled"
     mt = shared / "data" / "formats" / "xsens_mtmanager_txt"
-    return [
-        ("gaittoolbox right, mid-shank", walk("00B40C3C"), walk("00B40C35"), "right"),
-        ("gaittoolbox right, near ankle", walk("00B40C3C"), walk("00B40C47"), "right"),
-        ("gaittoolbox left, mid-shank", walk("00B40C45"), walk("00B40BA5"), "left"),
-        ("gaittoolbox left, near ankle", walk("00B40C45"), walk("00B40C44"), "left"),
+    return [(f"gaittoolbox {side}, {where}", walk(th), walk(sh), side) for side, th, sh, where in PAIRS] + [
         ("gaittoolbox right thigh, left shank (no knee)", walk("00B40C3C"), walk("00B40BA5"), "right"),
         ("gaittoolbox left thigh, right shank (no knee)", walk("00B40C45"), walk("00B40C35"), "left"),
         ("scikit-kinematics walk", u / "scikit-kinematics-walking" / "walking_xsens_upperLeg.txt",

@@ -33,71 +33,31 @@ def _assert_in_readme(printed: str) -> None:
     assert not missing, "README rows differ from the benchmark's output:\n" + "\n".join(missing)
 
 
-@pytest.mark.slow
-def test_simulator_table_is_what_the_benchmark_prints() -> None:
-    _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5"))
+# (README table, the benchmark that prints it): simulated, or on the validation data beside the checkout
+SIMULATED = {
+    "simulator": ("accuracy_simulated.py", "--athletes", "5"),
+    "cli": ("accuracy_cli.py",),
+    "mid_motion": ("accuracy_simulated.py", "--athletes", "5", "--duration", "40", "--start-in-motion", "10"),
+    "bias_drift": ("accuracy_simulated.py", "--athletes", "5", "--bias-drift", "0.3", "0.5"),
+    "table": ("accuracy_simulated.py", "--athletes", "5", "--table", "4"),
+    "side_check": ("side_check.py",),
+    "calibration_check": ("calibration_check.py",),
+    "axis_refinement": ("axis_refinement.py",),
+    "soft_tissue": ("accuracy_simulated.py", "--athletes", "5", "--tissue-rotation", "1"),
+    "sign_test_simulated": ("sign_test_simulated.py",),
+    "sample_timing": ("sample_timing.py",),
+}
+ON_SHARED_DATA = {"real": "accuracy_real.py", "live_motion_calibration": "live_motion_calibration.py",
+                  "sign_test_real": "sign_test_real.py"}
 
 
 @pytest.mark.slow
-def test_cli_table_is_what_the_benchmark_prints() -> None:
-    _assert_in_readme(_run("accuracy_cli.py"))
+@pytest.mark.parametrize("table", SIMULATED)
+def test_simulated_table_is_what_the_benchmark_prints(table: str) -> None:
+    _assert_in_readme(_run(*SIMULATED[table]))
 
 
 @pytest.mark.slow
-def test_real_table_is_what_the_benchmark_prints(shared_data) -> None:
-    _assert_in_readme(_run("accuracy_real.py", "--shared", str(shared_data.parent)))
-
-
-@pytest.mark.slow
-def test_mid_motion_table_is_what_the_benchmark_prints() -> None:
-    _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5", "--duration", "40", "--start-in-motion", "10"))
-
-
-@pytest.mark.slow
-def test_bias_drift_table_is_what_the_benchmark_prints() -> None:
-    _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5", "--bias-drift", "0.3", "0.5"))
-
-
-@pytest.mark.slow
-def test_live_motion_calibration_table_is_what_the_benchmark_prints(shared_data) -> None:
-    _assert_in_readme(_run("live_motion_calibration.py", "--shared", str(shared_data.parent)))
-
-
-@pytest.mark.slow
-def test_table_table_is_what_the_benchmark_prints() -> None:
-    _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5", "--table", "4"))
-
-
-@pytest.mark.slow
-def test_side_check_table_is_what_the_benchmark_prints() -> None:
-    _assert_in_readme(_run("side_check.py"))
-
-
-@pytest.mark.slow
-def test_calibration_check_table_is_what_the_benchmark_prints() -> None:
-    _assert_in_readme(_run("calibration_check.py"))
-
-
-@pytest.mark.slow
-def test_axis_refinement_table_is_what_the_benchmark_prints() -> None:
-    _assert_in_readme(_run("axis_refinement.py"))
-
-
-@pytest.mark.slow
-def test_soft_tissue_table_is_what_the_benchmark_prints() -> None:
-    _assert_in_readme(_run("accuracy_simulated.py", "--athletes", "5", "--tissue-rotation", "1"))
-
-
-@pytest.mark.slow
-def test_sign_test_simulated_table_is_what_the_benchmark_prints() -> None:
-    _assert_in_readme(_run("sign_test_simulated.py"))
-
-
-@pytest.mark.slow
-def test_sign_test_real_table_is_what_the_benchmark_prints(shared_data) -> None:
-    _assert_in_readme(_run("sign_test_real.py", "--shared", str(shared_data.parent)))
-
-
-@pytest.mark.slow
-def test_sample_timing_table_is_what_the_benchmark_prints() -> None:
-    _assert_in_readme(_run("sample_timing.py"))
+@pytest.mark.parametrize("table", ON_SHARED_DATA)
+def test_real_data_table_is_what_the_benchmark_prints(table: str, shared_data) -> None:
+    _assert_in_readme(_run(ON_SHARED_DATA[table], "--shared", str(shared_data.parent)))

@@ -25,7 +25,7 @@ import numpy as np
 from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
 from kneetrack.fusion.on_leg import on_leg_mask, on_leg_span, quiet_periods
-from kneetrack.fusion.posture import straight_leg_standing
+from kneetrack.fusion.posture import mean_acc, straight_leg_standing
 from kneetrack.recording import Recording
 from kneetrack.rotations import angle_between_deg, unit
 
@@ -275,7 +275,7 @@ class SignTest:
     roles_margin: float
 
 
-def axis_sign_residuals(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.ndarray, g2: np.ndarray,
+def axis_sign_test(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.ndarray, g2: np.ndarray,
                         idx: np.ndarray, long_axes: tuple[np.ndarray, np.ndarray] | None = None) -> SignTest:
     """RMS mismatch (m/s^2) of the knee-centre acceleration seen from both sensors, for the
     shank axis j2 and for -j2. ``g1``, ``g2``: the verticals at the samples ``idx`` of ``rec``.
@@ -440,11 +440,10 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     sel = idx[:: max(1, len(idx) // 5000)]
     sel = sel[(sel > 0) & (sel < len(rec) - 1)]
     if standing is not None:
-        m = (rec.t_s >= standing[0]) & (rec.t_s <= standing[1])
-        v1, v2 = rec.thigh_acc_m_s2[m].mean(0), rec.shank_acc_m_s2[m].mean(0)
+        v1, v2 = mean_acc(rec, "thigh", standing), mean_acc(rec, "shank", standing)
     else:
         v1, v2 = g1.mean(0), g2.mean(0)
-    sign_test = axis_sign_residuals(bones, j1, j2, g1[sel], g2[sel], sel, long_axes=(v1, v2))
+    sign_test = axis_sign_test(bones, j1, j2, g1[sel], g2[sel], sel, long_axes=(v1, v2))
     res_pos, res_neg = sign_test.res_pos, sign_test.res_neg
     if standing is None:
         warnings.append("no standing period found: the angle's zero was set to its 1st percentile "

@@ -25,7 +25,8 @@ STAND_UP_M = 0.1  # the thigh sensor this much higher in the other posture: that
 UPRIGHT_MARGIN_DEG = 20.0  # ... or, height unknown, the first posture this much nearer the motion's mean thigh vertical
 
 
-def _mean_vertical(rec: Recording, seg: str, period: tuple[float, float]) -> np.ndarray:
+def mean_acc(rec: Recording, seg: str, period: tuple[float, float]) -> np.ndarray:
+    """The ``seg`` sensor's mean specific force over ``period`` (at rest: the vertical, m/s^2)."""
     m = (rec.t_s >= period[0]) & (rec.t_s <= period[1])
     return rec.acc(seg)[m].mean(0)
 
@@ -43,7 +44,7 @@ def height_change_m(rec: Recording, g: np.ndarray, seg: str, start: tuple[float,
     if sel.sum() < 3:
         return 0.0
     acc = rec.acc(seg)
-    gravity = 0.5 * (np.linalg.norm(_mean_vertical(rec, seg, start)) + np.linalg.norm(_mean_vertical(rec, seg, end)))
+    gravity = 0.5 * (np.linalg.norm(mean_acc(rec, seg, start)) + np.linalg.norm(mean_acc(rec, seg, end)))
     a_up = np.einsum("ni,ni->n", acc[sel], unit(g[sel])) - gravity  # the sensor's own scale of gravity cancels
     v = np.cumsum(a_up) / fs
     v -= np.linspace(0.0, v[-1], len(v))  # at rest at both ends
@@ -65,10 +66,10 @@ def straight_leg_standing(rec: Recording, g1: np.ndarray, g2: np.ndarray, period
     over the whole recording), as in gait or running with a seated rest later on."""
     if standing is None:
         return None, None
-    i0 = periods.index(standing) if standing in periods else None
-    if i0 is None:
+    if standing not in periods:
         return standing, None
-    v1, v2 = _mean_vertical(rec, "thigh", standing), _mean_vertical(rec, "shank", standing)
+    i0 = periods.index(standing)
+    v1, v2 = mean_acc(rec, "thigh", standing), mean_acc(rec, "shank", standing)
     height, unknown = 0.0, False
     for k in range(i0 + 1, len(periods)):
         step = height_change_m(rec, g1, "thigh", periods[k - 1], periods[k])
@@ -77,13 +78,13 @@ def straight_leg_standing(rec: Recording, g1: np.ndarray, g2: np.ndarray, period
         else:
             height += step
         other = periods[k]
-        if (angle_between_deg(_mean_vertical(rec, "thigh", other), v1) < TWO_POSTURES_THIGH_DEG
-                or angle_between_deg(_mean_vertical(rec, "shank", other), v2) > TWO_POSTURES_SHANK_DEG):
+        thigh_there = mean_acc(rec, "thigh", other)
+        if (angle_between_deg(thigh_there, v1) < TWO_POSTURES_THIGH_DEG
+                or angle_between_deg(mean_acc(rec, "shank", other), v2) > TWO_POSTURES_SHANK_DEG):
             continue
         if unknown:
             mean = motion_vertical if motion_vertical is not None else g1.mean(0)
-            if (angle_between_deg(v1, mean) + UPRIGHT_MARGIN_DEG
-                    <= angle_between_deg(_mean_vertical(rec, "thigh", other), mean)):
+            if angle_between_deg(v1, mean) + UPRIGHT_MARGIN_DEG <= angle_between_deg(thigh_there, mean):
                 return standing, None
         else:
             if height >= STAND_UP_M:
