@@ -2,7 +2,7 @@
 
     python benchmarks/accuracy_simulated.py [--athletes 5] [--rate 1000] [--duration 30] [--start-in-motion S]
                                             [--bias-drift OFFSET DRIFT] [--table S] [--tissue-rotation SCALE]
-                                            [--fusion-param NAME=VALUE ...]
+                                            [--fusion-param NAME=VALUE ...] [--drills]
 
 For each simulated athlete (seeds 101, 102, ...) it simulates still (10 s), AA (20 s) and the
 five motions, then scores three estimators: the paper's method with still+AA calibration,
@@ -10,6 +10,8 @@ the fusion method with still+AA calibration, and the fusion method calibrated fr
 motion alone. Scores as in the paper (section 3.4): RMSE after the offset alignment (mean
 of the minima) and Pearson r over consecutive 10 s windows, averaged; plus the absolute
 RMSE (no offset removed) over the whole trial. Prints a Markdown table (the README's).
+``--drills``: the simulator's drills (figures of eight, high knees, jumping jacks, side hops)
+instead of the five motions, with the same still and AA calibration trials.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from kneetrack.calibration import calibrate
 from kneetrack.evaluation import compare, windowed
 from kneetrack.fusion import FusionParams
 from kneetrack.pipeline import process
-from kneetrack.simulate import (random_athlete, simulate_session, simulate_trial, with_gyro_bias_drift,
+from kneetrack.simulate import (DRILLS, random_athlete, simulate_session, simulate_trial, with_gyro_bias_drift,
                                 with_soft_tissue_rotation, with_table_end, with_table_start)
 
 MOTIONS = ("walking", "jogging", "running", "squats", "jumps")
@@ -73,24 +75,30 @@ def main() -> None:
     ap.add_argument("--fusion-param", action="append", default=[], metavar="NAME=VALUE",
                     help="a kneetrack.fusion.FusionParams field for both fusion runs, e.g. "
                          "motion_bias_with_known_bias=false (repeatable)")
+    ap.add_argument("--drills", action="store_true",
+                    help="score the drills (figure_eight, high_knees, jumping_jacks, side_hops) instead of the five motions")
     args = ap.parse_args()
+    motions = DRILLS if args.drills else MOTIONS
     if args.table and args.start_in_motion:
         ap.error("--table and --start-in-motion describe different recordings; give one of them.")
     fusion = {"fusion": _fusion_params(args.fusion_param)} if args.fusion_param else None
-    res = {(m, k): [] for m in MOTIONS for k in METHODS}
+    res = {(m, k): [] for m in motions for k in METHODS}
     t0 = time.time()
     for i in range(args.athletes):
         seed = args.first_seed + i
         ath = with_soft_tissue_rotation(random_athlete(seed, side="right" if i % 2 == 0 else "left"), seed,
                                         args.tissue_rotation)
-        durations = {m: args.duration for m in MOTIONS} | {"still": 10.0, "aa": 20.0}
-        ses = simulate_session(ath, seed=seed, durations=durations, sampling_rate_hz=args.rate)
+        durations = {m: args.duration for m in motions} | {"still": 10.0, "aa": 20.0}
+        if args.drills:  # the session's still and AA trials (the same seeds), then the drills
+            ses = {m: simulate_trial(m, durations[m], args.rate, ath, seed) for m in ("still", "aa") + motions}
+        else:
+            ses = simulate_session(ath, seed=seed, durations=durations, sampling_rate_hz=args.rate)
         cal = calibrate(ses["still"].recording, ses["aa"].recording, side=ath.side)
         trials = ses
         if args.bias_drift:  # the motion trials again, later in the session, with moved biases
             later = with_gyro_bias_drift(ath, seed, *args.bias_drift)
-            trials = {m: simulate_trial(m, durations[m], args.rate, later, seed) for m in MOTIONS}
-        for m in MOTIONS:
+            trials = {m: simulate_trial(m, durations[m], args.rate, later, seed) for m in motions}
+        for m in motions:
             tr = trials[m]
             keep = tr.t_s >= args.start_in_motion  # from then on: a logger started while the athlete moved
             rec = tr.recording.take(keep)
@@ -103,7 +111,7 @@ def main() -> None:
             for k, kw in (("paper", {"calibration": cal, "method": "paper"}), ("fusion", {"calibration": cal, "params": fusion}),
                           ("fusion-motion", {"params": fusion})):
                 res[(m, k)].append(score(t, truth, process(rec, **kw).knee_flexion_deg[on]))
-    print(f"Simulator: {args.athletes} athletes (seeds {args.first_seed}..{args.first_seed + args.athletes - 1}, "
+    print(("Simulator drills: " if args.drills else "Simulator: ") + f"{args.athletes} athletes (seeds {args.first_seed}..{args.first_seed + args.athletes - 1}, "
           f"alternating right/left legs), {args.rate:.0f} Hz, {args.duration:.0f} s trials"
           + (f" from {args.start_in_motion:g} s on (starting mid-motion)" if args.start_in_motion else "")
           + (f", gyro biases moved by up to {args.bias_drift[0]:g} deg/s since calibration and drifting up to "
@@ -117,7 +125,7 @@ def main() -> None:
     print(head)
     print("|" + "---|" * (1 + 3 * len(METHODS)))
     means = {k: [] for k in METHODS}
-    for m in MOTIONS:
+    for m in motions:
         cells = []
         for k in METHODS:
             a = np.array(res[(m, k)])
@@ -129,7 +137,7 @@ def main() -> None:
         a = np.array(means[k])
         cells.append(f"**{a[:, 0].mean():.2f}** | **{a[:, 1].mean():.4f}** | **{a[:, 2].mean():.2f}**")
     print("| **mean** | " + " | ".join(cells) + " |")
-    worst = {k: max(np.array(res[(m, k)])[:, 0].mean() for m in MOTIONS) for k in METHODS}
+    worst = {k: max(np.array(res[(m, k)])[:, 0].mean() for m in motions) for k in METHODS}
     print("\nworst motion, offset-aligned RMSE: " + ", ".join(f"{k} {v:.2f}°" for k, v in worst.items()))
 
 

@@ -118,7 +118,10 @@ def test_a_recording_with_the_calibration_inside_fits_the_axes_after_the_aa():
     fit, with_aa = trial_hinge_fit(rec, cal), trial_hinge_fit(rec)
     err = {k: [_deg(getattr(f, f"R_jcs_{seg}")[0], _true_axis(ath, seg)) for seg in ("thigh", "shank")]
            for k, f in (("after the AA", fit), ("with the AA", with_aa))}
-    assert max(err["after the AA"]) < 4.0 and max(err["after the AA"]) < max(err["with the AA"])
+    assert max(err["after the AA"]) < 4.0 and fit.quality["axis_horizontal_prior"] == "every sample"
+    # with the AA in it, the motion tilts the axis (the abducted leg): the fit holds it horizontal only while
+    # standing, and then is not used to refine (fusion.motion_calibration.fit_motion_axes)
+    assert with_aa.quality["axis_horizontal_prior"] == "standing" and max(err["with the AA"]) < 4.0
     t0, t1 = cal.quality["segments"]["aa"]
     aa_only = trial_hinge_fit(rec.take((rec.t_s >= t0) & (rec.t_s < t1)))
     assert _deg(aa_only.R_jcs_shank[0], _true_axis(ath, "shank")) > 60.0  # what the AA would teach the fit

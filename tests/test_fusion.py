@@ -284,7 +284,7 @@ def test_progress_reports_in_steps_and_changes_nothing():
     assert len(seen) >= 4 and seen == sorted(seen) and seen[-1] == 1.0
 
 
-@pytest.mark.parametrize("with_verticals", [False, True])
+@pytest.mark.parametrize("with_verticals", [False, True, "standing"])
 def test_axis_fit_jacobian_matches_finite_differences(with_verticals):
     from kneetrack.fusion.motion_calibration import hinge_problem
 
@@ -292,7 +292,10 @@ def test_axis_fit_jacobian_matches_finite_differences(with_verticals):
     w1, w2 = rng.standard_normal((300, 3)), rng.standard_normal((300, 3))
     g = rng.standard_normal((2, 300, 3))
     g1, g2 = (g / np.linalg.norm(g, axis=2, keepdims=True)) if with_verticals else (None, None)
-    residual, jacobian = hinge_problem(w1, w2, g1, g2, 2.0, 3.0)
+    standing = (rng.standard_normal(3), rng.standard_normal(3)) if with_verticals == "standing" else None
+    residual, jacobian = hinge_problem(w1, w2, g1, g2, 2.0, 3.0, horizontal_at=standing)
+    if standing is not None:  # the prior is one row per segment, after the per-sample hinge and vertical rows
+        assert len(residual(np.zeros(4))) == 2 * 300 + 2
     p = np.array([0.3, -1.2, -0.4, 2.0])
     h = 1e-7
     numeric = np.stack([(residual(p + h * e) - residual(p - h * e)) / (2 * h) for e in np.eye(4)], axis=1)

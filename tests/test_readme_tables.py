@@ -44,6 +44,7 @@ SIMULATED = {
     "calibration_check": ("calibration_check.py",),
     "axis_refinement": ("axis_refinement.py",),
     "soft_tissue": ("accuracy_simulated.py", "--athletes", "5", "--tissue-rotation", "1"),
+    "drills": ("accuracy_simulated.py", "--athletes", "5", "--drills"),
     "sign_test_simulated": ("sign_test_simulated.py",),
     "sample_timing": ("sample_timing.py",),
 }

@@ -16,7 +16,7 @@ from typing import Any
 
 from kneetrack.errors import InputError
 from kneetrack.io.native_csv import write_angle_csv, write_native_csv
-from kneetrack.simulate import (MOTIONS, SimulatedTrial, random_athlete, simulate_continuous, simulate_trial,
+from kneetrack.simulate import (DRILLS, MOTIONS, SimulatedTrial, random_athlete, simulate_continuous, simulate_trial,
                                 with_soft_tissue_rotation)
 from kneetrack.simulate.athlete import MAX_TISSUE_ROTATION_SCALE, MOUNTINGS
 from kneetrack.simulate.session import DEFAULT_DURATIONS_S
@@ -29,7 +29,9 @@ def register(sub: Any) -> None:
                     "Every trial starts and ends with ~1 s of quiet standing.",
     )
     what = p.add_mutually_exclusive_group(required=True)
-    what.add_argument("--motion", choices=MOTIONS, help="one trial of this motion (needs -o)")
+    what.add_argument("--motion", choices=MOTIONS + DRILLS,
+                      help="one trial of this motion (needs -o); beyond the session's seven, the drills "
+                           "figure_eight, high_knees, jumping_jacks and side_hops (30 s by default)")
     what.add_argument("--session", metavar="DIR", help="write all seven motions, their truth and athlete.json to DIR")
     what.add_argument("--continuous", action="store_true",
                       help="one recording: still, AA, then walking, jogging, running, squats, jumps (needs -o)")
@@ -94,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     truth = Path(args.truth) if args.truth else None
     if args.motion:
         out = _require_output(args)
-        duration = args.duration or DEFAULT_DURATIONS_S[args.motion]
+        duration = args.duration or DEFAULT_DURATIONS_S.get(args.motion, 30.0)
         _write_trial(simulate_trial(args.motion, duration, args.rate, athlete, args.seed), out, truth)
         return 0
     if args.continuous:

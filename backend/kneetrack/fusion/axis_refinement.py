@@ -60,14 +60,18 @@ def axis_offsets_deg(cal: Calibration, fit: Calibration) -> tuple[float, float]:
 def refined_calibration(cal: Calibration, fit: Calibration | None) -> Calibration:
     """``cal`` with the fit's flexion axis lines, or ``cal`` itself when the fit is missing, poor
     (hinge residual above ``MAX_HINGE_RELATIVE``), imprecise (its two halves' axes more than
-    ``MAX_SPLIT_HALF_DEG`` apart) or far from it (other sensors: not refined, and
-    checks.calibration_mismatch_warning says so). The still standing's vertical of each sensor is
+    ``MAX_SPLIT_HALF_DEG`` apart), fitted without the per-sample horizontal prior (a motion that
+    tilts the axis with the abducted hip, such as jumping jacks: the hip moves more than the knee,
+    and the fit's axes came out 10-18 deg from the AA's, each way consistent, on the simulator) or
+    far from it (other sensors: not refined, and checks.calibration_mismatch_warning says so). The still standing's vertical of each sensor is
     ``R_jcs[2]`` (the still calibration maps it to +Z); it stays the segment's Z up to the part
     along the new axis, so the standing posture is still 0 deg."""
     if fit is None or cal.source == "motion" or fit.quality.get("hinge_fit_relative", np.inf) > MAX_HINGE_RELATIVE:
         return cal
     split = fit.quality.get("axis_split_half_deg")
     if split is None or max(split) > MAX_SPLIT_HALF_DEG:
+        return cal
+    if fit.quality.get("axis_horizontal_prior", "every sample") != "every sample":
         return cal
     offsets = axis_offsets_deg(cal, fit)
     if max(offsets) > MAX_REFINE_DEG:

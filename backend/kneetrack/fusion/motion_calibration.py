@@ -43,6 +43,9 @@ _PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above w
 # (0.73-0.86 on the simulator, 0.38-0.69 on real walks), where it would choose wrong.
 ROM_SIGN_CLEAR_CUT = 0.5
 _NEARLY_PLANAR_MOTION = 0.87
+# RMS tilt (deg) of the per-sample prior's axes above which the motion tilts the flexion axis (fit_motion_axes):
+# jumping jacks and side hops 6.5-9.5 on the simulator, the real walks up to 4.3, the paper's motions up to 2.6
+AXIS_TILTED_DEG = 5.5
 _HINGE_REL_NONE = 0.75  # hinge-fit residual / the larger gyro's rate RMS at which the fit says nothing
 _SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain
 _MAX_HYPEREXTENSION_DEG = 15.0  # beyond the standing zero: the "standing" was not straight-legged
@@ -111,10 +114,16 @@ def _to_sph(j: np.ndarray) -> np.ndarray:
 
 
 def hinge_problem(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None, g2: np.ndarray | None,
-                  vertical_weight_rad_s: float, horizontal_weight_rad_s: float):
+                  vertical_weight_rad_s: float, horizontal_weight_rad_s: float,
+                  horizontal_at: tuple[np.ndarray, np.ndarray] | None = None):
     """Residual and Jacobian functions of the axis fit (parameters: elevation and azimuth of
     j1, then of j2; see ``fit_hinge_axes``)."""
     n1, n2 = np.einsum("ij,ij->i", w1, w1), np.einsum("ij,ij->i", w2, w2)
+    if horizontal_at is None or g1 is None:
+        h1, h2, hw = g1, g2, horizontal_weight_rad_s
+    else:  # one row per segment, weighted like the per-sample rows it replaces
+        h1, h2 = (unit(np.asarray(v, float))[None, :] for v in horizontal_at)
+        hw = horizontal_weight_rad_s * np.sqrt(len(g1))
 
     def residual(p: np.ndarray) -> np.ndarray:
         j1, j2 = _sph(p[:2]), _sph(p[2:])
@@ -122,8 +131,7 @@ def hinge_problem(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None, g2: np.
         e = np.sqrt(np.maximum(n1 - (w1 @ j1) ** 2, 0.0)) - np.sqrt(np.maximum(n2 - (w2 @ j2) ** 2, 0.0))
         if g1 is None:
             return e
-        return np.concatenate([e, vertical_weight_rad_s * (g1 @ j1 - g2 @ j2),
-                               horizontal_weight_rad_s * (g1 @ j1), horizontal_weight_rad_s * (g2 @ j2)])
+        return np.concatenate([e, vertical_weight_rad_s * (g1 @ j1 - g2 @ j2), hw * (h1 @ j1), hw * (h2 @ j2)])
 
     def jacobian(p: np.ndarray) -> np.ndarray:
         cols = []
@@ -135,17 +143,18 @@ def hinge_problem(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None, g2: np.
         if g1 is None:
             return J
         d1, d2 = _sph_derivatives(p[:2]), _sph_derivatives(p[2:])
-        z = np.zeros(len(g1))
         vert = np.stack([g1 @ d1[0], g1 @ d1[1], -(g2 @ d2[0]), -(g2 @ d2[1])], axis=1) * vertical_weight_rad_s
-        h1 = np.stack([g1 @ d1[0], g1 @ d1[1], z, z], axis=1) * horizontal_weight_rad_s
-        h2 = np.stack([z, z, g2 @ d2[0], g2 @ d2[1]], axis=1) * horizontal_weight_rad_s
-        return np.concatenate([J, vert, h1, h2])
+        z1, z2 = np.zeros(len(h1)), np.zeros(len(h2))
+        rows1 = np.stack([h1 @ d1[0], h1 @ d1[1], z1, z1], axis=1) * hw
+        rows2 = np.stack([z2, z2, h2 @ d2[0], h2 @ d2[1]], axis=1) * hw
+        return np.concatenate([J, vert, rows1, rows2])
 
     return residual, jacobian
 
 
 def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None, g2: np.ndarray | None = None,
                    vertical_weight_rad_s: float = 2.0, horizontal_weight_rad_s: float = 3.0,
+                   horizontal_at: tuple[np.ndarray, np.ndarray] | None = None, more_starts: bool = False,
                    ) -> tuple[np.ndarray, np.ndarray, float]:
     """Unit flexion axes (j1, j2) in the two sensor frames and the RMS gyro residual (rad/s).
 
@@ -156,18 +165,23 @@ def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None,
     axis near horizontal (``horizontal_weight_rad_s`` * g.j): the knee's flexion axis is
     medio-lateral, horizontal in upright postures. On the real gait recordings the pure
     hinge cost prefers axes tilted 20-40 deg (soft tissue, non-hinge knee motion, turns).
+    ``horizontal_at`` = (v1, v2), the verticals of a standing period: the axes horizontal there
+    only (one row per segment, weighted like all the per-sample rows), for motions that tilt them
+    (the hip abducted: jumping jacks, side hops). ``more_starts``: also start from the second
+    principal rate axes, which the flexion axis is when another rotation dominates (abduction).
     """
-    residual, jacobian = hinge_problem(w1, w2, g1, g2, vertical_weight_rad_s, horizontal_weight_rad_s)
+    residual, jacobian = hinge_problem(w1, w2, g1, g2, vertical_weight_rad_s, horizontal_weight_rad_s, horizontal_at)
 
-    def principal(w: np.ndarray) -> np.ndarray:
-        return np.linalg.eigh(w.T @ w)[1][:, -1]
+    def principal(w: np.ndarray, k: int = 1) -> np.ndarray:
+        return np.linalg.eigh(w.T @ w)[1][:, -k]
 
     def fit_from(j1: np.ndarray, j2: np.ndarray):
         runs = [_levenberg_marquardt(residual, np.concatenate([_to_sph(j1), _to_sph(s2 * j2)]), jacobian=jacobian)
                 for s2 in (1.0, -1.0)]
         return min(runs, key=lambda xr: float(xr[1] @ xr[1]))
 
-    best = fit_from(principal(w1), principal(w2))
+    pairs = ((1, 1), (2, 1), (1, 2), (2, 2)) if more_starts else ((1, 1),)
+    best = min((fit_from(principal(w1, a), principal(w2, b)) for a, b in pairs), key=lambda xr: float(xr[1] @ xr[1]))
     rng = None
     for _ in range(2):  # extra starts only when the principal-axis start fits poorly
         if np.sqrt(np.mean(best[1][: len(w1)] ** 2)) < 0.1 * np.sqrt(np.mean(np.sum(w1**2, axis=1))):
@@ -180,6 +194,54 @@ def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None,
     e = best[1][: len(w1)]
     rms = float(np.sqrt(np.mean(e**2)))
     return _sph(best[0][:2]), _sph(best[0][2:]), rms
+
+
+@dataclass(frozen=True)
+class AxisFit:
+    """The flexion axes fitted to a motion, and which horizontal prior held them (``prior``:
+    "every sample", "standing" or "none"). ``tilt_deg``: how far the per-sample prior's axes still
+    leave the horizontal over the motion (RMS, the less tilted segment): above
+    ``AXIS_TILTED_DEG`` the motion tilts the axis and the per-sample prior is not used."""
+
+    j1: np.ndarray
+    j2: np.ndarray
+    rms_rad_s: float
+    prior: str
+    tilt_deg: float
+
+    def kwargs(self, standing_verticals: tuple[np.ndarray, np.ndarray] | None) -> dict:
+        """fit_hinge_axes arguments that fit another part of the motion the same way."""
+        if self.prior == "every sample":
+            return {}
+        if self.prior == "standing":
+            return {"horizontal_at": standing_verticals, "more_starts": True}
+        return {"horizontal_weight_rad_s": 0.0, "more_starts": True}
+
+
+def axis_tilt_deg(g: np.ndarray, j: np.ndarray) -> float:
+    """RMS elevation (deg) of the axis ``j`` above the horizontal, over the unit verticals ``g``."""
+    return float(np.degrees(np.sqrt(np.mean(np.arcsin(np.clip(g @ j, -1.0, 1.0)) ** 2))))
+
+
+def fit_motion_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray, g2: np.ndarray,
+                    standing_verticals: tuple[np.ndarray, np.ndarray] | None) -> AxisFit:
+    """The flexion axes of a motion (``fit_hinge_axes``), with the horizontal prior the motion allows.
+
+    The knee's axis is horizontal while the thigh is not abducted: in gait, squats and jumps at
+    every sample, and the per-sample prior then also pins the axis as the segment's vertical
+    sweeps the sagittal plane. Jumping jacks and side hops abduct the hip by 15-25 deg and the
+    axis tilts with it: the per-sample prior pulls it 20-40 deg off, and still leaves it tilted
+    by 6.5-9.5 deg RMS on both segments (simulator, with or without soft tissue; the paper's
+    motions 0.3-2.6, the real walks 3.5-4.3 on the less tilted segment). Such a motion is fitted
+    with the axes horizontal in its standing period only (or, without one, with no prior)."""
+    j1, j2, rms = fit_hinge_axes(w1, w2, g1, g2)
+    tilt = min(axis_tilt_deg(g1, j1), axis_tilt_deg(g2, j2))
+    if tilt <= AXIS_TILTED_DEG:
+        return AxisFit(j1, j2, rms, "every sample", tilt)
+    if standing_verticals is None:
+        return AxisFit(*fit_hinge_axes(w1, w2, g1, g2, horizontal_weight_rad_s=0.0, more_starts=True), "none", tilt)
+    return AxisFit(*fit_hinge_axes(w1, w2, g1, g2, horizontal_at=standing_verticals, more_starts=True),
+                   "standing", tilt)
 
 
 def _verticals(rec: Recording, bias1: np.ndarray | None = None,
@@ -326,14 +388,15 @@ def axis_sign_test(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.ndarra
 
 
 def _split_half_deg(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray, g2: np.ndarray, idx: np.ndarray,
-                    min_samples: int = 200) -> list[float] | None:
+                    min_samples: int = 200, **fit_kwargs) -> list[float] | None:
     """How precisely the motion gives the axes: the angle (deg) between the thigh axes, and between
     the shank axes, fitted to the first and the second half of the fitted samples (in time), or
     None when a half has fewer than ``min_samples``."""
     half = len(idx) // 2
     if half < min_samples:
         return None
-    fits = [fit_hinge_axes(w1[part], w2[part], unit(g1[part]), unit(g2[part])) for part in (idx[:half], idx[half:])]
+    fits = [fit_hinge_axes(w1[part], w2[part], unit(g1[part]), unit(g2[part]), **fit_kwargs)
+            for part in (idx[:half], idx[half:])]
     return [angle_between_deg(a, b, lines=True) for a, b in zip(fits[0][:2], fits[1][:2])]
 
 
@@ -433,16 +496,18 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     idx = np.flatnonzero(moving)
     if len(idx) > _MAX_FIT_SAMPLES:
         idx = idx[np.linspace(0, len(idx) - 1, _MAX_FIT_SAMPLES).astype(int)]
-    j1, j2, rms = fit_hinge_axes(w1[idx], w2[idx], unit(g1[idx]), unit(g2[idx]))
-    split = _split_half_deg(w1, w2, g1, g2, idx) if split_half else None
-    # the sign test and the planarity see the segments' own motion: below SIGN_TEST_LOWPASS_HZ
-    bones = low_passed(rec, SIGN_TEST_LOWPASS_HZ)
-    sel = idx[:: max(1, len(idx) // 5000)]
-    sel = sel[(sel > 0) & (sel < len(rec) - 1)]
     if standing is not None:
         v1, v2 = mean_acc(rec, "thigh", standing), mean_acc(rec, "shank", standing)
     else:
         v1, v2 = g1.mean(0), g2.mean(0)
+    # the sign test and the planarity see the segments' own motion: below SIGN_TEST_LOWPASS_HZ
+    bones = low_passed(rec, SIGN_TEST_LOWPASS_HZ)
+    fit = fit_motion_axes(w1[idx], w2[idx], unit(g1[idx]), unit(g2[idx]),
+                          (v1, v2) if standing is not None else None)
+    j1, j2, rms = fit.j1, fit.j2, fit.rms_rad_s
+    split = _split_half_deg(w1, w2, g1, g2, idx, **fit.kwargs((v1, v2))) if split_half else None
+    sel = idx[:: max(1, len(idx) // 5000)]
+    sel = sel[(sel > 0) & (sel < len(rec) - 1)]
     sign_test = axis_sign_test(bones, j1, j2, g1[sel], g2[sel], sel, long_axes=(v1, v2))
     res_pos, res_neg = sign_test.res_pos, sign_test.res_neg
     if standing is None:
@@ -497,6 +562,8 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
                        * np.clip(sign_margin / _SIGN_MARGIN_FULL, 0.0, 1.0))
     if sign_rule != "knee-centre acceleration":
         confidence = min(confidence, 0.6)  # rests on the feet being on the ground
+    if fit.prior != "every sample":
+        confidence = min(confidence, 0.6)  # the hip tilts the axis: fitted with less to hold it (jumping jacks)
     if confidence < 0.3:
         warnings.append(
             f"the calibration from the motion is uncertain (confidence {confidence:.2f}): the direction of the "
@@ -510,6 +577,8 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
         "source": "motion",
         "hinge_fit_rms_deg_s": float(np.degrees(rms)),
         "hinge_fit_relative": rel,
+        "axis_horizontal_prior": fit.prior,  # "every sample", "standing" (the motion tilts the axis) or "none"
+        "axis_tilt_deg": fit.tilt_deg,  # RMS tilt of the per-sample prior's axes over the motion
         "axis_sign_residual_m_s2": [res_pos, res_neg] if res_pos <= res_neg else [res_neg, res_pos],
         "axis_sign_rule": sign_rule,
         "axis_sign_margin": sign_margin,

@@ -14,7 +14,7 @@ strikes; the truth stays the bones' angle).
 
 Modules: ``athlete`` (random athletes, mounting, IMU errors), ``kinematics`` (conventions,
 forward kinematics), ``gait`` (walking/jogging/running), ``exercises`` (still, AA, squats,
-jumps), ``imu`` (sensor signals), ``session`` (trials, sessions, continuous recordings),
+jumps), ``drills`` (figures of eight, high knees, jumping jacks, side hops), ``imu`` (sensor signals), ``session`` (trials, sessions, continuous recordings),
 ``donning`` (a logger started with the sensors still on a table, or stopped after they are back on it).
 Pure numpy/scipy, no I/O.
 """
@@ -25,6 +25,7 @@ from kneetrack.simulate.donning import with_table_end, with_table_start
 from kneetrack.simulate.session import (
     CONTINUOUS_MOTIONS,
     DEFAULT_DURATIONS_S,
+    DRILLS,
     MOTIONS,
     SimulatedTrial,
     simulate_continuous,
@@ -36,4 +37,5 @@ __all__ = [
     "Athlete", "ImuErrors", "SensorMount", "SoftTissue", "random_athlete", "with_gyro_bias_drift",
     "with_soft_tissue_rotation", "with_table_start", "with_table_end", "SimulatedTrial", "simulate_trial",
     "simulate_session", "simulate_continuous", "MOTIONS", "DEFAULT_DURATIONS_S", "CONTINUOUS_MOTIONS",
+    "DRILLS",
 ]

@@ -42,6 +42,11 @@ def margin_s(duration_s: float) -> float:
 def _knee_control_points(motion: str, g: GaitParams) -> tuple[list[float], list[float]]:
     """Phase (0..1) and knee flexion (deg) control points."""
     ic, p1, p2 = g.knee_contact_deg, g.knee_stance_peak_deg, g.knee_swing_peak_deg
+    if motion == "high_knees":  # short stance under the body, then the thigh driven up to about horizontal
+        to = g.stance_fraction
+        phases = [0.0, 0.1, to, 0.52, 0.68, 0.84, 0.94]
+        values = [ic, p1, 0.6 * p1, 0.8 * p2, p2, 0.55 * p2, ic + 3.0]
+        return phases, values
     if motion == "walking":
         m = ic
         phases = [0.0, 0.07, 0.15, 0.27, 0.40, 0.50, 0.60, 0.72, 0.82, 0.90, 0.96]
@@ -58,6 +63,12 @@ def _knee_control_points(motion: str, g: GaitParams) -> tuple[list[float], list[
 def _hip_control_points(motion: str, g: GaitParams) -> tuple[list[float], list[float]]:
     h0, e = g.hip_contact_deg, g.hip_extension_deg
     r = h0 - e
+    if motion == "high_knees":  # e: the least flexion (at toe-off); g.hip_contact_deg + r: the peak
+        to = g.stance_fraction
+        peak = h0 + 2.5 * r
+        phases = [0.0, 0.15, to, 0.5, 0.66, 0.82, 0.93]
+        values = [h0, 0.5 * (h0 + e), e, 0.55 * peak, peak, 0.6 * peak, h0 + 0.15 * r]
+        return phases, values
     if motion == "walking":
         phases = [0.0, 0.2, 0.4, 0.53, 0.6, 0.7, 0.8, 0.88, 0.95]  # shape of Winter's normative data
         values = [h0, h0 - 0.22 * r, h0 - 0.65 * r, e, e + 0.12 * r, e + 0.5 * r, e + 0.85 * r, h0 + 3.0, h0 + 1.0]
@@ -148,9 +159,11 @@ def _flight_vertical_m(t_s: np.ndarray, phase_of, duty: float, t0_s: float, t1_s
     return CubicSpline(grid, _detrend(grid, pos, 1.5))(np.clip(t_s, t0_s, t1_s))
 
 
-def gait(motion: str, t_s: np.ndarray, duration_s: float, athlete: Athlete, rng: np.random.Generator) -> Kinematics:
-    """Walking, jogging or running on a treadmill; ``t_s``: sorted local times to evaluate."""
-    g = athlete.gaits[motion]
+def gait(motion: str, t_s: np.ndarray, duration_s: float, athlete: Athlete, rng: np.random.Generator,
+         params: GaitParams | None = None) -> Kinematics:
+    """Walking, jogging or running on a treadmill (or, with ``params``, high knees on the spot);
+    ``t_s``: sorted local times to evaluate."""
+    g = athlete.gaits[motion] if params is None else params
     kin = standing(t_s, athlete)
     t_c = _cycle_starts(duration_s, g.stride_s, rng)
     if len(t_c) < 2:

@@ -32,7 +32,8 @@ GRAVITY_M_S2 = 9.81
 ANKLE_HEIGHT_M = 0.08
 
 # Soft-tissue impact intensity relative to a walking heel strike.
-IMPACT_SCALE = {"walking": 1.0, "jogging": 2.2, "running": 3.0, "jump_landing": 3.5}
+IMPACT_SCALE = {"walking": 1.0, "jogging": 2.2, "running": 3.0, "jump_landing": 3.5,
+                "high_knees": 2.2, "jumping_jacks": 2.0, "side_hops": 2.8}
 
 
 @dataclass

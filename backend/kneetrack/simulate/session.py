@@ -17,7 +17,7 @@ import numpy as np
 
 from kneetrack.errors import InputError
 from kneetrack.recording import Recording
-from kneetrack.simulate import exercises, gait
+from kneetrack.simulate import drills, exercises, gait
 from kneetrack.simulate.athlete import Athlete, random_athlete
 from kneetrack.simulate.imu import add_errors, concat_truths, oversampling, sensor_truths
 from kneetrack.simulate.kinematics import Kinematics, add_postural_sway, forward_kinematics
@@ -26,6 +26,7 @@ MOTIONS = ("still", "aa", "walking", "jogging", "running", "squats", "jumps")
 DEFAULT_DURATIONS_S = {"still": 10.0, "aa": 20.0, "walking": 30.0, "jogging": 30.0, "running": 30.0,
                        "squats": 30.0, "jumps": 30.0}
 CONTINUOUS_MOTIONS = ("walking", "jogging", "running", "squats", "jumps")
+DRILLS = drills.DRILLS  # single trials beyond the session's motions (simulate_trial, --motion)
 MAX_RATE_HZ = 20000.0
 MAX_OUTPUT_SAMPLES = 20_000_000  # ~2.5 GB of kinematics; beyond that, split the trial
 CHUNK_SAMPLES = 50_000  # output samples per pass of forward kinematics + IMU
@@ -36,6 +37,8 @@ Generator = Callable[[np.ndarray, float, Athlete, np.random.Generator], Kinemati
 def _generator(motion: str) -> Generator:
     if motion in ("walking", "jogging", "running"):
         return lambda t, d, a, r: gait.gait(motion, t, d, a, r)
+    if motion in DRILLS:
+        return drills.GENERATORS[motion]
     return {"still": exercises.still, "aa": exercises.aa, "squats": exercises.squats,
             "jumps": exercises.jumps, "standing": exercises.still}[motion]
 
@@ -86,8 +89,8 @@ def _check_seed(seed: int) -> int:
 
 
 def _check_motion(motion: str) -> None:
-    if motion not in MOTIONS:
-        raise InputError(f"unknown motion {motion!r}; choose one of {', '.join(MOTIONS)}.")
+    if motion not in MOTIONS + DRILLS:
+        raise InputError(f"unknown motion {motion!r}; choose one of {', '.join(MOTIONS + DRILLS)}.")
 
 
 def _shift_events(events: dict[str, Any], dt: float) -> dict[str, Any]:
@@ -98,7 +101,10 @@ def _shift_events(events: dict[str, Any], dt: float) -> dict[str, Any]:
 
 
 def _motion_code(motion: str) -> int:
-    return MOTIONS.index(motion) if motion in MOTIONS else len(MOTIONS)
+    """Seeds each part's random streams: the session's motions 0-6, standing 7, drills 8 on."""
+    if motion in MOTIONS:
+        return MOTIONS.index(motion)
+    return len(MOTIONS) + 1 + DRILLS.index(motion) if motion in DRILLS else len(MOTIONS)
 
 
 def _evaluation_times(n_out: int, fs: float) -> tuple[np.ndarray, float]:
@@ -198,7 +204,8 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 def simulate_trial(motion: str, duration_s: float, sampling_rate_hz: float = 1000.0, athlete: Athlete | None = None,
                    seed: int = 0, t0_s: float = 0.0, keep_truth: bool = False) -> SimulatedTrial:
     """Simulate one trial of ``motion`` ("still", "aa", "walking", "jogging", "running",
-    "squats", "jumps") lasting ``duration_s`` (the whole trial, including ~1 s of quiet
+    "squats", "jumps", or one of the ``DRILLS``: "figure_eight", "high_knees", "jumping_jacks",
+    "side_hops") lasting ``duration_s`` (the whole trial, including ~1 s of quiet
     standing at each end). ``athlete`` defaults to ``random_athlete(seed)``. Deterministic
     for a given (motion, duration, rate, athlete, seed). ``keep_truth`` adds the noise-free
     signals and poses to ``extras`` (for tests)."""
