@@ -44,7 +44,8 @@ _PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above w
 ROM_SIGN_CLEAR_CUT = 0.5
 _NEARLY_PLANAR_MOTION = 0.87
 # RMS tilt (deg) of the per-sample prior's axes above which the motion tilts the flexion axis (fit_motion_axes):
-# jumping jacks and side hops 6.5-9.5 on the simulator, the real walks up to 4.3, the paper's motions up to 2.6
+# jumping jacks and side hops 6.4-9.5 on the simulator, the real walks up to 4.3, the paper's motions up to 2.6
+# (one jumps run in 100 at soft-tissue scale 3: 6.4)
 AXIS_TILTED_DEG = 5.5
 _HINGE_REL_NONE = 0.75  # hinge-fit residual / the larger gyro's rate RMS at which the fit says nothing
 _SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain
@@ -231,9 +232,10 @@ def fit_motion_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray, g2: np.ndarr
     every sample, and the per-sample prior then also pins the axis as the segment's vertical
     sweeps the sagittal plane. Jumping jacks and side hops abduct the hip by 15-25 deg and the
     axis tilts with it: the per-sample prior pulls it 20-40 deg off, and still leaves it tilted
-    by 6.5-9.5 deg RMS on both segments (simulator, with or without soft tissue; the paper's
-    motions 0.3-2.6, the real walks 3.5-4.3 on the less tilted segment). Such a motion is fitted
-    with the axes horizontal in its standing period only (or, without one, with no prior)."""
+    by 6.4-9.5 deg RMS on both segments (simulator, with or without soft tissue; the paper's
+    motions 0.3-2.6, but 6.4 in one jumps run of 100 at soft-tissue scale 3; the real walks 3.5-4.3
+    on the less tilted segment). Such a motion is fitted with the axes horizontal in its standing
+    period only (or, without one, with no prior)."""
     j1, j2, rms = fit_hinge_axes(w1, w2, g1, g2)
     tilt = min(axis_tilt_deg(g1, j1), axis_tilt_deg(g2, j2))
     if tilt <= AXIS_TILTED_DEG:
