@@ -21,6 +21,7 @@ DOT = DATA / "xsens_dot_csv"
 EXPECTED_FORMAT = {
     "xsens_mtmanager_txt": "mtmanager", "xsens_dot_csv": "xsens_dot", "nilspod_bin": None, "xio_ngimu_csv": "ngimu",
     "apdm_csv": "apdm", "opensense_sto": "opensense_sto", "scikit_kinematics_walking": "mtmanager",
+    "axivity_cwa": "axivity",
 }
 SAMPLE_FILES = sorted(
     p for p in DATA.rglob("*") if p.is_file() and p.parent.name in EXPECTED_FORMAT and p.suffix != ".json"
@@ -43,7 +44,8 @@ def test_format_detected_from_content_not_name(path: Path, tmp_path: Path) -> No
     assert expected in FORMATS
 
 
-@pytest.mark.parametrize("path", [p for p in SAMPLE_FILES if p.suffix != ".csv" or "nilspod" not in p.parent.name],
+@pytest.mark.parametrize("path", [p for p in SAMPLE_FILES if (p.suffix != ".csv" or "nilspod" not in p.parent.name)
+                                  and p.name != "ax3_testfile.cwa"],  # accelerometer only: refused (test_io_axivity)
                          ids=lambda p: p.name)
 def test_every_sample_file_reads_with_plausible_units(path: Path) -> None:
     sensor = "Upper" if path.parent.name == "apdm_csv" and "imuData" in path.name else (

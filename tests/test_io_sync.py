@@ -142,3 +142,26 @@ def test_real_gaittoolbox_pair_shared_counter(shared_data) -> None:
                                  shank=d / "S02-Trial-Walk-1-000_00B40C47.txt")
     assert len(rec) == 2503 and rec.t_s[-1] == pytest.approx(25.02)
     assert abs(report["sync"]["check_residual_lag_s"]) < 0.05
+
+
+@pytest.mark.parametrize("motion", ["walking", "running"])
+def test_gait_offset_found_by_the_hinge_scan_where_the_correlation_is_off(motion: str) -> None:
+    """Simulated gait, shank clock 3.21 s ahead: the rate correlation peaks where the shank's swing lines
+    up with the thigh's (> 0.2 s off); the hinge-residual scan finds the simultaneous samples."""
+    from kneetrack.io.sync import estimate_offset
+    from kneetrack.simulate import random_athlete, simulate_trial
+
+    rec = simulate_trial(motion, 30.0, 100.0, random_athlete(102, side="left"), 102).recording
+
+    def stream(seg: str, shift_s: float, late: int) -> SensorStream:
+        meta = {"format": "generic", "source": f"/virtual/{seg}.csv", "nominal_rate_hz": 100.0,
+                "clock": {"kind": "file_time", "shared": False}}
+        return build_stream(rec.t_s[late:] + shift_s, rec.acc(seg)[late:], rec.gyr(seg)[late:], meta)
+
+    thigh, shank = stream("thigh", 0.0, 0), stream("shank", 3.21, 50)
+    base = float(thigh.t_s[0] - shank.t_s[0])
+    coarse = base + estimate_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s + base, shank.gyr_rad_s)["offset_s"]
+    assert abs(coarse + 3.21) > 0.2
+    rep = synchronise(thigh, shank).report["sync"]
+    assert rep["method"] == "xcorr+hinge_scan" and rep["hinge_contrast"] >= 4.0
+    assert rep["offset_s"] == pytest.approx(-3.21, abs=0.01)

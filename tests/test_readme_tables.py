@@ -49,7 +49,7 @@ SIMULATED = {
     "sample_timing": ("sample_timing.py",),
 }
 ON_SHARED_DATA = {"real": "accuracy_real.py", "live_motion_calibration": "live_motion_calibration.py",
-                  "sign_test_real": "sign_test_real.py"}
+                  "sign_test_real": "sign_test_real.py", "sync_offset": "sync_offset.py"}
 
 
 @pytest.mark.slow

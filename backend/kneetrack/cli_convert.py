@@ -231,7 +231,9 @@ def format_summary(report: dict) -> str:
         if sync.get("method") == "device_clock" and sync.get("check_residual_lag_s") is not None:
             extra = f"; cross-check lag {sync['check_residual_lag_s']:+.3f} s (r = {sync.get('check_r')})"
         elif sync.get("method", "").startswith("xcorr"):
-            extra = f"; shank offset {sync['offset_s']:+.3f} s (r = {sync.get('refined_r', sync.get('coarse_r'))})"
+            extra = f"; shank offset {sync['offset_s']:+.3f} s (" + (
+                f"hinge residual {sync['hinge_residual']:.3f}" if sync.get("hinge_residual") is not None
+                else f"r = {sync.get('refined_r', sync.get('coarse_r'))}") + ")"
         lines.append(f"sync: {sync.get('method')} ({sync.get('clock_reason')}){extra}")
         drift = sync.get("drift")
         if drift and drift.get("applied"):

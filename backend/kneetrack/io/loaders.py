@@ -17,6 +17,7 @@ from kneetrack.io import _text
 from kneetrack.io.apdm import read_apdm
 from kneetrack.io.generic import parse_columns, read_generic, read_ngimu, read_table_file, stream_from_table
 from kneetrack.io.native_csv import read_native_csv
+from kneetrack.io.axivity import looks_like_cwa, read_axivity
 from kneetrack.io.nilspod import looks_like_nilspod, read_nilspod
 from kneetrack.io.opensense import read_opensense_sto
 from kneetrack.io.stream import SensorStream
@@ -33,7 +34,8 @@ from kneetrack.jsonsafe import json_safe as _json_safe
 MULTI_SENSOR_FORMATS = ("native", "apdm", "opensense_sto")
 _FORMAT_ALIASES = {"auto": "auto", "dot": "xsens_dot", "movella_dot": "xsens_dot", "xsens": "mtmanager",
                    "mt": "mtmanager", "mtw": "mtmanager", "sto": "opensense_sto", "opensense": "opensense_sto",
-                   "csv": "generic", "xio": "ngimu", "bin": "nilspod"}
+                   "csv": "generic", "xio": "ngimu", "bin": "nilspod", "cwa": "axivity",
+                   "ax6": "axivity"}
 
 
 def _canonical_format(fmt: str | None) -> str:
@@ -51,16 +53,13 @@ def detect_format(path: str | Path) -> str:
     data = _text.read_bytes(path)
     head = data[:65536]
     if head[:2] not in (b"\xff\xfe", b"\xfe\xff") and b"\x00" in head[:4096]:
-        if head[:2] == b"MD" and len(data) > 1026 and data[1024:1026] == b"AX":
-            raise FormatError(
-                "this is an Axivity .cwa file, which kneetrack does not read. Export it to CSV (time, acc, gyr) with "
-                "OmGui and load it with --format generic --columns ... --acc-unit g --gyr-unit deg/s.",
-                source=src,
-            )
+        if looks_like_cwa(head):
+            return "axivity"
         if looks_like_nilspod(path):
             return "nilspod"
         raise FormatError(
-            "binary file of an unknown format. kneetrack reads NilsPod .bin files and text exports (CSV/TXT); "
+            "binary file of an unknown format. kneetrack reads NilsPod .bin and Axivity AX6 .cwa files and text exports "
+            "(CSV/TXT); "
             "export the recording as text from the sensor's app.",
             source=src,
         )
@@ -144,6 +143,8 @@ def read_sensor_file(
         return read_xsens_dot(path, acc_unit=acc_unit, gyr_unit=gyr_unit)
     if fmt == "nilspod":
         return read_nilspod(path, acc_unit=acc_unit, gyr_unit=gyr_unit)
+    if fmt == "axivity":
+        return read_axivity(path, acc_unit=acc_unit, gyr_unit=gyr_unit)
     if fmt == "ngimu":
         return read_ngimu(path, acc_unit=acc_unit, gyr_unit=gyr_unit)
     if fmt == "apdm":
@@ -282,7 +283,7 @@ def _streams_from_one_file(path, fmt, mapping, acc_unit, gyr_unit) -> tuple[Sens
                 stream_from_table(table, _for_segment(mapping, "shank"), acc_unit=acc_unit, gyr_unit=gyr_unit,
                                   segment="shank"))
     names = {"xsens_dot": "an Xsens DOT export", "mtmanager": "an MT Manager export", "nilspod": "a NilsPod file",
-             "ngimu": "an NGIMU export"}
+             "ngimu": "an NGIMU export", "axivity": "an Axivity .cwa file"}
     raise FormatError(
         f"this is {names.get(fmt, fmt)} of a single sensor; give both sensors: --thigh THIGH_FILE --shank SHANK_FILE.",
         source=src,

@@ -199,6 +199,70 @@ def refine_offset(ref_t, ref_gyr, other_t, other_gyr, coarse_offset_s: float, *,
     return out
 
 
+_SCAN_HALF_S = 1.0  # the hinge scan's reach around the correlation's offset (that is up to 0.43 s off in gait)
+_SCAN_STEP_S = 0.02
+_SCAN_RATE_HZ = 50.0
+_SCAN_WINDOW_S = 60.0
+_SCAN_MIN_CONTRAST = 1.2  # median / least hinge residual over the scan below this: the lag is not determined
+# contrast from which the scan's offset replaces the correlation's (benchmarks/sync_offset.py: simulated gait
+# 4.8-6.3, where the correlation is 0.1-0.46 s off; real walks 1.3-1.6, simulated squats 1.9-3.5 and jumps
+# 1.1-1.8, where the scan is no better than the correlation refined by the hinge-constrained correlation)
+_SCAN_SHARP = 4.0
+
+
+def hinge_scan_offset(ref_t: np.ndarray, ref_gyr: np.ndarray, other_t: np.ndarray, other_gyr: np.ndarray,
+                      center_s: float, *, half_s: float = _SCAN_HALF_S) -> dict:
+    """The offset (s, added to ``other_t``) at which the two gyroscopes best obey the knee's hinge
+    constraint |w_thigh x j_thigh| = |w_shank x j_shank| (Seel 2012): the axes are fitted at every
+    candidate offset within +-``half_s`` of ``center_s`` (steps of 20 ms, then 2 ms), and the offset
+    with the least residual wins. Unlike a correlation of the rates, which peaks where the shank's
+    swing lines up with the thigh's (0.3-0.4 s off in simulated gait), the residual is least only
+    where the samples are simultaneous. Returns ``{"offset_s", "ok", "residual", "contrast", "reason"}``
+    (residual: RMS over the thigh's rate RMS)."""
+    from scipy.optimize import least_squares
+
+    out = {"offset_s": float(center_s), "ok": False, "residual": None, "contrast": None, "reason": ""}
+    lo = max(ref_t[0], other_t[0] + center_s + half_s)
+    hi = min(ref_t[-1], other_t[-1] + center_s - half_s)
+    if hi - lo < 4.0:
+        out["reason"] = "less than 4 s of overlap"
+        return out
+    mid = 0.5 * (lo + hi)
+    lo, hi = max(lo, mid - _SCAN_WINDOW_S / 2), min(hi, mid + _SCAN_WINDOW_S / 2)
+    grid = lo + np.arange(int((hi - lo) * _SCAN_RATE_HZ)) / _SCAN_RATE_HZ
+    a = np.column_stack([np.interp(grid, ref_t, ref_gyr[:, j]) for j in range(3)])
+    scale = float(np.sqrt(np.mean(np.sum(a**2, axis=1))))
+    ja, jb = _dominant_axis(a), _dominant_axis(other_gyr)
+    x = np.r_[np.arcsin(np.clip(ja[2], -1, 1)), np.arctan2(ja[1], ja[0]),
+              np.arcsin(np.clip(jb[2], -1, 1)), np.arctan2(jb[1], jb[0])]
+
+    def residual_at(offset: float) -> float:
+        nonlocal x
+        b = np.column_stack([np.interp(grid, other_t + offset, other_gyr[:, j]) for j in range(3)])
+        sol = least_squares(lambda p: _perp_norm(a, _sph(p[:2])) - _perp_norm(b, _sph(p[2:])), x, max_nfev=100)
+        x = sol.x  # warm start for the next candidate
+        return float(np.sqrt(np.mean(sol.fun**2))) / max(scale, 1e-9)
+
+    coarse = center_s + np.arange(-half_s, half_s + 1e-9, _SCAN_STEP_S)
+    res = np.array([residual_at(o) for o in coarse])
+    k = int(np.argmin(res))
+    fine = coarse[k] + np.arange(-_SCAN_STEP_S, _SCAN_STEP_S + 1e-9, _SCAN_STEP_S / 10)
+    fres = np.array([residual_at(o) for o in fine])
+    i = int(np.argmin(fres))
+    best = float(fine[i])
+    if 0 < i < len(fine) - 1:
+        y0, y1, y2 = fres[i - 1], fres[i], fres[i + 1]
+        den = y0 - 2 * y1 + y2
+        if den > 0:
+            best += float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5)) * (fine[1] - fine[0])
+    contrast = float(np.median(res) / max(fres[i], 1e-12))
+    out.update(offset_s=best, residual=float(fres[i]), contrast=contrast, ok=contrast >= _SCAN_MIN_CONTRAST)
+    if not out["ok"]:
+        out["reason"] = (f"the hinge residual hardly changes with the offset (contrast {contrast:.2f} < "
+                         f"{_SCAN_MIN_CONTRAST}): too little motion off the flexion axis")
+    return out
+
+
 def _estimate_drift(thigh: SensorStream, shank: SensorStream, offset_s: float) -> dict | None:
     """Clock drift from the offsets in the first and last 40 % of the overlap (only for > 60 s)."""
     t0 = max(thigh.t_s[0], shank.t_s[0] + offset_s)
@@ -303,8 +367,13 @@ def synchronise(
         if coarse["ok"]:
             offset = base + coarse["offset_s"]
             sync["coarse_offset_s"] = offset
+            scan = hinge_scan_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s, shank.gyr_rad_s, offset)
+            sync.update(hinge_contrast=None if scan["contrast"] is None else round(scan["contrast"], 2))
             fine = refine_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s, shank.gyr_rad_s, offset)
-            if fine["ok"]:
+            if scan["ok"] and scan["contrast"] >= _SCAN_SHARP:
+                offset = scan["offset_s"]
+                sync.update(method="xcorr+hinge_scan", hinge_residual=round(scan["residual"], 4))
+            elif fine["ok"]:
                 offset = fine["offset_s"]
                 sync.update(method="xcorr+hinge_refinement", refined_r=round(fine["r"], 3),
                             axis_fit_rms_rad_s=fine["axis_fit_rms_rad_s"])
