@@ -6,7 +6,8 @@ Real pairs recorded on one clock (so the true offset is 0) and simulated pairs a
 ``synchronise`` as if their clocks were not shared: the shank's clock reads 3.21 s ahead and its
 file starts 0.5 s later. Printed: the error of the offset (ms) from the gyroscope correlation
 alone, from the correlation refined by the hinge-constrained correlation (what kneetrack did
-before), and what ``synchronise`` gives now: the hinge-residual scan's offset where its minimum is
+before), and what ``synchronise`` gives now: the correlation alone where the two rates correlate at
+r >= 0.95 (one waveform: squats, jumps), else the hinge-residual scan's offset where its minimum is
 sharp (contrast = median / least residual >= 4), else the refined correlation as before.
 """
 
@@ -39,8 +40,9 @@ def unsynced(t: np.ndarray, acc: np.ndarray, gyr: np.ndarray, rate: float, name:
     return build_stream(t[keep] - t[0] + shift_s, acc[keep], gyr[keep], meta)
 
 
-def errors_ms(thigh: SensorStream, shank: SensorStream) -> tuple[float, float, float, float]:
-    """(correlation, correlation + hinge refinement, hinge scan) errors in ms, and the scan's contrast."""
+def errors_ms(thigh: SensorStream, shank: SensorStream) -> tuple[float, float, float, float, float]:
+    """(correlation, correlation + hinge refinement, now) errors in ms, the correlation's r and the scan's
+    contrast (NaN: not scanned)."""
     th = unsynced(thigh.t_s, thigh.acc_m_s2, thigh.gyr_rad_s, thigh.meta["nominal_rate_hz"], "thigh")
     sh = unsynced(shank.t_s, shank.acc_m_s2, shank.gyr_rad_s, shank.meta["nominal_rate_hz"], "shank",
                   shift_s=SHIFT_S, late_s=LATE_S)
@@ -49,12 +51,17 @@ def errors_ms(thigh: SensorStream, shank: SensorStream) -> tuple[float, float, f
     coarse = base + estimate_offset(th.t_s, th.gyr_rad_s, sh.t_s + base, sh.gyr_rad_s)["offset_s"]
     before = refine_offset(th.t_s, th.gyr_rad_s, sh.t_s, sh.gyr_rad_s, coarse)
     rep = synchronise(th, sh).report["sync"]
+    contrast = rep.get("hinge_contrast")
     return (1e3 * (coarse - truth), 1e3 * ((before["offset_s"] if before["ok"] else coarse) - truth),
-            1e3 * (rep["offset_s"] - truth), rep.get("hinge_contrast") or float("nan"))
+            1e3 * (rep["offset_s"] - truth), rep["coarse_r"], float("nan") if contrast is None else contrast)
 
 
-def row(name: str, e: tuple[float, float, float, float]) -> str:
-    return f"| {name} | {e[0]:+.0f} | {e[1]:+.0f} | {e[2]:+.0f} | {e[3]:.1f} |"
+def _contrast(c: float) -> str:
+    return "not scanned" if np.isnan(c) else f"{c:.1f}"
+
+
+def row(name: str, e: tuple[float, float, float, float, float]) -> str:
+    return f"| {name} | {e[0]:+.0f} | {e[1]:+.0f} | {e[2]:+.0f} | {e[3]:.2f} | {_contrast(e[4])} |"
 
 
 def real_pairs(shared: Path) -> list[tuple[str, SensorStream, SensorStream]]:
@@ -84,15 +91,16 @@ def main() -> None:
     ap.add_argument("--athletes", type=int, default=5)
     args = ap.parse_args()
     print(f"Offset error (ms) with the shank clock {SHIFT_S} s ahead and its file starting {LATE_S} s later.\n")
-    header = ("| pair | correlation only ms | + hinge refinement (before) ms | now (the scan where sharp) ms | scan contrast |\n"
-              "|---|---|---|---|---|")
+    header = ("| pair | correlation only ms | + hinge refinement (before) ms | now ms | correlation r | scan contrast |\n"
+              "|---|---|---|---|---|---|")
     print("Real pairs recorded on one clock (true offset 0):\n")
     print(header)
     for name, th, sh in real_pairs(Path(args.shared)):
         print(row(name, errors_ms(th, sh)))
     print(f"\nSimulator, 100 Hz, 30 s, {args.athletes} athletes (seeds 101..): mean |error| (worst) per motion.\n")
-    print("| motion | correlation only ms | + hinge refinement (before) ms | now (the scan where sharp) ms | scan contrast (least) |")
-    print("|---|---|---|---|---|")
+    print("| motion | correlation only ms | + hinge refinement (before) ms | now ms | correlation r (least) | "
+          "scan contrast (least) |")
+    print("|---|---|---|---|---|---|")
     for motion in MOTIONS:
         errs = []
         for i in range(args.athletes):
@@ -105,7 +113,7 @@ def main() -> None:
             errs.append(errors_ms(th, sh))
         e = np.array(errs)
         cells = " | ".join(f"{np.abs(e[:, k]).mean():.0f} ({np.abs(e[:, k]).max():.0f})" for k in range(3))
-        print(f"| {motion} | {cells} | {e[:, 3].min():.1f} |")
+        print(f"| {motion} | {cells} | {e[:, 3].min():.2f} | {_contrast(e[:, 4].min())} |")
 
 
 if __name__ == "__main__":

@@ -144,11 +144,8 @@ def test_real_gaittoolbox_pair_shared_counter(shared_data) -> None:
     assert abs(report["sync"]["check_residual_lag_s"]) < 0.05
 
 
-@pytest.mark.parametrize("motion", ["walking", "running"])
-def test_gait_offset_found_by_the_hinge_scan_where_the_correlation_is_off(motion: str) -> None:
-    """Simulated gait, shank clock 3.21 s ahead: the rate correlation peaks where the shank's swing lines
-    up with the thigh's (> 0.2 s off); the hinge-residual scan finds the simultaneous samples."""
-    from kneetrack.io.sync import estimate_offset
+def _simulated_unsynced_pair(motion: str) -> tuple[SensorStream, SensorStream]:
+    """A simulated trial at 100 Hz as two files: the shank's clock 3.21 s ahead, its file 0.5 s later."""
     from kneetrack.simulate import random_athlete, simulate_trial
 
     rec = simulate_trial(motion, 30.0, 100.0, random_athlete(102, side="left"), 102).recording
@@ -158,10 +155,28 @@ def test_gait_offset_found_by_the_hinge_scan_where_the_correlation_is_off(motion
                 "clock": {"kind": "file_time", "shared": False}}
         return build_stream(rec.t_s[late:] + shift_s, rec.acc(seg)[late:], rec.gyr(seg)[late:], meta)
 
-    thigh, shank = stream("thigh", 0.0, 0), stream("shank", 3.21, 50)
+    return stream("thigh", 0.0, 0), stream("shank", 3.21, 50)
+
+
+@pytest.mark.parametrize("motion", ["walking", "running"])
+def test_gait_offset_found_by_the_hinge_scan_where_the_correlation_is_off(motion: str) -> None:
+    """Simulated gait: the rate correlation peaks where the shank's swing lines up with the thigh's
+    (> 0.2 s off); the hinge-residual scan finds the simultaneous samples."""
+    from kneetrack.io.sync import estimate_offset
+
+    thigh, shank = _simulated_unsynced_pair(motion)
     base = float(thigh.t_s[0] - shank.t_s[0])
     coarse = base + estimate_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s + base, shank.gyr_rad_s)["offset_s"]
     assert abs(coarse + 3.21) > 0.2
     rep = synchronise(thigh, shank).report["sync"]
     assert rep["method"] == "xcorr+hinge_scan" and rep["hinge_contrast"] >= 4.0
+    assert rep["offset_s"] == pytest.approx(-3.21, abs=0.01)
+
+
+@pytest.mark.parametrize("motion", ["squats", "jumps"])
+def test_one_waveform_keeps_the_correlation_offset(motion: str) -> None:
+    """Squats and jumps: thigh and shank rates correlate at r >= 0.95 and the correlation's peak is the
+    offset (within 10 ms); no refinement moves it."""
+    rep = synchronise(*_simulated_unsynced_pair(motion)).report["sync"]
+    assert rep["method"] == "xcorr" and rep["coarse_r"] >= 0.95
     assert rep["offset_s"] == pytest.approx(-3.21, abs=0.01)

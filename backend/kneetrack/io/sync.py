@@ -29,6 +29,10 @@ from kneetrack.io.formats import DEFAULT_MAX_GAP_S  # noqa: E402  (re-exported)
 _XCORR_RATE_HZ = 50.0
 _MIN_MOTION_RAD_S = 0.15  # std of |gyr| below this: too little motion to correlate
 _MIN_XCORR_R = 0.35
+# thigh and shank rates this alike (one waveform: squats, jumps, the AA rotation; simulated 0.993-0.999) put the
+# correlation's peak where the samples are simultaneous (0-4 ms); refining it only moved it (9-45 ms). Gait
+# correlates at 0.56-0.79 and is refined (benchmarks/sync_offset.py)
+_XCORR_CLEAR_R = 0.95
 
 
 @dataclass(frozen=True)
@@ -364,7 +368,11 @@ def synchronise(
         coarse = estimate_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s + base, shank.gyr_rad_s, max_lag_s=max_offset_s)
         sync.update(method="xcorr", coarse_signal=coarse["signal"], coarse_offset_s=None, coarse_r=round(coarse["r"], 3),
                     motion_rad_s=round(coarse["motion_rad_s"], 3))
-        if coarse["ok"]:
+        if coarse["ok"] and coarse["r"] >= _XCORR_CLEAR_R:
+            offset = base + coarse["offset_s"]
+            sync["coarse_offset_s"] = offset
+            drift = _estimate_drift(thigh, shank, offset)
+        elif coarse["ok"]:
             offset = base + coarse["offset_s"]
             sync["coarse_offset_s"] = offset
             scan = hinge_scan_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s, shank.gyr_rad_s, offset)
