@@ -29,7 +29,7 @@ from kneetrack.io.formats import DEFAULT_MAX_GAP_S  # noqa: E402  (re-exported)
 _XCORR_RATE_HZ = 50.0
 _MIN_MOTION_RAD_S = 0.15  # std of |gyr| below this: too little motion to correlate
 _MIN_XCORR_R = 0.35
-# thigh and shank rates this alike (one waveform: squats, jumps, the AA rotation; simulated 0.993-0.999) put the
+# thigh and shank rates this alike (one waveform: squats, jumps, simulated 0.993-0.999; AA rotation 0.89-1.00) put the
 # correlation's peak where the samples are simultaneous (0-4 ms); refining it only moved it (9-45 ms). Gait
 # correlates at 0.56-0.79 and is refined (benchmarks/sync_offset.py)
 _XCORR_CLEAR_R = 0.95
