@@ -51,7 +51,7 @@ function select(id, options, value, onChange) {
 }
 
 function dropzone({ id, title, hint, multiple, onFiles }) {
-  const input = h("input", { id: `${id}-input`, type: "file", multiple, class: "file-input", accept: ".csv,.txt,.bin,.mtb,.zip,.json,.parquet,*/*" });
+  const input = h("input", { id: `${id}-input`, type: "file", multiple, class: "file-input", accept: ".csv,.txt,.bin,.cwa,.sto,.mtb,.zip,.json,.parquet,*/*" });
   input.addEventListener("change", () => { if (input.files.length) onFiles(input.files); input.value = ""; });
   const zone = h("div", { id, class: "dropzone" },
     h("div", { class: "dropzone-icon", "aria-hidden": "true" }, "⇪"),
