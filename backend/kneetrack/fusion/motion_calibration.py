@@ -36,6 +36,7 @@ _SIGN_MARGIN_DECISIVE = 0.3  # relative residual difference above which the acce
 # the skin and muscle ringing under a sensor after foot strikes (15-30 Hz), which its angular
 # accelerations amplify; gait, squats and jumps move the bones below ~10 Hz.
 SIGN_TEST_LOWPASS_HZ = 10.0
+AXIS_FIT_LOWPASS_HZ = 6.0  # the axis fit's gyros: soft-tissue wobble and impacts are not hinge motion
 PLANAR_SIGN_RULE = "range of motion (planar motion)"
 _PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above which a motion is planar
 # The range-of-motion rule is clear-cut when one sign gives at least twice the other's range; then it
@@ -44,8 +45,8 @@ _PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above w
 ROM_SIGN_CLEAR_CUT = 0.5
 _NEARLY_PLANAR_MOTION = 0.87
 # RMS tilt (deg) of the per-sample prior's axes above which the motion tilts the flexion axis (fit_motion_axes):
-# jumping jacks and side hops 6.4-9.5 on the simulator, the real walks up to 4.3, the paper's motions up to 2.6
-# (one jumps run in 100 at soft-tissue scale 3: 6.4)
+# jumping jacks and side hops 6.3-9.3 on the simulator (soft tissue 0-3), the real walks up to 4.3, the paper's
+# motions up to 3.3, high knees up to 5.2 (docs/method.md)
 AXIS_TILTED_DEG = 5.5
 _HINGE_REL_NONE = 0.75  # hinge-fit residual / the larger gyro's rate RMS at which the fit says nothing
 _SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain
@@ -232,10 +233,10 @@ def fit_motion_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray, g2: np.ndarr
     every sample, and the per-sample prior then also pins the axis as the segment's vertical
     sweeps the sagittal plane. Jumping jacks and side hops abduct the hip by 15-25 deg and the
     axis tilts with it: the per-sample prior pulls it 20-40 deg off, and still leaves it tilted
-    by 6.4-9.5 deg RMS on both segments (simulator, with or without soft tissue; the paper's
-    motions 0.3-2.6, but 6.4 in one jumps run of 100 at soft-tissue scale 3; the real walks 3.5-4.3
-    on the less tilted segment). Such a motion is fitted with the axes horizontal in its standing
-    period only (or, without one, with no prior)."""
+    by 6.3-9.3 deg RMS on both segments (simulator, with or without soft tissue; the paper's
+    motions 0.3-3.3, high knees up to 5.2; the real walks 3.0-4.3 on the less tilted segment).
+    Such a motion is fitted with the axes horizontal in its standing period only (or, without
+    one, with no prior)."""
     j1, j2, rms = fit_hinge_axes(w1, w2, g1, g2)
     tilt = min(axis_tilt_deg(g1, j1), axis_tilt_deg(g2, j2))
     if tilt <= AXIS_TILTED_DEG:
@@ -504,10 +505,15 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
         v1, v2 = g1.mean(0), g2.mean(0)
     # the sign test and the planarity see the segments' own motion: below SIGN_TEST_LOWPASS_HZ
     bones = low_passed(rec, SIGN_TEST_LOWPASS_HZ)
-    fit = fit_motion_axes(w1[idx], w2[idx], unit(g1[idx]), unit(g2[idx]),
+    slow = low_passed(rec, AXIS_FIT_LOWPASS_HZ)
+    f1, f2 = slow.thigh_gyr_rad_s, slow.shank_gyr_rad_s
+    fit = fit_motion_axes(f1[idx], f2[idx], unit(g1[idx]), unit(g2[idx]),
                           (v1, v2) if standing is not None else None)
-    j1, j2, rms = fit.j1, fit.j2, fit.rms_rad_s
-    split = _split_half_deg(w1, w2, g1, g2, idx, **fit.kwargs((v1, v2))) if split_half else None
+    j1, j2 = fit.j1, fit.j2
+    # how well the knee is a hinge, on the gyros as recorded (the confidence's scales were set on those)
+    rms = float(np.sqrt(np.mean((np.linalg.norm(np.cross(w1[idx], j1), axis=1)
+                                 - np.linalg.norm(np.cross(w2[idx], j2), axis=1)) ** 2)))
+    split = _split_half_deg(f1, f2, g1, g2, idx, **fit.kwargs((v1, v2))) if split_half else None
     sel = idx[:: max(1, len(idx) // 5000)]
     sel = sel[(sel > 0) & (sel < len(rec) - 1)]
     sign_test = axis_sign_test(bones, j1, j2, g1[sel], g2[sel], sel, long_axes=(v1, v2))
