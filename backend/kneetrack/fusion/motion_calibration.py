@@ -414,11 +414,28 @@ def low_passed(rec: Recording, cutoff_hz: float) -> Recording:
     ``cutoff_hz`` (sigma = sqrt(ln 2 / 2) / (pi cutoff), 1/16 left at twice the cutoff, like a
     2nd-order Butterworth run forwards and backwards); symmetric, so no delay. numpy only:
     scipy.signal would add ~0.5 s of import to every ``kneetrack process``."""
+    lp = _gaussian_lowpass(rec, cutoff_hz)
+    if lp is None:
+        return rec
+    return Recording(rec.t_s, lp(rec.thigh_acc_m_s2), lp(rec.thigh_gyr_rad_s), lp(rec.shank_acc_m_s2),
+                     lp(rec.shank_gyr_rad_s), side=rec.side, meta=rec.meta, check_units=False)
+
+
+def low_passed_gyros(rec: Recording, cutoff_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """The thigh and shank gyros of ``low_passed`` (half the work: the accelerometers are left)."""
+    lp = _gaussian_lowpass(rec, cutoff_hz)
+    if lp is None:
+        return rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s
+    return lp(rec.thigh_gyr_rad_s), lp(rec.shank_gyr_rad_s)
+
+
+def _gaussian_lowpass(rec: Recording, cutoff_hz: float):
+    """The (N, k) -> (N, k) filter of ``low_passed`` at ``rec``'s rate, or None if too short."""
     fs = rec.sampling_rate_hz
     sigma = np.sqrt(np.log(2.0) / 2.0) / (np.pi * cutoff_hz) * fs  # samples
     half = int(np.ceil(4.0 * sigma))
     if half < 1 or len(rec) <= 2 * half:
-        return rec
+        return None
     kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma) ** 2)
     kernel /= kernel.sum()
 
@@ -426,8 +443,7 @@ def low_passed(rec: Recording, cutoff_hz: float) -> Recording:
         padded = np.pad(x, ((half, half), (0, 0)), mode="reflect")
         return np.stack([np.convolve(padded[:, i], kernel, mode="valid") for i in range(x.shape[1])], axis=1)
 
-    return Recording(rec.t_s, lp(rec.thigh_acc_m_s2), lp(rec.thigh_gyr_rad_s), lp(rec.shank_acc_m_s2),
-                     lp(rec.shank_gyr_rad_s), side=rec.side, meta=rec.meta, check_units=False)
+    return lp
 
 
 def block_average(rec: Recording, target_hz: float = 100.0) -> Recording:
@@ -505,8 +521,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
         v1, v2 = g1.mean(0), g2.mean(0)
     # the sign test and the planarity see the segments' own motion: below SIGN_TEST_LOWPASS_HZ
     bones = low_passed(rec, SIGN_TEST_LOWPASS_HZ)
-    slow = low_passed(rec, AXIS_FIT_LOWPASS_HZ)
-    f1, f2 = slow.thigh_gyr_rad_s, slow.shank_gyr_rad_s
+    f1, f2 = low_passed_gyros(rec, AXIS_FIT_LOWPASS_HZ)
     fit = fit_motion_axes(f1[idx], f2[idx], unit(g1[idx]), unit(g2[idx]),
                           (v1, v2) if standing is not None else None)
     j1, j2 = fit.j1, fit.j2
