@@ -207,17 +207,21 @@ class AxisFit:
 
     j1: np.ndarray
     j2: np.ndarray
-    rms_rad_s: float
     prior: str
     tilt_deg: float
 
     def kwargs(self, standing_verticals: tuple[np.ndarray, np.ndarray] | None) -> dict:
         """fit_hinge_axes arguments that fit another part of the motion the same way."""
-        if self.prior == "every sample":
-            return {}
-        if self.prior == "standing":
-            return {"horizontal_at": standing_verticals, "more_starts": True}
-        return {"horizontal_weight_rad_s": 0.0, "more_starts": True}
+        return _prior_kwargs(self.prior, standing_verticals)
+
+
+def _prior_kwargs(prior: str, standing_verticals: tuple[np.ndarray, np.ndarray] | None) -> dict:
+    """fit_hinge_axes arguments of a horizontal prior ("every sample", "standing", "none")."""
+    if prior == "every sample":
+        return {}
+    if prior == "standing":
+        return {"horizontal_at": standing_verticals, "more_starts": True}
+    return {"horizontal_weight_rad_s": 0.0, "more_starts": True}
 
 
 def axis_tilt_deg(g: np.ndarray, j: np.ndarray) -> float:
@@ -237,14 +241,13 @@ def fit_motion_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray, g2: np.ndarr
     motions 0.3-3.3, high knees up to 5.2; the real walks 3.0-4.3 on the less tilted segment).
     Such a motion is fitted with the axes horizontal in its standing period only (or, without
     one, with no prior)."""
-    j1, j2, rms = fit_hinge_axes(w1, w2, g1, g2)
+    j1, j2, _ = fit_hinge_axes(w1, w2, g1, g2)
     tilt = min(axis_tilt_deg(g1, j1), axis_tilt_deg(g2, j2))
     if tilt <= AXIS_TILTED_DEG:
-        return AxisFit(j1, j2, rms, "every sample", tilt)
-    if standing_verticals is None:
-        return AxisFit(*fit_hinge_axes(w1, w2, g1, g2, horizontal_weight_rad_s=0.0, more_starts=True), "none", tilt)
-    return AxisFit(*fit_hinge_axes(w1, w2, g1, g2, horizontal_at=standing_verticals, more_starts=True),
-                   "standing", tilt)
+        return AxisFit(j1, j2, "every sample", tilt)
+    prior = "none" if standing_verticals is None else "standing"
+    j1, j2, _ = fit_hinge_axes(w1, w2, g1, g2, **_prior_kwargs(prior, standing_verticals))
+    return AxisFit(j1, j2, prior, tilt)
 
 
 def _verticals(rec: Recording, bias1: np.ndarray | None = None,

@@ -105,8 +105,8 @@ def _valid_blocks(data: bytes, header_bytes: int, src: str) -> tuple[np.ndarray,
     return blocks[ok], notes
 
 
-def _block_times(blocks: np.ndarray, rate_hz: float) -> tuple[np.ndarray, int]:
-    """The time (s) of every sample, and how many contiguous runs the blocks form."""
+def _block_times(blocks: np.ndarray, counts: np.ndarray, rate_hz: float) -> tuple[np.ndarray, int]:
+    """The time (s) of every sample (``counts`` per block), and how many contiguous runs the blocks form."""
     t_rtc = _rtc_seconds(blocks["rtc"].astype(np.int64))
     offset = blocks["timestamp_offset"].astype(np.float64)
     frac = blocks["device_fractional"].astype(np.int64)
@@ -115,7 +115,6 @@ def _block_times(blocks: np.ndarray, rate_hz: float) -> tuple[np.ndarray, int]:
     # newer firmware: the offset was shifted by the fraction's whole samples (backwards compatible); undo it
     offset = np.where(fractional, offset + ((frac16 * int(rate_hz)) >> 16), offset)
     t_anchor = t_rtc + np.where(fractional, frac16 / 65536.0, 0.0)
-    counts = blocks["sample_count"].astype(np.int64)
     seq = blocks["sequence_id"].astype(np.int64)
     run_start = np.r_[True, (np.diff(seq) != 1) | (np.diff(blocks["session_id"].astype(np.int64)) != 0)]
     out = np.empty(int(counts.sum()))
@@ -163,8 +162,6 @@ def read_axivity(path: str | Path, *, acc_unit: str | None = None, gyr_unit: str
     rate_hz = 3200.0 / (1 << (15 - (int(first["rate_code"]) & 0x0F)))
     per_block = 480 // (2 * channels)
     counts = np.minimum(blocks["sample_count"].astype(np.int64), per_block)
-    blocks = blocks.copy()
-    blocks["sample_count"] = counts
     raw = np.frombuffer(blocks["raw"].tobytes(), dtype="<i2").reshape(len(blocks), 240)
     raw = raw[:, :per_block * channels].reshape(len(blocks), per_block, channels)
     keep = np.arange(per_block)[None, :] < counts[:, None]
@@ -175,7 +172,7 @@ def read_axivity(path: str | Path, *, acc_unit: str | None = None, gyr_unit: str
     gyro_range_dps = np.repeat(np.where(gyro_code != 0, 8000 // (1 << gyro_code), 2000), counts)
     gyr_dps = samples[:, 0:3] * (gyro_range_dps / 32768.0)[:, None]
     acc_g = samples[:, 3:6] / acc_counts_per_g[:, None]
-    t, runs = _block_times(blocks, rate_hz)
+    t, runs = _block_times(blocks, counts, rate_hz)
     if runs > 1:
         notes.append(f"the block sequence breaks {runs - 1} time(s) (lost blocks or a restarted recording)")
     t0 = float(np.nanmin(t)) if np.isfinite(t).any() else float("nan")

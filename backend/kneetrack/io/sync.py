@@ -156,6 +156,12 @@ def _sph(p: np.ndarray) -> np.ndarray:
     return np.array([np.cos(p[0]) * np.cos(p[1]), np.cos(p[0]) * np.sin(p[1]), np.sin(p[0])])
 
 
+def _sph_params(j1: np.ndarray, j2: np.ndarray) -> np.ndarray:
+    """Elevation and azimuth of two unit axes, the parameters of ``_sph``."""
+    return np.r_[np.arcsin(np.clip(j1[2], -1, 1)), np.arctan2(j1[1], j1[0]),
+                 np.arcsin(np.clip(j2[2], -1, 1)), np.arctan2(j2[1], j2[0])]
+
+
 def fit_hinge_axes(gyr_a: np.ndarray, gyr_b: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Joint axes j_a, j_b (sensor frames) with |gyr_a x j_a| = |gyr_b x j_b| (hinge constraint, Seel 2012).
 
@@ -169,9 +175,7 @@ def fit_hinge_axes(gyr_a: np.ndarray, gyr_b: np.ndarray) -> tuple[np.ndarray, np
     def residual(p):
         return _perp_norm(ga, _sph(p[:2])) - _perp_norm(gb, _sph(p[2:]))
 
-    j1, j2 = _dominant_axis(ga), _dominant_axis(gb)
-    x0 = np.r_[np.arcsin(np.clip(j1[2], -1, 1)), np.arctan2(j1[1], j1[0]),
-               np.arcsin(np.clip(j2[2], -1, 1)), np.arctan2(j2[1], j2[0])]
+    x0 = _sph_params(_dominant_axis(ga), _dominant_axis(gb))
     sol = least_squares(residual, x0, max_nfev=200)
     return _sph(sol.x[:2]), _sph(sol.x[2:]), float(np.sqrt(np.mean(sol.fun**2)))
 
@@ -207,10 +211,9 @@ _SCAN_HALF_S = 1.0  # the hinge scan's reach around the correlation's offset (th
 _SCAN_STEP_S = 0.02
 _SCAN_RATE_HZ = 50.0
 _SCAN_WINDOW_S = 60.0
-_SCAN_MIN_CONTRAST = 1.2  # median / least hinge residual over the scan below this: the lag is not determined
-# contrast from which the scan's offset replaces the correlation's (benchmarks/sync_offset.py: simulated gait
-# 4.8-6.3, where the correlation is 0.1-0.46 s off; real walks 1.3-1.6, simulated squats 1.9-3.5 and jumps
-# 1.1-1.8, where the scan is no better than the correlation refined by the hinge-constrained correlation)
+# median / least hinge residual over the scan from which its offset is trusted (benchmarks/sync_offset.py:
+# simulated gait 4.8-6.3, where the correlation is 0.1-0.46 s off; real walks 1.3-1.6, simulated squats 1.9-3.5
+# and jumps 1.1-1.8, where the scan is no better than the correlation refined by the hinge-constrained correlation)
 _SCAN_SHARP = 4.0
 
 
@@ -222,7 +225,7 @@ def hinge_scan_offset(ref_t: np.ndarray, ref_gyr: np.ndarray, other_t: np.ndarra
     with the least residual wins. Unlike a correlation of the rates, which peaks where the shank's
     swing lines up with the thigh's (0.3-0.4 s off in simulated gait), the residual is least only
     where the samples are simultaneous. Returns ``{"offset_s", "ok", "residual", "contrast", "reason"}``
-    (residual: RMS over the thigh's rate RMS)."""
+    (residual: RMS over the thigh's rate RMS; ok: the minimum is sharp, contrast >= ``_SCAN_SHARP``)."""
     from scipy.optimize import least_squares
 
     out = {"offset_s": float(center_s), "ok": False, "residual": None, "contrast": None, "reason": ""}
@@ -236,9 +239,7 @@ def hinge_scan_offset(ref_t: np.ndarray, ref_gyr: np.ndarray, other_t: np.ndarra
     grid = lo + np.arange(int((hi - lo) * _SCAN_RATE_HZ)) / _SCAN_RATE_HZ
     a = np.column_stack([np.interp(grid, ref_t, ref_gyr[:, j]) for j in range(3)])
     scale = float(np.sqrt(np.mean(np.sum(a**2, axis=1))))
-    ja, jb = _dominant_axis(a), _dominant_axis(other_gyr)
-    x = np.r_[np.arcsin(np.clip(ja[2], -1, 1)), np.arctan2(ja[1], ja[0]),
-              np.arcsin(np.clip(jb[2], -1, 1)), np.arctan2(jb[1], jb[0])]
+    x = _sph_params(_dominant_axis(a), _dominant_axis(other_gyr))
 
     def residual_at(offset: float) -> float:
         nonlocal x
@@ -260,10 +261,10 @@ def hinge_scan_offset(ref_t: np.ndarray, ref_gyr: np.ndarray, other_t: np.ndarra
         if den > 0:
             best += float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5)) * (fine[1] - fine[0])
     contrast = float(np.median(res) / max(fres[i], 1e-12))
-    out.update(offset_s=best, residual=float(fres[i]), contrast=contrast, ok=contrast >= _SCAN_MIN_CONTRAST)
+    out.update(offset_s=best, residual=float(fres[i]), contrast=contrast, ok=contrast >= _SCAN_SHARP)
     if not out["ok"]:
-        out["reason"] = (f"the hinge residual hardly changes with the offset (contrast {contrast:.2f} < "
-                         f"{_SCAN_MIN_CONTRAST}): too little motion off the flexion axis")
+        out["reason"] = (f"the hinge residual changes little with the offset (contrast {contrast:.2f} < "
+                         f"{_SCAN_SHARP}): too little motion off the flexion axis, or soft tissue")
     return out
 
 
@@ -368,28 +369,11 @@ def synchronise(
         coarse = estimate_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s + base, shank.gyr_rad_s, max_lag_s=max_offset_s)
         sync.update(method="xcorr", coarse_signal=coarse["signal"], coarse_offset_s=None, coarse_r=round(coarse["r"], 3),
                     motion_rad_s=round(coarse["motion_rad_s"], 3))
-        if coarse["ok"] and coarse["r"] >= _XCORR_CLEAR_R:
+        if coarse["ok"]:
             offset = base + coarse["offset_s"]
             sync["coarse_offset_s"] = offset
-            drift = _estimate_drift(thigh, shank, offset)
-        elif coarse["ok"]:
-            offset = base + coarse["offset_s"]
-            sync["coarse_offset_s"] = offset
-            scan = hinge_scan_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s, shank.gyr_rad_s, offset)
-            sync.update(hinge_contrast=None if scan["contrast"] is None else round(scan["contrast"], 2))
-            fine = refine_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s, shank.gyr_rad_s, offset)
-            if scan["ok"] and scan["contrast"] >= _SCAN_SHARP:
-                offset = scan["offset_s"]
-                sync.update(method="xcorr+hinge_scan", hinge_residual=round(scan["residual"], 4))
-            elif fine["ok"]:
-                offset = fine["offset_s"]
-                sync.update(method="xcorr+hinge_refinement", refined_r=round(fine["r"], 3),
-                            axis_fit_rms_rad_s=fine["axis_fit_rms_rad_s"])
-            else:
-                warnings.append(
-                    "the time offset comes from the gyroscope-norm correlation only (the hinge refinement failed: "
-                    f"{fine.get('reason', 'too little non-sagittal motion')}); it may be off by up to ~0.2 s"
-                )
+            if coarse["r"] < _XCORR_CLEAR_R:  # not one waveform (gait): the correlation's peak may be off
+                offset = _refined_offset(thigh, shank, offset, sync, warnings)
             drift = _estimate_drift(thigh, shank, offset)
         else:
             offset = base
@@ -404,6 +388,26 @@ def synchronise(
     sync["offset_s"] = float(offset)
     sync["drift"] = drift
     return _assemble(thigh, shank, shank_t, rate_hz, max_gap_s, on_long_gap, sync, warnings)
+
+
+def _refined_offset(thigh: SensorStream, shank: SensorStream, offset: float, sync: dict, warnings: list[str]) -> float:
+    """The correlation's offset refined: the hinge scan's where its minimum is sharp, else the
+    hinge-constrained correlation's; ``sync`` and ``warnings`` say which."""
+    scan = hinge_scan_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s, shank.gyr_rad_s, offset)
+    sync["hinge_contrast"] = None if scan["contrast"] is None else round(scan["contrast"], 2)
+    if scan["ok"]:
+        sync.update(method="xcorr+hinge_scan", hinge_residual=round(scan["residual"], 4))
+        return scan["offset_s"]
+    fine = refine_offset(thigh.t_s, thigh.gyr_rad_s, shank.t_s, shank.gyr_rad_s, offset)
+    if fine["ok"]:
+        sync.update(method="xcorr+hinge_refinement", refined_r=round(fine["r"], 3),
+                    axis_fit_rms_rad_s=fine["axis_fit_rms_rad_s"])
+        return fine["offset_s"]
+    warnings.append(
+        "the time offset comes from the gyroscope-norm correlation only (the hinge refinement failed: "
+        f"{fine.get('reason', 'too little non-sagittal motion')}); it may be off by up to ~0.2 s"
+    )
+    return offset
 
 
 def _assemble(thigh, shank, shank_t, rate_hz, max_gap_s, on_long_gap, sync, warnings) -> SyncedPair:
