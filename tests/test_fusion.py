@@ -381,3 +381,22 @@ def test_a_known_gyro_bias_above_vqfs_default_clip_is_kept(bias_deg_s):
     seg.step(acc, gyr)
     b, _ = seg.vqf.getBiasEstimate()
     np.testing.assert_allclose(np.degrees(seg.R_level.T @ b), bias_deg_s, atol=0.3)
+
+
+def test_the_filter_integrates_each_interval_with_its_mean_rate():
+    """Rates sampled at 50 Hz (the value at each time stamp) of a swing of +-60 deg at 1 Hz: the
+    filter's inclination at the samples is the true one. Integrating each interval with its end
+    rate (VQF fed the samples as they are) runs half a sample early: ~2.7 deg RMS here."""
+    from kneetrack.fusion import FusionParams
+    from kneetrack.fusion.verticals import SegmentVertical
+
+    fs, amp, f = 50.0, np.radians(60.0), 1.0
+    t = np.arange(int(20 * fs)) / fs
+    ramp = np.clip(t - 2.0, 0.0, 1.0)  # at rest for 2 s, so the filter starts from the true inclination
+    theta = amp * ramp * np.sin(2 * np.pi * f * t)
+    rate = amp * (ramp * 2 * np.pi * f * np.cos(2 * np.pi * f * t) + ((t > 2.0) & (t < 3.0)) * np.sin(2 * np.pi * f * t))
+    up_sensor = np.stack([np.zeros_like(t), np.sin(theta), np.cos(theta)], axis=1)  # world +Z seen by the sensor
+    seg = SegmentVertical(fs, FusionParams())
+    g = seg.to_sensor(seg.step(9.81 * up_sensor, np.stack([rate, 0 * t, 0 * t], axis=1)))
+    err_deg = np.degrees(np.arctan2(g[:, 1], g[:, 2]) - theta)
+    assert np.sqrt(np.mean(err_deg[t > 3.0] ** 2)) < 0.3

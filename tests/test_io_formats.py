@@ -13,6 +13,7 @@ import pytest
 
 from kneetrack.errors import FormatError
 from kneetrack.io.loaders import FORMATS, detect_format, read_recording, read_sensor_file
+from kneetrack.io.timing import interval_means_to_time_stamps
 
 DATA = Path(__file__).parent / "data"
 MT = DATA / "xsens_mtmanager_txt"
@@ -97,7 +98,8 @@ def test_mtmanager_awinda_pair_reads_as_a_synchronised_recording() -> None:
     assert len(rec) == 3369 and abs(rec.sampling_rate_hz - 100.0) < 1e-6
     assert report["sync"]["method"] == "device_clock"
     raw = read_sensor_file(MT / "MT_012005D6_031-000_00B421AF.txt")
-    np.testing.assert_allclose(rec.shank_acc_m_s2, raw.acc_m_s2, atol=1e-9)
+    # the file's interval means, moved to their time stamps (kneetrack.io.timing)
+    np.testing.assert_allclose(rec.shank_acc_m_s2, interval_means_to_time_stamps(raw.t_s, raw.acc_m_s2), atol=1e-9)
     # README: max |gyr| 1.7 (00B421AF) and 5.8 (00B4227B) rad/s
     assert 1.5 < np.linalg.norm(rec.shank_gyr_rad_s, axis=1).max() < 1.9
     assert 5.5 < np.linalg.norm(rec.thigh_gyr_rad_s, axis=1).max() < 6.1

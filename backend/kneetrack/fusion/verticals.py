@@ -57,6 +57,7 @@ class SegmentVertical:
         self.bias_sigma_deg_s = params.standing_bias_sigma_deg_s if bias_from_standing else params.initial_bias_sigma_deg_s
         self.params = params
         self.n_samples = 0
+        self._prev_gyr: np.ndarray | None = None  # the last rate fed in, levelled frame (for the next interval)
         self.hold_until = 0  # sample index up to which motion bias estimation is off
         self.started_at_rest: bool | None = None  # known from the first sample
         self.resting = False  # a start at rest whose end has not been seen yet
@@ -78,7 +79,7 @@ class SegmentVertical:
             self._find_rest_end(base, acc_m_s2, gyr_rad_s)
         for sl in self._chunks(base, n):  # chunks: the filter's temporaries are reused, not faulted in anew
             self._switch(base + sl.start)
-            q = self.vqf.updateBatch(_rotate_rows(self.R_level, gyr_rad_s[sl]),
+            q = self.vqf.updateBatch(self._interval_rates(_rotate_rows(self.R_level, gyr_rad_s[sl])),
                                      _rotate_rows(self.R_level, acc_m_s2[sl]))["quat6D"]  # -> earth
             w, x, y, z, out = q[:, 0], q[:, 1], q[:, 2], q[:, 3], g[sl]
             np.multiply(x, z, out=out[:, 0])
@@ -93,6 +94,20 @@ class SegmentVertical:
             out[:, 2] += 1.0
         self.n_samples = base + n
         return g
+
+    def _interval_rates(self, gyr: np.ndarray) -> np.ndarray:
+        """The mean rate over each sample interval (t[k-1], t[k]] from the rates at the samples
+        (trapezoid rule), in place: what VQF integrates to reach sample k. Fed the rates at the
+        samples themselves, it would integrate each interval with its end rate and run half a
+        sample early (5 ms at 100 Hz; docs/method.md, step 1). The first sample has no interval
+        before it and is kept."""
+        last = gyr[-1].copy()
+        prev = gyr[0] if self._prev_gyr is None else self._prev_gyr
+        gyr[1:] += gyr[:-1].copy()
+        gyr[0] += prev
+        gyr *= 0.5
+        self._prev_gyr = last
+        return gyr
 
     def _start(self, acc0_m_s2: np.ndarray, gyr0_rad_s: np.ndarray) -> None:
         """The levelled frame from the first sample, and how the filter starts (class docs)."""
@@ -172,6 +187,7 @@ class SegmentVertical:
     def get_state(self) -> dict[str, Any]:
         return {"vqf": copy.deepcopy(self.vqf.state), "R_level": None if self.R_level is None else self.R_level.copy(),
                 "n_samples": self.n_samples, "hold_until": self.hold_until, "resting": self.resting,
+                "prev_gyr": None if self._prev_gyr is None else self._prev_gyr.copy(),
                 "started_at_rest": self.started_at_rest,
                 "rest_end": self.rest_end, "tau_acc_s": self.vqf.params["tauAcc"],
                 "motion_bias": self.vqf.params["motionBiasEstEnabled"]}
@@ -183,6 +199,7 @@ class SegmentVertical:
         self.vqf.state = copy.deepcopy(state["vqf"])
         self.R_level = None if state["R_level"] is None else np.array(state["R_level"], float)
         self.n_samples = int(state.get("n_samples", 0))
+        self._prev_gyr = None if state.get("prev_gyr") is None else np.array(state["prev_gyr"], float)
         self.hold_until = int(state.get("hold_until", 0))
         self.resting = bool(state.get("resting", False))
         self.started_at_rest = state.get("started_at_rest")

@@ -22,6 +22,7 @@ from kneetrack.io.nilspod import looks_like_nilspod, read_nilspod
 from kneetrack.io.opensense import read_opensense_sto
 from kneetrack.io.stream import SensorStream
 from kneetrack.io.sync import DEFAULT_MAX_GAP_S, synchronise
+from kneetrack.io.timing import at_sample_times
 from kneetrack.io.xsens import _is_xsens_header, looks_like_dot, norm_name, read_mtmanager, read_xsens_dot
 from kneetrack.recording import Recording, check_acc_units, check_gyr_units
 
@@ -223,6 +224,8 @@ def read_recording(
                                    gyr_unit=gyr_unit, segment="shank")
     for seg, s in (("thigh", thigh_s), ("shank", shank_s)):
         _require_inertial(s, seg)
+    thigh_s, shank_s = at_sample_times(thigh_s), at_sample_times(shank_s)
+    for seg, s in (("thigh", thigh_s), ("shank", shank_s)):
         check_acc_units(s.acc_m_s2, f"{seg} ({Path(s.source).name})", source=s.source)
         check_gyr_units(s.gyr_rad_s, f"{seg} ({Path(s.source).name})", source=s.source)
     name_warnings = _check_segment_names(thigh_s, shank_s, side, enforce=check_names)
@@ -362,7 +365,7 @@ def _physics_warnings(pair) -> list[str]:
 
 def _stream_summary(s: SensorStream) -> dict:
     keep = ("format", "source", "device_id", "device_tag", "sensor_label", "nominal_rate_hz", "rate_from", "clock",
-            "units", "n_samples", "duration_s", "gaps", "cleaning", "delimiter", "firmware", "sync_status")
+            "units", "n_samples", "duration_s", "gaps", "cleaning", "sample_timing", "delimiter", "firmware", "sync_status")
     out = {k: s.meta[k] for k in keep if k in s.meta and s.meta[k] is not None}
     out["t_first_s"] = float(s.t_s[0])
     out["t_last_s"] = float(s.t_s[-1])

@@ -15,6 +15,7 @@ import numpy as np
 
 from kneetrack.errors import FormatError
 from kneetrack.io import _text
+from kneetrack.io.timing import AT_TIME_STAMPS, INTERVAL_MEAN
 from kneetrack.io.stream import (
     GYR_UNITS, ACC_UNITS, SensorStream, build_stream, gyr_from_delta_q, normalise_unit, unwrap_counter,
 )
@@ -100,6 +101,7 @@ def read_mtmanager(path: str | Path, *, acc_unit: str | None = None, gyr_unit: s
     meta = {
         "format": "mtmanager",
         "source": src,
+        "sample_timing": _mt_sample_timing(pre),
         "device_id": _device_id(path, pre),
         "firmware": pre.get("firmware version"),
         "app_version": pre.get("mt manager version"),
@@ -114,6 +116,16 @@ def read_mtmanager(path: str | Path, *, acc_unit: str | None = None, gyr_unit: s
     }
     return build_stream(t, acc, gyr, meta, acc_scale=units["acc_scale"], gyr_scale=units["gyr_scale"],
                         notes=table.notes + notes + notes2)
+
+
+def _mt_sample_timing(pre: dict[str, str]) -> str:
+    """MT Manager's Gyr/Acc are interval means from the device's strapdown integration (MTw, MTi
+    1/10/100/600 series: io/timing.py), except the legacy MTx/MTi of the XKF "scenarios", whose
+    calibrated data had "no additional filtering, or other temporal processing" (its manual,
+    MT0100P, 4.5.2): a file that names a scenario and no filter profile holds samples."""
+    if "scenario" in pre and "filter profile" not in pre:
+        return AT_TIME_STAMPS
+    return INTERVAL_MEAN
 
 
 def _numeric_or_none(table, name_options: tuple[str, ...]) -> tuple[str, np.ndarray] | None:
@@ -258,6 +270,7 @@ def read_xsens_dot(path: str | Path, *, acc_unit: str | None = None, gyr_unit: s
     meta = {
         "format": "xsens_dot",
         "source": src,
+        "sample_timing": INTERVAL_MEAN,  # as MT Manager's (io/timing.py)
         "device_id": _device_id(path, pre),
         "device_tag": pre.get("devicetag"),
         "firmware": pre.get("firmwareversion"),

@@ -1,0 +1,69 @@
+"""What instant a sample describes.
+
+Every :class:`~kneetrack.recording.Recording` holds the angular rate and specific force *at* its
+time stamps, as a sensor that samples them does (a MEMS chip read at its output rate; the
+simulator). Xsens devices do not: an MTw, MTi or DOT integrates its high-rate signals on board
+(strapdown integration, SDI) and its exported ``Gyr``/``Acc`` are that interval's orientation and
+velocity change divided by its length (the manuals: "calibrated data has been going through
+Strapdown Integration and Inverse Strapdown Integration"), i.e. the *mean* over the interval that
+ends at the time stamp, which describes the instant half a sample earlier. On the real MTw walk and
+a DOT recording, the devices' own orientation increments match the exported rates as interval means
+10-30 times better than as rates at the time stamps (tests/test_io_timing.py). The readers mark
+such streams ``meta["sample_timing"] = "interval_mean"``, and :func:`at_sample_times` moves them to
+their time stamps, by linear interpolation between the interval midpoints (exact for a linearly
+changing signal), before anything else sees them. Left as they are, the estimate runs half a sample
+early: 5 ms at 100 Hz, where the knee turns up to ~1000 deg/s in running.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from kneetrack.io.stream import SensorStream
+
+INTERVAL_MEAN = "interval_mean"
+AT_TIME_STAMPS = "at_time_stamps"
+_GAP_FACTOR = 1.5  # an interval this much longer than the median is a gap: no interpolation across it
+
+
+def interval_means_to_time_stamps(t_s: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Values at the time stamps from means over the intervals ending at them, (N, k).
+
+    Sample k is the mean over (t[k-1], t[k]], so it describes the interval's midpoint; the value at
+    t[k] is interpolated between the midpoints of interval k and k+1. The first sample's interval is
+    taken as the median one; at a gap, and at the last sample, the next midpoint is unknown and the
+    sample is kept as it is.
+    """
+    t_s = np.asarray(t_s, float)
+    x = np.asarray(x, float)
+    n = len(t_s)
+    out = x.copy()
+    if n < 2:
+        return out
+    dt = np.diff(t_s)
+    typical = float(np.median(dt))
+    own = np.concatenate([[typical], dt])  # the length of the interval each sample averages
+    own = np.where(own > _GAP_FACTOR * typical, typical, own)  # after a gap: one ordinary interval
+    nxt = dt  # the next sample's interval (samples 0..n-2)
+    ok = nxt <= _GAP_FACTOR * typical
+    w = (0.5 * own[:-1] / (0.5 * own[:-1] + 0.5 * nxt))[:, None]
+    out[:-1][ok] = x[:-1][ok] + w[ok] * (x[1:][ok] - x[:-1][ok])
+    return out
+
+
+def at_sample_times(stream: SensorStream) -> SensorStream:
+    """The stream with acc and gyr at its time stamps (unchanged unless it holds interval means)."""
+    if stream.meta.get("sample_timing") != INTERVAL_MEAN or not stream.has_inertial:
+        return stream
+    acc, gyr = (interval_means_to_time_stamps(stream.t_s, v) for v in (stream.acc_m_s2, stream.gyr_rad_s))
+    for arr in (acc, gyr):
+        arr.setflags(write=False)
+    meta = dict(stream.meta)
+    meta["sample_timing"] = AT_TIME_STAMPS
+    meta["cleaning"] = list(meta.get("cleaning", [])) + [
+        "acc and gyr are the means over each sample interval (the device's strapdown integration); moved to "
+        "the time stamps by interpolating between the interval midpoints (half a sample)"
+    ]
+    return replace(stream, acc_m_s2=acc, gyr_rad_s=gyr, meta=meta)

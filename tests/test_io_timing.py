@@ -1,0 +1,122 @@
+"""Sample timing (kneetrack.io.timing): interval means are moved to their time stamps, exactly for a
+linearly changing signal; Xsens exports are interval means, as the devices' own orientation says."""
+
+import io
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.spatial.transform import Rotation
+
+from kneetrack.io.loaders import read_recording, read_sensor_file
+from kneetrack.io.stream import SensorStream
+from kneetrack.io.timing import AT_TIME_STAMPS, INTERVAL_MEAN, at_sample_times, interval_means_to_time_stamps
+
+DATA = Path(__file__).parent / "data"
+REAL_WALK = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "gaittoolbox-S02-walk"
+
+
+def _interval_means(t, f, F):
+    """Means of f over (t[k-1], t[k]] from its antiderivative F (the first interval: the second's length)."""
+    t_prev = np.concatenate([[t[0] - (t[1] - t[0])], t[:-1]])
+    return ((F(t) - F(t_prev)) / (t - t_prev))[:, None] * np.ones(3)
+
+
+def test_a_linear_signal_comes_out_at_its_time_stamps_even_at_uneven_intervals():
+    rng = np.random.default_rng(0)
+    t = np.cumsum(0.01 * (1 + 0.2 * rng.uniform(-1, 1, 200)))
+    means = _interval_means(t, None, lambda s: 2.0 * s + 1.5 * s**2)  # f = 2 + 3 t
+    out = interval_means_to_time_stamps(t, means)
+    np.testing.assert_allclose(out[1:-1, 0], 2.0 + 3.0 * t[1:-1], rtol=0, atol=1e-9)
+    assert out[-1, 0] == means[-1, 0]  # no interval after the last sample: kept
+
+
+def test_no_interpolation_across_a_gap():
+    t = np.concatenate([np.arange(50), np.arange(60, 100)]) * 0.01
+    x = np.arange(len(t), dtype=float)[:, None] * np.ones(3)
+    out = interval_means_to_time_stamps(t, x)
+    assert out[49, 0] == x[49, 0]  # the sample before the gap
+    assert out[50, 0] == pytest.approx(50.5)  # after it: its own interval counted as an ordinary one
+    assert out[10, 0] == pytest.approx(10.5)
+
+
+def test_a_sine_sampled_as_interval_means_lands_within_its_curvature_error():
+    fs, f = 100.0, 3.0
+    t = np.arange(300) / fs
+    w = 2 * np.pi * f
+    means = _interval_means(t, None, lambda s: -np.cos(w * s) / w)
+    out = interval_means_to_time_stamps(t, means)[:-1, 0]
+    truth = np.sin(w * t[:-1])
+    assert np.max(np.abs(means[:-1, 0] - truth)) > 0.09  # half a sample away as they are
+    assert np.max(np.abs(out - truth)) < 0.03  # second-order: (w dt)^2 / 8 * 2
+
+
+def test_streams_at_their_time_stamps_are_left_alone_and_interval_means_are_moved():
+    t = np.arange(10) * 0.01
+    acc = np.tile([0.0, 0.0, 9.81], (10, 1))
+    gyr = np.arange(30, dtype=float).reshape(10, 3)
+    plain = SensorStream(t, acc, gyr, {"source": "x"})
+    assert at_sample_times(plain) is plain
+    moved = at_sample_times(SensorStream(t, acc, gyr, {"source": "x", "sample_timing": INTERVAL_MEAN}))
+    assert moved.meta["sample_timing"] == AT_TIME_STAMPS
+    assert "strapdown" in moved.meta["cleaning"][-1]
+    np.testing.assert_allclose(moved.gyr_rad_s[:-1], 0.5 * (gyr[:-1] + gyr[1:]))
+    assert not moved.gyr_rad_s.flags.writeable
+
+
+def _increment_residuals(rot: Rotation, gyr: np.ndarray, moving: np.ndarray) -> tuple[float, float]:
+    """RMS misfit of the device's own orientation increments (k-1 -> k, sensor frame) against the
+    rate as the interval's mean (sample k) and as rates at the time stamps (trapezoid of k-1, k)."""
+    inc = (rot[:-1].inv() * rot[1:]).as_rotvec()[moving[1:]]
+    out = []
+    for cand in (gyr[1:], 0.5 * (gyr[1:] + gyr[:-1])):
+        c = cand[moving[1:]]
+        dt = float((inc * c).sum() / (c * c).sum())
+        out.append(float(np.sqrt(((inc - dt * c) ** 2).sum(1).mean())))
+    return out[0], out[1]
+
+
+def test_a_dot_exports_interval_means_as_its_own_orientation_shows():
+    """The Movella DOT file's Euler angles come from the device's strapdown integration of the same
+    interval means its Gyr column holds."""
+    path = DATA / "xsens_dot_csv" / "yao_D4CA6EF177E4_20210830_170505.csv"
+    lines = path.read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("PacketCounter"))
+    table = pd.read_csv(io.StringIO("\n".join(lines[start:]))).iloc[1:]  # row 0: the all-zero start-up sample
+    rot = Rotation.from_euler("ZYX", table[["Euler_Z", "Euler_Y", "Euler_X"]].to_numpy(), degrees=True)
+    gyr = np.radians(table[["Gyr_X", "Gyr_Y", "Gyr_Z"]].to_numpy())
+    as_means, as_samples = _increment_residuals(rot, gyr, np.linalg.norm(gyr, axis=1) > 1.0)
+    assert as_means * 3 < as_samples
+    assert read_sensor_file(path).meta["sample_timing"] == INTERVAL_MEAN
+
+
+@pytest.mark.skipif(not REAL_WALK.is_dir(), reason="needs ../shared/data/real (not redistributable; present in CI)")
+def test_the_mtw_walk_exports_interval_means_as_its_own_orientation_shows():
+    for path in sorted(REAL_WALK.glob("S02-Trial-Walk-1-000_*.txt")):
+        lines = path.read_text().splitlines()
+        start = next(i for i, line in enumerate(lines) if line.startswith("PacketCounter"))
+        table = pd.read_csv(io.StringIO("\n".join(lines[start:])))
+        rot = Rotation.from_quat(table[["Quat_q1", "Quat_q2", "Quat_q3", "Quat_q0"]].to_numpy())
+        gyr = table[["Gyr_X", "Gyr_Y", "Gyr_Z"]].to_numpy()
+        as_means, as_samples = _increment_residuals(rot, gyr, np.linalg.norm(gyr, axis=1) > 1.0)
+        assert as_means * 5 < as_samples, path.name
+
+
+def test_an_mt_manager_pair_is_read_at_its_time_stamps():
+    thigh, shank = (DATA / "xsens_mtmanager_txt" / f"MT_012005D6_031-000_{i}.txt" for i in ("00B421AF", "00B4227B"))
+    raw = read_sensor_file(thigh)
+    assert raw.meta["sample_timing"] == INTERVAL_MEAN
+    rec, report = read_recording(thigh=thigh, shank=shank, check_names=False)
+    assert report["inputs"]["thigh"]["sample_timing"] == AT_TIME_STAMPS
+    assert len(rec) == len(raw)  # one shared device clock at the same rate: no resampling here
+    np.testing.assert_allclose(rec.thigh_gyr_rad_s[:-1], 0.5 * (raw.gyr_rad_s[:-1] + raw.gyr_rad_s[1:]), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rec.thigh_acc_m_s2[:-1], 0.5 * (raw.acc_m_s2[:-1] + raw.acc_m_s2[1:]), rtol=0, atol=1e-12)
+
+
+def test_a_legacy_mt_export_holds_samples_and_is_left_as_it_is():
+    """The scikit-kinematics walk (MTx firmware 2.5, an XKF "scenario"): calibrated samples."""
+    path = DATA / "scikit_kinematics_walking" / "walking_xsens_upperLeg.txt"
+    stream = read_sensor_file(path)
+    assert stream.meta["sample_timing"] == AT_TIME_STAMPS
+    assert at_sample_times(stream) is stream
