@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.integrate import cumulative_trapezoid
 from scipy.optimize import least_squares
 from vqf import VQF
 
@@ -103,8 +104,9 @@ def main() -> None:
                                 shank=str(d / f"S02-Trial-Walk-1-000_{sh}.txt"), side=side)
         r = ref[f"knee_flexion_{side}_deg"].to_numpy()
         n, i0, dt = len(r), FIRST_REF_ROW + LAG, 1.0 / rec.sampling_rate_hz
-        I1 = np.degrees(np.cumsum(rec.thigh_gyr_rad_s[i0:i0 + n], 0) * dt)
-        I2 = np.degrees(np.cumsum(rec.shank_gyr_rad_s[i0:i0 + n], 0) * dt)
+        # the rates are at their time stamps (kneetrack.io.timing): integrated by the trapezoid rule
+        I1, I2 = (np.degrees(cumulative_trapezoid(g[i0:i0 + n], dx=dt, axis=0, initial=0.0))
+                  for g in (rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s))
         t = np.arange(n) * dt
         A = np.c_[I1, I2, np.ones(n), t]
         c = np.linalg.lstsq(A, r, rcond=None)[0]

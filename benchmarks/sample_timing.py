@@ -1,10 +1,9 @@
 """How much of the error at low sampling rates is the samples' timing: the simulator's gyroscope
-values are point samples of the angular rate at each sample time, while the filters integrate
-each sample over the interval before it (right for loggers whose output is the average over the
-interval, such as strapdown-integrated Xsens and Movella DOT rates). With point samples the
-integrated angle then leads by half a sample. This prints, per rate, the fusion method's RMSE
-(still + AA, offset removed by the median) against the truth at the same instant and against
-the truth shifted by the best fraction of a sample.
+values are the angular rate at each sample time, and the filters integrate each interval with the
+trapezoid of its two rates (docs/method.md, step 1; before that they used the rate at the
+interval's end, and the angle led by half a sample). This prints, per rate, the fusion method's
+RMSE (still + AA, offset removed by the median) against the truth at the same instant and against
+the truth shifted by the best fraction of a sample: a best shift away from 0 is a timing error.
 
     python benchmarks/sample_timing.py [--athletes 5] [--rates 60,100,1000] [--motion running]
 """
