@@ -120,3 +120,31 @@ def test_a_legacy_mt_export_holds_samples_and_is_left_as_it_is():
     stream = read_sensor_file(path)
     assert stream.meta["sample_timing"] == AT_TIME_STAMPS
     assert at_sample_times(stream) is stream
+
+
+def test_the_user_can_declare_the_timing_for_any_format(tmp_path):
+    thigh, shank = (DATA / "xsens_mtmanager_txt" / f"MT_012005D6_031-000_{i}.txt" for i in ("00B421AF", "00B4227B"))
+    raw = read_sensor_file(thigh)
+    rec, report = read_recording(thigh=thigh, shank=shank, check_names=False, columns="timing=samples")
+    np.testing.assert_allclose(rec.thigh_gyr_rad_s, raw.gyr_rad_s, rtol=0, atol=1e-9)  # taken as samples: as they are
+    assert "declared by the user" in report["inputs"]["thigh"]["cleaning"][-1]
+
+    t = np.arange(400) / 100.0
+    table = pd.DataFrame({"time": t, **{f"{s}_acc_{a}": v for s in ("thigh", "shank") for a, v in zip("xyz", (0, 0, 9.81))},
+                          **{f"{s}_gyr_{a}": np.sin(t + k) for s in ("thigh", "shank") for k, a in enumerate("xyz")}})
+    path = tmp_path / "both.csv"
+    table.to_csv(path, index=False)
+    mapping = "t=time," + ",".join(f"{s}_{q}_{a}={s}_{q}_{a}" for s in ("thigh", "shank") for q in ("acc", "gyr") for a in "xyz")
+    plain, _ = read_recording(path, format="generic", columns=mapping)
+    moved, _ = read_recording(path, format="generic", columns=mapping + ",timing=interval")
+    np.testing.assert_allclose(plain.shank_gyr_rad_s, table[["shank_gyr_x", "shank_gyr_y", "shank_gyr_z"]], atol=1e-12)
+    np.testing.assert_allclose(moved.shank_gyr_rad_s[:-1], 0.5 * (plain.shank_gyr_rad_s[:-1] + plain.shank_gyr_rad_s[1:]),
+                               atol=1e-12)
+
+
+def test_an_unknown_declared_timing_says_what_is_allowed():
+    from kneetrack.errors import InputError
+    from kneetrack.io.timing import declared_timing
+
+    with pytest.raises(InputError, match="'interval'.*'samples'"):
+        declared_timing("midpoint")

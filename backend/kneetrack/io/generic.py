@@ -7,7 +7,9 @@ Column mapping (``--columns``), a comma-separated list of ``key=value`` (or a di
 * one file holding both segments: ``t=Time,thigh_acc_x=...,shank_gyr_z=...``
 * options: ``t_unit=s|ms|us|ns`` (time unit), ``rate=100`` (when there is no time column),
   ``acc_unit=g``, ``gyr_unit=deg/s``, ``sensor=LABEL`` (multi-sensor files),
-  ``thigh=LABEL,shank=LABEL`` (which sensor of a multi-sensor file is which segment).
+  ``thigh=LABEL,shank=LABEL`` (which sensor of a multi-sensor file is which segment),
+  ``timing=interval|samples`` (any format: whether a value is the mean over the interval before its
+  time stamp or the value at it; kneetrack.io.timing).
 
 Without a mapping, columns are recognised by name (``acc_x``, ``AccX``, ``Accelerometer X (g)``,
 ``gyro_z``, ``Gyroscope Z (deg/s)``, ``time``, ``timestamp_ms`` ...) and units are taken from the header
@@ -28,7 +30,7 @@ from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, SensorStream, build_stream
 from kneetrack.io.xsens import norm_name
 
 _TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1e-9}
-_OPTION_KEYS = {"t_unit", "rate", "acc_unit", "gyr_unit", "sensor", "thigh", "shank"}
+_OPTION_KEYS = {"t_unit", "rate", "acc_unit", "gyr_unit", "sensor", "thigh", "shank", "timing"}
 _SEGMENT_KEYS = tuple(f"{seg}_{q}_{a}" for seg in ("thigh", "shank") for q in ("acc", "gyr") for a in "xyz")
 _SENSOR_KEYS = tuple(f"{q}_{a}" for q in ("acc", "gyr") for a in "xyz")
 _ALLOWED_KEYS = {"t", *_OPTION_KEYS, *_SEGMENT_KEYS, *_SENSOR_KEYS}

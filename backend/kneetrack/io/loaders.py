@@ -22,7 +22,7 @@ from kneetrack.io.nilspod import looks_like_nilspod, read_nilspod
 from kneetrack.io.opensense import read_opensense_sto
 from kneetrack.io.stream import SensorStream
 from kneetrack.io.sync import DEFAULT_MAX_GAP_S, synchronise
-from kneetrack.io.timing import at_sample_times
+from kneetrack.io.timing import at_sample_times, declared_timing, with_timing
 from kneetrack.io.xsens import _is_xsens_header, looks_like_dot, norm_name, read_mtmanager, read_xsens_dot
 from kneetrack.recording import Recording, check_acc_units, check_gyr_units
 
@@ -204,7 +204,7 @@ def read_recording(
             rec = read_native_csv(path, side=side)  # type: ignore[arg-type]
             report = {"format": "native", "source": str(path), "side": side, "n_samples": len(rec),
                       "rate_hz": rec.sampling_rate_hz, "duration_s": rec.duration_s, "warnings": []}
-            if rate_hz is None:
+            if rate_hz is None and "timing" not in mapping:
                 return rec, report
             thigh_s = read_sensor_file(path, "native", segment="thigh")
             shank_s = read_sensor_file(path, "native", segment="shank")
@@ -224,6 +224,9 @@ def read_recording(
                                    gyr_unit=gyr_unit, segment="shank")
     for seg, s in (("thigh", thigh_s), ("shank", shank_s)):
         _require_inertial(s, seg)
+    declared = declared_timing(mapping.get("timing"))
+    if declared is not None:
+        thigh_s, shank_s = with_timing(thigh_s, declared), with_timing(shank_s, declared)
     thigh_s, shank_s = at_sample_times(thigh_s), at_sample_times(shank_s)
     for seg, s in (("thigh", thigh_s), ("shank", shank_s)):
         check_acc_units(s.acc_m_s2, f"{seg} ({Path(s.source).name})", source=s.source)

@@ -21,10 +21,13 @@ from dataclasses import replace
 
 import numpy as np
 
+from kneetrack.errors import InputError
 from kneetrack.io.stream import SensorStream
 
 INTERVAL_MEAN = "interval_mean"
 AT_TIME_STAMPS = "at_time_stamps"
+_DECLARED = {"interval": INTERVAL_MEAN, "interval_mean": INTERVAL_MEAN, "interval_means": INTERVAL_MEAN,
+             "samples": AT_TIME_STAMPS, "sample": AT_TIME_STAMPS, "at_time_stamps": AT_TIME_STAMPS}
 _GAP_FACTOR = 1.5  # an interval this much longer than the median is a gap: no interpolation across it
 
 
@@ -67,3 +70,25 @@ def at_sample_times(stream: SensorStream) -> SensorStream:
         "the time stamps by interpolating between the interval midpoints (half a sample)"
     ]
     return replace(stream, acc_m_s2=acc, gyr_rad_s=gyr, meta=meta)
+
+
+def declared_timing(value: str | None) -> str | None:
+    """The sample timing a user declares with ``--columns timing=interval|samples`` (None: the reader's)."""
+    if value is None:
+        return None
+    timing = _DECLARED.get(str(value).strip().lower())
+    if timing is None:
+        raise InputError(
+            f"timing={value!r} is not 'interval' (each value is the mean over the interval before its time stamp, "
+            "as Xsens devices export them) or 'samples' (the value at the time stamp, as most loggers write them)."
+        )
+    return timing
+
+
+def with_timing(stream: SensorStream, timing: str) -> SensorStream:
+    """The stream with its sample timing as the user declared it (overriding the reader's)."""
+    meta = dict(stream.meta)
+    if meta.get("sample_timing", AT_TIME_STAMPS) != timing:
+        meta["cleaning"] = list(meta.get("cleaning", [])) + [f"sample timing declared by the user: {timing}"]
+    meta["sample_timing"] = timing
+    return replace(stream, meta=meta)
