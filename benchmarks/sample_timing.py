@@ -11,12 +11,16 @@ the truth shifted by the best fraction of a sample: a best shift away from 0 is 
 from __future__ import annotations
 
 import argparse
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
 from kneetrack.calibration import calibrate
+from kneetrack.io.loaders import read_recording
+from kneetrack.io.native_csv import write_native_csv
 from kneetrack.pipeline import process
-from kneetrack.simulate import random_athlete, simulate_session
+from kneetrack.simulate import as_interval_means, random_athlete, simulate_session
 
 SHIFTS = np.linspace(-1.0, 1.0, 41)  # of a sample: the truth at t + shift / rate
 
@@ -27,6 +31,44 @@ def rmse_by_shift(t_s: np.ndarray, truth_deg: np.ndarray, est_deg: np.ndarray, r
         e = (est_deg - np.interp(t_s + frac / rate_hz, t_s, truth_deg))[5:-5]
         out.append(np.sqrt(np.mean((e - np.median(e)) ** 2)))
     return np.array(out)
+
+
+def _row(label: str, curves: list[np.ndarray], best: list[float]) -> str:
+    mean = np.mean(curves, axis=0)
+    zero = mean[np.argmin(np.abs(SHIFTS))]
+    return (f"| {label} | {zero:.2f} | {SHIFTS[np.argmin(mean)]:+.2f} ({min(best):+.2f} to {max(best):+.2f}) | "
+            f"{mean.min():.2f} |")
+
+
+def _athlete_session(i: int, first_seed: int, motion: str, rate_hz: float):
+    seed = first_seed + i
+    ath = random_athlete(seed, side="right" if i % 2 == 0 else "left")
+    ses = simulate_session(ath, seed=seed, durations={motion: 30.0}, sampling_rate_hz=rate_hz)
+    return ses, calibrate(ses["still"].recording, ses["aa"].recording, side=ath.side)
+
+
+def interval_mean_rows(args, tmp: Path) -> list[str]:
+    """Xsens-like sensors: the 1000 Hz simulation exported at 50 and 100 Hz as interval means
+    (kneetrack.simulate.as_interval_means), written as a native CSV and read through
+    ``read_recording`` with ``--columns timing=interval``, and (wrongly) as samples."""
+    rows = []
+    for rate in (50, 100):
+        out = {"interval": ([], []), "samples": ([], [])}
+        for i in range(args.athletes):
+            ses, cal = _athlete_session(i, args.first_seed, args.motion, 1000.0)
+            tr = ses[args.motion]
+            coarse = as_interval_means(tr.recording, 1000 // rate)
+            path = tmp / f"interval_means_{rate}_{i}.csv"
+            write_native_csv(coarse, path)
+            truth = np.interp(coarse.t_s, tr.t_s, tr.knee_flexion_deg)
+            for timing, (curves, best) in out.items():
+                rec, _ = read_recording(path, columns=f"timing={timing}")
+                c = rmse_by_shift(coarse.t_s, truth, process(rec, calibration=cal).knee_flexion_deg, rate)
+                curves.append(c)
+                best.append(SHIFTS[np.argmin(c)])
+        for timing, (curves, best) in out.items():
+            rows.append(_row(f"{rate}, read as {timing}", curves, best))
+    return rows
 
 
 def main() -> None:
@@ -44,19 +86,20 @@ def main() -> None:
     for rate in (float(r) for r in args.rates.split(",")):
         curves, best = [], []
         for i in range(args.athletes):
-            seed = args.first_seed + i
-            ath = random_athlete(seed, side="right" if i % 2 == 0 else "left")
-            ses = simulate_session(ath, seed=seed, durations={args.motion: 30.0}, sampling_rate_hz=rate)
-            cal = calibrate(ses["still"].recording, ses["aa"].recording, side=ath.side)
+            ses, cal = _athlete_session(i, args.first_seed, args.motion, rate)
             tr = ses[args.motion]
             c = rmse_by_shift(tr.t_s, tr.knee_flexion_deg, process(tr.recording, calibration=cal).knee_flexion_deg, rate)
             curves.append(c)
             best.append(SHIFTS[np.argmin(c)])
-        mean = np.mean(curves, axis=0)
-        zero = mean[np.argmin(np.abs(SHIFTS))]
-        print(f"| {rate:g} | {zero:.2f} | {SHIFTS[np.argmin(mean)]:+.2f} ({min(best):+.2f} to {max(best):+.2f}) | "
-              f"{mean.min():.2f} |")
-
+        print(_row(f"{rate:g}", curves, best))
+    print("\nXsens-like sensors (each value the mean over the interval before its time stamp): the same 1000 Hz\n"
+          "simulations exported at 50 and 100 Hz as interval means, written as native CSV files and read with\n"
+          "--columns timing=interval, and as samples (the mistake that marking Xsens files avoids: the angle then\n"
+          "runs half a sample late; the filters' trapezoid suits samples only).\n")
+    print("| rate Hz, reading | RMSE° at the sample time | best shift, samples (range) | RMSE° at that shift |")
+    print("|---|---|---|---|")
+    with tempfile.TemporaryDirectory(prefix="kt-timing-") as tmp:
+        print("\n".join(interval_mean_rows(args, Path(tmp))))
 
 if __name__ == "__main__":
     main()

@@ -129,10 +129,11 @@ def test_real_dot_pair_aligned_by_sample_time_fine(shared_data) -> None:
     rec, report = read_recording(thigh=d / "femur.csv", shank=d / "tibia.csv")
     # README: the femur file has one extra first sample; both end at the same SampleTimeFine
     assert len(rec) == 3262 and report["sync"]["method"] == "device_clock"
-    # femur lines 14-15 (its second and third samples, STF 1020252590, 1020269257): Acc 0.639424, 0.271287,
-    # 9.834217 and 0.651976, 0.274608, 9.819379; DOT rates are interval means, moved to their time stamps
-    # (kneetrack.io.timing): the mean of the two
-    np.testing.assert_allclose(rec.thigh_acc_m_s2[0], [0.64570, 0.2729475, 9.826798], atol=1e-6)
+    # femur lines 13-16 (its first four samples; line 14, STF 1020252590, is the first one kept). DOT values are
+    # interval means, moved to their time stamps (kneetrack.io.timing): (-m13 + 7 m14 + 7 m15 - m16) / 12 of
+    # Acc 0.642831 / 0.639424 / 0.651976 / 0.656657 (x), 0.249669 / 0.271287 / 0.274608 / 0.287822 (y),
+    # 9.823106 / 9.834217 / 9.819379 / 9.788030 (z)
+    np.testing.assert_allclose(rec.thigh_acc_m_s2[0], [0.645026, 0.2736478, 9.8303363], atol=1e-6)
     assert report["trimmed_s"]["thigh_start"] == pytest.approx(1 / 60, abs=1e-4)
     assert report["inputs"]["thigh"]["units"]["gyr"] == "deg/s"
     assert np.percentile(np.abs(rec.shank_gyr_rad_s), 99.9) < 10

@@ -41,15 +41,18 @@ def test_no_interpolation_across_a_gap():
     assert out[10, 0] == pytest.approx(10.5)
 
 
-def test_a_sine_sampled_as_interval_means_lands_within_its_curvature_error():
+def test_a_sine_sampled_as_interval_means_lands_within_the_differences_error():
     fs, f = 100.0, 3.0
     t = np.arange(300) / fs
     w = 2 * np.pi * f
     means = _interval_means(t, None, lambda s: -np.cos(w * s) / w)
-    out = interval_means_to_time_stamps(t, means)[:-1, 0]
-    truth = np.sin(w * t[:-1])
-    assert np.max(np.abs(means[:-1, 0] - truth)) > 0.09  # half a sample away as they are
-    assert np.max(np.abs(out - truth)) < 0.03  # second-order: (w dt)^2 / 8 * 2
+    out = interval_means_to_time_stamps(t, means)[:, 0]
+    truth = np.sin(w * t)
+    assert np.max(np.abs(means[:-1, 0] - truth[:-1])) > 0.09  # half a sample away as they are
+    # five-point difference inside, fourth order: (w dt)^4 / 30 = 4.2e-5 (measured 4.19e-5)
+    assert np.max(np.abs(out[1:-2] - truth[1:-2])) < 5e-5
+    # three-point at the first and second-to-last samples, second order: (w dt)^2 / 6 = 5.9e-3
+    assert np.max(np.abs(out[[0, -2]] - truth[[0, -2]])) < 6e-3
 
 
 def test_streams_at_their_time_stamps_are_left_alone_and_interval_means_are_moved():
@@ -61,7 +64,7 @@ def test_streams_at_their_time_stamps_are_left_alone_and_interval_means_are_move
     moved = at_sample_times(SensorStream(t, acc, gyr, {"source": "x", "sample_timing": INTERVAL_MEAN}))
     assert moved.meta["sample_timing"] == AT_TIME_STAMPS
     assert "strapdown" in moved.meta["cleaning"][-1]
-    np.testing.assert_allclose(moved.gyr_rad_s[:-1], 0.5 * (gyr[:-1] + gyr[1:]))
+    np.testing.assert_allclose(moved.gyr_rad_s[:-1], 0.5 * (gyr[:-1] + gyr[1:]))  # linear: all differences agree
     assert not moved.gyr_rad_s.flags.writeable
 
 
@@ -110,8 +113,9 @@ def test_an_mt_manager_pair_is_read_at_its_time_stamps():
     rec, report = read_recording(thigh=thigh, shank=shank, check_names=False)
     assert report["inputs"]["thigh"]["sample_timing"] == AT_TIME_STAMPS
     assert len(rec) == len(raw)  # one shared device clock at the same rate: no resampling here
-    np.testing.assert_allclose(rec.thigh_gyr_rad_s[:-1], 0.5 * (raw.gyr_rad_s[:-1] + raw.gyr_rad_s[1:]), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(rec.thigh_acc_m_s2[:-1], 0.5 * (raw.acc_m_s2[:-1] + raw.acc_m_s2[1:]), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rec.thigh_acc_m_s2, interval_means_to_time_stamps(raw.t_s, raw.acc_m_s2), rtol=0, atol=1e-9)
+    g = raw.gyr_rad_s  # regular 10 ms intervals, no gap: the five-point difference everywhere but at the ends
+    np.testing.assert_allclose(rec.thigh_gyr_rad_s[1:-2], (7 * (g[1:-2] + g[2:-1]) - g[:-3] - g[3:]) / 12, rtol=0, atol=1e-9)
 
 
 def test_a_legacy_mt_export_holds_samples_and_is_left_as_it_is():
@@ -138,8 +142,9 @@ def test_the_user_can_declare_the_timing_for_any_format(tmp_path):
     plain, _ = read_recording(path, format="generic", columns=mapping)
     moved, _ = read_recording(path, format="generic", columns=mapping + ",timing=interval")
     np.testing.assert_allclose(plain.shank_gyr_rad_s, table[["shank_gyr_x", "shank_gyr_y", "shank_gyr_z"]], atol=1e-12)
-    np.testing.assert_allclose(moved.shank_gyr_rad_s[:-1], 0.5 * (plain.shank_gyr_rad_s[:-1] + plain.shank_gyr_rad_s[1:]),
+    np.testing.assert_allclose(moved.shank_gyr_rad_s, interval_means_to_time_stamps(plain.t_s, plain.shank_gyr_rad_s),
                                atol=1e-12)
+    assert np.abs(moved.shank_gyr_rad_s - plain.shank_gyr_rad_s).max() > 1e-3
 
 
 def test_an_unknown_declared_timing_says_what_is_allowed():
@@ -148,3 +153,29 @@ def test_an_unknown_declared_timing_says_what_is_allowed():
 
     with pytest.raises(InputError, match="'interval'.*'samples'"):
         declared_timing("midpoint")
+
+
+def test_an_xsens_like_sensor_keeps_time_when_read_as_interval_means(tmp_path):
+    """End to end: a 1000 Hz simulation exported as 100 Hz interval means (as an Xsens device would) and read
+    with timing=interval gives the angle at its time stamps; read as samples it trails by half a sample."""
+    from kneetrack.calibration import calibrate
+    from kneetrack.evaluation import compare
+    from kneetrack.io.native_csv import write_native_csv
+    from kneetrack.pipeline import process
+    from kneetrack.simulate import as_interval_means, random_athlete, simulate_session
+
+    ath = random_athlete(5, side="right")
+    ses = simulate_session(ath, seed=5, durations={"running": 12.0}, sampling_rate_hz=1000.0)
+    cal = calibrate(ses["still"].recording, ses["aa"].recording, side="right")
+    coarse = as_interval_means(ses["running"].recording, 10)
+    path = tmp_path / "xsens_like.csv"
+    write_native_csv(coarse, path)
+    lags_ms = {}
+    for timing in ("interval", "samples"):
+        rec, _ = read_recording(path, columns=f"timing={timing}")
+        res = process(rec, calibration=cal)
+        t_s = res.t_s - rec.t_s[0] + coarse.t_s[0]  # the reader starts the recording at t = 0
+        m = compare(t_s, res.knee_flexion_deg, ses["running"].t_s, ses["running"].knee_flexion_deg)
+        lags_ms[timing] = 1000 * m["time_offset_s"]
+    assert abs(lags_ms["interval"]) < 1.0, lags_ms  # measured -0.07 ms
+    assert 3.0 < lags_ms["samples"] < 6.0, lags_ms  # measured +4.05 ms

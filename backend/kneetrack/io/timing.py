@@ -10,8 +10,7 @@ ends at the time stamp, which describes the instant half a sample earlier. On th
 a DOT recording, the devices' own orientation increments match the exported rates as interval means
 10-30 times better than as rates at the time stamps (tests/test_io_timing.py). The readers mark
 such streams ``meta["sample_timing"] = "interval_mean"``, and :func:`at_sample_times` moves them to
-their time stamps, by linear interpolation between the interval midpoints (exact for a linearly
-changing signal), before anything else sees them. Left as they are, the estimate runs half a sample
+their time stamps (the derivative of their exact running integral) before anything else sees them. Left as they are, the estimate runs half a sample
 early: 5 ms at 100 Hz, where the knee turns up to ~1000 deg/s in running.
 """
 
@@ -29,15 +28,23 @@ AT_TIME_STAMPS = "at_time_stamps"
 _DECLARED = {"interval": INTERVAL_MEAN, "interval_mean": INTERVAL_MEAN, "interval_means": INTERVAL_MEAN,
              "samples": AT_TIME_STAMPS, "sample": AT_TIME_STAMPS, "at_time_stamps": AT_TIME_STAMPS}
 _GAP_FACTOR = 1.5  # an interval this much longer than the median is a gap: no interpolation across it
+_REGULAR_TOLERANCE = 0.01  # intervals within 1 % of the median count as regular (the five-point difference)
 
 
 def interval_means_to_time_stamps(t_s: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Values at the time stamps from means over the intervals ending at them, (N, k).
 
-    Sample k is the mean over (t[k-1], t[k]], so it describes the interval's midpoint; the value at
-    t[k] is interpolated between the midpoints of interval k and k+1. The first sample's interval is
-    taken as the median one; at a gap, and at the last sample, the next midpoint is unknown and the
-    sample is kept as it is.
+    Sample k is the mean over (t[k-1], t[k]], so the running sum of the means times the intervals
+    is the signal's integral C at the time stamps, exactly. The value at t[k] is C's derivative
+    there: where the four intervals around t[k] are regular, the five-point central difference
+    (exact for a signal up to cubic), which is (-x[k-1] + 7 x[k] + 7 x[k+1] - x[k+2]) / 12;
+    elsewhere the three-point one, i.e. linear interpolation between the midpoints of interval k
+    and k+1. The first sample's interval is taken as the median one; at a gap, and at the last
+    sample, the next interval is unknown and the sample is kept as it is.
+
+    The five points matter at low rates: the three-point difference averages two neighbours and
+    smooths (gain 0.94 at a fifth of the Nyquist frequency, against 0.995), and running at 50 Hz
+    then scored 0.63 deg instead of 0.23 (benchmarks/sample_timing.py).
     """
     t_s = np.asarray(t_s, float)
     x = np.asarray(x, float)
@@ -53,6 +60,11 @@ def interval_means_to_time_stamps(t_s: np.ndarray, x: np.ndarray) -> np.ndarray:
     ok = nxt <= _GAP_FACTOR * typical
     w = (0.5 * own[:-1] / (0.5 * own[:-1] + 0.5 * nxt))[:, None]
     out[:-1][ok] = x[:-1][ok] + w[ok] * (x[1:][ok] - x[:-1][ok])
+    if n >= 4:
+        regular = np.abs(dt - typical) <= _REGULAR_TOLERANCE * typical  # dt[j] = t[j+1] - t[j]
+        k = np.arange(1, n - 2)
+        k = k[regular[k - 1] & regular[k] & regular[k + 1]]
+        out[k] = (7.0 * (x[k] + x[k + 1]) - x[k - 1] - x[k + 2]) / 12.0
     return out
 
 
@@ -67,7 +79,7 @@ def at_sample_times(stream: SensorStream) -> SensorStream:
     meta["sample_timing"] = AT_TIME_STAMPS
     meta["cleaning"] = list(meta.get("cleaning", [])) + [
         "acc and gyr are the means over each sample interval (the device's strapdown integration); moved to "
-        "the time stamps by interpolating between the interval midpoints (half a sample)"
+        "the time stamps as the derivative of their running integral (half a sample)"
     ]
     return replace(stream, acc_m_s2=acc, gyr_rad_s=gyr, meta=meta)
 

@@ -15,13 +15,15 @@ strikes; the truth stays the bones' angle).
 Modules: ``athlete`` (random athletes, mounting, IMU errors), ``kinematics`` (conventions,
 forward kinematics), ``gait`` (walking/jogging/running), ``exercises`` (still, AA, squats,
 jumps), ``drills`` (figures of eight, high knees, jumping jacks, side hops), ``imu`` (sensor signals), ``session`` (trials, sessions, continuous recordings),
-``donning`` (a logger started with the sensors still on a table, or stopped after they are back on it).
+``donning`` (a logger started with the sensors still on a table, or stopped after they are back on it),
+``interval_means`` (a recording as an Xsens-like device exports it: interval means at a lower rate).
 Pure numpy/scipy, no I/O.
 """
 
 from kneetrack.simulate.athlete import (Athlete, ImuErrors, SensorMount, SoftTissue, random_athlete, with_gyro_bias_drift,
                                        with_soft_tissue_rotation)
 from kneetrack.simulate.donning import with_table_end, with_table_start
+from kneetrack.simulate.interval_means import as_interval_means
 from kneetrack.simulate.session import (
     CONTINUOUS_MOTIONS,
     DEFAULT_DURATIONS_S,
@@ -37,5 +39,5 @@ __all__ = [
     "Athlete", "ImuErrors", "SensorMount", "SoftTissue", "random_athlete", "with_gyro_bias_drift",
     "with_soft_tissue_rotation", "with_table_start", "with_table_end", "SimulatedTrial", "simulate_trial",
     "simulate_session", "simulate_continuous", "MOTIONS", "DEFAULT_DURATIONS_S", "CONTINUOUS_MOTIONS",
-    "DRILLS",
+    "DRILLS", "as_interval_means",
 ]
