@@ -10,8 +10,10 @@ ends at the time stamp, which describes the instant half a sample earlier. On th
 a DOT recording, the devices' own orientation increments match the exported rates as interval means
 10-30 times better than as rates at the time stamps (tests/test_io_timing.py). The readers mark
 such streams ``meta["sample_timing"] = "interval_mean"``, and :func:`at_sample_times` moves them to
-their time stamps (the derivative of their exact running integral) before anything else sees them. Left as they are, the estimate runs half a sample
-early: 5 ms at 100 Hz, where the knee turns up to ~1000 deg/s in running.
+their time stamps (the derivative of their exact running integral) before anything else sees them.
+Left as they are, the fusion filters, which integrate each interval with the trapezoid of its two
+samples, would run half a sample late: 5 ms at 100 Hz, where a running knee turns at up to
+~1000 deg/s. ``--columns timing=interval|samples`` (:func:`declared_timing`) overrides the reader.
 """
 
 from __future__ import annotations
