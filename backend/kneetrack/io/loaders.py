@@ -368,7 +368,8 @@ def _physics_warnings(pair) -> list[str]:
 
 def _stream_summary(s: SensorStream) -> dict:
     keep = ("format", "source", "device_id", "device_tag", "sensor_label", "nominal_rate_hz", "rate_from", "clock",
-            "units", "n_samples", "duration_s", "gaps", "cleaning", "sample_timing", "delimiter", "firmware", "sync_status")
+            "units", "n_samples", "duration_s", "gaps", "cleaning", "sample_timing", "delimiter", "firmware",
+            "sync_status")
     out = {k: s.meta[k] for k in keep if k in s.meta and s.meta[k] is not None}
     out["t_first_s"] = float(s.t_s[0])
     out["t_last_s"] = float(s.t_s[-1])

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from kneetrack.io.timing import INTERVAL_MEAN
 from kneetrack.recording import Recording
 
 
@@ -21,4 +22,4 @@ def as_interval_means(rec: Recording, step: int) -> Recording:
         return (c[idx] - c[idx - step]) / step
 
     return Recording(rec.t_s[idx], means(rec.thigh_acc_m_s2), means(rec.thigh_gyr_rad_s), means(rec.shank_acc_m_s2),
-                     means(rec.shank_gyr_rad_s), side=rec.side, meta={**rec.meta, "sample_timing": "interval_mean"})
+                     means(rec.shank_gyr_rad_s), side=rec.side, meta={**rec.meta, "sample_timing": INTERVAL_MEAN})
