@@ -14,7 +14,6 @@ from kneetrack.io.stream import SensorStream
 from kneetrack.io.timing import AT_TIME_STAMPS, INTERVAL_MEAN, at_sample_times, interval_means_to_time_stamps
 
 DATA = Path(__file__).parent / "data"
-REAL_WALK = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "gaittoolbox-S02-walk"
 
 
 def _interval_means(t, f, F):
@@ -94,9 +93,10 @@ def test_a_dot_exports_interval_means_as_its_own_orientation_shows():
     assert read_sensor_file(path).meta["sample_timing"] == INTERVAL_MEAN
 
 
-@pytest.mark.skipif(not REAL_WALK.is_dir(), reason="needs ../shared/data/real (not redistributable; present in CI)")
-def test_the_mtw_walk_exports_interval_means_as_its_own_orientation_shows():
-    for path in sorted(REAL_WALK.glob("S02-Trial-Walk-1-000_*.txt")):
+def test_the_mtw_walk_exports_interval_means_as_its_own_orientation_shows(shared_data):
+    paths = sorted((shared_data / "real" / "gaittoolbox-S02-walk").glob("S02-Trial-Walk-1-000_*.txt"))
+    assert len(paths) == 6
+    for path in paths:
         lines = path.read_text().splitlines()
         start = next(i for i, line in enumerate(lines) if line.startswith("PacketCounter"))
         table = pd.read_csv(io.StringIO("\n".join(lines[start:])))
