@@ -51,24 +51,23 @@ def interval_mean_rows(args, tmp: Path) -> list[str]:
     """Xsens-like sensors: the 1000 Hz simulation exported at 50 and 100 Hz as interval means
     (kneetrack.simulate.as_interval_means), written as a native CSV and read through
     ``read_recording`` with ``--columns timing=interval``, and (wrongly) as samples."""
-    rows = []
-    for rate in (50, 100):
-        out = {"interval": ([], []), "samples": ([], [])}
-        for i in range(args.athletes):
-            ses, cal = _athlete_session(i, args.first_seed, args.motion, 1000.0)
-            tr = ses[args.motion]
+    rates = (50, 100)
+    out = {(rate, timing): ([], []) for rate in rates for timing in ("interval", "samples")}
+    for i in range(args.athletes):
+        ses, cal = _athlete_session(i, args.first_seed, args.motion, 1000.0)  # once per athlete, both rates
+        tr = ses[args.motion]
+        for rate in rates:
             coarse = as_interval_means(tr.recording, 1000 // rate)
             path = tmp / f"interval_means_{rate}_{i}.csv"
             write_native_csv(coarse, path)
             truth = np.interp(coarse.t_s, tr.t_s, tr.knee_flexion_deg)
-            for timing, (curves, best) in out.items():
+            for timing in ("interval", "samples"):
                 rec, _ = read_recording(path, columns=f"timing={timing}")
                 c = rmse_by_shift(coarse.t_s, truth, process(rec, calibration=cal).knee_flexion_deg, rate)
+                curves, best = out[(rate, timing)]
                 curves.append(c)
                 best.append(SHIFTS[np.argmin(c)])
-        for timing, (curves, best) in out.items():
-            rows.append(_row(f"{rate}, read as {timing}", curves, best))
-    return rows
+    return [_row(f"{rate}, read as {timing}", *out[(rate, timing)]) for rate, timing in out]
 
 
 def main() -> None:
@@ -100,6 +99,7 @@ def main() -> None:
     print("|---|---|---|---|")
     with tempfile.TemporaryDirectory(prefix="kt-timing-") as tmp:
         print("\n".join(interval_mean_rows(args, Path(tmp))))
+
 
 if __name__ == "__main__":
     main()

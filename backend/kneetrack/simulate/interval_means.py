@@ -1,12 +1,12 @@
 """A simulated recording as an Xsens-like device exports it: at a lower rate, each value the mean
 over the interval that ends at its time stamp (the devices' strapdown integration; kneetrack.io.timing)
-instead of the value at the time stamp."""
+instead of the value at the time stamp. Written out (``write_native_csv``), such a recording is read
+with ``--columns timing=interval``: a Recording itself does not say which instant its values describe."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from kneetrack.io.timing import INTERVAL_MEAN
 from kneetrack.recording import Recording
 
 
@@ -22,4 +22,4 @@ def as_interval_means(rec: Recording, step: int) -> Recording:
         return (c[idx] - c[idx - step]) / step
 
     return Recording(rec.t_s[idx], means(rec.thigh_acc_m_s2), means(rec.thigh_gyr_rad_s), means(rec.shank_acc_m_s2),
-                     means(rec.shank_gyr_rad_s), side=rec.side, meta={**rec.meta, "sample_timing": INTERVAL_MEAN})
+                     means(rec.shank_gyr_rad_s), side=rec.side, meta=rec.meta)
