@@ -7,11 +7,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from kneetrack.io.loaders import read_recording, read_sensor_file
 from kneetrack.io.stream import SensorStream
-from kneetrack.io.timing import AT_TIME_STAMPS, INTERVAL_MEAN, at_sample_times, interval_means_to_time_stamps
+from kneetrack.io.timing import (AT_TIME_STAMPS, INTERVAL_MEAN, IntervalMeanMover, at_sample_times,
+                                 interval_means_to_time_stamps)
 
 DATA = Path(__file__).parent / "data"
 
@@ -179,3 +182,29 @@ def test_an_xsens_like_sensor_keeps_time_when_read_as_interval_means(tmp_path):
         lags_ms[timing] = 1000 * m["time_offset_s"]
     assert abs(lags_ms["interval"]) < 1.0, lags_ms  # measured -0.07 ms
     assert 3.0 < lags_ms["samples"] < 6.0, lags_ms  # measured +4.05 ms
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.data())
+def test_a_stream_moved_packet_by_packet_equals_the_whole_stream_moved(data):
+    """The live mover (IntervalMeanMover) gives every sample the value the whole stream gets, for any
+    packet split, with irregular intervals and gaps; each sample once, two held back until finish."""
+    n = data.draw(st.integers(1, 80))
+    factors = data.draw(st.lists(st.sampled_from([1.0, 1.0, 1.0, 1.004, 0.97, 1.3, 2.0, 5.0]), min_size=n, max_size=n))
+    t = 3.0 + np.cumsum(0.01 * np.array(factors))
+    x = np.random.default_rng(data.draw(st.integers(0, 1000))).normal(size=(n, 4))
+    whole = interval_means_to_time_stamps(t, x, 0.01)
+    mover = IntervalMeanMover(0.01)
+    got_t, got_x, i = [], [], 0
+    while i < n:
+        k = data.draw(st.integers(1, 7))
+        t_out, x_out = mover.push(t[i:i + k], x[i:i + k])
+        assert mover.n_out == sum(len(a) for a in got_t) + len(t_out) >= min(n, i + k) - IntervalMeanMover.HOLD
+        got_t.append(t_out)
+        got_x.append(x_out)
+        i += k
+    t_out, x_out = mover.finish()
+    got_t.append(t_out)
+    got_x.append(x_out)
+    np.testing.assert_array_equal(np.concatenate(got_t), t)
+    np.testing.assert_array_equal(np.concatenate(got_x), whole)

@@ -95,10 +95,22 @@ def test_samples_before_hello_and_bad_binary():
     {"type": "hello", "sample_rate_hz": 5},  # below 10 Hz: the stored recording could not be processed
     {"type": "hello", "sample_rate_hz": 1000, "side": "middle"},
     {"type": "hello", "sample_rate_hz": 1000, "units": {"acc": "mg"}},
+    {"type": "hello", "sample_rate_hz": 1000, "sample_timing": "midpoint"},
 ])
 def test_bad_hello(hello):
     with pytest.raises(P.ProtocolError):
         P.parse_hello(hello)
+
+
+def test_hello_sample_timing():
+    assert P.parse_hello({"type": "hello", "sample_rate_hz": 100}).sample_timing == "at_time_stamps"
+    hello = P.parse_hello(json.loads(P.hello_message(100.0, sample_timing="interval_mean")))
+    assert hello.sample_timing == "interval_mean" and hello.to_meta()["sample_timing"] == "interval_mean"
+    assert P.parse_hello({"type": "hello", "sample_rate_hz": 100, "sample_timing": "interval"}).sample_timing == \
+        "interval_mean"
+    with pytest.raises(P.ProtocolError) as err:
+        P.parse_hello({"type": "hello", "sample_rate_hz": 100, "sample_timing": 3})
+    assert err.value.code == "bad_timing" and "'interval'" in str(err.value)
 
 
 def test_phase_request_and_json_safety():

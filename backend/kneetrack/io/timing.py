@@ -30,10 +30,10 @@ AT_TIME_STAMPS = "at_time_stamps"
 _DECLARED = {"interval": INTERVAL_MEAN, "interval_mean": INTERVAL_MEAN, "interval_means": INTERVAL_MEAN,
              "samples": AT_TIME_STAMPS, "sample": AT_TIME_STAMPS, "at_time_stamps": AT_TIME_STAMPS}
 _GAP_FACTOR = 1.5  # an interval this much longer than the median is a gap: no interpolation across it
-_REGULAR_TOLERANCE = 0.01  # intervals within 1 % of the median count as regular (the five-point difference)
+REGULAR_TOLERANCE = 0.01  # intervals within 1 % of the median count as regular (the five-point difference)
 
 
-def interval_means_to_time_stamps(t_s: np.ndarray, x: np.ndarray) -> np.ndarray:
+def interval_means_to_time_stamps(t_s: np.ndarray, x: np.ndarray, typical_s: float | None = None) -> np.ndarray:
     """Values at the time stamps from means over the intervals ending at them, (N, k).
 
     Sample k is the mean over (t[k-1], t[k]], so the running sum of the means times the intervals
@@ -43,6 +43,9 @@ def interval_means_to_time_stamps(t_s: np.ndarray, x: np.ndarray) -> np.ndarray:
     elsewhere the three-point one, i.e. linear interpolation between the midpoints of interval k
     and k+1. The first sample's interval is taken as the median one; at a gap, and at the last
     sample, the next interval is unknown and the sample is kept as it is.
+
+    ``typical_s`` is the sample interval that counts as regular (default: the median one; a live
+    stream gives its declared rate, so that :class:`IntervalMeanMover` can give the same values).
 
     The five points matter at low rates: the three-point difference averages two neighbours and
     smooths (gain 0.94 at a fifth of the Nyquist frequency, against 0.995), and running at 50 Hz
@@ -55,7 +58,7 @@ def interval_means_to_time_stamps(t_s: np.ndarray, x: np.ndarray) -> np.ndarray:
     if n < 2:
         return out
     dt = np.diff(t_s)
-    typical = float(np.median(dt))
+    typical = float(np.median(dt)) if typical_s is None else float(typical_s)
     own = np.concatenate([[typical], dt])  # the length of the interval each sample averages
     own = np.where(own > _GAP_FACTOR * typical, typical, own)  # after a gap: one ordinary interval
     nxt = dt  # the next sample's interval (samples 0..n-2)
@@ -63,11 +66,58 @@ def interval_means_to_time_stamps(t_s: np.ndarray, x: np.ndarray) -> np.ndarray:
     w = (0.5 * own[:-1] / (0.5 * own[:-1] + 0.5 * nxt))[:, None]
     out[:-1][ok] = x[:-1][ok] + w[ok] * (x[1:][ok] - x[:-1][ok])
     if n >= 4:
-        regular = np.abs(dt - typical) <= _REGULAR_TOLERANCE * typical  # dt[j] = t[j+1] - t[j]
+        regular = np.abs(dt - typical) <= REGULAR_TOLERANCE * typical  # dt[j] = t[j+1] - t[j]
         k = np.arange(1, n - 2)
         k = k[regular[k - 1] & regular[k] & regular[k + 1]]
         out[k] = (7.0 * (x[k] + x[k + 1]) - x[k - 1] - x[k + 2]) / 12.0
     return out
+
+
+class IntervalMeanMover:
+    """:func:`interval_means_to_time_stamps` for a stream that arrives in packets (live).
+
+    A sample comes out once the two after it are in (the five-point difference needs them), with
+    the values the whole stream gets from :func:`interval_means_to_time_stamps` with the same
+    ``typical_s``, for any split into packets; :meth:`finish` gives the last two. One sample that
+    is already out stays as context: the interval before a sample decides how it is moved.
+    """
+
+    HOLD = 2
+
+    def __init__(self, typical_s: float):
+        if not typical_s > 0:
+            raise ValueError("typical_s must be a positive sample interval")
+        self.typical_s = float(typical_s)
+        self.n_out = 0  # samples given out so far
+        self._t = np.empty(0)
+        self._x: np.ndarray | None = None
+        self._context = 0  # leading held samples that are already out
+
+    def push(self, t_s: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Add samples (n,), (n, k); returns the samples that are final now, moved."""
+        t_s, x = np.asarray(t_s, float), np.asarray(x, float)
+        bt = np.concatenate([self._t, t_s])
+        bx = x if self._x is None else np.concatenate([self._x, x])
+        end = len(bt) - self.HOLD
+        if end <= self._context:
+            self._t, self._x = bt, bx
+            return bt[:0], bx[:0]
+        moved = interval_means_to_time_stamps(bt, bx, self.typical_s)
+        t_out, x_out = bt[self._context:end], moved[self._context:end]
+        self.n_out += end - self._context
+        self._t, self._x, self._context = bt[end - 1:], bx[end - 1:], 1
+        return t_out, x_out
+
+    def finish(self) -> tuple[np.ndarray, np.ndarray]:
+        """The held samples, moved as the end of the stream (the mover starts over afterwards)."""
+        if self._x is None or len(self._t) <= self._context:
+            out = self._t[:0], (np.empty((0, 0)) if self._x is None else self._x[:0])
+        else:
+            moved = interval_means_to_time_stamps(self._t, self._x, self.typical_s)
+            out = self._t[self._context:], moved[self._context:]
+        self.n_out += len(out[0])
+        self._t, self._x, self._context = np.empty(0), None, 0
+        return out
 
 
 def at_sample_times(stream: SensorStream) -> SensorStream:

@@ -18,6 +18,7 @@ from typing import Callable
 
 import numpy as np
 
+from kneetrack.io.timing import AT_TIME_STAMPS
 from kneetrack.recording import Recording
 from kneetrack.service.live import protocol as P
 
@@ -49,7 +50,7 @@ class Gateway:
     def __init__(self, rec: Recording, url: str, *, rate: float = 1.0, packet_ms: float = 20.0,
                  binary: bool = False, max_unacked: int = 500, retries: int = 20,
                  drop_after_packets: int | None = None, on_event: Callable[[dict], None] | None = None,
-                 devices: dict | None = None, side: str | None = None):
+                 devices: dict | None = None, side: str | None = None, sample_timing: str = AT_TIME_STAMPS):
         if rate < 0:
             raise ValueError("rate must be >= 0 (0 = as fast as possible)")
         self.rec = rec
@@ -62,6 +63,7 @@ class Gateway:
         self.on_event = on_event or (lambda ev: None)
         self.devices = devices or {"thigh": "replay-thigh", "shank": "replay-shank"}
         self.side = side  # None: let the server use the session's side
+        self.sample_timing = sample_timing  # what the values are (kneetrack.io.timing); the server moves interval means
         self.packets = packetize(rec, packet_ms)
         self.report = StreamReport(n_packets=len(self.packets), n_samples=len(rec))
         self._acked_index = -1  # highest packet index acked
@@ -113,7 +115,7 @@ class Gateway:
     async def _session(self, ws) -> bool:
         """One connection: hello/welcome, then send from the resume point. True when all acked."""
         await ws.send(P.hello_message(self.rec.sampling_rate_hz, self.side, devices=self.devices,
-                                      gateway="kneetrack stream"))
+                                      gateway="kneetrack stream", sample_timing=self.sample_timing))
         welcome = await self._read_welcome(ws)
         self._apply_welcome(welcome)
         start_index = self._acked_index + 1

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from kneetrack.errors import InputError
+from kneetrack.io.timing import AT_TIME_STAMPS, declared_timing
 from kneetrack.jsonsafe import json_safe  # noqa: F401  (re-exported)
 from kneetrack.recording import MIN_RATE_HZ
 
@@ -62,11 +64,13 @@ class Hello:
     gyr_unit: str = "rad/s"
     devices: dict = field(default_factory=dict)
     gateway: str | None = None
+    sample_timing: str = AT_TIME_STAMPS  # or INTERVAL_MEAN: the server moves the values (kneetrack.io.timing)
 
     def to_meta(self) -> dict:
         return {
             "sample_rate_hz": self.sample_rate_hz,
             "side": self.side,
+            "sample_timing": self.sample_timing,
             "units": {"acc": self.acc_unit, "gyr": self.gyr_unit},
             "devices": dict(self.devices),
             "gateway": self.gateway,
@@ -153,10 +157,16 @@ def parse_hello(obj: dict) -> Hello:
     if not isinstance(devices, dict):
         raise ProtocolError("devices must be an object like {\"thigh\": \"id\", \"shank\": \"id\"}.")
     gateway = obj.get("gateway")
+    timing = obj.get("sample_timing")
+    try:
+        timing = declared_timing(None if timing is None else str(timing))
+    except InputError as exc:
+        raise ProtocolError(f"sample_timing: {exc}", code="bad_timing") from None
     return Hello(
         sample_rate_hz=rate, side=side, acc_unit=acc_unit, gyr_unit=gyr_unit,
         devices={str(k): str(v) for k, v in devices.items()},
         gateway=str(gateway) if gateway is not None else None,
+        sample_timing=timing or AT_TIME_STAMPS,
     )
 
 
@@ -296,9 +306,12 @@ def encode_samples_json(seq: int, t_s: np.ndarray, values: np.ndarray) -> str:
 
 
 def hello_message(sample_rate_hz: float, side: str | None = None, *, devices: dict | None = None,
-                  gateway: str | None = None) -> str:
-    return dumps({"type": "hello", "sample_rate_hz": sample_rate_hz, "side": side,
-                  "units": {"acc": "m/s^2", "gyr": "rad/s"}, "devices": devices or {}, "gateway": gateway})
+                  gateway: str | None = None, sample_timing: str = AT_TIME_STAMPS) -> str:
+    msg = {"type": "hello", "sample_rate_hz": sample_rate_hz, "side": side,
+           "units": {"acc": "m/s^2", "gyr": "rad/s"}, "devices": devices or {}, "gateway": gateway}
+    if sample_timing != AT_TIME_STAMPS:
+        msg["sample_timing"] = sample_timing
+    return dumps(msg)
 
 
 # ------------------------------------------------------------------ server -> clients

@@ -22,6 +22,8 @@ from typing import Any, Callable
 import numpy as np
 
 from kneetrack.errors import CalibrationError, KneetrackError
+from kneetrack.io.timing import (AT_TIME_STAMPS, INTERVAL_MEAN, REGULAR_TOLERANCE, IntervalMeanMover,
+                                 interval_means_to_time_stamps)
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.store import StreamStore, rows_to_recording
 from kneetrack.service.live.strides_live import LiveStrides
@@ -168,6 +170,7 @@ class LiveSession:
         self._motion_attempt_running = False
         self._motion_previous = None  # the last fit the next attempt compares with
         self._estimator = None
+        self._mover: IntervalMeanMover | None = None  # interval means -> time stamps, for the estimator
         self._estimator_pending: list[tuple[int, np.ndarray]] | None = None  # (first sample index, rows) during catch-up
         self._live_from_sample = int(st.get("live_from_sample", 0))
         self._angles_t: list[np.ndarray] = []
@@ -190,6 +193,19 @@ class LiveSession:
     @property
     def sample_rate_hz(self) -> float | None:
         return (self.meta or {}).get("sample_rate_hz")
+
+    @property
+    def sample_timing(self) -> str:
+        return (self.meta or {}).get("sample_timing", AT_TIME_STAMPS)
+
+    def _at_time_stamps(self, rows: np.ndarray) -> np.ndarray:
+        """Stored rows as everything after the store processes them: a gateway's interval means
+        moved to their time stamps (kneetrack.io.timing; the declared rate sets the regular interval,
+        so the live estimator's :class:`IntervalMeanMover` gives the same values)."""
+        if self.sample_timing != INTERVAL_MEAN or len(rows) < 2:
+            return rows
+        moved = interval_means_to_time_stamps(rows[:, 0], rows[:, 1:], 1.0 / float(self.sample_rate_hz))
+        return np.column_stack([rows[:, 0], moved])
 
     def snapshot(self) -> dict:
         return {
@@ -255,6 +271,10 @@ class LiveSession:
             raise P.ProtocolError(
                 f"this session's stream is for the {self.meta['side']} leg; the gateway now says {hello.side}.",
                 code="hello_mismatch")
+        if hello.sample_timing != self.sample_timing:
+            raise P.ProtocolError(
+                f"this session's stream has sample_timing {self.sample_timing!r}; the gateway now says "
+                f"{hello.sample_timing!r}. Stop the session (phase stop) before changing it.", code="hello_mismatch")
 
     def accept_hello(self, hello: P.Hello) -> None:
         if self.meta is None or self.store.n_samples == 0:
@@ -425,8 +445,8 @@ class LiveSession:
                     log.exception("final aa feedback failed")
             still_rows = self._rows_between(*still_t)
             self._final_aa_feedback = feedback
-            return calibrate(rows_to_recording(still_rows, self.side), rows_to_recording(aa_rows, self.side),
-                             side=self.side)
+            return calibrate(rows_to_recording(self._at_time_stamps(still_rows), self.side),
+                             rows_to_recording(self._at_time_stamps(aa_rows), self.side), side=self.side)
 
         self._final_aa_feedback = None
         try:
@@ -485,7 +505,8 @@ class LiveSession:
         previous = self._motion_previous
 
         def work():
-            return try_early_calibration(rows_to_recording(self.store.read_rows(start), side), limits, previous)
+            rows = self._at_time_stamps(self.store.read_rows(start))
+            return try_early_calibration(rows_to_recording(rows, side), limits, previous)
 
         try:
             status = await asyncio.to_thread(work)
@@ -528,8 +549,27 @@ class LiveSession:
             return
         if self._estimator is None:
             return
-        deg = self._estimator.step(rows[:, 1:4], rows[:, 4:7], rows[:, 7:10], rows[:, 10:13])
-        self._emit_angles(rows[:, 0], np.asarray(deg, float), rows, self._estimator.last_flags)
+        self._step_estimator(self._estimator, rows)
+
+    def _step_estimator(self, est, rows: np.ndarray) -> None:
+        """Raw stored rows (the next ones in the stream) through the estimator; angles out from the
+        live start on. Interval means first go through the mover, which holds the last two back."""
+        first = None
+        if self._mover is not None:
+            first = self._mover.n_out
+            t_s, values = self._mover.push(rows[:, 0], rows[:, 1:])
+            if len(t_s) == 0:
+                return
+            rows = np.column_stack([t_s, values])
+        deg = np.asarray(est.step(rows[:, 1:4], rows[:, 4:7], rows[:, 7:10], rows[:, 10:13]), float)
+        flags = est.last_flags
+        skip = 0 if first is None else max(0, min(len(rows), self._live_from_sample - first))
+        if skip:  # samples from before the live start that the mover held back: stepped, not sent
+            rows, deg = rows[skip:], deg[skip:]
+            flags = {k: np.asarray(v)[skip:] for k, v in (flags or {}).items()}
+            if len(rows) == 0:
+                return
+        self._emit_angles(rows[:, 0], deg, rows, flags)
 
     def _emit_angles(self, t_s: np.ndarray, deg: np.ndarray, rows: np.ndarray,
                      flags: dict[str, np.ndarray] | None = None) -> None:
@@ -588,13 +628,18 @@ class LiveSession:
             # offline processing uses the recording's median sample interval: so does live
             rate = 1.0 / float(np.median(np.diff(rows[:, 0]))) if len(rows) >= 100 else declared_hz
             est = StreamingKneeEstimator(cal, rate)
-            old = rows[:live_from]
+            mover = IntervalMeanMover(1.0 / declared_hz) if self.sample_timing == INTERVAL_MEAN else None
+            old, backlog = rows[:live_from], rows[live_from:]
+            if mover is not None:  # the stream is moved as a whole; the last two wait for the next packet
+                t_s, values = mover.push(rows[:, 0], rows[:, 1:])
+                moved = np.column_stack([t_s, values])
+                old, backlog = moved[:live_from], moved[live_from:]
             if len(old):
                 est.step(old[:, 1:4], old[:, 4:7], old[:, 7:10], old[:, 10:13])
-            return est, rows[live_from:]
+            return est, mover, backlog, len(rows), rate
 
         try:
-            est, backlog = await asyncio.to_thread(catch_up)
+            est, mover, backlog, n_read, rate = await asyncio.to_thread(catch_up)
         except Exception as exc:
             self._estimator_pending = None
             log.exception("estimator start failed")
@@ -604,18 +649,21 @@ class LiveSession:
         if self.phase != "live" or self._estimator_pending is None:  # stopped while catching up
             return
         pending, self._estimator_pending = self._estimator_pending, None
-        self._estimator = est
+        if mover is not None and abs(rate / declared_hz - 1.0) > REGULAR_TOLERANCE:
+            self._error("rate_mismatch", f"the samples come at {rate:.1f} Hz but the gateway declared {declared_hz:g} Hz; "
+                        "interval means are moved to their time stamps for the declared rate, so fix the "
+                        "gateway's sample_rate_hz (stop the session first), or the angles may lag.")
+        self._estimator, self._mover = est, None
         self._strides.shank_axis = cal.flexion_axis_shank
         self._strides.on_window = self._side_check(cal)
-        n_read = live_from + len(backlog)  # samples the catch-up thread saw
-        todo = [backlog] if len(backlog) else []
-        for start, r in pending:  # packets stored while the catch-up ran; skip what it already read
+        if len(backlog):  # already moved
+            deg = est.step(backlog[:, 1:4], backlog[:, 4:7], backlog[:, 7:10], backlog[:, 10:13])
+            self._emit_angles(backlog[:, 0], np.asarray(deg, float), backlog, est.last_flags)
+        self._mover = mover
+        for start, r in pending:  # packets stored while the catch-up ran (n_read samples); skip what it read
             skip = max(0, n_read - start)
             if skip < len(r):
-                todo.append(r[skip:])
-        for r in todo:
-            deg = est.step(r[:, 1:4], r[:, 4:7], r[:, 7:10], r[:, 10:13])
-            self._emit_angles(r[:, 0], np.asarray(deg, float), r, est.last_flags)
+                self._step_estimator(est, r[skip:])
 
     def _side_check(self, cal) -> Callable[[np.ndarray], None]:
         """Once per live segment: tell the viewers when the angle bends the wrong way (the
@@ -709,7 +757,7 @@ class LiveSession:
         if self.store.n_samples < 2:
             raise PhaseConflict("nothing to store yet: no samples have arrived for this session.")
         self.flush_angles()
-        self._estimator, self._estimator_pending = None, None
+        self._estimator, self._estimator_pending, self._mover = None, None, None
         self._set_phase("stopping", "Storing the recording...")
         try:
             rec_id = await self._store_stream()
@@ -728,11 +776,14 @@ class LiveSession:
         self.segment_index += 1
         meta = {"source": "live", "live_session_id": self.session_id, "segment": k, "gaps": self.gaps,
                 "stream": self.meta, "windows": self.windows}
+        if self.sample_timing == INTERVAL_MEAN:
+            meta["values"] = ("acc and gyr moved from the gateway's interval means to their time stamps "
+                              f"(raw stream: stream-{k:03d}.bin)")
 
         def work():
             from kneetrack.io.native_csv import write_native_csv
 
-            rows = self.store.read_rows()
+            rows = self._at_time_stamps(self.store.read_rows())
             csv_path = self.store.directory / f"live-{k:03d}.csv"
             write_native_csv(rows_to_recording(rows, self.side), csv_path)
             self.store.archive(f"stream-{k:03d}.bin")
@@ -752,7 +803,7 @@ class LiveSession:
             for role in ("still", "aa"):
                 t0, t1 = self.windows[role]
                 path = self.store.directory / f"{role}-{self.segment_index:03d}.csv"
-                write_native_csv(rows_to_recording(self._rows_between(t0, t1), self.side), path)
+                write_native_csv(rows_to_recording(self._at_time_stamps(self._rows_between(t0, t1)), self.side), path)
                 ids[role] = self.hooks.store_recording(self.session_id, path, role=role, motion=role,
                                                        meta={"source": "live", "window_s": [t0, t1]})
             return ids
