@@ -65,6 +65,7 @@ def test_interval_means_from_a_gateway_are_moved_and_the_review_gives_the_live_a
     sid = 31 if timing == INTERVAL_MEAN else 32
     (live_t, live_deg), state = _live_session(live_server, sid, rec, timing)
     session_dir = live_server.data_dir / "live" / f"session-{sid}"
+    assert state["sample_timing"] == timing
 
     # the stored recording: every sample at its time stamp, moved as a whole stream (the raw one is archived)
     stored = read_native_csv(session_dir / "live-000.csv")

@@ -217,6 +217,7 @@ class LiveSession:
             "last_seq": self.sequencer.acked,
             "t_s": self.store.last_t_s,
             "sample_rate_hz": self.sample_rate_hz,
+            "sample_timing": self.sample_timing,
             "calibration": None if self.calibration is None else {
                 "status": self.calibration_status, "quality": self.calibration.get("quality")},
             "recording_id": self.recording_ids[-1] if self.recording_ids else None,
