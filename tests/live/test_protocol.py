@@ -110,7 +110,7 @@ def test_hello_sample_timing():
         "interval_mean"
     with pytest.raises(P.ProtocolError) as err:
         P.parse_hello({"type": "hello", "sample_rate_hz": 100, "sample_timing": 3})
-    assert err.value.code == "bad_timing" and "'interval'" in str(err.value)
+    assert err.value.code == "bad_timing" and "'interval_mean'" in str(err.value)
 
 
 def test_phase_request_and_json_safety():

@@ -30,7 +30,7 @@ AT_TIME_STAMPS = "at_time_stamps"
 _DECLARED = {"interval": INTERVAL_MEAN, "interval_mean": INTERVAL_MEAN, "interval_means": INTERVAL_MEAN,
              "samples": AT_TIME_STAMPS, "sample": AT_TIME_STAMPS, "at_time_stamps": AT_TIME_STAMPS}
 _GAP_FACTOR = 1.5  # an interval this much longer than the median is a gap: no interpolation across it
-REGULAR_TOLERANCE = 0.01  # intervals within 1 % of the median count as regular (the five-point difference)
+REGULAR_TOLERANCE = 0.01  # intervals within 1 % of the typical one count as regular (the five-point difference)
 
 
 def interval_means_to_time_stamps(t_s: np.ndarray, x: np.ndarray, typical_s: float | None = None) -> np.ndarray:

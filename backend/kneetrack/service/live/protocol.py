@@ -160,8 +160,10 @@ def parse_hello(obj: dict) -> Hello:
     timing = obj.get("sample_timing")
     try:
         timing = declared_timing(None if timing is None else str(timing))
-    except InputError as exc:
-        raise ProtocolError(f"sample_timing: {exc}", code="bad_timing") from None
+    except InputError:
+        raise ProtocolError(f"sample_timing must be 'at_time_stamps' (each value is the signal at its time stamp) or "
+                            "'interval_mean' (the mean over the interval before it, as Xsens devices send them), "
+                            f"got {timing!r}.", code="bad_timing") from None
     return Hello(
         sample_rate_hz=rate, side=side, acc_unit=acc_unit, gyr_unit=gyr_unit,
         devices={str(k): str(v) for k, v in devices.items()},
