@@ -555,17 +555,21 @@ class LiveSession:
     def _step_estimator(self, est, rows: np.ndarray) -> None:
         """Raw stored rows (the next ones in the stream) through the estimator; angles out from the
         live start on. Interval means first go through the mover, which holds the last two back."""
-        first = None
-        if self._mover is not None:
-            first = self._mover.n_out
-            t_s, values = self._mover.push(rows[:, 0], rows[:, 1:])
-            if len(t_s) == 0:
-                return
-            rows = np.column_stack([t_s, values])
+        if self._mover is None:
+            self._step_and_emit(est, rows)
+            return
+        first = self._mover.n_out
+        rows = _push_rows(self._mover, rows)
+        if len(rows):
+            self._step_and_emit(est, rows, skip=max(0, self._live_from_sample - first))
+
+    def _step_and_emit(self, est, rows: np.ndarray, skip: int = 0) -> None:
+        """Rows at their time stamps through the estimator; the angles of all but the first ``skip``
+        (samples from before the live start that the mover held back: stepped, not sent) go out."""
         deg = np.asarray(est.step(rows[:, 1:4], rows[:, 4:7], rows[:, 7:10], rows[:, 10:13]), float)
         flags = est.last_flags
-        skip = 0 if first is None else max(0, min(len(rows), self._live_from_sample - first))
-        if skip:  # samples from before the live start that the mover held back: stepped, not sent
+        skip = min(skip, len(rows))
+        if skip:
             rows, deg = rows[skip:], deg[skip:]
             flags = {k: np.asarray(v)[skip:] for k, v in (flags or {}).items()}
             if len(rows) == 0:
@@ -632,8 +636,7 @@ class LiveSession:
             mover = IntervalMeanMover(1.0 / declared_hz) if self.sample_timing == INTERVAL_MEAN else None
             old, backlog = rows[:live_from], rows[live_from:]
             if mover is not None:  # the stream is moved as a whole; the last two wait for the next packet
-                t_s, values = mover.push(rows[:, 0], rows[:, 1:])
-                moved = np.column_stack([t_s, values])
+                moved = _push_rows(mover, rows)
                 old, backlog = moved[:live_from], moved[live_from:]
             if len(old):
                 est.step(old[:, 1:4], old[:, 4:7], old[:, 7:10], old[:, 10:13])
@@ -654,13 +657,11 @@ class LiveSession:
             self._error("rate_mismatch", f"the samples come at {rate:.1f} Hz but the gateway declared {declared_hz:g} Hz; "
                         "interval means are moved to their time stamps for the declared rate, so fix the "
                         "gateway's sample_rate_hz (stop the session first), or the angles may lag.")
-        self._estimator, self._mover = est, None
+        self._estimator, self._mover = est, mover
         self._strides.shank_axis = cal.flexion_axis_shank
         self._strides.on_window = self._side_check(cal)
         if len(backlog):  # already moved
-            deg = est.step(backlog[:, 1:4], backlog[:, 4:7], backlog[:, 7:10], backlog[:, 10:13])
-            self._emit_angles(backlog[:, 0], np.asarray(deg, float), backlog, est.last_flags)
-        self._mover = mover
+            self._step_and_emit(est, backlog)
         for start, r in pending:  # packets stored while the catch-up ran (n_read samples); skip what it read
             skip = max(0, n_read - start)
             if skip < len(r):
@@ -820,6 +821,12 @@ class LiveSession:
             task.cancel()
         self.save()
         await asyncio.to_thread(self.store.close)
+
+
+def _push_rows(mover: IntervalMeanMover, rows: np.ndarray) -> np.ndarray:
+    """(n, 13) stored rows (t_s, then the 12 values) into the mover; the rows that are final now, moved."""
+    t_s, values = mover.push(rows[:, 0], rows[:, 1:])
+    return np.column_stack([t_s, values])
 
 
 def aa_feedback_numbers(chunks: list[np.ndarray], still_cal) -> dict | None:
