@@ -68,6 +68,21 @@ def main() -> None:
     f = np.array([[r[2]["rmse_deg"], r[2]["rmse_offset_aligned_deg"], r[2]["pearson_r"]] for r in rows]).mean(0)
     p = np.array([[r[3]["rmse_deg"], r[3]["rmse_offset_aligned_deg"], r[3]["pearson_r"]] for r in rows]).mean(0)
     print(f"| **mean** | | **{f[0]:.2f}** | **{f[1]:.2f}** | **{f[2]:.4f}** | **{p[0]:.2f}** | **{p[1]:.2f}** | **{p[2]:.4f}** | |")
+    print("\nAgreement (kneetrack.evaluation.agreement, same alignment in time): bias, limits of agreement "
+          "(Bland & Altman), RMSE with the mean difference removed, gain (slope on the reference), "
+          "peak flexion error.\n")
+    print("| leg | shank sensor | method | bias° | limits of agreement° | RMSE bias removed° | gain | range° (ref) | "
+          "peak error° (mean abs) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for side, where, f, p, _ in rows:
+        for name, m in (("fusion", f), ("paper", p)):
+            lo, hi = m["limits_of_agreement_deg"]
+            print(f"| {side} | {where} | {name} | {m['bias_deg']:+.2f} | {lo:+.1f} to {hi:+.1f} | "
+                  f"{m['rmse_bias_removed_deg']:.2f} | {m['gain']:.3f} | {m['range_est_deg']:.1f} ({m['range_ref_deg']:.1f}) | "
+                  f"{m['peak_error_deg']:+.2f} ({m['peak_abs_error_deg']:.2f}) |")
+    for name, k in (("fusion", 2), ("paper", 3)):
+        a = np.array([[r[k]["rmse_bias_removed_deg"], r[k]["gain"], r[k]["peak_abs_error_deg"]] for r in rows]).mean(0)
+        print(f"| **mean** | | {name} | | | **{a[0]:.2f}** | **{a[1]:.3f}** | | ({a[2]:.2f}) |")
     # how far a sensor's vertical moves between two standings of one session (the threshold of
     # checks.standing_vertical_warning): the 10 s before the walk against the last 2.4 s after it
     moved = []

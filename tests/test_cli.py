@@ -105,6 +105,7 @@ def test_process_calibration_free_and_evaluate(session, tmp_path):
     assert res["pearson_r"] > 0.99 and res["rmse_offset_aligned_deg"] < 3.0
     table = run("evaluate", out, d / "walking_truth.csv").stdout
     assert "RMSE (offset-aligned)" in table and "Pearson r" in table
+    assert f"{res['gain']:8.3f}" in table and "limits of agreement" in table and 0.9 < res["gain"] < 1.1
 
 
 HEAVY_IMPORTS = ("scipy", "pandas", "numba")  # each costs 0.3-0.6 s of start-up

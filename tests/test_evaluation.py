@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from kneetrack.evaluation import compare, estimate_time_offset, offset_by_minima, pearson_r, resample, rmse, windowed
+from kneetrack.evaluation import agreement, compare, estimate_time_offset, offset_by_minima, pearson_r, resample, rmse, windowed
 
 
 def gait_like(t):
@@ -51,3 +51,40 @@ def test_windowed_gives_10s_windows():
     t = np.arange(0, 30, 0.002)
     wins = windowed(t, gait_like(t), t, gait_like(t), window_s=10.0)
     assert len(wins) == 3 and all(w["rmse_deg"] < 1e-6 for w in wins)
+
+
+def test_agreement_known_answers():
+    """est = 1.1 ref + 3 + white noise: gain, bias, limits and peak error come out as built."""
+    fs = 1000.0
+    t = np.arange(0, 10, 1 / fs)
+    ref = gait_like(t)
+    noise = np.random.default_rng(1).normal(0.0, 0.5, len(t))
+    est = 1.1 * (ref - ref.mean()) + ref.mean() + 3.0 + noise
+    a = agreement(est, ref, fs)
+    assert a["gain"] == pytest.approx(1.1, abs=0.005)
+    assert a["bias_deg"] == pytest.approx(3.0, abs=0.02)
+    sd = np.std(0.1 * (ref - ref.mean()) + noise, ddof=1)
+    assert a["rmse_bias_removed_deg"] == pytest.approx(sd, rel=1e-3)
+    lo, hi = a["limits_of_agreement_deg"]
+    assert lo == pytest.approx(a["bias_deg"] - 1.96 * sd, rel=1e-3) and hi == pytest.approx(a["bias_deg"] + 1.96 * sd, rel=1e-3)
+    assert a["range_ref_deg"] == pytest.approx(ref.max() - ref.min())
+    # one flexion peak per second; without the noise, the estimate reads 3 deg + 10 % of the
+    # peak's height above the mean higher at each
+    assert a["n_peaks"] == 10
+    clean = agreement(est - noise, ref, fs)
+    assert clean["peak_error_deg"] == pytest.approx(3.0 + 0.1 * (ref.max() - ref.mean()), abs=1e-3)
+    assert clean["peak_abs_error_deg"] == pytest.approx(clean["peak_error_deg"])
+
+
+def test_agreement_of_identical_series_is_perfect():
+    t = np.arange(0, 5, 0.01)
+    a = agreement(gait_like(t), gait_like(t), 100.0)
+    assert a["bias_deg"] == 0.0 and a["rmse_bias_removed_deg"] == 0.0 and a["gain"] == pytest.approx(1.0)
+    assert a["peak_abs_error_deg"] == 0.0 and a["limits_of_agreement_deg"] == [0.0, 0.0]
+
+
+def test_compare_reports_agreement():
+    t = np.arange(0, 12, 0.001)
+    res = compare(t, 0.9 * gait_like(t) + 5.0, t, gait_like(t))
+    assert res["gain"] == pytest.approx(0.9, abs=1e-3) and res["range_est_deg"] < res["range_ref_deg"]
+    assert res["peak_error_deg"] < 0 < res["bias_deg"]

@@ -1,4 +1,5 @@
-"""``kneetrack evaluate EST.csv REF.csv``: RMSE (raw and offset-aligned), Pearson r, time offset."""
+"""``kneetrack evaluate EST.csv REF.csv``: RMSE (raw and offset-aligned), Pearson r, time offset,
+and the agreement statistics (bias and limits of agreement, gain, range and peak errors)."""
 
 from __future__ import annotations
 
@@ -37,6 +38,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"RMSE (offset-aligned)  {res['rmse_offset_aligned_deg']:8.2f} deg   (offset {res['offset_deg']:+.2f} deg)")
     print(f"Pearson r              {res['pearson_r']:8.4f}")
     print(f"time offset            {res['time_offset_s'] * 1000:8.1f} ms")
+    lo, hi = res["limits_of_agreement_deg"]
+    print(f"bias (est - ref)       {res['bias_deg']:+8.2f} deg   (limits of agreement {lo:+.2f} to {hi:+.2f} deg)")
+    print(f"RMSE (bias removed)    {res['rmse_bias_removed_deg']:8.2f} deg")
+    print(f"gain (est on ref)      {res['gain']:8.3f}       (range {res['range_est_deg']:.1f} vs {res['range_ref_deg']:.1f} deg)")
+    print(f"peak flexion error     {res['peak_error_deg']:+8.2f} deg   (mean |error| {res['peak_abs_error_deg']:.2f} deg, "
+          f"{res['n_peaks']} peaks)")
     print(f"samples compared       {res['n']:8d}")
     for i, w in enumerate(res.get("windows", [])):
         print(f"  window {i}: {w['t_start_s']:.1f}-{w['t_end_s']:.1f} s  RMSE {w['rmse_deg']:.2f}  "

@@ -1,6 +1,8 @@
 """Evaluation against a reference angle (Jakob et al. 2013, section 3.4): RMSE, Pearson r,
 the paper's offset alignment (mean of the minima), resampling of a reference recorded at
-another rate, and time-offset estimation by cross-correlation. Pure numpy/scipy."""
+another rate, and time-offset estimation by cross-correlation; beside them the agreement
+statistics of method-comparison studies (Bland & Altman 1986: bias, limits of agreement; the
+amplitude gain; range of motion and peak flexion errors). Pure numpy/scipy."""
 
 from __future__ import annotations
 
@@ -51,6 +53,43 @@ def offset_by_minima(est_deg: np.ndarray, ref_deg: np.ndarray, sampling_rate_hz:
     return float(np.mean(diffs))
 
 
+def _maxima(x: np.ndarray, sampling_rate_hz: float, min_prominence_deg: float) -> np.ndarray:
+    return _minima(-x, sampling_rate_hz, min_prominence_deg)
+
+
+def agreement(est_deg: np.ndarray, ref_deg: np.ndarray, sampling_rate_hz: float,
+              search_s: float = 0.1, min_prominence_deg: float = 5.0) -> dict[str, Any]:
+    """How two time-aligned angle series on one grid agree, beyond RMSE and r.
+
+    ``bias_deg``: mean of estimate minus reference; ``rmse_bias_removed_deg``: RMSE after removing
+    it (the SD of the difference); ``limits_of_agreement_deg``: bias +- 1.96 SD (Bland & Altman
+    1986); ``gain``: least-squares slope of the estimate on the reference (1: same amplitude,
+    1.1: the estimate moves 10 % further); ``range_est_deg``/``range_ref_deg``: max - min of each;
+    ``peak_error_deg``/``peak_abs_error_deg``: mean (absolute) difference at the reference's
+    flexion peaks (prominent maxima; the estimate's maximum within +-``search_s``), ``n_peaks``.
+    """
+    e, r = np.asarray(est_deg, float), np.asarray(ref_deg, float)
+    d = e - r
+    bias = float(d.mean())
+    sd = float(d.std(ddof=1)) if len(d) > 1 else 0.0
+    rc = r - r.mean()
+    den = float(np.sum(rc * rc))
+    idx = _maxima(r, sampling_rate_hz, min_prominence_deg)
+    h = max(1, int(search_s * sampling_rate_hz))
+    peak_d = np.array([e[max(0, i - h): i + h + 1].max() - r[i] for i in idx])
+    return {
+        "bias_deg": bias,
+        "rmse_bias_removed_deg": float(np.sqrt(np.mean((d - bias) ** 2))),
+        "limits_of_agreement_deg": [bias - 1.96 * sd, bias + 1.96 * sd],
+        "gain": float(np.sum(rc * (e - e.mean())) / den) if den > 0 else float("nan"),
+        "range_est_deg": float(e.max() - e.min()),
+        "range_ref_deg": float(r.max() - r.min()),
+        "peak_error_deg": float(peak_d.mean()),
+        "peak_abs_error_deg": float(np.abs(peak_d).mean()),
+        "n_peaks": int(len(idx)),
+    }
+
+
 def estimate_time_offset(est: np.ndarray, ref: np.ndarray, sampling_rate_hz: float,
                          max_lag_s: float = 0.5) -> float:
     """Lag tau (s) maximising the correlation of est(t) with ref(t - tau), with sub-sample
@@ -79,7 +118,7 @@ def compare(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_d
     The reference is resampled onto the estimate's time base (overlap only); with
     ``align_time`` a constant time offset is estimated by cross-correlation and removed
     first. Returns RMSE raw and after the paper's offset alignment, Pearson r, the time
-    offset and the amplitude offset.
+    offset and the amplitude offset, and the :func:`agreement` statistics.
     """
     t_est_s, est_deg = np.asarray(t_est_s, float), np.asarray(est_deg, float)
     t_ref_s, ref_deg = np.asarray(t_ref_s, float), np.asarray(ref_deg, float)
@@ -107,7 +146,7 @@ def compare(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_d
         "n": int(ok.sum()),
         "t_start_s": float(t_est_s[ok][0]),
         "t_end_s": float(t_est_s[ok][-1]),
-    }
+    } | agreement(e, r, fs)
 
 
 def windowed(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_deg: np.ndarray,

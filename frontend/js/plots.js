@@ -63,6 +63,43 @@ export function angleFigure(series, reference = null) {
   return { data, layout };
 }
 
+/**
+ * Bland–Altman plot of the estimate against the reference: the difference (estimate −
+ * reference) over the mean of the two, with the bias and the limits of agreement (bias ±
+ * 1.96 SD) as lines. `reference`: {reference_deg, estimate_deg, error_deg}; `metrics`: the
+ * comparison's {bias_deg, limits_of_agreement_deg}. At most `maxPoints` points are drawn (an
+ * even thinning: the lines come from all samples).
+ */
+export function blandAltmanFigure(reference, metrics, maxPoints = 4000) {
+  const n = reference.error_deg.length;
+  const step = Math.max(1, Math.ceil(n / maxPoints));
+  const x = [], y = [];
+  for (let i = 0; i < n; i += step) {
+    x.push((reference.estimate_deg[i] + reference.reference_deg[i]) / 2);
+    y.push(reference.error_deg[i]);
+  }
+  const lo = Math.min(...x), hi = Math.max(...x);
+  const line = (value, name, dash) => ({
+    type: "scatter", mode: "lines", name: `${name} ${value.toFixed(2)}°`, x: [lo, hi], y: [value, value],
+    line: { color: name === "Bias" ? ERROR_COLOR : REFERENCE_COLOR, width: 1.5, dash }, hoverinfo: "skip",
+  });
+  const data = [{
+    type: "scatter", mode: "markers", name: "Samples", x, y,
+    marker: { color: COLORS[0], size: 4, opacity: 0.35 },
+    hovertemplate: "mean %{x:.1f}°, difference %{y:.1f}°<extra></extra>",
+  }];
+  if (metrics && typeof metrics.bias_deg === "number") {
+    const [l, u] = metrics.limits_of_agreement_deg;
+    data.push(line(metrics.bias_deg, "Bias", "solid"), line(l, "Lower limit", "dash"), line(u, "Upper limit", "dash"));
+  }
+  const layout = baseLayout({
+    hovermode: "closest",
+    xaxis: axis("Mean of estimate and reference (°)"),
+    yaxis: axis("Estimate − reference (°)", { zeroline: true }),
+  });
+  return { data, layout };
+}
+
 /** Band trace pair for mean ± SD (upper then lower, filled between). */
 export function bandTraces(pct, mean, sd, name, color) {
   const upper = mean.map((m, i) => m + sd[i]);

@@ -61,6 +61,27 @@ def test_reference_figure_has_error_panel(js):
     assert err["yaxis"] == "y2" and fig["layout"]["xaxis"]["rangeslider"]["visible"] is True
 
 
+def test_bland_altman_figure_draws_bias_and_limits(js):
+    ref = {"reference_deg": [0.0, 10.0, 20.0, 30.0], "estimate_deg": [1.0, 12.0, 23.0, 34.0], "error_deg": [1.0, 2.0, 3.0, 4.0]}
+    metrics = {"bias_deg": 2.5, "limits_of_agreement_deg": [0.0, 5.0]}
+    fig = js("plots.js", "return m.blandAltmanFigure(arg[0], arg[1]);", [ref, metrics])
+    pts = fig["data"][0]
+    assert pts["x"] == [0.5, 11.0, 21.5, 32.0] and pts["y"] == [1.0, 2.0, 3.0, 4.0]
+    lines = {d["name"].split(" ")[0]: d["y"] for d in fig["data"][1:]}
+    assert lines == {"Bias": [2.5, 2.5], "Lower": [0.0, 0.0], "Upper": [5.0, 5.0]}
+    thin = js("plots.js", "return m.blandAltmanFigure(arg[0], null, 2);", [ref, None])
+    assert len(thin["data"]) == 1 and thin["data"][0]["y"] == [1.0, 3.0]  # no metrics: points only, thinned evenly
+
+
+def test_reference_stats_show_agreement_when_present(js):
+    new = {"rmse_deg": 3.1, "rmse_offset_aligned_deg": 2.2, "pearson_r": 0.99, "offset_deg": 1.0, "time_offset_s": 0.01, "n": 900,
+           "bias_deg": 1.25, "limits_of_agreement_deg": [-3.0, 5.5], "gain": 1.104, "peak_error_deg": 4.5, "n_peaks": 12}
+    text = js("views/recording.js", "return m.referenceStats(arg).textContent;", new)
+    assert "1.25° (-3.0 to 5.5°)" in text and "1.104" in text and "4.50° (12 peaks)" in text
+    old = {k: new[k] for k in ("rmse_deg", "rmse_offset_aligned_deg", "pearson_r", "offset_deg", "time_offset_s", "n")}
+    assert "Amplitude gain" not in js("views/recording.js", "return m.referenceStats(arg).textContent;", old)
+
+
 def test_file_names_give_roles_and_references(js):
     got = js("format.js", "return arg.map(n => [m.guessFromFilename(n), m.referenceTarget(n)]);",
              ["still.csv", "AA_rotation.csv", "walking.csv", "run-3ms_thigh.csv", "walking_truth.csv", "S02_continuous.csv"])

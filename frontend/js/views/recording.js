@@ -4,7 +4,7 @@
 import { api, ApiError } from "../api.js";
 import { h, mount } from "../dom.js";
 import { cleanMessage, date, duration, meanSd, METHOD_LABELS, num, progressBar, ROLE_LABELS, statusBadge } from "../format.js";
-import { angleFigure, cycleFigure, draw } from "../plots.js";
+import { angleFigure, blandAltmanFigure, cycleFigure, draw } from "../plots.js";
 import { href } from "../router.js";
 import { qualityList } from "./session.js";
 
@@ -62,9 +62,15 @@ export function referenceStats(ref) {
     ["RMSE, offset removed", `${num(ref.rmse_offset_aligned_deg, 2)}°`],
     ["Pearson r", num(ref.pearson_r, 3)],
     ["Offset", `${num(ref.offset_deg, 2)}°`],
-    ["Time shift", `${num(ref.time_offset_s, 3)} s`],
-    ["Samples compared", String(ref.n ?? "–")],
   ];
+  // agreement statistics (Bland–Altman bias and limits, amplitude gain, peak error); older results lack them
+  if (typeof ref.bias_deg === "number") {
+    const loa = ref.limits_of_agreement_deg || [];
+    items.push(["Bias (limits of agreement)", `${num(ref.bias_deg, 2)}° (${num(loa[0], 1)} to ${num(loa[1], 1)}°)`],
+      ["Amplitude gain", num(ref.gain, 3)],
+      ["Peak flexion error", `${num(ref.peak_error_deg, 2)}° (${ref.n_peaks ?? "–"} peaks)`]);
+  }
+  items.push(["Time shift", `${num(ref.time_offset_s, 3)} s`], ["Samples compared", String(ref.n ?? "–")]);
   return h("dl", { class: "stats", id: "reference-stats" }, items.map(([k, v]) => h("div", { class: "stat" }, h("dt", {}, k), h("dd", {}, v))));
 }
 
@@ -135,6 +141,8 @@ export async function recordingView(root, route, ctx) {
   ]);
   const anglePlot = h("div", { class: "plot plot-tall", id: "angle-plot", role: "img",
     "aria-label": `Knee flexion angle over ${duration(rec.summary && rec.summary.duration_s)}${reference ? ", with the reference angle and the error" : ""}` });
+  const agreementPlot = h("div", { class: "plot", id: "agreement-plot", role: "img",
+    "aria-label": "Bland–Altman plot: estimate minus reference over their mean, with the bias and the limits of agreement" });
   const cyclePlot = h("div", { class: "plot", id: "cycle-plot", role: "img", "aria-label": "Knee flexion over the normalised cycle, mean plus or minus SD" });
 
   const refInput = h("input", { type: "file", id: "reference-file", class: "file-input", accept: ".csv,text/csv" });
@@ -188,6 +196,10 @@ export async function recordingView(root, route, ctx) {
       anglePlot,
       h("p", { class: "hint" }, "Drag to zoom, double-click to reset, drag the slider below the plot to pan.",
         angle.decimated ? ` Showing ${angle.t.length.toLocaleString()} of ${angle.n_total.toLocaleString()} samples (peaks kept); the CSV export has them all.` : "")),
+    reference ? h("section", { class: "card", "aria-labelledby": "agreement-title" },
+      h("h2", { id: "agreement-title" }, "Agreement with the reference (Bland–Altman)"), agreementPlot,
+      h("p", { class: "hint" }, "Each point is one sample: the difference over the mean of the two angles. ",
+        "A slope in the cloud means the two systems see different amplitudes (the gain above).")) : null,
     h("div", { class: "grid-2-1" },
       h("section", { class: "card", "aria-labelledby": "cycle-title" },
         h("h2", { id: "cycle-title" }, strides && strides.kind === "repetitions" ? "Repetitions on a 0–100 % cycle" : "Strides on a 0–100 % gait cycle"),
@@ -206,6 +218,7 @@ export async function recordingView(root, route, ctx) {
         rec.health ? h("section", { class: "card" }, h("h2", {}, "Sensor health"), qualityList(rec.health)) : null)));
 
   draw(anglePlot, angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference));
+  if (reference) draw(agreementPlot, blandAltmanFigure(reference, reference.metrics || rec.reference));
   if (strides && strides.cycle) {
     draw(cyclePlot, cycleFigure([{ name: rec.motion || "cycle", ...strides.cycle }],
       { xTitle: strides.kind === "repetitions" ? "Repetition (%)" : "Gait cycle (%)" }));
