@@ -108,6 +108,20 @@ def test_process_calibration_free_and_evaluate(session, tmp_path):
     assert f"{res['gain']:8.3f}" in table and "limits of agreement" in table and 0.9 < res["gain"] < 1.1
 
 
+def test_evaluate_tells_of_reference_gaps(tmp_path):
+    t = np.arange(0, 20, 0.005)
+    angle = 30 + 25 * np.sin(2 * np.pi * t)
+    keep = (t < 6.0) | (t > 7.0)  # one second occluded in the mocap export
+    write_angle_csv(t, angle, tmp_path / "est.csv")
+    write_angle_csv(t[keep], angle[keep], tmp_path / "ref.csv")
+    out = run("evaluate", tmp_path / "est.csv", tmp_path / "ref.csv").stdout
+    assert "reference gaps                1" in out and "left out, not interpolated" in out
+    res = json.loads(run("evaluate", tmp_path / "est.csv", tmp_path / "ref.csv", "--json").stdout)
+    assert res["rmse_deg"] < 1e-6 and res["reference_gaps"]["count"] == 1
+    bridged = json.loads(run("evaluate", tmp_path / "est.csv", tmp_path / "ref.csv", "--json", "--max-gap", "2").stdout)
+    assert bridged["reference_gaps"]["count"] == 0 and bridged["rmse_deg"] > 1.0
+
+
 HEAVY_IMPORTS = ("scipy", "pandas", "numba")  # each costs 0.3-0.6 s of start-up
 
 

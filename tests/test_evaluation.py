@@ -88,3 +88,39 @@ def test_compare_reports_agreement():
     res = compare(t, 0.9 * gait_like(t) + 5.0, t, gait_like(t))
     assert res["gain"] == pytest.approx(0.9, abs=1e-3) and res["range_est_deg"] < res["range_ref_deg"]
     assert res["peak_error_deg"] < 0 < res["bias_deg"]
+
+
+def test_resample_leaves_long_gaps_out():
+    t_src = np.array([0.0, 0.01, 0.02, 0.5, 0.51])  # an occlusion from 0.02 to 0.5 s
+    x = np.array([0.0, 1.0, 2.0, 50.0, 51.0])
+    t_new = np.array([0.005, 0.02, 0.1, 0.49, 0.5, 0.505])
+    out = resample(t_src, x, t_new, max_gap_s=0.03)
+    assert out[0] == pytest.approx(0.5) and out[1] == 2.0 and out[4] == 50.0 and out[5] == pytest.approx(50.5)
+    assert np.isnan(out[2]) and np.isnan(out[3])
+    assert np.isfinite(resample(t_src, x, t_new)).all()  # without max_gap_s: bridged, as before
+
+
+def test_compare_does_not_bridge_an_occlusion():
+    """A mocap reference with 1.5 s missing (rows dropped or NaN) scores like the complete one,
+    instead of against a straight line across the gap."""
+    t_est = np.arange(0, 12, 0.001)
+    t_ref = np.arange(0.5, 11.5, 0.005)
+    est = gait_like(t_est - 0.015) + 4.0
+    full = compare(t_est, est, t_ref, gait_like(t_ref))
+    occluded = (t_ref > 4.0) & (t_ref < 5.5)
+    dropped = compare(t_est, est, t_ref[~occluded], gait_like(t_ref[~occluded]))
+    nan_rows = compare(t_est, est, t_ref, np.where(occluded, np.nan, gait_like(t_ref)))
+    for res in (dropped, nan_rows):
+        assert res["reference_gaps"]["count"] == 1 and res["reference_gaps"]["total_s"] == pytest.approx(1.5, abs=0.01)
+        assert res["rmse_offset_aligned_deg"] < 0.1 and res["time_offset_s"] == pytest.approx(0.015, abs=1e-3)
+        assert res["n"] == pytest.approx(full["n"] - 1500, abs=10)
+    assert full["reference_gaps"]["count"] == 0
+    bridged = compare(t_est, est, t_ref[~occluded], gait_like(t_ref[~occluded]), max_gap_s=2.0)
+    assert bridged["rmse_offset_aligned_deg"] > 5.0  # what the straight line did
+
+
+def test_windowed_skips_a_window_inside_a_gap():
+    t = np.arange(0, 30, 0.002)
+    keep = (t < 10.0) | (t >= 20.0)
+    wins = windowed(t, gait_like(t), t[keep], gait_like(t[keep]), window_s=10.0)
+    assert len(wins) == 2 and all(w["rmse_deg"] < 1e-6 for w in wins)

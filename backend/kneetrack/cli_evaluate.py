@@ -16,6 +16,9 @@ def register(sub: Any) -> None:
     p.add_argument("--no-time-align", action="store_true", help="do not estimate and remove a time offset")
     p.add_argument("--max-lag", type=float, default=0.5, help="largest time offset searched, s (default 0.5)")
     p.add_argument("--window", type=float, default=None, help="also score consecutive windows of this length (s)")
+    p.add_argument("--max-gap", type=float, default=None,
+                   help="longest gap in the reference (s) still interpolated; longer ones (occlusions) are left out "
+                        "(default: three reference samples)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=run)
 
@@ -26,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
 
     t_e, e = read_angle_csv(args.estimate)
     t_r, r = read_angle_csv(args.reference)
-    kw = {"align_time": not args.no_time_align, "max_lag_s": args.max_lag}
+    kw = {"align_time": not args.no_time_align, "max_lag_s": args.max_lag, "max_gap_s": args.max_gap}
     res = compare(t_e, e, t_r, r, **kw)
     if args.window:
         wins = windowed(t_e, e, t_r, r, window_s=args.window, **kw)
@@ -45,6 +48,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"peak flexion error     {res['peak_error_deg']:+8.2f} deg   (mean |error| {res['peak_abs_error_deg']:.2f} deg, "
           f"{res['n_peaks']} peaks)")
     print(f"samples compared       {res['n']:8d}")
+    g = res["reference_gaps"]
+    if g["count"]:
+        print(f"reference gaps         {g['count']:8d}       ({g['total_s']:.2f} s in all, each longer than "
+              f"{1000 * g['max_gap_s']:.0f} ms): left out, not interpolated")
     for i, w in enumerate(res.get("windows", [])):
         print(f"  window {i}: {w['t_start_s']:.1f}-{w['t_end_s']:.1f} s  RMSE {w['rmse_deg']:.2f}  "
               f"aligned {w['rmse_offset_aligned_deg']:.2f}  r {w['pearson_r']:.4f}")

@@ -26,12 +26,32 @@ def pearson_r(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sum(a * b) / den) if den > 0 else float("nan")
 
 
-def resample(t_src_s: np.ndarray, x_src: np.ndarray, t_new_s: np.ndarray) -> np.ndarray:
-    """Linear interpolation of x_src(t_src) at t_new; NaN outside the source's time range."""
+def resample(t_src_s: np.ndarray, x_src: np.ndarray, t_new_s: np.ndarray,
+             max_gap_s: float | None = None) -> np.ndarray:
+    """Linear interpolation of x_src(t_src) at t_new; NaN outside the source's time range and,
+    with ``max_gap_s``, inside any gap of the source longer than that (a mocap occlusion is
+    left out, not bridged by a straight line)."""
     t_src_s, x_src, t_new_s = (np.asarray(v, float) for v in (t_src_s, x_src, t_new_s))
     out = np.interp(t_new_s, t_src_s, x_src)
     out[(t_new_s < t_src_s[0]) | (t_new_s > t_src_s[-1])] = np.nan
+    if max_gap_s is not None:
+        long_gap = np.zeros(len(t_src_s), bool)
+        long_gap[:-1] = np.diff(t_src_s) > max_gap_s
+        k = np.clip(np.searchsorted(t_src_s, t_new_s, side="right") - 1, 0, len(t_src_s) - 1)
+        out[long_gap[k] & (t_new_s > t_src_s[k])] = np.nan
     return out
+
+
+def gaps(t_s: np.ndarray, max_gap_s: float) -> dict[str, Any]:
+    """The intervals of a time base longer than ``max_gap_s``: how many, and how long in all (s)."""
+    d = np.diff(np.asarray(t_s, float))
+    long = d[d > max_gap_s]
+    return {"count": int(len(long)), "total_s": float(long.sum()), "max_gap_s": float(max_gap_s)}
+
+
+def default_max_gap_s(t_s: np.ndarray) -> float:
+    """A reference's longest interval still interpolated: three of its typical intervals."""
+    return 3.0 * float(np.median(np.diff(np.asarray(t_s, float))))
 
 
 def _minima(x: np.ndarray, sampling_rate_hz: float, min_prominence_deg: float) -> np.ndarray:
@@ -94,8 +114,10 @@ def estimate_time_offset(est: np.ndarray, ref: np.ndarray, sampling_rate_hz: flo
                          max_lag_s: float = 0.5) -> float:
     """Lag tau (s) maximising the correlation of est(t) with ref(t - tau), with sub-sample
     (parabolic) refinement. Positive: the estimate trails the reference. Both on one grid."""
-    a = np.asarray(est, float) - np.nanmean(est)
-    b = np.asarray(ref, float) - np.nanmean(ref)
+    a, b = np.asarray(est, float), np.asarray(ref, float)
+    gap = ~(np.isfinite(a) & np.isfinite(b))  # a gap in either counts as nothing in both
+    a = np.where(gap, 0.0, a - a[~gap].mean())
+    b = np.where(gap, 0.0, b - b[~gap].mean())
     n = len(a)
     max_lag = int(min(max_lag_s * sampling_rate_hz, n // 2))
     nfft = 1 << int(np.ceil(np.log2(2 * n)))
@@ -112,18 +134,26 @@ def estimate_time_offset(est: np.ndarray, ref: np.ndarray, sampling_rate_hz: flo
 
 
 def compare(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_deg: np.ndarray, *,
-            align_time: bool = True, max_lag_s: float = 0.5) -> dict[str, Any]:
+            align_time: bool = True, max_lag_s: float = 0.5, max_gap_s: float | None = None) -> dict[str, Any]:
     """Score an estimate against a reference at any rate.
 
-    The reference is resampled onto the estimate's time base (overlap only); with
-    ``align_time`` a constant time offset is estimated by cross-correlation and removed
-    first. Returns RMSE raw and after the paper's offset alignment, Pearson r, the time
-    offset and the amplitude offset, and the :func:`agreement` statistics.
+    The reference is resampled onto the estimate's time base (overlap only). Its gaps longer
+    than ``max_gap_s`` (default: three of its intervals; rows missing or NaN where the markers
+    were occluded) are left out, not interpolated, and reported as ``reference_gaps``. With
+    ``align_time`` a constant time offset is estimated by cross-correlation and removed first.
+    Returns RMSE raw and after the paper's offset alignment, Pearson r, the time offset and the
+    amplitude offset, and the :func:`agreement` statistics.
     """
     t_est_s, est_deg = np.asarray(t_est_s, float), np.asarray(est_deg, float)
     t_ref_s, ref_deg = np.asarray(t_ref_s, float), np.asarray(ref_deg, float)
+    keep = np.isfinite(t_ref_s) & np.isfinite(ref_deg)  # a NaN row is a gap
+    t_ref_s, ref_deg = t_ref_s[keep], ref_deg[keep]
+    if len(t_ref_s) < 2:
+        raise InputError("the reference has fewer than 2 numeric samples of t,knee_flexion_deg.")
+    if max_gap_s is None:
+        max_gap_s = default_max_gap_s(t_ref_s)
     fs = 1.0 / float(np.median(np.diff(t_est_s)))
-    ref_on_est = resample(t_ref_s, ref_deg, t_est_s)
+    ref_on_est = resample(t_ref_s, ref_deg, t_est_s, max_gap_s)
     ok = np.isfinite(ref_on_est)
     if ok.sum() < max(10, int(0.5 * fs)):
         raise InputError(
@@ -132,8 +162,9 @@ def compare(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_d
         )
     tau = 0.0
     if align_time:
-        tau = estimate_time_offset(est_deg[ok], ref_on_est[ok], fs, max_lag_s)
-        ref_on_est = resample(t_ref_s + tau, ref_deg, t_est_s)
+        span = slice(np.flatnonzero(ok)[0], np.flatnonzero(ok)[-1] + 1)  # the overlap, gaps inside it NaN
+        tau = estimate_time_offset(est_deg[span], ref_on_est[span], fs, max_lag_s)
+        ref_on_est = resample(t_ref_s + tau, ref_deg, t_est_s, max_gap_s)
         ok = np.isfinite(ref_on_est)
     e, r = est_deg[ok], ref_on_est[ok]
     off = offset_by_minima(e, r, fs)
@@ -146,12 +177,14 @@ def compare(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_d
         "n": int(ok.sum()),
         "t_start_s": float(t_est_s[ok][0]),
         "t_end_s": float(t_est_s[ok][-1]),
+        "reference_gaps": gaps(t_ref_s, max_gap_s),
     } | agreement(e, r, fs)
 
 
 def windowed(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_deg: np.ndarray,
              window_s: float = 10.0, **kw: Any) -> list[dict[str, Any]]:
-    """``compare`` over consecutive windows of ``window_s`` (the paper evaluated 10 s)."""
+    """``compare`` over consecutive windows of ``window_s`` (the paper evaluated 10 s); a window
+    with less than 0.5 s of reference (a long gap) is left out."""
     t_est_s = np.asarray(t_est_s, float)
     out = []
     t0 = max(t_est_s[0], np.min(t_ref_s))
@@ -159,6 +192,9 @@ def windowed(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_
     dt = float(np.median(np.diff(t_est_s)))
     while t0 + window_s <= t_end + 1.5 * dt:
         m = (t_est_s >= t0) & (t_est_s < t0 + window_s)
-        out.append(compare(t_est_s[m], np.asarray(est_deg)[m], t_ref_s, ref_deg, **kw))
+        try:
+            out.append(compare(t_est_s[m], np.asarray(est_deg)[m], t_ref_s, ref_deg, **kw))
+        except InputError:
+            pass  # no reference to speak of in this window
         t0 += window_s
     return out

@@ -75,8 +75,10 @@ export function blandAltmanFigure(reference, metrics, maxPoints = 4000) {
   const step = Math.max(1, Math.ceil(n / maxPoints));
   const x = [], y = [];
   for (let i = 0; i < n; i += step) {
-    x.push((reference.estimate_deg[i] + reference.reference_deg[i]) / 2);
-    y.push(reference.error_deg[i]);
+    const e = reference.estimate_deg[i], r = reference.reference_deg[i];
+    if (typeof e !== "number" || typeof r !== "number") continue; // a reference gap (null)
+    x.push((e + r) / 2);
+    y.push(e - r);
   }
   const lo = Math.min(...x), hi = Math.max(...x);
   const line = (value, name, dash) => ({

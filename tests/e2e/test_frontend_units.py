@@ -71,6 +71,8 @@ def test_bland_altman_figure_draws_bias_and_limits(js):
     assert lines == {"Bias": [2.5, 2.5], "Lower": [0.0, 0.0], "Upper": [5.0, 5.0]}
     thin = js("plots.js", "return m.blandAltmanFigure(arg[0], null, 2);", [ref, None])
     assert len(thin["data"]) == 1 and thin["data"][0]["y"] == [1.0, 3.0]  # no metrics: points only, thinned evenly
+    gap = {k: v[:2] + [None] + v[2:] for k, v in ref.items()}  # the series marks a reference gap with a null row
+    assert js("plots.js", "return m.blandAltmanFigure(arg, null).data[0].x;", gap) == [0.5, 11.0, 21.5, 32.0]
 
 
 def test_reference_stats_show_agreement_when_present(js):
@@ -80,6 +82,9 @@ def test_reference_stats_show_agreement_when_present(js):
     assert "1.25° (-3.0 to 5.5°)" in text and "1.104" in text and "4.50° (12 peaks)" in text
     old = {k: new[k] for k in ("rmse_deg", "rmse_offset_aligned_deg", "pearson_r", "offset_deg", "time_offset_s", "n")}
     assert "Amplitude gain" not in js("views/recording.js", "return m.referenceStats(arg).textContent;", old)
+    assert "gaps" not in text
+    gappy = new | {"reference_gaps": {"count": 2, "total_s": 1.5, "max_gap_s": 0.015}}
+    assert "Reference gaps (left out)2 (1.50 s)" in js("views/recording.js", "return m.referenceStats(arg).textContent;", gappy)
 
 
 def test_file_names_give_roles_and_references(js):

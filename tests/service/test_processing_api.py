@@ -161,6 +161,20 @@ def test_reference_upload_and_series(client, sample_files, tmp_path):
     err = np.array(series["estimate_deg"]) - np.array(series["reference_deg"])
     np.testing.assert_allclose(series["error_deg"], err, atol=1e-9)
     assert len(series["t"]) > 1000 and np.sqrt(np.mean(err ** 2)) < 5
+    # a reference with an occlusion (1.5 s of rows missing): left out, and the series breaks there
+    truth = np.loadtxt(sample_files["walking_truth"], delimiter=",", skiprows=1)
+    occluded = tmp_path / "occluded.csv"
+    keep = (truth[:, 0] < 8.0) | (truth[:, 0] > 9.5)
+    np.savetxt(occluded, truth[keep], delimiter=",", header="t,knee_flexion_deg", comments="", fmt="%.6f")
+    with open(occluded, "rb") as fh:
+        g = client.post(f"/api/recordings/{rid}/reference", files={"file": ("occluded.csv", fh)}).json()
+    assert g["reference_gaps"]["count"] == 1 and g["reference_gaps"]["total_s"] == pytest.approx(1.5, abs=0.05)
+    assert g["rmse_offset_aligned_deg"] < m["rmse_offset_aligned_deg"] + 0.5 and g["n"] < m["n"]
+    series = client.get(f"/api/recordings/{rid}/reference").json()
+    breaks = [t for t, y in zip(series["t"], series["reference_deg"]) if y is None]
+    assert len(breaks) == 1 and 8.0 < breaks[0] < 9.5
+    with open(sample_files["walking_truth"], "rb") as fh:
+        assert client.post(f"/api/recordings/{rid}/reference", files={"file": ("truth.csv", fh)}).status_code == 200
     # a broken reference: 422 with the reason, the previous reference stays
     bad = tmp_path / "bad_ref.csv"
     bad.write_text("time,angle\n0,1\n")

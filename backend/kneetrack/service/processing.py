@@ -251,14 +251,24 @@ def reference_series(t_est: np.ndarray, est_deg: np.ndarray, t_ref: np.ndarray, 
 
     ``time_offset_s`` is the shift added to the reference time to line it up with
     the estimate (see kneetrack.evaluation), so the estimate is read at t_ref + offset.
+    The reference's gaps longer than the comparison's ``reference_gaps.max_gap_s`` (occlusions)
+    get one NaN row (null in JSON), so a plot breaks its lines there instead of bridging them.
     """
     shift = float(metrics.get("time_offset_s") or 0.0)
-    t_query = np.asarray(t_ref, float) + shift
+    t_ref, ref_deg = np.asarray(t_ref, float), np.asarray(ref_deg, float)
+    keep = np.isfinite(t_ref) & np.isfinite(ref_deg)
+    t_ref, ref_deg = t_ref[keep], ref_deg[keep]
+    t_query = t_ref + shift
     inside = (t_query >= t_est[0]) & (t_query <= t_est[-1])
+    t, ref = t_ref[inside], ref_deg[inside]
     est_on_ref = np.interp(t_query[inside], t_est, est_deg)
-    ref = np.asarray(ref_deg, float)[inside]
+    max_gap = (metrics.get("reference_gaps") or {}).get("max_gap_s")
+    if max_gap and len(t) > 1:
+        at = np.flatnonzero(np.diff(t) > max_gap) + 1
+        t = np.insert(t, at, 0.5 * (t[at - 1] + t[at]))
+        ref, est_on_ref = np.insert(ref, at, np.nan), np.insert(est_on_ref, at, np.nan)
     return {
-        "t": json_safe(np.asarray(t_ref, float)[inside]),
+        "t": json_safe(t),
         "reference_deg": json_safe(ref),
         "estimate_deg": json_safe(est_on_ref),
         "error_deg": json_safe(est_on_ref - ref),

@@ -71,6 +71,8 @@ export function referenceStats(ref) {
       ["Peak flexion error", `${num(ref.peak_error_deg, 2)}° (${ref.n_peaks ?? "–"} peaks)`]);
   }
   items.push(["Time shift", `${num(ref.time_offset_s, 3)} s`], ["Samples compared", String(ref.n ?? "–")]);
+  const gaps = ref.reference_gaps;
+  if (gaps && gaps.count) items.push(["Reference gaps (left out)", `${gaps.count} (${num(gaps.total_s, 2)} s)`]);
   return h("dl", { class: "stats", id: "reference-stats" }, items.map(([k, v]) => h("div", { class: "stat" }, h("dt", {}, k), h("dd", {}, v))));
 }
 
