@@ -1,5 +1,7 @@
 """Section 3.4 evaluation: RMSE, r, offset by minima, resampling, time offset."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -124,3 +126,28 @@ def test_windowed_skips_a_window_inside_a_gap():
     keep = (t < 10.0) | (t >= 20.0)
     wins = windowed(t, gait_like(t), t[keep], gait_like(t[keep]), window_s=10.0)
     assert len(wins) == 2 and all(w["rmse_deg"] < 1e-6 for w in wins)
+
+
+def test_a_reference_of_the_other_sign_is_named():
+    """Aligning in time maximises the correlation, so a reference counting flexion negative finds
+    a poor positive match half a cycle off; the comparison says what is wrong instead."""
+    t = np.arange(0, 12, 0.002)
+    res = compare(t, gait_like(t), t, -gait_like(t))
+    assert res["pearson_r"] < 0.9
+    assert len(res["warnings"]) == 1 and "opposite directions" in res["warnings"][0] and "multiply" in res["warnings"][0]
+
+
+def test_a_reference_on_another_clock_is_named():
+    t = np.arange(0, 12, 0.002)
+    strides = gait_like(t + 0.04 * t ** 2)  # cadence rising: no shift by whole strides matches again
+    res = compare(t, strides, t + 0.7, strides)  # the reference's t 0.7 s late, beyond the 0.5 s search
+    assert len(res["warnings"]) == 1 and re.search(r"moved by -(699|700|701) ms", res["warnings"][0])
+    assert "--max-lag" in res["warnings"][0]
+    assert compare(t, strides, t + 0.7, strides, max_lag_s=1.0)["warnings"] == []
+
+
+def test_good_comparisons_carry_no_warning():
+    t = np.arange(0, 12, 0.002)
+    assert compare(t, gait_like(t - 0.02) + 3.0, t, gait_like(t))["warnings"] == []
+    noise = np.random.default_rng(0).normal(0, 20, len(t))
+    assert "hardly follows" in compare(t, noise, t, gait_like(t))["warnings"][0]

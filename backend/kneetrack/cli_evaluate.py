@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from typing import Any
 
 
@@ -34,6 +35,8 @@ def run(args: argparse.Namespace) -> int:
     if args.window:
         wins = windowed(t_e, e, t_r, r, window_s=args.window, **kw)
         res["windows"] = wins
+    for w in res["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
     if args.json:
         print(json.dumps(res, indent=2))
         return 0

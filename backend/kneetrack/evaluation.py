@@ -160,25 +160,65 @@ def compare(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_d
             "the reference and the estimate overlap in time for less than 0.5 s; check that the "
             "reference's t column is on the same clock as the recording (seconds)."
         )
-    tau = 0.0
+    def shifted(tau_s: float) -> np.ndarray:  # the reference on the estimate's grid, moved by tau_s
+        return resample(t_ref_s + tau_s, ref_deg, t_est_s, max_gap_s)
+
+    def r_at(tau_s: float, sign: float = 1.0) -> float:
+        x = shifted(tau_s)
+        m = np.isfinite(x)
+        return pearson_r(est_deg[m], sign * x[m])
+
+    tau, flipped, further = 0.0, None, None
     if align_time:
         span = slice(np.flatnonzero(ok)[0], np.flatnonzero(ok)[-1] + 1)  # the overlap, gaps inside it NaN
         tau = estimate_time_offset(est_deg[span], ref_on_est[span], fs, max_lag_s)
-        ref_on_est = resample(t_ref_s + tau, ref_deg, t_est_s, max_gap_s)
+        r_value = r_at(tau)
+        # the alignment maximises the correlation: a reference of the other sign, or further out
+        # than the search, still finds a (poor) best inside it; look for the match it missed
+        tau_flip = estimate_time_offset(est_deg[span], -ref_on_est[span], fs, max_lag_s)
+        flipped = r_at(tau_flip, -1.0)
+        wide = estimate_time_offset(est_deg[span], ref_on_est[span], fs, 10.0 * max_lag_s)
+        if abs(wide) > max_lag_s and r_at(wide) > r_value + 0.02:
+            further = (wide, r_at(wide))
+        ref_on_est = shifted(tau)
         ok = np.isfinite(ref_on_est)
     e, r = est_deg[ok], ref_on_est[ok]
     off = offset_by_minima(e, r, fs)
+    r_value = pearson_r(e, r)
     return {
         "rmse_deg": rmse(e, r),
         "rmse_offset_aligned_deg": rmse(e - off, r),
-        "pearson_r": pearson_r(e, r),
+        "pearson_r": r_value,
         "time_offset_s": tau,
         "offset_deg": off,
         "n": int(ok.sum()),
         "t_start_s": float(t_est_s[ok][0]),
         "t_end_s": float(t_est_s[ok][-1]),
         "reference_gaps": gaps(t_ref_s, max_gap_s),
+        "warnings": comparison_warnings(r_value, flipped, further, max_lag_s),
     } | agreement(e, r, fs)
+
+
+def comparison_warnings(r_value: float, flipped_r: float | None, further: tuple[float, float] | None,
+                        max_lag_s: float) -> list[str]:
+    """What makes a comparison's numbers meaningless, in words that say how to fix it.
+    ``flipped_r``: r with the reference's sign flipped (and aligned again); ``further``: a time
+    offset beyond the search and the r there, when that matches better."""
+    out = []
+    if r_value < -0.5 or (flipped_r is not None and flipped_r > max(0.8, r_value + 0.05)):
+        shown = -r_value if r_value < -0.5 else flipped_r
+        out.append(f"the reference and the estimate run in opposite directions (r = {shown:.2f} with the reference's "
+                   "sign flipped): one of them counts flexion negative (OpenSim's knee_angle does in some models). If "
+                   "the reference does, multiply its angle by -1; if the estimate does, process the trial with the "
+                   "other --side.")
+    elif further is not None:
+        out.append(f"the reference matches better with its t moved by {1000 * further[0]:+.0f} ms (r = {further[1]:.3f}), "
+                   f"beyond the time-offset search of +-{1000 * max_lag_s:.0f} ms: its t is not on the recording's "
+                   "clock. Shift its t, or search further (kneetrack evaluate --max-lag).")
+    elif not r_value >= 0.5:
+        out.append(f"the reference hardly follows the estimate (r = {r_value:.2f}): is it of the same leg and trial, "
+                   "and is its t on the recording's clock (seconds from the recording's first sample)?")
+    return out
 
 
 def windowed(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_deg: np.ndarray,

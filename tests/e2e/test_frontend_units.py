@@ -85,6 +85,9 @@ def test_reference_stats_show_agreement_when_present(js):
     assert "gaps" not in text
     gappy = new | {"reference_gaps": {"count": 2, "total_s": 1.5, "max_gap_s": 0.015}}
     assert "Reference gaps (left out)2 (1.50 s)" in js("views/recording.js", "return m.referenceStats(arg).textContent;", gappy)
+    flipped = new | {"warnings": ["the reference and the estimate run in opposite directions (r = 0.99 with ...)"]}
+    assert "⚠ The reference and the estimate run in opposite directions" in js(
+        "views/recording.js", "return m.referenceStats(arg).textContent;", flipped)
 
 
 def test_file_names_give_roles_and_references(js):

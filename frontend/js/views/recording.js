@@ -73,7 +73,11 @@ export function referenceStats(ref) {
   items.push(["Time shift", `${num(ref.time_offset_s, 3)} s`], ["Samples compared", String(ref.n ?? "–")]);
   const gaps = ref.reference_gaps;
   if (gaps && gaps.count) items.push(["Reference gaps (left out)", `${gaps.count} (${num(gaps.total_s, 2)} s)`]);
-  return h("dl", { class: "stats", id: "reference-stats" }, items.map(([k, v]) => h("div", { class: "stat" }, h("dt", {}, k), h("dd", {}, v))));
+  const stats = h("dl", { class: "stats", id: "reference-stats" }, items.map(([k, v]) => h("div", { class: "stat" }, h("dt", {}, k), h("dd", {}, v))));
+  const warnings = ref.warnings || [];
+  if (!warnings.length) return stats;
+  return h("div", {}, stats, h("ul", { class: "reference-warnings", role: "alert" },
+    warnings.map((w) => h("li", {}, `⚠ ${w.charAt(0).toUpperCase()}${w.slice(1)}`))));
 }
 
 /** The recording of the same files processed with another method, if any (pure). */
