@@ -120,6 +120,12 @@ def test_evaluate_tells_of_reference_gaps(tmp_path):
     assert res["rmse_deg"] < 1e-6 and res["reference_gaps"]["count"] == 1
     bridged = json.loads(run("evaluate", tmp_path / "est.csv", tmp_path / "ref.csv", "--json", "--max-gap", "2").stdout)
     assert bridged["reference_gaps"]["count"] == 0 and bridged["rmse_deg"] > 1.0
+    mot = tmp_path / "ik.mot"
+    rows = "\n".join(f"{a:.3f}\t{b:.6f}\t{c:.6f}" for a, b, c in zip(t, np.radians(angle), np.radians(angle) / 2))
+    mot.write_text(f"version=1\ninDegrees=no\nendheader\ntime\tknee_angle_r\tknee_angle_l\n{rows}\n")
+    assert "say which" in run("evaluate", tmp_path / "est.csv", mot, ok=False).stderr
+    res = json.loads(run("evaluate", tmp_path / "est.csv", mot, "--side", "right", "--json").stdout)
+    assert res["rmse_deg"] < 1e-3
 
 
 HEAVY_IMPORTS = ("scipy", "pandas", "numba")  # each costs 0.3-0.6 s of start-up

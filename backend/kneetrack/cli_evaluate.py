@@ -13,7 +13,12 @@ def register(sub: Any) -> None:
     p = sub.add_parser("evaluate", help="score an estimated knee angle against a reference",
                        description="Compare two t,knee_flexion_deg CSV files (the reference at any rate).")
     p.add_argument("estimate", help="estimated angle CSV (t,knee_flexion_deg)")
-    p.add_argument("reference", help="reference angle CSV (t,knee_flexion_deg), e.g. 200 Hz motion capture")
+    p.add_argument("reference", help="reference angle: CSV t,knee_flexion_deg (any rate, e.g. 200 Hz motion capture), "
+                                     "a CSV with a time column and --column, or an OpenSim .mot/.sto")
+    p.add_argument("--column", default=None, help="the reference's knee-angle column (deg; default knee_flexion_deg, "
+                                                  "or an OpenSim file's knee_angle_r/_l)")
+    p.add_argument("--side", choices=("left", "right"), default=None,
+                   help="which knee of an OpenSim file with both (knee_angle_l / knee_angle_r)")
     p.add_argument("--no-time-align", action="store_true", help="do not estimate and remove a time offset")
     p.add_argument("--max-lag", type=float, default=0.5, help="largest time offset searched, s (default 0.5)")
     p.add_argument("--window", type=float, default=None, help="also score consecutive windows of this length (s)")
@@ -27,9 +32,10 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from kneetrack.evaluation import compare, windowed
     from kneetrack.io.native_csv import read_angle_csv
+    from kneetrack.io.reference import read_reference
 
     t_e, e = read_angle_csv(args.estimate)
-    t_r, r = read_angle_csv(args.reference)
+    t_r, r, _ = read_reference(args.reference, column=args.column, side=args.side)
     kw = {"align_time": not args.no_time_align, "max_lag_s": args.max_lag, "max_gap_s": args.max_gap}
     res = compare(t_e, e, t_r, r, **kw)
     if args.window:

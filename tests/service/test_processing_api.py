@@ -173,6 +173,13 @@ def test_reference_upload_and_series(client, sample_files, tmp_path):
     series = client.get(f"/api/recordings/{rid}/reference").json()
     breaks = [t for t, y in zip(series["t"], series["reference_deg"]) if y is None]
     assert len(breaks) == 1 and 8.0 < breaks[0] < 9.5
+    # an OpenSim .mot with both knees: the session's leg (right) is taken
+    mot = tmp_path / "ik.mot"
+    rows = "\n".join(f"{t:.4f}\t{a:.4f}\t{-a:.4f}" for t, a in truth)
+    mot.write_text(f"ik\nversion=1\ninDegrees=yes\nendheader\ntime\tknee_angle_l\tknee_angle_r\n{rows}\n")
+    with open(mot, "rb") as fh:
+        o = client.post(f"/api/recordings/{rid}/reference", files={"file": ("ik.mot", fh)}).json()
+    assert o["pearson_r"] < 0.9 and "opposite directions" in o["warnings"][0]  # knee_angle_r (negated), not _l
     with open(sample_files["walking_truth"], "rb") as fh:
         assert client.post(f"/api/recordings/{rid}/reference", files={"file": ("truth.csv", fh)}).status_code == 200
     # a broken reference: 422 with the reason, the previous reference stays

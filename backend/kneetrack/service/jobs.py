@@ -65,6 +65,15 @@ def reference_file(rec: Recording, store: FileStore) -> Path | None:
     return store.abspath(refs[-1].rel_path) if refs else None
 
 
+def load_reference(rec: Recording, path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The reference angle (t s, deg) of ``rec`` from ``path``; an OpenSim file's knee column is
+    the session's leg (kneetrack.io.reference)."""
+    from kneetrack.io.reference import read_reference
+
+    t, angle, _ = read_reference(path, side=rec.session.side if rec.session else None)
+    return t, angle
+
+
 class JobRunner:
     """A small thread pool plus the bookkeeping around :func:`processing.run_job`."""
 
@@ -242,9 +251,7 @@ class JobRunner:
         if path is None or not np.isfinite(out.knee_flexion_deg).any():
             return None
         try:
-            from kneetrack.io.native_csv import read_angle_csv
-
-            t_ref, ref = read_angle_csv(path)
+            t_ref, ref = load_reference(rec, path)
             return processing.reference_metrics(out.t_s, out.knee_flexion_deg, t_ref, ref)
         except Exception as exc:  # keep the angle; say why the comparison is missing
             rec.warnings = list(rec.warnings or []) + [f"Reference comparison failed: {exc}"]

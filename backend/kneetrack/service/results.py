@@ -13,7 +13,7 @@ from sqlalchemy.orm import Session as DbSession
 from kneetrack.service import processing
 from kneetrack.service.crud import get_athlete, require_done
 from kneetrack.service.errors import BadRequest, NotFound
-from kneetrack.service.jobs import reference_file
+from kneetrack.service.jobs import load_reference, reference_file
 from kneetrack.service.models import Recording, Session
 from kneetrack.service.storage import FileStore
 
@@ -108,19 +108,15 @@ def reference_json(store: FileStore, r: Recording) -> dict[str, Any]:
     if path is None:
         raise NotFound("Reference of recording", r.id)
     t, y = load_angle(store, r)
-    from kneetrack.io.native_csv import read_angle_csv
-
-    t_ref, ref = read_angle_csv(path)
+    t_ref, ref = load_reference(r, path)
     metrics = r.reference_metrics or processing.reference_metrics(t, y, t_ref, ref)
     return processing.reference_series(t, y, t_ref, ref, metrics)
 
 
 def compute_reference(store: FileStore, r: Recording) -> dict[str, Any]:
     """Metrics for the newest reference file (raises FormatError for a bad file)."""
-    from kneetrack.io.native_csv import read_angle_csv
-
     path = reference_file(r, store)
-    t_ref, ref = read_angle_csv(path)
+    t_ref, ref = load_reference(r, path)
     t, y = store.load_angle(r.id)
     return processing.reference_metrics(t, y, t_ref, ref)
 

@@ -151,7 +151,7 @@ export async function recordingView(root, route, ctx) {
     "aria-label": "Bland–Altman plot: estimate minus reference over their mean, with the bias and the limits of agreement" });
   const cyclePlot = h("div", { class: "plot", id: "cycle-plot", role: "img", "aria-label": "Knee flexion over the normalised cycle, mean plus or minus SD" });
 
-  const refInput = h("input", { type: "file", id: "reference-file", class: "file-input", accept: ".csv,text/csv" });
+  const refInput = h("input", { type: "file", id: "reference-file", class: "file-input", accept: ".csv,text/csv,.mot,.sto,.txt" });
   const refErr = h("p", { class: "form-error", role: "alert", hidden: true });
   refInput.addEventListener("change", async () => {
     if (!refInput.files.length) return;
@@ -219,7 +219,7 @@ export async function recordingView(root, route, ctx) {
           h("p", {}, compareMethodsLink),
           reprocessBox),
         h("section", { class: "card", "aria-labelledby": "ref-title" }, h("h2", { id: "ref-title" }, "Reference angle (mocap)"),
-          h("p", { class: "hint" }, "CSV with columns t,knee_flexion_deg at any rate; it is aligned in time and compared."),
+          h("p", { class: "hint" }, "CSV with columns t,knee_flexion_deg at any rate, or an OpenSim .mot/.sto (the session's knee: knee_angle_r or _l); it is aligned in time and compared."),
           h("label", { class: "btn file-button" }, rec.reference ? "Replace reference…" : "Upload reference…", refInput), refErr),
         rec.health ? h("section", { class: "card" }, h("h2", {}, "Sensor health"), qualityList(rec.health)) : null)));
 
