@@ -196,3 +196,20 @@ def test_nilspod_truncated_binary_fails_cleanly_or_matches_golden() -> None:
             path.unlink()
         n = len(s)
         np.testing.assert_allclose(s.acc_m_s2, golden[["acc_x", "acc_y", "acc_z"]].to_numpy()[:n])
+
+
+def test_a_line_break_inside_a_number_invents_no_sample() -> None:
+    """Found by the fuzz test above: a line break inserted into the last value of a row
+    ("...,0.8365696" -> "...,0" / ".8365696") left a complete-looking row with a wrong value."""
+    lines = SOURCES["ngimu"].splitlines(keepends=True)
+    row = lines[3]
+    cut = row.rstrip(b"\r\n").rfind(b".")
+    lines[3] = row[:cut] + b"\n" + row[cut:]
+    path = _write(b"".join(lines))
+    try:
+        s = read_sensor_file(path)
+    finally:
+        path.unlink()
+    orig = _original("ngimu")
+    assert not _rows(s.acc_m_s2) - orig["acc"] and not _rows(s.gyr_rad_s) - orig["gyr"]
+    assert any("broken in two" in n for n in s.meta["cleaning"])

@@ -224,6 +224,14 @@ def parse_table(
         keep = lengths >= ncol
         if short[-1] == len(rows) - 1:
             keep[-1] = False
+        # a line break inside a row leaves a complete-looking first part ("...,0" of "...,0.8365"):
+        # where the two lines read as one row, the row before the fragment goes too
+        broken = [i - 1 for i in short if i > 0 and lengths[i - 1] == ncol
+                  and len(split_fields(kept[i - 1][1] + kept[i][1], delim)) == ncol]
+        if broken:
+            keep[broken] = False
+            notes.append(f"{len(broken)} line(s) look broken in two by a line break (first: line "
+                         f"{int(line_numbers[broken[0]])}); both parts were dropped")
         rows = [r if len(r) == ncol else r + [""] * (ncol - len(r)) for r, k in zip(rows, keep)]
         rows = [r for r, k in zip(rows, keep) if k]
         line_numbers = line_numbers[keep]
