@@ -128,14 +128,18 @@ def test_dot_recording_export_converts_deg_s_and_drops_zero_row() -> None:
     np.testing.assert_allclose(np.median(np.diff(s.t_s)), 1 / 120, rtol=1e-3)
 
 
-def test_dot_quaternion_export_reads_but_is_refused_for_processing() -> None:
+def test_dot_quaternion_export_is_rebuilt_from_its_orientation() -> None:
+    """A DOT 'Sensor fusion' export (quaternion + free acceleration, no raw data): acc and gyr are
+    rebuilt from the orientation (kneetrack.io.orientation, tests/test_io_orientation.py)."""
     s = read_sensor_file(DOT / "LFemur_20210820_202113_831.csv")
-    assert s.acc_m_s2 is None and s.gyr_rad_s is None and s.meta["has_free_acc"]
+    assert s.meta["has_free_acc"] and s.meta["units"]["rebuilt_from_orientation"] == "quaternion and free acceleration"
     assert s.meta["sync_status"] == "Synced" and s.meta["device_tag"] == "zdt"
     assert len(s) == 195 and s.meta["gaps"], "dropped packets must be reported as gaps"
-    with pytest.raises(FormatError, match="orientations but no raw accelerometer") as err:
-        read_recording(thigh=DOT / "LFemur_20210820_202113_831.csv", shank=DOT / "LTibia_20210820_202113_811.csv")
-    assert "LFemur" in str(err.value) and "Acc and Gyr" in str(err.value)
+    assert 9.0 < np.median(np.linalg.norm(s.acc_m_s2, axis=1)) < 10.6  # gravity is back in the specific force
+    assert any("rebuilt from the sensor's own orientation" in n for n in s.meta["cleaning"])
+    rec, report = read_recording(thigh=DOT / "LFemur_20210820_202113_831.csv", shank=DOT / "LTibia_20210820_202113_811.csv",
+                                 side="left")
+    assert sum("LFemur" in w and "rebuilt" in w for w in report["warnings"]) == 1
 
 
 # ------------------------------------------------------------------ NilsPod

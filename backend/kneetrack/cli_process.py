@@ -57,10 +57,14 @@ def run(args: argparse.Namespace) -> int:
         params["refine_axes"] = False
     result = process(trial, still, aa, method=args.method, params=params)
     write_angle_csv(result.t_s, result.knee_flexion_deg, args.output)
-    for w in result.warnings:  # on stderr, so a --json summary on stdout stays machine-readable
+    # the reader's warnings (files named for the other leg, thigh and shank swapped, orientation-only
+    # exports, clocks) come first, then the estimator's
+    warnings = list((conversion or {}).get("warnings") or []) + list(result.warnings)
+    for w in warnings:  # on stderr, so a --json summary on stdout stays machine-readable
         print(f"warning: {w}", file=sys.stderr)
     if args.json:
         summary = result.summary()
+        summary["warnings"] = warnings
         summary["conversion"] = conversion
         json.dump(summary, sys.stdout, indent=2, default=str)
         print()

@@ -23,7 +23,7 @@ from kneetrack.io.opensense import read_opensense_sto
 from kneetrack.io.stream import SensorStream
 from kneetrack.io.sync import DEFAULT_MAX_GAP_S, synchronise
 from kneetrack.io.timing import at_sample_times, declared_timing, with_timing
-from kneetrack.io.xsens import _is_xsens_header, looks_like_dot, norm_name, read_mtmanager, read_xsens_dot
+from kneetrack.io.xsens import REBUILT_NOTE, _is_xsens_header, looks_like_dot, norm_name, read_mtmanager, read_xsens_dot
 from kneetrack.recording import Recording, check_acc_units, check_gyr_units
 
 __all__ = [
@@ -244,7 +244,10 @@ def read_recording(
         "rate_hz": pair.report["resampling"]["rate_hz"],
         "duration_s": float(pair.t_s[-1] - pair.t_s[0]),
     }
-    report["warnings"] = name_warnings + pair.report["warnings"] + physics_warnings
+    rebuilt = [f"{seg} ({Path(st.source).name}): {REBUILT_NOTE.format(what=st.meta['units']['rebuilt_from_orientation'])}"
+               for seg, st in (("thigh", thigh_s), ("shank", shank_s))
+               if (st.meta.get("units") or {}).get("rebuilt_from_orientation")]
+    report["warnings"] = name_warnings + rebuilt + pair.report["warnings"] + physics_warnings
     rec = Recording(
         t_s=pair.t_s, thigh_acc_m_s2=pair.thigh_acc_m_s2, thigh_gyr_rad_s=pair.thigh_gyr_rad_s,
         shank_acc_m_s2=pair.shank_acc_m_s2, shank_gyr_rad_s=pair.shank_gyr_rad_s, side=side,  # type: ignore[arg-type]
@@ -303,11 +306,14 @@ def _require_inertial(s: SensorStream, seg: str) -> None:
     missing = [n for n, a in (("accelerometer", s.acc_m_s2), ("gyroscope", s.gyr_rad_s)) if a is None]
     hint = {
         "xsens_dot": "record in an 'Inertial data' / 'Rate quantities' measurement mode (or export with Acc and Gyr "
-                     "ticked) in the Xsens/Movella DOT app",
-        "mtmanager": "export again from MT Manager with 'Acceleration' and 'Rate of Turn' ticked",
+                     "ticked) in the Xsens/Movella DOT app; an export with the quaternion (Quat) ticked is rebuilt "
+                     "from it",
+        "mtmanager": "export again from MT Manager with 'Acceleration' and 'Rate of Turn' ticked (or with the "
+                     "quaternion, from which they are rebuilt)",
         "opensense_sto": "use the raw sensor exports the orientations were computed from",
     }.get(str(s.meta.get("format")), "export the raw accelerometer and gyroscope channels")
-    extra = " (FreeAcc is gravity-free, so it cannot stand in for the accelerometer)" if s.meta.get("has_free_acc") else ""
+    extra = (" (FreeAcc is gravity-free: without the quaternion it cannot stand in for the accelerometer)"
+             if s.meta.get("has_free_acc") else "")
     raise FormatError(
         f"the {seg} file has {what} but no raw {' or '.join(missing)}{extra}; kneetrack needs both. To fix: {hint}.",
         source=s.source,

@@ -37,6 +37,11 @@ _GYR_NAMES = {ax: (f"gyr{ax}", f"gyro{ax}", f"gyroscope{ax}", f"rateofturn{ax}")
 _DV_NAMES = {ax: (f"dv{ax}", f"dv{i}") for i, ax in zip("123", "xyz")}
 _DQ_NAMES = {c: (f"dq{c}", f"dq{i}") for i, c in zip("1234", "wxyz")}
 _ORIENTATION_PREFIXES = ("quat", "mat", "euler", "roll", "pitch", "yaw")
+_QUAT_NAMES = {c: (f"quat{c}", f"quatq{i}") for i, c in enumerate("wxyz")}
+_FREE_ACC_NAMES = {ax: (f"freeacc{ax}",) for ax in "xyz"}
+REBUILT_NOTE = ("accelerometer and gyroscope rebuilt from the sensor's own orientation output ({what}): the export "
+                "holds no raw inertial data, so the angle rests on the sensor's filter (for raw data, record in an "
+                "'Inertial data' / 'Rate quantities' mode, or tick Acc and Gyr in the export)")
 
 
 def _strip_unit(name: str) -> str:
@@ -97,7 +102,7 @@ def read_mtmanager(path: str | Path, *, acc_unit: str | None = None, gyr_unit: s
     pre = _text.preamble_values(table.preamble)
     header_rate = _text.rate_from_text(pre.get("update rate") or pre.get("sample rate") or pre.get("output rate"))
     t, clock, rate, notes = _mt_time(table, header_rate, src)
-    acc, gyr, units, notes2 = _inertial(table, acc_unit, gyr_unit, default_gyr="rad/s", rate_hz=rate, source=src)
+    acc, gyr, units, notes2 = _inertial(table, acc_unit, gyr_unit, default_gyr="rad/s", rate_hz=rate, source=src, t_s=t)
     meta = {
         "format": "mtmanager",
         "source": src,
@@ -216,7 +221,8 @@ def _header_unit(table, names, units_table, source) -> str | None:
     return found.pop() if len(found) == 1 else None
 
 
-def _inertial(table, acc_unit, gyr_unit, *, default_gyr: str, rate_hz: float, source: str):
+def _inertial(table, acc_unit, gyr_unit, *, default_gyr: str, rate_hz: float, source: str,
+              t_s: np.ndarray | None = None):
     """(acc, gyr, units-dict, notes) from Acc/Gyr columns, or from dv/dq delta quantities."""
     notes: list[str] = []
     acc = _columns_3(table, _ACC_NAMES)
@@ -237,6 +243,13 @@ def _inertial(table, acc_unit, gyr_unit, *, default_gyr: str, rate_hz: float, so
             gyr = gyr_from_delta_q(dq, rate_hz)
             gyr_u = "rad/s"
             notes.append(f"gyroscope derived from orientation increments dq x {rate_hz:g} Hz")
+    rebuilt = None
+    if acc is None and gyr is None and t_s is not None:
+        rebuilt = _rebuilt_from_orientation(table, t_s)
+        if rebuilt is not None:
+            acc, gyr, what = rebuilt
+            acc_u, gyr_u = "m/s2", "rad/s"
+            notes.append(REBUILT_NOTE.format(what=what))
     units = {
         "acc": acc_u if acc is not None else None,
         "gyr": gyr_u if gyr is not None else None,
@@ -244,7 +257,28 @@ def _inertial(table, acc_unit, gyr_unit, *, default_gyr: str, rate_hz: float, so
         "gyr_scale": GYR_UNITS[gyr_u],
         "declared_by": "user" if (acc_unit or gyr_unit) else "format default",
     }
+    if rebuilt is not None:
+        units["rebuilt_from_orientation"] = rebuilt[2]
     return acc, gyr, units, notes
+
+
+def _rebuilt_from_orientation(table, t_s: np.ndarray):
+    """(acc, gyr, what) rebuilt from Quat (+ FreeAcc) columns (kneetrack.io.orientation), or None."""
+    from kneetrack.io.orientation import rates_from_orientations, specific_force_from_orientations
+
+    cols = _find(table, _QUAT_NAMES)
+    if cols is None:
+        return None
+    q = np.column_stack([table.numeric(c) for c in cols])
+    free = _columns_3(table, _FREE_ACC_NAMES)
+    ok = np.isfinite(q).all(axis=1) & np.isfinite(t_s)
+    acc, gyr = np.full((len(q), 3), np.nan), np.full((len(q), 3), np.nan)
+    if ok.sum() >= 2:  # blank rows are dropped samples: difference over the rows that have an orientation
+        gyr[ok] = rates_from_orientations(t_s[ok], q[ok])
+        acc[ok] = specific_force_from_orientations(q[ok], None if free is None else np.nan_to_num(free[ok]))
+        if free is not None:
+            acc[~np.isfinite(free).all(axis=1)] = np.nan
+    return acc, gyr, "quaternion and free acceleration" if free is not None else "quaternion only, gravity without linear acceleration"
 
 
 # --------------------------------------------------------------------------- Xsens DOT
@@ -266,11 +300,11 @@ def read_xsens_dot(path: str | Path, *, acc_unit: str | None = None, gyr_unit: s
     pre = _text.preamble_values(table.preamble)
     header_rate = _text.rate_from_text(pre.get("outputrate") or pre.get("output rate"))
     t, clock, rate, notes = _dot_time(table, header_rate, pre, src)
-    acc, gyr, units, notes2 = _inertial(table, acc_unit, gyr_unit, default_gyr="deg/s", rate_hz=rate, source=src)
+    acc, gyr, units, notes2 = _inertial(table, acc_unit, gyr_unit, default_gyr="deg/s", rate_hz=rate, source=src, t_s=t)
     meta = {
         "format": "xsens_dot",
         "source": src,
-        "sample_timing": INTERVAL_MEAN,  # as MT Manager's (io/timing.py)
+        "sample_timing": INTERVAL_MEAN,  # as MT Manager's (io/timing.py); rebuilt values too (io/orientation.py)
         "device_id": _device_id(path, pre),
         "device_tag": pre.get("devicetag"),
         "firmware": pre.get("firmwareversion"),

@@ -168,7 +168,7 @@ def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
     def sub_progress(frac: float) -> None:
         progress(0.10 + 0.80 * min(max(float(frac), 0.0), 1.0))
 
-    warnings: list[str] = []
+    warnings: list[str] = [str(w) for w in (conversion or {}).get("warnings") or []]  # the reader's first
     calibration = None
     params = dict(job.params or {})
     if job.role == "continuous":
@@ -201,6 +201,7 @@ def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
             t_s=np.asarray(rec.t_s, float), knee_flexion_deg=np.full(len(rec), np.nan), method="none",
             summary=basic_summary(rec.t_s, None, len(rec)),
             strides={"kind": "none", "items": [], "cycle": None, "summary": None}, conversion=conversion,
+            warnings=warnings,
         )
 
     t_s = np.asarray(result.t_s, float)
