@@ -2,6 +2,7 @@
 
 import json
 import subprocess
+from pathlib import Path
 import sys
 
 import numpy as np
@@ -126,6 +127,16 @@ def test_evaluate_tells_of_reference_gaps(tmp_path):
     assert "say which" in run("evaluate", tmp_path / "est.csv", mot, ok=False).stderr
     res = json.loads(run("evaluate", tmp_path / "est.csv", mot, "--side", "right", "--json").stdout)
     assert res["rmse_deg"] < 1e-3
+
+
+def test_process_shows_the_readers_warnings(tmp_path):
+    """The reader's warnings (here: files named for the left leg processed as right; data rebuilt
+    from a DOT's orientation) reach the user of ``kneetrack process``, not only of ``convert``."""
+    dot = Path(__file__).parent / "data" / "xsens_dot_csv"
+    p = run("process", "--thigh", dot / "LFemur_20210820_202113_831.csv", "--shank", dot / "LTibia_20210820_202113_811.csv",
+            "--side", "right", "-o", tmp_path / "out.csv", "--json")
+    assert "looks like a left-leg sensor" in p.stderr and p.stderr.count("rebuilt from the sensor's own orientation") == 2
+    assert any("left-leg" in w for w in json.loads(p.stdout)["warnings"])
 
 
 HEAVY_IMPORTS = ("scipy", "pandas", "numba")  # each costs 0.3-0.6 s of start-up
