@@ -72,3 +72,13 @@ def test_truncated_and_unsorted_files_are_told(tmp_path):
     (tmp_path / "notime.csv").write_text("frame,knee_flexion_deg\n0,1\n1,2\n")
     with pytest.raises(FormatError, match="no time column"):
         read_reference(tmp_path / "notime.csv")
+
+
+def test_a_knee_flexion_column_is_found_by_its_name(tmp_path):
+    lines = ["time,RKneeFlexion,LKneeFlexion,RHipFlexion"] + [f"{t:.3f},{r:.4f},{l:.4f},0" for t, r, l in zip(T, RIGHT, LEFT)]
+    (tmp_path / "mocap.csv").write_text("\n".join(lines) + "\n")
+    _, a, info = read_reference(tmp_path / "mocap.csv", side="left")
+    assert info["column"] == "LKneeFlexion"
+    np.testing.assert_allclose(a, LEFT, atol=1e-4)
+    with pytest.raises(FormatError, match="Rename the knee angle's column to knee_flexion_deg"):
+        read_reference(tmp_path / "mocap.csv")  # two knees and no side: which one is not guessed

@@ -2,7 +2,8 @@
 a recording's reference in the service).
 
 Read: kneetrack's own ``t,knee_flexion_deg`` CSV; any CSV with a time column (``t``, ``time``,
-``t_s``, ``time_s``) and a named angle column in degrees; OpenSim motion files (``.mot``,
+``t_s``, ``time_s``) and an angle column in degrees, named, or the one with "knee" and "flex"
+in its name (the leg's, when there is one per leg); OpenSim motion files (``.mot``,
 ``.sto``: a header ending in ``endheader``, a ``time`` column, ``knee_angle_r`` /
 ``knee_angle_l``, in degrees or, with ``inDegrees=no``, radians). Which knee column: the one
 named, else the leg's (``side``), else the only one. The sign stays as written: some OpenSim
@@ -51,11 +52,12 @@ def read_reference(path: str | Path, *, column: str | None = None, side: str | N
         delim = _text.guess_delimiter(lines[0], lines[1:21]) if lines else ","
         table = _text.parse_table(text, src, 0, delim)
         fmt = "csv"
-        name = column or "knee_flexion_deg"
+        name = column or ("knee_flexion_deg" if "knee_flexion_deg" in table.columns else _knee_column(table.columns, side))
         radians = False
     if name not in table.columns:
-        raise FormatError(f"no column {name!r}; the file has {', '.join(table.columns)}. Name the knee angle's "
-                          "column (kneetrack evaluate --column NAME), or write t,knee_flexion_deg.", source=src)
+        raise FormatError(f"no column {name!r}; the file has {', '.join(table.columns)}. Rename the knee angle's "
+                          "column to knee_flexion_deg (degrees), or name it: kneetrack evaluate --column NAME.",
+                          source=src)
     t_name = next((c for c in table.columns if c.strip().lower() in TIME_COLUMNS), None)
     if t_name is None:
         raise FormatError(f"no time column ({', '.join(TIME_COLUMNS)}, seconds); the file has "
@@ -71,3 +73,16 @@ def read_reference(path: str | Path, *, column: str | None = None, side: str | N
         angle = np.degrees(angle)
     return t, angle, {"format": fmt, "column": name, "unit": "rad" if radians else "deg",
                       "rows_without_value": int((~ok).sum())}
+
+
+def _knee_column(columns: list[str], side: str | None) -> str:
+    """The one column named like a knee flexion angle ("knee" and "flex" in it, e.g.
+    RKneeFlexion, knee_flex_l), the leg's when there is one per leg; else knee_flexion_deg (absent:
+    the caller says what the file has)."""
+    knee = [c for c in columns if "knee" in c.lower() and "flex" in c.lower()]
+    if len(knee) > 1 and side in ("left", "right"):
+        first = side[0]
+        mine = [c for c in knee if side in c.lower() or c.lower().startswith(first)
+                or c.lower().removesuffix("_deg").endswith(("_" + first, "." + first))]
+        knee = mine if len(mine) == 1 else knee
+    return knee[0] if len(knee) == 1 else "knee_flexion_deg"

@@ -238,7 +238,8 @@ def request_reprocess(db: DbSession, r: Recording, body: schemas.ReprocessReques
 def add_reference(db: DbSession, store: FileStore, r: Recording, form: ReceivedForm) -> StoredFile:
     staged = [x for x in form.files if x.field == "file"]
     if not staged:
-        raise BadRequest("Send the reference angle as a CSV file in the form field 'file' (columns t,knee_flexion_deg).")
+        raise BadRequest("Send the reference angle in the form field 'file': a CSV with columns t,knee_flexion_deg, "
+                         "or an OpenSim .mot/.sto.")
     if staged[0].size_bytes == 0:
         raise BadRequest(f"The reference file {staged[0].filename} is empty.")
     n = sum(1 for f in r.files if f.role.startswith("reference"))
