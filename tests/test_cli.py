@@ -208,3 +208,8 @@ def test_errors_are_one_readable_line(session, tmp_path):
     assert "moved during still standing" in moved
     assert "AA-rotation" in one_line_error(run("process", d / "walking.csv", "--still", d / "still.csv", "--aa",
                                                d / "still.csv", "-o", tmp_path / "o.csv", ok=False))
+
+
+def test_process_refuses_a_missing_output_folder_before_the_work(tmp_path):
+    p = run("process", "--thigh", "x.txt", "--shank", "y.txt", "-o", tmp_path / "no" / "out.csv", ok=False)
+    assert p.returncode == 1 and "output folder" in p.stderr and "does not exist" in p.stderr

@@ -151,3 +151,11 @@ def test_good_comparisons_carry_no_warning():
     assert compare(t, gait_like(t - 0.02) + 3.0, t, gait_like(t))["warnings"] == []
     noise = np.random.default_rng(0).normal(0, 20, len(t))
     assert "hardly follows" in compare(t, noise, t, gait_like(t))["warnings"][0]
+
+
+def test_no_overlap_names_both_time_ranges():
+    from kneetrack.errors import InputError
+
+    t = np.arange(0, 30, 0.01)
+    with pytest.raises(InputError, match=r"reference \(100.00-129.99 s\) and the estimate \(0.00-29.99 s\)"):
+        compare(t, gait_like(t), t + 100.0, gait_like(t))

@@ -82,3 +82,9 @@ def test_a_knee_flexion_column_is_found_by_its_name(tmp_path):
     np.testing.assert_allclose(a, LEFT, atol=1e-4)
     with pytest.raises(FormatError, match="Rename the knee angle's column to knee_flexion_deg"):
         read_reference(tmp_path / "mocap.csv")  # two knees and no side: which one is not guessed
+
+
+def test_an_empty_reference_is_named_as_such(tmp_path):
+    (tmp_path / "ref.csv").write_text("")
+    with pytest.raises(FormatError, match="the reference file is empty"):
+        read_reference(tmp_path / "ref.csv")

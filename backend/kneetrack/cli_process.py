@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 from kneetrack.errors import InputError
@@ -44,6 +45,9 @@ def run(args: argparse.Namespace) -> int:
     from kneetrack.io.native_csv import write_angle_csv
     from kneetrack.pipeline import process
 
+    out_dir = Path(args.output).resolve().parent
+    if not out_dir.is_dir():  # before the work, not after it
+        raise InputError(f"the output folder {out_dir} does not exist; create it or give -o another path.")
     trial, conversion = load_input(args, "trial")
     still, _ = load_input(args, "still")
     aa, _ = load_input(args, "aa")

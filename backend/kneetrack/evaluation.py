@@ -157,8 +157,9 @@ def compare(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_d
     ok = np.isfinite(ref_on_est)
     if ok.sum() < max(10, int(0.5 * fs)):
         raise InputError(
-            "the reference and the estimate overlap in time for less than 0.5 s; check that the "
-            "reference's t column is on the same clock as the recording (seconds)."
+            f"the reference ({t_ref_s[0]:.2f}-{t_ref_s[-1]:.2f} s) and the estimate ({t_est_s[0]:.2f}-{t_est_s[-1]:.2f} s) "
+            "overlap in time for less than 0.5 s; check that the reference's t column is on the same clock as the "
+            "recording (seconds from its first sample)."
         )
     def shifted(tau_s: float) -> np.ndarray:  # the reference on the estimate's grid, moved by tau_s
         return resample(t_ref_s + tau_s, ref_deg, t_est_s, max_gap_s)
