@@ -2,8 +2,11 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from kneetrack.errors import FormatError
+from kneetrack.errors import FormatError, KneetrackError
+from kneetrack.evaluation import compare
 from kneetrack.io.native_csv import read_angle_csv, write_angle_csv
 from kneetrack.io.reference import read_reference
 
@@ -88,3 +91,47 @@ def test_an_empty_reference_is_named_as_such(tmp_path):
     (tmp_path / "ref.csv").write_text("")
     with pytest.raises(FormatError, match="the reference file is empty"):
         read_reference(tmp_path / "ref.csv")
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.data())
+def test_damaged_references_fail_cleanly(tmp_path_factory, data):
+    """Cut, garbled or reordered reference files (CSV and OpenSim) give a kneetrack error, or a
+    clean series (increasing time, finite angles) that the comparison scores or refuses with a
+    kneetrack error: never another exception."""
+    tmp = tmp_path_factory.mktemp("ref")
+    kind = data.draw(st.sampled_from(["csv", "mot"]))
+    if kind == "csv":
+        write_angle_csv(T, RIGHT, tmp / "ref.csv")
+        path = tmp / "ref.csv"
+    else:
+        path = _mot(tmp / "ref.mot")
+    raw = bytearray(path.read_bytes())
+    for _ in range(data.draw(st.integers(1, 3))):
+        op = data.draw(st.sampled_from(["cut", "insert", "delete_line", "swap_lines"]))
+        lines = bytes(raw).splitlines(keepends=True)
+        if op == "cut":
+            raw = raw[: data.draw(st.integers(0, len(raw)))]
+        elif op == "insert":
+            pos = data.draw(st.integers(0, len(raw)))
+            raw[pos:pos] = data.draw(st.sampled_from([b"x", b"\n", b",", b"\t", b"nan", b"\xff", b"-"]))
+        elif lines:
+            i = data.draw(st.integers(0, len(lines) - 1))
+            j = data.draw(st.integers(0, len(lines) - 1))
+            if op == "delete_line":
+                del lines[i]
+            else:
+                lines[i], lines[j] = lines[j], lines[i]
+            raw = bytearray(b"".join(lines))
+    path.write_bytes(bytes(raw))
+    try:
+        t, a, _ = read_reference(path, side="right")
+    except KneetrackError as exc:
+        assert str(exc)
+        return
+    assert np.all(np.diff(t) > 0) and np.all(np.isfinite(a))
+    t_est = np.arange(0, 2, 0.001)
+    try:
+        compare(t_est, np.interp(t_est, T, RIGHT), t, a)
+    except KneetrackError as exc:
+        assert str(exc)
