@@ -64,7 +64,7 @@ export function healthView(health, flags, tLast, holdS = 1.0) {
   const parts = [];
   if (next.converging) parts.push("Filter settling: the first seconds are less accurate");
   if (next.lastRejectT !== null && tLast - next.lastRejectT < holdS) {
-    parts.push("Impact or flight: accelerometer set aside, gyroscopes only");
+    parts.push("Impact or flight: the accelerometer does not see gravity, the gyroscopes carry the angle");
   }
   return { health: next, text: parts.join(" · ") };
 }
