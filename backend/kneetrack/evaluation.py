@@ -161,27 +161,11 @@ def compare(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_d
             "overlap in time for less than 0.5 s; check that the reference's t column is on the same clock as the "
             "recording (seconds from its first sample)."
         )
-    def shifted(tau_s: float) -> np.ndarray:  # the reference on the estimate's grid, moved by tau_s
-        return resample(t_ref_s + tau_s, ref_deg, t_est_s, max_gap_s)
-
-    def r_at(tau_s: float, sign: float = 1.0) -> float:
-        x = shifted(tau_s)
-        m = np.isfinite(x)
-        return pearson_r(est_deg[m], sign * x[m])
 
     tau, flipped, further = 0.0, None, None
     if align_time:
-        span = slice(np.flatnonzero(ok)[0], np.flatnonzero(ok)[-1] + 1)  # the overlap, gaps inside it NaN
-        tau = estimate_time_offset(est_deg[span], ref_on_est[span], fs, max_lag_s)
-        r_value = r_at(tau)
-        # the alignment maximises the correlation: a reference of the other sign, or further out
-        # than the search, still finds a (poor) best inside it; look for the match it missed
-        tau_flip = estimate_time_offset(est_deg[span], -ref_on_est[span], fs, max_lag_s)
-        flipped = r_at(tau_flip, -1.0)
-        wide = estimate_time_offset(est_deg[span], ref_on_est[span], fs, 10.0 * max_lag_s)
-        if abs(wide) > max_lag_s and r_at(wide) > r_value + 0.02:
-            further = (wide, r_at(wide))
-        ref_on_est = shifted(tau)
+        tau, flipped, further = _align(t_est_s, est_deg, t_ref_s, ref_deg, ref_on_est, fs, max_lag_s, max_gap_s)
+        ref_on_est = resample(t_ref_s + tau, ref_deg, t_est_s, max_gap_s)
         ok = np.isfinite(ref_on_est)
     e, r = est_deg[ok], ref_on_est[ok]
     off = offset_by_minima(e, r, fs)
@@ -198,6 +182,28 @@ def compare(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_d
         "reference_gaps": gaps(t_ref_s, max_gap_s),
         "warnings": comparison_warnings(r_value, flipped, further, max_lag_s),
     } | agreement(e, r, fs)
+
+
+def _align(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_deg: np.ndarray,
+           ref_on_est: np.ndarray, fs: float, max_lag_s: float, max_gap_s: float
+           ) -> tuple[float, float, tuple[float, float] | None]:
+    """The time offset (s) of the best correlation within +-``max_lag_s``; and, since that
+    always finds some best, what it may have missed: r with the reference's sign flipped (and
+    aligned again), and a better-matching offset up to 10 times further out (offset, r), or None."""
+    def r_at(tau_s: float, sign: float = 1.0) -> float:
+        x = resample(t_ref_s + tau_s, ref_deg, t_est_s, max_gap_s)
+        m = np.isfinite(x)
+        return pearson_r(est_deg[m], sign * x[m])
+
+    ok = np.flatnonzero(np.isfinite(ref_on_est))
+    e, r = est_deg[ok[0]: ok[-1] + 1], ref_on_est[ok[0]: ok[-1] + 1]  # the overlap, gaps inside it NaN
+    tau = estimate_time_offset(e, r, fs, max_lag_s)
+    flipped = r_at(estimate_time_offset(e, -r, fs, max_lag_s), -1.0)
+    wide = estimate_time_offset(e, r, fs, 10.0 * max_lag_s)
+    further = None
+    if abs(wide) > max_lag_s and r_at(wide) > r_at(tau) + 0.02:
+        further = (wide, r_at(wide))
+    return tau, flipped, further
 
 
 def comparison_warnings(r_value: float, flipped_r: float | None, further: tuple[float, float] | None,
