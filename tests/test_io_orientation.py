@@ -101,3 +101,10 @@ def test_the_real_dot_fusion_export_is_processed_with_a_warning():
     assert len(rec) > 300 and sum("rebuilt" in w for w in report["warnings"]) == 2
     res = process(rec)
     assert np.isfinite(res.knee_flexion_deg).all() and 40 < np.ptp(res.knee_flexion_deg) < 120
+
+
+def test_a_time_stamp_that_does_not_advance_gives_no_rate():
+    t = np.array([0.0, 0.01, 0.01, 0.03])
+    q = _wxyz(Rotation.from_rotvec(np.outer(t, [0, 0, 1.0])))
+    w = rates_from_orientations(t, q)
+    assert np.isnan(w[2]).all() and np.isfinite(w[[0, 1, 3]]).all()

@@ -58,13 +58,16 @@ def _aligned(q: np.ndarray) -> np.ndarray:
 
 
 def rates_from_orientations(t_s: np.ndarray, q_wxyz: np.ndarray) -> np.ndarray:
-    """Body-frame angular rate (rad/s), (N, 3): sample k the mean over the interval from k-1 to k."""
+    """Body-frame angular rate (rad/s), (N, 3): sample k the mean over the interval from k-1 to k
+    (NaN after a time stamp that does not advance)."""
     t, q = np.asarray(t_s, float), unit_quaternions(q_wxyz)
     n = len(t)
     if n < 2:
         return np.zeros((n, 3))
+    dt = np.diff(t)
+    dt[~(dt > 0)] = np.nan  # a repeated or backward time stamp: no rate (the reader drops the sample)
     out = np.empty((n, 3))
-    out[1:] = _rotvec(_conj_mul(q[:-1], q[1:])) / np.diff(t)[:, None]
+    out[1:] = _rotvec(_conj_mul(q[:-1], q[1:])) / dt[:, None]
     out[0] = out[1]
     return out
 
