@@ -135,3 +135,12 @@ def test_damaged_references_fail_cleanly(tmp_path_factory, data):
         compare(t_est, np.interp(t_est, T, RIGHT), t, a)
     except KneetrackError as exc:
         assert str(exc)
+
+
+def test_plug_in_gait_knee_angles_x_is_flexion(tmp_path):
+    lines = ["Time,LKneeAngles_X,LKneeAngles_Y,LKneeAngles_Z,RKneeAngles_X,RKneeAngles_Y,RKneeAngles_Z"] + [
+        f"{t:.3f},{l:.4f},1,2,{r:.4f},3,4" for t, r, l in zip(T, RIGHT, LEFT)]
+    (tmp_path / "pig.csv").write_text("\n".join(lines) + "\n")
+    _, a, info = read_reference(tmp_path / "pig.csv", side="right")
+    assert info["column"] == "RKneeAngles_X"
+    np.testing.assert_allclose(a, RIGHT, atol=1e-4)

@@ -12,6 +12,7 @@ models count knee flexion negative, and the comparison says so when it sees it.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -80,9 +81,11 @@ def read_reference(path: str | Path, *, column: str | None = None, side: str | N
 
 def _knee_column(columns: list[str], side: str | None) -> str:
     """The one column named like a knee flexion angle ("knee" and "flex" in it, e.g.
-    RKneeFlexion, knee_flex_l), the leg's when there is one per leg; else knee_flexion_deg (absent:
-    the caller says what the file has)."""
+    RKneeFlexion, knee_flex_l; else Plug-in Gait's LKneeAngles X), the leg's when there is one per
+    leg; else knee_flexion_deg (absent: the caller says what the file has)."""
     knee = [c for c in columns if "knee" in c.lower() and "flex" in c.lower()]
+    if not knee:  # Plug-in Gait (Vicon Nexus): KneeAngles X is flexion, positive in flexion
+        knee = [c for c in columns if re.fullmatch(r"[lr]?kneeangles?[\W_]*x", c.strip().lower())]
     if len(knee) > 1 and side in ("left", "right"):
         first = side[0]
         mine = [c for c in knee if side in c.lower() or c.lower().startswith(first)

@@ -219,7 +219,7 @@ export async function recordingView(root, route, ctx) {
           h("p", {}, compareMethodsLink),
           reprocessBox),
         h("section", { class: "card", "aria-labelledby": "ref-title" }, h("h2", { id: "ref-title" }, "Reference angle (mocap)"),
-          h("p", { class: "hint" }, "CSV with columns t,knee_flexion_deg at any rate, or an OpenSim .mot/.sto (the session's knee: knee_angle_r or _l); it is aligned in time and compared."),
+          h("p", { class: "hint" }, "CSV with columns t,knee_flexion_deg at any rate (or a time column and the session's knee column, e.g. RKneeFlexion, RKneeAngles_X), or an OpenSim .mot/.sto (knee_angle_r or _l); it is aligned in time and compared."),
           h("label", { class: "btn file-button" }, rec.reference ? "Replace reference…" : "Upload reference…", refInput), refErr),
         rec.health ? h("section", { class: "card" }, h("h2", {}, "Sensor health"), qualityList(rec.health)) : null)));
 
