@@ -89,7 +89,7 @@ def test_a_knee_flexion_column_is_found_by_its_name(tmp_path):
 
 def test_an_empty_reference_is_named_as_such(tmp_path):
     (tmp_path / "ref.csv").write_text("")
-    with pytest.raises(FormatError, match="the reference file is empty"):
+    with pytest.raises(FormatError, match=r"empty; expected a reference angle \(t,knee_flexion_deg\)"):
         read_reference(tmp_path / "ref.csv")
 
 

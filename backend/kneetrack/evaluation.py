@@ -201,8 +201,10 @@ def _align(t_est_s: np.ndarray, est_deg: np.ndarray, t_ref_s: np.ndarray, ref_de
     flipped = r_at(estimate_time_offset(e, -r, fs, max_lag_s), -1.0)
     wide = estimate_time_offset(e, r, fs, 10.0 * max_lag_s)
     further = None
-    if abs(wide) > max_lag_s and r_at(wide) > r_at(tau) + 0.02:
-        further = (wide, r_at(wide))
+    if abs(wide) > max_lag_s:
+        r_wide = r_at(wide)
+        if r_wide > r_at(tau) + 0.02:
+            further = (wide, r_wide)
     return tau, flipped, further
 
 

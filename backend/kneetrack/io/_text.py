@@ -27,16 +27,17 @@ def delimiter_name(delim: str) -> str:
     )
 
 
-def read_bytes(path: str | Path) -> bytes:
+def read_bytes(path: str | Path, what: str = "a sensor export") -> bytes:
+    """The file's bytes; a clear error when it is missing, a folder or empty (``what`` it should be)."""
     p = Path(path)
     if not p.exists():
         raise FormatError("file not found.", source=str(path))
     if p.is_dir():
-        raise FormatError("is a folder, not a file; give the path of one sensor export.", source=str(path))
+        raise FormatError(f"is a folder, not a file; give the path of {what}.", source=str(path))
     data = p.read_bytes()
     if not data.strip():
         raise FormatError(
-            "the file is empty; expected a sensor export with a header line and one row per sample.",
+            f"the file is empty; expected {what} with a header line and one row per sample.",
             source=str(path),
         )
     return data

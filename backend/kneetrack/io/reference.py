@@ -30,10 +30,7 @@ def read_reference(path: str | Path, *, column: str | None = None, side: str | N
     """(t in s, knee angle in deg, what was read: format, column, unit). Rows with a missing
     value are dropped (the comparison treats them as gaps); time must increase."""
     src = str(path)
-    if Path(path).is_file() and not Path(path).read_bytes().strip():
-        raise FormatError("the reference file is empty; expected a header line (t,knee_flexion_deg) and one row per "
-                          "sample.", source=src)
-    text = _text.decode_text(_text.read_bytes(path), src)
+    text = _text.decode_text(_text.read_bytes(path, "a reference angle (t,knee_flexion_deg)"), src)
     lines = text.splitlines()
     end = next((i for i, ln in enumerate(lines[:200]) if ln.strip().lower() == "endheader"), None)
     if end is not None:

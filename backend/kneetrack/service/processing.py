@@ -256,9 +256,7 @@ def reference_series(t_est: np.ndarray, est_deg: np.ndarray, t_ref: np.ndarray, 
     get one NaN row (null in JSON), so a plot breaks its lines there instead of bridging them.
     """
     shift = float(metrics.get("time_offset_s") or 0.0)
-    t_ref, ref_deg = np.asarray(t_ref, float), np.asarray(ref_deg, float)
-    keep = np.isfinite(t_ref) & np.isfinite(ref_deg)
-    t_ref, ref_deg = t_ref[keep], ref_deg[keep]
+    t_ref, ref_deg = np.asarray(t_ref, float), np.asarray(ref_deg, float)  # as read: no NaN rows
     t_query = t_ref + shift
     inside = (t_query >= t_est[0]) & (t_query <= t_est[-1])
     t, ref = t_ref[inside], ref_deg[inside]
