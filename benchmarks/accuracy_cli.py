@@ -23,7 +23,7 @@ import numpy as np
 from kneetrack.io.native_csv import read_angle_csv
 
 sys.path.insert(0, str(Path(__file__).parent))
-from accuracy_simulated import MOTIONS, score  # noqa: E402  (the same scores as the in-process benchmark)
+from accuracy_simulated import MOTIONS, score
 
 KT = [sys.executable, "-m", "kneetrack.cli"]
 METHODS = ("fusion", "fusion-motion")

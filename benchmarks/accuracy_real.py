@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from kneetrack.estimators.fusion.motion_calibration import calibrate_from_motion
 from kneetrack.evaluation import compare
-from kneetrack.fusion.motion_calibration import calibrate_from_motion
 from kneetrack.io.loaders import read_recording, read_sensor_file
 from kneetrack.pipeline import process
 
@@ -62,7 +62,7 @@ def main() -> None:
     print("Real data: gaittoolbox S02 walking (Xsens MTw 100 Hz), Vicon reference, 9.5 s, calibration from the motion.\n")
     print("| leg | shank sensor | fusion RMSE° | fusion offset-aligned RMSE° | fusion r | paper EKF RMSE° | paper offset-aligned° | paper r | lag ms |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for side, where, f, p, conf in rows:
+    for side, where, f, p, _conf in rows:
         print(f"| {side} | {where} | {f['rmse_deg']:.2f} | {f['rmse_offset_aligned_deg']:.2f} | {f['pearson_r']:.4f} | "
               f"{p['rmse_deg']:.2f} | {p['rmse_offset_aligned_deg']:.2f} | {p['pearson_r']:.4f} | {1000 * f['time_offset_s']:.0f} |")
     f = np.array([[r[2]["rmse_deg"], r[2]["rmse_offset_aligned_deg"], r[2]["pearson_r"]] for r in rows]).mean(0)

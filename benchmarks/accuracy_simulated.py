@@ -23,11 +23,19 @@ from dataclasses import asdict
 import numpy as np
 
 from kneetrack.calibration import calibrate
+from kneetrack.estimators.fusion import FusionParams
 from kneetrack.evaluation import compare, windowed
-from kneetrack.fusion import FusionParams
 from kneetrack.pipeline import process
-from kneetrack.simulate import (DRILLS, random_athlete, simulate_session, simulate_trial, with_gyro_bias_drift,
-                                with_soft_tissue_rotation, with_table_end, with_table_start)
+from kneetrack.simulate import (
+    DRILLS,
+    random_athlete,
+    simulate_session,
+    simulate_trial,
+    with_gyro_bias_drift,
+    with_soft_tissue_rotation,
+    with_table_end,
+    with_table_start,
+)
 
 MOTIONS = ("walking", "jogging", "running", "squats", "jumps")
 METHODS = ("paper", "fusion", "fusion-motion")
@@ -73,7 +81,7 @@ def main() -> None:
                     help="rotational soft-tissue artefacts of the simulator (kneetrack simulate --tissue-rotation): "
                          "1 typical, 0 none (default)")
     ap.add_argument("--fusion-param", action="append", default=[], metavar="NAME=VALUE",
-                    help="a kneetrack.fusion.FusionParams field for both fusion runs, e.g. "
+                    help="a kneetrack.estimators.fusion.FusionParams field for both fusion runs, e.g. "
                          "motion_bias_with_known_bias=false (repeatable)")
     ap.add_argument("--drills", action="store_true",
                     help="score the drills (figure_eight, high_knees, jumping_jacks, side_hops) instead of the five motions")

@@ -22,7 +22,7 @@ from kneetrack.simulate import random_athlete, simulate_session
 from kneetrack.simulate.session import simulate_continuous
 
 sys.path.insert(0, str(Path(__file__).parent))
-from accuracy_simulated import MOTIONS, score  # noqa: E402  (the same scores as the main benchmark)
+from accuracy_simulated import MOTIONS, score
 
 
 def main() -> None:

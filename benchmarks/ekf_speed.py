@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from kneetrack.ekf_paper import run_paper_ekf
+from kneetrack.estimators.paper.ekf import run_paper_ekf
 
 
 def best_of(fn, n=3):

@@ -4,7 +4,7 @@ and what it costs in accuracy against calibrating from the whole trial.
     python benchmarks/live_motion_calibration.py [--athletes 5] [--rate 1000] [--shared ../shared]
 
 As the live session does (phase ``motion``): from the start of each trial, one attempt per
-second of stream (``kneetrack.fusion.early_calibration.try_early_calibration``) until one is
+second of stream (``kneetrack.estimators.fusion.early_calibration.try_early_calibration``) until one is
 accepted; the whole trial is then processed with that calibration (what a live viewer sees,
 from the request on). Beside it: the same trial calibrated from all of its motion afterwards
 (``kneetrack process`` with no calibration files). Simulator: the athletes of
@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from kneetrack.estimators.fusion.early_calibration import EarlyCalibrationLimits, try_early_calibration
 from kneetrack.evaluation import compare, windowed
-from kneetrack.fusion.early_calibration import EarlyCalibrationLimits, try_early_calibration
 from kneetrack.pipeline import process
 from kneetrack.recording import Recording
 from kneetrack.simulate import random_athlete, simulate_trial
@@ -89,7 +89,6 @@ def real(shared: Path) -> None:
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from accuracy_real import PAIRS
-
     from kneetrack.io.loaders import read_recording
 
     d = shared / "data" / "real" / "gaittoolbox-S02-walk"

@@ -86,7 +86,7 @@ def main() -> None:
     # the ratio within each round, so a machine that speeds up or slows down over the minutes
     # of the benchmark does not bias it; its median, and its range over the rounds
     ratios = {k: sorted(t / b for t, b in zip(v, times[base_key])) for k, v in times.items()}
-    print("| run (whole process, median of %d) | wall s | ratio to baseline (median of rounds) | range |" % args.repeats)
+    print(f"| run (whole process, median of {args.repeats}) | wall s | ratio to baseline (median of rounds) | range |")
     print("|---|---|---|---|")
     for k, v in med.items():
         r = ratios[k]

@@ -40,10 +40,10 @@ from scipy.optimize import least_squares
 from vqf import VQF
 
 from kneetrack.calibration import Calibration
+from kneetrack.estimators.fusion.motion_calibration import calibrate_from_motion, segment_rotation
 from kneetrack.evaluation import compare, offset_by_minima
-from kneetrack.fusion.motion_calibration import segment_rotation, calibrate_from_motion
-from kneetrack.pipeline import process
 from kneetrack.io.loaders import read_recording
+from kneetrack.pipeline import process
 
 PAIRS = (("right", "00B40C3C", "00B40C35", "mid-shank"), ("right", "00B40C3C", "00B40C47", "near ankle"),
          ("left", "00B40C45", "00B40BA5", "mid-shank"), ("left", "00B40C45", "00B40C44", "near ankle"))
@@ -157,7 +157,7 @@ def main() -> None:
 
 
 def _onboard_filter(d: Path, rec, th: str, sh: str, r: np.ndarray, ref: pd.DataFrame, side: str, where: str) -> str:
-    from kneetrack.fusion.estimator import flexion_from_sensor_verticals
+    from kneetrack.estimators.fusion.estimator import flexion_from_sensor_verticals
 
     res = process(rec)
     cal = res.calibration

@@ -17,16 +17,16 @@ import argparse
 import sys
 from pathlib import Path
 
-from kneetrack.fusion.motion_calibration import calibrate_from_motion
+from kneetrack.estimators.fusion.motion_calibration import calibrate_from_motion
 from kneetrack.io.loaders import read_recording
 
 sys.path.insert(0, str(Path(__file__).parent))
-from accuracy_real import PAIRS  # noqa: E402  (the gaittoolbox walk's pairs of one leg)
+from accuracy_real import PAIRS
 
 
 def pairs(shared: Path) -> list[tuple[str, Path, Path, str]]:
     g = shared / "data" / "real" / "gaittoolbox-S02-walk"
-    walk = lambda i: g / f"S02-Trial-Walk-1-000_{i}.txt"  # noqa: E731
+    walk = lambda i: g / f"S02-Trial-Walk-1-000_{i}.txt"
     u = shared / "data" / "unlabelled"
     mt = shared / "data" / "formats" / "xsens_mtmanager_txt"
     return [(f"gaittoolbox {side}, {where}", walk(th), walk(sh), side) for side, th, sh, where in PAIRS] + [

@@ -22,7 +22,7 @@ from kneetrack.pipeline import process
 from kneetrack.simulate import random_athlete, simulate_session, with_soft_tissue_rotation
 
 sys.path.insert(0, str(Path(__file__).parent))
-from accuracy_simulated import score  # noqa: E402  (the scores of the accuracy tables)
+from accuracy_simulated import score
 
 MOTIONS = ("walking", "jogging", "running", "squats", "jumps")
 WRONG_DEG = 10.0

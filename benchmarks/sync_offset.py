@@ -25,7 +25,7 @@ from kneetrack.io.sync import estimate_offset, refine_offset, synchronise
 from kneetrack.simulate import random_athlete, simulate_trial
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from accuracy_real import PAIRS  # noqa: E402  (the gaittoolbox walk pairs)
+from accuracy_real import PAIRS
 
 SHIFT_S = 3.21
 LATE_S = 0.5

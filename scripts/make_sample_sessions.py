@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from kneetrack.cli_simulate import write_session
+from kneetrack.cli.simulate import write_session
 from kneetrack.simulate import random_athlete
 
 RATE_HZ = 500.0

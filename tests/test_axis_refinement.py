@@ -1,5 +1,5 @@
 """The still + AA calibration's flexion axes refined with the trial's own hinge fit
-(kneetrack.fusion.axis_refinement): a known misalignment is recovered, the direction, side and
+(kneetrack.estimators.fusion.axis_refinement): a known misalignment is recovered, the direction, side and
 standing zero stay the calibration's, and a fit that disagrees or is poor changes nothing."""
 
 from __future__ import annotations
@@ -10,8 +10,13 @@ import numpy as np
 import pytest
 
 from kneetrack.calibration import calibrate
+from kneetrack.estimators.fusion.axis_refinement import (
+    MAX_REFINE_DEG,
+    axis_offsets_deg,
+    refined_calibration,
+    trial_hinge_fit,
+)
 from kneetrack.evaluation import compare
-from kneetrack.fusion.axis_refinement import MAX_REFINE_DEG, axis_offsets_deg, refined_calibration, trial_hinge_fit
 from kneetrack.pipeline import process
 from kneetrack.rotations import rot_z
 from kneetrack.simulate import random_athlete, simulate_trial

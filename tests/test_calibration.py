@@ -7,7 +7,6 @@ from scipy.spatial.transform import Rotation
 from kneetrack.calibration import calibrate, calibrate_still, favre_beta
 from kneetrack.errors import CalibrationError
 from kneetrack.recording import Recording
-from kneetrack.rotations import rot_y
 
 FS = 200.0
 
@@ -113,8 +112,9 @@ def test_swapped_thigh_and_shank_are_detected():
 
 def test_calibration_roundtrips_through_dict():
     cal = calibrate(_still(MOUNT_T, MOUNT_S), _aa(MOUNT_T, MOUNT_S))
-    from kneetrack.calibration import Calibration
     import json
+
+    from kneetrack.calibration import Calibration
 
     back = Calibration.from_dict(json.loads(json.dumps(cal.to_dict())))
     assert np.allclose(back.R_jcs_thigh, cal.R_jcs_thigh)

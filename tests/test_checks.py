@@ -7,8 +7,12 @@ import numpy as np
 import pytest
 
 from kneetrack.calibration import calibrate
-from kneetrack.checks import (calibration_mismatch_warning, mirrored_side_warning, out_of_range_warning,
-                              plausibility_warnings)
+from kneetrack.checks import (
+    calibration_mismatch_warning,
+    mirrored_side_warning,
+    out_of_range_warning,
+    plausibility_warnings,
+)
 from kneetrack.pipeline import process
 from kneetrack.simulate import random_athlete, simulate_trial
 
@@ -112,9 +116,9 @@ def test_a_sensor_turned_round_is_told_in_jumps_from_the_range_of_motion(monkeyp
     here: since the lever arms are bounded to the leg they decide every simulated jumps trial),
     the range-of-motion rule of planar motions decides it, clear-cut (one sign gives more than
     twice the other's range): that is trusted, so the turned-round sensor is told."""
-    from kneetrack.fusion import motion_calibration
-    from kneetrack.fusion.axis_refinement import trial_hinge_fit
-    from kneetrack.fusion.motion_calibration import PLANAR_SIGN_RULE
+    from kneetrack.estimators.fusion import motion_calibration
+    from kneetrack.estimators.fusion.axis_refinement import trial_hinge_fit
+    from kneetrack.estimators.fusion.motion_calibration import PLANAR_SIGN_RULE
     from kneetrack.simulate import simulate_session
 
     monkeypatch.setattr(motion_calibration, "_SIGN_MARGIN_DECISIVE", 1.01)

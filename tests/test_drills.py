@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from kneetrack.calibration import calibrate
-from kneetrack.fusion.motion_calibration import calibrate_from_motion
+from kneetrack.estimators.fusion.motion_calibration import calibrate_from_motion
 from kneetrack.pipeline import process
 from kneetrack.rotations import angle_between_deg
 from kneetrack.simulate import DRILLS, MOTIONS, random_athlete, simulate_trial, with_soft_tissue_rotation

@@ -4,9 +4,9 @@ motion, then matches the calibration from the whole trial; its zero is built in 
 import numpy as np
 import pytest
 
-from kneetrack.fusion import StreamingKneeEstimator
-from kneetrack.fusion.early_calibration import EarlyCalibrationLimits, try_early_calibration
-from kneetrack.fusion.motion_calibration import with_zero
+from kneetrack.estimators.fusion import StreamingKneeEstimator
+from kneetrack.estimators.fusion.early_calibration import EarlyCalibrationLimits, try_early_calibration
+from kneetrack.estimators.fusion.motion_calibration import with_zero
 from kneetrack.pipeline import process
 from kneetrack.simulate import simulate_trial
 
@@ -52,7 +52,7 @@ def test_waits_for_motion_then_matches_the_whole_trial_calibration(walk):
     assert early.axis_change_deg <= limits.max_axis_change_deg
     live = process(rec, calibration=early.calibration).knee_flexion_deg
     whole = process(rec).knee_flexion_deg
-    rmse = lambda e: float(np.sqrt(np.mean(e ** 2)))  # noqa: E731
+    rmse = lambda e: float(np.sqrt(np.mean(e ** 2)))
     assert rmse(live - truth) < rmse(whole - truth) + 0.3  # absolute error: the zero from the standing start
     assert rmse(live - truth) < 2.0
 

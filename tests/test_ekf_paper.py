@@ -4,7 +4,7 @@ and a known rotation integrates to the known angle."""
 import numpy as np
 import pytest
 
-from kneetrack.ekf_paper import PaperEkfParams, paper_ekf_kernel, run_paper_ekf
+from kneetrack.estimators.paper.ekf import PaperEkfParams, paper_ekf_kernel, run_paper_ekf
 
 
 def dense_ekf(acc, gyr, bias, dt, qa, qw, r, p0, phi0, theta0):

@@ -5,7 +5,16 @@ import re
 import numpy as np
 import pytest
 
-from kneetrack.evaluation import agreement, compare, estimate_time_offset, offset_by_minima, pearson_r, resample, rmse, windowed
+from kneetrack.evaluation import (
+    agreement,
+    compare,
+    estimate_time_offset,
+    offset_by_minima,
+    pearson_r,
+    resample,
+    rmse,
+    windowed,
+)
 
 
 def gait_like(t):

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from kneetrack.calibration import Calibration
-from kneetrack.fusion import StreamingKneeEstimator
+from kneetrack.estimators.fusion import StreamingKneeEstimator
 from kneetrack.pipeline import process
 from kneetrack.recording import Recording
 from kneetrack.rotations import rot_x, rot_y
@@ -117,8 +117,8 @@ def test_state_roundtrip_resumes_exactly(case, at_s):
 def test_a_start_at_rest_averages_the_whole_rest():
     """Standing first: the filter's vertical when the motion begins is the direction of the
     mean acceleration over the rest (not the first sample's, nor one pulled by the motion)."""
-    from kneetrack.fusion import FusionParams
-    from kneetrack.fusion.verticals import SegmentVertical
+    from kneetrack.estimators.fusion import FusionParams
+    from kneetrack.estimators.fusion.verticals import SegmentVertical
 
     rec, _ = hinge_motion(dur=6.0, seed=1)  # 2 s of rest, then the motion ramps up
     f = SegmentVertical(FS, FusionParams())
@@ -202,9 +202,9 @@ def test_parallel_batch_equals_serial_and_resumes():
         import numpy as np, sys
         sys.path.insert(0, %r)
         from test_fusion import hinge_motion, CAL, FS
-        from kneetrack.fusion import StreamingKneeEstimator
-        from kneetrack.fusion.params import FusionParams
-        from kneetrack.fusion.verticals import _can_fork
+        from kneetrack.estimators.fusion import StreamingKneeEstimator
+        from kneetrack.estimators.fusion.params import FusionParams
+        from kneetrack.estimators.fusion.verticals import _can_fork
         if not _can_fork():
             print("SKIP"); sys.exit(0)
         rec, _ = hinge_motion(dur=8.0)
@@ -235,7 +235,7 @@ def test_no_second_process_when_only_one_cpu_is_available(monkeypatch):
     import os
     import sys
 
-    from kneetrack.fusion.verticals import _can_fork
+    from kneetrack.estimators.fusion.verticals import _can_fork
 
     if not (sys.platform.startswith("linux") and hasattr(os, "fork")):
         pytest.skip("the two-process path runs only on Linux")
@@ -253,7 +253,7 @@ def test_calibration_from_motion_gets_the_sign_of_squats(seed, force_rom, monkey
     a 100 Hz filter these two simulated athletes fooled it). Whichever rule decides (forced: the
     range-of-motion rule, as when the acceleration test is undecided) flexion must come out
     positive and right."""
-    from kneetrack.fusion import motion_calibration
+    from kneetrack.estimators.fusion import motion_calibration
     from kneetrack.simulate import random_athlete, simulate_trial
 
     if force_rom:
@@ -286,7 +286,7 @@ def test_progress_reports_in_steps_and_changes_nothing():
 
 @pytest.mark.parametrize("with_verticals", [False, True, "standing"])
 def test_axis_fit_jacobian_matches_finite_differences(with_verticals):
-    from kneetrack.fusion.motion_calibration import hinge_problem
+    from kneetrack.estimators.fusion.motion_calibration import hinge_problem
 
     rng = np.random.default_rng(4)
     w1, w2 = rng.standard_normal((300, 3)), rng.standard_normal((300, 3))
@@ -305,7 +305,7 @@ def test_axis_fit_jacobian_matches_finite_differences(with_verticals):
 def test_a_quiet_period_with_a_bent_knee_is_not_taken_as_the_zero():
     """Calibration from the motion takes the first quiet period as straight-leg standing; if the
     knee then extends far beyond it, it was not (e.g. sitting): zero at the 1st percentile, warned."""
-    from kneetrack.fusion.motion_calibration import finalize_motion_angle
+    from kneetrack.estimators.fusion.motion_calibration import finalize_motion_angle
 
     rec, truth = hinge_motion()
     cal = Calibration(MOUNT_T, MOUNT_S, side="right", source="motion", quality={"standing_s": [0.0, 2.0]})
@@ -347,8 +347,8 @@ def test_the_known_bias_reaches_vqf_with_its_uncertainty_in_rad_s(from_standing,
     """VQF's setBiasEstimate takes the uncertainty in rad/s (its state holds it as (100 x deg/s)^2):
     a bias from a still trial is trusted to 0.5 deg/s, one from the quiet periods of the trial to
     2 deg/s (a deg/s value passed as rad/s was 57x looser)."""
-    from kneetrack.fusion.params import FusionParams
-    from kneetrack.fusion.verticals import SegmentVertical
+    from kneetrack.estimators.fusion.params import FusionParams
+    from kneetrack.estimators.fusion.verticals import SegmentVertical
 
     params = FusionParams()
     assert (params.initial_bias_sigma_deg_s, params.standing_bias_sigma_deg_s) == (0.5, 2.0)
@@ -365,8 +365,8 @@ def test_a_known_gyro_bias_above_vqfs_default_clip_is_kept(bias_deg_s):
     """VQF clips its bias estimate per axis (biasClip, 2 deg/s by default); a larger bias, known
     from a still trial, must survive rest and motion samples unclipped, or the rest of it is read
     as a tilt (bias error x tau_acc)."""
-    from kneetrack.fusion.params import FusionParams
-    from kneetrack.fusion.verticals import SegmentVertical, bias_clip_deg_s
+    from kneetrack.estimators.fusion.params import FusionParams
+    from kneetrack.estimators.fusion.verticals import SegmentVertical, bias_clip_deg_s
 
     bias = np.radians(bias_deg_s)
     params = FusionParams()
@@ -387,8 +387,8 @@ def test_the_filter_integrates_each_interval_with_its_mean_rate():
     """Rates sampled at 50 Hz (the value at each time stamp) of a swing of +-60 deg at 1 Hz: the
     filter's inclination at the samples is the true one. Integrating each interval with its end
     rate (VQF fed the samples as they are) runs half a sample early: ~2.7 deg RMS here."""
-    from kneetrack.fusion import FusionParams
-    from kneetrack.fusion.verticals import SegmentVertical
+    from kneetrack.estimators.fusion import FusionParams
+    from kneetrack.estimators.fusion.verticals import SegmentVertical
 
     fs, amp, f = 50.0, np.radians(60.0), 1.0
     t = np.arange(int(20 * fs)) / fs

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from kneetrack.cli import main
-from kneetrack.cli_convert import add_calibration_range_arguments, add_input_arguments, load_input
+from kneetrack.cli.convert import add_calibration_range_arguments, add_input_arguments, load_input
 from kneetrack.errors import InputError
 from kneetrack.io.native_csv import read_native_csv
 

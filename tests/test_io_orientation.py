@@ -8,15 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from vqf import VQF
 
 from kneetrack.evaluation import compare
 from kneetrack.io.loaders import read_recording, read_sensor_file
 from kneetrack.io.orientation import rates_from_orientations, specific_force_from_orientations
-from kneetrack.pipeline import process
-from kneetrack.recording import GRAVITY_M_S2
 from kneetrack.io.timing import interval_means_to_time_stamps
-from kneetrack.recording import Recording
+from kneetrack.pipeline import process
+from kneetrack.recording import GRAVITY_M_S2, Recording
 from kneetrack.simulate import as_interval_means, random_athlete, simulate_trial
 
 DOT = Path(__file__).parent / "data" / "xsens_dot_csv"
@@ -24,7 +22,7 @@ DOT = Path(__file__).parent / "data" / "xsens_dot_csv"
 
 def at_time_stamps(rec: Recording) -> Recording:
     """Interval means moved to their time stamps, as the readers do for an Xsens export."""
-    move = lambda x: interval_means_to_time_stamps(rec.t_s, x)  # noqa: E731
+    move = lambda x: interval_means_to_time_stamps(rec.t_s, x)
     return Recording(rec.t_s, move(rec.thigh_acc_m_s2), move(rec.thigh_gyr_rad_s), move(rec.shank_acc_m_s2),
                      move(rec.shank_gyr_rad_s), side=rec.side)
 

@@ -82,7 +82,7 @@ def test_no_motion_falls_back_to_aligned_starts_with_warning() -> None:
     t = np.arange(0, 20, 0.01)
     acc = np.tile([0, 0, 9.81], (len(t), 1)) + 0.01 * rng.standard_normal((len(t), 3))
     gyr = 0.005 * rng.standard_normal((len(t), 3))
-    mk = lambda name, sh: build_stream(t + sh, acc, gyr, {"format": "generic", "source": name,  # noqa: E731
+    mk = lambda name, sh: build_stream(t + sh, acc, gyr, {"format": "generic", "source": name,
                                                           "clock": {"kind": "file_time", "shared": False}})
     pair = synchronise(mk("a", 0.0), mk("b", 100.0))
     assert pair.report["sync"]["method"] == "aligned_starts"

@@ -13,8 +13,13 @@ from scipy.spatial.transform import Rotation
 
 from kneetrack.io.loaders import read_recording, read_sensor_file
 from kneetrack.io.stream import SensorStream
-from kneetrack.io.timing import (AT_TIME_STAMPS, INTERVAL_MEAN, IntervalMeanMover, at_sample_times,
-                                 interval_means_to_time_stamps)
+from kneetrack.io.timing import (
+    AT_TIME_STAMPS,
+    INTERVAL_MEAN,
+    IntervalMeanMover,
+    at_sample_times,
+    interval_means_to_time_stamps,
+)
 
 DATA = Path(__file__).parent / "data"
 

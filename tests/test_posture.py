@@ -1,4 +1,4 @@
-"""Sitting or standing (``kneetrack.fusion.posture``): a recording that starts seated and stands
+"""Sitting or standing (``kneetrack.estimators.fusion.posture``): a recording that starts seated and stands
 up has quiet periods in two postures; the seated one passes for standing and, taken as the zero,
 mirrors the angle. Standing up lifts the thigh sensor, and that tells the two apart."""
 
@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_fusion import FS, imu_recording, rot_x, rot_y
 
-from kneetrack.fusion.motion_calibration import _verticals, block_average, standing_bias
-from kneetrack.fusion.on_leg import quiet_periods
-from kneetrack.fusion.posture import height_change_m
+from kneetrack.estimators.fusion.motion_calibration import _verticals, block_average, standing_bias
+from kneetrack.estimators.fusion.on_leg import quiet_periods
+from kneetrack.estimators.fusion.posture import height_change_m
 from kneetrack.pipeline import process
+from test_fusion import FS, imu_recording, rot_x, rot_y
 
 HIP_SEATED_M, HIP_RISE_M = 0.5, 0.4
 THIGH_SENSOR_M = np.array([0.07, 0.0, -0.22])  # in the thigh frame, from the hip
@@ -80,7 +80,7 @@ def test_a_recording_that_starts_seated_is_not_mirrored(kw):
 def test_two_postures_too_far_apart_to_follow_are_warned():
     """The seated quiet period and the next standing one more than 5 s apart (the height is not
     followed that far): the seated zero stays, and a warning says the angle may be mirrored."""
-    from kneetrack.fusion.posture import straight_leg_standing
+    from kneetrack.estimators.fusion.posture import straight_leg_standing
 
     rec, _ = sit_to_stand()
     coarse = block_average(rec)

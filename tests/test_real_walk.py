@@ -58,7 +58,7 @@ def test_confidence_does_not_depend_on_which_sensor_is_called_the_thigh(walk):
 
 
 def test_stream_of_the_real_walk_equals_its_batch(walk):
-    from kneetrack.fusion import StreamingKneeEstimator
+    from kneetrack.estimators.fusion import StreamingKneeEstimator
 
     rec = _pair(walk, THIGH["left"], SHANK["left"], "left")
     cal = process(rec).calibration

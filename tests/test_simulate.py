@@ -7,6 +7,8 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hst
 from scipy.spatial.transform import Rotation
 
 from kneetrack.errors import InputError
@@ -445,28 +447,19 @@ def test_sample_session_is_present_small_and_regenerable():
                                still.recording.thigh_acc_m_s2, rtol=1e-7, atol=1e-8)
 
 
-try:
-    from hypothesis import given, settings, strategies as st
-except ImportError:  # pragma: no cover - hypothesis is in the [test] extra
-    given = None
-
-if given is None:  # pragma: no cover
-    def test_any_seed_motion_duration_and_rate_gives_a_valid_trial():
-        pytest.skip("hypothesis is not installed (pip install -e '.[test]')")
-else:
-    @settings(max_examples=15, deadline=None)
-    @given(seed=st.integers(0, 2**31 - 1), motion=st.sampled_from(MOTIONS), duration_s=st.floats(0.3, 6.0),
-           rate_hz=st.sampled_from([50.0, 100.0, 250.0, 1000.0]), side=st.sampled_from(["left", "right"]),
-           mounting=st.sampled_from(["default", "aligned", "arbitrary"]))
-    def test_any_seed_motion_duration_and_rate_gives_a_valid_trial(seed, motion, duration_s, rate_hz, side, mounting):
-        athlete = random_athlete(seed % 1000, side=side, mounting=mounting)
-        trial = simulate_trial(motion, duration_s, rate_hz, athlete=athlete, seed=seed)
-        n = round(duration_s * rate_hz)
-        assert len(trial.recording) == len(trial.knee_flexion_deg) == n
-        assert np.all(np.isfinite(trial.knee_flexion_deg)) and -3.0 < trial.knee_flexion_deg.min()
-        assert trial.knee_flexion_deg.max() < 125.0
-        for seg in ("thigh", "shank"):
-            assert np.abs(trial.recording.acc(seg)).max() <= 16 * G + 1e-9
-            # the first sample is quiet standing: gravity along the segment's up axis (bias, sway aside)
-            up = athlete.mount(seg).R_segment_sensor.T @ np.array([0.0, 0.0, G])
-            assert np.linalg.norm(trial.recording.acc(seg)[0] - up) < 1.0
+@settings(max_examples=15, deadline=None)
+@given(seed=hst.integers(0, 2**31 - 1), motion=hst.sampled_from(MOTIONS), duration_s=hst.floats(0.3, 6.0),
+       rate_hz=hst.sampled_from([50.0, 100.0, 250.0, 1000.0]), side=hst.sampled_from(["left", "right"]),
+       mounting=hst.sampled_from(["default", "aligned", "arbitrary"]))
+def test_any_seed_motion_duration_and_rate_gives_a_valid_trial(seed, motion, duration_s, rate_hz, side, mounting):
+    athlete = random_athlete(seed % 1000, side=side, mounting=mounting)
+    trial = simulate_trial(motion, duration_s, rate_hz, athlete=athlete, seed=seed)
+    n = round(duration_s * rate_hz)
+    assert len(trial.recording) == len(trial.knee_flexion_deg) == n
+    assert np.all(np.isfinite(trial.knee_flexion_deg)) and trial.knee_flexion_deg.min() > -3.0
+    assert trial.knee_flexion_deg.max() < 125.0
+    for seg in ("thigh", "shank"):
+        assert np.abs(trial.recording.acc(seg)).max() <= 16 * G + 1e-9
+        # the first sample is quiet standing: gravity along the segment's up axis (bias, sway aside)
+        up = athlete.mount(seg).R_segment_sensor.T @ np.array([0.0, 0.0, G])
+        assert np.linalg.norm(trial.recording.acc(seg)[0] - up) < 1.0

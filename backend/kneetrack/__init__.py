@@ -1,6 +1,6 @@
 """kneetrack: knee flexion/extension angle from a thigh and a shank IMU.
 
-The algorithm modules (``calibration``, ``ekf_paper``, ``knee_angle``, ``fusion``,
+The algorithm modules (``calibration``, ``knee_angle``, ``estimators``,
 ``evaluation``, ``simulate``) are pure numpy/numba and do no I/O; readers and
 writers live in ``kneetrack.io``; the CLI and the web service sit on top.
 """

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from kneetrack.errors import CalibrationError
-from kneetrack.recording import GRAVITY_M_S2, Recording, Side
+from kneetrack.recording import Recording, Side
 from kneetrack.rotations import rot_z, rotation_aligning
 
 Z_UP = np.array([0.0, 0.0, 1.0])
@@ -96,7 +96,7 @@ class Calibration:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Calibration":
+    def from_dict(cls, d: dict[str, Any]) -> Calibration:
         def opt(key: str) -> np.ndarray | None:
             return None if d.get(key) is None else np.asarray(d[key], float)
 

@@ -112,8 +112,8 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
     too little knee motion, or its own fit is unsure)."""
     if cal.source == "motion":
         return None
-    from kneetrack.fusion.axis_refinement import axis_offsets_deg, trial_hinge_fit
-    from kneetrack.fusion.motion_calibration import PLANAR_SIGN_RULE, ROM_SIGN_CLEAR_CUT
+    from kneetrack.estimators.fusion.axis_refinement import axis_offsets_deg, trial_hinge_fit
+    from kneetrack.estimators.fusion.motion_calibration import PLANAR_SIGN_RULE, ROM_SIGN_CLEAR_CUT
 
     own = trial_hinge_fit(trial, cal, split_half=False) if fit is _FIT_HERE else fit
     if own is None or (own.quality.get("confidence") or 0.0) < MIN_FIT_CONFIDENCE:
@@ -142,7 +142,7 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
 def _swapped_hint(own: Calibration) -> str:
     """A sentence for a mismatch warning when the trial's own fit puts the knee above the thigh
     sensor and below the shank sensor, else ""."""
-    from kneetrack.fusion.motion_calibration import SWAPPED_ROLES_MARGIN, swapped_roles_warning
+    from kneetrack.estimators.fusion.motion_calibration import SWAPPED_ROLES_MARGIN, swapped_roles_warning
 
     roles = own.quality.get("sensor_roles_margin")
     if roles is None or roles > -SWAPPED_ROLES_MARGIN:
@@ -184,7 +184,7 @@ def plausibility_warnings(trial: Recording, angle_deg: np.ndarray, cal: Calibrat
     found = [out_of_range_warning(angle_deg, method), mirrored_side_warning(angle_deg, cal)]
     if knee_motion_expected:
         if fit is _FIT_HERE and cal.source != "motion":
-            from kneetrack.fusion.axis_refinement import trial_hinge_fit
+            from kneetrack.estimators.fusion.axis_refinement import trial_hinge_fit
 
             fit = trial_hinge_fit(trial, cal, split_half=False)
         found += [rigid_pair_warning(trial, angle_deg),

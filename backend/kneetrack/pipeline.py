@@ -7,8 +7,9 @@ works with a still+AA calibration or calibrates itself from the motion). Pure: n
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -105,7 +106,7 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
     cal, warnings = _resolve_calibration(trial, still, aa, calibration, method, params)
     checked, fit = None, {}  # the calibration the checks judge, when not the one used, and the trial's fit if made
     if method == "paper":
-        from kneetrack.paper_method import knee_angle_paper
+        from kneetrack.estimators.paper.method import knee_angle_paper
 
         report(0.2)
         angle_deg, health = knee_angle_paper(trial, cal, params)
@@ -114,7 +115,7 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
                                                                       in_packets=progress is not None)
         warnings += list(cal.quality.get("warnings", [])) + more
     else:
-        from kneetrack.fusion import StreamingKneeEstimator
+        from kneetrack.estimators.fusion import StreamingKneeEstimator
 
         checked, cal, fit = cal, *_refined_axes(trial, cal, params)
         report(0.2)
@@ -125,7 +126,7 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
             angle_deg = _in_packets(est.step, trial, lambda f: report(0.2 + 0.75 * f))
         health = est.health
         if cal.source == "motion":  # a calibration from the motion passed in
-            from kneetrack.fusion.motion_calibration import finalize_motion_angle
+            from kneetrack.estimators.fusion.motion_calibration import finalize_motion_angle
 
             angle_deg, more = finalize_motion_angle(trial, angle_deg, cal)
             warnings += more
@@ -142,10 +143,14 @@ def _fusion_calibrated_from_motion(trial: Recording, fusion_params: Any,
     """Calibration from the motion with one pass of the filters: they run in the sensor frames
     (where they need no calibration), the calibration uses their verticals, and the angle is
     the calibrated verticals' (the same as filtering again with the calibration, half the work)."""
-    from kneetrack.fusion import FusionParams, StreamingKneeEstimator
-    from kneetrack.fusion.verticals import SensorVerticals
-    from kneetrack.fusion.motion_calibration import (block_average, calibrate_from_motion,
-                                                     finalize_motion_angle, standing_bias)
+    from kneetrack.estimators.fusion import FusionParams, StreamingKneeEstimator
+    from kneetrack.estimators.fusion.motion_calibration import (
+        block_average,
+        calibrate_from_motion,
+        finalize_motion_angle,
+        standing_bias,
+    )
+    from kneetrack.estimators.fusion.verticals import SensorVerticals
 
     fp = FusionParams(**fusion_params) if isinstance(fusion_params, dict) else fusion_params or FusionParams()
     coarse = block_average(trial)
@@ -171,7 +176,7 @@ def _refined_axes(trial: Recording, cal: Calibration, params: dict[str, Any]) ->
     and the fit as a keyword for the plausibility checks, which compare it with the calibration."""
     if cal.source == "motion" or not params.get("refine_axes", True) or not params.get("knee_motion_expected", True):
         return cal, {}
-    from kneetrack.fusion.axis_refinement import refined_calibration, trial_hinge_fit
+    from kneetrack.estimators.fusion.axis_refinement import refined_calibration, trial_hinge_fit
 
     fit = trial_hinge_fit(trial, cal)
     return refined_calibration(cal, fit), {"fit": fit}

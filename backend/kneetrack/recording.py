@@ -9,8 +9,9 @@ copied and made read-only), so no algorithm can change the caller's data.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal, Mapping
+from typing import Any, Literal
 
 import numpy as np
 
@@ -231,12 +232,12 @@ class Recording:
     def gyr(self, segment: str) -> np.ndarray:
         return getattr(self, f"{segment}_gyr_rad_s")
 
-    def slice_time(self, t0_s: float, t1_s: float) -> "Recording":
+    def slice_time(self, t0_s: float, t1_s: float) -> Recording:
         """Samples with t0_s <= t < t1_s, as a new recording (time kept as is)."""
         m = (self.t_s >= t0_s) & (self.t_s < t1_s)
         return self.take(m)
 
-    def take(self, index: np.ndarray) -> "Recording":
+    def take(self, index: np.ndarray) -> Recording:
         return Recording(
             t_s=self.t_s[index],
             thigh_acc_m_s2=self.thigh_acc_m_s2[index],

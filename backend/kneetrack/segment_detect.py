@@ -134,7 +134,7 @@ def _resample(rec: Recording):
     if rate > 1.5 * _WORK_RATE_HZ:
         k = int(rate // _WORK_RATE_HZ)
         n = (len(t) // k) * k
-        mean = lambda x: x[:n].reshape(-1, k, *x.shape[1:]).mean(axis=1)  # noqa: E731
+        mean = lambda x: x[:n].reshape(-1, k, *x.shape[1:]).mean(axis=1)
         return (mean(t), mean(rec.thigh_gyr_rad_s), mean(rec.shank_gyr_rad_s), mean(rec.thigh_acc_m_s2),
                 mean(rec.shank_acc_m_s2))
     return t, rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s, rec.thigh_acc_m_s2, rec.shank_acc_m_s2

@@ -9,6 +9,7 @@ import shutil
 import subprocess
 import sys
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,7 +22,7 @@ RATE = 5.0
 SAMPLING_RATE_HZ = 200.0
 
 
-def stream_file(tmp_path, sample_dir) -> "Path":
+def stream_file(tmp_path, sample_dir) -> Path:
     """A continuous recording: still (13 s), AA (25 s), then walking."""
     from kneetrack.io.native_csv import read_native_csv, write_native_csv
     from kneetrack.recording import Recording
@@ -43,7 +44,7 @@ def stream_file(tmp_path, sample_dir) -> "Path":
         t.append(rec.t_s - rec.t_s[0] + t0)
         t0 = t[-1][-1] + dt
         chunks.append(rec)
-    cat = lambda name: np.concatenate([getattr(r, name) for r in chunks])  # noqa: E731
+    cat = lambda name: np.concatenate([getattr(r, name) for r in chunks])
     write_native_csv(Recording(t_s=np.concatenate(t), thigh_acc_m_s2=cat("thigh_acc_m_s2"), thigh_gyr_rad_s=cat("thigh_gyr_rad_s"),
                                shank_acc_m_s2=cat("shank_acc_m_s2"), shank_gyr_rad_s=cat("shank_gyr_rad_s"), side="right"), out)
     return out

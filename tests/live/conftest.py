@@ -35,7 +35,7 @@ class Server:
     def ws(self, path: str) -> str:
         return f"ws://127.0.0.1:{self.port}{path}"
 
-    def start(self) -> "Server":
+    def start(self) -> Server:
         self.thread.start()
         deadline = time.monotonic() + 20
         while not self.server.started:

@@ -8,16 +8,16 @@ import asyncio
 import numpy as np
 import pytest
 
-pytest.importorskip("kneetrack.fusion", reason="needs the causal estimator (kneetrack.fusion)")
+pytest.importorskip("kneetrack.estimators.fusion", reason="needs the causal estimator (kneetrack.estimators.fusion)")
 
-from kneetrack.calibration import Calibration  # noqa: E402
-from kneetrack.fusion import StreamingKneeEstimator  # noqa: E402
-from kneetrack.io.native_csv import read_native_csv  # noqa: E402
-from kneetrack.pipeline import process  # noqa: E402
-from kneetrack.service.live.gateway import Gateway  # noqa: E402
+from kneetrack.calibration import Calibration
+from kneetrack.estimators.fusion import StreamingKneeEstimator
+from kneetrack.io.native_csv import read_native_csv
+from kneetrack.pipeline import process
+from kneetrack.service.live.gateway import Gateway
 
-from .conftest import ViewerLog, get_state, post_phase, wait_phase  # noqa: E402
-from .synth import continuous_session  # noqa: E402
+from .conftest import ViewerLog, get_state, post_phase, wait_phase
+from .synth import continuous_session
 
 
 async def _stream(srv, sid, rec, **kw):

@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 
-pytest.importorskip("kneetrack.fusion", reason="needs the causal estimator (kneetrack.fusion)")
+pytest.importorskip("kneetrack.estimators.fusion", reason="needs the causal estimator (kneetrack.estimators.fusion)")
 sim = pytest.importorskip("kneetrack.simulate", reason="needs the simulator")
 
 from kneetrack.calibration import Calibration  # noqa: E402

@@ -9,18 +9,18 @@ import asyncio
 import numpy as np
 import pytest
 
-pytest.importorskip("kneetrack.fusion", reason="needs the causal estimator (kneetrack.fusion)")
+pytest.importorskip("kneetrack.estimators.fusion", reason="needs the causal estimator (kneetrack.estimators.fusion)")
 
-from kneetrack.calibration import Calibration  # noqa: E402
-from kneetrack.io.native_csv import read_native_csv  # noqa: E402
-from kneetrack.io.timing import AT_TIME_STAMPS, INTERVAL_MEAN, interval_means_to_time_stamps  # noqa: E402
-from kneetrack.pipeline import process  # noqa: E402
-from kneetrack.service.live import protocol as P  # noqa: E402
-from kneetrack.service.live.gateway import Gateway  # noqa: E402
-from kneetrack.simulate import as_interval_means  # noqa: E402
+from kneetrack.calibration import Calibration
+from kneetrack.io.native_csv import read_native_csv
+from kneetrack.io.timing import AT_TIME_STAMPS, INTERVAL_MEAN, interval_means_to_time_stamps
+from kneetrack.pipeline import process
+from kneetrack.service.live import protocol as P
+from kneetrack.service.live.gateway import Gateway
+from kneetrack.simulate import as_interval_means
 
-from .conftest import ViewerLog, get_state, post_phase, wait_phase  # noqa: E402
-from .synth import continuous_session  # noqa: E402
+from .conftest import ViewerLog, get_state, post_phase, wait_phase
+from .synth import continuous_session
 
 RATE_HZ = 100.0
 

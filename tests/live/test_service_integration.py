@@ -12,7 +12,7 @@ import httpx
 import numpy as np
 import pytest
 
-pytest.importorskip("kneetrack.fusion", reason="needs the causal estimator (kneetrack.fusion)")
+pytest.importorskip("kneetrack.estimators.fusion", reason="needs the causal estimator (kneetrack.estimators.fusion)")
 app_mod = pytest.importorskip("kneetrack.service.app", reason="needs the service app")
 
 from kneetrack.service.live.gateway import Gateway  # noqa: E402

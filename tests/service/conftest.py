@@ -27,7 +27,7 @@ def _postgres_reason() -> str | None:
     try:
         conn = psycopg2.connect(host="127.0.0.1", port=5432, user="postgres", dbname="test", connect_timeout=2)
         conn.close()
-    except Exception as exc:  # noqa: BLE001 - any failure means: skip
+    except Exception as exc:
         return f"PostgreSQL at 127.0.0.1:5432 (database 'test', user postgres) is not reachable: {exc}".strip()
     return None
 

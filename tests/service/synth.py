@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from kneetrack.recording import Recording
 from kneetrack.io.native_csv import write_native_csv
+from kneetrack.recording import Recording
 
 G = np.array([0.0, 0.0, 9.81])
 

@@ -6,8 +6,7 @@ import hashlib
 
 import pytest
 
-from .conftest import new_session, upload, wait_for
-
+from .conftest import new_session, upload
 
 
 def test_health(client, settings_factory):

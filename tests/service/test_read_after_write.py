@@ -2,9 +2,9 @@
 the in-process TestClient hides the ordering of commit and response)."""
 
 import httpx
+from tests.live.conftest import running
 
 from kneetrack.service.app import create_app
-from tests.live.conftest import running
 
 
 def test_created_rows_are_committed_before_the_response(settings_factory):

@@ -19,8 +19,8 @@ plausibility checks then catch g or deg/s data and say which option to pass)."""
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
@@ -171,7 +171,6 @@ def read_generic(
     fmt: str = "generic",
 ) -> SensorStream:
     """Read one sensor from a generic CSV. ``segment`` ('thigh'/'shank') picks ``thigh_acc_x``-style keys."""
-    src = str(path)
     table = read_table_file(path)
     mapping = parse_columns(columns)
     return stream_from_table(table, mapping, acc_unit=acc_unit, gyr_unit=gyr_unit, segment=segment, fmt=fmt)

@@ -6,8 +6,8 @@ read one sensor into a :class:`SensorStream`, or read a whole thigh + shank
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
@@ -15,9 +15,9 @@ from kneetrack.columns import NATIVE_COLUMNS
 from kneetrack.errors import FormatError, InputError
 from kneetrack.io import _text
 from kneetrack.io.apdm import read_apdm
+from kneetrack.io.axivity import looks_like_cwa, read_axivity
 from kneetrack.io.generic import parse_columns, read_generic, read_ngimu, read_table_file, stream_from_table
 from kneetrack.io.native_csv import read_native_csv
-from kneetrack.io.axivity import looks_like_cwa, read_axivity
 from kneetrack.io.nilspod import looks_like_nilspod, read_nilspod
 from kneetrack.io.opensense import read_opensense_sto
 from kneetrack.io.stream import SensorStream
@@ -30,8 +30,9 @@ __all__ = [
     "FORMATS", "SensorStream", "detect_format", "read_sensor_file", "read_recording", "MULTI_SENSOR_FORMATS",
 ]
 
-from kneetrack.io.formats import FORMATS  # noqa: E402  (re-exported)
+from kneetrack.io.formats import FORMATS
 from kneetrack.jsonsafe import json_safe as _json_safe
+
 MULTI_SENSOR_FORMATS = ("native", "apdm", "opensense_sto")
 _FORMAT_ALIASES = {"auto": "auto", "dot": "xsens_dot", "movella_dot": "xsens_dot", "xsens": "mtmanager",
                    "mt": "mtmanager", "mtw": "mtmanager", "sto": "opensense_sto", "opensense": "opensense_sto",

@@ -8,15 +8,16 @@ from pathlib import Path
 import numpy as np
 
 from kneetrack.errors import FormatError
-from kneetrack.io.stream import ACC_UNITS, DEG2RAD, GYR_UNITS, SensorStream, build_stream, normalise_unit
+from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, SensorStream, build_stream, normalise_unit
 
 
 def read_nilspod(path: str | Path, *, acc_unit: str | None = None, gyr_unit: str | None = None) -> SensorStream:
     src = str(path)
     try:
         from nilspodlib import Dataset
-    except ImportError:  # pragma: no cover - nilspodlib is a dependency
-        raise FormatError("reading NilsPod .bin needs the 'nilspodlib' package (pip install nilspodlib).", source=src)
+    except ImportError as exc:  # pragma: no cover - nilspodlib is a dependency
+        raise FormatError("reading NilsPod .bin needs the 'nilspodlib' package (pip install nilspodlib).",
+                          source=src) from exc
     if not Path(path).is_file():
         raise FormatError("file not found.", source=src)
     import warnings

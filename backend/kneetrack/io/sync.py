@@ -23,9 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from kneetrack.errors import FormatError, InputError
+from kneetrack.io.formats import DEFAULT_MAX_GAP_S
 from kneetrack.io.stream import SensorStream
 
-from kneetrack.io.formats import DEFAULT_MAX_GAP_S  # noqa: E402  (re-exported)
 _XCORR_RATE_HZ = 50.0
 _MIN_MOTION_RAD_S = 0.15  # std of |gyr| below this: too little motion to correlate
 _MIN_XCORR_R = 0.35

@@ -15,10 +15,16 @@ import numpy as np
 
 from kneetrack.errors import FormatError
 from kneetrack.io import _text
-from kneetrack.io.timing import AT_TIME_STAMPS, INTERVAL_MEAN
 from kneetrack.io.stream import (
-    GYR_UNITS, ACC_UNITS, SensorStream, build_stream, gyr_from_delta_q, normalise_unit, unwrap_counter,
+    ACC_UNITS,
+    GYR_UNITS,
+    SensorStream,
+    build_stream,
+    gyr_from_delta_q,
+    normalise_unit,
+    unwrap_counter,
 )
+from kneetrack.io.timing import AT_TIME_STAMPS, INTERVAL_MEAN
 
 STF_WRAP = 2.0**32
 COUNTER_WRAP = 65536.0
@@ -54,7 +60,7 @@ def _find(table: _text.TextTable, names: dict[str, tuple[str, ...]]) -> list[str
         lookup.setdefault(norm_name(c), c)
         lookup.setdefault(norm_name(_strip_unit(c)), c)
     found = []
-    for key, cands in names.items():
+    for _key, cands in names.items():
         hit = next((lookup[c] for c in cands if c in lookup), None)
         if hit is None:
             return None

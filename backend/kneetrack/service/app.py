@@ -26,8 +26,8 @@ from kneetrack.service.storage import FileStore
 log = logging.getLogger("kneetrack.service")
 
 try:  # the live package (issue 6) is optional: the app works without it
-    from kneetrack.service.live.routes import router as live_router
     from kneetrack.service.live.hub import LiveHub
+    from kneetrack.service.live.routes import router as live_router
 except ImportError as _exc:  # pragma: no cover - depends on the checkout
     live_router, LiveHub = None, None
     _LIVE_IMPORT_ERROR = str(_exc)

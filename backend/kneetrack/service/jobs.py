@@ -21,10 +21,10 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures import wait as wait_futures
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from sqlalchemy import select, update
@@ -34,7 +34,7 @@ from sqlalchemy.orm import sessionmaker
 from kneetrack.errors import CalibrationError, KneetrackError
 from kneetrack.service import processing
 from kneetrack.service.db import session_scope
-from kneetrack.service.models import Recording, Session, StoredFile, utcnow
+from kneetrack.service.models import Recording, Session, utcnow
 from kneetrack.service.storage import FileStore
 
 log = logging.getLogger("kneetrack.service.jobs")

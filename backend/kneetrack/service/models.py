@@ -27,7 +27,7 @@ class Athlete(Base):
     side: Mapped[str] = mapped_column(String(5), default="right")
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
-    sessions: Mapped[list["Session"]] = relationship(
+    sessions: Mapped[list[Session]] = relationship(
         back_populates="athlete", cascade="all, delete-orphan", order_by="Session.date"
     )
 
@@ -50,7 +50,7 @@ class Session(Base):
     calibration_version: Mapped[int] = mapped_column(Integer, default=0)
 
     athlete: Mapped[Athlete] = relationship(back_populates="sessions")
-    recordings: Mapped[list["Recording"]] = relationship(
+    recordings: Mapped[list[Recording]] = relationship(
         back_populates="session", cascade="all, delete-orphan", order_by="Recording.id"
     )
 
@@ -85,7 +85,7 @@ class Recording(Base):
     job_generation: Mapped[int] = mapped_column(Integer, default=0)
 
     session: Mapped[Session] = relationship(back_populates="recordings")
-    files: Mapped[list["StoredFile"]] = relationship(
+    files: Mapped[list[StoredFile]] = relationship(
         back_populates="recording", cascade="all, delete-orphan", order_by="StoredFile.id"
     )
 

@@ -3,16 +3,16 @@ core, summarise. No database and no HTTP here (jobs.py does the bookkeeping)."""
 
 from __future__ import annotations
 
-import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from kneetrack.errors import CalibrationError, InputError, KneetrackError
+from kneetrack.jsonsafe import json_safe
 from kneetrack.recording import Recording
-from kneetrack.jsonsafe import json_safe  # noqa: F401  (re-exported for live_hooks)
 
 GAIT_MOTIONS = ("walk", "jog", "run", "gait", "sprint", "treadmill")
 REPETITION_MOTIONS = ("squat", "jump", "lunge", "hop", "repetition", "rep")

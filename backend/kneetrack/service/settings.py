@@ -31,7 +31,7 @@ class Settings(BaseSettings):
     resume_jobs: bool = Field(default=True, description="Re-queue queued/processing recordings on startup.")
 
     @model_validator(mode="after")
-    def _fill_defaults(self) -> "Settings":
+    def _fill_defaults(self) -> Settings:
         self.data_dir = Path(self.data_dir).expanduser().resolve()
         if not self.database_url:
             self.database_url = f"sqlite:///{self.data_dir / 'kneetrack.db'}"

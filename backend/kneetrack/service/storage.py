@@ -18,9 +18,10 @@ import os
 import re
 import shutil
 import uuid
+from collections.abc import AsyncIterator, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, AsyncIterator, Iterable
+from typing import Any
 
 import anyio
 import numpy as np

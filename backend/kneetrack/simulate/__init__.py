@@ -20,19 +20,26 @@ jumps), ``drills`` (figures of eight, high knees, jumping jacks, side hops), ``i
 Pure numpy/scipy, no I/O.
 """
 
-from kneetrack.simulate.athlete import (Athlete, ImuErrors, SensorMount, SoftTissue, random_athlete, with_gyro_bias_drift,
-                                       with_soft_tissue_rotation)
+from kneetrack.simulate.athlete import (
+                                       Athlete,
+                                       ImuErrors,
+                                       SensorMount,
+                                       SoftTissue,
+                                       random_athlete,
+                                       with_gyro_bias_drift,
+                                       with_soft_tissue_rotation,
+)
 from kneetrack.simulate.donning import with_table_end, with_table_start
 from kneetrack.simulate.interval_means import as_interval_means
 from kneetrack.simulate.session import (
-    CONTINUOUS_MOTIONS,
-    DEFAULT_DURATIONS_S,
-    DRILLS,
-    MOTIONS,
-    SimulatedTrial,
-    simulate_continuous,
-    simulate_session,
-    simulate_trial,
+                                       CONTINUOUS_MOTIONS,
+                                       DEFAULT_DURATIONS_S,
+                                       DRILLS,
+                                       MOTIONS,
+                                       SimulatedTrial,
+                                       simulate_continuous,
+                                       simulate_session,
+                                       simulate_trial,
 )
 
 __all__ = [

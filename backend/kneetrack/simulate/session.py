@@ -10,8 +10,9 @@ in one pass, so part boundaries are as smooth as the motions themselves
 
 from __future__ import annotations
 
-from dataclasses import replace, dataclass, field
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -242,7 +243,7 @@ def simulate_continuous(athlete: Athlete | None = None, seed: int = 0, motions: 
     seed = _check_seed(seed)
     for m in motions:
         _check_motion(m)
-    for name, val in (("still_s", still_s), ("aa_s", aa_s), ("motion_s", motion_s)):
+    for _name, val in (("still_s", still_s), ("aa_s", aa_s), ("motion_s", motion_s)):
         _check_args(val, sampling_rate_hz)
     parts: list[tuple[str, str, float]] = [("still", "still", still_s)]
     if settle_s > 0:

@@ -15,9 +15,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
 from kneetrack.errors import InputError
 from kneetrack.io.timing import AT_TIME_STAMPS, declared_timing
-from kneetrack.jsonsafe import json_safe  # noqa: F401  (re-exported)
+from kneetrack.jsonsafe import json_safe
 from kneetrack.recording import MIN_RATE_HZ
 
 try:  # optional: ~7x faster parsing of 1000 Hz JSON packets; the standard library otherwise

@@ -15,15 +15,21 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from kneetrack.errors import CalibrationError, KneetrackError
-from kneetrack.io.timing import (AT_TIME_STAMPS, INTERVAL_MEAN, REGULAR_TOLERANCE, IntervalMeanMover,
-                                 interval_means_to_time_stamps)
+from kneetrack.io.timing import (
+    AT_TIME_STAMPS,
+    INTERVAL_MEAN,
+    REGULAR_TOLERANCE,
+    IntervalMeanMover,
+    interval_means_to_time_stamps,
+)
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.store import StreamStore, rows_to_recording
 from kneetrack.service.live.strides_live import LiveStrides
@@ -351,9 +357,8 @@ class LiveSession:
         t_last = float(self._buf[-1][-1, 0]) if self._buf else self._buf_t0
         elapsed = t_last - self._buf_t0
         done = len(rows) == 0 or elapsed >= duration - 1.5 / (self.sample_rate_hz or 1000.0)
-        if self.phase == "still":
-            if not self._still_motion_ok(t_last, elapsed):
-                return
+        if self.phase == "still" and not self._still_motion_ok(t_last, elapsed):
+            return
         if done:
             collected = np.concatenate(self._buf)
             self.windows[self.phase] = [float(collected[0, 0]), float(collected[-1, 0])]
@@ -500,7 +505,7 @@ class LiveSession:
     async def _motion_attempt_task(self) -> None:
         """One attempt on the stream since the request (in a thread); a confident calibration goes
         live at once, and the angles since the request are sent first (the catch-up)."""
-        from kneetrack.fusion.early_calibration import EarlyCalibrationLimits, try_early_calibration
+        from kneetrack.estimators.fusion.early_calibration import EarlyCalibrationLimits, try_early_calibration
 
         limits, start, side = EarlyCalibrationLimits(), self._live_from_sample, self.side
         previous = self._motion_previous
@@ -621,7 +626,7 @@ class LiveSession:
     async def _start_estimator(self) -> None:
         """Build the causal estimator and feed it the stream from its first sample (so the live
         angle equals offline processing of the stored stream); new packets wait meanwhile."""
-        from kneetrack.fusion import StreamingKneeEstimator
+        from kneetrack.estimators.fusion import StreamingKneeEstimator
 
         self._estimator_pending = []
         cal = self._calibration_object()

@@ -36,7 +36,7 @@ def trial_hinge_fit(trial: Recording, cal: Calibration | None = None, split_half
     AA-rotation turns the straight leg about the antero-posterior axis, which a hinge fit would
     take for knee motion (fitted to the AA alone, the "flexion axis" comes out ~86 deg off)."""
     from kneetrack.errors import CalibrationError
-    from kneetrack.fusion.motion_calibration import calibrate_from_motion
+    from kneetrack.estimators.fusion.motion_calibration import calibrate_from_motion
 
     segments = (cal.quality.get("segments") or {}) if cal is not None else {}
     start_s = max([float(trial.t_s[0])] + [float(segments[k][1]) for k in ("still", "aa") if segments.get(k)])
@@ -76,7 +76,7 @@ def refined_calibration(cal: Calibration, fit: Calibration | None) -> Calibratio
     offsets = axis_offsets_deg(cal, fit)
     if max(offsets) > MAX_REFINE_DEG:
         return cal
-    from kneetrack.fusion.motion_calibration import segment_rotation
+    from kneetrack.estimators.fusion.motion_calibration import segment_rotation
 
     rotations = []
     for old, new in ((cal.R_jcs_thigh, fit.R_jcs_thigh), (cal.R_jcs_shank, fit.R_jcs_shank)):
@@ -84,7 +84,7 @@ def refined_calibration(cal: Calibration, fit: Calibration | None) -> Calibratio
         j = j if float(j @ old[0]) >= 0 else -j  # the calibration's direction (medio-lateral, to the right)
         rotations.append(segment_rotation(j, np.asarray(old[2], float)))
     quality = dict(cal.quality, flexion_axes_refined={
-        "from": "the trial's own hinge fit (%g s of it at most)" % FIT_S,
+        "from": f"the trial's own hinge fit ({FIT_S:g} s of it at most)",
         "turned_deg": {"thigh": offsets[0], "shank": offsets[1]},
         "hinge_fit_relative": float(fit.quality["hinge_fit_relative"]),
         "split_half_deg": {"thigh": split[0], "shank": split[1]},

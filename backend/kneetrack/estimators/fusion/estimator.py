@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 
 from kneetrack.calibration import Calibration
-from kneetrack.fusion.params import FusionParams
-from kneetrack.fusion.verticals import CHUNK as _CHUNK
-from kneetrack.fusion.verticals import SensorVerticals
+from kneetrack.estimators.fusion.params import FusionParams
+from kneetrack.estimators.fusion.verticals import CHUNK as _CHUNK
+from kneetrack.estimators.fusion.verticals import SensorVerticals
 from kneetrack.recording import Recording
 
 __all__ = ["StreamingKneeEstimator", "flexion_from_sensor_verticals"]

@@ -16,8 +16,15 @@ from typing import Any
 
 from kneetrack.errors import InputError
 from kneetrack.io.native_csv import write_angle_csv, write_native_csv
-from kneetrack.simulate import (DRILLS, MOTIONS, SimulatedTrial, random_athlete, simulate_continuous, simulate_trial,
-                                with_soft_tissue_rotation)
+from kneetrack.simulate import (
+    DRILLS,
+    MOTIONS,
+    SimulatedTrial,
+    random_athlete,
+    simulate_continuous,
+    simulate_trial,
+    with_soft_tissue_rotation,
+)
 from kneetrack.simulate.athlete import MAX_TISSUE_ROTATION_SCALE, MOUNTINGS
 from kneetrack.simulate.session import DEFAULT_DURATIONS_S
 

@@ -8,7 +8,7 @@ axis, the vertical seen from the shank is the vertical seen from the thigh turne
 flexion angle about x. No heading, no integration of the relative rate, hence no drift.
 """
 
-from kneetrack.fusion.estimator import StreamingKneeEstimator
-from kneetrack.fusion.params import FusionParams
+from kneetrack.estimators.fusion.estimator import StreamingKneeEstimator
+from kneetrack.estimators.fusion.params import FusionParams
 
 __all__ = ["FusionParams", "StreamingKneeEstimator"]

@@ -10,16 +10,15 @@ import sys
 
 from kneetrack.errors import KneetrackError
 
-# Sub-command modules, each exposing ``register(subparsers)``. A module that is
-# not there (a partial checkout) is skipped rather than breaking the CLI.
+# Sub-command modules, each exposing ``register(subparsers)``.
 _COMMAND_MODULES = {
-    "process": "kneetrack.cli_process",
-    "simulate": "kneetrack.cli_simulate",
-    "evaluate": "kneetrack.cli_evaluate",
-    "convert": "kneetrack.cli_convert",
-    "serve": "kneetrack.cli_serve",
-    "demo": "kneetrack.cli_serve",
-    "stream": "kneetrack.cli_stream",
+    "process": "kneetrack.cli.process",
+    "simulate": "kneetrack.cli.simulate",
+    "evaluate": "kneetrack.cli.evaluate",
+    "convert": "kneetrack.cli.convert",
+    "serve": "kneetrack.cli.serve",
+    "demo": "kneetrack.cli.serve",
+    "stream": "kneetrack.cli.stream",
 }
 
 
@@ -33,13 +32,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     names = [_COMMAND_MODULES[command]] if command in _COMMAND_MODULES else dict.fromkeys(_COMMAND_MODULES.values())
     for name in names:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
-        module.register(sub)
+        importlib.import_module(name).register(sub)
     return parser
 
 

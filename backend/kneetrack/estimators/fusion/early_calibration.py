@@ -21,7 +21,12 @@ import numpy as np
 
 from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
-from kneetrack.fusion.motion_calibration import calibrate_from_motion, knee_moving, motion_zero_deg, with_zero
+from kneetrack.estimators.fusion.motion_calibration import (
+    calibrate_from_motion,
+    knee_moving,
+    motion_zero_deg,
+    with_zero,
+)
 from kneetrack.recording import Recording
 from kneetrack.rotations import angle_between_deg
 
@@ -54,8 +59,8 @@ class EarlyCalibrationStatus:
                 "progress": min(1.0, self.moving_s / limits.min_motion_s), "confidence": self.confidence,
                 "axis_change_deg": self.axis_change_deg, "hint": self.message}
 
-    def reference_for_next(self, previous: "EarlyCalibrationStatus | None",
-                           limits: EarlyCalibrationLimits) -> "EarlyCalibrationStatus | None":
+    def reference_for_next(self, previous: EarlyCalibrationStatus | None,
+                           limits: EarlyCalibrationLimits) -> EarlyCalibrationStatus | None:
         """The fit the next attempt compares with: this one once it is on enough new motion."""
         if self.fit is None:
             return previous
@@ -82,7 +87,7 @@ def try_early_calibration(rec: Recording, limits: EarlyCalibrationLimits = Early
     Accepted when confident and stable: both flexion axes within ``max_axis_change_deg`` of
     ``previous.fit`` (an earlier attempt on at least ``min_new_motion_s`` less motion; pass
     ``status.reference_for_next(previous, limits)`` from attempt to attempt)."""
-    from kneetrack.fusion.estimator import StreamingKneeEstimator
+    from kneetrack.estimators.fusion.estimator import StreamingKneeEstimator
 
     elapsed = float(rec.t_s[-1] - rec.t_s[0]) if len(rec) else 0.0
     moving = moving_seconds(rec) if len(rec) > 1 else 0.0

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from vqf import VQF
 
-from kneetrack.fusion.params import FusionParams
+from kneetrack.estimators.fusion.params import FusionParams
 from kneetrack.recording import GRAVITY_M_S2
 from kneetrack.rotations import rotation_aligning
 

@@ -18,7 +18,6 @@ import argparse
 import json
 import sys
 from pathlib import Path
-
 from typing import TYPE_CHECKING
 
 from kneetrack.columns import NATIVE_COLUMNS

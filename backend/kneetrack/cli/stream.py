@@ -13,14 +13,8 @@ from kneetrack.errors import InputError
 
 def _read(args: argparse.Namespace):
     """The recording to replay: one file, or a --thigh/--shank pair, read like `kneetrack process` does."""
-    try:
-        from kneetrack.cli_convert import load_input
-    except ImportError:  # a checkout without the readers: native CSV only
-        from kneetrack.io.native_csv import read_native_csv
+    from kneetrack.cli.convert import load_input
 
-        if not args.file:
-            raise InputError("give the recording to replay (a native kneetrack CSV).")
-        return read_native_csv(args.file, side=args.side or "right")
     ns = argparse.Namespace(
         trial=args.file, thigh=args.thigh, shank=args.shank, format=args.format, columns=args.columns,
         acc_unit=args.acc_unit, gyr_unit=args.gyr_unit, rate=None, sync=args.sync, side=args.side or "right",

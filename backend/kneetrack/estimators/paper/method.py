@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from kneetrack.calibration import Calibration
-from kneetrack.ekf_paper import PaperEkfParams, run_paper_ekf
+from kneetrack.estimators.paper.ekf import PaperEkfParams, run_paper_ekf
 from kneetrack.knee_angle import knee_flexion_from_verticals, vertical_from_roll_pitch
 from kneetrack.recording import Recording
 

@@ -24,8 +24,8 @@ import numpy as np
 
 from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
-from kneetrack.fusion.on_leg import on_leg_mask, on_leg_span, quiet_periods
-from kneetrack.fusion.posture import mean_acc, straight_leg_standing
+from kneetrack.estimators.fusion.on_leg import on_leg_mask, on_leg_span, quiet_periods
+from kneetrack.estimators.fusion.posture import mean_acc, straight_leg_standing
 from kneetrack.recording import Recording
 from kneetrack.rotations import angle_between_deg, unit
 
@@ -253,8 +253,8 @@ def fit_motion_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray, g2: np.ndarr
 def _verticals(rec: Recording, bias1: np.ndarray | None = None,
                bias2: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per-sample world vertical in each sensor frame (VQF 6-D)."""
-    from kneetrack.fusion.params import FusionParams
-    from kneetrack.fusion.verticals import SensorVerticals
+    from kneetrack.estimators.fusion.params import FusionParams
+    from kneetrack.estimators.fusion.verticals import SensorVerticals
 
     f = SensorVerticals(rec.sampling_rate_hz, FusionParams(), bias1, bias2, bias_from_standing=True)
     g1, g2 = f.step(rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s)
@@ -541,7 +541,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
                         "(record 1-2 s of quiet standing at the start for an absolute zero). Which way is flexion "
                         "then rests on the knee spending most of the time near extension, as in gait: for a "
                         "recording that starts seated and only extends, check the sign.")
-    from kneetrack.fusion.estimator import flexion_from_sensor_verticals
+    from kneetrack.estimators.fusion.estimator import flexion_from_sensor_verticals
 
     R1 = segment_rotation(j1, v1)
     candidates = {s: segment_rotation(s * j2, v2) for s in (1.0, -1.0)}

@@ -18,7 +18,7 @@ from kneetrack.errors import InputError
 
 
 def register(sub: Any) -> None:
-    from kneetrack.cli_convert import add_calibration_range_arguments, add_input_arguments
+    from kneetrack.cli.convert import add_calibration_range_arguments, add_input_arguments
 
     p = sub.add_parser("process", help="compute the knee angle of a trial",
                        description="Compute the knee flexion angle (deg, flexion positive) of a trial.")
@@ -41,7 +41,7 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kneetrack.cli_convert import load_input
+    from kneetrack.cli.convert import load_input
     from kneetrack.io.native_csv import write_angle_csv
     from kneetrack.pipeline import process
 
