@@ -8,7 +8,9 @@ from typing import Any
 
 import numpy as np
 
+from kneetrack import estimators
 from kneetrack.calibration import Calibration
+from kneetrack.estimators.base import NOT_FITTED
 from kneetrack.recording import Recording, _subsample, _subsample_norms
 from kneetrack.rotations import angle_between_deg
 
@@ -69,11 +71,11 @@ KNEE_RANGE_DEG = (-60.0, 170.0)  # no knee hyperextends or flexes beyond these
 OUT_OF_RANGE_FRACTION = 0.02  # ... for more than this fraction of the samples
 
 
-def out_of_range_warning(angle_deg: np.ndarray, method: str = "fusion") -> str | None:
+def out_of_range_warning(angle_deg: np.ndarray, method: str | None = None) -> str | None:
     """An angle that spends time where no knee goes (beyond 170 deg of flexion or 60 deg of
     hyperextension, e.g. near +-180 deg): with the fusion method the zero or the frames are not
-    this knee's; the paper method's own drift gets there too (jogging, running). The warning, or
-    None."""
+    this knee's; the paper method's own drift gets there too (jogging, running). The estimator
+    ``method`` (None: the default) says why (its ``out_of_range_hint``). The warning, or None."""
     a = _finite_sample(angle_deg)
     if not len(a):
         return None
@@ -82,12 +84,7 @@ def out_of_range_warning(angle_deg: np.ndarray, method: str = "fusion") -> str |
     if out <= OUT_OF_RANGE_FRACTION:
         return None
     where = f"{100 * out:.0f}% of the knee angle lies where no knee goes (beyond {hi:.0f}° of flexion or {-lo:.0f}° of hyperextension)"
-    if method == "paper":
-        return (f"{where}: the paper method's angle has drifted (it integrates the gyroscopes with the trial-mean "
-                "bias, and its angles are not corrected by the accelerometers). Use --method fusion.")
-    return (f"{where}: the calibration does not belong to these sensors, or thigh and shank were swapped. "
-            "Check which file is the thigh's and which the shank's, and that the still + AA recordings are of these "
-            "sensors as strapped for this trial (or process without them: calibration from the motion).")
+    return f"{where}: {estimators.get(method or estimators.default()).out_of_range_hint}"
 
 
 CALIBRATION_AXIS_MISMATCH_DEG = 25.0  # still/AA flexion axis this far from the trial's own fit
@@ -98,24 +95,23 @@ SIGN_RULE_TRUSTED = "knee-centre acceleration"
 # other's range): on the simulator it chose right in 96 of 96 squats and jumps (seeds 301-312,
 # soft-tissue scales 0-3), and leg swings in the air (open chain, where it would choose wrong)
 # were decided by the accelerations.
-_FIT_HERE = object()  # calibration_mismatch_warning fits the trial itself
 
 
-def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = _FIT_HERE) -> str | None:
+def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = NOT_FITTED) -> str | None:
     """A still + AA calibration whose flexion axes are far from the ones the trial's own motion
     gives (the hinge fit of the calibration from the motion), or whose two axes have the other
     relative sign (a sensor turned round): the sensors were moved or swapped since the
     calibration, or the calibration belongs to other sensors. On the simulator the two
     agree within 11 deg (10 athletes x 5 motions); another athlete's calibration is >= 28 deg off
     (benchmarks/calibration_check.py). ``fit``: the trial's fit (``axis_refinement.trial_hinge_fit``)
-    if already computed (None: the trial had none). The warning, or None (also when the trial has
+    if already computed (None: the trial had none; NOT_FITTED: fit here). The warning, or None (also when the trial has
     too little knee motion, or its own fit is unsure)."""
     if cal.source == "motion":
         return None
     from kneetrack.estimators.fusion.axis_refinement import axis_offsets_deg, trial_hinge_fit
     from kneetrack.estimators.fusion.motion_calibration import PLANAR_SIGN_RULE, ROM_SIGN_CLEAR_CUT
 
-    own = trial_hinge_fit(trial, cal, split_half=False) if fit is _FIT_HERE else fit
+    own = trial_hinge_fit(trial, cal, split_half=False) if fit is NOT_FITTED else fit
     if own is None or (own.quality.get("confidence") or 0.0) < MIN_FIT_CONFIDENCE:
         return None
     dots = [float(a[0] @ b[0]) for a, b in ((cal.R_jcs_thigh, own.R_jcs_thigh), (cal.R_jcs_shank, own.R_jcs_shank))]
@@ -177,13 +173,14 @@ def standing_vertical_warning(trial: Recording, cal: Calibration, fit: Calibrati
             "from the motion)." + _swapped_hint(fit))
 
 
-def plausibility_warnings(trial: Recording, angle_deg: np.ndarray, cal: Calibration, method: str = "fusion",
-                          knee_motion_expected: bool = True, fit: Any = _FIT_HERE) -> list[str]:
-    """All checks of this module that apply; ``knee_motion_expected`` False for still/AA
-    recordings (a straight knee on purpose); ``fit`` as for ``calibration_mismatch_warning``."""
+def plausibility_warnings(trial: Recording, angle_deg: np.ndarray, cal: Calibration, method: str | None = None,
+                          knee_motion_expected: bool = True, fit: Any = NOT_FITTED) -> list[str]:
+    """All checks of this module that apply to an angle of the estimator ``method`` (None: the
+    default); ``knee_motion_expected`` False for still/AA recordings (a straight knee on purpose);
+    ``fit`` as for ``calibration_mismatch_warning``."""
     found = [out_of_range_warning(angle_deg, method), mirrored_side_warning(angle_deg, cal)]
     if knee_motion_expected:
-        if fit is _FIT_HERE and cal.source != "motion":
+        if fit is NOT_FITTED and cal.source != "motion":
             from kneetrack.estimators.fusion.axis_refinement import trial_hinge_fit
 
             fit = trial_hinge_fit(trial, cal, split_half=False)

@@ -1,8 +1,9 @@
 """One entry point from recordings to knee angles: ``process``.
 
-Methods: ``"paper"`` (Jakob et al. 2013: functional calibration, one EKF per segment,
-eq. 15) and ``"fusion"`` (the default: causal VQF inclinations and the hinge constraint;
-works with a still+AA calibration or calibrates itself from the motion). Pure: no I/O.
+The method is one of the registered estimators (``kneetrack.estimators``: ``"fusion"``, the
+default, causal VQF inclinations and the hinge constraint, works with a still+AA calibration or
+calibrates itself from the motion; ``"paper"``, Jakob et al. 2013). The pipeline resolves the
+calibration, runs the estimator and adds the checks every method gets. Pure: no I/O.
 """
 
 from __future__ import annotations
@@ -13,13 +14,13 @@ from typing import Any
 
 import numpy as np
 
+from kneetrack import estimators
 from kneetrack.calibration import Calibration, calibrate
 from kneetrack.checks import plausibility_warnings
 from kneetrack.errors import CalibrationError, InputError
+from kneetrack.estimators.base import Estimator
 from kneetrack.jsonsafe import json_safe
 from kneetrack.recording import Recording
-
-METHODS = ("fusion", "paper")
 
 
 @dataclass(frozen=True)
@@ -54,9 +55,9 @@ class KneeAngleResult:
 
 
 def _resolve_calibration(trial: Recording, still: Recording | None, aa: Recording | None,
-                         calibration: Calibration | None, method: str,
+                         calibration: Calibration | None, estimator: Estimator,
                          params: dict[str, Any]) -> tuple[Calibration | None, list[str]]:
-    """The calibration to use; None: the fusion method calibrates from the motion itself."""
+    """The calibration to use; None: the estimator calibrates itself from the motion."""
     if calibration is not None:
         return calibration, []
     if params.get("calibration") == "auto" or params.get("still_range") or params.get("aa_range"):
@@ -75,26 +76,26 @@ def _resolve_calibration(trial: Recording, still: Recording | None, aa: Recordin
             f"a calibration needs both the still-standing and the AA-rotation trial; {missing} is missing. "
             "Give both, or neither to let the fusion method calibrate from the motion itself."
         )
-    if method == "paper":
+    if estimator.needs_calibration:
         raise CalibrationError(
-            "the paper method needs the still-standing and AA-rotation calibration trials (--still and --aa). "
-            "Use --method fusion to calibrate from the motion itself."
+            f"the {estimator.name} method needs the still-standing and AA-rotation calibration trials (--still and "
+            f"--aa). Use --method {estimators.default()} to calibrate from the motion itself."
         )
     return None, []
 
 
 def process(trial: Recording, still: Recording | None = None, aa: Recording | None = None, *,
-            method: str = "fusion", calibration: Calibration | None = None, params: dict | None = None,
+            method: str | None = None, calibration: Calibration | None = None, params: dict | None = None,
             progress: Callable[[float], None] | None = None) -> KneeAngleResult:
-    """Knee flexion (deg, positive in flexion) for every sample of ``trial``.
+    """Knee flexion (deg, positive in flexion) for every sample of ``trial``, by the estimator
+    ``method`` (None: the default, ``estimators.default()``).
 
     Calibration, in order: ``calibration`` (e.g. a session's accepted one); ``still`` + ``aa``
     recordings; ``params["calibration"] == "auto"`` (or ``params["still_range"]`` /
     ``params["aa_range"]``, (t0_s, t1_s)): the segments are found inside ``trial``; otherwise,
-    for the fusion method, from the motion itself.
+    for an estimator that does not need one (fusion), from the motion itself.
     """
-    if method not in METHODS:
-        raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}.")
+    estimator = estimators.get(method or estimators.default())
     params = dict(params or {})
     if params.get("knee_motion_expected", True) and np.array_equal(
             trial.thigh_gyr_rad_s, trial.shank_gyr_rad_s) and np.array_equal(trial.thigh_acc_m_s2, trial.shank_acc_m_s2):
@@ -103,100 +104,14 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
                          source=str(trial.meta.get("source")) if trial.meta.get("source") else None)
     report = progress or (lambda f: None)
     report(0.0)
-    cal, warnings = _resolve_calibration(trial, still, aa, calibration, method, params)
-    checked, fit = None, {}  # the calibration the checks judge, when not the one used, and the trial's fit if made
-    if method == "paper":
-        from kneetrack.estimators.paper.method import knee_angle_paper
-
-        report(0.2)
-        angle_deg, health = knee_angle_paper(trial, cal, params)
-    elif cal is None:
-        angle_deg, cal, health, more = _fusion_calibrated_from_motion(trial, params.get("fusion"), report,
-                                                                      in_packets=progress is not None)
-        warnings += list(cal.quality.get("warnings", [])) + more
-    else:
-        from kneetrack.estimators.fusion import StreamingKneeEstimator
-
-        checked, cal, fit = cal, *_refined_axes(trial, cal, params)
-        report(0.2)
-        est = StreamingKneeEstimator(cal, trial.sampling_rate_hz, params.get("fusion"))
-        if progress is None:
-            angle_deg = est.batch(trial)
-        else:  # packets give the same numbers as one batch, and let the caller see progress
-            angle_deg = _in_packets(est.step, trial, lambda f: report(0.2 + 0.75 * f))
-        health = est.health
-        if cal.source == "motion":  # a calibration from the motion passed in
-            from kneetrack.estimators.fusion.motion_calibration import finalize_motion_angle
-
-            angle_deg, more = finalize_motion_angle(trial, angle_deg, cal)
-            warnings += more
-    warnings += _gap_warnings(trial) + _moving_start_warnings(health)
-    warnings += plausibility_warnings(trial, angle_deg, checked or cal, method,
-                                      knee_motion_expected=params.get("knee_motion_expected", True), **fit)
+    cal, warnings = _resolve_calibration(trial, still, aa, calibration, estimator, params)
+    out = estimator.run(trial, cal, params, progress)
+    warnings += list(out.warnings) + _gap_warnings(trial) + _moving_start_warnings(out.health)
+    warnings += plausibility_warnings(trial, out.angle_deg, out.checked or out.calibration, estimator.name,
+                                      knee_motion_expected=params.get("knee_motion_expected", True),
+                                      fit=out.hinge_fit)
     report(1.0)
-    return KneeAngleResult(trial.t_s, angle_deg, method, cal, health, warnings)
-
-
-def _fusion_calibrated_from_motion(trial: Recording, fusion_params: Any,
-                                   report: Callable[[float], None], in_packets: bool = False,
-                                   ) -> tuple[np.ndarray, Calibration, dict[str, Any], list[str]]:
-    """Calibration from the motion with one pass of the filters: they run in the sensor frames
-    (where they need no calibration), the calibration uses their verticals, and the angle is
-    the calibrated verticals' (the same as filtering again with the calibration, half the work)."""
-    from kneetrack.estimators.fusion import FusionParams, StreamingKneeEstimator
-    from kneetrack.estimators.fusion.motion_calibration import (
-        block_average,
-        calibrate_from_motion,
-        finalize_motion_angle,
-        standing_bias,
-    )
-    from kneetrack.estimators.fusion.verticals import SensorVerticals
-
-    fp = FusionParams(**fusion_params) if isinstance(fusion_params, dict) else fusion_params or FusionParams()
-    coarse = block_average(trial)
-    _, bias1, bias2 = standing_bias(coarse)
-    filters = SensorVerticals(trial.sampling_rate_hz, fp, bias1, bias2, bias_from_standing=True)
-    parts = _in_packets(filters.step, trial, lambda f: report(0.75 * f), n_packets=20 if in_packets else 1)
-    g1, g2 = (parts if isinstance(parts, tuple) else
-              (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])))
-    k = max(1, int(round(trial.sampling_rate_hz / coarse.sampling_rate_hz)))
-    at_blocks = (filters.thigh.to_sensor(g1[k // 2::k][: len(coarse)]),
-                 filters.shank.to_sensor(g2[k // 2::k][: len(coarse)]))  # the block centres
-    cal = calibrate_from_motion(trial, verticals=at_blocks, coarse=coarse)
-    report(0.9)
-    est = StreamingKneeEstimator(cal, trial.sampling_rate_hz, fp, filters=filters)
-    angle_deg = est.angles(g1, g2, trial.thigh_acc_m_s2, trial.shank_acc_m_s2)
-    angle_deg, warnings = finalize_motion_angle(trial, angle_deg, cal)
-    return angle_deg, cal, est.health, warnings
-
-
-def _refined_axes(trial: Recording, cal: Calibration, params: dict[str, Any]) -> tuple[Calibration, dict[str, Any]]:
-    """A still + AA calibration with its flexion axes refined by the trial's own hinge fit
-    (``axis_refinement``; off with ``params["refine_axes"] = False``, and for still/AA recordings),
-    and the fit as a keyword for the plausibility checks, which compare it with the calibration."""
-    if cal.source == "motion" or not params.get("refine_axes", True) or not params.get("knee_motion_expected", True):
-        return cal, {}
-    from kneetrack.estimators.fusion.axis_refinement import refined_calibration, trial_hinge_fit
-
-    fit = trial_hinge_fit(trial, cal)
-    return refined_calibration(cal, fit), {"fit": fit}
-
-
-def _in_packets(step: Callable[..., Any], rec: Recording, report: Callable[[float], None], n_packets: int = 20):
-    """``step`` over the recording in about ``n_packets`` packets, reporting progress. One packet
-    (no progress wanted, or a short recording): its result as it is; else the list of results,
-    or their concatenation when they are arrays."""
-    size = max(10_000, -(-len(rec) // n_packets))
-    arrays = (rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s)
-    if size >= len(rec):
-        out = step(*arrays)
-        report(1.0)
-        return out
-    out = []
-    for start in range(0, len(rec), size):
-        out.append(step(*(a[start:start + size] for a in arrays)))
-        report(min(1.0, (start + size) / len(rec)))
-    return np.concatenate(out) if isinstance(out[0], np.ndarray) else out
+    return KneeAngleResult(trial.t_s, out.angle_deg, estimator.name, out.calibration, out.health, warnings)
 
 
 def _moving_start_warnings(health: dict[str, Any]) -> list[str]:

@@ -25,20 +25,10 @@ dense 8x8 filter (tests/test_ekf_paper.py checks it against a dense numpy versio
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numba
 import numpy as np
 
-
-@dataclass(frozen=True)
-class PaperEkfParams:
-    """The three parameters of the paper (section 4: s_a = 100, s_w = 1100, r = 1000)."""
-
-    sigma_u_acc: float = 100.0
-    sigma_u_gyr: float = 1100.0
-    r: float = 1000.0
-    p0: float = 1000.0  # initial variance of the a and w states (the paper gives none)
+from kneetrack.estimators.paper.params import PaperEkfParams
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True)

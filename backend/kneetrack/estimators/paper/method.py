@@ -11,8 +11,6 @@ come from the first 20 ms of the accelerometer.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from kneetrack.calibration import Calibration
@@ -30,8 +28,10 @@ def initial_roll_pitch(acc_aligned_m_s2: np.ndarray, n: int) -> tuple[float, flo
     return phi, theta
 
 
-def knee_angle_paper(trial: Recording, cal: Calibration, params: dict[str, Any]) -> tuple[np.ndarray, dict]:
-    ekf = PaperEkfParams(**params.get("paper", {}))
+def knee_angle_paper(trial: Recording, cal: Calibration, ekf: PaperEkfParams | None = None
+                     ) -> tuple[np.ndarray, dict]:
+    """Knee flexion (deg) of every sample and the health report, with a still + AA calibration."""
+    ekf = ekf or PaperEkfParams()
     n0 = max(1, int(0.02 * trial.sampling_rate_hz))
     verticals = []
     for seg, C in (("thigh", cal.R_jcs_thigh), ("shank", cal.R_jcs_shank)):
