@@ -146,12 +146,13 @@ def paper_ekf_kernel(acc, gyr, bias, dt, q_a, q_w, r, p0, phi0, theta0):  # prag
 
 
 def run_paper_ekf(acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray, t_s: np.ndarray,
-                  params: PaperEkfParams = PaperEkfParams(), bias_rad_s: np.ndarray | None = None,
+                  params: PaperEkfParams | None = None, bias_rad_s: np.ndarray | None = None,
                   roll0_rad: float = 0.0, pitch0_rad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Roll and pitch (rad) of one segment from its (aligned) acc and gyro.
 
-    The bias defaults to the trial mean of the gyro, as in the paper.
+    The bias defaults to the trial mean of the gyro, as in the paper; the parameters to the paper's.
     """
+    params = params or PaperEkfParams()
     acc = np.ascontiguousarray(acc_m_s2, dtype=np.float64)
     gyr = np.ascontiguousarray(gyr_rad_s, dtype=np.float64)
     bias = gyr.mean(axis=0) if bias_rad_s is None else np.asarray(bias_rad_s, dtype=np.float64)
