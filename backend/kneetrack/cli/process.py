@@ -3,7 +3,7 @@
 Inputs follow the scheme shared by every command (see ``cli_convert``): ``TRIAL.csv`` or
 ``--thigh A --shank B``; calibration by ``--still``/``--aa`` (files or sensor pairs), by
 ``--calibration auto`` / ``--still-range`` / ``--aa-range`` (inside the trial), or, with
-none of these, from the motion itself (fusion only).
+none of these, from the motion itself (estimators that need no calibration: fusion).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from kneetrack.errors import InputError
 
 
 def register(sub: Any) -> None:
+    from kneetrack import estimators
     from kneetrack.cli.convert import add_calibration_range_arguments, add_input_arguments
 
     p = sub.add_parser("process", help="compute the knee angle of a trial",
@@ -30,7 +31,8 @@ def register(sub: Any) -> None:
                    help="auto: find the still-standing and AA-rotation segments inside the trial. Without "
                         "this, --still/--aa or ranges, the fusion method calibrates from the motion itself")
     add_calibration_range_arguments(p)
-    p.add_argument("--method", choices=["fusion", "paper"], default="fusion", help="estimator (default fusion)")
+    p.add_argument("--method", choices=estimators.names(), default=estimators.default(),
+                   help=f"estimator (default {estimators.default()})")
     p.add_argument("--side", choices=["left", "right"], default="right", help="which leg (default right)")
     p.add_argument("--aa-axes", action="store_true",
                    help="fusion with still + AA: keep the AA-rotation's flexion axes as they are (by default they are "

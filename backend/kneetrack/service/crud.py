@@ -9,11 +9,12 @@ from typing import Any
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session as DbSession
 
+from kneetrack import estimators
 from kneetrack.service import schemas
 from kneetrack.service.errors import BadRequest, Conflict, NotFound
 from kneetrack.service.jobs import INPUT_ROLES, mark_queued
 from kneetrack.service.models import Athlete, Recording, Session, StoredFile
-from kneetrack.service.processing import METHODS, ROLES
+from kneetrack.service.processing import ROLES
 from kneetrack.service.storage import FileStore, ReceivedForm
 
 
@@ -155,9 +156,9 @@ def validate_upload_form(form: ReceivedForm) -> dict[str, Any]:
     if role not in ROLES:
         raise BadRequest(f"Unknown role '{role}'. Use still (standing still), aa (the AA rotation), trial "
                          "(a movement) or continuous (everything in one recording).")
-    method = f.get("method", "fusion").strip().lower() or "fusion"
-    if method not in METHODS:
-        raise BadRequest(f"Unknown method '{method}'. Use 'fusion' (default) or 'paper'.")
+    method = f.get("method", "").strip().lower() or estimators.default()
+    if method not in estimators.names():
+        raise BadRequest(f"Unknown method '{method}'. Use {estimators.choices_text()}.")
     fields = {x.field for x in form.files}
     if not form.files:
         raise BadRequest("No file received. Send one file as 'file', or the two sensors as 'thigh' and 'shank'.")
@@ -213,8 +214,9 @@ def request_reprocess(db: DbSession, r: Recording, body: schemas.ReprocessReques
         if unknown:
             raise BadRequest(f"Unknown reader option(s) {', '.join(sorted(unknown))}; "
                              f"use {', '.join(_READER_OPTION_FIELDS)}.")
-    if r.role in ("still", "aa") and body.method == "paper":
-        raise BadRequest("A calibration recording has no method to choose; reprocess it with method 'fusion'.")
+    if r.role in ("still", "aa") and estimators.get(body.method).needs_calibration:
+        raise BadRequest("A calibration recording has no method to choose; "
+                         f"reprocess it with method '{estimators.default()}'.")
     unchanged = (body.method == r.method and body.params is None and body.format is None
                  and body.reader_options is None)
     if r.status == "queued" and unchanged:

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from kneetrack import estimators
 from kneetrack.errors import CalibrationError, InputError, KneetrackError
 from kneetrack.jsonsafe import json_safe
 from kneetrack.recording import Recording
@@ -17,7 +18,6 @@ from kneetrack.recording import Recording
 GAIT_MOTIONS = ("walk", "jog", "run", "gait", "sprint", "treadmill")
 REPETITION_MOTIONS = ("squat", "jump", "lunge", "hop", "repetition", "rep")
 ROLES = ("still", "aa", "trial", "continuous")
-METHODS = ("fusion", "paper")
 
 
 @dataclass
@@ -159,8 +159,7 @@ def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
 
     if job.role not in ROLES:
         raise InputError(f"unknown role {job.role!r}; use one of {', '.join(ROLES)}.")
-    if job.method not in METHODS:
-        raise InputError(f"unknown method {job.method!r}; use 'fusion' or 'paper'.")
+    estimator = estimators.get(job.method)  # an unknown method: InputError
     progress(0.02)
     rec, conversion = load_recording(job.files, job.format, job.side, job.reader_options)
     progress(0.10)
@@ -181,20 +180,20 @@ def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
             calibration = Calibration.from_dict(job.calibration)
             result = process(rec, calibration=calibration, method=job.method, params=params or None,
                              progress=sub_progress)
-        elif job.method == "paper":
+        elif estimator.needs_calibration:
             raise CalibrationError(
-                "The paper method needs this session's still-standing and AA-rotation recordings. Upload "
+                f"The {estimator.name} method needs this session's still-standing and AA-rotation recordings. Upload "
                 "them (role 'still' and 'aa') and this trial is processed again automatically, or reprocess "
-                "it with method 'fusion'."
+                f"it with method '{estimators.default()}'."
             )
         else:
             warnings.append("No accepted calibration in this session yet: processed calibration-free "
-                            "(fusion). It is reprocessed automatically when still + AA are uploaded.")
+                            f"({estimator.name}). It is reprocessed automatically when still + AA are uploaded.")
             result = process(rec, method=job.method, params=params or None, progress=sub_progress)
     elif job.calibration is not None:  # still / aa in a calibrated session: the angle as a check
         from kneetrack.calibration import Calibration
 
-        result = process(rec, calibration=Calibration.from_dict(job.calibration), method="fusion",
+        result = process(rec, calibration=Calibration.from_dict(job.calibration), method=estimators.default(),
                          params={"knee_motion_expected": False}, progress=sub_progress)
     else:  # still / aa before the session is calibrated: read and summarise; calibration follows
         return JobOutput(

@@ -7,9 +7,11 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from kneetrack import estimators
+
 Side = Literal["left", "right"]
 Role = Literal["still", "aa", "trial", "continuous"]
-Method = Literal["fusion", "paper"]
+Method = Literal[estimators.names()]  # the registered estimators: a new one is accepted without an edit here
 Status = Literal["queued", "processing", "done", "failed"]
 
 
@@ -109,11 +111,20 @@ class SessionDetail(SessionPublic):
 
 
 class ReprocessRequest(_Strict):
-    method: Method = "fusion"
+    method: Method = estimators.default()
     params: dict[str, Any] | None = None
     format: str | None = Field(default=None, description="Read the stored files as this format instead.")
     reader_options: dict[str, Any] | None = Field(
         default=None, description="columns / acc_unit / gyr_unit / rate_hz for the reader.")
+
+
+class MethodPublic(BaseModel):
+    """One knee-angle method a recording can be processed with (GET /api/methods)."""
+
+    name: str = Field(description="What the API and the command line call it (the 'method' field, --method)")
+    label: str = Field(description="How the dashboard names it")
+    needs_calibration: bool = Field(description="True: needs the session's still-standing and AA-rotation recordings")
+    default: bool = Field(description="True for the method used when none is chosen")
 
 
 class KneeAngleSeries(BaseModel):

@@ -1,14 +1,17 @@
 from __future__ import annotations
 
+import re
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import FileResponse, JSONResponse, Response
 
+from kneetrack import estimators
 from kneetrack.service import crud, results, schemas, uploads
 from kneetrack.service.api.deps import DbDep, JobsDep, StoreDep
 
 router = APIRouter(prefix="/recordings", tags=["recordings"])
+_METHOD_PATTERN = f"^({'|'.join(map(re.escape, estimators.names()))})$"
 
 _REFERENCE_BODY = {"requestBody": {"required": True, "content": {"multipart/form-data": {"schema": {
     "type": "object", "required": ["file"],
@@ -26,7 +29,7 @@ def get_recording(recording_id: int, db: DbDep):
 def knee_angle(recording_id: int, db: DbDep, store: StoreDep,
                max_points: Annotated[int | None, Query(ge=2, le=2_000_000)] = None,
                format: Annotated[str, Query(pattern="^(json|csv)$")] = "json",
-               method: Annotated[str | None, Query(pattern="^(fusion|paper)$",
+               method: Annotated[str | None, Query(pattern=_METHOD_PATTERN,
                                                    description="Another method than the stored result "
                                                                "(computed once, cached)")] = None):
     rec = crud.get_recording(db, recording_id)

@@ -2,6 +2,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request
 
+from kneetrack import estimators
 from kneetrack.service import crud, schemas, uploads
 from kneetrack.service.api.deps import DbDep
 
@@ -21,7 +22,7 @@ _UPLOAD_BODY = {
                 "role": {"type": "string", "enum": ["still", "aa", "trial", "continuous"]},
                 "motion": {"type": "string", "description": "Free label, e.g. running, squats"},
                 "format": {"type": "string", "default": "auto"},
-                "method": {"type": "string", "enum": ["fusion", "paper"], "default": "fusion"},
+                "method": {"type": "string", "enum": list(estimators.names()), "default": estimators.default()},
                 "columns": {"type": "string", "description": "Generic CSV column mapping"},
                 "acc_unit": {"type": "string", "enum": ["g", "m/s2"]},
                 "gyr_unit": {"type": "string", "enum": ["deg/s", "rad/s"]},
