@@ -13,6 +13,7 @@ from kneetrack.calibration import Calibration
 from kneetrack.estimators.base import NOT_FITTED
 from kneetrack.recording import Recording, _subsample, _subsample_norms
 from kneetrack.rotations import angle_between_deg
+from kneetrack.vocab import Segment, Side
 
 
 def _finite_sample(angle_deg: np.ndarray) -> np.ndarray:
@@ -40,7 +41,7 @@ def mirrored_side_warning(angle_deg: np.ndarray, cal: Calibration,
     lo, hi = (float(v) for v in np.percentile(finite, [1, 99]))
     if lo >= MIRRORED_BELOW_DEG or -lo <= MIRRORED_RATIO * hi:
         return None
-    other = "left" if cal.side == "right" else "right"
+    other = (Side.LEFT if cal.side == Side.RIGHT else Side.RIGHT).value
     return (f"the knee angle bends the wrong way: it goes down to {lo:.0f}° and up to only {hi:.0f}° "
             f"(1st/99th percentile), so flexion came out negative. This looks like a {other} leg processed "
             f"as {cal.side}: {fix.format(other=other)}.")
@@ -58,7 +59,7 @@ def rigid_pair_warning(trial: Recording, angle_deg: np.ndarray) -> str | None:
     if len(finite) < 2:
         return None
     lo, hi = (float(v) for v in np.percentile(finite, [1, 99]))
-    rate = max(float(np.percentile(_subsample_norms(trial.gyr(seg)), 99)) for seg in ("thigh", "shank"))
+    rate = max(float(np.percentile(_subsample_norms(trial.gyr(seg)), 99)) for seg in Segment.values())
     if hi - lo >= RIGID_PAIR_RANGE_DEG or rate <= RIGID_PAIR_RATE_RAD_S:
         return None
     return (f"the knee angle hardly changes ({hi - lo:.1f}° between its 1st and 99th percentile) while the sensors "
@@ -163,7 +164,7 @@ def standing_vertical_warning(trial: Recording, cal: Calibration, fit: Calibrati
     if not sel.any():
         return None
     off = {seg: angle_between_deg(trial.acc(seg)[sel].mean(0), np.asarray(getattr(cal, f"R_jcs_{seg}"))[2])
-           for seg in ("thigh", "shank")}
+           for seg in Segment.values()}
     if max(off.values()) <= STANDING_VERTICAL_MISMATCH_DEG:
         return None
     return (f"the still + AA calibration does not fit this trial: while standing at {t0:.1f}-{t1:.1f} s the sensors "

@@ -20,6 +20,7 @@ from kneetrack.errors import InputError
 def register(sub: Any) -> None:
     from kneetrack import estimators
     from kneetrack.cli.convert import add_calibration_range_arguments, add_input_arguments
+    from kneetrack.vocab import Side
 
     p = sub.add_parser("process", help="compute the knee angle of a trial",
                        description="Compute the knee flexion angle (deg, flexion positive) of a trial.")
@@ -33,7 +34,7 @@ def register(sub: Any) -> None:
     add_calibration_range_arguments(p)
     p.add_argument("--method", choices=estimators.names(), default=estimators.default(),
                    help=f"estimator (default {estimators.default()})")
-    p.add_argument("--side", choices=["left", "right"], default="right", help="which leg (default right)")
+    p.add_argument("--side", choices=Side.values(), default=Side.RIGHT.value, help="which leg (default right)")
     p.add_argument("--aa-axes", action="store_true",
                    help="fusion with still + AA: keep the AA-rotation's flexion axes as they are (by default they are "
                         "refined with the trial's own motion when its hinge fit agrees with them; docs/method.md)")

@@ -17,6 +17,7 @@ from kneetrack.calibration import Calibration
 from kneetrack.estimators.paper.ekf import PaperEkfParams, run_paper_ekf
 from kneetrack.knee_angle import knee_flexion_from_verticals, vertical_from_roll_pitch
 from kneetrack.recording import Recording
+from kneetrack.vocab import Segment
 
 
 def initial_roll_pitch(acc_aligned_m_s2: np.ndarray, n: int) -> tuple[float, float]:
@@ -34,7 +35,7 @@ def knee_angle_paper(trial: Recording, cal: Calibration, ekf: PaperEkfParams | N
     ekf = ekf or PaperEkfParams()
     n0 = max(1, int(0.02 * trial.sampling_rate_hz))
     verticals = []
-    for seg, C in (("thigh", cal.R_jcs_thigh), ("shank", cal.R_jcs_shank)):
+    for seg, C in ((Segment.THIGH.value, cal.R_jcs_thigh), (Segment.SHANK.value, cal.R_jcs_shank)):
         acc = trial.acc(seg) @ C.T
         gyr = trial.gyr(seg) @ C.T
         phi0, theta0 = initial_roll_pitch(acc, n0)
