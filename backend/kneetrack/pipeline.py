@@ -74,7 +74,7 @@ def _resolve_calibration(trial: Recording, still: Recording | None, aa: Recordin
         missing = "--aa (the AA-rotation)" if aa is None else "--still (the still-standing trial)"
         raise CalibrationError(
             f"a calibration needs both the still-standing and the AA-rotation trial; {missing} is missing. "
-            "Give both, or neither to let the fusion method calibrate from the motion itself."
+            f"Give both, or neither to let the {estimators.default()} method calibrate from the motion itself."
         )
     if estimator.needs_calibration:
         raise CalibrationError(
