@@ -25,20 +25,10 @@ dense 8x8 filter (tests/test_ekf_paper.py checks it against a dense numpy versio
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numba
 import numpy as np
 
-
-@dataclass(frozen=True)
-class PaperEkfParams:
-    """The three parameters of the paper (section 4: s_a = 100, s_w = 1100, r = 1000)."""
-
-    sigma_u_acc: float = 100.0
-    sigma_u_gyr: float = 1100.0
-    r: float = 1000.0
-    p0: float = 1000.0  # initial variance of the a and w states (the paper gives none)
+from kneetrack.estimators.paper.params import PaperEkfParams
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
@@ -156,12 +146,13 @@ def paper_ekf_kernel(acc, gyr, bias, dt, q_a, q_w, r, p0, phi0, theta0):  # prag
 
 
 def run_paper_ekf(acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray, t_s: np.ndarray,
-                  params: PaperEkfParams = PaperEkfParams(), bias_rad_s: np.ndarray | None = None,
+                  params: PaperEkfParams | None = None, bias_rad_s: np.ndarray | None = None,
                   roll0_rad: float = 0.0, pitch0_rad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Roll and pitch (rad) of one segment from its (aligned) acc and gyro.
 
-    The bias defaults to the trial mean of the gyro, as in the paper.
+    The bias defaults to the trial mean of the gyro, as in the paper; the parameters to the paper's.
     """
+    params = params or PaperEkfParams()
     acc = np.ascontiguousarray(acc_m_s2, dtype=np.float64)
     gyr = np.ascontiguousarray(gyr_rad_s, dtype=np.float64)
     bias = gyr.mean(axis=0) if bias_rad_s is None else np.asarray(bias_rad_s, dtype=np.float64)

@@ -11,14 +11,13 @@ come from the first 20 ms of the accelerometer.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from kneetrack.calibration import Calibration
 from kneetrack.estimators.paper.ekf import PaperEkfParams, run_paper_ekf
 from kneetrack.knee_angle import knee_flexion_from_verticals, vertical_from_roll_pitch
 from kneetrack.recording import Recording
+from kneetrack.vocab import Segment
 
 
 def initial_roll_pitch(acc_aligned_m_s2: np.ndarray, n: int) -> tuple[float, float]:
@@ -30,11 +29,13 @@ def initial_roll_pitch(acc_aligned_m_s2: np.ndarray, n: int) -> tuple[float, flo
     return phi, theta
 
 
-def knee_angle_paper(trial: Recording, cal: Calibration, params: dict[str, Any]) -> tuple[np.ndarray, dict]:
-    ekf = PaperEkfParams(**params.get("paper", {}))
+def knee_angle_paper(trial: Recording, cal: Calibration, ekf: PaperEkfParams | None = None
+                     ) -> tuple[np.ndarray, dict]:
+    """Knee flexion (deg) of every sample and the health report, with a still + AA calibration."""
+    ekf = ekf or PaperEkfParams()
     n0 = max(1, int(0.02 * trial.sampling_rate_hz))
     verticals = []
-    for seg, C in (("thigh", cal.R_jcs_thigh), ("shank", cal.R_jcs_shank)):
+    for seg, C in ((Segment.THIGH.value, cal.R_jcs_thigh), (Segment.SHANK.value, cal.R_jcs_shank)):
         acc = trial.acc(seg) @ C.T
         gyr = trial.gyr(seg) @ C.T
         phi0, theta0 = initial_roll_pitch(acc, n0)
