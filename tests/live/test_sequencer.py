@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from kneetrack.service.live.protocol import SampleBatch
-from kneetrack.service.live.session import Sequencer
+from kneetrack.service.live.sequencer import Sequencer
 
 
 def _b(seq: int) -> SampleBatch:

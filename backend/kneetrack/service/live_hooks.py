@@ -1,4 +1,4 @@
-"""What the live package needs from the service (``kneetrack.service.live.session.Hooks``):
+"""What the live package needs from the service (``kneetrack.service.live.hooks.Hooks``):
 session lookup and turning a finished live stream into a recording."""
 
 from __future__ import annotations
@@ -8,11 +8,13 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from kneetrack.jsonsafe import json_safe
 from kneetrack.service.db import session_scope
 from kneetrack.service.jobs import JobRunner
+from kneetrack.service.live.hooks import Hooks
 from kneetrack.service.models import Recording, Session, StoredFile
-from kneetrack.service.processing import ROLES, json_safe
 from kneetrack.service.storage import FileStore, sha256_file
+from kneetrack.vocab import Role
 
 
 class ServiceLiveHooks:
@@ -30,8 +32,8 @@ class ServiceLiveHooks:
                         meta: dict[str, Any] | None = None) -> int | None:
         """Copy a native CSV written by the live session into a new recording and queue it."""
         csv_path = Path(csv_path)
-        if role not in ROLES:
-            role = "trial"
+        if role not in Role.values():
+            role = Role.TRIAL.value
         with session_scope(self.factory) as db:
             if db.get(Session, session_id) is None:
                 return None
@@ -56,6 +58,4 @@ class ServiceLiveHooks:
         return rec_id
 
     def as_hooks(self):
-        from kneetrack.service.live.session import Hooks
-
         return Hooks(session_info=self.session_info, store_recording=self.store_recording)

@@ -4,7 +4,7 @@
 ``app.state.live_hub``. Wire format: docs/protocol.md.
 """
 
+from kneetrack.service.live.hooks import Hooks
 from kneetrack.service.live.hub import LiveHub
-from kneetrack.service.live.session import Hooks
 
 __all__ = ["LiveHub", "Hooks"]

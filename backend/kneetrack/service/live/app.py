@@ -11,9 +11,9 @@ from pathlib import Path
 
 from fastapi import FastAPI
 
+from kneetrack.service.live.hooks import Hooks
 from kneetrack.service.live.hub import LiveHub
 from kneetrack.service.live.routes import router
-from kneetrack.service.live.session import Hooks
 
 
 def create_live_app(data_dir: str | Path, hooks: Hooks | None = None) -> FastAPI:

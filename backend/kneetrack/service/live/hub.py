@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from kneetrack.service.live import protocol as P
-from kneetrack.service.live.session import DEFAULT_HOOKS, Hooks, LiveSession
+from kneetrack.service.live.hooks import DEFAULT_HOOKS, Hooks
+from kneetrack.service.live.session import LiveSession
 
 log = logging.getLogger(__name__)
 

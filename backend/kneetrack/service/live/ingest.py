@@ -48,7 +48,6 @@ class IngestConnection:
         self.ws = ws
         self.sess = sess
         self.hello: P.Hello | None = None
-        self.token = object()
         self._last_ack = 0.0
         self._ack_due: float | None = None  # an ack owed since then
 
@@ -60,12 +59,7 @@ class IngestConnection:
 
     async def run(self) -> None:
         sess = self.sess
-        previous = getattr(sess, "_gateway_conn", None)
-        sess._gateway_conn = self
-        sess.gateway_token = self.token
-        if previous is not None:  # a reconnecting gateway replaces a half-dead connection
-            await previous.close(CLOSE_REPLACED, "another gateway connection took over this session")
-        sess.set_gateway(True)
+        await sess.attach_gateway(self)
         inbox: asyncio.Queue = asyncio.Queue(INBOX_FRAMES)
         receiver = asyncio.create_task(_receiver(self.ws, inbox))
         try:
@@ -74,12 +68,11 @@ class IngestConnection:
             pass
         finally:
             receiver.cancel()
-            if sess.gateway_token is self.token:
-                async with sess.lock:
-                    sess.sequencer.reset_pending()  # unacked; the gateway resends them on resume
-                sess._gateway_conn = None
-                sess.gateway_token = None
-                sess.set_gateway(False)
+            await sess.detach_gateway(self)
+
+    async def replaced(self) -> None:
+        """Another connection took over the session (a reconnecting gateway replaces a half-dead one)."""
+        await self.close(CLOSE_REPLACED, "another gateway connection took over this session")
 
     async def close(self, code: int, reason: str) -> None:
         try:
@@ -92,7 +85,7 @@ class IngestConnection:
         """Frames waiting in the inbox are taken together: a server that falls behind processes
         bigger groups (one estimator step, one angle message, one ack), so it catches up."""
         sess = self.sess
-        while sess.gateway_token is self.token:
+        while sess.is_gateway(self):
             timeout = self._timeout(time.monotonic())
             try:
                 msg = await (asyncio.wait_for(inbox.get(), timeout) if timeout is not None else inbox.get())
@@ -123,23 +116,23 @@ class IngestConnection:
                     continue
                 await self._samples(batches)
                 batches = []
-                if sess.gateway_token is not self.token:
+                if not sess.is_gateway(self):
                     return
                 if isinstance(item, P.Hello):
                     await self._hello(item)
                 else:  # Bye: everything held is final
                     await self._expire(force=True)
                     await self._send_ack_if_due(force=True)
-                    await self.send(P.dumps({"type": "bye", "last_seq": sess.sequencer.acked,
+                    await self.send(P.dumps({"type": "bye", "last_seq": sess.acked,
                                              "n_samples": sess.store.n_samples}))
                     await self.ws.close(code=1000)
                     return
-            if sess.gateway_token is not self.token:
+            if not sess.is_gateway(self):
                 return
             await self._samples(batches)
 
     def _timeout(self, now: float) -> float | None:
-        waits = [w for w in (self.sess.sequencer.time_to_expiry(now),
+        waits = [w for w in (self.sess.time_to_expiry(now),
                              None if self._ack_due is None else max(0.0, self._ack_due - now)) if w is not None]
         return min(waits) if waits else None
 
@@ -160,19 +153,17 @@ class IngestConnection:
             await self.ws.close(code=CLOSE_PROTOCOL)
             raise _Closed() from None
         self.hello = hello
-        async with self.sess.lock:
-            self.sess.accept_hello(hello)
-            self.sess.sequencer.reset_pending()
+        await self.sess.accept_hello(hello)
         await self.send(self.sess.welcome())
 
     async def _samples(self, batches: list[P.SampleBatch]) -> None:
         if not batches:
             return
-        async with self.sess.lock:
+        async with self.sess.packets():
             ready, gaps, duplicate = [], [], False
             now = time.monotonic()
             for batch in batches:
-                r, g, d = self.sess.sequencer.offer(batch, now)
+                r, g, d = self.sess.offer(batch, now)
                 if g:  # a gap is recorded between the packets it separates
                     await self._deliver(ready, [], ack=False)
                     ready = []
@@ -183,8 +174,8 @@ class IngestConnection:
             await self._deliver(ready, [], ack=True, duplicate=duplicate, had_gap=bool(gaps))
 
     async def _expire(self, *, force: bool) -> None:
-        async with self.sess.lock:
-            ready, gaps = self.sess.sequencer.expire(time.monotonic(), force=force)
+        async with self.sess.packets():
+            ready, gaps = self.sess.expire(time.monotonic(), force=force)
             await self._deliver(ready, gaps, ack=bool(ready or gaps))
 
     async def _deliver(self, ready: list[P.SampleBatch], gaps: list[tuple], *, ack: bool,
@@ -225,7 +216,7 @@ class IngestConnection:
         return stored, refused
 
     def _ack(self, *, duplicate: bool = False) -> str:
-        msg = {"type": "ack", "seq": self.sess.sequencer.acked, "n_samples": self.sess.store.n_samples}
+        msg = {"type": "ack", "seq": self.sess.acked, "n_samples": self.sess.store.n_samples}
         if duplicate:
             msg["duplicate"] = True
         return P.dumps(msg)

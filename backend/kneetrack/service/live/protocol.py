@@ -20,6 +20,7 @@ from kneetrack.errors import InputError
 from kneetrack.io.timing import AT_TIME_STAMPS, declared_timing
 from kneetrack.jsonsafe import json_safe
 from kneetrack.recording import MIN_RATE_HZ
+from kneetrack.vocab import PhaseRequest
 
 try:  # optional: ~7x faster parsing of 1000 Hz JSON packets; the standard library otherwise
     import orjson as _orjson
@@ -42,7 +43,7 @@ GRAVITY_M_S2 = 9.81
 _ACC_SCALE = {"m/s^2": 1.0, "m/s2": 1.0, "g": GRAVITY_M_S2}
 _GYR_SCALE = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
 
-PHASE_REQUESTS = ("still", "aa", "live", "stop", "accept", "redo")
+PHASE_REQUESTS = PhaseRequest.values()
 
 
 class ProtocolError(ValueError):

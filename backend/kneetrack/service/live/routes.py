@@ -17,15 +17,16 @@ from starlette.websockets import WebSocketDisconnect, WebSocketState
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.hub import LiveHub, Viewer
 from kneetrack.service.live.ingest import handle_ingest
-from kneetrack.service.live.session import PhaseConflict
+from kneetrack.service.live.phases import PhaseConflict
+from kneetrack.vocab import PhaseRequest
 
 log = logging.getLogger(__name__)
 router = APIRouter(tags=["live"])
 CLOSE_UNKNOWN_SESSION = 4404
 
 
-class PhaseRequest(BaseModel):
-    phase: Literal["still", "aa", "motion", "live", "stop", "accept", "redo"]
+class PhaseRequestBody(BaseModel):
+    phase: Literal[PhaseRequest.values()]  # type: ignore[valid-type]
 
 
 def _hub(conn: Request | WebSocket) -> LiveHub:
@@ -50,7 +51,7 @@ async def get_live_state(session_id: int, request: Request) -> dict:
 
 
 @router.post("/api/sessions/{session_id}/live/phase")
-async def set_live_phase(session_id: int, body: PhaseRequest, request: Request) -> dict:
+async def set_live_phase(session_id: int, body: PhaseRequestBody, request: Request) -> dict:
     """Drive the live session: still (10 s), aa (20 s), accept/redo the calibration, live, stop."""
     hub = _hub(request)
     sess = await _session_or_404(hub, session_id)
@@ -112,10 +113,9 @@ async def live_socket(ws: WebSocket, session_id: int) -> None:
     sess = await hub.get(session_id)
     viewer = hub.add_viewer(session_id)
     viewer.put(sess.phase_message())
-    if sess.calibration is not None:
-        viewer.put(P.dumps(P.json_safe({"type": "calibration", "stage": "result",
-                                        "status": sess.calibration_status,
-                                        "quality": sess.calibration.get("quality")})))
+    calibration = sess.calibration_message()
+    if calibration is not None:
+        viewer.put(calibration)
     tasks = [asyncio.create_task(_relay(ws, viewer)), asyncio.create_task(_viewer_receiver(ws))]
     try:
         await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)

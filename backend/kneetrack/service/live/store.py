@@ -25,10 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from kneetrack.recording import Recording
+from kneetrack.service.live.rows import N_COLUMNS, SHANK_ACC, SHANK_GYR, THIGH_ACC, THIGH_GYR, T
 
 _MAGIC = b"KTR1"
 _HEADER = struct.Struct("<4sQII")
-_ROW = 13
+_ROW = N_COLUMNS  # t_s and the 12 values (kneetrack.service.live.rows)
 # one writer thread for fsync and state files: off the event loop, and state writes stay in order
 _WRITER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="live-writer")
 
@@ -111,8 +112,8 @@ class StreamStore:
             self.n_samples += len(rows)
             self.last_seq = int(seq)
             if self.first_t_s is None:
-                self.first_t_s = float(rows[0, 0])
-            self.last_t_s = float(rows[-1, 0])
+                self.first_t_s = float(rows[0, T])
+            self.last_t_s = float(rows[-1, T])
         if good_end < len(data):
             with open(self.path, "r+b") as fh:  # a torn last write: keep every complete packet
                 fh.truncate(good_end)
@@ -171,7 +172,7 @@ class StreamStore:
 def rows_to_recording(rows: np.ndarray, side: str, meta: dict | None = None) -> Recording:
     """(n, 13) stored rows -> :class:`Recording` (unit checks skipped: the gateway declared units)."""
     return Recording(
-        t_s=rows[:, 0], thigh_acc_m_s2=rows[:, 1:4], thigh_gyr_rad_s=rows[:, 4:7],
-        shank_acc_m_s2=rows[:, 7:10], shank_gyr_rad_s=rows[:, 10:13],
+        t_s=rows[:, T], thigh_acc_m_s2=rows[:, THIGH_ACC], thigh_gyr_rad_s=rows[:, THIGH_GYR],
+        shank_acc_m_s2=rows[:, SHANK_ACC], shank_gyr_rad_s=rows[:, SHANK_GYR],
         side=side, meta=dict(meta or {}), check_units=False,
     )

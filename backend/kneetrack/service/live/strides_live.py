@@ -12,12 +12,9 @@ from typing import Any
 
 import numpy as np
 
+# imported here, not in the first worker thread: that import stalled every live session once
+from kneetrack import strides as S
 from kneetrack.service.live import protocol as P
-
-try:  # imported here, not in the first worker thread: that import stalled every live session once
-    from kneetrack import strides as S
-except ImportError:  # pragma: no cover - a partial checkout
-    S = None
 
 log = logging.getLogger(__name__)
 
@@ -34,8 +31,6 @@ SAME_END_S = 0.1  # ends this close: the same stride seen again (windows decimat
 def segment_window(t_s: np.ndarray, knee_deg: np.ndarray, shank_gyr_rad_s: np.ndarray,
                    shank_acc_m_s2: np.ndarray | None = None, shank_axis: np.ndarray | None = None) -> list[dict]:
     """Strides/repetitions in one window as JSON-safe dicts with ``kind`` "gait" or "repetition"."""
-    if S is None:  # a checkout without the strides module: no stride messages
-        return []
     res = S.analyse("auto", t_s, knee_deg, shank_gyr_rad_s, shank_acc_m_s2=shank_acc_m_s2, shank_axis=shank_axis)
     kind = {"gait": "gait", "repetitions": "repetition"}.get(res.get("kind"))
     if kind is None:
