@@ -8,8 +8,6 @@ import asyncio
 import numpy as np
 import pytest
 
-pytest.importorskip("kneetrack.estimators.fusion", reason="needs the causal estimator (kneetrack.estimators.fusion)")
-
 from kneetrack.calibration import Calibration
 from kneetrack.estimators.fusion import StreamingKneeEstimator
 from kneetrack.io.native_csv import read_native_csv
@@ -185,7 +183,7 @@ def test_restart_during_live_rebuilds_estimator(tmp_path):
 
 
 def test_simulated_running_angles_and_strides(live_server):
-    sim = pytest.importorskip("kneetrack.simulate", reason="needs the simulator")
+    from kneetrack import simulate as sim
     from kneetrack import strides as S
 
     trial = sim.simulate_continuous(seed=3, motions=("running",), sampling_rate_hz=500.0, motion_s=14.0)

@@ -8,17 +8,14 @@ import asyncio
 import json
 
 import numpy as np
-import pytest
 
-pytest.importorskip("kneetrack.estimators.fusion", reason="needs the causal estimator (kneetrack.estimators.fusion)")
-sim = pytest.importorskip("kneetrack.simulate", reason="needs the simulator")
+from kneetrack import simulate as sim
+from kneetrack.calibration import Calibration
+from kneetrack.io.native_csv import read_native_csv
+from kneetrack.pipeline import process
+from kneetrack.service.live.gateway import Gateway
 
-from kneetrack.calibration import Calibration  # noqa: E402
-from kneetrack.io.native_csv import read_native_csv  # noqa: E402
-from kneetrack.pipeline import process  # noqa: E402
-from kneetrack.service.live.gateway import Gateway  # noqa: E402
-
-from .conftest import ViewerLog, get_state, post_phase, wait_phase  # noqa: E402
+from .conftest import ViewerLog, get_state, post_phase, wait_phase
 
 
 async def _stream(srv, sid, rec, **kw):

@@ -9,8 +9,6 @@ import asyncio
 import numpy as np
 import pytest
 
-pytest.importorskip("kneetrack.estimators.fusion", reason="needs the causal estimator (kneetrack.estimators.fusion)")
-
 from kneetrack.calibration import Calibration
 from kneetrack.io.native_csv import read_native_csv
 from kneetrack.io.timing import AT_TIME_STAMPS, INTERVAL_MEAN, interval_means_to_time_stamps

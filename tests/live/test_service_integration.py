@@ -12,14 +12,12 @@ import httpx
 import numpy as np
 import pytest
 
-pytest.importorskip("kneetrack.estimators.fusion", reason="needs the causal estimator (kneetrack.estimators.fusion)")
-app_mod = pytest.importorskip("kneetrack.service.app", reason="needs the service app")
+from kneetrack.service import app as app_mod
+from kneetrack.service.live.gateway import Gateway
+from kneetrack.service.settings import Settings
 
-from kneetrack.service.live.gateway import Gateway  # noqa: E402
-from kneetrack.service.settings import Settings  # noqa: E402
-
-from .conftest import ViewerLog, post_phase, running, wait_phase  # noqa: E402
-from .synth import continuous_session  # noqa: E402
+from .conftest import ViewerLog, post_phase, running, wait_phase
+from .synth import continuous_session
 
 
 @pytest.fixture
