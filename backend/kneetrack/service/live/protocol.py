@@ -78,6 +78,30 @@ class Hello:
             "gateway": self.gateway,
         }
 
+    def check_continues(self, meta: dict | None, *, db_side: str | None, has_samples: bool) -> None:
+        """A gateway (re)connecting must describe the same stream as before (``meta``, what
+        :meth:`to_meta` gave when the stream began) and the session's leg (``db_side``)."""
+        if self.side and db_side and self.side != db_side:
+            raise ProtocolError(
+                f"the gateway says the {self.side} leg but this session is for the {db_side} leg; "
+                "fix the gateway's side (or leave it out to use the session's).", code="hello_mismatch")
+        if meta is None or not has_samples:
+            return
+        if abs(self.sample_rate_hz - meta["sample_rate_hz"]) > 1e-6 * meta["sample_rate_hz"]:
+            raise ProtocolError(
+                f"this session's stream runs at {meta['sample_rate_hz']} Hz; the gateway now says "
+                f"{self.sample_rate_hz} Hz. Stop the session (phase stop) before changing the rate.",
+                code="hello_mismatch")
+        if self.side and self.side != meta["side"]:
+            raise ProtocolError(
+                f"this session's stream is for the {meta['side']} leg; the gateway now says {self.side}.",
+                code="hello_mismatch")
+        timing = meta.get("sample_timing", AT_TIME_STAMPS)
+        if self.sample_timing != timing:
+            raise ProtocolError(
+                f"this session's stream has sample_timing {timing!r}; the gateway now says "
+                f"{self.sample_timing!r}. Stop the session (phase stop) before changing it.", code="hello_mismatch")
+
 
 @dataclass(frozen=True)
 class SampleBatch:

@@ -199,26 +199,7 @@ class LiveSession:
 
     def check_hello(self, hello: P.Hello) -> None:
         """A gateway (re)connecting must describe the same stream as before (and the session's leg)."""
-        meta = self.state.meta
-        if hello.side and self.db_side and hello.side != self.db_side:
-            raise P.ProtocolError(
-                f"the gateway says the {hello.side} leg but this session is for the {self.db_side} leg; "
-                "fix the gateway's side (or leave it out to use the session's).", code="hello_mismatch")
-        if meta is None or self.store.n_samples == 0:
-            return
-        if abs(hello.sample_rate_hz - meta["sample_rate_hz"]) > 1e-6 * meta["sample_rate_hz"]:
-            raise P.ProtocolError(
-                f"this session's stream runs at {meta['sample_rate_hz']} Hz; the gateway now says "
-                f"{hello.sample_rate_hz} Hz. Stop the session (phase stop) before changing the rate.",
-                code="hello_mismatch")
-        if hello.side and hello.side != meta["side"]:
-            raise P.ProtocolError(
-                f"this session's stream is for the {meta['side']} leg; the gateway now says {hello.side}.",
-                code="hello_mismatch")
-        if hello.sample_timing != self.sample_timing:
-            raise P.ProtocolError(
-                f"this session's stream has sample_timing {self.sample_timing!r}; the gateway now says "
-                f"{hello.sample_timing!r}. Stop the session (phase stop) before changing it.", code="hello_mismatch")
+        hello.check_continues(self.state.meta, db_side=self.db_side, has_samples=self.store.n_samples > 0)
 
     async def accept_hello(self, hello: P.Hello) -> None:
         """A checked hello: it describes the stream if none is stored; packets held out of order
