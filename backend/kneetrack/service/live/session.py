@@ -42,6 +42,7 @@ from kneetrack.vocab import Phase, PhaseRequest
 
 log = logging.getLogger(__name__)
 
+
 class GatewayConnection(Protocol):
     """What the session needs from a gateway's connection: being told another one took over."""
 
@@ -49,7 +50,10 @@ class GatewayConnection(Protocol):
 
 
 class LiveSession:
-    """State of one session's live stream. ``publish`` fans a text message out to its viewers."""
+    """State of one session's live stream. ``publish`` fans a text message out to its viewers.
+
+    The work is done by its rooms (``_still_aa``, ``_motion``, ``_estimator``, ``_pacer``,
+    ``_recorder``), which call back only its public methods and ``state``."""
 
     def __init__(self, session_id: int, directory: Path, publish: Callable[[str], None],
                  hooks: Hooks = DEFAULT_HOOKS):
