@@ -20,6 +20,7 @@ from kneetrack.errors import InputError
 from kneetrack.io.timing import AT_TIME_STAMPS, declared_timing
 from kneetrack.jsonsafe import json_safe
 from kneetrack.recording import MIN_RATE_HZ
+from kneetrack.vocab import PhaseRequest
 
 try:  # optional: ~7x faster parsing of 1000 Hz JSON packets; the standard library otherwise
     import orjson as _orjson
@@ -42,7 +43,7 @@ GRAVITY_M_S2 = 9.81
 _ACC_SCALE = {"m/s^2": 1.0, "m/s2": 1.0, "g": GRAVITY_M_S2}
 _GYR_SCALE = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
 
-PHASE_REQUESTS = ("still", "aa", "live", "stop", "accept", "redo")
+PHASE_REQUESTS = PhaseRequest.values()
 
 
 class ProtocolError(ValueError):
@@ -76,6 +77,30 @@ class Hello:
             "devices": dict(self.devices),
             "gateway": self.gateway,
         }
+
+    def check_continues(self, meta: dict | None, *, db_side: str | None, has_samples: bool) -> None:
+        """A gateway (re)connecting must describe the same stream as before (``meta``, what
+        :meth:`to_meta` gave when the stream began) and the session's leg (``db_side``)."""
+        if self.side and db_side and self.side != db_side:
+            raise ProtocolError(
+                f"the gateway says the {self.side} leg but this session is for the {db_side} leg; "
+                "fix the gateway's side (or leave it out to use the session's).", code="hello_mismatch")
+        if meta is None or not has_samples:
+            return
+        if abs(self.sample_rate_hz - meta["sample_rate_hz"]) > 1e-6 * meta["sample_rate_hz"]:
+            raise ProtocolError(
+                f"this session's stream runs at {meta['sample_rate_hz']} Hz; the gateway now says "
+                f"{self.sample_rate_hz} Hz. Stop the session (phase stop) before changing the rate.",
+                code="hello_mismatch")
+        if self.side and self.side != meta["side"]:
+            raise ProtocolError(
+                f"this session's stream is for the {meta['side']} leg; the gateway now says {self.side}.",
+                code="hello_mismatch")
+        timing = meta.get("sample_timing", AT_TIME_STAMPS)
+        if self.sample_timing != timing:
+            raise ProtocolError(
+                f"this session's stream has sample_timing {timing!r}; the gateway now says "
+                f"{self.sample_timing!r}. Stop the session (phase stop) before changing it.", code="hello_mismatch")
 
 
 @dataclass(frozen=True)
