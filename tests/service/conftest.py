@@ -111,6 +111,19 @@ def wait_for(client: TestClient, recording_id: int, timeout_s: float = 60.0, sta
         time.sleep(0.05)
 
 
+def wait_for_method(client: TestClient, recording_id: int, method: str, timeout_s: float = 60.0):
+    """GET the recording's angle by ``method`` until it is no longer 202 (being computed)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        r = client.get(f"/api/recordings/{recording_id}/knee-angle", params={"method": method})
+        if r.status_code != 202:
+            return r
+        assert r.json()["status"] in ("queued", "processing"), r.json()
+        if time.monotonic() > deadline:
+            raise AssertionError(f"the {method} angle of recording {recording_id} still {r.json()} after {timeout_s} s")
+        time.sleep(0.05)
+
+
 def new_session(client: TestClient, side: str = "right") -> int:
     a = client.post("/api/athletes", json={"name": "Test Athlete", "side": side}).json()
     s = client.post("/api/sessions", json={"athlete_id": a["id"], "date": "2026-03-01", "side": side}).json()

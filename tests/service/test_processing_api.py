@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import hashlib
 import io
+import threading
 
 import numpy as np
 import pytest
 
-from .conftest import new_session, upload, wait_for
+from kneetrack.service import processing
+
+from .conftest import calibrated_session, new_session, upload, wait_for, wait_for_method
 
 
 def _sha(path) -> str:
@@ -67,8 +70,11 @@ def test_calibration_then_trial_end_to_end(client, sample_files, settings_factor
     strides = client.get(f"/api/recordings/{rec['id']}/strides").json()
     assert strides["kind"] in ("gait", "none")
 
-    # the other method on the same recording, for a comparison plot (computed once, cached)
+    # the other method on the same recording, for a comparison plot (a queued job, computed once, cached)
     paper_direct = process(read_native_csv(sample_files["walking"]), calibration=cal_direct, method="paper")
+    first = client.get(f"/api/recordings/{rec['id']}/knee-angle", params={"method": "paper"})
+    assert first.status_code == 202 and first.json()["method"] == "paper", first.json()
+    assert wait_for_method(client, rec["id"], "paper").status_code == 200
     for _ in range(2):
         paper = client.get(f"/api/recordings/{rec['id']}/knee-angle", params={"method": "paper"}).json()
         assert paper["method"] == "paper"
@@ -80,6 +86,51 @@ def test_calibration_then_trial_end_to_end(client, sample_files, settings_factor
     # the session lists its recordings
     listed = client.get(f"/api/sessions/{sid}").json()["recordings"]
     assert [x["role"] for x in listed] == ["still", "aa", "trial"]
+
+
+def test_another_method_is_a_queued_job_not_run_in_the_request(client, sample_files, monkeypatch):
+    sid = calibrated_session(client, sample_files)
+    rid = wait_for(client, upload(client, sid, sample_files["walking"], "trial", motion="walking").json()["id"])["id"]
+    release, runs, real_run_job = threading.Event(), [], processing.run_job
+
+    def gated(job, progress):  # the worker waits here until the test lets it go
+        runs.append(job.method)
+        assert release.wait(30)
+        return real_run_job(job, progress)
+
+    monkeypatch.setattr(processing, "run_job", gated)
+    url = f"/api/recordings/{rid}/knee-angle"
+    pending = client.get(url, params={"method": "paper"})  # answered while the job has not run
+    assert pending.status_code == 202 and pending.headers["retry-after"]
+    body = pending.json()
+    assert (body["recording_id"], body["method"], body["status"]) == (rid, "paper", "queued") and body["detail"]
+    again = client.get(url, params={"method": "paper", "format": "csv"})
+    assert again.status_code == 202 and again.json()["status"] in ("queued", "processing")
+    assert not list(client.app.state.store.results_dir(rid).glob("knee_angle.paper*"))  # nothing computed yet
+    release.set()
+    assert client.app.state.jobs.wait_idle(60)
+    assert runs == ["paper"]  # queued once, however often it was asked for
+    done = client.get(url, params={"method": "paper"})
+    assert done.status_code == 200 and done.json()["method"] == "paper" and done.json()["n_total"] == 1200
+    csv = client.get(url, params={"method": "paper", "format": "csv"})
+    assert csv.status_code == 200 and csv.text.startswith("t,knee_flexion_deg")
+    assert client.get(url).json()["method"] == "fusion"  # the recording's own result is unchanged
+    assert runs == ["paper"]  # reading the result runs nothing
+
+    # a reprocess makes the comparison stale: asked again, it is computed again for the new result
+    assert client.post(f"/api/recordings/{rid}/reprocess", json={"method": "fusion"}).status_code == 202
+    assert wait_for(client, rid)["status"] == "done"
+    assert client.get(url, params={"method": "paper"}).status_code == 202
+    assert wait_for_method(client, rid, "paper").status_code == 200
+    assert runs == ["paper", "fusion", "paper"]
+
+
+def test_another_method_that_cannot_run_says_why(client, sample_files):
+    sid = new_session(client)  # no calibration: the paper method cannot run
+    rid = wait_for(client, upload(client, sid, sample_files["walking"], "trial", motion="walking").json()["id"])["id"]
+    assert client.get(f"/api/recordings/{rid}/knee-angle", params={"method": "paper"}).status_code == 202
+    failed = wait_for_method(client, rid, "paper")
+    assert failed.status_code == 422 and "still" in failed.json()["detail"] and "AA" in failed.json()["detail"]
 
 
 def test_trial_before_calibration_is_reprocessed_when_calibration_arrives(client, sample_files):

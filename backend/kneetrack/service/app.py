@@ -6,7 +6,6 @@ are created in the lifespan, never at import; migrations run on startup.
 
 from __future__ import annotations
 
-import logging
 from contextlib import asynccontextmanager
 from pathlib import Path
 
@@ -16,23 +15,15 @@ from fastapi.staticfiles import StaticFiles
 from starlette.concurrency import run_in_threadpool
 
 import kneetrack
-from kneetrack.service.api.routes import athletes, health, recordings, sessions
+from kneetrack.service.api.routes import athletes, health, methods, recordings, sessions
 from kneetrack.service.db import make_engine, make_sessionmaker, run_migrations
 from kneetrack.service.errors import NotFound, install_error_handlers
 from kneetrack.service.jobs import JobRunner
+from kneetrack.service.live.hub import LiveHub
+from kneetrack.service.live.routes import router as live_router
+from kneetrack.service.live_hooks import ServiceLiveHooks
 from kneetrack.service.settings import Settings, get_settings
 from kneetrack.service.storage import FileStore
-
-log = logging.getLogger("kneetrack.service")
-
-try:  # the live package (issue 6) is optional: the app works without it
-    from kneetrack.service.live.hub import LiveHub
-    from kneetrack.service.live.routes import router as live_router
-except ImportError as _exc:  # pragma: no cover - depends on the checkout
-    live_router, LiveHub = None, None
-    _LIVE_IMPORT_ERROR = str(_exc)
-else:
-    _LIVE_IMPORT_ERROR = ""
 
 
 def plotly_js_path() -> Path | None:
@@ -56,22 +47,13 @@ def _make_lifespan(settings: Settings):
         jobs = JobRunner(factory, store, workers=settings.workers)
         app.state.settings, app.state.engine, app.state.sessionmaker = settings, engine, factory
         app.state.store, app.state.jobs = store, jobs
-        app.state.live_hub = None
-        if LiveHub is not None:
-            from kneetrack.service.live_hooks import ServiceLiveHooks
-
-            app.state.live_hub = LiveHub(settings, hooks=ServiceLiveHooks(factory, store, jobs).as_hooks())
+        app.state.live_hub = LiveHub(settings, hooks=ServiceLiveHooks(factory, store, jobs).as_hooks())
         if settings.resume_jobs:
             await run_in_threadpool(jobs.resume_unfinished)
         try:
             yield
         finally:
-            hub = app.state.live_hub
-            close = getattr(hub, "close", None) or getattr(hub, "aclose", None)
-            if close is not None:
-                res = close()
-                if hasattr(res, "__await__"):
-                    await res
+            await app.state.live_hub.close()
             await run_in_threadpool(jobs.shutdown)
             engine.dispose()
 
@@ -104,13 +86,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handlers(app)
     app.include_router(health.router)
     api = APIRouter(prefix="/api")
-    for module in (athletes, sessions, recordings):
+    for module in (athletes, sessions, recordings, methods):
         api.include_router(module.router)
     app.include_router(api)
-    if live_router is not None:
-        app.include_router(live_router)
-    elif _LIVE_IMPORT_ERROR:
-        log.info("live streaming disabled: %s", _LIVE_IMPORT_ERROR)
+    app.include_router(live_router)
     app.include_router(_static_router())
     frontend = Path(settings.frontend_dir)
     if frontend.is_dir():

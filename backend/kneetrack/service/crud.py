@@ -9,12 +9,14 @@ from typing import Any
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session as DbSession
 
+from kneetrack.io import loaders
 from kneetrack.service import schemas
 from kneetrack.service.errors import BadRequest, Conflict, NotFound
-from kneetrack.service.jobs import INPUT_ROLES, mark_queued
+from kneetrack.service.jobs import mark_queued
 from kneetrack.service.models import Athlete, Recording, Session, StoredFile
-from kneetrack.service.processing import METHODS, ROLES
+from kneetrack.service.processing import METHODS
 from kneetrack.service.storage import FileStore, ReceivedForm
+from kneetrack.vocab import FileRole, JobStatus, Role
 
 
 def _utc(value: dt.datetime) -> dt.datetime:
@@ -102,7 +104,7 @@ def recording_public(r: Recording) -> schemas.RecordingPublic:
         method=r.method, status=r.status, progress_pct=float(r.progress_pct or 0.0), error=r.error,
         created_at=_utc(r.created_at), updated_at=_utc(r.updated_at),
         files=[schemas.FilePublic(name=f.name, size_bytes=f.size_bytes, sha256=f.sha256)
-               for f in r.files if f.role in INPUT_ROLES],
+               for f in r.input_files],
         calibration_quality=r.calibration_quality, conversion=r.conversion, summary=r.summary,
         health=r.health, warnings=[str(w) for w in (r.warnings or [])], reference=r.reference_metrics,
     )
@@ -133,14 +135,7 @@ def parse_range(name: str, text: str) -> list[float]:
 def check_format(fmt: str) -> str:
     """'auto' or a format the readers know (aliases allowed); a BadRequest listing them otherwise."""
     fmt = (fmt or "auto").strip().lower() or "auto"
-    try:
-        from kneetrack.io import loaders
-    except ImportError:
-        known: tuple[str, ...] = ("native",)
-        aliases: dict[str, str] = {}
-    else:
-        known = tuple(loaders.FORMATS)
-        aliases = dict(getattr(loaders, "_FORMAT_ALIASES", {}))
+    known, aliases = tuple(loaders.FORMATS), loaders._FORMAT_ALIASES
     if fmt != "auto" and fmt not in known and fmt not in aliases:
         raise BadRequest(f"Unknown format '{fmt}'. Use auto (detect from the content) or one of {', '.join(known)}.")
     return fmt[:40]
@@ -152,19 +147,20 @@ def validate_upload_form(form: ReceivedForm) -> dict[str, Any]:
     role = f.get("role", "").strip().lower()
     if not role:
         raise BadRequest("Say what the recording is: form field 'role' = still, aa, trial or continuous.")
-    if role not in ROLES:
+    if role not in Role.values():
         raise BadRequest(f"Unknown role '{role}'. Use still (standing still), aa (the AA rotation), trial "
                          "(a movement) or continuous (everything in one recording).")
     method = f.get("method", "fusion").strip().lower() or "fusion"
     if method not in METHODS:
         raise BadRequest(f"Unknown method '{method}'. Use 'fusion' (default) or 'paper'.")
     fields = {x.field for x in form.files}
+    pair = {FileRole.THIGH, FileRole.SHANK}
     if not form.files:
         raise BadRequest("No file received. Send one file as 'file', or the two sensors as 'thigh' and 'shank'.")
-    if "file" in fields and fields & {"thigh", "shank"}:
+    if FileRole.FILE in fields and fields & pair:
         raise BadRequest("Send either one file ('file') or a thigh + shank pair, not both.")
-    if "file" not in fields and fields != {"thigh", "shank"}:
-        missing = ({"thigh", "shank"} - fields).pop()
+    if FileRole.FILE not in fields and fields != pair:
+        missing = str((pair - fields).pop())
         raise BadRequest(f"The {missing} file is missing: a sensor pair needs both 'thigh' and 'shank'.")
     empty = [x.filename for x in form.files if x.size_bytes == 0]
     if empty:
@@ -182,10 +178,10 @@ def validate_upload_form(form: ReceivedForm) -> dict[str, Any]:
     params: dict[str, Any] = {}
     for key in ("still_range", "aa_range"):
         if f.get(key):
-            if role != "continuous":
+            if role != Role.CONTINUOUS:
                 raise BadRequest(f"{key} marks a segment inside a continuous recording; use it with role 'continuous'.")
             params[key] = parse_range(key, f[key])
-    return {"role": role, "method": method, "motion": f.get("motion", "")[:100],
+    return {"role": Role(role), "method": method, "motion": f.get("motion", "")[:100],
             "format": check_format(f.get("format", "auto")), "reader_options": reader_options, "params": params}
 
 
@@ -193,13 +189,12 @@ def create_recording(db: DbSession, store: FileStore, session_id: int, form: Rec
                      settings_: dict[str, Any]) -> Recording:
     """A recording row owning the staged files (moved into the data dir)."""
     get_session(db, session_id)
-    r = Recording(session_id=session_id, warnings=[], status="queued", job_generation=1,
+    r = Recording(session_id=session_id, warnings=[], status=JobStatus.QUEUED, job_generation=1,
                   **{"params": {}, **settings_})
     db.add(r)
     db.flush()
-    dest = store.input_dir(r.id)
     for staged in form.files:
-        path = store.adopt(staged, dest)
+        path = store.adopt(staged, store.input_path(r.id, staged.field, staged.filename))
         r.files.append(StoredFile(role=staged.field, name=staged.filename, rel_path=store.relpath(path),
                                   size_bytes=staged.size_bytes, sha256=staged.sha256))
     db.flush()
@@ -213,11 +208,11 @@ def request_reprocess(db: DbSession, r: Recording, body: schemas.ReprocessReques
         if unknown:
             raise BadRequest(f"Unknown reader option(s) {', '.join(sorted(unknown))}; "
                              f"use {', '.join(_READER_OPTION_FIELDS)}.")
-    if r.role in ("still", "aa") and body.method == "paper":
+    if Role(r.role).is_calibration and body.method == "paper":
         raise BadRequest("A calibration recording has no method to choose; reprocess it with method 'fusion'.")
     unchanged = (body.method == r.method and body.params is None and body.format is None
                  and body.reader_options is None)
-    if r.status == "queued" and unchanged:
+    if r.status == JobStatus.QUEUED and unchanged:
         return r  # already waiting for exactly this
     r.method = body.method
     if body.params is not None:
@@ -227,7 +222,7 @@ def request_reprocess(db: DbSession, r: Recording, body: schemas.ReprocessReques
     if body.reader_options is not None:
         r.reader_options = dict(body.reader_options)
     mark_queued(r)
-    if r.role in ("still", "aa"):
+    if Role(r.role).is_calibration:
         s = r.session
         if r.id in (s.calibration_still_id, s.calibration_aa_id):
             s.calibration_still_id = s.calibration_aa_id = None  # force a fresh calibration
@@ -236,15 +231,15 @@ def request_reprocess(db: DbSession, r: Recording, body: schemas.ReprocessReques
 
 
 def add_reference(db: DbSession, store: FileStore, r: Recording, form: ReceivedForm) -> StoredFile:
-    staged = [x for x in form.files if x.field == "file"]
+    staged = [x for x in form.files if x.field == FileRole.FILE]
     if not staged:
         raise BadRequest("Send the reference angle in the form field 'file': a CSV with columns t,knee_flexion_deg, "
                          "or an OpenSim .mot/.sto.")
     if staged[0].size_bytes == 0:
         raise BadRequest(f"The reference file {staged[0].filename} is empty.")
-    n = sum(1 for f in r.files if f.role.startswith("reference"))
-    path = store.adopt(staged[0], store.reference_dir(r.id), name=f"{n + 1:03d}__{staged[0].filename}")
-    sf = StoredFile(role="reference", name=staged[0].filename, rel_path=store.relpath(path),
+    n = sum(1 for f in r.files if f.role in (StoredFile.REFERENCE, StoredFile.REFERENCE_REJECTED))
+    path = store.adopt(staged[0], store.reference_path(r.id, n + 1, staged[0].filename))
+    sf = StoredFile(role=StoredFile.REFERENCE, name=staged[0].filename, rel_path=store.relpath(path),
                     size_bytes=staged[0].size_bytes, sha256=staged[0].sha256)
     r.files.append(sf)
     db.flush()
@@ -253,9 +248,9 @@ def add_reference(db: DbSession, store: FileStore, r: Recording, form: ReceivedF
 
 
 def require_done(r: Recording) -> None:
-    if r.status == "done":
+    if r.status == JobStatus.DONE:
         return
-    if r.status == "failed":
+    if r.status == JobStatus.FAILED:
         raise Conflict(f"Recording {r.id} failed to process, so it has no results: {r.error}")
     raise Conflict(f"Recording {r.id} is still {r.status} ({r.progress_pct:.0f} %); try again when it is done.")
 
@@ -263,7 +258,7 @@ def require_done(r: Recording) -> None:
 def input_file(db: DbSession, store: FileStore, recording_id: int, file_index: int):
     """(path, original name) of one uploaded file of a recording."""
     r = get_recording(db, recording_id)
-    files = [f for f in r.files if f.role in INPUT_ROLES]
+    files = r.input_files
     if not 0 <= file_index < len(files):
         raise NotFound(f"File {file_index} of recording", f"{recording_id} (it has {len(files)})")
     return store.abspath(files[file_index].rel_path), files[file_index].name

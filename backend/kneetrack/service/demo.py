@@ -18,10 +18,10 @@ from kneetrack.service.app import create_app
 from kneetrack.service.db import session_scope
 from kneetrack.service.models import Athlete, Session
 from kneetrack.service.settings import Settings
+from kneetrack.vocab import CALIBRATION_ROLES, FileRole, Role, Side
 
 log = logging.getLogger("kneetrack.service.demo")
 REPO_SAMPLES = Path(__file__).resolve().parents[3] / "sample_sessions"
-CALIBRATION_ROLES = ("still", "aa")
 TRIAL_ORDER = ("walking", "jogging", "running", "squats", "jumps")
 DEMO_ATHLETE = "Demo athlete (simulated)"
 DEMO_DATE = "2026-01-15"
@@ -31,13 +31,13 @@ def _marker(folder: Path) -> str:
     return f"Simulated sample session loaded from sample_sessions/{folder.name} by `kneetrack demo`."
 
 
-def _add_file(factory, store, session_id: int, path: Path, role: str, motion: str, truth: Path | None) -> int:
+def _add_file(factory, store, session_id: int, path: Path, role: Role, motion: str, truth: Path | None) -> int:
     with session_scope(factory) as db:
-        form = store.stage_local_file(path, "file")
+        form = store.stage_local_file(path, FileRole.FILE)
         rec = crud.create_recording(db, store, session_id, form, {
             "role": role, "method": "fusion", "motion": motion, "format": "native", "reader_options": {}})
         if truth is not None and truth.exists():
-            crud.add_reference(db, store, rec, store.stage_local_file(truth, "file"))
+            crud.add_reference(db, store, rec, store.stage_local_file(truth, FileRole.FILE))
         return rec.id
 
 
@@ -56,19 +56,19 @@ def load_sample_session(app: FastAPI, folder: Path, timeout_s: float = 300.0) ->
         athlete = db.scalars(select(Athlete).where(Athlete.name == DEMO_ATHLETE)).first()
         if athlete is None:
             athlete = crud.create_athlete(db, schemas.AthleteCreate(
-                name=DEMO_ATHLETE, notes="Simulated by kneetrack.simulate; not a real person.", side="right"))
+                name=DEMO_ATHLETE, notes="Simulated by kneetrack.simulate; not a real person.", side=Side.RIGHT))
         session = crud.create_session(db, schemas.SessionCreate(
-            athlete_id=athlete.id, date=DEMO_DATE, notes=marker, side="right"))
+            athlete_id=athlete.id, date=DEMO_DATE, notes=marker, side=Side.RIGHT))
         session_id = session.id
     for role in CALIBRATION_ROLES:  # calibrate first, so the trials are processed once, with it
-        jobs.submit(_add_file(factory, store, session_id, folder / f"{role}.csv", role, role,
+        jobs.submit(_add_file(factory, store, session_id, folder / f"{role}.csv", role, str(role),
                               folder / f"{role}_truth.csv"))
     jobs.wait_idle(timeout_s)
     names = [n for n in TRIAL_ORDER if (folder / f"{n}.csv").exists()]
     names += sorted(p.stem for p in folder.glob("*.csv") if not p.stem.endswith("_truth")
                     and p.stem not in names and p.stem not in CALIBRATION_ROLES)
     for name in names:
-        jobs.submit(_add_file(factory, store, session_id, folder / f"{name}.csv", "trial", name,
+        jobs.submit(_add_file(factory, store, session_id, folder / f"{name}.csv", Role.TRIAL, name,
                               folder / f"{name}_truth.csv"))
     jobs.wait_idle(timeout_s)
     return session_id

@@ -14,6 +14,10 @@ Rules:
   session processed with another calibration (or none) is queued again —
   a trial uploaded before the calibration is processed calibration-free at once
   and *reprocessed* when the calibration arrives.
+* A method comparison (``GET .../knee-angle?method=``) is a job of its own, a function of
+  (recording id, generation, method): it computes the angle of that generation of the
+  recording with the other method into a MethodResult and its FileStore file; a result for
+  an older generation is discarded.
 """
 
 from __future__ import annotations
@@ -32,44 +36,52 @@ from sqlalchemy.orm import Session as DbSession
 from sqlalchemy.orm import sessionmaker
 
 from kneetrack.errors import CalibrationError, KneetrackError
+from kneetrack.io.reference import read_reference
 from kneetrack.service import processing
 from kneetrack.service.db import session_scope
-from kneetrack.service.models import Recording, Session, utcnow
+from kneetrack.service.models import MethodResult, Recording, Session, utcnow
 from kneetrack.service.storage import FileStore
+from kneetrack.vocab import FileRole, JobStatus, Role
 
 log = logging.getLogger("kneetrack.service.jobs")
-INPUT_ROLES = ("file", "thigh", "shank")
 _PROGRESS_MIN_INTERVAL_S = 0.25
+_PENDING = (JobStatus.QUEUED, JobStatus.PROCESSING)
 
 
 class JobCancelled(Exception):
     """Raised inside a job when the server shuts down."""
 
 
-def job_input(rec: Recording, store: FileStore, calibration: dict | None = None) -> processing.JobInput:
-    files = {f.role: store.abspath(f.rel_path) for f in rec.files if f.role in INPUT_ROLES}
+def job_input(rec: Recording, store: FileStore, calibration: dict | None = None,
+              method: str | None = None) -> processing.JobInput:
+    """What :func:`processing.run_job` needs of ``rec`` (with ``method`` instead of its own)."""
+    inputs = rec.input_files
     return processing.JobInput(
-        role=rec.role, motion=rec.motion, method=rec.method, params=dict(rec.params or {}),
+        role=Role(rec.role), motion=rec.motion, method=method or rec.method, params=dict(rec.params or {}),
         format=rec.format, reader_options=dict(rec.reader_options or {}), side=rec.session.side,
-        files=files, calibration=calibration,
+        files={FileRole(f.role): store.abspath(f.rel_path) for f in inputs}, calibration=calibration,
+        names={FileRole(f.role): f.name for f in inputs},
     )
 
 
+def trial_calibration(rec: Recording) -> dict | None:
+    """The session calibration a recording's job uses (continuous recordings find their own)."""
+    return rec.session.calibration if rec.role != Role.CONTINUOUS else None
+
+
 def mark_queued(rec: Recording) -> None:
-    rec.status, rec.progress_pct, rec.error = "queued", 0.0, None
+    rec.status, rec.progress_pct, rec.error = JobStatus.QUEUED, 0.0, None
     rec.job_generation = (rec.job_generation or 0) + 1
 
 
 def reference_file(rec: Recording, store: FileStore) -> Path | None:
-    refs = [f for f in rec.files if f.role == "reference"]
+    refs = rec.reference_files
     return store.abspath(refs[-1].rel_path) if refs else None
 
 
 def load_reference(rec: Recording, path: Path) -> tuple[np.ndarray, np.ndarray]:
     """The reference angle (t s, deg) of ``rec`` from ``path``; an OpenSim file's knee column is
     the session's leg (kneetrack.io.reference)."""
-    from kneetrack.io.reference import read_reference
-
     t, angle, _ = read_reference(path, side=rec.session.side if rec.session else None)
     return t, angle
 
@@ -84,29 +96,43 @@ class JobRunner:
         self._stopping = threading.Event()
         self._lock = threading.Lock()
         self._futures: set[Future] = set()
-        self._waiting: set[int] = set()  # submitted, not started: no need to submit twice
+        self._waiting: set[tuple] = set()  # submitted, not started: no need to submit twice
 
     # ----------------------------------------------------------- public API
     def submit(self, recording_id: int) -> None:
+        """Process the recording (its current generation)."""
+        self._submit(("recording", recording_id), self._process, recording_id)
+
+    def submit_method(self, recording_id: int, generation: int, method: str) -> None:
+        """Compute generation ``generation`` of the recording with ``method`` (its MethodResult row
+        must be queued)."""
+        self._submit(("method", recording_id, generation, method), self._compare, recording_id, generation, method)
+
+    def _submit(self, key: tuple, fn: Callable[..., None], *args) -> None:
         with self._lock:
-            if self._stopping.is_set() or recording_id in self._waiting:
+            if self._stopping.is_set() or key in self._waiting:
                 return
-            self._waiting.add(recording_id)
-            fut = self._executor.submit(self._run, recording_id)
+            self._waiting.add(key)
+            fut = self._executor.submit(self._run, key, fn, *args)
             self._futures.add(fut)
             fut.add_done_callback(self._futures.discard)
 
     def resume_unfinished(self) -> list[int]:
-        """Queue again what a previous server left queued or processing."""
+        """Queue again what a previous server left queued or processing (recordings, then method
+        comparisons); returns the recordings' ids."""
         with session_scope(self.factory) as db:
-            recs = db.scalars(select(Recording).where(Recording.status.in_(("queued", "processing")))
+            recs = db.scalars(select(Recording).where(Recording.status.in_(_PENDING))
                               .order_by(Recording.id)).all()
-            for rec in recs:
-                if rec.status == "processing":
-                    rec.status = "queued"
+            methods = db.scalars(select(MethodResult).where(MethodResult.status.in_(_PENDING))
+                                 .order_by(MethodResult.id)).all()
+            for row in (*recs, *methods):
+                row.status = JobStatus.QUEUED
             ids = [r.id for r in recs]
+            comparisons = [(m.recording_id, m.job_generation, m.method) for m in methods]
         for rid in ids:
             self.submit(rid)
+        for args in comparisons:
+            self.submit_method(*args)
         if ids:
             log.info("resuming %d unfinished recording(s): %s", len(ids), ids)
         return ids
@@ -130,27 +156,26 @@ class JobRunner:
         wait_futures(pending, timeout=timeout_s)
 
     # ------------------------------------------------------------ internals
-    def _run(self, recording_id: int) -> None:
+    def _run(self, key: tuple, fn: Callable[..., None], *args) -> None:
         with self._lock:
-            self._waiting.discard(recording_id)
+            self._waiting.discard(key)
         if self._stopping.is_set():
             return
         try:
-            self._process(recording_id)
+            fn(*args)
         except JobCancelled:
-            log.info("recording %d: stopped by shutdown, left queued", recording_id)
+            log.info("%s: stopped by shutdown, left queued", key)
         except Exception:  # never let a job kill the pool; the recording says what happened
-            log.exception("recording %d: unexpected error in the job runner", recording_id)
+            log.exception("%s: unexpected error in the job runner", key)
 
     def _claim(self, recording_id: int):
         with session_scope(self.factory) as db:
             rec = db.get(Recording, recording_id)
-            if rec is None or rec.status not in ("queued", "processing"):
+            if rec is None or rec.status not in _PENDING:
                 return None
-            rec.status, rec.progress_pct, rec.error = "processing", 0.0, None
-            session = rec.session
-            cal = session.calibration if rec.role in ("trial", "still", "aa") else None
-            return rec.job_generation, session.calibration_version, job_input(rec, self.store, cal)
+            rec.status, rec.progress_pct, rec.error = JobStatus.PROCESSING, 0.0, None
+            cal = trial_calibration(rec)
+            return rec.job_generation, rec.session.calibration_version, job_input(rec, self.store, cal)
 
     def _progress_writer(self, recording_id: int, generation: int) -> Callable[[float], None]:
         last = [0.0, -1.0]
@@ -177,42 +202,102 @@ class JobRunner:
         try:
             out = processing.run_job(job, self._progress_writer(recording_id, generation))
         except JobCancelled:
-            self._set_status(recording_id, generation, "queued", None)
+            self._set_status(recording_id, generation, JobStatus.QUEUED, None)
             raise
         except KneetrackError as exc:
-            self._fail(recording_id, generation, processing.coach_message(str(exc), job.files),
-                       getattr(exc, "quality", None))
+            self._fail(recording_id, generation, processing.coach_message(str(exc), job.display_names()),
+                       exc.quality if isinstance(exc, CalibrationError) else None)
             return
         except Exception as exc:
             log.exception("recording %d failed", recording_id)
-            self._fail(recording_id, generation, processing.coach_message(
-                       f"Processing failed unexpectedly ({type(exc).__name__}: {exc}). The uploaded files are "
-                       "kept; reprocess the recording once the problem is fixed.", job.files), None)
+            self._fail(recording_id, generation, _unexpected(exc, job))
             return
         used = cal_version if job.calibration is not None else None
         self._store_result(recording_id, generation, cal_version, used, out)
 
+    # ---------------------------------------------------- method comparisons
+    def _compare(self, recording_id: int, generation: int, method: str) -> None:
+        """The angle of generation ``generation`` of the recording by ``method``, into its MethodResult."""
+        job = self._claim_method(recording_id, generation, method)
+        if job is None:
+            return
+        progress = self._method_progress(recording_id, generation, method)
+        try:
+            out = processing.run_job(job, progress)
+        except JobCancelled:
+            self._finish_method(recording_id, generation, method, JobStatus.QUEUED)
+            raise
+        except KneetrackError as exc:
+            self._finish_method(recording_id, generation, method, JobStatus.FAILED,
+                                processing.coach_message(str(exc), job.display_names()))
+            return
+        except Exception as exc:
+            log.exception("recording %d: the %s comparison failed", recording_id, method)
+            self._finish_method(recording_id, generation, method, JobStatus.FAILED, _unexpected(exc, job))
+            return
+        self.store.save_method_angle(recording_id, method, generation, out.t_s, out.knee_flexion_deg)
+        if not self._finish_method(recording_id, generation, method, JobStatus.DONE):
+            self.store.discard_method_angle(recording_id, method, generation)  # superseded meanwhile
+
+    def _claim_method(self, recording_id: int, generation: int, method: str) -> processing.JobInput | None:
+        with session_scope(self.factory) as db:
+            row = _method_row(db, recording_id, generation, method)
+            if row is None or row.status not in _PENDING:
+                return None
+            row.status, row.progress_pct, row.error = JobStatus.PROCESSING, 0.0, None
+            rec = row.recording
+            return job_input(rec, self.store, trial_calibration(rec), method=method)
+
+    def _method_progress(self, recording_id: int, generation: int, method: str) -> Callable[[float], None]:
+        last = [0.0]
+
+        def progress(frac: float) -> None:
+            if self._stopping.is_set():
+                raise JobCancelled()
+            now = time.monotonic()
+            if now - last[0] < _PROGRESS_MIN_INTERVAL_S:
+                return
+            last[0] = now
+            with session_scope(self.factory) as db:
+                db.execute(update(MethodResult).where(
+                    MethodResult.recording_id == recording_id, MethodResult.method == method,
+                    MethodResult.job_generation == generation)
+                    .values(progress_pct=round(100.0 * min(max(float(frac), 0.0), 1.0), 1), updated_at=utcnow()))
+
+        return progress
+
+    def _finish_method(self, recording_id: int, generation: int, method: str, status: JobStatus,
+                       error: str | None = None) -> bool:
+        """Record how the comparison ended; False if the row no longer belongs to ``generation``."""
+        with session_scope(self.factory) as db:
+            row = _method_row(db, recording_id, generation, method)
+            if row is None:
+                return False
+            row.status, row.error = status, error
+            row.progress_pct = 100.0 if status == JobStatus.DONE else 0.0
+            return True
+
+    # --------------------------------------------------------------- status
     def _set_status(self, recording_id: int, generation: int, status: str, error: str | None) -> None:
         with session_scope(self.factory) as db:
             db.execute(update(Recording).where(Recording.id == recording_id,
                                                Recording.job_generation == generation)
                        .values(status=status, error=error, updated_at=utcnow()))
 
-    def _fail(self, recording_id: int, generation: int, message: str, quality: dict | None) -> None:
+    def _fail(self, recording_id: int, generation: int, message: str, quality: dict | None = None) -> None:
         with session_scope(self.factory) as db:
             rec = db.get(Recording, recording_id)
             if rec is None or rec.job_generation != generation:
                 return
-            rec.status, rec.error, rec.progress_pct = "failed", message, 0.0
+            rec.status, rec.error, rec.progress_pct = JobStatus.FAILED, message, 0.0
             if quality:
                 rec.calibration_quality = processing.json_safe(quality)
 
     def _store_result(self, recording_id: int, generation: int, cal_version: int, cal_version_used: int | None,
                       out: processing.JobOutput) -> None:
-        for cached in self.store.results_dir(recording_id).glob("knee_angle.*.npy"):
-            cached.unlink(missing_ok=True)  # per-method comparisons of the previous result
+        self.store.clear_method_angles(recording_id)  # per-method comparisons of the previous result
         self.store.save_angle(recording_id, out.t_s, out.knee_flexion_deg)
-        self.store.save_json(recording_id, "strides.json", out.strides)
+        self.store.save_strides(recording_id, out.strides)
         requeue_self = False
         with session_scope(self.factory) as db:
             rec = db.get(Recording, recording_id)
@@ -220,31 +305,33 @@ class JobRunner:
                 return  # superseded by a newer request, which is queued
             rec.parsed = True
             rec.summary, rec.health, rec.conversion = out.summary, out.health, out.conversion
-            rec.warnings, rec.result_method = out.warnings, out.method
-            if rec.role in ("trial", "continuous"):
+            names = {self.store.abspath(f.rel_path): f.name for f in rec.input_files}
+            rec.warnings = [processing.coach_message(w, names) for w in out.warnings]
+            rec.result_method = out.method
+            role, session_id = Role(rec.role), rec.session_id
+            if not role.is_calibration:
                 rec.calibration_quality = out.calibration_quality
-            if rec.role in ("trial", "still", "aa"):
+            if role != Role.CONTINUOUS:
                 rec.calibration_version_used = cal_version_used
             rec.reference_metrics = self._reference_metrics(rec, out)
-            role, session_id = rec.role, rec.session_id
-            if role in ("still", "aa"):  # done only once the session's calibration is settled
+            if role.is_calibration:  # done only once the session's calibration is settled
                 rec.progress_pct, rec.error = 95.0, None
             else:
-                rec.status, rec.progress_pct, rec.error = "done", 100.0, None
-            if role == "trial" and rec.session.calibration_version != cal_version:
+                rec.status, rec.progress_pct, rec.error = JobStatus.DONE, 100.0, None
+            if role == Role.TRIAL and rec.session.calibration_version != cal_version:
                 mark_queued(rec)  # the calibration changed while this trial ran
                 requeue_self = True
         if requeue_self:
             self.submit(recording_id)
-        if role in ("still", "aa"):
+        if role.is_calibration:
             try:
                 self.refresh_calibration(session_id, trigger_id=recording_id)
             finally:
                 with session_scope(self.factory) as db:
                     db.execute(update(Recording).where(Recording.id == recording_id,
                                                        Recording.job_generation == generation,
-                                                       Recording.status == "processing")
-                               .values(status="done", progress_pct=100.0, updated_at=utcnow()))
+                                                       Recording.status == JobStatus.PROCESSING)
+                               .values(status=JobStatus.DONE, progress_pct=100.0, updated_at=utcnow()))
 
     def _reference_metrics(self, rec: Recording, out: processing.JobOutput) -> dict | None:
         path = reference_file(rec, self.store)
@@ -266,25 +353,24 @@ class JobRunner:
                                                                   session.calibration_aa_id):
                 return  # this recording is part of the accepted calibration (re-read for its angle)
             pair = {}
-            for role in ("still", "aa"):
+            for role in (Role.STILL, Role.AA):
                 pair[role] = db.scalars(select(Recording).where(
                     Recording.session_id == session_id, Recording.role == role, Recording.parsed.is_(True),
-                    Recording.status.in_(("done", "failed")) | (Recording.id == trigger_id))
+                    Recording.status.in_((JobStatus.DONE, JobStatus.FAILED)) | (Recording.id == trigger_id))
                     .order_by(Recording.id.desc())).first()
-            if pair["still"] is None or pair["aa"] is None:
-                missing = "AA-rotation" if pair["aa"] is None else "still-standing"
+            if pair[Role.STILL] is None or pair[Role.AA] is None:
+                missing = "AA-rotation" if pair[Role.AA] is None else "still-standing"
                 trig = db.get(Recording, trigger_id) if trigger_id else None
                 note = f"Waiting for the {missing} recording to calibrate this session."
                 if trig is not None and note not in (trig.warnings or []):
                     trig.warnings = list(trig.warnings or []) + [note]
                 return
-            if (session.calibration is not None and session.calibration_still_id == pair["still"].id
-                    and session.calibration_aa_id == pair["aa"].id):
+            if (session.calibration is not None and session.calibration_still_id == pair[Role.STILL].id
+                    and session.calibration_aa_id == pair[Role.AA].id):
                 return
-            still_in, aa_in = job_input(pair["still"], self.store), job_input(pair["aa"], self.store)
-            still_id, aa_id, side = pair["still"].id, pair["aa"].id, session.side
-        files = {**{f"still_{k}": v for k, v in still_in.files.items()},
-                 **{f"aa_{k}": v for k, v in aa_in.files.items()}}
+            still_in, aa_in = job_input(pair[Role.STILL], self.store), job_input(pair[Role.AA], self.store)
+            still_id, aa_id, side = pair[Role.STILL].id, pair[Role.AA].id, session.side
+        files = {**still_in.display_names(), **aa_in.display_names()}
         target = trigger_id or max(still_id, aa_id)
         try:
             cal = processing.calibrate_from_files(still_in, aa_in, side)
@@ -300,12 +386,12 @@ class JobRunner:
         with session_scope(self.factory) as db:
             rec = db.get(Recording, recording_id)
             if rec is not None:
-                rec.status, rec.error = "failed", f"Calibration failed: {message}" if not message.startswith(
+                rec.status, rec.error = JobStatus.FAILED, f"Calibration failed: {message}" if not message.startswith(
                     "Calibration failed") else message
                 rec.calibration_quality = processing.json_safe(quality) if quality else None
 
     def _accept_calibration(self, session_id: int, still_id: int, aa_id: int, cal) -> None:
-        quality = processing.json_safe(getattr(cal, "quality", {}) or {})
+        quality = processing.json_safe(cal.quality or {})
         with session_scope(self.factory) as db:
             session = db.get(Session, session_id)
             session.calibration = processing.json_safe(cal.to_dict())
@@ -316,19 +402,34 @@ class JobRunner:
             for rid in (still_id, aa_id):
                 r = db.get(Recording, rid)
                 r.calibration_quality, r.error = quality, None
-                if r.status == "failed":
-                    r.status = "done"
+                if r.status == JobStatus.FAILED:
+                    r.status = JobStatus.DONE
                 r.warnings = [w for w in (r.warnings or []) if not w.startswith("Waiting for the")]
                 # its angle (if any) came from another calibration: recompute it with this one
                 stale = r.calibration_version_used != session.calibration_version
-                if stale and r.status in ("done", "processing"):
+                if stale and r.status in (JobStatus.DONE, JobStatus.PROCESSING):
                     mark_queued(r)
                     to_requeue.append(r.id)
             for r in session.recordings:
-                if r.role == "trial" and r.status in ("done", "failed") and \
+                if r.role == Role.TRIAL and r.status in (JobStatus.DONE, JobStatus.FAILED) and \
                         r.calibration_version_used != session.calibration_version:
                     mark_queued(r)
                     to_requeue.append(r.id)
         for rid in to_requeue:
             self.submit(rid)
 
+
+def _method_row(db: DbSession, recording_id: int, generation: int, method: str) -> MethodResult | None:
+    """The recording's MethodResult for ``method`` if it is for ``generation`` of a recording that is
+    still at that generation."""
+    row = db.scalars(select(MethodResult).where(MethodResult.recording_id == recording_id,
+                                                MethodResult.method == method)).first()
+    if row is None or row.job_generation != generation or row.recording.job_generation != generation:
+        return None
+    return row
+
+
+def _unexpected(exc: Exception, job: processing.JobInput) -> str:
+    return processing.coach_message(
+        f"Processing failed unexpectedly ({type(exc).__name__}: {exc}). The uploaded files are "
+        "kept; reprocess the recording once the problem is fixed.", job.display_names())

@@ -11,8 +11,9 @@ from typing import Any
 from kneetrack.service.db import session_scope
 from kneetrack.service.jobs import JobRunner
 from kneetrack.service.models import Recording, Session, StoredFile
-from kneetrack.service.processing import ROLES, json_safe
+from kneetrack.service.processing import json_safe
 from kneetrack.service.storage import FileStore, sha256_file
+from kneetrack.vocab import FileRole, Role
 
 
 class ServiceLiveHooks:
@@ -30,7 +31,7 @@ class ServiceLiveHooks:
                         meta: dict[str, Any] | None = None) -> int | None:
         """Copy a native CSV written by the live session into a new recording and queue it."""
         csv_path = Path(csv_path)
-        if role not in ROLES:
+        if role not in Role.values():
             role = "trial"
         with session_scope(self.factory) as db:
             if db.get(Session, session_id) is None:
@@ -44,7 +45,7 @@ class ServiceLiveHooks:
             db.flush()
             dest_dir = self.store.input_dir(rec.id)
             dest_dir.mkdir(parents=True, exist_ok=True)
-            dest = dest_dir / f"file__{csv_path.name}"
+            dest = self.store.input_path(rec.id, FileRole.FILE, csv_path.name)
             shutil.copyfile(csv_path, dest)
             if meta:
                 (dest_dir / "live_meta.json").write_text(json.dumps(json_safe(meta)))

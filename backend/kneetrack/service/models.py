@@ -4,14 +4,37 @@
 from __future__ import annotations
 
 import datetime as dt
+import enum
 from typing import Any
 
 from sqlalchemy import JSON, BigInteger, Boolean, Date, DateTime, Float, ForeignKey, Integer, String, Text
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+from sqlalchemy.schema import UniqueConstraint
+from sqlalchemy.types import TypeDecorator
+
+from kneetrack.vocab import FileRole, JobStatus, Role, Side
 
 
 def utcnow() -> dt.datetime:
     return dt.datetime.now(dt.timezone.utc)
+
+
+class Words(TypeDecorator):
+    """A vocabulary of kneetrack.vocab stored as its words in a VARCHAR column: written as the
+    value, read back as the member (so rows compare equal to plain strings too)."""
+
+    impl = String
+    cache_ok = True
+
+    def __init__(self, vocabulary: type[enum.Enum], length: int):
+        super().__init__(length)
+        self.vocabulary = vocabulary
+
+    def process_bind_param(self, value, dialect):
+        return None if value is None else self.vocabulary(value).value
+
+    def process_result_value(self, value, dialect):
+        return None if value is None else self.vocabulary(value)
 
 
 class Base(DeclarativeBase):
@@ -24,7 +47,7 @@ class Athlete(Base):
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     name: Mapped[str] = mapped_column(String(200), index=True)
     notes: Mapped[str] = mapped_column(Text, default="")
-    side: Mapped[str] = mapped_column(String(5), default="right")
+    side: Mapped[Side] = mapped_column(Words(Side, 5), default=Side.RIGHT)
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
     sessions: Mapped[list[Session]] = relationship(
@@ -39,7 +62,7 @@ class Session(Base):
     athlete_id: Mapped[int] = mapped_column(ForeignKey("athletes.id", ondelete="CASCADE"), index=True)
     date: Mapped[dt.date] = mapped_column(Date)
     notes: Mapped[str] = mapped_column(Text, default="")
-    side: Mapped[str] = mapped_column(String(5), default="right")
+    side: Mapped[Side] = mapped_column(Words(Side, 5), default=Side.RIGHT)
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     # The accepted calibration (Calibration.to_dict()), its quality and where it came from.
     calibration: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
@@ -60,13 +83,13 @@ class Recording(Base):
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     session_id: Mapped[int] = mapped_column(ForeignKey("sessions.id", ondelete="CASCADE"), index=True)
-    role: Mapped[str] = mapped_column(String(20))
+    role: Mapped[Role] = mapped_column(Words(Role, 20))
     motion: Mapped[str] = mapped_column(String(100), default="")
     format: Mapped[str] = mapped_column(String(40), default="auto")
     method: Mapped[str] = mapped_column(String(20), default="fusion")
     params: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     reader_options: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
-    status: Mapped[str] = mapped_column(String(20), default="queued", index=True)
+    status: Mapped[JobStatus] = mapped_column(Words(JobStatus, 20), default=JobStatus.QUEUED, index=True)
     progress_pct: Mapped[float] = mapped_column(Float, default=0.0)
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
@@ -88,12 +111,48 @@ class Recording(Base):
     files: Mapped[list[StoredFile]] = relationship(
         back_populates="recording", cascade="all, delete-orphan", order_by="StoredFile.id"
     )
+    method_results: Mapped[list[MethodResult]] = relationship(
+        back_populates="recording", cascade="all, delete-orphan", order_by="MethodResult.id"
+    )
+
+    @property
+    def input_files(self) -> list[StoredFile]:
+        """The files as received for processing (one file, or thigh + shank), in upload order."""
+        return [f for f in self.files if f.is_input]
+
+    @property
+    def reference_files(self) -> list[StoredFile]:
+        """The accepted reference angle files, oldest first."""
+        return [f for f in self.files if f.role == StoredFile.REFERENCE]
+
+
+class MethodResult(Base):
+    """A recording's angle computed with another method than its own, for a comparison
+    (``GET .../knee-angle?method=``): a queued job like the recording's processing, for one
+    generation of the recording (a reprocess makes it stale)."""
+
+    __tablename__ = "method_results"
+    __table_args__ = (UniqueConstraint("recording_id", "method"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    recording_id: Mapped[int] = mapped_column(ForeignKey("recordings.id", ondelete="CASCADE"), index=True)
+    method: Mapped[str] = mapped_column(String(20))
+    job_generation: Mapped[int] = mapped_column(Integer)  # the recording's generation it was computed for
+    status: Mapped[JobStatus] = mapped_column(Words(JobStatus, 20), default=JobStatus.QUEUED, index=True)
+    progress_pct: Mapped[float] = mapped_column(Float, default=0.0)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    updated_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow, onupdate=utcnow)
+
+    recording: Mapped[Recording] = relationship(back_populates="method_results")
 
 
 class StoredFile(Base):
-    """One file as received: ``role`` is file|thigh|shank (inputs) or reference."""
+    """One file as received: ``role`` is a FileRole (inputs), ``reference``, or ``reference_rejected``
+    (a reference file that could not be read, kept as received)."""
 
     __tablename__ = "stored_files"
+    REFERENCE = "reference"
+    REFERENCE_REJECTED = "reference_rejected"
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     recording_id: Mapped[int] = mapped_column(ForeignKey("recordings.id", ondelete="CASCADE"), index=True)
@@ -105,3 +164,7 @@ class StoredFile(Base):
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
     recording: Mapped[Recording] = relationship(back_populates="files")
+
+    @property
+    def is_input(self) -> bool:
+        return self.role in FileRole.values()

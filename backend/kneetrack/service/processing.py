@@ -10,27 +10,37 @@ from typing import Any
 
 import numpy as np
 
+from kneetrack import strides
+from kneetrack.calibration import Calibration, calibrate
 from kneetrack.errors import CalibrationError, InputError, KneetrackError
+from kneetrack.evaluation import compare
+from kneetrack.io.loaders import read_recording
 from kneetrack.jsonsafe import json_safe
+from kneetrack.pipeline import KneeAngleResult, process
 from kneetrack.recording import Recording
+from kneetrack.vocab import FileRole, Role, Side
 
 GAIT_MOTIONS = ("walk", "jog", "run", "gait", "sprint", "treadmill")
 REPETITION_MOTIONS = ("squat", "jump", "lunge", "hop", "repetition", "rep")
-ROLES = ("still", "aa", "trial", "continuous")
 METHODS = ("fusion", "paper")
 
 
 @dataclass
 class JobInput:
-    role: str
+    role: Role
     motion: str
     method: str
     params: dict[str, Any]
     format: str
     reader_options: dict[str, Any]
-    side: str
-    files: dict[str, Path]  # "file" or "thigh" + "shank"
+    side: Side
+    files: dict[FileRole, Path]  # FILE, or THIGH + SHANK
     calibration: dict[str, Any] | None = None  # the session's accepted Calibration.to_dict()
+    names: dict[FileRole, str] = field(default_factory=dict)  # the names the files were uploaded as
+
+    def display_names(self) -> dict[Path, str]:
+        """Stored path -> the name the coach knows it by (for :func:`coach_message`)."""
+        return {path: self.names.get(role, path.name) for role, path in self.files.items()}
 
 
 @dataclass
@@ -55,11 +65,11 @@ _CLI_TO_FORM = (
 )
 
 
-def coach_message(message: str, files: dict[str, Path]) -> str:
-    """A core/reader message as the uploader sees it: the uploaded file names instead of the
-    server's storage paths, upload/reprocess options instead of command-line flags."""
-    for path in files.values():
-        original = path.name.split("__", 1)[-1]
+def coach_message(message: str, names: dict[Path, str]) -> str:
+    """A core/reader message as the uploader sees it: the uploaded file names (``names``: stored
+    path -> name) instead of the server's storage paths, upload/reprocess options instead of
+    command-line flags."""
+    for path, original in names.items():
         message = message.replace(str(path), original)
     for flag, field_name in _CLI_TO_FORM:
         message = message.replace(flag, field_name)
@@ -70,25 +80,12 @@ def coach_message(message: str, files: dict[str, Path]) -> str:
 def load_recording(files: dict[str, Path], fmt: str, side: str, reader_options: dict[str, Any]
                    ) -> tuple[Recording, dict[str, Any]]:
     """Read stored input files into a Recording (+ the reader's conversion report)."""
-    try:
-        from kneetrack.io.loaders import read_recording
-    except ImportError:
-        read_recording = None
-    if read_recording is not None:
-        if "file" in files:
-            rec, report = read_recording(files["file"], format=fmt, side=side, **reader_options)
-        else:
-            rec, report = read_recording(thigh=files["thigh"], shank=files["shank"], format=fmt,
-                                         side=side, **reader_options)
-        return rec, json_safe(report or {})
-    # Fallback while the readers package is not installed: native CSV only.
-    from kneetrack.io.native_csv import read_native_csv
-
-    if "file" not in files or fmt not in ("auto", "native"):
-        raise InputError("this server can only read kneetrack's native CSV (one file with columns "
-                         "t,thigh_acc_x,...,shank_gyr_z); convert the files with `kneetrack convert` first.")
-    rec = read_native_csv(files["file"], side=side)
-    return rec, {"format": "native"}
+    if "file" in files:
+        rec, report = read_recording(files["file"], format=fmt, side=side, **reader_options)
+    else:
+        rec, report = read_recording(thigh=files["thigh"], shank=files["shank"], format=fmt,
+                                     side=side, **reader_options)
+    return rec, json_safe(report or {})
 
 
 def basic_summary(t_s: np.ndarray, angle_deg: np.ndarray | None, n_samples: int) -> dict[str, Any]:
@@ -124,10 +121,6 @@ def motion_kind(motion: str) -> str:
 def analyse_cycles(kind: str, t_s: np.ndarray, angle_deg: np.ndarray, rec: Recording,
                    shank_axis: np.ndarray | None) -> dict[str, Any]:
     """Stride or repetition analysis (kneetrack.strides) as the API's JSON."""
-    try:
-        from kneetrack import strides
-    except ImportError:
-        return {"kind": "none", "items": [], "cycle": None, "summary": None}
     same_time_base = len(t_s) == len(rec.t_s)
     if not same_time_base and kind == "gait":
         kind = "auto"
@@ -140,25 +133,17 @@ def analyse_cycles(kind: str, t_s: np.ndarray, angle_deg: np.ndarray, rec: Recor
     return json_safe(result)
 
 
-def _shank_axis(calibration: Any) -> np.ndarray | None:
-    """The flexion axis in shank-sensor coordinates, if the calibration exposes it."""
-    axis = getattr(calibration, "flexion_axis_shank", None)
-    if axis is None:
-        R = getattr(calibration, "R_segment_sensor_shank", None)
-        axis = None if R is None else np.asarray(R, float)[0, :]
-    if axis is None:
-        return None
-    axis = np.asarray(axis, float)
-    return axis if axis.shape == (3,) and np.all(np.isfinite(axis)) else None
+def _shank_axis(calibration: Calibration) -> np.ndarray | None:
+    """The flexion axis in shank-sensor coordinates (None if the calibration has no finite one)."""
+    axis = np.asarray(calibration.flexion_axis_shank, float)
+    return axis if np.all(np.isfinite(axis)) else None
 
 
 # --------------------------------------------------------------- processing
 def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
     """Process one stored recording according to its role (see the module doc of jobs.py)."""
-    from kneetrack.pipeline import process
-
-    if job.role not in ROLES:
-        raise InputError(f"unknown role {job.role!r}; use one of {', '.join(ROLES)}.")
+    if job.role not in Role.values():
+        raise InputError(f"unknown role {job.role!r}; use one of {', '.join(Role.values())}.")
     if job.method not in METHODS:
         raise InputError(f"unknown method {job.method!r}; use 'fusion' or 'paper'.")
     progress(0.02)
@@ -169,17 +154,13 @@ def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
         progress(0.10 + 0.80 * min(max(float(frac), 0.0), 1.0))
 
     warnings: list[str] = [str(w) for w in (conversion or {}).get("warnings") or []]  # the reader's first
-    calibration = None
     params = dict(job.params or {})
-    if job.role == "continuous":
+    if job.role == Role.CONTINUOUS:
         params.setdefault("calibration", "auto")
         result = process(rec, method=job.method, params=params, progress=sub_progress)
-    elif job.role == "trial":
+    elif job.role == Role.TRIAL:
         if job.calibration is not None:
-            from kneetrack.calibration import Calibration
-
-            calibration = Calibration.from_dict(job.calibration)
-            result = process(rec, calibration=calibration, method=job.method, params=params or None,
+            result = process(rec, calibration=Calibration.from_dict(job.calibration), method=job.method, params=params or None,
                              progress=sub_progress)
         elif job.method == "paper":
             raise CalibrationError(
@@ -192,8 +173,6 @@ def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
                             "(fusion). It is reprocessed automatically when still + AA are uploaded.")
             result = process(rec, method=job.method, params=params or None, progress=sub_progress)
     elif job.calibration is not None:  # still / aa in a calibrated session: the angle as a check
-        from kneetrack.calibration import Calibration
-
         result = process(rec, calibration=Calibration.from_dict(job.calibration), method="fusion",
                          params={"knee_motion_expected": False}, progress=sub_progress)
     else:  # still / aa before the session is calibrated: read and summarise; calibration follows
@@ -204,35 +183,34 @@ def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
             warnings=warnings,
         )
 
+    progress(0.92)
+    kind = motion_kind(job.motion) if not job.role.is_calibration else "none"
+    t_s, angle = np.asarray(result.t_s, float), np.asarray(result.knee_flexion_deg, float)
+    cycles = (analyse_cycles(kind, t_s, angle, rec, _shank_axis(result.calibration)) if kind != "none"
+              else {"kind": "none", "items": [], "cycle": None, "summary": None})
+    return _output(result, rec, cycles, warnings, conversion)
+
+
+def _output(result: KneeAngleResult, rec: Recording, cycles: dict[str, Any], warnings: list[str],
+            conversion: dict[str, Any]) -> JobOutput:
     t_s = np.asarray(result.t_s, float)
     angle = np.asarray(result.knee_flexion_deg, float)
-    progress(0.92)
-    kind = motion_kind(job.motion) if job.role in ("trial", "continuous") else "none"
-    cal_for_axis = getattr(result, "calibration", None) or calibration
-    cycles = (analyse_cycles(kind, t_s, angle, rec, _shank_axis(cal_for_axis)) if kind != "none"
-              else {"kind": "none", "items": [], "cycle": None, "summary": None})
     summary = basic_summary(t_s, angle, len(rec))
-    core_summary = json_safe(result.summary()) if hasattr(result, "summary") else {}
-    for key, value in (core_summary or {}).items():
+    for key, value in json_safe(result.summary()).items():
         summary.setdefault(key, value)
     if cycles.get("kind") == "gait":
         summary["strides"] = cycles.get("summary")
     elif cycles.get("kind") == "repetitions":
         summary["repetitions"] = cycles.get("summary")
     return JobOutput(
-        t_s=t_s, knee_flexion_deg=angle, method=str(getattr(result, "method", job.method)),
-        summary=summary, strides=cycles,
-        calibration_quality=json_safe(getattr(result, "calibration_quality", None)),
-        health=json_safe(getattr(result, "health", None)),
-        warnings=warnings + [str(w) for w in (getattr(result, "warnings", None) or [])],
-        conversion=conversion,
+        t_s=t_s, knee_flexion_deg=angle, method=str(result.method), summary=summary, strides=cycles,
+        calibration_quality=json_safe(result.calibration_quality), health=json_safe(result.health),
+        warnings=warnings + [str(w) for w in result.warnings], conversion=conversion,
     )
 
 
 def calibrate_from_files(still: JobInput, aa: JobInput, side: str) -> Any:
     """Calibration from a session's still and AA recordings (raises CalibrationError)."""
-    from kneetrack.calibration import calibrate
-
     still_rec, _ = load_recording(still.files, still.format, side, still.reader_options)
     aa_rec, _ = load_recording(aa.files, aa.format, side, aa.reader_options)
     return calibrate(still_rec, aa_rec, side=side)
@@ -241,8 +219,6 @@ def calibrate_from_files(still: JobInput, aa: JobInput, side: str) -> Any:
 # ---------------------------------------------------------------- reference
 def reference_metrics(t_est: np.ndarray, est_deg: np.ndarray, t_ref: np.ndarray, ref_deg: np.ndarray
                       ) -> dict[str, Any]:
-    from kneetrack.evaluation import compare
-
     return json_safe(compare(t_est, est_deg, t_ref, ref_deg))
 
 

@@ -1,5 +1,6 @@
 """Read-side of processed recordings: angle series (decimated for plots),
-strides, reference comparison and an athlete's progress across sessions."""
+strides, reference comparison and an athlete's progress across sessions.
+Nothing here computes an angle: another method's angle is a queued job (jobs.py)."""
 
 from __future__ import annotations
 
@@ -8,14 +9,16 @@ from typing import Any
 
 import numpy as np
 from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session as DbSession
 
 from kneetrack.service import processing
 from kneetrack.service.crud import get_athlete, require_done
-from kneetrack.service.errors import BadRequest, NotFound
+from kneetrack.service.errors import BadRequest, NotFound, Unprocessable
 from kneetrack.service.jobs import load_reference, reference_file
-from kneetrack.service.models import Recording, Session
+from kneetrack.service.models import MethodResult, Recording, Session
 from kneetrack.service.storage import FileStore
+from kneetrack.vocab import JobStatus, Role
 
 STRIDE_METRICS = ("peak_stance_flexion_deg", "peak_swing_flexion_deg", "range_of_motion_deg",
                   "stride_time_s", "cadence_steps_per_min", "peak_flexion_deg")
@@ -47,37 +50,58 @@ def load_angle(store: FileStore, r: Recording) -> tuple[np.ndarray, np.ndarray]:
     require_done(r)
     data = store.load_angle(r.id)
     if data is None:
-        if r.role in ("still", "aa"):
+        if Role(r.role).is_calibration:
             raise NotFound("A knee angle for calibration recording", f"{r.id} (it was read before the "
                            "session was calibrated; reprocess it to compute one)")
         raise NotFound("Knee angle of recording", r.id)
     return data
 
 
+def method_result(db: DbSession, r: Recording, method: str | None) -> MethodResult | None:
+    """None when the angle asked for is stored (``method`` is the recording's own, or its comparison
+    is done); else the comparison's row, queued if it is new or was for an older generation (the
+    caller commits, then submits a QUEUED row to the job runner, which runs it once). A failed
+    comparison raises Unprocessable with its reason."""
+    if method is None or method == (r.result_method or r.method):
+        return None
+    require_done(r)
+    if Role(r.role).is_calibration:
+        raise BadRequest("Only trials can be compared across methods; calibration recordings have one angle.")
+    row = next((m for m in r.method_results if m.method == method), None)
+    if row is not None and row.job_generation == r.job_generation:
+        if row.status == JobStatus.FAILED:
+            raise Unprocessable(row.error or f"The {method} method failed on recording {r.id}.")
+        return None if row.status == JobStatus.DONE else row
+    if row is None:
+        row = MethodResult(recording_id=r.id, method=method)
+        r.method_results.append(row)
+    row.job_generation, row.status, row.progress_pct, row.error = r.job_generation, JobStatus.QUEUED, 0.0, None
+    try:
+        db.flush()
+    except IntegrityError:  # another request queued it at the same moment
+        db.rollback()
+        return method_result(db, db.get(Recording, r.id), method)
+    return row
+
+
+def pending_json(row: MethodResult) -> dict[str, Any]:
+    return {"recording_id": row.recording_id, "method": row.method, "status": row.status,
+            "progress_pct": float(row.progress_pct or 0.0),
+            "detail": f"The angle by the {row.method} method is being computed ({row.status}); "
+                      "ask again in a moment."}
+
+
 def angle_by_method(store: FileStore, r: Recording, method: str | None) -> tuple[np.ndarray, np.ndarray, str]:
-    """The stored angle, or (``method`` differs from the stored result) the same recording
-    processed with ``method`` and the session's calibration, cached beside the result.
-    Runs in the route's worker thread, never on the event loop."""
+    """The stored angle, or the one by ``method`` its comparison job stored
+    (:func:`method_result` said it is there)."""
     stored_method = r.result_method or r.method
     if method is None or method == stored_method:
         t, y = load_angle(store, r)
         return t, y, stored_method
-    require_done(r)
-    if r.role not in ("trial", "continuous"):
-        raise BadRequest("Only trials can be compared across methods; calibration recordings have one angle.")
-    cache = store.results_dir(r.id) / f"knee_angle.{method}.npy"
-    if cache.exists():
-        data = np.load(cache)
-        return data[0], data[1], method
-    from kneetrack.service.jobs import job_input
-
-    job = job_input(r, store, r.session.calibration if r.role == "trial" else None)
-    job.method = method
-    out = processing.run_job(job, lambda _frac: None)
-    tmp = cache.with_suffix(".tmp.npy")
-    np.save(tmp, np.vstack([out.t_s, out.knee_flexion_deg]))
-    tmp.replace(cache)
-    return out.t_s, out.knee_flexion_deg, method
+    data = store.load_method_angle(r.id, method, r.job_generation)
+    if data is None:
+        raise NotFound(f"The {method} angle of recording", r.id)
+    return data[0], data[1], method
 
 
 def knee_angle_json(store: FileStore, r: Recording, max_points: int | None, method: str | None = None
@@ -99,7 +123,7 @@ def knee_angle_csv(store: FileStore, r: Recording, method: str | None = None) ->
 
 def strides_json(store: FileStore, r: Recording) -> dict[str, Any]:
     require_done(r)
-    data = store.load_json(r.id, "strides.json") or {"kind": "none", "items": [], "cycle": None}
+    data = store.load_strides(r.id) or {"kind": "none", "items": [], "cycle": None}
     return {"kind": data.get("kind", "none"), "items": data.get("items", []), "cycle": data.get("cycle")}
 
 
@@ -127,14 +151,14 @@ def progress_json(db: DbSession, store: FileStore, athlete_id: int, motion: str 
     if metric not in STRIDE_METRICS:
         raise BadRequest(f"Unknown metric '{metric}'. Use one of {', '.join(STRIDE_METRICS)}.")
     stmt = (select(Recording, Session).join(Session, Recording.session_id == Session.id)
-            .where(Session.athlete_id == athlete_id, Recording.status == "done",
-                   Recording.role.in_(("trial", "continuous")))
+            .where(Session.athlete_id == athlete_id, Recording.status == JobStatus.DONE,
+                   Recording.role.in_((Role.TRIAL, Role.CONTINUOUS)))
             .order_by(Session.date, Recording.id))
     points = []
     for rec, ses in db.execute(stmt).all():
         if motion and (rec.motion or "").strip().lower() != motion.strip().lower():
             continue
-        items = (store.load_json(rec.id, "strides.json") or {}).get("items", [])
+        items = (store.load_strides(rec.id) or {}).get("items", [])
         values = np.array([_metric_value(it, metric) for it in items], dtype=float)
         values = values[np.isfinite(values)]
         if not len(values):

@@ -7,10 +7,9 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-Side = Literal["left", "right"]
-Role = Literal["still", "aa", "trial", "continuous"]
+from kneetrack.vocab import JobStatus, Role, Side
+
 Method = Literal["fusion", "paper"]
-Status = Literal["queued", "processing", "done", "failed"]
 
 
 class _Strict(BaseModel):
@@ -21,7 +20,7 @@ class _Strict(BaseModel):
 class AthleteCreate(_Strict):
     name: str = Field(min_length=1, max_length=200)
     notes: str = Field(default="", max_length=10_000)
-    side: Side = "right"
+    side: Side = Side.RIGHT
 
     @field_validator("name")
     @classmethod
@@ -45,7 +44,7 @@ class SessionCreate(_Strict):
     athlete_id: int
     date: dt.date
     notes: str = Field(default="", max_length=10_000)
-    side: Side = "right"
+    side: Side = Side.RIGHT
 
 
 class CalibrationPublic(BaseModel):
@@ -76,7 +75,7 @@ class FilePublic(BaseModel):
 
 class RecordingQueued(BaseModel):
     id: int
-    status: Status
+    status: JobStatus
 
 
 class RecordingPublic(BaseModel):
@@ -86,7 +85,7 @@ class RecordingPublic(BaseModel):
     motion: str
     format: str
     method: str
-    status: Status
+    status: JobStatus
     progress_pct: float
     error: str | None
     created_at: dt.datetime
@@ -114,6 +113,15 @@ class ReprocessRequest(_Strict):
     format: str | None = Field(default=None, description="Read the stored files as this format instead.")
     reader_options: dict[str, Any] | None = Field(
         default=None, description="columns / acc_unit / gyr_unit / rate_hz for the reader.")
+
+
+class MethodResultPending(BaseModel):
+    """202 of ``GET .../knee-angle?method=``: the angle by that method is being computed."""
+    recording_id: int
+    method: str
+    status: JobStatus
+    progress_pct: float
+    detail: str
 
 
 class KneeAngleSeries(BaseModel):

@@ -2,12 +2,13 @@
 staging folder in chunks, hashed (sha256) while written, and only then handed
 to the database and the parser, so the bytes as received are always kept.
 
-Layout under ``data_dir``::
+Layout under ``data_dir`` (FileStore owns every name; nothing else builds one)::
 
     incoming/<token>/           uploads being received (moved on success)
-    recordings/<id>/input/      the files as received (role__name)
-    recordings/<id>/results/    knee_angle.npy, strides.json
-    recordings/<id>/reference/  reference angle files as received
+    recordings/<id>/input/      the files as received (<role>__<name>)
+    recordings/<id>/results/    knee_angle.npy, strides.json, and per-method comparisons
+                                knee_angle.<method>.g<generation>.npy
+    recordings/<id>/reference/  reference angle files as received (<nnn>__<name>)
 """
 
 from __future__ import annotations
@@ -32,6 +33,11 @@ from kneetrack.service.errors import BadRequest, UploadTooLarge
 _FLUSH_BYTES = 1 << 20  # hand buffered file data to a worker thread every 1 MiB
 _MAX_FIELD_BYTES = 64 * 1024  # form fields (role, motion...) are short text
 _SAFE_NAME = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def _role_name(role: str, filename: str) -> str:
+    """A stored file's name: its role in the recording, then the name it was uploaded as."""
+    return f"{role}__{filename}"
 
 
 def safe_filename(name: str | None, fallback: str = "upload") -> str:
@@ -113,7 +119,7 @@ class _StreamingForm:
             if any(f.field == name for f in self.files):
                 raise BadRequest(f"The file field '{name}' was sent twice; send each file once.")
             filename = safe_filename(opts[b"filename"].decode("utf-8", "replace"), fallback=name)
-            path = self.staging_dir / f"{name}__{filename}"
+            path = self.staging_dir / _role_name(name, filename)
             staged = StagedFile(field=name, filename=filename, path=path)
             staged._fh = open(path, "wb")
             self.files.append(staged)
@@ -210,7 +216,10 @@ def sha256_file(path: Path, chunk_bytes: int = 1 << 20) -> str:
 
 
 class FileStore:
-    """Paths and small file helpers under the data directory."""
+    """Every path under the data directory, and the small file helpers around them."""
+
+    ANGLE = "knee_angle.npy"
+    STRIDES = "strides.json"
 
     def __init__(self, data_dir: Path):
         self.data_dir = Path(data_dir)
@@ -225,11 +234,19 @@ class FileStore:
     def input_dir(self, recording_id: int) -> Path:
         return self.recording_dir(recording_id) / "input"
 
+    def input_path(self, recording_id: int, role: str, filename: str) -> Path:
+        """Where an input file (role file|thigh|shank) uploaded as ``filename`` is kept."""
+        return self.input_dir(recording_id) / _role_name(str(role), filename)
+
     def results_dir(self, recording_id: int) -> Path:
         return self.recording_dir(recording_id) / "results"
 
     def reference_dir(self, recording_id: int) -> Path:
         return self.recording_dir(recording_id) / "reference"
+
+    def reference_path(self, recording_id: int, number: int, filename: str) -> Path:
+        """Where the ``number``-th reference file (from 1) uploaded as ``filename`` is kept."""
+        return self.reference_dir(recording_id) / f"{number:03d}__{filename}"
 
     def abspath(self, rel_path: str) -> Path:
         return self.data_dir / rel_path
@@ -242,7 +259,7 @@ class FileStore:
         staging = self.new_staging_dir()
         staging.mkdir(parents=True)
         name = safe_filename(Path(path).name, fallback=field)
-        staged = StagedFile(field=field, filename=name, path=staging / f"{field}__{name}")
+        staged = StagedFile(field=str(field), filename=name, path=staging / _role_name(field, name))
         with open(path, "rb") as src, open(staged.path, "wb") as dst:
             for chunk in iter(lambda: src.read(1 << 20), b""):
                 dst.write(chunk)
@@ -250,42 +267,68 @@ class FileStore:
                 staged.size_bytes += len(chunk)
         return ReceivedForm(fields={}, files=[staged], staging_dir=staging)
 
-    def adopt(self, staged: StagedFile, dest_dir: Path, name: str | None = None) -> Path:
-        """Move a staged file into ``dest_dir`` (same filesystem: a rename)."""
-        dest_dir.mkdir(parents=True, exist_ok=True)
-        dest = dest_dir / (name or staged.path.name)
+    def adopt(self, staged: StagedFile, dest: Path) -> Path:
+        """Move a staged file to ``dest`` (same filesystem: a rename)."""
+        dest.parent.mkdir(parents=True, exist_ok=True)
         os.replace(staged.path, dest)
         return dest
 
     # --------------------------------------------------------------- results
     def save_angle(self, recording_id: int, t_s: np.ndarray, knee_flexion_deg: np.ndarray) -> Path | None:
-        out = self.results_dir(recording_id)
+        path = self.results_dir(recording_id) / self.ANGLE
         if not np.any(np.isfinite(knee_flexion_deg)):  # e.g. a calibration recording: no angle
-            (out / "knee_angle.npy").unlink(missing_ok=True)
+            path.unlink(missing_ok=True)
             return None
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = out / "knee_angle.tmp.npy"
-        np.save(tmp, np.vstack([np.asarray(t_s, float), np.asarray(knee_flexion_deg, float)]))
-        os.replace(tmp, out / "knee_angle.npy")
-        return out / "knee_angle.npy"
+        return self._save_series(path, t_s, knee_flexion_deg)
 
     def load_angle(self, recording_id: int) -> tuple[np.ndarray, np.ndarray] | None:
-        path = self.results_dir(recording_id) / "knee_angle.npy"
+        return self._load_series(self.results_dir(recording_id) / self.ANGLE)
+
+    def _method_angle_path(self, recording_id: int, method: str, generation: int) -> Path:
+        return self.results_dir(recording_id) / f"knee_angle.{method}.g{int(generation)}.npy"
+
+    def save_method_angle(self, recording_id: int, method: str, generation: int, t_s: np.ndarray,
+                          knee_flexion_deg: np.ndarray) -> Path:
+        """The angle of the recording's ``generation`` computed with another ``method`` (a comparison)."""
+        return self._save_series(self._method_angle_path(recording_id, method, generation), t_s, knee_flexion_deg)
+
+    def load_method_angle(self, recording_id: int, method: str, generation: int
+                          ) -> tuple[np.ndarray, np.ndarray] | None:
+        return self._load_series(self._method_angle_path(recording_id, method, generation))
+
+    def discard_method_angle(self, recording_id: int, method: str, generation: int) -> None:
+        self._method_angle_path(recording_id, method, generation).unlink(missing_ok=True)
+
+    def clear_method_angles(self, recording_id: int) -> None:
+        """Forget every per-method comparison (the recording has a new result)."""
+        for path in self.results_dir(recording_id).glob("knee_angle.*.g*.npy"):
+            path.unlink(missing_ok=True)
+
+    def save_strides(self, recording_id: int, strides: dict[str, Any]) -> None:
+        self._save_json(self.results_dir(recording_id) / self.STRIDES, strides)
+
+    def load_strides(self, recording_id: int) -> dict[str, Any] | None:
+        path = self.results_dir(recording_id) / self.STRIDES
+        return json.loads(path.read_text()) if path.exists() else None
+
+    @staticmethod
+    def _save_series(path: Path, t_s: np.ndarray, values: np.ndarray) -> Path:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.stem}.tmp.npy")
+        np.save(tmp, np.vstack([np.asarray(t_s, float), np.asarray(values, float)]))
+        os.replace(tmp, path)
+        return path
+
+    @staticmethod
+    def _load_series(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
         if not path.exists():
             return None
         data = np.load(path)
         return data[0], data[1]
 
-    def save_json(self, recording_id: int, name: str, obj: Any) -> None:
-        out = self.results_dir(recording_id)
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = out / f"{name}.tmp"
+    @staticmethod
+    def _save_json(path: Path, obj: Any) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.tmp")
         tmp.write_text(json.dumps(obj))
-        os.replace(tmp, out / name)
-
-    def load_json(self, recording_id: int, name: str) -> Any | None:
-        path = self.results_dir(recording_id) / name
-        return json.loads(path.read_text()) if path.exists() else None
-
-    def clear_results(self, recording_id: int) -> None:
-        shutil.rmtree(self.results_dir(recording_id), ignore_errors=True)
+        os.replace(tmp, path)

@@ -12,9 +12,9 @@ from kneetrack.errors import KneetrackError
 from kneetrack.service import crud, results
 from kneetrack.service.db import session_scope
 from kneetrack.service.errors import Unprocessable
+from kneetrack.service.models import StoredFile
 from kneetrack.service.storage import receive_multipart
-
-RECORDING_FILE_FIELDS = ("file", "thigh", "shank")
+from kneetrack.vocab import FileRole, JobStatus
 
 
 def _in_db(request: Request, fn, *args):
@@ -29,7 +29,7 @@ async def upload_recording(request: Request, session_id: int) -> dict[str, Any]:
     state = request.app.state
     await _in_db(request, crud.get_session, session_id)  # 404 before reading the body
     form = await receive_multipart(request.headers, request.stream(), state.store.new_staging_dir(),
-                                   limit_bytes=state.settings.max_upload_bytes, file_fields=RECORDING_FILE_FIELDS)
+                                   limit_bytes=state.settings.max_upload_bytes, file_fields=FileRole.values())
     try:
         options = crud.validate_upload_form(form)
         rec_id = await _in_db(request, lambda db: crud.create_recording(db, state.store, session_id, form,
@@ -37,26 +37,26 @@ async def upload_recording(request: Request, session_id: int) -> dict[str, Any]:
     finally:
         form.discard()
     state.jobs.submit(rec_id)
-    return {"id": rec_id, "status": "queued"}
+    return {"id": rec_id, "status": JobStatus.QUEUED}
 
 
 async def upload_reference(request: Request, recording_id: int) -> dict[str, Any]:
     state = request.app.state
     await _in_db(request, crud.get_recording, recording_id)
     form = await receive_multipart(request.headers, request.stream(), state.store.new_staging_dir(),
-                                   limit_bytes=state.settings.max_upload_bytes, file_fields=("file",))
+                                   limit_bytes=state.settings.max_upload_bytes, file_fields=(FileRole.FILE,))
 
     def store_and_score(db):
         rec = crud.get_recording(db, recording_id)
         stored = crud.add_reference(db, state.store, rec, form)
         db.commit()  # the file is kept whatever the parse says
-        if rec.status != "done":
+        if rec.status != JobStatus.DONE:
             return {"status": "pending", "detail": "The reference is stored; its metrics are computed when "
                     "the recording has finished processing.", "recording_id": rec.id}
         try:
             metrics = results.compute_reference(state.store, rec)
         except KneetrackError as exc:
-            stored.role = "reference_rejected"
+            stored.role = StoredFile.REFERENCE_REJECTED
             db.commit()
             raise Unprocessable(f"The reference file could not be used: {exc}") from None
         rec.reference_metrics = metrics

@@ -3,10 +3,12 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
+from fastapi.encoders import jsonable_encoder
 from fastapi.responses import FileResponse, JSONResponse, Response
 
 from kneetrack.service import crud, results, schemas, uploads
 from kneetrack.service.api.deps import DbDep, JobsDep, StoreDep
+from kneetrack.vocab import JobStatus
 
 router = APIRouter(prefix="/recordings", tags=["recordings"])
 
@@ -22,14 +24,25 @@ def get_recording(recording_id: int, db: DbDep):
 
 
 @router.get("/{recording_id}/knee-angle", response_model=schemas.KneeAngleSeries,
-            responses={200: {"content": {"text/csv": {}}}})
-def knee_angle(recording_id: int, db: DbDep, store: StoreDep,
+            responses={200: {"content": {"text/csv": {}}},
+                       202: {"model": schemas.MethodResultPending,
+                             "description": "The angle by `method` is being computed: ask again"},
+                       422: {"description": "The angle by `method` could not be computed (the reason)"}})
+def knee_angle(recording_id: int, db: DbDep, store: StoreDep, jobs: JobsDep,
                max_points: Annotated[int | None, Query(ge=2, le=2_000_000)] = None,
                format: Annotated[str, Query(pattern="^(json|csv)$")] = "json",
                method: Annotated[str | None, Query(pattern="^(fusion|paper)$",
-                                                   description="Another method than the stored result "
-                                                               "(computed once, cached)")] = None):
+                                                   description="Another method than the stored result: "
+                                                               "the first request queues its computation "
+                                                               "and answers 202 until it is done")] = None):
     rec = crud.get_recording(db, recording_id)
+    pending = results.method_result(db, rec, method)
+    if pending is not None:
+        body = results.pending_json(pending)
+        db.commit()  # the job reads the row
+        if pending.status == JobStatus.QUEUED:
+            jobs.submit_method(rec.id, pending.job_generation, pending.method)
+        return JSONResponse(jsonable_encoder(body), status_code=202, headers={"Retry-After": "1"})
     if format == "csv":
         return Response(results.knee_angle_csv(store, rec, method), media_type="text/csv", headers={
             "Content-Disposition": f'attachment; filename="recording-{rec.id}-knee-angle.csv"'})
