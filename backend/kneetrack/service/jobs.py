@@ -177,7 +177,9 @@ class JobRunner:
             cal = trial_calibration(rec)
             return rec.job_generation, rec.session.calibration_version, job_input(rec, self.store, cal)
 
-    def _progress_writer(self, recording_id: int, generation: int) -> Callable[[float], None]:
+    def _progress_writer(self, model: type[Recording] | type[MethodResult], *where) -> Callable[[float], None]:
+        """A job's progress callback: writes progress_pct of the ``model`` row(s) ``where`` says, at
+        most every 0.25 s; raises JobCancelled when the server stops."""
         last = [0.0, -1.0]
 
         def progress(frac: float) -> None:
@@ -188,9 +190,7 @@ class JobRunner:
                 return
             last[0], last[1] = now, pct
             with session_scope(self.factory) as db:
-                db.execute(update(Recording).where(Recording.id == recording_id,
-                                                   Recording.job_generation == generation)
-                           .values(progress_pct=pct, updated_at=utcnow()))
+                db.execute(update(model).where(*where).values(progress_pct=pct, updated_at=utcnow()))
 
         return progress
 
@@ -200,7 +200,8 @@ class JobRunner:
             return
         generation, cal_version, job = claimed
         try:
-            out = processing.run_job(job, self._progress_writer(recording_id, generation))
+            out = processing.run_job(job, self._progress_writer(Recording, Recording.id == recording_id,
+                                                                Recording.job_generation == generation))
         except JobCancelled:
             self._set_status(recording_id, generation, JobStatus.QUEUED, None)
             raise
@@ -221,7 +222,8 @@ class JobRunner:
         job = self._claim_method(recording_id, generation, method)
         if job is None:
             return
-        progress = self._method_progress(recording_id, generation, method)
+        progress = self._progress_writer(MethodResult, MethodResult.recording_id == recording_id,
+                                         MethodResult.method == method, MethodResult.job_generation == generation)
         try:
             out = processing.run_job(job, progress)
         except JobCancelled:
@@ -247,24 +249,6 @@ class JobRunner:
             row.status, row.progress_pct, row.error = JobStatus.PROCESSING, 0.0, None
             rec = row.recording
             return job_input(rec, self.store, trial_calibration(rec), method=method)
-
-    def _method_progress(self, recording_id: int, generation: int, method: str) -> Callable[[float], None]:
-        last = [0.0]
-
-        def progress(frac: float) -> None:
-            if self._stopping.is_set():
-                raise JobCancelled()
-            now = time.monotonic()
-            if now - last[0] < _PROGRESS_MIN_INTERVAL_S:
-                return
-            last[0] = now
-            with session_scope(self.factory) as db:
-                db.execute(update(MethodResult).where(
-                    MethodResult.recording_id == recording_id, MethodResult.method == method,
-                    MethodResult.job_generation == generation)
-                    .values(progress_pct=round(100.0 * min(max(float(frac), 0.0), 1.0), 1), updated_at=utcnow()))
-
-        return progress
 
     def _finish_method(self, recording_id: int, generation: int, method: str, status: JobStatus,
                        error: str | None = None) -> bool:
