@@ -92,6 +92,29 @@ export function uploadForm(path, form, onProgress) {
   });
 }
 
+/**
+ * A 202 answer of GET .../knee-angle?method=: the angle by that method is being computed on the
+ * server (docs/api.md, "Comparing methods"), not a series yet (pure).
+ */
+export function isPending(body) {
+  return Boolean(body) && !Array.isArray(body.t) && (body.status === "queued" || body.status === "processing");
+}
+
+/**
+ * The knee angle of recording `id` by `method`, asking again while the server answers 202
+ * (computing it). `onPending(body)` sees each 202; `isCancelled()` stops the wait (the page was left):
+ * it then resolves to null.
+ */
+export async function kneeAngleByMethod(id, method, { maxPoints = 6000, onPending, isCancelled, intervalMs = 800 } = {}) {
+  for (;;) {
+    const body = await api.kneeAngle(id, maxPoints, method);
+    if (!isPending(body)) return body;
+    if (onPending) onPending(body);
+    await sleep(intervalMs);
+    if (isCancelled && isCancelled()) return null;
+  }
+}
+
 export const api = {
   health: () => request("GET", "/health"),
   listAthletes: (q) => request("GET", "/api/athletes", { query: { q } }),
@@ -103,6 +126,8 @@ export const api = {
   uploadRecording: (sessionId, form, onProgress) =>
     uploadForm(`/api/sessions/${sessionId}/recordings`, form, onProgress),
   getRecording: (id) => request("GET", `/api/recordings/${id}`, { retryNotFound: true }),
+  methods: () => request("GET", "/api/methods"),
+  /** The stored angle; with `method` (another method) a 202 body while it is computed: see kneeAngleByMethod. */
   kneeAngle: (id, maxPoints = 6000, method) =>
     request("GET", `/api/recordings/${id}/knee-angle`, { query: { max_points: maxPoints, method } }),
   kneeAngleCsvUrl: (id) => `/api/recordings/${id}/knee-angle?format=csv`,

@@ -34,7 +34,6 @@ export function date(iso) {
 }
 
 export const ROLE_LABELS = { still: "Still standing", aa: "AA rotation", trial: "Trial", continuous: "Continuous" };
-export const METHOD_LABELS = { fusion: "Fusion (default)", paper: "Paper EKF (Jakob 2013)" };
 
 /** Status of a recording as icon + words; colour only reinforces it. */
 export function statusInfo(rec) {
@@ -90,7 +89,7 @@ export function meanAndSd(values) {
   return { mean, sd: Math.sqrt(variance) };
 }
 
-/** Server messages may name files by their storage path; show only the file name. */
+/** A message that names a file by a path: show only the file's name (the server sends the names files were uploaded as). */
 export function cleanMessage(message) {
-  return String(message ?? "").replace(/(?:\/[^\s/:'"]+)+\/([^\s/:'"]+)/g, (m, base) => base.replace(/^(file|thigh|shank)__/, ""));
+  return String(message ?? "").replace(/(?:\/[^\s/:'"]+)+\/([^\s/:'"]+)/g, (m, base) => base);
 }

@@ -100,7 +100,7 @@ def test_file_names_give_roles_and_references(js):
 
 
 def test_dropped_files_pair_reference_with_recording(js):
-    plan = js("views/upload.js", """
+    plan = js("components/upload.js", """
         const files = arg.map(n => new File(['t,x'], n));
         const p = m.planDroppedFiles(files, {side: 'left'});
         return {items: p.items.map(i => [i.files.file.name, i.role, i.side, i.reference && i.reference.name]),
@@ -155,8 +155,29 @@ def test_comparison_rows_difference(js):
 
 
 def test_server_paths_are_shortened_in_messages(js):
-    msg = "/tmp/data/recordings/3/input/file__bad.csv: missing column t"
+    # the server names files as they were uploaded (FileStore's storage names never reach the page)
+    msg = "/tmp/data/recordings/3/input/bad.csv: missing column t"
     assert js("format.js", "return m.cleanMessage(arg);", msg) == "bad.csv: missing column t"
+
+
+def test_method_choices_come_from_the_server(js):
+    served = js("api.js", "return m.request('GET', '/api/methods');")
+    assert [x["name"] for x in served] == ["fusion", "paper"] and sum(x["default"] for x in served) == 1
+    got = js("methods.js", """return [m.methodLabel(arg, 'paper'), m.methodLabel(arg, 'magic'), m.defaultMethod(arg),
+        m.otherMethods(arg, 'fusion').map(x => x.name), m.methodOptions(arg)];""", served)
+    labels = {x["name"]: x["label"] for x in served}
+    assert got == [labels["paper"], "magic", "fusion", ["paper"], labels]
+    options = js("components/upload.js", "return m.uploadMethodOptions(arg);", served)
+    assert list(options) == ["fusion", "paper", "both"]
+
+
+def test_a_method_result_being_computed_is_pending(js):
+    got = js("api.js", "return arg.map(b => m.isPending(b));", [
+        {"status": "queued", "method": "paper"}, {"status": "processing", "progress_pct": 40},
+        {"recording_id": 1, "method": "paper", "t": [0], "knee_flexion_deg": [1]}, None])
+    assert got == [True, True, False, False]
+    summary = js("views/compare.js", "return m.angleSummary({knee_flexion_deg: arg});", [3.0, None, -1.5, 60.25])
+    assert summary == {"min_deg": -1.5, "max_deg": 60.25}
 
 
 def test_user_text_is_never_markup(js):

@@ -1,5 +1,6 @@
 // Athletes list (search, create) and one athlete's page (sessions, create session).
 import { api } from "../api.js";
+import { calibrationText } from "../components/calibration.js";
 import { h, mount } from "../dom.js";
 import { date } from "../format.js";
 import { href } from "../router.js";
@@ -36,13 +37,6 @@ export function sessionTable(sessions) {
       h("td", {}, calibrationText(s.calibration)),
       h("td", { class: "muted" }, s.notes || ""),
       h("td", { class: "actions" }, h("a", { class: "btn btn-small", href: href(`/sessions/${s.id}/live`) }, "Live"))))));
-}
-
-export function calibrationText(calibration) {
-  if (calibration && calibration.status === "accepted") {
-    return h("span", { class: "badge badge-done" }, h("span", { "aria-hidden": "true" }, "✓"), " Calibrated");
-  }
-  return h("span", { class: "badge badge-queued" }, h("span", { "aria-hidden": "true" }, "○"), " Not calibrated");
 }
 
 function field(label, input, hint) {

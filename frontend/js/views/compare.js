@@ -1,11 +1,13 @@
 // Compare two recordings (e.g. last week vs today) or two methods on the same
-// data (the paper's EKF against the default) on one plot.
-import { api } from "../api.js";
+// data (the paper's EKF against the default) on one plot: "#/compare?a=9&b=12", or
+// "#/compare?a=9&method=paper" for recording 9 by another method (computed by the server on request).
+import { api, kneeAngleByMethod } from "../api.js";
+import { methodTwin, recordingTitle } from "../components/recording.js";
 import { h, mount } from "../dom.js";
-import { date, METHOD_LABELS, num } from "../format.js";
+import { date, num, progressBar } from "../format.js";
+import { loadMethods, methodLabel } from "../methods.js";
 import { angleFigure, COLORS, cycleFigure, draw } from "../plots.js";
 import { href } from "../router.js";
-import { methodTwin, recordingTitle } from "./recording.js";
 
 const COMPARED = [
   ["Peak flexion, stance (°)", (s) => s.strides && s.strides.peak_stance_flexion_deg_mean],
@@ -37,12 +39,30 @@ export function comparisonRows(summaryA, summaryB, refA = null, refB = null) {
   return rows;
 }
 
+/** Are A and B the same data (one recording by two methods, or the same files uploaded per method)? (pure) */
+export function sameData(recA, recB) {
+  return recA.id === recB.id || methodTwin(recA, [recB]) !== null;
+}
+
 /** Short trace names: by method when the data are the same, else by date/motion (pure). */
-export function traceNames(recA, recB, dateA, dateB) {
-  const sameData = methodTwin(recA, [recB]) !== null;
-  if (sameData) return [METHOD_LABELS[recA.method] || recA.method, METHOD_LABELS[recB.method] || recB.method];
+export function traceNames(recA, recB, dateA, dateB, methods = []) {
+  if (sameData(recA, recB)) return [methodLabel(methods, recA.method), methodLabel(methods, recB.method)];
   const label = (r, d) => `${date(d)} · ${r.motion || r.role} (#${r.id})`;
   return [label(recA, dateA), label(recB, dateB)];
+}
+
+/** The numbers of a summary that an angle series alone gives: its extremes (kept by the server's decimation) (pure). */
+export function angleSummary(angle) {
+  const ys = (angle.knee_flexion_deg || []).filter((v) => typeof v === "number" && Number.isFinite(v));
+  return ys.length ? { min_deg: Math.min(...ys), max_deg: Math.max(...ys) } : {};
+}
+
+/** Recording A by another method, as loadOne's shape; waits while the server computes it (null if the page was left). */
+async function loadByMethod(A, method, { onPending, isCancelled }) {
+  const angle = await kneeAngleByMethod(A.rec.id, method, { maxPoints: 6000, onPending, isCancelled });
+  if (!angle) return null;
+  return { rec: { ...A.rec, method, summary: angleSummary(angle), reference: null }, session: A.session, angle,
+    strides: null, reference: A.reference };
 }
 
 async function loadOne(id) {
@@ -57,26 +77,48 @@ async function loadOne(id) {
 }
 
 export async function compareView(root, route, ctx) {
-  const a = Number(route.query.a), b = Number(route.query.b);
+  const a = Number(route.query.a), method = route.query.method;
+  const b = method ? a : Number(route.query.b);
   ctx.setCrumbs([{ label: "Athletes", href: href("/athletes") }, { label: "Compare" }]);
   if (!a || !b) {
     mount(root, h("div", { class: "page-head" }, h("h1", {}, "Compare recordings")),
       h("section", { class: "card" }, h("p", {}, "Select two processed recordings in a session (the checkboxes) and press “Compare selected”, or use “Compare with” on a recording's page.")));
     return;
   }
-  const [A, B] = await Promise.all([loadOne(a), loadOne(b)]);
-  const notReady = [A, B].filter((x) => x.rec.status !== "done");
+  const methods = await loadMethods();
+  const A = await loadOne(a);
+  let B = method ? null : await loadOne(b);
+  const notReady = [A, B].filter((x) => x && x.rec.status !== "done");
   if (notReady.length) {
     mount(root, h("div", { class: "page-head" }, h("h1", {}, "Compare recordings")),
       h("section", { class: "card" }, h("p", { role: "alert" }, notReady.map((x) => `Recording #${x.rec.id} is ${x.rec.status}; it can be compared once processing is done.`).join(" "))));
     return;
   }
-  const [nameA, nameB] = traceNames(A.rec, B.rec, A.session && A.session.date, B.session && B.session.date);
+  if (method) {
+    let left = false;
+    ctx.onCleanup(() => { left = true; });
+    const waiting = (body) => mount(root, h("div", { class: "page-head" }, h("h1", {}, "Compare methods")),
+      h("section", { class: "card waiting", id: "method-waiting" },
+        h("h2", {}, `Computing ${recordingTitle(A.rec)} with ${methodLabel(methods, method)}`),
+        progressBar(body.progress_pct, `${methodLabel(methods, method)} angle`),
+        h("p", { class: "hint" }, `The server is ${body.status === "queued" ? "about to compute" : "computing"} it; this page updates by itself.`)));
+    try {
+      B = await loadByMethod(A, method, { onPending: waiting, isCancelled: () => left });
+    } catch (e) {
+      mount(root, h("div", { class: "page-head" }, h("h1", {}, "Compare methods")),
+        h("section", { class: "card error-card", role: "alert" }, h("h2", {}, `${methodLabel(methods, method)} on recording #${a}`),
+          h("p", { class: "error-text" }, e.message), h("p", {}, h("a", { href: href(`/recordings/${a}`) }, "Back to the recording"))));
+      return;
+    }
+    if (!B) return;
+    ctx.announce(`${methodLabel(methods, method)} angle ready`);
+  }
+  const [nameA, nameB] = traceNames(A.rec, B.rec, A.session && A.session.date, B.session && B.session.date, methods);
   const alignStart = h("input", { type: "checkbox", id: "align-start", checked: true });
   const anglePlot = h("div", { class: "plot plot-tall", id: "compare-plot", role: "img", "aria-label": `Knee angle of ${nameA} and ${nameB}` });
   const cyclePlot = h("div", { class: "plot", id: "compare-cycle-plot", role: "img", "aria-label": "Mean gait cycles of both recordings" });
   const shift = (angle, on) => (on && angle.t.length ? angle.t.map((t) => t - angle.t[0]) : angle.t);
-  const sharedReference = methodTwin(A.rec, [B.rec]) ? (A.reference || B.reference) : null;
+  const sharedReference = sameData(A.rec, B.rec) ? (A.reference || B.reference) : null;
   function drawAngles() {
     const fig = angleFigure([
       { name: nameA, t: shift(A.angle, alignStart.checked && !sharedReference), y: A.angle.knee_flexion_deg },

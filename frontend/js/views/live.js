@@ -2,12 +2,12 @@
 // then the live knee angle (moving window), the current angle as a large
 // number and per-stride peak flexion as strides complete.
 import { api } from "../api.js";
+import { qualityList } from "../components/quality.js";
 import { h, mount, svg } from "../dom.js";
 import { date, num } from "../format.js";
 import { countdown, decimate, healthView, LiveClient, motionCalibrationNote, phaseView, STEPS } from "../live.js";
 import { draw, liveFigure } from "../plots.js";
 import { href } from "../router.js";
-import { qualityList } from "./session.js";
 
 const WINDOW_S = 10;
 const DISPLAY_HZ = 100;

@@ -2,11 +2,13 @@
 // on a 0–100 % cycle with mean ± SD, metrics, calibration quality, method,
 // reference (mocap) comparison with RMSE and r, CSV export, reprocess, compare.
 import { api, ApiError } from "../api.js";
+import { qualityList } from "../components/quality.js";
+import { methodTwin, recordingTitle } from "../components/recording.js";
 import { h, mount } from "../dom.js";
-import { cleanMessage, date, duration, meanSd, METHOD_LABELS, num, progressBar, ROLE_LABELS, statusBadge } from "../format.js";
+import { cleanMessage, date, duration, meanSd, num, progressBar, ROLE_LABELS, statusBadge } from "../format.js";
+import { loadMethods, methodLabel, otherMethods } from "../methods.js";
 import { angleFigure, blandAltmanFigure, cycleFigure, draw } from "../plots.js";
 import { href } from "../router.js";
-import { qualityList } from "./session.js";
 
 /** Metric cards for a recording summary (pure). Each card: label, value, unit, detail. */
 export function metricCards(summary) {
@@ -80,22 +82,10 @@ export function referenceStats(ref) {
     warnings.map((w) => h("li", {}, `⚠ ${w.charAt(0).toUpperCase()}${w.slice(1)}`))));
 }
 
-/** The recording of the same files processed with another method, if any (pure). */
-export function methodTwin(rec, recordings) {
-  const key = (r) => (r.files || []).map((f) => f.sha256).sort().join(",");
-  const mine = key(rec);
-  if (!mine) return null;
-  return recordings.find((r) => r.id !== rec.id && r.status === "done" && r.method !== rec.method && key(r) === mine) || null;
-}
-
-export function recordingTitle(rec) {
-  return `${rec.motion ? rec.motion[0].toUpperCase() + rec.motion.slice(1) : ROLE_LABELS[rec.role] || rec.role} · recording #${rec.id}`;
-}
-
 export async function recordingView(root, route, ctx) {
   const id = route.params.id;
   let rec = await api.getRecording(id);
-  const session = await api.getSession(rec.session_id).catch(() => null);
+  const [session, methods] = await Promise.all([api.getSession(rec.session_id).catch(() => null), loadMethods()]);
   ctx.setCrumbs([{ label: "Athletes", href: href("/athletes") },
     session ? { label: session.athlete_name || "Athlete", href: href(`/athletes/${session.athlete_id}`) } : null,
     session ? { label: `Session ${date(session.date)}`, href: href(`/sessions/${session.id}`) } : null,
@@ -118,14 +108,15 @@ export async function recordingView(root, route, ctx) {
     return;
   }
 
-  const methodSelect = h("select", { id: "reprocess-method" }, Object.entries(METHOD_LABELS).map(([v, t]) =>
-    // a failed recording is usually retried with its own method; a done one with the other
-    h("option", { value: v, selected: rec.status === "failed" ? v === rec.method : v !== rec.method }, t)));
+  const others = otherMethods(methods, rec.method);
+  const methodSelect = h("select", { id: "reprocess-method" }, methods.map((m) =>
+    // a failed recording is usually retried with its own method; a done one with another
+    h("option", { value: m.name, selected: rec.status === "failed" ? m.name === rec.method : others.length > 0 && m.name === others[0].name }, m.label)));
   const reprocessErr = h("p", { class: "form-error", role: "alert", hidden: true });
   const reprocessButton = h("button", { type: "button", class: "btn", id: "reprocess" }, "Reprocess");
   reprocessButton.addEventListener("click", async () => {
     reprocessErr.hidden = true;
-    try { await api.reprocess(id, methodSelect.value); ctx.toast(`Reprocessing with ${METHOD_LABELS[methodSelect.value]}…`); ctx.rerender(); }
+    try { await api.reprocess(id, methodSelect.value); ctx.toast(`Reprocessing with ${methodLabel(methods, methodSelect.value)}…`); ctx.rerender(); }
     catch (e) { reprocessErr.textContent = `⚠ ${e.message}`; reprocessErr.hidden = false; }
   });
   const reprocessBox = h("div", { class: "inline-form" }, h("label", { for: "reprocess-method" }, "Method"), methodSelect, reprocessButton, reprocessErr);
@@ -179,10 +170,14 @@ export async function recordingView(root, route, ctx) {
     compareButton.setAttribute("aria-disabled", compareSelect.value ? "false" : "true");
   });
   const twin = session ? methodTwin(rec, session.recordings || []) : null;
+  // the same files uploaded with another method; else the server computes another method's angle on request
   const compareMethodsLink = twin
     ? h("a", { class: "btn", id: "compare-methods", href: href("/compare", { a: rec.id, b: twin.id }) },
       `Compare ${rec.method} vs ${twin.method} on the same data`)
-    : h("span", { class: "hint" }, "To compare methods on this data, upload the file again with method “Both”.");
+    : rec.role === "trial" || rec.role === "continuous"
+      ? others.map((m) => h("a", { class: "btn", id: `compare-method-${m.name}`, href: href("/compare", { a: rec.id, method: m.name }) },
+        `Compare with ${m.label} on the same data`))
+      : h("span", { class: "hint" }, "A calibration recording has one angle: there is no other method to compare.");
 
   const warnings = rec.warnings && rec.warnings.length ? h("section", { class: "card warn-card", role: "note" },
     h("h2", {}, "⚠ Warnings"), h("ul", {}, rec.warnings.map((w) => h("li", {}, w)))) : null;
@@ -190,7 +185,7 @@ export async function recordingView(root, route, ctx) {
   mount(root,
     h("div", { class: "page-head" },
       h("div", {}, h("h1", {}, recordingTitle(rec)),
-        h("p", { class: "lede" }, `${ROLE_LABELS[rec.role] || rec.role} · method: `, h("strong", { id: "method-used" }, METHOD_LABELS[rec.method] || rec.method),
+        h("p", { class: "lede" }, `${ROLE_LABELS[rec.role] || rec.role} · method: `, h("strong", { id: "method-used" }, methodLabel(methods, rec.method)),
           session ? ` · ${session.athlete_name || ""} · ${date(session.date)}` : "")),
       h("div", { class: "head-actions" }, statusBadge(rec),
         h("a", { class: "btn", id: "export-csv", href: api.kneeAngleCsvUrl(id), download: `knee_angle_recording_${id}.csv` }, "↓ Export CSV"))),

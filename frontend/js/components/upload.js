@@ -3,7 +3,13 @@
 // server's error is shown next to the file it concerns.
 import { api } from "../api.js";
 import { h, mount } from "../dom.js";
-import { bytes, cleanMessage, guessFromFilename, METHOD_LABELS, referenceTarget, ROLE_LABELS } from "../format.js";
+import { bytes, cleanMessage, guessFromFilename, referenceTarget, ROLE_LABELS } from "../format.js";
+import { defaultMethod, methodOptions } from "../methods.js";
+
+/** The "method" choices of an upload: each method, and all of them at once to compare (pure). */
+export function uploadMethodOptions(methods) {
+  return { ...methodOptions(methods), both: (methods || []).length === 2 ? "Both (to compare)" : "All (to compare)" };
+}
 
 let nextItemId = 1;
 
@@ -12,7 +18,7 @@ export function makeItem(files, defaults) {
   const first = files.file || files.thigh || files.shank;
   const guess = first ? guessFromFilename(first.name) : { role: "trial", motion: "" };
   return { key: nextItemId++, files, role: guess.role, motion: guess.motion, side: defaults.side || "right",
-    method: "fusion", reference: null, state: "pending", error: null, progressPct: 0, recordingId: null };
+    method: defaults.method || "fusion", reference: null, state: "pending", error: null, progressPct: 0, recordingId: null };
 }
 
 /** Split dropped files into recordings and reference (mocap) files matched by name. */
@@ -69,11 +75,11 @@ function dropzone({ id, title, hint, multiple, onFiles }) {
 }
 
 /**
- * Build the upload panel for a session. `onUploaded(item, response)` is called
- * after each accepted upload (202).
+ * Build the upload panel for a session. `methods` is GET /api/methods' list; `onUploaded(item, response)`
+ * is called after each accepted upload (202).
  */
-export function uploadPanel(session, { onUploaded, toast }) {
-  const defaults = { side: session.side || "right" };
+export function uploadPanel(session, { methods, onUploaded }) {
+  const defaults = { side: session.side || "right", method: defaultMethod(methods) };
   const state = { mode: "single", items: [], pair: { thigh: null, shank: null }, notice: "" };
   const itemsSlot = h("div", { class: "upload-items", "aria-live": "polite" });
   const zoneSlot = h("div", { class: "zone-slot" });
@@ -126,7 +132,7 @@ export function uploadPanel(session, { onUploaded, toast }) {
         labelled("Role", select(`${base}-role`, ROLE_LABELS, item.role, (v) => { item.role = v; })),
         labelled("Motion", motion),
         labelled("Leg", select(`${base}-side`, { right: "Right", left: "Left" }, item.side, (v) => { item.side = v; })),
-        labelled("Method", select(`${base}-method`, { ...METHOD_LABELS, both: "Both (to compare)" }, item.method, (v) => { item.method = v; })),
+        labelled("Method", select(`${base}-method`, uploadMethodOptions(methods), item.method, (v) => { item.method = v; })),
         h("button", { type: "button", class: "btn btn-small btn-ghost item-remove", "aria-label": `Remove ${names}`,
           onclick: () => { state.items = state.items.filter((x) => x !== item); render(); } }, "✕ Remove")),
       h("div", { class: "item-status", id: `${base}-status` },
@@ -151,12 +157,12 @@ export function uploadPanel(session, { onUploaded, toast }) {
     for (const item of state.items.filter((it) => it.state === "pending" || it.state === "error")) {
       item.state = "uploading"; item.error = null; render();
       try {
-        // "both" uploads the same files twice, once per method, so the two can be compared.
-        const methods = item.method === "both" ? ["fusion", "paper"] : [item.method];
+        // "both" uploads the same files once per method, so they can be compared.
+        const names = item.method === "both" ? methods.map((m) => m.name) : [item.method];
         const ids = [];
-        for (const [k, method] of methods.entries()) {
+        for (const [k, method] of names.entries()) {
           const response = await api.uploadRecording(session.id, itemFormData(item, method),
-            (f) => { item.progressPct = (100 * (k + f)) / methods.length; render(); });
+            (f) => { item.progressPct = (100 * (k + f)) / names.length; render(); });
           ids.push(response.id);
           onUploaded && onUploaded(item, response);
         }
