@@ -239,6 +239,7 @@ def test_reference_upload_and_series(client, sample_files, tmp_path):
     with open(bad, "rb") as fh:
         r = client.post(f"/api/recordings/{rid}/reference", files={"file": ("bad.csv", fh)})
     assert r.status_code == 422 and "knee_flexion_deg" in r.json()["detail"]
+    assert "reference/" not in r.json()["detail"] and "__" not in r.json()["detail"], r.json()  # the coach's name
     assert client.get(f"/api/recordings/{rid}").json()["reference"]["rmse_deg"] == pytest.approx(m["rmse_deg"])
     # reprocessing keeps the comparison (recomputed against the stored reference)
     client.post(f"/api/recordings/{rid}/reprocess", json={"method": "paper"})

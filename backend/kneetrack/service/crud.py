@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session as DbSession
 from kneetrack.io import loaders
 from kneetrack.service import schemas
 from kneetrack.service.errors import BadRequest, Conflict, NotFound
-from kneetrack.service.jobs import mark_queued
+from kneetrack.service.job_inputs import mark_queued
 from kneetrack.service.models import Athlete, Recording, Session, StoredFile
 from kneetrack.service.processing import METHODS
 from kneetrack.service.storage import FileStore, ReceivedForm

@@ -13,7 +13,7 @@ Rules:
   is calibrated; on success the calibration is accepted and every trial of the
   session processed with another calibration (or none) is queued again —
   a trial uploaded before the calibration is processed calibration-free at once
-  and *reprocessed* when the calibration arrives.
+  and *reprocessed* when the calibration arrives (session_calibration.py).
 * A method comparison (``GET .../knee-angle?method=``) is a job of its own, a function of
   (recording id, generation, method): it computes the angle of that generation of the
   recording with the other method into a MethodResult and its FileStore file; a result for
@@ -36,12 +36,12 @@ from sqlalchemy.orm import Session as DbSession
 from sqlalchemy.orm import sessionmaker
 
 from kneetrack.errors import CalibrationError, KneetrackError
-from kneetrack.io.reference import read_reference
-from kneetrack.service import processing
+from kneetrack.service import processing, session_calibration
 from kneetrack.service.db import session_scope
-from kneetrack.service.models import MethodResult, Recording, Session, utcnow
+from kneetrack.service.job_inputs import job_input, load_reference, mark_queued, reference_file, trial_calibration
+from kneetrack.service.models import MethodResult, Recording, utcnow
 from kneetrack.service.storage import FileStore
-from kneetrack.vocab import FileRole, JobStatus, Role
+from kneetrack.vocab import JobStatus, Role
 
 log = logging.getLogger("kneetrack.service.jobs")
 _PROGRESS_MIN_INTERVAL_S = 0.25
@@ -50,40 +50,6 @@ _PENDING = (JobStatus.QUEUED, JobStatus.PROCESSING)
 
 class JobCancelled(Exception):
     """Raised inside a job when the server shuts down."""
-
-
-def job_input(rec: Recording, store: FileStore, calibration: dict | None = None,
-              method: str | None = None) -> processing.JobInput:
-    """What :func:`processing.run_job` needs of ``rec`` (with ``method`` instead of its own)."""
-    inputs = rec.input_files
-    return processing.JobInput(
-        role=Role(rec.role), motion=rec.motion, method=method or rec.method, params=dict(rec.params or {}),
-        format=rec.format, reader_options=dict(rec.reader_options or {}), side=rec.session.side,
-        files={FileRole(f.role): store.abspath(f.rel_path) for f in inputs}, calibration=calibration,
-        names={FileRole(f.role): f.name for f in inputs},
-    )
-
-
-def trial_calibration(rec: Recording) -> dict | None:
-    """The session calibration a recording's job uses (continuous recordings find their own)."""
-    return rec.session.calibration if rec.role != Role.CONTINUOUS else None
-
-
-def mark_queued(rec: Recording) -> None:
-    rec.status, rec.progress_pct, rec.error = JobStatus.QUEUED, 0.0, None
-    rec.job_generation = (rec.job_generation or 0) + 1
-
-
-def reference_file(rec: Recording, store: FileStore) -> Path | None:
-    refs = rec.reference_files
-    return store.abspath(refs[-1].rel_path) if refs else None
-
-
-def load_reference(rec: Recording, path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """The reference angle (t s, deg) of ``rec`` from ``path``; an OpenSim file's knee column is
-    the session's leg (kneetrack.io.reference)."""
-    t, angle, _ = read_reference(path, side=rec.session.side if rec.session else None)
-    return t, angle
 
 
 class JobRunner:
@@ -289,8 +255,7 @@ class JobRunner:
                 return  # superseded by a newer request, which is queued
             rec.parsed = True
             rec.summary, rec.health, rec.conversion = out.summary, out.health, out.conversion
-            names = {self.store.abspath(f.rel_path): f.name for f in rec.input_files}
-            rec.warnings = [processing.coach_message(w, names) for w in out.warnings]
+            rec.warnings = [processing.coach_message(w, self._names(rec)) for w in out.warnings]
             rec.result_method = out.method
             role, session_id = Role(rec.role), rec.session_id
             if not role.is_calibration:
@@ -317,6 +282,10 @@ class JobRunner:
                                                        Recording.status == JobStatus.PROCESSING)
                                .values(status=JobStatus.DONE, progress_pct=100.0, updated_at=utcnow()))
 
+    def _names(self, rec: Recording) -> dict[Path, str]:
+        """Stored path -> the name each of the recording's files was uploaded as."""
+        return {self.store.abspath(f.rel_path): f.name for f in rec.files}
+
     def _reference_metrics(self, rec: Recording, out: processing.JobOutput) -> dict | None:
         path = reference_file(rec, self.store)
         if path is None or not np.isfinite(out.knee_flexion_deg).any():
@@ -325,82 +294,14 @@ class JobRunner:
             t_ref, ref = load_reference(rec, path)
             return processing.reference_metrics(out.t_s, out.knee_flexion_deg, t_ref, ref)
         except Exception as exc:  # keep the angle; say why the comparison is missing
-            rec.warnings = list(rec.warnings or []) + [f"Reference comparison failed: {exc}"]
+            rec.warnings = list(rec.warnings or []) + [
+                processing.coach_message(f"Reference comparison failed: {exc}", self._names(rec))]
             return None
 
     # ----------------------------------------------------------- calibration
     def refresh_calibration(self, session_id: int, trigger_id: int | None = None) -> None:
         """Calibrate the session from its newest readable still + AA pair (if both exist)."""
-        with session_scope(self.factory) as db:
-            session = db.get(Session, session_id)
-            if session.calibration is not None and trigger_id in (session.calibration_still_id,
-                                                                  session.calibration_aa_id):
-                return  # this recording is part of the accepted calibration (re-read for its angle)
-            pair = {}
-            for role in (Role.STILL, Role.AA):
-                pair[role] = db.scalars(select(Recording).where(
-                    Recording.session_id == session_id, Recording.role == role, Recording.parsed.is_(True),
-                    Recording.status.in_((JobStatus.DONE, JobStatus.FAILED)) | (Recording.id == trigger_id))
-                    .order_by(Recording.id.desc())).first()
-            if pair[Role.STILL] is None or pair[Role.AA] is None:
-                missing = "AA-rotation" if pair[Role.AA] is None else "still-standing"
-                trig = db.get(Recording, trigger_id) if trigger_id else None
-                note = f"Waiting for the {missing} recording to calibrate this session."
-                if trig is not None and note not in (trig.warnings or []):
-                    trig.warnings = list(trig.warnings or []) + [note]
-                return
-            if (session.calibration is not None and session.calibration_still_id == pair[Role.STILL].id
-                    and session.calibration_aa_id == pair[Role.AA].id):
-                return
-            still_in, aa_in = job_input(pair[Role.STILL], self.store), job_input(pair[Role.AA], self.store)
-            still_id, aa_id, side = pair[Role.STILL].id, pair[Role.AA].id, session.side
-        files = {**still_in.display_names(), **aa_in.display_names()}
-        target = trigger_id or max(still_id, aa_id)
-        try:
-            cal = processing.calibrate_from_files(still_in, aa_in, side)
-        except CalibrationError as exc:
-            self._calibration_failed(target, processing.coach_message(str(exc), files), exc.quality)
-            return
-        except KneetrackError as exc:
-            self._calibration_failed(target, processing.coach_message(f"Calibration failed: {exc}", files), None)
-            return
-        self._accept_calibration(session_id, still_id, aa_id, cal)
-
-    def _calibration_failed(self, recording_id: int, message: str, quality: dict | None) -> None:
-        with session_scope(self.factory) as db:
-            rec = db.get(Recording, recording_id)
-            if rec is not None:
-                rec.status, rec.error = JobStatus.FAILED, f"Calibration failed: {message}" if not message.startswith(
-                    "Calibration failed") else message
-                rec.calibration_quality = processing.json_safe(quality) if quality else None
-
-    def _accept_calibration(self, session_id: int, still_id: int, aa_id: int, cal) -> None:
-        quality = processing.json_safe(cal.quality or {})
-        with session_scope(self.factory) as db:
-            session = db.get(Session, session_id)
-            session.calibration = processing.json_safe(cal.to_dict())
-            session.calibration_quality = quality
-            session.calibration_still_id, session.calibration_aa_id = still_id, aa_id
-            session.calibration_version = (session.calibration_version or 0) + 1
-            to_requeue = []
-            for rid in (still_id, aa_id):
-                r = db.get(Recording, rid)
-                r.calibration_quality, r.error = quality, None
-                if r.status == JobStatus.FAILED:
-                    r.status = JobStatus.DONE
-                r.warnings = [w for w in (r.warnings or []) if not w.startswith("Waiting for the")]
-                # its angle (if any) came from another calibration: recompute it with this one
-                stale = r.calibration_version_used != session.calibration_version
-                if stale and r.status in (JobStatus.DONE, JobStatus.PROCESSING):
-                    mark_queued(r)
-                    to_requeue.append(r.id)
-            for r in session.recordings:
-                if r.role == Role.TRIAL and r.status in (JobStatus.DONE, JobStatus.FAILED) and \
-                        r.calibration_version_used != session.calibration_version:
-                    mark_queued(r)
-                    to_requeue.append(r.id)
-        for rid in to_requeue:
-            self.submit(rid)
+        session_calibration.refresh(self.factory, self.store, self.submit, session_id, trigger_id)
 
 
 def _method_row(db: DbSession, recording_id: int, generation: int, method: str) -> MethodResult | None:

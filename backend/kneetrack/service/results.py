@@ -15,7 +15,7 @@ from sqlalchemy.orm import Session as DbSession
 from kneetrack.service import processing
 from kneetrack.service.crud import get_athlete, require_done
 from kneetrack.service.errors import BadRequest, NotFound, Unprocessable
-from kneetrack.service.jobs import load_reference, reference_file
+from kneetrack.service.job_inputs import load_reference, reference_file
 from kneetrack.service.models import MethodResult, Recording, Session
 from kneetrack.service.storage import FileStore
 from kneetrack.vocab import JobStatus, Role

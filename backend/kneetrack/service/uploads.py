@@ -13,6 +13,7 @@ from kneetrack.service import crud, results
 from kneetrack.service.db import session_scope
 from kneetrack.service.errors import Unprocessable
 from kneetrack.service.models import StoredFile
+from kneetrack.service.processing import coach_message
 from kneetrack.service.storage import receive_multipart
 from kneetrack.vocab import FileRole, JobStatus
 
@@ -58,7 +59,8 @@ async def upload_reference(request: Request, recording_id: int) -> dict[str, Any
         except KneetrackError as exc:
             stored.role = StoredFile.REFERENCE_REJECTED
             db.commit()
-            raise Unprocessable(f"The reference file could not be used: {exc}") from None
+            names = {state.store.abspath(stored.rel_path): stored.name}
+            raise Unprocessable(f"The reference file could not be used: {coach_message(str(exc), names)}") from None
         rec.reference_metrics = metrics
         return metrics
 
