@@ -19,7 +19,7 @@ from fastapi.testclient import TestClient
 from kneetrack.service import processing
 from kneetrack.service.app import create_app
 
-from .conftest import calibrated_session, upload, wait_for
+from .conftest import calibrated_session, upload, wait_for, wait_for_method
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -47,6 +47,30 @@ def test_stopping_mid_processing_then_restarting_finishes_the_job(settings_facto
         rec = wait_for(c2, rid)
         assert rec["status"] == "done", rec
         assert c2.get(f"/api/recordings/{rid}/knee-angle").json()["n_total"] == 1200
+
+
+def test_a_method_comparison_stopped_mid_job_is_resumed_by_the_next_server(settings_factory, sample_files,
+                                                                          monkeypatch):
+    settings = settings_factory()
+    started = threading.Event()
+    real_run_job = processing.run_job
+
+    def stuck_job(job, progress):  # reports progress until the server stops it
+        while True:
+            progress(0.3)
+            started.set()
+            time.sleep(0.02)
+
+    with TestClient(create_app(settings)) as c:
+        sid = calibrated_session(c, sample_files)
+        rid = wait_for(c, upload(c, sid, sample_files["walking"], "trial", motion="walking").json()["id"])["id"]
+        monkeypatch.setattr(processing, "run_job", stuck_job)
+        assert c.get(f"/api/recordings/{rid}/knee-angle", params={"method": "paper"}).status_code == 202
+        assert started.wait(20)
+        assert c.get(f"/api/recordings/{rid}/knee-angle", params={"method": "paper"}).json()["status"] == "processing"
+    monkeypatch.setattr(processing, "run_job", real_run_job)
+    with TestClient(create_app(settings_factory())) as c2:
+        assert wait_for_method(c2, rid, "paper").json()["method"] == "paper"
 
 
 def test_a_recording_left_processing_by_a_crash_is_resumed(settings_factory, sample_files):
