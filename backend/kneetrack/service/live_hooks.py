@@ -48,7 +48,7 @@ class ServiceLiveHooks:
             dest = self.store.input_path(rec.id, FileRole.FILE, csv_path.name)
             shutil.copyfile(csv_path, dest)
             if meta:
-                (dest_dir / "live_meta.json").write_text(json.dumps(json_safe(meta)))
+                self.store.live_meta_path(rec.id).write_text(json.dumps(json_safe(meta)))
             db.add(StoredFile(recording_id=rec.id, role="file", name=csv_path.name,
                               rel_path=self.store.relpath(dest), size_bytes=dest.stat().st_size,
                               sha256=sha256_file(dest)))

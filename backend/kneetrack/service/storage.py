@@ -5,7 +5,7 @@ to the database and the parser, so the bytes as received are always kept.
 Layout under ``data_dir`` (FileStore owns every name; nothing else builds one)::
 
     incoming/<token>/           uploads being received (moved on success)
-    recordings/<id>/input/      the files as received (<role>__<name>)
+    recordings/<id>/input/      the files as received (<role>__<name>); live_meta.json (live)
     recordings/<id>/results/    knee_angle.npy, strides.json, and per-method comparisons
                                 knee_angle.<method>.g<generation>.npy
     recordings/<id>/reference/  reference angle files as received (<nnn>__<name>)
@@ -237,6 +237,10 @@ class FileStore:
     def input_path(self, recording_id: int, role: str, filename: str) -> Path:
         """Where an input file (role file|thigh|shank) uploaded as ``filename`` is kept."""
         return self.input_dir(recording_id) / _role_name(str(role), filename)
+
+    def live_meta_path(self, recording_id: int) -> Path:
+        """What a live session says of the recording it stored (calibration, timing), beside its input."""
+        return self.input_dir(recording_id) / "live_meta.json"
 
     def results_dir(self, recording_id: int) -> Path:
         return self.recording_dir(recording_id) / "results"

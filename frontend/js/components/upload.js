@@ -18,7 +18,7 @@ export function makeItem(files, defaults) {
   const first = files.file || files.thigh || files.shank;
   const guess = first ? guessFromFilename(first.name) : { role: "trial", motion: "" };
   return { key: nextItemId++, files, role: guess.role, motion: guess.motion, side: defaults.side || "right",
-    method: defaults.method || "fusion", reference: null, state: "pending", error: null, progressPct: 0, recordingId: null };
+    method: defaults.method, reference: null, state: "pending", error: null, progressPct: 0, recordingId: null };
 }
 
 /** Split dropped files into recordings and reference (mocap) files matched by name. */
