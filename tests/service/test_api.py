@@ -181,3 +181,13 @@ def test_malformed_requests_get_readable_messages(client):
     r = client.get("/api/recordings/abc")
     assert r.status_code == 422 and "recording_id" in r.json()["detail"] and "integer" in r.json()["detail"]
     assert client.delete("/api/athletes/1").status_code == 405
+
+
+def test_methods_are_listed_for_the_dashboard(client):
+    from kneetrack.pipeline import METHODS
+
+    methods = client.get("/api/methods").json()
+    assert [m["name"] for m in methods] == list(METHODS)
+    assert all(set(m) == {"name", "label", "needs_calibration", "default"} and m["label"] for m in methods)
+    assert [m["name"] for m in methods if m["default"]] == ["fusion"]
+    assert {m["name"]: m["needs_calibration"] for m in methods} == {"fusion": False, "paper": True}
