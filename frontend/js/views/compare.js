@@ -85,9 +85,8 @@ export async function compareView(root, route, ctx) {
       h("section", { class: "card" }, h("p", {}, "Select two processed recordings in a session (the checkboxes) and press “Compare selected”, or use “Compare with” on a recording's page.")));
     return;
   }
-  const methods = await loadMethods();
-  const A = await loadOne(a);
-  let B = method ? null : await loadOne(b);
+  const [methods, A, other] = await Promise.all([loadMethods(), loadOne(a), method ? null : loadOne(b)]);
+  let B = other;
   const notReady = [A, B].filter((x) => x && x.rec.status !== "done");
   if (notReady.length) {
     mount(root, h("div", { class: "page-head" }, h("h1", {}, "Compare recordings")),
