@@ -14,7 +14,7 @@ from kneetrack.service.jobs import JobRunner
 from kneetrack.service.live.hooks import Hooks
 from kneetrack.service.models import Recording, Session, StoredFile
 from kneetrack.service.storage import FileStore, sha256_file
-from kneetrack.vocab import Role
+from kneetrack.vocab import FileRole, Role
 
 
 class ServiceLiveHooks:
@@ -46,10 +46,10 @@ class ServiceLiveHooks:
             db.flush()
             dest_dir = self.store.input_dir(rec.id)
             dest_dir.mkdir(parents=True, exist_ok=True)
-            dest = dest_dir / f"file__{csv_path.name}"
+            dest = self.store.input_path(rec.id, FileRole.FILE, csv_path.name)
             shutil.copyfile(csv_path, dest)
             if meta:
-                (dest_dir / "live_meta.json").write_text(json.dumps(json_safe(meta)))
+                self.store.live_meta_path(rec.id).write_text(json.dumps(json_safe(meta)))
             db.add(StoredFile(recording_id=rec.id, role="file", name=csv_path.name,
                               rel_path=self.store.relpath(dest), size_bytes=dest.stat().st_size,
                               sha256=sha256_file(dest)))

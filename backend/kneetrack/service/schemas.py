@@ -8,11 +8,9 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from kneetrack import estimators
+from kneetrack.vocab import JobStatus, Role, Side
 
-Side = Literal["left", "right"]
-Role = Literal["still", "aa", "trial", "continuous"]
 Method = Literal[estimators.names()]  # the registered estimators: a new one is accepted without an edit here
-Status = Literal["queued", "processing", "done", "failed"]
 
 
 class _Strict(BaseModel):
@@ -23,7 +21,7 @@ class _Strict(BaseModel):
 class AthleteCreate(_Strict):
     name: str = Field(min_length=1, max_length=200)
     notes: str = Field(default="", max_length=10_000)
-    side: Side = "right"
+    side: Side = Side.RIGHT
 
     @field_validator("name")
     @classmethod
@@ -47,7 +45,7 @@ class SessionCreate(_Strict):
     athlete_id: int
     date: dt.date
     notes: str = Field(default="", max_length=10_000)
-    side: Side = "right"
+    side: Side = Side.RIGHT
 
 
 class CalibrationPublic(BaseModel):
@@ -78,7 +76,7 @@ class FilePublic(BaseModel):
 
 class RecordingQueued(BaseModel):
     id: int
-    status: Status
+    status: JobStatus
 
 
 class RecordingPublic(BaseModel):
@@ -88,7 +86,7 @@ class RecordingPublic(BaseModel):
     motion: str
     format: str
     method: str
-    status: Status
+    status: JobStatus
     progress_pct: float
     error: str | None
     created_at: dt.datetime
@@ -125,6 +123,13 @@ class MethodPublic(BaseModel):
     label: str = Field(description="How the dashboard names it")
     needs_calibration: bool = Field(description="True: needs the session's still-standing and AA-rotation recordings")
     default: bool = Field(description="True for the method used when none is chosen")
+class MethodResultPending(BaseModel):
+    """202 of ``GET .../knee-angle?method=``: the angle by that method is being computed."""
+    recording_id: int
+    method: str
+    status: JobStatus
+    progress_pct: float
+    detail: str
 
 
 class KneeAngleSeries(BaseModel):
