@@ -12,7 +12,8 @@ import pandas as pd
 import pytest
 
 from kneetrack.errors import FormatError
-from kneetrack.io.loaders import FORMATS, detect_format, read_recording, read_sensor_file
+from kneetrack.io.loaders import detect_format, read_recording, read_sensor_file
+from kneetrack.io.registry import format_names
 from kneetrack.io.timing import interval_means_to_time_stamps
 
 DATA = Path(__file__).parent / "data"
@@ -42,7 +43,7 @@ def test_format_detected_from_content_not_name(path: Path, tmp_path: Path) -> No
     anonymous = tmp_path / "upload_0001"
     shutil.copyfile(path, anonymous)
     assert detect_format(anonymous) == expected
-    assert expected in FORMATS
+    assert expected in format_names()
 
 
 @pytest.mark.parametrize("path", [p for p in SAMPLE_FILES if (p.suffix != ".csv" or "nilspod" not in p.parent.name)

@@ -9,7 +9,11 @@ Input scheme (the same in every command):
 * shared options: ``--format``, ``--columns``, ``--acc-unit``, ``--gyr-unit``, ``--rate``,
   ``--sync``, ``--max-gap``, ``--on-long-gap``, ``--no-name-check`` (``--side`` is the caller's).
 * calibration inside the trial: ``--still-range A:B`` / ``--aa-range C:D`` (seconds), see
-  :func:`calibration_segments`.
+  :func:`kneetrack.segment_detect.resolve_calibration_segments`.
+
+The reading options become one :class:`~kneetrack.io.options.ReadOptions` (:func:`read_options`),
+the files a ``{"file": ...}`` / ``{"thigh": ..., "shank": ...}`` mapping (:func:`input_files`), and
+:func:`kneetrack.io.loaders.load_recording` reads them.
 """
 
 from __future__ import annotations
@@ -20,32 +24,15 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from kneetrack.columns import NATIVE_COLUMNS
 from kneetrack.errors import InputError
-from kneetrack.io.formats import DEFAULT_MAX_GAP_S, FORMATS
+from kneetrack.io.options import DEFAULT_MAX_GAP_S, ReadOptions
+from kneetrack.io.registry import format_names
+from kneetrack.vocab import FileRole
 
 if TYPE_CHECKING:
     from kneetrack.recording import Recording
 
-
-def read_recording(*args, **kwargs):
-    """kneetrack.io.loaders.read_recording, imported on first use (it pulls in every reader)."""
-    from kneetrack.io.loaders import read_recording as _read
-
-    return _read(*args, **kwargs)
-
-
-def _is_native_csv(path: str) -> bool:
-    """True when the first line is exactly the native header (then no format detection is needed)."""
-    try:
-        with open(path, "rb") as fh:
-            first = fh.readline(4096).decode("utf-8", "replace").strip().lstrip("\ufeff")
-    except OSError:
-        return False
-    return [c.strip() for c in first.split(",")] == list(NATIVE_COLUMNS)
-
 _WHICH = ("trial", "still", "aa")
-_POSITIONAL_NAMES = ("trial", "input", "file", "recording", "path")
 
 
 def add_input_arguments(parser: argparse.ArgumentParser, prefix: str = "") -> None:
@@ -63,7 +50,7 @@ def add_input_arguments(parser: argparse.ArgumentParser, prefix: str = "") -> No
     group = parser.add_argument_group("sensor files")
     group.add_argument("--thigh", metavar="FILE", help="thigh sensor export (with --shank), instead of one file")
     group.add_argument("--shank", metavar="FILE", help="shank sensor export (with --thigh)")
-    group.add_argument("--format", default="auto", choices=("auto",) + FORMATS,
+    group.add_argument("--format", default="auto", choices=("auto", *format_names()),
                        help="file format (default: detected from the content)")
     group.add_argument("--columns", metavar="MAP",
                        help="column mapping for generic/multi-sensor files, e.g. "
@@ -82,54 +69,55 @@ def add_input_arguments(parser: argparse.ArgumentParser, prefix: str = "") -> No
                        help="do not refuse files whose names/tags say they are the other segment")
 
 
-def _reading_kwargs(args: argparse.Namespace) -> dict:
-    return dict(
-        format=getattr(args, "format", "auto") or "auto",
-        side=getattr(args, "side", "right") or "right",
-        columns=getattr(args, "columns", None),
-        acc_unit=getattr(args, "acc_unit", None),
-        gyr_unit=getattr(args, "gyr_unit", None),
-        rate_hz=getattr(args, "rate", None),
-        sync=getattr(args, "sync", "auto") or "auto",
-        max_gap_s=getattr(args, "max_gap", DEFAULT_MAX_GAP_S) or DEFAULT_MAX_GAP_S,
-        on_long_gap=getattr(args, "on_long_gap", "error") or "error",
-        check_names=not getattr(args, "no_name_check", False),
+def read_options(args: argparse.Namespace) -> ReadOptions:
+    """The reading options of parsed arguments (those of :func:`add_input_arguments` and ``--side``)."""
+    return ReadOptions(
+        format=args.format or "auto", side=args.side or "right", columns=args.columns, acc_unit=args.acc_unit,
+        gyr_unit=args.gyr_unit, rate_hz=args.rate, sync=args.sync or "auto",
+        max_gap_s=args.max_gap or DEFAULT_MAX_GAP_S, on_long_gap=args.on_long_gap or "error",
+        check_names=not args.no_name_check,
     )
 
 
-def load_input(args: argparse.Namespace, which: str = "trial") -> tuple[Recording | None, dict | None]:
-    """The recording for ``which`` ("trial", "still", "aa") from parsed arguments, with its conversion report.
-
-    Returns ``(None, None)`` when no input was given for "still"/"aa"; raises InputError for a missing
-    trial or an incomplete pair.
-    """
+def input_files(path: str | None, thigh: str | None, shank: str | None, which: str = "trial"
+                ) -> dict[FileRole, str] | None:
+    """``{"file": path}`` or ``{"thigh": A, "shank": B}`` for ``which`` ("trial", "still", "aa"), from
+    its one file or its pair; None when nothing was given for "still"/"aa". InputError for a missing
+    trial, both a file and a pair, or half a pair (the messages name the options)."""
     if which not in _WHICH:
         raise ValueError(f"which must be one of {_WHICH}, got {which!r}")
-    if which == "trial":
-        path = next((getattr(args, n) for n in _POSITIONAL_NAMES if getattr(args, n, None)), None)
-        thigh, shank = getattr(args, "thigh", None), getattr(args, "shank", None)
-        names = ("TRIAL", "--thigh", "--shank")
-    else:
-        path = getattr(args, which, None)
-        thigh, shank = getattr(args, f"{which}_thigh", None), getattr(args, f"{which}_shank", None)
-        names = (f"--{which}", f"--{which}-thigh", f"--{which}-shank")
+    names = ("TRIAL", "--thigh", "--shank") if which == "trial" else (f"--{which}", f"--{which}-thigh",
+                                                                      f"--{which}-shank")
     if path is None and thigh is None and shank is None:
         if which == "trial":
             raise InputError("no input: give a recording file (TRIAL.csv) or a sensor pair --thigh A --shank B.")
-        return None, None
+        return None
     if path is not None and (thigh or shank):
         raise InputError(f"give either {names[0]} or {names[1]}/{names[2]}, not both.")
     if path is None and not (thigh and shank):
         missing = names[2] if thigh else names[1]
         raise InputError(f"{names[1]} and {names[2]} go together; {missing} is missing.")
-    if path is not None:
-        kw = _reading_kwargs(args)
-        if kw["format"] in ("auto", "native") and kw["rate_hz"] is None and _is_native_csv(path):
-            from kneetrack.io.native_csv import read_native_csv  # fast path: no format detection
+    return {FileRole.FILE: path} if path is not None else {FileRole.THIGH: thigh, FileRole.SHANK: shank}
 
-            return read_native_csv(path, side=kw["side"]), {"format": "native", "inputs": [str(path)]}
-        return read_recording(path, **kw)
-    return read_recording(thigh=thigh, shank=shank, **_reading_kwargs(args))
+
+def load_input(args: argparse.Namespace, which: str = "trial", options: ReadOptions | None = None
+               ) -> tuple[Recording | None, dict | None]:
+    """The recording for ``which`` ("trial", "still", "aa") from parsed arguments, with its conversion report
+    (read by :func:`kneetrack.io.loaders.load_recording` with ``options``, by default :func:`read_options`).
+
+    Returns ``(None, None)`` when no input was given for "still"/"aa"; raises InputError for a missing
+    trial or an incomplete pair.
+    """
+    if which == "trial":
+        files = input_files(args.trial, args.thigh, args.shank)
+    else:
+        files = input_files(getattr(args, which), getattr(args, f"{which}_thigh"), getattr(args, f"{which}_shank"),
+                            which)
+    if files is None:
+        return None, None
+    from kneetrack.io.loaders import load_recording  # imports every reader: only once there is something to read
+
+    return load_recording(files, options or read_options(args))
 
 
 # ------------------------------------------------------------------ calibration ranges
@@ -150,15 +138,6 @@ def parse_range(text: str) -> tuple[float, float]:
     if not b > a:
         raise argparse.ArgumentTypeError(f"range {text!r}: the end must be after the start")
     return a, b
-
-
-def calibration_segments(rec: Recording, args: argparse.Namespace) -> tuple[Recording, Recording, dict]:
-    """Still and AA recordings cut out of ``rec``: ranges from ``--still-range/--aa-range`` where given,
-    the rest found by :func:`kneetrack.segment_detect.find_calibration_segments`."""
-    from kneetrack.segment_detect import resolve_calibration_segments
-
-    return resolve_calibration_segments(rec, still_range=getattr(args, "still_range", None),
-                                        aa_range=getattr(args, "aa_range", None))
 
 
 # ------------------------------------------------------------------ convert

@@ -41,16 +41,17 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kneetrack.cli.convert import load_input
+    from kneetrack.cli.convert import load_input, read_options
     from kneetrack.io.native_csv import write_angle_csv
     from kneetrack.pipeline import process
 
     out_dir = Path(args.output).resolve().parent
     if not out_dir.is_dir():  # before the work, not after it
         raise InputError(f"the output folder {out_dir} does not exist; create it or give -o another path.")
-    trial, conversion = load_input(args, "trial")
-    still, _ = load_input(args, "still")
-    aa, _ = load_input(args, "aa")
+    options = read_options(args)
+    trial, conversion = load_input(args, "trial", options)
+    still, _ = load_input(args, "still", options)
+    aa, _ = load_input(args, "aa", options)
     params: dict[str, Any] = {}
     if args.calibration == "auto" or args.still_range or args.aa_range:
         if still is not None or aa is not None:

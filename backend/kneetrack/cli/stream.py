@@ -13,13 +13,13 @@ from kneetrack.errors import InputError
 
 def _read(args: argparse.Namespace):
     """The recording to replay: one file, or a --thigh/--shank pair, read like `kneetrack process` does."""
-    from kneetrack.cli.convert import load_input
+    from kneetrack.cli.convert import input_files
+    from kneetrack.io.loaders import load_recording
+    from kneetrack.io.options import ReadOptions
 
-    ns = argparse.Namespace(
-        trial=args.file, thigh=args.thigh, shank=args.shank, format=args.format, columns=args.columns,
-        acc_unit=args.acc_unit, gyr_unit=args.gyr_unit, rate=None, sync=args.sync, side=args.side or "right",
-    )
-    rec, _report = load_input(ns, "trial")
+    options = ReadOptions(format=args.format or "auto", side=args.side or "right", columns=args.columns,
+                          acc_unit=args.acc_unit, gyr_unit=args.gyr_unit, sync=args.sync)
+    rec, _report = load_recording(input_files(args.file, args.thigh, args.shank), options)
     return rec
 
 

@@ -9,11 +9,14 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from kneetrack.errors import FormatError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 _DELIMITERS = ("\t", ";", ",", "|")
 _NUMBER_RE = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
@@ -115,6 +118,8 @@ class TextTable:
 
         Any other non-numeric cell raises a FormatError naming its line and column.
         """
+        import pandas as pd
+
         raw = self.cells[name].astype(str).str.strip().str.strip('"')
         if self.decimal_comma:
             raw = raw.str.replace(",", ".", regex=False)
@@ -171,7 +176,7 @@ def parse_table(
     header = lines[header_index]
     body_start = header_index + n_header_lines
     delim = delimiter or guess_delimiter(header, lines[body_start : body_start + 20])
-    columns = _unique(split_fields(header, delim))
+    columns = unique_names(split_fields(header, delim))
     kept = [(i + 1, ln) for i, ln in enumerate(lines[body_start:], start=body_start) if ln.strip()]
     notes: list[str] = []
     if len(kept) >= 2 and text and text[-1] not in "\r\n" and _looks_cut(kept[-1][1], kept[-2][1], delim):
@@ -238,6 +243,8 @@ def parse_table(
         line_numbers = line_numbers[keep]
     if not rows:
         raise FormatError("no complete data line after the header; the file is truncated.", source=source)
+    import pandas as pd
+
     cells = pd.DataFrame(rows, columns=columns, dtype=str)
     table = TextTable(source, lines[:header_index], columns, delim, cells, line_numbers, notes)
     table.decimal_comma = delim != "," and _looks_decimal_comma(cells)
@@ -255,6 +262,8 @@ def _fast_cells(kept: list[tuple[int, str]], delim: str, ncol: int, columns: lis
     counts = np.fromiter((ln.count(delim) for _, ln in kept), dtype=np.int64, count=len(kept))
     if not (counts == ncol - 1).all():
         return None
+    import pandas as pd
+
     try:
         df = pd.read_csv(io.StringIO(body), sep=delim, header=None, names=list(range(ncol)), dtype=str,
                          na_filter=False, engine="c", quoting=3, skip_blank_lines=False)
@@ -284,7 +293,8 @@ def _looks_cut(last: str, previous: str, delim: str) -> bool:
     return False
 
 
-def _unique(names: list[str]) -> list[str]:
+def unique_names(names: list[str]) -> list[str]:
+    """Column names made unique: blanks named ``_emptyN``, repeats suffixed ``.1``, ``.2`` ..."""
     seen: dict[str, int] = {}
     out = []
     for i, n in enumerate(names):
@@ -334,3 +344,22 @@ def rate_from_text(value: str | None) -> float | None:
         return None
     rate = float(m.group(1).replace(",", "."))
     return rate if 0 < rate < 100000 else None
+
+
+# ------------------------------------------------------------------ column names
+def norm_name(name: str) -> str:
+    """'Acc_X' -> 'accx', 'Mat[1][1]' -> 'mat11', 'Gyr X (deg/s)' -> 'gyrxdegs'."""
+    return re.sub(r"[^0-9a-z]", "", name.lower())
+
+
+def unit_in_name(name: str) -> str | None:
+    """The unit a column header states, e.g. 'Gyr_X (deg/s)' -> 'deg/s', 'AccX_g' -> 'g'; None if none."""
+    n = name.lower().replace(" ", "")
+    for pat, unit in (
+        (r"\(g\)|\[g\]|_g$", "g"), (r"\(mg\)|\[mg\]|_mg$", "mg"),
+        (r"m/s\^?2|m/s²|m\.s-2|ms-2|m_s2|mps2", "m/s2"),
+        (r"deg/s|°/s|dps|deg_s|degs\b|degpersec", "deg/s"), (r"rad/s|rad_s|rads\b|radpersec", "rad/s"),
+    ):
+        if re.search(pat, n):
+            return unit
+    return None

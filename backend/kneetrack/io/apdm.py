@@ -13,12 +13,14 @@ A sensor is chosen by its label or id (case and spaces ignored)."""
 from __future__ import annotations
 
 import re
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from kneetrack.errors import FormatError
 from kneetrack.io import _text
+from kneetrack.io.reader import Files, Head, Reader, SensorRequest, labelled_pair
 from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, SensorStream, build_stream, normalise_unit
 
 
@@ -120,7 +122,7 @@ def _parse_format7(text, lines, src):
         kind = {"accelerometer": "acc", "gyroscope": "gyr"}.get(_key(qty or ""))
         if group_of[j] >= 0 and kind and axis.upper() in ("X", "Y", "Z"):
             sensors[label][kind][axis.upper()] = names[-1]
-    names = _text._unique(names)
+    names = _text.unique_names(names)
     table.columns = names
     table.cells.columns = names
     for s in sensors.values():
@@ -177,3 +179,22 @@ def read_apdm(path: str | Path, *, sensor: str | None = None, acc_unit: str | No
         "test_name": info["test_name"],
     }
     return build_stream(t, acc, gyr, meta, acc_scale=ACC_UNITS[acc_u], gyr_scale=GYR_UNITS[gyr_u], notes=table.notes)
+
+
+def _sniff(head: Head) -> bool:
+    low = head.low
+    return bool(low) and low[0].startswith("format=") or (
+        any(ln.startswith("test name:") for ln in low[:5]) and any("/acceleration/" in ln for ln in low[:10])
+    ) or any(ln.startswith("time,") and "/angular velocity/" in ln for ln in low[:10])
+
+
+def _read(path: Path, request: SensorRequest) -> SensorStream:
+    return read_apdm(path, sensor=request.sensor, acc_unit=request.acc_unit, gyr_unit=request.gyr_unit)
+
+
+READERS = (
+    Reader(
+        name="apdm", description="an APDM export", sniff=_sniff, sniff_order=20, read=_read,
+        files=Files.ONE_OR_PER_SENSOR, read_pair=partial(labelled_pair, "apdm", _read),
+    ),
+)

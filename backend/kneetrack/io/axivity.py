@@ -24,6 +24,7 @@ import numpy as np
 
 from kneetrack.errors import FormatError
 from kneetrack.io import _text
+from kneetrack.io.reader import Reader
 from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, SensorStream, build_stream
 
 BLOCK_BYTES = 512
@@ -189,3 +190,12 @@ def read_axivity(path: str | Path, *, acc_unit: str | None = None, gyr_unit: str
     }
     return build_stream(t, acc_g, gyr_dps, meta, acc_scale=ACC_UNITS["g"], gyr_scale=GYR_UNITS["deg/s"],
                         notes=notes)
+
+
+READERS = (
+    Reader(
+        name="axivity", aliases=("cwa", "ax6"), description="an Axivity .cwa file", binary=True,
+        sniff=lambda head: looks_like_cwa(head.data), sniff_order=10,
+        read=lambda path, q: read_axivity(path, acc_unit=q.acc_unit, gyr_unit=q.gyr_unit),
+    ),
+)

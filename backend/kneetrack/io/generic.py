@@ -1,5 +1,5 @@
 """Generic delimited files with a column mapping and declared units, and x-io
-NGIMU CSV (a generic file whose header names the units).
+NGIMU CSV (:mod:`kneetrack.io.ngimu`) is read through it.
 
 Column mapping (``--columns``), a comma-separated list of ``key=value`` (or a dict):
 
@@ -26,8 +26,9 @@ import numpy as np
 
 from kneetrack.errors import FormatError, InputError
 from kneetrack.io import _text
+from kneetrack.io._text import norm_name, unit_in_name
+from kneetrack.io.reader import Files, Reader, SensorRequest
 from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, SensorStream, build_stream, normalise_unit
-from kneetrack.io.xsens import norm_name
 
 _TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1e-9}
 _OPTION_KEYS = {"t_unit", "rate", "acc_unit", "gyr_unit", "sensor", "thigh", "shank", "timing"}
@@ -71,18 +72,6 @@ def _split_mapping(s: str) -> list[str]:
 
 # ---------------------------------------------------------------- name-based recognition
 _AXIS_RE = re.compile(r"(?:^|[^a-z])([xyz])(?:$|[^a-z])")
-
-
-def _unit_in_name(name: str) -> str | None:
-    n = name.lower().replace(" ", "")
-    for pat, unit in (
-        (r"\(g\)|\[g\]|_g$", "g"), (r"\(mg\)|\[mg\]|_mg$", "mg"),
-        (r"m/s\^?2|m/s²|m\.s-2|ms-2|m_s2|mps2", "m/s2"),
-        (r"deg/s|°/s|dps|deg_s|degs\b|degpersec", "deg/s"), (r"rad/s|rad_s|rads\b|radpersec", "rad/s"),
-    ):
-        if re.search(pat, n):
-            return unit
-    return None
 
 
 def _kind_of(name: str) -> str | None:
@@ -255,7 +244,7 @@ def _quantity(table, keys, kind, unit_opt, units_table, default, src):
     values = np.column_stack([table.numeric(n) for n in names])
     label = "accelerometer" if kind == "acc" else "gyroscope"
     unit = normalise_unit(unit_opt, units_table, label, src)
-    header_units = {_unit_in_name(n) for n in names} - {None}
+    header_units = {unit_in_name(n) for n in names} - {None}
     if unit is None and header_units:
         unit = normalise_unit(header_units.pop(), units_table, label, src)
     return values, unit or default
@@ -295,19 +284,38 @@ def _time(table, t_col, mapping, src):
     return t, info, notes
 
 
-# ---------------------------------------------------------------- NGIMU
-def read_ngimu(path: str | Path, *, acc_unit: str | None = None, gyr_unit: str | None = None) -> SensorStream:
-    """x-io NGIMU ``sensors.csv``: 'Time (s)', 'Gyroscope X (deg/s)', 'Accelerometer X (g)', ..."""
-    table = read_table_file(path)
-    need = ["Time (s)"] + [f"Gyroscope {a} (deg/s)" for a in "XYZ"] + [f"Accelerometer {a} (g)" for a in "XYZ"]
-    missing = [c for c in need if c not in table.columns]
-    if missing:
+# ---------------------------------------------------------------- the reader
+def for_segment(mapping: dict[str, str], segment: str) -> dict[str, str]:
+    """The mapping one sensor file sees: generic keys, its own ``<segment>_*`` keys, and its sensor label."""
+    out = {k: v for k, v in mapping.items() if not k.startswith(("thigh", "shank"))}
+    out.update({k: v for k, v in mapping.items() if k.startswith(f"{segment}_")})
+    if segment in mapping:
+        out["sensor"] = mapping[segment]
+    return out
+
+
+def _read_pair(path: Path, request: SensorRequest) -> tuple[SensorStream, SensorStream]:
+    """Thigh and shank from one generic CSV mapped with ``thigh_acc_x=...`` keys."""
+    mapping = request.mapping
+    if not any(k.startswith(("thigh_", "shank_")) for k in mapping):
         raise FormatError(
-            f"not an NGIMU sensors CSV: missing column(s) {', '.join(missing)}. Expected the NGIMU GUI export "
-            "'Time (s),Gyroscope X (deg/s),...,Accelerometer X (g),...'.",
+            "a single generic CSV must say which columns belong to which segment: --columns "
+            "'t=Time,thigh_acc_x=...,thigh_gyr_z=...,shank_acc_x=...,shank_gyr_z=...'. For one file per "
+            "sensor use --thigh FILE --shank FILE.",
             source=str(path),
         )
-    mapping = {"t": "Time (s)", "t_unit": "s"}
-    mapping.update({f"gyr_{a.lower()}": f"Gyroscope {a} (deg/s)" for a in "XYZ"})
-    mapping.update({f"acc_{a.lower()}": f"Accelerometer {a} (g)" for a in "XYZ"})
-    return stream_from_table(table, mapping, acc_unit=acc_unit, gyr_unit=gyr_unit, fmt="ngimu")
+    table = read_table_file(path)
+    units = {"acc_unit": request.acc_unit, "gyr_unit": request.gyr_unit}
+    return (stream_from_table(table, for_segment(mapping, "thigh"), segment="thigh", **units),
+            stream_from_table(table, for_segment(mapping, "shank"), segment="shank", **units))
+
+
+READERS = (
+    Reader(
+        name="generic", aliases=("csv",), description="a generic CSV",
+        sniff=lambda head: True, sniff_order=1000,  # any text file the others do not claim
+        read=lambda path, q: read_generic(path, columns=q.mapping, acc_unit=q.acc_unit, gyr_unit=q.gyr_unit,
+                                          segment=q.segment),
+        files=Files.ONE_OR_PER_SENSOR, read_pair=_read_pair,
+    ),
+)

@@ -1,7 +1,11 @@
 """Public entry points of the readers: detect a file's format from its content,
 read one sensor into a :class:`SensorStream`, or read a whole thigh + shank
 :class:`~kneetrack.recording.Recording` (one file, or a pair synchronised by
-:mod:`kneetrack.io.sync`) together with a JSON-safe conversion report."""
+:mod:`kneetrack.io.sync`) together with a JSON-safe conversion report
+(:func:`load_recording` with :class:`ReadOptions`, or :func:`read_recording` with keywords).
+
+No format is named here: each is a :class:`~kneetrack.io.reader.Reader` found through
+:mod:`kneetrack.io.registry`."""
 
 from __future__ import annotations
 
@@ -11,109 +15,22 @@ from pathlib import Path
 
 import numpy as np
 
-from kneetrack.columns import NATIVE_COLUMNS
 from kneetrack.errors import FormatError, InputError
-from kneetrack.io import _text
-from kneetrack.io.apdm import read_apdm
-from kneetrack.io.axivity import looks_like_cwa, read_axivity
-from kneetrack.io.generic import parse_columns, read_generic, read_ngimu, read_table_file, stream_from_table
-from kneetrack.io.native_csv import read_native_csv
-from kneetrack.io.nilspod import looks_like_nilspod, read_nilspod
-from kneetrack.io.opensense import read_opensense_sto
+from kneetrack.io import registry
+from kneetrack.io._text import norm_name
+from kneetrack.io.generic import for_segment, parse_columns
+from kneetrack.io.options import DEFAULT_MAX_GAP_S, ReadOptions
+from kneetrack.io.reader import RAW_DATA_HINT, Files, SensorRequest
+from kneetrack.io.registry import detect_format
 from kneetrack.io.stream import SensorStream
-from kneetrack.io.sync import DEFAULT_MAX_GAP_S, synchronise
+from kneetrack.io.sync import synchronise
 from kneetrack.io.timing import at_sample_times, declared_timing, with_timing
-from kneetrack.io.xsens import REBUILT_NOTE, _is_xsens_header, looks_like_dot, norm_name, read_mtmanager, read_xsens_dot
+from kneetrack.io.xsens import REBUILT_NOTE
+from kneetrack.jsonsafe import json_safe
 from kneetrack.recording import Recording, check_acc_units, check_gyr_units
+from kneetrack.vocab import FileRole, Side
 
-__all__ = [
-    "FORMATS", "SensorStream", "detect_format", "read_sensor_file", "read_recording", "MULTI_SENSOR_FORMATS",
-]
-
-from kneetrack.io.formats import FORMATS
-from kneetrack.jsonsafe import json_safe as _json_safe
-
-MULTI_SENSOR_FORMATS = ("native", "apdm", "opensense_sto")
-_FORMAT_ALIASES = {"auto": "auto", "dot": "xsens_dot", "movella_dot": "xsens_dot", "xsens": "mtmanager",
-                   "mt": "mtmanager", "mtw": "mtmanager", "sto": "opensense_sto", "opensense": "opensense_sto",
-                   "csv": "generic", "xio": "ngimu", "bin": "nilspod", "cwa": "axivity",
-                   "ax6": "axivity"}
-
-
-def _canonical_format(fmt: str | None) -> str:
-    f = (fmt or "auto").strip().lower().replace("-", "_")
-    f = _FORMAT_ALIASES.get(f, f)
-    if f != "auto" and f not in FORMATS:
-        raise InputError(f"unknown format {fmt!r}; use auto or one of {', '.join(FORMATS)}.")
-    return f
-
-
-# ------------------------------------------------------------------ detection
-def detect_format(path: str | Path) -> str:
-    """The format of ``path`` judged from its content (never from its name)."""
-    src = str(path)
-    data = _text.read_bytes(path)
-    head = data[:65536]
-    if head[:2] not in (b"\xff\xfe", b"\xfe\xff") and b"\x00" in head[:4096]:
-        if looks_like_cwa(head):
-            return "axivity"
-        if looks_like_nilspod(path):
-            return "nilspod"
-        raise FormatError(
-            "binary file of an unknown format. kneetrack reads NilsPod .bin and Axivity AX6 .cwa files and text exports "
-            "(CSV/TXT); "
-            "export the recording as text from the sensor's app.",
-            source=src,
-        )
-    text = _text.decode_text(head, src)
-    lines = text.splitlines()
-    if len(data) > len(head) and lines:
-        lines = lines[:-1]  # the cut may split the last line
-    low = [ln.strip().lower() for ln in lines[:200]]
-    if "endheader" in low:
-        return "opensense_sto"
-    if low and low[0].startswith("format=") or (
-        any(ln.startswith("test name:") for ln in low[:5]) and any("/acceleration/" in ln for ln in low[:10])
-    ) or any(ln.startswith("time,") and "/angular velocity/" in ln for ln in low[:10]):
-        return "apdm"
-    first = next((ln for ln in lines if ln.strip()), "")
-    if set(NATIVE_COLUMNS) <= {f.strip().strip('"') for f in first.split(",")}:
-        return "native"
-    if any("gyroscope x (deg/s)" in ln and "accelerometer x (g)" in ln for ln in low[:5]):
-        return "ngimu"
-    idx = _text.find_header(lines, _is_xsens_header, None)
-    if idx is not None and _followed_by_numbers(lines, idx):
-        dot = looks_like_dot(lines[: idx + 1])
-        if dot is None:
-            dot = _stf_step_says_dot(lines, idx)
-        return "xsens_dot" if dot else "mtmanager"
-    return "generic"
-
-
-def _followed_by_numbers(lines: list[str], idx: int) -> bool:
-    delim = _text.guess_delimiter(lines[idx], lines[idx + 1 : idx + 21])
-    nxt = next((ln for ln in lines[idx + 1 : idx + 6] if ln.strip()), None)
-    if nxt is None:
-        return True  # a header without data: let the reader say the file is truncated
-    vals = [v for v in _text.split_fields(nxt, delim) if v]
-    return bool(vals) and sum(_text.is_number(v.replace(",", ".")) or v.lower() == "nan" for v in vals) >= 0.5 * len(vals)
-
-
-def _stf_step_says_dot(lines: list[str], idx: int) -> bool:
-    """DOT SampleTimeFine counts microseconds (steps >= 1000 at <= 1 kHz); MT Manager counts 10 kHz ticks."""
-    delim = _text.guess_delimiter(lines[idx], lines[idx + 1 : idx + 21])
-    names = [norm_name(c) for c in _text.split_fields(lines[idx], delim)]
-    if "sampletimefine" not in names:
-        return False
-    j = names.index("sampletimefine")
-    vals = []
-    for ln in lines[idx + 1 : idx + 40]:
-        f = _text.split_fields(ln, delim)
-        if j < len(f) and _text.is_number(f[j]):
-            vals.append(float(f[j]))
-    if len(vals) < 3:
-        return False
-    return float(np.median(np.diff(vals))) >= 1000.0
+__all__ = ["SensorStream", "ReadOptions", "detect_format", "read_sensor_file", "read_recording", "load_recording"]
 
 
 # ------------------------------------------------------------------ one sensor
@@ -133,41 +50,32 @@ def read_sensor_file(
     ("thigh"/"shank") picks one segment of a native CSV or of a generic file mapped with
     ``thigh_acc_x=...`` keys.
     """
-    src = str(path)
-    fmt = _canonical_format(format)
+    fmt = registry.canonical_format(format)
     if fmt == "auto":
         fmt = detect_format(path)
     mapping = parse_columns(columns)
     sensor = sensor or mapping.get("sensor") or (mapping.get(segment) if segment else None)
-    if fmt == "mtmanager":
-        return read_mtmanager(path, acc_unit=acc_unit, gyr_unit=gyr_unit)
-    if fmt == "xsens_dot":
-        return read_xsens_dot(path, acc_unit=acc_unit, gyr_unit=gyr_unit)
-    if fmt == "nilspod":
-        return read_nilspod(path, acc_unit=acc_unit, gyr_unit=gyr_unit)
-    if fmt == "axivity":
-        return read_axivity(path, acc_unit=acc_unit, gyr_unit=gyr_unit)
-    if fmt == "ngimu":
-        return read_ngimu(path, acc_unit=acc_unit, gyr_unit=gyr_unit)
-    if fmt == "apdm":
-        return read_apdm(path, sensor=sensor, acc_unit=acc_unit, gyr_unit=gyr_unit)
-    if fmt == "opensense_sto":
-        return read_opensense_sto(path, sensor=sensor)
-    if fmt == "native":
-        if segment not in ("thigh", "shank"):
-            raise FormatError(
-                "this is a native kneetrack CSV holding both segments; load it as the recording, not as one sensor.",
-                source=src,
-            )
-        rec = read_native_csv(path)
-        return SensorStream(rec.t_s, rec.acc(segment), rec.gyr(segment), {
-            "format": "native", "source": src, "nominal_rate_hz": rec.sampling_rate_hz,
-            "clock": {"kind": "native_time", "shared": True}, "gaps": [], "cleaning": [],
-            "n_samples": len(rec), "units": {"acc": "m/s2", "gyr": "rad/s"}})
-    return read_generic(path, columns=mapping, acc_unit=acc_unit, gyr_unit=gyr_unit, segment=segment)
+    request = SensorRequest(mapping, acc_unit=acc_unit, gyr_unit=gyr_unit, sensor=sensor, segment=segment)
+    return registry.get(fmt).read(Path(path), request)
 
 
 # ------------------------------------------------------------------ a recording
+def load_recording(files: Mapping[str, str | Path], options: ReadOptions | None = None) -> tuple[Recording, dict]:
+    """A thigh + shank recording and its JSON-safe conversion report, from its files and
+    :class:`~kneetrack.io.options.ReadOptions` (the door the command line, the service and the
+    ``stream`` command share). ``files`` is ``{"file": PATH}`` (one file holding both sensors) or
+    ``{"thigh": A, "shank": B}`` (the keys of :class:`~kneetrack.vocab.FileRole`)."""
+    unknown = sorted(set(files) - set(FileRole.values()))
+    if unknown:
+        raise InputError(f"unknown input file role(s) {', '.join(unknown)}; use {', '.join(FileRole.values())}.")
+    o = options or ReadOptions()
+    return read_recording(
+        files.get(FileRole.FILE), thigh=files.get(FileRole.THIGH), shank=files.get(FileRole.SHANK),
+        format=o.format, side=o.side, columns=o.columns, acc_unit=o.acc_unit, gyr_unit=o.gyr_unit,
+        rate_hz=o.rate_hz, sync=o.sync, max_gap_s=o.max_gap_s, on_long_gap=o.on_long_gap, check_names=o.check_names,
+    )
+
+
 def read_recording(
     path: str | Path | None = None,
     *,
@@ -190,7 +98,7 @@ def read_recording(
     generic CSV mapped with ``thigh_acc_x=...`` keys) or ``thigh`` and ``shank`` (one file per sensor;
     both may be the same multi-sensor file). See docs/formats.md.
     """
-    if side not in ("left", "right"):
+    if side not in Side.values():
         raise InputError(f"side must be 'left' or 'right', got {side!r}.")
     mapping = parse_columns(columns)
     if path is not None and (thigh is not None or shank is not None):
@@ -198,19 +106,15 @@ def read_recording(
     if path is None and (thigh is None or shank is None):
         missing = "--shank" if thigh is not None else "--thigh"
         raise InputError(f"a sensor pair needs both --thigh and --shank files; {missing} is missing.")
-    fmt = _canonical_format(format)
+    fmt = registry.canonical_format(format)
     if path is not None:
-        fmt = detect_format(path) if fmt == "auto" else fmt
-        if fmt == "native":
-            rec = read_native_csv(path, side=side)  # type: ignore[arg-type]
-            report = {"format": "native", "source": str(path), "side": side, "n_samples": len(rec),
-                      "rate_hz": rec.sampling_rate_hz, "duration_s": rec.duration_s, "warnings": []}
-            if rate_hz is None and "timing" not in mapping:
-                return rec, report
-            thigh_s = read_sensor_file(path, "native", segment="thigh")
-            shank_s = read_sensor_file(path, "native", segment="shank")
-        else:
-            thigh_s, shank_s = _streams_from_one_file(path, fmt, mapping, acc_unit, gyr_unit)
+        reader = registry.get(detect_format(path) if fmt == "auto" else fmt)
+        if reader.read_whole is not None and rate_hz is None and "timing" not in mapping:
+            return reader.read_whole(Path(path), side)
+        if reader.files is Files.ONE_PER_SENSOR:
+            raise FormatError(f"this is {reader.description} of a single sensor; give both sensors: "
+                              "--thigh THIGH_FILE --shank SHANK_FILE.", source=str(path))
+        thigh_s, shank_s = reader.read_pair(Path(path), SensorRequest(mapping, acc_unit=acc_unit, gyr_unit=gyr_unit))
     else:
         if Path(thigh).resolve() == Path(shank).resolve() and not (
             "thigh" in mapping and "shank" in mapping or any(k.startswith("thigh_") for k in mapping)
@@ -219,9 +123,9 @@ def read_recording(
                 f"--thigh and --shank name the same file ({thigh}). Give the thigh sensor's and the shank sensor's "
                 "export, or for a multi-sensor file say which sensor is which with --columns thigh=LABEL,shank=LABEL."
             )
-        thigh_s = read_sensor_file(thigh, fmt, columns=_for_segment(mapping, "thigh"), acc_unit=acc_unit,
+        thigh_s = read_sensor_file(thigh, fmt, columns=for_segment(mapping, "thigh"), acc_unit=acc_unit,
                                    gyr_unit=gyr_unit, segment="thigh")
-        shank_s = read_sensor_file(shank, fmt, columns=_for_segment(mapping, "shank"), acc_unit=acc_unit,
+        shank_s = read_sensor_file(shank, fmt, columns=for_segment(mapping, "shank"), acc_unit=acc_unit,
                                    gyr_unit=gyr_unit, segment="shank")
     for seg, s in (("thigh", thigh_s), ("shank", shank_s)):
         _require_inertial(s, seg)
@@ -255,49 +159,7 @@ def read_recording(
         meta={"source": thigh_s.source, "format": report["format"], "thigh_source": thigh_s.source,
               "shank_source": shank_s.source, "conversion": report},
     )
-    return rec, _json_safe(report)
-
-
-def _for_segment(mapping: dict, segment: str) -> dict:
-    """The mapping one sensor file sees: generic keys, its own ``<segment>_*`` keys, and its sensor label."""
-    out = {k: v for k, v in mapping.items() if not k.startswith(("thigh", "shank"))}
-    out.update({k: v for k, v in mapping.items() if k.startswith(f"{segment}_")})
-    if segment in mapping:
-        out["sensor"] = mapping[segment]
-    return out
-
-
-def _streams_from_one_file(path, fmt, mapping, acc_unit, gyr_unit) -> tuple[SensorStream, SensorStream]:
-    src = str(path)
-    if fmt in ("apdm", "opensense_sto"):
-        if "thigh" not in mapping or "shank" not in mapping:
-            raise FormatError(
-                f"this {fmt} file holds several sensors; say which is the thigh and which the shank with "
-                "--columns thigh=LABEL,shank=LABEL (labels are listed in the conversion error below or in "
-                "docs/formats.md).",
-                source=src,
-            )
-        return (read_sensor_file(path, fmt, sensor=mapping["thigh"], acc_unit=acc_unit, gyr_unit=gyr_unit),
-                read_sensor_file(path, fmt, sensor=mapping["shank"], acc_unit=acc_unit, gyr_unit=gyr_unit))
-    if fmt == "generic":
-        if not any(k.startswith(("thigh_", "shank_")) for k in mapping):
-            raise FormatError(
-                "a single generic CSV must say which columns belong to which segment: --columns "
-                "'t=Time,thigh_acc_x=...,thigh_gyr_z=...,shank_acc_x=...,shank_gyr_z=...'. For one file per "
-                "sensor use --thigh FILE --shank FILE.",
-                source=src,
-            )
-        table = read_table_file(path)
-        return (stream_from_table(table, _for_segment(mapping, "thigh"), acc_unit=acc_unit, gyr_unit=gyr_unit,
-                                  segment="thigh"),
-                stream_from_table(table, _for_segment(mapping, "shank"), acc_unit=acc_unit, gyr_unit=gyr_unit,
-                                  segment="shank"))
-    names = {"xsens_dot": "an Xsens DOT export", "mtmanager": "an MT Manager export", "nilspod": "a NilsPod file",
-             "ngimu": "an NGIMU export", "axivity": "an Axivity .cwa file"}
-    raise FormatError(
-        f"this is {names.get(fmt, fmt)} of a single sensor; give both sensors: --thigh THIGH_FILE --shank SHANK_FILE.",
-        source=src,
-    )
+    return rec, json_safe(report)
 
 
 def _require_inertial(s: SensorStream, seg: str) -> None:
@@ -305,14 +167,8 @@ def _require_inertial(s: SensorStream, seg: str) -> None:
         return
     what = "orientations" if s.meta.get("orientation_only") or s.meta.get("has_orientation") else "no usable data"
     missing = [n for n, a in (("accelerometer", s.acc_m_s2), ("gyroscope", s.gyr_rad_s)) if a is None]
-    hint = {
-        "xsens_dot": "record in an 'Inertial data' / 'Rate quantities' measurement mode (or export with Acc and Gyr "
-                     "ticked) in the Xsens/Movella DOT app; an export with the quaternion (Quat) ticked is rebuilt "
-                     "from it",
-        "mtmanager": "export again from MT Manager with 'Acceleration' and 'Rate of Turn' ticked (or with the "
-                     "quaternion, from which they are rebuilt)",
-        "opensense_sto": "use the raw sensor exports the orientations were computed from",
-    }.get(str(s.meta.get("format")), "export the raw accelerometer and gyroscope channels")
+    fmt = str(s.meta.get("format"))
+    hint = registry.get(fmt).hint if fmt in registry.format_names() else RAW_DATA_HINT
     extra = (" (FreeAcc is gravity-free: without the quaternion it cannot stand in for the accelerometer)"
              if s.meta.get("has_free_acc") else "")
     raise FormatError(

@@ -13,6 +13,8 @@ import numpy as np
 
 from kneetrack.columns import ANGLE_COLUMNS, NATIVE_COLUMNS, segment_columns
 from kneetrack.errors import FormatError
+from kneetrack.io.reader import Files, Head, Reader, SensorRequest
+from kneetrack.io.stream import SensorStream
 from kneetrack.recording import Recording, Side
 
 
@@ -240,3 +242,42 @@ def read_angle_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     if (np.diff(t) <= 0).any():
         raise FormatError("time column t is not strictly increasing; sort the rows.", source=str(path))
     return t, a
+
+
+# ------------------------------------------------------------------ the reader
+def _sniff(head: Head) -> bool:
+    """The first non-empty line holds all 13 names (any order; extra columns are ignored)."""
+    first = next((ln for ln in head.lines if ln.strip()), "")
+    return set(NATIVE_COLUMNS) <= {f.strip().strip('"') for f in first.split(",")}
+
+
+def _read_segment(path: Path, request: SensorRequest) -> SensorStream:
+    segment = request.segment
+    if segment not in ("thigh", "shank"):
+        raise FormatError(
+            "this is a native kneetrack CSV holding both segments; load it as the recording, not as one sensor.",
+            source=str(path),
+        )
+    rec = read_native_csv(path)
+    return SensorStream(rec.t_s, rec.acc(segment), rec.gyr(segment), {
+        "format": "native", "source": str(path), "nominal_rate_hz": rec.sampling_rate_hz,
+        "clock": {"kind": "native_time", "shared": True}, "gaps": [], "cleaning": [],
+        "n_samples": len(rec), "units": {"acc": "m/s2", "gyr": "rad/s"}})
+
+
+def _read_pair(path: Path, request: SensorRequest) -> tuple[SensorStream, SensorStream]:
+    return _read_segment(path, SensorRequest(segment="thigh")), _read_segment(path, SensorRequest(segment="shank"))
+
+
+def _read_whole(path: Path, side: str) -> tuple[Recording, dict]:
+    rec = read_native_csv(path, side=side)  # type: ignore[arg-type]
+    return rec, {"format": "native", "source": str(path), "side": side, "n_samples": len(rec),
+                 "rate_hz": rec.sampling_rate_hz, "duration_s": rec.duration_s, "warnings": []}
+
+
+READERS = (
+    Reader(
+        name="native", description="a native kneetrack CSV", sniff=_sniff, sniff_order=30, read=_read_segment,
+        files=Files.ONE_FOR_BOTH, read_pair=_read_pair, read_whole=_read_whole,
+    ),
+)

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from kneetrack.errors import FormatError
+from kneetrack.io.reader import Reader
 from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, SensorStream, build_stream, normalise_unit
 
 
@@ -98,3 +99,12 @@ def looks_like_nilspod(path: str | Path) -> bool:
         return bool(header.sample_size) and 0 < float(header.sampling_rate_hz) <= 10000 and len(data_bytes) >= 0
     except Exception:
         return False
+
+
+READERS = (
+    Reader(
+        name="nilspod", aliases=("bin",), description="a NilsPod file", binary=True,
+        sniff=lambda head: looks_like_nilspod(head.path), sniff_order=20,
+        read=lambda path, q: read_nilspod(path, acc_unit=q.acc_unit, gyr_unit=q.gyr_unit),
+    ),
+)

@@ -5,12 +5,14 @@ vec3 columns could be, but OpenSense does not write such files by default."""
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from kneetrack.errors import FormatError
 from kneetrack.io import _text
+from kneetrack.io.reader import Files, Reader, SensorRequest, labelled_pair
 from kneetrack.io.stream import SensorStream
 
 
@@ -59,3 +61,17 @@ def read_opensense_sto(path: str | Path, *, sensor: str | None = None) -> Sensor
     t = np.array(t)
     t.setflags(write=False)
     return SensorStream(t, None, None, meta)
+
+
+def _read(path: Path, request: SensorRequest) -> SensorStream:
+    return read_opensense_sto(path, sensor=request.sensor)
+
+
+READERS = (
+    Reader(
+        name="opensense_sto", aliases=("sto", "opensense"), description="an OpenSense .sto table",
+        sniff=lambda head: "endheader" in head.low, sniff_order=10, read=_read,
+        files=Files.ONE_OR_PER_SENSOR, read_pair=partial(labelled_pair, "opensense_sto", _read),
+        hint="use the raw sensor exports the orientations were computed from",
+    ),
+)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kneetrack.errors import FormatError, InputError
-from kneetrack.io.formats import DEFAULT_MAX_GAP_S
+from kneetrack.io.options import DEFAULT_MAX_GAP_S
 from kneetrack.io.stream import SensorStream
 
 _XCORR_RATE_HZ = 50.0

@@ -15,6 +15,8 @@ import numpy as np
 
 from kneetrack.errors import FormatError
 from kneetrack.io import _text
+from kneetrack.io._text import norm_name
+from kneetrack.io.reader import Head, Reader
 from kneetrack.io.stream import (
     ACC_UNITS,
     GYR_UNITS,
@@ -31,11 +33,6 @@ COUNTER_WRAP = 65536.0
 MT_STF_HZ = 10000.0
 DOT_STF_HZ = 1e6
 _DEVICE_ID_RE = re.compile(r"_([0-9A-Fa-f]{8})\.(?:txt|csv)$")
-
-
-def norm_name(name: str) -> str:
-    """'Acc_X' -> 'accx', 'Mat[1][1]' -> 'mat11', 'Gyr X (deg/s)' -> 'gyrxdegs'."""
-    return re.sub(r"[^0-9a-z]", "", name.lower())
 
 
 _ACC_NAMES = {ax: (f"acc{ax}", f"accel{ax}", f"acceleration{ax}") for ax in "xyz"}
@@ -83,7 +80,8 @@ def _device_id(path: Path, pre: dict[str, str]) -> str | None:
     return m.group(1).upper() if m else None
 
 
-def _is_xsens_header(fields: list[str]) -> bool:
+def is_xsens_header(fields: list[str]) -> bool:
+    """True for an Xsens column header: a time column (PacketCounter, SampleTimeFine ...) and a data column."""
     normed = {norm_name(f) for f in fields}
     has_time = bool(normed & {"packetcounter", "counter", "sampletimefine", "sampletimecoarse"})
     has_data = any(n.startswith(("acc", "gyr", "quat", "mat", "euler", "freeacc", "dq", "dv", "mag", "roll")) for n in normed)
@@ -97,7 +95,7 @@ def read_mtmanager(path: str | Path, *, acc_unit: str | None = None, gyr_unit: s
     src = str(path)
     text = _text.decode_text(_text.read_bytes(path), src)
     lines = text.splitlines()
-    idx = _text.find_header(lines, _is_xsens_header, None)
+    idx = _text.find_header(lines, is_xsens_header, None)
     if idx is None:
         raise FormatError(
             "no MT Manager column header found (a line such as 'PacketCounter<TAB>SampleTimeFine<TAB>Acc_X...'). "
@@ -219,10 +217,8 @@ def _has_orientation(table) -> bool:
 
 def _header_unit(table, names, units_table, source) -> str | None:
     """A unit written in the column header, e.g. 'Gyr_X (deg/s)'."""
-    from kneetrack.io.generic import _unit_in_name
-
     cols = _find(table, names)
-    found = {_unit_in_name(c) for c in cols} - {None} if cols else set()
+    found = {_text.unit_in_name(c) for c in cols} - {None} if cols else set()
     found &= set(units_table)
     return found.pop() if len(found) == 1 else None
 
@@ -295,7 +291,7 @@ def read_xsens_dot(path: str | Path, *, acc_unit: str | None = None, gyr_unit: s
     text = _text.decode_text(_text.read_bytes(path), src)
     lines = text.splitlines()
     delim = _dot_sep(lines)
-    idx = _text.find_header(lines, _is_xsens_header, delim)
+    idx = _text.find_header(lines, is_xsens_header, delim)
     if idx is None:
         raise FormatError(
             "no DOT column header found (a line such as 'PacketCounter,SampleTimeFine,Acc_X,...'). "
@@ -393,3 +389,65 @@ def looks_like_dot(lines: list[str]) -> bool | None:
     if "quat_w" in head or "euler_x" in head or "freeacc_x" in head:
         return True
     return None
+
+
+# --------------------------------------------------------------------------- detection
+def _xsens_kind(head: Head) -> str | None:
+    """'xsens_dot' or 'mtmanager' when the file has an Xsens column header followed by numbers, else None
+    (worked out once per file, for both readers)."""
+    if "xsens" not in head.memo:
+        lines = head.lines
+        idx = _text.find_header(lines, is_xsens_header, None)
+        kind = None
+        if idx is not None and _followed_by_numbers(lines, idx):
+            dot = looks_like_dot(lines[: idx + 1])
+            if dot is None:
+                dot = _stf_step_says_dot(lines, idx)
+            kind = "xsens_dot" if dot else "mtmanager"
+        head.memo["xsens"] = kind
+    return head.memo["xsens"]
+
+
+def _followed_by_numbers(lines: list[str], idx: int) -> bool:
+    delim = _text.guess_delimiter(lines[idx], lines[idx + 1 : idx + 21])
+    nxt = next((ln for ln in lines[idx + 1 : idx + 6] if ln.strip()), None)
+    if nxt is None:
+        return True  # a header without data: let the reader say the file is truncated
+    vals = [v for v in _text.split_fields(nxt, delim) if v]
+    return bool(vals) and sum(_text.is_number(v.replace(",", ".")) or v.lower() == "nan" for v in vals) >= 0.5 * len(vals)
+
+
+def _stf_step_says_dot(lines: list[str], idx: int) -> bool:
+    """DOT SampleTimeFine counts microseconds (steps >= 1000 at <= 1 kHz); MT Manager counts 10 kHz ticks."""
+    delim = _text.guess_delimiter(lines[idx], lines[idx + 1 : idx + 21])
+    names = [norm_name(c) for c in _text.split_fields(lines[idx], delim)]
+    if "sampletimefine" not in names:
+        return False
+    j = names.index("sampletimefine")
+    vals = []
+    for ln in lines[idx + 1 : idx + 40]:
+        f = _text.split_fields(ln, delim)
+        if j < len(f) and _text.is_number(f[j]):
+            vals.append(float(f[j]))
+    if len(vals) < 3:
+        return False
+    return float(np.median(np.diff(vals))) >= 1000.0
+
+
+READERS = (
+    Reader(
+        name="xsens_dot", aliases=("dot", "movella_dot"), description="an Xsens DOT export",
+        sniff=lambda head: _xsens_kind(head) == "xsens_dot", sniff_order=50,
+        read=lambda path, q: read_xsens_dot(path, acc_unit=q.acc_unit, gyr_unit=q.gyr_unit),
+        hint="record in an 'Inertial data' / 'Rate quantities' measurement mode (or export with Acc and Gyr "
+             "ticked) in the Xsens/Movella DOT app; an export with the quaternion (Quat) ticked is rebuilt "
+             "from it",
+    ),
+    Reader(
+        name="mtmanager", aliases=("xsens", "mt", "mtw"), description="an MT Manager export",
+        sniff=lambda head: _xsens_kind(head) == "mtmanager", sniff_order=51,
+        read=lambda path, q: read_mtmanager(path, acc_unit=q.acc_unit, gyr_unit=q.gyr_unit),
+        hint="export again from MT Manager with 'Acceleration' and 'Rate of Turn' ticked (or with the "
+             "quaternion, from which they are rebuilt)",
+    ),
+)

@@ -132,17 +132,12 @@ def parse_range(name: str, text: str) -> list[float]:
 
 def check_format(fmt: str) -> str:
     """'auto' or a format the readers know (aliases allowed); a BadRequest listing them otherwise."""
+    from kneetrack.io import registry
+
     fmt = (fmt or "auto").strip().lower() or "auto"
-    try:
-        from kneetrack.io import loaders
-    except ImportError:
-        known: tuple[str, ...] = ("native",)
-        aliases: dict[str, str] = {}
-    else:
-        known = tuple(loaders.FORMATS)
-        aliases = dict(getattr(loaders, "_FORMAT_ALIASES", {}))
-    if fmt != "auto" and fmt not in known and fmt not in aliases:
-        raise BadRequest(f"Unknown format '{fmt}'. Use auto (detect from the content) or one of {', '.join(known)}.")
+    if fmt != "auto" and not registry.is_format_name(fmt):
+        raise BadRequest(f"Unknown format '{fmt}'. Use auto (detect from the content) or one of "
+                         f"{', '.join(registry.format_names())}.")
     return fmt[:40]
 
 

@@ -70,25 +70,11 @@ def coach_message(message: str, files: dict[str, Path]) -> str:
 def load_recording(files: dict[str, Path], fmt: str, side: str, reader_options: dict[str, Any]
                    ) -> tuple[Recording, dict[str, Any]]:
     """Read stored input files into a Recording (+ the reader's conversion report)."""
-    try:
-        from kneetrack.io.loaders import read_recording
-    except ImportError:
-        read_recording = None
-    if read_recording is not None:
-        if "file" in files:
-            rec, report = read_recording(files["file"], format=fmt, side=side, **reader_options)
-        else:
-            rec, report = read_recording(thigh=files["thigh"], shank=files["shank"], format=fmt,
-                                         side=side, **reader_options)
-        return rec, json_safe(report or {})
-    # Fallback while the readers package is not installed: native CSV only.
-    from kneetrack.io.native_csv import read_native_csv
+    from kneetrack.io.loaders import load_recording as read
+    from kneetrack.io.options import ReadOptions
 
-    if "file" not in files or fmt not in ("auto", "native"):
-        raise InputError("this server can only read kneetrack's native CSV (one file with columns "
-                         "t,thigh_acc_x,...,shank_gyr_z); convert the files with `kneetrack convert` first.")
-    rec = read_native_csv(files["file"], side=side)
-    return rec, {"format": "native"}
+    rec, report = read(files, ReadOptions.from_dict({**reader_options, "format": fmt, "side": side}))
+    return rec, json_safe(report or {})
 
 
 def basic_summary(t_s: np.ndarray, angle_deg: np.ndarray | None, n_samples: int) -> dict[str, Any]:
