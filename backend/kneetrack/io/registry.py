@@ -18,7 +18,8 @@ from kneetrack.io.reader import Head, Reader
 # listed in this order (--format choices, error messages); asked in each reader's sniff_order
 _MODULES = (
     "native_csv",
-    "xsens",  # xsens_dot, mtmanager
+    "xsens_dot",
+    "mtmanager",
     "nilspod",
     "axivity",
     "ngimu",

@@ -1,5 +1,7 @@
-"""Xsens readers: MT Manager ``.txt`` exports (MTw/Awinda, MTi; `//` preamble,
-any delimiter) and Xsens DOT / Movella DOT app CSV exports.
+"""What the two Xsens readers share: MT Manager ``.txt`` exports (MTw/Awinda, MTi; `//`
+preamble, any delimiter; :mod:`kneetrack.io.mtmanager`) and Xsens DOT / Movella DOT app CSV
+exports (:mod:`kneetrack.io.xsens_dot`): column names, the inertial channels (or what stands in
+for them), counters, and telling the two apart from the content (:func:`xsens_kind`).
 
 Units: MT Manager exports acc in m/s^2 and gyr in rad/s; the DOT app exports
 acc in m/s^2 and gyr in deg/s. ``SampleTimeFine`` counts 10 kHz ticks in MT
@@ -13,20 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from kneetrack.errors import FormatError
 from kneetrack.io import _text
 from kneetrack.io._text import norm_name
-from kneetrack.io.reader import Head, Reader
-from kneetrack.io.stream import (
-    ACC_UNITS,
-    GYR_UNITS,
-    SensorStream,
-    build_stream,
-    gyr_from_delta_q,
-    normalise_unit,
-    unwrap_counter,
-)
-from kneetrack.io.timing import AT_TIME_STAMPS, INTERVAL_MEAN
+from kneetrack.io.reader import Head
+from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, gyr_from_delta_q, normalise_unit
 
 STF_WRAP = 2.0**32
 COUNTER_WRAP = 65536.0
@@ -51,7 +43,8 @@ def _strip_unit(name: str) -> str:
     return re.sub(r"\(.*?\)|\[(?![0-9]\]).*?\]", "", name)  # 'Gyr_X (deg/s)' -> 'Gyr_X'; keeps 'Mat[1][1]'
 
 
-def _find(table: _text.TextTable, names: dict[str, tuple[str, ...]]) -> list[str] | None:
+def find_columns(table: _text.TextTable, names: dict[str, tuple[str, ...]]) -> list[str] | None:
+    """The table's column for each entry of ``names`` (normalised candidates, units ignored); None if one is missing."""
     lookup = {}
     for c in table.columns:
         lookup.setdefault(norm_name(c), c)
@@ -65,14 +58,16 @@ def _find(table: _text.TextTable, names: dict[str, tuple[str, ...]]) -> list[str
     return found
 
 
-def _columns_3(table, names) -> np.ndarray | None:
-    cols = _find(table, names)
+def columns_3(table, names) -> np.ndarray | None:
+    """(N, 3) values of the three columns ``names`` finds, or None."""
+    cols = find_columns(table, names)
     if cols is None:
         return None
     return np.column_stack([table.numeric(c) for c in cols])
 
 
-def _device_id(path: Path, pre: dict[str, str]) -> str | None:
+def device_id(path: Path, pre: dict[str, str]) -> str | None:
+    """The device id from the preamble, else from an ``_00B42D4D.txt``-style file name."""
     for key in ("deviceid", "device id", "devicetag", "device tag"):
         if pre.get(key):
             return pre[key]
@@ -88,56 +83,8 @@ def is_xsens_header(fields: list[str]) -> bool:
     return has_time and has_data
 
 
-# --------------------------------------------------------------------------- MT Manager
-def read_mtmanager(path: str | Path, *, acc_unit: str | None = None, gyr_unit: str | None = None) -> SensorStream:
-    """Read an Xsens MT Manager ``.txt`` export (one sensor)."""
-    path = Path(path)
-    src = str(path)
-    text = _text.decode_text(_text.read_bytes(path), src)
-    lines = text.splitlines()
-    idx = _text.find_header(lines, is_xsens_header, None)
-    if idx is None:
-        raise FormatError(
-            "no MT Manager column header found (a line such as 'PacketCounter<TAB>SampleTimeFine<TAB>Acc_X...'). "
-            "Export again from MT Manager with at least PacketCounter, Acc and Gyr selected.",
-            source=src,
-        )
-    table = _text.parse_table(text, src, idx)
-    pre = _text.preamble_values(table.preamble)
-    header_rate = _text.rate_from_text(pre.get("update rate") or pre.get("sample rate") or pre.get("output rate"))
-    t, clock, rate, notes = _mt_time(table, header_rate, src)
-    acc, gyr, units, notes2 = _inertial(table, acc_unit, gyr_unit, default_gyr="rad/s", rate_hz=rate, source=src, t_s=t)
-    meta = {
-        "format": "mtmanager",
-        "source": src,
-        "sample_timing": _mt_sample_timing(pre),
-        "device_id": _device_id(path, pre),
-        "firmware": pre.get("firmware version"),
-        "app_version": pre.get("mt manager version"),
-        "nominal_rate_hz": rate,
-        "rate_from": "header" if header_rate else clock.get("rate_from"),
-        "clock": clock,
-        "delimiter": _text.delimiter_name(table.delimiter),
-        "units": units,
-        "has_orientation": _has_orientation(table),
-        "has_magnetometer": _find(table, {a: (f"mag{a}",) for a in "xyz"}) is not None,
-        "columns": table.columns,
-    }
-    return build_stream(t, acc, gyr, meta, acc_scale=units["acc_scale"], gyr_scale=units["gyr_scale"],
-                        notes=table.notes + notes + notes2)
-
-
-def _mt_sample_timing(pre: dict[str, str]) -> str:
-    """MT Manager's Gyr/Acc are interval means from the device's strapdown integration (MTw, MTi
-    1/10/100/600 series: io/timing.py), except the legacy MTx/MTi of the XKF "scenarios", whose
-    calibrated data had "no additional filtering, or other temporal processing" (its manual,
-    MT0100P, 4.5.2): a file that names a scenario and no filter profile holds samples."""
-    if "scenario" in pre and "filter profile" not in pre:
-        return AT_TIME_STAMPS
-    return INTERVAL_MEAN
-
-
-def _numeric_or_none(table, name_options: tuple[str, ...]) -> tuple[str, np.ndarray] | None:
+def numeric_column(table, name_options: tuple[str, ...]) -> tuple[str, np.ndarray] | None:
+    """(name, values) of the first of ``name_options`` (normalised) that is at least half numbers, or None."""
     lookup = {norm_name(c): c for c in table.columns}
     for n in name_options:
         if n in lookup:
@@ -147,49 +94,7 @@ def _numeric_or_none(table, name_options: tuple[str, ...]) -> tuple[str, np.ndar
     return None
 
 
-def _mt_time(table, header_rate: float | None, src: str):
-    notes: list[str] = []
-    stf = _numeric_or_none(table, ("sampletimefine",))
-    counter = _numeric_or_none(table, ("packetcounter", "counter"))
-    if stf is not None:
-        ticks, n_wraps = unwrap_counter(_fill_forward_nan(stf[1]), STF_WRAP)
-        t = ticks / MT_STF_HZ
-        step = np.nanmedian(np.diff(t))
-        rate = header_rate or _round_rate(1.0 / step)
-        clock = {"kind": "xsens_stf", "shared": True, "column": stf[0], "tick_hz": MT_STF_HZ, "wraps": n_wraps,
-                 "rate_from": "SampleTimeFine"}
-        if counter is not None:
-            clock["first_counter"] = int(np.nanmin(counter[1][:1])) if np.isfinite(counter[1][0]) else None
-        return np.where(np.isfinite(stf[1]), t, np.nan), clock, float(rate), notes
-    if counter is not None:
-        c, n_wraps = unwrap_counter(_fill_forward_nan(counter[1]), COUNTER_WRAP)
-        c = np.where(np.isfinite(counter[1]), c, np.nan)
-        if header_rate is None:
-            header_rate = 100.0
-            notes.append(
-                "the file states no update rate and has no SampleTimeFine; assumed 100 Hz (the MTw default). "
-                "If the sensor ran at another rate, re-export with SampleTimeFine or give the rate"
-            )
-            rate_from = "assumed"
-        else:
-            rate_from = "header"
-        clock = {"kind": "xsens_counter", "shared": True, "column": counter[0], "wraps": n_wraps,
-                 "first_counter": int(np.nanmin(c)), "rate_from": rate_from}
-        return c / header_rate, clock, float(header_rate), notes
-    raise FormatError(
-        "no usable time column: PacketCounter and SampleTimeFine are missing or empty. "
-        "Export again from MT Manager with 'Packet Counter' (and preferably 'Sample Time Fine') ticked.",
-        source=src,
-    )
-
-
-def _lost_precision(values: np.ndarray) -> bool:
-    """More than 5 % of consecutive time stamps equal: the column was rounded."""
-    v = values[np.isfinite(values)]
-    return len(v) > 10 and float(np.mean(np.diff(v) == 0)) > 0.05
-
-
-def _fill_forward_nan(v: np.ndarray) -> np.ndarray:
+def fill_forward_nan(v: np.ndarray) -> np.ndarray:
     """Carry the last finite value over NaNs (so unwrapping ignores blanks; blanks are re-masked after)."""
     v = np.array(v, dtype=np.float64)
     ok = np.isfinite(v)
@@ -206,41 +111,43 @@ _COMMON_RATES = (1, 4, 10, 12, 15, 20, 25, 30, 40, 50, 60, 75, 80, 100, 120, 128
                  512, 800, 1000, 1024, 2000)
 
 
-def _round_rate(rate: float) -> float:
+def round_rate(rate: float) -> float:
+    """``rate`` snapped to a common sensor rate within 1 %."""
     best = min(_COMMON_RATES, key=lambda r: abs(r - rate))
     return float(best) if abs(best - rate) < 0.01 * best else float(rate)
 
 
-def _has_orientation(table) -> bool:
+def has_orientation(table) -> bool:
+    """True when the export holds quaternion, matrix or Euler columns."""
     return any(norm_name(c).startswith(_ORIENTATION_PREFIXES) for c in table.columns)
 
 
 def _header_unit(table, names, units_table, source) -> str | None:
     """A unit written in the column header, e.g. 'Gyr_X (deg/s)'."""
-    cols = _find(table, names)
+    cols = find_columns(table, names)
     found = {_text.unit_in_name(c) for c in cols} - {None} if cols else set()
     found &= set(units_table)
     return found.pop() if len(found) == 1 else None
 
 
-def _inertial(table, acc_unit, gyr_unit, *, default_gyr: str, rate_hz: float, source: str,
-              t_s: np.ndarray | None = None):
+def inertial(table, acc_unit, gyr_unit, *, default_gyr: str, rate_hz: float, source: str,
+             t_s: np.ndarray | None = None):
     """(acc, gyr, units-dict, notes) from Acc/Gyr columns, or from dv/dq delta quantities."""
     notes: list[str] = []
-    acc = _columns_3(table, _ACC_NAMES)
-    gyr = _columns_3(table, _GYR_NAMES)
+    acc = columns_3(table, _ACC_NAMES)
+    gyr = columns_3(table, _GYR_NAMES)
     acc_u = normalise_unit(acc_unit, ACC_UNITS, "accelerometer", source) or _header_unit(
         table, _ACC_NAMES, ACC_UNITS, source) or "m/s2"
     gyr_u = normalise_unit(gyr_unit, GYR_UNITS, "gyroscope", source) or _header_unit(
         table, _GYR_NAMES, GYR_UNITS, source) or default_gyr
     if acc is None:
-        dv = _columns_3(table, _DV_NAMES)
+        dv = columns_3(table, _DV_NAMES)
         if dv is not None:
             acc = dv * rate_hz
             acc_u = "m/s2"
             notes.append(f"accelerometer derived from velocity increments dv x {rate_hz:g} Hz")
     if gyr is None:
-        dq = _columns_3(table, _DQ_NAMES)
+        dq = columns_3(table, _DQ_NAMES)
         if dq is not None:
             gyr = gyr_from_delta_q(dq, rate_hz)
             gyr_u = "rad/s"
@@ -268,11 +175,11 @@ def _rebuilt_from_orientation(table, t_s: np.ndarray):
     """(acc, gyr, what) rebuilt from Quat (+ FreeAcc) columns (kneetrack.io.orientation), or None."""
     from kneetrack.io.orientation import rates_from_orientations, specific_force_from_orientations
 
-    cols = _find(table, _QUAT_NAMES)
+    cols = find_columns(table, _QUAT_NAMES)
     if cols is None:
         return None
     q = np.column_stack([table.numeric(c) for c in cols])
-    free = _columns_3(table, _FREE_ACC_NAMES)
+    free = columns_3(table, _FREE_ACC_NAMES)
     ok = np.isfinite(q).all(axis=1) & np.isfinite(t_s)
     acc, gyr = np.full((len(q), 3), np.nan), np.full((len(q), 3), np.nan)
     if ok.sum() >= 2:  # blank rows are dropped samples: difference over the rows that have an orientation
@@ -281,99 +188,6 @@ def _rebuilt_from_orientation(table, t_s: np.ndarray):
         if free is not None:
             acc[~np.isfinite(free).all(axis=1)] = np.nan
     return acc, gyr, "quaternion and free acceleration" if free is not None else "quaternion only, gravity without linear acceleration"
-
-
-# --------------------------------------------------------------------------- Xsens DOT
-def read_xsens_dot(path: str | Path, *, acc_unit: str | None = None, gyr_unit: str | None = None) -> SensorStream:
-    """Read an Xsens DOT / Movella DOT app CSV export (one sensor)."""
-    path = Path(path)
-    src = str(path)
-    text = _text.decode_text(_text.read_bytes(path), src)
-    lines = text.splitlines()
-    delim = _dot_sep(lines)
-    idx = _text.find_header(lines, is_xsens_header, delim)
-    if idx is None:
-        raise FormatError(
-            "no DOT column header found (a line such as 'PacketCounter,SampleTimeFine,Acc_X,...'). "
-            "Export the recording again from the Xsens/Movella DOT app.",
-            source=src,
-        )
-    table = _text.parse_table(text, src, idx, delim)
-    pre = _text.preamble_values(table.preamble)
-    header_rate = _text.rate_from_text(pre.get("outputrate") or pre.get("output rate"))
-    t, clock, rate, notes = _dot_time(table, header_rate, pre, src)
-    acc, gyr, units, notes2 = _inertial(table, acc_unit, gyr_unit, default_gyr="deg/s", rate_hz=rate, source=src, t_s=t)
-    meta = {
-        "format": "xsens_dot",
-        "source": src,
-        "sample_timing": INTERVAL_MEAN,  # as MT Manager's (io/timing.py); rebuilt values too (io/orientation.py)
-        "device_id": _device_id(path, pre),
-        "device_tag": pre.get("devicetag"),
-        "firmware": pre.get("firmwareversion"),
-        "app_version": pre.get("appversion"),
-        "measurement_mode": pre.get("measurement mode"),
-        "sync_status": pre.get("syncstatus"),
-        "nominal_rate_hz": rate,
-        "rate_from": "header" if header_rate else "SampleTimeFine",
-        "clock": clock,
-        "delimiter": _text.delimiter_name(table.delimiter),
-        "units": units,
-        "has_orientation": _has_orientation(table),
-        "has_free_acc": _find(table, {a: (f"freeacc{a}",) for a in "xyz"}) is not None,
-        "columns": table.columns,
-    }
-    return build_stream(t, acc, gyr, meta, acc_scale=units["acc_scale"], gyr_scale=units["gyr_scale"],
-                        notes=table.notes + notes + notes2)
-
-
-def _dot_sep(lines: list[str]) -> str | None:
-    for line in lines[:3]:
-        s = line.strip().strip('"').lower()
-        if s.startswith("sep="):
-            sep = s[4:5]
-            return sep if sep in ",;\t|" else None
-    return None
-
-
-def _dot_time(table, header_rate, pre, src):
-    notes: list[str] = []
-    stf = _numeric_or_none(table, ("sampletimefine",))
-    counter = _numeric_or_none(table, ("packetcounter",))
-    synced = (pre.get("syncstatus") or "").lower() == "synced"
-    if stf is not None and counter is not None and _lost_precision(stf[1]):
-        if header_rate:
-            notes.append(
-                "SampleTimeFine repeats values (shown in scientific notation by a spreadsheet?); time taken from "
-                "PacketCounter and the output rate instead"
-            )
-            stf = None
-        else:
-            raise FormatError(
-                "SampleTimeFine repeats values (a spreadsheet probably rounded it, e.g. to 6.78E+08) and there is no "
-                "'OutputRate:' line to use PacketCounter instead. Export again from the DOT app and do not re-save "
-                "the file in a spreadsheet.",
-                source=src,
-            )
-    if stf is not None:
-        us, n_wraps = unwrap_counter(_fill_forward_nan(stf[1]), STF_WRAP)
-        t = np.where(np.isfinite(stf[1]), us / DOT_STF_HZ, np.nan)
-        rate = header_rate or _round_rate(1.0 / np.median(np.diff(t[np.isfinite(t)])))
-        clock = {"kind": "dot_stf", "shared": synced, "column": stf[0], "tick_hz": DOT_STF_HZ, "wraps": n_wraps,
-                 "sync_status": pre.get("syncstatus")}
-        if n_wraps:
-            notes.append(f"SampleTimeFine wrapped at 2^32 us {n_wraps} time(s); unwrapped")
-        return t, clock, float(rate), notes
-    if counter is not None and header_rate:
-        c, n_wraps = unwrap_counter(_fill_forward_nan(counter[1]), COUNTER_WRAP)
-        c = np.where(np.isfinite(counter[1]), c, np.nan)
-        clock = {"kind": "dot_counter", "shared": False, "column": counter[0], "wraps": n_wraps}
-        notes.append("no SampleTimeFine column; time from PacketCounter and the output rate")
-        return c / header_rate, clock, float(header_rate), notes
-    raise FormatError(
-        "no usable time column: SampleTimeFine is missing or empty (and PacketCounter alone needs the "
-        "'OutputRate:' line). Export again from the DOT app with the default columns.",
-        source=src,
-    )
 
 
 def looks_like_dot(lines: list[str]) -> bool | None:
@@ -392,7 +206,7 @@ def looks_like_dot(lines: list[str]) -> bool | None:
 
 
 # --------------------------------------------------------------------------- detection
-def _xsens_kind(head: Head) -> str | None:
+def xsens_kind(head: Head) -> str | None:
     """'xsens_dot' or 'mtmanager' when the file has an Xsens column header followed by numbers, else None
     (worked out once per file, for both readers)."""
     if "xsens" not in head.memo:
@@ -432,22 +246,3 @@ def _stf_step_says_dot(lines: list[str], idx: int) -> bool:
     if len(vals) < 3:
         return False
     return float(np.median(np.diff(vals))) >= 1000.0
-
-
-READERS = (
-    Reader(
-        name="xsens_dot", aliases=("dot", "movella_dot"), description="an Xsens DOT export",
-        sniff=lambda head: _xsens_kind(head) == "xsens_dot", sniff_order=50,
-        read=lambda path, q: read_xsens_dot(path, acc_unit=q.acc_unit, gyr_unit=q.gyr_unit),
-        hint="record in an 'Inertial data' / 'Rate quantities' measurement mode (or export with Acc and Gyr "
-             "ticked) in the Xsens/Movella DOT app; an export with the quaternion (Quat) ticked is rebuilt "
-             "from it",
-    ),
-    Reader(
-        name="mtmanager", aliases=("xsens", "mt", "mtw"), description="an MT Manager export",
-        sniff=lambda head: _xsens_kind(head) == "mtmanager", sniff_order=51,
-        read=lambda path, q: read_mtmanager(path, acc_unit=q.acc_unit, gyr_unit=q.gyr_unit),
-        hint="export again from MT Manager with 'Acceleration' and 'Rate of Turn' ticked (or with the "
-             "quaternion, from which they are rebuilt)",
-    ),
-)
