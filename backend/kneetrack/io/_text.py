@@ -46,6 +46,19 @@ def read_bytes(path: str | Path, what: str = "a sensor export") -> bytes:
     return data
 
 
+def read_start(path: str | Path, n_bytes: int, what: str = "a sensor export") -> tuple[bytes, bool]:
+    """The first ``n_bytes`` of the file and whether it is longer, with :func:`read_bytes`' errors
+    (without reading a long file whole)."""
+    p = Path(path)
+    if not p.exists() or p.is_dir():
+        read_bytes(path, what)  # raises
+    with open(p, "rb") as fh:
+        data = fh.read(n_bytes + 1)
+    if not data.strip():
+        data = read_bytes(path, what)  # raises unless blanks come before the data
+    return data[:n_bytes], len(data) > n_bytes
+
+
 def decode_text(data: bytes, source: str) -> str:
     """Decode an export: UTF-8 (with or without BOM), UTF-16 (spreadsheet 'Unicode text'), else cp1252."""
     if data[:2] in (b"\xff\xfe", b"\xfe\xff"):

@@ -9,62 +9,36 @@ from pathlib import Path
 import numpy as np
 
 from kneetrack.errors import FormatError
-from kneetrack.io import _text
+from kneetrack.io import _text, xsens
 from kneetrack.io.reader import Reader
-from kneetrack.io.stream import SensorStream, build_stream, unwrap_counter
+from kneetrack.io.stream import SensorStream, unwrap_counter
 from kneetrack.io.timing import AT_TIME_STAMPS, INTERVAL_MEAN
-from kneetrack.io.xsens import (
-    COUNTER_WRAP,
-    MT_STF_HZ,
-    STF_WRAP,
-    device_id,
-    fill_forward_nan,
-    find_columns,
-    has_orientation,
-    inertial,
-    is_xsens_header,
-    numeric_column,
-    round_rate,
-    xsens_kind,
-)
 
 
 def read_mtmanager(path: str | Path, *, acc_unit: str | None = None, gyr_unit: str | None = None) -> SensorStream:
     """Read an Xsens MT Manager ``.txt`` export (one sensor)."""
     path = Path(path)
     src = str(path)
-    text = _text.decode_text(_text.read_bytes(path), src)
-    lines = text.splitlines()
-    idx = _text.find_header(lines, is_xsens_header, None)
-    if idx is None:
-        raise FormatError(
-            "no MT Manager column header found (a line such as 'PacketCounter<TAB>SampleTimeFine<TAB>Acc_X...'). "
-            "Export again from MT Manager with at least PacketCounter, Acc and Gyr selected.",
-            source=src,
-        )
-    table = _text.parse_table(text, src, idx)
-    pre = _text.preamble_values(table.preamble)
+    table, pre = xsens.read_table(
+        path, "no MT Manager column header found (a line such as 'PacketCounter<TAB>SampleTimeFine<TAB>Acc_X...'). "
+              "Export again from MT Manager with at least PacketCounter, Acc and Gyr selected.")
     header_rate = _text.rate_from_text(pre.get("update rate") or pre.get("sample rate") or pre.get("output rate"))
     t, clock, rate, notes = _mt_time(table, header_rate, src)
-    acc, gyr, units, notes2 = inertial(table, acc_unit, gyr_unit, default_gyr="rad/s", rate_hz=rate, source=src, t_s=t)
+    acc, gyr, units, notes2 = xsens.inertial(table, acc_unit, gyr_unit, default_gyr="rad/s", rate_hz=rate,
+                                             source=src, t_s=t)
     meta = {
         "format": "mtmanager",
         "source": src,
         "sample_timing": _mt_sample_timing(pre),
-        "device_id": device_id(path, pre),
+        "device_id": xsens.device_id(path, pre),
         "firmware": pre.get("firmware version"),
         "app_version": pre.get("mt manager version"),
         "nominal_rate_hz": rate,
         "rate_from": "header" if header_rate else clock.get("rate_from"),
         "clock": clock,
-        "delimiter": _text.delimiter_name(table.delimiter),
-        "units": units,
-        "has_orientation": has_orientation(table),
-        "has_magnetometer": find_columns(table, {a: (f"mag{a}",) for a in "xyz"}) is not None,
-        "columns": table.columns,
+        "has_magnetometer": xsens.find_columns(table, {a: (f"mag{a}",) for a in "xyz"}) is not None,
     }
-    return build_stream(t, acc, gyr, meta, acc_scale=units["acc_scale"], gyr_scale=units["gyr_scale"],
-                        notes=table.notes + notes + notes2)
+    return xsens.stream_of(table, t, acc, gyr, units, notes + notes2, meta)
 
 
 def _mt_sample_timing(pre: dict[str, str]) -> str:
@@ -79,20 +53,20 @@ def _mt_sample_timing(pre: dict[str, str]) -> str:
 
 def _mt_time(table, header_rate: float | None, src: str):
     notes: list[str] = []
-    stf = numeric_column(table, ("sampletimefine",))
-    counter = numeric_column(table, ("packetcounter", "counter"))
+    stf = xsens.numeric_column(table, ("sampletimefine",))
+    counter = xsens.numeric_column(table, ("packetcounter", "counter"))
     if stf is not None:
-        ticks, n_wraps = unwrap_counter(fill_forward_nan(stf[1]), STF_WRAP)
-        t = ticks / MT_STF_HZ
+        ticks, n_wraps = unwrap_counter(xsens.fill_forward_nan(stf[1]), xsens.STF_WRAP)
+        t = ticks / xsens.MT_STF_HZ
         step = np.nanmedian(np.diff(t))
-        rate = header_rate or round_rate(1.0 / step)
-        clock = {"kind": "xsens_stf", "shared": True, "column": stf[0], "tick_hz": MT_STF_HZ, "wraps": n_wraps,
+        rate = header_rate or xsens.round_rate(1.0 / step)
+        clock = {"kind": "xsens_stf", "shared": True, "column": stf[0], "tick_hz": xsens.MT_STF_HZ, "wraps": n_wraps,
                  "rate_from": "SampleTimeFine"}
         if counter is not None:
             clock["first_counter"] = int(np.nanmin(counter[1][:1])) if np.isfinite(counter[1][0]) else None
         return np.where(np.isfinite(stf[1]), t, np.nan), clock, float(rate), notes
     if counter is not None:
-        c, n_wraps = unwrap_counter(fill_forward_nan(counter[1]), COUNTER_WRAP)
+        c, n_wraps = unwrap_counter(xsens.fill_forward_nan(counter[1]), xsens.COUNTER_WRAP)
         c = np.where(np.isfinite(counter[1]), c, np.nan)
         if header_rate is None:
             header_rate = 100.0
@@ -116,7 +90,7 @@ def _mt_time(table, header_rate: float | None, src: str):
 READERS = (
     Reader(
         name="mtmanager", aliases=("xsens", "mt", "mtw"), description="an MT Manager export",
-        sniff=lambda head: xsens_kind(head) == "mtmanager", sniff_order=51,
+        sniff=lambda head: xsens.xsens_kind(head) == "mtmanager", sniff_order=51,
         read=lambda path, q: read_mtmanager(path, acc_unit=q.acc_unit, gyr_unit=q.gyr_unit),
         hint="export again from MT Manager with 'Acceleration' and 'Rate of Turn' ticked (or with the "
              "quaternion, from which they are rebuilt)",

@@ -87,12 +87,11 @@ def unregister(name: str) -> None:
 def read_head(path: str | Path) -> Head:
     """The start of ``path`` as the readers' ``sniff`` sees it."""
     src = str(path)
-    data = _text.read_bytes(path)
-    head = data[:_HEAD_BYTES]
+    head, longer = _text.read_start(path, _HEAD_BYTES)
     if head[:2] not in (b"\xff\xfe", b"\xfe\xff") and b"\x00" in head[:4096]:
         return Head(Path(path), head, binary=True)
     lines = _text.decode_text(head, src).splitlines()
-    if len(data) > len(head) and lines:
+    if longer and lines:
         lines = lines[:-1]  # the cut may split the last line
     return Head(Path(path), head, binary=False, lines=lines, low=[ln.strip().lower() for ln in lines[:200]])
 

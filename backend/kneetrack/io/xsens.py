@@ -11,14 +11,16 @@ is 16 bit (wraps at 65536)."""
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from kneetrack.errors import FormatError
 from kneetrack.io import _text
 from kneetrack.io._text import norm_name
 from kneetrack.io.reader import Head
-from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, gyr_from_delta_q, normalise_unit
+from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, SensorStream, build_stream, gyr_from_delta_q, normalise_unit
 
 STF_WRAP = 2.0**32
 COUNTER_WRAP = 65536.0
@@ -81,6 +83,21 @@ def is_xsens_header(fields: list[str]) -> bool:
     has_time = bool(normed & {"packetcounter", "counter", "sampletimefine", "sampletimecoarse"})
     has_data = any(n.startswith(("acc", "gyr", "quat", "mat", "euler", "freeacc", "dq", "dv", "mag", "roll")) for n in normed)
     return has_time and has_data
+
+
+def read_table(path: Path, no_header: str, delimiter: Callable[[list[str]], str | None] | None = None
+               ) -> tuple[_text.TextTable, dict[str, str]]:
+    """The table of an Xsens export and its preamble's ``key: value`` lines. ``delimiter(lines)`` may
+    name the delimiter (else it is guessed); FormatError(``no_header``) when no column header is found."""
+    src = str(path)
+    text = _text.decode_text(_text.read_bytes(path), src)
+    lines = text.splitlines()
+    delim = delimiter(lines) if delimiter else None
+    idx = _text.find_header(lines, is_xsens_header, delim)
+    if idx is None:
+        raise FormatError(no_header, source=src)
+    table = _text.parse_table(text, src, idx, delim)
+    return table, _text.preamble_values(table.preamble)
 
 
 def numeric_column(table, name_options: tuple[str, ...]) -> tuple[str, np.ndarray] | None:
@@ -169,6 +186,15 @@ def inertial(table, acc_unit, gyr_unit, *, default_gyr: str, rate_hz: float, sou
     if rebuilt is not None:
         units["rebuilt_from_orientation"] = rebuilt[2]
     return acc, gyr, units, notes
+
+
+def stream_of(table: _text.TextTable, t, acc, gyr, units: dict, notes: list[str], meta: dict) -> SensorStream:
+    """The stream of an Xsens export: ``meta`` and what every Xsens table tells (delimiter, units,
+    orientation columns, column names)."""
+    meta = {**meta, "delimiter": _text.delimiter_name(table.delimiter), "units": units,
+            "has_orientation": has_orientation(table), "columns": table.columns}
+    return build_stream(t, acc, gyr, meta, acc_scale=units["acc_scale"], gyr_scale=units["gyr_scale"],
+                        notes=table.notes + notes)
 
 
 def _rebuilt_from_orientation(table, t_s: np.ndarray):
