@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from kneetrack.errors import InputError
+from kneetrack.io.loaders import load_recording
 from kneetrack.io.options import DEFAULT_MAX_GAP_S, ReadOptions
 from kneetrack.io.registry import format_names
 from kneetrack.vocab import FileRole
@@ -84,8 +85,6 @@ def input_files(path: str | None, thigh: str | None, shank: str | None, which: s
     """``{"file": path}`` or ``{"thigh": A, "shank": B}`` for ``which`` ("trial", "still", "aa"), from
     its one file or its pair; None when nothing was given for "still"/"aa". InputError for a missing
     trial, both a file and a pair, or half a pair (the messages name the options)."""
-    if which not in _WHICH:
-        raise ValueError(f"which must be one of {_WHICH}, got {which!r}")
     names = ("TRIAL", "--thigh", "--shank") if which == "trial" else (f"--{which}", f"--{which}-thigh",
                                                                       f"--{which}-shank")
     if path is None and thigh is None and shank is None:
@@ -108,6 +107,8 @@ def load_input(args: argparse.Namespace, which: str = "trial", options: ReadOpti
     Returns ``(None, None)`` when no input was given for "still"/"aa"; raises InputError for a missing
     trial or an incomplete pair.
     """
+    if which not in _WHICH:
+        raise ValueError(f"which must be one of {_WHICH}, got {which!r}")
     if which == "trial":
         files = input_files(args.trial, args.thigh, args.shank)
     else:
@@ -115,8 +116,6 @@ def load_input(args: argparse.Namespace, which: str = "trial", options: ReadOpti
                             which)
     if files is None:
         return None, None
-    from kneetrack.io.loaders import load_recording  # imports every reader: only once there is something to read
-
     return load_recording(files, options or read_options(args))
 
 
