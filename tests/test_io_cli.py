@@ -93,3 +93,15 @@ def test_load_input_for_trial_still_and_aa_pairs(tmp_path: Path) -> None:
         load_input(_parser().parse_args([str(native), "--thigh", THIGH, "--shank", SHANK]), "trial")
     with pytest.raises(SystemExit):
         _parser().parse_args([str(native), "--aa-range", "5:2"])
+
+
+def test_convert_a_native_csv_and_process_reports_its_conversion(tmp_path: Path, capsys) -> None:
+    """A native CSV goes through the same reading door as any file: ``convert`` prints its summary
+    (it used to stop on the shortcut's report) and ``load_input`` gives the reader's report."""
+    native, again = tmp_path / "trial.csv", tmp_path / "again.csv"
+    assert main(["convert", "--thigh", THIGH, "--shank", SHANK, "-o", str(native)]) == 0
+    capsys.readouterr()
+    assert main(["convert", str(native), "-o", str(again)]) == 0
+    assert "input: " in capsys.readouterr().out and len(read_native_csv(again)) == 3511
+    rec, report = load_input(_parser().parse_args([str(native), "--side", "left"]), "trial")
+    assert rec.side == "left" and report["format"] == "native" and report["n_samples"] == 3511
