@@ -10,7 +10,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session as DbSession
 
 from kneetrack import estimators
-from kneetrack.io import loaders
+from kneetrack.io import registry
 from kneetrack.service import schemas
 from kneetrack.service.errors import BadRequest, Conflict, NotFound
 from kneetrack.service.job_inputs import mark_queued
@@ -135,9 +135,9 @@ def parse_range(name: str, text: str) -> list[float]:
 def check_format(fmt: str) -> str:
     """'auto' or a format the readers know (aliases allowed); a BadRequest listing them otherwise."""
     fmt = (fmt or "auto").strip().lower() or "auto"
-    known, aliases = tuple(loaders.FORMATS), loaders._FORMAT_ALIASES
-    if fmt != "auto" and fmt not in known and fmt not in aliases:
-        raise BadRequest(f"Unknown format '{fmt}'. Use auto (detect from the content) or one of {', '.join(known)}.")
+    if fmt != "auto" and not registry.is_format_name(fmt):
+        raise BadRequest(f"Unknown format '{fmt}'. Use auto (detect from the content) or one of "
+                         f"{', '.join(registry.format_names())}.")
     return fmt[:40]
 
 

@@ -14,7 +14,8 @@ from kneetrack import estimators, strides
 from kneetrack.calibration import Calibration, calibrate
 from kneetrack.errors import CalibrationError, InputError, KneetrackError
 from kneetrack.evaluation import compare
-from kneetrack.io.loaders import read_recording
+from kneetrack.io import loaders
+from kneetrack.io.options import ReadOptions
 from kneetrack.jsonsafe import json_safe
 from kneetrack.pipeline import KneeAngleResult, process
 from kneetrack.recording import Recording
@@ -79,11 +80,7 @@ def coach_message(message: str, names: dict[Path, str]) -> str:
 def load_recording(files: dict[str, Path], fmt: str, side: str, reader_options: dict[str, Any]
                    ) -> tuple[Recording, dict[str, Any]]:
     """Read stored input files into a Recording (+ the reader's conversion report)."""
-    if "file" in files:
-        rec, report = read_recording(files["file"], format=fmt, side=side, **reader_options)
-    else:
-        rec, report = read_recording(thigh=files["thigh"], shank=files["shank"], format=fmt,
-                                     side=side, **reader_options)
+    rec, report = loaders.load_recording(files, ReadOptions.from_dict({**reader_options, "format": fmt, "side": side}))
     return rec, json_safe(report or {})
 
 
