@@ -21,7 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _common(d)
     d.add_argument("--host", default="127.0.0.1", help="interface to listen on (default %(default)s)")
     d.add_argument("--samples", type=Path, default=None,
-                   help="folder of sample sessions (default: the repo's sample_sessions/)")
+                   help="folder of sample sessions (default: the sample_sessions/ shipped with kneetrack)")
     d.set_defaults(func=_demo)
 
 

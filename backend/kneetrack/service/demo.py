@@ -17,10 +17,9 @@ from kneetrack.service import crud, schemas
 from kneetrack.service.app import create_app
 from kneetrack.service.db import session_scope
 from kneetrack.service.models import Athlete, Session
-from kneetrack.service.settings import Settings
+from kneetrack.service.settings import Settings, default_samples_dir
 
 log = logging.getLogger("kneetrack.service.demo")
-REPO_SAMPLES = Path(__file__).resolve().parents[3] / "sample_sessions"
 CALIBRATION_ROLES = ("still", "aa")
 TRIAL_ORDER = ("walking", "jogging", "running", "squats", "jumps")
 DEMO_ATHLETE = "Demo athlete (simulated)"
@@ -77,7 +76,7 @@ def load_sample_session(app: FastAPI, folder: Path, timeout_s: float = 300.0) ->
 def create_demo_app(settings: Settings | None = None, samples_dir: Path | None = None) -> FastAPI:
     """The app of :func:`create_app`, with every folder of ``samples_dir`` loaded at startup."""
     app = create_app(settings)
-    base = Path(samples_dir) if samples_dir else REPO_SAMPLES
+    base = Path(samples_dir) if samples_dir else default_samples_dir()
     inner = app.router.lifespan_context
 
     @asynccontextmanager

@@ -7,15 +7,30 @@ e.g. ``KNEETRACK_DATABASE_URL=postgresql+psycopg2://...`` or ``KNEETRACK_MAX_UPL
 from __future__ import annotations
 
 from functools import lru_cache
+from importlib import resources
 from pathlib import Path
 
 from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
+def shipped_dir(name: str) -> Path:
+    """The repository folder ``name`` (``frontend`` or ``sample_sessions``) wherever it is:
+    inside the package as ``kneetrack/_<name>`` when installed from a wheel (setup.py copies
+    it there), else the checkout's own folder (an editable install, or ``PYTHONPATH=backend``)."""
+    packaged = resources.files("kneetrack") / f"_{name}"
+    if packaged.is_dir():
+        return Path(packaged)
+    return Path(__file__).resolve().parents[3] / name  # the repository root, from backend/kneetrack/service
+
+
 def _default_frontend_dir() -> Path:
-    """The repository's ``frontend/`` (package at backend/kneetrack/service)."""
-    return Path(__file__).resolve().parents[3] / "frontend"
+    return shipped_dir("frontend")
+
+
+def default_samples_dir() -> Path:
+    """The sample sessions ``kneetrack demo`` loads unless given ``--samples``."""
+    return shipped_dir("sample_sessions")
 
 
 class Settings(BaseSettings):
