@@ -1,8 +1,10 @@
-"""The README's accuracy tables are what the benchmarks print (a change to the estimator that
-moves a number must update the README in the same commit)."""
+"""The documented accuracy tables (docs/accuracy.md, linked from the README's headline table) are
+what the benchmarks print (a change to the estimator that moves a number must update them in the
+same commit)."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -10,6 +12,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+TABLES = REPO / "docs" / "accuracy.md"  # where the benchmarks' tables are documented
 
 
 def _table_rows(text: str) -> list[str]:
@@ -23,17 +26,17 @@ def _run(script: str, *args: str) -> str:
     return out.stdout
 
 
-def _assert_in_readme(printed: str) -> None:
-    readme = (REPO / "README.md").read_text(encoding="utf-8")
+def _assert_documented(printed: str) -> None:
+    doc = TABLES.read_text(encoding="utf-8")
     rows = _table_rows(printed)
     assert len(rows) >= 3, printed
-    # the README writes commands and names in backticks; the benchmark prints them plain
-    readme_rows = {line.rstrip().replace("`", "") for line in readme.splitlines()}
-    missing = [r for r in rows if r not in readme_rows]
-    assert not missing, "README rows differ from the benchmark's output:\n" + "\n".join(missing)
+    # the docs write commands and names in backticks; the benchmark prints them plain
+    doc_rows = {line.rstrip().replace("`", "") for line in doc.splitlines()}
+    missing = [r for r in rows if r not in doc_rows]
+    assert not missing, f"{TABLES.relative_to(REPO)} rows differ from the benchmark's output:\n" + "\n".join(missing)
 
 
-# (README table, the benchmark that prints it): simulated, or on the validation data beside the checkout
+# (documented table, the benchmark that prints it): simulated, or on the validation data beside the checkout
 SIMULATED = {
     "simulator": ("accuracy_simulated.py", "--athletes", "5"),
     "cli": ("accuracy_cli.py",),
@@ -55,10 +58,29 @@ ON_SHARED_DATA = {"real": "accuracy_real.py", "live_motion_calibration": "live_m
 @pytest.mark.slow
 @pytest.mark.parametrize("table", SIMULATED)
 def test_simulated_table_is_what_the_benchmark_prints(table: str) -> None:
-    _assert_in_readme(_run(*SIMULATED[table]))
+    _assert_documented(_run(*SIMULATED[table]))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("table", ON_SHARED_DATA)
 def test_real_data_table_is_what_the_benchmark_prints(table: str, shared_data) -> None:
-    _assert_in_readme(_run(ON_SHARED_DATA[table], "--shared", str(shared_data.parent)))
+    _assert_documented(_run(ON_SHARED_DATA[table], "--shared", str(shared_data.parent)))
+
+
+NEWCOMER_DOCS = ("README.md", "docs/accuracy.md", "docs/performance.md", "docs/service.md", "docs/architecture.md")
+
+
+def test_readme_is_short_and_keeps_the_two_commands() -> None:
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    assert len(readme) < 12_000, len(readme)
+    assert "    bash scripts/demo.sh\n" in readme and "    bash scripts/test.sh\n" in readme
+
+
+@pytest.mark.parametrize("doc", NEWCOMER_DOCS)
+def test_relative_links_resolve(doc: str) -> None:
+    path = REPO / doc
+    targets = re.findall(r"\]\(([^)\s]+)\)", path.read_text(encoding="utf-8"))
+    local = [t.split("#", 1)[0] for t in targets if "://" not in t and not t.startswith(("#", "mailto:"))]
+    assert local, doc
+    broken = [t for t in local if not (path.parent / t).exists()]
+    assert not broken, f"{doc} links to missing files: {broken}"
