@@ -101,3 +101,33 @@ class SampleTiming(_Words):
     interval before it (Xsens devices' strapdown integration)."""
     AT_TIME_STAMPS = "at_time_stamps"
     INTERVAL_MEAN = "interval_mean"
+
+
+class UserRole(_Words):
+    """What a user may do in their club: manage its users (admin), work with its athletes'
+    sessions, recordings and live sessions (coach), or read their own sessions (athlete)."""
+    ADMIN = "admin"
+    COACH = "coach"
+    ATHLETE = "athlete"
+
+
+class TokenKind(_Words):
+    """What a stored token opens: a user's log-in session (cookie or bearer), one live session's
+    ingest socket (a sensor gateway), the first admin's set-up, or a one-time log-in link."""
+    SESSION = "session"
+    GATEWAY = "gateway"
+    SETUP = "setup"
+    LOGIN_LINK = "login_link"
+
+
+class AuditAction(_Words):
+    """What an audit event records was done with an athlete's data."""
+    VIEW = "view"
+    UPLOAD = "upload"
+    CHANGE = "change"
+    EXPORT = "export"
+    DELETE = "delete"
+    LOGIN = "login"
+    LOGIN_FAILED = "login_failed"
+    LOGOUT = "logout"
+    USER = "user"  # a user added, changed or removed

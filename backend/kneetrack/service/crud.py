@@ -14,7 +14,7 @@ from kneetrack.io import registry
 from kneetrack.service import schemas
 from kneetrack.service.errors import BadRequest, Conflict, NotFound
 from kneetrack.service.job_inputs import mark_queued
-from kneetrack.service.models import Athlete, Recording, Session, StoredFile
+from kneetrack.service.models import Athlete, Club, Recording, Session, StoredFile
 from kneetrack.service.storage import FileStore, ReceivedForm
 from kneetrack.vocab import FileRole, JobStatus, Role
 
@@ -31,8 +31,18 @@ def athlete_public(db: DbSession, a: Athlete) -> schemas.AthletePublic:
                                  created_at=_utc(a.created_at), n_sessions=n)
 
 
+def _club_before_accounts(db: DbSession) -> int:
+    """The one club every athlete is in until access control scopes them by the user's club."""
+    club = db.scalar(select(Club).order_by(Club.id))
+    if club is None:
+        club = Club(name="Club")
+        db.add(club)
+        db.flush()
+    return club.id
+
+
 def create_athlete(db: DbSession, body: schemas.AthleteCreate) -> Athlete:
-    a = Athlete(name=body.name, notes=body.notes, side=body.side)
+    a = Athlete(club_id=_club_before_accounts(db), name=body.name, notes=body.notes, side=body.side)
     db.add(a)
     db.flush()
     return a
