@@ -16,8 +16,12 @@ from typing import Any, Literal
 import numpy as np
 
 from kneetrack.errors import InputError
+from kneetrack.units import STANDARD_GRAVITY_M_S2
 
 Side = Literal["left", "right"]
+# The magnitude of gravity the estimators model at the sensor (|acc| at rest, in their thresholds and
+# still checks): a model constant, like the simulator's gravity, not a unit. A file or a stream in g
+# converts by kneetrack.units.STANDARD_GRAVITY_M_S2.
 GRAVITY_M_S2 = 9.81
 
 # Plausibility bounds used to catch unit mix-ups (documented in docs/formats.md).
@@ -70,13 +74,13 @@ def check_acc_units(acc_m_s2: np.ndarray, label: str, source: str | None = None)
     if lo <= med <= hi:
         raise InputError(
             f"{label} accelerometer has a median magnitude of {med:.2f}; that looks like units of g, "
-            "not m/s^2. Multiply by 9.81 (or, for a generic CSV, pass --acc-unit g).",
+            f"not m/s^2. Multiply by {STANDARD_GRAVITY_M_S2} (or, for a generic CSV, pass --acc-unit g).",
             source=source,
         )
     if med < _ACC_MIN_PLAUSIBLE_M_S2:
         raise InputError(
             f"{label} accelerometer has a median magnitude of {med:.2f} m/s^2, far below gravity "
-            "(9.81). It looks like gravity-free ('free') acceleration or a wrong unit; kneetrack needs "
+            f"({STANDARD_GRAVITY_M_S2:.2f}). It looks like gravity-free ('free') acceleration or a wrong unit; kneetrack needs "
             "the raw accelerometer (specific force including gravity) in m/s^2.",
             source=source,
         )
@@ -116,9 +120,9 @@ def check_not_swapped(acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray, label: str, s
     channels were swapped (the unit checks alone would call the accelerometer 'in g')."""
     acc = _median_norm(acc_m_s2)
     gyr = _median_norm(gyr_rad_s)
-    if abs(gyr - GRAVITY_M_S2) < 3.0 and acc < _ACC_MIN_PLAUSIBLE_M_S2:  # no segment turns 170 deg/s and more half the time
+    if abs(gyr - STANDARD_GRAVITY_M_S2) < 3.0 and acc < _ACC_MIN_PLAUSIBLE_M_S2:  # no segment turns 170 deg/s and more half the time
         raise InputError(
-            f"{label} gyroscope has a median magnitude of {gyr:.2f}, about gravity (9.81 m/s^2), and its "
+            f"{label} gyroscope has a median magnitude of {gyr:.2f}, about gravity ({STANDARD_GRAVITY_M_S2:.2f} m/s^2), and its "
             f"accelerometer only {acc:.2f}: the accelerometer and gyroscope columns look swapped. Map acc_x..z "
             "to the accelerometer and gyr_x..z to the gyroscope (generic CSV: --columns acc_x=...,gyr_x=...).",
             source=source,

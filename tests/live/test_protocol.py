@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from kneetrack.service.live import protocol as P
+from kneetrack.units import STANDARD_GRAVITY_M_S2
 
 HELLO = P.Hello(sample_rate_hz=1000.0)
 
@@ -42,7 +43,7 @@ def test_units_g_and_deg_s_are_converted_to_si():
     hello = P.parse_hello({"type": "hello", "sample_rate_hz": 100, "units": {"acc": "g", "gyr": "deg/s"}})
     v = np.ones((2, 12))
     b = P.parse_samples_json(json.loads(P.encode_samples_json(0, [0.0, 0.01], v)), hello)
-    np.testing.assert_allclose(b.thigh_acc_m_s2, 9.81)
+    np.testing.assert_allclose(b.thigh_acc_m_s2, STANDARD_GRAVITY_M_S2)  # 1 g, as the readers convert it
     np.testing.assert_allclose(b.thigh_gyr_rad_s, math.pi / 180)
     np.testing.assert_allclose(v, 1.0)  # caller's array untouched
 

@@ -19,7 +19,8 @@ import numpy as np
 
 from kneetrack.errors import FormatError
 from kneetrack.io import _text
-from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, SensorStream, build_stream, normalise_unit
+from kneetrack.io.stream import SensorStream, build_stream
+from kneetrack.units import ACC_UNITS, GYR_UNITS, normalise_unit
 
 
 def _key(s: str) -> str:

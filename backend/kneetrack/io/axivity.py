@@ -24,7 +24,8 @@ import numpy as np
 
 from kneetrack.errors import FormatError
 from kneetrack.io import _text
-from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, SensorStream, build_stream
+from kneetrack.io.stream import SensorStream, build_stream
+from kneetrack.units import ACC_UNITS, GYR_UNITS
 
 BLOCK_BYTES = 512
 _AX = 0x5841  # "AX", little-endian

@@ -26,8 +26,9 @@ import numpy as np
 
 from kneetrack.errors import FormatError, InputError
 from kneetrack.io import _text
-from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, SensorStream, build_stream, normalise_unit
+from kneetrack.io.stream import SensorStream, build_stream
 from kneetrack.io.xsens import norm_name
+from kneetrack.units import ACC_UNITS, GYR_UNITS, normalise_unit
 
 _TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1e-9}
 _OPTION_KEYS = {"t_unit", "rate", "acc_unit", "gyr_unit", "sensor", "thigh", "shank", "timing"}

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from kneetrack.errors import FormatError
-from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, SensorStream, build_stream, normalise_unit
+from kneetrack.io.stream import SensorStream, build_stream
+from kneetrack.units import ACC_UNITS, GYR_UNITS, normalise_unit
 
 
 def read_nilspod(path: str | Path, *, acc_unit: str | None = None, gyr_unit: str | None = None) -> SensorStream:

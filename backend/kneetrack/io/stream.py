@@ -1,6 +1,6 @@
 """One IMU's samples in SI units (:class:`SensorStream`) and the cleaning every
-reader applies: unit conversion, unwrapping counters, dropping duplicated,
-blank and start-up rows, and finding gaps. Each step is recorded in ``meta``."""
+reader applies: unit conversion (by the factors of :mod:`kneetrack.units`), unwrapping
+counters, dropping duplicated, blank and start-up rows, and finding gaps. Each step is recorded in ``meta``."""
 
 from __future__ import annotations
 
@@ -10,12 +10,6 @@ from typing import Any
 import numpy as np
 
 from kneetrack.errors import FormatError
-
-DEG2RAD = np.pi / 180.0
-G_M_S2 = 9.80665
-
-ACC_UNITS = {"m/s2": 1.0, "m/s^2": 1.0, "ms2": 1.0, "m/s²": 1.0, "g": G_M_S2, "mg": G_M_S2 / 1000.0}
-GYR_UNITS = {"rad/s": 1.0, "rads": 1.0, "deg/s": DEG2RAD, "dps": DEG2RAD, "°/s": DEG2RAD, "degs": DEG2RAD}
 
 
 @dataclass(frozen=True)
@@ -54,18 +48,6 @@ class SensorStream:
         if nominal:
             return float(nominal)
         return float(1.0 / np.median(np.diff(self.t_s))) if len(self.t_s) > 1 else float("nan")
-
-
-def normalise_unit(unit: str | None, table: dict[str, float], kind: str, source: str) -> str | None:
-    if unit is None:
-        return None
-    u = unit.strip().lower().replace(" ", "").replace("sec", "s").replace("deg/s", "deg/s")
-    u = {"m/s/s": "m/s2", "mps2": "m/s2", "degrees/s": "deg/s", "degree/s": "deg/s", "radian/s": "rad/s"}.get(u, u)
-    if u not in table:
-        raise FormatError(
-            f"unknown {kind} unit {unit!r}; use one of {', '.join(sorted(set(table)))}.", source=source
-        )
-    return u
 
 
 def unwrap_counter(values: np.ndarray, modulus: float) -> tuple[np.ndarray, int]:

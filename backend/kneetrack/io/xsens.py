@@ -16,15 +16,13 @@ import numpy as np
 from kneetrack.errors import FormatError
 from kneetrack.io import _text
 from kneetrack.io.stream import (
-    ACC_UNITS,
-    GYR_UNITS,
     SensorStream,
     build_stream,
     gyr_from_delta_q,
-    normalise_unit,
     unwrap_counter,
 )
 from kneetrack.io.timing import AT_TIME_STAMPS, INTERVAL_MEAN
+from kneetrack.units import ACC_UNITS, GYR_UNITS, normalise_unit
 
 STF_WRAP = 2.0**32
 COUNTER_WRAP = 65536.0

@@ -20,6 +20,7 @@ from kneetrack.errors import InputError
 from kneetrack.io.timing import AT_TIME_STAMPS, declared_timing
 from kneetrack.jsonsafe import json_safe
 from kneetrack.recording import MIN_RATE_HZ
+from kneetrack.units import acc_scale, gyr_scale
 
 try:  # optional: ~7x faster parsing of 1000 Hz JSON packets; the standard library otherwise
     import orjson as _orjson
@@ -38,9 +39,8 @@ BINARY_MAGIC = b"KTB1"
 _BINARY_HEADER = struct.Struct("<4sQI")
 BINARY_HEADER_BYTES = _BINARY_HEADER.size  # 16
 
-GRAVITY_M_S2 = 9.81
-_ACC_SCALE = {"m/s^2": 1.0, "m/s2": 1.0, "g": GRAVITY_M_S2}
-_GYR_SCALE = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
+_ACC_SCALE = {u: acc_scale(u) for u in ("m/s^2", "m/s2", "g")}  # the units a gateway may declare
+_GYR_SCALE = {u: gyr_scale(u) for u in ("rad/s", "deg/s")}
 
 PHASE_REQUESTS = ("still", "aa", "live", "stop", "accept", "redo")
 
