@@ -286,7 +286,7 @@ def test_progress_reports_in_steps_and_changes_nothing():
 
 @pytest.mark.parametrize("with_verticals", [False, True, "standing"])
 def test_axis_fit_jacobian_matches_finite_differences(with_verticals):
-    from kneetrack.estimators.fusion.motion_calibration import hinge_problem
+    from kneetrack.hinge_fit import hinge_problem
 
     rng = np.random.default_rng(4)
     w1, w2 = rng.standard_normal((300, 3)), rng.standard_normal((300, 3))

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kneetrack.errors import FormatError, InputError
+from kneetrack.hinge_fit import fit_gyro_hinge, gyro_hinge_start, perp_rate, principal_axis
 from kneetrack.io.formats import DEFAULT_MAX_GAP_S
 from kneetrack.io.stream import SensorStream
 
@@ -120,15 +121,6 @@ def xcorr_offset(
     return out
 
 
-def _perp_norm(gyr: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    return np.linalg.norm(np.cross(gyr, axis), axis=1)
-
-
-def _dominant_axis(gyr: np.ndarray) -> np.ndarray:
-    _, vecs = np.linalg.eigh(gyr.T @ gyr)
-    return vecs[:, -1]
-
-
 def estimate_offset(
     ref_t: np.ndarray, ref_gyr: np.ndarray, other_t: np.ndarray, other_gyr: np.ndarray,
     *, max_lag_s: float | None = None,
@@ -144,40 +136,20 @@ def estimate_offset(
         return {"offset_s": 0.0, "r": 0.0, "ok": False, "signal": None, "motion_rad_s": motion, "reason": (
             f"too little motion to correlate (std of |gyr| {motion:.3f} rad/s < {_MIN_MOTION_RAD_S}); "
             "record a few seconds of movement (e.g. walking or knee bends) in both files")}
-    perp = xcorr_offset(ref_t, _perp_norm(ref_gyr, _dominant_axis(ref_gyr)), other_t,
-                        _perp_norm(other_gyr, _dominant_axis(other_gyr)), max_lag_s=max_lag_s)
+    perp = xcorr_offset(ref_t, perp_rate(ref_gyr, principal_axis(ref_gyr)), other_t,
+                        perp_rate(other_gyr, principal_axis(other_gyr)), max_lag_s=max_lag_s)
     norm = xcorr_offset(ref_t, na, other_t, nb, max_lag_s=max_lag_s)
     best = perp if perp["ok"] and perp["r"] >= norm["r"] - 0.15 else norm
     best = dict(best, signal="perpendicular_rate" if best is perp else "gyro_norm", motion_rad_s=motion)
     return best
 
 
-def _sph(p: np.ndarray) -> np.ndarray:
-    return np.array([np.cos(p[0]) * np.cos(p[1]), np.cos(p[0]) * np.sin(p[1]), np.sin(p[0])])
-
-
-def _sph_params(j1: np.ndarray, j2: np.ndarray) -> np.ndarray:
-    """Elevation and azimuth of two unit axes, the parameters of ``_sph``."""
-    return np.r_[np.arcsin(np.clip(j1[2], -1, 1)), np.arctan2(j1[1], j1[0]),
-                 np.arcsin(np.clip(j2[2], -1, 1)), np.arctan2(j2[1], j2[0])]
-
-
 def fit_hinge_axes(gyr_a: np.ndarray, gyr_b: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Joint axes j_a, j_b (sensor frames) with |gyr_a x j_a| = |gyr_b x j_b| (hinge constraint, Seel 2012).
-
-    Returns the axes and the rms residual (rad/s).
-    """
-    from scipy.optimize import least_squares
-
+    """Joint axes j_a, j_b (sensor frames) with |gyr_a x j_a| = |gyr_b x j_b| (hinge constraint, Seel 2012),
+    on at most ~3000 of the samples. Returns the axes and the rms residual (rad/s)."""
     step = max(1, len(gyr_a) // 3000)
-    ga, gb = gyr_a[::step], gyr_b[::step]
-
-    def residual(p):
-        return _perp_norm(ga, _sph(p[:2])) - _perp_norm(gb, _sph(p[2:]))
-
-    x0 = _sph_params(_dominant_axis(ga), _dominant_axis(gb))
-    sol = least_squares(residual, x0, max_nfev=200)
-    return _sph(sol.x[:2]), _sph(sol.x[2:]), float(np.sqrt(np.mean(sol.fun**2)))
+    fit = fit_gyro_hinge(gyr_a[::step], gyr_b[::step])
+    return fit.j1, fit.j2, fit.rms_rad_s
 
 
 def refine_offset(ref_t, ref_gyr, other_t, other_gyr, coarse_offset_s: float, *, search_s: float = 0.3) -> dict:
@@ -196,7 +168,7 @@ def refine_offset(ref_t, ref_gyr, other_t, other_gyr, coarse_offset_s: float, *,
         ga = np.column_stack([np.interp(grid, ref_t, ref_gyr[:, j]) for j in range(3)])
         gb = np.column_stack([np.interp(grid, other_t + offset, other_gyr[:, j]) for j in range(3)])
         ja, jb, rms = fit_hinge_axes(ga, gb)
-        est = xcorr_offset(ref_t, _perp_norm(ref_gyr, ja), other_t + offset, _perp_norm(other_gyr, jb),
+        est = xcorr_offset(ref_t, perp_rate(ref_gyr, ja), other_t + offset, perp_rate(other_gyr, jb),
                            max_lag_s=search_s, min_overlap_frac=0.7, rate=rate)
         if not est["ok"]:
             out["reason"] = est["reason"]
@@ -226,8 +198,6 @@ def hinge_scan_offset(ref_t: np.ndarray, ref_gyr: np.ndarray, other_t: np.ndarra
     swing lines up with the thigh's (0.3-0.4 s off in simulated gait), the residual is least only
     where the samples are simultaneous. Returns ``{"offset_s", "ok", "residual", "contrast", "reason"}``
     (residual: RMS over the thigh's rate RMS; ok: the minimum is sharp, contrast >= ``_SCAN_SHARP``)."""
-    from scipy.optimize import least_squares
-
     out = {"offset_s": float(center_s), "ok": False, "residual": None, "contrast": None, "reason": ""}
     lo = max(ref_t[0], other_t[0] + center_s + half_s)
     hi = min(ref_t[-1], other_t[-1] + center_s - half_s)
@@ -239,14 +209,14 @@ def hinge_scan_offset(ref_t: np.ndarray, ref_gyr: np.ndarray, other_t: np.ndarra
     grid = lo + np.arange(int((hi - lo) * _SCAN_RATE_HZ)) / _SCAN_RATE_HZ
     a = np.column_stack([np.interp(grid, ref_t, ref_gyr[:, j]) for j in range(3)])
     scale = float(np.sqrt(np.mean(np.sum(a**2, axis=1))))
-    x = _sph_params(_dominant_axis(a), _dominant_axis(other_gyr))
+    x = gyro_hinge_start(a, other_gyr)
 
     def residual_at(offset: float) -> float:
         nonlocal x
         b = np.column_stack([np.interp(grid, other_t + offset, other_gyr[:, j]) for j in range(3)])
-        sol = least_squares(lambda p: _perp_norm(a, _sph(p[:2])) - _perp_norm(b, _sph(p[2:])), x, max_nfev=100)
-        x = sol.x  # warm start for the next candidate
-        return float(np.sqrt(np.mean(sol.fun**2))) / max(scale, 1e-9)
+        fit = fit_gyro_hinge(a, b, start=x, max_evaluations=100)
+        x = fit.params  # warm start for the next candidate
+        return fit.rms_rad_s / max(scale, 1e-9)
 
     coarse = center_s + np.arange(-half_s, half_s + 1e-9, _SCAN_STEP_S)
     res = np.array([residual_at(o) for o in coarse])

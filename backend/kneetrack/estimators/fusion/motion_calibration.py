@@ -26,6 +26,7 @@ from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
 from kneetrack.estimators.fusion.on_leg import on_leg_mask, on_leg_span, quiet_periods
 from kneetrack.estimators.fusion.posture import mean_acc, straight_leg_standing
+from kneetrack.hinge_fit import fit_hinge_axes
 from kneetrack.recording import Recording
 from kneetrack.rotations import angle_between_deg, unit
 
@@ -58,144 +59,10 @@ def planarity(w: np.ndarray, j: np.ndarray) -> float:
     return float(np.sum((w @ j) ** 2) / max(np.sum(w * w), 1e-12))
 
 
-def _levenberg_marquardt(residual, x0: np.ndarray, iterations: int = 40, tol: float = 1e-8, jacobian=None):
-    """Minimise sum(residual(x)^2) (a few parameters; ``jacobian(x)`` or a forward-difference
-    one). Returns (x, residual vector). Small and dependency-free: scipy's import alone costs
-    more than this fit."""
-    x = np.asarray(x0, float).copy()
-    r = residual(x)
-    cost = float(r @ r)
-    lam = 1e-3
-    for _ in range(iterations):
-        if jacobian is not None:
-            J = jacobian(x)
-        else:
-            h = 1e-6
-            J = np.empty((len(r), len(x)))
-            for k in range(len(x)):
-                dx = np.zeros_like(x)
-                dx[k] = h
-                J[:, k] = (residual(x + dx) - r) / h
-        g = J.T @ r
-        A = J.T @ J
-        improved = False
-        for _ in range(10):
-            step = np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), -g)
-            r_new = residual(x + step)
-            c_new = float(r_new @ r_new)
-            if c_new < cost:
-                x, r, lam, improved = x + step, r_new, max(lam / 3, 1e-9), True
-                done = cost - c_new < tol * max(cost, 1e-300)
-                cost = c_new
-                break
-            lam *= 4
-        if not improved or done:
-            break
-    return x, r
-
-
 def knee_moving(rec: Recording) -> np.ndarray:
     """The samples with knee motion: thigh + shank rate above ``KNEE_MOTION_RAD_S``."""
     rate = np.linalg.norm(rec.thigh_gyr_rad_s, axis=1) + np.linalg.norm(rec.shank_gyr_rad_s, axis=1)
     return rate > KNEE_MOTION_RAD_S
-
-
-def _sph(p: np.ndarray) -> np.ndarray:
-    return np.array([np.cos(p[0]) * np.cos(p[1]), np.cos(p[0]) * np.sin(p[1]), np.sin(p[0])])
-
-
-def _sph_derivatives(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """d_sph/d(elevation), d_sph/d(azimuth)."""
-    ce, se, ca, sa = np.cos(p[0]), np.sin(p[0]), np.cos(p[1]), np.sin(p[1])
-    return np.array([-se * ca, -se * sa, ce]), np.array([-ce * sa, ce * ca, 0.0])
-
-
-def _to_sph(j: np.ndarray) -> np.ndarray:
-    j = unit(j)
-    return np.array([np.arcsin(np.clip(j[2], -1, 1)), np.arctan2(j[1], j[0])])
-
-
-def hinge_problem(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None, g2: np.ndarray | None,
-                  vertical_weight_rad_s: float, horizontal_weight_rad_s: float,
-                  horizontal_at: tuple[np.ndarray, np.ndarray] | None = None):
-    """Residual and Jacobian functions of the axis fit (parameters: elevation and azimuth of
-    j1, then of j2; see ``fit_hinge_axes``)."""
-    n1, n2 = np.einsum("ij,ij->i", w1, w1), np.einsum("ij,ij->i", w2, w2)
-    if horizontal_at is None or g1 is None:
-        h1, h2, hw = g1, g2, horizontal_weight_rad_s
-    else:  # one row per segment, weighted like the per-sample rows it replaces
-        h1, h2 = (unit(np.asarray(v, float))[None, :] for v in horizontal_at)
-        hw = horizontal_weight_rad_s * np.sqrt(len(g1))
-
-    def residual(p: np.ndarray) -> np.ndarray:
-        j1, j2 = _sph(p[:2]), _sph(p[2:])
-        # |w x j| = sqrt(|w|^2 - (w.j)^2) for a unit j
-        e = np.sqrt(np.maximum(n1 - (w1 @ j1) ** 2, 0.0)) - np.sqrt(np.maximum(n2 - (w2 @ j2) ** 2, 0.0))
-        if g1 is None:
-            return e
-        return np.concatenate([e, vertical_weight_rad_s * (g1 @ j1 - g2 @ j2), hw * (h1 @ j1), hw * (h2 @ j2)])
-
-    def jacobian(p: np.ndarray) -> np.ndarray:
-        cols = []
-        for w, nn, q, sign in ((w1, n1, p[:2], 1.0), (w2, n2, p[2:], -1.0)):
-            wj = w @ _sph(q)
-            cross = np.maximum(np.sqrt(np.maximum(nn - wj**2, 0.0)), 1e-9)
-            cols += [sign * (-wj * (w @ d) / cross) for d in _sph_derivatives(q)]
-        J = np.stack(cols, axis=1)
-        if g1 is None:
-            return J
-        d1, d2 = _sph_derivatives(p[:2]), _sph_derivatives(p[2:])
-        vert = np.stack([g1 @ d1[0], g1 @ d1[1], -(g2 @ d2[0]), -(g2 @ d2[1])], axis=1) * vertical_weight_rad_s
-        z1, z2 = np.zeros(len(h1)), np.zeros(len(h2))
-        rows1 = np.stack([h1 @ d1[0], h1 @ d1[1], z1, z1], axis=1) * hw
-        rows2 = np.stack([z2, z2, h2 @ d2[0], h2 @ d2[1]], axis=1) * hw
-        return np.concatenate([J, vert, rows1, rows2])
-
-    return residual, jacobian
-
-
-def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None, g2: np.ndarray | None = None,
-                   vertical_weight_rad_s: float = 2.0, horizontal_weight_rad_s: float = 3.0,
-                   horizontal_at: tuple[np.ndarray, np.ndarray] | None = None, more_starts: bool = False,
-                   ) -> tuple[np.ndarray, np.ndarray, float]:
-    """Unit flexion axes (j1, j2) in the two sensor frames and the RMS gyro residual (rad/s).
-
-    Residuals: |w1 x j1| - |w2 x j2| (Seel 2012) and, when the verticals g1, g2 (unit, in
-    each sensor frame) are given, w (g1.j1 - g2.j2): for a hinge both segments see the same
-    vertical component along the common axis. The second term removes the near-ambiguous
-    solutions of the first that tilt the axes out of the horizontal. A weak prior keeps the
-    axis near horizontal (``horizontal_weight_rad_s`` * g.j): the knee's flexion axis is
-    medio-lateral, horizontal in upright postures. On the real gait recordings the pure
-    hinge cost prefers axes tilted 20-40 deg (soft tissue, non-hinge knee motion, turns).
-    ``horizontal_at`` = (v1, v2), the verticals of a standing period: the axes horizontal there
-    only (one row per segment, weighted like all the per-sample rows), for motions that tilt them
-    (the hip abducted: jumping jacks, side hops). ``more_starts``: also start from the second
-    principal rate axes, which the flexion axis is when another rotation dominates (abduction).
-    """
-    residual, jacobian = hinge_problem(w1, w2, g1, g2, vertical_weight_rad_s, horizontal_weight_rad_s, horizontal_at)
-
-    def principal(w: np.ndarray, k: int = 1) -> np.ndarray:
-        return np.linalg.eigh(w.T @ w)[1][:, -k]
-
-    def fit_from(j1: np.ndarray, j2: np.ndarray):
-        runs = [_levenberg_marquardt(residual, np.concatenate([_to_sph(j1), _to_sph(s2 * j2)]), jacobian=jacobian)
-                for s2 in (1.0, -1.0)]
-        return min(runs, key=lambda xr: float(xr[1] @ xr[1]))
-
-    pairs = ((1, 1), (2, 1), (1, 2), (2, 2)) if more_starts else ((1, 1),)
-    best = min((fit_from(principal(w1, a), principal(w2, b)) for a, b in pairs), key=lambda xr: float(xr[1] @ xr[1]))
-    rng = None
-    for _ in range(2):  # extra starts only when the principal-axis start fits poorly
-        if np.sqrt(np.mean(best[1][: len(w1)] ** 2)) < 0.1 * np.sqrt(np.mean(np.sum(w1**2, axis=1))):
-            break
-        rng = rng or np.random.default_rng(0)
-        cand = fit_from(unit(principal(w1) + 0.3 * rng.standard_normal(3)),
-                        unit(principal(w2) + 0.3 * rng.standard_normal(3)))
-        if cand[1] @ cand[1] < best[1] @ best[1]:
-            best = cand
-    e = best[1][: len(w1)]
-    rms = float(np.sqrt(np.mean(e**2)))
-    return _sph(best[0][:2]), _sph(best[0][2:]), rms
 
 
 @dataclass(frozen=True)
