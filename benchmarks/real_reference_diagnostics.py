@@ -40,7 +40,8 @@ from scipy.optimize import least_squares
 from vqf import VQF
 
 from kneetrack.calibration import Calibration
-from kneetrack.estimators.fusion.motion_calibration import calibrate_from_motion, segment_rotation
+from kneetrack.estimators.fusion.motion_axes import segment_rotation
+from kneetrack.estimators.fusion.motion_calibration import calibrate_from_motion
 from kneetrack.evaluation import compare, offset_by_minima
 from kneetrack.io.loaders import read_recording
 from kneetrack.pipeline import process

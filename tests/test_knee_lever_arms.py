@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from kneetrack.estimators.fusion.motion_calibration import LEVER_ARM_SLACK_M, _bounded_lstsq
+from kneetrack.estimators.fusion.sign_test import LEVER_ARM_SLACK_M, _bounded_lstsq
 from kneetrack.pipeline import process
 from kneetrack.simulate import random_athlete, simulate_session, simulate_trial, with_soft_tissue_rotation
 

@@ -142,7 +142,7 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
 def _swapped_hint(own: Calibration) -> str:
     """A sentence for a mismatch warning when the trial's own fit puts the knee above the thigh
     sensor and below the shank sensor, else ""."""
-    from kneetrack.estimators.fusion.motion_calibration import SWAPPED_ROLES_MARGIN, swapped_roles_warning
+    from kneetrack.estimators.fusion.sign_test import SWAPPED_ROLES_MARGIN, swapped_roles_warning
 
     roles = own.quality.get("sensor_roles_margin")
     if roles is None or roles > -SWAPPED_ROLES_MARGIN:

@@ -76,7 +76,7 @@ def refined_calibration(cal: Calibration, fit: Calibration | None) -> Calibratio
     offsets = axis_offsets_deg(cal, fit)
     if max(offsets) > MAX_REFINE_DEG:
         return cal
-    from kneetrack.estimators.fusion.motion_calibration import segment_rotation
+    from kneetrack.estimators.fusion.motion_axes import segment_rotation
 
     rotations = []
     for old, new in ((cal.R_jcs_thigh, fit.R_jcs_thigh), (cal.R_jcs_shank, fit.R_jcs_shank)):

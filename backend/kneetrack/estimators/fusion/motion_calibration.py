@@ -1,13 +1,15 @@
 """Calibration from the motion itself, when no still/AA trials exist.
 
 1. Flexion axis of each segment (in its sensor frame) from the hinge constraint
-   |w_thigh x j_thigh| = |w_shank x j_shank| (Seel, Schauer & Raisch 2012), least squares.
+   |w_thigh x j_thigh| = |w_shank x j_shank| (Seel, Schauer & Raisch 2012), least squares
+   (``motion_axes``).
 2. The relative sign of the two axes: for a hinge, the world vertical, the axis and their
    cross product form one frame shared by both segments; the knee-centre acceleration seen
    from either sensor must be the same vector in it (linear least squares in the two lever
    arms, bounded to the leg: the knee below the thigh sensor and above the shank sensor). The
-   wrong sign mirrors one segment and leaves a large residual. The test runs on the
-   signals low-passed at 10 Hz: the segments' motion, without the soft-tissue ringing.
+   wrong sign mirrors one segment and leaves a large residual (``sign_test``). The test runs on
+   the signals low-passed at 10 Hz (``lowpass``): the segments' motion, without the soft-tissue
+   ringing.
 3. The zero: the vertical during a standing period (>= 1 s quiet, straight legs) when the
    recording has one; otherwise the trial's mean vertical, with the angle then shifted so
    its 1st percentile is 0 deg (and a warning says so).
@@ -18,17 +20,19 @@ before they were strapped on or after they were taken off).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
+from kneetrack.estimators.fusion.lowpass import low_passed, low_passed_gyros
+from kneetrack.estimators.fusion.motion_axes import fit_motion_axes, planarity, segment_rotation, split_half_deg
 from kneetrack.estimators.fusion.on_leg import on_leg_mask, on_leg_span, quiet_periods
 from kneetrack.estimators.fusion.posture import mean_acc, straight_leg_standing
-from kneetrack.hinge_fit import fit_hinge_axes
+from kneetrack.estimators.fusion.sign_test import SWAPPED_ROLES_MARGIN, axis_sign_test, swapped_roles_warning
 from kneetrack.recording import Recording
-from kneetrack.rotations import angle_between_deg, unit
+from kneetrack.rotations import unit
 
 _MAX_FIT_SAMPLES = 4000
 KNEE_MOTION_RAD_S = 0.5  # thigh + shank rate above which a sample counts as knee motion
@@ -45,76 +49,15 @@ _PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above w
 # (0.73-0.86 on the simulator, 0.38-0.69 on real walks), where it would choose wrong.
 ROM_SIGN_CLEAR_CUT = 0.5
 _NEARLY_PLANAR_MOTION = 0.87
-# RMS tilt (deg) of the per-sample prior's axes above which the motion tilts the flexion axis (fit_motion_axes):
-# jumping jacks and side hops 6.3-9.3 on the simulator (soft tissue 0-3), the real walks up to 4.3, the paper's
-# motions up to 3.3, high knees up to 5.2 (docs/method.md)
-AXIS_TILTED_DEG = 5.5
 _HINGE_REL_NONE = 0.75  # hinge-fit residual / the larger gyro's rate RMS at which the fit says nothing
 _SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain
 _MAX_HYPEREXTENSION_DEG = 15.0  # beyond the standing zero: the "standing" was not straight-legged
-
-
-def planarity(w: np.ndarray, j: np.ndarray) -> float:
-    """Share of the angular-rate energy about axis j (1 = every rotation is about j)."""
-    return float(np.sum((w @ j) ** 2) / max(np.sum(w * w), 1e-12))
 
 
 def knee_moving(rec: Recording) -> np.ndarray:
     """The samples with knee motion: thigh + shank rate above ``KNEE_MOTION_RAD_S``."""
     rate = np.linalg.norm(rec.thigh_gyr_rad_s, axis=1) + np.linalg.norm(rec.shank_gyr_rad_s, axis=1)
     return rate > KNEE_MOTION_RAD_S
-
-
-@dataclass(frozen=True)
-class AxisFit:
-    """The flexion axes fitted to a motion, and which horizontal prior held them (``prior``:
-    "every sample", "standing" or "none"). ``tilt_deg``: how far the per-sample prior's axes still
-    leave the horizontal over the motion (RMS, the less tilted segment): above
-    ``AXIS_TILTED_DEG`` the motion tilts the axis and the per-sample prior is not used."""
-
-    j1: np.ndarray
-    j2: np.ndarray
-    prior: str
-    tilt_deg: float
-
-    def kwargs(self, standing_verticals: tuple[np.ndarray, np.ndarray] | None) -> dict:
-        """fit_hinge_axes arguments that fit another part of the motion the same way."""
-        return _prior_kwargs(self.prior, standing_verticals)
-
-
-def _prior_kwargs(prior: str, standing_verticals: tuple[np.ndarray, np.ndarray] | None) -> dict:
-    """fit_hinge_axes arguments of a horizontal prior ("every sample", "standing", "none")."""
-    if prior == "every sample":
-        return {}
-    if prior == "standing":
-        return {"horizontal_at": standing_verticals, "more_starts": True}
-    return {"horizontal_weight_rad_s": 0.0, "more_starts": True}
-
-
-def axis_tilt_deg(g: np.ndarray, j: np.ndarray) -> float:
-    """RMS elevation (deg) of the axis ``j`` above the horizontal, over the unit verticals ``g``."""
-    return float(np.degrees(np.sqrt(np.mean(np.arcsin(np.clip(g @ j, -1.0, 1.0)) ** 2))))
-
-
-def fit_motion_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray, g2: np.ndarray,
-                    standing_verticals: tuple[np.ndarray, np.ndarray] | None) -> AxisFit:
-    """The flexion axes of a motion (``fit_hinge_axes``), with the horizontal prior the motion allows.
-
-    The knee's axis is horizontal while the thigh is not abducted: in gait, squats and jumps at
-    every sample, and the per-sample prior then also pins the axis as the segment's vertical
-    sweeps the sagittal plane. Jumping jacks and side hops abduct the hip by 15-25 deg and the
-    axis tilts with it: the per-sample prior pulls it 20-40 deg off, and still leaves it tilted
-    by 6.3-9.3 deg RMS on both segments (simulator, with or without soft tissue; the paper's
-    motions 0.3-3.3, high knees up to 5.2; the real walks 3.0-4.3 on the less tilted segment).
-    Such a motion is fitted with the axes horizontal in its standing period only (or, without
-    one, with no prior)."""
-    j1, j2, _ = fit_hinge_axes(w1, w2, g1, g2)
-    tilt = min(axis_tilt_deg(g1, j1), axis_tilt_deg(g2, j2))
-    if tilt <= AXIS_TILTED_DEG:
-        return AxisFit(j1, j2, "every sample", tilt)
-    prior = "none" if standing_verticals is None else "standing"
-    j1, j2, _ = fit_hinge_axes(w1, w2, g1, g2, **_prior_kwargs(prior, standing_verticals))
-    return AxisFit(j1, j2, prior, tilt)
 
 
 def _verticals(rec: Recording, bias1: np.ndarray | None = None,
@@ -149,171 +92,6 @@ def standing_bias(coarse: Recording, periods: list[tuple[float, float]] | None =
     if not m.any():  # quiet periods too short to trim: the first one as it is
         m = (coarse.t_s >= periods[0][0]) & (coarse.t_s <= periods[0][1])
     return periods[0], coarse.thigh_gyr_rad_s[m].mean(0), coarse.shank_gyr_rad_s[m].mean(0)
-
-
-def _common_frame(g: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """(n, 3, 3): rows j, vertical-perpendicular-to-j, and their cross product."""
-    zp = unit(g - np.outer(g @ j, j))
-    k = np.cross(j, zp)
-    return np.stack([np.broadcast_to(j, zp.shape), zp, k], axis=1)
-
-
-# The knee lies below the thigh sensor and above the shank sensor: along each segment's long axis
-# the fitted lever arm (sensor -> knee centre) may point the wrong way by at most this much (a
-# sensor strapped level with the knee). The wrong relative sign fits the accelerations of planar
-# motions best with the knee a metre below the shank sensor, or half a metre above the thigh one.
-LEVER_ARM_SLACK_M = 0.05
-
-
-def _bounded_lstsq(A: np.ndarray, b: np.ndarray, upper: dict[int, float], lower: dict[int, float]) -> np.ndarray:
-    """Least squares A x ~ b with x[i] <= upper[i] and x[i] >= lower[i] for the listed indices (at most
-    a few): the best feasible solution over every set of bounds held active (exact for a convex problem)."""
-    bounds = [(i, v) for i, v in upper.items()] + [(i, v) for i, v in lower.items()]
-    best, best_cost = None, np.inf
-    for mask in range(1 << len(bounds)):
-        fixed = {bounds[k][0]: bounds[k][1] for k in range(len(bounds)) if mask >> k & 1}
-        free = [i for i in range(A.shape[1]) if i not in fixed]
-        x = np.zeros(A.shape[1])
-        for i, v in fixed.items():
-            x[i] = v
-        rhs = b - A @ x
-        x[free], *_ = np.linalg.lstsq(A[:, free], rhs, rcond=None)
-        if any(x[i] > v + 1e-12 for i, v in upper.items()) or any(x[i] < v - 1e-12 for i, v in lower.items()):
-            continue
-        cost = float(np.sum((A @ x - b) ** 2))
-        if cost < best_cost:
-            best, best_cost = x, cost
-    return best
-
-
-# How much better the knee fits between the sensors the other way round (thigh sensor below it, shank
-# sensor above) before the files count as swapped: as labelled, real walks fit 0.23-0.64 better
-# and simulated trials 0.21-0.93 (soft tissue up to 2x); swapped, the same the other way.
-SWAPPED_ROLES_MARGIN = 0.2
-
-
-def swapped_roles_warning(roles_margin: float) -> str:
-    return (f"the thigh and shank sensors look swapped: the accelerations put the knee above the thigh sensor and "
-            f"below the shank sensor ({-roles_margin:.0%} better fit than as labelled).")
-
-
-@dataclass(frozen=True)
-class SignTest:
-    """The knee-centre acceleration test of the relative sign: RMS mismatch (m/s^2) for the shank
-    axis +j2 and -j2, each sign's lever arms along the long axes (thigh, shank; m, negative: the
-    knee below the sensor), and how much better the knee fits between the sensors as labelled than
-    the other way round (``roles_margin`` > 0; <= -SWAPPED_ROLES_MARGIN: fitted the other way)."""
-
-    res_pos: float
-    res_neg: float
-    lever_arms_m: dict[float, tuple[float, float]]
-    roles_margin: float
-
-
-def axis_sign_test(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.ndarray, g2: np.ndarray,
-                        idx: np.ndarray, long_axes: tuple[np.ndarray, np.ndarray] | None = None) -> SignTest:
-    """RMS mismatch (m/s^2) of the knee-centre acceleration seen from both sensors, for the
-    shank axis j2 and for -j2. ``g1``, ``g2``: the verticals at the samples ``idx`` of ``rec``.
-    The lever arms (sensor -> knee centre, constant in each sensor frame) are fitted by least
-    squares for each sign, perpendicular to the flexion axes (along a hinge axis every point is a
-    joint centre), with the knee below the thigh sensor and above the shank sensor along each
-    segment's long axis (``long_axes``, the upward direction in each sensor frame; default the
-    mean vertical), to within ``LEVER_ARM_SLACK_M`` -- or, when that fits clearly worse for both
-    signs than the other way round, the other way round (the files swapped)."""
-    fs = rec.sampling_rate_hz
-
-    i = np.clip(idx, 1, len(rec) - 2)
-
-    def gamma(w: np.ndarray) -> np.ndarray:
-        dw = (w[i + 1] - w[i - 1]) * (0.5 * fs)  # central difference at the selected samples only
-        w = w[i]
-
-        def skew(v):
-            z = np.zeros(len(v))
-            return np.stack([np.stack([z, -v[:, 2], v[:, 1]], -1), np.stack([v[:, 2], z, -v[:, 0]], -1),
-                             np.stack([-v[:, 1], v[:, 0], z], -1)], 1)
-        W = skew(w)
-        return skew(dw) + W @ W
-
-    G1, G2 = gamma(rec.thigh_gyr_rad_s), gamma(rec.shank_gyr_rad_s)
-    a1, a2 = rec.thigh_acc_m_s2[i], rec.shank_acc_m_s2[i]
-    up1, up2 = long_axes if long_axes is not None else (g1.mean(0), g2.mean(0))
-    B1 = _common_frame(g1, j1)
-
-    def plane(j: np.ndarray, up: np.ndarray) -> np.ndarray:  # (3, 2): the long axis and the third axis, perpendicular to j
-        u = unit(up - (up @ j) * j)
-        return np.stack([u, np.cross(j, u)], axis=1)
-
-    fits, rms = {}, {}
-    for s in (1.0, -1.0):
-        B2 = _common_frame(g2, s * j2)
-        A = np.concatenate([B1 @ G1 @ plane(j1, up1), -(B2 @ G2 @ plane(s * j2, up2))], axis=2).reshape(-1, 4)
-        b = (np.einsum("nij,nj->ni", B2, a2) - np.einsum("nij,nj->ni", B1, a1)).reshape(-1)
-        for roles, (below, above) in (("as given", (0, 2)), ("swapped", (2, 0))):
-            x = _bounded_lstsq(A, b, upper={below: LEVER_ARM_SLACK_M}, lower={above: -LEVER_ARM_SLACK_M})
-            fits[s, roles], rms[s, roles] = (float(x[0]), float(x[2])), float(np.sqrt(np.mean((A @ x - b) ** 2)))
-    # which way round: decided over both signs first, so that the wrong sign cannot escape its bounds
-    # by taking the other roles
-    best = {roles: min(rms[1.0, roles], rms[-1.0, roles]) for roles in ("as given", "swapped")}
-    margin = (best["swapped"] - best["as given"]) / max(best["swapped"], best["as given"], 1e-9)
-    roles = "swapped" if margin <= -SWAPPED_ROLES_MARGIN else "as given"
-    return SignTest(rms[1.0, roles], rms[-1.0, roles], {s: fits[s, roles] for s in (1.0, -1.0)}, margin)
-
-
-def _split_half_deg(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray, g2: np.ndarray, idx: np.ndarray,
-                    min_samples: int = 200, **fit_kwargs) -> list[float] | None:
-    """How precisely the motion gives the axes: the angle (deg) between the thigh axes, and between
-    the shank axes, fitted to the first and the second half of the fitted samples (in time), or
-    None when a half has fewer than ``min_samples``."""
-    half = len(idx) // 2
-    if half < min_samples:
-        return None
-    fits = [fit_hinge_axes(w1[part], w2[part], unit(g1[part]), unit(g2[part]), **fit_kwargs)
-            for part in (idx[:half], idx[half:])]
-    return [angle_between_deg(a, b, lines=True) for a, b in zip(fits[0][:2], fits[1][:2])]
-
-
-def segment_rotation(j: np.ndarray, vertical: np.ndarray) -> np.ndarray:
-    """Sensor -> segment rotation with rows x = j, y = z x x, z = vertical perpendicular to j."""
-    z = unit(vertical - np.dot(vertical, j) * j)
-    return np.stack([j, np.cross(z, j), z])
-
-
-def low_passed(rec: Recording, cutoff_hz: float) -> Recording:
-    """``rec`` with every channel low-passed by a Gaussian kernel that halves the amplitude at
-    ``cutoff_hz`` (sigma = sqrt(ln 2 / 2) / (pi cutoff), 1/16 left at twice the cutoff, like a
-    2nd-order Butterworth run forwards and backwards); symmetric, so no delay. numpy only:
-    scipy.signal would add ~0.5 s of import to every ``kneetrack process``."""
-    lp = _gaussian_lowpass(rec, cutoff_hz)
-    if lp is None:
-        return rec
-    return Recording(rec.t_s, lp(rec.thigh_acc_m_s2), lp(rec.thigh_gyr_rad_s), lp(rec.shank_acc_m_s2),
-                     lp(rec.shank_gyr_rad_s), side=rec.side, meta=rec.meta, check_units=False)
-
-
-def low_passed_gyros(rec: Recording, cutoff_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """The thigh and shank gyros of ``low_passed`` (half the work: the accelerometers are left)."""
-    lp = _gaussian_lowpass(rec, cutoff_hz)
-    if lp is None:
-        return rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s
-    return lp(rec.thigh_gyr_rad_s), lp(rec.shank_gyr_rad_s)
-
-
-def _gaussian_lowpass(rec: Recording, cutoff_hz: float):
-    """The (N, k) -> (N, k) filter of ``low_passed`` at ``rec``'s rate, or None if too short."""
-    fs = rec.sampling_rate_hz
-    sigma = np.sqrt(np.log(2.0) / 2.0) / (np.pi * cutoff_hz) * fs  # samples
-    half = int(np.ceil(4.0 * sigma))
-    if half < 1 or len(rec) <= 2 * half:
-        return None
-    kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma) ** 2)
-    kernel /= kernel.sum()
-
-    def lp(x: np.ndarray) -> np.ndarray:
-        padded = np.pad(x, ((half, half), (0, 0)), mode="reflect")
-        return np.stack([np.convolve(padded[:, i], kernel, mode="valid") for i in range(x.shape[1])], axis=1)
-
-    return lp
 
 
 def block_average(rec: Recording, target_hz: float = 100.0) -> Recording:
@@ -398,7 +176,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     # how well the knee is a hinge, on the gyros as recorded (the confidence's scales were set on those)
     rms = float(np.sqrt(np.mean((np.linalg.norm(np.cross(w1[idx], j1), axis=1)
                                  - np.linalg.norm(np.cross(w2[idx], j2), axis=1)) ** 2)))
-    split = _split_half_deg(f1, f2, g1, g2, idx, **fit.kwargs((v1, v2))) if split_half else None
+    split = split_half_deg(f1, f2, g1, g2, idx, **fit.kwargs((v1, v2))) if split_half else None
     sel = idx[:: max(1, len(idx) // 5000)]
     sel = sel[(sel > 0) & (sel < len(rec) - 1)]
     sign_test = axis_sign_test(bones, j1, j2, g1[sel], g2[sel], sel, long_axes=(v1, v2))
