@@ -98,10 +98,11 @@ def test_no_fit_or_a_poor_one_changes_nothing(athlete):
     _, rec, cal = athlete
     assert refined_calibration(cal, None) is cal
     fit = trial_hinge_fit(rec["walking"].recording)
-    poor = replace(fit, quality=dict(fit.quality, hinge_fit_relative=0.7))
+    poor = replace(fit, hinge_fit_relative=0.7)
     assert refined_calibration(cal, poor) is cal
-    imprecise = replace(fit, quality=dict(fit.quality, axis_split_half_deg=[1.0, 4.0]))  # halves 4 deg apart
+    imprecise = replace(fit, axis_split_half_deg=(1.0, 4.0))  # halves 4 deg apart
     assert refined_calibration(cal, imprecise) is cal
+    assert poor.quality["hinge_fit_relative"] == 0.7 and imprecise.quality["axis_split_half_deg"] == [1.0, 4.0]
     assert refined_calibration(cal, fit) is not cal and max(fit.quality["axis_split_half_deg"]) < 1.0
     assert trial_hinge_fit(rec["still"].recording) is None  # no knee motion: no fit
     # still and AA recordings themselves are processed with the calibration as it is

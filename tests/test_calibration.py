@@ -1,10 +1,12 @@
 """Known answers for the functional calibration (Jakob et al. 2013, section 2.2)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from kneetrack.calibration import calibrate, calibrate_still, favre_beta
+from kneetrack.calibration import Calibration, calibrate, calibrate_still, favre_beta
 from kneetrack.errors import CalibrationError
 from kneetrack.recording import Recording
 
@@ -119,3 +121,24 @@ def test_calibration_roundtrips_through_dict():
     back = Calibration.from_dict(json.loads(json.dumps(cal.to_dict())))
     assert np.allclose(back.R_jcs_thigh, cal.R_jcs_thigh)
     assert back.side == cal.side
+
+
+def test_what_code_decides_on_is_typed_and_the_report_keeps_its_keys():
+    stored = {  # a calibration from the motion as stored before the typed fields existed
+        "R_jcs_thigh": np.eye(3).tolist(), "R_jcs_shank": np.eye(3).tolist(), "side": "left", "source": "motion",
+        "quality": {"source": "motion", "hinge_fit_relative": 0.4, "axis_sign_rule": "knee-centre acceleration",
+                    "axis_sign_margin": 0.3, "sensor_roles_margin": 0.5, "axis_split_half_deg": None,
+                    "standing_s": [1.0, 2.5], "on_leg_from_s": 0.5, "on_leg_until_s": 30.0, "confidence": 0.8,
+                    "warnings": ["w"], "zero_deg": -2.0},
+        "gyr_bias_thigh_rad_s": None, "gyr_bias_shank_rad_s": None,
+    }
+    cal = Calibration.from_dict(stored)
+    assert (cal.confidence, cal.zero_deg, cal.standing_s, cal.warnings) == (0.8, -2.0, (1.0, 2.5), ("w",))
+    assert (cal.on_leg_from_s, cal.on_leg_until_s, cal.hinge_fit_relative) == (0.5, 30.0, 0.4)
+    assert cal.axis_split_half_deg is None and cal.segments is None
+    assert cal.to_dict() == stored and list(cal.to_dict()["quality"]) == list(stored["quality"])
+    turned = replace(cal, zero_deg=1.5, warnings=("w", "x"))
+    assert turned.quality["zero_deg"] == 1.5 and turned.quality["warnings"] == ["w", "x"]
+    assert stored["quality"]["zero_deg"] == -2.0 and cal.zero_deg == -2.0  # nobody's dict changed
+    plain = Calibration(np.eye(3), np.eye(3), side="right", quality={"status": "ok"})
+    assert plain.to_dict()["quality"] == {"status": "ok"} and plain.confidence is None and plain.warnings is None

@@ -19,7 +19,8 @@ All functions are pure (numpy in, numbers out) and return JSON-safe quality repo
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -56,6 +57,29 @@ class StillCalibration:
     quality: dict[str, Any]
 
 
+def _floats(v: Any) -> tuple[float, ...]:
+    return tuple(float(x) for x in v)
+
+
+# The quality keys other code decides on: typed fields of Calibration, each with how it is read from
+# the report's JSON value and written back to it (same key, same value as the report always had).
+_DECIDED_ON: dict[str, tuple[Callable[[Any], Any], Callable[[Any], Any]]] = {
+    "confidence": (float, float),
+    "zero_deg": (float, float),
+    "standing_s": (_floats, list),
+    "on_leg_from_s": (float, float),
+    "on_leg_until_s": (float, float),
+    "segments": (dict, dict),
+    "warnings": (lambda v: tuple(str(w) for w in v), list),
+    "axis_sign_rule": (str, str),
+    "axis_sign_margin": (float, float),
+    "sensor_roles_margin": (float, float),
+    "hinge_fit_relative": (float, float),
+    "axis_split_half_deg": (_floats, list),
+    "axis_horizontal_prior": (str, str),
+}
+
+
 @dataclass(frozen=True)
 class Calibration:
     """Sensor-to-JCS rotations for thigh and shank plus the quality of the motions used.
@@ -63,6 +87,20 @@ class Calibration:
     ``R_jcs_thigh`` maps thigh-sensor coordinates to the JCS (X medio-lateral = flexion axis,
     Y anterior, Z up); likewise ``R_jcs_shank``. ``source`` says how it was obtained
     ("still+aa", "auto", "motion").
+
+    ``quality`` is the report (JSON-safe, shown and stored as it is). What code decides on is in
+    typed fields (None: not known for this calibration), which the report carries under the same
+    keys: a field given wins over the report's copy, a field not given is read from the report
+    (so ``from_dict`` loads any stored calibration). Change them with ``dataclasses.replace(cal,
+    zero_deg=...)``, never through ``quality``.
+
+    Typed fields: ``confidence`` (0-1, a calibration from the motion), ``zero_deg`` (the zero built
+    into ``R_jcs_shank``, ``with_zero``), ``standing_s`` (t0, t1 of the standing period that gave
+    the zero), ``on_leg_from_s``/``on_leg_until_s`` (the span the sensors were on the leg),
+    ``segments`` (the still and AA segments found inside the trial, ``--calibration auto``),
+    ``warnings``, and the motion fit's ``axis_sign_rule``, ``axis_sign_margin``,
+    ``sensor_roles_margin``, ``hinge_fit_relative``, ``axis_split_half_deg`` (thigh, shank) and
+    ``axis_horizontal_prior``.
     """
 
     R_jcs_thigh: np.ndarray
@@ -72,6 +110,33 @@ class Calibration:
     source: str = "still+aa"
     gyr_bias_thigh_rad_s: np.ndarray | None = None
     gyr_bias_shank_rad_s: np.ndarray | None = None
+    _: KW_ONLY
+    confidence: float | None = None
+    zero_deg: float | None = None
+    standing_s: tuple[float, float] | None = None
+    on_leg_from_s: float | None = None
+    on_leg_until_s: float | None = None
+    segments: dict[str, Any] | None = None
+    warnings: tuple[str, ...] | None = None
+    axis_sign_rule: str | None = None
+    axis_sign_margin: float | None = None
+    sensor_roles_margin: float | None = None
+    hinge_fit_relative: float | None = None
+    axis_split_half_deg: tuple[float, float] | None = None
+    axis_horizontal_prior: str | None = None
+
+    def __post_init__(self) -> None:
+        report = dict(self.quality)  # a copy: the caller's dict is left alone
+        for name, (read, write) in _DECIDED_ON.items():
+            value = getattr(self, name)
+            if value is None:
+                if report.get(name) is not None:
+                    object.__setattr__(self, name, read(report[name]))
+            else:
+                value = read(value)
+                object.__setattr__(self, name, value)
+                report[name] = write(value)
+        object.__setattr__(self, "quality", report)
 
     @property
     def flexion_axis_thigh(self) -> np.ndarray:

@@ -116,14 +116,14 @@ def calibration_mismatch_warning(trial: Recording, cal: Calibration, fit: Any = 
     from kneetrack.estimators.fusion.motion_calibration import PLANAR_SIGN_RULE, ROM_SIGN_CLEAR_CUT
 
     own = trial_hinge_fit(trial, cal, split_half=False) if fit is _FIT_HERE else fit
-    if own is None or (own.quality.get("confidence") or 0.0) < MIN_FIT_CONFIDENCE:
+    if own is None or (own.confidence or 0.0) < MIN_FIT_CONFIDENCE:
         return None
     dots = [float(a[0] @ b[0]) for a, b in ((cal.R_jcs_thigh, own.R_jcs_thigh), (cal.R_jcs_shank, own.R_jcs_shank))]
     off = list(axis_offsets_deg(cal, own))
     if max(off) < CALIBRATION_AXIS_MISMATCH_DEG:
         # the relative sign of the trial's own fit: from the knee-centre accelerations, or from a
         # clear-cut range-of-motion rule of planar motions
-        rule, margin = own.quality.get("axis_sign_rule"), own.quality.get("axis_sign_margin") or 0.0
+        rule, margin = own.axis_sign_rule, own.axis_sign_margin or 0.0
         trusted = rule == SIGN_RULE_TRUSTED or (rule == PLANAR_SIGN_RULE and margin >= ROM_SIGN_CLEAR_CUT)
         if np.sign(dots[0]) == np.sign(dots[1]) or not trusted:
             return None
@@ -144,7 +144,7 @@ def _swapped_hint(own: Calibration) -> str:
     sensor and below the shank sensor, else ""."""
     from kneetrack.estimators.fusion.sign_test import SWAPPED_ROLES_MARGIN, swapped_roles_warning
 
-    roles = own.quality.get("sensor_roles_margin")
+    roles = own.sensor_roles_margin
     if roles is None or roles > -SWAPPED_ROLES_MARGIN:
         return ""
     return " In this trial " + swapped_roles_warning(roles) + " Swap --thigh and --shank (or the columns)."
@@ -160,9 +160,9 @@ def standing_vertical_warning(trial: Recording, cal: Calibration, fit: Calibrati
     then off by about that much), or thigh and shank were swapped. Standing twice in a session
     moved the verticals by 2.6-4.9 deg on the real gaittoolbox walk (before and after it), by < 1 deg
     on the simulator. The warning, or None (also when the trial has no standing)."""
-    if cal.source == "motion" or fit is None or not fit.quality.get("standing_s"):
+    if cal.source == "motion" or fit is None or not fit.standing_s:
         return None
-    t0, t1 = fit.quality["standing_s"]
+    t0, t1 = fit.standing_s
     sel = (trial.t_s >= t0) & (trial.t_s <= t1)
     if not sel.any():
         return None

@@ -8,7 +8,7 @@ works with a still+AA calibration or calibrates itself from the motion). Pure: n
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -64,9 +64,7 @@ def _resolve_calibration(trial: Recording, still: Recording | None, aa: Recordin
 
         still, aa, info = resolve_calibration_segments(
             trial, still_range=params.get("still_range"), aa_range=params.get("aa_range"))
-        cal = calibrate(still, aa, side=trial.side)
-        cal.quality["segments"] = json_safe(info)
-        return cal, []
+        return replace(calibrate(still, aa, side=trial.side), segments=json_safe(info)), []
     if still is not None and aa is not None:
         return calibrate(still, aa, side=trial.side), []
     if (still is None) != (aa is None):
@@ -113,7 +111,7 @@ def process(trial: Recording, still: Recording | None = None, aa: Recording | No
     elif cal is None:
         angle_deg, cal, health, more = _fusion_calibrated_from_motion(trial, params.get("fusion"), report,
                                                                       in_packets=progress is not None)
-        warnings += list(cal.quality.get("warnings", [])) + more
+        warnings += list(cal.warnings or ()) + more
     else:
         from kneetrack.estimators.fusion import StreamingKneeEstimator
 

@@ -32,13 +32,13 @@ def trial_hinge_fit(trial: Recording, cal: Calibration | None = None, split_half
     """The calibration from the motion of the trial's first ``FIT_S`` seconds, or None when it
     has too little knee motion for one (``split_half``: with the precision that
     ``refined_calibration`` needs; the axis checks do without). When ``cal`` was found inside the trial (``--calibration
-    auto``: ``quality["segments"]``), the fit starts after its still and AA segments: the
+    auto``: ``cal.segments``), the fit starts after its still and AA segments: the
     AA-rotation turns the straight leg about the antero-posterior axis, which a hinge fit would
     take for knee motion (fitted to the AA alone, the "flexion axis" comes out ~86 deg off)."""
     from kneetrack.errors import CalibrationError
     from kneetrack.estimators.fusion.motion_calibration import calibrate_from_motion
 
-    segments = (cal.quality.get("segments") or {}) if cal is not None else {}
+    segments = (cal.segments or {}) if cal is not None else {}
     start_s = max([float(trial.t_s[0])] + [float(segments[k][1]) for k in ("still", "aa") if segments.get(k)])
     first = int(np.searchsorted(trial.t_s, start_s))
     last = int(np.searchsorted(trial.t_s, trial.t_s[min(first, len(trial) - 1)] + FIT_S))
@@ -66,12 +66,13 @@ def refined_calibration(cal: Calibration, fit: Calibration | None) -> Calibratio
     far from it (other sensors: not refined, and checks.calibration_mismatch_warning says so). The still standing's vertical of each sensor is
     ``R_jcs[2]`` (the still calibration maps it to +Z); it stays the segment's Z up to the part
     along the new axis, so the standing posture is still 0 deg."""
-    if fit is None or cal.source == "motion" or fit.quality.get("hinge_fit_relative", np.inf) > MAX_HINGE_RELATIVE:
+    if fit is None or cal.source == "motion" or fit.hinge_fit_relative is None \
+            or fit.hinge_fit_relative > MAX_HINGE_RELATIVE:
         return cal
-    split = fit.quality.get("axis_split_half_deg")
+    split = fit.axis_split_half_deg
     if split is None or max(split) > MAX_SPLIT_HALF_DEG:
         return cal
-    if fit.quality.get("axis_horizontal_prior", "every sample") != "every sample":
+    if (fit.axis_horizontal_prior or "every sample") != "every sample":
         return cal
     offsets = axis_offsets_deg(cal, fit)
     if max(offsets) > MAX_REFINE_DEG:
@@ -86,7 +87,7 @@ def refined_calibration(cal: Calibration, fit: Calibration | None) -> Calibratio
     quality = dict(cal.quality, flexion_axes_refined={
         "from": f"the trial's own hinge fit ({FIT_S:g} s of it at most)",
         "turned_deg": {"thigh": offsets[0], "shank": offsets[1]},
-        "hinge_fit_relative": float(fit.quality["hinge_fit_relative"]),
+        "hinge_fit_relative": fit.hinge_fit_relative,
         "split_half_deg": {"thigh": split[0], "shank": split[1]},
     })
     return replace(cal, R_jcs_thigh=rotations[0], R_jcs_shank=rotations[1], quality=quality)

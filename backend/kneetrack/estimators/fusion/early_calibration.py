@@ -100,7 +100,7 @@ def try_early_calibration(rec: Recording, limits: EarlyCalibrationLimits = Early
         cal = calibrate_from_motion(rec)
     except CalibrationError as exc:
         return EarlyCalibrationStatus(None, elapsed, moving, None, str(exc), give_up=late)
-    confidence = float(cal.quality["confidence"])
+    confidence = float(cal.confidence)
     usable = previous is not None and previous.fit is not None and \
         previous.moving_s <= moving - limits.min_new_motion_s
     change = axis_change_deg(cal, previous.fit) if usable else None

@@ -123,7 +123,6 @@ class StreamingKneeEstimator:
     @property
     def health(self) -> dict[str, Any]:
         n = max(self._n, 1)
-        conf = self.calibration.quality.get("confidence")
         return {
             "n_samples": self._n,
             "converging": self._n < self._converging_samples(),
@@ -131,7 +130,7 @@ class StreamingKneeEstimator:
             "acc_rejected_fraction": self._counts["acc_rejected"] / n,
             "axis_ill_defined_fraction": self._counts["axis_ill_defined"] / n,
             "calibration_source": self.calibration.source,
-            "calibration_confidence": conf,
+            "calibration_confidence": self.calibration.confidence,
         }
 
     def get_state(self) -> dict[str, Any]:

@@ -279,9 +279,9 @@ def motion_zero_deg(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> 
     then "hyperextends" beyond it by more than a knee can (1st percentile below -15 deg): the quiet
     period was then not straight-leg standing (sitting, a bent knee), and the zero moves to the 1st
     percentile."""
-    on = on_leg_mask(rec.t_s, cal.quality.get("on_leg_from_s"), cal.quality.get("on_leg_until_s"))
+    on = on_leg_mask(rec.t_s, cal.on_leg_from_s, cal.on_leg_until_s)
     p1 = float(np.percentile(angle_deg[on] if on.any() else angle_deg, 1))
-    standing = cal.quality.get("standing_s")
+    standing = cal.standing_s
     if standing is None:
         return p1, []
     if p1 < -_MAX_HYPEREXTENSION_DEG:
@@ -301,7 +301,7 @@ def finalize_motion_angle(rec: Recording, angle_deg: np.ndarray, cal: Calibratio
     """The angle with its zero (``motion_zero_deg``) applied, and any warning about it. A calibration
     whose zero is already built in (``with_zero``, as a live calibration from the first seconds of
     motion) is left as it is."""
-    if "zero_deg" in cal.quality:
+    if cal.zero_deg is not None:
         return angle_deg, []
     zero, warnings = motion_zero_deg(rec, angle_deg, cal)
     return (angle_deg - zero if zero else angle_deg), warnings
@@ -309,10 +309,9 @@ def finalize_motion_angle(rec: Recording, angle_deg: np.ndarray, cal: Calibratio
 
 def with_zero(cal: Calibration, zero_deg: float, warnings: list[str] | None = None) -> Calibration:
     """The calibration with the zero built in: the shank's segment frame turned about the flexion
-    axis so that every angle it gives is ``zero_deg`` smaller (``quality["zero_deg"]`` records it,
+    axis so that every angle it gives is ``zero_deg`` smaller (``cal.zero_deg`` records it,
     and ``finalize_motion_angle`` then leaves the angle alone)."""
     c, s = np.cos(np.radians(zero_deg)), np.sin(np.radians(zero_deg))
     turn = np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
-    quality = dict(cal.quality, zero_deg=float(zero_deg))
-    quality["warnings"] = list(cal.quality.get("warnings", [])) + list(warnings or [])
-    return replace(cal, R_jcs_shank=turn @ np.asarray(cal.R_jcs_shank), quality=quality)
+    return replace(cal, R_jcs_shank=turn @ np.asarray(cal.R_jcs_shank), zero_deg=float(zero_deg),
+                   warnings=(*(cal.warnings or ()), *(warnings or ())))
