@@ -9,7 +9,7 @@ calibration, runs the estimator and adds the checks every method gets. Pure: no 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -65,9 +65,7 @@ def _resolve_calibration(trial: Recording, still: Recording | None, aa: Recordin
 
         still, aa, info = resolve_calibration_segments(
             trial, still_range=params.get("still_range"), aa_range=params.get("aa_range"))
-        cal = calibrate(still, aa, side=trial.side)
-        cal.quality["segments"] = json_safe(info)
-        return cal, []
+        return replace(calibrate(still, aa, side=trial.side), segments=json_safe(info)), []
     if still is not None and aa is not None:
         return calibrate(still, aa, side=trial.side), []
     if (still is None) != (aa is None):

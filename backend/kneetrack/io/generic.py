@@ -28,7 +28,8 @@ from kneetrack.errors import FormatError, InputError
 from kneetrack.io import _text
 from kneetrack.io._text import norm_name, unit_in_name
 from kneetrack.io.reader import Files, Reader, SensorRequest
-from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, SensorStream, build_stream, normalise_unit
+from kneetrack.io.stream import SensorStream, build_stream
+from kneetrack.units import ACC_UNITS, GYR_UNITS, normalise_unit
 
 _TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1e-9}
 _OPTION_KEYS = {"t_unit", "rate", "acc_unit", "gyr_unit", "sensor", "thigh", "shank", "timing"}

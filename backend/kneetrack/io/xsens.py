@@ -20,7 +20,8 @@ from kneetrack.errors import FormatError
 from kneetrack.io import _text
 from kneetrack.io._text import norm_name
 from kneetrack.io.reader import Head
-from kneetrack.io.stream import ACC_UNITS, GYR_UNITS, SensorStream, build_stream, gyr_from_delta_q, normalise_unit
+from kneetrack.io.stream import SensorStream, build_stream, gyr_from_delta_q
+from kneetrack.units import ACC_UNITS, GYR_UNITS, normalise_unit
 
 STF_WRAP = 2.0**32
 COUNTER_WRAP = 65536.0

@@ -95,7 +95,7 @@ def calibrated_from_motion(trial: Recording, fp: FusionParams, report: Progress,
     est = StreamingKneeEstimator(cal, trial.sampling_rate_hz, fp, filters=filters)
     angle_deg = est.angles(g1, g2, trial.thigh_acc_m_s2, trial.shank_acc_m_s2)
     angle_deg, more = finalize_motion_angle(trial, angle_deg, cal)
-    return angle_deg, cal, est.health, list(cal.quality.get("warnings", [])) + more
+    return angle_deg, cal, est.health, list(cal.warnings or ()) + more
 
 
 def refined_axes(trial: Recording, cal: Calibration, params: dict[str, Any]) -> tuple[Calibration, Any]:

@@ -1,13 +1,15 @@
 """Calibration from the motion itself, when no still/AA trials exist.
 
 1. Flexion axis of each segment (in its sensor frame) from the hinge constraint
-   |w_thigh x j_thigh| = |w_shank x j_shank| (Seel, Schauer & Raisch 2012), least squares.
+   |w_thigh x j_thigh| = |w_shank x j_shank| (Seel, Schauer & Raisch 2012), least squares
+   (``motion_axes``).
 2. The relative sign of the two axes: for a hinge, the world vertical, the axis and their
    cross product form one frame shared by both segments; the knee-centre acceleration seen
    from either sensor must be the same vector in it (linear least squares in the two lever
    arms, bounded to the leg: the knee below the thigh sensor and above the shank sensor). The
-   wrong sign mirrors one segment and leaves a large residual. The test runs on the
-   signals low-passed at 10 Hz: the segments' motion, without the soft-tissue ringing.
+   wrong sign mirrors one segment and leaves a large residual (``sign_test``). The test runs on
+   the signals low-passed at 10 Hz (``lowpass``): the segments' motion, without the soft-tissue
+   ringing.
 3. The zero: the vertical during a standing period (>= 1 s quiet, straight legs) when the
    recording has one; otherwise the trial's mean vertical, with the angle then shifted so
    its 1st percentile is 0 deg (and a warning says so).
@@ -18,16 +20,19 @@ before they were strapped on or after they were taken off).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from kneetrack.calibration import Calibration
 from kneetrack.errors import CalibrationError
+from kneetrack.estimators.fusion.lowpass import low_passed, low_passed_gyros
+from kneetrack.estimators.fusion.motion_axes import fit_motion_axes, planarity, segment_rotation, split_half_deg
 from kneetrack.estimators.fusion.on_leg import on_leg_mask, on_leg_span, quiet_periods
 from kneetrack.estimators.fusion.posture import mean_acc, straight_leg_standing
+from kneetrack.estimators.fusion.sign_test import SWAPPED_ROLES_MARGIN, axis_sign_test, swapped_roles_warning
 from kneetrack.recording import Recording
-from kneetrack.rotations import angle_between_deg, unit
+from kneetrack.rotations import unit
 
 _MAX_FIT_SAMPLES = 4000
 KNEE_MOTION_RAD_S = 0.5  # thigh + shank rate above which a sample counts as knee motion
@@ -44,210 +49,15 @@ _PLANAR_MOTION = 0.97  # share of both gyros' energy on the flexion axis above w
 # (0.73-0.86 on the simulator, 0.38-0.69 on real walks), where it would choose wrong.
 ROM_SIGN_CLEAR_CUT = 0.5
 _NEARLY_PLANAR_MOTION = 0.87
-# RMS tilt (deg) of the per-sample prior's axes above which the motion tilts the flexion axis (fit_motion_axes):
-# jumping jacks and side hops 6.3-9.3 on the simulator (soft tissue 0-3), the real walks up to 4.3, the paper's
-# motions up to 3.3, high knees up to 5.2 (docs/method.md)
-AXIS_TILTED_DEG = 5.5
 _HINGE_REL_NONE = 0.75  # hinge-fit residual / the larger gyro's rate RMS at which the fit says nothing
 _SIGN_MARGIN_FULL = 0.3  # sign-test margin from which the sign counts as certain
 _MAX_HYPEREXTENSION_DEG = 15.0  # beyond the standing zero: the "standing" was not straight-legged
-
-
-def planarity(w: np.ndarray, j: np.ndarray) -> float:
-    """Share of the angular-rate energy about axis j (1 = every rotation is about j)."""
-    return float(np.sum((w @ j) ** 2) / max(np.sum(w * w), 1e-12))
-
-
-def _levenberg_marquardt(residual, x0: np.ndarray, iterations: int = 40, tol: float = 1e-8, jacobian=None):
-    """Minimise sum(residual(x)^2) (a few parameters; ``jacobian(x)`` or a forward-difference
-    one). Returns (x, residual vector). Small and dependency-free: scipy's import alone costs
-    more than this fit."""
-    x = np.asarray(x0, float).copy()
-    r = residual(x)
-    cost = float(r @ r)
-    lam = 1e-3
-    for _ in range(iterations):
-        if jacobian is not None:
-            J = jacobian(x)
-        else:
-            h = 1e-6
-            J = np.empty((len(r), len(x)))
-            for k in range(len(x)):
-                dx = np.zeros_like(x)
-                dx[k] = h
-                J[:, k] = (residual(x + dx) - r) / h
-        g = J.T @ r
-        A = J.T @ J
-        improved = False
-        for _ in range(10):
-            step = np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), -g)
-            r_new = residual(x + step)
-            c_new = float(r_new @ r_new)
-            if c_new < cost:
-                x, r, lam, improved = x + step, r_new, max(lam / 3, 1e-9), True
-                done = cost - c_new < tol * max(cost, 1e-300)
-                cost = c_new
-                break
-            lam *= 4
-        if not improved or done:
-            break
-    return x, r
 
 
 def knee_moving(rec: Recording) -> np.ndarray:
     """The samples with knee motion: thigh + shank rate above ``KNEE_MOTION_RAD_S``."""
     rate = np.linalg.norm(rec.thigh_gyr_rad_s, axis=1) + np.linalg.norm(rec.shank_gyr_rad_s, axis=1)
     return rate > KNEE_MOTION_RAD_S
-
-
-def _sph(p: np.ndarray) -> np.ndarray:
-    return np.array([np.cos(p[0]) * np.cos(p[1]), np.cos(p[0]) * np.sin(p[1]), np.sin(p[0])])
-
-
-def _sph_derivatives(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """d_sph/d(elevation), d_sph/d(azimuth)."""
-    ce, se, ca, sa = np.cos(p[0]), np.sin(p[0]), np.cos(p[1]), np.sin(p[1])
-    return np.array([-se * ca, -se * sa, ce]), np.array([-ce * sa, ce * ca, 0.0])
-
-
-def _to_sph(j: np.ndarray) -> np.ndarray:
-    j = unit(j)
-    return np.array([np.arcsin(np.clip(j[2], -1, 1)), np.arctan2(j[1], j[0])])
-
-
-def hinge_problem(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None, g2: np.ndarray | None,
-                  vertical_weight_rad_s: float, horizontal_weight_rad_s: float,
-                  horizontal_at: tuple[np.ndarray, np.ndarray] | None = None):
-    """Residual and Jacobian functions of the axis fit (parameters: elevation and azimuth of
-    j1, then of j2; see ``fit_hinge_axes``)."""
-    n1, n2 = np.einsum("ij,ij->i", w1, w1), np.einsum("ij,ij->i", w2, w2)
-    if horizontal_at is None or g1 is None:
-        h1, h2, hw = g1, g2, horizontal_weight_rad_s
-    else:  # one row per segment, weighted like the per-sample rows it replaces
-        h1, h2 = (unit(np.asarray(v, float))[None, :] for v in horizontal_at)
-        hw = horizontal_weight_rad_s * np.sqrt(len(g1))
-
-    def residual(p: np.ndarray) -> np.ndarray:
-        j1, j2 = _sph(p[:2]), _sph(p[2:])
-        # |w x j| = sqrt(|w|^2 - (w.j)^2) for a unit j
-        e = np.sqrt(np.maximum(n1 - (w1 @ j1) ** 2, 0.0)) - np.sqrt(np.maximum(n2 - (w2 @ j2) ** 2, 0.0))
-        if g1 is None:
-            return e
-        return np.concatenate([e, vertical_weight_rad_s * (g1 @ j1 - g2 @ j2), hw * (h1 @ j1), hw * (h2 @ j2)])
-
-    def jacobian(p: np.ndarray) -> np.ndarray:
-        cols = []
-        for w, nn, q, sign in ((w1, n1, p[:2], 1.0), (w2, n2, p[2:], -1.0)):
-            wj = w @ _sph(q)
-            cross = np.maximum(np.sqrt(np.maximum(nn - wj**2, 0.0)), 1e-9)
-            cols += [sign * (-wj * (w @ d) / cross) for d in _sph_derivatives(q)]
-        J = np.stack(cols, axis=1)
-        if g1 is None:
-            return J
-        d1, d2 = _sph_derivatives(p[:2]), _sph_derivatives(p[2:])
-        vert = np.stack([g1 @ d1[0], g1 @ d1[1], -(g2 @ d2[0]), -(g2 @ d2[1])], axis=1) * vertical_weight_rad_s
-        z1, z2 = np.zeros(len(h1)), np.zeros(len(h2))
-        rows1 = np.stack([h1 @ d1[0], h1 @ d1[1], z1, z1], axis=1) * hw
-        rows2 = np.stack([z2, z2, h2 @ d2[0], h2 @ d2[1]], axis=1) * hw
-        return np.concatenate([J, vert, rows1, rows2])
-
-    return residual, jacobian
-
-
-def fit_hinge_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray | None = None, g2: np.ndarray | None = None,
-                   vertical_weight_rad_s: float = 2.0, horizontal_weight_rad_s: float = 3.0,
-                   horizontal_at: tuple[np.ndarray, np.ndarray] | None = None, more_starts: bool = False,
-                   ) -> tuple[np.ndarray, np.ndarray, float]:
-    """Unit flexion axes (j1, j2) in the two sensor frames and the RMS gyro residual (rad/s).
-
-    Residuals: |w1 x j1| - |w2 x j2| (Seel 2012) and, when the verticals g1, g2 (unit, in
-    each sensor frame) are given, w (g1.j1 - g2.j2): for a hinge both segments see the same
-    vertical component along the common axis. The second term removes the near-ambiguous
-    solutions of the first that tilt the axes out of the horizontal. A weak prior keeps the
-    axis near horizontal (``horizontal_weight_rad_s`` * g.j): the knee's flexion axis is
-    medio-lateral, horizontal in upright postures. On the real gait recordings the pure
-    hinge cost prefers axes tilted 20-40 deg (soft tissue, non-hinge knee motion, turns).
-    ``horizontal_at`` = (v1, v2), the verticals of a standing period: the axes horizontal there
-    only (one row per segment, weighted like all the per-sample rows), for motions that tilt them
-    (the hip abducted: jumping jacks, side hops). ``more_starts``: also start from the second
-    principal rate axes, which the flexion axis is when another rotation dominates (abduction).
-    """
-    residual, jacobian = hinge_problem(w1, w2, g1, g2, vertical_weight_rad_s, horizontal_weight_rad_s, horizontal_at)
-
-    def principal(w: np.ndarray, k: int = 1) -> np.ndarray:
-        return np.linalg.eigh(w.T @ w)[1][:, -k]
-
-    def fit_from(j1: np.ndarray, j2: np.ndarray):
-        runs = [_levenberg_marquardt(residual, np.concatenate([_to_sph(j1), _to_sph(s2 * j2)]), jacobian=jacobian)
-                for s2 in (1.0, -1.0)]
-        return min(runs, key=lambda xr: float(xr[1] @ xr[1]))
-
-    pairs = ((1, 1), (2, 1), (1, 2), (2, 2)) if more_starts else ((1, 1),)
-    best = min((fit_from(principal(w1, a), principal(w2, b)) for a, b in pairs), key=lambda xr: float(xr[1] @ xr[1]))
-    rng = None
-    for _ in range(2):  # extra starts only when the principal-axis start fits poorly
-        if np.sqrt(np.mean(best[1][: len(w1)] ** 2)) < 0.1 * np.sqrt(np.mean(np.sum(w1**2, axis=1))):
-            break
-        rng = rng or np.random.default_rng(0)
-        cand = fit_from(unit(principal(w1) + 0.3 * rng.standard_normal(3)),
-                        unit(principal(w2) + 0.3 * rng.standard_normal(3)))
-        if cand[1] @ cand[1] < best[1] @ best[1]:
-            best = cand
-    e = best[1][: len(w1)]
-    rms = float(np.sqrt(np.mean(e**2)))
-    return _sph(best[0][:2]), _sph(best[0][2:]), rms
-
-
-@dataclass(frozen=True)
-class AxisFit:
-    """The flexion axes fitted to a motion, and which horizontal prior held them (``prior``:
-    "every sample", "standing" or "none"). ``tilt_deg``: how far the per-sample prior's axes still
-    leave the horizontal over the motion (RMS, the less tilted segment): above
-    ``AXIS_TILTED_DEG`` the motion tilts the axis and the per-sample prior is not used."""
-
-    j1: np.ndarray
-    j2: np.ndarray
-    prior: str
-    tilt_deg: float
-
-    def kwargs(self, standing_verticals: tuple[np.ndarray, np.ndarray] | None) -> dict:
-        """fit_hinge_axes arguments that fit another part of the motion the same way."""
-        return _prior_kwargs(self.prior, standing_verticals)
-
-
-def _prior_kwargs(prior: str, standing_verticals: tuple[np.ndarray, np.ndarray] | None) -> dict:
-    """fit_hinge_axes arguments of a horizontal prior ("every sample", "standing", "none")."""
-    if prior == "every sample":
-        return {}
-    if prior == "standing":
-        return {"horizontal_at": standing_verticals, "more_starts": True}
-    return {"horizontal_weight_rad_s": 0.0, "more_starts": True}
-
-
-def axis_tilt_deg(g: np.ndarray, j: np.ndarray) -> float:
-    """RMS elevation (deg) of the axis ``j`` above the horizontal, over the unit verticals ``g``."""
-    return float(np.degrees(np.sqrt(np.mean(np.arcsin(np.clip(g @ j, -1.0, 1.0)) ** 2))))
-
-
-def fit_motion_axes(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray, g2: np.ndarray,
-                    standing_verticals: tuple[np.ndarray, np.ndarray] | None) -> AxisFit:
-    """The flexion axes of a motion (``fit_hinge_axes``), with the horizontal prior the motion allows.
-
-    The knee's axis is horizontal while the thigh is not abducted: in gait, squats and jumps at
-    every sample, and the per-sample prior then also pins the axis as the segment's vertical
-    sweeps the sagittal plane. Jumping jacks and side hops abduct the hip by 15-25 deg and the
-    axis tilts with it: the per-sample prior pulls it 20-40 deg off, and still leaves it tilted
-    by 6.3-9.3 deg RMS on both segments (simulator, with or without soft tissue; the paper's
-    motions 0.3-3.3, high knees up to 5.2; the real walks 3.0-4.3 on the less tilted segment).
-    Such a motion is fitted with the axes horizontal in its standing period only (or, without
-    one, with no prior)."""
-    j1, j2, _ = fit_hinge_axes(w1, w2, g1, g2)
-    tilt = min(axis_tilt_deg(g1, j1), axis_tilt_deg(g2, j2))
-    if tilt <= AXIS_TILTED_DEG:
-        return AxisFit(j1, j2, "every sample", tilt)
-    prior = "none" if standing_verticals is None else "standing"
-    j1, j2, _ = fit_hinge_axes(w1, w2, g1, g2, **_prior_kwargs(prior, standing_verticals))
-    return AxisFit(j1, j2, prior, tilt)
 
 
 def _verticals(rec: Recording, bias1: np.ndarray | None = None,
@@ -282,171 +92,6 @@ def standing_bias(coarse: Recording, periods: list[tuple[float, float]] | None =
     if not m.any():  # quiet periods too short to trim: the first one as it is
         m = (coarse.t_s >= periods[0][0]) & (coarse.t_s <= periods[0][1])
     return periods[0], coarse.thigh_gyr_rad_s[m].mean(0), coarse.shank_gyr_rad_s[m].mean(0)
-
-
-def _common_frame(g: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """(n, 3, 3): rows j, vertical-perpendicular-to-j, and their cross product."""
-    zp = unit(g - np.outer(g @ j, j))
-    k = np.cross(j, zp)
-    return np.stack([np.broadcast_to(j, zp.shape), zp, k], axis=1)
-
-
-# The knee lies below the thigh sensor and above the shank sensor: along each segment's long axis
-# the fitted lever arm (sensor -> knee centre) may point the wrong way by at most this much (a
-# sensor strapped level with the knee). The wrong relative sign fits the accelerations of planar
-# motions best with the knee a metre below the shank sensor, or half a metre above the thigh one.
-LEVER_ARM_SLACK_M = 0.05
-
-
-def _bounded_lstsq(A: np.ndarray, b: np.ndarray, upper: dict[int, float], lower: dict[int, float]) -> np.ndarray:
-    """Least squares A x ~ b with x[i] <= upper[i] and x[i] >= lower[i] for the listed indices (at most
-    a few): the best feasible solution over every set of bounds held active (exact for a convex problem)."""
-    bounds = [(i, v) for i, v in upper.items()] + [(i, v) for i, v in lower.items()]
-    best, best_cost = None, np.inf
-    for mask in range(1 << len(bounds)):
-        fixed = {bounds[k][0]: bounds[k][1] for k in range(len(bounds)) if mask >> k & 1}
-        free = [i for i in range(A.shape[1]) if i not in fixed]
-        x = np.zeros(A.shape[1])
-        for i, v in fixed.items():
-            x[i] = v
-        rhs = b - A @ x
-        x[free], *_ = np.linalg.lstsq(A[:, free], rhs, rcond=None)
-        if any(x[i] > v + 1e-12 for i, v in upper.items()) or any(x[i] < v - 1e-12 for i, v in lower.items()):
-            continue
-        cost = float(np.sum((A @ x - b) ** 2))
-        if cost < best_cost:
-            best, best_cost = x, cost
-    return best
-
-
-# How much better the knee fits between the sensors the other way round (thigh sensor below it, shank
-# sensor above) before the files count as swapped: as labelled, real walks fit 0.23-0.64 better
-# and simulated trials 0.21-0.93 (soft tissue up to 2x); swapped, the same the other way.
-SWAPPED_ROLES_MARGIN = 0.2
-
-
-def swapped_roles_warning(roles_margin: float) -> str:
-    return (f"the thigh and shank sensors look swapped: the accelerations put the knee above the thigh sensor and "
-            f"below the shank sensor ({-roles_margin:.0%} better fit than as labelled).")
-
-
-@dataclass(frozen=True)
-class SignTest:
-    """The knee-centre acceleration test of the relative sign: RMS mismatch (m/s^2) for the shank
-    axis +j2 and -j2, each sign's lever arms along the long axes (thigh, shank; m, negative: the
-    knee below the sensor), and how much better the knee fits between the sensors as labelled than
-    the other way round (``roles_margin`` > 0; <= -SWAPPED_ROLES_MARGIN: fitted the other way)."""
-
-    res_pos: float
-    res_neg: float
-    lever_arms_m: dict[float, tuple[float, float]]
-    roles_margin: float
-
-
-def axis_sign_test(rec: Recording, j1: np.ndarray, j2: np.ndarray, g1: np.ndarray, g2: np.ndarray,
-                        idx: np.ndarray, long_axes: tuple[np.ndarray, np.ndarray] | None = None) -> SignTest:
-    """RMS mismatch (m/s^2) of the knee-centre acceleration seen from both sensors, for the
-    shank axis j2 and for -j2. ``g1``, ``g2``: the verticals at the samples ``idx`` of ``rec``.
-    The lever arms (sensor -> knee centre, constant in each sensor frame) are fitted by least
-    squares for each sign, perpendicular to the flexion axes (along a hinge axis every point is a
-    joint centre), with the knee below the thigh sensor and above the shank sensor along each
-    segment's long axis (``long_axes``, the upward direction in each sensor frame; default the
-    mean vertical), to within ``LEVER_ARM_SLACK_M`` -- or, when that fits clearly worse for both
-    signs than the other way round, the other way round (the files swapped)."""
-    fs = rec.sampling_rate_hz
-
-    i = np.clip(idx, 1, len(rec) - 2)
-
-    def gamma(w: np.ndarray) -> np.ndarray:
-        dw = (w[i + 1] - w[i - 1]) * (0.5 * fs)  # central difference at the selected samples only
-        w = w[i]
-
-        def skew(v):
-            z = np.zeros(len(v))
-            return np.stack([np.stack([z, -v[:, 2], v[:, 1]], -1), np.stack([v[:, 2], z, -v[:, 0]], -1),
-                             np.stack([-v[:, 1], v[:, 0], z], -1)], 1)
-        W = skew(w)
-        return skew(dw) + W @ W
-
-    G1, G2 = gamma(rec.thigh_gyr_rad_s), gamma(rec.shank_gyr_rad_s)
-    a1, a2 = rec.thigh_acc_m_s2[i], rec.shank_acc_m_s2[i]
-    up1, up2 = long_axes if long_axes is not None else (g1.mean(0), g2.mean(0))
-    B1 = _common_frame(g1, j1)
-
-    def plane(j: np.ndarray, up: np.ndarray) -> np.ndarray:  # (3, 2): the long axis and the third axis, perpendicular to j
-        u = unit(up - (up @ j) * j)
-        return np.stack([u, np.cross(j, u)], axis=1)
-
-    fits, rms = {}, {}
-    for s in (1.0, -1.0):
-        B2 = _common_frame(g2, s * j2)
-        A = np.concatenate([B1 @ G1 @ plane(j1, up1), -(B2 @ G2 @ plane(s * j2, up2))], axis=2).reshape(-1, 4)
-        b = (np.einsum("nij,nj->ni", B2, a2) - np.einsum("nij,nj->ni", B1, a1)).reshape(-1)
-        for roles, (below, above) in (("as given", (0, 2)), ("swapped", (2, 0))):
-            x = _bounded_lstsq(A, b, upper={below: LEVER_ARM_SLACK_M}, lower={above: -LEVER_ARM_SLACK_M})
-            fits[s, roles], rms[s, roles] = (float(x[0]), float(x[2])), float(np.sqrt(np.mean((A @ x - b) ** 2)))
-    # which way round: decided over both signs first, so that the wrong sign cannot escape its bounds
-    # by taking the other roles
-    best = {roles: min(rms[1.0, roles], rms[-1.0, roles]) for roles in ("as given", "swapped")}
-    margin = (best["swapped"] - best["as given"]) / max(best["swapped"], best["as given"], 1e-9)
-    roles = "swapped" if margin <= -SWAPPED_ROLES_MARGIN else "as given"
-    return SignTest(rms[1.0, roles], rms[-1.0, roles], {s: fits[s, roles] for s in (1.0, -1.0)}, margin)
-
-
-def _split_half_deg(w1: np.ndarray, w2: np.ndarray, g1: np.ndarray, g2: np.ndarray, idx: np.ndarray,
-                    min_samples: int = 200, **fit_kwargs) -> list[float] | None:
-    """How precisely the motion gives the axes: the angle (deg) between the thigh axes, and between
-    the shank axes, fitted to the first and the second half of the fitted samples (in time), or
-    None when a half has fewer than ``min_samples``."""
-    half = len(idx) // 2
-    if half < min_samples:
-        return None
-    fits = [fit_hinge_axes(w1[part], w2[part], unit(g1[part]), unit(g2[part]), **fit_kwargs)
-            for part in (idx[:half], idx[half:])]
-    return [angle_between_deg(a, b, lines=True) for a, b in zip(fits[0][:2], fits[1][:2])]
-
-
-def segment_rotation(j: np.ndarray, vertical: np.ndarray) -> np.ndarray:
-    """Sensor -> segment rotation with rows x = j, y = z x x, z = vertical perpendicular to j."""
-    z = unit(vertical - np.dot(vertical, j) * j)
-    return np.stack([j, np.cross(z, j), z])
-
-
-def low_passed(rec: Recording, cutoff_hz: float) -> Recording:
-    """``rec`` with every channel low-passed by a Gaussian kernel that halves the amplitude at
-    ``cutoff_hz`` (sigma = sqrt(ln 2 / 2) / (pi cutoff), 1/16 left at twice the cutoff, like a
-    2nd-order Butterworth run forwards and backwards); symmetric, so no delay. numpy only:
-    scipy.signal would add ~0.5 s of import to every ``kneetrack process``."""
-    lp = _gaussian_lowpass(rec, cutoff_hz)
-    if lp is None:
-        return rec
-    return Recording(rec.t_s, lp(rec.thigh_acc_m_s2), lp(rec.thigh_gyr_rad_s), lp(rec.shank_acc_m_s2),
-                     lp(rec.shank_gyr_rad_s), side=rec.side, meta=rec.meta, check_units=False)
-
-
-def low_passed_gyros(rec: Recording, cutoff_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """The thigh and shank gyros of ``low_passed`` (half the work: the accelerometers are left)."""
-    lp = _gaussian_lowpass(rec, cutoff_hz)
-    if lp is None:
-        return rec.thigh_gyr_rad_s, rec.shank_gyr_rad_s
-    return lp(rec.thigh_gyr_rad_s), lp(rec.shank_gyr_rad_s)
-
-
-def _gaussian_lowpass(rec: Recording, cutoff_hz: float):
-    """The (N, k) -> (N, k) filter of ``low_passed`` at ``rec``'s rate, or None if too short."""
-    fs = rec.sampling_rate_hz
-    sigma = np.sqrt(np.log(2.0) / 2.0) / (np.pi * cutoff_hz) * fs  # samples
-    half = int(np.ceil(4.0 * sigma))
-    if half < 1 or len(rec) <= 2 * half:
-        return None
-    kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma) ** 2)
-    kernel /= kernel.sum()
-
-    def lp(x: np.ndarray) -> np.ndarray:
-        padded = np.pad(x, ((half, half), (0, 0)), mode="reflect")
-        return np.stack([np.convolve(padded[:, i], kernel, mode="valid") for i in range(x.shape[1])], axis=1)
-
-    return lp
 
 
 def block_average(rec: Recording, target_hz: float = 100.0) -> Recording:
@@ -531,7 +176,7 @@ def calibrate_from_motion(rec: Recording, verticals: tuple[np.ndarray, np.ndarra
     # how well the knee is a hinge, on the gyros as recorded (the confidence's scales were set on those)
     rms = float(np.sqrt(np.mean((np.linalg.norm(np.cross(w1[idx], j1), axis=1)
                                  - np.linalg.norm(np.cross(w2[idx], j2), axis=1)) ** 2)))
-    split = _split_half_deg(f1, f2, g1, g2, idx, **fit.kwargs((v1, v2))) if split_half else None
+    split = split_half_deg(f1, f2, g1, g2, idx, **fit.kwargs((v1, v2))) if split_half else None
     sel = idx[:: max(1, len(idx) // 5000)]
     sel = sel[(sel > 0) & (sel < len(rec) - 1)]
     sign_test = axis_sign_test(bones, j1, j2, g1[sel], g2[sel], sel, long_axes=(v1, v2))
@@ -634,9 +279,9 @@ def motion_zero_deg(rec: Recording, angle_deg: np.ndarray, cal: Calibration) -> 
     then "hyperextends" beyond it by more than a knee can (1st percentile below -15 deg): the quiet
     period was then not straight-leg standing (sitting, a bent knee), and the zero moves to the 1st
     percentile."""
-    on = on_leg_mask(rec.t_s, cal.quality.get("on_leg_from_s"), cal.quality.get("on_leg_until_s"))
+    on = on_leg_mask(rec.t_s, cal.on_leg_from_s, cal.on_leg_until_s)
     p1 = float(np.percentile(angle_deg[on] if on.any() else angle_deg, 1))
-    standing = cal.quality.get("standing_s")
+    standing = cal.standing_s
     if standing is None:
         return p1, []
     if p1 < -_MAX_HYPEREXTENSION_DEG:
@@ -656,7 +301,7 @@ def finalize_motion_angle(rec: Recording, angle_deg: np.ndarray, cal: Calibratio
     """The angle with its zero (``motion_zero_deg``) applied, and any warning about it. A calibration
     whose zero is already built in (``with_zero``, as a live calibration from the first seconds of
     motion) is left as it is."""
-    if "zero_deg" in cal.quality:
+    if cal.zero_deg is not None:
         return angle_deg, []
     zero, warnings = motion_zero_deg(rec, angle_deg, cal)
     return (angle_deg - zero if zero else angle_deg), warnings
@@ -664,10 +309,9 @@ def finalize_motion_angle(rec: Recording, angle_deg: np.ndarray, cal: Calibratio
 
 def with_zero(cal: Calibration, zero_deg: float, warnings: list[str] | None = None) -> Calibration:
     """The calibration with the zero built in: the shank's segment frame turned about the flexion
-    axis so that every angle it gives is ``zero_deg`` smaller (``quality["zero_deg"]`` records it,
+    axis so that every angle it gives is ``zero_deg`` smaller (``cal.zero_deg`` records it,
     and ``finalize_motion_angle`` then leaves the angle alone)."""
     c, s = np.cos(np.radians(zero_deg)), np.sin(np.radians(zero_deg))
     turn = np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
-    quality = dict(cal.quality, zero_deg=float(zero_deg))
-    quality["warnings"] = list(cal.quality.get("warnings", [])) + list(warnings or [])
-    return replace(cal, R_jcs_shank=turn @ np.asarray(cal.R_jcs_shank), quality=quality)
+    return replace(cal, R_jcs_shank=turn @ np.asarray(cal.R_jcs_shank), zero_deg=float(zero_deg),
+                   warnings=(*(cal.warnings or ()), *(warnings or ())))
