@@ -24,16 +24,21 @@ from .conftest import calibrated_session, upload, wait_for, wait_for_method
 REPO = Path(__file__).resolve().parents[2]
 
 
-def test_stopping_mid_processing_then_restarting_finishes_the_job(settings_factory, sample_files, monkeypatch):
-    settings = settings_factory()
-    started = threading.Event()
-    real_run_job = processing.run_job
-
-    def stuck_job(job, progress):  # reports progress until the server stops it
+def _stuck_job(started: threading.Event):
+    """A processing job that reports progress until the server stops it."""
+    def stuck_job(job, progress):
         while True:
             progress(0.3)
             started.set()
             time.sleep(0.02)
+    return stuck_job
+
+
+def test_stopping_mid_processing_then_restarting_finishes_the_job(settings_factory, sample_files, monkeypatch):
+    settings = settings_factory()
+    started = threading.Event()
+    real_run_job = processing.run_job
+    stuck_job = _stuck_job(started)
 
     with TestClient(create_app(settings)) as c:
         sid = calibrated_session(c, sample_files)
@@ -54,12 +59,7 @@ def test_a_method_comparison_stopped_mid_job_is_resumed_by_the_next_server(setti
     settings = settings_factory()
     started = threading.Event()
     real_run_job = processing.run_job
-
-    def stuck_job(job, progress):  # reports progress until the server stops it
-        while True:
-            progress(0.3)
-            started.set()
-            time.sleep(0.02)
+    stuck_job = _stuck_job(started)
 
     with TestClient(create_app(settings)) as c:
         sid = calibrated_session(c, sample_files)

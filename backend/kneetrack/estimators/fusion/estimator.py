@@ -114,7 +114,7 @@ class StreamingKneeEstimator:
     def _converging_samples(self) -> int:
         """A filter that started at rest knows its inclination (the averaged rest); one that
         started in motion converges for ``converging_s`` (on the simulator its error falls from
-        ~12 deg in the first 2 s to ~2 deg by 5 s: README, recordings that start mid-motion)."""
+        ~12 deg in the first 2 s to ~2 deg by 5 s: docs/accuracy.md, recordings that start mid-motion)."""
         f = self.filters
         if f.thigh.started_at_rest is not False and f.shank.started_at_rest is not False:
             return 0
