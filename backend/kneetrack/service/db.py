@@ -61,6 +61,26 @@ def run_migrations(engine: Engine) -> None:
 
     cfg = Config(str(_PACKAGE_DIR / "alembic.ini"))
     cfg.set_main_option("script_location", str(_PACKAGE_DIR / "migrations"))
-    with engine.begin() as connection:
-        cfg.attributes["connection"] = connection
-        command.upgrade(cfg, "head")
+    sqlite = engine.dialect.name == "sqlite"
+    with engine.connect() as connection:
+        if sqlite:  # SQLite alters a table by copying it: with foreign keys on, dropping the old copy
+            # would cascade-delete every row that refers to it. Off outside the transaction, checked after.
+            _sqlite_pragma(connection, "PRAGMA foreign_keys=OFF")
+        try:
+            with connection.begin():
+                cfg.attributes["connection"] = connection
+                command.upgrade(cfg, "head")
+            if sqlite:
+                broken = _sqlite_pragma(connection, "PRAGMA foreign_key_check")
+                if broken:
+                    raise RuntimeError(f"the database upgrade left rows whose references are broken: {broken[:5]}")
+        finally:
+            if sqlite:
+                _sqlite_pragma(connection, "PRAGMA foreign_keys=ON")
+
+
+def _sqlite_pragma(connection, sql: str) -> list:
+    result = connection.exec_driver_sql(sql)
+    rows = result.fetchall() if result.returns_rows else []
+    connection.commit()  # ends SQLAlchemy's autobegun transaction (a PRAGMA starts none in SQLite)
+    return rows

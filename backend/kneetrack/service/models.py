@@ -37,6 +37,10 @@ class Words(TypeDecorator):
         return None if value is None else self.vocabulary(value)
 
 
+# SQLite without AUTOINCREMENT hands a deleted newest row's id out again (Postgres sequences never do)
+NEVER_REUSE_IDS = {"sqlite_autoincrement": True}
+
+
 class Base(DeclarativeBase):
     type_annotation_map = {dict[str, Any]: JSON, list[Any]: JSON}
 
@@ -45,6 +49,7 @@ class Club(Base):
     """A club: the unit of access. Every athlete belongs to one; a user sees only their club's data."""
 
     __tablename__ = "clubs"
+    __table_args__ = NEVER_REUSE_IDS
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     name: Mapped[str] = mapped_column(String(200), unique=True)
@@ -58,6 +63,7 @@ class User(Base):
     an athlete-user is; their own sessions are all they can read)."""
 
     __tablename__ = "users"
+    __table_args__ = NEVER_REUSE_IDS
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     club_id: Mapped[int] = mapped_column(ForeignKey("clubs.id", ondelete="CASCADE"), index=True)
@@ -76,6 +82,7 @@ class Token(Base):
     link). Only its SHA-256 is stored; it expires, and it can be revoked."""
 
     __tablename__ = "tokens"
+    __table_args__ = NEVER_REUSE_IDS
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     kind: Mapped[TokenKind] = mapped_column(Words(TokenKind, 20), index=True)
@@ -96,6 +103,7 @@ class AuditEvent(Base):
     the event outlives the user and the athlete (a deletion is recorded, its data is not)."""
 
     __tablename__ = "audit_events"
+    __table_args__ = NEVER_REUSE_IDS
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow, index=True)
@@ -111,6 +119,7 @@ class AuditEvent(Base):
 
 class Athlete(Base):
     __tablename__ = "athletes"
+    __table_args__ = NEVER_REUSE_IDS
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     club_id: Mapped[int] = mapped_column(ForeignKey("clubs.id", ondelete="CASCADE"), index=True)
@@ -126,6 +135,7 @@ class Athlete(Base):
 
 class Session(Base):
     __tablename__ = "sessions"
+    __table_args__ = NEVER_REUSE_IDS
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     athlete_id: Mapped[int] = mapped_column(ForeignKey("athletes.id", ondelete="CASCADE"), index=True)
@@ -149,6 +159,7 @@ class Session(Base):
 
 class Recording(Base):
     __tablename__ = "recordings"
+    __table_args__ = NEVER_REUSE_IDS
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     session_id: Mapped[int] = mapped_column(ForeignKey("sessions.id", ondelete="CASCADE"), index=True)
@@ -201,7 +212,7 @@ class MethodResult(Base):
     generation of the recording (a reprocess makes it stale)."""
 
     __tablename__ = "method_results"
-    __table_args__ = (UniqueConstraint("recording_id", "method"),)
+    __table_args__ = (UniqueConstraint("recording_id", "method"), NEVER_REUSE_IDS)
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     recording_id: Mapped[int] = mapped_column(ForeignKey("recordings.id", ondelete="CASCADE"), index=True)
@@ -220,6 +231,7 @@ class StoredFile(Base):
     (a reference file that could not be read, kept as received)."""
 
     __tablename__ = "stored_files"
+    __table_args__ = NEVER_REUSE_IDS
     REFERENCE = "reference"
     REFERENCE_REJECTED = "reference_rejected"
 
