@@ -15,7 +15,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.concurrency import run_in_threadpool
 
 import kneetrack
-from kneetrack.service.api.routes import athletes, health, methods, recordings, sessions
+from kneetrack.service.api.routes import athletes, audit, export, health, methods, recordings, sessions
 from kneetrack.service.db import make_engine, make_sessionmaker, run_migrations
 from kneetrack.service.errors import NotFound, install_error_handlers
 from kneetrack.service.jobs import JobRunner
@@ -86,7 +86,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handlers(app)
     app.include_router(health.router)
     api = APIRouter(prefix="/api")
-    for module in (athletes, sessions, recordings, methods):
+    for module in (athletes, export, sessions, recordings, methods, audit):
         api.include_router(module.router)
     app.include_router(api)
     app.include_router(live_router)

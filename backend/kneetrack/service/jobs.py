@@ -176,6 +176,9 @@ class JobRunner:
                        exc.quality if isinstance(exc, CalibrationError) else None)
             return
         except Exception as exc:
+            if self._deleted(recording_id):  # its files went from under it
+                log.info("recording %d was deleted while it was processed", recording_id)
+                return
             log.exception("recording %d failed", recording_id)
             self._fail(recording_id, generation, _unexpected(exc, job))
             return
@@ -200,12 +203,16 @@ class JobRunner:
                                 processing.coach_message(str(exc), job.display_names()))
             return
         except Exception as exc:
+            if self._deleted(recording_id):
+                return
             log.exception("recording %d: the %s comparison failed", recording_id, method)
             self._finish_method(recording_id, generation, method, JobStatus.FAILED, _unexpected(exc, job))
             return
         self.store.save_method_angle(recording_id, method, generation, out.t_s, out.knee_flexion_deg)
         if not self._finish_method(recording_id, generation, method, JobStatus.DONE):
             self.store.discard_method_angle(recording_id, method, generation)  # superseded meanwhile
+            if self._deleted(recording_id):
+                self.store.remove_recording(recording_id)
 
     def _claim_method(self, recording_id: int, generation: int, method: str) -> processing.JobInput | None:
         with session_scope(self.factory) as db:
@@ -228,6 +235,11 @@ class JobRunner:
             return True
 
     # --------------------------------------------------------------- status
+    def _deleted(self, recording_id: int) -> bool:
+        """True if the recording was deleted (its job stops without a word and writes nothing)."""
+        with session_scope(self.factory) as db:
+            return db.get(Recording, recording_id) is None
+
     def _set_status(self, recording_id: int, generation: int, status: str, error: str | None) -> None:
         with session_scope(self.factory) as db:
             db.execute(update(Recording).where(Recording.id == recording_id,
@@ -251,7 +263,10 @@ class JobRunner:
         requeue_self = False
         with session_scope(self.factory) as db:
             rec = db.get(Recording, recording_id)
-            if rec is None or rec.job_generation != generation:
+            if rec is None:  # deleted while it ran: what was just written goes too
+                self.store.remove_recording(recording_id)
+                return
+            if rec.job_generation != generation:
                 return  # superseded by a newer request, which is queued
             rec.parsed = True
             rec.summary, rec.health, rec.conversion = out.summary, out.health, out.conversion

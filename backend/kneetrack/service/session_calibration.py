@@ -26,6 +26,8 @@ def refresh(factory: sessionmaker[DbSession], store: FileStore, submit: Callable
     """Calibrate the session from its newest readable still + AA pair (if both exist)."""
     with session_scope(factory) as db:
         session = db.get(Session, session_id)
+        if session is None:
+            return  # deleted meanwhile
         if session.calibration is not None and trigger_id in (session.calibration_still_id,
                                                               session.calibration_aa_id):
             return  # this recording is part of the accepted calibration (re-read for its angle)

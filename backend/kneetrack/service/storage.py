@@ -252,6 +252,10 @@ class FileStore:
         """Where the ``number``-th reference file (from 1) uploaded as ``filename`` is kept."""
         return self.reference_dir(recording_id) / f"{number:03d}__{filename}"
 
+    def remove_recording(self, recording_id: int) -> None:
+        """Remove everything kept of a recording (inputs, results, references): it was deleted."""
+        shutil.rmtree(self.recording_dir(recording_id), ignore_errors=True)
+
     def abspath(self, rel_path: str) -> Path:
         return self.data_dir / rel_path
 

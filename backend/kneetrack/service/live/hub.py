@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import gc
 import logging
+import shutil
 import sys
 from pathlib import Path
 from typing import Any
@@ -141,6 +142,18 @@ class LiveHub:
     def publish(self, session_id: int, message: str) -> None:
         for viewer in tuple(self._viewers.get(session_id, ())):
             viewer.put(message)
+
+    async def discard(self, session_id: int) -> None:
+        """The session was deleted: its gateway is disconnected, its viewers are told (a fatal
+        ``session_deleted`` error), its stream is closed and its directory removed from disk."""
+        async with self._open_lock:
+            sess = self._sessions.pop(session_id, None)
+        for viewer in self._viewers.pop(session_id, set()):
+            viewer.put(P.error_message("session_deleted", f"session {session_id} was deleted.", fatal=True))
+        if sess is not None:
+            await sess.disconnect_gateway()
+            await sess.close()
+        await asyncio.to_thread(shutil.rmtree, self.root / f"session-{session_id}", True)
 
     async def close(self) -> None:
         for sess in list(self._sessions.values()):

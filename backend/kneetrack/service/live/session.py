@@ -196,6 +196,14 @@ class LiveSession:
         self._gateway = None
         self._set_gateway_connected(False)
 
+    async def disconnect_gateway(self) -> None:
+        """Close the gateway's connection, if one is open (the session is being deleted); packets
+        it holds out of order are dropped and nothing it sends afterwards counts."""
+        gateway = self._gateway
+        if gateway is not None:
+            await self.detach_gateway(gateway)
+            await gateway.replaced()
+
     def _set_gateway_connected(self, connected: bool) -> None:
         if connected != self.gateway_connected:
             self.gateway_connected = connected

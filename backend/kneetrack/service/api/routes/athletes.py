@@ -1,16 +1,20 @@
 from __future__ import annotations
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Query, Request, Response
 
-from kneetrack.service import crud, results, schemas
+from kneetrack.service import crud, deletion, results, schemas
 from kneetrack.service.api.deps import DbDep, StoreDep
+from kneetrack.service.audit import AuditDep
+from kneetrack.vocab import AuditAction
 
 router = APIRouter(prefix="/athletes", tags=["athletes"])
 
 
 @router.post("", status_code=201, response_model=schemas.AthletePublic)
-def create_athlete(body: schemas.AthleteCreate, db: DbDep):
-    return crud.athlete_public(db, crud.create_athlete(db, body))
+def create_athlete(body: schemas.AthleteCreate, db: DbDep, audit: AuditDep):
+    a = crud.create_athlete(db, body)
+    audit(db, AuditAction.CHANGE, athlete_id=a.id, target=f"athlete {a.id}", detail={"created": True})
+    return crud.athlete_public(db, a)
 
 
 @router.get("", response_model=list[schemas.AthletePublic])
@@ -19,11 +23,23 @@ def list_athletes(db: DbDep, q: str | None = Query(default=None, description="Pa
 
 
 @router.get("/{athlete_id}", response_model=schemas.AthleteDetail)
-def get_athlete(athlete_id: int, db: DbDep):
-    return crud.athlete_detail(db, crud.get_athlete(db, athlete_id))
+def get_athlete(athlete_id: int, db: DbDep, audit: AuditDep):
+    detail = crud.athlete_detail(db, crud.get_athlete(db, athlete_id))
+    audit(db, AuditAction.VIEW, athlete_id=athlete_id, target=f"athlete {athlete_id}")
+    return detail
+
+
+@router.delete("/{athlete_id}", status_code=204, response_class=Response)
+async def delete_athlete(athlete_id: int, request: Request, audit: AuditDep):
+    """Delete the athlete with every session, recording, stored file and live stream of theirs
+    (removed from disk); the audit log keeps that it happened."""
+    await deletion.delete_athlete(request.app.state, athlete_id, audit)
+    return Response(status_code=204)
 
 
 @router.get("/{athlete_id}/progress", response_model=schemas.ProgressPublic)
-def athlete_progress(athlete_id: int, db: DbDep, store: StoreDep, motion: str | None = None,
+def athlete_progress(athlete_id: int, db: DbDep, store: StoreDep, audit: AuditDep, motion: str | None = None,
                      metric: str = "peak_swing_flexion_deg"):
-    return results.progress_json(db, store, athlete_id, motion, metric)
+    out = results.progress_json(db, store, athlete_id, motion, metric)
+    audit(db, AuditAction.VIEW, athlete_id=athlete_id, target=f"athlete {athlete_id} progress")
+    return out

@@ -8,9 +8,10 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.responses import FileResponse, JSONResponse, Response
 
 from kneetrack import estimators
-from kneetrack.service import crud, results, schemas, uploads
+from kneetrack.service import crud, deletion, results, schemas, uploads
 from kneetrack.service.api.deps import DbDep, JobsDep, StoreDep
-from kneetrack.vocab import JobStatus
+from kneetrack.service.audit import AuditDep
+from kneetrack.vocab import AuditAction, JobStatus
 
 router = APIRouter(prefix="/recordings", tags=["recordings"])
 _METHOD_PATTERN = f"^({'|'.join(map(re.escape, estimators.names()))})$"
@@ -22,8 +23,17 @@ _REFERENCE_BODY = {"requestBody": {"required": True, "content": {"multipart/form
 
 
 @router.get("/{recording_id}", response_model=schemas.RecordingPublic)
-def get_recording(recording_id: int, db: DbDep):
-    return crud.recording_public(crud.get_recording(db, recording_id))
+def get_recording(recording_id: int, db: DbDep, audit: AuditDep):
+    rec = crud.get_recording(db, recording_id)
+    audit(db, AuditAction.VIEW, athlete_id=rec.session.athlete_id, target=f"recording {rec.id}")
+    return crud.recording_public(rec)
+
+
+@router.delete("/{recording_id}", status_code=204, response_class=Response)
+async def delete_recording(recording_id: int, request: Request, audit: AuditDep):
+    """Delete the recording with its files (as received, results, references) and method results."""
+    await deletion.delete_recording(request.app.state, recording_id, audit)
+    return Response(status_code=204)
 
 
 @router.get("/{recording_id}/knee-angle", response_model=schemas.KneeAngleSeries,
@@ -31,7 +41,7 @@ def get_recording(recording_id: int, db: DbDep):
                        202: {"model": schemas.MethodResultPending,
                              "description": "The angle by `method` is being computed: ask again"},
                        422: {"description": "The angle by `method` could not be computed (the reason)"}})
-def knee_angle(recording_id: int, db: DbDep, store: StoreDep, jobs: JobsDep,
+def knee_angle(recording_id: int, db: DbDep, store: StoreDep, jobs: JobsDep, audit: AuditDep,
                max_points: Annotated[int | None, Query(ge=2, le=2_000_000)] = None,
                format: Annotated[str, Query(pattern="^(json|csv)$")] = "json",
                method: Annotated[str | None, Query(pattern=_METHOD_PATTERN,
@@ -40,6 +50,7 @@ def knee_angle(recording_id: int, db: DbDep, store: StoreDep, jobs: JobsDep,
                                                                "and answers 202 until it is done")] = None):
     rec = crud.get_recording(db, recording_id)
     pending = results.method_result(db, rec, method)
+    audit(db, AuditAction.VIEW, athlete_id=rec.session.athlete_id, target=f"recording {rec.id} knee-angle")
     if pending is not None:
         body = results.pending_json(pending)
         db.commit()  # the job reads the row
@@ -53,33 +64,46 @@ def knee_angle(recording_id: int, db: DbDep, store: StoreDep, jobs: JobsDep,
 
 
 @router.get("/{recording_id}/strides", response_model=schemas.StridesPublic)
-def strides(recording_id: int, db: DbDep, store: StoreDep):
-    return results.strides_json(store, crud.get_recording(db, recording_id))
+def strides(recording_id: int, db: DbDep, store: StoreDep, audit: AuditDep):
+    rec = crud.get_recording(db, recording_id)
+    out = results.strides_json(store, rec)
+    audit(db, AuditAction.VIEW, athlete_id=rec.session.athlete_id, target=f"recording {rec.id} strides")
+    return out
 
 
 @router.post("/{recording_id}/reprocess", status_code=202, response_model=schemas.RecordingQueued)
-def reprocess(recording_id: int, db: DbDep, jobs: JobsDep, body: schemas.ReprocessRequest | None = None):
+def reprocess(recording_id: int, db: DbDep, jobs: JobsDep, audit: AuditDep,
+              body: schemas.ReprocessRequest | None = None):
     rec = crud.request_reprocess(db, crud.get_recording(db, recording_id), body or schemas.ReprocessRequest())
+    audit(db, AuditAction.CHANGE, athlete_id=rec.session.athlete_id, target=f"recording {rec.id}",
+          detail={"reprocess": True, "method": rec.method})
     db.commit()
     jobs.submit(rec.id)
     return {"id": rec.id, "status": rec.status}
 
 
 @router.post("/{recording_id}/reference", openapi_extra=_REFERENCE_BODY)
-async def upload_reference(recording_id: int, request: Request):
+async def upload_reference(recording_id: int, request: Request, audit: AuditDep):
     """Store a reference angle (e.g. motion capture) and score the estimate against it."""
     out = await uploads.upload_reference(request, recording_id)
+    await audit.in_thread(AuditAction.CHANGE, recording_id=recording_id, target=f"recording {recording_id}",
+                          detail={"reference": True})
     return JSONResponse(out, status_code=202 if out.get("status") == "pending" else 200)
 
 
 @router.get("/{recording_id}/reference", response_model=schemas.ReferencePublic)
-def get_reference(recording_id: int, db: DbDep, store: StoreDep):
-    return results.reference_json(store, crud.get_recording(db, recording_id))
+def get_reference(recording_id: int, db: DbDep, store: StoreDep, audit: AuditDep):
+    rec = crud.get_recording(db, recording_id)
+    out = results.reference_json(store, rec)
+    audit(db, AuditAction.VIEW, athlete_id=rec.session.athlete_id, target=f"recording {rec.id} reference")
+    return out
 
 
 @router.get("/{recording_id}/files/{file_index}", response_class=FileResponse,
             responses={200: {"content": {"application/octet-stream": {}}}})
-def download_file(recording_id: int, file_index: int, db: DbDep, store: StoreDep):
+def download_file(recording_id: int, file_index: int, db: DbDep, store: StoreDep, audit: AuditDep):
     """The uploaded file as received (``file_index`` counts the recording's ``files`` from 0)."""
     path, name = crud.input_file(db, store, recording_id, file_index)
+    audit(db, AuditAction.VIEW, athlete_id=crud.get_recording(db, recording_id).session.athlete_id,
+          target=f"recording {recording_id} file {file_index}")
     return FileResponse(path, filename=name, media_type="application/octet-stream")

@@ -1,10 +1,12 @@
 from __future__ import annotations
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, Request, Response
 
 from kneetrack import estimators
-from kneetrack.service import crud, schemas, uploads
+from kneetrack.service import crud, deletion, schemas, uploads
 from kneetrack.service.api.deps import DbDep
+from kneetrack.service.audit import AuditDep
+from kneetrack.vocab import AuditAction
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -40,23 +42,40 @@ _UPLOAD_BODY = {
 
 
 @router.post("", status_code=201, response_model=schemas.SessionPublic)
-def create_session(body: schemas.SessionCreate, db: DbDep):
-    return crud.session_public(db, crud.create_session(db, body))
+def create_session(body: schemas.SessionCreate, db: DbDep, audit: AuditDep):
+    s = crud.create_session(db, body)
+    audit(db, AuditAction.CHANGE, athlete_id=s.athlete_id, target=f"session {s.id}", detail={"created": True})
+    return crud.session_public(db, s)
 
 
 @router.get("", response_model=list[schemas.SessionPublic])
-def list_sessions(db: DbDep, athlete_id: int | None = None):
-    return [crud.session_public(db, s) for s in crud.list_sessions(db, athlete_id)]
+def list_sessions(db: DbDep, audit: AuditDep, athlete_id: int | None = None):
+    out = [crud.session_public(db, s) for s in crud.list_sessions(db, athlete_id)]
+    if athlete_id is not None:
+        audit(db, AuditAction.VIEW, athlete_id=athlete_id, target=f"athlete {athlete_id} sessions")
+    return out
 
 
 @router.get("/{session_id}", response_model=schemas.SessionDetail)
-def get_session(session_id: int, db: DbDep):
-    return crud.session_detail(db, crud.get_session(db, session_id))
+def get_session(session_id: int, db: DbDep, audit: AuditDep):
+    s = crud.get_session(db, session_id)
+    audit(db, AuditAction.VIEW, athlete_id=s.athlete_id, target=f"session {s.id}")
+    return crud.session_detail(db, s)
+
+
+@router.delete("/{session_id}", status_code=204, response_class=Response)
+async def delete_session(session_id: int, request: Request, audit: AuditDep):
+    """Delete the session with its recordings, their files and its live stream (closed first)."""
+    await deletion.delete_session(request.app.state, session_id, audit)
+    return Response(status_code=204)
 
 
 @router.post("/{session_id}/recordings", status_code=202, response_model=schemas.RecordingQueued,
              openapi_extra=_UPLOAD_BODY,
              responses={413: {"description": "Upload larger than KNEETRACK_MAX_UPLOAD_MB"}})
-async def upload_recording(session_id: int, request: Request):
+async def upload_recording(session_id: int, request: Request, audit: AuditDep):
     """Upload one recording (streamed to disk, stored with sha256, then processed in the background)."""
-    return await uploads.upload_recording(request, session_id)
+    out = await uploads.upload_recording(request, session_id)
+    await audit.in_thread(AuditAction.UPLOAD, session_id=session_id, target=f"recording {out['id']}",
+                          detail={"session_id": session_id})
+    return out
