@@ -76,7 +76,6 @@ def _recording(db: DbSession, recording_id: int) -> tuple[Deleted, Recording]:
     # names a recording that does not exist (as a reprocess of a calibration recording does)
     if r.id in (s.calibration_still_id, s.calibration_aa_id):
         s.calibration_still_id = s.calibration_aa_id = None
-    s.recordings.remove(r)
     return out, r
 
 
