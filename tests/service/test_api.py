@@ -180,4 +180,4 @@ def test_malformed_requests_get_readable_messages(client):
     assert r.status_code == 422 and "needs a JSON body" in r.json()["detail"]
     r = client.get("/api/recordings/abc")
     assert r.status_code == 422 and "recording_id" in r.json()["detail"] and "integer" in r.json()["detail"]
-    assert client.delete("/api/athletes/1").status_code == 405
+    assert client.put("/api/athletes/1").status_code == 405  # DELETE exists since issue 23 (data rights)
