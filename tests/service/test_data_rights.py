@@ -298,3 +298,33 @@ def test_audit_events_outlive_the_athlete(client):
     assert client.delete(f"/api/athletes/{aid}").status_code == 204
     assert _count(client, AuditEvent, athlete_id=aid) == 4  # athlete and session created, viewed, deleted
     assert [e["action"] for e in _audit(client, athlete_id=aid)] == ["delete", "view", "change", "change"]
+
+
+def test_audit_events_belong_to_the_users_club_and_deleting_unlinks_accounts(client):
+    """record() takes username and club from the user; list_events reads one club's events."""
+    from kneetrack.service import audit
+    from kneetrack.service.models import Club, Token, User
+    from kneetrack.vocab import AuditAction, TokenKind, UserRole
+
+    sid = new_session(client)
+    aid = client.get(f"/api/sessions/{sid}").json()["athlete_id"]
+    with client.app.state.sessionmaker() as db:
+        other = Club(name="Other club")
+        db.add(other)
+        db.flush()
+        home = db.get(Session, sid).athlete.club_id
+        coach = User(club_id=other.id, username="coach-b", password_hash="x", role=UserRole.COACH)
+        linked = User(club_id=home, username="athlete-a", password_hash="x", role=UserRole.ATHLETE, athlete_id=aid)
+        db.add_all([coach, linked, Token(kind=TokenKind.GATEWAY, token_sha256="0" * 64, session_id=sid)])
+        db.flush()
+        e = audit.record(db, coach, AuditAction.VIEW, target="athlete 77", address="192.0.2.1")
+        assert (e.club_id, e.user_id, e.username) == (other.id, coach.id, "coach-b")
+        assert [x.id for x in audit.list_events(db, other.id)] == [e.id]
+        assert e.id not in [x.id for x in audit.list_events(db, home)]
+        assert audit.record(db, coach, AuditAction.VIEW, target="athlete 77") is None  # the same view again
+        db.commit()
+        linked_id = linked.id
+    assert client.delete(f"/api/athletes/{aid}").status_code == 204
+    with client.app.state.sessionmaker() as db:
+        assert db.get(User, linked_id).athlete_id is None  # the account stays, linked to no athlete
+        assert db.query(Token).filter(Token.session_id == sid).count() == 0  # the session's gateway tokens go
