@@ -33,6 +33,7 @@ def get_athlete(athlete_id: int, db: DbDep, audit: AuditDep):
 async def delete_athlete(athlete_id: int, request: Request, audit: AuditDep):
     """Delete the athlete with every session, recording, stored file and live stream of theirs
     (removed from disk); the audit log keeps that it happened."""
+    # access: coach or admin of the club (an athlete-user may not delete)
     await deletion.delete_athlete(request.app.state, athlete_id, audit)
     return Response(status_code=204)
 

@@ -117,6 +117,7 @@ async def export_athlete(athlete_id: int, request: Request, audit: AuditDep):
     """Everything kept of the athlete as one zip: raw files as uploaded (original names), each
     recording's knee angle as CSV, and metadata.json (athlete, sessions, recordings, calibration
     qualities, summaries, reference metrics)."""
+    # access: like GET /api/athletes/{id} (a coach or admin of the club, or the athlete-user themselves)
     state = request.app.state
     spool = tempfile.SpooledTemporaryFile(max_size=_SPOOL_BYTES)
 

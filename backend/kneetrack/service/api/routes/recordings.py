@@ -32,6 +32,7 @@ def get_recording(recording_id: int, db: DbDep, audit: AuditDep):
 @router.delete("/{recording_id}", status_code=204, response_class=Response)
 async def delete_recording(recording_id: int, request: Request, audit: AuditDep):
     """Delete the recording with its files (as received, results, references) and method results."""
+    # access: coach or admin of the club (an athlete-user may not delete)
     await deletion.delete_recording(request.app.state, recording_id, audit)
     return Response(status_code=204)
 

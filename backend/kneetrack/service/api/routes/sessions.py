@@ -66,6 +66,7 @@ def get_session(session_id: int, db: DbDep, audit: AuditDep):
 @router.delete("/{session_id}", status_code=204, response_class=Response)
 async def delete_session(session_id: int, request: Request, audit: AuditDep):
     """Delete the session with its recordings, their files and its live stream (closed first)."""
+    # access: coach or admin of the club (an athlete-user may not delete)
     await deletion.delete_session(request.app.state, session_id, audit)
     return Response(status_code=204)
 
