@@ -12,16 +12,23 @@ import asyncio
 import gc
 import logging
 import sys
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
 
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.hooks import DEFAULT_HOOKS, Hooks
+from kneetrack.service.live.ingest import HELLO_TIMEOUT_S
 from kneetrack.service.live.session import LiveSession
+from kneetrack.service.live.state import LiveState
+from kneetrack.service.live.store import StreamStore
+from kneetrack.vocab import Phase
 
 log = logging.getLogger(__name__)
 
 VIEWER_QUEUE_MESSAGES = 256  # ~5 s of 50 Hz angle messages
+IDLE_SESSIONS_KEPT = 8  # idle sessions kept loaded (the most recently used) before they are closed
 LOOP_SWITCH_INTERVAL_S = 0.001
 
 
@@ -67,13 +74,17 @@ class LiveHub:
     """
 
     def __init__(self, settings: Any = None, *, data_dir: str | Path | None = None, hooks: Hooks | None = None,
-                 viewer_queue_messages: int = VIEWER_QUEUE_MESSAGES):
+                 viewer_queue_messages: int = VIEWER_QUEUE_MESSAGES, idle_sessions_kept: int = IDLE_SESSIONS_KEPT,
+                 hello_timeout_s: float = HELLO_TIMEOUT_S):
         base = Path(data_dir if data_dir is not None else getattr(settings, "data_dir", "./kneetrack-data"))
         self.root = base / "live"
         self.root.mkdir(parents=True, exist_ok=True)
         self.hooks = hooks or DEFAULT_HOOKS
         self.viewer_queue_messages = viewer_queue_messages
-        self._sessions: dict[int, LiveSession] = {}
+        self.idle_sessions_kept = idle_sessions_kept
+        self.hello_timeout_s = hello_timeout_s  # for the ingest sockets
+        self._sessions: dict[int, LiveSession] = {}  # loaded sessions, least recently used first
+        self._users: dict[int, int] = {}  # how many requests and sockets are using each loaded session
         self._viewers: dict[int, set[Viewer]] = {}
         self._open_lock = asyncio.Lock()
         # Worker threads (calibration, strides, the service's processing jobs) hold the GIL for up to
@@ -98,31 +109,58 @@ class LiveHub:
                 return False
             await asyncio.sleep(0.1)
 
-    async def get(self, session_id: int) -> LiveSession:
-        """The live state of a session, loaded from disk on first use (after a restart too)."""
-        sess = self._sessions.get(session_id)
-        if sess is not None:
-            return sess
-        async with self._open_lock:
-            sess = self._sessions.get(session_id)
-            if sess is None:
-                directory = self.root / f"session-{session_id}"
-                sess = await asyncio.to_thread(
-                    LiveSession, session_id, directory, lambda m, sid=session_id: self.publish(sid, m), self.hooks)
-                info = await asyncio.to_thread(self.hooks.session_info, session_id) or {}
-                sess.db_side = info.get("side")
-                self._sessions[session_id] = sess
-        await sess.resume_after_restart()
+    @asynccontextmanager
+    async def use(self, session_id: int) -> AsyncIterator[LiveSession]:
+        """The live state of a session while the block runs: loaded from disk if it is not (after a
+        restart, or after it was evicted idle), never evicted while in use."""
+        sess = await self._acquire(session_id)
+        try:
+            await sess.resume_after_restart()
+            yield sess
+        finally:
+            self._users[session_id] -= 1
+            await self._evict_idle()
+
+    async def _acquire(self, session_id: int) -> LiveSession:
+        sess = self._sessions.pop(session_id, None)
+        if sess is None:
+            async with self._open_lock:  # evictions close under this lock: never two copies of a session
+                sess = self._sessions.pop(session_id, None)
+                if sess is None:
+                    directory = self.root / f"session-{session_id}"
+                    sess = await asyncio.to_thread(
+                        LiveSession, session_id, directory, lambda m, sid=session_id: self.publish(sid, m), self.hooks)
+                    info = await asyncio.to_thread(self.hooks.session_info, session_id) or {}
+                    sess.db_side = info.get("side")
+        self._sessions[session_id] = sess  # (re)inserted: the most recently used
+        self._users[session_id] = self._users.get(session_id, 0) + 1
         return sess
 
-    def peek(self, session_id: int) -> LiveSession | None:
-        return self._sessions.get(session_id)
+    async def _evict_idle(self) -> None:
+        """Close the least recently used idle sessions beyond ``idle_sessions_kept`` (state saved,
+        stream file closed); the next use reloads them from their directory."""
+        idle = [sid for sid, sess in self._sessions.items() if not self._users.get(sid) and sess.evictable()]
+        for sid in idle[:max(0, len(idle) - self.idle_sessions_kept)]:
+            async with self._open_lock:
+                sess = self._sessions.get(sid)
+                if sess is None or self._users.get(sid) or not sess.evictable():
+                    continue
+                del self._sessions[sid]
+                self._users.pop(sid, None)
+                try:
+                    await sess.close()
+                except Exception:  # the others must still go
+                    log.exception("closing idle live session %s", sid)
 
     async def resume_all(self) -> None:
-        """Open every session that has a stored live stream (call from the app's lifespan)."""
+        """Reopen the sessions that were live when the server stopped, so that their estimator is
+        rebuilt before the gateway is back (call from the app's lifespan); the others load on use."""
         for d in sorted(self.root.glob("session-*")):
             try:
-                await self.get(int(d.name.split("-", 1)[1]))
+                if LiveState.from_dict(StreamStore.read_state(d)).phase != Phase.LIVE:
+                    continue
+                async with self.use(int(d.name.split("-", 1)[1])):
+                    pass
             except (ValueError, OSError):
                 log.exception("could not reopen live session %s", d)
 

@@ -24,6 +24,8 @@ MAX_GROUP_FRAMES = 64  # frames handled as one group when the server is behind
 ACK_INTERVAL_S = 0.05  # acks are cumulative: at most ~20 per second, and always within 50 ms
 CLOSE_REPLACED = 4409
 CLOSE_PROTOCOL = 4400
+CLOSE_HELLO_TIMEOUT = 4408
+HELLO_TIMEOUT_S = 10.0  # a socket is a gateway only after a valid hello, which must come this soon
 
 
 class _Closed(Exception):
@@ -44,9 +46,10 @@ async def _receiver(ws: WebSocket, inbox: asyncio.Queue) -> None:
 class IngestConnection:
     """One gateway connection to one live session."""
 
-    def __init__(self, ws: WebSocket, sess: LiveSession):
+    def __init__(self, ws: WebSocket, sess: LiveSession, *, hello_timeout_s: float = HELLO_TIMEOUT_S):
         self.ws = ws
         self.sess = sess
+        self.hello_timeout_s = hello_timeout_s
         self.hello: P.Hello | None = None
         self._last_ack = 0.0
         self._ack_due: float | None = None  # an ack owed since then
@@ -59,16 +62,47 @@ class IngestConnection:
 
     async def run(self) -> None:
         sess = self.sess
-        await sess.attach_gateway(self)
         inbox: asyncio.Queue = asyncio.Queue(INBOX_FRAMES)
         receiver = asyncio.create_task(_receiver(self.ws, inbox))
         try:
-            await self._loop(inbox)
+            hello = await self._first_hello(inbox)
+            if hello is not None:  # the socket is the session's gateway from its valid hello on
+                await sess.attach_gateway(self)
+                await self._accept(hello)
+                await self._loop(inbox)
         except _Closed:
             pass
         finally:
             receiver.cancel()
             await sess.detach_gateway(self)
+
+    async def _first_hello(self, inbox: asyncio.Queue) -> P.Hello | None:
+        """Answer frames until a valid hello (-> it) or a disconnect (-> None); close the socket
+        (4408) when none comes within ``hello_timeout_s``. Touches nothing of the session."""
+        deadline = time.monotonic() + self.hello_timeout_s
+        while True:
+            try:
+                msg = await asyncio.wait_for(inbox.get(), max(0.0, deadline - time.monotonic()))
+            except (asyncio.TimeoutError, TimeoutError):
+                reason = f"no valid hello within {self.hello_timeout_s:g} s of connecting"
+                await self.send(P.error_message("hello_timeout", reason + "; send a 'hello' first.", fatal=True))
+                await self.ws.close(code=CLOSE_HELLO_TIMEOUT, reason=reason)
+                raise _Closed() from None
+            if msg["type"] == "websocket.disconnect":
+                return None
+            try:
+                item = (P.parse_binary_samples(msg["bytes"], None) if msg.get("bytes") is not None
+                        else P.parse_ingest_text(msg.get("text") or "", None))
+            except P.ProtocolError as exc:
+                await self.send(P.error_message(exc.code, str(exc), seq=exc.seq))
+                continue
+            if isinstance(item, P.Hello):
+                await self._check_hello(item)
+                return item
+            await self.send(P.dumps({"type": "bye", "last_seq": self.sess.acked,  # (samples need a hello)
+                                     "n_samples": self.sess.store.n_samples}))
+            await self.ws.close(code=1000)
+            return None
 
     async def replaced(self) -> None:
         """Another connection took over the session (a reconnecting gateway replaces a half-dead one)."""
@@ -145,13 +179,19 @@ class IngestConnection:
         self._last_ack = time.monotonic()
         await self.send(self._ack(duplicate=duplicate))
 
-    async def _hello(self, hello: P.Hello) -> None:
+    async def _check_hello(self, hello: P.Hello) -> None:
         try:
             self.sess.check_hello(hello)
         except P.ProtocolError as exc:
             await self.send(P.error_message(exc.code, str(exc), fatal=True))
             await self.ws.close(code=CLOSE_PROTOCOL)
             raise _Closed() from None
+
+    async def _hello(self, hello: P.Hello) -> None:
+        await self._check_hello(hello)
+        await self._accept(hello)
+
+    async def _accept(self, hello: P.Hello) -> None:
         self.hello = hello
         await self.sess.accept_hello(hello)
         await self.send(self.sess.welcome())
@@ -160,10 +200,14 @@ class IngestConnection:
         if not batches:
             return
         async with self.sess.packets():
-            ready, gaps, duplicate = [], [], False
+            ready, gaps, duplicate, refused = [], [], False, []
             now = time.monotonic()
             for batch in batches:
-                r, g, d = self.sess.offer(batch, now)
+                try:
+                    r, g, d = self.sess.offer(batch, now)
+                except P.ProtocolError as exc:  # claims too much: refused, nothing moved
+                    refused.append(P.error_message(exc.code, str(exc), seq=exc.seq))
+                    continue
                 if g:  # a gap is recorded between the packets it separates
                     await self._deliver(ready, [], ack=False)
                     ready = []
@@ -172,6 +216,8 @@ class IngestConnection:
                 ready += r
                 duplicate = duplicate or d
             await self._deliver(ready, [], ack=True, duplicate=duplicate, had_gap=bool(gaps))
+            for msg in refused:
+                await self.send(msg)
 
     async def _expire(self, *, force: bool) -> None:
         async with self.sess.packets():
@@ -222,6 +268,6 @@ class IngestConnection:
         return P.dumps(msg)
 
 
-async def handle_ingest(ws: WebSocket, sess: LiveSession) -> None:
+async def handle_ingest(ws: WebSocket, sess: LiveSession, *, hello_timeout_s: float = HELLO_TIMEOUT_S) -> None:
     """Serve one gateway connection (the socket is already accepted)."""
-    await IngestConnection(ws, sess).run()
+    await IngestConnection(ws, sess, hello_timeout_s=hello_timeout_s).run()

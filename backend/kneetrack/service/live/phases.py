@@ -49,6 +49,9 @@ RULES: dict[PhaseRequest, Rule] = {
 # a restart in the middle of these: the coach must start that step again (the session reopens idle)
 INTERRUPTED_BY_RESTART = frozenset({Phase.STILL, Phase.STILL_DONE, Phase.AA, Phase.CALIBRATING,
                                     Phase.MOTION_CALIBRATING, Phase.STOPPING})
+# phases a session may be closed in and reopened from its directory with nothing lost (the hub
+# evicts idle sessions in these); the others hold work in memory (a still result, an estimator)
+RESTING = frozenset(Phase) - INTERRUPTED_BY_RESTART - {Phase.LIVE}
 
 
 def check(request: PhaseRequest, phase: Phase) -> None:

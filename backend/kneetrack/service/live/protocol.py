@@ -34,6 +34,8 @@ N_CHANNELS = 12  # 4 sensors quantities x 3 axes, in CHANNELS order
 MAX_BATCH_SAMPLES = 20_000
 MAX_SAMPLE_RATE_HZ = 4000.0
 MIN_SAMPLE_RATE_HZ = MIN_RATE_HZ  # the recordings' time check: what is stored must also process
+MAX_SEQ = 2**53 - 1  # exact in JSON for every client (JavaScript numbers)
+MAX_ABS_T_S = 1e10  # |device time| in s: Unix time in s fits (until 2286); 1e300 is no device time
 
 BINARY_MAGIC = b"KTB1"
 # magic (4s), seq (uint64), n samples (uint32); then n float64 t, then n x 12 float32 values
@@ -44,6 +46,14 @@ _ACC_SCALE = {u: acc_scale(u) for u in ("m/s^2", "m/s2", "g")}  # the units a ga
 _GYR_SCALE = {u: gyr_scale(u) for u in ("rad/s", "deg/s")}
 
 PHASE_REQUESTS = PhaseRequest.values()
+
+
+def show(val: Any) -> str:
+    """A client's value for an error message: short, and never a recursion through a nested value."""
+    if isinstance(val, (list, dict)):
+        return f"a JSON {'array' if isinstance(val, list) else 'object'}"
+    text = repr(val)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 class ProtocolError(ValueError):
@@ -154,11 +164,11 @@ class Bye:
 def _number(obj: dict, key: str, *, required: bool = True, default: Any = None) -> Any:
     if key not in obj:
         if required:
-            raise ProtocolError(f"'{key}' is missing from the {obj.get('type')!r} message.")
+            raise ProtocolError(f"'{key}' is missing from the {show(obj.get('type'))} message.")
         return default
     val = obj[key]
     if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
-        raise ProtocolError(f"'{key}' must be a finite number, got {val!r}.")
+        raise ProtocolError(f"'{key}' must be a finite number, got {show(val)}.")
     return val
 
 
@@ -169,27 +179,30 @@ def parse_hello(obj: dict) -> Hello:
                             f"(a knee angle needs at least {MIN_SAMPLE_RATE_HZ:.0f} Hz), got {rate}.")
     side = obj.get("side")
     if side not in ("left", "right", None):
-        raise ProtocolError(f"side must be 'left' or 'right', got {side!r}.")
+        raise ProtocolError(f"side must be 'left' or 'right', got {show(side)}.")
     units = obj.get("units") or {}
     if not isinstance(units, dict):
         raise ProtocolError("units must be an object like {\"acc\": \"m/s^2\", \"gyr\": \"rad/s\"}.")
     acc_unit = units.get("acc", "m/s^2")
     gyr_unit = units.get("gyr", "rad/s")
-    if acc_unit not in _ACC_SCALE:
-        raise ProtocolError(f"units.acc must be one of {sorted(_ACC_SCALE)}, got {acc_unit!r}.", code="bad_units")
-    if gyr_unit not in _GYR_SCALE:
-        raise ProtocolError(f"units.gyr must be one of {sorted(_GYR_SCALE)}, got {gyr_unit!r}.", code="bad_units")
+    if not isinstance(acc_unit, str) or acc_unit not in _ACC_SCALE:
+        raise ProtocolError(f"units.acc must be one of {sorted(_ACC_SCALE)}, got {show(acc_unit)}.", code="bad_units")
+    if not isinstance(gyr_unit, str) or gyr_unit not in _GYR_SCALE:
+        raise ProtocolError(f"units.gyr must be one of {sorted(_GYR_SCALE)}, got {show(gyr_unit)}.", code="bad_units")
     devices = obj.get("devices") or {}
-    if not isinstance(devices, dict):
+    if not isinstance(devices, dict) or not all(_is_scalar(v) for v in devices.values()):
         raise ProtocolError("devices must be an object like {\"thigh\": \"id\", \"shank\": \"id\"}.")
     gateway = obj.get("gateway")
+    if not _is_scalar(gateway):
+        raise ProtocolError("gateway must be a name (a string), like \"pixel-7\".")
     timing = obj.get("sample_timing")
+    timing = timing if _is_scalar(timing) else show(timing)
     try:
         timing = declared_timing(None if timing is None else str(timing))
     except InputError:
         raise ProtocolError(f"sample_timing must be 'at_time_stamps' (each value is the signal at its time stamp) or "
                             "'interval_mean' (the mean over the interval before it, as Xsens devices send them), "
-                            f"got {timing!r}.", code="bad_timing") from None
+                            f"got {show(timing)}.", code="bad_timing") from None
     return Hello(
         sample_rate_hz=rate, side=side, acc_unit=acc_unit, gyr_unit=gyr_unit,
         devices={str(k): str(v) for k, v in devices.items()},
@@ -198,10 +211,14 @@ def parse_hello(obj: dict) -> Hello:
     )
 
 
+def _is_scalar(val: Any) -> bool:
+    return not isinstance(val, (list, dict))
+
+
 def _seq(obj: dict) -> int:
     seq = obj.get("seq")
-    if isinstance(seq, bool) or not isinstance(seq, int) or seq < 0:
-        raise ProtocolError(f"'seq' must be a non-negative integer, got {seq!r}.", code="bad_seq")
+    if isinstance(seq, bool) or not isinstance(seq, int) or not 0 <= seq <= MAX_SEQ:
+        raise ProtocolError(f"'seq' must be an integer from 0 to 2^53 - 1, got {show(seq)}.", code="bad_seq")
     return seq
 
 
@@ -218,6 +235,9 @@ def check_batch(seq: int, t_s: np.ndarray, values: np.ndarray) -> None:
     if not (np.isfinite(t_s).all() and np.isfinite(values).all()):
         raise ProtocolError("samples contain NaN or inf; drop or repair those samples on the gateway.",
                             code="bad_samples", seq=seq)
+    if np.abs(t_s).max() > MAX_ABS_T_S:
+        raise ProtocolError(f"t = {float(np.abs(t_s).max()):.6g} s is no device time (|t| must be at most "
+                            f"{MAX_ABS_T_S:.0e} s); packet dropped.", code="bad_time", seq=seq)
     if n > 1 and (np.diff(t_s) <= 0).any():
         raise ProtocolError("t is not strictly increasing inside the batch; sort samples by device time.",
                             code="bad_time", seq=seq)
@@ -274,7 +294,7 @@ def parse_ingest_text(text: str, hello: Hello | None) -> Hello | SampleBatch | B
         return parse_samples_json(obj, hello)
     if kind == "bye":
         return Bye()
-    raise ProtocolError(f"unknown message type {kind!r}; a gateway sends hello, samples or bye.",
+    raise ProtocolError(f"unknown message type {show(kind)}; a gateway sends hello, samples or bye.",
                         code="unknown_type")
 
 
@@ -289,6 +309,8 @@ def parse_json_object(text: str) -> dict:
         obj = obj if obj is not None else json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ProtocolError(f"not valid JSON ({exc}).") from None
+    except RecursionError:  # the standard parser recurses per level (orjson stops at 1024 levels)
+        raise ProtocolError("not valid JSON: nested too deeply (a message needs 3 levels).") from None
     if not isinstance(obj, dict) or not isinstance(obj.get("type"), str):
         raise ProtocolError("every message must be a JSON object with a string 'type'.")
     return obj
@@ -303,6 +325,8 @@ def parse_binary_samples(data: bytes, hello: Hello | None) -> SampleBatch:
     magic, seq, n = _BINARY_HEADER.unpack_from(data)
     if magic != BINARY_MAGIC:
         raise ProtocolError(f"binary frame must start with {BINARY_MAGIC!r}, got {magic!r}.", code="bad_binary")
+    if seq > MAX_SEQ:
+        raise ProtocolError(f"'seq' must be an integer from 0 to 2^53 - 1, got {seq}.", code="bad_seq")
     want = BINARY_HEADER_BYTES + n * 8 + n * N_CHANNELS * 4
     if len(data) != want:
         raise ProtocolError(f"binary frame for {n} samples must be {want} bytes, got {len(data)}.",
@@ -371,7 +395,7 @@ def angle_message(t_s: np.ndarray, knee_flexion_deg: np.ndarray, flags: dict[str
 def parse_phase_request(body: Any) -> str:
     if not isinstance(body, dict) or body.get("phase") not in PHASE_REQUESTS:
         got = body.get("phase") if isinstance(body, dict) else body
-        raise ProtocolError(f"phase must be one of {', '.join(PHASE_REQUESTS)}; got {got!r}.",
+        raise ProtocolError(f"phase must be one of {', '.join(PHASE_REQUESTS)}; got {show(got)}.",
                             code="bad_phase")
     return body["phase"]
 

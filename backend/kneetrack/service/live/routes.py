@@ -36,29 +36,30 @@ def _hub(conn: Request | WebSocket) -> LiveHub:
     return hub
 
 
-async def _session_or_404(hub: LiveHub, session_id: int):
+async def _check_exists(hub: LiveHub, session_id: int) -> None:
     if not await hub.session_exists(session_id):
         raise HTTPException(404, detail=f"session {session_id} does not exist.")
-    return await hub.get(session_id)
 
 
 @router.get("/api/sessions/{session_id}/live")
 async def get_live_state(session_id: int, request: Request) -> dict:
     """Current live state: phase, gateway connected, samples received, calibration, recording id."""
     hub = _hub(request)
-    sess = await _session_or_404(hub, session_id)
-    return P.json_safe({**sess.snapshot(), "n_viewers": hub.n_viewers(session_id)})
+    await _check_exists(hub, session_id)
+    async with hub.use(session_id) as sess:
+        return P.json_safe({**sess.snapshot(), "n_viewers": hub.n_viewers(session_id)})
 
 
 @router.post("/api/sessions/{session_id}/live/phase")
 async def set_live_phase(session_id: int, body: PhaseRequestBody, request: Request) -> dict:
     """Drive the live session: still (10 s), aa (20 s), accept/redo the calibration, live, stop."""
     hub = _hub(request)
-    sess = await _session_or_404(hub, session_id)
-    try:
-        return P.json_safe(await sess.request_phase(body.phase))
-    except PhaseConflict as exc:
-        raise HTTPException(409, detail=str(exc)) from None
+    await _check_exists(hub, session_id)
+    async with hub.use(session_id) as sess:
+        try:
+            return P.json_safe(await sess.request_phase(body.phase))
+        except PhaseConflict as exc:
+            raise HTTPException(409, detail=str(exc)) from None
 
 
 async def _reject_unknown(ws: WebSocket, hub: LiveHub, session_id: int) -> bool:
@@ -76,8 +77,8 @@ async def ingest_socket(ws: WebSocket, session_id: int) -> None:
     await ws.accept()
     if await _reject_unknown(ws, hub, session_id):
         return
-    sess = await hub.get(session_id)
-    await handle_ingest(ws, sess)
+    async with hub.use(session_id) as sess:
+        await handle_ingest(ws, sess, hello_timeout_s=hub.hello_timeout_s)
 
 
 async def _relay(ws: WebSocket, viewer: Viewer) -> None:
@@ -100,7 +101,7 @@ async def _viewer_receiver(ws: WebSocket) -> None:
             continue
         if obj["type"] != "ping":
             await ws.send_text(P.error_message(
-                "unknown_type", f"unknown message type {obj['type']!r}; viewers only listen (or send ping)."))
+                "unknown_type", f"unknown message type {P.show(obj['type'])}; viewers only listen (or send ping)."))
 
 
 @router.websocket("/ws/sessions/{session_id}/live")
@@ -110,12 +111,12 @@ async def live_socket(ws: WebSocket, session_id: int) -> None:
     await ws.accept()
     if await _reject_unknown(ws, hub, session_id):
         return
-    sess = await hub.get(session_id)
-    viewer = hub.add_viewer(session_id)
-    viewer.put(sess.phase_message())
-    calibration = sess.calibration_message()
-    if calibration is not None:
-        viewer.put(calibration)
+    viewer = hub.add_viewer(session_id)  # messages reach it through the hub: the session may be evicted meanwhile
+    async with hub.use(session_id) as sess:
+        viewer.put(sess.phase_message())
+        calibration = sess.calibration_message()
+        if calibration is not None:
+            viewer.put(calibration)
     tasks = [asyncio.create_task(_relay(ws, viewer)), asyncio.create_task(_viewer_receiver(ws))]
     try:
         await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)

@@ -11,8 +11,10 @@ class Sequencer:
     gaps declared (never filled in). ``acked`` is the highest seq up to which everything
     has been stored or declared missing; a reconnecting gateway resends from ``acked + 1``."""
 
-    def __init__(self, acked: int | None, *, max_pending: int = 32, hold_s: float = 0.2):
+    def __init__(self, acked: int | None, *, last_t_s: float | None = None, max_pending: int = 32,
+                 hold_s: float = 0.2):
         self.acked = acked
+        self.last_t_s = last_t_s  # the last sample let through (the store has it, or is about to)
         self.max_pending = max_pending
         self.hold_s = hold_s
         self.pending: dict[int, SampleBatch] = {}
@@ -66,6 +68,7 @@ class Sequencer:
         while self.acked + 1 in self.pending:
             self.acked += 1
             ready.append(self.pending.pop(self.acked))
+            self.last_t_s = float(ready[-1].t_s[-1])
         if not self.pending:
             self._pending_since = None
         elif ready:

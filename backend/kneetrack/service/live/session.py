@@ -26,6 +26,7 @@ import numpy as np
 from kneetrack.io.timing import AT_TIME_STAMPS
 from kneetrack.service.live import phases
 from kneetrack.service.live import protocol as P
+from kneetrack.service.live.bounds import check_jump
 from kneetrack.service.live.estimator import LiveEstimator, side_check
 from kneetrack.service.live.hooks import DEFAULT_HOOKS, Hooks
 from kneetrack.service.live.motion_calibration import MotionCalibration
@@ -63,7 +64,7 @@ class LiveSession:
         self.store = StreamStore(directory)
         self.state = LiveState.load(self.store)
         last_seq = self.store.last_seq if self.store.last_seq is not None else self.state.last_seq
-        self._sequencer = Sequencer(last_seq)
+        self._sequencer = Sequencer(last_seq, last_t_s=self.store.last_t_s)
         self.db_side: str | None = None  # the session's side in the service database, if known
         self.gateway_connected = False
         self._gateway: GatewayConnection | None = None  # the connection whose packets count
@@ -189,12 +190,20 @@ class LiveSession:
     async def detach_gateway(self, conn: GatewayConnection) -> None:
         """``conn`` has gone: packets it sent out of order are dropped (unacked; the gateway resends
         them on resume). Nothing happens if another connection took over meanwhile."""
-        if self._gateway is not conn:
-            return
         async with self._lock:
+            if self._gateway is not conn:
+                return
+            self._gateway = None
             self._sequencer.reset_pending()
-        self._gateway = None
-        self._set_gateway_connected(False)
+            await asyncio.to_thread(self.store.release)  # only a session being written keeps its file open
+        if self._gateway is None:  # (none took over meanwhile)
+            self._set_gateway_connected(False)
+
+    def evictable(self) -> bool:
+        """True when closing the session loses nothing a reload from its directory would not give back:
+        no gateway, a resting phase (:data:`phases.RESTING`), no task or packet handling running."""
+        return (self._gateway is None and self.phase in phases.RESTING and not self._tasks
+                and not self._lock.locked())
 
     def _set_gateway_connected(self, connected: bool) -> None:
         if connected != self.gateway_connected:
@@ -229,7 +238,17 @@ class LiveSession:
             yield
 
     def offer(self, batch: P.SampleBatch, now: float) -> tuple[list[P.SampleBatch], list[tuple], bool]:
-        """A packet into the sequencer -> (packets ready in order, gaps declared, duplicate?)."""
+        """A packet into the sequencer -> (packets ready in order, gaps declared, duplicate?).
+
+        A packet too far ahead of the stream (:func:`bounds.check_jump`) raises ``ProtocolError``
+        (``implausible_jump``, already sent to viewers) and moves nothing."""
+        try:
+            check_jump(batch, acked=self._sequencer.acked, last_t_s=self._sequencer.last_t_s,
+                       last_write_wall=self.store.last_write_wall, rate_hz=self.sample_rate_hz)
+        except P.ProtocolError as exc:
+            self.state.rejected += 1
+            self.error(exc.code, str(exc), seq=exc.seq)
+            raise
         return self._sequencer.offer(batch, now)
 
     def expire(self, now: float, *, force: bool = False) -> tuple[list[P.SampleBatch], list[tuple]]:
@@ -382,6 +401,7 @@ class LiveSession:
             return
         self.state.recording_ids.append(rec_id)
         self.state.live_from_sample = 0
+        self._sequencer.last_t_s = self.store.last_t_s  # a new segment: its time may start anywhere
         self.set_phase(Phase.STOPPED, "Recording stored." if rec_id is not None else "Stream stored.")
 
     async def close(self) -> None:

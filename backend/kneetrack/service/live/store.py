@@ -21,6 +21,7 @@ import time
 import zlib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -47,8 +48,9 @@ class StreamStore:
         self.last_seq: int | None = None
         self.last_t_s: float | None = None
         self.first_t_s: float | None = None
+        self.last_write_wall: float | None = None  # time.time() of the last append (the file's mtime on open)
         self._recover()
-        self._fh = open(self.path, "ab", buffering=0)
+        self._fh: BinaryIO | None = None  # opened by the first append, closed by release()
         self._last_fsync = time.monotonic()
         self._fsync_lock = threading.Lock()
         self._fsync_pending = False
@@ -59,12 +61,15 @@ class StreamStore:
         if rows is None:
             rows = np.column_stack([t_s, values])
         payload = rows.astype("<f8", copy=False).tobytes()
+        if self._fh is None:
+            self._fh = open(self.path, "ab", buffering=0)
         self._fh.write(_HEADER.pack(_MAGIC, seq, len(t_s), zlib.crc32(payload)) + payload)
         self.n_samples += len(t_s)
         self.last_seq = seq
         if self.first_t_s is None:
             self.first_t_s = float(t_s[0])
         self.last_t_s = float(t_s[-1])
+        self.last_write_wall = time.time()
         now = time.monotonic()
         if now - self._last_fsync >= self.fsync_interval_s and not self._fsync_pending:
             self._last_fsync = now
@@ -74,19 +79,25 @@ class StreamStore:
     def _fsync(self) -> None:
         try:
             with self._fsync_lock:
-                if not self._fh.closed:
+                if self._fh is not None:
                     os.fsync(self._fh.fileno())
-        except (OSError, ValueError):  # closed meanwhile: close() synced it
+        except (OSError, ValueError):  # closed meanwhile: release() synced it
             pass
         finally:
             self._fsync_pending = False
 
-    def close(self) -> None:
-        self.flush_state()
+    def release(self) -> None:
+        """Sync and close the stream file (the next append opens it again): only a session that is
+        being written keeps a file open."""
         with self._fsync_lock:
-            if not self._fh.closed:
+            if self._fh is not None:
                 os.fsync(self._fh.fileno())
                 self._fh.close()
+                self._fh = None
+
+    def close(self) -> None:
+        self.flush_state()
+        self.release()
 
     # ------------------------------------------------------------------ reading
     def _records(self, data: bytes):
@@ -117,11 +128,15 @@ class StreamStore:
         if good_end < len(data):
             with open(self.path, "r+b") as fh:  # a torn last write: keep every complete packet
                 fh.truncate(good_end)
+        if self.n_samples:
+            self.last_write_wall = self.path.stat().st_mtime
 
     def read_rows(self, start_sample: int = 0) -> np.ndarray:
         """All stored samples from ``start_sample`` on, as an (n, 13) float64 array."""
-        self._fh.flush()
-        data = self.path.read_bytes()
+        try:
+            data = self.path.read_bytes()  # appends are unbuffered: everything written is in the file
+        except FileNotFoundError:
+            data = b""
         chunks = [rows for _, _, rows in self._records(data)]
         if not chunks:
             return np.zeros((0, _ROW))
@@ -135,8 +150,13 @@ class StreamStore:
 
     # ------------------------------------------------------------------ state
     def load_state(self) -> dict:
+        return self.read_state(self.directory)
+
+    @staticmethod
+    def read_state(directory: Path) -> dict:
+        """The state file of a session directory ({} without one), without opening its stream."""
         try:
-            return json.loads(self.state_path.read_text())
+            return json.loads((Path(directory) / "state.json").read_text())
         except (FileNotFoundError, json.JSONDecodeError):
             return {}
 
@@ -165,7 +185,6 @@ class StreamStore:
         target = self.directory / name
         os.replace(self.path, target)
         self.n_samples, self.first_t_s, self.last_t_s = 0, None, None  # last_seq carries on
-        self._fh = open(self.path, "ab", buffering=0)
         return target
 
 
