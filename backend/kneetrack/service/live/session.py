@@ -3,13 +3,9 @@
 :meth:`LiveSession.process_many` hands it to the room of the current phase. Runs on the event
 loop; every heavy step goes to a thread. Which module does what: docs/live.md.
 
-Phases (``LiveSession.phase``): ``idle``, ``still`` (collecting 10 s), ``still_done``,
-``aa`` (collecting 20 s), ``calibrating``, ``review`` (result shown, accept/redo),
-``ready`` (calibration accepted), ``live`` (angles streamed), ``stopping``, ``stopped``;
-or, without still/AA, ``motion_calibrating`` (the calibration found from the first seconds
-of motion, then straight to ``live`` with the angles from the request on).
-Durations are measured in device time, so a replay faster than real time works.
-Which request is allowed in which phase: :data:`kneetrack.service.live.phases.RULES`.
+Phases (``LiveSession.phase``, :class:`kneetrack.vocab.Phase`; docs/protocol.md, "Phases") run by
+device time, so a replay faster than real time works. Which request is allowed in which phase:
+:data:`kneetrack.service.live.phases.RULES`.
 """
 
 from __future__ import annotations
@@ -86,14 +82,6 @@ class LiveSession:
     @property
     def phase(self) -> Phase:
         return self.state.phase
-
-    @property
-    def calibration(self) -> dict | None:
-        return self.state.calibration
-
-    @property
-    def calibration_status(self) -> CalibrationStatus:
-        return self.state.calibration_status
 
     @property
     def side(self) -> str:
@@ -283,10 +271,6 @@ class LiveSession:
         self.error("gap", f"packets {first}..{last} never arrived; the stream has a hole after "
                    f"t = {gap['after_t_s']} s (not filled in).", **gap)
         return gap
-
-    def process(self, batch: P.SampleBatch) -> None:
-        """Everything after storage, for one stored batch, in order."""
-        self.process_many([batch])
 
     def process_many(self, batches: list[P.SampleBatch]) -> None:
         """Stored batches in order; consecutive live packets go through the estimator as one step
