@@ -111,8 +111,8 @@ async def live_socket(ws: WebSocket, session_id: int) -> None:
     await ws.accept()
     if await _reject_unknown(ws, hub, session_id):
         return
-    viewer = hub.add_viewer(session_id)  # messages reach it through the hub: the session may be evicted meanwhile
-    async with hub.use(session_id) as sess:
+    async with hub.use(session_id) as sess:  # the viewer's messages come through the hub, not the session
+        viewer = hub.add_viewer(session_id)
         viewer.put(sess.phase_message())
         calibration = sess.calibration_message()
         if calibration is not None:
