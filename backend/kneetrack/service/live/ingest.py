@@ -193,8 +193,12 @@ class IngestConnection:
 
     async def _accept(self, hello: P.Hello) -> None:
         self.hello = hello
-        await self.sess.accept_hello(hello)
-        await self.send(self.sess.welcome())
+        sess = self.sess
+        await sess.accept_hello(hello)
+        acked = sess.acked
+        await self.send(P.dumps({"type": "welcome", "session_id": sess.session_id, "last_seq": acked,
+                                 "resume_from_seq": None if acked is None else acked + 1,
+                                 "n_samples": sess.store.n_samples, "t_s": sess.store.last_t_s, "phase": sess.phase}))
 
     async def _samples(self, batches: list[P.SampleBatch]) -> None:
         if not batches:

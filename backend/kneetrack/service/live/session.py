@@ -3,9 +3,13 @@
 :meth:`LiveSession.process_many` hands it to the room of the current phase. Runs on the event
 loop; every heavy step goes to a thread. Which module does what: docs/live.md.
 
-Phases (``LiveSession.phase``, :class:`kneetrack.vocab.Phase`; docs/protocol.md, "Phases") run by
-device time, so a replay faster than real time works. Which request is allowed in which phase:
-:data:`kneetrack.service.live.phases.RULES`.
+Phases (``LiveSession.phase``): ``idle``, ``still`` (collecting 10 s), ``still_done``,
+``aa`` (collecting 20 s), ``calibrating``, ``review`` (result shown, accept/redo),
+``ready`` (calibration accepted), ``live`` (angles streamed), ``stopping``, ``stopped``;
+or, without still/AA, ``motion_calibrating`` (the calibration found from the first seconds
+of motion, then straight to ``live`` with the angles from the request on).
+Durations are measured in device time, so a replay faster than real time works.
+Which request is allowed in which phase: :data:`kneetrack.service.live.phases.RULES`.
 """
 
 from __future__ import annotations
@@ -212,12 +216,6 @@ class LiveSession:
                 self.save()
             self._sequencer.reset_pending()
 
-    def welcome(self) -> str:
-        acked = self._sequencer.acked
-        return P.dumps({"type": "welcome", "session_id": self.session_id, "last_seq": acked,
-                        "resume_from_seq": None if acked is None else acked + 1,
-                        "n_samples": self.store.n_samples, "t_s": self.store.last_t_s, "phase": self.phase})
-
     # ------------------------------------------------------------------ packets, in seq order
     @asynccontextmanager
     async def packets(self) -> AsyncIterator[None]:
@@ -226,10 +224,8 @@ class LiveSession:
             yield
 
     def offer(self, batch: P.SampleBatch, now: float) -> tuple[list[P.SampleBatch], list[tuple], bool]:
-        """A packet into the sequencer -> (packets ready in order, gaps declared, duplicate?).
-
-        A packet too far ahead of the stream (:func:`bounds.check_jump`) raises ``ProtocolError``
-        (``implausible_jump``, already sent to viewers) and moves nothing."""
+        """A packet into the sequencer -> (packets ready in order, gaps declared, duplicate?). One too far
+        ahead (:func:`bounds.check_jump`) raises ``ProtocolError``, already sent to viewers, and moves nothing."""
         try:
             check_jump(batch, acked=self._sequencer.acked, last_t_s=self._sequencer.last_t_s,
                        last_write_wall=self.store.last_write_wall, rate_hz=self.sample_rate_hz)
