@@ -70,3 +70,34 @@ def test_any_local_shuffle_with_resends_delivers_each_packet_once_in_order(jitte
         out += _seqs(s.offer(_b(q), 0.0)[0])
     out += _seqs(s.expire(0.0, force=True)[0])
     assert out == list(range(1, n + 1))
+
+
+def _batch(seq: int, t0: float, n: int = 1, rate: float = 1000.0):
+    import numpy as np
+
+    from kneetrack.service.live.protocol import SampleBatch
+
+    return SampleBatch(seq, t0 + np.arange(n) / rate, np.zeros((n, 12)))
+
+
+def test_bounds_separate_a_network_loss_from_a_wild_packet():
+    import pytest
+
+    from kneetrack.service.live.bounds import MAX_TIME_JUMP_S, check_jump
+    from kneetrack.service.live.protocol import ProtocolError
+
+    def check(batch, **kw):
+        check_jump(batch, **{"acked": 100, "last_t_s": 10.0, "last_write_wall": None, "rate_hz": 1000.0, **kw})
+
+    check(_batch(101 + 30_000, 40.0))  # 30 s lost in 1-sample packets: seq and t jump together
+    check(_batch(101 + 1_500, 40.0, n=20))  # ... in 20 ms packets
+    check(_batch(150, 10.05))  # held reordering
+    check(_batch(5, 1e6))  # a duplicate: the sequencer's business, whatever its time
+    check(_batch(101, 10.0 + MAX_TIME_JUMP_S))  # a pause within the bound
+    check(_batch(101, 3600.0), last_write_wall=__import__("time").time() - 3600)  # the wall clock ran too
+    check(_batch(2_000, 10.0), acked=None, last_t_s=None)  # the first packet of a stream sets the start
+    for bad in (_batch(10**12, 10.004), _batch(101 + 200, 10.05),  # seq far ahead of its time
+                _batch(101, 1e6), _batch(101, 10.001, n=20_000, rate=0.01)):  # time far ahead
+        with pytest.raises(ProtocolError) as exc:
+            check(bad)
+        assert exc.value.code == "implausible_jump" and exc.value.seq == bad.seq
