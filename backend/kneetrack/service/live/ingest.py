@@ -86,7 +86,7 @@ class IngestConnection:
             except (asyncio.TimeoutError, TimeoutError):
                 reason = f"no valid hello within {self.hello_timeout_s:g} s of connecting"
                 await self.send(P.error_message("hello_timeout", reason + "; send a 'hello' first.", fatal=True))
-                await self.ws.close(code=CLOSE_HELLO_TIMEOUT, reason=reason)
+                await self._close(CLOSE_HELLO_TIMEOUT, reason)
                 raise _Closed() from None
             if msg["type"] == "websocket.disconnect":
                 return None
@@ -101,8 +101,14 @@ class IngestConnection:
                 return item
             await self.send(P.dumps({"type": "bye", "last_seq": self.sess.acked,  # (samples need a hello)
                                      "n_samples": self.sess.store.n_samples}))
-            await self.ws.close(code=1000)
+            await self._close(1000, "")
             return None
+
+    async def _close(self, code: int, reason: str) -> None:
+        try:
+            await self.ws.close(code=code, reason=reason)
+        except (WebSocketDisconnect, RuntimeError, OSError):  # already gone
+            pass
 
     async def replaced(self) -> None:
         """Another connection took over the session (a reconnecting gateway replaces a half-dead one)."""
