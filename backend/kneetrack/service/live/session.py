@@ -26,6 +26,7 @@ import numpy as np
 from kneetrack.io.timing import AT_TIME_STAMPS
 from kneetrack.service.live import phases
 from kneetrack.service.live import protocol as P
+from kneetrack.service.live.bounds import check_jump
 from kneetrack.service.live.estimator import LiveEstimator, side_check
 from kneetrack.service.live.hooks import DEFAULT_HOOKS, Hooks
 from kneetrack.service.live.motion_calibration import MotionCalibration
@@ -63,7 +64,7 @@ class LiveSession:
         self.store = StreamStore(directory)
         self.state = LiveState.load(self.store)
         last_seq = self.store.last_seq if self.store.last_seq is not None else self.state.last_seq
-        self._sequencer = Sequencer(last_seq)
+        self._sequencer = Sequencer(last_seq, last_t_s=self.store.last_t_s)
         self.db_side: str | None = None  # the session's side in the service database, if known
         self.gateway_connected = False
         self._gateway: GatewayConnection | None = None  # the connection whose packets count
@@ -85,14 +86,6 @@ class LiveSession:
     @property
     def phase(self) -> Phase:
         return self.state.phase
-
-    @property
-    def calibration(self) -> dict | None:
-        return self.state.calibration
-
-    @property
-    def calibration_status(self) -> CalibrationStatus:
-        return self.state.calibration_status
 
     @property
     def side(self) -> str:
@@ -189,12 +182,20 @@ class LiveSession:
     async def detach_gateway(self, conn: GatewayConnection) -> None:
         """``conn`` has gone: packets it sent out of order are dropped (unacked; the gateway resends
         them on resume). Nothing happens if another connection took over meanwhile."""
-        if self._gateway is not conn:
-            return
         async with self._lock:
+            if self._gateway is not conn:
+                return
+            self._gateway = None
             self._sequencer.reset_pending()
-        self._gateway = None
-        self._set_gateway_connected(False)
+            await asyncio.to_thread(self.store.release)  # only a session being written keeps its file open
+        if self._gateway is None:  # (none took over meanwhile)
+            self._set_gateway_connected(False)
+
+    def evictable(self) -> bool:
+        """True when closing the session loses nothing a reload from its directory would not give back:
+        no gateway, a resting phase (:data:`phases.RESTING`), no task or packet handling running."""
+        return (self._gateway is None and self.phase in phases.RESTING and not self._tasks
+                and not self._lock.locked())
 
     async def disconnect_gateway(self) -> None:
         """Close the gateway's connection, if one is open (the session is being deleted); packets
@@ -223,12 +224,6 @@ class LiveSession:
                 self.save()
             self._sequencer.reset_pending()
 
-    def welcome(self) -> str:
-        acked = self._sequencer.acked
-        return P.dumps({"type": "welcome", "session_id": self.session_id, "last_seq": acked,
-                        "resume_from_seq": None if acked is None else acked + 1,
-                        "n_samples": self.store.n_samples, "t_s": self.store.last_t_s, "phase": self.phase})
-
     # ------------------------------------------------------------------ packets, in seq order
     @asynccontextmanager
     async def packets(self) -> AsyncIterator[None]:
@@ -237,7 +232,15 @@ class LiveSession:
             yield
 
     def offer(self, batch: P.SampleBatch, now: float) -> tuple[list[P.SampleBatch], list[tuple], bool]:
-        """A packet into the sequencer -> (packets ready in order, gaps declared, duplicate?)."""
+        """A packet into the sequencer -> (packets ready in order, gaps declared, duplicate?). One too far
+        ahead (:func:`bounds.check_jump`) raises ``ProtocolError``, already sent to viewers, and moves nothing."""
+        try:
+            check_jump(batch, acked=self._sequencer.acked, last_t_s=self._sequencer.last_t_s,
+                       last_write_wall=self.store.last_write_wall, rate_hz=self.sample_rate_hz)
+        except P.ProtocolError as exc:
+            self.state.rejected += 1
+            self.error(exc.code, str(exc), seq=exc.seq)
+            raise
         return self._sequencer.offer(batch, now)
 
     def expire(self, now: float, *, force: bool = False) -> tuple[list[P.SampleBatch], list[tuple]]:
@@ -272,10 +275,6 @@ class LiveSession:
         self.error("gap", f"packets {first}..{last} never arrived; the stream has a hole after "
                    f"t = {gap['after_t_s']} s (not filled in).", **gap)
         return gap
-
-    def process(self, batch: P.SampleBatch) -> None:
-        """Everything after storage, for one stored batch, in order."""
-        self.process_many([batch])
 
     def process_many(self, batches: list[P.SampleBatch]) -> None:
         """Stored batches in order; consecutive live packets go through the estimator as one step
@@ -390,6 +389,7 @@ class LiveSession:
             return
         self.state.recording_ids.append(rec_id)
         self.state.live_from_sample = 0
+        self._sequencer.last_t_s = self.store.last_t_s  # a new segment: its time may start anywhere
         self.set_phase(Phase.STOPPED, "Recording stored." if rec_id is not None else "Stream stored.")
 
     async def close(self) -> None:
