@@ -186,6 +186,7 @@ class LiveHub:
         ``session_deleted`` error), its stream is closed and its directory removed from disk."""
         async with self._open_lock:
             sess = self._sessions.pop(session_id, None)
+            self._users.pop(session_id, None)
         for viewer in self._viewers.pop(session_id, set()):
             viewer.put(P.error_message("session_deleted", f"session {session_id} was deleted.", fatal=True))
         if sess is not None:
