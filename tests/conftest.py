@@ -8,6 +8,9 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+# The service answers only the Host names it is configured for (loopback by default); Starlette's
+# TestClient sends "Host: testserver". Tests of the default set allowed_hosts themselves.
+os.environ.setdefault("KNEETRACK_ALLOWED_HOSTS", "127.0.0.1,localhost,::1,testserver")
 
 
 def shared_data_dir() -> Path | None:

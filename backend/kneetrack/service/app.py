@@ -10,7 +10,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import APIRouter, FastAPI
-from fastapi.responses import FileResponse, HTMLResponse
+from fastapi.responses import FileResponse, HTMLResponse, Response
 from fastapi.staticfiles import StaticFiles
 from starlette.concurrency import run_in_threadpool
 
@@ -22,6 +22,7 @@ from kneetrack.service.jobs import JobRunner
 from kneetrack.service.live.hub import LiveHub
 from kneetrack.service.live.routes import router as live_router
 from kneetrack.service.live_hooks import ServiceLiveHooks
+from kneetrack.service.security import OriginCheck, SecurityHeaders, TrustedHostMiddleware
 from kneetrack.service.settings import Settings, get_settings
 from kneetrack.service.storage import FileStore
 
@@ -74,6 +75,39 @@ def _static_router() -> APIRouter:
     return router
 
 
+_DOCS_HTML = """<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>kneetrack API</title>
+<link rel="stylesheet" href="/docs/assets/swagger-ui.css"></head>
+<body><div id="swagger-ui"></div>
+<script src="/docs/assets/swagger-ui-bundle.js"></script>
+<script src="/docs/init.js"></script></body></html>
+"""
+_DOCS_INIT = """window.ui = SwaggerUIBundle({url: "/openapi.json", dom_id: "#swagger-ui", deepLinking: true,
+  presets: [SwaggerUIBundle.presets.apis], layout: "BaseLayout"});
+"""
+
+
+def _docs(app: FastAPI) -> None:
+    """``/docs``: Swagger UI from the installed swagger-ui-bundle package (no CDN, no inline script)."""
+    from swagger_ui_bundle import swagger_ui_path
+
+    app.mount("/docs/assets", StaticFiles(directory=swagger_ui_path), name="swagger-ui")
+
+    @app.get("/docs", include_in_schema=False)
+    def docs_page():
+        return HTMLResponse(_DOCS_HTML)
+
+    @app.get("/docs/init.js", include_in_schema=False)
+    def docs_init():
+        return Response(_DOCS_INIT, media_type="application/javascript")
+
+
+def _hosts(settings: Settings) -> list[str]:
+    """The allowed Host names, an IPv6 address also in brackets (as a Host header writes it)."""
+    hosts = list(settings.allowed_hosts)
+    return hosts + [f"[{h}]" for h in hosts if ":" in h and not h.startswith("[")]
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
     app = FastAPI(
@@ -81,8 +115,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=kneetrack.__version__,
         description="Knee flexion angle from thigh + shank IMUs: athletes, sessions, uploads, results.",
         lifespan=_make_lifespan(settings),
+        docs_url=None,
+        redoc_url=None,
     )
     app.state.settings = settings
+    # the last added runs first: headers on every answer, then the Host check, then the Origin check
+    app.add_middleware(OriginCheck, allowed_origins=settings.allowed_origins)
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=_hosts(settings), www_redirect=False)
+    app.add_middleware(SecurityHeaders)
     install_error_handlers(app)
     app.include_router(health.router)
     api = APIRouter(prefix="/api")
@@ -91,6 +131,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(api)
     app.include_router(live_router)
     app.include_router(_static_router())
+    _docs(app)
     frontend = Path(settings.frontend_dir)
     if frontend.is_dir():
         app.mount("/", StaticFiles(directory=frontend, html=True), name="frontend")

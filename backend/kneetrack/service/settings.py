@@ -6,12 +6,14 @@ e.g. ``KNEETRACK_DATABASE_URL=postgresql+psycopg2://...`` or ``KNEETRACK_MAX_UPL
 
 from __future__ import annotations
 
+import json
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
+from typing import Annotated, Any
 
-from pydantic import Field, model_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, field_validator, model_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 
 def shipped_dir(name: str) -> Path:
@@ -33,6 +35,9 @@ def default_samples_dir() -> Path:
     return shipped_dir("sample_sessions")
 
 
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+
+
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="KNEETRACK_", extra="ignore")
 
@@ -44,6 +49,29 @@ class Settings(BaseSettings):
     database_schema: str | None = Field(default=None, description="PostgreSQL schema (tests use a private one).")
     run_migrations: bool = True
     resume_jobs: bool = Field(default=True, description="Re-queue queued/processing recordings on startup.")
+    allowed_hosts: Annotated[list[str], NoDecode] = Field(
+        default_factory=lambda: list(LOOPBACK_HOSTS),
+        description="Host headers answered (others get 400); comma-separated in the environment, "
+                    "'*.example.org' for subdomains, '*' for any.")
+    allowed_origins: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Origins (scheme://host[:port]) besides the server's own whose pages may change data "
+                    "or open WebSockets; comma-separated in the environment.")
+    max_form_fields: int = Field(default=64, ge=1, description="Most text fields in one upload form.")
+    max_form_field_bytes: int = Field(default=256 * 1024, ge=1024,
+                                      description="Most bytes of all text fields of one upload form together.")
+    max_angle_points: int = Field(default=50_000, ge=2,
+                                  description="Most points of a knee-angle JSON answer (more: ask for CSV).")
+
+    @field_validator("allowed_hosts", "allowed_origins", mode="before")
+    @classmethod
+    def _split_list(cls, value: Any) -> Any:
+        if isinstance(value, str):
+            value = value.strip()
+            if value.startswith("["):
+                return json.loads(value)
+            return [v.strip() for v in value.split(",") if v.strip()]
+        return value
 
     @model_validator(mode="after")
     def _fill_defaults(self) -> Settings:
