@@ -8,6 +8,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from kneetrack import estimators
+from kneetrack.service.api.params import MAX_ID
 from kneetrack.vocab import JobStatus, Role, Side
 
 Method = Literal[estimators.names()]  # the registered estimators: a new one is accepted without an edit here
@@ -42,7 +43,7 @@ class AthletePublic(BaseModel):
 
 # ------------------------------------------------------------------ sessions
 class SessionCreate(_Strict):
-    athlete_id: int
+    athlete_id: int = Field(ge=1, le=MAX_ID)
     date: dt.date
     notes: str = Field(default="", max_length=10_000)
     side: Side = Side.RIGHT

@@ -14,6 +14,7 @@ from fastapi import APIRouter, HTTPException, Request, WebSocket
 from pydantic import BaseModel
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
+from kneetrack.service.api.params import Id
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.hub import LiveHub, Viewer
 from kneetrack.service.live.ingest import handle_ingest
@@ -43,7 +44,7 @@ async def _session_or_404(hub: LiveHub, session_id: int):
 
 
 @router.get("/api/sessions/{session_id}/live")
-async def get_live_state(session_id: int, request: Request) -> dict:
+async def get_live_state(session_id: Id, request: Request) -> dict:
     """Current live state: phase, gateway connected, samples received, calibration, recording id."""
     hub = _hub(request)
     sess = await _session_or_404(hub, session_id)
@@ -51,7 +52,7 @@ async def get_live_state(session_id: int, request: Request) -> dict:
 
 
 @router.post("/api/sessions/{session_id}/live/phase")
-async def set_live_phase(session_id: int, body: PhaseRequestBody, request: Request) -> dict:
+async def set_live_phase(session_id: Id, body: PhaseRequestBody, request: Request) -> dict:
     """Drive the live session: still (10 s), aa (20 s), accept/redo the calibration, live, stop."""
     hub = _hub(request)
     sess = await _session_or_404(hub, session_id)
@@ -70,7 +71,7 @@ async def _reject_unknown(ws: WebSocket, hub: LiveHub, session_id: int) -> bool:
 
 
 @router.websocket("/ws/sessions/{session_id}/ingest")
-async def ingest_socket(ws: WebSocket, session_id: int) -> None:
+async def ingest_socket(ws: WebSocket, session_id: Id) -> None:
     """Sensor gateway stream: hello, then samples (JSON or binary); acks, gaps, resume."""
     hub = _hub(ws)
     await ws.accept()
@@ -104,7 +105,7 @@ async def _viewer_receiver(ws: WebSocket) -> None:
 
 
 @router.websocket("/ws/sessions/{session_id}/live")
-async def live_socket(ws: WebSocket, session_id: int) -> None:
+async def live_socket(ws: WebSocket, session_id: Id) -> None:
     """Browser view: phase, calibration, angle (25-50 Hz), stride and error messages."""
     hub = _hub(ws)
     await ws.accept()

@@ -4,6 +4,7 @@ from fastapi import APIRouter, Query
 
 from kneetrack.service import crud, results, schemas
 from kneetrack.service.api.deps import DbDep, StoreDep
+from kneetrack.service.api.params import Id
 
 router = APIRouter(prefix="/athletes", tags=["athletes"])
 
@@ -19,11 +20,11 @@ def list_athletes(db: DbDep, q: str | None = Query(default=None, description="Pa
 
 
 @router.get("/{athlete_id}", response_model=schemas.AthleteDetail)
-def get_athlete(athlete_id: int, db: DbDep):
+def get_athlete(athlete_id: Id, db: DbDep):
     return crud.athlete_detail(db, crud.get_athlete(db, athlete_id))
 
 
 @router.get("/{athlete_id}/progress", response_model=schemas.ProgressPublic)
-def athlete_progress(athlete_id: int, db: DbDep, store: StoreDep, motion: str | None = None,
+def athlete_progress(athlete_id: Id, db: DbDep, store: StoreDep, motion: str | None = None,
                      metric: str = "peak_swing_flexion_deg"):
     return results.progress_json(db, store, athlete_id, motion, metric)

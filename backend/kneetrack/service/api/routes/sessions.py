@@ -5,6 +5,7 @@ from fastapi import APIRouter, Request
 from kneetrack import estimators
 from kneetrack.service import crud, schemas, uploads
 from kneetrack.service.api.deps import DbDep
+from kneetrack.service.api.params import Id, IdQuery
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -45,18 +46,18 @@ def create_session(body: schemas.SessionCreate, db: DbDep):
 
 
 @router.get("", response_model=list[schemas.SessionPublic])
-def list_sessions(db: DbDep, athlete_id: int | None = None):
+def list_sessions(db: DbDep, athlete_id: IdQuery = None):
     return [crud.session_public(db, s) for s in crud.list_sessions(db, athlete_id)]
 
 
 @router.get("/{session_id}", response_model=schemas.SessionDetail)
-def get_session(session_id: int, db: DbDep):
+def get_session(session_id: Id, db: DbDep):
     return crud.session_detail(db, crud.get_session(db, session_id))
 
 
 @router.post("/{session_id}/recordings", status_code=202, response_model=schemas.RecordingQueued,
              openapi_extra=_UPLOAD_BODY,
              responses={413: {"description": "Upload larger than KNEETRACK_MAX_UPLOAD_MB"}})
-async def upload_recording(session_id: int, request: Request):
+async def upload_recording(session_id: Id, request: Request):
     """Upload one recording (streamed to disk, stored with sha256, then processed in the background)."""
     return await uploads.upload_recording(request, session_id)
