@@ -6,6 +6,7 @@ are created in the lifespan, never at import; migrations run on startup.
 
 from __future__ import annotations
 
+import logging
 from contextlib import asynccontextmanager
 from pathlib import Path
 
@@ -26,6 +27,8 @@ from kneetrack.service.security import OriginCheck, SecurityHeaders, TrustedHost
 from kneetrack.service.settings import Settings, get_settings
 from kneetrack.service.storage import FileStore
 
+log = logging.getLogger("kneetrack.service")
+
 
 def plotly_js_path() -> Path | None:
     try:
@@ -45,6 +48,9 @@ def _make_lifespan(settings: Settings):
             await run_in_threadpool(run_migrations, engine)
         factory = make_sessionmaker(engine)
         store = FileStore(settings.data_dir)
+        stale = await run_in_threadpool(store.clear_staging)
+        if stale:
+            log.info("removed %d upload(s) left unfinished in incoming/ by a previous server", stale)
         jobs = JobRunner(factory, store, workers=settings.workers)
         app.state.settings, app.state.engine, app.state.sessionmaker = settings, engine, factory
         app.state.store, app.state.jobs = store, jobs

@@ -46,6 +46,12 @@ class UploadTooLarge(ServiceError):
         )
 
 
+class FormTooLarge(ServiceError):
+    """Too many text fields in an upload form, or too many bytes of them."""
+
+    status_code = 413
+
+
 class Conflict(ServiceError):
     status_code = 409
 

@@ -28,7 +28,7 @@ import anyio
 import numpy as np
 from python_multipart.multipart import MultipartParser, parse_options_header
 
-from kneetrack.service.errors import BadRequest, UploadTooLarge
+from kneetrack.service.errors import BadRequest, FormTooLarge, UploadTooLarge
 
 _FLUSH_BYTES = 1 << 20  # hand buffered file data to a worker thread every 1 MiB
 _MAX_FIELD_BYTES = 64 * 1024  # form fields (role, motion...) are short text
@@ -76,10 +76,14 @@ class ReceivedForm:
 class _StreamingForm:
     """python-multipart callbacks writing file parts to ``staging_dir``."""
 
-    def __init__(self, staging_dir: Path, file_fields: set[str], limit_bytes: int):
+    def __init__(self, staging_dir: Path, file_fields: set[str], limit_bytes: int, max_fields: int,
+                 max_field_bytes: int):
         self.staging_dir = staging_dir
         self.file_fields = file_fields
         self.limit_bytes = limit_bytes
+        self.max_fields, self.max_field_bytes = max_fields, max_field_bytes
+        self.n_fields = 0
+        self.total_field_bytes = 0
         self.fields: dict[str, str] = {}
         self.files: list[StagedFile] = []
         self.total_file_bytes = 0
@@ -124,12 +128,22 @@ class _StreamingForm:
             staged._fh = open(path, "wb")
             self.files.append(staged)
             self._file = staged
+        else:
+            self.n_fields += 1
+            if self.n_fields > self.max_fields:
+                raise FormTooLarge(f"The upload form has more than {self.max_fields} text fields; send the "
+                                   "file(s) with only the fields the upload takes (role, motion, format...).")
 
     def on_part_data(self, data: bytes, start: int, end: int) -> None:
         chunk = data[start:end]
         if self._file is None:
             if len(self._field_buf) + len(chunk) > _MAX_FIELD_BYTES:
-                raise BadRequest(f"The form field '{self._field_name}' is too long.")
+                raise BadRequest(f"The form field '{self._field_name[:40]}' is too long.")
+            self.total_field_bytes += len(chunk)
+            if self.total_field_bytes > self.max_field_bytes:
+                raise FormTooLarge(f"The text fields of the upload form are larger than "
+                                   f"{self.max_field_bytes // 1024} kB together; they are short settings "
+                                   "(role, motion, format...), the recording goes in a file field.")
             self._field_buf.extend(chunk)
             return
         self.total_file_bytes += len(chunk)
@@ -166,11 +180,14 @@ async def receive_multipart(
     *,
     limit_bytes: int,
     file_fields: Iterable[str],
+    max_fields: int,
+    max_field_bytes: int,
 ) -> ReceivedForm:
     """Stream a multipart/form-data body to ``staging_dir`` (never into memory).
 
     Raises UploadTooLarge when the files exceed ``limit_bytes`` (the partial
-    files are removed) and BadRequest for a body that is not multipart.
+    files are removed), FormTooLarge when there are more than ``max_fields`` text fields or
+    more than ``max_field_bytes`` of them, and BadRequest for a body that is not multipart.
     """
     content_type = headers.get("content-type", "")
     ctype, params = parse_options_header(content_type)
@@ -181,7 +198,7 @@ async def receive_multipart(
     if declared and declared.isdigit() and int(declared) > limit_bytes + 1024 * 1024:
         raise UploadTooLarge(limit_bytes)
     staging_dir.mkdir(parents=True, exist_ok=False)
-    form = _StreamingForm(staging_dir, set(file_fields), limit_bytes)
+    form = _StreamingForm(staging_dir, set(file_fields), limit_bytes, max_fields, max_field_bytes)
     callbacks = {name: getattr(form, name) for name in (
         "on_part_begin", "on_header_field", "on_header_value", "on_header_end",
         "on_headers_finished", "on_part_data", "on_part_end")}
@@ -199,7 +216,7 @@ async def receive_multipart(
             if staged._fh is not None:
                 staged._fh.close()
         shutil.rmtree(staging_dir, ignore_errors=True)
-        if isinstance(exc, (BadRequest, UploadTooLarge)):
+        if isinstance(exc, (BadRequest, FormTooLarge, UploadTooLarge)):
             raise
         if isinstance(exc, Exception) and "multipart" in type(exc).__module__:
             raise BadRequest(f"The upload is not a valid multipart form ({exc}).") from None
@@ -223,6 +240,21 @@ class FileStore:
 
     def __init__(self, data_dir: Path):
         self.data_dir = Path(data_dir)
+
+    def clear_staging(self) -> int:
+        """Remove what uploads cut short (a killed server) left in ``incoming/``; returns how many.
+        Called on start-up, before any request is received."""
+        incoming = self.data_dir / "incoming"
+        if not incoming.is_dir():
+            return 0
+        n = 0
+        for entry in incoming.iterdir():
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry, ignore_errors=True)
+            else:
+                entry.unlink(missing_ok=True)
+            n += 1
+        return n
 
     def new_staging_dir(self) -> Path:
         (self.data_dir / "incoming").mkdir(parents=True, exist_ok=True)

@@ -14,6 +14,7 @@ from kneetrack.service.db import session_scope
 from kneetrack.service.errors import Unprocessable
 from kneetrack.service.models import StoredFile
 from kneetrack.service.processing import coach_message
+from kneetrack.service.settings import Settings
 from kneetrack.service.storage import receive_multipart
 from kneetrack.vocab import FileRole, JobStatus
 
@@ -26,11 +27,16 @@ def _in_db(request: Request, fn, *args):
     return run_in_threadpool(run)
 
 
+def _limits(settings: Settings) -> dict[str, int]:
+    return {"limit_bytes": settings.max_upload_bytes, "max_fields": settings.max_form_fields,
+            "max_field_bytes": settings.max_form_field_bytes}
+
+
 async def upload_recording(request: Request, session_id: int) -> dict[str, Any]:
     state = request.app.state
     await _in_db(request, crud.get_session, session_id)  # 404 before reading the body
     form = await receive_multipart(request.headers, request.stream(), state.store.new_staging_dir(),
-                                   limit_bytes=state.settings.max_upload_bytes, file_fields=FileRole.values())
+                                   file_fields=FileRole.values(), **_limits(state.settings))
     try:
         options = crud.validate_upload_form(form)
         rec_id = await _in_db(request, lambda db: crud.create_recording(db, state.store, session_id, form,
@@ -45,7 +51,7 @@ async def upload_reference(request: Request, recording_id: int) -> dict[str, Any
     state = request.app.state
     await _in_db(request, crud.get_recording, recording_id)
     form = await receive_multipart(request.headers, request.stream(), state.store.new_staging_dir(),
-                                   limit_bytes=state.settings.max_upload_bytes, file_fields=(FileRole.FILE,))
+                                   file_fields=(FileRole.FILE,), **_limits(state.settings))
 
     def store_and_score(db):
         rec = crud.get_recording(db, recording_id)
