@@ -5,6 +5,7 @@ Nothing here computes an angle: another method's angle is a queued job (jobs.py)
 from __future__ import annotations
 
 import io
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -104,21 +105,34 @@ def angle_by_method(store: FileStore, r: Recording, method: str | None) -> tuple
     return data[0], data[1], method
 
 
-def knee_angle_json(store: FileStore, r: Recording, max_points: int | None, method: str | None = None
-                    ) -> dict[str, Any]:
+def knee_angle_json(store: FileStore, r: Recording, max_points: int | None, method: str | None = None, *,
+                    cap: int) -> dict[str, Any]:
+    """The angle as JSON, at most ``max_points`` points and never more than ``cap`` (the full
+    resolution of a long recording is the CSV)."""
     t, y, used = angle_by_method(store, r, method)
     n_total = len(t)
-    td, yd, decimated = decimate_minmax(t, y, max_points or 0)
+    td, yd, decimated = decimate_minmax(t, y, min(max_points or cap, cap))
     return {"recording_id": r.id, "method": used, "t": processing.json_safe(td),
             "knee_flexion_deg": processing.json_safe(yd), "decimated": decimated, "n_total": n_total}
 
 
-def knee_angle_csv(store: FileStore, r: Recording, method: str | None = None) -> str:
+_CSV_CHUNK_ROWS = 50_000
+
+
+def knee_angle_csv(store: FileStore, r: Recording, method: str | None = None) -> Iterator[str]:
+    """The angle at full resolution as CSV text in chunks (for a StreamingResponse: a long recording
+    is never one string in memory). Missing results raise here, before the answer starts."""
     t, y, _ = angle_by_method(store, r, method)
-    buf = io.StringIO()
-    buf.write("t,knee_flexion_deg\n")
-    np.savetxt(buf, np.column_stack([t, y]), delimiter=",", fmt=("%.6f", "%.6f"))
-    return buf.getvalue()
+
+    def chunks() -> Iterator[str]:
+        yield "t,knee_flexion_deg\n"
+        for start in range(0, len(t), _CSV_CHUNK_ROWS):
+            buf = io.StringIO()
+            stop = start + _CSV_CHUNK_ROWS
+            np.savetxt(buf, np.column_stack([t[start:stop], y[start:stop]]), delimiter=",", fmt=("%.6f", "%.6f"))
+            yield buf.getvalue()
+
+    return chunks()
 
 
 def strides_json(store: FileStore, r: Recording) -> dict[str, Any]:

@@ -5,11 +5,11 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
 from fastapi.encoders import jsonable_encoder
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 
 from kneetrack import estimators
 from kneetrack.service import crud, results, schemas, uploads
-from kneetrack.service.api.deps import DbDep, JobsDep, StoreDep
+from kneetrack.service.api.deps import DbDep, JobsDep, SettingsDep, StoreDep
 from kneetrack.service.api.params import Id
 from kneetrack.vocab import JobStatus
 
@@ -32,8 +32,11 @@ def get_recording(recording_id: Id, db: DbDep):
                        202: {"model": schemas.MethodResultPending,
                              "description": "The angle by `method` is being computed: ask again"},
                        422: {"description": "The angle by `method` could not be computed (the reason)"}})
-def knee_angle(recording_id: Id, db: DbDep, store: StoreDep, jobs: JobsDep,
-               max_points: Annotated[int | None, Query(ge=2, le=2_000_000)] = None,
+def knee_angle(recording_id: Id, db: DbDep, store: StoreDep, jobs: JobsDep, settings: SettingsDep,
+               max_points: Annotated[int | None, Query(ge=2, le=2_000_000, description=(
+                   "At most this many points (min/max per bucket, so peaks survive); the server's "
+                   "KNEETRACK_MAX_ANGLE_POINTS (50,000) when absent or larger. The full resolution: format=csv"))
+               ] = None,
                format: Annotated[str, Query(pattern="^(json|csv)$")] = "json",
                method: Annotated[str | None, Query(pattern=_METHOD_PATTERN,
                                                    description="Another method than the stored result: "
@@ -48,9 +51,9 @@ def knee_angle(recording_id: Id, db: DbDep, store: StoreDep, jobs: JobsDep,
             jobs.submit_method(rec.id, pending.job_generation, pending.method)
         return JSONResponse(jsonable_encoder(body), status_code=202, headers={"Retry-After": "1"})
     if format == "csv":
-        return Response(results.knee_angle_csv(store, rec, method), media_type="text/csv", headers={
+        return StreamingResponse(results.knee_angle_csv(store, rec, method), media_type="text/csv", headers={
             "Content-Disposition": f'attachment; filename="recording-{rec.id}-knee-angle.csv"'})
-    return results.knee_angle_json(store, rec, max_points, method)
+    return results.knee_angle_json(store, rec, max_points, method, cap=settings.max_angle_points)
 
 
 @router.get("/{recording_id}/strides", response_model=schemas.StridesPublic)
