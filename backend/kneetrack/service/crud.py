@@ -15,6 +15,12 @@ from kneetrack.service import schemas
 from kneetrack.service.errors import BadRequest, Conflict, NotFound
 from kneetrack.service.job_inputs import mark_queued
 from kneetrack.service.models import Athlete, Club, Recording, Session, StoredFile
+from kneetrack.service.reader_options import (
+    PARAM_FIELDS,
+    READER_OPTION_FIELDS,
+    validate_params,
+    validate_reader_options,
+)
 from kneetrack.service.storage import FileStore, ReceivedForm
 from kneetrack.vocab import FileRole, JobStatus, Role
 
@@ -127,21 +133,6 @@ def get_recording(db: DbSession, recording_id: int) -> Recording:
     return r
 
 
-_READER_OPTION_FIELDS = ("columns", "acc_unit", "gyr_unit", "rate_hz", "sync", "max_gap_s", "on_long_gap")
-_FLOAT_OPTIONS = ("rate_hz", "max_gap_s")
-
-
-def parse_range(name: str, text: str) -> list[float]:
-    """'A:B' (seconds) -> [A, B]."""
-    try:
-        a, b = (float(x) for x in text.split(":"))
-    except ValueError:
-        raise BadRequest(f"{name} must look like 12.5:22.5 (start and end in seconds), got '{text}'.") from None
-    if not b > a:
-        raise BadRequest(f"{name}: the end ({b:g} s) must come after the start ({a:g} s).")
-    return [a, b]
-
-
 def check_format(fmt: str) -> str:
     """'auto' or a format the readers know (aliases allowed); a BadRequest listing them otherwise."""
     fmt = (fmt or "auto").strip().lower() or "auto"
@@ -175,22 +166,8 @@ def validate_upload_form(form: ReceivedForm) -> dict[str, Any]:
     empty = [x.filename for x in form.files if x.size_bytes == 0]
     if empty:
         raise BadRequest(f"The file {empty[0]} is empty (0 bytes). Choose the exported recording, not a placeholder.")
-    reader_options: dict[str, Any] = {}
-    for key in _READER_OPTION_FIELDS:
-        if f.get(key):
-            reader_options[key] = f[key]
-    for key in _FLOAT_OPTIONS:
-        if key in reader_options:
-            try:
-                reader_options[key] = float(reader_options[key])
-            except ValueError:
-                raise BadRequest(f"{key} must be a number, got '{reader_options[key]}'.") from None
-    params: dict[str, Any] = {}
-    for key in ("still_range", "aa_range"):
-        if f.get(key):
-            if role != Role.CONTINUOUS:
-                raise BadRequest(f"{key} marks a segment inside a continuous recording; use it with role 'continuous'.")
-            params[key] = parse_range(key, f[key])
+    reader_options = validate_reader_options({k: f[k] for k in READER_OPTION_FIELDS if f.get(k)})
+    params = validate_params({k: f[k] for k in PARAM_FIELDS if f.get(k)}, Role(role))
     return {"role": Role(role), "method": method, "motion": f.get("motion", "")[:100],
             "format": check_format(f.get("format", "auto")), "reader_options": reader_options, "params": params}
 
@@ -213,25 +190,31 @@ def create_recording(db: DbSession, store: FileStore, session_id: int, form: Rec
 
 
 def request_reprocess(db: DbSession, r: Recording, body: schemas.ReprocessRequest) -> Recording:
-    if body.reader_options is not None:
-        unknown = set(body.reader_options) - set(_READER_OPTION_FIELDS)
-        if unknown:
-            raise BadRequest(f"Unknown reader option(s) {', '.join(sorted(unknown))}; "
-                             f"use {', '.join(_READER_OPTION_FIELDS)}.")
-    if Role(r.role).is_calibration and estimators.get(body.method).needs_calibration:
+    """Queue the recording again with the request's settings, every one checked first: a request
+    that cannot work is refused and the recording (and its result) stays as it is."""
+    role = Role(r.role)
+    needs_calibration = estimators.get(body.method).needs_calibration
+    if role.is_calibration and needs_calibration:
         raise BadRequest("A calibration recording has no method to choose; "
                          f"reprocess it with method '{estimators.default()}'.")
+    if role == Role.TRIAL and needs_calibration and r.session.calibration is None:
+        raise BadRequest(f"The {body.method} method needs the session's calibration (a still and an AA "
+                         "recording), and this session has none yet: upload them first, or reprocess with "
+                         f"method '{estimators.default()}'.")
+    reader_options = None if body.reader_options is None else validate_reader_options(body.reader_options)
+    params = None if body.params is None else validate_params(body.params, role)
+    fmt = None if body.format is None else check_format(body.format)
     unchanged = (body.method == r.method and body.params is None and body.format is None
                  and body.reader_options is None)
     if r.status == JobStatus.QUEUED and unchanged:
         return r  # already waiting for exactly this
     r.method = body.method
-    if body.params is not None:
-        r.params = dict(body.params)
-    if body.format is not None:
-        r.format = check_format(body.format)
-    if body.reader_options is not None:
-        r.reader_options = dict(body.reader_options)
+    if params is not None:
+        r.params = params
+    if fmt is not None:
+        r.format = fmt
+    if reader_options is not None:
+        r.reader_options = reader_options
     mark_queued(r)
     if Role(r.role).is_calibration:
         s = r.session

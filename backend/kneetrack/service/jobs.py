@@ -180,7 +180,7 @@ class JobRunner:
             self._fail(recording_id, generation, _unexpected(exc, job))
             return
         used = cal_version if job.calibration is not None else None
-        self._store_result(recording_id, generation, cal_version, used, out)
+        self._store_result(recording_id, generation, cal_version, used, out, _settings_of(job))
 
     # ---------------------------------------------------- method comparisons
     def _compare(self, recording_id: int, generation: int, method: str) -> None:
@@ -239,15 +239,31 @@ class JobRunner:
             rec = db.get(Recording, recording_id)
             if rec is None or rec.job_generation != generation:
                 return
+            if self._keep_previous_result(rec, message):
+                return
             rec.status, rec.error, rec.progress_pct = JobStatus.FAILED, message, 0.0
             if quality:
                 rec.calibration_quality = processing.json_safe(quality)
 
+    def _keep_previous_result(self, rec: Recording, message: str) -> bool:
+        """A trial that has a result and whose reprocessing failed keeps that result, and the settings
+        it was computed with; its warnings say what failed. False: nothing to keep."""
+        previous = self.store.load_result_settings(rec.id)
+        if Role(rec.role).is_calibration or rec.result_method is None or previous is None:
+            return False
+        rec.method, rec.format = previous["method"], previous["format"]
+        rec.reader_options, rec.params = previous["reader_options"], previous["params"]
+        rec.status, rec.progress_pct, rec.error = JobStatus.DONE, 100.0, None
+        kept = [w for w in (rec.warnings or []) if not str(w).startswith(_KEPT)]
+        rec.warnings = [f"{_KEPT}: {message}", *kept]
+        return True
+
     def _store_result(self, recording_id: int, generation: int, cal_version: int, cal_version_used: int | None,
-                      out: processing.JobOutput) -> None:
+                      out: processing.JobOutput, settings: dict) -> None:
         self.store.clear_method_angles(recording_id)  # per-method comparisons of the previous result
         self.store.save_angle(recording_id, out.t_s, out.knee_flexion_deg)
         self.store.save_strides(recording_id, out.strides)
+        self.store.save_result_settings(recording_id, settings)
         requeue_self = False
         with session_scope(self.factory) as db:
             rec = db.get(Recording, recording_id)
@@ -312,6 +328,14 @@ def _method_row(db: DbSession, recording_id: int, generation: int, method: str) 
     if row is None or row.job_generation != generation or row.recording.job_generation != generation:
         return None
     return row
+
+
+_KEPT = "Reprocessing failed, so the previous result is kept"
+
+
+def _settings_of(job: processing.JobInput) -> dict:
+    return {"method": job.method, "format": job.format, "reader_options": dict(job.reader_options),
+            "params": dict(job.params)}
 
 
 def _unexpected(exc: Exception, job: processing.JobInput) -> str:

@@ -6,7 +6,8 @@ Layout under ``data_dir`` (FileStore owns every name; nothing else builds one)::
 
     incoming/<token>/           uploads being received (moved on success)
     recordings/<id>/input/      the files as received (<role>__<name>); live_meta.json (live)
-    recordings/<id>/results/    knee_angle.npy, strides.json, and per-method comparisons
+    recordings/<id>/results/    knee_angle.npy, strides.json, settings.json (what they were computed
+                                with: kept if a reprocess fails), and per-method comparisons
                                 knee_angle.<method>.g<generation>.npy
     recordings/<id>/reference/  reference angle files as received (<nnn>__<name>)
 """
@@ -237,6 +238,7 @@ class FileStore:
 
     ANGLE = "knee_angle.npy"
     STRIDES = "strides.json"
+    RESULT_SETTINGS = "settings.json"  # the method, format and options the stored result was computed with
 
     def __init__(self, data_dir: Path):
         self.data_dir = Path(data_dir)
@@ -342,6 +344,13 @@ class FileStore:
 
     def save_strides(self, recording_id: int, strides: dict[str, Any]) -> None:
         self._save_json(self.results_dir(recording_id) / self.STRIDES, strides)
+
+    def save_result_settings(self, recording_id: int, settings: dict[str, Any]) -> None:
+        self._save_json(self.results_dir(recording_id) / self.RESULT_SETTINGS, settings)
+
+    def load_result_settings(self, recording_id: int) -> dict[str, Any] | None:
+        path = self.results_dir(recording_id) / self.RESULT_SETTINGS
+        return json.loads(path.read_text()) if path.exists() else None
 
     def load_strides(self, recording_id: int) -> dict[str, Any] | None:
         path = self.results_dir(recording_id) / self.STRIDES
