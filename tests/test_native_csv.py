@@ -72,3 +72,22 @@ def test_columns_to_rows_keeps_every_value_in_place_however_the_columns_are_chun
     sliced = pa.array(np.r_[99.0, values[0]]).slice(1)  # an array with an offset into its buffer
     chunked[0] = [sliced.slice(0, 3), sliced.slice(3)] if chunking[0] == (3, 4) else chunked[0]
     np.testing.assert_array_equal(native_csv._columns_to_rows(chunked, 7), values.T)
+
+
+def test_declared_units_are_refused_for_a_native_csv_and_unknown_units_for_every_reader(tmp_path):
+    """A native CSV ignored acc_unit (even 'furlong') while its g-units error advised passing it."""
+    from kneetrack.errors import InputError
+    from kneetrack.io.loaders import read_recording
+    from kneetrack.simulate import simulate_trial
+
+    path = tmp_path / "native.csv"
+    native_csv.write_native_csv(simulate_trial("walking", 3.0, sampling_rate_hz=100.0, seed=1).recording, path)
+    with pytest.raises(InputError, match="acc-unit: unknown accelerometer unit 'furlong'"):
+        read_recording(path, acc_unit="furlong")
+    with pytest.raises(InputError, match="gyr-unit: unknown gyroscope unit 'rpm'"):
+        read_recording(path, gyr_unit="rpm", format="generic")
+    for kw in ({"acc_unit": "g"}, {"gyr_unit": "deg/s"}, {"acc_unit": "g", "rate_hz": 50.0}):
+        with pytest.raises(InputError, match="native kneetrack CSV is in m/s\\^2 and rad/s"):
+            read_recording(path, **kw)
+    rec, _ = read_recording(path)
+    assert len(rec) == 300

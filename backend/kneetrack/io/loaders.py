@@ -28,9 +28,22 @@ from kneetrack.io.timing import at_sample_times, declared_timing, with_timing
 from kneetrack.io.xsens import REBUILT_NOTE
 from kneetrack.jsonsafe import json_safe
 from kneetrack.recording import Recording, check_acc_units, check_gyr_units
+from kneetrack.units import ACC_UNITS, GYR_UNITS, normalise_unit
 from kneetrack.vocab import FileRole, Side
 
 __all__ = ["SensorStream", "ReadOptions", "detect_format", "read_sensor_file", "read_recording", "load_recording"]
+
+
+def check_declared_units(acc_unit: str | None, gyr_unit: str | None) -> None:
+    """Refuse a declared unit kneetrack does not know, whatever the reader (a reader whose files
+    state their units refuses any declared one)."""
+    for flag, unit, table, kind in (("--acc-unit", acc_unit, ACC_UNITS, "accelerometer"),
+                                    ("--gyr-unit", gyr_unit, GYR_UNITS, "gyroscope")):
+        if unit is not None:
+            try:
+                normalise_unit(unit, table, kind, "")
+            except FormatError as exc:
+                raise InputError(f"{flag}: {exc}") from None
 
 
 # ------------------------------------------------------------------ one sensor
@@ -50,6 +63,7 @@ def read_sensor_file(
     ("thigh"/"shank") picks one segment of a native CSV or of a generic file mapped with
     ``thigh_acc_x=...`` keys.
     """
+    check_declared_units(acc_unit, gyr_unit)
     fmt = registry.canonical_format(format)
     if fmt == "auto":
         fmt = detect_format(path)
@@ -100,6 +114,7 @@ def read_recording(
     """
     if side not in Side.values():
         raise InputError(f"side must be 'left' or 'right', got {side!r}.")
+    check_declared_units(acc_unit, gyr_unit)
     mapping = parse_columns(columns)
     if path is not None and (thigh is not None or shank is not None):
         raise InputError("give either one recording file or a --thigh/--shank pair, not both.")
@@ -109,7 +124,8 @@ def read_recording(
     fmt = registry.canonical_format(format)
     if path is not None:
         reader = registry.get(detect_format(path) if fmt == "auto" else fmt)
-        if reader.read_whole is not None and rate_hz is None and "timing" not in mapping:
+        if (reader.read_whole is not None and rate_hz is None and "timing" not in mapping
+                and acc_unit is None and gyr_unit is None):  # declared units: the reader says if they apply
             return reader.read_whole(Path(path), side)
         if reader.files is Files.ONE_PER_SENSOR:
             raise FormatError(f"this is {reader.description} of a single sensor; give both sensors: "

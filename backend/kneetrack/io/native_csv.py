@@ -251,7 +251,15 @@ def _sniff(head: Head) -> bool:
     return set(NATIVE_COLUMNS) <= {f.strip().strip('"') for f in first.split(",")}
 
 
+def _refuse_units(path: Path, request: SensorRequest) -> None:
+    if request.acc_unit or request.gyr_unit:
+        raise FormatError("a native kneetrack CSV is in m/s^2 and rad/s by definition; drop --acc-unit/--gyr-unit "
+                          "(for a file in other units, read it as a generic CSV: --format generic with --columns).",
+                          source=str(path))
+
+
 def _read_segment(path: Path, request: SensorRequest) -> SensorStream:
+    _refuse_units(path, request)
     segment = request.segment
     if segment not in ("thigh", "shank"):
         raise FormatError(
@@ -266,6 +274,7 @@ def _read_segment(path: Path, request: SensorRequest) -> SensorStream:
 
 
 def _read_pair(path: Path, request: SensorRequest) -> tuple[SensorStream, SensorStream]:
+    _refuse_units(path, request)
     return _read_segment(path, SensorRequest(segment="thigh")), _read_segment(path, SensorRequest(segment="shank"))
 
 
