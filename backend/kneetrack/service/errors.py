@@ -8,6 +8,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from kneetrack.errors import KneetrackError
+from kneetrack.service.messages import coach_message
 
 
 class ServiceError(Exception):
@@ -63,7 +64,7 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(KneetrackError)
     async def _kneetrack_error(_: Request, exc: KneetrackError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=422)
+        return JSONResponse({"detail": coach_message(str(exc))}, status_code=422)
 
     @app.exception_handler(RequestValidationError)
     async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:

@@ -39,6 +39,7 @@ from kneetrack.errors import CalibrationError, KneetrackError
 from kneetrack.service import processing, session_calibration
 from kneetrack.service.db import session_scope
 from kneetrack.service.job_inputs import job_input, load_reference, mark_queued, reference_file, trial_calibration
+from kneetrack.service.messages import coach_message
 from kneetrack.service.models import MethodResult, Recording, utcnow
 from kneetrack.service.storage import FileStore
 from kneetrack.vocab import JobStatus, Role
@@ -172,7 +173,7 @@ class JobRunner:
             self._set_status(recording_id, generation, JobStatus.QUEUED, None)
             raise
         except KneetrackError as exc:
-            self._fail(recording_id, generation, processing.coach_message(str(exc), job.display_names()),
+            self._fail(recording_id, generation, coach_message(str(exc), job.display_names()),
                        exc.quality if isinstance(exc, CalibrationError) else None)
             return
         except Exception as exc:
@@ -197,7 +198,7 @@ class JobRunner:
             raise
         except KneetrackError as exc:
             self._finish_method(recording_id, generation, method, JobStatus.FAILED,
-                                processing.coach_message(str(exc), job.display_names()))
+                                coach_message(str(exc), job.display_names()))
             return
         except Exception as exc:
             log.exception("recording %d: the %s comparison failed", recording_id, method)
@@ -271,7 +272,7 @@ class JobRunner:
                 return  # superseded by a newer request, which is queued
             rec.parsed = True
             rec.summary, rec.health, rec.conversion = out.summary, out.health, out.conversion
-            rec.warnings = [processing.coach_message(w, self._names(rec)) for w in out.warnings]
+            rec.warnings = [coach_message(w, self._names(rec)) for w in out.warnings]
             rec.result_method = out.method
             role, session_id = Role(rec.role), rec.session_id
             if not role.is_calibration:
@@ -311,7 +312,7 @@ class JobRunner:
             return processing.reference_metrics(out.t_s, out.knee_flexion_deg, t_ref, ref)
         except Exception as exc:  # keep the angle; say why the comparison is missing
             rec.warnings = list(rec.warnings or []) + [
-                processing.coach_message(f"Reference comparison failed: {exc}", self._names(rec))]
+                coach_message(f"Reference comparison failed: {exc}", self._names(rec))]
             return None
 
     # ----------------------------------------------------------- calibration
@@ -339,6 +340,6 @@ def _settings_of(job: processing.JobInput) -> dict:
 
 
 def _unexpected(exc: Exception, job: processing.JobInput) -> str:
-    return processing.coach_message(
+    return coach_message(
         f"Processing failed unexpectedly ({type(exc).__name__}: {exc}). The uploaded files are "
         "kept; reprocess the recording once the problem is fixed.", job.display_names())

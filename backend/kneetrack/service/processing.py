@@ -56,26 +56,6 @@ class JobOutput:
     conversion: dict[str, Any] | None = None
 
 
-
-_CLI_TO_FORM = (
-    ("--thigh FILE --shank FILE", "a thigh + shank pair (form fields 'thigh' and 'shank')"),
-    ("--still-range", "still_range"), ("--aa-range", "aa_range"),
-    ("--columns", "the columns option"), ("--acc-unit", "acc_unit"), ("--gyr-unit", "gyr_unit"),
-    ("--format", "the format option"), ("--rate", "rate_hz"),
-)
-
-
-def coach_message(message: str, names: dict[Path, str]) -> str:
-    """A core/reader message as the uploader sees it: the uploaded file names (``names``: stored
-    path -> name) instead of the server's storage paths, upload/reprocess options instead of
-    command-line flags."""
-    for path, original in names.items():
-        message = message.replace(str(path), original)
-    for flag, field_name in _CLI_TO_FORM:
-        message = message.replace(flag, field_name)
-    return message
-
-
 # ------------------------------------------------------------------ reading
 def load_recording(files: dict[str, Path], fmt: str, side: str, reader_options: dict[str, Any]
                    ) -> tuple[Recording, dict[str, Any]]:

@@ -16,6 +16,7 @@ from kneetrack.errors import CalibrationError, KneetrackError
 from kneetrack.service import processing
 from kneetrack.service.db import session_scope
 from kneetrack.service.job_inputs import job_input, mark_queued
+from kneetrack.service.messages import coach_message
 from kneetrack.service.models import Recording, Session
 from kneetrack.service.storage import FileStore
 from kneetrack.vocab import JobStatus, Role
@@ -52,10 +53,10 @@ def refresh(factory: sessionmaker[DbSession], store: FileStore, submit: Callable
     try:
         cal = processing.calibrate_from_files(still_in, aa_in, side)
     except CalibrationError as exc:
-        _calibration_failed(factory, target, processing.coach_message(str(exc), files), exc.quality)
+        _calibration_failed(factory, target, coach_message(str(exc), files), exc.quality)
         return
     except KneetrackError as exc:
-        _calibration_failed(factory, target, processing.coach_message(f"Calibration failed: {exc}", files), None)
+        _calibration_failed(factory, target, coach_message(f"Calibration failed: {exc}", files), None)
         return
     _accept_calibration(factory, submit, session_id, still_id, aa_id, cal)
 

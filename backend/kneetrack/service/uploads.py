@@ -12,8 +12,8 @@ from kneetrack.errors import KneetrackError
 from kneetrack.service import crud, results
 from kneetrack.service.db import session_scope
 from kneetrack.service.errors import Unprocessable
+from kneetrack.service.messages import coach_message
 from kneetrack.service.models import StoredFile
-from kneetrack.service.processing import coach_message
 from kneetrack.service.settings import Settings
 from kneetrack.service.storage import receive_multipart
 from kneetrack.vocab import FileRole, JobStatus

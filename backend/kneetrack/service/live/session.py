@@ -38,6 +38,7 @@ from kneetrack.service.live.state import CalibrationStatus, LiveState
 from kneetrack.service.live.still_aa import StillAACalibration
 from kneetrack.service.live.store import StreamStore
 from kneetrack.service.live.strides_live import LiveStrides
+from kneetrack.service.messages import coach_message
 from kneetrack.vocab import Phase, PhaseRequest
 
 log = logging.getLogger(__name__)
@@ -158,13 +159,13 @@ class LiveSession:
         self.state.save(self.store)
 
     def set_phase(self, phase: Phase, message: str = "") -> None:
-        self.state.phase, self.state.message = phase, message
+        self.state.phase, self.state.message = phase, coach_message(message)
         self.save()
         self.publish(self.phase_message())
 
     def error(self, code: str, message: str, **extra: Any) -> None:
         """An ``error`` message to the viewers."""
-        self.publish(P.error_message(code, message, **extra))
+        self.publish(P.error_message(code, coach_message(message), **extra))
 
     def spawn(self, coro: Awaitable) -> asyncio.Task:
         """Run ``coro`` as a task the session cancels when it closes."""
