@@ -1,5 +1,8 @@
 # kneetrack service image: the API + dashboard (uvicorn, one process).
-#   docker build -t kneetrack . && docker run -p 8000:8000 -v kneetrack-data:/data kneetrack
+#   docker build -t kneetrack . && docker run -p 127.0.0.1:8000:8000 -v kneetrack-data:/data kneetrack
+# (publish on 127.0.0.1: "-p 8000:8000" would put the service on every network the host is on).
+# It answers the Host names in KNEETRACK_ALLOWED_HOSTS (default 127.0.0.1, localhost, ::1); behind a
+# reverse proxy for a domain: -e KNEETRACK_ALLOWED_HOSTS=kneetrack.example.org (docs/service.md).
 # With PostgreSQL: docker compose up (see docker-compose.yml).
 FROM python:3.11-slim
 
@@ -10,19 +13,24 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     KNEETRACK_DATA_DIR=/data \
     NUMBA_CACHE_DIR=/tmp/numba-cache
 
-WORKDIR /app
-# Dependencies first (cached layer), then the code.
-COPY pyproject.toml README.md ./
+WORKDIR /src
+# Exact versions of every dependency (constraints.txt, scripts/update_constraints.py), then a
+# regular (non-editable) install: the image runs the installed package, not this source tree.
+COPY constraints.txt pyproject.toml setup.py MANIFEST.in README.md LICENSE ./
 COPY backend ./backend
 COPY frontend ./frontend
 COPY sample_sessions ./sample_sessions
-RUN pip install -e ".[postgres]" \
+RUN pip install -c constraints.txt ".[postgres]" \
+    && cd / && rm -rf /src \
     && useradd --create-home --uid 1000 kneetrack \
     && mkdir -p /data && chown kneetrack /data
 
+WORKDIR /data
 USER kneetrack
 VOLUME ["/data"]
 EXPOSE 8000
 HEALTHCHECK --interval=10s --timeout=3s --start-period=20s --retries=5 \
     CMD python -c "import sys, urllib.request; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/health', timeout=3).status == 200 else 1)"
+# 0.0.0.0 inside the container, so that the published port reaches it; the host decides where it
+# is published (127.0.0.1 above and in docker-compose.yml).
 CMD ["kneetrack", "serve", "--host", "0.0.0.0", "--port", "8000"]

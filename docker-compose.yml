@@ -1,4 +1,5 @@
 # kneetrack with PostgreSQL. Data on named volumes (database and uploaded files), health checks on both.
+# The app is published on 127.0.0.1 only (never the LAN); the database is not published at all.
 #   docker compose up --build     -> http://127.0.0.1:8000/ (API docs at /docs)
 #   docker compose run --rm --service-ports app kneetrack demo --host 0.0.0.0   (sample session loaded)
 services:
@@ -23,6 +24,9 @@ services:
       KNEETRACK_DATABASE_URL: postgresql+psycopg2://kneetrack:kneetrack@db:5432/kneetrack
       KNEETRACK_DATA_DIR: /data
       KNEETRACK_MAX_UPLOAD_MB: "600"
+      # The Host names the service answers (others: 400). Published on 127.0.0.1 only (below); for a
+      # reverse proxy with a domain, add it here, e.g. "kneetrack.example.org,127.0.0.1,localhost".
+      KNEETRACK_ALLOWED_HOSTS: "127.0.0.1,localhost,::1"
     volumes:
       - appdata:/data
     ports:

@@ -1,5 +1,6 @@
 # Sourced by scripts/test.sh and scripts/demo.sh: a virtual environment in .venv (created
-# on first use) with kneetrack installed in editable mode plus the given extras.
+# on first use) with kneetrack installed in editable mode plus the given extras, every
+# dependency at the version constraints.txt pins (scripts/update_constraints.py writes it).
 # Needs only Python 3.10+ with pip and venv.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -11,9 +12,9 @@ fi
 PY="$ROOT/.venv/bin/python"
 EXTRAS="${1:-}"
 STAMP=".venv/.kneetrack-installed${EXTRAS:+-$EXTRAS}"
-if [ ! -f "$STAMP" ] || [ pyproject.toml -nt "$STAMP" ]; then
+if [ ! -f "$STAMP" ] || [ pyproject.toml -nt "$STAMP" ] || [ constraints.txt -nt "$STAMP" ]; then
   "$PY" -m pip install -q --upgrade pip
-  "$PY" -m pip install -q -e ".${EXTRAS:+[$EXTRAS]}"
+  "$PY" -m pip install -q -c constraints.txt -e ".${EXTRAS:+[$EXTRAS]}"
   touch "$STAMP"
 fi
 # Bytecode for kneetrack itself: an editable install writes none, and where PYTHONDONTWRITEBYTECODE
