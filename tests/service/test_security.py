@@ -125,13 +125,17 @@ def test_security_headers_on_pages_api_and_errors(client):
 def test_docs_are_served_without_a_cdn(client):
     page = client.get("/docs")
     assert page.status_code == 200 and "swagger-ui" in page.text
-    assert "http" not in page.text.replace("/openapi.json", "")  # no cdn.jsdelivr.net or any other host
+    assert "http" not in page.text  # no cdn.jsdelivr.net or any other host
     assert "<script>" not in page.text  # no inline script (the CSP would refuse it)
     for src in ("/docs/assets/swagger-ui-bundle.js", "/docs/assets/swagger-ui.css", "/docs/init.js"):
         assert src in page.text
         r = client.get(src)
         assert r.status_code == 200 and len(r.content) > 50, src
-    assert "/openapi.json" in client.get("/docs/init.js").text
+    assert "/docs/openapi.json" in client.get("/docs/init.js").text
+    doc = client.get("/docs/openapi.json").json()  # the document as OpenAPI 3.0, which this Swagger UI reads
+    assert doc["openapi"].startswith("3.0")
+    assert doc["paths"].keys() == client.get("/openapi.json").json()["paths"].keys()
+    assert "'type': 'null'" not in str(doc)
     assert client.get("/redoc").status_code in (404, 405)  # ReDoc came from a CDN too: not served
 
 

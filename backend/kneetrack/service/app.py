@@ -11,11 +11,12 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import APIRouter, FastAPI
-from fastapi.responses import FileResponse, HTMLResponse, Response
+from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.concurrency import run_in_threadpool
 
 import kneetrack
+from kneetrack.service import api_docs
 from kneetrack.service.api.routes import athletes, health, methods, recordings, sessions
 from kneetrack.service.db import make_engine, make_sessionmaker, run_migrations
 from kneetrack.service.errors import NotFound, install_error_handlers
@@ -81,33 +82,6 @@ def _static_router() -> APIRouter:
     return router
 
 
-_DOCS_HTML = """<!doctype html>
-<html lang="en"><head><meta charset="utf-8"><title>kneetrack API</title>
-<link rel="stylesheet" href="/docs/assets/swagger-ui.css"></head>
-<body><div id="swagger-ui"></div>
-<script src="/docs/assets/swagger-ui-bundle.js"></script>
-<script src="/docs/init.js"></script></body></html>
-"""
-_DOCS_INIT = """window.ui = SwaggerUIBundle({url: "/openapi.json", dom_id: "#swagger-ui", deepLinking: true,
-  presets: [SwaggerUIBundle.presets.apis], layout: "BaseLayout"});
-"""
-
-
-def _docs(app: FastAPI) -> None:
-    """``/docs``: Swagger UI from the installed swagger-ui-bundle package (no CDN, no inline script)."""
-    from swagger_ui_bundle import swagger_ui_path
-
-    app.mount("/docs/assets", StaticFiles(directory=swagger_ui_path), name="swagger-ui")
-
-    @app.get("/docs", include_in_schema=False)
-    def docs_page():
-        return HTMLResponse(_DOCS_HTML)
-
-    @app.get("/docs/init.js", include_in_schema=False)
-    def docs_init():
-        return Response(_DOCS_INIT, media_type="application/javascript")
-
-
 def _hosts(settings: Settings) -> list[str]:
     """The allowed Host names, an IPv6 address also in brackets (as a Host header writes it)."""
     hosts = list(settings.allowed_hosts)
@@ -137,7 +111,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(api)
     app.include_router(live_router)
     app.include_router(_static_router())
-    _docs(app)
+    api_docs.install(app)
     frontend = Path(settings.frontend_dir)
     if frontend.is_dir():
         app.mount("/", StaticFiles(directory=frontend, html=True), name="frontend")
