@@ -6,6 +6,7 @@ are created in the lifespan, never at import; migrations run on startup.
 
 from __future__ import annotations
 
+import logging
 from contextlib import asynccontextmanager
 from pathlib import Path
 
@@ -15,6 +16,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.concurrency import run_in_threadpool
 
 import kneetrack
+from kneetrack.service import api_docs
 from kneetrack.service.api.routes import athletes, audit, export, health, methods, recordings, sessions
 from kneetrack.service.db import make_engine, make_sessionmaker, run_migrations
 from kneetrack.service.errors import NotFound, install_error_handlers
@@ -22,8 +24,11 @@ from kneetrack.service.jobs import JobRunner
 from kneetrack.service.live.hub import LiveHub
 from kneetrack.service.live.routes import router as live_router
 from kneetrack.service.live_hooks import ServiceLiveHooks
+from kneetrack.service.security import OriginCheck, SecurityHeaders, TrustedHostMiddleware
 from kneetrack.service.settings import Settings, get_settings
 from kneetrack.service.storage import FileStore
+
+log = logging.getLogger("kneetrack.service")
 
 
 def plotly_js_path() -> Path | None:
@@ -44,6 +49,9 @@ def _make_lifespan(settings: Settings):
             await run_in_threadpool(run_migrations, engine)
         factory = make_sessionmaker(engine)
         store = FileStore(settings.data_dir)
+        stale = await run_in_threadpool(store.clear_staging)
+        if stale:
+            log.info("removed %d upload(s) left unfinished in incoming/ by a previous server", stale)
         jobs = JobRunner(factory, store, workers=settings.workers)
         app.state.settings, app.state.engine, app.state.sessionmaker = settings, engine, factory
         app.state.store, app.state.jobs = store, jobs
@@ -74,6 +82,12 @@ def _static_router() -> APIRouter:
     return router
 
 
+def _hosts(settings: Settings) -> list[str]:
+    """The allowed Host names, an IPv6 address also in brackets (as a Host header writes it)."""
+    hosts = list(settings.allowed_hosts)
+    return hosts + [f"[{h}]" for h in hosts if ":" in h and not h.startswith("[")]
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
     app = FastAPI(
@@ -81,8 +95,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=kneetrack.__version__,
         description="Knee flexion angle from thigh + shank IMUs: athletes, sessions, uploads, results.",
         lifespan=_make_lifespan(settings),
+        docs_url=None,
+        redoc_url=None,
     )
     app.state.settings = settings
+    # the last added runs first: headers on every answer, then the Host check, then the Origin check
+    app.add_middleware(OriginCheck, allowed_origins=settings.allowed_origins)
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=_hosts(settings), www_redirect=False)
+    app.add_middleware(SecurityHeaders)
     install_error_handlers(app)
     app.include_router(health.router)
     api = APIRouter(prefix="/api")
@@ -91,6 +111,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(api)
     app.include_router(live_router)
     app.include_router(_static_router())
+    api_docs.install(app)
     frontend = Path(settings.frontend_dir)
     if frontend.is_dir():
         app.mount("/", StaticFiles(directory=frontend, html=True), name="frontend")

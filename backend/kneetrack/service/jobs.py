@@ -39,6 +39,7 @@ from kneetrack.errors import CalibrationError, KneetrackError
 from kneetrack.service import processing, session_calibration
 from kneetrack.service.db import session_scope
 from kneetrack.service.job_inputs import job_input, load_reference, mark_queued, reference_file, trial_calibration
+from kneetrack.service.messages import coach_message
 from kneetrack.service.models import MethodResult, Recording, utcnow
 from kneetrack.service.storage import FileStore
 from kneetrack.vocab import JobStatus, Role
@@ -172,7 +173,7 @@ class JobRunner:
             self._set_status(recording_id, generation, JobStatus.QUEUED, None)
             raise
         except KneetrackError as exc:
-            self._fail(recording_id, generation, processing.coach_message(str(exc), job.display_names()),
+            self._fail(recording_id, generation, coach_message(str(exc), job.display_names()),
                        exc.quality if isinstance(exc, CalibrationError) else None)
             return
         except Exception as exc:
@@ -183,7 +184,7 @@ class JobRunner:
             self._fail(recording_id, generation, _unexpected(exc, job))
             return
         used = cal_version if job.calibration is not None else None
-        self._store_result(recording_id, generation, cal_version, used, out)
+        self._store_result(recording_id, generation, cal_version, used, out, _settings_of(job))
 
     # ---------------------------------------------------- method comparisons
     def _compare(self, recording_id: int, generation: int, method: str) -> None:
@@ -200,7 +201,7 @@ class JobRunner:
             raise
         except KneetrackError as exc:
             self._finish_method(recording_id, generation, method, JobStatus.FAILED,
-                                processing.coach_message(str(exc), job.display_names()))
+                                coach_message(str(exc), job.display_names()))
             return
         except Exception as exc:
             if self._deleted(recording_id):
@@ -251,15 +252,31 @@ class JobRunner:
             rec = db.get(Recording, recording_id)
             if rec is None or rec.job_generation != generation:
                 return
+            if self._keep_previous_result(rec, message):
+                return
             rec.status, rec.error, rec.progress_pct = JobStatus.FAILED, message, 0.0
             if quality:
                 rec.calibration_quality = processing.json_safe(quality)
 
+    def _keep_previous_result(self, rec: Recording, message: str) -> bool:
+        """A trial that has a result and whose reprocessing failed keeps that result, and the settings
+        it was computed with; its warnings say what failed. False: nothing to keep."""
+        previous = self.store.load_result_settings(rec.id)
+        if Role(rec.role).is_calibration or rec.result_method is None or previous is None:
+            return False
+        rec.method, rec.format = previous["method"], previous["format"]
+        rec.reader_options, rec.params = previous["reader_options"], previous["params"]
+        rec.status, rec.progress_pct, rec.error = JobStatus.DONE, 100.0, None
+        kept = [w for w in (rec.warnings or []) if not str(w).startswith(_KEPT)]
+        rec.warnings = [f"{_KEPT}: {message}", *kept]
+        return True
+
     def _store_result(self, recording_id: int, generation: int, cal_version: int, cal_version_used: int | None,
-                      out: processing.JobOutput) -> None:
+                      out: processing.JobOutput, settings: dict) -> None:
         self.store.clear_method_angles(recording_id)  # per-method comparisons of the previous result
         self.store.save_angle(recording_id, out.t_s, out.knee_flexion_deg)
         self.store.save_strides(recording_id, out.strides)
+        self.store.save_result_settings(recording_id, settings)
         requeue_self = False
         with session_scope(self.factory) as db:
             rec = db.get(Recording, recording_id)
@@ -270,7 +287,7 @@ class JobRunner:
                 return  # superseded by a newer request, which is queued
             rec.parsed = True
             rec.summary, rec.health, rec.conversion = out.summary, out.health, out.conversion
-            rec.warnings = [processing.coach_message(w, self._names(rec)) for w in out.warnings]
+            rec.warnings = [coach_message(w, self._names(rec)) for w in out.warnings]
             rec.result_method = out.method
             role, session_id = Role(rec.role), rec.session_id
             if not role.is_calibration:
@@ -310,7 +327,7 @@ class JobRunner:
             return processing.reference_metrics(out.t_s, out.knee_flexion_deg, t_ref, ref)
         except Exception as exc:  # keep the angle; say why the comparison is missing
             rec.warnings = list(rec.warnings or []) + [
-                processing.coach_message(f"Reference comparison failed: {exc}", self._names(rec))]
+                coach_message(f"Reference comparison failed: {exc}", self._names(rec))]
             return None
 
     # ----------------------------------------------------------- calibration
@@ -329,7 +346,15 @@ def _method_row(db: DbSession, recording_id: int, generation: int, method: str) 
     return row
 
 
+_KEPT = "Reprocessing failed, so the previous result is kept"
+
+
+def _settings_of(job: processing.JobInput) -> dict:
+    return {"method": job.method, "format": job.format, "reader_options": dict(job.reader_options),
+            "params": dict(job.params)}
+
+
 def _unexpected(exc: Exception, job: processing.JobInput) -> str:
-    return processing.coach_message(
+    return coach_message(
         f"Processing failed unexpectedly ({type(exc).__name__}: {exc}). The uploaded files are "
         "kept; reprocess the recording once the problem is fixed.", job.display_names())

@@ -4,6 +4,7 @@ from fastapi import APIRouter, Query, Request, Response
 
 from kneetrack.service import crud, deletion, results, schemas
 from kneetrack.service.api.deps import DbDep, StoreDep
+from kneetrack.service.api.params import Id
 from kneetrack.service.audit import AuditDep
 from kneetrack.vocab import AuditAction
 
@@ -23,14 +24,14 @@ def list_athletes(db: DbDep, q: str | None = Query(default=None, description="Pa
 
 
 @router.get("/{athlete_id}", response_model=schemas.AthleteDetail)
-def get_athlete(athlete_id: int, db: DbDep, audit: AuditDep):
+def get_athlete(athlete_id: Id, db: DbDep, audit: AuditDep):
     detail = crud.athlete_detail(db, crud.get_athlete(db, athlete_id))
     audit(db, AuditAction.VIEW, athlete_id=athlete_id, target=f"athlete {athlete_id}")
     return detail
 
 
 @router.delete("/{athlete_id}", status_code=204, response_class=Response)
-async def delete_athlete(athlete_id: int, request: Request, audit: AuditDep):
+async def delete_athlete(athlete_id: Id, request: Request, audit: AuditDep):
     """Delete the athlete with every session, recording, stored file and live stream of theirs
     (removed from disk); the audit log keeps that it happened."""
     # access: coach or admin of the club (an athlete-user may not delete)
@@ -39,7 +40,7 @@ async def delete_athlete(athlete_id: int, request: Request, audit: AuditDep):
 
 
 @router.get("/{athlete_id}/progress", response_model=schemas.ProgressPublic)
-def athlete_progress(athlete_id: int, db: DbDep, store: StoreDep, audit: AuditDep, motion: str | None = None,
+def athlete_progress(athlete_id: Id, db: DbDep, store: StoreDep, audit: AuditDep, motion: str | None = None,
                      metric: str = "peak_swing_flexion_deg"):
     out = results.progress_json(db, store, athlete_id, motion, metric)
     audit(db, AuditAction.VIEW, athlete_id=athlete_id, target=f"athlete {athlete_id} progress")

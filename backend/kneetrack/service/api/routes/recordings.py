@@ -5,11 +5,12 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
 from fastapi.encoders import jsonable_encoder
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 
 from kneetrack import estimators
 from kneetrack.service import crud, deletion, results, schemas, uploads
-from kneetrack.service.api.deps import DbDep, JobsDep, StoreDep
+from kneetrack.service.api.deps import DbDep, JobsDep, SettingsDep, StoreDep
+from kneetrack.service.api.params import Id
 from kneetrack.service.audit import AuditDep
 from kneetrack.vocab import AuditAction, JobStatus
 
@@ -23,14 +24,14 @@ _REFERENCE_BODY = {"requestBody": {"required": True, "content": {"multipart/form
 
 
 @router.get("/{recording_id}", response_model=schemas.RecordingPublic)
-def get_recording(recording_id: int, db: DbDep, audit: AuditDep):
+def get_recording(recording_id: Id, db: DbDep, audit: AuditDep):
     rec = crud.get_recording(db, recording_id)
     audit(db, AuditAction.VIEW, athlete_id=rec.session.athlete_id, target=f"recording {rec.id}")
     return crud.recording_public(rec)
 
 
 @router.delete("/{recording_id}", status_code=204, response_class=Response)
-async def delete_recording(recording_id: int, request: Request, audit: AuditDep):
+async def delete_recording(recording_id: Id, request: Request, audit: AuditDep):
     """Delete the recording with its files (as received, results, references) and method results."""
     # access: coach or admin of the club (an athlete-user may not delete)
     await deletion.delete_recording(request.app.state, recording_id, audit)
@@ -42,8 +43,11 @@ async def delete_recording(recording_id: int, request: Request, audit: AuditDep)
                        202: {"model": schemas.MethodResultPending,
                              "description": "The angle by `method` is being computed: ask again"},
                        422: {"description": "The angle by `method` could not be computed (the reason)"}})
-def knee_angle(recording_id: int, db: DbDep, store: StoreDep, jobs: JobsDep, audit: AuditDep,
-               max_points: Annotated[int | None, Query(ge=2, le=2_000_000)] = None,
+def knee_angle(recording_id: Id, db: DbDep, store: StoreDep, jobs: JobsDep, settings: SettingsDep, audit: AuditDep,
+               max_points: Annotated[int | None, Query(ge=2, le=2_000_000, description=(
+                   "At most this many points (min/max per bucket, so peaks survive); the server's "
+                   "KNEETRACK_MAX_ANGLE_POINTS (50,000) when absent or larger. The full resolution: format=csv"))
+               ] = None,
                format: Annotated[str, Query(pattern="^(json|csv)$")] = "json",
                method: Annotated[str | None, Query(pattern=_METHOD_PATTERN,
                                                    description="Another method than the stored result: "
@@ -59,13 +63,13 @@ def knee_angle(recording_id: int, db: DbDep, store: StoreDep, jobs: JobsDep, aud
             jobs.submit_method(rec.id, pending.job_generation, pending.method)
         return JSONResponse(jsonable_encoder(body), status_code=202, headers={"Retry-After": "1"})
     if format == "csv":
-        return Response(results.knee_angle_csv(store, rec, method), media_type="text/csv", headers={
+        return StreamingResponse(results.knee_angle_csv(store, rec, method), media_type="text/csv", headers={
             "Content-Disposition": f'attachment; filename="recording-{rec.id}-knee-angle.csv"'})
-    return results.knee_angle_json(store, rec, max_points, method)
+    return results.knee_angle_json(store, rec, max_points, method, cap=settings.max_angle_points)
 
 
 @router.get("/{recording_id}/strides", response_model=schemas.StridesPublic)
-def strides(recording_id: int, db: DbDep, store: StoreDep, audit: AuditDep):
+def strides(recording_id: Id, db: DbDep, store: StoreDep, audit: AuditDep):
     rec = crud.get_recording(db, recording_id)
     out = results.strides_json(store, rec)
     audit(db, AuditAction.VIEW, athlete_id=rec.session.athlete_id, target=f"recording {rec.id} strides")
@@ -73,7 +77,7 @@ def strides(recording_id: int, db: DbDep, store: StoreDep, audit: AuditDep):
 
 
 @router.post("/{recording_id}/reprocess", status_code=202, response_model=schemas.RecordingQueued)
-def reprocess(recording_id: int, db: DbDep, jobs: JobsDep, audit: AuditDep,
+def reprocess(recording_id: Id, db: DbDep, jobs: JobsDep, audit: AuditDep,
               body: schemas.ReprocessRequest | None = None):
     rec = crud.request_reprocess(db, crud.get_recording(db, recording_id), body or schemas.ReprocessRequest())
     audit(db, AuditAction.CHANGE, athlete_id=rec.session.athlete_id, target=f"recording {rec.id}",
@@ -84,7 +88,7 @@ def reprocess(recording_id: int, db: DbDep, jobs: JobsDep, audit: AuditDep,
 
 
 @router.post("/{recording_id}/reference", openapi_extra=_REFERENCE_BODY)
-async def upload_reference(recording_id: int, request: Request, audit: AuditDep):
+async def upload_reference(recording_id: Id, request: Request, audit: AuditDep):
     """Store a reference angle (e.g. motion capture) and score the estimate against it."""
     out = await uploads.upload_reference(request, recording_id)
     await audit.in_thread(AuditAction.CHANGE, recording_id=recording_id, target=f"recording {recording_id}",
@@ -93,7 +97,7 @@ async def upload_reference(recording_id: int, request: Request, audit: AuditDep)
 
 
 @router.get("/{recording_id}/reference", response_model=schemas.ReferencePublic)
-def get_reference(recording_id: int, db: DbDep, store: StoreDep, audit: AuditDep):
+def get_reference(recording_id: Id, db: DbDep, store: StoreDep, audit: AuditDep):
     rec = crud.get_recording(db, recording_id)
     out = results.reference_json(store, rec)
     audit(db, AuditAction.VIEW, athlete_id=rec.session.athlete_id, target=f"recording {rec.id} reference")
@@ -102,7 +106,7 @@ def get_reference(recording_id: int, db: DbDep, store: StoreDep, audit: AuditDep
 
 @router.get("/{recording_id}/files/{file_index}", response_class=FileResponse,
             responses={200: {"content": {"application/octet-stream": {}}}})
-def download_file(recording_id: int, file_index: int, db: DbDep, store: StoreDep, audit: AuditDep):
+def download_file(recording_id: Id, file_index: int, db: DbDep, store: StoreDep, audit: AuditDep):
     """The uploaded file as received (``file_index`` counts the recording's ``files`` from 0)."""
     path, name = crud.input_file(db, store, recording_id, file_index)
     audit(db, AuditAction.VIEW, athlete_id=crud.get_recording(db, recording_id).session.athlete_id,

@@ -5,6 +5,7 @@ from fastapi import APIRouter, Request, Response
 from kneetrack import estimators
 from kneetrack.service import crud, deletion, schemas, uploads
 from kneetrack.service.api.deps import DbDep
+from kneetrack.service.api.params import Id, IdQuery
 from kneetrack.service.audit import AuditDep
 from kneetrack.vocab import AuditAction
 
@@ -49,7 +50,7 @@ def create_session(body: schemas.SessionCreate, db: DbDep, audit: AuditDep):
 
 
 @router.get("", response_model=list[schemas.SessionPublic])
-def list_sessions(db: DbDep, audit: AuditDep, athlete_id: int | None = None):
+def list_sessions(db: DbDep, audit: AuditDep, athlete_id: IdQuery = None):
     out = [crud.session_public(db, s) for s in crud.list_sessions(db, athlete_id)]
     if athlete_id is not None:
         audit(db, AuditAction.VIEW, athlete_id=athlete_id, target=f"athlete {athlete_id} sessions")
@@ -57,14 +58,14 @@ def list_sessions(db: DbDep, audit: AuditDep, athlete_id: int | None = None):
 
 
 @router.get("/{session_id}", response_model=schemas.SessionDetail)
-def get_session(session_id: int, db: DbDep, audit: AuditDep):
+def get_session(session_id: Id, db: DbDep, audit: AuditDep):
     s = crud.get_session(db, session_id)
     audit(db, AuditAction.VIEW, athlete_id=s.athlete_id, target=f"session {s.id}")
     return crud.session_detail(db, s)
 
 
 @router.delete("/{session_id}", status_code=204, response_class=Response)
-async def delete_session(session_id: int, request: Request, audit: AuditDep):
+async def delete_session(session_id: Id, request: Request, audit: AuditDep):
     """Delete the session with its recordings, their files and its live stream (closed first)."""
     # access: coach or admin of the club (an athlete-user may not delete)
     await deletion.delete_session(request.app.state, session_id, audit)
@@ -74,7 +75,7 @@ async def delete_session(session_id: int, request: Request, audit: AuditDep):
 @router.post("/{session_id}/recordings", status_code=202, response_model=schemas.RecordingQueued,
              openapi_extra=_UPLOAD_BODY,
              responses={413: {"description": "Upload larger than KNEETRACK_MAX_UPLOAD_MB"}})
-async def upload_recording(session_id: int, request: Request, audit: AuditDep):
+async def upload_recording(session_id: Id, request: Request, audit: AuditDep):
     """Upload one recording (streamed to disk, stored with sha256, then processed in the background)."""
     out = await uploads.upload_recording(request, session_id)
     await audit.in_thread(AuditAction.UPLOAD, session_id=session_id, target=f"recording {out['id']}",
