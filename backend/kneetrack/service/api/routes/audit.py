@@ -28,9 +28,9 @@ class AuditEventPublic(BaseModel):
 
 @router.get("", response_model=list[AuditEventPublic])
 def audit_log(request: Request, db: DbDep,
-              athlete_id: Annotated[int | None, Query(description="Only this athlete's events")] = None,
+              athlete_id: Annotated[int | None, Query(ge=1, le=2**63 - 1, description="Only this athlete's events")] = None,
               limit: Annotated[int, Query(ge=1, le=audit.MAX_PAGE)] = 100,
-              before_id: Annotated[int | None, Query(description="The next page: events older than this id")] = None):
+              before_id: Annotated[int | None, Query(ge=1, le=2**63 - 1, description="The next page: events older than this id")] = None):
     """Who viewed, uploaded, changed, exported or deleted which athlete's data, when, from where:
     newest first, ``limit`` at a time."""
     # access: admin -- the lead wires this route to AdminUser; the reader's club scopes the log

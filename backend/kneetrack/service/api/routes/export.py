@@ -28,6 +28,7 @@ from sqlalchemy.orm import Session as DbSession
 from starlette.concurrency import run_in_threadpool
 
 from kneetrack.service import crud, results
+from kneetrack.service.api.params import Id
 from kneetrack.service.audit import AuditDep
 from kneetrack.service.db import session_scope
 from kneetrack.service.errors import ServiceError
@@ -113,7 +114,7 @@ def build_export(db: DbSession, store: FileStore, live_root: Path, a: Athlete, f
 @router.get("/{athlete_id}/export", response_class=StreamingResponse,
             responses={200: {"content": {"application/zip": {}},
                              "description": "A zip: the files as uploaded, results as CSV, metadata.json"}})
-async def export_athlete(athlete_id: int, request: Request, audit: AuditDep):
+async def export_athlete(athlete_id: Id, request: Request, audit: AuditDep):
     """Everything kept of the athlete as one zip: raw files as uploaded (original names), each
     recording's knee angle as CSV, and metadata.json (athlete, sessions, recordings, calibration
     qualities, summaries, reference metrics)."""
