@@ -1,5 +1,7 @@
 // The HTTP client for the kneetrack service (docs/api.md). Every error
 // becomes an ApiError whose message is the server's `detail`, ready to show.
+// The session is the HttpOnly cookie the server sets at log-in (nothing is kept in
+// localStorage); a 401 from any API call sends the browser to the log-in page.
 
 export class ApiError extends Error {
   constructor(status, message) {
@@ -23,6 +25,20 @@ export function detailMessage(body, status) {
   if (status === 413) return "The file is larger than the server accepts.";
   if (status === 404) return "Not found: it may have been deleted.";
   return `The server answered with an error (HTTP ${status}).`;
+}
+
+// Answers whose 401 means "wrong password" (shown on the form), not "not logged in".
+const OWN_401 = new Set(["/api/auth/login", "/api/auth/setup", "/api/auth/password"]);
+
+/** The log-in page's hash, remembering where the user was going (pure). */
+export function loginHash(target) {
+  const next = target && target.startsWith("#/") && !/^#\/(login|setup)\b/.test(target) ? target : "";
+  return next ? `#/login?next=${encodeURIComponent(next)}` : "#/login";
+}
+
+function onUnauthorized(path) {
+  if (OWN_401.has(path) || location.hash.startsWith("#/login")) return;
+  location.hash = loginHash(location.hash);
 }
 
 async function parseBody(response) {
@@ -67,7 +83,9 @@ async function requestOnce(method, path, { json, form, query } = {}) {
   } catch (err) {
     throw new ApiError(0, "Cannot reach the kneetrack server. Is it still running?");
   }
+  if (response.status === 204) return null;
   const body = await parseBody(response).catch(() => null);
+  if (response.status === 401) onUnauthorized(path);
   if (!response.ok) throw new ApiError(response.status, detailMessage(body, response.status));
   return body;
 }
@@ -84,6 +102,7 @@ export function uploadForm(path, form, onProgress) {
     xhr.addEventListener("load", () => {
       let body = null;
       try { body = JSON.parse(xhr.responseText); } catch { body = null; }
+      if (xhr.status === 401) onUnauthorized(path);
       if (xhr.status >= 200 && xhr.status < 300) resolve(body);
       else reject(new ApiError(xhr.status, detailMessage(body, xhr.status)));
     });
@@ -141,6 +160,29 @@ export const api = {
   reference: (id) => request("GET", `/api/recordings/${id}/reference`),
   progress: (athleteId, motion, metric) =>
     request("GET", `/api/athletes/${athleteId}/progress`, { query: { motion, metric } }),
+  // accounts (docs/api.md, "Accounts")
+  authStatus: () => request("GET", "/api/auth/status"),
+  login: (username, password) => request("POST", "/api/auth/login", { json: { username, password } }),
+  setup: (body) => request("POST", "/api/auth/setup", { json: body }),
+  logout: () => request("POST", "/api/auth/logout"),
+  me: () => request("GET", "/api/auth/me"),
+  changePassword: (currentPassword, newPassword) =>
+    request("POST", "/api/auth/password", { json: { current_password: currentPassword, new_password: newPassword } }),
+  listUsers: () => request("GET", "/api/users"),
+  createUser: (body) => request("POST", "/api/users", { json: body }),
+  updateUser: (id, body) => request("PATCH", `/api/users/${id}`, { json: body }),
+  deleteUser: (id) => request("DELETE", `/api/users/${id}`),
+  audit: (query) => request("GET", "/api/audit", { query }),
+  // data rights
+  deleteAthlete: (id) => request("DELETE", `/api/athletes/${id}`),
+  deleteSession: (id) => request("DELETE", `/api/sessions/${id}`),
+  deleteRecording: (id) => request("DELETE", `/api/recordings/${id}`),
+  exportUrl: (athleteId) => `/api/athletes/${athleteId}/export`,
+  // gateway tokens of a session's ingest
+  createGatewayToken: (sessionId, label) =>
+    request("POST", `/api/sessions/${sessionId}/gateway-tokens`, { json: label ? { label } : {} }),
+  listGatewayTokens: (sessionId) => request("GET", `/api/sessions/${sessionId}/gateway-tokens`),
+  revokeGatewayToken: (id) => request("DELETE", `/api/gateway-tokens/${id}`),
   livePhase: (sessionId, phase) => request("POST", `/api/sessions/${sessionId}/live/phase`, { json: { phase } }),
   liveState: (sessionId) => request("GET", `/api/sessions/${sessionId}/live`),
 };

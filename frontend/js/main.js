@@ -1,11 +1,15 @@
 // Wiring: hash routing -> views, page-wide helpers (breadcrumbs, toasts, the
-// aria-live announcer) and the server status in the top bar.
+// aria-live announcer), the logged-in user and the server status in the top bar.
 import { api } from "./api.js";
+import { can, currentUser, ownAthleteHash, setUser } from "./auth.js";
+import { renderUserMenu } from "./components/usermenu.js";
 import { h, mount } from "./dom.js";
 import { parseHash } from "./router.js";
+import { auditView, usersView } from "./views/admin.js";
 import { athletesView, athleteView } from "./views/athletes.js";
 import { compareView } from "./views/compare.js";
 import { liveView } from "./views/live.js";
+import { loginView, setupView } from "./views/login.js";
 import { progressView } from "./views/progress.js";
 import { recordingView } from "./views/recording.js";
 import { sessionView } from "./views/session.js";
@@ -18,12 +22,56 @@ const VIEWS = {
   live: liveView,
   recording: recordingView,
   compare: compareView,
+  login: loginView,
+  setup: setupView,
+  users: usersView,
+  audit: auditView,
 };
+// pages anyone may open (the rest needs a logged-in user), and pages a role needs
+const OPEN = new Set(["login", "setup"]);
+const NEEDS = { users: "users", audit: "audit" };
 
 const TITLES = {
   athletes: "Athletes", athlete: "Athlete", progress: "Progress", session: "Session",
-  live: "Live", recording: "Recording", compare: "Compare",
+  live: "Live", recording: "Recording", compare: "Compare", login: "Log in", setup: "Set up",
+  users: "Users", audit: "Audit log",
 };
+
+// GET /api/auth/status, once; GET /api/auth/me until it answers
+const auth = { setupRequired: false, userLoaded: false };
+
+async function loadStatus() {
+  try {
+    auth.setupRequired = Boolean((await api.authStatus()).setup_required);
+  } catch { auth.setupRequired = false; /* the pages show the server's own error */ }
+}
+
+/** Load the logged-in user; false when not logged in (the API client then opens #/login). */
+async function loadUser() {
+  try {
+    setUser(await api.me());
+  } catch (e) {
+    if (e.status === 401) return false;
+    if (e.status !== 404) throw e;
+    setUser(null); // a server without accounts: nobody to show, everything offered
+  }
+  auth.userLoaded = true;
+  renderUserMenu(currentUser(), { onLogout: loggedOut, toast });
+  return true;
+}
+
+async function loggedIn() {
+  auth.setupRequired = false;
+  auth.userLoaded = false;
+  await loadUser();
+}
+
+function loggedOut() {
+  setUser(null);
+  auth.userLoaded = false;
+  renderUserMenu(null, { onLogout: loggedOut, toast });
+  location.hash = "#/login";
+}
 
 let cleanups = [];
 let toastTimer = null;
@@ -54,12 +102,31 @@ function setCrumbs(items) {
 async function render() {
   for (const fn of cleanups) { try { fn(); } catch { /* a view's cleanup must not block the next */ } }
   cleanups = [];
-  const route = parseHash(location.hash);
+  let route = parseHash(location.hash);
   const root = document.getElementById("app");
+  if (auth.setupRequired && route.name !== "setup") route = { name: "setup", params: {}, query: {}, path: "/setup" };
+  if (!OPEN.has(route.name) && !auth.userLoaded) {
+    try {
+      if (!(await loadUser())) return; // on its way to #/login
+    } catch (e) {
+      mount(root, h("section", { class: "card error-card", role: "alert" }, h("h1", {}, "Something went wrong"),
+        h("p", { class: "error-text" }, e.message || String(e))));
+      return;
+    }
+  }
+  const own = ownAthleteHash();
+  if (own && route.name === "athletes") { location.replace(own); return; }
   document.querySelectorAll("[data-nav]").forEach((a) => a.toggleAttribute("aria-current",
-    ["athletes", "athlete", "session", "recording", "progress", "compare", "live"].includes(route.name)));
+    a.dataset.nav === "athletes" ? ["athletes", "athlete", "session", "recording", "progress", "compare", "live"].includes(route.name)
+      : a.dataset.nav === route.name));
   document.title = `${TITLES[route.name] || "Not found"} — kneetrack`;
   const view = VIEWS[route.name];
+  if (NEEDS[route.name] && !can(NEEDS[route.name])) {
+    setCrumbs([{ label: TITLES[route.name] }]);
+    mount(root, h("section", { class: "card", id: "not-allowed" }, h("h1", {}, "Not available"),
+      h("p", {}, "Your role does not include this page. ", h("a", { href: "#/athletes" }, "Go to the athletes list."))));
+    return;
+  }
   if (!view) {
     setCrumbs([{ label: "Not found" }]);
     mount(root, h("section", { class: "card" }, h("h1", {}, "Page not found"),
@@ -67,7 +134,8 @@ async function render() {
     return;
   }
   const ctx = {
-    announce, toast, setCrumbs,
+    announce, toast, setCrumbs, loggedIn,
+    setupRequired: auth.setupRequired,
     onCleanup: (fn) => cleanups.push(fn),
     rerender: () => render(),
     route,
@@ -99,8 +167,9 @@ async function checkServer() {
 }
 
 window.addEventListener("hashchange", () => { render(); document.getElementById("app").focus({ preventScroll: true }); });
-window.addEventListener("DOMContentLoaded", () => {
+window.addEventListener("DOMContentLoaded", async () => {
   if (!location.hash) history.replaceState(null, "", "#/athletes");
+  await loadStatus();
   render();
   checkServer();
   setInterval(checkServer, 15000);

@@ -8,6 +8,16 @@ export const DASHES = ["solid", "dash", "dot", "dashdot"];
 const REFERENCE_COLOR = "#111111";
 const ERROR_COLOR = "#b3261e";
 
+/**
+ * Text for a Plotly label (trace name, title, hover): Plotly renders a subset of HTML in text
+ * (<a href>, <b>, <br>, entities), so a label typed by a user, e.g. a motion `<a href="…">`,
+ * would become markup. Escaped, it is shown as typed. Every label goes through this (pure).
+ */
+export function plotText(value) {
+  return String(value ?? "").replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;")
+    .replace(/"/g, "&quot;").replace(/'/g, "&#39;");
+}
+
 const FONT = { family: "system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif", size: 15, color: "#1b2430" };
 
 export function baseLayout(extra = {}) {
@@ -23,7 +33,7 @@ export function baseLayout(extra = {}) {
 }
 
 function axis(title, extra = {}) {
-  return { title: { text: title }, gridcolor: "#e3e7ee", zerolinecolor: "#b8c0cc", ...extra };
+  return { title: { text: plotText(title) }, gridcolor: "#e3e7ee", zerolinecolor: "#b8c0cc", ...extra };
 }
 
 /**
@@ -35,11 +45,11 @@ export function angleFigure(series, reference = null) {
   const data = series.map((s, i) => ({
     type: "scatter",
     mode: "lines",
-    name: s.name,
+    name: plotText(s.name),
     x: s.t,
     y: s.y,
     line: { color: COLORS[i % COLORS.length], width: 2, dash: DASHES[i % DASHES.length] },
-    hovertemplate: "%{y:.1f}°<extra>" + s.name + "</extra>",
+    hovertemplate: `%{y:.1f}°<extra>${plotText(s.name)}</extra>`,
   }));
   const layout = baseLayout({
     xaxis: axis("Time (s)", { rangeslider: { visible: true, thickness: 0.08 } }),
@@ -82,7 +92,7 @@ export function blandAltmanFigure(reference, metrics, maxPoints = 4000) {
   }
   const lo = Math.min(...x), hi = Math.max(...x);
   const line = (value, name, dash) => ({
-    type: "scatter", mode: "lines", name: `${name} ${value.toFixed(2)}°`, x: [lo, hi], y: [value, value],
+    type: "scatter", mode: "lines", name: plotText(`${name} ${value.toFixed(2)}°`), x: [lo, hi], y: [value, value],
     line: { color: name === "Bias" ? ERROR_COLOR : REFERENCE_COLOR, width: 1.5, dash }, hoverinfo: "skip",
   });
   const data = [{
@@ -107,9 +117,9 @@ export function bandTraces(pct, mean, sd, name, color) {
   const upper = mean.map((m, i) => m + sd[i]);
   const lower = mean.map((m, i) => m - sd[i]);
   return [
-    { type: "scatter", mode: "lines", x: pct, y: upper, line: { width: 0 }, hoverinfo: "skip", showlegend: false, name: `${name} +SD` },
+    { type: "scatter", mode: "lines", x: pct, y: upper, line: { width: 0 }, hoverinfo: "skip", showlegend: false, name: plotText(`${name} +SD`) },
     { type: "scatter", mode: "lines", x: pct, y: lower, line: { width: 0 }, fill: "tonexty",
-      fillcolor: hexToRgba(color, 0.18), hoverinfo: "skip", name: `${name} ± SD` },
+      fillcolor: hexToRgba(color, 0.18), hoverinfo: "skip", name: plotText(`${name} ± SD`) },
   ];
 }
 
@@ -129,16 +139,16 @@ export function cycleFigure(cycles, { showCurves = true, xTitle = "Gait cycle (%
     const color = COLORS[i % COLORS.length];
     if (showCurves) {
       (c.curves_deg || []).forEach((curve, k) => data.push({
-        type: "scatter", mode: "lines", x: c.pct, y: curve, name: `${c.name} strides`,
+        type: "scatter", mode: "lines", x: c.pct, y: curve, name: plotText(`${c.name} strides`),
         legendgroup: `curves${i}`, showlegend: k === 0, hoverinfo: "skip",
         line: { color: hexToRgba(color, 0.25), width: 1 },
       }));
     }
     data.push(...bandTraces(c.pct, c.mean_deg, c.sd_deg, c.name, color));
     data.push({
-      type: "scatter", mode: "lines", x: c.pct, y: c.mean_deg, name: `${c.name} mean`,
+      type: "scatter", mode: "lines", x: c.pct, y: c.mean_deg, name: plotText(`${c.name} mean`),
       line: { color, width: 3, dash: DASHES[i % DASHES.length] },
-      hovertemplate: "%{x:.0f} %: %{y:.1f}°<extra>" + c.name + "</extra>",
+      hovertemplate: `%{x:.0f} %: %{y:.1f}°<extra>${plotText(c.name)}</extra>`,
     });
   });
   return { data, layout: baseLayout({ xaxis: axis(xTitle, { range: [0, 100] }), yaxis: axis("Knee flexion (°)") }) };
@@ -149,7 +159,7 @@ export function progressFigure(points, metricLabel) {
   const sorted = [...points].sort((a, b) => String(a.date).localeCompare(String(b.date)));
   return {
     data: [{
-      type: "scatter", mode: "lines+markers", name: metricLabel,
+      type: "scatter", mode: "lines+markers", name: plotText(metricLabel),
       x: sorted.map((p) => p.date), y: sorted.map((p) => p.mean),
       error_y: { type: "data", array: sorted.map((p) => p.sd ?? 0), visible: true, color: COLORS[0] },
       marker: { size: 11, color: COLORS[0], symbol: "circle" }, line: { color: COLORS[0], width: 2 },

@@ -8,6 +8,10 @@ const ROUTES = [
   ["session", /^\/sessions\/(\d+)\/?$/, ["id"]],
   ["recording", /^\/recordings\/(\d+)\/?$/, ["id"]],
   ["compare", /^\/compare\/?$/, []],
+  ["login", /^\/login\/?$/, []],
+  ["setup", /^\/setup\/?$/, []],
+  ["users", /^\/users\/?$/, []],
+  ["audit", /^\/audit\/?$/, []],
 ];
 
 /** Parse a location hash into a route; unknown paths give {name: "notfound"}. */

@@ -1,6 +1,8 @@
 // Athletes list (search, create) and one athlete's page (sessions, create session).
 import { api } from "../api.js";
+import { can } from "../auth.js";
 import { calibrationText } from "../components/calibration.js";
+import { confirmDialog } from "../components/dialog.js";
 import { h, mount } from "../dom.js";
 import { date } from "../format.js";
 import { href } from "../router.js";
@@ -8,8 +10,9 @@ import { href } from "../router.js";
 /** Table of athletes (pure). */
 export function athleteTable(athletes, { searching = false } = {}) {
   if (!athletes.length) {
-    return h("p", { class: "empty" }, searching ? "No athletes match. Check the spelling, or add the athlete with the form on the right."
-      : "No athletes yet. Add the first one with the form on the right.");
+    const add = can("write") ? ", or add the athlete with the form on the right" : "";
+    return h("p", { class: "empty" }, searching ? `No athletes match. Check the spelling${add}.`
+      : can("write") ? "No athletes yet. Add the first one with the form on the right." : "No athletes yet.");
   }
   return h("table", { class: "table", "aria-label": "Athletes" },
     h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "Name"), h("th", { scope: "col" }, "Side"),
@@ -36,7 +39,7 @@ export function sessionTable(sessions) {
       h("td", { class: "num" }, String(s.n_recordings ?? (s.recordings || []).length)),
       h("td", {}, calibrationText(s.calibration)),
       h("td", { class: "muted" }, s.notes || ""),
-      h("td", { class: "actions" }, h("a", { class: "btn btn-small", href: href(`/sessions/${s.id}/live`) }, "Live"))))));
+      h("td", { class: "actions" }, can("live") ? h("a", { class: "btn btn-small", href: href(`/sessions/${s.id}/live`) }, "Live") : null)))));
 }
 
 function field(label, input, hint) {
@@ -104,16 +107,18 @@ export async function athletesView(root, route, ctx) {
     } catch (e) { showError(err, e.message); }
   });
 
+  const writer = can("write");
   mount(root,
     h("div", { class: "page-head" }, h("h1", {}, "Athletes"),
-      h("p", { class: "lede" }, "Pick an athlete to see their sessions, upload recordings or start a live session.")),
-    gettingStarted(),
-    h("div", { class: "grid-2-1" },
+      h("p", { class: "lede" }, writer ? "Pick an athlete to see their sessions, upload recordings or start a live session."
+        : "Pick an athlete to see their sessions.")),
+    writer ? gettingStarted() : null,
+    h("div", { class: writer ? "grid-2-1" : "" },
       h("section", { class: "card", "aria-labelledby": "athletes-title" },
         h("div", { class: "card-head" }, h("h2", { id: "athletes-title" }, "All athletes"),
           h("div", { class: "search" }, h("label", { for: "athlete-search", class: "visually-hidden" }, "Search athletes"), search)),
         listSlot),
-      form));
+      writer ? form : null));
   await refresh();
 }
 
@@ -142,14 +147,29 @@ export async function athleteView(root, route, ctx) {
       location.hash = href(`/sessions/${session.id}`);
     } catch (e) { showError(err, e.message); }
   });
+  const deleteButton = can("delete") ? h("button", { type: "button", class: "btn btn-danger-outline", id: "delete-athlete" }, "Delete athlete…") : null;
+  deleteButton?.addEventListener("click", async () => {
+    const n = (athlete.sessions || []).length;
+    const done = await confirmDialog({
+      title: `Delete ${athlete.name} and all their data?`,
+      message: `This deletes the athlete ${athlete.name}, their ${n} session${n === 1 ? "" : "s"} with every recording, stored file and live stream. It cannot be undone; export the data first if it is needed.`,
+      confirmLabel: "Delete athlete",
+      requireText: athlete.name,
+      action: () => api.deleteAthlete(athlete.id),
+    });
+    if (done) { ctx.toast(`Deleted ${athlete.name}.`); location.hash = href("/athletes"); }
+  });
+  const writer = can("write");
   mount(root,
     h("div", { class: "page-head" },
       h("div", {}, h("h1", {}, athlete.name),
         h("p", { class: "lede" }, `${athlete.side ? `${athlete.side[0].toUpperCase()}${athlete.side.slice(1)} leg` : ""}${athlete.notes ? ` · ${athlete.notes}` : ""}`)),
       h("div", { class: "head-actions" },
-        h("a", { class: "btn", href: href(`/athletes/${athlete.id}/progress`) }, "↗ Progress across sessions"))),
-    h("div", { class: "grid-2-1" },
+        h("a", { class: "btn", href: href(`/athletes/${athlete.id}/progress`) }, "↗ Progress across sessions"),
+        can("export") ? h("a", { class: "btn", id: "export-athlete", href: api.exportUrl(athlete.id), download: "" }, "↓ Export all data") : null,
+        deleteButton)),
+    h("div", { class: writer ? "grid-2-1" : "" },
       h("section", { class: "card", "aria-labelledby": "sessions-title" }, h("h2", { id: "sessions-title" }, "Sessions"),
         sessionTable(athlete.sessions || [])),
-      form));
+      writer ? form : null));
 }

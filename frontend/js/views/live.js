@@ -2,6 +2,8 @@
 // then the live knee angle (moving window), the current angle as a large
 // number and per-stride peak flexion as strides complete.
 import { api } from "../api.js";
+import { can } from "../auth.js";
+import { gatewayPanel } from "../components/gateway.js";
 import { qualityList } from "../components/quality.js";
 import { h, mount, svg } from "../dom.js";
 import { date, num } from "../format.js";
@@ -144,7 +146,9 @@ export async function liveView(root, route, ctx) {
     st.lastError = message;
     mount(errorSlot, h("p", { class: "form-error big-error" }, "⚠ ", message));
   }
-  const btn = (label, phase, { primary = false, id: bid } = {}) => h("button", {
+  // a role without live control (an athlete) sees the session, without its buttons
+  const control = can("live");
+  const btn = (label, phase, { primary = false, id: bid } = {}) => !control ? null : h("button", {
     type: "button", class: `btn btn-large ${primary ? "btn-primary" : ""}`, id: bid || `btn-${phase}`, onclick: () => request(phase),
   }, label);
 
@@ -178,8 +182,8 @@ export async function liveView(root, route, ctx) {
             !st.snapshot.connected_gateway ? h("p", { class: "hint" }, "Waiting for the sensor gateway. Without sensors, replay a file: ",
               h("code", {}, `kneetrack stream FILE --url ws://${location.host}/ws/sessions/${id}/ingest`)) : null,
             h("div", { class: "button-row" }, focus,
-              calibrated ? h("button", { type: "button", class: "btn btn-large", id: "btn-skip", onclick: () => request("live") }, "Use the session's calibration and go live") : null),
-            h("p", { class: "hint" }, "No time for the calibration? ",
+              calibrated && control ? h("button", { type: "button", class: "btn btn-large", id: "btn-skip", onclick: () => request("live") }, "Use the session's calibration and go live") : null),
+            !control ? null : h("p", { class: "hint" }, "No time for the calibration? ",
               h("button", { type: "button", class: "btn", id: "btn-motion", onclick: () => request("motion") }, "Find it from the motion"),
               " — the athlete stands still for 2 s, then walks, runs or squats; the angles start after about 5 s of motion.")))];
         break;
@@ -339,7 +343,7 @@ export async function liveView(root, route, ctx) {
   mount(root,
     h("div", { class: "page-head page-head-compact" }, h("h1", {}, `Live — ${session.athlete_name || "athlete"}`,
       h("span", { class: "lede" }, ` · ${date(session.date)} · ${side} leg`))),
-    banner, stepsSlot, errorSlot, panel, liveArea);
+    banner, stepsSlot, errorSlot, panel, liveArea, control ? gatewayPanel(id, ctx) : null);
   renderPanel();
   client.connect();
 }

@@ -2,6 +2,7 @@
 // on a 0–100 % cycle with mean ± SD, metrics, calibration quality, method,
 // reference (mocap) comparison with RMSE and r, CSV export, reprocess, compare.
 import { api, ApiError } from "../api.js";
+import { can } from "../auth.js";
 import { qualityList } from "../components/quality.js";
 import { methodTwin, recordingTitle } from "../components/recording.js";
 import { h, mount } from "../dom.js";
@@ -9,6 +10,7 @@ import { cleanMessage, date, duration, meanSd, num, progressBar, ROLE_LABELS, st
 import { loadMethods, methodLabel, otherMethods } from "../methods.js";
 import { angleFigure, blandAltmanFigure, cycleFigure, draw } from "../plots.js";
 import { href } from "../router.js";
+import { deleteRecording } from "./session.js";
 
 /** Metric cards for a recording summary (pure). Each card: label, value, unit, detail. */
 export function metricCards(summary) {
@@ -119,14 +121,20 @@ export async function recordingView(root, route, ctx) {
     try { await api.reprocess(id, methodSelect.value); ctx.toast(`Reprocessing with ${methodLabel(methods, methodSelect.value)}…`); ctx.rerender(); }
     catch (e) { reprocessErr.textContent = `⚠ ${e.message}`; reprocessErr.hidden = false; }
   });
-  const reprocessBox = h("div", { class: "inline-form" }, h("label", { for: "reprocess-method" }, "Method"), methodSelect, reprocessButton, reprocessErr);
+  const reprocessBox = can("write")
+    ? h("div", { class: "inline-form" }, h("label", { for: "reprocess-method" }, "Method"), methodSelect, reprocessButton, reprocessErr) : null;
+  const deleteButton = can("delete") ? h("button", { type: "button", class: "btn btn-danger-outline", id: "delete-recording" }, "Delete recording…") : null;
+  deleteButton?.addEventListener("click", async () => {
+    if (await deleteRecording(rec)) { ctx.toast(`Deleted recording #${id}.`); location.hash = href(`/sessions/${rec.session_id}`); }
+  });
 
   if (rec.status === "failed") {
     mount(root, h("div", { class: "page-head" }, h("h1", {}, recordingTitle(rec))),
       h("section", { class: "card error-card", role: "alert" }, h("h2", {}, statusBadge(rec)),
         h("p", { class: "error-text" }, cleanMessage(rec.error) || "Processing failed."),
         h("p", {}, "The uploaded files are kept on the server: ", (rec.files || []).map((f) => f.name).join(", ") || "–",
-          ". After fixing the cause (e.g. the session's calibration), reprocess:"), reprocessBox));
+          ".", reprocessBox ? " After fixing the cause (e.g. the session's calibration), reprocess:" : ""), reprocessBox,
+        deleteButton ? h("p", {}, deleteButton) : null));
     return;
   }
 
@@ -188,7 +196,8 @@ export async function recordingView(root, route, ctx) {
         h("p", { class: "lede" }, `${ROLE_LABELS[rec.role] || rec.role} · method: `, h("strong", { id: "method-used" }, methodLabel(methods, rec.method)),
           session ? ` · ${session.athlete_name || ""} · ${date(session.date)}` : "")),
       h("div", { class: "head-actions" }, statusBadge(rec),
-        h("a", { class: "btn", id: "export-csv", href: api.kneeAngleCsvUrl(id), download: `knee_angle_recording_${id}.csv` }, "↓ Export CSV"))),
+        h("a", { class: "btn", id: "export-csv", href: api.kneeAngleCsvUrl(id), download: `knee_angle_recording_${id}.csv` }, "↓ Export CSV"),
+        deleteButton)),
     warnings,
     metricGrid(metricCards(rec.summary)),
     h("section", { class: "card", "aria-labelledby": "angle-title" },
@@ -209,11 +218,11 @@ export async function recordingView(root, route, ctx) {
       h("div", { class: "stack" },
         h("section", { class: "card", "aria-labelledby": "cal-q-title" }, h("h2", { id: "cal-q-title" }, "Calibration quality"),
           qualityList(rec.calibration_quality)),
-        h("section", { class: "card", "aria-labelledby": "tools-title" }, h("h2", { id: "tools-title" }, "Compare & reprocess"),
+        h("section", { class: "card", "aria-labelledby": "tools-title" }, h("h2", { id: "tools-title" }, reprocessBox ? "Compare & reprocess" : "Compare"),
           h("div", { class: "inline-form" }, h("label", { for: "compare-with" }, "Compare with"), compareSelect, compareButton),
           h("p", {}, compareMethodsLink),
           reprocessBox),
-        h("section", { class: "card", "aria-labelledby": "ref-title" }, h("h2", { id: "ref-title" }, "Reference angle (mocap)"),
+        !can("write") ? null : h("section", { class: "card", "aria-labelledby": "ref-title" }, h("h2", { id: "ref-title" }, "Reference angle (mocap)"),
           h("p", { class: "hint" }, "CSV with columns t,knee_flexion_deg at any rate (or a time column and the session's knee column, e.g. RKneeFlexion, RKneeAngles_X), or an OpenSim .mot/.sto (knee_angle_r or _l); it is aligned in time and compared."),
           h("label", { class: "btn file-button" }, rec.reference ? "Replace reference…" : "Upload reference…", refInput), refErr),
         rec.health ? h("section", { class: "card" }, h("h2", {}, "Sensor health"), qualityList(rec.health)) : null)));

@@ -1,6 +1,8 @@
 // One session: calibration state, recordings with live status/progress, uploads.
 import { api } from "../api.js";
+import { can } from "../auth.js";
 import { calibrationText } from "../components/calibration.js";
+import { confirmDialog } from "../components/dialog.js";
 import { qualityList } from "../components/quality.js";
 import { uploadPanel } from "../components/upload.js";
 import { h, mount } from "../dom.js";
@@ -61,8 +63,10 @@ export function keyMetrics(rec, calibration = null) {
 }
 
 /** Recordings table (pure apart from the checkbox callback). */
-export function recordingsTable(recordings, { selected = new Set(), onSelect, calibration = null } = {}) {
-  if (!recordings.length) return h("p", { class: "empty" }, "No recordings yet. Drop files in “Add recordings” below or run a live session.");
+export function recordingsTable(recordings, { selected = new Set(), onSelect, onDelete, calibration = null } = {}) {
+  if (!recordings.length) {
+    return h("p", { class: "empty" }, can("write") ? "No recordings yet. Drop files in “Add recordings” below or run a live session." : "No recordings yet.");
+  }
   return h("div", { class: "table-wrap" }, h("table", { class: "table recordings", "aria-label": "Recordings" },
     h("thead", {}, h("tr", {},
       h("th", { scope: "col" }, h("span", { class: "visually-hidden" }, "Select for comparison")),
@@ -88,7 +92,9 @@ export function recordingsTable(recordings, { selected = new Set(), onSelect, ca
         h("td", {}, keyMetrics(r, calibration)),
         h("td", { class: "actions" },
           h("a", { class: "btn btn-small", href: href(`/recordings/${r.id}`), "aria-label": `${r.status === "failed" ? "Details of" : "Review"} recording ${r.id} (${r.motion || r.role})` },
-            r.status === "failed" ? "Details" : "Review")));
+            r.status === "failed" ? "Details" : "Review"),
+          onDelete && can("delete") ? h("button", { type: "button", class: "btn btn-small btn-danger-outline", id: `delete-recording-${r.id}`,
+            "aria-label": `Delete recording ${r.id} (${r.motion || r.role})`, onclick: () => onDelete(r) }, "Delete…") : null));
     }))));
 }
 
@@ -126,6 +132,9 @@ export async function sessionView(root, route, ctx) {
     mount(tableSlot, recordingsTable(session.recordings || [], {
       selected,
       calibration: session.calibration,
+      onDelete: async (r) => {
+        if (await deleteRecording(r)) { selected.delete(r.id); ctx.toast(`Deleted recording #${r.id}.`); poll(); }
+      },
       onSelect: (rid, on) => {
         if (on) selected.add(rid); else selected.delete(rid);
         while (selected.size > 2) selected.delete([...selected][0]);
@@ -162,12 +171,24 @@ export async function sessionView(root, route, ctx) {
   }, 1000);
   ctx.onCleanup(() => clearInterval(timer));
 
-  const upload = uploadPanel(session, {
+  const upload = can("write") ? uploadPanel(session, {
     methods,
     onUploaded: (item, response) => {
       if (item.reference) queueReference(response.id, item.reference, () => poll());
       poll();
     },
+  }) : null;
+  const deleteButton = can("delete") ? h("button", { type: "button", class: "btn btn-danger-outline", id: "delete-session" }, "Delete session…") : null;
+  deleteButton?.addEventListener("click", async () => {
+    const n = (session.recordings || []).length;
+    const what = `the session of ${date(session.date)} of ${session.athlete_name || "the athlete"}`;
+    const done = await confirmDialog({
+      title: `Delete ${what}?`,
+      message: `This deletes ${what} with its ${n} recording${n === 1 ? "" : "s"}, their stored files and live stream. It cannot be undone.`,
+      confirmLabel: "Delete session",
+      action: () => api.deleteSession(id),
+    });
+    if (done) { ctx.toast(`Deleted the session of ${date(session.date)}.`); location.hash = href(`/athletes/${session.athlete_id}`); }
   });
   lastStatuses = "";
   renderTable();
@@ -175,17 +196,28 @@ export async function sessionView(root, route, ctx) {
     h("div", { class: "page-head" },
       h("div", {}, h("h1", {}, `${session.athlete_name || "Athlete"} — ${date(session.date)}`),
         h("p", { class: "lede" }, `${session.side === "left" ? "Left" : "Right"} leg${session.notes ? ` · ${session.notes}` : ""}`)),
-      h("div", { class: "head-actions" },
+      h("div", { class: "head-actions" }, !upload ? null : [
         h("button", { type: "button", class: "btn btn-large", id: "goto-upload", onclick: () => {
           const zone = document.getElementById("upload");
           zone.scrollIntoView({ behavior: "smooth", block: "start" });
           zone.querySelector("input[type=file]")?.focus({ preventScroll: true });
         } }, "⇪ Add recordings"),
-        h("a", { class: "btn btn-primary btn-large", href: href(`/sessions/${id}/live`) }, "▶ Start live session"))),
+        h("a", { class: "btn btn-primary btn-large", href: href(`/sessions/${id}/live`) }, "▶ Start live session")], deleteButton)),
     h("section", { class: "card", "aria-labelledby": "recordings-title" },
       h("div", { class: "card-head" }, h("h2", { id: "recordings-title" }, "Recordings"), compareButton),
       tableSlot),
-    h("div", { class: "grid-2-1" }, upload, calSlot));
+    upload ? h("div", { class: "grid-2-1" }, upload, calSlot) : calSlot);
+}
+
+/** Ask, then delete recording `r` (resolves to true when deleted). */
+export function deleteRecording(r) {
+  const what = `recording #${r.id} (${ROLE_LABELS[r.role] || r.role}${r.motion ? `, ${r.motion}` : ""})`;
+  return confirmDialog({
+    title: `Delete ${what}?`,
+    message: `This deletes ${what}, its uploaded files and results. It cannot be undone.`,
+    confirmLabel: "Delete recording",
+    action: () => api.deleteRecording(r.id),
+  });
 }
 
 export function describeStatuses(recordings) {
