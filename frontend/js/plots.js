@@ -14,8 +14,8 @@ const ERROR_COLOR = "#b3261e";
  * would become markup. Escaped, it is shown as typed. Every label goes through this (pure).
  */
 export function plotText(value) {
-  return String(value ?? "").replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;")
-    .replace(/"/g, "&quot;").replace(/'/g, "&#39;");
+  // (Plotly decodes &amp; &lt; &gt; but not &quot;: quotes are harmless once no tag can open)
+  return String(value ?? "").replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;");
 }
 
 const FONT = { family: "system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif", size: 15, color: "#1b2430" };

@@ -202,3 +202,69 @@ def test_live_health_line_follows_the_flags(js):
     assert steps[0] == "" and steps[3] == "" and steps[5] == ""
     assert "accelerometer" in steps[1] and steps[2] == steps[1]
     assert "settling" in steps[4] and "accelerometer" not in steps[4]
+
+
+LINK_LABEL = '<a href="https://x.example/">click</a> & <b>bold</b>'
+
+
+def test_plot_labels_are_text(js):
+    # Plotly renders <a href>, <b>, <br> and entities in text: every label is escaped first
+    escaped = js("plots.js", "return m.plotText(arg);", LINK_LABEL)
+    assert "<" not in escaped and ">" not in escaped
+    assert escaped == LINK_LABEL.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+    fig = js("plots.js", """const a = m.angleFigure([{name: arg, t: [0, 1], y: [1, 2]}]);
+        const c = m.cycleFigure([{name: arg, pct: [0, 100], mean_deg: [1, 2], sd_deg: [0, 0], curves_deg: [[1, 2]]}]);
+        const p = m.progressFigure([{date: '2026-01-01', mean: 1, sd: 0, n: 3}], arg);
+        return [a, c, p];""", LINK_LABEL)
+    texts = [t.get("name", "") for f in fig for t in f["data"]] + [t.get("hovertemplate", "") for f in fig for t in f["data"]]
+    texts += [f["layout"]["yaxis"]["title"]["text"] for f in fig]
+    assert all("<a" not in s and "<b>" not in s for s in texts), texts
+    assert sum("&lt;a href" in s for s in texts) >= 6
+
+
+def test_plotly_draws_a_link_label_as_text(js):
+    # drawn by the real Plotly: the legend shows the label as typed, and no <a> is in the plot
+    got = js("plots.js", """
+        const el = document.createElement('div'); el.style.width = '600px'; el.style.height = '300px';
+        document.body.append(el);
+        const fig = m.angleFigure([{name: arg, t: [0, 1], y: [1, 2]}, {name: 'other', t: [0, 1], y: [2, 3]}]);
+        await m.draw(el, fig);
+        const out = {links: el.querySelectorAll('a').length,
+                     legend: [...el.querySelectorAll('.legendtext')].map(n => n.textContent)};
+        fig.data[0].name = arg;  // the same label unescaped: Plotly makes it a link (what this test guards against)
+        await window.Plotly.newPlot(el, fig.data, fig.layout);
+        out.rawLinks = el.querySelectorAll('a').length;
+        window.Plotly.purge(el); el.remove();
+        return out;""", LINK_LABEL)
+    assert got["rawLinks"] >= 1
+    assert got["links"] == 0
+    assert got["legend"] == [LINK_LABEL, "other"]
+
+
+def test_roles_offer_only_what_they_may_do(js):
+    got = js("auth.js", """return ['admin', 'coach', 'athlete'].map(role => ['write', 'live', 'delete', 'export', 'users', 'audit']
+        .filter(a => m.can(a, {role})));""")
+    assert got == [["write", "live", "delete", "export", "users", "audit"], ["write", "live", "delete", "export"], ["export"]]
+    assert js("auth.js", "return [m.ownAthleteHash({role: 'athlete', athlete_id: 4}), m.ownAthleteHash({role: 'coach', athlete_id: null})];") \
+        == ["#/athletes/4", None]
+
+
+def test_login_remembers_only_pages_of_the_app(js):
+    got = js("api.js", "return arg.map(h => m.loginHash(h));", ["#/sessions/3?x=1", "#/login?next=%23%2Fusers", "https://evil.example/", ""])
+    assert got == ["#/login?next=%23%2Fsessions%2F3%3Fx%3D1", "#/login", "#/login", "#/login"]
+    nxt = js("views/login.js", "return arg.map(n => m.nextHash({next: n}));", ["#/sessions/3", "//evil.example", "javascript:alert(1)", "#/setup"])
+    assert nxt == ["#/sessions/3", "#/athletes", "#/athletes", "#/athletes"]
+
+
+def test_qr_svg_is_rebuilt_from_an_allow_list(js):
+    hostile = ('<?xml version="1.0"?><svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 29 29" onload="window.pwned=1">'
+               '<script>window.pwned=2</script><a href="https://x.example/"><path d="M1 1h7"/></a>'
+               '<foreignObject><div xmlns="http://www.w3.org/1999/xhtml">hi</div></foreignObject>'
+               '<path d="M0 0h7v7h-7z" fill="#000" style="fill:url(https://x.example/)"/></svg>')
+    got = js("components/gateway.js", """const el = m.qrFromSvgText(arg[0]);
+        return {tag: el.localName, html: el.outerHTML, bad: m.qrFromSvgText(arg[1]), html2: m.qrFromSvgText('<p>x</p>')};""",
+             [hostile, "not svg <"])
+    assert got["tag"] == "svg" and 'd="M0 0h7v7h-7z"' in got["html"] and 'viewBox="0 0 29 29"' in got["html"]
+    for bad in ("script", "onload", "<a", "href", "foreignObject", "style", "pwned"):
+        assert bad not in got["html"], bad
+    assert got["bad"] is None and got["html2"] is None
