@@ -1,6 +1,7 @@
 // Live session client: the viewer WebSocket (/ws/sessions/{id}/live), message
 // dispatch and the pure mapping from the server's phase to what the wizard shows.
 // Messages (docs/protocol.md): phase, calibration, angle, stride, error.
+import { loginHash } from "./api.js";
 
 /** Wizard steps in order. */
 export const STEPS = [
@@ -82,6 +83,9 @@ export function motionCalibrationNote(quality) {
 
 export const MESSAGE_TYPES = ["phase", "calibration", "angle", "stride", "error"];
 
+// the close code of a WebSocket refused for want of credentials (the HTTP 401 of a socket)
+export const UNAUTHORIZED_CLOSE = 4401;
+
 /**
  * A reconnecting viewer socket. `handlers` has one function per message type
  * (onPhase, onCalibration, onAngle, onStride, onError) plus onOpen/onClose and
@@ -107,6 +111,11 @@ export class LiveClient {
     ws.addEventListener("close", (ev) => {
       if (this.ws !== ws) return;
       this.handlers.onClose && this.handlers.onClose(ev);
+      if (ev.code === UNAUTHORIZED_CLOSE) { // not logged in (any more): to the log-in page, like a 401
+        this.closed = true;
+        location.hash = loginHash(location.hash);
+        return;
+      }
       if (!this.closed) {
         setTimeout(() => this.connect(), this.retryMs);
         this.retryMs = Math.min(5000, this.retryMs * 2);

@@ -396,3 +396,14 @@ def test_no_inline_scripts_handlers_or_cdn():
         text = path.read_text()
         assert not re.search(r"\.(inner|outer)HTML\s*=|insertAdjacentHTML|\beval\(|new Function", text), path
         assert not re.search(r"setAttribute\(\s*[\"']on", text), path
+
+
+def test_live_socket_refused_for_credentials_goes_to_log_in(server, page):
+    athlete = make_athlete(server, page, "Wes Socket")
+    sid = make_session(server, page, athlete["id"], "2026-11-22")
+    MockApi(page, user=COACH)
+    page.route_web_socket(re.compile(r".*/ws/sessions/\d+/live$"), lambda ws: ws.close(code=4401, reason="not logged in"))
+    page.goto(f"{server.url}/#/sessions/{sid}/live")
+    page.wait_for_url(f"**#/login?next=%23%2Fsessions%2F{sid}%2Flive")
+    page.wait_for_selector("#login-form")
+    assert not page.js_errors, page.js_errors
