@@ -34,6 +34,8 @@ export function qrFromSvgText(text) {
   const root = doc.documentElement;
   if (!root || root.localName !== "svg" || root.namespaceURI !== "http://www.w3.org/2000/svg" || doc.querySelector("parsererror")) return null;
   const el = copySvg(root);
+  const [w, ht] = [parseFloat(el.getAttribute("width")), parseFloat(el.getAttribute("height"))];
+  if (!el.hasAttribute("viewBox") && w > 0 && ht > 0) el.setAttribute("viewBox", `0 0 ${w} ${ht}`); // scales with the page
   el.setAttribute("role", "img");
   el.setAttribute("aria-label", "QR code of the gateway's ingest link");
   return el;

@@ -75,10 +75,10 @@ export async function usersView(root, route, ctx) {
   const listSlot = h("div", {});
   async function refresh() {
     const users = await api.listUsers();
-    mount(listSlot, h("table", { class: "table", id: "users-table", "aria-label": "Users" },
+    mount(listSlot, h("div", { class: "table-wrap" }, h("table", { class: "table", id: "users-table", "aria-label": "Users" },
       h("thead", {}, h("tr", {}, ["User name", "Role", "Athlete (for the athlete role)", "Added"].map((c) => h("th", { scope: "col" }, c)),
         h("th", { scope: "col" }, h("span", { class: "visually-hidden" }, "Actions")))),
-      h("tbody", {}, users.map((u) => userRow(u, athletes, ctx, refresh)))));
+      h("tbody", {}, users.map((u) => userRow(u, athletes, ctx, refresh))))));
   }
   const name = h("input", { id: "new-user-name", autocomplete: "off", required: true });
   const pass = h("input", { id: "new-user-password", type: "password", autocomplete: "new-password", required: true });
