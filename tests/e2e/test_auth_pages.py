@@ -80,6 +80,13 @@ def make_session(server, page, athlete_id: int, day: str) -> int:
     return resp.json()["id"]
 
 
+def upload(server, page, sid: int, path: Path, role: str) -> int:
+    resp = page.request.post(f"{server.url}/api/sessions/{sid}/recordings",
+                             multipart={"file": {"name": path.name, "mimeType": "text/csv", "buffer": path.read_bytes()}, "role": role})
+    assert resp.ok, resp.text()
+    return resp.json()["id"]
+
+
 def strict_csp(page) -> None:
     """Serve the dashboard's page with the strict CSP the server will send (no inline script, no CDN)."""
     def add_csp(route):
@@ -186,9 +193,10 @@ def test_first_run_set_up(server, page):
     assert not page.js_errors, page.js_errors
 
 
-def test_an_athlete_is_offered_only_reading_their_own_data(server, page):
+def test_an_athlete_is_offered_only_reading_their_own_data(server, page, sample_dir):
     athlete = make_athlete(server, page, "Reading Rita")
     sid = make_session(server, page, athlete["id"], "2026-11-02")
+    rid = upload(server, page, sid, sample_dir / "walking.csv", "trial")
     MockApi(page, user={"id": 9, "username": "rita", "role": "athlete", "club": CLUB, "athlete_id": athlete["id"]})
     page.goto(f"{server.url}/#/athletes")
     page.wait_for_url(f"**#/athletes/{athlete['id']}")  # not the list: their own page
@@ -204,8 +212,31 @@ def test_an_athlete_is_offered_only_reading_their_own_data(server, page):
     page.wait_for_selector("#live-status")
     page.wait_for_timeout(500)
     assert page.locator("#live-panel button").count() == 0 and page.locator("#gateway-tokens").count() == 0
+    page.goto(f"{server.url}/#/recordings/{rid}")
+    page.wait_for_selector("#angle-plot", timeout=120_000)  # processed: the review page
+    for absent in ("#reprocess", "#delete-recording", "#reference-file"):
+        assert page.locator(absent).count() == 0, absent
     page.goto(f"{server.url}/#/users")
     page.wait_for_selector("#not-allowed")
+    assert not page.js_errors, page.js_errors
+
+
+def test_a_401_from_any_call_goes_to_log_in_and_back(server, page):
+    athlete = make_athlete(server, page, "Expired Ezra")
+    mock = MockApi(page, user=COACH)
+    mock.on("DELETE", f"/api/athletes/{athlete['id']}", lambda q, b: (401, {"detail": "Your session has ended."}))
+    page.goto(f"{server.url}/#/athletes/{athlete['id']}")
+    page.click("#delete-athlete")
+    page.fill("#confirm-text", "Expired Ezra")
+    page.click("#confirm-yes")
+    page.wait_for_url(f"**#/login?next=%23%2Fathletes%2F{athlete['id']}")
+    mock.on("POST", "/api/auth/login", lambda q, b: (200, {"access_token": "t", "token_type": "bearer"}))
+    page.keyboard.press("Escape")  # the dialog: the page behind it is the log-in form now
+    page.fill("#login-username", "casey")
+    page.fill("#login-password", "pw")
+    page.click("#login-submit")
+    page.wait_for_url(f"**#/athletes/{athlete['id']}")
+    page.wait_for_selector("h1:has-text('Expired Ezra')")
     assert not page.js_errors, page.js_errors
 
 
@@ -307,11 +338,7 @@ def test_audit_log_filters_and_pages(server, page):
 def test_deletions_name_what_is_deleted_and_export_downloads(server, page, sample_dir):
     athlete = make_athlete(server, page, "Dana Delete")
     sid = make_session(server, page, athlete["id"], "2026-11-20")
-    with open(sample_dir / "still.csv", "rb") as fh:
-        up = page.request.post(f"{server.url}/api/sessions/{sid}/recordings",
-                               multipart={"file": {"name": "still.csv", "mimeType": "text/csv", "buffer": fh.read()}, "role": "still"})
-    assert up.ok, up.text()
-    rid = up.json()["id"]
+    rid = upload(server, page, sid, sample_dir / "still.csv", "still")
     mock = MockApi(page, user=COACH)
     for kind, id_ in (("athletes", athlete["id"]), ("sessions", sid), ("recordings", rid)):
         mock.on("DELETE", f"/api/{kind}/{id_}", lambda q, b: (204, None))
