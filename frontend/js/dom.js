@@ -10,6 +10,8 @@ export function h(tag, attrs = {}, ...children) {
       el.addEventListener(key.slice(2).toLowerCase(), value);
     } else if (key === "class") {
       el.className = value;
+    } else if (key === "style") {
+      el.style.cssText = value; // CSSOM, not a style attribute: allowed under a strict style-src CSP
     } else if (key === "dataset") {
       Object.assign(el.dataset, value);
     } else if (key === "value" || key === "checked" || key === "selected" || key === "disabled") {
@@ -33,7 +35,9 @@ function appendChildren(el, children) {
 export function svg(tag, attrs = {}, ...children) {
   const el = document.createElementNS("http://www.w3.org/2000/svg", tag);
   for (const [key, value] of Object.entries(attrs || {})) {
-    if (value !== null && value !== undefined) el.setAttribute(key, String(value));
+    if (value === null || value === undefined) continue;
+    if (key === "style") el.style.cssText = String(value); // CSSOM (see h)
+    else el.setAttribute(key, String(value));
   }
   appendChildren(el, children);
   return el;

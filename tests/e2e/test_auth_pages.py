@@ -88,7 +88,9 @@ def upload(server, page, sid: int, path: Path, role: str) -> int:
 
 
 def strict_csp(page) -> None:
-    """Serve the dashboard's page with the strict CSP the server will send (no inline script, no CDN)."""
+    """Serve the dashboard's page with the strict CSP the server will send (no inline script, no CDN;
+    Plotly adds a <style> element when it loads: styles need 'unsafe-inline'). Not for the live page:
+    Chromium then blocks its 127.0.0.1 WebSocket (a fulfilled page counts as public)."""
     def add_csp(route):
         resp = route.fetch()
         headers = {**resp.headers, "content-security-policy": "default-src 'self'; script-src 'self'; object-src 'none'; "
@@ -252,6 +254,7 @@ def test_a_coach_has_no_admin_pages(server, page):
 
 def test_admin_manages_the_clubs_users(server, page):
     athlete = make_athlete(server, page, "Uma User")
+    strict_csp(page)
     mock = MockApi(page, user=ADMIN)
     users = [{"id": 1, "username": "ada", "role": "admin", "athlete_id": None, "created_at": "2026-10-01T10:00:00Z"},
              {"id": 2, "username": "casey", "role": "coach", "athlete_id": None, "created_at": "2026-10-02T10:00:00Z"}]
@@ -339,6 +342,7 @@ def test_deletions_name_what_is_deleted_and_export_downloads(server, page, sampl
     athlete = make_athlete(server, page, "Dana Delete")
     sid = make_session(server, page, athlete["id"], "2026-11-20")
     rid = upload(server, page, sid, sample_dir / "still.csv", "still")
+    strict_csp(page)
     mock = MockApi(page, user=COACH)
     for kind, id_ in (("athletes", athlete["id"]), ("sessions", sid), ("recordings", rid)):
         mock.on("DELETE", f"/api/{kind}/{id_}", lambda q, b: (204, None))
