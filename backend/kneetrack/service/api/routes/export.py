@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import tempfile
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +65,14 @@ class _Zip:
         self.n_files += 1
         return member
 
+    def chunks(self, member: str, chunks: Iterable[str]) -> str:
+        """A text member written as it comes (a long recording's CSV is never one string)."""
+        with self.zip.open(member, "w") as f:
+            for chunk in chunks:
+                f.write(chunk.encode())
+        self.n_files += 1
+        return member
+
 
 def _recording(z: _Zip, store: FileStore, rec: Recording, folder: str) -> dict[str, Any]:
     taken: set[str] = set()
@@ -81,7 +89,7 @@ def _recording(z: _Zip, store: FileStore, rec: Recording, folder: str) -> dict[s
                             store.abspath(f.rel_path))}
         for i, f in enumerate(refs)]
     try:
-        meta["knee_angle_csv"] = z.text(f"{folder}/knee_angle.csv", results.knee_angle_csv(store, rec))
+        meta["knee_angle_csv"] = z.chunks(f"{folder}/knee_angle.csv", results.knee_angle_csv(store, rec))
     except ServiceError:  # not processed (yet), failed, or a calibration recording without an angle
         meta["knee_angle_csv"] = None
     strides = store.load_strides(rec.id) if rec.parsed else None
