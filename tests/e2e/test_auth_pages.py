@@ -413,7 +413,11 @@ def test_gateway_tokens_shown_once_listed_and_revoked(server, page):
     page.click("#confirm-yes")
     page.wait_for_selector("tr[data-token-id='7']:has-text('revoked')")
     assert mock.paths("DELETE") == ["/api/gateway-tokens/7"]
-    assert not page.js_errors, page.js_errors
+    # Under the server's CSP, Chromium reports the hostile onload it refused to run while DOMParser parsed
+    # the (inert) SVG document; that report is the CSP working. Nothing else may go wrong, and nothing ran.
+    refused = [e for e in page.js_errors if "inline event handler violates" in e]
+    assert [e for e in page.js_errors if e not in refused] == [], page.js_errors
+    assert page.evaluate("() => window.pwned") is None
 
 
 def test_no_inline_scripts_handlers_or_cdn():
