@@ -1,6 +1,10 @@
 """Fixtures for the service tests: an app over SQLite in a tmp dir, and the
 same over PostgreSQL at 127.0.0.1:5432 (database ``test``) in a private schema,
-skipped with a reason when that server is not reachable."""
+skipped with a reason when that server is not reachable.
+
+``client`` is logged in as a coach of club A (``Authorization: Bearer``); ``anon_client``,
+``coach_b_client`` (club B), ``admin_client`` (club A) and ``athlete_client`` (an athlete of
+club A, their own athlete row made for them) talk to the same app."""
 
 from __future__ import annotations
 
@@ -77,10 +81,77 @@ def settings_factory(request, tmp_path):
     yield make
 
 
+PASSWORD = "correct horse battery"
+CLUB_A, CLUB_B = "Club A", "Club B"
+
+
+def add_user(app, username: str, role: str = "coach", club: str = CLUB_A, athlete_id: int | None = None,
+             password: str = PASSWORD) -> int:
+    """The id of user ``username`` (made, with the club, unless it exists)."""
+    from kneetrack.service.auth import accounts
+    from kneetrack.service.db import session_scope
+
+    with session_scope(app.state.sessionmaker) as db:
+        user = accounts.find_user(db, username)
+        if user is None:
+            user = accounts.create_user(db, accounts.club_named(db, club), username, password, role, athlete_id)
+        return user.id
+
+
+def token_for(app, username: str, role: str = "coach", club: str = CLUB_A, athlete_id: int | None = None) -> str:
+    """A log-in session token of the user (made if new), as POST /api/auth/login would give."""
+    from kneetrack.service.auth import tokens
+    from kneetrack.service.db import session_scope
+    from kneetrack.service.models import User
+    from kneetrack.vocab import TokenKind
+
+    user_id = add_user(app, username, role, club, athlete_id)
+    with session_scope(app.state.sessionmaker) as db:
+        secret, _ = tokens.issue(db, app.state.settings, TokenKind.SESSION, user=db.get(User, user_id))
+    return secret
+
+
+def signed_in(c: TestClient, username: str = "coach-a", role: str = "coach", club: str = CLUB_A,
+              athlete_id: int | None = None) -> TestClient:
+    """Log ``c`` in (a bearer token of the user, made if new); returns ``c``."""
+    c.headers["Authorization"] = f"Bearer {token_for(c.app, username, role, club, athlete_id)}"
+    return c
+
+
 @pytest.fixture
-def client(settings_factory):
+def anon_client(settings_factory):
+    """The app, started (its lifespan runs), with no credentials."""
     with TestClient(create_app(settings_factory())) as c:
         yield c
+
+
+def _other_client(anon: TestClient) -> TestClient:
+    return TestClient(anon.app)  # the same running app (no second lifespan)
+
+
+@pytest.fixture
+def client(anon_client):
+    """Logged in as a coach of club A."""
+    return signed_in(_other_client(anon_client))
+
+
+@pytest.fixture
+def coach_b_client(anon_client):
+    return signed_in(_other_client(anon_client), "coach-b", "coach", CLUB_B)
+
+
+@pytest.fixture
+def admin_client(anon_client):
+    return signed_in(_other_client(anon_client), "admin-a", "admin", CLUB_A)
+
+
+@pytest.fixture
+def athlete_client(client, anon_client):
+    """An athlete of club A, logged in; their athlete row (``.athlete_id``) made by club A's coach."""
+    athlete = client.post("/api/athletes", json={"name": "Athlete A (own account)"}).json()
+    c = signed_in(_other_client(anon_client), "athlete-a", "athlete", CLUB_A, athlete["id"])
+    c.athlete_id = athlete["id"]
+    return c
 
 
 @pytest.fixture(scope="session")

@@ -6,7 +6,7 @@ import hashlib
 
 import pytest
 
-from .conftest import new_session, upload
+from .conftest import new_session, signed_in, upload
 
 
 def test_health(client, settings_factory):
@@ -103,6 +103,7 @@ def test_upload_over_the_limit_is_413_and_leaves_nothing(settings_factory, sampl
 
     settings = settings_factory(max_upload_mb=0.02)  # 20 KiB; the walking file is ~100 KB
     with TestClient(create_app(settings)) as c:
+        signed_in(c)
         sid = new_session(c)
         r = upload(c, sid, sample_files["walking"], "trial")
         assert r.status_code == 413, r.text

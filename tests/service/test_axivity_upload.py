@@ -13,7 +13,7 @@ from kneetrack.service.app import create_app
 from kneetrack.service.settings import Settings
 from kneetrack.simulate import random_athlete, simulate_trial
 
-from .conftest import new_session, wait_for
+from .conftest import new_session, signed_in, wait_for
 
 
 def test_ax6_pair_upload_is_stored_synchronised_and_matches_the_core(tmp_path) -> None:
@@ -22,6 +22,7 @@ def test_ax6_pair_upload_is_stored_synchronised_and_matches_the_core(tmp_path) -
     write_cwa(thigh, 1.7e9, 100.0, rec.acc("thigh"), rec.gyr("thigh"))
     write_cwa(shank, 1.7e9 + 1.93, 100.0, rec.acc("shank"), rec.gyr("shank"), session_id=9)
     with TestClient(create_app(Settings(data_dir=tmp_path / "d", frontend_dir=tmp_path / "none"))) as c:
+        signed_in(c)
         sid = new_session(c)
         with open(thigh, "rb") as ft, open(shank, "rb") as fs:
             r = c.post(f"/api/sessions/{sid}/recordings", data={"role": "trial", "motion": "walking"},

@@ -27,6 +27,7 @@ def test_demo_loads_the_sample_session_processed_and_is_idempotent(tmp_path, sam
 
     settings = Settings(data_dir=tmp_path / "demo", frontend_dir=tmp_path / "none")
     with TestClient(create_demo_app(settings, samples_dir=samples_dir)) as c:
+        c.get(c.app.state.login_link)  # the link `kneetrack demo` prints
         sessions = c.get("/api/sessions").json()
         assert len(sessions) == 1 and sessions[0]["calibration"]["status"] == "accepted"
         recs = c.get(f"/api/sessions/{sessions[0]['id']}").json()["recordings"]
@@ -58,6 +59,7 @@ def test_demo_loads_the_sample_session_processed_and_is_idempotent(tmp_path, sam
         np.testing.assert_allclose(served[:, 1], a_cli, atol=5.1e-5)  # the CLI writes 4 decimals
     with TestClient(create_demo_app(Settings(data_dir=tmp_path / "demo", frontend_dir=tmp_path / "none"),
                                     samples_dir=samples_dir)) as c:
+        c.get(c.app.state.login_link)  # the link `kneetrack demo` prints
         assert len(c.get("/api/sessions").json()) == 1
         assert len(c.get("/api/athletes").json()) == 1
         assert len(c.get("/api/sessions/1").json()["recordings"]) == len(recs)
@@ -68,6 +70,7 @@ def test_demo_without_samples_starts_empty(tmp_path):
 
     with TestClient(create_demo_app(Settings(data_dir=tmp_path / "d", frontend_dir=tmp_path / "none"),
                                     samples_dir=tmp_path / "missing")) as c:
+        c.get(c.app.state.login_link)  # the link `kneetrack demo` prints
         assert c.get("/api/sessions").json() == []
         assert c.get("/health").json()["status"] == "ok"
 

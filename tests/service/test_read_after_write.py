@@ -6,10 +6,13 @@ from tests.live.conftest import running
 
 from kneetrack.service.app import create_app
 
+from .conftest import token_for
+
 
 def test_created_rows_are_committed_before_the_response(settings_factory):
     app = create_app(settings_factory())
-    with running(app) as srv, httpx.Client(base_url=srv.http, timeout=10) as c:
+    with running(app) as srv, httpx.Client(base_url=srv.http, timeout=10,
+                                           headers={"Authorization": f"Bearer {token_for(app, 'coach-a')}"}) as c:
         for i in range(15):
             a = c.post("/api/athletes", json={"name": f"Runner {i}"})
             assert a.status_code == 201

@@ -11,7 +11,7 @@ from fastapi.testclient import TestClient
 from kneetrack.service.app import create_app
 from kneetrack.service.settings import Settings
 
-from .conftest import new_session, wait_for
+from .conftest import new_session, signed_in, wait_for
 
 pytestmark = pytest.mark.realdata
 
@@ -32,6 +32,7 @@ def test_thigh_shank_pair_upload_matches_the_core_and_the_reference(tmp_path, ga
     thigh = gaittoolbox / "S02-Trial-Walk-1-000_00B40C3C.txt"
     shank = gaittoolbox / "S02-Trial-Walk-1-000_00B40C35.txt"
     with TestClient(create_app(Settings(data_dir=tmp_path / "d", frontend_dir=tmp_path / "none"))) as c:
+        signed_in(c)
         sid = new_session(c)
         with open(thigh, "rb") as ft, open(shank, "rb") as fs:
             r = c.post(f"/api/sessions/{sid}/recordings", data={"role": "trial", "motion": "walking"},

@@ -19,7 +19,7 @@ from fastapi.testclient import TestClient
 from kneetrack.service import processing
 from kneetrack.service.app import create_app
 
-from .conftest import calibrated_session, upload, wait_for, wait_for_method
+from .conftest import calibrated_session, signed_in, upload, wait_for, wait_for_method
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -36,6 +36,7 @@ def test_stopping_mid_processing_then_restarting_finishes_the_job(settings_facto
             time.sleep(0.02)
 
     with TestClient(create_app(settings)) as c:
+        signed_in(c)
         sid = calibrated_session(c, sample_files)
         monkeypatch.setattr(processing, "run_job", stuck_job)
         rid = upload(c, sid, sample_files["walking"], "trial", motion="walking").json()["id"]
@@ -44,6 +45,7 @@ def test_stopping_mid_processing_then_restarting_finishes_the_job(settings_facto
     # the app is stopped: the job was interrupted, not failed
     monkeypatch.setattr(processing, "run_job", real_run_job)
     with TestClient(create_app(settings_factory())) as c2:
+        signed_in(c2)
         rec = wait_for(c2, rid)
         assert rec["status"] == "done", rec
         assert c2.get(f"/api/recordings/{rid}/knee-angle").json()["n_total"] == 1200
@@ -62,6 +64,7 @@ def test_a_method_comparison_stopped_mid_job_is_resumed_by_the_next_server(setti
             time.sleep(0.02)
 
     with TestClient(create_app(settings)) as c:
+        signed_in(c)
         sid = calibrated_session(c, sample_files)
         rid = wait_for(c, upload(c, sid, sample_files["walking"], "trial", motion="walking").json()["id"])["id"]
         monkeypatch.setattr(processing, "run_job", stuck_job)
@@ -70,6 +73,7 @@ def test_a_method_comparison_stopped_mid_job_is_resumed_by_the_next_server(setti
         assert c.get(f"/api/recordings/{rid}/knee-angle", params={"method": "paper"}).json()["status"] == "processing"
     monkeypatch.setattr(processing, "run_job", real_run_job)
     with TestClient(create_app(settings_factory())) as c2:
+        signed_in(c2)
         assert wait_for_method(c2, rid, "paper").json()["method"] == "paper"
 
 
@@ -77,6 +81,7 @@ def test_a_recording_left_processing_by_a_crash_is_resumed(settings_factory, sam
     """As after kill -9: the row still says 'processing' and nobody works on it."""
     settings = settings_factory(resume_jobs=False)
     with TestClient(create_app(settings)) as c:
+        signed_in(c)
         sid = calibrated_session(c, sample_files)
         rid = upload(c, sid, sample_files["walking"], "trial").json()["id"]
         c.app.state.jobs.wait_idle(30)
@@ -87,6 +92,7 @@ def test_a_recording_left_processing_by_a_crash_is_resumed(settings_factory, sam
             rec = db.get(Recording, rid)
             rec.status, rec.progress_pct, rec.summary = "processing", 40.0, None
     with TestClient(create_app(settings_factory())) as c2:
+        signed_in(c2)
         rec = wait_for(c2, rid)
         assert rec["status"] == "done" and rec["summary"]["n_samples"] == 1200
 

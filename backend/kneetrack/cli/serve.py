@@ -46,11 +46,15 @@ def _settings(args: argparse.Namespace):
     return Settings(**overrides)
 
 
+def _base_url(host: str, port: int) -> str:
+    host = "127.0.0.1" if host in ("0.0.0.0", "") else host
+    return f"http://{'[' + host + ']' if ':' in host else host}:{port}"
+
+
 def _run(app, host: str, port: int) -> int:
     import uvicorn
 
-    print(f"kneetrack: open http://{host if host != '0.0.0.0' else '127.0.0.1'}:{port}/ "
-          f"(API docs at /docs); Ctrl+C to stop")
+    print(f"kneetrack: open {_base_url(host, port)}/ (API docs at /docs); Ctrl+C to stop")
     # no per-message deflate: browsers offer it and it costs CPU on 1000 Hz live streams
     uvicorn.run(app, host=host, port=port, log_level=os.environ.get("KNEETRACK_LOG_LEVEL", "info"),
                 ws_per_message_deflate=False)
@@ -59,15 +63,28 @@ def _run(app, host: str, port: int) -> int:
 
 def _serve(args: argparse.Namespace) -> int:
     from kneetrack.service.app import create_app
+    from kneetrack.service.auth.links import on_startup, setup_link
 
     settings = _settings(args)
     print(f"kneetrack: data in {settings.data_dir} ({settings.database_kind})")
-    return _run(create_app(settings), args.host, args.port)
+    base = _base_url(args.host, args.port)
+
+    def first_run(app) -> str | None:
+        link = setup_link(app, base)
+        return link and (f"kneetrack: no user yet. Create the first admin (this link works once, for a while):\n"
+                         f"    {link}")
+
+    return _run(on_startup(create_app(settings), first_run), args.host, args.port)
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from kneetrack.service.auth.links import on_startup
     from kneetrack.service.demo import create_demo_app
 
     settings = _settings(args)
     print(f"kneetrack: demo data in {settings.data_dir}")
-    return _run(create_demo_app(settings, samples_dir=args.samples), args.host, args.port)
+    base = _base_url(args.host, args.port)
+    app = on_startup(create_demo_app(settings, samples_dir=args.samples),
+                     lambda a: f"kneetrack demo: open this link to log in as the demo coach (once):\n"
+                               f"    {base}{a.state.login_link}")
+    return _run(app, args.host, args.port)

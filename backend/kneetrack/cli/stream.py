@@ -1,4 +1,4 @@
-"""``kneetrack stream FILE --url ws://HOST:PORT/ws/sessions/ID/ingest [--rate 1.0]``:
+"""``kneetrack stream FILE --url ws://HOST:PORT/ws/sessions/ID/ingest --token TOKEN [--rate 1.0]``:
 replay a recorded file as a sensor gateway would (see docs/protocol.md)."""
 
 from __future__ import annotations
@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import sys
 
 from kneetrack.errors import InputError
@@ -46,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--rate must be 0 (as fast as possible) or a positive speed factor (1 = real time).")
     rec = _read(args)
     gw = Gateway(rec, args.url, rate=args.rate, packet_ms=args.packet_ms, binary=args.binary, side=args.side,
-                 retries=args.retries, drop_after_packets=args.drop_after, on_event=_print_event)
+                 retries=args.retries, drop_after_packets=args.drop_after, on_event=_print_event,
+                 token=args.token or os.environ.get("KNEETRACK_TOKEN") or None)
     try:
         report = asyncio.run(gw.run())
     except ConnectionError as exc:
@@ -71,6 +73,8 @@ def register(subparsers) -> None:
     p.add_argument("file", nargs="?", help="recording (native kneetrack CSV or any format `kneetrack process` "
                    "reads); or give --thigh and --shank")
     p.add_argument("--url", required=True, help="ws://HOST:PORT/ws/sessions/ID/ingest")
+    p.add_argument("--token", default=None, help="the session's gateway token (created on the live page; "
+                   "default $KNEETRACK_TOKEN), sent as 'Authorization: Bearer'")
     p.add_argument("--rate", type=float, default=1.0, help="speed factor: 1 = real time, 5 = five times faster, "
                    "0 = as fast as possible (default 1)")
     p.add_argument("--packet-ms", type=float, default=20.0, help="samples per packet, in ms of device time (default 20)")

@@ -9,18 +9,21 @@ from __future__ import annotations
 from contextlib import asynccontextmanager
 from pathlib import Path
 
-from fastapi import APIRouter, FastAPI
+from fastapi import APIRouter, Depends, FastAPI
 from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.concurrency import run_in_threadpool
 
 import kneetrack
-from kneetrack.service.api.routes import athletes, health, methods, recordings, sessions
+from kneetrack.service.api.routes import athletes, auth, gateway_tokens, health, methods, recordings, sessions, users
+from kneetrack.service.auth.access import current_user
+from kneetrack.service.auth.ratelimit import LoginLimiter
 from kneetrack.service.db import make_engine, make_sessionmaker, run_migrations
 from kneetrack.service.errors import NotFound, install_error_handlers
 from kneetrack.service.jobs import JobRunner
 from kneetrack.service.live.hub import LiveHub
-from kneetrack.service.live.routes import router as live_router
+from kneetrack.service.live.routes import rest_router as live_rest_router
+from kneetrack.service.live.routes import socket_router as live_socket_router
 from kneetrack.service.live_hooks import ServiceLiveHooks
 from kneetrack.service.settings import Settings, get_settings
 from kneetrack.service.storage import FileStore
@@ -84,12 +87,20 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     install_error_handlers(app)
+    app.state.login_limiter = LoginLimiter(settings.login_rate_limit, settings.rate_limit_storage)
+    # Access control is decided here, once: every route of `api` needs a log-in (auth.access.current_user);
+    # the open routes are listed on their own router; the live sockets check credentials themselves
+    # (auth.access.admit_socket) before they accept.
     app.include_router(health.router)
-    api = APIRouter(prefix="/api")
-    for module in (athletes, sessions, recordings, methods):
+    opened = APIRouter(prefix="/api")
+    opened.include_router(auth.open_router)
+    app.include_router(opened)
+    api = APIRouter(prefix="/api", dependencies=[Depends(current_user)])
+    for module in (auth, users, athletes, sessions, recordings, methods, gateway_tokens):
         api.include_router(module.router)
     app.include_router(api)
-    app.include_router(live_router)
+    app.include_router(live_rest_router, dependencies=[Depends(current_user)])
+    app.include_router(live_socket_router)
     app.include_router(_static_router())
     frontend = Path(settings.frontend_dir)
     if frontend.is_dir():

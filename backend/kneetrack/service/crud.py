@@ -1,5 +1,8 @@
 """Service functions behind the routes: database reads/writes and the
-conversion of ORM rows to the public schemas. No HTTP here."""
+conversion of ORM rows to the public schemas. No HTTP here.
+
+Every lookup takes the user and is scoped to what they may see (their club's athletes; an
+athlete's account: only their own): an id of another club is NotFound, like a missing id."""
 
 from __future__ import annotations
 
@@ -12,11 +15,12 @@ from sqlalchemy.orm import Session as DbSession
 from kneetrack import estimators
 from kneetrack.io import registry
 from kneetrack.service import schemas
+from kneetrack.service.auth.access import athlete_visible
 from kneetrack.service.errors import BadRequest, Conflict, NotFound
 from kneetrack.service.job_inputs import mark_queued
-from kneetrack.service.models import Athlete, Club, Recording, Session, StoredFile
+from kneetrack.service.models import Athlete, Recording, Session, StoredFile, User
 from kneetrack.service.storage import FileStore, ReceivedForm
-from kneetrack.vocab import FileRole, JobStatus, Role
+from kneetrack.vocab import FileRole, JobStatus, Role, UserRole
 
 
 def _utc(value: dt.datetime) -> dt.datetime:
@@ -31,33 +35,32 @@ def athlete_public(db: DbSession, a: Athlete) -> schemas.AthletePublic:
                                  created_at=_utc(a.created_at), n_sessions=n)
 
 
-def _club_before_accounts(db: DbSession) -> int:
-    """The one club every athlete is in until access control scopes them by the user's club."""
-    club = db.scalar(select(Club).order_by(Club.id))
-    if club is None:
-        club = Club(name="Club")
-        db.add(club)
-        db.flush()
-    return club.id
+def _visible_athletes(user: User):
+    """The WHERE clause of the athletes ``user`` may see: their club's (an athlete: only themself)."""
+    clause = Athlete.club_id == user.club_id
+    if user.role == UserRole.ATHLETE:
+        clause = clause & (Athlete.id == user.athlete_id)
+    return clause
 
 
-def create_athlete(db: DbSession, body: schemas.AthleteCreate) -> Athlete:
-    a = Athlete(club_id=_club_before_accounts(db), name=body.name, notes=body.notes, side=body.side)
+def create_athlete(db: DbSession, user: User, body: schemas.AthleteCreate) -> Athlete:
+    a = Athlete(club_id=user.club_id, name=body.name, notes=body.notes, side=body.side)
     db.add(a)
     db.flush()
     return a
 
 
-def list_athletes(db: DbSession, q: str | None) -> list[Athlete]:
-    stmt = select(Athlete).order_by(Athlete.name, Athlete.id)
+def list_athletes(db: DbSession, user: User, q: str | None) -> list[Athlete]:
+    stmt = select(Athlete).where(_visible_athletes(user)).order_by(Athlete.name, Athlete.id)
     if q and q.strip():
         stmt = stmt.where(func.lower(Athlete.name).contains(q.strip().lower()))
     return list(db.scalars(stmt))
 
 
-def get_athlete(db: DbSession, athlete_id: int) -> Athlete:
+def get_athlete(db: DbSession, user: User, athlete_id: int) -> Athlete:
+    """The athlete, if ``user`` may see it; another club's id is NotFound exactly like a missing one."""
     a = db.get(Athlete, athlete_id)
-    if a is None:
+    if a is None or not athlete_visible(user, a):
         raise NotFound("Athlete", athlete_id)
     return a
 
@@ -79,25 +82,26 @@ def session_public(db: DbSession, s: Session) -> schemas.SessionPublic:
                                  calibration=cal, n_recordings=n)
 
 
-def create_session(db: DbSession, body: schemas.SessionCreate) -> Session:
-    get_athlete(db, body.athlete_id)
+def create_session(db: DbSession, user: User, body: schemas.SessionCreate) -> Session:
+    get_athlete(db, user, body.athlete_id)
     s = Session(athlete_id=body.athlete_id, date=body.date, notes=body.notes, side=body.side)
     db.add(s)
     db.flush()
     return s
 
 
-def list_sessions(db: DbSession, athlete_id: int | None) -> list[Session]:
-    stmt = select(Session).order_by(Session.date, Session.id)
+def list_sessions(db: DbSession, user: User, athlete_id: int | None) -> list[Session]:
+    stmt = (select(Session).join(Athlete, Session.athlete_id == Athlete.id).where(_visible_athletes(user))
+            .order_by(Session.date, Session.id))
     if athlete_id is not None:
-        get_athlete(db, athlete_id)
+        get_athlete(db, user, athlete_id)
         stmt = stmt.where(Session.athlete_id == athlete_id)
     return list(db.scalars(stmt))
 
 
-def get_session(db: DbSession, session_id: int) -> Session:
+def get_session(db: DbSession, user: User, session_id: int) -> Session:
     s = db.get(Session, session_id)
-    if s is None:
+    if s is None or not athlete_visible(user, s.athlete):
         raise NotFound("Session", session_id)
     return s
 
@@ -120,9 +124,9 @@ def recording_public(r: Recording) -> schemas.RecordingPublic:
     )
 
 
-def get_recording(db: DbSession, recording_id: int) -> Recording:
+def get_recording(db: DbSession, user: User, recording_id: int) -> Recording:
     r = db.get(Recording, recording_id)
-    if r is None:
+    if r is None or not athlete_visible(user, r.session.athlete):
         raise NotFound("Recording", recording_id)
     return r
 
@@ -195,10 +199,10 @@ def validate_upload_form(form: ReceivedForm) -> dict[str, Any]:
             "format": check_format(f.get("format", "auto")), "reader_options": reader_options, "params": params}
 
 
-def create_recording(db: DbSession, store: FileStore, session_id: int, form: ReceivedForm,
+def create_recording(db: DbSession, user: User, store: FileStore, session_id: int, form: ReceivedForm,
                      settings_: dict[str, Any]) -> Recording:
     """A recording row owning the staged files (moved into the data dir)."""
-    get_session(db, session_id)
+    get_session(db, user, session_id)
     r = Recording(session_id=session_id, warnings=[], status=JobStatus.QUEUED, job_generation=1,
                   **{"params": {}, **settings_})
     db.add(r)
@@ -266,9 +270,9 @@ def require_done(r: Recording) -> None:
     raise Conflict(f"Recording {r.id} is still {r.status} ({r.progress_pct:.0f} %); try again when it is done.")
 
 
-def input_file(db: DbSession, store: FileStore, recording_id: int, file_index: int):
+def input_file(db: DbSession, user: User, store: FileStore, recording_id: int, file_index: int):
     """(path, original name) of one uploaded file of a recording."""
-    r = get_recording(db, recording_id)
+    r = get_recording(db, user, recording_id)
     files = r.input_files
     if not 0 <= file_index < len(files):
         raise NotFound(f"File {file_index} of recording", f"{recording_id} (it has {len(files)})")

@@ -16,7 +16,7 @@ from kneetrack.service import processing
 from kneetrack.service.crud import get_athlete, require_done
 from kneetrack.service.errors import BadRequest, NotFound, Unprocessable
 from kneetrack.service.job_inputs import load_reference, reference_file
-from kneetrack.service.models import MethodResult, Recording, Session
+from kneetrack.service.models import MethodResult, Recording, Session, User
 from kneetrack.service.storage import FileStore
 from kneetrack.vocab import JobStatus, Role
 
@@ -145,9 +145,9 @@ def compute_reference(store: FileStore, r: Recording) -> dict[str, Any]:
     return processing.reference_metrics(t, y, t_ref, ref)
 
 
-def progress_json(db: DbSession, store: FileStore, athlete_id: int, motion: str | None, metric: str
+def progress_json(db: DbSession, user: User, store: FileStore, athlete_id: int, motion: str | None, metric: str
                   ) -> dict[str, Any]:
-    get_athlete(db, athlete_id)
+    get_athlete(db, user, athlete_id)
     if metric not in STRIDE_METRICS:
         raise BadRequest(f"Unknown metric '{metric}'. Use one of {', '.join(STRIDE_METRICS)}.")
     stmt = (select(Recording, Session).join(Session, Recording.session_id == Session.id)

@@ -44,6 +44,12 @@ class Settings(BaseSettings):
     database_schema: str | None = Field(default=None, description="PostgreSQL schema (tests use a private one).")
     run_migrations: bool = True
     resume_jobs: bool = Field(default=True, description="Re-queue queued/processing recordings on startup.")
+    # accounts (kneetrack.service.auth)
+    session_hours: float = Field(default=12.0, gt=0, description="How long a log-in lasts.")
+    gateway_token_days: float = Field(default=30.0, gt=0, description="How long a gateway's ingest token lasts.")
+    link_minutes: float = Field(default=60.0, gt=0, description="How long a set-up or log-in link lasts.")
+    login_rate_limit: str = Field(default="10/minute", description="Log-in attempts per user name and per address.")
+    rate_limit_storage: str = Field(default="memory://", description="`limits` storage URI, e.g. redis://host:6379.")
 
     @model_validator(mode="after")
     def _fill_defaults(self) -> Settings:

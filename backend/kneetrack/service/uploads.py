@@ -27,14 +27,14 @@ def _in_db(request: Request, fn, *args):
 
 
 async def upload_recording(request: Request, session_id: int) -> dict[str, Any]:
-    state = request.app.state
-    await _in_db(request, crud.get_session, session_id)  # 404 before reading the body
+    state, user = request.app.state, request.state.user
+    await _in_db(request, crud.get_session, user, session_id)  # 404 before reading the body
     form = await receive_multipart(request.headers, request.stream(), state.store.new_staging_dir(),
                                    limit_bytes=state.settings.max_upload_bytes, file_fields=FileRole.values())
     try:
         options = crud.validate_upload_form(form)
-        rec_id = await _in_db(request, lambda db: crud.create_recording(db, state.store, session_id, form,
-                                                                         options).id)
+        rec_id = await _in_db(request, lambda db: crud.create_recording(db, user, state.store, session_id,
+                                                                         form, options).id)
     finally:
         form.discard()
     state.jobs.submit(rec_id)
@@ -42,13 +42,13 @@ async def upload_recording(request: Request, session_id: int) -> dict[str, Any]:
 
 
 async def upload_reference(request: Request, recording_id: int) -> dict[str, Any]:
-    state = request.app.state
-    await _in_db(request, crud.get_recording, recording_id)
+    state, user = request.app.state, request.state.user
+    await _in_db(request, crud.get_recording, user, recording_id)
     form = await receive_multipart(request.headers, request.stream(), state.store.new_staging_dir(),
                                    limit_bytes=state.settings.max_upload_bytes, file_fields=(FileRole.FILE,))
 
     def store_and_score(db):
-        rec = crud.get_recording(db, recording_id)
+        rec = crud.get_recording(db, user, recording_id)
         stored = crud.add_reference(db, state.store, rec, form)
         db.commit()  # the file is kept whatever the parse says
         if rec.status != JobStatus.DONE:

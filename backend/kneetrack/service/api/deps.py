@@ -10,10 +10,14 @@ from fastapi import Depends, Request
 from sqlalchemy.orm import Session as DbSession
 from sqlalchemy.orm import sessionmaker
 
+from kneetrack.service.auth.access import current_user, require_role
+from kneetrack.service.auth.ratelimit import LoginLimiter
 from kneetrack.service.db import session_scope
 from kneetrack.service.jobs import JobRunner
+from kneetrack.service.models import User
 from kneetrack.service.settings import Settings
 from kneetrack.service.storage import FileStore
+from kneetrack.vocab import UserRole
 
 
 def _settings(request: Request) -> Settings:
@@ -44,3 +48,22 @@ SessionFactoryDep = Annotated[sessionmaker[DbSession], Depends(_factory)]
 DbDep = Annotated[DbSession, Depends(_db, scope="function")]
 StoreDep = Annotated[FileStore, Depends(_store)]
 JobsDep = Annotated[JobRunner, Depends(_jobs)]
+
+
+def _limiter(request: Request) -> LoginLimiter:
+    return request.app.state.login_limiter
+
+
+def _coach(user: Annotated[User, Depends(current_user)]) -> User:
+    return require_role(user, UserRole.COACH, UserRole.ADMIN)
+
+
+def _admin(user: Annotated[User, Depends(current_user)]) -> User:
+    return require_role(user, UserRole.ADMIN)
+
+
+LimiterDep = Annotated[LoginLimiter, Depends(_limiter)]
+# The logged-in user (an ORM User, detached: read its columns, not its relationships).
+CurrentUser = Annotated[User, Depends(current_user)]
+CoachUser = Annotated[User, Depends(_coach)]  # a coach or an admin
+AdminUser = Annotated[User, Depends(_admin)]

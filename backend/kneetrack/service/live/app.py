@@ -27,5 +27,6 @@ def create_live_app(data_dir: str | Path, hooks: Hooks | None = None) -> FastAPI
             await app.state.live_hub.close()
 
     app = FastAPI(title="kneetrack live", lifespan=lifespan)
+    app.state.open_sockets = True  # no accounts here: loopback tests, benchmarks, a gateway dry run
     app.include_router(router)
     return app

@@ -50,11 +50,13 @@ class Gateway:
     def __init__(self, rec: Recording, url: str, *, rate: float = 1.0, packet_ms: float = 20.0,
                  binary: bool = False, max_unacked: int = 500, retries: int = 20,
                  drop_after_packets: int | None = None, on_event: Callable[[dict], None] | None = None,
-                 devices: dict | None = None, side: str | None = None, sample_timing: str = AT_TIME_STAMPS):
+                 devices: dict | None = None, side: str | None = None, sample_timing: str = AT_TIME_STAMPS,
+                 token: str | None = None):
         if rate < 0:
             raise ValueError("rate must be >= 0 (0 = as fast as possible)")
         self.rec = rec
         self.url = url
+        self.token = token  # a gateway token (or a coach's log-in token), sent as Authorization: Bearer
         self.rate = rate
         self.binary = binary
         self.max_unacked = max_unacked
@@ -88,8 +90,9 @@ class Gateway:
         while True:
             try:
                 # no permessage-deflate: sensor data hardly compresses and zlib costs both ends CPU
+                headers = {"Authorization": f"Bearer {self.token}"} if self.token else None
                 async with connect(self.url, max_size=None, open_timeout=10, ping_interval=20,
-                                   compression=None) as ws:
+                                   compression=None, additional_headers=headers) as ws:
                     attempts = 0
                     done = await self._session(ws)
                     if done:
@@ -97,6 +100,10 @@ class Gateway:
             except (OSError, asyncio.TimeoutError, ConnectionError) as exc:
                 self._fail_or_wait(attempts, exc)
             except Exception as exc:  # websockets.ConnectionClosed and friends
+                status = getattr(getattr(exc, "response", None), "status_code", None)
+                if status in (401, 403):  # refused credentials: retrying will not help
+                    raise ConnectionError(f"the server refused the credentials for {self.url} (HTTP {status}); "
+                                          "pass a valid gateway token with --token") from None
                 if type(exc).__module__.startswith("websockets"):
                     self._fail_or_wait(attempts, exc)
                 else:

@@ -1,6 +1,7 @@
 """HTTP and WebSocket routes of the live feature (thin: parse, call the hub, answer).
 
-The service app includes ``router`` and creates ``app.state.live_hub = LiveHub(settings, hooks=...)``
+The service app includes ``rest_router`` (behind its log-in dependency) and ``socket_router``
+(each socket checks credentials with :func:`kneetrack.service.auth.access.admit_socket`), and creates ``app.state.live_hub = LiveHub(settings, hooks=...)``
 in its lifespan; :func:`kneetrack.service.live.app.create_live_app` does the same standalone.
 """
 
@@ -14,6 +15,7 @@ from fastapi import APIRouter, HTTPException, Request, WebSocket
 from pydantic import BaseModel
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
+from kneetrack.service.auth.access import admit_socket, request_sees_session
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.hub import LiveHub, Viewer
 from kneetrack.service.live.ingest import handle_ingest
@@ -21,7 +23,8 @@ from kneetrack.service.live.phases import PhaseConflict
 from kneetrack.vocab import PhaseRequest
 
 log = logging.getLogger(__name__)
-router = APIRouter(tags=["live"])
+rest_router = APIRouter(tags=["live"])
+socket_router = APIRouter(tags=["live"])
 CLOSE_UNKNOWN_SESSION = 4404
 
 
@@ -36,45 +39,48 @@ def _hub(conn: Request | WebSocket) -> LiveHub:
     return hub
 
 
-async def _session_or_404(hub: LiveHub, session_id: int):
-    if not await hub.session_exists(session_id):
+async def _session_or_404(hub: LiveHub, session_id: int, request: Request):
+    if not await request_sees_session(request, session_id) or not await hub.session_exists(session_id):
         raise HTTPException(404, detail=f"session {session_id} does not exist.")
     return await hub.get(session_id)
 
 
-@router.get("/api/sessions/{session_id}/live")
+@rest_router.get("/api/sessions/{session_id}/live")
 async def get_live_state(session_id: int, request: Request) -> dict:
     """Current live state: phase, gateway connected, samples received, calibration, recording id."""
     hub = _hub(request)
-    sess = await _session_or_404(hub, session_id)
+    sess = await _session_or_404(hub, session_id, request)
     return P.json_safe({**sess.snapshot(), "n_viewers": hub.n_viewers(session_id)})
 
 
-@router.post("/api/sessions/{session_id}/live/phase")
+@rest_router.post("/api/sessions/{session_id}/live/phase")
 async def set_live_phase(session_id: int, body: PhaseRequestBody, request: Request) -> dict:
     """Drive the live session: still (10 s), aa (20 s), accept/redo the calibration, live, stop."""
     hub = _hub(request)
-    sess = await _session_or_404(hub, session_id)
+    sess = await _session_or_404(hub, session_id, request)
     try:
         return P.json_safe(await sess.request_phase(body.phase))
     except PhaseConflict as exc:
         raise HTTPException(409, detail=str(exc)) from None
 
 
-async def _reject_unknown(ws: WebSocket, hub: LiveHub, session_id: int) -> bool:
-    if await hub.session_exists(session_id):
+async def _reject_unknown(ws: WebSocket, hub: LiveHub, session_id: int, visible: bool) -> bool:
+    if visible and await hub.session_exists(session_id):
         return False
     await ws.send_text(P.error_message("unknown_session", f"session {session_id} does not exist.", fatal=True))
     await ws.close(code=CLOSE_UNKNOWN_SESSION)
     return True
 
 
-@router.websocket("/ws/sessions/{session_id}/ingest")
+@socket_router.websocket("/ws/sessions/{session_id}/ingest")
 async def ingest_socket(ws: WebSocket, session_id: int) -> None:
     """Sensor gateway stream: hello, then samples (JSON or binary); acks, gaps, resume."""
     hub = _hub(ws)
+    access = await admit_socket(ws, session_id, ingest=True)
+    if not access.allowed:
+        return
     await ws.accept()
-    if await _reject_unknown(ws, hub, session_id):
+    if await _reject_unknown(ws, hub, session_id, access.visible):
         return
     sess = await hub.get(session_id)
     await handle_ingest(ws, sess)
@@ -103,12 +109,15 @@ async def _viewer_receiver(ws: WebSocket) -> None:
                 "unknown_type", f"unknown message type {obj['type']!r}; viewers only listen (or send ping)."))
 
 
-@router.websocket("/ws/sessions/{session_id}/live")
+@socket_router.websocket("/ws/sessions/{session_id}/live")
 async def live_socket(ws: WebSocket, session_id: int) -> None:
     """Browser view: phase, calibration, angle (25-50 Hz), stride and error messages."""
     hub = _hub(ws)
+    access = await admit_socket(ws, session_id, ingest=False)
+    if not access.allowed:
+        return
     await ws.accept()
-    if await _reject_unknown(ws, hub, session_id):
+    if await _reject_unknown(ws, hub, session_id, access.visible):
         return
     sess = await hub.get(session_id)
     viewer = hub.add_viewer(session_id)
@@ -129,3 +138,8 @@ async def live_socket(ws: WebSocket, session_id: int) -> None:
                 await ws.close()
             except (RuntimeError, WebSocketDisconnect):
                 pass
+
+
+router = APIRouter()  # both, for the standalone live app (live/app.py)
+router.include_router(rest_router)
+router.include_router(socket_router)

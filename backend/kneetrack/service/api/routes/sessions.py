@@ -4,7 +4,7 @@ from fastapi import APIRouter, Request
 
 from kneetrack import estimators
 from kneetrack.service import crud, schemas, uploads
-from kneetrack.service.api.deps import DbDep
+from kneetrack.service.api.deps import CurrentUser, DbDep
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -40,23 +40,23 @@ _UPLOAD_BODY = {
 
 
 @router.post("", status_code=201, response_model=schemas.SessionPublic)
-def create_session(body: schemas.SessionCreate, db: DbDep):
-    return crud.session_public(db, crud.create_session(db, body))
+def create_session(body: schemas.SessionCreate, user: CurrentUser, db: DbDep):
+    return crud.session_public(db, crud.create_session(db, user, body))
 
 
 @router.get("", response_model=list[schemas.SessionPublic])
-def list_sessions(db: DbDep, athlete_id: int | None = None):
-    return [crud.session_public(db, s) for s in crud.list_sessions(db, athlete_id)]
+def list_sessions(user: CurrentUser, db: DbDep, athlete_id: int | None = None):
+    return [crud.session_public(db, s) for s in crud.list_sessions(db, user, athlete_id)]
 
 
 @router.get("/{session_id}", response_model=schemas.SessionDetail)
-def get_session(session_id: int, db: DbDep):
-    return crud.session_detail(db, crud.get_session(db, session_id))
+def get_session(session_id: int, user: CurrentUser, db: DbDep):
+    return crud.session_detail(db, crud.get_session(db, user, session_id))
 
 
 @router.post("/{session_id}/recordings", status_code=202, response_model=schemas.RecordingQueued,
              openapi_extra=_UPLOAD_BODY,
              responses={413: {"description": "Upload larger than KNEETRACK_MAX_UPLOAD_MB"}})
-async def upload_recording(session_id: int, request: Request):
+async def upload_recording(session_id: int, user: CurrentUser, request: Request):
     """Upload one recording (streamed to disk, stored with sha256, then processed in the background)."""
     return await uploads.upload_recording(request, session_id)
