@@ -19,6 +19,7 @@ _COMMAND_MODULES = {
     "serve": "kneetrack.cli.serve",
     "demo": "kneetrack.cli.serve",
     "stream": "kneetrack.cli.stream",
+    "users": "kneetrack.cli.users",
 }
 
 

@@ -27,10 +27,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--port", type=int, default=8000, help="TCP port (default %(default)s)")
+    add_storage_options(p)
+    p.add_argument("--max-upload-mb", type=float, default=None, help="largest upload accepted (default 600)")
+
+
+def add_storage_options(p: argparse.ArgumentParser) -> None:
+    """--data-dir and --database-url (also used by `kneetrack users`)."""
     p.add_argument("--data-dir", type=Path, default=None,
                    help="uploads, results and the SQLite database (default $KNEETRACK_DATA_DIR or ./kneetrack-data)")
     p.add_argument("--database-url", default=None, help="SQLAlchemy URL (default SQLite in the data dir)")
-    p.add_argument("--max-upload-mb", type=float, default=None, help="largest upload accepted (default 600)")
 
 
 def _settings(args: argparse.Namespace):
@@ -41,7 +46,7 @@ def _settings(args: argparse.Namespace):
         overrides["data_dir"] = args.data_dir
     if args.database_url:
         overrides["database_url"] = args.database_url
-    if args.max_upload_mb is not None:
+    if getattr(args, "max_upload_mb", None) is not None:
         overrides["max_upload_mb"] = args.max_upload_mb
     return Settings(**overrides)
 
