@@ -60,8 +60,8 @@ class LiveServer:
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         settings = settings_mod.Settings(data_dir=data_dir)  # default settings (workers=1), as `kneetrack serve`
-        config = uvicorn.Config(app_mod.create_app(settings), host="127.0.0.1", port=self.port,
-                                log_level="warning")
+        self.app = app_mod.create_app(settings)
+        config = uvicorn.Config(self.app, host="127.0.0.1", port=self.port, log_level="warning")
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, daemon=True)
 
@@ -72,7 +72,25 @@ class LiveServer:
             if not self.thread.is_alive() or time.monotonic() > deadline:
                 raise RuntimeError("the kneetrack server did not start within 30 s")
             time.sleep(0.05)
+        self.token = self._log_in()
         return self
+
+    def _log_in(self, username: str = "e2e-coach", password: str = "e2e coach password") -> str:
+        """A coach of the server's club, logged in through POST /api/auth/login: the session token."""
+        import json
+        import urllib.request
+
+        from kneetrack.service.auth import accounts
+        from kneetrack.service.db import session_scope
+
+        with session_scope(self.app.state.sessionmaker) as db:
+            if accounts.find_user(db, username) is None:
+                accounts.create_user(db, accounts.club_named(db, "E2E club"), username, password, "coach")
+        req = urllib.request.Request(f"{self.url}/api/auth/login", method="POST",
+                                     data=json.dumps({"username": username, "password": password}).encode(),
+                                     headers={"Content-Type": "application/json"})
+        with urllib.request.urlopen(req, timeout=10) as r:
+            return json.loads(r.read())["access_token"]
 
     def stop(self) -> None:
         self.server.should_exit = True
@@ -117,8 +135,11 @@ class PageErrors(list):
 
 
 @pytest.fixture
-def page(browser):
+def page(browser, server):
     context = browser.new_context(viewport=VIEWPORT, accept_downloads=True)
+    # logged in as the server's coach: the session cookie an API log-in sets
+    context.add_cookies([{"name": "kneetrack_session", "value": server.token, "url": server.url,
+                          "httpOnly": True, "sameSite": "Strict"}])
     pg = context.new_page()
     errors = PageErrors()
     pg.on("pageerror", lambda exc: errors.append(f"uncaught: {exc}"))

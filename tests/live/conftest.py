@@ -116,23 +116,23 @@ class ViewerLog:
         raise AssertionError(f"no matching message; got types {[m['type'] for m in self.messages][-20:]}")
 
 
-async def post_phase(base: str, sid: int, phase: str) -> httpx.Response:
-    async with httpx.AsyncClient(base_url=base, timeout=30) as c:
+async def post_phase(base: str, sid: int, phase: str, headers: dict | None = None) -> httpx.Response:
+    async with httpx.AsyncClient(base_url=base, timeout=30, headers=headers) as c:
         return await c.post(f"/api/sessions/{sid}/live/phase", json={"phase": phase})
 
 
-async def get_state(base: str, sid: int) -> dict:
-    async with httpx.AsyncClient(base_url=base, timeout=30) as c:
+async def get_state(base: str, sid: int, headers: dict | None = None) -> dict:
+    async with httpx.AsyncClient(base_url=base, timeout=30, headers=headers) as c:
         r = await c.get(f"/api/sessions/{sid}/live")
         r.raise_for_status()
         return r.json()
 
 
-async def wait_phase(base: str, sid: int, phase: str, timeout: float = 60.0) -> dict:
+async def wait_phase(base: str, sid: int, phase: str, timeout: float = 60.0, headers: dict | None = None) -> dict:
     deadline = time.monotonic() + timeout
     st = {}
     while time.monotonic() < deadline:
-        st = await get_state(base, sid)
+        st = await get_state(base, sid, headers)
         if st["phase"] == phase:
             return st
         await asyncio.sleep(0.05)

@@ -23,14 +23,29 @@ from .synth import continuous_session
 @pytest.fixture
 def service(tmp_path):
     settings = Settings(data_dir=tmp_path / "data", frontend_dir=tmp_path / "no-frontend")
-    with running(app_mod.create_app(settings)) as srv:
+    app = app_mod.create_app(settings)
+    with running(app) as srv:
+        srv.token = _coach_token(app)
+        srv.headers = {"Authorization": f"Bearer {srv.token}"}
         yield srv
 
 
-def _wait_done(base: str, rec_id: int, timeout_s: float = 60.0) -> dict:
+def _coach_token(app) -> str:
+    """A coach's log-in token (the live routes and sockets of the service need one)."""
+    from kneetrack.service.auth import accounts, tokens
+    from kneetrack.service.db import session_scope
+    from kneetrack.vocab import TokenKind, UserRole
+
+    with session_scope(app.state.sessionmaker) as db:
+        user = accounts.create_user(db, accounts.club_named(db, "Live club"), "live-coach", "live coach pw",
+                                    UserRole.COACH)
+        return tokens.issue(db, app.state.settings, TokenKind.SESSION, user=user)[0]
+
+
+def _wait_done(base: str, rec_id: int, headers: dict, timeout_s: float = 60.0) -> dict:
     deadline = time.monotonic() + timeout_s
     while True:
-        body = httpx.get(f"{base}/api/recordings/{rec_id}").json()
+        body = httpx.get(f"{base}/api/recordings/{rec_id}", headers=headers).json()
         if body["status"] in ("done", "failed") or time.monotonic() > deadline:
             return body
         time.sleep(0.1)
@@ -39,11 +54,12 @@ def _wait_done(base: str, rec_id: int, timeout_s: float = 60.0) -> dict:
 def test_unknown_session_is_404_and_closed(service):
     from websockets.asyncio.client import connect
 
-    assert httpx.post(f"{service.http}/api/sessions/999/live/phase", json={"phase": "still"}).status_code == 404
-    assert httpx.get(f"{service.http}/api/sessions/999/live").status_code == 404
+    assert httpx.post(f"{service.http}/api/sessions/999/live/phase", json={"phase": "still"},
+                      headers=service.headers).status_code == 404
+    assert httpx.get(f"{service.http}/api/sessions/999/live", headers=service.headers).status_code == 404
 
     async def main():
-        async with connect(service.ws("/ws/sessions/999/ingest")) as ws:
+        async with connect(service.ws(f"/ws/sessions/999/ingest?token={service.token}")) as ws:
             msg = json.loads(await ws.recv())
             await ws.wait_closed()
             return msg, ws.close_code
@@ -53,40 +69,42 @@ def test_unknown_session_is_404_and_closed(service):
 
 
 def test_stopped_stream_is_a_recording_with_the_live_angles(service):
-    base = service.http
-    a = httpx.post(f"{base}/api/athletes", json={"name": "Live Athlete", "side": "right"}).json()
-    s = httpx.post(f"{base}/api/sessions", json={"athlete_id": a["id"], "date": "2026-03-01", "side": "right"}).json()
+    base, h = service.http, service.headers
+    a = httpx.post(f"{base}/api/athletes", json={"name": "Live Athlete", "side": "right"}, headers=h).json()
+    s = httpx.post(f"{base}/api/sessions", json={"athlete_id": a["id"], "date": "2026-03-01", "side": "right"},
+                   headers=h).json()
     sid = s["id"]
     rec, seg = continuous_session(rate_hz=200.0, motion_s=10.0)
 
     async def stream(part, **kw):
-        return await Gateway(part, service.ws(f"/ws/sessions/{sid}/ingest"), rate=0, **kw).run()
+        return await Gateway(part, service.ws(f"/ws/sessions/{sid}/ingest"), rate=0, token=service.token, **kw).run()
 
     async def main():
-        async with ViewerLog(service.ws(f"/ws/sessions/{sid}/live")) as v:
-            await post_phase(base, sid, "still")
+        async with ViewerLog(service.ws(f"/ws/sessions/{sid}/live?token={service.token}")) as v:
+            await post_phase(base, sid, "still", h)
             await stream(rec.slice_time(0.0, 10.5))
-            await wait_phase(base, sid, "still_done")
-            await post_phase(base, sid, "aa")
+            await wait_phase(base, sid, "still_done", headers=h)
+            await post_phase(base, sid, "aa", h)
             await stream(rec.slice_time(10.5, 31.5))
-            await wait_phase(base, sid, "review")
-            await post_phase(base, sid, "accept")
-            await post_phase(base, sid, "live")
+            await wait_phase(base, sid, "review", headers=h)
+            await post_phase(base, sid, "accept", h)
+            await post_phase(base, sid, "live", h)
             await stream(rec.slice_time(31.5, 100.0))
             await v.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - rec.t_s[-1]) < 1e-6)
-            r = await post_phase(base, sid, "stop")
+            r = await post_phase(base, sid, "stop", h)
             return v.angles(), r.json()
 
     (t_live, a_live), stopped = asyncio.run(main())
     assert stopped["phase"] == "stopped" and stopped["recording_id"] is not None
-    body = _wait_done(base, stopped["recording_id"])
+    body = _wait_done(base, stopped["recording_id"], h)
     assert body["status"] == "done", body
     assert body["role"] == "trial" and body["motion"] == "live"
-    csv = httpx.get(f"{base}/api/recordings/{stopped['recording_id']}/knee-angle", params={"format": "csv"}).text
+    csv = httpx.get(f"{base}/api/recordings/{stopped['recording_id']}/knee-angle", params={"format": "csv"},
+                    headers=h).text
     off = np.loadtxt(io.StringIO(csv), delimiter=",", skiprows=1)
     m = off[:, 0] >= 31.5 - 1e-9
     np.testing.assert_allclose(off[m, 0], t_live, atol=1e-5)
     assert np.max(np.abs(off[m, 1] - a_live)) < 0.1
-    sess = httpx.get(f"{base}/api/sessions/{sid}").json()
+    sess = httpx.get(f"{base}/api/sessions/{sid}", headers=h).json()
     roles = sorted(r["role"] for r in sess["recordings"])
     assert roles == ["aa", "still", "trial"]
