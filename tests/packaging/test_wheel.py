@@ -17,6 +17,7 @@ import socket
 import subprocess
 import sys
 import time
+import urllib.error
 import urllib.request
 import zipfile
 from contextlib import contextmanager
@@ -38,8 +39,9 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _get(url: str, timeout: float = 10.0) -> tuple[int, str, str]:
-    with urllib.request.urlopen(url, timeout=timeout) as r:
+def _get(url: str, timeout: float = 10.0, token: str | None = None) -> tuple[int, str, str]:
+    headers = {"Authorization": f"Bearer {token}"} if token else {}
+    with urllib.request.urlopen(urllib.request.Request(url, headers=headers), timeout=timeout) as r:
         return r.status, r.headers.get("content-type", ""), r.read().decode()
 
 
@@ -146,20 +148,36 @@ def test_serve_answers_with_the_dashboard(venv, tmp_path):
 
 def test_demo_lists_the_sample_session_and_chromium_renders_it(venv, tmp_path):
     with _running(venv, "demo", tmp_path / "data") as url:
-        athletes = json.loads(_get(url + "/api/athletes")[2])
+        # the one-time log-in link the demo prints (for the browser, below)
+        links = re.findall(r"(http://\S+/api/auth/link\?token=\S+)", (tmp_path / "demo.log").read_text())
+        assert len(links) == 1, (tmp_path / "demo.log").read_text()
+        # a second coach of the demo club, made with the wheel's `kneetrack users`, reads the API
+        subprocess.run([venv / "kneetrack", "users", "add", "tester", "--role", "coach", "--club", "Demo club",
+                        "--data-dir", str(tmp_path / "data")], input="tester password\n", text=True,
+                       env=_env(), check=True, capture_output=True)
+        login = urllib.request.Request(f"{url}/api/auth/login", method="POST", headers={
+            "Content-Type": "application/json"}, data=json.dumps({"username": "tester",
+                                                                  "password": "tester password"}).encode())
+        with urllib.request.urlopen(login, timeout=10) as r:
+            token = json.loads(r.read())["access_token"]
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            _get(url + "/api/athletes")
+        assert refused.value.code == 401
+        athletes = json.loads(_get(url + "/api/athletes", token=token)[2])
         assert [a["name"] for a in athletes] == [DEMO_ATHLETE]
-        sessions = json.loads(_get(url + "/api/sessions")[2])
+        sessions = json.loads(_get(url + "/api/sessions", token=token)[2])
         assert len(sessions) == 1 and sessions[0]["calibration"]["status"] == "accepted"
-        recs = json.loads(_get(f"{url}/api/sessions/{sessions[0]['id']}")[2])["recordings"]
+        recs = json.loads(_get(f"{url}/api/sessions/{sessions[0]['id']}", token=token)[2])["recordings"]
         assert {r["motion"] for r in recs} >= {"still", "aa", "walking"}
         assert all(r["status"] == "done" for r in recs), [(r["motion"], r["status"]) for r in recs]
 
         chromium = shutil.which("chromium") or shutil.which("chromium-browser")
         if chromium is None:
             pytest.skip("Debian's chromium is not installed (apt-get install chromium): the page was not rendered")
-        # --dump-dom prints the document after its scripts ran: the athletes view, filled from the API
+        # --dump-dom prints the document after its scripts ran: the log-in link sets the cookie and
+        # leads to the dashboard's start page, the athletes view, filled from the API
         dom = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
                               "--disable-background-networking", "--virtual-time-budget=15000",
-                              f"--user-data-dir={tmp_path / 'chromium'}", "--dump-dom", url + "/#/athletes"],
+                              f"--user-data-dir={tmp_path / 'chromium'}", "--dump-dom", links[0]],
                              capture_output=True, text=True, timeout=120).stdout
         assert DEMO_ATHLETE in dom, dom[-2000:]
