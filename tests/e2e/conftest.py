@@ -130,16 +130,20 @@ def sample_dir(tmp_path_factory) -> Path:
     return out
 
 
+def log_in(context, server: LiveServer):
+    """The browser context, logged in as the server's coach (the session cookie an API log-in sets)."""
+    context.add_cookies([{"name": "kneetrack_session", "value": server.token, "url": server.url,
+                          "httpOnly": True, "sameSite": "Strict"}])
+    return context
+
+
 class PageErrors(list):
     """JavaScript errors seen by a page (uncaught exceptions and console.error)."""
 
 
 @pytest.fixture
 def page(browser, server):
-    context = browser.new_context(viewport=VIEWPORT, accept_downloads=True)
-    # logged in as the server's coach: the session cookie an API log-in sets
-    context.add_cookies([{"name": "kneetrack_session", "value": server.token, "url": server.url,
-                          "httpOnly": True, "sameSite": "Strict"}])
+    context = log_in(browser.new_context(viewport=VIEWPORT, accept_downloads=True), server)
     pg = context.new_page()
     errors = PageErrors()
     pg.on("pageerror", lambda exc: errors.append(f"uncaught: {exc}"))

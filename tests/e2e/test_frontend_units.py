@@ -9,12 +9,14 @@ import statistics
 
 import pytest
 
+from .conftest import log_in
+
 pytestmark = pytest.mark.browser
 
 
 @pytest.fixture(scope="module")
 def js(server, browser):
-    context = browser.new_context()
+    context = log_in(browser.new_context(), server)
     page = context.new_page()
     errors = []
     page.on("pageerror", lambda exc: errors.append(str(exc)))

@@ -50,10 +50,10 @@ def stream_file(tmp_path, sample_dir) -> Path:
     return out
 
 
-def stream_command(path, url: str) -> list[str]:
+def stream_command(path, url: str, token: str) -> list[str]:
     exe = shutil.which("kneetrack")
     base = [exe] if exe else [sys.executable, "-m", "kneetrack.cli"]
-    return base + ["stream", str(path), "--url", url, "--rate", str(RATE)]
+    return base + ["stream", str(path), "--url", url, "--token", token, "--rate", str(RATE)]
 
 
 def live_session(server, page, athlete_name: str, day: str) -> int:
@@ -67,7 +67,7 @@ def live_session(server, page, athlete_name: str, day: str) -> int:
 @contextmanager
 def streaming(server, sid: int, path):
     """`kneetrack stream` replaying ``path`` to the session's ingest socket while the block runs."""
-    proc = subprocess.Popen(stream_command(path, f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest"),
+    proc = subprocess.Popen(stream_command(path, f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest", server.token),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         yield proc
