@@ -18,11 +18,14 @@ from kneetrack.service.settings import Settings
 from kneetrack.vocab import TokenKind
 
 
+_TOUCH_EVERY = dt.timedelta(minutes=1)
+
+
 def digest(secret: str) -> str:
     return hashlib.sha256(secret.encode("utf-8", "surrogatepass")).hexdigest()
 
 
-def _utc(value: dt.datetime | None) -> dt.datetime | None:
+def utc(value: dt.datetime | None) -> dt.datetime | None:
     """SQLite returns naive datetimes; they are UTC."""
     return value if value is None or value.tzinfo else value.replace(tzinfo=dt.timezone.utc)
 
@@ -54,10 +57,10 @@ def find(db: DbSession, secret: str | None, kind: TokenKind, *, touch: bool = Tr
     if row is None or row.revoked_at is not None:
         return None
     now = utcnow()
-    if row.expires_at is not None and _utc(row.expires_at) <= now:
+    if row.expires_at is not None and utc(row.expires_at) <= now:
         return None
-    if touch:
-        row.last_used_at = now
+    if touch and (row.last_used_at is None or now - utc(row.last_used_at) > _TOUCH_EVERY):
+        row.last_used_at = now  # at most once a minute: a read stays a read
     return row
 
 

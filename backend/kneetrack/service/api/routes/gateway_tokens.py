@@ -13,6 +13,7 @@ from kneetrack.service.api.deps import CoachUser, DbDep, SettingsDep
 from kneetrack.service.api.routes.auth import address
 from kneetrack.service.auth import tokens
 from kneetrack.service.auth.schemas import GatewayTokenCreate, GatewayTokenCreated, GatewayTokenPublic
+from kneetrack.service.auth.tokens import utc
 from kneetrack.service.errors import NotFound
 from kneetrack.service.models import Token
 from kneetrack.vocab import AuditAction, TokenKind
@@ -42,7 +43,7 @@ def create_gateway_token(session_id: int, user: CoachUser, request: Request, db:
     audit.record(db, user, AuditAction.CHANGE, athlete_id=s.athlete_id, target=f"session {s.id}",
                  address=address(request), detail={"gateway_token": row.id})
     url = ingest_url(request, s.id)
-    return GatewayTokenCreated(id=row.id, token=secret, label=row.label, created_at=row.created_at, ingest_url=url,
+    return GatewayTokenCreated(id=row.id, token=secret, label=row.label, created_at=utc(row.created_at), ingest_url=url,
                                qr_svg=qr_svg(f"{url}?token={secret}"))
 
 
@@ -51,7 +52,7 @@ def list_gateway_tokens(session_id: int, user: CoachUser, db: DbDep):
     s = crud.get_session(db, user, session_id)
     rows = db.scalars(select(Token).where(Token.kind == TokenKind.GATEWAY, Token.session_id == s.id)
                       .order_by(Token.id))
-    return [GatewayTokenPublic(id=r.id, label=r.label, created_at=r.created_at, revoked=r.revoked_at is not None)
+    return [GatewayTokenPublic(id=r.id, label=r.label, created_at=utc(r.created_at), revoked=r.revoked_at is not None)
             for r in rows]
 
 

@@ -9,6 +9,7 @@ from kneetrack.service.api.deps import AdminUser, DbDep
 from kneetrack.service.api.routes.auth import address
 from kneetrack.service.auth import accounts
 from kneetrack.service.auth.schemas import UserCreate, UserPublic, UserUpdate
+from kneetrack.service.auth.tokens import utc
 from kneetrack.service.errors import BadRequest
 from kneetrack.service.models import Club, User
 from kneetrack.vocab import AuditAction
@@ -17,7 +18,7 @@ router = APIRouter(prefix="/users", tags=["users"])
 
 
 def _public(u: User) -> UserPublic:
-    return UserPublic(id=u.id, username=u.username, role=u.role, athlete_id=u.athlete_id, created_at=u.created_at)
+    return UserPublic(id=u.id, username=u.username, role=u.role, athlete_id=u.athlete_id, created_at=utc(u.created_at))
 
 
 @router.get("", response_model=list[UserPublic])
