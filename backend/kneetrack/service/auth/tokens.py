@@ -17,7 +17,6 @@ from kneetrack.service.models import Token, User, utcnow
 from kneetrack.service.settings import Settings
 from kneetrack.vocab import TokenKind
 
-
 _TOUCH_EVERY = dt.timedelta(minutes=1)
 
 
