@@ -108,3 +108,23 @@ def test_stopped_stream_is_a_recording_with_the_live_angles(service):
     sess = httpx.get(f"{base}/api/sessions/{sid}", headers=h).json()
     roles = sorted(r["role"] for r in sess["recordings"])
     assert roles == ["aa", "still", "trial"]
+
+
+def test_the_service_sockets_need_credentials_and_a_refused_gateway_stops_at_once(service):
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import InvalidStatus
+
+    async def handshake(path: str) -> int:
+        try:
+            async with connect(service.ws(path)):
+                return 101
+        except InvalidStatus as exc:
+            return exc.response.status_code
+
+    assert asyncio.run(handshake("/ws/sessions/1/live")) == 401
+    assert asyncio.run(handshake("/ws/sessions/1/ingest?token=wrong")) == 401
+    rec, _ = continuous_session(rate_hz=100.0, motion_s=1.0)
+    started = time.monotonic()
+    with pytest.raises(ConnectionError, match="refused the credentials"):
+        asyncio.run(Gateway(rec, service.ws("/ws/sessions/1/ingest"), rate=0, token="wrong").run())
+    assert time.monotonic() - started < 5  # no 20 reconnects
