@@ -118,6 +118,25 @@ def signed_in(c: TestClient, username: str = "coach-a", role: str = "coach", clu
     return c
 
 
+def data_dir_token(data_dir: Path, username: str = "coach-a") -> str:
+    """For a server run in a subprocess on ``data_dir``: a coach of club A (the database migrated
+    and the user made now, before the server starts) and their log-in token."""
+    from kneetrack.service.auth import accounts, tokens
+    from kneetrack.service.db import make_engine, make_sessionmaker, run_migrations, session_scope
+    from kneetrack.vocab import TokenKind
+
+    settings = Settings(data_dir=data_dir)
+    engine = make_engine(settings)
+    try:
+        run_migrations(engine)
+        with session_scope(make_sessionmaker(engine)) as db:
+            user = accounts.find_user(db, username) or accounts.create_user(
+                db, accounts.club_named(db, CLUB_A), username, PASSWORD, "coach")
+            return tokens.issue(db, settings, TokenKind.SESSION, user=user)[0]
+    finally:
+        engine.dispose()
+
+
 @pytest.fixture
 def anon_client(settings_factory):
     """The app, started (its lifespan runs), with no credentials."""

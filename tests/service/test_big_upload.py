@@ -15,7 +15,8 @@ from pathlib import Path
 import httpx
 import pytest
 
-from .test_restart import _free_port, _wait_health
+from .conftest import data_dir_token
+from .test_restart import AUTH, _free_port, _get, _post, _wait_health
 
 pytestmark = pytest.mark.slow
 CHUNK = b"0.123456789," * 87381 + b"\n"  # ~1 MiB of CSV-looking bytes
@@ -48,6 +49,7 @@ def server(tmp_path_factory):
         pytest.skip("needs /proc to read the server's peak memory")
     port = _free_port()
     env = {**os.environ, "KNEETRACK_MAX_UPLOAD_MB": str(LIMIT_MB)}
+    AUTH["Authorization"] = f"Bearer {data_dir_token(tmp_path / 'data')}"
     proc = subprocess.Popen([sys.executable, "-m", "kneetrack.cli", "serve", "--port", str(port),
                              "--data-dir", str(tmp_path / "data")], env=env, cwd=tmp_path,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -64,8 +66,8 @@ def server(tmp_path_factory):
 
 
 def _session(url: str) -> int:
-    a = httpx.post(url + "/api/athletes", json={"name": "Big"}).json()
-    return httpx.post(url + "/api/sessions", json={"athlete_id": a["id"], "date": "2026-01-01"}).json()["id"]
+    a = _post(url + "/api/athletes", json={"name": "Big"}).json()
+    return _post(url + "/api/sessions", json={"athlete_id": a["id"], "date": "2026-01-01"}).json()["id"]
 
 
 def test_large_upload_streams_to_disk_without_filling_memory(server):
@@ -77,7 +79,7 @@ def test_large_upload_streams_to_disk_without_filling_memory(server):
     # an unknown role is refused only after the whole body was received, and nothing is processed
     # afterwards: the peak memory is that of receiving the upload
     t0 = time.monotonic()
-    r = httpx.post(f"{url}/api/sessions/{sid}/recordings", content=_body(boundary, "warmup", n_mb, hashlib.sha256()),
+    r = _post(f"{url}/api/sessions/{sid}/recordings", content=_body(boundary, "warmup", n_mb, hashlib.sha256()),
                    headers={"content-type": f"multipart/form-data; boundary={boundary}"}, timeout=120)
     elapsed = time.monotonic() - t0
     assert r.status_code == 400 and "Unknown role" in r.json()["detail"]
@@ -94,10 +96,10 @@ def test_large_upload_is_stored_byte_for_byte(server):
     boundary = "bigboundary"
     digest = hashlib.sha256()
     n_mb = 80
-    r = httpx.post(f"{url}/api/sessions/{sid}/recordings", content=_body(boundary, "trial", n_mb, digest),
+    r = _post(f"{url}/api/sessions/{sid}/recordings", content=_body(boundary, "trial", n_mb, digest),
                    headers={"content-type": f"multipart/form-data; boundary={boundary}"}, timeout=120)
     assert r.status_code == 202, r.text
-    rec = httpx.get(f"{url}/api/recordings/{r.json()['id']}").json()
+    rec = _get(f"{url}/api/recordings/{r.json()['id']}").json()
     assert rec["files"][0]["size_bytes"] == n_mb * len(CHUNK)
     assert rec["files"][0]["sha256"] == digest.hexdigest()
     stored = data_dir / "recordings" / str(rec["id"]) / "input" / "file__big.csv"
@@ -109,17 +111,17 @@ def test_over_the_limit_while_streaming_is_413_without_leftovers(server):
     s = {"id": _session(url)}
     boundary = "bigboundary"
     try:  # chunked (no Content-Length): the limit is found while streaming
-        r = httpx.post(f"{url}/api/sessions/{s['id']}/recordings",
+        r = _post(f"{url}/api/sessions/{s['id']}/recordings",
                        content=_body(boundary, "trial", LIMIT_MB + 10, hashlib.sha256()),
                        headers={"content-type": f"multipart/form-data; boundary={boundary}"}, timeout=120)
         assert r.status_code == 413 and "limit" in r.json()["detail"]
     except httpx.HTTPError:
         pass  # the server may close the connection after answering 413 before the body ends
     # declared too large up front: refused from the Content-Length, before the body is read
-    r = httpx.post(f"{url}/api/sessions/{s['id']}/recordings", content=b"x" * ((LIMIT_MB + 2) * 1024 * 1024),
+    r = _post(f"{url}/api/sessions/{s['id']}/recordings", content=b"x" * ((LIMIT_MB + 2) * 1024 * 1024),
                    headers={"content-type": f"multipart/form-data; boundary={boundary}"}, timeout=30)
     assert r.status_code == 413
     time.sleep(0.5)
     incoming = data_dir / "incoming"
     assert not incoming.exists() or list(incoming.iterdir()) == []
-    assert httpx.get(f"{url}/api/sessions/{s['id']}").json()["recordings"] == []
+    assert _get(f"{url}/api/sessions/{s['id']}").json()["recordings"] == []

@@ -19,10 +19,20 @@ from fastapi.testclient import TestClient
 from kneetrack.service import processing
 from kneetrack.service.app import create_app
 
-from .conftest import calibrated_session, signed_in, upload, wait_for, wait_for_method
+from .conftest import calibrated_session, data_dir_token, signed_in, upload, wait_for, wait_for_method
 
 REPO = Path(__file__).resolve().parents[2]
 
+
+AUTH: dict[str, str] = {}  # the log-in of the server under test (data_dir_token)
+
+
+def _get(*args, headers=None, **kw):
+    return httpx.get(*args, headers={**AUTH, **(headers or {})}, **kw)
+
+
+def _post(*args, headers=None, **kw):
+    return httpx.post(*args, headers={**AUTH, **(headers or {})}, **kw)
 
 def test_stopping_mid_processing_then_restarting_finishes_the_job(settings_factory, sample_files, monkeypatch):
     settings = settings_factory()
@@ -135,8 +145,8 @@ def _wait_health(url: str, proc: subprocess.Popen, timeout_s: float = 60, fresh:
         if proc.poll() is not None:
             raise AssertionError(f"server exited with {proc.returncode}")
         try:
-            if httpx.get(url + "/health", timeout=1).status_code == 200:
-                if fresh and httpx.get(url + "/api/athletes", timeout=5).json() != []:
+            if _get(url + "/health", timeout=1).status_code == 200:
+                if fresh and _get(url + "/api/athletes", timeout=5).json() != []:
                     raise AssertionError(f"{url} answers but is not the server this test started")
                 return
         except httpx.HTTPError:
@@ -151,19 +161,20 @@ def test_kill_9_mid_processing_and_restart_with_the_cli(tmp_path, sample_files):
     port = _free_port()
     url = f"http://127.0.0.1:{port}"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    AUTH["Authorization"] = f"Bearer {data_dir_token(data_dir)}"
     slow = subprocess.Popen([sys.executable, "-c", _SLOW_SERVER, str(data_dir), str(port)], env=env, cwd=tmp_path)
     try:
         _wait_health(url, slow)
-        a = httpx.post(url + "/api/athletes", json={"name": "Kill Test"}).json()
-        s = httpx.post(url + "/api/sessions", json={"athlete_id": a["id"], "date": "2026-02-02"}).json()
+        a = _post(url + "/api/athletes", json={"name": "Kill Test"}).json()
+        s = _post(url + "/api/sessions", json={"athlete_id": a["id"], "date": "2026-02-02"}).json()
         with open(sample_files["walking"], "rb") as fh:
-            r = httpx.post(f"{url}/api/sessions/{s['id']}/recordings", files={"file": ("walking.csv", fh)},
+            r = _post(f"{url}/api/sessions/{s['id']}/recordings", files={"file": ("walking.csv", fh)},
                            data={"role": "trial", "motion": "walking"})
         assert r.status_code == 202, r.text
         rid = r.json()["id"]
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline:
-            body = httpx.get(f"{url}/api/recordings/{rid}").json()
+            body = _get(f"{url}/api/recordings/{rid}").json()
             if body["status"] == "processing" and body["progress_pct"] > 0:
                 break
             time.sleep(0.1)
@@ -182,13 +193,13 @@ def test_kill_9_mid_processing_and_restart_with_the_cli(tmp_path, sample_files):
         _wait_health(url2, server, fresh=False)
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
-            body = httpx.get(f"{url2}/api/recordings/{rid}").json()
+            body = _get(f"{url2}/api/recordings/{rid}").json()
             if body["status"] in ("done", "failed"):
                 break
             time.sleep(0.1)
         assert body["status"] == "done", body
         assert body["files"][0]["size_bytes"] == sample_files["walking"].stat().st_size
-        assert httpx.get(f"{url2}/api/recordings/{rid}/knee-angle").json()["n_total"] == 1200
+        assert _get(f"{url2}/api/recordings/{rid}/knee-angle").json()["n_total"] == 1200
     finally:
         server.send_signal(signal.SIGTERM)
         try:
