@@ -20,7 +20,7 @@ from starlette.concurrency import run_in_threadpool
 from kneetrack.service import crud
 from kneetrack.service.audit import RequestAudit
 from kneetrack.service.db import session_scope
-from kneetrack.service.models import Athlete, Recording, Session
+from kneetrack.service.models import Athlete, Recording, Session, User
 from kneetrack.service.storage import FileStore
 from kneetrack.vocab import AuditAction
 
@@ -52,23 +52,23 @@ class Deleted:
                 "files": self.n_files, "bytes": self.n_bytes}
 
 
-def _athlete(db: DbSession, athlete_id: int) -> tuple[Deleted, Athlete]:
-    a = crud.get_athlete(db, athlete_id)
+def _athlete(db: DbSession, user: User, athlete_id: int) -> tuple[Deleted, Athlete]:
+    a = crud.get_athlete(db, user, athlete_id)
     out = Deleted(target=f"athlete {a.id}", athlete_id=a.id)
     for s in a.sessions:
         out.add_session(s)
     return out, a
 
 
-def _session(db: DbSession, session_id: int) -> tuple[Deleted, Session]:
-    s = crud.get_session(db, session_id)
+def _session(db: DbSession, user: User, session_id: int) -> tuple[Deleted, Session]:
+    s = crud.get_session(db, user, session_id)
     out = Deleted(target=f"session {s.id}", athlete_id=s.athlete_id)
     out.add_session(s)
     return out, s
 
 
-def _recording(db: DbSession, recording_id: int) -> tuple[Deleted, Recording]:
-    r = crud.get_recording(db, recording_id)
+def _recording(db: DbSession, user: User, recording_id: int) -> tuple[Deleted, Recording]:
+    r = crud.get_recording(db, user, recording_id)
     s = r.session
     out = Deleted(target=f"recording {r.id}", athlete_id=s.athlete_id)
     out.add_recording(r)
@@ -79,13 +79,13 @@ def _recording(db: DbSession, recording_id: int) -> tuple[Deleted, Recording]:
     return out, r
 
 
-async def _delete(state: Any, plan: Callable[[DbSession, int], tuple[Deleted, Any]], ident: int,
+async def _delete(state: Any, plan: Callable[[DbSession, User, int], tuple[Deleted, Any]], user: User, ident: int,
                   audit: RequestAudit) -> Deleted:
     """Rows and the audit event in one transaction (a worker thread), then live streams, then files."""
 
     def in_db() -> Deleted:
         with session_scope(state.sessionmaker) as db:
-            deleted, row = plan(db, ident)
+            deleted, row = plan(db, user, ident)
             audit(db, AuditAction.DELETE, athlete_id=deleted.athlete_id, target=deleted.target,
                   detail=deleted.detail)
             db.delete(row)
@@ -104,16 +104,16 @@ def _remove_files(store: FileStore, deleted: Deleted) -> None:
         store.remove_recording(rid)
 
 
-async def delete_athlete(state: Any, athlete_id: int, audit: RequestAudit) -> Deleted:
+async def delete_athlete(state: Any, user: User, athlete_id: int, audit: RequestAudit) -> Deleted:
     """The athlete, every session and recording of theirs, their files and live streams."""
-    return await _delete(state, _athlete, athlete_id, audit)
+    return await _delete(state, _athlete, user, athlete_id, audit)
 
 
-async def delete_session(state: Any, session_id: int, audit: RequestAudit) -> Deleted:
+async def delete_session(state: Any, user: User, session_id: int, audit: RequestAudit) -> Deleted:
     """The session, its recordings, their files and its live stream."""
-    return await _delete(state, _session, session_id, audit)
+    return await _delete(state, _session, user, session_id, audit)
 
 
-async def delete_recording(state: Any, recording_id: int, audit: RequestAudit) -> Deleted:
+async def delete_recording(state: Any, user: User, recording_id: int, audit: RequestAudit) -> Deleted:
     """The recording, its files (inputs, results, references) and method results."""
-    return await _delete(state, _recording, recording_id, audit)
+    return await _delete(state, _recording, user, recording_id, audit)

@@ -1,6 +1,7 @@
 """HTTP and WebSocket routes of the live feature (thin: parse, call the hub, answer).
 
-The service app includes ``router`` and creates ``app.state.live_hub = LiveHub(settings, hooks=...)``
+The service app includes ``rest_router`` (behind its log-in dependency) and ``socket_router``
+(each socket checks credentials with :func:`kneetrack.service.auth.access.admit_socket`), and creates ``app.state.live_hub = LiveHub(settings, hooks=...)``
 in its lifespan; :func:`kneetrack.service.live.app.create_live_app` does the same standalone.
 """
 
@@ -15,6 +16,7 @@ from pydantic import BaseModel
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from kneetrack.service.api.params import Id
+from kneetrack.service.auth.access import admit_socket, request_sees_session
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.hub import LiveHub, Viewer
 from kneetrack.service.live.ingest import handle_ingest
@@ -22,7 +24,8 @@ from kneetrack.service.live.phases import PhaseConflict
 from kneetrack.vocab import PhaseRequest
 
 log = logging.getLogger(__name__)
-router = APIRouter(tags=["live"])
+rest_router = APIRouter(tags=["live"])
+socket_router = APIRouter(tags=["live"])
 CLOSE_UNKNOWN_SESSION = 4404
 
 
@@ -37,25 +40,25 @@ def _hub(conn: Request | WebSocket) -> LiveHub:
     return hub
 
 
-async def _check_exists(hub: LiveHub, session_id: int) -> None:
-    if not await hub.session_exists(session_id):
+async def _check_visible(hub: LiveHub, session_id: int, request: Request) -> None:
+    if not await request_sees_session(request, session_id) or not await hub.session_exists(session_id):
         raise HTTPException(404, detail=f"session {session_id} does not exist.")
 
 
-@router.get("/api/sessions/{session_id}/live")
+@rest_router.get("/api/sessions/{session_id}/live")
 async def get_live_state(session_id: Id, request: Request) -> dict:
     """Current live state: phase, gateway connected, samples received, calibration, recording id."""
     hub = _hub(request)
-    await _check_exists(hub, session_id)
+    await _check_visible(hub, session_id, request)
     async with hub.use(session_id) as sess:
         return P.json_safe({**sess.snapshot(), "n_viewers": hub.n_viewers(session_id)})
 
 
-@router.post("/api/sessions/{session_id}/live/phase")
+@rest_router.post("/api/sessions/{session_id}/live/phase")
 async def set_live_phase(session_id: Id, body: PhaseRequestBody, request: Request) -> dict:
     """Drive the live session: still (10 s), aa (20 s), accept/redo the calibration, live, stop."""
     hub = _hub(request)
-    await _check_exists(hub, session_id)
+    await _check_visible(hub, session_id, request)
     async with hub.use(session_id) as sess:
         try:
             return P.json_safe(await sess.request_phase(body.phase))
@@ -63,20 +66,23 @@ async def set_live_phase(session_id: Id, body: PhaseRequestBody, request: Reques
             raise HTTPException(409, detail=str(exc)) from None
 
 
-async def _reject_unknown(ws: WebSocket, hub: LiveHub, session_id: int) -> bool:
-    if await hub.session_exists(session_id):
+async def _reject_unknown(ws: WebSocket, hub: LiveHub, session_id: int, visible: bool) -> bool:
+    if visible and await hub.session_exists(session_id):
         return False
     await ws.send_text(P.error_message("unknown_session", f"session {session_id} does not exist.", fatal=True))
     await ws.close(code=CLOSE_UNKNOWN_SESSION)
     return True
 
 
-@router.websocket("/ws/sessions/{session_id}/ingest")
+@socket_router.websocket("/ws/sessions/{session_id}/ingest")
 async def ingest_socket(ws: WebSocket, session_id: Id) -> None:
     """Sensor gateway stream: hello, then samples (JSON or binary); acks, gaps, resume."""
     hub = _hub(ws)
+    access = await admit_socket(ws, session_id, ingest=True)
+    if not access.allowed:
+        return
     await ws.accept()
-    if await _reject_unknown(ws, hub, session_id):
+    if await _reject_unknown(ws, hub, session_id, access.visible):
         return
     async with hub.use(session_id) as sess:
         await handle_ingest(ws, sess, hello_timeout_s=hub.hello_timeout_s)
@@ -105,12 +111,15 @@ async def _viewer_receiver(ws: WebSocket) -> None:
                 "unknown_type", f"unknown message type {P.show(obj['type'])}; viewers only listen (or send ping)."))
 
 
-@router.websocket("/ws/sessions/{session_id}/live")
+@socket_router.websocket("/ws/sessions/{session_id}/live")
 async def live_socket(ws: WebSocket, session_id: Id) -> None:
     """Browser view: phase, calibration, angle (25-50 Hz), stride and error messages."""
     hub = _hub(ws)
+    access = await admit_socket(ws, session_id, ingest=False)
+    if not access.allowed:
+        return
     await ws.accept()
-    if await _reject_unknown(ws, hub, session_id):
+    if await _reject_unknown(ws, hub, session_id, access.visible):
         return
     async with hub.use(session_id) as sess:  # the viewer's messages come through the hub, not the session
         viewer = hub.add_viewer(session_id)
@@ -131,3 +140,8 @@ async def live_socket(ws: WebSocket, session_id: Id) -> None:
                 await ws.close()
             except (RuntimeError, WebSocketDisconnect):
                 pass
+
+
+router = APIRouter()  # both, for the standalone live app (live/app.py)
+router.include_router(rest_router)
+router.include_router(socket_router)

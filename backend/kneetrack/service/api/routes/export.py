@@ -28,6 +28,7 @@ from sqlalchemy.orm import Session as DbSession
 from starlette.concurrency import run_in_threadpool
 
 from kneetrack.service import crud, results
+from kneetrack.service.api.deps import CurrentUser
 from kneetrack.service.api.params import Id
 from kneetrack.service.audit import AuditDep
 from kneetrack.service.db import session_scope
@@ -122,17 +123,16 @@ def build_export(db: DbSession, store: FileStore, live_root: Path, a: Athlete, f
 @router.get("/{athlete_id}/export", response_class=StreamingResponse,
             responses={200: {"content": {"application/zip": {}},
                              "description": "A zip: the files as uploaded, results as CSV, metadata.json"}})
-async def export_athlete(athlete_id: Id, request: Request, audit: AuditDep):
+async def export_athlete(athlete_id: Id, user: CurrentUser, request: Request, audit: AuditDep):
     """Everything kept of the athlete as one zip: raw files as uploaded (original names), each
     recording's knee angle as CSV, and metadata.json (athlete, sessions, recordings, calibration
     qualities, summaries, reference metrics)."""
-    # access: like GET /api/athletes/{id} (a coach or admin of the club, or the athlete-user themselves)
     state = request.app.state
     spool = tempfile.SpooledTemporaryFile(max_size=_SPOOL_BYTES)
 
     def build() -> None:
         with session_scope(state.sessionmaker) as db:
-            a = crud.get_athlete(db, athlete_id)
+            a = crud.get_athlete(db, user, athlete_id)
             n = build_export(db, state.store, state.live_hub.root, a, spool)
             size = spool.tell()
             audit(db, AuditAction.EXPORT, athlete_id=a.id, target=f"athlete {a.id}",

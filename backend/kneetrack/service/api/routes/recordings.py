@@ -9,7 +9,7 @@ from fastapi.responses import FileResponse, JSONResponse, Response, StreamingRes
 
 from kneetrack import estimators
 from kneetrack.service import crud, deletion, results, schemas, uploads
-from kneetrack.service.api.deps import DbDep, JobsDep, SettingsDep, StoreDep
+from kneetrack.service.api.deps import CurrentUser, DbDep, JobsDep, SettingsDep, StoreDep
 from kneetrack.service.api.params import Id
 from kneetrack.service.audit import AuditDep
 from kneetrack.vocab import AuditAction, JobStatus
@@ -24,17 +24,16 @@ _REFERENCE_BODY = {"requestBody": {"required": True, "content": {"multipart/form
 
 
 @router.get("/{recording_id}", response_model=schemas.RecordingPublic)
-def get_recording(recording_id: Id, db: DbDep, audit: AuditDep):
-    rec = crud.get_recording(db, recording_id)
+def get_recording(recording_id: Id, user: CurrentUser, db: DbDep, audit: AuditDep):
+    rec = crud.get_recording(db, user, recording_id)
     audit(db, AuditAction.VIEW, athlete_id=rec.session.athlete_id, target=f"recording {rec.id}")
     return crud.recording_public(rec)
 
 
 @router.delete("/{recording_id}", status_code=204, response_class=Response)
-async def delete_recording(recording_id: Id, request: Request, audit: AuditDep):
+async def delete_recording(recording_id: Id, user: CurrentUser, request: Request, audit: AuditDep):
     """Delete the recording with its files (as received, results, references) and method results."""
-    # access: coach or admin of the club (an athlete-user may not delete)
-    await deletion.delete_recording(request.app.state, recording_id, audit)
+    await deletion.delete_recording(request.app.state, user, recording_id, audit)
     return Response(status_code=204)
 
 
@@ -43,7 +42,7 @@ async def delete_recording(recording_id: Id, request: Request, audit: AuditDep):
                        202: {"model": schemas.MethodResultPending,
                              "description": "The angle by `method` is being computed: ask again"},
                        422: {"description": "The angle by `method` could not be computed (the reason)"}})
-def knee_angle(recording_id: Id, db: DbDep, store: StoreDep, jobs: JobsDep, settings: SettingsDep, audit: AuditDep,
+def knee_angle(recording_id: Id, user: CurrentUser, db: DbDep, store: StoreDep, jobs: JobsDep, settings: SettingsDep, audit: AuditDep,
                max_points: Annotated[int | None, Query(ge=2, le=2_000_000, description=(
                    "At most this many points (min/max per bucket, so peaks survive); the server's "
                    "KNEETRACK_MAX_ANGLE_POINTS (50,000) when absent or larger. The full resolution: format=csv"))
@@ -53,7 +52,7 @@ def knee_angle(recording_id: Id, db: DbDep, store: StoreDep, jobs: JobsDep, sett
                                                    description="Another method than the stored result: "
                                                                "the first request queues its computation "
                                                                "and answers 202 until it is done")] = None):
-    rec = crud.get_recording(db, recording_id)
+    rec = crud.get_recording(db, user, recording_id)
     pending = results.method_result(db, rec, method)
     audit(db, AuditAction.VIEW, athlete_id=rec.session.athlete_id, target=f"recording {rec.id} knee-angle")
     if pending is not None:
@@ -69,17 +68,17 @@ def knee_angle(recording_id: Id, db: DbDep, store: StoreDep, jobs: JobsDep, sett
 
 
 @router.get("/{recording_id}/strides", response_model=schemas.StridesPublic)
-def strides(recording_id: Id, db: DbDep, store: StoreDep, audit: AuditDep):
-    rec = crud.get_recording(db, recording_id)
+def strides(recording_id: Id, user: CurrentUser, db: DbDep, store: StoreDep, audit: AuditDep):
+    rec = crud.get_recording(db, user, recording_id)
     out = results.strides_json(store, rec)
     audit(db, AuditAction.VIEW, athlete_id=rec.session.athlete_id, target=f"recording {rec.id} strides")
     return out
 
 
 @router.post("/{recording_id}/reprocess", status_code=202, response_model=schemas.RecordingQueued)
-def reprocess(recording_id: Id, db: DbDep, jobs: JobsDep, audit: AuditDep,
+def reprocess(recording_id: Id, user: CurrentUser, db: DbDep, jobs: JobsDep, audit: AuditDep,
               body: schemas.ReprocessRequest | None = None):
-    rec = crud.request_reprocess(db, crud.get_recording(db, recording_id), body or schemas.ReprocessRequest())
+    rec = crud.request_reprocess(db, crud.get_recording(db, user, recording_id), body or schemas.ReprocessRequest())
     audit(db, AuditAction.CHANGE, athlete_id=rec.session.athlete_id, target=f"recording {rec.id}",
           detail={"reprocess": True, "method": rec.method})
     db.commit()
@@ -88,7 +87,7 @@ def reprocess(recording_id: Id, db: DbDep, jobs: JobsDep, audit: AuditDep,
 
 
 @router.post("/{recording_id}/reference", openapi_extra=_REFERENCE_BODY)
-async def upload_reference(recording_id: Id, request: Request, audit: AuditDep):
+async def upload_reference(recording_id: Id, user: CurrentUser, request: Request, audit: AuditDep):
     """Store a reference angle (e.g. motion capture) and score the estimate against it."""
     out = await uploads.upload_reference(request, recording_id)
     await audit.in_thread(AuditAction.CHANGE, recording_id=recording_id, target=f"recording {recording_id}",
@@ -97,8 +96,8 @@ async def upload_reference(recording_id: Id, request: Request, audit: AuditDep):
 
 
 @router.get("/{recording_id}/reference", response_model=schemas.ReferencePublic)
-def get_reference(recording_id: Id, db: DbDep, store: StoreDep, audit: AuditDep):
-    rec = crud.get_recording(db, recording_id)
+def get_reference(recording_id: Id, user: CurrentUser, db: DbDep, store: StoreDep, audit: AuditDep):
+    rec = crud.get_recording(db, user, recording_id)
     out = results.reference_json(store, rec)
     audit(db, AuditAction.VIEW, athlete_id=rec.session.athlete_id, target=f"recording {rec.id} reference")
     return out
@@ -106,9 +105,9 @@ def get_reference(recording_id: Id, db: DbDep, store: StoreDep, audit: AuditDep)
 
 @router.get("/{recording_id}/files/{file_index}", response_class=FileResponse,
             responses={200: {"content": {"application/octet-stream": {}}}})
-def download_file(recording_id: Id, file_index: int, db: DbDep, store: StoreDep, audit: AuditDep):
+def download_file(recording_id: Id, user: CurrentUser, file_index: int, db: DbDep, store: StoreDep, audit: AuditDep):
     """The uploaded file as received (``file_index`` counts the recording's ``files`` from 0)."""
-    path, name = crud.input_file(db, store, recording_id, file_index)
-    audit(db, AuditAction.VIEW, athlete_id=crud.get_recording(db, recording_id).session.athlete_id,
+    path, name = crud.input_file(db, user, store, recording_id, file_index)
+    audit(db, AuditAction.VIEW, athlete_id=crud.get_recording(db, user, recording_id).session.athlete_id,
           target=f"recording {recording_id} file {file_index}")
     return FileResponse(path, filename=name, media_type="application/octet-stream")
