@@ -16,7 +16,8 @@ from .conftest import PASSWORD, add_user, new_session, upload, wait_for
 
 # The only routes that answer without a log-in (anything else must say 401).
 OPEN_PATHS = {"/health", "/api/auth/login", "/api/auth/status", "/api/auth/setup", "/api/auth/link",
-              "/openapi.json", "/docs", "/docs/oauth2-redirect", "/redoc", "/vendor/plotly.min.js",
+              "/openapi.json", "/docs", "/docs/oauth2-redirect", "/docs/init.js", "/docs/openapi.json",
+              "/redoc", "/vendor/plotly.min.js",
               "/", ""}  # "/": the dashboard's static files (it logs in through the API)
 
 

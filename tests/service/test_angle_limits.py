@@ -11,12 +11,13 @@ from fastapi.testclient import TestClient
 from kneetrack.service import results
 from kneetrack.service.app import create_app
 
-from .conftest import calibrated_session, upload, wait_for
+from .conftest import calibrated_session, signed_in, upload, wait_for
 
 
 def test_knee_angle_json_is_capped_and_csv_is_full_and_streamed(settings_factory, sample_files, monkeypatch):
     assert settings_factory().max_angle_points == 50_000
     with TestClient(create_app(settings_factory(max_angle_points=500))) as c:
+        signed_in(c)
         sid = calibrated_session(c, sample_files)
         rid = upload(c, sid, sample_files["walking"], "trial", motion="walking").json()["id"]
         assert wait_for(c, rid)["status"] == "done"

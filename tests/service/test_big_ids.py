@@ -12,6 +12,8 @@ from starlette.websockets import WebSocketDisconnect
 
 from kneetrack.service.app import create_app
 
+from .conftest import signed_in
+
 BIG = 2**63
 _PARAM = re.compile(r"\{(\w+)\}")
 
@@ -23,6 +25,7 @@ def _fill(path: str, value: int) -> str:
 @pytest.fixture
 def lenient(settings_factory):
     with TestClient(create_app(settings_factory()), raise_server_exceptions=False) as c:
+        signed_in(c, "admin-a", "admin")  # an admin may call every route, so each reaches its id check
         yield c
 
 

@@ -20,7 +20,7 @@ from kneetrack.service import processing
 from kneetrack.service.app import create_app
 from kneetrack.service.models import AuditEvent, MethodResult, Recording, Session, StoredFile
 
-from .conftest import calibrated_session, new_session, upload, wait_for
+from .conftest import calibrated_session, new_session, token_for, upload, wait_for
 
 
 def _data_dir(client) -> Path:
@@ -40,7 +40,9 @@ def _count(client, model, **where) -> int:
 
 
 def _audit(client, **params) -> list[dict]:
-    r = client.get("/api/audit", params=params)
+    """The audit log as the club's admin reads it (the coach's client may not)."""
+    admin = {"Authorization": f"Bearer {token_for(client.app, 'admin-a', 'admin')}"}
+    r = client.get("/api/audit", params=params, headers=admin)
     assert r.status_code == 200, r.text
     return r.json()
 
@@ -184,22 +186,26 @@ def test_deleting_a_session_with_a_live_stream(settings_factory):
     from websockets.asyncio.client import connect
 
     settings = settings_factory()
-    with _serving(create_app(settings)) as host:
+    app = create_app(settings)
+    with _serving(app) as host:
         base = f"http://{host}"
-        a = httpx.post(f"{base}/api/athletes", json={"name": "Live Athlete"}).json()
-        sid = httpx.post(f"{base}/api/sessions", json={"athlete_id": a["id"], "date": "2026-03-01"}).json()["id"]
+        token = token_for(app, "coach-a")
+        auth = {"Authorization": f"Bearer {token}"}
+        a = httpx.post(f"{base}/api/athletes", json={"name": "Live Athlete"}, headers=auth).json()
+        sid = httpx.post(f"{base}/api/sessions", json={"athlete_id": a["id"], "date": "2026-03-01"},
+                         headers=auth).json()["id"]
         live_dir = Path(settings.data_dir) / "live" / f"session-{sid}"
 
         async def main():
-            async with connect(f"ws://{host}/ws/sessions/{sid}/live") as viewer, \
-                    connect(f"ws://{host}/ws/sessions/{sid}/ingest") as gw:
+            async with connect(f"ws://{host}/ws/sessions/{sid}/live?token={token}") as viewer, \
+                    connect(f"ws://{host}/ws/sessions/{sid}/ingest?token={token}") as gw:
                 await gw.send(json.dumps(_hello()))
                 await _until(gw, lambda m: m["type"] == "welcome")
                 for seq in range(1, 4):
                     await gw.send(json.dumps(_samples(seq, seq * 0.1)))
                 await _until(gw, lambda m: m["type"] == "ack" and m["n_samples"] == 30)
                 assert (live_dir / "stream.bin").stat().st_size > 0
-                async with httpx.AsyncClient() as http:
+                async with httpx.AsyncClient(headers=auth) as http:
                     assert (await http.delete(f"{base}/api/sessions/{sid}")).status_code == 204
                 told = await _until(gw, lambda m: m["type"] == "error")
                 await gw.wait_closed()
@@ -210,10 +216,10 @@ def test_deleting_a_session_with_a_live_stream(settings_factory):
         assert told["fatal"] is True
         assert seen["code"] == "session_deleted" and seen["fatal"] is True
         assert not live_dir.exists()
-        assert httpx.get(f"{base}/api/sessions/{sid}/live").status_code == 404
+        assert httpx.get(f"{base}/api/sessions/{sid}/live", headers=auth).status_code == 404
 
         async def reconnect():
-            async with connect(f"ws://{host}/ws/sessions/{sid}/ingest") as gw:
+            async with connect(f"ws://{host}/ws/sessions/{sid}/ingest?token={token}") as gw:
                 return json.loads(await gw.recv())
 
         assert asyncio.run(reconnect())["code"] == "unknown_session"
@@ -281,14 +287,15 @@ def test_audit_log_records_views_uploads_changes_newest_first_and_pages(client, 
     assert kinds[:3] == [("change", f"athlete {aid}"), ("change", f"session {sid}"), ("view", f"session {sid}")]
     assert ("upload", f"recording {rid}") in kinds and ("change", f"recording {rid}") in kinds
     assert kinds.count(("view", f"athlete {aid}")) == 1
-    assert all(e["athlete_id"] == aid and e["username"] == "" and e["address"] == "testclient" for e in events)
+    assert all(e["athlete_id"] == aid and e["username"] == "coach-a" and e["address"] == "testclient" for e in events)
     assert set(events[0]) == {"id", "at", "username", "action", "athlete_id", "target", "address", "detail"}
 
     page1 = _audit(client, athlete_id=aid, limit=2)
     page2 = _audit(client, athlete_id=aid, limit=2, before_id=page1[-1]["id"])
     assert [e["id"] for e in page1 + page2] == [e["id"] for e in events[:4]]
     assert _audit(client, athlete_id=999) == []
-    assert client.get("/api/audit", params={"limit": 0}).status_code == 422
+    assert client.get("/api/audit", params={"limit": 0},
+                      headers={"Authorization": f"Bearer {token_for(client.app, 'admin-a', 'admin')}"}).status_code == 422
 
 
 def test_audit_events_outlive_the_athlete(client):

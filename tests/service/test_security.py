@@ -13,6 +13,8 @@ from kneetrack.service.app import create_app
 from kneetrack.service.security import normalize_origin
 from kneetrack.service.settings import Settings
 
+from .conftest import signed_in
+
 OWN = "http://testserver"
 EVIL = "https://attacker.example"
 
@@ -36,6 +38,7 @@ def loopback_client(tmp_path):
     settings = Settings(data_dir=tmp_path / "d", frontend_dir=tmp_path / "none",
                         allowed_hosts=["127.0.0.1", "localhost", "::1"])
     with TestClient(create_app(settings), base_url="http://127.0.0.1:8000") as c:
+        signed_in(c)
         yield c
 
 
@@ -88,6 +91,7 @@ def test_cross_origin_upload_is_refused(client, sample_files):
 
 def test_configured_origins_are_allowed(settings_factory):
     with TestClient(create_app(settings_factory(allowed_origins=["https://dash.example.org"]))) as c:
+        signed_in(c)
         body = {"name": "A", "side": "left"}
         assert c.post("/api/athletes", json=body, headers={"Origin": "https://dash.example.org"}).status_code == 201
         assert c.post("/api/athletes", json=body, headers={"Origin": "https://dash.example.org:443"}).status_code == 201

@@ -7,7 +7,7 @@ from fastapi.testclient import TestClient
 
 from kneetrack.service.app import create_app
 
-from .conftest import new_session
+from .conftest import new_session, signed_in
 
 
 def _multipart(fields: list[tuple[str, str]], boundary: str = "xXx") -> bytes:
@@ -45,6 +45,7 @@ def test_too_many_form_field_bytes_is_413_with_a_clear_message(client):
 
 def test_form_caps_come_from_the_settings(settings_factory):
     with TestClient(create_app(settings_factory(max_form_fields=3))) as c:
+        signed_in(c)
         sid = new_session(c)
         assert _post(c, sid, _multipart([("role", "trial"), ("motion", "w"), ("format", "auto")])
                      ).status_code != 413
@@ -59,5 +60,6 @@ def test_partial_uploads_left_in_incoming_are_removed_on_start(settings_factory)
     (stale / "file__walking.csv").write_bytes(b"t,ax\n" * 1000)  # what a killed server left
     (settings.data_dir / "incoming" / "stray.tmp").write_bytes(b"x")
     with TestClient(create_app(settings)) as c:
+        signed_in(c)
         assert c.get("/health").status_code == 200
         assert list((settings.data_dir / "incoming").iterdir()) == []

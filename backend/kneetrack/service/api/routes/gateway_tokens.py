@@ -10,6 +10,7 @@ from sqlalchemy import select
 
 from kneetrack.service import audit, crud
 from kneetrack.service.api.deps import CoachUser, DbDep, SettingsDep
+from kneetrack.service.api.params import Id
 from kneetrack.service.api.routes.auth import address
 from kneetrack.service.auth import tokens
 from kneetrack.service.auth.schemas import GatewayTokenCreate, GatewayTokenCreated, GatewayTokenPublic
@@ -33,7 +34,7 @@ def qr_svg(text: str) -> str:
 
 
 @router.post("/sessions/{session_id}/gateway-tokens", status_code=201, response_model=GatewayTokenCreated)
-def create_gateway_token(session_id: int, user: CoachUser, request: Request, db: DbDep, settings: SettingsDep,
+def create_gateway_token(session_id: Id, user: CoachUser, request: Request, db: DbDep, settings: SettingsDep,
                          body: GatewayTokenCreate | None = None):
     """A token for the session's ingest socket, shown once (as text and as a QR code of the link)."""
     s = crud.get_session(db, user, session_id)
@@ -48,7 +49,7 @@ def create_gateway_token(session_id: int, user: CoachUser, request: Request, db:
 
 
 @router.get("/sessions/{session_id}/gateway-tokens", response_model=list[GatewayTokenPublic])
-def list_gateway_tokens(session_id: int, user: CoachUser, db: DbDep):
+def list_gateway_tokens(session_id: Id, user: CoachUser, db: DbDep):
     s = crud.get_session(db, user, session_id)
     rows = db.scalars(select(Token).where(Token.kind == TokenKind.GATEWAY, Token.session_id == s.id)
                       .order_by(Token.id))
@@ -57,7 +58,7 @@ def list_gateway_tokens(session_id: int, user: CoachUser, db: DbDep):
 
 
 @router.delete("/gateway-tokens/{token_id}", status_code=204)
-def revoke_gateway_token(token_id: int, user: CoachUser, request: Request, db: DbDep):
+def revoke_gateway_token(token_id: Id, user: CoachUser, request: Request, db: DbDep):
     row = db.get(Token, token_id)
     if row is None or row.kind != TokenKind.GATEWAY or row.session_id is None:
         raise NotFound("Gateway token", token_id)

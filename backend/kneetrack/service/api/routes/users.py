@@ -6,6 +6,7 @@ from fastapi import APIRouter, Request, Response
 
 from kneetrack.service import audit
 from kneetrack.service.api.deps import AdminUser, DbDep
+from kneetrack.service.api.params import Id
 from kneetrack.service.api.routes.auth import address
 from kneetrack.service.auth import accounts
 from kneetrack.service.auth.schemas import UserCreate, UserPublic, UserUpdate
@@ -36,7 +37,7 @@ def create_user(body: UserCreate, admin: AdminUser, request: Request, db: DbDep)
 
 
 @router.patch("/{user_id}", response_model=UserPublic)
-def update_user(user_id: int, body: UserUpdate, admin: AdminUser, request: Request, db: DbDep):
+def update_user(user_id: Id, body: UserUpdate, admin: AdminUser, request: Request, db: DbDep):
     user = accounts.club_user(db, admin, user_id)
     if user.id == admin.id and body.role is not None and body.role != user.role:
         raise BadRequest("You cannot change your own role; ask another admin.")
@@ -49,7 +50,7 @@ def update_user(user_id: int, body: UserUpdate, admin: AdminUser, request: Reque
 
 
 @router.delete("/{user_id}", status_code=204)
-def delete_user(user_id: int, admin: AdminUser, request: Request, db: DbDep):
+def delete_user(user_id: Id, admin: AdminUser, request: Request, db: DbDep):
     user = accounts.club_user(db, admin, user_id)
     if user.id == admin.id:
         raise BadRequest("You cannot remove your own account.")
