@@ -59,7 +59,7 @@ def create_athlete(db: DbSession, user: User, body: schemas.AthleteCreate) -> At
 def list_athletes(db: DbSession, user: User, q: str | None) -> list[Athlete]:
     stmt = select(Athlete).where(_visible_athletes(user)).order_by(Athlete.name, Athlete.id)
     if q and q.strip():
-        stmt = stmt.where(func.lower(Athlete.name).contains(q.strip().lower()))
+        stmt = stmt.where(func.lower(Athlete.name).contains(q.strip().lower(), autoescape=True))
     return list(db.scalars(stmt))
 
 
