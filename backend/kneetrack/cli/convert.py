@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 
 from kneetrack.errors import InputError
 from kneetrack.io.loaders import load_recording
-from kneetrack.io.options import DEFAULT_MAX_GAP_S, ReadOptions
+from kneetrack.io.options import DEFAULT_MAX_GAP_S, LONG_GAP_POLICIES, SYNC_MODES, ReadOptions
 from kneetrack.io.registry import format_names
 from kneetrack.vocab import FileRole
 
@@ -59,12 +59,12 @@ def add_input_arguments(parser: argparse.ArgumentParser, prefix: str = "") -> No
     group.add_argument("--acc-unit", choices=("m/s2", "g", "mg"), help="accelerometer unit, if not the format's")
     group.add_argument("--gyr-unit", choices=("rad/s", "deg/s"), help="gyroscope unit, if not the format's")
     group.add_argument("--rate", type=float, metavar="HZ", help="output sampling rate (default: the sensors' rate)")
-    group.add_argument("--sync", default="auto", choices=("auto", "clock", "xcorr", "start"),
+    group.add_argument("--sync", default="auto", choices=SYNC_MODES,
                        help="how to put two files on one time base (default auto: device clock if shared, "
                             "else gyroscope cross-correlation)")
     group.add_argument("--max-gap", type=float, default=DEFAULT_MAX_GAP_S, metavar="S",
                        help=f"longest gap (s) to interpolate (default {DEFAULT_MAX_GAP_S})")
-    group.add_argument("--on-long-gap", default="error", choices=("error", "longest"),
+    group.add_argument("--on-long-gap", default="error", choices=LONG_GAP_POLICIES,
                        help="longer gaps: refuse (default) or keep the longest stretch without them")
     group.add_argument("--no-name-check", action="store_true",
                        help="do not refuse files whose names/tags say they are the other segment")

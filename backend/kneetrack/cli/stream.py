@@ -10,6 +10,7 @@ import os
 import sys
 
 from kneetrack.errors import InputError
+from kneetrack.io.options import SYNC_MODES
 
 
 def _read(args: argparse.Namespace):
@@ -85,7 +86,7 @@ def register(subparsers) -> None:
     p.add_argument("--columns", metavar="MAP", help="column mapping for generic files (see docs/formats.md)")
     p.add_argument("--acc-unit", choices=("m/s2", "g", "mg"), help="accelerometer unit, if not the format's")
     p.add_argument("--gyr-unit", choices=("rad/s", "deg/s"), help="gyroscope unit, if not the format's")
-    p.add_argument("--sync", default="auto", choices=("auto", "clock", "xcorr", "start"),
+    p.add_argument("--sync", default="auto", choices=SYNC_MODES,
                    help="how to put two sensor files on one time base (default auto)")
     p.add_argument("--side", choices=("left", "right"), default=None,
                    help="measured leg (default: the session's side)")

@@ -14,6 +14,8 @@ from kneetrack.errors import InputError
 from kneetrack.vocab import Side
 
 DEFAULT_MAX_GAP_S = 0.1  # longest gap (s) interpolated when putting two sensors on one time base
+SYNC_MODES = ("auto", "clock", "xcorr", "start")  # how two files are put on one time base
+LONG_GAP_POLICIES = ("error", "longest")  # a gap longer than max_gap_s: refuse, or keep the longest stretch
 
 
 @dataclass(frozen=True)

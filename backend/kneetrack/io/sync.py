@@ -24,7 +24,7 @@ import numpy as np
 
 from kneetrack.errors import FormatError, InputError
 from kneetrack.hinge_fit import fit_gyro_hinge, gyro_hinge_start, perp_rate, principal_axis
-from kneetrack.io.options import DEFAULT_MAX_GAP_S
+from kneetrack.io.options import DEFAULT_MAX_GAP_S, LONG_GAP_POLICIES, SYNC_MODES
 from kneetrack.io.stream import SensorStream
 
 _XCORR_RATE_HZ = 50.0
@@ -310,9 +310,9 @@ def synchronise(
     ``mode``: "auto" (device clock if shared, else correlation), "clock" (trust the time stamps),
     "xcorr" (always estimate the offset), "start" (align the first samples).
     """
-    if mode not in ("auto", "clock", "xcorr", "start"):
+    if mode not in SYNC_MODES:
         raise InputError(f"sync mode must be auto, clock, xcorr or start, got {mode!r}.")
-    if on_long_gap not in ("error", "longest"):
+    if on_long_gap not in LONG_GAP_POLICIES:
         raise InputError(f"on_long_gap must be 'error' or 'longest', got {on_long_gap!r}.")
     if rate_hz is not None and not (0 < float(rate_hz) <= 10000):
         raise InputError(f"the output rate must be a positive number of Hz (got {rate_hz}).")

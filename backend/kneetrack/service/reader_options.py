@@ -10,13 +10,15 @@ from collections.abc import Mapping
 from typing import Any
 
 from kneetrack.errors import InputError
+from kneetrack.io.options import LONG_GAP_POLICIES, SYNC_MODES, ReadOptions
 from kneetrack.service.errors import BadRequest, Unprocessable
 from kneetrack.units import ACC_UNITS, GYR_UNITS, normalise_unit
 from kneetrack.vocab import Role
 
-READER_OPTION_FIELDS = ("columns", "acc_unit", "gyr_unit", "rate_hz", "sync", "max_gap_s", "on_long_gap")
+# what a form may set: ReadOptions less what the recording itself says (format, side) and check_names
+READER_OPTION_FIELDS = tuple(f for f in ReadOptions.fields() if f not in ("format", "side", "check_names"))
 PARAM_FIELDS = ("still_range", "aa_range")
-_CHOICES = {"sync": ("auto", "clock", "xcorr", "start"), "on_long_gap": ("error", "longest")}
+_CHOICES = {"sync": SYNC_MODES, "on_long_gap": LONG_GAP_POLICIES}
 _UNITS = {"acc_unit": (ACC_UNITS, "an accelerometer"), "gyr_unit": (GYR_UNITS, "a gyroscope")}
 _POSITIVE = ("rate_hz", "max_gap_s")
 

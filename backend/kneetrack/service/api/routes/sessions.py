@@ -3,6 +3,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response
 
 from kneetrack import estimators
+from kneetrack.io.options import LONG_GAP_POLICIES, SYNC_MODES
 from kneetrack.service import crud, deletion, schemas, uploads
 from kneetrack.service.api.deps import CurrentUser, DbDep
 from kneetrack.service.api.params import Id, IdQuery
@@ -30,10 +31,10 @@ _UPLOAD_BODY = {
                 "acc_unit": {"type": "string", "enum": ["g", "m/s2"]},
                 "gyr_unit": {"type": "string", "enum": ["deg/s", "rad/s"]},
                 "rate_hz": {"type": "number"},
-                "sync": {"type": "string", "enum": ["auto", "clock", "xcorr", "start"],
+                "sync": {"type": "string", "enum": list(SYNC_MODES),
                          "description": "How a thigh + shank pair is put on one clock"},
                 "max_gap_s": {"type": "number"},
-                "on_long_gap": {"type": "string", "enum": ["error", "longest"]},
+                "on_long_gap": {"type": "string", "enum": list(LONG_GAP_POLICIES)},
                 "still_range": {"type": "string", "description": "continuous: still segment A:B in s"},
                 "aa_range": {"type": "string", "description": "continuous: AA segment C:D in s"},
             },
