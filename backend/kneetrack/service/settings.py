@@ -72,6 +72,13 @@ class Settings(BaseSettings):
                 return json.loads(value)
             return [v.strip() for v in value.split(",") if v.strip()]
         return value
+    # a club's deployment (docs/deployment.md): unset = everything in this one process
+    broker_url: str = Field(
+        default="",
+        description="redis://host:6379/0: processing jobs go to `kneetrack worker` processes through it and "
+                    "live sessions are shared between several server processes (a lease per session, viewers "
+                    "and phase requests through pub/sub). Empty: jobs in this process's thread pool, live "
+                    "sessions in this process only (the laptop default).")
     # accounts (kneetrack.service.auth)
     session_hours: float = Field(default=12.0, gt=0, description="How long a log-in lasts.")
     gateway_token_days: float = Field(default=30.0, gt=0, description="How long a gateway's ingest token lasts.")
