@@ -183,6 +183,28 @@ def test_restart_during_live_rebuilds_estimator(tmp_path):
 
 
 def test_simulated_running_angles_and_strides(live_server):
+    _simulated_running(live_server)
+
+
+def test_simulated_running_strides_with_a_segmentation_slower_than_the_stream(live_server, monkeypatch):
+    """The flaky case made certain: each 8 s window takes 0.3 s to segment (a loaded machine) while
+    the stream comes as fast as it is acked; the windows that fall due meanwhile, and the tail at
+    Stop, are still segmented, so the same strides come out."""
+    import time
+
+    from kneetrack.service.live import strides_live
+
+    def slow_segment(*args, **kwargs):
+        time.sleep(0.3)
+        return strides_live.segment_window(*args, **kwargs)
+
+    real_init = strides_live.LiveStrides.__init__
+    monkeypatch.setattr(strides_live.LiveStrides, "__init__",
+                        lambda self, publish, **kw: real_init(self, publish, segment=slow_segment, **kw))
+    _simulated_running(live_server)
+
+
+def _simulated_running(live_server):
     from kneetrack import simulate as sim
     from kneetrack import strides as S
 
@@ -206,6 +228,7 @@ def test_simulated_running_angles_and_strides(live_server):
             await v.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - rec.t_s[-1]) < 1e-6)
             await asyncio.sleep(0.5)
             st = (await post_phase(live_server.http, sid, "stop")).json()
+            await v.wait_for(lambda m: m["type"] == "phase" and m["phase"] == "stopped")  # all sent before it
             return v, st
 
     v, st = asyncio.run(main())

@@ -380,6 +380,7 @@ class LiveSession:
         self.flush_angles()
         self._estimator.stop()
         self.set_phase(Phase.STOPPING, "Storing the recording...")
+        await self._strides.finish()  # the strides not yet published, the stream's tail included
         try:
             rec_id = await self._recorder.store_stream()
         except Exception as exc:

@@ -1,5 +1,11 @@
-"""Strides during the live phase: run ``kneetrack.strides`` on the last seconds of the
-stream now and then (in a worker thread) and publish each newly completed stride once."""
+"""Strides during the live phase: run ``kneetrack.strides`` on 8 s windows of the stream (in a
+worker thread) and publish each newly completed stride once.
+
+The windows are laid on the stream's own clock: one ends every ``RUN_EVERY_S`` of device time,
+whatever the wall clock says. A window is segmented once every sample up to its end has arrived;
+a worker that falls behind (a gateway sending a backlog faster than real time, a loaded machine)
+segments the windows it missed, in order, before it stops, and Stop segments the tail. So the
+same stream gives the same strides however fast it comes."""
 
 from __future__ import annotations
 
@@ -18,13 +24,14 @@ from kneetrack.service.live import protocol as P
 
 log = logging.getLogger(__name__)
 
-WINDOW_S = 8.0  # seconds of history segmented each time
-RUN_EVERY_S = 2.0  # device time between segmentations (a stride is reported 0.3-2.3 s after it ends)
+WINDOW_S = 8.0  # seconds of stream segmented each time
+RUN_EVERY_S = 2.0  # device time between window ends (a stride is reported 0.3-2.3 s after it ends)
 # one shared thread: segmentations of many sessions queue up instead of fighting the event loop for the GIL
 _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="live-strides")
-MAX_RATE_HZ = 250.0  # the window is decimated to at most this rate (CPU: 20 sessions on 2 cores)
+MAX_RATE_HZ = 250.0  # each window is decimated to at most this rate (CPU: 20 sessions on 2 cores)
 MARGIN_S = 0.3  # a stride ending this close to the window's end may still change: wait
-MAX_BACKLOG_RUNS = 11  # a late worker catches up on at most this many missed runs (22 s of stream)
+RUNS_PER_JOB = 4  # windows per worker job; a backlog goes in several jobs so other sessions get turns
+MAX_BACKLOG_S = 600.0  # stream a late worker still catches up on (memory: ~20 MB at 500 Hz); older is skipped
 SAME_END_S = 0.1  # ends this close: the same stride seen again (windows decimate on different grids)
 
 
@@ -40,14 +47,29 @@ def segment_window(t_s: np.ndarray, knee_deg: np.ndarray, shank_gyr_rad_s: np.nd
     return [{**item, "kind": kind} for item in res["items"] if item["t_start_s"] >= t_first]
 
 
-class LiveStrides:
-    """Keeps the recent live angle and shank gyro; emits ``stride`` messages."""
+def decimate(t_s: np.ndarray, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Every n-th sample from the first, so that the rate is at most ``MAX_RATE_HZ``."""
+    if len(t_s) > 2 and t_s[-1] > t_s[0]:
+        step = max(1, int(round((len(t_s) - 1) / (t_s[-1] - t_s[0]) / MAX_RATE_HZ)))
+        return tuple(x[::step] for x in (t_s, *arrays))
+    return (t_s, *arrays)
 
-    def __init__(self, publish: Callable[[str], None], segment: Callable[..., list[dict]] = segment_window):
+
+class LiveStrides:
+    """Keeps the live angle and shank gyro not yet segmented; emits ``stride`` messages.
+
+    ``first_end_s``: where the first window ends, in seconds after the first sample (default:
+    random in (0, ``RUN_EVERY_S``], so that sessions started together do not segment all at once)."""
+
+    def __init__(self, publish: Callable[[str], None], segment: Callable[..., list[dict]] = segment_window,
+                 first_end_s: float | None = None):
         self.publish = publish
         self.segment = segment
+        self.first_end_s = first_end_s
         self.shank_axis: np.ndarray | None = None  # flexion axis in shank-sensor coordinates
-        self.on_window: Callable[[np.ndarray], None] | None = None  # sees each window's angles (cheap checks)
+        self.on_window: Callable[[np.ndarray], None] | None = None  # sees each job's angles (cheap checks)
+        self._idle = asyncio.Event()
+        self._generation = 0  # a job started before a reset publishes nothing
         self.reset()
 
     def reset(self) -> None:
@@ -55,9 +77,13 @@ class LiveStrides:
         self._deg: list[np.ndarray] = []
         self._gyr: list[np.ndarray] = []
         self._acc: list[np.ndarray] = []
-        self._last_run_t: float | None = None
+        self._grid_t0: float | None = None  # window k ends at _grid_t0 + k * RUN_EVERY_S
+        self._next_k = 0
         self._last_end_t = -np.inf
         self._running = False
+        self._idle.set()
+        self._spawn: Callable[[Any], Any] | None = None
+        self._generation += 1
         self.count = 0
 
     def add(self, t_s: np.ndarray, deg: np.ndarray, shank_gyr_rad_s: np.ndarray, shank_acc_m_s2: np.ndarray) -> None:
@@ -66,61 +92,108 @@ class LiveStrides:
         self._gyr.append(np.asarray(shank_gyr_rad_s, float))
         self._acc.append(np.asarray(shank_acc_m_s2, float))
 
-    def _window(self, start_s: float) -> tuple[np.ndarray, ...]:
-        """The samples from ``start_s`` on (the history before it is dropped), decimated."""
+    # ------------------------------------------------------------------ which windows
+    def _end(self, k: int) -> float:
+        return self._grid_t0 + k * RUN_EVERY_S
+
+    def _due(self, final: bool) -> list[tuple[float, float]]:
+        """The next windows whose samples have all arrived, as (end, the latest stride end it may
+        publish), at most ``RUNS_PER_JOB``; with ``final`` (no more samples will come) also the
+        window ending at the last sample, which may publish up to it."""
+        if not self._t:
+            return []
+        t_first, t_last = float(self._t[0][0]), float(self._t[-1][-1])
+        if self._grid_t0 is None:
+            first = random.uniform(1e-3, RUN_EVERY_S) if self.first_end_s is None else self.first_end_s
+            self._grid_t0 = t_first + first
+        behind = int((t_last - MAX_BACKLOG_S - self._end(self._next_k)) // RUN_EVERY_S)
+        if behind > 0:
+            log.warning("live strides: %.0f s of stream skipped (the segmentation is too far behind)",
+                        behind * RUN_EVERY_S)
+            self._next_k += behind
+        due = []
+        while len(due) < RUNS_PER_JOB and self._end(self._next_k) <= t_last:
+            due.append((self._end(self._next_k), self._end(self._next_k) - MARGIN_S))
+            self._next_k += 1
+        if final and len(due) < RUNS_PER_JOB and t_last > self._end(self._next_k - 1):
+            due.append((t_last, t_last))
+            self._grid_t0, self._next_k = t_last + RUN_EVERY_S, 0  # nothing more is due after the tail
+        return due
+
+    def _take(self, start_s: float, end_s: float) -> tuple[np.ndarray, ...]:
+        """Copies of the samples in [start_s, end_s]; the history before ``start_s`` is dropped."""
         t, d = np.concatenate(self._t), np.concatenate(self._deg)
         g, a = np.concatenate(self._gyr), np.concatenate(self._acc)
         keep = t >= start_s
         t, d, g, a = t[keep], d[keep], g[keep], a[keep]
         self._t, self._deg, self._gyr, self._acc = [t], [d], [g], [a]
-        if len(t) > 2:
-            step = max(1, int(MAX_RATE_HZ and round((len(t) - 1) / (t[-1] - t[0]) / MAX_RATE_HZ)))
-            t, d, g, a = t[::step], d[::step], g[::step], a[::step]
-        return t, d, g, a
+        upto = t <= end_s
+        return t[upto], d[upto], g[upto], a[upto]
 
+    # ------------------------------------------------------------------ running them
     def maybe_run(self, spawn: Callable[[Any], Any]) -> None:
-        if self._running or not self._t:
-            return
-        t_end = float(self._t[-1][-1])
-        if self._last_run_t is None:  # sessions started together must not segment all at once
-            self._last_run_t = float(self._t[0][0]) - random.uniform(0.0, RUN_EVERY_S)
-        if t_end - self._last_run_t < RUN_EVERY_S:
-            return
-        # the runs a worker keeping up would have made, every RUN_EVERY_S, and this one: when the stream
-        # outran the worker (a gateway sending a backlog faster than real time) each missed window is
-        # segmented as it would have been, so no stride falls out and none is classified differently
-        missed = np.arange(self._last_run_t + RUN_EVERY_S, t_end - 0.5 * RUN_EVERY_S, RUN_EVERY_S)
-        ends = [float(e) for e in missed[-MAX_BACKLOG_RUNS:]] + [t_end]
-        self._last_run_t = t_end
-        self._running = True
-        window = self._window(ends[0] - WINDOW_S)
+        """Start a worker job on the windows that are due (nothing while one runs: it starts the next)."""
+        self._spawn = spawn
+        if not self._running:
+            self._start(self._due(final=False), spawn)
+
+    def _start(self, due: list[tuple[float, float]], spawn: Callable[[Any], Any]) -> bool:
+        """A worker job on ``due`` (True), or nothing to do (False)."""
+        if not due:
+            return False
+        window = self._take(due[0][0] - WINDOW_S, due[-1][0])
         if self.on_window is not None:
             self.on_window(window[1])
-        spawn(self._run(*window, ends=ends))
+        self._running = True
+        self._idle.clear()
+        spawn(self._run(*window, due=due))
+        return True
+
+    async def finish(self) -> None:
+        """Segment everything not yet segmented, the tail up to the last sample too (at Stop)."""
+        while self._running:
+            await self._idle.wait()
+        while due := self._due(final=True):
+            window = self._take(due[0][0] - WINDOW_S, due[-1][0])
+            self._running = True
+            self._idle.clear()
+            await self._run(*window, due=due, chain=False)
 
     def _segment_runs(self, t: np.ndarray, d: np.ndarray, g: np.ndarray, a: np.ndarray,
-                      ends: list[float]) -> list[tuple[list[dict], float]]:
-        """Each run's strides (its ``WINDOW_S`` up to its end) and the end they may reach."""
+                      due: list[tuple[float, float]]) -> list[tuple[list[dict], float]]:
+        """Each window's strides (its ``WINDOW_S`` up to its end, decimated) and the end they may reach."""
         out = []
-        for end in ends:
+        for end, limit in due:
             sel = (t >= end - WINDOW_S) & (t <= end)
             if sel.sum() > 2:
-                out.append((self.segment(t[sel], d[sel], g[sel], a[sel], self.shank_axis), end - MARGIN_S))
+                out.append((self.segment(*decimate(t[sel], d[sel], g[sel], a[sel]), self.shank_axis), limit))
         return out
 
     async def _run(self, t: np.ndarray, d: np.ndarray, g: np.ndarray, a: np.ndarray,
-                   ends: list[float] | None = None) -> None:
+                   due: list[tuple[float, float]], chain: bool = True) -> None:
+        started_next, generation = False, self._generation
         try:
-            runs = await asyncio.get_running_loop().run_in_executor(
-                _POOL, self._segment_runs, t, d, g, a, ends or [float(t[-1])])
-        except Exception:
-            log.exception("live stride segmentation failed")
-            runs = []
-        finally:
+            try:
+                runs = await asyncio.get_running_loop().run_in_executor(_POOL, self._segment_runs, t, d, g, a, due)
+            except Exception:
+                log.exception("live stride segmentation failed")
+                runs = []
+            if generation != self._generation:  # reset meanwhile (a new live stretch)
+                return
             self._running = False
-        for items, limit in runs:
-            for item in sorted(items, key=lambda s: s["t_end_s"]):
-                if self._last_end_t + SAME_END_S < item["t_end_s"] <= limit:
-                    self._last_end_t = item["t_end_s"]
-                    self.count += 1
-                    self.publish(P.dumps(P.json_safe({"type": "stride", **item, "index": self.count - 1})))
+            for items, limit in runs:
+                self._publish_new(items, limit)
+            if chain and self._spawn is not None:  # the windows that fell due meanwhile (a backlog)
+                started_next = self._start(self._due(final=False), self._spawn)
+        finally:
+            if not started_next and generation == self._generation:
+                self._running = False
+                self._idle.set()
+
+    def _publish_new(self, items: list[dict], limit: float) -> None:
+        """The strides after the last one published, up to ``limit``, each once and in order."""
+        for item in sorted(items, key=lambda s: s["t_end_s"]):
+            if self._last_end_t + SAME_END_S < item["t_end_s"] <= limit:
+                self._last_end_t = item["t_end_s"]
+                self.count += 1
+                self.publish(P.dumps(P.json_safe({"type": "stride", **item, "index": self.count - 1})))
