@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from fastapi import WebSocket
 from fastapi.responses import JSONResponse
@@ -22,7 +23,7 @@ from starlette.requests import HTTPConnection
 from kneetrack.service.auth import tokens
 from kneetrack.service.db import session_scope
 from kneetrack.service.errors import ServiceError
-from kneetrack.service.models import Athlete, Session, User
+from kneetrack.service.models import Athlete, Session, Token, User
 from kneetrack.vocab import TokenKind, UserRole
 
 COOKIE = "kneetrack_session"
@@ -121,6 +122,8 @@ class SocketVerdict:
     allowed: bool
     user: User | None = None
     visible: bool = True  # False: the session is another club's (answer as for a missing session)
+    token_id: int | None = None  # the token that let it in (checked again while the socket is open)
+    token_kind: TokenKind | None = None
 
 
 def _socket_verdict(db: DbSession, ws: WebSocket, session_id: int, ingest: bool) -> SocketVerdict:
@@ -131,11 +134,11 @@ def _socket_verdict(db: DbSession, ws: WebSocket, session_id: int, ingest: bool)
         db.expunge(user)
         if ingest and not may_write(user):
             return SocketVerdict(False, user)
-        return SocketVerdict(True, user, session_visible(db, user, session_id))
+        return SocketVerdict(True, user, session_visible(db, user, session_id), found[1].id, TokenKind.SESSION)
     if ingest:
         gateway = tokens.find(db, secret, TokenKind.GATEWAY)
         if gateway is not None and gateway.session_id == session_id:
-            return SocketVerdict(True)
+            return SocketVerdict(True, token_id=gateway.id, token_kind=TokenKind.GATEWAY)
     return SocketVerdict(False)
 
 
@@ -162,3 +165,44 @@ async def admit_socket(ws: WebSocket, session_id: int, *, ingest: bool) -> Socke
     else:
         await ws.close(code=code, reason=detail)
     return verdict
+
+
+SOCKET_RECHECK_S = 5.0  # an open socket's token is looked up again this often (one primary-key read)
+_GATEWAY_TOKEN_GONE = {"revoked": "was revoked", "expired": "has expired", "unknown": "no longer exists"}
+
+
+def token_problem(db: DbSession, token_id: int, kind: TokenKind) -> str | None:
+    """None while the token is still valid; else what happened, in the user's words."""
+    why = tokens.why_invalid(db.get(Token, token_id))
+    if why is None:
+        return None
+    if kind == TokenKind.GATEWAY:
+        return (f"this gateway token {_GATEWAY_TOKEN_GONE[why]}; ask the coach for a new one "
+                "(the live page makes a new token and QR code)")
+    return "your log-in has ended (logged out, expired or the account was removed); log in again"
+
+
+@dataclass(frozen=True)
+class SocketRecheck:
+    """Checks an open socket's token again every ``interval_s`` (off the event loop): the database
+    is the authority, so this holds whichever server process revoked it."""
+
+    sessionmaker: Any
+    token_id: int
+    kind: TokenKind
+    interval_s: float
+
+    async def problem(self) -> str | None:
+        """None while the token is valid, else why the socket must close."""
+        def check() -> str | None:
+            with session_scope(self.sessionmaker) as db:
+                return token_problem(db, self.token_id, self.kind)
+
+        return await run_in_threadpool(check)
+
+
+def socket_recheck(ws: WebSocket, verdict: SocketVerdict) -> SocketRecheck | None:
+    """How an admitted socket's token is checked again (None: nothing to check, e.g. open sockets)."""
+    if verdict.token_id is None or verdict.token_kind is None:
+        return None
+    return SocketRecheck(ws.app.state.sessionmaker, verdict.token_id, verdict.token_kind, SOCKET_RECHECK_S)

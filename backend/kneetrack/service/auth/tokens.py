@@ -53,14 +53,23 @@ def find(db: DbSession, secret: str | None, kind: TokenKind, *, touch: bool = Tr
     if not secret or len(secret) > 200:
         return None
     row = db.scalar(select(Token).where(Token.token_sha256 == digest(secret), Token.kind == kind))
-    if row is None or row.revoked_at is not None:
+    if row is None or why_invalid(row) is not None:
         return None
     now = utcnow()
-    if row.expires_at is not None and utc(row.expires_at) <= now:
-        return None
     if touch and (row.last_used_at is None or now - utc(row.last_used_at) > _TOUCH_EVERY):
         row.last_used_at = now  # at most once a minute: a read stays a read
     return row
+
+
+def why_invalid(row: Token | None) -> str | None:
+    """None while the token is valid, else "revoked", "expired" or "unknown" (no such row)."""
+    if row is None:
+        return "unknown"
+    if row.revoked_at is not None:
+        return "revoked"
+    if row.expires_at is not None and utc(row.expires_at) <= utcnow():
+        return "expired"
+    return None
 
 
 def revoke(db: DbSession, row: Token) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
+from typing import Protocol
 
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
@@ -28,8 +29,19 @@ CLOSE_HELLO_TIMEOUT = 4408
 HELLO_TIMEOUT_S = 10.0  # a socket is a gateway only after a valid hello, which must come this soon
 
 
+CLOSE_TOKEN_ENDED = 4401  # the token was revoked or expired while streaming (as a refused handshake)
+
+
 class _Closed(Exception):
     pass
+
+
+class Recheck(Protocol):
+    """The socket's credentials, checked again now and then (``auth.access.SocketRecheck``)."""
+
+    interval_s: float
+
+    async def problem(self) -> str | None: ...
 
 
 async def _receiver(ws: WebSocket, inbox: asyncio.Queue) -> None:
@@ -46,10 +58,12 @@ async def _receiver(ws: WebSocket, inbox: asyncio.Queue) -> None:
 class IngestConnection:
     """One gateway connection to one live session."""
 
-    def __init__(self, ws: WebSocket, sess: LiveSession, *, hello_timeout_s: float = HELLO_TIMEOUT_S):
+    def __init__(self, ws: WebSocket, sess: LiveSession, *, hello_timeout_s: float = HELLO_TIMEOUT_S,
+                 recheck: Recheck | None = None):
         self.ws = ws
         self.sess = sess
         self.hello_timeout_s = hello_timeout_s
+        self.recheck = recheck
         self.hello: P.Hello | None = None
         self._last_ack = 0.0
         self._ack_due: float | None = None  # an ack owed since then
@@ -61,20 +75,46 @@ class IngestConnection:
             raise _Closed() from None
 
     async def run(self) -> None:
-        sess = self.sess
         inbox: asyncio.Queue = asyncio.Queue(INBOX_FRAMES)
         receiver = asyncio.create_task(_receiver(self.ws, inbox))
+        serve = asyncio.create_task(self._serve(inbox))
+        tasks = [serve] + ([asyncio.create_task(self._watch_token())] if self.recheck is not None else [])
+        try:
+            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for task in (*tasks, receiver):
+                task.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+            await self.sess.detach_gateway(self)
+        if not serve.cancelled() and serve.exception() is not None:
+            raise serve.exception()
+
+    async def _serve(self, inbox: asyncio.Queue) -> None:
         try:
             hello = await self._first_hello(inbox)
             if hello is not None:  # the socket is the session's gateway from its valid hello on
-                await sess.attach_gateway(self)
+                await self.sess.attach_gateway(self)
                 await self._accept(hello)
                 await self._loop(inbox)
         except _Closed:
             pass
-        finally:
-            receiver.cancel()
-            await sess.detach_gateway(self)
+
+    async def _watch_token(self) -> None:
+        """Returns (ending the connection) once the token that let the socket in is revoked or expired."""
+        while True:
+            await asyncio.sleep(self.recheck.interval_s)
+            try:
+                problem = await self.recheck.problem()
+            except Exception:  # the database hiccuped: the stream goes on, checked again next time
+                log.exception("re-checking the ingest token of session %s failed", self.sess.session_id)
+                continue
+            if problem is not None:
+                try:
+                    await self.send(P.error_message("token_ended", problem[0].upper() + problem[1:] + ".", fatal=True))
+                except _Closed:
+                    pass
+                await self._close(CLOSE_TOKEN_ENDED, problem[:120])
+                return
 
     async def _first_hello(self, inbox: asyncio.Queue) -> P.Hello | None:
         """Answer frames until a valid hello (-> it) or a disconnect (-> None); close the socket
@@ -278,6 +318,8 @@ class IngestConnection:
         return P.dumps(msg)
 
 
-async def handle_ingest(ws: WebSocket, sess: LiveSession, *, hello_timeout_s: float = HELLO_TIMEOUT_S) -> None:
-    """Serve one gateway connection (the socket is already accepted)."""
-    await IngestConnection(ws, sess, hello_timeout_s=hello_timeout_s).run()
+async def handle_ingest(ws: WebSocket, sess: LiveSession, *, hello_timeout_s: float = HELLO_TIMEOUT_S,
+                        recheck: Recheck | None = None) -> None:
+    """Serve one gateway connection (the socket is already accepted); with ``recheck``, it is closed
+    (4401) when its token is revoked or expires."""
+    await IngestConnection(ws, sess, hello_timeout_s=hello_timeout_s, recheck=recheck).run()

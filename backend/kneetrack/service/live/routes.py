@@ -16,7 +16,7 @@ from pydantic import BaseModel
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from kneetrack.service.api.params import Id
-from kneetrack.service.auth.access import admit_socket, request_sees_session
+from kneetrack.service.auth.access import admit_socket, request_sees_session, socket_recheck
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.hub import LiveHub, Viewer
 from kneetrack.service.live.ingest import handle_ingest
@@ -85,7 +85,7 @@ async def ingest_socket(ws: WebSocket, session_id: Id) -> None:
     if await _reject_unknown(ws, hub, session_id, access.visible):
         return
     async with hub.use(session_id) as sess:
-        await handle_ingest(ws, sess, hello_timeout_s=hub.hello_timeout_s)
+        await handle_ingest(ws, sess, hello_timeout_s=hub.hello_timeout_s, recheck=socket_recheck(ws, access))
 
 
 async def _relay(ws: WebSocket, viewer: Viewer) -> None:
