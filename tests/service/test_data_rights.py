@@ -20,7 +20,7 @@ from kneetrack.service import processing
 from kneetrack.service.app import create_app
 from kneetrack.service.models import AuditEvent, MethodResult, Recording, Session, StoredFile
 
-from .conftest import calibrated_session, new_session, token_for, upload, wait_for
+from .conftest import PASSWORD, calibrated_session, new_session, token_for, upload, wait_for
 
 
 def _data_dir(client) -> Path:
@@ -307,7 +307,7 @@ def test_audit_events_outlive_the_athlete(client):
     assert [e["action"] for e in _audit(client, athlete_id=aid)] == ["delete", "view", "change", "change"]
 
 
-def test_audit_events_belong_to_the_users_club_and_deleting_unlinks_accounts(client):
+def test_audit_events_belong_to_the_users_club_and_deleting_removes_the_athlete_s_account(client):
     """record() takes username and club from the user; list_events reads one club's events."""
     from kneetrack.service import audit
     from kneetrack.service.models import Club, Token, User
@@ -331,7 +331,51 @@ def test_audit_events_belong_to_the_users_club_and_deleting_unlinks_accounts(cli
         assert audit.record(db, coach, AuditAction.VIEW, target="athlete 77") is None  # the same view again
         db.commit()
         linked_id = linked.id
+        db.expunge(coach)
     assert client.delete(f"/api/athletes/{aid}").status_code == 204
     with client.app.state.sessionmaker() as db:
-        assert db.get(User, linked_id).athlete_id is None  # the account stays, linked to no athlete
+        assert db.get(User, linked_id) is None  # the athlete's own account goes with them
+        assert db.get(User, coach.id) is not None
         assert db.query(Token).filter(Token.session_id == sid).count() == 0  # the session's gateway tokens go
+
+
+def test_deleting_an_athlete_deletes_their_own_account_and_its_log_ins(client, athlete_client, anon_client):
+    """The athlete's log-in exists only to read their data: it goes with them, its tokens too
+    (the athlete is logged out at once), and the audit log says so; other accounts stay."""
+    from kneetrack.service.models import Token, User
+
+    aid = athlete_client.athlete_id
+    other = client.post("/api/athletes", json={"name": "Someone else"}).json()["id"]
+    token_for(client.app, "athlete-b", "athlete", athlete_id=other)  # another athlete's account: stays
+    assert athlete_client.get("/api/auth/me").json()["athlete_id"] == aid
+    with client.app.state.sessionmaker() as db:
+        uid = db.query(User).filter(User.username == "athlete-a").one().id
+        assert db.query(Token).filter(Token.user_id == uid).count() == 1
+
+    assert client.delete(f"/api/athletes/{aid}").status_code == 204
+    assert athlete_client.get("/api/auth/me").status_code == 401  # logged out: the token went too
+    login = anon_client.post("/api/auth/login", json={"username": "athlete-a", "password": PASSWORD})
+    assert login.status_code == 401
+    with client.app.state.sessionmaker() as db:
+        assert db.get(User, uid) is None and db.query(Token).filter(Token.user_id == uid).count() == 0
+        assert db.query(User).filter(User.username.in_(["athlete-b", "coach-a"])).count() == 2
+    events = _audit(client, athlete_id=aid)
+    removed = [e for e in events if e["action"] == "user"]
+    assert [(e["target"], e["detail"]) for e in removed] == [(f"user {uid}", {"removed": True,
+                                                                              "with": f"athlete {aid}"})]
+    (deleted,) = [e for e in events if e["action"] == "delete"]
+    assert deleted["detail"]["accounts"] == 1
+
+
+def test_live_phase_requests_are_audited_and_refused_ones_are_not(client):
+    """Driving a live session changes the athlete's data (a calibration, a recording): who did it is
+    in the audit log; a request the phase machine refuses (409) changed nothing and is not."""
+    sid = new_session(client)
+    aid = client.get(f"/api/sessions/{sid}").json()["athlete_id"]
+    assert client.post(f"/api/sessions/{sid}/live/phase", json={"phase": "accept"}).status_code == 409
+    assert client.post(f"/api/sessions/{sid}/live/phase", json={"phase": "still"}).status_code == 200
+    assert client.post(f"/api/sessions/{sid}/live/phase", json={"phase": "live"}).status_code == 409
+    assert client.post(f"/api/sessions/{sid}/live/phase", json={"phase": "still"}).status_code == 200  # again
+    phases = [e for e in _audit(client, athlete_id=aid) if "live_phase" in e["detail"]]
+    assert [(e["action"], e["username"], e["target"], e["detail"]["live_phase"]) for e in phases] == [
+        ("change", "coach-a", f"session {sid}", "still")] * 2

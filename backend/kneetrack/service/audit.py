@@ -97,7 +97,10 @@ class RequestAudit:
                         recording_id: int | None = None, target: str = "",
                         detail: dict[str, Any] | None = None) -> None:
         """Record from an async route, in a worker thread with a database session of its own (the
-        athlete: the one of the session ``session_id`` or of the recording ``recording_id``)."""
+        athlete: the one of the session ``session_id`` or of the recording ``recording_id``).
+        Nothing is recorded by an app without a database (the standalone live app of tests)."""
+        if getattr(self.request.app.state, "sessionmaker", None) is None:
+            return
         user, address = self.user, self.address
 
         def run() -> None:

@@ -1,8 +1,13 @@
 """Deleting an athlete (with every session, recording, stored file, method result, reference and
 live stream), a session or a recording: the athlete's right to erasure.
 
-Order: the audit event that says a deletion happened and the rows go first (one transaction;
-the database cascades to method results, stored-file rows and gateway tokens), then each deleted
+An athlete's own log-in (a user with role athlete linked to them) is deleted with them, its tokens
+with it: it exists only to read that athlete's data, so with the athlete gone it could see nothing,
+and its user name is the athlete's personal data too (a disabled, unlinked account would keep it).
+Each such account removed gets an audit event of its own (``user <id>``).
+
+Order: the audit events that say a deletion happened and the rows go first (one transaction;
+the database cascades to method results, stored-file rows and tokens), then each deleted
 session's live stream is closed and its directory removed (the live hub), then the recordings'
 directories. A processing job still running for a deleted recording finds its row gone and stops
 without writing (jobs.py). The audit event keeps ids and counts, never names or data.
@@ -14,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from sqlalchemy import select
 from sqlalchemy.orm import Session as DbSession
 from starlette.concurrency import run_in_threadpool
 
@@ -22,7 +28,7 @@ from kneetrack.service.audit import RequestAudit
 from kneetrack.service.db import session_scope
 from kneetrack.service.models import Athlete, Recording, Session, User
 from kneetrack.service.storage import FileStore
-from kneetrack.vocab import AuditAction
+from kneetrack.vocab import AuditAction, UserRole
 
 
 @dataclass
@@ -33,6 +39,7 @@ class Deleted:
     athlete_id: int
     session_ids: list[int] = field(default_factory=list)
     recording_ids: list[int] = field(default_factory=list)
+    user_ids: list[int] = field(default_factory=list)  # the athlete's own accounts
     n_files: int = 0
     n_bytes: int = 0
 
@@ -48,8 +55,11 @@ class Deleted:
 
     @property
     def detail(self) -> dict[str, Any]:
-        return {"sessions": len(self.session_ids), "recordings": len(self.recording_ids),
-                "files": self.n_files, "bytes": self.n_bytes}
+        out = {"sessions": len(self.session_ids), "recordings": len(self.recording_ids),
+               "files": self.n_files, "bytes": self.n_bytes}
+        if self.user_ids:
+            out["accounts"] = len(self.user_ids)
+        return out
 
 
 def _athlete(db: DbSession, user: User, athlete_id: int) -> tuple[Deleted, Athlete]:
@@ -57,6 +67,8 @@ def _athlete(db: DbSession, user: User, athlete_id: int) -> tuple[Deleted, Athle
     out = Deleted(target=f"athlete {a.id}", athlete_id=a.id)
     for s in a.sessions:
         out.add_session(s)
+    out.user_ids = list(db.scalars(select(User.id).where(User.athlete_id == a.id, User.role == UserRole.ATHLETE)
+                                   .order_by(User.id)))
     return out, a
 
 
@@ -88,6 +100,10 @@ async def _delete(state: Any, plan: Callable[[DbSession, User, int], tuple[Delet
             deleted, row = plan(db, user, ident)
             audit(db, AuditAction.DELETE, athlete_id=deleted.athlete_id, target=deleted.target,
                   detail=deleted.detail)
+            for uid in deleted.user_ids:  # the athlete's own log-in goes with them (its tokens cascade)
+                audit(db, AuditAction.USER, athlete_id=deleted.athlete_id, target=f"user {uid}",
+                      detail={"removed": True, "with": deleted.target})
+                db.delete(db.get(User, uid))
             db.delete(row)
             db.flush()
             return deleted

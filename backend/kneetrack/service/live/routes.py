@@ -16,12 +16,13 @@ from pydantic import BaseModel
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from kneetrack.service.api.params import Id
+from kneetrack.service.audit import AuditDep
 from kneetrack.service.auth.access import admit_socket, request_sees_session, socket_recheck
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.hub import LiveHub, Viewer
 from kneetrack.service.live.ingest import handle_ingest
 from kneetrack.service.live.phases import PhaseConflict
-from kneetrack.vocab import PhaseRequest
+from kneetrack.vocab import AuditAction, PhaseRequest
 
 log = logging.getLogger(__name__)
 rest_router = APIRouter(tags=["live"])
@@ -55,15 +56,19 @@ async def get_live_state(session_id: Id, request: Request) -> dict:
 
 
 @rest_router.post("/api/sessions/{session_id}/live/phase")
-async def set_live_phase(session_id: Id, body: PhaseRequestBody, request: Request) -> dict:
-    """Drive the live session: still (10 s), aa (20 s), accept/redo the calibration, live, stop."""
+async def set_live_phase(session_id: Id, body: PhaseRequestBody, request: Request, audit: AuditDep) -> dict:
+    """Drive the live session: still (10 s), aa (20 s), accept/redo the calibration, live, stop.
+    An accepted request is an audit event (``change``, detail ``live_phase``); a refused one changed nothing."""
     hub = _hub(request)
     await _check_visible(hub, session_id, request)
     async with hub.use(session_id) as sess:
         try:
-            return P.json_safe(await sess.request_phase(body.phase))
+            out = P.json_safe(await sess.request_phase(body.phase))
         except PhaseConflict as exc:
             raise HTTPException(409, detail=str(exc)) from None
+    await audit.in_thread(AuditAction.CHANGE, session_id=session_id, target=f"session {session_id}",
+                          detail={"live_phase": body.phase})
+    return out
 
 
 async def _reject_unknown(ws: WebSocket, hub: LiveHub, session_id: int, visible: bool) -> bool:
