@@ -16,6 +16,7 @@ from typing import Protocol
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from kneetrack.service.live import protocol as P
+from kneetrack.service.live.flood import CLOSE_POLICY, InvalidFrames
 from kneetrack.service.live.session import LiveSession
 
 log = logging.getLogger(__name__)
@@ -64,6 +65,7 @@ class IngestConnection:
         self.sess = sess
         self.hello_timeout_s = hello_timeout_s
         self.recheck = recheck
+        self.invalid = InvalidFrames()  # too many invalid frames too fast: closed (1008)
         self.hello: P.Hello | None = None
         self._last_ack = 0.0
         self._ack_due: float | None = None  # an ack owed since then
@@ -73,6 +75,15 @@ class IngestConnection:
             await self.ws.send_text(text)
         except (WebSocketDisconnect, RuntimeError, OSError):
             raise _Closed() from None
+
+    async def refuse(self, error: str) -> None:
+        """Answer an invalid frame with its ``error``; the one too many closes the socket (1008)."""
+        await self.send(error)
+        reason = self.invalid.add()
+        if reason is not None:
+            await self.send(InvalidFrames.fatal_message(reason))
+            await self._close(CLOSE_POLICY, reason)
+            raise _Closed()
 
     async def run(self) -> None:
         inbox: asyncio.Queue = asyncio.Queue(INBOX_FRAMES)
@@ -134,7 +145,7 @@ class IngestConnection:
                 item = (P.parse_binary_samples(msg["bytes"], None) if msg.get("bytes") is not None
                         else P.parse_ingest_text(msg.get("text") or "", None))
             except P.ProtocolError as exc:
-                await self.send(P.error_message(exc.code, str(exc), seq=exc.seq))
+                await self.refuse(P.error_message(exc.code, str(exc), seq=exc.seq))
                 continue
             if isinstance(item, P.Hello):
                 await self._check_hello(item)
@@ -189,7 +200,7 @@ class IngestConnection:
                 except P.ProtocolError as exc:
                     await self._samples(batches)
                     batches = []
-                    await self.send(P.error_message(exc.code, str(exc), seq=exc.seq))
+                    await self.refuse(P.error_message(exc.code, str(exc), seq=exc.seq))
                     continue
                 if isinstance(item, P.SampleBatch):
                     batches.append(item)
@@ -267,7 +278,7 @@ class IngestConnection:
                 duplicate = duplicate or d
             await self._deliver(ready, [], ack=True, duplicate=duplicate, had_gap=bool(gaps))
             for msg in refused:
-                await self.send(msg)
+                await self.refuse(msg)
 
     async def _expire(self, *, force: bool) -> None:
         async with self.sess.packets():
@@ -288,7 +299,7 @@ class IngestConnection:
         for g in gaps:
             await self.send(P.dumps({"type": "gap", "first_missing_seq": g[0], "last_missing_seq": g[1]}))
         for msg in refused:
-            await self.send(msg)
+            await self.refuse(msg)
         if not ack:
             return
         now = time.monotonic()

@@ -19,6 +19,7 @@ from kneetrack.service.api.params import Id
 from kneetrack.service.audit import AuditDep
 from kneetrack.service.auth.access import admit_socket, request_sees_session, socket_recheck
 from kneetrack.service.live import protocol as P
+from kneetrack.service.live.flood import CLOSE_POLICY, InvalidFrames
 from kneetrack.service.live.hub import LiveHub, Viewer
 from kneetrack.service.live.ingest import handle_ingest
 from kneetrack.service.live.phases import PhaseConflict
@@ -100,20 +101,31 @@ async def _relay(ws: WebSocket, viewer: Viewer) -> None:
 
 
 async def _viewer_receiver(ws: WebSocket) -> None:
-    """Viewers only listen; a ``ping`` gets a ``pong``-free ack via the state; anything else is an error."""
+    """Viewers only listen (or send ``ping``, which needs no answer); anything else is an error, and
+    too many of those too fast close the socket (1008, live/flood.py)."""
+    invalid = InvalidFrames()
     while True:
         msg = await ws.receive()
         if msg["type"] == "websocket.disconnect":
             return
-        text = msg.get("text")
-        try:
-            obj = P.parse_json_object(text or "")
-        except P.ProtocolError as exc:
-            await ws.send_text(P.error_message("bad_message", str(exc)))
-            continue
-        if obj["type"] != "ping":
-            await ws.send_text(P.error_message(
-                "unknown_type", f"unknown message type {P.show(obj['type'])}; viewers only listen (or send ping)."))
+        if msg.get("bytes") is not None:
+            error = P.error_message("bad_message", "viewers send no binary frames; they only listen (or send ping).")
+        else:
+            try:
+                obj = P.parse_json_object(msg.get("text") or "")
+            except P.ProtocolError as exc:
+                error = P.error_message("bad_message", str(exc))
+            else:
+                if obj["type"] == "ping":
+                    continue
+                error = P.error_message("unknown_type", f"unknown message type {P.show(obj['type'])}; "
+                                        "viewers only listen (or send ping).")
+        await ws.send_text(error)
+        reason = invalid.add()
+        if reason is not None:
+            await ws.send_text(InvalidFrames.fatal_message(reason))
+            await ws.close(code=CLOSE_POLICY, reason=reason)
+            return
 
 
 @socket_router.websocket("/ws/sessions/{session_id}/live")
