@@ -30,7 +30,7 @@ from kneetrack.service.api.routes import (
     users,
 )
 from kneetrack.service.auth.access import current_user
-from kneetrack.service.auth.ratelimit import LoginLimiter
+from kneetrack.service.auth.ratelimit import LoginLimiter, storage_uri
 from kneetrack.service.db import make_engine, make_sessionmaker, run_migrations
 from kneetrack.service.errors import NotFound, install_error_handlers
 from kneetrack.service.jobs import JobRunner
@@ -118,7 +118,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=_hosts(settings), www_redirect=False)
     app.add_middleware(SecurityHeaders)
     install_error_handlers(app)
-    app.state.login_limiter = LoginLimiter(settings.login_rate_limit, settings.rate_limit_storage)
+    app.state.login_limiter = LoginLimiter(settings.login_rate_limit, storage_uri(settings))
     # Access control is decided here, once: every route of `api` needs a log-in (auth.access.current_user);
     # the open routes are listed on their own router; the live sockets check credentials themselves
     # (auth.access.admit_socket) before they accept.

@@ -84,7 +84,9 @@ class Settings(BaseSettings):
     gateway_token_days: float = Field(default=30.0, gt=0, description="How long a gateway's ingest token lasts.")
     link_minutes: float = Field(default=60.0, gt=0, description="How long a set-up or log-in link lasts.")
     login_rate_limit: str = Field(default="10/minute", description="Log-in attempts per user name and per address.")
-    rate_limit_storage: str = Field(default="memory://", description="`limits` storage URI, e.g. redis://host:6379.")
+    rate_limit_storage: str = Field(default="", description="`limits` storage URI of the log-in counts, e.g. "
+                                    "redis://host:6379. Empty: the broker's Redis when broker_url is set (every "
+                                    "server process counts the same attempts), else memory:// (this process).")
 
     @model_validator(mode="after")
     def _fill_defaults(self) -> Settings:
