@@ -16,12 +16,14 @@ from pydantic import BaseModel
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from kneetrack.service.api.params import Id
-from kneetrack.service.auth.access import admit_socket, request_sees_session
+from kneetrack.service.audit import AuditDep
+from kneetrack.service.auth.access import admit_socket, request_sees_session, socket_recheck
 from kneetrack.service.live import protocol as P
+from kneetrack.service.live.flood import CLOSE_POLICY, InvalidFrames
 from kneetrack.service.live.hub import LiveHub, Viewer
 from kneetrack.service.live.ingest import handle_ingest
 from kneetrack.service.live.phases import PhaseConflict
-from kneetrack.vocab import PhaseRequest
+from kneetrack.vocab import AuditAction, PhaseRequest
 
 log = logging.getLogger(__name__)
 rest_router = APIRouter(tags=["live"])
@@ -55,15 +57,19 @@ async def get_live_state(session_id: Id, request: Request) -> dict:
 
 
 @rest_router.post("/api/sessions/{session_id}/live/phase")
-async def set_live_phase(session_id: Id, body: PhaseRequestBody, request: Request) -> dict:
-    """Drive the live session: still (10 s), aa (20 s), accept/redo the calibration, live, stop."""
+async def set_live_phase(session_id: Id, body: PhaseRequestBody, request: Request, audit: AuditDep) -> dict:
+    """Drive the live session: still (10 s), aa (20 s), accept/redo the calibration, live, stop.
+    An accepted request is an audit event (``change``, detail ``live_phase``); a refused one changed nothing."""
     hub = _hub(request)
     await _check_visible(hub, session_id, request)
     async with hub.use(session_id) as sess:
         try:
-            return P.json_safe(await sess.request_phase(body.phase))
+            out = P.json_safe(await sess.request_phase(body.phase))
         except PhaseConflict as exc:
             raise HTTPException(409, detail=str(exc)) from None
+    await audit.in_thread(AuditAction.CHANGE, session_id=session_id, target=f"session {session_id}",
+                          detail={"live_phase": body.phase})
+    return out
 
 
 async def _reject_unknown(ws: WebSocket, hub: LiveHub, session_id: int, visible: bool) -> bool:
@@ -85,7 +91,7 @@ async def ingest_socket(ws: WebSocket, session_id: Id) -> None:
     if await _reject_unknown(ws, hub, session_id, access.visible):
         return
     async with hub.use(session_id) as sess:
-        await handle_ingest(ws, sess, hello_timeout_s=hub.hello_timeout_s)
+        await handle_ingest(ws, sess, hello_timeout_s=hub.hello_timeout_s, recheck=socket_recheck(ws, access))
 
 
 async def _relay(ws: WebSocket, viewer: Viewer) -> None:
@@ -95,20 +101,31 @@ async def _relay(ws: WebSocket, viewer: Viewer) -> None:
 
 
 async def _viewer_receiver(ws: WebSocket) -> None:
-    """Viewers only listen; a ``ping`` gets a ``pong``-free ack via the state; anything else is an error."""
+    """Viewers only listen (or send ``ping``, which needs no answer); anything else is an error, and
+    too many of those too fast close the socket (1008, live/flood.py)."""
+    invalid = InvalidFrames()
     while True:
         msg = await ws.receive()
         if msg["type"] == "websocket.disconnect":
             return
-        text = msg.get("text")
-        try:
-            obj = P.parse_json_object(text or "")
-        except P.ProtocolError as exc:
-            await ws.send_text(P.error_message("bad_message", str(exc)))
-            continue
-        if obj["type"] != "ping":
-            await ws.send_text(P.error_message(
-                "unknown_type", f"unknown message type {P.show(obj['type'])}; viewers only listen (or send ping)."))
+        if msg.get("bytes") is not None:
+            error = P.error_message("bad_message", "viewers send no binary frames; they only listen (or send ping).")
+        else:
+            try:
+                obj = P.parse_json_object(msg.get("text") or "")
+            except P.ProtocolError as exc:
+                error = P.error_message("bad_message", str(exc))
+            else:
+                if obj["type"] == "ping":
+                    continue
+                error = P.error_message("unknown_type", f"unknown message type {P.show(obj['type'])}; "
+                                        "viewers only listen (or send ping).")
+        await ws.send_text(error)
+        reason = invalid.add()
+        if reason is not None:
+            await ws.send_text(InvalidFrames.fatal_message(reason))
+            await ws.close(code=CLOSE_POLICY, reason=reason)
+            return
 
 
 @socket_router.websocket("/ws/sessions/{session_id}/live")
