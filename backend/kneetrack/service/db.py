@@ -55,7 +55,8 @@ def session_scope(factory: sessionmaker[Session]) -> Iterator[Session]:
 
 
 def run_migrations(engine: Engine) -> None:
-    """``alembic upgrade head`` on ``engine`` (the alembic.ini ships in the package)."""
+    """``alembic upgrade head`` on ``engine`` (the alembic.ini ships in the package); on PostgreSQL
+    under an advisory lock, so that server processes starting together upgrade it once."""
     from alembic import command
     from alembic.config import Config
 
@@ -68,6 +69,8 @@ def run_migrations(engine: Engine) -> None:
             _sqlite_pragma(connection, "PRAGMA foreign_keys=OFF")
         try:
             with connection.begin():
+                if engine.dialect.name == "postgresql":
+                    _lock_for_migrations(connection)
                 cfg.attributes["connection"] = connection
                 command.upgrade(cfg, "head")
             if sqlite:
@@ -77,6 +80,17 @@ def run_migrations(engine: Engine) -> None:
         finally:
             if sqlite:
                 _sqlite_pragma(connection, "PRAGMA foreign_keys=ON")
+
+
+# pg_advisory_xact_lock's key: one upgrade at a time per database (any schema); a constant of ours
+MIGRATION_LOCK_KEY = int.from_bytes(b"ktmigr1", "big")
+
+
+def _lock_for_migrations(connection) -> None:
+    """Wait until no other process upgrades this PostgreSQL database; held until the transaction ends.
+    Several server processes start at once in a club's deployment: the first upgrades, the others then
+    find the database at head (Alembic reads the version after the lock is taken)."""
+    connection.exec_driver_sql(f"SELECT pg_advisory_xact_lock({MIGRATION_LOCK_KEY})")
 
 
 def _sqlite_pragma(connection, sql: str) -> list:

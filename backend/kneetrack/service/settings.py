@@ -6,6 +6,7 @@ e.g. ``KNEETRACK_DATABASE_URL=postgresql+psycopg2://...`` or ``KNEETRACK_MAX_UPL
 
 from __future__ import annotations
 
+import ipaddress
 import json
 from functools import lru_cache
 from importlib import resources
@@ -36,6 +37,14 @@ def default_samples_dir() -> Path:
 
 
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+
+
+def _is_ip_or_network(text: str) -> bool:
+    try:
+        ipaddress.ip_network(text.strip(), strict=False)
+    except ValueError:
+        return False
+    return True
 
 
 class Settings(BaseSettings):
@@ -85,6 +94,27 @@ class Settings(BaseSettings):
     link_minutes: float = Field(default=60.0, gt=0, description="How long a set-up or log-in link lasts.")
     login_rate_limit: str = Field(default="10/minute", description="Log-in attempts per user name and per address.")
     rate_limit_storage: str = Field(default="memory://", description="`limits` storage URI, e.g. redis://host:6379.")
+    # how `kneetrack serve` runs (docs/deployment.md)
+    serve_workers: int = Field(
+        default=1, ge=1, le=64,
+        description="Server processes `kneetrack serve` starts on its port (`--workers`); more than one needs "
+                    "broker_url (live sessions and jobs are then shared through the broker).")
+    forwarded_allow_ips: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Addresses or networks (10.0.0.5, 172.30.57.0/24) of the reverse proxies whose "
+                    "X-Forwarded-For and X-Forwarded-Proto are believed: the client's address (log-in limits, "
+                    "the audit log) and https. Empty (the default): never believed, from anyone; '*': from any "
+                    "peer (only when nothing but the proxy can reach the port).")
+
+    @field_validator("forwarded_allow_ips", mode="before")
+    @classmethod
+    def _proxy_addresses(cls, value: Any) -> Any:
+        value = cls._split_list(value)
+        for item in value if isinstance(value, list) else ():
+            if item != "*" and not _is_ip_or_network(str(item)):
+                raise ValueError(f"{item!r} is not an IP address or network: list the reverse proxy's address as "
+                                 "the server sees it (e.g. 127.0.0.1, 10.0.0.5 or 172.30.57.0/24), not a host name")
+        return value
 
     @model_validator(mode="after")
     def _fill_defaults(self) -> Settings:
