@@ -1,9 +1,11 @@
-# kneetrack service image: the API + dashboard (uvicorn, one process).
+# kneetrack image: the API + dashboard (`kneetrack serve`, the default command) and the processing
+# worker (`kneetrack worker`), one image for both. The laptop default, one container on SQLite:
 #   docker build -t kneetrack . && docker run -p 127.0.0.1:8000:8000 -v kneetrack-data:/data kneetrack
 # (publish on 127.0.0.1: "-p 8000:8000" would put the service on every network the host is on).
 # It answers the Host names in KNEETRACK_ALLOWED_HOSTS (default 127.0.0.1, localhost, ::1); behind a
 # reverse proxy for a domain: -e KNEETRACK_ALLOWED_HOSTS=kneetrack.example.org (docs/service.md).
-# With PostgreSQL: docker compose up (see docker-compose.yml).
+# A club's deployment (PostgreSQL, Redis, two API processes, two workers, nginx): docker compose up
+# (docker-compose.yml, docs/deployment.md; the workers' health check replaces the HTTP one below).
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \

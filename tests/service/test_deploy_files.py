@@ -1,5 +1,5 @@
-"""docker-compose.yml / Dockerfile: the app plus PostgreSQL, data on volumes, health checks.
-(Docker itself is not run here; these checks catch a broken edit of the files.)"""
+"""Dockerfile and constraints (the compose file: test_compose.py). Docker itself is not run here
+(no engine on these machines); these checks catch a broken edit of the files."""
 
 from __future__ import annotations
 
@@ -9,19 +9,6 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-def test_compose_has_app_and_postgres_with_volumes_and_health_checks():
-    yaml = pytest.importorskip("yaml", reason="PyYAML is not installed")
-    spec = yaml.safe_load((REPO / "docker-compose.yml").read_text())
-    db, app = spec["services"]["db"], spec["services"]["app"]
-    assert db["image"].startswith("postgres") and "healthcheck" in db and "healthcheck" in app
-    assert app["depends_on"]["db"]["condition"] == "service_healthy"
-    url = app["environment"]["KNEETRACK_DATABASE_URL"]
-    assert url.startswith("postgresql+psycopg2://") and "@db:5432/" in url
-    assert any(v.endswith(":/data") for v in app["volumes"]) and app["environment"]["KNEETRACK_DATA_DIR"] == "/data"
-    assert any(v.endswith(":/var/lib/postgresql/data") for v in db["volumes"])
-    assert set(spec["volumes"]) >= {"pgdata", "appdata"}
 
 
 def test_dockerfile_installs_postgres_extra_and_serves_on_all_interfaces():
@@ -62,17 +49,3 @@ def test_docker_image_and_ci_install_with_the_constraints():
     assert "-m pip install -q -c constraints.txt -e" in env
     assert "bash scripts/test.sh" in (REPO / ".ci" / "run").read_text()
     assert "_env.sh" in (REPO / "scripts" / "test.sh").read_text()
-
-
-def test_compose_publishes_on_loopback_only_and_sets_allowed_hosts():
-    yaml = pytest.importorskip("yaml", reason="PyYAML is not installed")
-    spec = yaml.safe_load((REPO / "docker-compose.yml").read_text())
-    for name, service in spec["services"].items():
-        for port in service.get("ports", []):
-            assert str(port).startswith("127.0.0.1:"), (name, port)
-    assert "ports" not in spec["services"]["db"]
-    from kneetrack.service.settings import Settings
-
-    hosts = spec["services"]["app"]["environment"]["KNEETRACK_ALLOWED_HOSTS"]
-    parsed = Settings(allowed_hosts=hosts).allowed_hosts
-    assert "127.0.0.1" in parsed and "*" not in parsed
