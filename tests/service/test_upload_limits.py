@@ -63,3 +63,26 @@ def test_partial_uploads_left_in_incoming_are_removed_on_start(settings_factory)
         signed_in(c)
         assert c.get("/health").status_code == 200
         assert list((settings.data_dir / "incoming").iterdir()) == []
+
+
+def test_with_a_shared_data_folder_only_abandoned_partial_uploads_are_removed(tmp_path):
+    """Several server processes on one data folder (a broker set): one that (re)starts must not delete
+    the upload another is receiving; what nobody wrote to for an hour is abandoned."""
+    import os
+    import time
+
+    from kneetrack.service.storage import SHARED_STAGING_IDLE_S, FileStore
+
+    incoming = tmp_path / "incoming"
+    receiving, old_dir, old_file = incoming / "a1", incoming / "b2", incoming / "stray.tmp"
+    for d in (receiving, old_dir):
+        d.mkdir(parents=True)
+        (d / "file__walking.csv").write_bytes(b"t,ax\n" * 100)
+    old_file.write_bytes(b"x")
+    long_ago = time.time() - SHARED_STAGING_IDLE_S - 60
+    for path in (old_dir / "file__walking.csv", old_dir, old_file, receiving):  # receiving: its file is fresh
+        os.utime(path, (long_ago, long_ago))
+    assert FileStore(tmp_path).clear_staging(SHARED_STAGING_IDLE_S) == 2
+    assert sorted(p.name for p in incoming.iterdir()) == ["a1"]
+    assert FileStore(tmp_path).clear_staging() == 1  # one process (no broker): all of it, as before
+    assert list(incoming.iterdir()) == []

@@ -40,7 +40,7 @@ from kneetrack.service.live.routes import socket_router as live_socket_router
 from kneetrack.service.live_hooks import ServiceLiveHooks
 from kneetrack.service.security import OriginCheck, SecurityHeaders, TrustedHostMiddleware
 from kneetrack.service.settings import Settings, get_settings
-from kneetrack.service.storage import FileStore
+from kneetrack.service.storage import SHARED_STAGING_IDLE_S, FileStore
 
 log = logging.getLogger("kneetrack.service")
 
@@ -63,7 +63,8 @@ def _make_lifespan(settings: Settings):
             await run_in_threadpool(run_migrations, engine)
         factory = make_sessionmaker(engine)
         store = FileStore(settings.data_dir)
-        stale = await run_in_threadpool(store.clear_staging)
+        # with a broker, other processes share the folder: their uploads in progress are left alone
+        stale = await run_in_threadpool(store.clear_staging, SHARED_STAGING_IDLE_S if settings.broker_url else 0.0)
         if stale:
             log.info("removed %d upload(s) left unfinished in incoming/ by a previous server", stale)
         jobs = JobRunner(factory, store, workers=settings.workers)

@@ -19,6 +19,7 @@ import json
 import os
 import re
 import shutil
+import time
 import uuid
 from collections.abc import AsyncIterator, Iterable
 from dataclasses import dataclass, field
@@ -34,6 +35,15 @@ from kneetrack.service.errors import BadRequest, FormTooLarge, UploadTooLarge
 _FLUSH_BYTES = 1 << 20  # hand buffered file data to a worker thread every 1 MiB
 _MAX_FIELD_BYTES = 64 * 1024  # form fields (role, motion...) are short text
 _SAFE_NAME = re.compile(r"[^A-Za-z0-9._-]+")
+SHARED_STAGING_IDLE_S = 3600.0  # several processes on one data folder: a staged upload this quiet is abandoned
+
+
+def _last_write(path: Path) -> float:
+    """When ``path`` or a file in it was last written (infinitely recent if it just went away)."""
+    try:
+        return max([path.lstat().st_mtime, *(p.lstat().st_mtime for p in (path.iterdir() if path.is_dir() else ()))])
+    except OSError:
+        return float("inf")
 
 
 def _role_name(role: str, filename: str) -> str:
@@ -243,14 +253,17 @@ class FileStore:
     def __init__(self, data_dir: Path):
         self.data_dir = Path(data_dir)
 
-    def clear_staging(self) -> int:
+    def clear_staging(self, idle_s: float = 0.0) -> int:
         """Remove what uploads cut short (a killed server) left in ``incoming/``; returns how many.
-        Called on start-up, before any request is received."""
+        Called on start-up, before any request is received. With ``idle_s`` (several processes share the
+        folder) only what nobody wrote to for that long: the others may be receiving the rest right now."""
         incoming = self.data_dir / "incoming"
         if not incoming.is_dir():
             return 0
-        n = 0
+        n, cutoff = 0, time.time() - idle_s
         for entry in incoming.iterdir():
+            if idle_s and _last_write(entry) > cutoff:
+                continue
             if entry.is_dir() and not entry.is_symlink():
                 shutil.rmtree(entry, ignore_errors=True)
             else:
