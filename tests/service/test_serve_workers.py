@@ -94,6 +94,7 @@ def test_workers_with_a_broker_hand_the_command_line_settings_to_every_process(
     out = capsys.readouterr().out
     assert out.count("#/setup?token=") == 1  # the first-run link, printed once (not once per process)
     assert "secret" not in out and "2 server processes" in out
+    assert "one SQLite file" in out and "KNEETRACK_RATE_LIMIT_STORAGE=redis://" in out  # what to know
 
 
 def test_a_bad_proxy_address_names_the_option():

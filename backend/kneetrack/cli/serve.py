@@ -125,8 +125,7 @@ def _serve_processes(settings, args: argparse.Namespace, base: str) -> int:
 
     n = settings.serve_workers
     serve_workers.check_can_share(settings, n)
-    note = serve_workers.database_note(settings, n)
-    if note:
+    for note in serve_workers.notes(settings, n):
         print(note)
     token = serve_workers.prepare_database(settings)
     message = _first_run_message(token and f"{base}/#/setup?token={token}")

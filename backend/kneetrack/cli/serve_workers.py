@@ -34,12 +34,19 @@ def check_can_share(settings, n_workers: int) -> None:
             "for the processing, or run one process (--workers 1). See docs/deployment.md.")
 
 
-def database_note(settings, n_workers: int) -> str | None:
-    """What an operator should know about the database of ``n_workers`` processes."""
-    if n_workers > 1 and settings.database_kind == "sqlite":
-        return (f"kneetrack: {n_workers} server processes on one SQLite file: fine on this machine; for "
-                "processes on several machines use PostgreSQL (KNEETRACK_DATABASE_URL).")
-    return None
+def notes(settings, n_workers: int) -> list[str]:
+    """What an operator should know about running ``n_workers`` processes with these settings."""
+    if n_workers < 2:
+        return []
+    out = []
+    if settings.database_kind == "sqlite":
+        out.append(f"kneetrack: {n_workers} server processes on one SQLite file: fine on this machine; for "
+                   "processes on several machines use PostgreSQL (KNEETRACK_DATABASE_URL).")
+    if settings.rate_limit_storage.startswith("memory:"):
+        out.append(f"kneetrack: log-in attempts are counted by each of the {n_workers} processes on its own (up to "
+                   f"{n_workers} x {settings.login_rate_limit}); to count them together set "
+                   "KNEETRACK_RATE_LIMIT_STORAGE=redis://HOST:6379/1.")
+    return out
 
 
 def env_value(value: Any) -> str:
