@@ -67,7 +67,8 @@ def test_real_data_table_is_what_the_benchmark_prints(table: str, shared_data) -
     _assert_documented(_run(ON_SHARED_DATA[table], "--shared", str(shared_data.parent)))
 
 
-NEWCOMER_DOCS = ("README.md", "docs/accuracy.md", "docs/performance.md", "docs/service.md", "docs/architecture.md")
+NEWCOMER_DOCS = ("README.md", "docs/accuracy.md", "docs/performance.md", "docs/service.md", "docs/architecture.md",
+                 "docs/deployment.md")
 
 
 def test_readme_is_short_and_keeps_the_two_commands() -> None:

@@ -77,6 +77,7 @@ def test_the_laptop_default_is_one_process_on_sqlite(tmp_path, no_deployment_env
 def test_workers_with_a_broker_hand_the_command_line_settings_to_every_process(
         tmp_path, no_deployment_env, recorded_run, monkeypatch, capsys):
     monkeypatch.setattr(os, "environ", dict(os.environ))  # what the processes would inherit, kept to this test
+    os.environ["KNEETRACK_RATE_LIMIT_STORAGE"] = "memory://"  # each process counting log-ins alone
     data = tmp_path / "data"
     assert main(["serve", "--workers", "2", "--broker-url", "redis://:secret@127.0.0.1:6379/0",
                  "--data-dir", str(data), "--forwarded-allow-ips", "10.0.0.5, 172.30.57.0/24",
