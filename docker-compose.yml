@@ -12,7 +12,7 @@
 x-kneetrack: &kneetrack
   build: .
   image: kneetrack:local
-  environment: &kneetrack-env
+  environment:
     KNEETRACK_DATABASE_URL: postgresql+psycopg2://kneetrack:kneetrack@postgres:5432/kneetrack
     # jobs go to the workers through it; live sessions are shared by the API processes through it
     KNEETRACK_BROKER_URL: redis://redis:6379/0
@@ -95,6 +95,9 @@ services:
     <<: *kneetrack
     command: ["kneetrack", "worker", "--threads", "1"]
     healthcheck: *worker-healthcheck
+    # on SIGTERM a running job stops at its next progress report and is queued again; the worker waits
+    # up to 30 s for that before Docker's SIGKILL (a killed worker's job is picked up again anyway)
+    stop_grace_period: 40s
 
   worker-b: *worker
 
