@@ -20,6 +20,7 @@ _COMMAND_MODULES = {
     "demo": "kneetrack.cli.serve",
     "stream": "kneetrack.cli.stream",
     "users": "kneetrack.cli.users",
+    "worker": "kneetrack.cli.worker",
 }
 
 

@@ -33,7 +33,7 @@ from kneetrack.service.auth.access import current_user
 from kneetrack.service.auth.ratelimit import LoginLimiter
 from kneetrack.service.db import make_engine, make_sessionmaker, run_migrations
 from kneetrack.service.errors import NotFound, install_error_handlers
-from kneetrack.service.jobs import JobRunner
+from kneetrack.service.jobs import make_job_runner
 from kneetrack.service.live.hub import LiveHub
 from kneetrack.service.live.routes import rest_router as live_rest_router
 from kneetrack.service.live.routes import socket_router as live_socket_router
@@ -66,11 +66,11 @@ def _make_lifespan(settings: Settings):
         stale = await run_in_threadpool(store.clear_staging)
         if stale:
             log.info("removed %d upload(s) left unfinished in incoming/ by a previous server", stale)
-        jobs = JobRunner(factory, store, workers=settings.workers)
+        jobs = make_job_runner(settings, factory, store)  # threads here, or enqueue-only (broker_url)
         app.state.settings, app.state.engine, app.state.sessionmaker = settings, engine, factory
         app.state.store, app.state.jobs = store, jobs
         app.state.live_hub = LiveHub(settings, hooks=ServiceLiveHooks(factory, store, jobs).as_hooks())
-        if settings.resume_jobs:
+        if settings.resume_jobs and not settings.broker_url:  # with a broker, `kneetrack worker` resumes
             await run_in_threadpool(jobs.resume_unfinished)
         try:
             yield

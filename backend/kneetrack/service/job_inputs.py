@@ -34,6 +34,7 @@ def trial_calibration(rec: Recording) -> dict | None:
 def mark_queued(rec: Recording) -> None:
     rec.status, rec.progress_pct, rec.error = JobStatus.QUEUED, 0.0, None
     rec.job_generation = (rec.job_generation or 0) + 1
+    rec.job_attempts = 0
 
 
 def reference_file(rec: Recording, store: FileStore) -> Path | None:

@@ -186,6 +186,8 @@ class Recording(Base):
     calibration_version_used: Mapped[int | None] = mapped_column(Integer, nullable=True)
     # Incremented on every (re)queue; a job only writes results for the generation it claimed.
     job_generation: Mapped[int] = mapped_column(Integer, default=0)
+    # Claims of this generation so far (job_work.py): bounded by Settings.job_max_attempts.
+    job_attempts: Mapped[int] = mapped_column(Integer, default=0)
 
     session: Mapped[Session] = relationship(back_populates="recordings")
     files: Mapped[list[StoredFile]] = relationship(
@@ -218,6 +220,7 @@ class MethodResult(Base):
     recording_id: Mapped[int] = mapped_column(ForeignKey("recordings.id", ondelete="CASCADE"), index=True)
     method: Mapped[str] = mapped_column(String(20))
     job_generation: Mapped[int] = mapped_column(Integer)  # the recording's generation it was computed for
+    job_attempts: Mapped[int] = mapped_column(Integer, default=0)  # claims of this generation so far
     status: Mapped[JobStatus] = mapped_column(Words(JobStatus, 20), default=JobStatus.QUEUED, index=True)
     progress_pct: Mapped[float] = mapped_column(Float, default=0.0)
     error: Mapped[str | None] = mapped_column(Text, nullable=True)

@@ -77,6 +77,7 @@ def method_result(db: DbSession, r: Recording, method: str | None) -> MethodResu
         row = MethodResult(recording_id=r.id, method=method)
         r.method_results.append(row)
     row.job_generation, row.status, row.progress_pct, row.error = r.job_generation, JobStatus.QUEUED, 0.0, None
+    row.job_attempts = 0
     try:
         db.flush()
     except IntegrityError:  # another request queued it at the same moment

@@ -79,6 +79,17 @@ class Settings(BaseSettings):
                     "live sessions are shared between several server processes (a lease per session, viewers "
                     "and phase requests through pub/sub). Empty: jobs in this process's thread pool, live "
                     "sessions in this process only (the laptop default).")
+    # the task queue of a club's deployment (job_queue.py, `kneetrack worker`, docs/workers.md)
+    job_max_attempts: int = Field(
+        default=3, ge=1, le=20,
+        description="Tries of a processing job before it is marked failed with its reason: unexpected errors "
+                    "and workers killed mid-job count, bad input fails at once.")
+    worker_heartbeat_s: float = Field(
+        default=10.0, ge=0.5, le=3600.0,
+        description="A worker not heard from for this long is taken for dead and its jobs go to another worker.")
+    broker_namespace: str = Field(
+        default="kneetrack", pattern=r"^[A-Za-z0-9_.-]+$",
+        description="Prefix of every Redis key kneetrack writes (two deployments can share one Redis).")
     # accounts (kneetrack.service.auth)
     session_hours: float = Field(default=12.0, gt=0, description="How long a log-in lasts.")
     gateway_token_days: float = Field(default=30.0, gt=0, description="How long a gateway's ingest token lasts.")

@@ -1,0 +1,167 @@
+"""Processing jobs on Dramatiq over Redis (``Settings.broker_url``): the web process only enqueues
+(:class:`DramatiqJobRunner`); ``kneetrack worker`` processes run the actors, whose bodies are
+job_work.py's (the same as the in-process runner's).
+
+Delivery is at least once. A message is acked only after its actor returned; a worker killed
+mid-job leaves its unacked messages in Redis, and the broker's maintenance moves them back to the
+queue once the worker has sent no heartbeat for ``worker_heartbeat_s`` (dramatiq's
+brokers/redis/dispatch.lua). Every broker command is a heartbeat; a busy worker keeps sending
+them through its delay-queue consumer, which polls every ``poll_ms`` however busy the main
+queue's is. Maintenance runs on every command here (dramatiq's default: one in a thousand), so a
+dead worker's job is requeued by the next poll of any live worker after the heartbeat timeout.
+Running twice is harmless: claims are counted and the newest writes (job_work.py).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import dramatiq
+from dramatiq.brokers.redis import MAINTENANCE_SCALE, RedisBroker
+from dramatiq.middleware import Retries
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session as DbSession
+from sqlalchemy.orm import sessionmaker
+
+from kneetrack.service.db import session_scope
+from kneetrack.service.job_work import PENDING, JobCancelled, JobWork
+from kneetrack.service.models import MethodResult, Recording
+from kneetrack.service.settings import Settings
+
+log = logging.getLogger("kneetrack.service.job_queue")
+QUEUE = "kneetrack-jobs"
+_MIN_BACKOFF_MS = 1000
+_MAX_BACKOFF_MS = 60_000
+_WAIT_IDLE_POLL_S = 0.1
+
+
+def poll_ms(settings: Settings) -> int:
+    """How often an idle worker asks Redis for work (each ask is also its heartbeat): a fifth of
+    the heartbeat timeout, at most a second."""
+    return int(min(1000.0, max(50.0, settings.worker_heartbeat_s * 1000.0 / 5)))
+
+
+def redis_broker(settings: Settings, *, min_backoff_ms: int = _MIN_BACKOFF_MS) -> RedisBroker:
+    """The broker of ``settings.broker_url`` with kneetrack's middleware: Retries only (no time limit:
+    a long recording takes as long as it takes; no age limit: a queued job never expires)."""
+    return RedisBroker(url=settings.broker_url, namespace=f"{settings.broker_namespace}:dramatiq",
+                       heartbeat_timeout=int(settings.worker_heartbeat_s * 1000),
+                       maintenance_chance=MAINTENANCE_SCALE,
+                       middleware=[retries(settings, min_backoff_ms)])
+
+
+def retries(settings: Settings, min_backoff_ms: int = _MIN_BACKOFF_MS) -> Retries:
+    """Dramatiq's retries of an actor that raised (job_work.RetryLater, or the database being
+    unreachable), bounded; job_work counts the attempts that matter in the database, since a worker
+    killed with -9 raises nothing."""
+    return Retries(max_retries=settings.job_max_attempts, min_backoff=min_backoff_ms, max_backoff=_MAX_BACKOFF_MS)
+
+
+class JobActors:
+    """The two actors on one broker. Sending needs nothing else; running needs :meth:`serve` first
+    (a worker process): the job bodies it runs."""
+
+    def __init__(self, broker: dramatiq.Broker):
+        self.broker = broker
+        self.work: JobWork | None = None
+        self.process = dramatiq.actor(self._process, broker=broker, actor_name="kneetrack_process",
+                                      queue_name=QUEUE)
+        self.compare = dramatiq.actor(self._compare, broker=broker, actor_name="kneetrack_compare",
+                                      queue_name=QUEUE)
+
+    def serve(self, work: JobWork) -> None:
+        self.work = work
+
+    def send(self, recording_id: int) -> None:
+        self.process.send(int(recording_id))
+
+    def send_method(self, recording_id: int, generation: int, method: str) -> None:
+        self.compare.send(int(recording_id), int(generation), str(method))
+
+    def _process(self, recording_id: int) -> None:
+        try:
+            self._work().process(recording_id)
+        except JobCancelled:  # the worker is stopping: the row is queued, so is a new message
+            self.send(recording_id)
+
+    def _compare(self, recording_id: int, generation: int, method: str) -> None:
+        try:
+            self._work().compare(recording_id, generation, method)
+        except JobCancelled:
+            self.send_method(recording_id, generation, method)
+
+    def _work(self) -> JobWork:
+        if self.work is None:
+            raise RuntimeError("this process only sends jobs: run `kneetrack worker` to process them")
+        return self.work
+
+
+class DramatiqJobRunner:
+    """The job runner of a process that only enqueues (the web process); ``kneetrack worker``
+    (cli/worker.py) runs the jobs and calls :meth:`resume_unfinished` when it starts."""
+
+    def __init__(self, settings: Settings, factory: sessionmaker[DbSession], broker: dramatiq.Broker | None = None):
+        self.settings, self.factory = settings, factory
+        self.actors = JobActors(broker if broker is not None else redis_broker(settings))
+        self.broker = self.actors.broker
+
+    def submit(self, recording_id: int) -> None:
+        self.actors.send(recording_id)
+
+    def submit_method(self, recording_id: int, generation: int, method: str) -> None:
+        self.actors.send_method(recording_id, generation, method)
+
+    def resume_unfinished(self) -> list[int]:
+        """Enqueue every recording and comparison left queued or processing (their rows unchanged:
+        one may be running on another worker; its claim or this message's, whichever is newer,
+        writes the result). Returns the recordings' ids."""
+        from kneetrack.service.jobs import pending_jobs
+
+        ids, comparisons = pending_jobs(self.factory, mark_queued=False)
+        for rid in ids:
+            self.submit(rid)
+        for args in comparisons:
+            self.submit_method(*args)
+        if ids or comparisons:
+            log.info("enqueued %d unfinished recording(s) and %d comparison(s) again", len(ids), len(comparisons))
+        return ids
+
+    def wait_idle(self, timeout_s: float = 60.0) -> bool:
+        """Poll the database until no recording or comparison is queued or processing."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            if pending_count(self.factory) == 0:
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(_WAIT_IDLE_POLL_S)
+
+    def shutdown(self, timeout_s: float = 10.0) -> None:
+        self.broker.close()
+
+
+def pending_count(factory: sessionmaker[DbSession]) -> int:
+    with session_scope(factory) as db:
+        return sum(db.scalar(select(func.count()).select_from(m).where(m.status.in_(PENDING))) or 0
+                   for m in (Recording, MethodResult))
+
+
+class QueueWorker:
+    """Dramatiq worker threads in this process serving ``actors`` (``kneetrack worker``, tests)."""
+
+    def __init__(self, actors: JobActors, work: JobWork, threads: int, poll_ms_: int):
+        actors.serve(work)
+        self.work = work
+        self.worker = dramatiq.Worker(actors.broker, worker_threads=threads, worker_timeout=poll_ms_)
+        # one message per thread: a second one fetched early would wait behind a long job on this worker
+        # instead of going to an idle one
+        self.worker.queue_prefetch = threads
+
+    def start(self) -> None:
+        self.worker.start()
+
+    def stop(self, timeout_s: float = 30.0) -> None:
+        """Running jobs stop at their next progress report (their rows queued, new messages sent)."""
+        self.work.stopping.set()
+        self.worker.stop(timeout=int(timeout_s * 1000))
