@@ -71,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(sig, lambda *_: stop.set())
     try:
         worker.start()
-        resumed = runner.resume_unfinished()  # what was left queued or processing, e.g. by a Redis restart
+        # what was left queued or processing (a Redis restart lost its messages, or no worker ran): again
+        resumed = runner.resume_unfinished() if settings.resume_jobs else []
         print(f"kneetrack worker: {args.threads} thread(s) processing jobs from {_where(settings.broker_url)} "
               f"(namespace {settings.broker_namespace}) for {_where(settings.database_url)}, files in "
               f"{settings.data_dir}; {len(resumed)} unfinished recording(s) queued again; Ctrl+C to stop",
