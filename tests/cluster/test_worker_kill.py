@@ -26,17 +26,22 @@ from kneetrack.service.settings import Settings
 REDIS_URL = "redis://127.0.0.1:6379/0"
 HEARTBEAT_S = 2.0
 
-# The worker made slow from the outside: the same job, reporting progress for ~20 s first, so the
-# kill lands in its middle. Then the real command line.
+# The worker made slow from the outside: the real job, but once the file is read and the estimator
+# has done its first packet of the recording (progress between 10 % and 90 %), it pauses there, so
+# the kill lands in the middle of the estimator's run, its message taken and not acked. Then the real
+# command line.
 _SLOW_WORKER = r"""
 import sys, time
 from kneetrack.service import processing
 real = processing.run_job
 def slow(job, progress):
-    for i in range(400):
-        progress(i / 2000)
-        time.sleep(0.05)
-    return real(job, progress)
+    def paused(frac):
+        if 0.10 < frac < 0.90:
+            time.sleep(0.5)  # past the progress writer's 0.25 s throttle: this report is written
+            progress(frac)
+            time.sleep(60)
+        progress(frac)
+    return real(job, paused)
 processing.run_job = slow
 from kneetrack.cli import main
 sys.exit(main(sys.argv[1:]))
@@ -129,7 +134,7 @@ def test_a_worker_killed_mid_job_leaves_it_to_another(cluster, tmp_path):
     from service import synth  # the service tests' synthetic recordings (tests/ is on sys.path)
     from service.conftest import new_session, signed_in
 
-    walk, _ = synth.walking()
+    walk, _ = synth.walking(duration_s=300.0)  # 30 000 samples: the estimator runs it in 3 packets
     trial = synth.write(walk, tmp_path / "walking.csv")
     with TestClient(create_app(cluster)) as c:  # the web side: only enqueues
         signed_in(c)
@@ -138,11 +143,13 @@ def test_a_worker_killed_mid_job_leaves_it_to_another(cluster, tmp_path):
         second = None
         try:
             rid = _upload(c, sid, trial)
-            _wait(c, rid, lambda b: b["status"] == "processing" and b["progress_pct"] > 0, 30)
+            _wait(c, rid, lambda b: b["status"] == "processing" and 10 < b["progress_pct"] < 90, 60)
             first.proc.send_signal(signal.SIGKILL)
-            first.proc.wait(10)
+            assert first.proc.wait(10) == -signal.SIGKILL
             killed_at = time.monotonic()
-            assert _status(c, rid)["status"] == "processing"  # left as the kill found it
+            at_kill = _status(c, rid)  # left as the kill found it: in the estimator's run, no result stored
+            assert at_kill["status"] == "processing" and 10 < at_kill["progress_pct"] < 90, at_kill
+            assert c.app.state.store.load_angle(rid) is None
             # no start-up resume: only the broker's requeue of the dead worker's message can bring it back
             second = Worker(cluster, resume=False)
             ready_s = time.monotonic() - killed_at
