@@ -1,15 +1,30 @@
 """Processing throughput on the task queue: N simulated recordings of D minutes at 1 kHz uploaded to
 a real ``kneetrack serve`` (PostgreSQL + Redis), processed by W ``kneetrack worker`` processes.
-Checks that none is lost (every recording ``done``, every result readable with all its samples) and
-reports jobs/min and the web process's ``/health`` latency (p50, p99) sampled every 50 ms from the
-first upload to the last result.
+Checks that none is lost (every recording ``done``, every result readable through the API with all
+its samples) and reports jobs/min and the web process's ``/health`` latency (p50, p99, sampled every
+50 ms from the first upload to the last result; also split into "while uploading" and "after the
+uploads", when only the workers are busy).
 
-    python benchmarks/queue_throughput.py                     # 6 recordings of 1 min, 2 workers (~1 min)
+    python benchmarks/queue_throughput.py                     # 6 recordings of 1 min, 2 workers (~30 s)
     python benchmarks/queue_throughput.py --recordings 200 --minutes 10 --workers 2   # the issue's target
+
+Flags:
+  --recordings N   recordings uploaded, each as the trial of a session of its own (default 6)
+  --minutes D      length of each recording, sampled at 1 kHz (default 1; one 10-min file is ~90 MB
+                   of CSV, so the issue's target writes ~20 GB under --work-dir, removed afterwards)
+  --workers W      ``kneetrack worker`` processes started (default 2)
+  --threads T      ``--threads`` of each worker, jobs run at once in it (default 1)
+  --timeout-s S    give up waiting for the results after S seconds (default 21600); what is not
+                   finished by then counts as lost
+  --work-dir DIR   where the temporary data folder goes (default: the system's temp dir)
+
+Exit status 0 when no recording is lost, 1 otherwise. Progress is polled in PostgreSQL, not through
+the web process, so only the uploads, ``/health`` and the final read-back load it. Run it on a quiet
+machine (``nice`` it when other work shares the cores; then the figures are no capacity claim).
 
 Needs PostgreSQL at 127.0.0.1:5432 (trust auth, database ``test``; a private schema, dropped after)
 and Redis at 127.0.0.1:6379 (a private key namespace, deleted after). One simulated recording (a
-running trial) is written once and uploaded N times, each as a trial of its own session.
+running trial) is written once and uploaded N times.
 """
 
 from __future__ import annotations
@@ -83,12 +98,27 @@ def start(args: list[str], env: dict[str, str], ready: str, log: Path) -> subpro
     raise RuntimeError(f"`kneetrack {args[0]}` did not start: {log.read_text()[-2000:]}")
 
 
+def job_rows(conn, schema: str, ids) -> list[tuple[int, str]]:
+    """(id, status) of the recordings ``ids``, read in PostgreSQL (not through the web process)."""
+    with conn.cursor() as cur:
+        cur.execute(f'SELECT id, status FROM "{schema}".recordings WHERE id = ANY(%s)', (list(ids),))
+        return cur.fetchall()
+
+
+def attempts(conn, schema: str, ids) -> int:
+    """The claims made of the recordings ``ids`` (one each when no job ran twice)."""
+    with conn.cursor() as cur:
+        cur.execute(f'SELECT COALESCE(SUM(job_attempts), 0) FROM "{schema}".recordings WHERE id = ANY(%s)',
+                    (list(ids),))
+        return int(cur.fetchone()[0])
+
+
 class HealthSampler(threading.Thread):
     """GET /health every HEALTH_EVERY_S until stopped; latencies in ms (a failed request counts as None)."""
 
     def __init__(self, base: str):
         super().__init__(daemon=True)
-        self.base, self.latencies_ms, self.errors = base, [], 0
+        self.base, self.latencies_ms, self.at_s, self.errors = base, [], [], 0
         self.stop_event = threading.Event()
 
     def run(self) -> None:
@@ -103,6 +133,7 @@ class HealthSampler(threading.Thread):
                     ok = False
                 if ok:
                     self.latencies_ms.append((time.perf_counter() - t0) * 1000.0)
+                    self.at_s.append(t0)
                 else:
                     self.errors += 1
                 self.stop_event.wait(HEALTH_EVERY_S)
@@ -118,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     conn.autocommit = True
     conn.cursor().execute(f'CREATE SCHEMA "{schema}"')
     procs: list[subprocess.Popen] = []
-    with tempfile.TemporaryDirectory(prefix="kt-queue-bench-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="kt-queue-bench-", dir=args.work_dir) as tmp:
         tmp_path = Path(tmp)
         try:
             env = {**os.environ, "PYTHONUNBUFFERED": "1", "KNEETRACK_DATA_DIR": str(tmp_path / "data"),
@@ -153,34 +184,43 @@ def run(args: argparse.Namespace) -> int:
                                         data={"role": "trial", "motion": "running"})
                     r.raise_for_status()
                     ids.append(r.json()["id"])
-                t_uploaded = time.perf_counter() - t_start
+                t_uploads_end = time.perf_counter()
+                t_uploaded = t_uploads_end - t_start
                 pending = set(ids)
                 statuses: dict[int, str] = {}
                 deadline = time.monotonic() + args.timeout_s
                 while pending and time.monotonic() < deadline:
-                    for rid in list(pending):
-                        body = client.get(f"/api/recordings/{rid}").json()
-                        if body["status"] in ("done", "failed"):
-                            statuses[rid] = body["status"]
+                    for rid, status in job_rows(conn, schema, pending):
+                        if status in ("done", "failed"):
+                            statuses[rid] = status
                             pending.discard(rid)
-                    time.sleep(0.5)
+                    if pending:
+                        time.sleep(0.5)
                 t_all = time.perf_counter() - t_start
                 sampler.stop_event.set()
                 sampler.join()
-                readable = sum(client.get(f"/api/recordings/{rid}/knee-angle", params={"format": "csv"}
-                                          ).text.count("\n") - 1 == n_samples for rid, s in statuses.items()
-                               if s == "done")
+                readable = sum(client.get(f"/api/recordings/{rid}/knee-angle", params={"max_points": 2}
+                                          ).json().get("n_total") == n_samples
+                               for rid, s in statuses.items() if s == "done")
+                tries = attempts(conn, schema, ids)
             done = sum(s == "done" for s in statuses.values())
-            lat = np.array(sampler.latencies_ms)
+            lat, at = np.array(sampler.latencies_ms), np.array(sampler.at_s)
             print(f"{args.recordings} recordings of {args.minutes:g} min, {args.workers} worker(s) x "
                   f"{args.threads} thread(s): uploaded in {t_uploaded:.1f} s, all finished after {t_all:.1f} s")
-            print(f"  done {done}, failed {sum(s == 'failed' for s in statuses.values())}, "
-                  f"unfinished {len(pending)}, results readable with all {n_samples} samples: {readable}")
+            lost = args.recordings - readable
+            print(f"  lost {lost}: done {done}, failed {sum(s == 'failed' for s in statuses.values())}, "
+                  f"unfinished {len(pending)}, results readable with all {n_samples} samples: {readable}; "
+                  f"{tries} claims for {len(ids)} jobs")
             print(f"  throughput {60.0 * len(statuses) / t_all:.1f} jobs/min (first upload to last result)")
             if len(lat):
                 print(f"  /health during the run: {len(lat)} samples, p50 {np.percentile(lat, 50):.1f} ms, "
                       f"p99 {np.percentile(lat, 99):.1f} ms, max {lat.max():.1f} ms, errors {sampler.errors}")
-            ok = done == args.recordings and readable == done
+                for label, part in (("while uploading", lat[at < t_uploads_end]),
+                                    ("after the uploads (workers busy)", lat[at >= t_uploads_end])):
+                    if len(part):
+                        print(f"    {label}: {len(part)} samples, p50 {np.percentile(part, 50):.1f} ms, "
+                              f"p99 {np.percentile(part, 99):.1f} ms")
+            ok = lost == 0
             print("  no recording lost" if ok else "  RECORDINGS LOST OR FAILED")
             return 0 if ok else 1
         finally:
@@ -205,7 +245,9 @@ def main(argv=None) -> int:
     p.add_argument("--minutes", type=float, default=1.0, help="length of each, at 1 kHz (default %(default)s)")
     p.add_argument("--workers", type=int, default=2, help="`kneetrack worker` processes (default %(default)s)")
     p.add_argument("--threads", type=int, default=1, help="threads of each worker (default %(default)s)")
-    p.add_argument("--timeout-s", type=float, default=3600.0, help="give up waiting after (default %(default)s)")
+    p.add_argument("--timeout-s", type=float, default=21600.0,
+                   help="give up waiting for the results after (default %(default)s s)")
+    p.add_argument("--work-dir", default=None, help="where the temporary data folder goes (default: system temp)")
     return run(p.parse_args(argv))
 
 
