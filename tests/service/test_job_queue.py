@@ -6,6 +6,7 @@ for the end-to-end run and the heartbeat of a busy worker."""
 
 from __future__ import annotations
 
+import datetime as dt
 import threading
 import time
 import uuid
@@ -13,9 +14,10 @@ import uuid
 import pytest
 from dramatiq.brokers.stub import StubBroker
 from fastapi.testclient import TestClient
+from sqlalchemy import update
 
 from kneetrack.errors import InputError
-from kneetrack.service import job_queue, processing
+from kneetrack.service import job_queue, models, processing
 from kneetrack.service.app import create_app
 from kneetrack.service.db import session_scope
 from kneetrack.service.job_work import JobWork
@@ -160,6 +162,27 @@ def test_two_claims_of_one_generation_write_the_newest_result_once(settings_fact
         assert c.get(f"/api/recordings/{rid}/knee-angle").json()["n_total"] == 1200
 
 
+def test_of_two_claims_read_at_once_one_wins_and_the_other_reads_again(settings_factory, sample_files):
+    """No lost update of the attempt counter: both read attempts n, only one may write n + 1."""
+    from kneetrack.service.job_work import Claim, _take
+
+    settings = settings_factory(broker_url="redis://unused.invalid:6379/0")
+    with QueueApp(settings, _stub_broker(settings)) as c:
+        rid = wait_for(c, upload(c, new_session(c), sample_files["walking"], "trial").json()["id"])["id"]
+        factory = c.app.state.sessionmaker
+        with session_scope(factory) as db:
+            db.execute(update(Recording).where(Recording.id == rid).values(status="queued"))
+        with session_scope(factory) as a_db, session_scope(factory) as b_db:
+            a, b = a_db.get(Recording, rid), b_db.get(Recording, rid)
+            generation, attempts = a.job_generation, a.job_attempts
+            assert b.job_attempts == attempts
+            assert _take(a_db, Recording, a) == Claim(generation, attempts + 1)
+            a_db.commit()
+            assert _take(b_db, Recording, b) is None
+        row = _row(c, rid)
+        assert (row.status, row.job_attempts) == ("processing", attempts + 1)
+
+
 def test_a_job_that_keeps_failing_ends_failed_with_its_reason(settings_factory, sample_files, monkeypatch):
     settings = settings_factory(broker_url="redis://unused.invalid:6379/0", job_max_attempts=2)
     with QueueApp(settings, _stub_broker(settings)) as c:
@@ -193,6 +216,23 @@ def test_a_job_whose_workers_died_each_time_is_failed_by_the_next_claim(settings
         c.app.state.jobs.submit(rid)
         rec = wait_for(c, rid)
         assert rec["status"] == "failed" and "stopped 2 times before it finished" in rec["error"]
+
+
+def test_a_starting_worker_enqueues_no_job_another_worker_is_running(settings_factory, sample_files):
+    """Its start-up resume takes what is queued and what is processing with no progress for a long
+    while (its worker gone), not a job whose progress is fresh (another worker's, running)."""
+    settings = settings_factory(broker_url="redis://unused.invalid:6379/0")
+    with QueueApp(settings, _stub_broker(settings)) as c:
+        sid = new_session(c)
+        rids = [wait_for(c, upload(c, sid, sample_files["walking"], "trial").json()["id"])["id"] for _ in range(3)]
+        assert c.app.state.jobs.wait_idle(30)
+        c.app.state.jobs.actors.serve(None)  # nothing runs what resume sends: the rows stay as set here
+        stale = models.utcnow() - dt.timedelta(seconds=job_queue.stale_after_s(settings) + 60)
+        with session_scope(c.app.state.sessionmaker) as db:
+            for rid, status, at in zip(rids, ("queued", "processing", "processing"),
+                                       (models.utcnow(), stale, models.utcnow())):
+                db.execute(update(Recording).where(Recording.id == rid).values(status=status, updated_at=at))
+        assert c.app.state.jobs.resume_unfinished() == rids[:2]
 
 
 def test_the_in_process_runner_retries_unexpected_errors_a_bounded_number_of_times(settings_factory, sample_files,

@@ -9,25 +9,29 @@ brokers/redis/dispatch.lua). Every broker command is a heartbeat; a busy worker 
 them through its delay-queue consumer, which polls every ``poll_ms`` however busy the main
 queue's is. Maintenance runs on every command here (dramatiq's default: one in a thousand), so a
 dead worker's job is requeued by the next poll of any live worker after the heartbeat timeout.
-Running twice is harmless: claims are counted and the newest writes (job_work.py).
+Running twice is harmless: claims are counted and the newest writes (job_work.py). A worker that
+starts enqueues what is queued, or processing with no progress written for ``stale_after_s`` (its
+messages may have been lost with a Redis that restarted empty), not a job another worker is running.
 """
 
 from __future__ import annotations
 
+import datetime as dt
 import logging
 import time
 
 import dramatiq
 from dramatiq.brokers.redis import MAINTENANCE_SCALE, RedisBroker
 from dramatiq.middleware import Retries
-from sqlalchemy import func, select
+from sqlalchemy import and_, func, or_, select
 from sqlalchemy.orm import Session as DbSession
 from sqlalchemy.orm import sessionmaker
 
 from kneetrack.service.db import session_scope
 from kneetrack.service.job_work import PENDING, JobCancelled, JobWork
-from kneetrack.service.models import MethodResult, Recording
+from kneetrack.service.models import MethodResult, Recording, utcnow
 from kneetrack.service.settings import Settings
+from kneetrack.vocab import JobStatus
 
 log = logging.getLogger("kneetrack.service.job_queue")
 QUEUE = "kneetrack-jobs"
@@ -113,12 +117,11 @@ class DramatiqJobRunner:
         self.actors.send_method(recording_id, generation, method)
 
     def resume_unfinished(self) -> list[int]:
-        """Enqueue every recording and comparison left queued or processing (their rows unchanged:
-        one may be running on another worker; its claim or this message's, whichever is newer,
-        writes the result). Returns the recordings' ids."""
-        from kneetrack.service.jobs import pending_jobs
-
-        ids, comparisons = pending_jobs(self.factory, mark_queued=False)
+        """Enqueue every recording and comparison left queued, or processing with no progress for
+        :func:`stale_after_s` (its worker is gone; a killed worker's message also comes back from the
+        broker, and whichever claim is newer writes the result). A job another worker is running is
+        left to it. Returns the recordings' ids."""
+        ids, comparisons = unclaimed_jobs(self.factory, utcnow() - dt.timedelta(seconds=stale_after_s(self.settings)))
         for rid in ids:
             self.submit(rid)
         for args in comparisons:
@@ -139,6 +142,27 @@ class DramatiqJobRunner:
 
     def shutdown(self, timeout_s: float = 10.0) -> None:
         self.broker.close()
+
+
+def stale_after_s(settings: Settings) -> float:
+    """A job ``processing`` with no progress written for this long has no worker left on it (a running
+    job writes its progress every few seconds at most)."""
+    return max(300.0, 30.0 * settings.worker_heartbeat_s)
+
+
+def unclaimed_jobs(factory: sessionmaker[DbSession], stale_before: dt.datetime
+                   ) -> tuple[list[int], list[tuple[int, int, str]]]:
+    """The recordings and comparisons (recording id, generation, method) queued, or processing but not
+    updated since ``stale_before``; oldest first."""
+    def unclaimed(model):
+        return or_(model.status == JobStatus.QUEUED,
+                   and_(model.status == JobStatus.PROCESSING, model.updated_at < stale_before))
+
+    with session_scope(factory) as db:
+        ids = list(db.scalars(select(Recording.id).where(unclaimed(Recording)).order_by(Recording.id)))
+        methods = db.execute(select(MethodResult.recording_id, MethodResult.job_generation, MethodResult.method)
+                             .where(unclaimed(MethodResult)).order_by(MethodResult.id)).all()
+        return ids, [(int(r), int(g), str(m)) for r, g, m in methods]
 
 
 def pending_count(factory: sessionmaker[DbSession]) -> int:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from sqlalchemy import select, update
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session as DbSession
 from sqlalchemy.orm import sessionmaker
 
@@ -40,6 +40,7 @@ from kneetrack.vocab import JobStatus, Role
 log = logging.getLogger("kneetrack.service.jobs")
 _PROGRESS_MIN_INTERVAL_S = 0.25
 PENDING = (JobStatus.QUEUED, JobStatus.PROCESSING)
+_CLAIM_TRIES = 5  # claims of one job racing each other (each loser reads the row again)
 
 
 class JobCancelled(Exception):
@@ -98,18 +99,20 @@ class JobWork:
         self._store_result(recording_id, claim, cal_version, used, out, _settings_of(job))
 
     def _claim(self, recording_id: int) -> tuple[Claim, int, processing.JobInput] | None:
-        with session_scope(self.factory) as db:
-            rec = db.get(Recording, recording_id)
-            if rec is None or rec.status not in PENDING:
-                return None
-            if (rec.job_attempts or 0) >= self.max_attempts:
-                exhausted = Claim(rec.job_generation, rec.job_attempts)
-            else:
-                rec.job_attempts = (rec.job_attempts or 0) + 1
-                rec.status, rec.progress_pct, rec.error = JobStatus.PROCESSING, 0.0, None
-                cal = trial_calibration(rec)
-                return (Claim(rec.job_generation, rec.job_attempts), rec.session.calibration_version,
-                        job_input(rec, self.store, cal))
+        for _ in range(_CLAIM_TRIES):
+            with session_scope(self.factory) as db:
+                rec = db.get(Recording, recording_id)
+                if rec is None or rec.status not in PENDING:
+                    return None
+                if (rec.job_attempts or 0) >= self.max_attempts:
+                    exhausted = Claim(rec.job_generation, rec.job_attempts)
+                    break
+                claim = _take(db, Recording, rec)
+                if claim is None:  # another claim came in between: read the row again
+                    continue
+                return claim, rec.session.calibration_version, job_input(rec, self.store, trial_calibration(rec))
+        else:
+            return None
         self._fail(recording_id, exhausted, _stopped_message(exhausted.attempt))
         return None
 
@@ -147,19 +150,20 @@ class JobWork:
 
     def _claim_method(self, recording_id: int, generation: int, method: str
                       ) -> tuple[Claim, processing.JobInput] | None:
-        with session_scope(self.factory) as db:
-            row = _method_row(db, recording_id, generation, method)
-            if row is None or row.status not in PENDING:
-                return None
-            if (row.job_attempts or 0) >= self.max_attempts:
-                row.status, row.progress_pct = JobStatus.FAILED, 0.0
-                row.error = _stopped_message(row.job_attempts)
-                return None
-            row.job_attempts = (row.job_attempts or 0) + 1
-            row.status, row.progress_pct, row.error = JobStatus.PROCESSING, 0.0, None
-            rec = row.recording
-            return (Claim(generation, row.job_attempts),
-                    job_input(rec, self.store, trial_calibration(rec), method=method))
+        for _ in range(_CLAIM_TRIES):
+            with session_scope(self.factory) as db:
+                row = _method_row(db, recording_id, generation, method)
+                if row is None or row.status not in PENDING:
+                    return None
+                if (row.job_attempts or 0) >= self.max_attempts:
+                    row.status, row.progress_pct = JobStatus.FAILED, 0.0
+                    row.error = _stopped_message(row.job_attempts)
+                    return None
+                claim = _take(db, MethodResult, row)
+                if claim is not None:
+                    rec = row.recording
+                    return claim, job_input(rec, self.store, trial_calibration(rec), method=method)
+        return None
 
     def _finish_method(self, recording_id: int, claim: Claim, method: str, status: JobStatus,
                        error: str | None = None) -> bool:
@@ -302,6 +306,21 @@ class JobWork:
     def refresh_calibration(self, session_id: int, trigger_id: int | None = None) -> None:
         """Calibrate the session from its newest readable still + AA pair (if both exist)."""
         session_calibration.refresh(self.factory, self.store, self.submit, session_id, trigger_id)
+
+
+def _take(db: DbSession, model: type[Recording] | type[MethodResult], row: Recording | MethodResult
+          ) -> Claim | None:
+    """Claim ``row`` (read in ``db``) as it was read: one UPDATE that increments its attempts only if
+    nobody changed its generation, attempts or status since (two workers claiming at once: one wins,
+    the other reads the row again). The claim, or None when it was taken meanwhile."""
+    generation, attempts = row.job_generation, row.job_attempts or 0
+    won = db.execute(
+        update(model).where(model.id == row.id, model.job_generation == generation,
+                            func.coalesce(model.job_attempts, 0) == attempts, model.status.in_(PENDING))
+        .values(job_attempts=attempts + 1, status=JobStatus.PROCESSING, progress_pct=0.0, error=None,
+                updated_at=utcnow())
+        .execution_options(synchronize_session=False)).rowcount
+    return Claim(generation, attempts + 1) if won else None
 
 
 def _current(model: type[Recording] | type[MethodResult], claim: Claim) -> tuple:
