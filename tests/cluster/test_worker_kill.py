@@ -38,8 +38,9 @@ def slow(job, progress):
     def paused(frac):
         if 0.10 < frac < 0.90:
             time.sleep(0.5)  # past the progress writer's 0.25 s throttle: this report is written
-            progress(frac)
-            time.sleep(60)
+            for _ in range(600):  # a minute here, still reporting (where a SIGTERM stops the job)
+                progress(frac)
+                time.sleep(0.1)
         progress(frac)
     return real(job, paused)
 processing.run_job = slow
@@ -175,6 +176,40 @@ def test_a_worker_killed_mid_job_leaves_it_to_another(cluster, tmp_path):
         (t_a, a), (t_b, b) = store.load_angle(rid), store.load_angle(clean["id"])
         assert np.array_equal(t_a, t_b) and np.array_equal(a, b, equal_nan=True)
         assert done["summary"] == clean["summary"] and done["warnings"] == clean["warnings"]
+
+
+@pytest.mark.slow
+def test_a_worker_stopped_with_sigterm_mid_job_hands_it_on_uncounted(cluster, tmp_path):
+    from service import synth
+    from service.conftest import new_session, signed_in
+
+    walk, _ = synth.walking(duration_s=300.0)
+    trial = synth.write(walk, tmp_path / "walking.csv")
+    with TestClient(create_app(cluster)) as c:
+        signed_in(c)
+        sid = new_session(c)
+        first = Worker(cluster, slow=True)
+        second = None
+        try:
+            rid = _upload(c, sid, trial)
+            _wait(c, rid, lambda b: b["status"] == "processing" and 10 < b["progress_pct"] < 90, 60)
+            t0 = time.monotonic()
+            first.proc.send_signal(signal.SIGTERM)
+            assert first.proc.wait(20) == 0, first.lines
+            stopped_s = time.monotonic() - t0
+            with session_scope(c.app.state.sessionmaker) as db:
+                row = db.get(Recording, rid)
+                assert (row.status, row.progress_pct, row.job_attempts) == ("queued", 0.0, 0)  # the try not counted
+            second = Worker(cluster, resume=False)  # only the message the stopping worker sent brings it back
+            done = _wait(c, rid, lambda b: b["status"] in ("done", "failed"), 60)
+            assert done["status"] == "done", done
+        finally:
+            first.close()
+            if second is not None:
+                second.close()
+        print(f"the worker stopped {stopped_s:.1f} s after SIGTERM")
+        with session_scope(c.app.state.sessionmaker) as db:
+            assert db.get(Recording, rid).job_attempts == 1
 
 
 def test_the_worker_refuses_to_start_without_a_broker(tmp_path):
