@@ -34,6 +34,7 @@ from kneetrack.service.auth.ratelimit import LoginLimiter
 from kneetrack.service.db import make_engine, make_sessionmaker, run_migrations
 from kneetrack.service.errors import NotFound, install_error_handlers
 from kneetrack.service.jobs import JobRunner
+from kneetrack.service.live.cluster import Cluster
 from kneetrack.service.live.hub import LiveHub
 from kneetrack.service.live.routes import rest_router as live_rest_router
 from kneetrack.service.live.routes import socket_router as live_socket_router
@@ -69,7 +70,9 @@ def _make_lifespan(settings: Settings):
         jobs = JobRunner(factory, store, workers=settings.workers)
         app.state.settings, app.state.engine, app.state.sessionmaker = settings, engine, factory
         app.state.store, app.state.jobs = store, jobs
-        app.state.live_hub = LiveHub(settings, hooks=ServiceLiveHooks(factory, store, jobs).as_hooks())
+        cluster = Cluster.from_settings(settings) if settings.broker_url else None  # several server processes
+        app.state.live_hub = LiveHub(settings, hooks=ServiceLiveHooks(factory, store, jobs).as_hooks(), cluster=cluster)
+        await app.state.live_hub.start()
         if settings.resume_jobs:
             await run_in_threadpool(jobs.resume_unfinished)
         try:

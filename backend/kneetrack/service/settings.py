@@ -79,6 +79,13 @@ class Settings(BaseSettings):
                     "live sessions are shared between several server processes (a lease per session, viewers "
                     "and phase requests through pub/sub). Empty: jobs in this process's thread pool, live "
                     "sessions in this process only (the laptop default).")
+    broker_namespace: str = Field(
+        default="kneetrack", min_length=1,
+        description="Prefix of every Redis key and channel this deployment uses (tests use a random one).")
+    live_lease_s: float = Field(
+        default=3.0, gt=0.2, le=60.0,
+        description="How long a server process's claim on a live session lasts without renewal (renewed every "
+                    "third of it): a dead process's live sessions move to another one after at most this.")
     # accounts (kneetrack.service.auth)
     session_hours: float = Field(default=12.0, gt=0, description="How long a log-in lasts.")
     gateway_token_days: float = Field(default=30.0, gt=0, description="How long a gateway's ingest token lasts.")

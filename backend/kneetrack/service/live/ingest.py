@@ -23,6 +23,7 @@ INBOX_FRAMES = 64
 MAX_GROUP_FRAMES = 64  # frames handled as one group when the server is behind
 ACK_INTERVAL_S = 0.05  # acks are cumulative: at most ~20 per second, and always within 50 ms
 CLOSE_REPLACED = 4409
+CLOSE_MOVED = 1012  # "service restart": the session moved to another server process, reconnect
 CLOSE_PROTOCOL = 4400
 CLOSE_HELLO_TIMEOUT = 4408
 HELLO_TIMEOUT_S = 10.0  # a socket is a gateway only after a valid hello, which must come this soon

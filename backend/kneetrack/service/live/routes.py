@@ -18,6 +18,7 @@ from starlette.websockets import WebSocketDisconnect, WebSocketState
 from kneetrack.service.api.params import Id
 from kneetrack.service.auth.access import admit_socket, request_sees_session
 from kneetrack.service.live import protocol as P
+from kneetrack.service.live.cluster import OwnerUnreachable
 from kneetrack.service.live.hub import LiveHub, Viewer
 from kneetrack.service.live.ingest import handle_ingest
 from kneetrack.service.live.phases import PhaseConflict
@@ -27,6 +28,7 @@ log = logging.getLogger(__name__)
 rest_router = APIRouter(tags=["live"])
 socket_router = APIRouter(tags=["live"])
 CLOSE_UNKNOWN_SESSION = 4404
+CLOSE_TRY_AGAIN = 1013  # the session's server process does not answer yet (several server processes)
 
 
 class PhaseRequestBody(BaseModel):
@@ -50,8 +52,7 @@ async def get_live_state(session_id: Id, request: Request) -> dict:
     """Current live state: phase, gateway connected, samples received, calibration, recording id."""
     hub = _hub(request)
     await _check_visible(hub, session_id, request)
-    async with hub.use(session_id) as sess:
-        return P.json_safe({**sess.snapshot(), "n_viewers": hub.n_viewers(session_id)})
+    return await hub.live_snapshot(session_id)
 
 
 @rest_router.post("/api/sessions/{session_id}/live/phase")
@@ -59,11 +60,10 @@ async def set_live_phase(session_id: Id, body: PhaseRequestBody, request: Reques
     """Drive the live session: still (10 s), aa (20 s), accept/redo the calibration, live, stop."""
     hub = _hub(request)
     await _check_visible(hub, session_id, request)
-    async with hub.use(session_id) as sess:
-        try:
-            return P.json_safe(await sess.request_phase(body.phase))
-        except PhaseConflict as exc:
-            raise HTTPException(409, detail=str(exc)) from None
+    try:
+        return await hub.request_phase(session_id, body.phase)
+    except PhaseConflict as exc:
+        raise HTTPException(409, detail=str(exc)) from None
 
 
 async def _reject_unknown(ws: WebSocket, hub: LiveHub, session_id: int, visible: bool) -> bool:
@@ -84,8 +84,12 @@ async def ingest_socket(ws: WebSocket, session_id: Id) -> None:
     await ws.accept()
     if await _reject_unknown(ws, hub, session_id, access.visible):
         return
-    async with hub.use(session_id) as sess:
-        await handle_ingest(ws, sess, hello_timeout_s=hub.hello_timeout_s)
+    try:
+        async with hub.gateway_session(session_id) as sess:
+            await handle_ingest(ws, sess, hello_timeout_s=hub.hello_timeout_s)
+    except OwnerUnreachable as exc:
+        await ws.send_text(P.error_message("owner_unreachable", exc.message))
+        await ws.close(code=CLOSE_TRY_AGAIN)
 
 
 async def _relay(ws: WebSocket, viewer: Viewer) -> None:
@@ -121,12 +125,12 @@ async def live_socket(ws: WebSocket, session_id: Id) -> None:
     await ws.accept()
     if await _reject_unknown(ws, hub, session_id, access.visible):
         return
-    async with hub.use(session_id) as sess:  # the viewer's messages come through the hub, not the session
-        viewer = hub.add_viewer(session_id)
-        viewer.put(sess.phase_message())
-        calibration = sess.calibration_message()
-        if calibration is not None:
-            viewer.put(calibration)
+    try:
+        viewer = await hub.open_viewer(session_id)  # the viewer's messages come through the hub, not the session
+    except OwnerUnreachable as exc:
+        await ws.send_text(P.error_message("owner_unreachable", exc.message))
+        await ws.close(code=CLOSE_TRY_AGAIN)
+        return
     tasks = [asyncio.create_task(_relay(ws, viewer)), asyncio.create_task(_viewer_receiver(ws))]
     try:
         await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
@@ -134,7 +138,7 @@ async def live_socket(ws: WebSocket, session_id: Id) -> None:
         for t in tasks:
             t.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
-        hub.remove_viewer(session_id, viewer)
+        await hub.close_viewer(session_id, viewer)
         if ws.client_state == WebSocketState.CONNECTED:
             try:
                 await ws.close()

@@ -50,6 +50,8 @@ class GatewayConnection(Protocol):
 
     async def replaced(self) -> None: ...
 
+    async def close(self, code: int, reason: str) -> None: ...
+
 
 class LiveSession:
     """State of one session's live stream. ``publish`` fans a text message out to its viewers.
@@ -82,6 +84,7 @@ class LiveSession:
             self.state.phase = Phase.IDLE
             self.state.message = "The server restarted during calibration; start the calibration again."
         self._resume_live = self.state.phase == Phase.LIVE
+        self.abandoned = False  # another server process owns the session now: nothing is written any more
 
     # ------------------------------------------------------------------ state
     @property
@@ -148,6 +151,8 @@ class LiveSession:
 
     def save(self) -> None:
         """Persist the state (written in order by the store's background writer)."""
+        if self.abandoned:
+            return
         self.state.last_seq = self._sequencer.acked
         self.state.save(self.store)
 
@@ -198,13 +203,31 @@ class LiveSession:
         return (self._gateway is None and self.phase in phases.RESTING and not self._tasks
                 and not self._lock.locked())
 
-    async def disconnect_gateway(self) -> None:
-        """Close the gateway's connection, if one is open (the session is being deleted); packets
-        it holds out of order are dropped and nothing it sends afterwards counts."""
+    async def disconnect_gateway(self, close: tuple[int, str] | None = None) -> None:
+        """Close the gateway's connection, if one is open (the session is being deleted, or moves to
+        another server process: ``close`` = (code, reason)); packets it holds out of order are dropped
+        and nothing it sends afterwards counts."""
         gateway = self._gateway
         if gateway is not None:
             await self.detach_gateway(gateway)
-            await gateway.replaced()
+            await (gateway.replaced() if close is None else gateway.close(*close))
+
+    async def hand_over(self) -> None:
+        """Another server process takes the session: the gateway is disconnected, the state saved and
+        the files closed; from then on nothing is written."""
+        await self.disconnect_gateway()
+        self.save()
+        self.abandoned = True
+        await self.close()
+
+    async def abandon(self) -> None:
+        """Another server process holds the session now: stop at once without writing anything
+        (no state, no stream), so that the two never write the same files."""
+        self.abandoned = True
+        self._estimator.stop()
+        for task in list(self._tasks):
+            task.cancel()
+        await asyncio.to_thread(self.store.release)
 
     def _set_gateway_connected(self, connected: bool) -> None:
         if connected != self.gateway_connected:
@@ -257,6 +280,8 @@ class LiveSession:
 
         Returns None when stored, else the error message (already sent to viewers) for the gateway.
         """
+        if self.abandoned:
+            return P.error_message("moved", "this session moved to another server process; reconnect.")
         last_t = self.store.last_t_s
         if last_t is not None and batch.t_s[0] <= last_t:
             self.state.rejected += 1
