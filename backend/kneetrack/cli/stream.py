@@ -42,8 +42,9 @@ def _print_event(ev: dict) -> None:
 def run(args: argparse.Namespace) -> int:
     from kneetrack.service.live.gateway import Gateway
 
-    if not args.url.startswith(("ws://", "wss://")):
-        raise InputError(f"--url must be a WebSocket URL like ws://127.0.0.1:8000/ws/sessions/1/ingest, got {args.url!r}.")
+    for url in args.url:
+        if not url.startswith(("ws://", "wss://")):
+            raise InputError(f"--url must be a WebSocket URL like ws://127.0.0.1:8000/ws/sessions/1/ingest, got {url!r}.")
     if args.rate < 0:
         raise InputError("--rate must be 0 (as fast as possible) or a positive speed factor (1 = real time).")
     rec = _read(args)
@@ -73,7 +74,9 @@ def register(subparsers) -> None:
                     "Reconnects and resumes from the last acknowledged packet if the connection drops.")
     p.add_argument("file", nargs="?", help="recording (native kneetrack CSV or any format `kneetrack process` "
                    "reads); or give --thigh and --shank")
-    p.add_argument("--url", required=True, help="ws://HOST:PORT/ws/sessions/ID/ingest")
+    p.add_argument("--url", required=True, action="append",
+                   help="ws://HOST:PORT/ws/sessions/ID/ingest; repeat it for the server processes of a club's "
+                        "deployment: a failed connection moves on to the next")
     p.add_argument("--token", default=None, help="the session's gateway token (created on the live page; "
                    "default $KNEETRACK_TOKEN), sent as 'Authorization: Bearer'")
     p.add_argument("--rate", type=float, default=1.0, help="speed factor: 1 = real time, 5 = five times faster, "

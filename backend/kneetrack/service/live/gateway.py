@@ -5,7 +5,8 @@ Packets of ``packet_ms`` of samples are sent when their last sample "has been
 measured" (device time / ``rate`` after the start); ``rate=0`` sends as fast as
 acks allow. Unacked packets are kept; after a dropped connection the gateway
 reconnects, reads ``resume_from_seq`` from the server's ``welcome`` and resends
-from there, so nothing is lost or duplicated.
+from there, so nothing is lost or duplicated. Given several URLs (the server processes of a
+club's deployment), a connection that fails moves on to the next one.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 import asyncio
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,7 +48,7 @@ def packetize(rec: Recording, packet_ms: float) -> list[tuple[np.ndarray, np.nda
 
 
 class Gateway:
-    def __init__(self, rec: Recording, url: str, *, rate: float = 1.0, packet_ms: float = 20.0,
+    def __init__(self, rec: Recording, url: str | Sequence[str], *, rate: float = 1.0, packet_ms: float = 20.0,
                  binary: bool = False, max_unacked: int = 500, retries: int = 20,
                  drop_after_packets: int | None = None, on_event: Callable[[dict], None] | None = None,
                  devices: dict | None = None, side: str | None = None, sample_timing: str = AT_TIME_STAMPS,
@@ -55,7 +56,10 @@ class Gateway:
         if rate < 0:
             raise ValueError("rate must be >= 0 (0 = as fast as possible)")
         self.rec = rec
-        self.url = url
+        self.urls = [url] if isinstance(url, str) else list(url)
+        if not self.urls:
+            raise ValueError("give at least one ingest URL")
+        self._url_index = 0
         self.token = token  # a gateway token (or a coach's log-in token), sent as Authorization: Bearer
         self.rate = rate
         self.binary = binary
@@ -71,6 +75,11 @@ class Gateway:
         self._acked_index = -1  # highest packet index acked
         self._ack_event = asyncio.Event()
         self._t0_wall: float | None = None
+
+    @property
+    def url(self) -> str:
+        """The URL connected to now (the next one in ``urls`` after a failed connection)."""
+        return self.urls[self._url_index]
 
     # seq of packet i is first_seq + i
     def _index(self, seq: int | None) -> int:
@@ -116,8 +125,9 @@ class Gateway:
 
     def _fail_or_wait(self, attempts: int, exc: Exception) -> None:
         if attempts >= self.retries:
-            raise ConnectionError(f"cannot stream to {self.url}: {exc}") from None
-        self.on_event({"type": "reconnecting", "reason": str(exc)})
+            raise ConnectionError(f"cannot stream to {' or '.join(self.urls)}: {exc}") from None
+        self._url_index = (self._url_index + 1) % len(self.urls)  # that server may be down: try the next
+        self.on_event({"type": "reconnecting", "reason": str(exc), "url": self.url})
 
     async def _session(self, ws) -> bool:
         """One connection: hello/welcome, then send from the resume point. True when all acked."""
