@@ -144,8 +144,19 @@ def test_a_killed_owner_fails_over_to_the_other_process(two_servers):
                                                        "side": "right"}, headers=h).json()["id"]
     gw_token = httpx.post(f"{b.http}/api/sessions/{sid}/gateway-tokens", json={}, headers=h).json()["token"]
     rec, _ = continuous_session(rate_hz=200.0, motion_s=24.0)
-    parts = [rec.slice_time(0.0, 10.5), rec.slice_time(10.5, 31.5), rec.slice_time(31.5, 1e9)]
+    parts = [rec.slice_time(0.0, 10.5), rec.slice_time(10.5, 31.5), rec.slice_time(31.5, 34.5),
+             rec.slice_time(34.5, 35.0), rec.slice_time(35.0, 1e9)]
     urls = [a.ws(f"/ws/sessions/{sid}/ingest"), b.ws(f"/ws/sessions/{sid}/ingest")]  # A first, B if A fails
+
+    async def first_ack_s(gateway: Gateway) -> float:
+        """Run ``gateway`` in a task -> seconds from its start to the first ack (the handover)."""
+        t0 = time.monotonic()
+        task = asyncio.create_task(gateway.run())
+        while gateway.report.last_acked_seq is None and not task.done():
+            await asyncio.sleep(0.005)
+        took_s = time.monotonic() - t0
+        await task
+        return took_s
 
     async def main():
         assert (await get_state(a.http, sid, h))["phase"] == "idle"  # A holds the session from here on
@@ -160,7 +171,10 @@ def test_a_killed_owner_fails_over_to_the_other_process(two_servers):
             assert (await post_phase(b.http, sid, "live", h)).status_code == 409  # A's conflict, through B
             assert (await post_phase(b.http, sid, "accept", h)).status_code == 200
             assert (await post_phase(b.http, sid, "live", h)).status_code == 200
-            gateway = Gateway(parts[2], urls, rate=3.0, token=gw_token, retries=40)
+            # the gateway moves to B while A is alive (a load balancer's choice): A hands the session over
+            handover_s = await first_ack_s(Gateway(parts[2], urls[::-1], rate=0, token=gw_token))
+            handback_s = await first_ack_s(Gateway(parts[3], urls, rate=0, token=gw_token))  # and back to A
+            gateway = Gateway(parts[4], urls, rate=3.0, token=gw_token, retries=40)
             streaming = asyncio.create_task(gateway.run())
             while gateway.report.first_seq is None or (gateway.report.last_acked_seq or 0) < (
                     gateway.report.first_seq + gateway.report.n_packets // 3):
@@ -174,19 +188,21 @@ def test_a_killed_owner_fails_over_to_the_other_process(two_servers):
                 await asyncio.sleep(0.01)
             failover_s = time.monotonic() - t_kill
             report = await asyncio.wait_for(streaming, 120)
-            t_end = float(parts[2].t_s[-1])
+            t_end = float(parts[-1].t_s[-1])
             await viewer.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - t_end) < 1e-6)
             stopped = await post_phase(b.http, sid, "stop", h)
             after = [m for m, t in zip(viewer.messages, viewer.recv_times) if t > wall_kill and m["type"] == "angle"]
-            return report, failover_s, stopped.json(), after
+            return report, (handover_s, handback_s, failover_s), stopped.json(), after
 
-    report, failover_s, stopped, angles_after = asyncio.run(main())
-    print(f"failover: first ack from B {failover_s:.2f} s after A was killed (lease {LEASE_S:g} s)")
+    report, (handover_s, handback_s, failover_s), stopped, angles_after = asyncio.run(main())
+    print(f"handover A->B {handover_s:.3f} s, B->A {handback_s:.3f} s (connect to first ack); failover: first ack "
+          f"from B {failover_s:.2f} s after A was killed (lease {LEASE_S:g} s)")
+    assert handover_s < LEASE_S and handback_s < LEASE_S  # a live owner lets go at once
     assert a.proc.wait(5) == -signal.SIGKILL
     assert report.reconnects >= 1
     assert report.last_acked_seq == report.first_seq + report.n_packets - 1  # every packet acked in the end
     assert failover_s < LEASE_S + 3.0
-    assert angles_after and angles_after[-1]["t"][-1] == pytest.approx(float(parts[2].t_s[-1]))
+    assert angles_after and angles_after[-1]["t"][-1] == pytest.approx(float(parts[-1].t_s[-1]))
     assert stopped["phase"] == "stopped" and stopped["recording_id"] is not None
     csv = httpx.get(f"{b.http}/api/recordings/{stopped['recording_id']}/files/0", headers=h)
     assert csv.status_code == 200
