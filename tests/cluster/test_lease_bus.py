@@ -164,3 +164,32 @@ def test_a_dead_owners_session_is_taken_after_its_lease(namespace):
         await b.close()
 
     asyncio.run(main())
+
+
+def test_a_session_nobody_else_listens_to_goes_quiet_until_wanted(namespace):
+    async def main():
+        got = []
+        ra, rb = aioredis(), aioredis()
+        bus_a = RedisBus(ra, namespace, "proc-a", lambda sid, m: None)
+        bus_b = RedisBus(rb, namespace, "proc-b", lambda sid, m: got.append(m))
+        await bus_a.start(f"{namespace}:reply:a", lambda d: None)
+        await bus_b.start(f"{namespace}:reply:b", lambda d: None)
+        bus_a.publish(4, "heard by nobody")
+        await asyncio.sleep(0.2)
+        for i in range(50):
+            bus_a.publish(4, f"quiet {i}")  # not even sent to Redis
+        assert bus_a.n_published == 1
+        await bus_b.watch(4)
+        bus_a.wanted(4)  # b asked a for the opening snapshot
+        bus_a.publish(4, "after wanted")
+        for _ in range(100):
+            if got:
+                break
+            await asyncio.sleep(0.02)
+        assert got == ["after wanted"] and bus_a.n_published == 2
+        for bus in (bus_a, bus_b):
+            await bus.close()
+        await ra.aclose()
+        await rb.aclose()
+
+    asyncio.run(main())

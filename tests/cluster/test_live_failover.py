@@ -28,7 +28,7 @@ from .conftest import REDIS_URL
 
 REPO = Path(__file__).resolve().parents[2]
 PG_URL = "postgresql+psycopg2://postgres@127.0.0.1:5432/test"
-LEASE_S = 2.0
+LEASE_S = 4.0  # long enough that a handover (no waiting) and a failover (the lease runs out) differ
 
 pytestmark = pytest.mark.slow
 
@@ -197,7 +197,7 @@ def test_a_killed_owner_fails_over_to_the_other_process(two_servers):
     report, (handover_s, handback_s, failover_s), stopped, angles_after = asyncio.run(main())
     print(f"handover A->B {handover_s:.3f} s, B->A {handback_s:.3f} s (connect to first ack); failover: first ack "
           f"from B {failover_s:.2f} s after A was killed (lease {LEASE_S:g} s)")
-    assert handover_s < LEASE_S and handback_s < LEASE_S  # a live owner lets go at once
+    assert handover_s < LEASE_S / 2 and handback_s < LEASE_S / 2  # a live owner lets go at once: no lease to wait out
     assert a.proc.wait(5) == -signal.SIGKILL
     assert report.reconnects >= 1
     assert report.last_acked_seq == report.first_seq + report.n_packets - 1  # every packet acked in the end

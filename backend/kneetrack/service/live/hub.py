@@ -273,6 +273,7 @@ class LiveHub:
             if op == "phase":
                 return P.json_safe(await sess.request_phase(args["phase"]))
             if op == "opening":
+                self.bus.wanted(session_id)  # (a viewer elsewhere: from now on its messages are published)
                 return self._opening(sess)
         raise ValueError(f"unknown live request {op!r}")
 

@@ -5,7 +5,9 @@ One interface, two implementations: :class:`LocalBus` (one process: nothing leav
 direct delivery to its own viewers is all there is) and :class:`RedisBus` (Redis pub/sub: one
 subscriber connection per process, publishing pipelined by one task so the live path never waits).
 A viewer message on ``<namespace>:live:<sid>:out`` is ``<origin process id>\\n<message>``; a process
-skips its own.
+skips its own. A session nobody else listens to (``PUBLISH`` reached no one) goes quiet: its messages
+stay in the process until another process asks for its opening snapshot (:meth:`Bus.wanted`), or
+``QUIET_S`` later.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from typing import Protocol
 
 log = logging.getLogger(__name__)
 
+QUIET_S = 2.0  # a session whose messages reached no other process: not published for this long
 OUTBOX_MESSAGES = 20_000  # published messages waiting for the publisher task (beyond: dropped, logged)
 Deliver = Callable[[int, str], None]  # (session id, message) -> the process's local viewers
 
@@ -32,6 +35,9 @@ class Bus(Protocol):
 
     async def unwatch(self, session_id: int) -> None:
         """Stop :meth:`watch`."""
+
+    def wanted(self, session_id: int) -> None:
+        """Another process has a viewer of the session now: publish its messages."""
 
     async def close(self) -> None: ...
 
@@ -50,6 +56,9 @@ class LocalBus:
     async def unwatch(self, session_id: int) -> None:
         pass
 
+    def wanted(self, session_id: int) -> None:
+        pass
+
     async def close(self) -> None:
         pass
 
@@ -65,7 +74,9 @@ class RedisBus:
         self.deliver = deliver
         self._pubsub = redis.pubsub(ignore_subscribe_messages=True)
         self._handlers: dict[str, Callable[[str], None]] = {}
-        self._outbox: asyncio.Queue[tuple[str, str]] = asyncio.Queue(OUTBOX_MESSAGES)
+        self._outbox: asyncio.Queue[tuple[int, str]] = asyncio.Queue(OUTBOX_MESSAGES)
+        self._quiet_until: dict[int, float] = {}  # session id -> loop time: nobody else listens
+        self._wanted_at: dict[int, float] = {}  # session id -> loop time of the last wanted()
         self._tasks: list[asyncio.Task] = []
         self._prefix = origin + "\n"
         self.n_published = self.n_delivered = self.n_dropped = 0
@@ -95,12 +106,21 @@ class RedisBus:
 
     # ------------------------------------------------------------------ viewer messages
     def publish(self, session_id: int, message: str) -> None:
+        quiet = self._quiet_until.get(session_id)
+        if quiet is not None:
+            if quiet > asyncio.get_running_loop().time():
+                return
+            del self._quiet_until[session_id]
         try:
-            self._outbox.put_nowait((self.out_channel(session_id), self._prefix + message))
+            self._outbox.put_nowait((session_id, self._prefix + message))
         except asyncio.QueueFull:
             self.n_dropped += 1
             if self.n_dropped in (1, 100) or self.n_dropped % 10_000 == 0:
                 log.warning("the live bus is behind: %d viewer message(s) not published", self.n_dropped)
+
+    def wanted(self, session_id: int) -> None:
+        self._quiet_until.pop(session_id, None)
+        self._wanted_at[session_id] = asyncio.get_running_loop().time()
 
     async def watch(self, session_id: int) -> None:
         await self.subscribe(self.out_channel(session_id), lambda data, sid=session_id: self._on_out(sid, data))
@@ -120,12 +140,18 @@ class RedisBus:
             batch = [await self._outbox.get()]
             while not self._outbox.empty() and len(batch) < 500:
                 batch.append(self._outbox.get_nowait())
+            sent_at = asyncio.get_running_loop().time()
             try:
                 async with self.redis.pipeline(transaction=False) as pipe:
-                    for channel, data in batch:
-                        pipe.publish(channel, data)
-                    await pipe.execute()
+                    for sid, data in batch:
+                        pipe.publish(self.out_channel(sid), data)
+                    receivers = await pipe.execute()
                 self.n_published += len(batch)
+                heard = {sid for (sid, _), n in zip(batch, receivers) if n}
+                until = asyncio.get_running_loop().time() + QUIET_S
+                for sid in {sid for sid, _ in batch} - heard:
+                    if self._wanted_at.get(sid, -1.0) < sent_at:  # (not wanted while this batch was out)
+                        self._quiet_until.setdefault(sid, until)
             except Exception as exc:  # Redis away: these are lost for remote viewers, storage is not affected
                 log.warning("publishing %d live message(s) failed: %s", len(batch), exc)
                 await asyncio.sleep(0.5)
