@@ -45,9 +45,13 @@ class LiveEstimator:
         """Forget everything, a catch-up running included (its result is then dropped)."""
         self._estimator, self._pending, self._mover = None, None, None
 
-    async def start(self) -> None:
+    async def start(self, *, resume: bool = False) -> None:
         """Build the causal estimator and feed it the stream from its first sample (so the live
-        angle equals offline processing of the stored stream); new packets wait meanwhile."""
+        angle equals offline processing of the stored stream); new packets wait meanwhile.
+
+        ``resume``: the session was live before this process opened it (a restart, or it comes from
+        another server process): the angles of what is stored went out already (or to nobody), so
+        the catch-up sends none of them; the viewers get the angles of new packets only."""
         from kneetrack.calibration import Calibration
         from kneetrack.estimators.fusion import StreamingKneeEstimator
 
@@ -59,17 +63,18 @@ class LiveEstimator:
 
         def catch_up():
             rows = sess.store.read_rows()
+            n_read = len(rows)  # raw stored samples (the mover holds its last two back)
             # offline processing uses the recording's median sample interval: so does live
             rate = 1.0 / float(np.median(np.diff(rows[:, T]))) if len(rows) >= 100 else declared_hz
             est = StreamingKneeEstimator(cal, rate)
             mover = IntervalMeanMover(1.0 / declared_hz) if sess.sample_timing == INTERVAL_MEAN else None
-            old, backlog = rows[:live_from], rows[live_from:]
             if mover is not None:  # the stream is moved as a whole; the last two wait for the next packet
-                moved = push_rows(mover, rows)
-                old, backlog = moved[:live_from], moved[live_from:]
+                rows = push_rows(mover, rows)
+            split = len(rows) if resume else live_from
+            old, backlog = rows[:split], rows[split:]
             if len(old):
                 est.step(*sensor_arrays(old))
-            return est, mover, backlog, len(rows), rate
+            return est, mover, backlog, n_read, rate
 
         try:
             est, mover, backlog, n_read, rate = await asyncio.to_thread(catch_up)

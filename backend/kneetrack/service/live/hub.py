@@ -216,7 +216,8 @@ class LiveHub:
         return await self._at_owner(session_id, "phase", {"phase": phase})
 
     async def open_viewer(self, session_id: int) -> Viewer:
-        """A new viewer of the session, its outbox opened with the phase (and calibration) message."""
+        """A new viewer of the session, its outbox opened with the phase (and calibration) message (what
+        is published while the owner is asked for them comes after)."""
         if self.cluster is None:
             async with self.use(session_id) as sess:  # no message can come between these lines
                 viewer = self.add_viewer(session_id)
@@ -227,7 +228,11 @@ class LiveHub:
         try:
             if self.n_viewers(session_id) == 1:
                 await self.bus.watch(session_id)
-            for msg in await self._at_owner(session_id, "opening", {}):
+            opening = await self._at_owner(session_id, "opening", {})
+            early = []  # published while the opening was fetched: they go after it
+            while not viewer.queue.empty():
+                early.append(viewer.queue.get_nowait())
+            for msg in [*opening, *early]:
                 viewer.put(msg)
         except BaseException:
             await self.close_viewer(session_id, viewer)

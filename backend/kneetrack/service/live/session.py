@@ -339,10 +339,11 @@ class LiveSession:
         await self._estimator.start()
 
     async def resume_after_restart(self) -> None:
-        """After a server restart in the live phase, rebuild the estimator from the stored stream."""
+        """After a server restart in the live phase (or a move from another server process), rebuild
+        the estimator from the stored stream; only new packets' angles go out."""
         if self._resume_live:
             self._resume_live = False
-            await self._estimator.start()
+            await self._estimator.start(resume=True)
 
     # ------------------------------------------------------------------ phase requests
     async def request_phase(self, phase: str) -> dict:
