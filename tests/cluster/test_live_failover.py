@@ -1,8 +1,10 @@
 """Issue 24's judging scenario for live sessions: two real ``kneetrack serve`` processes on one
 PostgreSQL schema, one Redis namespace and one data folder. A gateway streams to A while a viewer
-listens on B and the phases are pressed through B; A is killed with SIGKILL mid-stream; the gateway
-reconnects to B, which resumes from the stored stream; ``stop`` through B stores a recording that
-holds every sample the gateway sent (all acked) exactly once, and the viewer on B kept getting angles."""
+listens on B and the phases are pressed through B; the gateway moves A -> B -> A while both live
+(handover); then ``kneetrack stream --url A --url B`` streams to A, and A is killed with SIGKILL
+mid-stream; the gateway reconnects to B, which resumes from the stored stream, and A's viewer reconnects
+to B. ``stop`` through B stores a recording that holds every sample the gateway sent (all acked) exactly
+once, every packet seq once, and B's viewer got the angles once each, equal to offline processing."""
 
 from __future__ import annotations
 
@@ -170,15 +172,28 @@ def _extra_latency_ms(owner: ViewerLog, other: ViewerLog, until: float) -> np.nd
                      if m["type"] == "angle" and (k := (m["t"][0], m["t"][-1])) in at_owner])
 
 
-async def _stream_cli(rec, path: Path, urls: list[str], token: str, rate: float) -> asyncio.subprocess.Process:
-    """``kneetrack stream FILE --url A --url B`` as an operator runs it (its summary JSON on stdout)."""
+async def _angle_at(viewer: ViewerLog, t_s: float, cli: asyncio.subprocess.Process, timeout_s: float = 60.0) -> None:
+    """Wait until ``viewer`` got the angle of ``t_s`` (saying why not: the gateway or the viewer gone)."""
+    deadline = time.monotonic() + timeout_s
+    while not any(m["type"] == "angle" and m["t"][-1] >= t_s for m in viewer.messages):
+        assert cli.returncode is None, f"kneetrack stream exited ({cli.returncode}) before t = {t_s:.2f} s"
+        task = viewer._task
+        assert not task.done(), f"the viewer's socket closed: {task.exception() if not task.cancelled() else 'cancelled'}"
+        assert time.monotonic() < deadline, f"no angle of t >= {t_s:.2f} s; the last messages: {viewer.messages[-4:]}"
+        await asyncio.sleep(0.02)
+
+
+async def _stream_cli(rec, path: Path, urls: list[str], token: str, rate: float,
+                      log: Path) -> asyncio.subprocess.Process:
+    """``kneetrack stream FILE --url A --url B`` as an operator runs it (its summary JSON on stdout, its
+    messages in ``log``)."""
     from kneetrack.io.native_csv import write_native_csv
 
     write_native_csv(rec, path)
     args = [str(path), *[a for u in urls for a in ("--url", u)], "--token", token, "--rate", str(rate), "--retries", "40"]
     return await asyncio.create_subprocess_exec(sys.executable, "-m", "kneetrack.cli", "stream", *args,
                                                 env={**os.environ, "PYTHONPATH": str(REPO / "backend")},
-                                                stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
+                                                stdout=asyncio.subprocess.PIPE, stderr=open(log, "wb"))
 
 
 def test_a_killed_owner_fails_over_to_the_other_process(two_servers, tmp_path):
@@ -228,9 +243,10 @@ def test_a_killed_owner_fails_over_to_the_other_process(two_servers, tmp_path):
             # the gateway moves to B while A is alive (a load balancer's choice): A hands the session over
             handover_s = await first_ack_s(Gateway(parts[2], urls[::-1], rate=0, token=gw_token))
             handback_s = await first_ack_s(Gateway(parts[3], urls, rate=0, token=gw_token))  # and back to A
-            cli = await _stream_cli(parts[4], tmp_path / "last-stretch.csv", urls, gw_token, rate=2.0)
+            cli = await _stream_cli(parts[4], tmp_path / "last-stretch.csv", urls, gw_token, rate=2.0,
+                                    log=tmp_path / "stream-cli.log")
             try:
-                await viewer.wait_for(lambda m: m["type"] == "angle" and m["t"][-1] >= t_kill_at)
+                await _angle_at(viewer, t_kill_at, cli)
                 wall_kill = time.time()
                 a.proc.send_signal(signal.SIGKILL)  # mid-stream: A owns the session and its gateway
                 extra_ms = _extra_latency_ms(viewer_a, viewer, until=wall_kill)
@@ -238,17 +254,22 @@ def test_a_killed_owner_fails_over_to_the_other_process(two_servers, tmp_path):
                 async with ViewerLog(b.ws(f"/ws/sessions/{sid}/live?token={token}")) as reconnected:  # A's viewer
                     assert reconnected.messages[0]["type"] == "phase" and reconnected.messages[0]["phase"] == "live"
                     await reconnected.wait_for(lambda m: m["type"] == "angle" and m["t"][0] > t_seen)
-                out, err = await asyncio.wait_for(cli.communicate(), 120)
+                out, _ = await asyncio.wait_for(cli.communicate(), 120)
             finally:
                 if cli.returncode is None:
                     cli.kill()
-            assert cli.returncode == 0, err.decode()
+            assert cli.returncode == 0, "kneetrack stream failed"
             await viewer.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - t_end) < 1e-6)
             stopped = await post_phase(b.http, sid, "stop", h)
         return (handover_s, handback_s, _failover_s(viewer, wall_kill), extra_ms), json.loads(out.splitlines()[-1]), \
             stopped.json(), viewer
 
-    (handover_s, handback_s, failover_s, extra_ms), summary, stopped, viewer = asyncio.run(main())
+    try:
+        (handover_s, handback_s, failover_s, extra_ms), summary, stopped, viewer = asyncio.run(main())
+    except AssertionError as exc:  # what the servers and the gateway said, to tell why
+        logs = {name: (tmp_path / name).read_text(errors="replace")[-4000:] if (tmp_path / name).exists() else ""
+                for name in ("server-a.log", "server-b.log", "stream-cli.log")}
+        raise AssertionError(f"{exc}\n" + "\n".join(f"--- {k}:\n{v}" for k, v in logs.items())) from exc
     print(f"handover A->B {handover_s:.3f} s, B->A {handback_s:.3f} s (connect to first ack); failover: first angle "
           f"on B {failover_s:.2f} s after A was killed (lease {LEASE_S:g} s); a viewer on the non-owner gets an "
           f"angle {np.median(extra_ms):.1f} ms (median; p90 {np.percentile(extra_ms, 90):.1f} ms, n={len(extra_ms)}) "

@@ -117,7 +117,7 @@ class IngestConnection:
 
     async def close(self, code: int, reason: str) -> None:
         try:
-            await self.ws.send_text(P.error_message("replaced", reason, fatal=True))
+            await self.ws.send_text(P.error_message("moved" if code == CLOSE_MOVED else "replaced", reason, fatal=True))
             await self.ws.close(code=code, reason=reason[:120])
         except Exception:  # already gone
             pass
