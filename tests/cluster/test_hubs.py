@@ -114,3 +114,45 @@ def test_a_lost_lease_drops_the_session_without_writing(tmp_path, namespace):
         await b.close()
 
     asyncio.run(main())
+
+
+def test_a_viewer_gets_its_opening_before_what_is_published_meanwhile(tmp_path, namespace):
+    async def main():
+        a, b = await _hubs(tmp_path, namespace)
+        assert (await a.live_snapshot(4))["phase"] == "idle" and a.cluster.owns(4)
+        ask_owner = b._at_owner
+
+        async def slow_owner(session_id, op, args):  # a message of the session goes out while b asks a
+            a.publish(session_id, P.dumps({"type": "angle", "t": [1.0], "knee_flexion_deg": [10.0]}))
+            await asyncio.sleep(0.3)  # (delivered to b's new viewer meanwhile)
+            return await ask_owner(session_id, op, args)
+
+        b._at_owner = slow_owner
+        viewer = await b.open_viewer(4)
+        kinds = [json.loads(viewer.queue.get_nowait())["type"] for _ in range(viewer.queue.qsize())]
+        assert kinds[0] == "phase" and kinds[-1] == "angle"
+        await b.close_viewer(4, viewer)
+        await a.close()
+        await b.close()
+
+    asyncio.run(main())
+
+
+def test_a_session_that_moved_closes_its_gateway_with_1012_and_says_so():
+    from kneetrack.service.live.ingest import IngestConnection
+
+    class FakeSocket:
+        def __init__(self):
+            self.sent, self.closed_with = [], None
+
+        async def send_text(self, text):
+            self.sent.append(json.loads(text))
+
+        async def close(self, code, reason):
+            self.closed_with = (code, reason)
+
+    moved, replaced = FakeSocket(), FakeSocket()
+    asyncio.run(IngestConnection(moved, None).close(CLOSE_MOVED, "this session moved to another server process"))
+    asyncio.run(IngestConnection(replaced, None).replaced())
+    assert moved.closed_with[0] == 1012 and moved.sent[0]["code"] == "moved" and moved.sent[0]["fatal"]
+    assert replaced.closed_with[0] == 4409 and replaced.sent[0]["code"] == "replaced"
