@@ -99,6 +99,10 @@ class Settings(BaseSettings):
     broker_namespace: str = Field(
         default="kneetrack", pattern=r"^[A-Za-z0-9_.-]+$",
         description="Prefix of every Redis key kneetrack writes (two deployments can share one Redis).")
+    live_lease_s: float = Field(
+        default=3.0, gt=0.2, le=60.0,
+        description="How long a server process's claim on a live session lasts without renewal (renewed every "
+                    "third of it): a dead process's live sessions move to another one after at most this.")
     # accounts (kneetrack.service.auth)
     session_hours: float = Field(default=12.0, gt=0, description="How long a log-in lasts.")
     gateway_token_days: float = Field(default=30.0, gt=0, description="How long a gateway's ingest token lasts.")
