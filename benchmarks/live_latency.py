@@ -1,14 +1,22 @@
-"""Live latency and capacity: one server process, N gateways at 1000 Hz in 20 ms packets,
+"""Live latency and capacity: M server processes, N gateways at 1000 Hz in 20 ms packets,
 one viewer each; latency = a packet's send (gateway, just before ``send``) to the arrival of
 the angle message holding its last sample (viewer), both timed in this client process.
 
     python benchmarks/live_latency.py --sessions 1
     python benchmarks/live_latency.py --sessions 20 --duration 20
+    python benchmarks/live_latency.py --sessions 100 --binary --servers 2 --client-cpu 1
 
-The server is the real service (``kneetrack.service.app.create_app``, SQLite in a temp dir)
-under uvicorn in a separate process. Each session is calibrated through the live phases (still,
+Each server is the real service (``kneetrack.service.app.create_app``; SQLite in a temp dir
+shared by all of them, or ``--database-url``) under uvicorn in its own process; session i goes
+to server i % M for its gateway, its viewer and its phase requests (``--broker-url`` hands
+KNEETRACK_BROKER_URL to the servers). Each session is calibrated through the live phases (still,
 aa, accept; simulated athlete, replayed as fast as acked), goes ``live`` and then receives
-simulated running in real time; only that part is measured.
+simulated running in real time; only that part is measured. The gateways start staggered over
+one packet interval (independent treadmills), not in lock-step.
+
+Reported: p50/p90/p95/p99/max latency, samples lost in storage (counted in the servers' stream
+files after they stopped) and at the viewers, and the CPU of every server process and of this
+client (``--client-cpu K`` pins the client to CPU K so its own work is measured apart).
 """
 
 from __future__ import annotations
@@ -35,16 +43,46 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(data_dir: Path, port: int, ws_impl: str = "auto") -> subprocess.Popen:
-    script = data_dir.parent / "server.py"
+def _settings(data_dir: Path, database_url: str):
+    from kneetrack.service.settings import Settings
+
+    return Settings(data_dir=data_dir, database_url=database_url, workers=2)
+
+
+def coach_token(data_dir: Path, database_url: str) -> str:
+    """A coach's log-in token, made in the database before the servers start (migrations run here)."""
+    from kneetrack.service.auth import accounts, tokens
+    from kneetrack.service.db import make_engine, make_sessionmaker, run_migrations, session_scope
+    from kneetrack.vocab import TokenKind, UserRole
+
+    settings = _settings(data_dir, database_url)
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    engine = make_engine(settings)
+    run_migrations(engine)
+    try:
+        with session_scope(make_sessionmaker(engine)) as db:
+            user = accounts.create_user(db, accounts.club_named(db, "Benchmark club"), "bench-coach",
+                                        "benchmark coach pw", UserRole.COACH)
+            return tokens.issue(db, settings, TokenKind.SESSION, user=user)[0]
+    finally:
+        engine.dispose()
+
+
+def start_server(data_dir: Path, port: int, ws_impl: str = "auto", *, index: int = 0, database_url: str = "",
+                 broker_url: str = "") -> subprocess.Popen:
+    script = data_dir.parent / f"server{index}.py"
     script.write_text(
         "import uvicorn\nfrom kneetrack.service.app import create_app\n"
         "from kneetrack.service.settings import Settings\n"
-        f"uvicorn.run(create_app(Settings(data_dir={str(data_dir)!r}, workers=2)), host='127.0.0.1', "
-        f"port={port}, log_level='warning', ws={ws_impl!r})\n"
+        f"uvicorn.run(create_app(Settings(data_dir={str(data_dir)!r}, database_url={database_url!r}, workers=2)), "
+        f"host='127.0.0.1', port={port}, log_level='warning', ws={ws_impl!r})\n"
     )
-    prefix = os.environ.get("LIVE_BENCH_SERVER_PREFIX", "").split()  # e.g. "-m cProfile -o /tmp/prof.out"
-    proc = subprocess.Popen([sys.executable, *prefix, str(script)])
+    # e.g. "-m cProfile -o /tmp/prof.out" ({i}: the server's index, one file per process)
+    prefix = os.environ.get("LIVE_BENCH_SERVER_PREFIX", "").replace("{i}", str(index)).split()
+    env = dict(os.environ)
+    if broker_url:
+        env["KNEETRACK_BROKER_URL"] = broker_url
+    proc = subprocess.Popen([sys.executable, *prefix, str(script)], env=env)
     import httpx
 
     deadline = time.monotonic() + 60
@@ -60,8 +98,30 @@ def start_server(data_dir: Path, port: int, ws_impl: str = "auto") -> subprocess
 
 
 def cpu_seconds(pid: int) -> float:
+    """utime + stime of a process (all its threads), from /proc/<pid>/stat."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def stored_samples(directory: Path) -> int:
+    """Samples in a session's stream file (complete records only; read-only)."""
+    import struct
+    import zlib
+
+    header = struct.Struct("<4sQII")  # kneetrack.service.live.store's record header
+    try:
+        data = (directory / "stream.bin").read_bytes()
+    except FileNotFoundError:
+        return 0
+    pos = n_total = 0
+    while pos + header.size <= len(data):
+        magic, _, n, crc = header.unpack_from(data, pos)
+        end = pos + header.size + n * 13 * 8
+        if magic != b"KTR1" or end > len(data) or zlib.crc32(data[pos + header.size:end]) != crc:
+            break
+        n_total += n
+        pos = end
+    return n_total
 
 
 def simulate(duration_s: float):
@@ -75,13 +135,23 @@ def simulate(duration_s: float):
     return calib, rec.slice_time(seg["aa"][1] + 0.5, 1e9)
 
 
-async def _calibrate_live(base: str, base_ws: str, sid: int, calib) -> None:
+def _loads(raw):
+    try:
+        import orjson
+
+        return orjson.loads(raw)
+    except ImportError:  # pragma: no cover
+        return json.loads(raw)
+
+
+async def _calibrate_live(base: str, base_ws: str, sid: int, calib, token: str) -> None:
     """The coach's flow at full speed: still, aa, accept, live (samples replayed as fast as acked)."""
     import httpx
 
     from kneetrack.service.live.gateway import Gateway
 
-    async with httpx.AsyncClient(base_url=base, timeout=120, limits=httpx.Limits(keepalive_expiry=2.0)) as c:
+    async with httpx.AsyncClient(base_url=base, timeout=120, limits=httpx.Limits(keepalive_expiry=2.0),
+                                 headers={"Authorization": f"Bearer {token}"}) as c:
         async def phase(p: str) -> None:
             r = await c.post(f"/api/sessions/{sid}/live/phase", json={"phase": p})
             if r.status_code >= 400:
@@ -95,20 +165,25 @@ async def _calibrate_live(base: str, base_ws: str, sid: int, calib) -> None:
 
         url = f"{base_ws}/ws/sessions/{sid}/ingest"
         await phase("still")
-        await Gateway(calib[0], url, rate=0, binary=True).run()
+        await Gateway(calib[0], url, rate=0, binary=True, token=token).run()
         await wait("still_done")
         await phase("aa")
-        await Gateway(calib[1], url, rate=0, binary=True).run()
+        await Gateway(calib[1], url, rate=0, binary=True, token=token).run()
         await wait("review")
         await phase("accept")
         await phase("live")
 
 
-def setup_sessions(base: str, port: int, n: int, calib) -> list[int]:
+def setup_sessions(ports: list[int], n: int, calib, token: str) -> list[int]:
+    """Create n sessions (through the first server) and calibrate session i on server i % M."""
     import httpx
 
-    c = httpx.Client(base_url=base, timeout=60, limits=httpx.Limits(keepalive_expiry=2.0))  # < uvicorn 5 s
+    headers = {"Authorization": f"Bearer {token}"}
+    c = httpx.Client(base_url=f"http://127.0.0.1:{ports[0]}", timeout=60, headers=headers,
+                     limits=httpx.Limits(keepalive_expiry=2.0))  # < uvicorn 5 s
     a = c.post("/api/athletes", json={"name": "Benchmark", "side": "right"}).json()
+    if "id" not in a:
+        raise RuntimeError(f"creating the athlete failed: {a}")
     while c.get(f"/api/athletes/{a['id']}").status_code == 404:  # committed just after the reply
         time.sleep(0.05)
     sids = []
@@ -120,8 +195,12 @@ def setup_sessions(base: str, port: int, n: int, calib) -> list[int]:
             time.sleep(0.05)
         sids.append(s["id"])
 
+    def port(i: int) -> int:
+        return ports[i % len(ports)]
+
     async def all_sessions():
-        await asyncio.gather(*(_calibrate_live(base, f"ws://127.0.0.1:{port}", sid, calib) for sid in sids))
+        await asyncio.gather(*(_calibrate_live(f"http://127.0.0.1:{port(i)}", f"ws://127.0.0.1:{port(i)}", sid,
+                                               calib, token) for i, sid in enumerate(sids)))
 
     asyncio.run(all_sessions())
     # accept stores the still/AA slices as recordings: let their processing finish before measuring
@@ -138,7 +217,7 @@ def setup_sessions(base: str, port: int, n: int, calib) -> list[int]:
 
 
 async def run_session(base_ws: str, sid: int, run, packet_ms: float, binary: bool, compression: bool,
-                      results: dict) -> None:
+                      results: dict, token: str, start_at: float) -> None:
     from websockets.asyncio.client import connect
 
     from kneetrack.service.live import protocol as P
@@ -153,21 +232,25 @@ async def run_session(base_ws: str, sid: int, run, packet_ms: float, binary: boo
     acks = {"seq": None, "n": 0}
 
     comp = "deflate" if compression else None
-    async with connect(f"{base_ws}/ws/sessions/{sid}/live", max_size=None, compression=comp) as viewer, \
-            connect(f"{base_ws}/ws/sessions/{sid}/ingest", max_size=None, compression=comp) as gw:
+    headers = {"Authorization": f"Bearer {token}"}
+    async with connect(f"{base_ws}/ws/sessions/{sid}/live", max_size=None, compression=comp,
+                       additional_headers=headers) as viewer, \
+            connect(f"{base_ws}/ws/sessions/{sid}/ingest", max_size=None, compression=comp,
+                    additional_headers=headers) as gw:
         async def watch():
             nonlocal n_angle_samples
             async for raw in viewer:
                 now = time.monotonic()
-                msg = json.loads(raw)
+                msg = _loads(raw)
                 if msg["type"] == "angle":
-                    n_angle_samples += len(msg["t"])
-                    for tt in msg["t"][n_per - 1::n_per] if len(msg["t"]) % n_per == 0 else msg["t"]:
+                    ts = msg["t"]
+                    n_angle_samples += len(ts)
+                    for tt in ts[n_per - 1::n_per] if len(ts) % n_per == 0 else ts:
                         recv.setdefault(tt, now)
 
         async def acker():
             async for raw in gw:
-                msg = json.loads(raw)
+                msg = _loads(raw)
                 if msg["type"] == "ack":
                     acks["seq"], acks["n"] = msg["seq"], msg["n_samples"]
 
@@ -179,7 +262,7 @@ async def run_session(base_ws: str, sid: int, run, packet_ms: float, binary: boo
         n0 = welcome["n_samples"]
         wt = asyncio.create_task(watch())
         at = asyncio.create_task(acker())
-        await asyncio.sleep(0.2)
+        await asyncio.sleep(max(0.0, start_at - time.monotonic()))
         t0 = time.monotonic()
         for k, frame in enumerate(frames):
             due = t0 + (k + 1) * packet_ms / 1000.0  # a packet leaves once its last sample exists
@@ -201,14 +284,27 @@ async def run_session(base_ws: str, sid: int, run, packet_ms: float, binary: boo
             for t in measured:
                 fh.write(f"{sid},{sent[t]:.6f},{(recv[t] - sent[t]) * 1000:.3f}\n")
     results[sid] = {"latency_ms": lat, "n_sent": len(frames) * n_per, "n_viewer": n_angle_samples,
-                    "n_stored": acks["n"] - n0, "missing_packets": sum(t not in recv for t in last_t)}
+                    "n_acked": acks["n"] - n0, "n0": n0, "missing_packets": sum(t not in recv for t in last_t)}
 
 
-async def run_all(port: int, sids: list[int], run, packet_ms: float, binary: bool, compression: bool) -> dict:
+async def run_all(ports: list[int], sids: list[int], run, packet_ms: float, binary: bool, compression: bool,
+                  token: str) -> dict:
     results: dict = {}
-    await asyncio.gather(*(run_session(f"ws://127.0.0.1:{port}", sid, run, packet_ms, binary, compression, results)
-                           for sid in sids))
+    start = time.monotonic() + 0.5  # every connection open by then; gateway i starts i/N of a packet later
+    await asyncio.gather(*(run_session(f"ws://127.0.0.1:{ports[i % len(ports)]}", sid, run, packet_ms, binary,
+                                       compression, results, token, start + packet_ms / 1000.0 * i / len(sids))
+                           for i, sid in enumerate(sids)))
     return results
+
+
+def _event_loop_run(coro):
+    """asyncio.run, on uvloop when installed (less client overhead: it must not be what we measure)."""
+    try:
+        import uvloop
+
+        return uvloop.run(coro)
+    except ImportError:  # pragma: no cover
+        return asyncio.run(coro)
 
 
 def main(argv=None) -> int:
@@ -221,42 +317,60 @@ def main(argv=None) -> int:
                     "websockets-sansio, wsproto); `kneetrack serve` uses auto")
     ap.add_argument("--compression", action="store_true",
                     help="let the clients offer permessage-deflate (browsers do; costs CPU on both ends)")
+    ap.add_argument("--servers", type=int, default=1, help="server processes (session i goes to server i %% M)")
+    ap.add_argument("--database-url", default="", help="the servers' database (default: SQLite in the temp dir)")
+    ap.add_argument("--broker-url", default="", help="KNEETRACK_BROKER_URL for the servers (e.g. redis://...)")
+    ap.add_argument("--client-cpu", type=int, default=None, help="pin this load client to CPU K")
     args = ap.parse_args(argv)
     load0 = f"{os.getloadavg()[0]:.2f}"
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
         calib, run = simulate(args.duration)
-        port = free_port()
-        proc = start_server(tmp / "data", port, args.ws)
+        token = coach_token(tmp / "data", args.database_url)
+        ports, procs = [], []
         try:
+            for i in range(args.servers):  # one after the other: each finds the database migrated
+                ports.append(free_port())
+                procs.append(start_server(tmp / "data", ports[-1], args.ws, index=i,
+                                          database_url=args.database_url, broker_url=args.broker_url))
+            if args.client_cpu is not None:  # after the servers started: they must not inherit it
+                os.sched_setaffinity(0, {args.client_cpu})
             t_setup = time.monotonic()
-            sids = setup_sessions(f"http://127.0.0.1:{port}", port, args.sessions, calib)
+            sids = setup_sessions(ports, args.sessions, calib, token)
             print(f"setup (calibration of {len(sids)} session(s) through the live phases): "
                   f"{time.monotonic() - t_setup:.1f} s", file=sys.stderr)
-            cpu0, wall0, own0 = cpu_seconds(proc.pid), time.monotonic(), sum(os.times()[:2])
-            results = asyncio.run(run_all(port, sids, run, args.packet_ms, args.binary, args.compression))
+            cpu0 = [cpu_seconds(p.pid) for p in procs]
+            wall0, own0 = time.monotonic(), sum(os.times()[:2])
+            results = _event_loop_run(run_all(ports, sids, run, args.packet_ms, args.binary, args.compression,
+                                              token))
             wall = time.monotonic() - wall0
-            cpu = (cpu_seconds(proc.pid) - cpu0) / wall
+            cpus = [(cpu_seconds(p.pid) - c0) / wall for p, c0 in zip(procs, cpu0)]
             client_cpu = (sum(os.times()[:2]) - own0) / wall
         finally:
-            proc.send_signal(2)  # SIGINT: uvicorn shuts down cleanly (and a profiler writes its file)
-            try:
-                proc.wait(20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+            for proc in procs:
+                proc.send_signal(2)  # SIGINT: uvicorn shuts down cleanly (and a profiler writes its file)
+            for proc in procs:
+                try:
+                    proc.wait(20)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+        stored = {sid: stored_samples(tmp / "data" / "live" / f"session-{sid}") for sid in sids}
     lat = np.concatenate([r["latency_ms"] for r in results.values()])
     lost_viewer = sum(r["n_sent"] - min(r["n_viewer"], r["n_sent"]) for r in results.values())
-    lost_store = sum(r["n_sent"] - r["n_stored"] for r in results.values())
+    lost_store = sum(r["n_sent"] - (stored[sid] - r["n0"]) for sid, r in results.items())
+    lost_acked = sum(r["n_sent"] - r["n_acked"] for r in results.values())
+    pct = {q: np.percentile(lat, q) for q in (50, 90, 95, 99)}
     print(f"\nlive latency: {args.sessions} session(s) x 1000 Hz, {args.packet_ms:.0f} ms packets "
           f"({'binary' if args.binary else 'JSON'}{', deflate' if args.compression else ''}), "
-          f"{args.duration:.0f} s each, one viewer each, "
-          f"{os.cpu_count()} CPUs")
-    print("| sessions | packets measured | p50 ms | p90 ms | p99 ms | max ms | samples lost (storage) "
-          "| samples lost (viewers) | server CPU |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    print(f"| {args.sessions} | {len(lat)} | {np.percentile(lat, 50):.1f} | {np.percentile(lat, 90):.1f} | "
-          f"{np.percentile(lat, 99):.1f} | {lat.max():.1f} | {lost_store} | {lost_viewer} | {cpu * 100:.0f}% |")
-    print(f"client process CPU {client_cpu * 100:.0f}%; load average before/after: {load0} / "
+          f"{args.duration:.0f} s each, one viewer each, {args.servers} server process(es), "
+          f"{os.cpu_count()} CPUs{'' if args.client_cpu is None else f', client on CPU {args.client_cpu}'}")
+    print("| sessions | servers | packets measured | p50 ms | p90 ms | p95 ms | p99 ms | max ms "
+          "| samples lost (storage) | samples lost (viewers) | server CPU | client CPU |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print(f"| {args.sessions} | {args.servers} | {len(lat)} | {pct[50]:.1f} | {pct[90]:.1f} | {pct[95]:.1f} | "
+          f"{pct[99]:.1f} | {lat.max():.1f} | {lost_store} | {lost_viewer} | "
+          f"{' + '.join(f'{c * 100:.0f}%' for c in cpus)} | {client_cpu * 100:.0f}% |")
+    print(f"samples not acked: {lost_acked}; load average before/after: {load0} / "
           f"{os.getloadavg()[0]:.2f} (other work on the machine inflates every number)")
     return 0
 
