@@ -15,21 +15,10 @@ import numpy as np
 from kneetrack.calibration import Calibration
 from kneetrack.estimators.fusion.params import FusionParams
 from kneetrack.estimators.fusion.verticals import CHUNK as _CHUNK
-from kneetrack.estimators.fusion.verticals import SensorVerticals
+from kneetrack.estimators.fusion.verticals import SensorVerticals, _rotate_rows
 from kneetrack.recording import Recording
 
 __all__ = ["StreamingKneeEstimator", "flexion_from_sensor_verticals"]
-
-
-def _row_dot(g: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """g_i . r for each row g_i, element-wise (no BLAS), so any packet split of the data
-    gives bit-identical results."""
-    out = g[:, 0] * r[0]
-    tmp = g[:, 1] * r[1]
-    out += tmp
-    np.multiply(g[:, 2], r[2], out=tmp)
-    out += tmp
-    return out
 
 
 def flexion_from_sensor_verticals(g_thigh_sensor: np.ndarray, g_shank_sensor: np.ndarray, R_thigh: np.ndarray,
@@ -37,8 +26,9 @@ def flexion_from_sensor_verticals(g_thigh_sensor: np.ndarray, g_shank_sensor: np
     """Hinge knee angle (rad) and the verticals' squared length off the flexion axis (for the
     health flag) from the verticals in each sensor's frame and the rotations from those frames
     to the segment frames (row 0 = flexion axis): only the segment y and z components are needed."""
-    y1, z1 = _row_dot(g_thigh_sensor, R_thigh[1]), _row_dot(g_thigh_sensor, R_thigh[2])
-    y2, z2 = _row_dot(g_shank_sensor, R_shank[1]), _row_dot(g_shank_sensor, R_shank[2])
+    # segment y and z of each vertical, both at once (element-wise sums, no BLAS: any packet split gives the same bits)
+    yz1, yz2 = _rotate_rows(R_thigh[1:3], g_thigh_sensor), _rotate_rows(R_shank[1:3], g_shank_sensor)
+    y1, z1, y2, z2 = yz1[:, 0], yz1[:, 1], yz2[:, 0], yz2[:, 1]  # (views; reused as scratch below)
     cross, dot, tmp = y1 * z2, z1 * z2, z1 * y2  # in place from here: fewer fresh pages
     cross -= tmp
     np.multiply(y1, y2, out=tmp)

@@ -58,6 +58,7 @@ class SegmentVertical:
         self.params = params
         self.n_samples = 0
         self._prev_gyr: np.ndarray | None = None  # the last rate fed in, levelled frame (for the next interval)
+        self._segment_rows: tuple | None = None  # (R_seg, R_level, product) of the last segment_rows
         self.hold_until = 0  # sample index up to which motion bias estimation is off
         self.started_at_rest: bool | None = None  # known from the first sample
         self.resting = False  # a start at rest whose end has not been seen yet
@@ -181,8 +182,14 @@ class SegmentVertical:
         return np.asarray(g_levelled) @ self.R_level
 
     def segment_rows(self, R_seg_sensor: np.ndarray) -> np.ndarray:
-        """The sensor -> segment rotation expressed on the levelled frame's vectors."""
-        return np.asarray(R_seg_sensor) @ self.R_level.T
+        """The sensor -> segment rotation expressed on the levelled frame's vectors. Computed once
+        per (rotation, levelling) pair of objects: the live estimator asks for it on every packet.
+        (Neither is changed in place anywhere: a new calibration or levelling is a new array.)"""
+        cached = self._segment_rows
+        if cached is None or cached[0] is not R_seg_sensor or cached[1] is not self.R_level:
+            cached = (R_seg_sensor, self.R_level, np.asarray(R_seg_sensor) @ self.R_level.T)
+            self._segment_rows = cached
+        return cached[2]
 
     def get_state(self) -> dict[str, Any]:
         return {"vqf": copy.deepcopy(self.vqf.state), "R_level": None if self.R_level is None else self.R_level.copy(),
@@ -217,13 +224,15 @@ def bias_clip_deg_s(params: FusionParams, gyr_bias_rad_s: np.ndarray | None) -> 
 
 def _rotate_rows(R: np.ndarray, v: np.ndarray) -> np.ndarray:
     """(R @ v_i) for each row v_i, element-wise (no BLAS), so any packet split of the
-    data gives bit-identical results. Returns a C-contiguous (n, 3) array."""
-    out = np.empty((len(v), 3))
-    x, y, z = v[:, 0], v[:, 1], v[:, 2]
-    for i in range(3):
-        np.multiply(x, R[i, 0], out=out[:, i])
-        out[:, i] += y * R[i, 1]
-        out[:, i] += z * R[i, 2]
+    data gives bit-identical results. Returns a C-contiguous (n, len(R)) array.
+
+    Each element is ``(v_i0 R_k0 + v_i1 R_k1) + v_i2 R_k2`` (R's rows may be fewer than 3),
+    computed for all rows and outputs at once by broadcasting: 5 numpy calls per packet, not 15
+    (on 20-sample live packets the calls, not the arithmetic, are the cost)."""
+    Rt = R.T  # (3, k): column j of R as a row
+    out = v[:, 0:1] * Rt[0]
+    out += v[:, 1:2] * Rt[1]
+    out += v[:, 2:3] * Rt[2]
     return out
 
 
