@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 WARMUP_S = 2.0
+SETUP_CONCURRENCY = 10  # sessions calibrated at once (not measured; more only time out)
 
 
 def free_port() -> int:
@@ -199,8 +200,13 @@ def setup_sessions(ports: list[int], n: int, calib, token: str) -> list[int]:
         return ports[i % len(ports)]
 
     async def all_sessions():
-        await asyncio.gather(*(_calibrate_live(f"http://127.0.0.1:{port(i)}", f"ws://127.0.0.1:{port(i)}", sid,
-                                               calib, token) for i, sid in enumerate(sids)))
+        gate = asyncio.Semaphore(SETUP_CONCURRENCY)
+
+        async def one(i: int, sid: int) -> None:
+            async with gate:
+                await _calibrate_live(f"http://127.0.0.1:{port(i)}", f"ws://127.0.0.1:{port(i)}", sid, calib, token)
+
+        await asyncio.gather(*(one(i, sid) for i, sid in enumerate(sids)))
 
     asyncio.run(all_sessions())
     # accept stores the still/AA slices as recordings: let their processing finish before measuring
@@ -333,12 +339,12 @@ def main(argv=None) -> int:
                 ports.append(free_port())
                 procs.append(start_server(tmp / "data", ports[-1], args.ws, index=i,
                                           database_url=args.database_url, broker_url=args.broker_url))
-            if args.client_cpu is not None:  # after the servers started: they must not inherit it
-                os.sched_setaffinity(0, {args.client_cpu})
             t_setup = time.monotonic()
             sids = setup_sessions(ports, args.sessions, calib, token)
             print(f"setup (calibration of {len(sids)} session(s) through the live phases): "
                   f"{time.monotonic() - t_setup:.1f} s", file=sys.stderr)
+            if args.client_cpu is not None:  # after the servers started: they must not inherit it
+                os.sched_setaffinity(0, {args.client_cpu})
             cpu0 = [cpu_seconds(p.pid) for p in procs]
             wall0, own0 = time.monotonic(), sum(os.times()[:2])
             results = _event_loop_run(run_all(ports, sids, run, args.packet_ms, args.binary, args.compression,
