@@ -57,13 +57,19 @@ def _median_of_rounds(run_once, n_packets: int, rounds: int) -> float:
     return float(np.median(out))
 
 
-def _loop_hops(n_packets: int, *, with_timeout: bool) -> None:
+def _loop_hops(n_packets: int, *, wait_for: bool) -> None:
     """n packets through the server's event-loop path, without the work: a receiver task puts
     each frame into a bounded inbox and waits for the next one (the socket's readiness, here the
-    relay's signal), the handler takes it (with ``asyncio.wait_for`` and a timeout when an ack is
-    due, as live/ingest.py does), holds the session lock and publishes a message into a viewer
-    queue, whose relay task takes it. Three task wake-ups per packet, as in the server."""
+    relay's signal), the handler takes it with a timeout (an ack is due most of the time) through
+    live/ingest.py's ``_next_frame`` (or ``asyncio.wait_for``, as before it, with ``wait_for``),
+    holds the session lock and publishes a message into a viewer queue, whose relay task takes it.
+    Three task wake-ups per packet, as in the server."""
     from kneetrack.service.live.hub import Viewer
+
+    next_frame = _server_next_frame()
+    if wait_for or next_frame is None:
+        def next_frame(inbox, timeout):
+            return asyncio.wait_for(inbox.get(), timeout)
 
     async def run() -> None:
         inbox: asyncio.Queue = asyncio.Queue(64)
@@ -78,7 +84,7 @@ def _loop_hops(n_packets: int, *, with_timeout: bool) -> None:
 
         async def handler() -> None:
             while True:
-                k = await (asyncio.wait_for(inbox.get(), 1.0) if with_timeout else inbox.get())
+                k = await next_frame(inbox, 1.0)
                 if k is None:
                     viewer.put("")
                     return
@@ -92,6 +98,13 @@ def _loop_hops(n_packets: int, *, with_timeout: bool) -> None:
         await asyncio.gather(receiver(), handler(), relay())
 
     _event_loop_run(run())
+
+
+def _server_next_frame():
+    """live/ingest.py's frame wait, where the code measured has it."""
+    from kneetrack.service.live import ingest
+
+    return getattr(ingest, "_next_frame", None)
 
 
 def _event_loop_run(coro):
@@ -167,17 +180,19 @@ def main(argv=None) -> int:
     res["strides segmentation (per packet: one 8 s window every 2 s)"] = seg_us / 100
 
     loop = "uvloop" if _has_uvloop() else "asyncio"
-    res[f"event-loop hops ({loop}: 3 task wake-ups, inbox wait_for with a timeout)"] = _median_of_rounds(
-        lambda: _loop_hops(n_packets, with_timeout=True), n_packets, args.rounds)
-    res[f"event-loop hops ({loop}: 3 task wake-ups, inbox get without a timeout)"] = _median_of_rounds(
-        lambda: _loop_hops(n_packets, with_timeout=False), n_packets, args.rounds)
+    server_wait = "wait_for" if _server_next_frame() is None else "ingest._next_frame"
+    res[f"event-loop hops ({loop}, 3 task wake-ups; frame wait: {server_wait})"] = _median_of_rounds(
+        lambda: _loop_hops(n_packets, wait_for=False), n_packets, args.rounds)
+    if server_wait != "wait_for":
+        res[f"(for comparison: the same hops with asyncio.wait_for, {loop})"] = _median_of_rounds(
+            lambda: _loop_hops(n_packets, wait_for=True), n_packets, args.rounds)
 
     print(f"per-packet server work, {N_PER} samples per packet, {n_packets} packets, median of {args.rounds} rounds")
     print("| stage | CPU us per packet |")
     print("|---|---:|")
     for name, us in res.items():
         print(f"| {name} | {us:.1f} |")
-    binary_total = sum(v for k, v in res.items() if k != "decode JSON frame" and "without a timeout" not in k)
+    binary_total = sum(v for k, v in res.items() if k != "decode JSON frame" and not k.startswith("(for comparison"))
     print(f"| total (binary frames) | {binary_total:.1f} |")
     print(f"estimator packet by packet vs in one piece: max |difference| {max_diff:.2e} deg")
     return 0

@@ -43,6 +43,28 @@ async def _receiver(ws: WebSocket, inbox: asyncio.Queue) -> None:
         await inbox.put({"type": "websocket.disconnect"})
 
 
+async def _next_frame(inbox: asyncio.Queue, timeout: float | None) -> dict:
+    """The next frame, or TimeoutError after ``timeout`` s. Per packet this is the hot path:
+    ``asyncio.wait_for`` wraps the get in a new Task each time (Python < 3.12), which cost about
+    as much as the other two hops of a packet together (benchmarks/live_packet_cost.py);
+    ``asyncio.timeout`` (3.11+) does not, and a frame already waiting needs no wait at all.
+    As with ``wait_for``, a timeout already reached (<= 0) wins over a waiting frame: a due
+    expiry or ack is not put off by a busy inbox."""
+    if timeout is not None and timeout <= 0:
+        raise TimeoutError
+    if not inbox.empty():
+        return inbox.get_nowait()
+    if timeout is None:
+        return await inbox.get()
+    if _timeout is None:  # Python 3.10
+        return await asyncio.wait_for(inbox.get(), timeout)
+    async with _timeout(timeout):
+        return await inbox.get()
+
+
+_timeout = getattr(asyncio, "timeout", None)
+
+
 class IngestConnection:
     """One gateway connection to one live session."""
 
@@ -128,7 +150,7 @@ class IngestConnection:
         while sess.is_gateway(self):
             timeout = self._timeout(time.monotonic())
             try:
-                msg = await (asyncio.wait_for(inbox.get(), timeout) if timeout is not None else inbox.get())
+                msg = await _next_frame(inbox, timeout)
             except (asyncio.TimeoutError, TimeoutError):
                 await self._expire(force=False)
                 await self._send_ack_if_due()
