@@ -238,7 +238,7 @@ def check_batch(seq: int, t_s: np.ndarray, values: np.ndarray) -> None:
     if np.abs(t_s).max() > MAX_ABS_T_S:
         raise ProtocolError(f"t = {float(np.abs(t_s).max()):.6g} s is no device time (|t| must be at most "
                             f"{MAX_ABS_T_S:.0e} s); packet dropped.", code="bad_time", seq=seq)
-    if n > 1 and (np.diff(t_s) <= 0).any():
+    if n > 1 and (t_s[1:] <= t_s[:-1]).any():  # (np.diff's call costs 3x this on a live packet)
         raise ProtocolError("t is not strictly increasing inside the batch; sort samples by device time.",
                             code="bad_time", seq=seq)
 
@@ -331,11 +331,13 @@ def parse_binary_samples(data: bytes, hello: Hello | None) -> SampleBatch:
     if len(data) != want:
         raise ProtocolError(f"binary frame for {n} samples must be {want} bytes, got {len(data)}.",
                             code="bad_binary", seq=seq)
-    t_s = np.frombuffer(data, dtype="<f8", count=n, offset=BINARY_HEADER_BYTES).astype(np.float64)
-    values = np.frombuffer(data, dtype="<f4", count=n * N_CHANNELS, offset=BINARY_HEADER_BYTES + 8 * n)
-    values = values.astype(np.float64).reshape(n, N_CHANNELS)  # a fresh array: scaled in place
-    check_batch(seq, t_s, values)
-    return SampleBatch(seq, t_s, _scale_in_place(values, hello))
+    rows = np.empty((n, 1 + N_CHANNELS))  # the raw store's row layout (t_s and values are views): no column_stack
+    rows[:, 0] = np.frombuffer(data, dtype="<f8", count=n, offset=BINARY_HEADER_BYTES)
+    rows[:, 1:] = np.frombuffer(data, dtype="<f4", count=n * N_CHANNELS, offset=BINARY_HEADER_BYTES + 8 * n).reshape(n, -1)
+    check_batch(seq, rows[:, 0], rows[:, 1:])
+    batch = SampleBatch(seq, rows[:, 0], _scale_in_place(rows[:, 1:], hello))  # (scaled in place: rows too)
+    object.__setattr__(batch, "_rows", rows)
+    return batch
 
 
 # ------------------------------------------------------------------ client-side encoders
