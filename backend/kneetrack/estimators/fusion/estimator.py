@@ -97,8 +97,9 @@ class StreamingKneeEstimator:
         ill = tilt_sq < p.min_axis_tilt_sin**2
         converging = np.zeros(len(ta), bool)  # the samples with index < the converging phase
         converging[: max(0, self._converging_samples() - self._n)] = True
-        self._counts["acc_rejected"] += int(rejected.sum())
-        self._counts["axis_ill_defined"] += int(ill.sum())
+        # (count_nonzero, not .sum(): on a 20-sample live packet the reduction's call cost 5x as much)
+        self._counts["acc_rejected"] += int(np.count_nonzero(rejected))
+        self._counts["axis_ill_defined"] += int(np.count_nonzero(ill))
         self.last_flags = {"acc_rejected": rejected, "converging": converging, "axis_ill_defined": ill}
 
     def _converging_samples(self) -> int:
