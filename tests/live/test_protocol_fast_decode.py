@@ -1,5 +1,6 @@
 """The binary frame decoded straight into the raw store's row layout (issue 24: one copy per
-packet) gives the numbers of the plain decode, kept here as the reference, in every unit."""
+packet) gives the numbers of the plain decode, kept here as the reference, in every unit; the angle
+message rounds as np.round."""
 
 from __future__ import annotations
 
@@ -42,3 +43,21 @@ def test_time_that_does_not_increase_is_still_refused(t):
     with pytest.raises(P.ProtocolError) as err:
         P.parse_binary_samples(frame, P.Hello(sample_rate_hz=1000.0))
     assert err.value.code == "bad_time" and "strictly increasing" in str(err.value)
+
+
+def test_angle_message_rounds_as_np_round():
+    """angle_message rounds t to 1 us and the angle to 1e-4 deg without np.round's wrapper: the
+    same numbers, ties and non-finite angles included."""
+    import json
+
+    rng = np.random.default_rng(5)
+    t = np.sort(rng.uniform(0.0, 1e6, 400))
+    deg = np.concatenate([rng.normal(scale=60.0, size=390), [0.00005, -0.00015, 0.00025, 12.34565, -0.0, 1e-9,
+                                                               179.99995, -179.99995, 0.5, 2.5]])
+    msg = json.loads(P.angle_message(t, deg, {"converging": 3}))
+    assert msg["t"] == np.round(t, 6).tolist()
+    assert msg["knee_flexion_deg"] == np.round(deg, 4).tolist() and msg["flags"] == {"converging": 3}
+    deg[7] = np.nan
+    msg = json.loads(P.angle_message(t[:10], deg[:10]))
+    assert msg["knee_flexion_deg"][7] is None
+    assert [x for i, x in enumerate(msg["knee_flexion_deg"]) if i != 7] == np.round(np.delete(deg[:10], 7), 4).tolist()

@@ -383,8 +383,8 @@ def angle_message(t_s: np.ndarray, knee_flexion_deg: np.ndarray, flags: dict[str
     flags: ``acc_rejected``, ``converging``, ``axis_ill_defined``).
 
     A non-finite angle (the estimator could not tell) is sent as null."""
-    t = np.round(np.asarray(t_s, float), 6)
-    deg = np.round(np.asarray(knee_flexion_deg, float), 4)
+    # what np.round(x, 6) and (x, 4) compute (x * 10^d, rint, / 10^d): the same bits at 2/3 of its call cost
+    t, deg = np.rint(np.asarray(t_s, float) * 1e6) / 1e6, np.rint(np.asarray(knee_flexion_deg, float) * 1e4) / 1e4
     msg: dict[str, Any] = {"type": "angle", "t": t, "knee_flexion_deg": deg}
     if flags is not None:
         msg["flags"] = {str(k): int(v) for k, v in flags.items()}
