@@ -9,7 +9,8 @@ the angle message holding its last sample (viewer), both timed in this client pr
 Each server is the real service (``kneetrack.service.app.create_app``; SQLite in a temp dir
 shared by all of them, or ``--database-url``) under uvicorn in its own process; session i goes
 to server i % M for its gateway, its viewer and its phase requests (``--broker-url`` hands
-KNEETRACK_BROKER_URL to the servers). Each session is calibrated through the live phases (still,
+KNEETRACK_BROKER_URL to the servers, which then queue processing for ``kneetrack worker``
+processes: ``--workers K`` of them are started, 2 by default with a broker). Each session is calibrated through the live phases (still,
 aa, accept; simulated athlete, replayed as fast as acked), goes ``live`` and then receives
 simulated running in real time; only that part is measured. The gateways start staggered over
 one packet interval (independent treadmills), not in lock-step.
@@ -217,7 +218,8 @@ def setup_sessions(ports: list[int], n: int, calib, token: str) -> list[int]:
             if len(recs) >= 2 and not any(r["status"] in ("queued", "processing") for r in recs):
                 break
             if time.monotonic() > deadline:
-                raise RuntimeError("the calibration recordings are still processing after 300 s")
+                raise RuntimeError("the calibration recordings are still processing after 300 s (with "
+                                   "--broker-url they need `kneetrack worker`s: --workers K, see their logs)")
             time.sleep(0.2)
     return sids
 
@@ -303,6 +305,27 @@ async def run_all(ports: list[int], sids: list[int], run, packet_ms: float, bina
     return results
 
 
+def start_workers(data_dir: Path, n: int, database_url: str, broker_url: str, log_dir: Path) -> list[subprocess.Popen]:
+    """n ``kneetrack worker`` processes on the servers' data folder, database and broker: with a
+    broker the servers queue processing (here: the calibration recordings that ``accept`` stores)
+    for workers instead of running it themselves."""
+    env = {**os.environ, "KNEETRACK_DATA_DIR": str(data_dir), "KNEETRACK_BROKER_URL": broker_url}
+    if database_url:
+        env["KNEETRACK_DATABASE_URL"] = database_url
+    procs = []
+    for i in range(n):
+        with open(log_dir / f"worker{i}.log", "wb") as log:
+            procs.append(subprocess.Popen([sys.executable, "-m", "kneetrack", "worker"], env=env, stdout=log,
+                                          stderr=subprocess.STDOUT))
+    time.sleep(1.0)
+    for i, proc in enumerate(procs):
+        if proc.poll() is not None:
+            tail = (log_dir / f"worker{i}.log").read_text(errors="replace")[-400:]
+            print(f"kneetrack worker {i} exited at once (code {proc.returncode}); its log ends: {tail}",
+                  file=sys.stderr)
+    return procs
+
+
 def _event_loop_run(coro):
     """asyncio.run, on uvloop when installed (less client overhead: it must not be what we measure)."""
     try:
@@ -326,6 +349,8 @@ def main(argv=None) -> int:
     ap.add_argument("--servers", type=int, default=1, help="server processes (session i goes to server i %% M)")
     ap.add_argument("--database-url", default="", help="the servers' database (default: SQLite in the temp dir)")
     ap.add_argument("--broker-url", default="", help="KNEETRACK_BROKER_URL for the servers (e.g. redis://...)")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="`kneetrack worker` processes to start (default: 2 with --broker-url, else 0)")
     ap.add_argument("--client-cpu", type=int, default=None, help="pin this load client to CPU K")
     args = ap.parse_args(argv)
     load0 = f"{os.getloadavg()[0]:.2f}"
@@ -339,18 +364,22 @@ def main(argv=None) -> int:
                 ports.append(free_port())
                 procs.append(start_server(tmp / "data", ports[-1], args.ws, index=i,
                                           database_url=args.database_url, broker_url=args.broker_url))
+            n_workers = args.workers if args.workers is not None else (2 if args.broker_url else 0)
+            if n_workers:  # (not counted in the server CPU: they only process the calibration recordings)
+                procs += start_workers(tmp / "data", n_workers, args.database_url, args.broker_url, tmp)
             t_setup = time.monotonic()
             sids = setup_sessions(ports, args.sessions, calib, token)
             print(f"setup (calibration of {len(sids)} session(s) through the live phases): "
                   f"{time.monotonic() - t_setup:.1f} s", file=sys.stderr)
             if args.client_cpu is not None:  # after the servers started: they must not inherit it
                 os.sched_setaffinity(0, {args.client_cpu})
-            cpu0 = [cpu_seconds(p.pid) for p in procs]
+            servers = procs[:args.servers]
+            cpu0 = [cpu_seconds(p.pid) for p in servers]
             wall0, own0 = time.monotonic(), sum(os.times()[:2])
             results = _event_loop_run(run_all(ports, sids, run, args.packet_ms, args.binary, args.compression,
                                               token))
             wall = time.monotonic() - wall0
-            cpus = [(cpu_seconds(p.pid) - c0) / wall for p, c0 in zip(procs, cpu0)]
+            cpus = [(cpu_seconds(p.pid) - c0) / wall for p, c0 in zip(servers, cpu0)]
             client_cpu = (sum(os.times()[:2]) - own0) / wall
         finally:
             for proc in procs:
