@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import json
 import sys
 import tempfile
 import time
@@ -131,7 +132,7 @@ def main(argv=None) -> int:
     values = np.column_stack([run.thigh_acc_m_s2, run.thigh_gyr_rad_s, run.shank_acc_m_s2, run.shank_gyr_rad_s])
     n_packets = len(run) // N_PER
     chunks = [(run.t_s[i * N_PER:(i + 1) * N_PER], values[i * N_PER:(i + 1) * N_PER]) for i in range(n_packets)]
-    hello = P.parse_hello(__import__("json").loads(P.hello_message(1000.0, "right")))
+    hello = P.parse_hello(json.loads(P.hello_message(1000.0, "right")))
     binary = [P.encode_binary_samples(k, t, v) for k, (t, v) in enumerate(chunks)]
     text = [P.encode_samples_json(k, t, v) for k, (t, v) in enumerate(chunks)]
     batches = [P.parse_binary_samples(b, hello) for b in binary]
@@ -141,8 +142,9 @@ def main(argv=None) -> int:
     res["decode binary frame"] = _per_packet_us(lambda k: P.parse_binary_samples(binary[k], hello), n_packets,
                                                 args.rounds)
     res["decode JSON frame"] = _per_packet_us(lambda k: P.parse_ingest_text(text[k], hello), n_packets, args.rounds)
-    res["rows of a decoded batch"] = _per_packet_us(lambda k: P.parse_binary_samples(binary[k], hello).rows,
-                                                    n_packets, args.rounds) - res["decode binary frame"]
+    # (0 where the decode already gives the rows; a difference of two medians, so clipped at 0)
+    res["rows of a decoded batch"] = max(0.0, _per_packet_us(lambda k: P.parse_binary_samples(binary[k], hello).rows,
+                                                             n_packets, args.rounds) - res["decode binary frame"])
     with tempfile.TemporaryDirectory() as tmp:
         store = StreamStore(Path(tmp) / "s")
         seq = iter(range(10**9))
