@@ -26,7 +26,6 @@ import argparse
 import asyncio
 import json
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -35,95 +34,11 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).parent))
+from live_bench_procs import coach_token, cpu_seconds, free_port, start_server, start_workers, stored_samples
+
 WARMUP_S = 2.0
 SETUP_CONCURRENCY = 10  # sessions calibrated at once (not measured; more only time out)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _settings(data_dir: Path, database_url: str):
-    from kneetrack.service.settings import Settings
-
-    return Settings(data_dir=data_dir, database_url=database_url, workers=2)
-
-
-def coach_token(data_dir: Path, database_url: str) -> str:
-    """A coach's log-in token, made in the database before the servers start (migrations run here)."""
-    from kneetrack.service.auth import accounts, tokens
-    from kneetrack.service.db import make_engine, make_sessionmaker, run_migrations, session_scope
-    from kneetrack.vocab import TokenKind, UserRole
-
-    settings = _settings(data_dir, database_url)
-    settings.data_dir.mkdir(parents=True, exist_ok=True)
-    engine = make_engine(settings)
-    run_migrations(engine)
-    try:
-        with session_scope(make_sessionmaker(engine)) as db:
-            user = accounts.create_user(db, accounts.club_named(db, "Benchmark club"), "bench-coach",
-                                        "benchmark coach pw", UserRole.COACH)
-            return tokens.issue(db, settings, TokenKind.SESSION, user=user)[0]
-    finally:
-        engine.dispose()
-
-
-def start_server(data_dir: Path, port: int, ws_impl: str = "auto", *, index: int = 0, database_url: str = "",
-                 broker_url: str = "") -> subprocess.Popen:
-    script = data_dir.parent / f"server{index}.py"
-    script.write_text(
-        "import uvicorn\nfrom kneetrack.service.app import create_app\n"
-        "from kneetrack.service.settings import Settings\n"
-        f"uvicorn.run(create_app(Settings(data_dir={str(data_dir)!r}, database_url={database_url!r}, workers=2)), "
-        f"host='127.0.0.1', port={port}, log_level='warning', ws={ws_impl!r})\n"
-    )
-    # e.g. "-m cProfile -o /tmp/prof.out" ({i}: the server's index, one file per process)
-    prefix = os.environ.get("LIVE_BENCH_SERVER_PREFIX", "").replace("{i}", str(index)).split()
-    env = dict(os.environ)
-    if broker_url:
-        env["KNEETRACK_BROKER_URL"] = broker_url
-    proc = subprocess.Popen([sys.executable, *prefix, str(script)], env=env)
-    import httpx
-
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).status_code == 200:
-                return proc
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.2)
-    proc.kill()
-    raise RuntimeError("server did not start")
-
-
-def cpu_seconds(pid: int) -> float:
-    """utime + stime of a process (all its threads), from /proc/<pid>/stat."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def stored_samples(directory: Path) -> int:
-    """Samples in a session's stream file (complete records only; read-only)."""
-    import struct
-    import zlib
-
-    header = struct.Struct("<4sQII")  # kneetrack.service.live.store's record header
-    try:
-        data = (directory / "stream.bin").read_bytes()
-    except FileNotFoundError:
-        return 0
-    pos = n_total = 0
-    while pos + header.size <= len(data):
-        magic, _, n, crc = header.unpack_from(data, pos)
-        end = pos + header.size + n * 13 * 8
-        if magic != b"KTR1" or end > len(data) or zlib.crc32(data[pos + header.size:end]) != crc:
-            break
-        n_total += n
-        pos = end
-    return n_total
 
 
 def simulate(duration_s: float):
@@ -303,27 +218,6 @@ async def run_all(ports: list[int], sids: list[int], run, packet_ms: float, bina
                                        compression, results, token, start + packet_ms / 1000.0 * i / len(sids))
                            for i, sid in enumerate(sids)))
     return results
-
-
-def start_workers(data_dir: Path, n: int, database_url: str, broker_url: str, log_dir: Path) -> list[subprocess.Popen]:
-    """n ``kneetrack worker`` processes on the servers' data folder, database and broker: with a
-    broker the servers queue processing (here: the calibration recordings that ``accept`` stores)
-    for workers instead of running it themselves."""
-    env = {**os.environ, "KNEETRACK_DATA_DIR": str(data_dir), "KNEETRACK_BROKER_URL": broker_url}
-    if database_url:
-        env["KNEETRACK_DATABASE_URL"] = database_url
-    procs = []
-    for i in range(n):
-        with open(log_dir / f"worker{i}.log", "wb") as log:
-            procs.append(subprocess.Popen([sys.executable, "-m", "kneetrack", "worker"], env=env, stdout=log,
-                                          stderr=subprocess.STDOUT))
-    time.sleep(1.0)
-    for i, proc in enumerate(procs):
-        if proc.poll() is not None:
-            tail = (log_dir / f"worker{i}.log").read_text(errors="replace")[-400:]
-            print(f"kneetrack worker {i} exited at once (code {proc.returncode}); its log ends: {tail}",
-                  file=sys.stderr)
-    return procs
 
 
 def _event_loop_run(coro):
