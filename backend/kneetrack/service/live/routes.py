@@ -19,8 +19,8 @@ from kneetrack.service.api.params import Id
 from kneetrack.service.audit import AuditDep
 from kneetrack.service.auth.access import admit_socket, request_sees_session, socket_recheck
 from kneetrack.service.live import protocol as P
-from kneetrack.service.live.flood import CLOSE_POLICY, InvalidFrames
 from kneetrack.service.live.cluster import OwnerUnreachable
+from kneetrack.service.live.flood import CLOSE_POLICY, InvalidFrames
 from kneetrack.service.live.hub import LiveHub, Viewer
 from kneetrack.service.live.ingest import handle_ingest
 from kneetrack.service.live.phases import PhaseConflict
