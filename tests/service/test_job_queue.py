@@ -10,6 +10,7 @@ import datetime as dt
 import threading
 import time
 import uuid
+from unittest import mock
 
 import pytest
 from dramatiq.brokers.stub import StubBroker
@@ -21,6 +22,7 @@ from kneetrack.service import job_queue, models, processing
 from kneetrack.service.app import create_app
 from kneetrack.service.db import session_scope
 from kneetrack.service.job_work import JobWork
+from kneetrack.service.live.cluster import Cluster
 from kneetrack.service.models import Recording, Session
 
 from .conftest import calibrated_session, new_session, signed_in, upload, wait_for
@@ -54,6 +56,10 @@ def redis_namespace():
         client.delete(*keys)
 
 
+# a broker URL that names no server: the tests that use it run Dramatiq's StubBroker instead
+NO_REDIS = "redis://unused.invalid:6379/0"
+
+
 class QueueApp:
     """The app whose jobs go through ``broker`` to ``threads`` Dramatiq worker threads in this process."""
 
@@ -61,7 +67,11 @@ class QueueApp:
         self.settings, self.broker, self.threads, self.poll_ms = settings, broker, threads, poll_ms
 
     def __enter__(self) -> TestClient:
-        self.client = TestClient(create_app(self.settings)).__enter__()
+        if isinstance(self.broker, StubBroker):  # no Redis: live sessions stay in this process
+            with mock.patch.object(Cluster, "from_settings", return_value=None):
+                self.client = TestClient(create_app(self.settings)).__enter__()
+        else:
+            self.client = TestClient(create_app(self.settings)).__enter__()
         state = self.client.app.state
         self.client.app.state.jobs.shutdown()  # the app's own runner (none in broker mode) is replaced
         runner = job_queue.DramatiqJobRunner(self.settings, state.sessionmaker, broker=self.broker)
@@ -101,7 +111,7 @@ def _row(client: TestClient, rid: int) -> Recording:
 
 
 def test_an_upload_is_processed_by_a_dramatiq_worker(settings_factory, sample_files):
-    settings = settings_factory(broker_url="redis://unused.invalid:6379/0")
+    settings = settings_factory(broker_url=NO_REDIS, rate_limit_storage="memory://")
     with QueueApp(settings, _stub_broker(settings)) as c:
         sid = calibrated_session(c, sample_files)
         rec = wait_for(c, upload(c, sid, sample_files["walking"], "trial", motion="walking").json()["id"])
@@ -112,7 +122,7 @@ def test_an_upload_is_processed_by_a_dramatiq_worker(settings_factory, sample_fi
 
 
 def test_a_job_delivered_twice_gives_its_result_once(settings_factory, sample_files, monkeypatch):
-    settings = settings_factory(broker_url="redis://unused.invalid:6379/0")
+    settings = settings_factory(broker_url=NO_REDIS, rate_limit_storage="memory://")
     with QueueApp(settings, _stub_broker(settings)) as c:
         jobs = c.app.state.jobs
         sid = calibrated_session(c, sample_files)
@@ -140,7 +150,7 @@ def test_a_job_delivered_twice_gives_its_result_once(settings_factory, sample_fi
 
 def test_two_claims_of_one_generation_write_the_newest_result_once(settings_factory, sample_files, monkeypatch):
     """Two workers run the same job at once (one was thought dead): only the newer claim writes."""
-    settings = settings_factory(broker_url="redis://unused.invalid:6379/0")
+    settings = settings_factory(broker_url=NO_REDIS, rate_limit_storage="memory://")
     both_running, real = threading.Barrier(2, timeout=30), processing.run_job
     calls = []
 
@@ -166,7 +176,7 @@ def test_of_two_claims_read_at_once_one_wins_and_the_other_reads_again(settings_
     """No lost update of the attempt counter: both read attempts n, only one may write n + 1."""
     from kneetrack.service.job_work import Claim, _take
 
-    settings = settings_factory(broker_url="redis://unused.invalid:6379/0")
+    settings = settings_factory(broker_url=NO_REDIS, rate_limit_storage="memory://")
     with QueueApp(settings, _stub_broker(settings)) as c:
         rid = wait_for(c, upload(c, new_session(c), sample_files["walking"], "trial").json()["id"])["id"]
         factory = c.app.state.sessionmaker
@@ -184,7 +194,7 @@ def test_of_two_claims_read_at_once_one_wins_and_the_other_reads_again(settings_
 
 
 def test_a_job_that_keeps_failing_ends_failed_with_its_reason(settings_factory, sample_files, monkeypatch):
-    settings = settings_factory(broker_url="redis://unused.invalid:6379/0", job_max_attempts=2)
+    settings = settings_factory(broker_url=NO_REDIS, rate_limit_storage="memory://", job_max_attempts=2)
     with QueueApp(settings, _stub_broker(settings)) as c:
         sid = new_session(c)
         calls = _counting(monkeypatch, fail=RuntimeError("disk on fire"))
@@ -195,7 +205,7 @@ def test_a_job_that_keeps_failing_ends_failed_with_its_reason(settings_factory, 
 
 
 def test_bad_input_fails_at_once(settings_factory, sample_files, monkeypatch):
-    settings = settings_factory(broker_url="redis://unused.invalid:6379/0")
+    settings = settings_factory(broker_url=NO_REDIS, rate_limit_storage="memory://")
     with QueueApp(settings, _stub_broker(settings)) as c:
         sid = new_session(c)
         calls = _counting(monkeypatch, fail=InputError("the thigh column is missing"))
@@ -205,7 +215,7 @@ def test_bad_input_fails_at_once(settings_factory, sample_files, monkeypatch):
 
 
 def test_a_job_whose_workers_died_each_time_is_failed_by_the_next_claim(settings_factory, sample_files):
-    settings = settings_factory(broker_url="redis://unused.invalid:6379/0", job_max_attempts=2)
+    settings = settings_factory(broker_url=NO_REDIS, rate_limit_storage="memory://", job_max_attempts=2)
     with QueueApp(settings, _stub_broker(settings)) as c:
         sid = calibrated_session(c, sample_files)
         rid = wait_for(c, upload(c, sid, sample_files["walking"], "trial").json()["id"])["id"]
@@ -221,7 +231,7 @@ def test_a_job_whose_workers_died_each_time_is_failed_by_the_next_claim(settings
 def test_a_starting_worker_enqueues_no_job_another_worker_is_running(settings_factory, sample_files):
     """Its start-up resume takes what is queued and what is processing with no progress for a long
     while (its worker gone), not a job whose progress is fresh (another worker's, running)."""
-    settings = settings_factory(broker_url="redis://unused.invalid:6379/0")
+    settings = settings_factory(broker_url=NO_REDIS, rate_limit_storage="memory://")
     with QueueApp(settings, _stub_broker(settings)) as c:
         sid = new_session(c)
         rids = [wait_for(c, upload(c, sid, sample_files["walking"], "trial").json()["id"])["id"] for _ in range(3)]
