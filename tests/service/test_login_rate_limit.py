@@ -101,7 +101,8 @@ def test_per_user_name_and_per_address_in_redis(redis_prefix):
 
 
 def test_an_unreachable_redis_does_not_stop_log_ins(tmp_path, caplog):
-    """Nothing listens on port 1: log-ins still answer (401, not 500) and are limited in the process."""
-    with TestClient(create_app(_settings(tmp_path, "a", broker_url="redis://127.0.0.1:1/0"))) as a:
+    """Nothing listens on port 1: log-ins still answer (401, not 500) and are limited in the process.
+    (Named as the limiter's storage: a server whose broker does not answer does not start at all.)"""
+    with TestClient(create_app(_settings(tmp_path, "a", rate_limit_storage="redis://127.0.0.1:1/0"))) as a:
         assert _attempts(a, LIMIT + 1) == [401] * LIMIT + [429]
     assert "unreachable" in caplog.text
