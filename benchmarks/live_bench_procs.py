@@ -4,12 +4,52 @@ them (CPU seconds, samples in the stream files)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import subprocess
 import sys
 import time
+import uuid
 from pathlib import Path
+
+
+@contextlib.contextmanager
+def private_namespace(database_url: str, broker_url: str):
+    """A PostgreSQL schema and a Redis key prefix of this run alone (so runs do not meet each other's
+    users and sessions), handed to every process through KNEETRACK_DATABASE_SCHEMA and
+    KNEETRACK_BROKER_NAMESPACE; both removed afterwards. SQLite (the temp dir) needs neither."""
+    tag = uuid.uuid4().hex[:8]
+    schema = f"kt_bench_{tag}" if database_url.startswith("postgresql") else ""
+    saved = {k: os.environ.get(k) for k in ("KNEETRACK_DATABASE_SCHEMA", "KNEETRACK_BROKER_NAMESPACE")}
+    if schema:
+        import sqlalchemy as sa
+
+        engine = sa.create_engine(database_url, isolation_level="AUTOCOMMIT")
+        with engine.connect() as conn:
+            conn.execute(sa.text(f'CREATE SCHEMA "{schema}"'))
+        os.environ["KNEETRACK_DATABASE_SCHEMA"] = schema
+    if broker_url:
+        os.environ["KNEETRACK_BROKER_NAMESPACE"] = f"kt-bench-{tag}"
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        if schema:
+            with engine.connect() as conn:
+                conn.execute(sa.text(f'DROP SCHEMA "{schema}" CASCADE'))
+            engine.dispose()
+        if broker_url:
+            import redis
+
+            client = redis.Redis.from_url(broker_url)
+            keys = list(client.scan_iter(match=f"kt-bench-{tag}:*"))
+            if keys:
+                client.delete(*keys)
 
 
 def free_port() -> int:

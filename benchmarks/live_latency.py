@@ -35,7 +35,15 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from live_bench_procs import coach_token, cpu_seconds, free_port, start_server, start_workers, stored_samples
+from live_bench_procs import (
+    coach_token,
+    cpu_seconds,
+    free_port,
+    private_namespace,
+    start_server,
+    start_workers,
+    stored_samples,
+)
 
 WARMUP_S = 2.0
 SETUP_CONCURRENCY = 10  # sessions calibrated at once (not measured; more only time out)
@@ -248,7 +256,7 @@ def main(argv=None) -> int:
     ap.add_argument("--client-cpu", type=int, default=None, help="pin this load client to CPU K")
     args = ap.parse_args(argv)
     load0 = f"{os.getloadavg()[0]:.2f}"
-    with tempfile.TemporaryDirectory() as tmp_s:
+    with tempfile.TemporaryDirectory() as tmp_s, private_namespace(args.database_url, args.broker_url):
         tmp = Path(tmp_s)
         calib, run = simulate(args.duration)
         token = coach_token(tmp / "data", args.database_url)
