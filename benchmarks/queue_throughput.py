@@ -10,8 +10,8 @@ uploads", when only the workers are busy).
 
 Flags:
   --recordings N   recordings uploaded, each as the trial of a session of its own (default 6)
-  --minutes D      length of each recording, sampled at 1 kHz (default 1; one 10-min file is ~90 MB
-                   of CSV, so the issue's target writes ~20 GB under --work-dir, removed afterwards)
+  --minutes D      length of each recording, sampled at 1 kHz (default 1; one 10-min file is ~150 MB
+                   of CSV, so the issue's target writes ~30 GB under --work-dir, removed afterwards)
   --workers W      ``kneetrack worker`` processes started (default 2)
   --threads T      ``--threads`` of each worker, jobs run at once in it (default 1)
   --timeout-s S    give up waiting for the results after S seconds (default 21600); what is not

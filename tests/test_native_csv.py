@@ -91,3 +91,23 @@ def test_declared_units_are_refused_for_a_native_csv_and_unknown_units_for_every
             read_recording(path, **kw)
     rec, _ = read_recording(path)
     assert len(rec) == 300
+
+
+def test_written_native_csv_reads_back_every_value_exactly(tmp_path):
+    """Known answer: float64 values (a simulation) and float32 ones (binary live frames) come back
+    bit for bit (the old %.9g text did not: 9.80770111 for the float32 9.807701110839844)."""
+    from kneetrack.io.loaders import read_recording
+    from kneetrack.recording import Recording
+    from kneetrack.simulate import simulate_trial
+
+    sim = simulate_trial("running", 2.0, sampling_rate_hz=500.0, seed=3).recording
+    f32 = Recording(t_s=sim.t_s, side=sim.side,
+                    **{k: getattr(sim, k).astype(np.float32).astype(np.float64)
+                       for k in ("thigh_acc_m_s2", "thigh_gyr_rad_s", "shank_acc_m_s2", "shank_gyr_rad_s")})
+    for name, rec in (("f64", sim), ("f32", f32)):
+        path = tmp_path / f"{name}.csv"
+        native_csv.write_native_csv(rec, path)
+        assert path.read_text().splitlines()[0] == ",".join(native_csv.NATIVE_COLUMNS)
+        back, _ = read_recording(path)
+        for k in ("t_s", "thigh_acc_m_s2", "thigh_gyr_rad_s", "shank_acc_m_s2", "shank_gyr_rad_s"):
+            assert np.array_equal(getattr(back, k), getattr(rec, k)), (name, k)

@@ -149,30 +149,29 @@ def read_native_csv(path: str | Path, side: Side = "right") -> Recording:
     )
 
 
-def recording_to_frame(rec: Recording):
-    import pandas as pd
-
-    data = np.column_stack(
-        [rec.t_s, rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s]
-    )
-    return pd.DataFrame(data, columns=list(NATIVE_COLUMNS))
-
-
 def write_native_csv(rec: Recording, path: str | Path) -> None:
-    """Write ``rec`` as a native CSV (9 significant digits; lossless for sensor data)."""
-    recording_to_frame(rec).to_csv(path, index=False, float_format="%.9g")
+    """Write ``rec`` as a native CSV, every value exactly (the shortest text that reads back as the
+    same float64).
+
+    Written with pyarrow, which formats without holding the GIL: a live session's calibration or
+    stream written at accept or stop no longer holds up the event loop of the other sessions on the
+    process (pandas' formatter held the GIL for long stretches; docs/performance.md)."""
+    data = [rec.t_s, *rec.thigh_acc_m_s2.T, *rec.thigh_gyr_rad_s.T, *rec.shank_acc_m_s2.T, *rec.shank_gyr_rad_s.T]
+    _write_columns(list(NATIVE_COLUMNS), [np.ascontiguousarray(c, dtype=np.float64) for c in data], path)
 
 
 def write_angle_csv(t_s: np.ndarray, knee_flexion_deg: np.ndarray, path: str | Path) -> None:
-    """Write ``t,knee_flexion_deg`` (one row per sample; t to 1 us, the angle to 1e-6 deg).
+    """Write ``t,knee_flexion_deg`` (one row per sample; t to 1 us, the angle to 1e-6 deg)."""
+    cols = [np.ascontiguousarray(np.round(np.asarray(v, dtype=np.float64), 6)) for v in (t_s, knee_flexion_deg)]
+    _write_columns(list(ANGLE_COLUMNS), cols, path)
 
-    Written with pyarrow (several times faster than pandas' formatter on long recordings); a
-    long recording is formatted in row blocks on the CPUs this process may use (pyarrow
-    releases the GIL), and the blocks are written in order: the same bytes as in one piece."""
+
+def _write_columns(names: list[str], cols: list[np.ndarray], path: str | Path) -> None:
+    """Write equal-length float columns as CSV with a header, with pyarrow (several times faster than
+    pandas' formatter on long recordings, and it releases the GIL); a long one is formatted in row
+    blocks on the CPUs this process may use, written in order: the same bytes as in one piece."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
-
-    cols = [np.ascontiguousarray(np.round(np.asarray(v, dtype=np.float64), 6)) for v in (t_s, knee_flexion_deg)]
 
     def formatted(rows: slice) -> Any:
         # wrap the numpy buffers directly (pa.array(ndarray) would import pandas, ~0.2 s)
@@ -180,8 +179,7 @@ def write_angle_csv(t_s: np.ndarray, knee_flexion_deg: np.ndarray, path: str | P
         arrays = [pa.Array.from_buffers(pa.float64(), len(c), [None, pa.foreign_buffer(c.ctypes.data, c.nbytes, base=c)])
                   for c in parts]
         sink = pa.BufferOutputStream()
-        pacsv.write_csv(pa.Table.from_arrays(arrays, names=list(ANGLE_COLUMNS)), sink,
-                        pacsv.WriteOptions(include_header=False))
+        pacsv.write_csv(pa.Table.from_arrays(arrays, names=names), sink, pacsv.WriteOptions(include_header=False))
         return sink.getvalue()
 
     n = len(cols[0])
@@ -207,7 +205,7 @@ def write_angle_csv(t_s: np.ndarray, knee_flexion_deg: np.ndarray, path: str | P
         if isinstance(c, BaseException):
             raise c
     with open(path, "wb") as fh:
-        fh.write((",".join(ANGLE_COLUMNS) + "\n").encode())
+        fh.write((",".join(names) + "\n").encode())
         for chunk in chunks:
             fh.write(chunk)
 
