@@ -46,6 +46,18 @@ async def _talk(url: str, frames: list, *, until=None) -> tuple[list[dict], int 
             return out, ws.close_code, ws.close_reason
 
 
+async def _state_once_detached(http: str, session_id: int, timeout_s: float = 5.0) -> dict:
+    """The session's state once the closed gateway is detached (the server finishes that just after
+    the client has seen the close frame), or the last state read after ``timeout_s``."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    while True:
+        st = await get_state(http, session_id)
+        if not st["connected_gateway"] or loop.time() > deadline:
+            return st
+        await asyncio.sleep(0.05)
+
+
 def _check_flood_closed(replies: list[dict], code: int | None, reason: str) -> None:
     errors = [r for r in replies if r["type"] == "error"]
     assert code == CLOSE_POLICY and "invalid frames" in reason and len(reason.encode()) < 123
@@ -60,7 +72,7 @@ def test_ingest_socket_flooding_invalid_frames_is_closed_1008(live_server):
     replies, code, reason = asyncio.run(_talk(url, frames))
     assert replies[0]["type"] == "welcome"
     _check_flood_closed(replies, code, reason)
-    st = asyncio.run(get_state(live_server.http, 1))  # the session is not harmed: what was stored stays
+    st = asyncio.run(_state_once_detached(live_server.http, 1))  # the session is not harmed: what was stored stays
     assert st["n_samples"] == 4 and st["last_seq"] == 0 and st["connected_gateway"] is False
     # an honest gateway goes on streaming into it afterwards
     replies, code, _ = asyncio.run(_talk(url, [P.hello_message(1000.0), _pkt(1, 0.004)],
