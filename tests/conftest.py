@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import uuid
 from pathlib import Path
 
 import pytest
@@ -33,3 +34,25 @@ def pytest_collection_modifyitems(config, items):
     """Run the browser tests last: Playwright's sync API keeps an asyncio loop running in the
     main thread for the rest of the session, which would break tests that call asyncio.run."""
     items.sort(key=lambda item: "/e2e/" in str(item.fspath).replace("\\", "/"))
+
+
+REDIS_URL = "redis://127.0.0.1:6379/0"  # the machine's Redis (the club deployment's tests)
+
+
+@pytest.fixture
+def redis_namespace():
+    """A private Redis key prefix (other test runs share the server), its keys deleted afterwards;
+    the test is skipped, saying why, where Redis is not installed or not running."""
+    try:
+        import redis
+
+        client = redis.Redis.from_url(REDIS_URL, socket_connect_timeout=2)
+        client.ping()
+    except Exception as exc:
+        pytest.skip(f"Redis at 127.0.0.1:6379 is not reachable ({exc}); start redis-server to run this test")
+    ns = f"kt-test-{uuid.uuid4().hex[:10]}"
+    yield ns
+    keys = list(client.scan_iter(match=f"{ns}:*"))
+    if keys:
+        client.delete(*keys)
+    client.close()

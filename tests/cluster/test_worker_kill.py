@@ -11,7 +11,6 @@ import subprocess
 import sys
 import threading
 import time
-import uuid
 from pathlib import Path
 
 import numpy as np
@@ -49,32 +48,14 @@ sys.exit(main(sys.argv[1:]))
 """
 
 
-def _redis_reason() -> str | None:
-    try:
-        import redis
-
-        redis.Redis.from_url(REDIS_URL, socket_connect_timeout=2).ping()
-    except Exception as exc:
-        return f"Redis at 127.0.0.1:6379 is not reachable ({exc}); start redis-server to run this test"
-    return None
-
 
 @pytest.fixture
-def cluster(tmp_path):
+def cluster(tmp_path, redis_namespace):
     """Settings over SQLite in tmp_path and a private Redis namespace (its keys deleted afterwards)."""
-    reason = _redis_reason()
-    if reason:
-        pytest.skip(reason)
-    import redis
-
-    ns = f"kt-test-{uuid.uuid4().hex[:10]}"
+    ns = redis_namespace
     settings = Settings(data_dir=tmp_path / "data", frontend_dir=tmp_path / "no-frontend", broker_url=REDIS_URL,
                         broker_namespace=ns, worker_heartbeat_s=HEARTBEAT_S)
     yield settings
-    client = redis.Redis.from_url(REDIS_URL)
-    keys = list(client.scan_iter(match=f"{ns}:*"))
-    if keys:
-        client.delete(*keys)
 
 
 class Worker:

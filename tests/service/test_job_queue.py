@@ -9,10 +9,8 @@ from __future__ import annotations
 import datetime as dt
 import threading
 import time
-import uuid
 from unittest import mock
 
-import pytest
 from dramatiq.brokers.stub import StubBroker
 from fastapi.testclient import TestClient
 from sqlalchemy import update
@@ -29,31 +27,6 @@ from .conftest import calibrated_session, new_session, signed_in, upload, wait_f
 
 REDIS_URL = "redis://127.0.0.1:6379/0"
 
-
-def _redis_reason() -> str | None:
-    try:
-        import redis
-
-        redis.Redis.from_url(REDIS_URL, socket_connect_timeout=2).ping()
-    except Exception as exc:
-        return f"Redis at 127.0.0.1:6379 is not reachable ({exc}); start redis-server to run this test"
-    return None
-
-
-@pytest.fixture
-def redis_namespace():
-    """A private Redis key prefix, its keys deleted afterwards."""
-    reason = _redis_reason()
-    if reason:
-        pytest.skip(reason)
-    import redis
-
-    ns = f"kt-test-{uuid.uuid4().hex[:10]}"
-    yield ns
-    client = redis.Redis.from_url(REDIS_URL)
-    keys = list(client.scan_iter(match=f"{ns}:*"))
-    if keys:
-        client.delete(*keys)
 
 
 # a broker URL that names no server: the tests that use it run Dramatiq's StubBroker instead

@@ -6,8 +6,6 @@ skip with the reason when it is not reachable."""
 
 from __future__ import annotations
 
-import uuid
-
 import pytest
 from fastapi.testclient import TestClient
 
@@ -20,33 +18,12 @@ REDIS_URL = "redis://127.0.0.1:6379/0"
 LIMIT = 3
 
 
-def _redis_reason() -> str | None:
-    try:
-        import redis
-    except ImportError:
-        return "the redis package is not installed (pip install redis)"
-    try:
-        redis.Redis.from_url(REDIS_URL, socket_connect_timeout=2).ping()
-    except Exception as exc:
-        return f"Redis at 127.0.0.1:6379 is not reachable: {exc}"
-    return None
-
 
 @pytest.fixture
-def redis_prefix(monkeypatch):
+def redis_prefix(monkeypatch, redis_namespace):
     """A key prefix of this test's own (other test runs share the server); its keys go afterwards."""
-    reason = _redis_reason()
-    if reason:
-        pytest.skip(reason)
-    import redis
-
-    prefix = f"kt-test-{uuid.uuid4().hex[:12]}"
-    monkeypatch.setattr(ratelimit, "KEY_PREFIX", prefix)
-    yield prefix
-    r = redis.Redis.from_url(REDIS_URL)
-    keys = list(r.scan_iter(f"{prefix}:*"))
-    if keys:
-        r.delete(*keys)
+    monkeypatch.setattr(ratelimit, "KEY_PREFIX", redis_namespace)
+    return redis_namespace
 
 
 def _settings(tmp_path, name: str, **kw) -> Settings:

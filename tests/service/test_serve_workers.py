@@ -142,17 +142,6 @@ def test_forwarded_headers_are_believed_only_from_the_listed_proxies(allowed, pe
     assert (client, scheme) == (("203.0.113.7", "https") if believed else (peer, "http"))
 
 
-def _redis_reason() -> str | None:
-    try:
-        import redis
-    except ImportError:
-        return "redis-py is not installed"
-    try:
-        redis.Redis.from_url(REDIS_URL, socket_connect_timeout=2).ping()
-    except Exception as exc:
-        return f"Redis at 127.0.0.1:6379 is not reachable: {exc}"
-    return None
-
 
 @pytest.fixture
 def pg_private_schema():
@@ -179,14 +168,12 @@ def _pid_alive(pid: int) -> bool:
 
 @pytest.mark.slow
 @pytest.mark.postgres
-def test_serve_two_workers_on_postgresql_and_redis_starts_answers_and_stops(tmp_path, pg_private_schema):
-    reason = _redis_reason()
-    if reason:
-        pytest.skip(reason)
+def test_serve_two_workers_on_postgresql_and_redis_starts_answers_and_stops(tmp_path, pg_private_schema,
+                                                                          redis_namespace):
     port = _free_port()
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "KNEETRACK_DATABASE_URL": PG_URL,
            "KNEETRACK_DATABASE_SCHEMA": pg_private_schema, "KNEETRACK_BROKER_URL": REDIS_URL,
-           "KNEETRACK_BROKER_NAMESPACE": f"kt-test-{uuid.uuid4().hex[:8]}", "KNEETRACK_LOG_LEVEL": "info"}
+           "KNEETRACK_BROKER_NAMESPACE": redis_namespace, "KNEETRACK_LOG_LEVEL": "info"}
     log = tmp_path / "serve.log"
     with open(log, "wb") as out:
         proc = subprocess.Popen([sys.executable, "-m", "kneetrack.cli", "serve", "--workers", "2", "--port", str(port),
