@@ -120,7 +120,8 @@ def session_detail(db: DbSession, s: Session) -> schemas.SessionDetail:
 # ---------------------------------------------------------------- recordings
 def recording_public(r: Recording) -> schemas.RecordingPublic:
     return schemas.RecordingPublic(
-        id=r.id, session_id=r.session_id, role=r.role, motion=r.motion or "", format=r.format,
+        id=r.id, session_id=r.session_id, role=r.role, motion=r.motion or "", notes=r.notes or "",
+        format=r.format,
         method=r.method, status=r.status, progress_pct=float(r.progress_pct or 0.0), error=r.error,
         created_at=_utc(r.created_at), updated_at=_utc(r.updated_at),
         files=[schemas.FilePublic(name=f.name, size_bytes=f.size_bytes, sha256=f.sha256)

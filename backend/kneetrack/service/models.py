@@ -165,6 +165,7 @@ class Recording(Base):
     session_id: Mapped[int] = mapped_column(ForeignKey("sessions.id", ondelete="CASCADE"), index=True)
     role: Mapped[Role] = mapped_column(Words(Role, 20))
     motion: Mapped[str] = mapped_column(String(100), default="")
+    notes: Mapped[str] = mapped_column(Text, default="")
     format: Mapped[str] = mapped_column(String(40), default="auto")
     method: Mapped[str] = mapped_column(String(20), default="fusion")
     params: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)

@@ -32,6 +32,20 @@ class AthleteCreate(_Strict):
         return v.strip()
 
 
+class AthleteUpdate(_Strict):
+    """PATCH: only the fields sent change."""
+    name: str | None = Field(default=None, min_length=1, max_length=200)
+    notes: str | None = Field(default=None, max_length=10_000)
+    side: Side | None = None
+
+    @field_validator("name")
+    @classmethod
+    def _name_not_blank(cls, v: str | None) -> str | None:
+        if v is not None and not v.strip():
+            raise ValueError("the athlete needs a name")
+        return v.strip() if v is not None else v
+
+
 class AthletePublic(BaseModel):
     id: int
     name: str
@@ -47,6 +61,13 @@ class SessionCreate(_Strict):
     date: dt.date
     notes: str = Field(default="", max_length=10_000)
     side: Side = Side.RIGHT
+
+
+class SessionUpdate(_Strict):
+    """PATCH: only the fields sent change; a new ``side`` reprocesses the session's recordings."""
+    date: dt.date | None = None
+    notes: str | None = Field(default=None, max_length=10_000)
+    side: Side | None = None
 
 
 class CalibrationPublic(BaseModel):
@@ -75,6 +96,12 @@ class FilePublic(BaseModel):
     sha256: str
 
 
+class RecordingUpdate(_Strict):
+    """PATCH: only the fields sent change; a new ``motion`` label re-runs the analysis."""
+    motion: str | None = Field(default=None, max_length=100)
+    notes: str | None = Field(default=None, max_length=10_000)
+
+
 class RecordingQueued(BaseModel):
     id: int
     status: JobStatus
@@ -85,6 +112,7 @@ class RecordingPublic(BaseModel):
     session_id: int
     role: Role
     motion: str
+    notes: str
     format: str
     method: str
     status: JobStatus

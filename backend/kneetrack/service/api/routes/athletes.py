@@ -2,7 +2,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Query, Request, Response
 
-from kneetrack.service import crud, deletion, results, schemas
+from kneetrack.service import crud, deletion, edits, results, schemas
 from kneetrack.service.api.deps import CurrentUser, DbDep, StoreDep
 from kneetrack.service.api.params import Id
 from kneetrack.service.audit import AuditDep
@@ -28,6 +28,15 @@ def get_athlete(athlete_id: Id, user: CurrentUser, db: DbDep, audit: AuditDep):
     detail = crud.athlete_detail(db, crud.get_athlete(db, user, athlete_id))
     audit(db, AuditAction.VIEW, athlete_id=athlete_id, target=f"athlete {athlete_id}")
     return detail
+
+
+@router.patch("/{athlete_id}", response_model=schemas.AthletePublic)
+def update_athlete(athlete_id: Id, body: schemas.AthleteUpdate, user: CurrentUser, db: DbDep, audit: AuditDep):
+    """Change the athlete's name, notes or usual leg (the leg new sessions start with)."""
+    a, changes = edits.update_athlete(db, user, athlete_id, body)
+    if changes:
+        audit(db, AuditAction.CHANGE, athlete_id=a.id, target=f"athlete {a.id}", detail={"changed": sorted(changes)})
+    return crud.athlete_public(db, a)
 
 
 @router.delete("/{athlete_id}", status_code=204, response_class=Response)

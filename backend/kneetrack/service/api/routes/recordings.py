@@ -8,7 +8,7 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 
 from kneetrack import estimators
-from kneetrack.service import crud, deletion, results, schemas, uploads
+from kneetrack.service import crud, deletion, edits, results, schemas, uploads
 from kneetrack.service.api.deps import CurrentUser, DbDep, JobsDep, SettingsDep, StoreDep
 from kneetrack.service.api.params import Id
 from kneetrack.service.audit import AuditDep
@@ -28,6 +28,22 @@ def get_recording(recording_id: Id, user: CurrentUser, db: DbDep, audit: AuditDe
     rec = crud.get_recording(db, user, recording_id)
     audit(db, AuditAction.VIEW, athlete_id=rec.session.athlete_id, target=f"recording {rec.id}")
     return crud.recording_public(rec)
+
+
+@router.patch("/{recording_id}", response_model=schemas.RecordingPublic)
+def update_recording(recording_id: Id, body: schemas.RecordingUpdate, user: CurrentUser, db: DbDep, jobs: JobsDep,
+                     audit: AuditDep):
+    """Change the recording's motion label or notes. A new motion label analyses the recording
+    again (its status is ``queued`` until then); the raw files never change."""
+    rec, changes, requeue = edits.update_recording(db, user, recording_id, body)
+    if changes:
+        audit(db, AuditAction.CHANGE, athlete_id=rec.session.athlete_id, target=f"recording {rec.id}",
+              detail={"changed": sorted(changes), "reprocess": requeue})
+    out = crud.recording_public(rec)
+    db.commit()
+    if requeue:
+        jobs.submit(rec.id)
+    return out
 
 
 @router.delete("/{recording_id}", status_code=204, response_class=Response)

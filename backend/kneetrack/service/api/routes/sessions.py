@@ -4,8 +4,8 @@ from fastapi import APIRouter, Request, Response
 
 from kneetrack import estimators
 from kneetrack.io.options import LONG_GAP_POLICIES, SYNC_MODES
-from kneetrack.service import crud, deletion, schemas, uploads
-from kneetrack.service.api.deps import CurrentUser, DbDep
+from kneetrack.service import crud, deletion, edits, schemas, uploads
+from kneetrack.service.api.deps import CurrentUser, DbDep, JobsDep
 from kneetrack.service.api.params import Id, IdQuery
 from kneetrack.service.audit import AuditDep
 from kneetrack.vocab import AuditAction
@@ -63,6 +63,22 @@ def get_session(session_id: Id, user: CurrentUser, db: DbDep, audit: AuditDep):
     s = crud.get_session(db, user, session_id)
     audit(db, AuditAction.VIEW, athlete_id=s.athlete_id, target=f"session {s.id}")
     return crud.session_detail(db, s)
+
+
+@router.patch("/{session_id}", response_model=schemas.SessionPublic)
+def update_session(session_id: Id, body: schemas.SessionUpdate, user: CurrentUser, db: DbDep, jobs: JobsDep,
+                   audit: AuditDep):
+    """Change the session's date, notes or leg. A new leg calibrates the session again and
+    processes every recording again (its status is ``queued`` until then)."""
+    s, changes, requeue = edits.update_session(db, user, session_id, body)
+    if changes:
+        audit(db, AuditAction.CHANGE, athlete_id=s.athlete_id, target=f"session {s.id}",
+              detail={"changed": sorted(changes), "reprocessed": requeue})
+    out = crud.session_public(db, s)
+    db.commit()  # the jobs read the queued rows
+    for rid in requeue:
+        jobs.submit(rid)
+    return out
 
 
 @router.delete("/{session_id}", status_code=204, response_class=Response)
