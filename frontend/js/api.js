@@ -174,6 +174,9 @@ export const api = {
   deleteUser: (id) => request("DELETE", `/api/users/${id}`),
   audit: (query) => request("GET", "/api/audit", { query }),
   // data rights
+  updateAthlete: (id, changes) => request("PATCH", `/api/athletes/${id}`, { json: changes }),
+  updateSession: (id, changes) => request("PATCH", `/api/sessions/${id}`, { json: changes }),
+  updateRecording: (id, changes) => request("PATCH", `/api/recordings/${id}`, { json: changes }),
   deleteAthlete: (id) => request("DELETE", `/api/athletes/${id}`),
   deleteSession: (id) => request("DELETE", `/api/sessions/${id}`),
   deleteRecording: (id) => request("DELETE", `/api/recordings/${id}`),

@@ -3,6 +3,7 @@ import { api } from "../api.js";
 import { can } from "../auth.js";
 import { calibrationText } from "../components/calibration.js";
 import { confirmDialog } from "../components/dialog.js";
+import { editButton } from "../components/edit.js";
 import { h, mount } from "../dom.js";
 import { date } from "../format.js";
 import { href } from "../router.js";
@@ -166,6 +167,7 @@ export async function athleteView(root, route, ctx) {
         h("p", { class: "lede" }, `${athlete.side ? `${athlete.side[0].toUpperCase()}${athlete.side.slice(1)} leg` : ""}${athlete.notes ? ` · ${athlete.notes}` : ""}`)),
       h("div", { class: "head-actions" },
         h("a", { class: "btn", href: href(`/athletes/${athlete.id}/progress`) }, "↗ Progress across sessions"),
+        writer ? editButton("athlete", athlete, (a) => { ctx.toast(`Saved ${a.name}.`); ctx.rerender(); }) : null,
         can("export") ? h("a", { class: "btn", id: "export-athlete", href: api.exportUrl(athlete.id), download: "" }, "↓ Export all data") : null,
         deleteButton)),
     h("div", { class: writer ? "grid-2-1" : "" },

@@ -3,6 +3,7 @@
 // reference (mocap) comparison with RMSE and r, CSV export, reprocess, compare.
 import { api, ApiError } from "../api.js";
 import { can } from "../auth.js";
+import { editButton } from "../components/edit.js";
 import { qualityList } from "../components/quality.js";
 import { methodTwin, recordingTitle } from "../components/recording.js";
 import { h, mount } from "../dom.js";
@@ -194,8 +195,13 @@ export async function recordingView(root, route, ctx) {
     h("div", { class: "page-head" },
       h("div", {}, h("h1", {}, recordingTitle(rec)),
         h("p", { class: "lede" }, `${ROLE_LABELS[rec.role] || rec.role} · method: `, h("strong", { id: "method-used" }, methodLabel(methods, rec.method)),
-          session ? ` · ${session.athlete_name || ""} · ${date(session.date)}` : "")),
+          session ? ` · ${session.athlete_name || ""} · ${date(session.date)}` : ""),
+        rec.notes ? h("p", { class: "lede", id: "recording-notes" }, rec.notes) : null),
       h("div", { class: "head-actions" }, statusBadge(rec),
+        can("write") ? editButton("recording", rec, (r) => {
+          ctx.toast(r.motion !== rec.motion ? `Saved: analysing it again as ${r.motion || "unlabelled"}…` : "Saved.");
+          ctx.rerender();
+        }) : null,
         h("a", { class: "btn", id: "export-csv", href: api.kneeAngleCsvUrl(id), download: `knee_angle_recording_${id}.csv` }, "↓ Export CSV"),
         deleteButton)),
     warnings,

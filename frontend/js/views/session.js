@@ -3,6 +3,7 @@ import { api } from "../api.js";
 import { can } from "../auth.js";
 import { calibrationText } from "../components/calibration.js";
 import { confirmDialog } from "../components/dialog.js";
+import { editButton } from "../components/edit.js";
 import { qualityList } from "../components/quality.js";
 import { uploadPanel } from "../components/upload.js";
 import { h, mount } from "../dom.js";
@@ -196,7 +197,10 @@ export async function sessionView(root, route, ctx) {
     h("div", { class: "page-head" },
       h("div", {}, h("h1", {}, `${session.athlete_name || "Athlete"} — ${date(session.date)}`),
         h("p", { class: "lede" }, `${session.side === "left" ? "Left" : "Right"} leg${session.notes ? ` · ${session.notes}` : ""}`)),
-      h("div", { class: "head-actions" }, !upload ? null : [
+      h("div", { class: "head-actions" }, can("write") ? editButton("session", session, (s) => {
+        ctx.toast(s.side !== session.side ? `Saved: the session is for the ${s.side} leg now; its recordings are processed again.` : "Saved.");
+        ctx.rerender();
+      }) : null, !upload ? null : [
         h("button", { type: "button", class: "btn btn-large", id: "goto-upload", onclick: () => {
           const zone = document.getElementById("upload");
           zone.scrollIntoView({ behavior: "smooth", block: "start" });
