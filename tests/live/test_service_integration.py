@@ -128,3 +128,16 @@ def test_the_service_sockets_need_credentials_and_a_refused_gateway_stops_at_onc
     with pytest.raises(ConnectionError, match="refused the credentials"):
         asyncio.run(Gateway(rec, service.ws("/ws/sessions/1/ingest"), rate=0, token="wrong").run())
     assert time.monotonic() - started < 5  # no 20 reconnects
+
+
+def test_stream_to_a_session_that_does_not_exist_is_the_users_error(service, tmp_path, capsys):
+    from kneetrack.cli import main
+    from kneetrack.io.native_csv import write_native_csv
+
+    path = tmp_path / "session.csv"
+    write_native_csv(continuous_session(motion_s=2.0)[0], path)
+    url = service.ws("/ws/sessions/999/ingest")
+    assert main(["stream", str(path), "--url", url, "--token", service.token, "--rate", "0"]) == 1
+    err = capsys.readouterr().err
+    assert "session 999 does not exist" in err and "session number in the URL" in err
+    assert "internal error" not in err and "bug" not in err

@@ -19,9 +19,26 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from kneetrack.errors import KneetrackError
 from kneetrack.io.timing import AT_TIME_STAMPS
 from kneetrack.recording import Recording
 from kneetrack.service.live import protocol as P
+
+
+_REFUSAL_HINTS = {
+    "unknown_session": "Check the session number in the URL: the session's live page in the dashboard shows "
+                       "the exact address to stream to.",
+}
+
+
+class StreamRefused(KneetrackError):
+    """The server refused the stream for a reason in the user's hands (a session that does not exist,
+    a hello that does not match the stream): retrying would not help, the input needs fixing."""
+
+    def __init__(self, msg: dict):
+        self.code = msg.get("code")
+        hint = _REFUSAL_HINTS.get(self.code, "")
+        super().__init__(f"the server refused the stream: {msg.get('message')}{' ' + hint if hint else ''}")
 
 
 @dataclass
@@ -170,7 +187,7 @@ class Gateway:
                 return msg
             self._handle(msg)
             if msg.get("type") == "error" and msg.get("fatal"):
-                raise RuntimeError(f"server refused the stream: {msg.get('message')}")
+                raise StreamRefused(msg)
 
     def _apply_welcome(self, welcome: dict) -> None:
         server_next = welcome.get("resume_from_seq")
