@@ -53,6 +53,8 @@ def test_requests_and_viewers_reach_the_owner(tmp_path, namespace):
     async def main():
         a, b = await _hubs(tmp_path, namespace)
         assert (await a.live_snapshot(1))["phase"] == "idle" and a.cluster.owns(1)
+        async with a.use(1) as sess:  # the sensors are connected to a (Still needs them)
+            await sess.attach_gateway(FakeGateway())
         viewer = await b.open_viewer(1)  # on b, the session held by a
         assert json.loads(viewer.queue.get_nowait())["type"] == "phase"
         snap = await b.request_phase(1, "still")
@@ -60,6 +62,8 @@ def test_requests_and_viewers_reach_the_owner(tmp_path, namespace):
         with pytest.raises(PhaseConflict):
             await b.request_phase(1, "accept")  # nothing to accept: a's 409, raised on b
         msg = json.loads(await asyncio.wait_for(viewer.queue.get(), 5))
+        if msg.get("phase") == "idle":  # (the sensors' connection, published by a before the request)
+            msg = json.loads(await asyncio.wait_for(viewer.queue.get(), 5))
         assert msg["type"] == "phase" and msg["phase"] == "still"  # published by a, delivered by b
         assert a.n_viewers(1) == 0 and b.n_viewers(1) == 1
         await b.close_viewer(1, viewer)
@@ -92,10 +96,10 @@ def test_a_gateway_at_another_process_takes_the_session_over(tmp_path, namespace
 def test_a_lost_lease_drops_the_session_without_writing(tmp_path, namespace):
     async def main():
         a, b = await _hubs(tmp_path, namespace)
-        await a.request_phase(3, "still")
         async with a.use(3) as sess:
             gateway = FakeGateway()
             await sess.attach_gateway(gateway)
+        await a.request_phase(3, "still")
         redis = aioredis()
         await redis.set(a.cluster.leases.key(3), "intruder", px=60_000)  # as if a had stalled past its lease
         await _wait(lambda: 3 not in a._sessions)

@@ -22,7 +22,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from tests.live.conftest import ViewerLog, free_port, get_state, post_phase, wait_phase
+from tests.live.conftest import ViewerLog, free_port, get_state, post_phase, press, wait_phase
 from tests.live.synth import continuous_session
 
 from kneetrack.service.live.gateway import Gateway
@@ -231,11 +231,12 @@ def test_a_killed_owner_fails_over_to_the_other_process(two_servers, tmp_path):
         async with ViewerLog(b.ws(f"/ws/sessions/{sid}/live?token={token}")) as viewer, \
                 ViewerLog(a.ws(f"/ws/sessions/{sid}/live?token={token}")) as viewer_a:
             assert viewer.messages[0]["type"] == "phase"  # B's opening snapshot came from A
-            await post_phase(b.http, sid, "still", h)  # every phase is pressed through B
-            reports.append(await Gateway(parts[0], urls, rate=0, token=gw_token).run())
+            # every phase is pressed through B
+            reports.append(await Gateway(parts[0], urls, rate=0, token=gw_token,
+                                         once_connected=press(b.http, sid, "still", h)).run())
             await wait_phase(b.http, sid, "still_done", headers=h)
-            await post_phase(b.http, sid, "aa", h)
-            reports.append(await Gateway(parts[1], urls, rate=0, token=gw_token).run())
+            reports.append(await Gateway(parts[1], urls, rate=0, token=gw_token,
+                                         once_connected=press(b.http, sid, "aa", h)).run())
             await wait_phase(b.http, sid, "review", headers=h)
             assert (await post_phase(b.http, sid, "live", h)).status_code == 409  # A's conflict, through B
             assert (await post_phase(b.http, sid, "accept", h)).status_code == 200

@@ -101,7 +101,7 @@ class ViewerLog:
     def angles(self):
         import numpy as np
 
-        a = self.of("angle")
+        a = [m for m in self.of("angle") if not m.get("history")]  # the live angles, each once
         if not a:
             return np.zeros(0), np.zeros(0)
         return np.concatenate([m["t"] for m in a]), np.concatenate([m["knee_flexion_deg"] for m in a])
@@ -119,6 +119,16 @@ class ViewerLog:
 async def post_phase(base: str, sid: int, phase: str, headers: dict | None = None) -> httpx.Response:
     async with httpx.AsyncClient(base_url=base, timeout=30, headers=headers) as c:
         return await c.post(f"/api/sessions/{sid}/live/phase", json={"phase": phase})
+
+
+def press(base: str, sid: int, phase: str, headers: dict | None = None, status: int = 200):
+    """A Gateway's ``once_connected``: the coach presses ``phase`` once the sensors are connected
+    (a request that records the sensors is refused without them); its answer must be ``status``."""
+    async def pressed() -> httpx.Response:
+        r = await post_phase(base, sid, phase, headers)
+        assert r.status_code == status, r.text
+        return r
+    return pressed
 
 
 async def get_state(base: str, sid: int, headers: dict | None = None) -> dict:

@@ -114,8 +114,8 @@ def test_viewer_socket_with_a_few_bad_frames_and_pings_stays_open(live_server):
             for f in _bad(MAX_INVALID_FRAMES - 1) + ['{"type": "ping"}'] * 5:
                 await ws.send(f)
             out = [json.loads(await asyncio.wait_for(ws.recv(), 10)) for _ in range(MAX_INVALID_FRAMES)]
-            assert (await post_phase(live_server.http, 5, "still")).status_code == 200
-            while not (out[-1]["type"] == "phase" and out[-1]["phase"] == "still"):
+            assert (await post_phase(live_server.http, 5, "redo")).status_code == 200
+            while not (out[-1]["type"] == "phase" and out[-1]["phase"] == "idle"):
                 out.append(json.loads(await asyncio.wait_for(ws.recv(), 10)))
             return out
 

@@ -14,7 +14,7 @@ from kneetrack.io.native_csv import read_native_csv
 from kneetrack.pipeline import process
 from kneetrack.service.live.gateway import Gateway
 
-from .conftest import ViewerLog, get_state, post_phase, wait_phase
+from .conftest import ViewerLog, get_state, post_phase, press, wait_phase
 from .synth import continuous_session
 
 
@@ -31,11 +31,9 @@ async def _stuck_viewer(url: str):
 
 
 async def _calibrate(srv, sid, rec, seg, viewer):
-    assert (await post_phase(srv.http, sid, "still")).status_code == 200
-    await _stream(srv, sid, rec.slice_time(0.0, 10.5))
+    await _stream(srv, sid, rec.slice_time(0.0, 10.5), once_connected=press(srv.http, sid, "still"))
     await wait_phase(srv.http, sid, "still_done")
-    assert (await post_phase(srv.http, sid, "aa")).status_code == 200
-    await _stream(srv, sid, rec.slice_time(10.5, 31.5), binary=True)
+    await _stream(srv, sid, rec.slice_time(10.5, 31.5), binary=True, once_connected=press(srv.http, sid, "aa"))
     await wait_phase(srv.http, sid, "review")
     await viewer.wait_for(lambda m: m["type"] == "calibration" and m.get("status") == "review")
 
@@ -117,8 +115,7 @@ def test_moving_during_still_aborts_with_a_message(live_server):
 
     async def main():
         async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
-            await post_phase(live_server.http, sid, "still")
-            await _stream(live_server, sid, rec.slice_time(0.0, 10.5))
+            await _stream(live_server, sid, rec.slice_time(0.0, 10.5), once_connected=press(live_server.http, sid, "still"))
             err = await v.wait_for(lambda m: m["type"] == "error" and m["code"] == "still_moved")
             return err, await get_state(live_server.http, sid)
 
@@ -216,11 +213,9 @@ def _simulated_running(live_server):
 
     async def main():
         async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
-            await post_phase(live_server.http, sid, "still")
-            await _stream(live_server, sid, rec.slice_time(seg["still"][0], still_end))
+            await _stream(live_server, sid, rec.slice_time(seg["still"][0], still_end), once_connected=press(live_server.http, sid, "still"))
             await wait_phase(live_server.http, sid, "still_done")
-            await post_phase(live_server.http, sid, "aa")
-            await _stream(live_server, sid, rec.slice_time(still_end, aa_end + 0.5))
+            await _stream(live_server, sid, rec.slice_time(still_end, aa_end + 0.5), once_connected=press(live_server.http, sid, "aa"))
             await wait_phase(live_server.http, sid, "review")
             await post_phase(live_server.http, sid, "accept")
             await post_phase(live_server.http, sid, "live")
@@ -262,11 +257,9 @@ def test_a_live_angle_that_bends_the_wrong_way_is_told(live_server, side, told):
 
     async def main():
         async with ViewerLog(url) as v:
-            assert (await post_phase(live_server.http, sid, "still")).status_code == 200
-            await _stream(live_server, sid, rec.slice_time(0.0, 10.5), side=side)
+            await _stream(live_server, sid, rec.slice_time(0.0, 10.5), side=side, once_connected=press(live_server.http, sid, "still"))
             await wait_phase(live_server.http, sid, "still_done")
-            assert (await post_phase(live_server.http, sid, "aa")).status_code == 200
-            await _stream(live_server, sid, rec.slice_time(10.5, 31.5), side=side)
+            await _stream(live_server, sid, rec.slice_time(10.5, 31.5), side=side, once_connected=press(live_server.http, sid, "aa"))
             await wait_phase(live_server.http, sid, "review")
             assert (await post_phase(live_server.http, sid, "accept")).status_code == 200
             assert (await post_phase(live_server.http, sid, "live")).status_code == 200

@@ -15,7 +15,7 @@ from kneetrack.io.native_csv import read_native_csv
 from kneetrack.pipeline import process
 from kneetrack.service.live.gateway import Gateway
 
-from .conftest import ViewerLog, get_state, post_phase, wait_phase
+from .conftest import ViewerLog, get_state, post_phase, press, wait_phase
 
 
 async def _stream(srv, sid, rec, **kw):
@@ -35,11 +35,15 @@ def test_live_calibrated_from_the_motion(live_server):
 
     async def main():
         async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
-            r = await post_phase(live_server.http, sid, "motion")
-            assert r.status_code == 200 and r.json()["phase"] == "motion_calibrating"
-            again = await post_phase(live_server.http, sid, "motion")
-            assert again.status_code == 409
-            await _stream(live_server, sid, rec)
+            assert (await post_phase(live_server.http, sid, "motion")).status_code == 409  # no sensors yet
+
+            async def pressed():
+                r = await post_phase(live_server.http, sid, "motion")
+                assert r.status_code == 200 and r.json()["phase"] == "motion_calibrating"
+                again = await post_phase(live_server.http, sid, "motion")
+                assert again.status_code == 409
+
+            await _stream(live_server, sid, rec, once_connected=pressed)
             await wait_phase(live_server.http, sid, "live")
             await v.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - rec.t_s[-1]) < 1e-6)
             state = (await post_phase(live_server.http, sid, "stop")).json()
@@ -74,8 +78,7 @@ def test_standing_only_reports_progress_then_gives_up(live_server):
 
     async def main():
         async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
-            assert (await post_phase(live_server.http, sid, "motion")).status_code == 200
-            await _stream(live_server, sid, rec)
+            await _stream(live_server, sid, rec, once_connected=press(live_server.http, sid, "motion"))
             err = await v.wait_for(lambda m: m["type"] == "error" and m["code"] == "calibration_failed")
             return v, err, await get_state(live_server.http, sid)
 
@@ -96,8 +99,8 @@ def test_an_attempt_waits_for_samples_after_the_request(live_server):
 
     async def main():
         async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
-            assert (await post_phase(live_server.http, sid, "motion")).status_code == 200
-            await Gateway(rec, live_server.ws(f"/ws/sessions/{sid}/ingest"), rate=1.0).run()  # real time
+            await Gateway(rec, live_server.ws(f"/ws/sessions/{sid}/ingest"), rate=1.0,  # real time
+                          once_connected=press(live_server.http, sid, "motion")).run()
             await v.wait_for(lambda m: m["type"] == "error" or (m["type"] == "calibration" and m.get("stage") == "motion"))
             return v, await get_state(live_server.http, sid)
 

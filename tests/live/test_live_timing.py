@@ -17,7 +17,7 @@ from kneetrack.service.live import protocol as P
 from kneetrack.service.live.gateway import Gateway
 from kneetrack.simulate import as_interval_means
 
-from .conftest import ViewerLog, get_state, post_phase, wait_phase
+from .conftest import ViewerLog, get_state, post_phase, press, wait_phase
 from .synth import continuous_session
 
 RATE_HZ = 100.0
@@ -37,11 +37,9 @@ def _live_session(srv, sid: int, rec, timing: str):
 
     async def main():
         async with ViewerLog(srv.ws(f"/ws/sessions/{sid}/live")) as v:
-            await post_phase(srv.http, sid, "still")
-            await stream(rec.slice_time(0.0, 10.5))
+            await stream(rec.slice_time(0.0, 10.5), once_connected=press(srv.http, sid, "still"))
             await wait_phase(srv.http, sid, "still_done")
-            await post_phase(srv.http, sid, "aa")
-            await stream(rec.slice_time(10.5, 31.5), binary=True)
+            await stream(rec.slice_time(10.5, 31.5), binary=True, once_connected=press(srv.http, sid, "aa"))
             await wait_phase(srv.http, sid, "review")
             assert (await post_phase(srv.http, sid, "accept")).status_code == 200
             assert (await post_phase(srv.http, sid, "live")).json()["phase"] == "live"
@@ -127,9 +125,8 @@ def test_interval_means_calibrated_from_the_motion_go_live_from_the_request(live
 
     async def main():
         async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
-            assert (await post_phase(live_server.http, sid, "motion")).status_code == 200
-            await Gateway(rec, live_server.ws(f"/ws/sessions/{sid}/ingest"), rate=0,
-                          sample_timing=INTERVAL_MEAN).run()
+            await Gateway(rec, live_server.ws(f"/ws/sessions/{sid}/ingest"), rate=0, sample_timing=INTERVAL_MEAN,
+                          once_connected=press(live_server.http, sid, "motion")).run()
             await wait_phase(live_server.http, sid, "live")
             await v.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - rec.t_s[-3]) < 1e-6)
             assert (await post_phase(live_server.http, sid, "stop")).json()["phase"] == "stopped"
@@ -160,15 +157,15 @@ def test_interval_means_at_another_rate_than_declared_are_told(live_server):
     sid = 35
 
     async def main():
-        async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
+        async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v, \
+                connect(live_server.ws(f"/ws/sessions/{sid}/ingest")) as ws:
+            await ws.send(P.hello_message(RATE_HZ, sample_timing=INTERVAL_MEAN))  # says 100 Hz
+            await ws.recv()
             assert (await post_phase(live_server.http, sid, "motion")).status_code == 200
-            async with connect(live_server.ws(f"/ws/sessions/{sid}/ingest")) as ws:
-                await ws.send(P.hello_message(RATE_HZ, sample_timing=INTERVAL_MEAN))  # says 100 Hz
-                await ws.recv()
-                for seq, i in enumerate(range(0, len(rec), 10)):
-                    await ws.send(P.encode_samples_json(seq, rec.t_s[i:i + 10], values[i:i + 10]))
-                await wait_phase(live_server.http, sid, "live")
-                return await v.wait_for(lambda m: m["type"] == "error" and m["code"] == "rate_mismatch")
+            for seq, i in enumerate(range(0, len(rec), 10)):
+                await ws.send(P.encode_samples_json(seq, rec.t_s[i:i + 10], values[i:i + 10]))
+            await wait_phase(live_server.http, sid, "live")
+            return await v.wait_for(lambda m: m["type"] == "error" and m["code"] == "rate_mismatch")
 
     err = asyncio.run(main())
     assert "50.0 Hz" in err["message"] and "declared 100 Hz" in err["message"] and not err["fatal"]

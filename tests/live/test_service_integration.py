@@ -16,7 +16,7 @@ from kneetrack.service import app as app_mod
 from kneetrack.service.live.gateway import Gateway
 from kneetrack.service.settings import Settings
 
-from .conftest import ViewerLog, post_phase, running, wait_phase
+from .conftest import ViewerLog, post_phase, press, running, wait_phase
 from .synth import continuous_session
 
 
@@ -81,11 +81,9 @@ def test_stopped_stream_is_a_recording_with_the_live_angles(service):
 
     async def main():
         async with ViewerLog(service.ws(f"/ws/sessions/{sid}/live?token={service.token}")) as v:
-            await post_phase(base, sid, "still", h)
-            await stream(rec.slice_time(0.0, 10.5))
+            await stream(rec.slice_time(0.0, 10.5), once_connected=press(base, sid, "still", h))
             await wait_phase(base, sid, "still_done", headers=h)
-            await post_phase(base, sid, "aa", h)
-            await stream(rec.slice_time(10.5, 31.5))
+            await stream(rec.slice_time(10.5, 31.5), once_connected=press(base, sid, "aa", h))
             await wait_phase(base, sid, "review", headers=h)
             await post_phase(base, sid, "accept", h)
             await post_phase(base, sid, "live", h)

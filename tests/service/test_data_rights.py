@@ -373,9 +373,9 @@ def test_live_phase_requests_are_audited_and_refused_ones_are_not(client):
     sid = new_session(client)
     aid = client.get(f"/api/sessions/{sid}").json()["athlete_id"]
     assert client.post(f"/api/sessions/{sid}/live/phase", json={"phase": "accept"}).status_code == 409
-    assert client.post(f"/api/sessions/{sid}/live/phase", json={"phase": "still"}).status_code == 200
+    assert client.post(f"/api/sessions/{sid}/live/phase", json={"phase": "redo"}).status_code == 200
     assert client.post(f"/api/sessions/{sid}/live/phase", json={"phase": "live"}).status_code == 409
-    assert client.post(f"/api/sessions/{sid}/live/phase", json={"phase": "still"}).status_code == 200  # again
+    assert client.post(f"/api/sessions/{sid}/live/phase", json={"phase": "redo"}).status_code == 200  # again
     phases = [e for e in _audit(client, athlete_id=aid) if "live_phase" in e["detail"]]
     assert [(e["action"], e["username"], e["target"], e["detail"]["live_phase"]) for e in phases] == [
-        ("change", "coach-a", f"session {sid}", "still")] * 2
+        ("change", "coach-a", f"session {sid}", "redo")] * 2

@@ -14,8 +14,9 @@ from __future__ import annotations
 import asyncio
 import json
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -23,7 +24,6 @@ from kneetrack.errors import KneetrackError
 from kneetrack.io.timing import AT_TIME_STAMPS
 from kneetrack.recording import Recording
 from kneetrack.service.live import protocol as P
-
 
 _REFUSAL_HINTS = {
     "unknown_session": "Check the session number in the URL: the session's live page in the dashboard shows "
@@ -69,7 +69,9 @@ class Gateway:
                  binary: bool = False, max_unacked: int = 500, retries: int = 20,
                  drop_after_packets: int | None = None, on_event: Callable[[dict], None] | None = None,
                  devices: dict | None = None, side: str | None = None, sample_timing: str = AT_TIME_STAMPS,
-                 token: str | None = None):
+                 token: str | None = None, once_connected: Callable[[], Awaitable[Any]] | None = None):
+        """``once_connected``: awaited once, when the server has welcomed the stream and before the first
+        packet goes (what a coach does at the treadmill: press Still once the sensors are connected)."""
         if rate < 0:
             raise ValueError("rate must be >= 0 (0 = as fast as possible)")
         self.rec = rec
@@ -92,6 +94,7 @@ class Gateway:
         self._acked_index = -1  # highest packet index acked
         self._ack_event = asyncio.Event()
         self._t0_wall: float | None = None
+        self._once_connected = once_connected
 
     @property
     def url(self) -> str:
@@ -152,6 +155,9 @@ class Gateway:
                                       gateway="kneetrack stream", sample_timing=self.sample_timing))
         welcome = await self._read_welcome(ws)
         self._apply_welcome(welcome)
+        if self._once_connected is not None:
+            once, self._once_connected = self._once_connected, None
+            await once()
         start_index = self._acked_index + 1
         receiver = asyncio.create_task(self._receive(ws))
         try:

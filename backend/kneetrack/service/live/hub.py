@@ -285,7 +285,7 @@ class LiveHub:
     @staticmethod
     def _opening(sess: LiveSession) -> list[str]:
         calibration = sess.calibration_message()
-        return [sess.phase_message()] + ([calibration] if calibration is not None else [])
+        return [sess.phase_message()] + ([calibration] if calibration is not None else []) + sess.history_messages()
 
     async def _discard_here(self, session_id: int) -> None:
         async with self._open_lock:

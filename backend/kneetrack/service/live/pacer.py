@@ -12,6 +12,7 @@ from collections.abc import Callable
 import numpy as np
 
 from kneetrack.service.live import protocol as P
+from kneetrack.service.live.recent import RecentAngles
 
 ANGLE_MESSAGES_PER_S = 50.0  # angle messages per second per session, on average
 ANGLE_BURST = 3.0  # ... with up to this many back to back (absorbs packet jitter)
@@ -28,6 +29,7 @@ class AnglePacer:
         self._flags: dict[str, int] = {}  # health-flag sample counts of the pending angles
         self._tokens, self._tokens_t = ANGLE_BURST, time.monotonic()
         self._flush_handle: asyncio.TimerHandle | None = None
+        self.recent = RecentAngles()  # for a viewer that opens the page later
 
     def push(self, t_s: np.ndarray, deg: np.ndarray, flags: dict[str, np.ndarray] | None = None) -> None:
         """New angles (and their health-flag masks): sent now if the bucket allows, else soon."""
@@ -63,5 +65,6 @@ class AnglePacer:
         t = np.concatenate(self._t)
         d = np.concatenate(self._deg)
         flags, self._t, self._deg, self._flags = self._flags, [], [], {}
+        self.recent.add(t, d)
         self.publish(P.angle_message(t, d, flags))
         self.on_flush()

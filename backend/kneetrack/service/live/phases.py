@@ -35,8 +35,9 @@ RULES: dict[PhaseRequest, Rule] = {
                           "the AA-rotation comes after 10 s of still standing: press Still first."),
     PhaseRequest.ACCEPT: Rule(frozenset({Phase.REVIEW}),
                               "there is no calibration waiting for review; run Still and AA first."),
+    # also the way out of a timed step (still, AA) that cannot finish, e.g. the sensors stopped
     PhaseRequest.REDO: Rule(frozenset({Phase.REVIEW, Phase.STILL_DONE, Phase.IDLE, Phase.READY,
-                                       Phase.MOTION_CALIBRATING}),
+                                       Phase.MOTION_CALIBRATING, Phase.STILL, Phase.AA}),
                             "cannot redo the calibration while the session is {phase}."),
     PhaseRequest.MOTION: Rule(_all_but(Phase.LIVE, Phase.STILL, Phase.AA, Phase.CALIBRATING,
                                        Phase.MOTION_CALIBRATING, Phase.STOPPING),

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import time
 from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -31,18 +32,19 @@ from kneetrack.service.live.estimator import LiveEstimator, side_check
 from kneetrack.service.live.hooks import DEFAULT_HOOKS, Hooks
 from kneetrack.service.live.motion_calibration import MotionCalibration
 from kneetrack.service.live.pacer import AnglePacer
-from kneetrack.service.live.phases import PhaseConflict
+from kneetrack.service.live.phase_requests import PhaseRequests
 from kneetrack.service.live.recorder import Recorder
 from kneetrack.service.live.rows import SHANK_ACC, SHANK_GYR, T, at_time_stamps
 from kneetrack.service.live.sequencer import Sequencer
-from kneetrack.service.live.state import CalibrationStatus, LiveState
+from kneetrack.service.live.state import LiveState
 from kneetrack.service.live.still_aa import StillAACalibration
 from kneetrack.service.live.store import StreamStore
 from kneetrack.service.live.strides_live import LiveStrides
 from kneetrack.service.messages import coach_message
-from kneetrack.vocab import Phase, PhaseRequest
+from kneetrack.vocab import Phase
 
 log = logging.getLogger(__name__)
+TICK_S = 0.5  # while samples arrive, the phase message (counts, stream time) goes out this often
 
 
 class GatewayConnection(Protocol):
@@ -53,7 +55,7 @@ class GatewayConnection(Protocol):
     async def close(self, code: int, reason: str) -> None: ...
 
 
-class LiveSession:
+class LiveSession(PhaseRequests):
     """State of one session's live stream. ``publish`` fans a text message out to its viewers.
 
     The work is done by its rooms (``_still_aa``, ``_motion``, ``_estimator``, ``_pacer``,
@@ -79,6 +81,8 @@ class LiveSession:
         self._motion = MotionCalibration(self)
         self._estimator = LiveEstimator(self, self._emit_angles, self._estimator_started)
         self._recorder = Recorder(self)
+        self._live_t0_s: float | None = None  # device time of the first live angle
+        self._last_tick_s = 0.0  # monotonic time of the last phase message sent while streaming
         if self.state.phase in phases.INTERRUPTED_BY_RESTART:
             # a restart in the middle of collecting: the coach must start that step again
             self.state.phase = Phase.IDLE
@@ -136,10 +140,17 @@ class LiveSession:
             "gaps": st.gaps[-20:],
             "n_gaps": len(st.gaps),
             "rejected_packets": st.rejected,
+            "live_t0_s": self._live_t0_s,
+            "n_strides": self._strides.count,
         }
 
     def phase_message(self) -> str:
         return P.dumps(P.json_safe({"type": "phase", **self.snapshot()}))
+
+    def history_messages(self) -> list[str]:
+        """The last seconds of angles and the strides so far, for a viewer opening the page now."""
+        angles = self._pacer.recent.message()
+        return ([angles] if angles is not None else []) + list(self._strides.recent.messages)
 
     def calibration_message(self) -> str | None:
         """The ``calibration`` result message of the current calibration (None without one)."""
@@ -305,6 +316,10 @@ class LiveSession:
     def process_many(self, batches: list[P.SampleBatch]) -> None:
         """Stored batches in order; consecutive live packets go through the estimator as one step
         (the estimator gives the same numbers for any split into packets)."""
+        now = time.monotonic()
+        if now - self._last_tick_s >= TICK_S:  # the pages' sample count, stream time and "data flowing"
+            self._last_tick_s = now
+            self.publish(self.phase_message())
         if self.phase == Phase.LIVE:
             rows = batches[0].rows if len(batches) == 1 else np.concatenate([b.rows for b in batches])
             self._estimator.feed(rows)
@@ -320,6 +335,8 @@ class LiveSession:
     # ------------------------------------------------------------------ angles
     def _emit_angles(self, t_s: np.ndarray, deg: np.ndarray, rows: np.ndarray,
                      flags: dict[str, np.ndarray] | None = None) -> None:
+        if self._live_t0_s is None and len(t_s):
+            self._live_t0_s = float(t_s[0])
         self._strides.add(t_s, deg, rows[:, SHANK_GYR], rows[:, SHANK_ACC])
         self._pacer.push(t_s, deg, flags)
 
@@ -335,6 +352,8 @@ class LiveSession:
         """Into ``live`` with the current calibration: the estimator catches up, then streams."""
         self._estimator.discard()
         self._strides.reset()
+        self._pacer.recent.clear()
+        self._live_t0_s = None
         self.set_phase(Phase.LIVE, message)
         await self._estimator.start()
 
@@ -345,81 +364,6 @@ class LiveSession:
             self._resume_live = False
             await self._estimator.start(resume=True)
 
-    # ------------------------------------------------------------------ phase requests
-    async def request_phase(self, phase: str) -> dict:
-        """A coach's request (:class:`PhaseRequest`) -> the new snapshot; :class:`PhaseConflict`
-        when it does not fit the phase (:data:`phases.RULES`) or the session's state."""
-        request = PhaseRequest(phase)
-        phases.check(request, self.phase)
-        await _HANDLERS[request](self)
-        return self.snapshot()
-
-    async def _req_still(self) -> None:
-        self._still_aa.begin_still()
-        self.set_phase(Phase.STILL, "Stand still with straight legs for 10 s.")
-
-    async def _req_aa(self) -> None:
-        if self._still_aa.still_cal is None:
-            raise PhaseConflict(phases.RULES[PhaseRequest.AA].refusal)
-        self._still_aa.begin_aa()
-        self.set_phase(Phase.AA, "Straight leg: lift it sideways and back, about 30 deg, for 20 s.")
-
-    async def _req_accept(self) -> None:
-        if self.state.calibration is None:
-            raise PhaseConflict(phases.RULES[PhaseRequest.ACCEPT].refusal)
-        self.state.calibration_status = CalibrationStatus.ACCEPTED
-        self.set_phase(Phase.READY, "Calibration accepted. Press Live when the athlete is ready.")
-        self.publish(P.dumps({"type": "calibration", "stage": "result", "status": CalibrationStatus.ACCEPTED.value,
-                              "quality": self.state.calibration.get("quality")}))
-        self.spawn(self._recorder.store_calibration_windows())
-
-    async def _req_motion(self) -> None:
-        self.state.calibration, self.state.calibration_status = None, CalibrationStatus.NONE
-        self._still_aa.still_cal = None
-        self.state.live_from_sample = self.store.n_samples
-        self._motion.begin()
-        self.set_phase(Phase.MOTION_CALIBRATING, "Stand still for 2 s with straight legs, then walk, run or squat: "
-                       "the knee axis is found from the first seconds of motion.")
-
-    async def _req_redo(self) -> None:
-        self.state.calibration, self.state.calibration_status = None, CalibrationStatus.NONE
-        self._still_aa.still_cal = None
-        self.set_phase(Phase.IDLE, "Calibration discarded. Press Still to start again.")
-
-    async def _req_live(self) -> None:
-        if self.phase == Phase.LIVE:
-            return
-        if self.state.calibration is None or self.state.calibration_status != CalibrationStatus.ACCEPTED:
-            info = await asyncio.to_thread(self.hooks.session_info, self.session_id) or {}
-            if info.get("calibration"):
-                self.state.calibration, self.state.calibration_status = info["calibration"], CalibrationStatus.ACCEPTED
-            else:
-                raise PhaseConflict("there is no accepted calibration: run Still and AA and press Accept "
-                                    "(or upload still and aa recordings to this session) before Live, or "
-                                    "calibrate from the motion (phase 'motion').")
-        self.state.live_from_sample = self.store.n_samples
-        await self.go_live("Live.")
-
-    async def _req_stop(self) -> None:
-        if self.store.n_samples < 2:
-            raise PhaseConflict("nothing to store yet: no samples have arrived for this session.")
-        self.flush_angles()
-        self._estimator.stop()
-        self.set_phase(Phase.STOPPING, "Storing the recording...")
-        await self._strides.finish()  # the strides not yet published, the stream's tail included
-        try:
-            rec_id = await self._recorder.store_stream()
-        except Exception as exc:
-            log.exception("storing the live stream failed")
-            self.error("store_failed", f"storing the stream failed ({exc}); the raw data is kept on the "
-                       "server, press Stop again.")
-            self.set_phase(Phase.IDLE, "Storing failed; press Stop again.")
-            return
-        self.state.recording_ids.append(rec_id)
-        self.state.live_from_sample = 0
-        self._sequencer.last_t_s = self.store.last_t_s  # a new segment: its time may start anywhere
-        self.set_phase(Phase.STOPPED, "Recording stored." if rec_id is not None else "Stream stored.")
-
     async def close(self) -> None:
         self.flush_angles()
         for task in list(self._tasks):
@@ -427,14 +371,3 @@ class LiveSession:
         self.save()
         await asyncio.to_thread(self.store.close)
 
-
-# the handler of each phase request, after phases.check has allowed it
-_HANDLERS: dict[PhaseRequest, Callable[[LiveSession], Awaitable[None]]] = {
-    PhaseRequest.STILL: LiveSession._req_still,
-    PhaseRequest.AA: LiveSession._req_aa,
-    PhaseRequest.ACCEPT: LiveSession._req_accept,
-    PhaseRequest.REDO: LiveSession._req_redo,
-    PhaseRequest.MOTION: LiveSession._req_motion,
-    PhaseRequest.LIVE: LiveSession._req_live,
-    PhaseRequest.STOP: LiveSession._req_stop,
-}

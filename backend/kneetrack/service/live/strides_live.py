@@ -21,6 +21,7 @@ import numpy as np
 # imported here, not in the first worker thread: that import stalled every live session once
 from kneetrack import strides as S
 from kneetrack.service.live import protocol as P
+from kneetrack.service.live.recent import RecentStrides
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +71,7 @@ class LiveStrides:
         self.on_window: Callable[[np.ndarray], None] | None = None  # sees each job's angles (cheap checks)
         self._idle = asyncio.Event()
         self._generation = 0  # a job started before a reset publishes nothing
+        self.recent = RecentStrides()  # for a viewer that opens the page later
         self.reset()
 
     def reset(self) -> None:
@@ -85,6 +87,7 @@ class LiveStrides:
         self._spawn: Callable[[Any], Any] | None = None
         self._generation += 1
         self.count = 0
+        self.recent.clear()
 
     def add(self, t_s: np.ndarray, deg: np.ndarray, shank_gyr_rad_s: np.ndarray, shank_acc_m_s2: np.ndarray) -> None:
         self._t.append(np.asarray(t_s, float))
@@ -196,4 +199,6 @@ class LiveStrides:
             if self._last_end_t + SAME_END_S < item["t_end_s"] <= limit:
                 self._last_end_t = item["t_end_s"]
                 self.count += 1
-                self.publish(P.dumps(P.json_safe({"type": "stride", **item, "index": self.count - 1})))
+                msg = P.dumps(P.json_safe({"type": "stride", **item, "index": self.count - 1}))
+                self.recent.add(msg)
+                self.publish(msg)
