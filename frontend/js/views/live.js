@@ -4,10 +4,13 @@
 import { api } from "../api.js";
 import { can } from "../auth.js";
 import { gatewayPanel } from "../components/gateway.js";
+import { boutList } from "../components/live_strides.js";
+import { beep, checkTarget, loadTarget, targetEditor } from "../components/targets.js";
 import { qualityList } from "../components/quality.js";
 import { h, mount, svg } from "../dom.js";
 import { date, num } from "../format.js";
 import { countdown, decimate, healthView, LiveClient, motionCalibrationNote, phaseView, STEPS } from "../live.js";
+import { clockText, dataFlow, EXPECTS_DATA } from "../live_signal.js";
 import { draw, liveFigure } from "../plots.js";
 import { href } from "../router.js";
 
@@ -55,26 +58,6 @@ export function stepsList(currentStep) {
   h("span", { class: "step-short" }, s.short))));
 }
 
-/** One stride line for the list (pure). */
-export function strideLine(s) {
-  if (typeof s.peak_swing_flexion_deg === "number") {
-    return `Stride ${s.index + 1}: swing peak ${num(s.peak_swing_flexion_deg)}° · stance peak ${num(s.peak_stance_flexion_deg)}°`;
-  }
-  if (typeof s.peak_flexion_deg === "number") return `Repetition ${s.index + 1}: peak ${num(s.peak_flexion_deg)}°`;
-  return `Stride ${s.index + 1}: range ${num(s.range_of_motion_deg)}°`;
-}
-
-/** A stride as a list item: big peak number, the rest smaller; full sentence for screen readers. */
-export function strideItem(s) {
-  const gait = typeof s.peak_swing_flexion_deg === "number";
-  const peak = gait ? s.peak_swing_flexion_deg : (s.peak_flexion_deg ?? s.range_of_motion_deg);
-  return h("li", { class: "stride-item", "aria-label": strideLine(s) },
-    h("span", { class: "stride-n", "aria-hidden": "true" }, `#${s.index + 1}`),
-    h("span", { class: "stride-peak", "aria-hidden": "true" }, `${num(peak)}°`),
-    h("span", { class: "stride-detail", "aria-hidden": "true" },
-      gait ? `stance ${num(s.peak_stance_flexion_deg)}°` : typeof s.peak_flexion_deg === "number" ? "repetition" : "range"));
-}
-
 export async function liveView(root, route, ctx) {
   const id = route.params.id;
   const session = await api.getSession(id);
@@ -90,20 +73,29 @@ export async function liveView(root, route, ctx) {
   const errorSlot = h("div", { class: "live-error", id: "live-error", role: "alert" });
   const angleNumber = h("div", { class: "angle-number", id: "current-angle", "aria-live": "off" }, "–");
   const healthLine = h("p", { class: "hint live-health", id: "live-health" }, "");
-  const strideList = h("ol", { class: "stride-list", id: "stride-list", reversed: true });
+  const lastSampleLine = h("p", { class: "live-last-sample", id: "last-sample", hidden: true });
+  const liveCounts = h("p", { class: "live-counts", id: "live-counts" });
+  const strideBody = h("div", { id: "stride-body" });
+  const strideTitle = h("h2", { id: "strides-title" }, "Peak flexion per stride");
+  let target = loadTarget(session.athlete_id);
   const plot = h("div", { class: "plot plot-live", id: "live-plot", role: "img", "aria-label": "Live knee flexion angle, last 10 seconds" });
   const liveArea = h("section", { class: "live-area", "aria-label": "Live knee angle", hidden: true },
     h("div", { class: "card live-plot-card" }, plot),
     h("div", { class: "live-side" },
-      h("div", { class: "card angle-card" }, h("div", { class: "metric-label" }, "Knee flexion now"),
-        h("div", { class: "angle-row" }, angleNumber, h("span", { class: "angle-unit" }, "°")), healthLine),
-      h("div", { class: "card strides-card" }, h("h2", {}, "Peak flexion per stride"),
+      h("div", { class: "card angle-card", id: "angle-card" }, h("div", { class: "metric-label" }, "Knee flexion now"),
+        h("div", { class: "angle-row" }, angleNumber, h("span", { class: "angle-unit" }, "°")), lastSampleLine, liveCounts, healthLine),
+      h("div", { class: "card strides-card" }, strideTitle,
         h("p", { class: "hint" }, "Large: swing peak (or a repetition's peak). Newest first."),
-        h("p", { class: "hint", id: "stride-empty" }, "Strides appear here as they complete."), strideList)));
+        strideBody)));
+  const targets = can("live") ? h("section", { class: "card targets-card", "aria-label": "Target for the athlete" },
+    targetEditor(session.athlete_id, (t) => { target = t; renderStrides(); })) : null;
 
   // --- live trace: points are buffered and drawn once per animation frame
   let pending = { t: [], y: [] }, frame = null, lastAngle = null, tLast = null, plotted = false;
   let health = null, healthText = "";
+  // when the page last saw new samples, and since when it waits for them (trouble is said from there)
+  let lastDataMs = null, waitSinceMs = Date.now();
+  const openedMs = Date.now();
   function flushPlot() {
     frame = null;
     if (!pending.t.length || !window.Plotly) return;
@@ -117,6 +109,12 @@ export async function liveView(root, route, ctx) {
   }
   function onAngle(msg) {
     if (!msg.t || !msg.t.length) return;
+    if (msg.history) { // the last seconds, sent when the page (re)opens: they replace what is drawn
+      pending = { t: [], y: [] }; plotted = false;
+      if (window.Plotly) window.Plotly.purge(plot);
+    } else {
+      lastDataMs = Date.now();
+    }
     const d = decimate(msg.t, msg.knee_flexion_deg, st.rate || st.snapshot.sample_rate_hz, DISPLAY_HZ);
     pending.t.push(...d.t); pending.y.push(...d.y);
     tLast = msg.t[msg.t.length - 1];
@@ -125,11 +123,17 @@ export async function liveView(root, route, ctx) {
     if (liveArea.hidden) { liveArea.hidden = false; }
     if (!frame) frame = requestAnimationFrame(flushPlot);
   }
+  function renderStrides() {
+    const last = st.strides[st.strides.length - 1];
+    strideTitle.textContent = last && last.kind === "repetition" ? "Peak flexion per repetition" : "Peak flexion per stride";
+    mount(strideBody, boutList(st.strides, target));
+  }
   function onStride(msg) {
+    if (st.strides.some((s) => s.index === msg.index)) return; // sent again when the socket reopens
     st.strides.push(msg);
-    strideList.prepend(strideItem(msg));
-    while (strideList.children.length > 12) strideList.lastChild.remove();
-    document.getElementById("stride-empty")?.setAttribute("hidden", "");
+    renderStrides();
+    const verdict = checkTarget(msg, target);
+    if (verdict && !verdict.ok && target.sound && Date.now() - openedMs > 1500) beep();
   }
 
   // --- buttons
@@ -155,14 +159,7 @@ export async function liveView(root, route, ctx) {
   // --- panel per phase
   const refs = {};
   function renderPanel() {
-    const pv = phaseView(st.phase, { connected: st.connected, gatewayConnected: st.snapshot.connected_gateway !== false });
-    banner.className = `live-status state-${pv.state}`;
-    banner.dataset.state = pv.state;
-    mount(banner, h("span", { class: "live-icon", "aria-hidden": "true" }, pv.icon), h("span", { class: "live-title" }, pv.title),
-      st.snapshot.message && st.snapshot.message !== "Live." && st.snapshot.message !== st.lastError
-        ? h("span", { class: "live-message" }, st.snapshot.message) : null,
-      h("span", { class: "live-gateway" }, st.snapshot.connected_gateway ? "Sensors connected" : "Sensors not connected",
-        st.snapshot.n_samples && st.phase !== "live" ? ` · ${st.snapshot.n_samples.toLocaleString()} samples stored` : ""));
+    const pv = paintBanner(true);
     mount(stepsSlot, stepsList(pv.step));
     const streaming = ["live", "stopping", "stopped"].includes(st.phase);
     stepsSlot.hidden = streaming || st.phase === "motion_calibrating"; // live: the trace gets the room; no still/AA steps
@@ -201,7 +198,8 @@ export async function liveView(root, route, ctx) {
         refs.stillFeedback = h("p", { class: "feedback", id: "still-feedback" }, "Hold still…");
         content = [h("div", { class: "wizard" }, athleteIllustration("still", side),
           h("div", { class: "wizard-text" }, h("h2", {}, "1 · Stand still"), refs.count,
-            h("p", { class: "big-text" }, "seconds left — don't move"), refs.stillFeedback))];
+            h("p", { class: "big-text" }, "seconds left — don't move"), refs.stillFeedback,
+            h("div", { class: "button-row" }, btn("Cancel", "redo", { id: "btn-cancel" }))))];
         break;
       case "still_done":
         focus = btn("Start: AA rotation (20 s)", "aa", { primary: true });
@@ -218,7 +216,8 @@ export async function liveView(root, route, ctx) {
         content = [h("div", { class: "wizard" }, athleteIllustration("aa", side),
           h("div", { class: "wizard-text" }, h("h2", {}, "2 · AA rotation"),
             h("div", { class: "countdown-row" }, refs.count, h("span", { class: "big-text" }, "seconds left")),
-            refs.amp, refs.axis, refs.hint))];
+            refs.amp, refs.axis, refs.hint,
+            h("div", { class: "button-row" }, btn("Cancel", "redo", { id: "btn-cancel" }))))];
         break;
       case "calibrating":
         content = [h("p", { class: "big-text" }, "⟳ Computing the calibration…")];
@@ -301,6 +300,8 @@ export async function liveView(root, route, ctx) {
     onClose: () => { st.connected = false; renderPanel(); },
     onPhase: (msg) => {
       const changed = msg.phase !== st.phase;
+      if (st.snapshot.n_samples !== undefined && (msg.n_samples > st.snapshot.n_samples || msg.t_s !== st.snapshot.t_s)) lastDataMs = Date.now();
+      if (changed && EXPECTS_DATA.has(msg.phase)) waitSinceMs = Date.now();
       st.snapshot = msg;
       st.rate = msg.sample_rate_hz || st.rate;
       if (msg.phase === "still" && changed) st.still = {};
@@ -308,7 +309,7 @@ export async function liveView(root, route, ctx) {
       if (msg.phase === "motion_calibrating" && changed) st.motion = {};
       if (msg.phase === "live" && changed && st.phase !== "live") {
         tLast = null; lastAngle = null; plotted = false; pending = { t: [], y: [] }; st.strides = [];
-        strideList.replaceChildren(); document.getElementById("stride-empty")?.removeAttribute("hidden");
+        renderStrides();
         if (window.Plotly) window.Plotly.purge(plot);
       }
       st.phase = msg.phase;
@@ -328,22 +329,49 @@ export async function liveView(root, route, ctx) {
     onError: (msg) => { showError(msg.message || "The live session reported an error."); ctx.announce(`Error: ${msg.message}`); },
     onUnknown: (msg) => { console.warn("unknown live message", msg); },
   });
-  function renderBannerOnly() {
-    // keep the panel (and focus) but refresh the banner's counts / gateway state
+  function renderBannerOnly() { paintBanner(false); } // keep the panel (and focus): refresh the banner
+
+  /** The banner: the phase, or, louder, the trouble when the sensors' data stops; the counts. */
+  let lastTrouble = false;
+  function paintBanner(full) {
     const pv = phaseView(st.phase, { connected: st.connected, gatewayConnected: st.snapshot.connected_gateway !== false });
-    banner.className = `live-status state-${pv.state}`;
-    banner.dataset.state = pv.state;
-    const gw = banner.querySelector(".live-gateway");
-    if (gw) gw.textContent = `${st.snapshot.connected_gateway ? "Sensors connected" : "Sensors not connected"}${st.snapshot.n_samples && st.phase !== "live" ? ` · ${st.snapshot.n_samples.toLocaleString()} samples stored` : ""}`;
-    const title = banner.querySelector(".live-title");
-    if (title) title.textContent = pv.title;
+    const flow = st.connected ? dataFlow({ nowMs: Date.now(), lastDataMs, sinceMs: waitSinceMs, phase: st.phase,
+      gatewayConnected: !!st.snapshot.connected_gateway }) : { trouble: false };
+    const state = flow.trouble ? "trouble" : pv.state;
+    if (banner.dataset.state !== state || full || flow.trouble) {
+      banner.className = `live-status state-${state}`;
+      banner.dataset.state = state;
+      mount(banner, h("span", { class: "live-icon", "aria-hidden": "true" }, flow.trouble ? "⚠" : pv.icon),
+        h("span", { class: "live-title" }, flow.trouble ? flow.title : pv.title),
+        flow.trouble ? h("span", { class: "live-message", id: "trouble-advice" }, flow.advice)
+          : st.snapshot.message && st.snapshot.message !== "Live." && st.snapshot.message !== st.lastError
+            ? h("span", { class: "live-message" }, st.snapshot.message) : null,
+        h("span", { class: "live-gateway" }, st.snapshot.connected_gateway ? "Sensors connected" : "Sensors not connected"),
+        h("span", { class: "live-samples", id: "samples-received" }, samplesText()));
+    } else {
+      const n = banner.querySelector(".live-samples");
+      if (n) n.textContent = samplesText();
+    }
+    if (flow.trouble !== lastTrouble) { lastTrouble = flow.trouble; ctx.announce(flow.trouble ? flow.title : "Sensor data flowing again"); }
+    angleNumber.classList.toggle("stale", flow.trouble);
+    lastSampleLine.hidden = !flow.trouble;
+    if (flow.trouble) lastSampleLine.textContent = lastDataMs === null ? "No sample yet" : `Last sample ${clockText((Date.now() - lastDataMs) / 1000)} ago`;
+    const elapsed = st.phase === "live" && typeof st.snapshot.live_t0_s === "number" && tLast !== null ? tLast - st.snapshot.live_t0_s : null;
+    const nStrides = st.strides.length ? st.strides[st.strides.length - 1].index + 1 : st.snapshot.n_strides || 0;
+    liveCounts.textContent = elapsed === null ? "" : `Elapsed ${clockText(elapsed)} · ${nStrides} ${st.strides.length && st.strides[st.strides.length - 1].kind === "repetition" ? "repetitions" : "strides"}`;
+    return pv;
   }
-  ctx.onCleanup(() => { client.close(); if (frame) cancelAnimationFrame(frame); });
+  function samplesText() {
+    const n = st.snapshot.n_samples || 0;
+    return n ? `${n.toLocaleString()} samples received since ${st.snapshot.recording_id ? "the last recording" : "the start"}` : "";
+  }
+  const troubleTimer = setInterval(() => paintBanner(false), 250);
+  ctx.onCleanup(() => { client.close(); clearInterval(troubleTimer); if (frame) cancelAnimationFrame(frame); });
 
   mount(root,
     h("div", { class: "page-head page-head-compact" }, h("h1", {}, `Live — ${session.athlete_name || "athlete"}`,
       h("span", { class: "lede" }, ` · ${date(session.date)} · ${side} leg`))),
-    banner, stepsSlot, errorSlot, panel, liveArea, control ? gatewayPanel(id, ctx) : null);
+    banner, stepsSlot, errorSlot, panel, liveArea, targets, control ? gatewayPanel(id, ctx) : null);
   renderPanel();
   client.connect();
 }
