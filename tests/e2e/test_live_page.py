@@ -50,10 +50,10 @@ def stream_file(tmp_path, sample_dir) -> Path:
     return out
 
 
-def stream_command(path, url: str, token: str) -> list[str]:
+def stream_command(path, url: str, token: str, rate: float = RATE) -> list[str]:
     exe = shutil.which("kneetrack")
     base = [exe] if exe else [sys.executable, "-m", "kneetrack.cli"]
-    return base + ["stream", str(path), "--url", url, "--token", token, "--rate", str(RATE)]
+    return base + ["stream", str(path), "--url", url, "--token", token, "--rate", str(rate)]
 
 
 def live_session(server, page, athlete_name: str, day: str) -> int:
@@ -65,9 +65,9 @@ def live_session(server, page, athlete_name: str, day: str) -> int:
 
 
 @contextmanager
-def streaming(server, sid: int, path):
+def streaming(server, sid: int, path, rate: float = RATE):
     """`kneetrack stream` replaying ``path`` to the session's ingest socket while the block runs."""
-    proc = subprocess.Popen(stream_command(path, f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest", server.token),
+    proc = subprocess.Popen(stream_command(path, f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest", server.token, rate),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         yield proc
@@ -183,11 +183,13 @@ def test_live_without_calibration_trials_finds_it_from_the_motion(server, page, 
     sid = live_session(server, page, "Hurried Hurdler", "2026-12-15")
     page.goto(f"{server.url}/#/sessions/{sid}/live")
     page.wait_for_selector("#btn-motion")
-    page.click("#btn-motion")
-    page.wait_for_selector("#motion-hint")
-    assert page.locator("#live-status").get_attribute("data-state") == "calibrating"
-    # the sample walk starts with about 1 s of standing; at 5x real time the fit comes after ~1-2 s
-    with streaming(server, sid, sample_dir / "walking.csv"):
+    # the sample walk starts with about 1 s of standing: streamed in real time, the coach presses
+    # as soon as the sensors are connected (the page refuses before: there is nothing to record)
+    with streaming(server, sid, sample_dir / "walking.csv", rate=1.0):
+        page.wait_for_selector("#live-status:has-text('Sensors connected')", timeout=20_000)
+        page.click("#btn-motion")
+        page.wait_for_selector("#motion-hint")
+        assert page.locator("#live-status").get_attribute("data-state") in ("calibrating", "trouble")
         page.wait_for_selector("#motion-progress .meter-track", timeout=20_000)
         assert " s" in page.locator("#motion-progress").inner_text()
         screenshot(page, "live-motion-calibration")

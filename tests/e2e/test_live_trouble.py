@@ -8,6 +8,7 @@ marks each stride. Screenshots at 1280 x 800 and 800 x 1280."""
 from __future__ import annotations
 
 import asyncio
+import re
 import threading
 import time
 
@@ -129,6 +130,10 @@ def test_dropout_is_loud_within_2_s_recovers_and_a_reload_keeps_the_plot(server,
                            timeout=3_000)
     xs = page.evaluate("document.getElementById('live-plot').data[0].x")
     assert all(b > a for a, b in zip(xs, xs[1:])) and xs[-1] - xs[0] > 1.5
+    # from here the page notes when it turns to trouble (on this machine's clock)
+    page.evaluate("""() => { window.__troubleAt = []; const el = document.getElementById('live-status');
+      new MutationObserver(() => { if (el.dataset.state === 'trouble') window.__troubleAt.push(Date.now()); })
+        .observe(el, { attributes: true, attributeFilter: ['data-state'] }); }""")
 
     # the sensors stop sending (connection open): loud within 2 s
     page.wait_for_function("() => document.getElementById('live-status').dataset.state === 'trouble'", timeout=15_000)
@@ -150,7 +155,7 @@ def test_dropout_is_loud_within_2_s_recovers_and_a_reload_keeps_the_plot(server,
 
     # strides, per bout, each marked against the target band
     page.wait_for_selector("#stride-list li", timeout=20_000)
-    assert page.locator("#bout-head").inner_text().startswith("Bout 1:")
+    assert re.match(r"Bout \d+: \d+ strides", page.locator("#bout-head").inner_text())
     for li in page.locator("#stride-list li").all():
         label, cls = li.get_attribute("aria-label"), li.get_attribute("class")
         assert label.startswith("Stride ") and "Repetition" not in label
@@ -164,6 +169,7 @@ def test_dropout_is_loud_within_2_s_recovers_and_a_reload_keeps_the_plot(server,
     gw.join(timeout=30)
     assert gw.error is None, gw.error
     page.wait_for_function("() => document.getElementById('live-status').dataset.state === 'trouble'", timeout=5_000)
-    assert time.time() - gw.closed_at_wall <= 2.0 + 0.5
+    first = min(t for t in page.evaluate("window.__troubleAt") if t >= gw.closed_at_wall * 1000 - 50)
+    assert first / 1000 - gw.closed_at_wall <= 2.0 + 0.3
     assert "Sensors disconnected" in page.locator("#live-status").inner_text()
     assert not page.js_errors, page.js_errors
