@@ -16,7 +16,7 @@ from kneetrack.service import app as app_mod
 from kneetrack.service.live.gateway import Gateway
 from kneetrack.service.settings import Settings
 
-from .conftest import ViewerLog, post_phase, running, wait_phase
+from .conftest import ViewerLog, post_phase, press, running, wait_phase
 from .synth import continuous_session
 
 
@@ -81,11 +81,9 @@ def test_stopped_stream_is_a_recording_with_the_live_angles(service):
 
     async def main():
         async with ViewerLog(service.ws(f"/ws/sessions/{sid}/live?token={service.token}")) as v:
-            await post_phase(base, sid, "still", h)
-            await stream(rec.slice_time(0.0, 10.5))
+            await stream(rec.slice_time(0.0, 10.5), once_connected=press(base, sid, "still", h))
             await wait_phase(base, sid, "still_done", headers=h)
-            await post_phase(base, sid, "aa", h)
-            await stream(rec.slice_time(10.5, 31.5))
+            await stream(rec.slice_time(10.5, 31.5), once_connected=press(base, sid, "aa", h))
             await wait_phase(base, sid, "review", headers=h)
             await post_phase(base, sid, "accept", h)
             await post_phase(base, sid, "live", h)
@@ -128,3 +126,16 @@ def test_the_service_sockets_need_credentials_and_a_refused_gateway_stops_at_onc
     with pytest.raises(ConnectionError, match="refused the credentials"):
         asyncio.run(Gateway(rec, service.ws("/ws/sessions/1/ingest"), rate=0, token="wrong").run())
     assert time.monotonic() - started < 5  # no 20 reconnects
+
+
+def test_stream_to_a_session_that_does_not_exist_is_the_users_error(service, tmp_path, capsys):
+    from kneetrack.cli import main
+    from kneetrack.io.native_csv import write_native_csv
+
+    path = tmp_path / "session.csv"
+    write_native_csv(continuous_session(motion_s=2.0)[0], path)
+    url = service.ws("/ws/sessions/999/ingest")
+    assert main(["stream", str(path), "--url", url, "--token", service.token, "--rate", "0"]) == 1
+    err = capsys.readouterr().err
+    assert "session 999 does not exist" in err and "session number in the URL" in err
+    assert "internal error" not in err and "bug" not in err

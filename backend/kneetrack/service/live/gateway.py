@@ -14,14 +14,31 @@ from __future__ import annotations
 import asyncio
 import json
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from kneetrack.errors import KneetrackError
 from kneetrack.io.timing import AT_TIME_STAMPS
 from kneetrack.recording import Recording
 from kneetrack.service.live import protocol as P
+
+_REFUSAL_HINTS = {
+    "unknown_session": "Check the session number in the URL: the session's live page in the dashboard shows "
+                       "the exact address to stream to.",
+}
+
+
+class StreamRefused(KneetrackError):
+    """The server refused the stream for a reason in the user's hands (a session that does not exist,
+    a hello that does not match the stream): retrying would not help, the input needs fixing."""
+
+    def __init__(self, msg: dict):
+        self.code = msg.get("code")
+        hint = _REFUSAL_HINTS.get(self.code, "")
+        super().__init__(f"the server refused the stream: {msg.get('message')}{' ' + hint if hint else ''}")
 
 
 @dataclass
@@ -52,7 +69,9 @@ class Gateway:
                  binary: bool = False, max_unacked: int = 500, retries: int = 20,
                  drop_after_packets: int | None = None, on_event: Callable[[dict], None] | None = None,
                  devices: dict | None = None, side: str | None = None, sample_timing: str = AT_TIME_STAMPS,
-                 token: str | None = None):
+                 token: str | None = None, once_connected: Callable[[], Awaitable[Any]] | None = None):
+        """``once_connected``: awaited once, when the server has welcomed the stream and before the first
+        packet goes (what a coach does at the treadmill: press Still once the sensors are connected)."""
         if rate < 0:
             raise ValueError("rate must be >= 0 (0 = as fast as possible)")
         self.rec = rec
@@ -75,6 +94,7 @@ class Gateway:
         self._acked_index = -1  # highest packet index acked
         self._ack_event = asyncio.Event()
         self._t0_wall: float | None = None
+        self._once_connected = once_connected
 
     @property
     def url(self) -> str:
@@ -135,6 +155,9 @@ class Gateway:
                                       gateway="kneetrack stream", sample_timing=self.sample_timing))
         welcome = await self._read_welcome(ws)
         self._apply_welcome(welcome)
+        if self._once_connected is not None:
+            once, self._once_connected = self._once_connected, None
+            await once()
         start_index = self._acked_index + 1
         receiver = asyncio.create_task(self._receive(ws))
         try:
@@ -170,7 +193,7 @@ class Gateway:
                 return msg
             self._handle(msg)
             if msg.get("type") == "error" and msg.get("fatal"):
-                raise RuntimeError(f"server refused the stream: {msg.get('message')}")
+                raise StreamRefused(msg)
 
     def _apply_welcome(self, welcome: dict) -> None:
         server_next = welcome.get("resume_from_seq")
