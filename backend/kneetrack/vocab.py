@@ -20,9 +20,18 @@ class _Words(str, enum.Enum):
 
 
 class Side(_Words):
-    """The leg the sensors are on."""
+    """The leg the sensors are on: one leg (two sensors), or both (four sensors: a bilateral
+    session, ``kneetrack.bilateral``)."""
     LEFT = "left"
     RIGHT = "right"
+    BOTH = "both"
+
+    @property
+    def is_bilateral(self) -> bool:
+        return self is Side.BOTH
+
+
+LEGS = (Side.LEFT, Side.RIGHT)  # the sides a one-leg recording (and each leg of a bilateral one) may have
 
 
 class Segment(_Words):

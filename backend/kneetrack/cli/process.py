@@ -20,6 +20,7 @@ from kneetrack.errors import InputError
 def register(sub: Any) -> None:
     from kneetrack import estimators
     from kneetrack.cli.convert import add_calibration_range_arguments, add_input_arguments
+    from kneetrack.cli.process_bilateral import add_bilateral_arguments
     from kneetrack.vocab import Side
 
     p = sub.add_parser("process", help="compute the knee angle of a trial",
@@ -34,7 +35,10 @@ def register(sub: Any) -> None:
     add_calibration_range_arguments(p)
     p.add_argument("--method", choices=estimators.names(), default=estimators.default(),
                    help=f"estimator (default {estimators.default()})")
-    p.add_argument("--side", choices=Side.values(), default=Side.RIGHT.value, help="which leg (default right)")
+    p.add_argument("--side", choices=Side.values(), default=Side.RIGHT.value,
+                   help="which leg (default right); both: a bilateral recording (four sensors), output "
+                        "t,knee_flexion_left_deg,knee_flexion_right_deg")
+    add_bilateral_arguments(p)
     p.add_argument("--aa-axes", action="store_true",
                    help="fusion with still + AA: keep the AA-rotation's flexion axes as they are (by default they are "
                         "refined with the trial's own motion when its hinge fit agrees with them; docs/method.md)")
@@ -51,6 +55,11 @@ def run(args: argparse.Namespace) -> int:
     out_dir = Path(args.output).resolve().parent
     if not out_dir.is_dir():  # before the work, not after it
         raise InputError(f"the output folder {out_dir} does not exist; create it or give -o another path.")
+    from kneetrack.cli.process_bilateral import refuse_leg_files, run_bilateral
+
+    if args.side == "both":
+        return run_bilateral(args)
+    refuse_leg_files(args)
     options = read_options(args)
     trial, conversion = load_input(args, "trial", options)
     still, _ = load_input(args, "still", options)

@@ -29,7 +29,7 @@ from kneetrack.io.xsens import REBUILT_NOTE
 from kneetrack.jsonsafe import json_safe
 from kneetrack.recording import Recording, check_acc_units, check_gyr_units
 from kneetrack.units import ACC_UNITS, GYR_UNITS, normalise_unit
-from kneetrack.vocab import FileRole, Side
+from kneetrack.vocab import LEGS, FileRole, Side
 
 __all__ = ["SensorStream", "ReadOptions", "detect_format", "read_sensor_file", "read_recording", "load_recording"]
 
@@ -112,8 +112,10 @@ def read_recording(
     generic CSV mapped with ``thigh_acc_x=...`` keys) or ``thigh`` and ``shank`` (one file per sensor;
     both may be the same multi-sensor file). See docs/formats.md.
     """
-    if side not in Side.values():
-        raise InputError(f"side must be 'left' or 'right', got {side!r}.")
+    if side not in LEGS:
+        hint = (" For four sensors (both legs) read them with kneetrack.io.bilateral.load_bilateral."
+                if side == Side.BOTH else "")
+        raise InputError(f"side must be 'left' or 'right', got {side!r}.{hint}")
     check_declared_units(acc_unit, gyr_unit)
     mapping = parse_columns(columns)
     if path is not None and (thigh is not None or shank is not None):

@@ -1,0 +1,108 @@
+"""Both knees of a bilateral recording: each leg through the one-leg pipeline
+(:func:`kneetrack.pipeline.process`, unchanged, so each leg has the one-leg accuracy), then each
+leg's strides (:mod:`kneetrack.strides`) and their left-right symmetry (:mod:`kneetrack.symmetry`).
+
+Calibration of each leg, in order: a ``calibrations`` mapping (e.g. a session's accepted ones);
+``still`` + ``aa`` bilateral recordings (one still standing for both legs; each leg's AA found in
+the AA recording by :func:`kneetrack.bilateral.leg_aa_windows`, or given per leg with
+``aa_per_leg``); ``params["calibration"] == "auto"`` (still + AA found in each leg's trial);
+otherwise from each leg's motion, as one-leg processing does. Pure: no I/O.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from kneetrack import strides
+from kneetrack.bilateral import LEGS, BilateralRecording, aa_of_leg, require_calibration_pair
+from kneetrack.calibration import Calibration
+from kneetrack.errors import KneetrackError
+from kneetrack.jsonsafe import json_safe
+from kneetrack.pipeline import KneeAngleResult, process
+from kneetrack.recording import Recording
+from kneetrack.symmetry import SymmetryParams, symmetry
+
+
+@dataclass(frozen=True)
+class BilateralResult:
+    """Each leg's one-leg result, its strides, and the symmetry of the two."""
+
+    t_s: np.ndarray
+    left: KneeAngleResult
+    right: KneeAngleResult
+    strides: dict[str, dict[str, Any]] = field(default_factory=dict)
+    symmetry: dict[str, Any] | None = None
+    warnings: list[str] = field(default_factory=list)
+
+    def leg(self, side: str) -> KneeAngleResult:
+        return self.left if side == "left" else self.right
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-safe: per leg the one-leg summary and its stride summary, then the symmetry."""
+        legs = {}
+        for leg in LEGS:
+            s = self.leg(leg).summary()
+            s["strides"] = (self.strides.get(leg) or {}).get("summary")
+            legs[leg] = s
+        return json_safe({
+            "side": "both", "method": self.left.method, "n_samples": int(len(self.t_s)),
+            "duration_s": float(self.t_s[-1] - self.t_s[0]) if len(self.t_s) else 0.0,
+            "left": legs["left"], "right": legs["right"], "symmetry": self.symmetry,
+            "warnings": list(self.warnings),
+        })
+
+
+def _leg_calibration_inputs(leg: str, still: BilateralRecording | None, aa: BilateralRecording | None,
+                            aa_per_leg: Mapping[str, Recording] | None) -> tuple[Recording | None, Recording | None]:
+    if still is None:
+        return None, None
+    if aa_per_leg and leg in aa_per_leg:
+        return still.leg(leg), aa_per_leg[leg]
+    return still.leg(leg), aa_of_leg(aa, leg)  # type: ignore[arg-type]
+
+
+def leg_strides(t_s: np.ndarray, angle_deg: np.ndarray, rec: Recording, calibration: Calibration,
+                kind: str = "gait") -> dict[str, Any]:
+    """One leg's gait strides (kneetrack.strides) with the shank's flexion axis of its calibration."""
+    axis = np.asarray(calibration.flexion_axis_shank, float)
+    try:
+        return strides.analyse(kind, t_s, angle_deg, rec.shank_gyr_rad_s, shank_acc_m_s2=rec.shank_acc_m_s2,
+                               shank_axis=axis if np.all(np.isfinite(axis)) else None)
+    except KneetrackError as exc:
+        return {"kind": "none", "items": [], "cycle": None, "summary": None, "error": str(exc)}
+
+
+def process_bilateral(trial: BilateralRecording, still: BilateralRecording | None = None,
+                      aa: BilateralRecording | None = None, *, method: str | None = None,
+                      calibrations: Mapping[str, Calibration] | None = None, params: dict | None = None,
+                      aa_per_leg: Mapping[str, Recording] | None = None, analysis: str = "gait",
+                      symmetry_params: SymmetryParams = SymmetryParams(),
+                      progress: Callable[[float], None] | None = None) -> BilateralResult:
+    """Knee flexion of both legs of ``trial`` (see the module doc), each leg's strides (``analysis``:
+    "gait", "auto", or "none") and, when both legs have gait strides, their symmetry."""
+    if not aa_per_leg:
+        require_calibration_pair(still, aa)
+    report = progress or (lambda f: None)
+    results: dict[str, KneeAngleResult] = {}
+    warnings: list[str] = []
+    for k, leg in enumerate(LEGS):
+        rec = trial.leg(leg)
+        leg_still, leg_aa = _leg_calibration_inputs(leg, still, aa, aa_per_leg)
+        results[leg] = process(rec, leg_still, leg_aa, method=method,
+                               calibration=(calibrations or {}).get(leg), params=params,
+                               progress=lambda f, k=k: report(0.45 * (k + f)))
+        warnings += [f"{leg} leg: {w}" for w in results[leg].warnings]
+    legs_strides: dict[str, dict[str, Any]] = {}
+    sym = None
+    if analysis != "none":
+        for leg in LEGS:
+            legs_strides[leg] = leg_strides(trial.t_s, results[leg].knee_flexion_deg, trial.leg(leg),
+                                            results[leg].calibration, analysis)
+        if all(s.get("kind") == "gait" for s in legs_strides.values()):
+            sym = symmetry(legs_strides["left"]["items"], legs_strides["right"]["items"], symmetry_params)
+    report(1.0)
+    return BilateralResult(trial.t_s, results["left"], results["right"], legs_strides, sym, warnings)
