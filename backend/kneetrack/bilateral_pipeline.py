@@ -80,7 +80,7 @@ def process_bilateral(trial: BilateralRecording, still: BilateralRecording | Non
                       aa: BilateralRecording | None = None, *, method: str | None = None,
                       calibrations: Mapping[str, Calibration] | None = None, params: dict | None = None,
                       aa_per_leg: Mapping[str, Recording] | None = None, analysis: str = "gait",
-                      symmetry_params: SymmetryParams = SymmetryParams(),
+                      symmetry_params: SymmetryParams | None = None,
                       progress: Callable[[float], None] | None = None) -> BilateralResult:
     """Knee flexion of both legs of ``trial`` (see the module doc), each leg's strides (``analysis``:
     "gait", "auto", or "none") and, when both legs have gait strides, their symmetry."""
@@ -103,6 +103,7 @@ def process_bilateral(trial: BilateralRecording, still: BilateralRecording | Non
             legs_strides[leg] = leg_strides(trial.t_s, results[leg].knee_flexion_deg, trial.leg(leg),
                                             results[leg].calibration, analysis)
         if all(s.get("kind") == "gait" for s in legs_strides.values()):
-            sym = symmetry(legs_strides["left"]["items"], legs_strides["right"]["items"], symmetry_params)
+            sym = symmetry(legs_strides["left"]["items"], legs_strides["right"]["items"],
+                           symmetry_params or SymmetryParams())
     report(1.0)
     return BilateralResult(trial.t_s, results["left"], results["right"], legs_strides, sym, warnings)

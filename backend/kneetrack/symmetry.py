@@ -42,13 +42,13 @@ class SymmetryParams:
     """threshold_pct: |SI| above this flags a metric (coach's setting, 10 % is common).
     min_overlap_fraction: a right stride must overlap its left stride by this fraction of the left's time.
     bout_gap_strides: a break longer than this many median stride times between pairs starts a new bout.
-    min_mean_value: below this mean of left and right (deg or s) the SI is not computed (None): an
-        index of two near-zero values says nothing."""
+    min_mean_deg: below this mean of left and right (an angle metric) the SI is not computed (None): an
+        index of two near-zero angles says nothing (stride times are always compared)."""
 
     threshold_pct: float = 10.0
     min_overlap_fraction: float = 0.25
     bout_gap_strides: float = 2.5
-    min_mean_value: float = 1.0
+    min_mean_deg: float = 1.0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.threshold_pct) and self.threshold_pct > 0):
@@ -57,10 +57,10 @@ class SymmetryParams:
             raise InputError("min_overlap_fraction must be in (0, 1].")
 
 
-def symmetry_index_pct(left: float, right: float, min_mean_value: float = 1.0) -> float | None:
-    """Robinson et al. 1987: 100 (right - left) / (0.5 (right + left)); None if the mean is tiny."""
+def symmetry_index_pct(left: float, right: float, min_mean: float = 1e-9) -> float | None:
+    """Robinson et al. 1987: 100 (right - left) / (0.5 (right + left)); None if |mean| < ``min_mean``."""
     mean = 0.5 * (left + right)
-    if not np.isfinite(mean) or abs(mean) < min_mean_value:
+    if not np.isfinite(mean) or abs(mean) < min_mean:
         return None
     return float(100.0 * (right - left) / mean)
 
@@ -88,8 +88,8 @@ def pair_strides(left: Sequence[dict[str, Any]], right: Sequence[dict[str, Any]]
     return pairs
 
 
-def _compare(left: float, right: float, p: SymmetryParams) -> dict[str, Any]:
-    si = symmetry_index_pct(left, right, p.min_mean_value)
+def _compare(left: float, right: float, p: SymmetryParams, metric: str) -> dict[str, Any]:
+    si = symmetry_index_pct(left, right, p.min_mean_deg if metric.endswith("_deg") else 1e-9)
     return {"left": float(left), "right": float(right), "difference": float(right - left), "si_pct": si,
             "flagged": bool(si is not None and abs(si) > p.threshold_pct)}
 
@@ -99,7 +99,7 @@ def _summary(pairs: list[dict[str, Any]], p: SymmetryParams) -> dict[str, Any]:
     for m in METRICS:
         lv = [q["metrics"][m]["left"] for q in pairs]
         rv = [q["metrics"][m]["right"] for q in pairs]
-        metrics[m] = _compare(float(np.mean(lv)), float(np.mean(rv)), p)
+        metrics[m] = _compare(float(np.mean(lv)), float(np.mean(rv)), p, m)
     return {"n_pairs": len(pairs), "t_start_s": pairs[0]["t_start_s"], "t_end_s": pairs[-1]["t_end_s"],
             "metrics": metrics, "flagged": [m for m in METRICS if metrics[m]["flagged"]]}
 
@@ -136,7 +136,7 @@ def symmetry(left_strides: Sequence[dict[str, Any]], right_strides: Sequence[dic
             "left_index": int(ls.get("index", i)), "right_index": int(rs.get("index", j)),
             "t_start_s": float(ls["t_start_s"]), "t_end_s": float(max(ls["t_end_s"], rs["t_end_s"])),
             "left_t_end_s": float(ls["t_end_s"]), "right_t_start_s": float(rs["t_start_s"]),
-            "metrics": {m: _compare(float(ls[m]), float(rs[m]), params) for m in METRICS},
+            "metrics": {m: _compare(float(ls[m]), float(rs[m]), params, m) for m in METRICS},
         })
     bouts = []
     for k, members in enumerate(_bouts(pairs, params)):

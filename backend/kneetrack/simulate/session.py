@@ -138,8 +138,10 @@ def _kinematics(parts: Sequence[tuple[str, str, float]], t_rel: np.ndarray, athl
 
 
 def _render(parts: Sequence[tuple[str, str, float]], athlete: Athlete, seed: int, sampling_rate_hz: float,
-            t0_s: float, keep_truth: bool = False) -> SimulatedTrial:
-    """Simulate consecutive parts (label, motion, duration_s) as one recording."""
+            t0_s: float, keep_truth: bool = False, noise_seed: int | None = None) -> SimulatedTrial:
+    """Simulate consecutive parts (label, motion, duration_s) as one recording; ``noise_seed`` (default
+    ``seed``) seeds the sensor noise alone (the two legs of one bilateral trial share ``seed``, their motion's
+    random draws, and differ in it)."""
     fs = float(sampling_rate_hz)
     total_s = float(sum(p[2] for p in parts))
     n_out = int(round(total_s * fs))
@@ -148,7 +150,7 @@ def _render(parts: Sequence[tuple[str, str, float]], athlete: Athlete, seed: int
     t_rel, h_s = _evaluation_times(n_out, fs)
     kin, events = _kinematics(parts, t_rel, athlete, seed, t0_s)
     truths, poses = _sensor_truths_in_chunks(kin, athlete, h_s, keep_truth)
-    noise_rng = np.random.default_rng([seed, 2000, _motion_code(parts[0][1])])
+    noise_rng = np.random.default_rng([seed if noise_seed is None else int(noise_seed), 2000, _motion_code(parts[0][1])])
     signals = {seg: add_errors(truths[seg], athlete, seg, fs, noise_rng) for seg in ("thigh", "shank")}
 
     motion = parts[0][1] if len(parts) == 1 else "continuous"
