@@ -56,6 +56,13 @@ def register(sub: Any) -> None:
                         "and wobble after foot strikes; 1 is the simulator's assumed typical amount (up to "
                         "2.4 deg on the thigh at 60 deg of flexion, ~1 deg wobble at a walking heel strike), "
                         "0 none (default). The truth stays the bones' angle")
+    p.add_argument("--both", action="store_true",
+                   help="both legs (four sensors): a native bilateral CSV and the truth of both knees "
+                        "(t,knee_flexion_left_deg,knee_flexion_right_deg); with --motion or --session")
+    p.add_argument("--limp", choices=["left", "right"], default=None,
+                   help="--both: this knee flexes less in swing (by --limp-deg)")
+    p.add_argument("--limp-deg", type=float, default=15.0, metavar="DEG",
+                   help="--both --limp: how much less the limping knee flexes at its swing peak (default 15)")
     p.add_argument("-o", "--output", help="output native CSV (--motion, --continuous)")
     p.add_argument("--truth", help="also write the true angle as CSV t,knee_flexion_deg")
     p.add_argument("--segments", help="--continuous: where to write the parts' time ranges "
@@ -99,6 +106,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--duration must be a positive number of seconds, got {args.duration}.")
     if not 0 < args.rate <= 20000:
         raise InputError(f"--rate must be a sampling rate in Hz between 0 and 20000, got {args.rate}.")
+    if args.both or args.limp:
+        from kneetrack.cli.simulate_bilateral import run_both
+
+        return run_both(args)
     athlete = _athlete(args)
     truth = Path(args.truth) if args.truth else None
     if args.motion:
