@@ -170,14 +170,15 @@ def _join_legs(legs: dict[str, tuple[Recording, dict]], sync: str) -> tuple[Bila
     by_index = (abs(left.sampling_rate_hz - right.sampling_rate_hz) < 1e-6 * left.sampling_rate_hz
                 and k.min() >= 0 and k.max() < len(right)
                 and np.allclose(right.t_s[np.clip(k, 0, len(right) - 1)] + offset, left_c.t_s, atol=1e-6))
-    if by_index:
-        right_c = right.take(k)
+    if by_index:  # the same samples, stamped with the left leg's times (equal to within 1 us)
+        def at(x: np.ndarray) -> np.ndarray:
+            return x[k]
     else:
         def at(x: np.ndarray) -> np.ndarray:
             return np.column_stack([np.interp(left_c.t_s, t_right, x[:, j]) for j in range(3)])
-        right_c = Recording(left_c.t_s, at(right.thigh_acc_m_s2), at(right.thigh_gyr_rad_s),
-                            at(right.shank_acc_m_s2), at(right.shank_gyr_rad_s), side="right",
-                            meta=right.meta, check_units=False)
+    right_c = Recording(left_c.t_s, at(right.thigh_acc_m_s2), at(right.thigh_gyr_rad_s),
+                        at(right.shank_acc_m_s2), at(right.shank_gyr_rad_s), side="right",
+                        meta=right.meta, check_units=False)
     t0 = float(left_c.t_s[0])
     left_c = _shifted(left_c, t0)
     right_c = _shifted(right_c, t0)

@@ -1,0 +1,192 @@
+"""Both knees at once: the bilateral recording and its files, each leg through the one-leg
+pipeline, each leg's AA found in one file, the simulator's bilateral athletes (a limp) and
+``kneetrack process --side both`` / ``kneetrack simulate --both``."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from kneetrack.bilateral import BilateralRecording, leg_aa_windows
+from kneetrack.bilateral_pipeline import process_bilateral
+from kneetrack.cli import main
+from kneetrack.columns import BILATERAL_COLUMNS
+from kneetrack.errors import CalibrationError, FormatError, InputError
+from kneetrack.io.bilateral import load_bilateral, read_bilateral_csv, write_bilateral_csv
+from kneetrack.pipeline import process
+from kneetrack.simulate.bilateral import simulate_bilateral_session, simulate_bilateral_trial
+from kneetrack.vocab import Side
+
+RATE_HZ = 200.0
+
+
+@pytest.fixture(scope="module")
+def limp_session():
+    return simulate_bilateral_session(3, RATE_HZ, limp_side="left", motions=("still", "aa", "walking"),
+                                      durations={"walking": 25.0})
+
+
+@pytest.fixture(scope="module")
+def even_session():
+    return simulate_bilateral_session(4, RATE_HZ, motions=("still", "aa", "walking"), durations={"walking": 25.0})
+
+
+def _rmse(a, b) -> float:
+    return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
+
+
+def test_side_both_is_a_word_of_the_vocabulary():
+    assert Side("both").is_bilateral and not Side.LEFT.is_bilateral
+
+
+def test_bilateral_columns_are_exact():
+    assert BILATERAL_COLUMNS[:3] == ("t", "left_thigh_acc_x", "left_thigh_acc_y")
+    assert BILATERAL_COLUMNS[12] == "left_shank_gyr_z" and BILATERAL_COLUMNS[13] == "right_thigh_acc_x"
+    assert BILATERAL_COLUMNS[-1] == "right_shank_gyr_z" and len(BILATERAL_COLUMNS) == 25
+
+
+def test_bilateral_csv_round_trip_is_exact(tmp_path, limp_session):
+    rec = limp_session["still"].recording
+    path = tmp_path / "still.csv"
+    write_bilateral_csv(rec, path)
+    assert path.read_text().splitlines()[0] == ",".join(BILATERAL_COLUMNS)
+    back = read_bilateral_csv(path)
+    for leg in ("left", "right"):
+        for name in ("thigh_acc_m_s2", "thigh_gyr_rad_s", "shank_acc_m_s2", "shank_gyr_rad_s"):
+            assert np.array_equal(getattr(back.leg(leg), name), getattr(rec.leg(leg), name))
+    assert np.array_equal(back.t_s, rec.t_s)
+
+
+def test_a_one_leg_file_is_not_read_as_bilateral(tmp_path):
+    path = tmp_path / "one.csv"
+    path.write_text("t,thigh_acc_x\n0,1\n")
+    with pytest.raises(FormatError, match="left_thigh_acc_x"):
+        read_bilateral_csv(path)
+
+
+def test_the_legs_must_share_one_time_base(limp_session):
+    rec = limp_session["still"].recording
+    with pytest.raises(InputError, match="one time base"):
+        BilateralRecording(rec.left.take(np.arange(10)), rec.right.take(np.arange(1, 11)))
+
+
+def test_the_simulated_right_leg_trails_by_half_a_stride(limp_session):
+    trial = limp_session["walking"]
+    ic_l = np.array(trial.events["left"]["initial_contact_s"])
+    ic_r = np.array(trial.events["right"]["initial_contact_s"])
+    stride = np.median(np.diff(ic_l))
+    assert np.median(ic_r - ic_l) == pytest.approx(0.5 * stride, rel=0.05)
+    peak_l = trial.knee_flexion_deg["left"].max()
+    peak_r = trial.knee_flexion_deg["right"].max()
+    assert peak_r - peak_l > 10.0  # the left knee limps: it flexes less in swing
+
+
+def test_each_leg_is_processed_as_the_one_leg_pipeline_does(limp_session):
+    trial = limp_session["walking"]
+    res = process_bilateral(trial.recording)
+    for leg in ("left", "right"):
+        one = process(trial.recording.leg(leg))
+        assert np.array_equal(res.leg(leg).knee_flexion_deg, one.knee_flexion_deg)
+        assert _rmse(res.leg(leg).knee_flexion_deg, trial.knee_flexion_deg[leg]) < 2.0
+
+
+def test_each_legs_aa_is_found_in_one_file(limp_session):
+    aa = limp_session["aa"]
+    windows = leg_aa_windows(aa.recording)
+    half = aa.t_s[-1] / 2
+    assert windows["left"][1] <= half + 1.0 and windows["right"][0] >= half - 1.0
+    reps_l = [r for r in aa.events["left"]["repetitions"]]
+    reps_r = [r for r in aa.events["right"]["repetitions"]]
+    assert windows["left"][0] <= reps_l[0][0] + 0.6 and windows["left"][1] >= reps_l[-1][1] - 0.6
+    assert windows["right"][0] <= reps_r[0][0] + 0.6 and windows["right"][1] >= reps_r[-1][1] - 0.6
+
+
+def test_an_aa_file_without_one_legs_aa_is_refused(limp_session):
+    still = limp_session["still"].recording
+    with pytest.raises(CalibrationError, match="no AA rotation of the left leg"):
+        leg_aa_windows(still)
+
+
+@pytest.mark.parametrize("calibrated", [False, True])
+def test_the_limp_is_found_and_the_even_athlete_is_not_flagged(limp_session, even_session, calibrated):
+    for session, limping in ((limp_session, True), (even_session, False)):
+        trial = session["walking"]
+        cal = (session["still"].recording, session["aa"].recording) if calibrated else (None, None)
+        res = process_bilateral(trial.recording, *cal)
+        if calibrated:
+            assert res.left.calibration.source == res.right.calibration.source != "motion"
+        for leg in ("left", "right"):
+            assert _rmse(res.leg(leg).knee_flexion_deg, trial.knee_flexion_deg[leg]) < 2.0
+        overall = res.symmetry["overall"]
+        assert res.symmetry["strides"]["paired"] >= 15
+        swing = overall["metrics"]["peak_swing_flexion_deg"]
+        if limping:
+            assert swing["flagged"] and swing["si_pct"] > 20.0 and swing["left"] < swing["right"]
+            assert "peak_swing_flexion_deg" in overall["flagged"]
+        else:
+            assert overall["flagged"] == [] and abs(swing["si_pct"]) < 3.0
+
+
+def test_four_sensor_files_are_put_on_one_time_base(tmp_path, even_session):
+    rec = even_session["walking"].recording
+    files = {}
+    for leg in ("left", "right"):
+        for seg in ("thigh", "shank"):
+            r = rec.leg(leg)
+            df = pd.DataFrame(np.column_stack([r.t_s, r.acc(seg), r.gyr(seg)]),
+                              columns=["t", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"])
+            files[f"{leg}_{seg}"] = tmp_path / f"{leg}_{seg}.csv"
+            df.to_csv(files[f"{leg}_{seg}"], index=False)
+    both, report = load_bilateral(files)
+    assert report["legs_sync"]["method"] == "aligned_starts"  # separate files: no shared clock
+    assert any("do not share a clock" in w for w in report["warnings"])
+    res = process_bilateral(both)
+    truth = even_session["walking"].knee_flexion_deg
+    for leg in ("left", "right"):
+        est = np.interp(rec.t_s, both.t_s + report["legs_sync"]["trimmed_start_s"], res.leg(leg).knee_flexion_deg)
+        assert _rmse(est[200:-200], truth[leg][200:-200]) < 2.5
+    with pytest.raises(InputError, match="--right-shank is missing"):
+        load_bilateral({k: v for k, v in files.items() if k != "right_shank"})
+
+
+def test_cli_process_both_and_simulate_both(tmp_path, capsys):
+    w, wt = tmp_path / "walk.csv", tmp_path / "walk_truth.csv"
+    assert main(["simulate", "--both", "--motion", "walking", "--duration", "20", "--rate", "200", "--seed", "5",
+                 "--limp", "right", "-o", str(w), "--truth", str(wt)]) == 0
+    assert pd.read_csv(wt).columns.tolist() == ["t", "knee_flexion_left_deg", "knee_flexion_right_deg"]
+    capsys.readouterr()
+    out = tmp_path / "out.csv"
+    assert main(["process", str(w), "--side", "both", "-o", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    est = pd.read_csv(out)
+    assert est.columns.tolist() == ["t", "knee_flexion_left_deg", "knee_flexion_right_deg"]
+    truth = pd.read_csv(wt)
+    for leg in ("left", "right"):
+        assert _rmse(est[f"knee_flexion_{leg}_deg"], truth[f"knee_flexion_{leg}_deg"]) < 2.0
+    swing = summary["symmetry"]["overall"]["metrics"]["peak_swing_flexion_deg"]
+    assert swing["flagged"] and swing["si_pct"] < -20.0  # Robinson: right - left, the right knee limps
+    assert summary["symmetry"]["definition"] == "robinson_1987"
+    assert summary["left"]["strides"]["count"] >= 10
+    # a one-leg file with --side both, four-sensor flags without it: readable errors
+    one = tmp_path / "one.csv"
+    assert main(["simulate", "--motion", "still", "--duration", "3", "--rate", "100", "-o", str(one)]) == 0
+    capsys.readouterr()
+    assert main(["process", str(one), "--side", "both", "-o", str(out)]) == 1
+    assert "not a bilateral recording" in capsys.readouterr().err
+    assert main(["process", "--left-thigh", str(one), "-o", str(out)]) == 1
+    assert "add --side both" in capsys.readouterr().err
+
+
+def test_cli_still_and_aa_calibrate_both_legs(tmp_path, capsys):
+    paths = {m: tmp_path / f"{m}.csv" for m in ("still", "aa", "walking")}
+    for m, p in paths.items():
+        trial = simulate_bilateral_trial(m, 20.0 if m != "still" else 8.0, RATE_HZ, seed=6)
+        write_bilateral_csv(trial.recording, p)
+    out = tmp_path / "out.csv"
+    assert main(["process", str(paths["walking"]), "--side", "both", "--still", str(paths["still"]),
+                 "--aa", str(paths["aa"]), "-o", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["left"]["calibration_source"] == summary["right"]["calibration_source"] != "motion"
