@@ -50,9 +50,11 @@ SIMULATED = {
     "drills": ("accuracy_simulated.py", "--athletes", "5", "--drills"),
     "sign_test_simulated": ("sign_test_simulated.py",),
     "sample_timing": ("sample_timing.py",),
+    "bilateral": ("accuracy_bilateral_simulated.py",),
 }
 ON_SHARED_DATA = {"real": "accuracy_real.py", "live_motion_calibration": "live_motion_calibration.py",
-                  "sign_test_real": "sign_test_real.py", "sync_offset": "sync_offset.py"}
+                  "sign_test_real": "sign_test_real.py", "sync_offset": "sync_offset.py",
+                  "bilateral_real": "accuracy_bilateral_real.py"}
 
 
 @pytest.mark.slow
