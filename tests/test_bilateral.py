@@ -190,3 +190,46 @@ def test_cli_still_and_aa_calibrate_both_legs(tmp_path, capsys):
                  "--aa", str(paths["aa"]), "-o", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["left"]["calibration_source"] == summary["right"]["calibration_source"] != "motion"
+
+
+def test_one_leg_of_a_bilateral_csv_and_convert_both(tmp_path, capsys, even_session):
+    both = tmp_path / "both.csv"
+    write_bilateral_csv(even_session["walking"].recording, both)
+    out_both, out_left = tmp_path / "b.csv", tmp_path / "l.csv"
+    assert main(["process", str(both), "--side", "both", "-o", str(out_both)]) == 0
+    assert main(["process", str(both), "--side", "left", "-o", str(out_left)]) == 0
+    assert np.array_equal(pd.read_csv(out_both)["knee_flexion_left_deg"], pd.read_csv(out_left)["knee_flexion_deg"])
+    # four files -> one bilateral CSV -> the same angles as processing the four files
+    rec = even_session["walking"].recording
+    files = []
+    for leg in ("left", "right"):
+        for seg in ("thigh", "shank"):
+            r = rec.leg(leg)
+            path = tmp_path / f"{leg}_{seg}.csv"
+            pd.DataFrame(np.column_stack([r.t_s, r.acc(seg), r.gyr(seg)]),
+                         columns=["t", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"]).to_csv(path, index=False)
+            files += [f"--{leg}-{seg}", str(path)]
+    conv, direct, via = tmp_path / "conv.csv", tmp_path / "direct.csv", tmp_path / "via.csv"
+    assert main(["convert", "--side", "both", *files, "-o", str(conv)]) == 0
+    assert read_bilateral_csv(conv).t_s[0] == 0.0
+    assert main(["process", "--side", "both", *files, "-o", str(direct)]) == 0
+    assert main(["process", str(conv), "--side", "both", "-o", str(via)]) == 0
+    assert np.allclose(pd.read_csv(direct).to_numpy(), pd.read_csv(via).to_numpy(), atol=1e-5)
+    capsys.readouterr()
+    assert main(["convert", *files[:2], "-o", str(conv)]) == 1
+    assert "add --side both" in capsys.readouterr().err
+
+
+def test_both_legs_from_one_file_of_several_sensors(tmp_path, capsys):
+    from pathlib import Path
+
+    apdm = Path(__file__).parent / "data" / "apdm_csv" / "imuData01.csv"  # four labelled sensors (plumbing only)
+    both, one = tmp_path / "both.csv", tmp_path / "one.csv"
+    assert main(["process", str(apdm), "--side", "both", "--columns",
+                 "left_thigh=Upper,left_shank=Middle,right_thigh=Static,right_shank=Lower", "-o", str(both)]) == 0
+    assert main(["process", str(apdm), "--side", "left", "--columns", "thigh=Upper,shank=Middle", "-o", str(one)]) == 0
+    assert np.array_equal(pd.read_csv(both)["knee_flexion_left_deg"], pd.read_csv(one)["knee_flexion_deg"])
+    capsys.readouterr()
+    assert main(["process", str(apdm), "--side", "both", "--columns", "left_thigh=Upper,left_shank=Middle",
+                 "-o", str(both)]) == 1
+    assert "right_thigh" in capsys.readouterr().err

@@ -150,7 +150,13 @@ def register(subparsers) -> None:
     )
     p.add_argument("file", nargs="*", metavar="FILE", help="one recording file (or use --thigh/--shank)")
     add_input_arguments(p)
-    p.add_argument("--side", default="right", choices=("left", "right"), help="measured leg (default right)")
+    p.add_argument("--side", default="right", choices=("left", "right", "both"),
+                   help="measured leg (default right); both: four sensors (--left-thigh A --left-shank B "
+                        "--right-thigh C --right-shank D, or one file of several sensors with --columns "
+                        "left_thigh=A,...) into one native bilateral CSV")
+    from kneetrack.cli.process_bilateral import add_leg_file_arguments
+
+    add_leg_file_arguments(p)
     p.add_argument("-o", "--output", required=True, metavar="SESSION.csv", help="native CSV to write")
     p.add_argument("--json", action="store_true", help="print the conversion report as JSON")
     p.add_argument("--report", metavar="FILE", help="also write the conversion report as JSON to FILE")
@@ -166,6 +172,11 @@ def run_convert(args: argparse.Namespace) -> int:
             f"{len(files)} files given; a recording is one file, a sensor pair is --thigh A --shank B."
         )
     args.trial = files[0] if files else None
+    if args.side == "both":
+        return _convert_both(args)
+    from kneetrack.cli.process_bilateral import refuse_leg_files
+
+    refuse_leg_files(args)
     rec, report = load_input(args, "trial")
     if args.find_calibration:
         from kneetrack.errors import CalibrationError
@@ -186,6 +197,32 @@ def run_convert(args: argparse.Namespace) -> int:
         print(json.dumps(report, indent=2))
     else:
         print(format_summary(report))
+    return 0
+
+
+def _convert_both(args: argparse.Namespace) -> int:
+    """Four sensors -> one native bilateral CSV (docs/formats.md, "Both legs")."""
+    from kneetrack.cli.process_bilateral import load_bilateral_trial
+    from kneetrack.io.bilateral import write_bilateral_csv
+
+    if args.find_calibration:
+        raise InputError("--find-calibration is for one leg; for both legs record the still standing and each leg's "
+                         "AA as their own files.")
+    rec, report = load_bilateral_trial(args)
+    out = Path(args.output)
+    write_bilateral_csv(rec, out)
+    report["output"] = str(out)
+    if args.report:
+        Path(args.report).write_text(json.dumps(report, indent=2))
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        sync = report.get("legs_sync") or {}
+        print(f"legs: {sync.get('method')} ({sync.get('clock_reason')})")
+        print(f"output: {out}: {report.get('n_samples')} samples at {report.get('rate_hz', 0):g} Hz, "
+              f"{report.get('duration_s', 0):.2f} s, both legs")
+        for w in report.get("warnings") or []:
+            print(f"warning: {w}")
     return 0
 
 

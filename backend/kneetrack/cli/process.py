@@ -55,15 +55,21 @@ def run(args: argparse.Namespace) -> int:
     out_dir = Path(args.output).resolve().parent
     if not out_dir.is_dir():  # before the work, not after it
         raise InputError(f"the output folder {out_dir} does not exist; create it or give -o another path.")
-    from kneetrack.cli.process_bilateral import refuse_leg_files, run_bilateral
+    from kneetrack.cli.process_bilateral import one_leg_of_bilateral, refuse_leg_files, run_bilateral
 
     if args.side == "both":
         return run_bilateral(args)
     refuse_leg_files(args)
     options = read_options(args)
-    trial, conversion = load_input(args, "trial", options)
-    still, _ = load_input(args, "still", options)
-    aa, _ = load_input(args, "aa", options)
+    one_leg = one_leg_of_bilateral(args)  # one leg of a bilateral CSV
+    if one_leg is not None:
+        trial, still, aa, conversion = one_leg
+        still = still if still is not None else load_input(args, "still", options)[0]
+        aa = aa if aa is not None else load_input(args, "aa", options)[0]
+    else:
+        trial, conversion = load_input(args, "trial", options)
+        still, _ = load_input(args, "still", options)
+        aa, _ = load_input(args, "aa", options)
     params: dict[str, Any] = {}
     if args.calibration == "auto" or args.still_range or args.aa_range:
         if still is not None or aa is not None:

@@ -137,6 +137,35 @@ def load_bilateral(files: Mapping[str, str | Path], options: ReadOptions | None 
     return _join_legs(legs, o.sync)
 
 
+def split_leg_columns(columns: str | Mapping[str, str] | None) -> tuple[dict[str, str], dict[str, str]]:
+    """The four sensor labels (``left_thigh=A,...``) of a column mapping, and the rest of it."""
+    if columns is None:
+        return {}, {}
+    items = dict(columns) if isinstance(columns, Mapping) else dict(
+        (part.split("=", 1)[0].strip(), part.split("=", 1)[1].strip()) for part in str(columns).split(",")
+        if "=" in part)
+    legs = {k: items.pop(k) for k in SENSOR_ROLES if k in items}
+    return legs, items
+
+
+def load_bilateral_multi(path: str | Path, options: ReadOptions) -> tuple[BilateralRecording, dict]:
+    """Both legs from one file of several labelled sensors (APDM, a multi-sensor generic or .sto
+    table), named by ``options.columns = "left_thigh=A,left_shank=B,right_thigh=C,right_shank=D"``
+    (other mapping keys apply to every sensor). Each leg is read as a one-leg pair of that file."""
+    from kneetrack.io.loaders import load_recording
+
+    labels, rest = split_leg_columns(options.columns)
+    missing = [r for r in SENSOR_ROLES if r not in labels]
+    if missing:
+        raise InputError(f"a file of several sensors needs the label of each: --columns "
+                         f"left_thigh=A,left_shank=B,right_thigh=C,right_shank=D ({', '.join(missing)} missing).")
+    legs = {}
+    for leg in LEGS:
+        mapping = dict(rest, thigh=labels[f"{leg}_thigh"], shank=labels[f"{leg}_shank"])
+        legs[leg] = load_recording({"file": path}, options.replace(side=leg, columns=mapping))
+    return _join_legs(legs, options.sync)
+
+
 def _clock_view(report: dict) -> SimpleNamespace:
     """What :func:`kneetrack.io.sync.clocks_shared` looks at, from a leg's conversion report."""
     thigh = report["inputs"]["thigh"]

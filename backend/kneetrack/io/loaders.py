@@ -113,7 +113,7 @@ def read_recording(
     both may be the same multi-sensor file). See docs/formats.md.
     """
     if side not in LEGS:
-        hint = (" For four sensors (both legs) read them with kneetrack.io.bilateral.load_bilateral."
+        hint = (" Both legs' four sensors are read together as a bilateral recording, not as one leg's pair."
                 if side == Side.BOTH else "")
         raise InputError(f"side must be 'left' or 'right', got {side!r}.{hint}")
     check_declared_units(acc_unit, gyr_unit)
