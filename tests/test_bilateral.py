@@ -122,6 +122,7 @@ def test_the_limp_is_found_and_the_even_athlete_is_not_flagged(limp_session, eve
             assert _rmse(res.leg(leg).knee_flexion_deg, trial.knee_flexion_deg[leg]) < 2.0
         overall = res.symmetry["overall"]
         assert res.symmetry["strides"]["paired"] >= 15
+        assert 45.0 < overall["right_phase_pct"] < 55.0  # the right leg half a stride behind
         swing = overall["metrics"]["peak_swing_flexion_deg"]
         if limping:
             assert swing["flagged"] and swing["si_pct"] > 20.0 and swing["left"] < swing["right"]

@@ -32,6 +32,8 @@ def test_half_stride_offset_pairs_each_left_stride_with_the_right_one_starting_i
     left = _strides(0.0, 6)
     right = _strides(0.5, 6)
     assert pair_strides(left, right) == [(k, k) for k in range(6)]
+    res = symmetry(left, right)
+    assert [q["right_phase_pct"] for q in res["pairs"]] == [50.0] * 6 and res["overall"]["right_phase_pct"] == 50.0
 
 
 def test_missing_strides_do_not_shift_the_pairs():

@@ -16,7 +16,8 @@ the **symmetry index of Robinson et al. (1987)**::
 
 (0: symmetric; positive: the right value is larger). A metric is flagged where |SI| exceeds
 ``threshold_pct`` (10 % by default, a coach's setting). Bout and recording values are the means
-of their pairs' left and right values, and their SI is that of the means.
+of their pairs' left and right values, and their SI is that of the means. Each pair also has the
+phase of the right initial contact in the left stride (``right_phase_pct``, 50 % in even gait).
 
 Robinson RO, Herzog W, Nigg BM (1987). Use of force platform variables to quantify the effects of
 chiropractic manipulation on gait symmetry. J Manipulative Physiol Ther 10(4):172-176.
@@ -101,7 +102,8 @@ def _summary(pairs: list[dict[str, Any]], p: SymmetryParams) -> dict[str, Any]:
         rv = [q["metrics"][m]["right"] for q in pairs]
         metrics[m] = _compare(float(np.mean(lv)), float(np.mean(rv)), p, m)
     return {"n_pairs": len(pairs), "t_start_s": pairs[0]["t_start_s"], "t_end_s": pairs[-1]["t_end_s"],
-            "metrics": metrics, "flagged": [m for m in METRICS if metrics[m]["flagged"]]}
+            "right_phase_pct": float(np.mean([q["right_phase_pct"] for q in pairs])), "metrics": metrics,
+            "flagged": [m for m in METRICS if metrics[m]["flagged"]]}
 
 
 def _bouts(pairs: list[dict[str, Any]], p: SymmetryParams) -> list[list[dict[str, Any]]]:
@@ -136,6 +138,7 @@ def symmetry(left_strides: Sequence[dict[str, Any]], right_strides: Sequence[dic
             "left_index": int(ls.get("index", i)), "right_index": int(rs.get("index", j)),
             "t_start_s": float(ls["t_start_s"]), "t_end_s": float(max(ls["t_end_s"], rs["t_end_s"])),
             "left_t_end_s": float(ls["t_end_s"]), "right_t_start_s": float(rs["t_start_s"]),
+            "right_phase_pct": float(100.0 * (rs["t_start_s"] - ls["t_start_s"]) / (ls["t_end_s"] - ls["t_start_s"])),
             "metrics": {m: _compare(float(ls[m]), float(rs[m]), params, m) for m in METRICS},
         })
     bouts = []
