@@ -234,3 +234,19 @@ def test_both_legs_from_one_file_of_several_sensors(tmp_path, capsys):
     assert main(["process", str(apdm), "--side", "both", "--columns", "left_thigh=Upper,left_shank=Middle",
                  "-o", str(both)]) == 1
     assert "right_thigh" in capsys.readouterr().err
+
+
+def test_legs_at_different_rates_meet_on_the_faster_rate(tmp_path, even_session):
+    rec = even_session["walking"].recording
+    files = {}
+    for leg in ("left", "right"):
+        for seg in ("thigh", "shank"):
+            r = rec.leg(leg)
+            step = 2 if leg == "left" else 1  # the left leg's loggers at 100 Hz, the right's at 200 Hz
+            df = pd.DataFrame(np.column_stack([r.t_s, r.acc(seg), r.gyr(seg)])[::step],
+                              columns=["t", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"])
+            files[f"{leg}_{seg}"] = tmp_path / f"{leg}_{seg}.csv"
+            df.to_csv(files[f"{leg}_{seg}"], index=False)
+    both, report = load_bilateral(files)
+    assert both.sampling_rate_hz == pytest.approx(RATE_HZ)
+    assert report["legs"]["left"]["rate_hz"] == pytest.approx(RATE_HZ)

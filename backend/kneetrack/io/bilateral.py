@@ -134,7 +134,20 @@ def load_bilateral(files: Mapping[str, str | Path], options: ReadOptions | None 
     for leg in LEGS:
         legs[leg] = load_recording({"thigh": given[f"{leg}_thigh"], "shank": given[f"{leg}_shank"]},
                                    o.replace(side=leg))
+    legs = _at_one_rate(legs, o, lambda leg, opts: load_recording(
+        {"thigh": given[f"{leg}_thigh"], "shank": given[f"{leg}_shank"]}, opts))
     return _join_legs(legs, o.sync)
+
+
+def _at_one_rate(legs: dict[str, tuple[Recording, dict]], o: ReadOptions, load) -> dict[str, tuple[Recording, dict]]:
+    """Legs read at different rates (no ``rate_hz`` asked): the slower leg read again at the faster
+    leg's rate, so the right leg is never thinned out onto a coarser left grid."""
+    rates = {leg: legs[leg][0].sampling_rate_hz for leg in LEGS}
+    if o.rate_hz is not None or abs(rates["left"] - rates["right"]) <= 1e-6 * max(rates.values()):
+        return legs
+    slow = min(rates, key=rates.get)  # type: ignore[arg-type]
+    fast_rate = float(legs["left" if slow == "right" else "right"][1]["rate_hz"])
+    return dict(legs, **{slow: load(slow, o.replace(side=slow, rate_hz=fast_rate))})
 
 
 def split_leg_columns(columns: str | Mapping[str, str] | None) -> tuple[dict[str, str], dict[str, str]]:
@@ -163,7 +176,11 @@ def load_bilateral_multi(path: str | Path, options: ReadOptions) -> tuple[Bilate
     for leg in LEGS:
         mapping = dict(rest, thigh=labels[f"{leg}_thigh"], shank=labels[f"{leg}_shank"])
         legs[leg] = load_recording({"file": path}, options.replace(side=leg, columns=mapping))
-    return _join_legs(legs, options.sync)
+
+    def again(leg: str, opts: ReadOptions) -> tuple[Recording, dict]:
+        return load_recording({"file": path}, opts.replace(columns=dict(rest, thigh=labels[f"{leg}_thigh"],
+                                                                         shank=labels[f"{leg}_shank"])))
+    return _join_legs(_at_one_rate(legs, options, again), options.sync)
 
 
 def _clock_view(report: dict) -> SimpleNamespace:
