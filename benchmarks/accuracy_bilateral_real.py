@@ -11,6 +11,8 @@ and so their scores against the reference (``kneetrack.evaluation.compare``). Th
 symmetry: for every stride pair the bilateral run found (``symmetry.pairs``), the peak swing and
 stance flexion and the range of motion of the reference in the same stride windows, and the
 left-right difference of the estimate against the reference's (the issue's target: within 2 deg).
+Last, the legs as if their loggers shared no clock (the right leg's clock 3.21 s ahead): the offset
+the turn of the walk gives (kneetrack.io.legs_sync) against the shared clock's.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ import numpy as np
 import pandas as pd
 
 from kneetrack.evaluation import compare
+from kneetrack.io.legs_sync import legs_offset_from_turns
+from kneetrack.io.loaders import read_recording
 
 THIGHS = {"left": "00B40C45", "right": "00B40C3C"}
 SHANKS = {"mid-shank": {"left": "00B40BA5", "right": "00B40C35"},
@@ -63,7 +67,7 @@ def main() -> None:
     ref = pd.read_csv(d / "reference.csv")
     t_ref = ref["t_s"].to_numpy()
     tmp = Path(tempfile.mkdtemp(prefix="kt-bilateral-"))
-    acc_rows, sym_rows, pair_rows = [], [], []
+    acc_rows, sym_rows, pair_rows, turn_rows = [], [], [], []
     for where, shanks in SHANKS.items():
         out = tmp / f"both_{where.replace(' ', '_')}.csv"
         proc = _run(["--side", "both", "--left-thigh", _file(d, THIGHS["left"]), "--left-shank", _file(d, shanks["left"]),
@@ -99,6 +103,12 @@ def main() -> None:
                                                   ref_r[m] - ref_l[m]) for m in ref_l}))
         del t_est
         sym_rows.append((where, summary["symmetry"]["strides"], diffs))
+        legs = {leg: read_recording(thigh=_file(d, THIGHS[leg]), shank=_file(d, shanks[leg]), side=leg)[0]
+                for leg in ("left", "right")}
+        lr, rr = legs["left"], legs["right"]
+        turn = legs_offset_from_turns(lr.t_s, lr.thigh_acc_m_s2, lr.thigh_gyr_rad_s, rr.t_s + 3.21,
+                                      rr.thigh_acc_m_s2, rr.thigh_gyr_rad_s)
+        turn_rows.append((where, turn))
 
     print("Both knees, real walk (gaittoolbox S02, Xsens MTw 100 Hz on both legs, Vicon reference for both knees, "
           "9.5 s), calibration from the motion.\n")
@@ -119,6 +129,11 @@ def main() -> None:
             err = arr[:, 0] - arr[:, 1]
             print(f"| {where} | {n['left']}/{n['right']} ({n['paired']}) | {m} | {len(arr)} | {arr[:, 0].mean():+.2f} | "
                   f"{arr[:, 1].mean():+.2f} | {err.mean():+.2f} | {np.max(np.abs(err)):.2f} |")
+    print("\nLegs as if on separate clocks (right clock 3.21 s ahead), aligned by the walk's turn:\n")
+    print("| shank sensors | offset error ms | correlation r | peak turn rate rad/s |")
+    print("|---|---|---|---|")
+    for where, turn in turn_rows:
+        print(f"| {where} | {1000 * (turn['offset_s'] + 3.21):+.0f} | {turn['r']:.3f} | {turn['peak_turn_rate_rad_s']:.2f} |")
     print("\nPer pair (right - left, estimate / reference):\n")
     for where, lw, rw, md in pair_rows:
         cells = ", ".join(f"{m.replace('_flexion_deg', '').replace('_deg', '')} {e:+.1f}/{r:+.1f}"

@@ -142,8 +142,9 @@ def test_four_sensor_files_are_put_on_one_time_base(tmp_path, even_session):
             files[f"{leg}_{seg}"] = tmp_path / f"{leg}_{seg}.csv"
             df.to_csv(files[f"{leg}_{seg}"], index=False)
     both, report = load_bilateral(files)
-    assert report["legs_sync"]["method"] == "aligned_starts"  # separate files: no shared clock
-    assert any("do not share a clock" in w for w in report["warnings"])
+    # separate files: no shared clock, and a treadmill walk has no turn to align the legs by
+    assert report["legs_sync"]["method"] in ("device_times", "aligned_starts")
+    assert any("do not share a clock" in w and "no turn" in w for w in report["warnings"])
     res = process_bilateral(both)
     truth = even_session["walking"].knee_flexion_deg
     for leg in ("left", "right"):
@@ -250,3 +251,24 @@ def test_legs_at_different_rates_meet_on_the_faster_rate(tmp_path, even_session)
     both, report = load_bilateral(files)
     assert both.sampling_rate_hz == pytest.approx(RATE_HZ)
     assert report["legs"]["left"]["rate_hz"] == pytest.approx(RATE_HZ)
+
+
+def test_legs_on_separate_clocks_are_aligned_by_their_turns():
+    from kneetrack.io.legs_sync import legs_offset_from_turns
+
+    rng = np.random.default_rng(0)
+    t = np.arange(0, 40, 0.01)
+    turn = 1.6 * np.exp(-0.5 * ((t - 18.0) / 0.8) ** 2)  # both thighs turn about the vertical together
+
+    def thigh(phase: float, shift_s: float):
+        tt = t + shift_s  # this logger's clock
+        gyr = np.column_stack([3.0 * np.sin(2 * np.pi * t / 1.1 + phase), 0.3 * np.sin(2 * np.pi * t / 0.55), turn])
+        acc = np.tile([0.4, -0.2, 9.8], (len(t), 1)) + rng.normal(0, 0.3, (len(t), 3))
+        return tt, acc, gyr + rng.normal(0, 0.05, gyr.shape)
+
+    lt, la, lg = thigh(0.0, 0.0)
+    rt, ra, rg = thigh(np.pi, 7.3)  # the right leg half a stride out of phase, its clock 7.3 s ahead
+    est = legs_offset_from_turns(lt, la, lg, rt, ra, rg)
+    assert est["ok"] and est["offset_s"] == pytest.approx(-7.3, abs=0.05)
+    straight = legs_offset_from_turns(lt, la, lg * [1, 1, 0], rt, ra, rg * [1, 1, 0])
+    assert not straight["ok"] and "no turn" in straight["reason"]

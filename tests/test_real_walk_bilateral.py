@@ -58,3 +58,14 @@ def test_both_legs_as_one_leg_each_and_the_left_right_difference(walk):
         est = q["metrics"]["peak_swing_flexion_deg"]
         err.append((est["right"] - est["left"]) - (peaks["right"] - peaks["left"]))
     assert abs(float(np.mean(err))) < 2.0  # the target on the mid-shank sensors (benchmark: -0.77)
+
+
+def test_legs_taken_as_if_on_separate_clocks_are_aligned_by_the_turn(walk):
+    from kneetrack.io.options import ReadOptions
+
+    files = {f"{leg}_{seg}": _f(walk, (THIGH if seg == "thigh" else SHANK)[leg])
+             for leg in ("left", "right") for seg in ("thigh", "shank")}
+    _, report = load_bilateral(files, ReadOptions(sync="xcorr"))  # ignore the shared PacketCounter
+    sync = report["legs_sync"]
+    assert sync["method"] == "heading_turns" and sync["turns"]["r"] > 0.9
+    assert abs(sync["right_offset_s"]) < 0.1  # the shared clock says 0 (the benchmark: 49 ms)

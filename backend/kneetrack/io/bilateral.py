@@ -6,8 +6,9 @@ Four files: each leg's thigh + shank pair is read and synchronised exactly as a 
 (:func:`kneetrack.io.loaders.read_recording`: the readers, the device clock or the hinge
 constraint, gaps, resampling), so each leg is the recording one-leg processing would see. The
 two legs are then put on one time base: by their device clock when the two thighs' clocks are
-shared (Xsens Awinda's PacketCounter, synchronised DOTs or NilsPods), otherwise by their first
-samples (``sync="start"``), with a warning. The right leg is taken on the left's samples (by index when the
+shared (Xsens Awinda's PacketCounter, synchronised DOTs or NilsPods), otherwise by the turns
+both thighs make together (:mod:`kneetrack.io.legs_sync`), and failing those (a treadmill) by
+their device times or first samples, with a warning. The right leg is taken on the left's samples (by index when the
 grids coincide, as with a shared clock; else interpolated), and both are cut to the time both cover.
 """
 
@@ -23,6 +24,7 @@ import numpy as np
 from kneetrack.bilateral import LEGS, BilateralRecording
 from kneetrack.columns import BILATERAL_ANGLE_COLUMNS, BILATERAL_COLUMNS, leg_columns
 from kneetrack.errors import FormatError, InputError
+from kneetrack.io.legs_sync import legs_offset_from_turns
 from kneetrack.io.native_csv import _read_table, _write_columns
 from kneetrack.io.options import ReadOptions
 from kneetrack.io.sync import clocks_shared
@@ -195,16 +197,26 @@ def _join_legs(legs: dict[str, tuple[Recording, dict]], sync: str) -> tuple[Bila
     warnings = [f"{leg} leg: {w}" for leg in LEGS for w in legs[leg][1].get("warnings") or []]
     shared, why = clocks_shared(_clock_view(rep_l), _clock_view(rep_r))
     t0_l, t0_r = float(rep_l.get("t0_device_s") or 0.0), float(rep_r.get("t0_device_s") or 0.0)
-    if sync != "start" and (shared or sync == "clock"):
+    turns = None
+    if sync == "clock" or (sync == "auto" and shared):
         method, offset = "device_clock", t0_r - t0_l  # the right leg's first sample on the left's time
-    else:
+    elif sync == "start":
         method, offset = "aligned_starts", 0.0
-        if sync != "start":
+    else:  # no shared clock (or --sync xcorr): the turns both thighs make together
+        same_kind = (_clock_view(rep_l).meta["clock"].get("kind") == _clock_view(rep_r).meta["clock"].get("kind"))
+        base = t0_r - t0_l if same_kind else 0.0  # comparable device times, or the files' starts
+        turns = legs_offset_from_turns(left.t_s, left.thigh_acc_m_s2, left.thigh_gyr_rad_s, right.t_s + base,
+                                       right.thigh_acc_m_s2, right.thigh_gyr_rad_s)
+        if turns["ok"]:
+            method, offset = "heading_turns", base + turns["offset_s"]
+        else:
+            method, offset = ("device_times" if same_kind else "aligned_starts"), base
             warnings.append(
-                f"the two legs' sensors do not share a clock ({why}); the legs were aligned at their first samples, "
-                "which is only right if all four loggers started together. Each knee's angle is unaffected, but the "
-                "pairing of left and right strides may be off: use sensors on one clock (e.g. one Awinda station or "
-                "synchronised DOTs) or start the loggers together.")
+                f"the two legs' sensors do not share a clock ({why}) and {turns['reason']}; the legs were aligned "
+                f"by {'their device times' if same_kind else 'their first samples'}, which is only right if all four "
+                "loggers started together. Each knee's angle is unaffected, but the pairing of left and right "
+                "strides may be off: use sensors on one clock (e.g. one Awinda station or synchronised DOTs), or "
+                "walk a turn (a figure of eight, walking there and back) in the recording.")
     t_right = right.t_s + offset
     lo, hi = max(left.t_s[0], t_right[0]), min(left.t_s[-1], t_right[-1])
     if hi - lo <= 0:
@@ -233,7 +245,7 @@ def _join_legs(legs: dict[str, tuple[Recording, dict]], sync: str) -> tuple[Bila
         f"{rep_l.get('format')}+{rep_r.get('format')}",
         "side": "both",
         "legs": {"left": rep_l, "right": rep_r},
-        "legs_sync": {"method": method, "clock_shared": shared, "clock_reason": why,
+        "legs_sync": {"method": method, "clock_shared": shared, "clock_reason": why, "turns": turns,
                       "right_offset_s": float(offset), "right_on_left_samples": "by index" if by_index else "interpolated",
                       "trimmed_start_s": t0},
         "n_samples": len(left_c), "rate_hz": left_c.sampling_rate_hz,
