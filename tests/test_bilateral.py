@@ -172,6 +172,9 @@ def test_cli_process_both_and_simulate_both(tmp_path, capsys):
     assert swing["flagged"] and swing["si_pct"] < -20.0  # Robinson: right - left, the right knee limps
     assert summary["symmetry"]["definition"] == "robinson_1987"
     assert summary["left"]["strides"]["count"] >= 10
+    cyc_l, cyc_r = summary["left"]["cycle"], summary["right"]["cycle"]
+    assert len(cyc_l["mean_deg"]) == len(cyc_r["pct"]) == 101
+    assert max(cyc_l["mean_deg"]) - max(cyc_r["mean_deg"]) > 10  # the right knee limps
     # a one-leg file with --side both, four-sensor flags without it: readable errors
     one = tmp_path / "one.csv"
     assert main(["simulate", "--motion", "still", "--duration", "3", "--rate", "100", "-o", str(one)]) == 0

@@ -42,11 +42,15 @@ class BilateralResult:
         return self.left if side == "left" else self.right
 
     def summary(self) -> dict[str, Any]:
-        """JSON-safe: per leg the one-leg summary and its stride summary, then the symmetry."""
+        """JSON-safe: per leg the one-leg summary, its stride summary and mean normalised cycle, then
+        the symmetry."""
         legs = {}
         for leg in LEGS:
             s = self.leg(leg).summary()
-            s["strides"] = (self.strides.get(leg) or {}).get("summary")
+            st = self.strides.get(leg) or {}
+            s["strides"] = st.get("summary")
+            cycle = st.get("cycle")  # the normalised cycle (0-100 %), for overlaying left and right
+            s["cycle"] = {k: cycle[k] for k in ("pct", "mean_deg", "sd_deg")} if cycle else None
             legs[leg] = s
         return json_safe({
             "side": "both", "method": self.left.method, "n_samples": int(len(self.t_s)),

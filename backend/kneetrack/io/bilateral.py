@@ -39,7 +39,7 @@ FILE_ROLE = "file"
 def is_bilateral_csv(path: str | Path) -> bool:
     """Whether the file's first line holds all 25 names of the bilateral CSV."""
     try:
-        with open(path, encoding="utf-8", errors="replace") as fh:
+        with open(path, encoding="utf-8-sig", errors="replace") as fh:
             first = fh.readline()
     except OSError:
         return False
