@@ -34,6 +34,12 @@ def even_session():
     return simulate_bilateral_session(4, RATE_HZ, motions=("still", "aa", "walking"), durations={"walking": 25.0})
 
 
+@pytest.fixture(scope="module")
+def short_walk():
+    """A short walk at 100 Hz for the tests that read it back from files (the pairs' sync is the cost)."""
+    return simulate_bilateral_trial("walking", 12.0, 100.0, seed=4)
+
+
 def _rmse(a, b) -> float:
     return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
 
@@ -131,8 +137,8 @@ def test_the_limp_is_found_and_the_even_athlete_is_not_flagged(limp_session, eve
             assert overall["flagged"] == [] and abs(swing["si_pct"]) < 3.0
 
 
-def test_four_sensor_files_are_put_on_one_time_base(tmp_path, even_session):
-    rec = even_session["walking"].recording
+def test_four_sensor_files_are_put_on_one_time_base(tmp_path, short_walk):
+    rec = short_walk.recording
     files = {}
     for leg in ("left", "right"):
         for seg in ("thigh", "shank"):
@@ -146,10 +152,10 @@ def test_four_sensor_files_are_put_on_one_time_base(tmp_path, even_session):
     assert report["legs_sync"]["method"] in ("device_times", "aligned_starts")
     assert any("do not share a clock" in w and "no turn" in w for w in report["warnings"])
     res = process_bilateral(both)
-    truth = even_session["walking"].knee_flexion_deg
+    truth = short_walk.knee_flexion_deg
     for leg in ("left", "right"):
         est = np.interp(rec.t_s, both.t_s + report["legs_sync"]["trimmed_start_s"], res.leg(leg).knee_flexion_deg)
-        assert _rmse(est[200:-200], truth[leg][200:-200]) < 2.5
+        assert _rmse(est[100:-100], truth[leg][100:-100]) < 2.5
     with pytest.raises(InputError, match="--right-shank is missing"):
         load_bilateral({k: v for k, v in files.items() if k != "right_shank"})
 
@@ -197,15 +203,15 @@ def test_cli_still_and_aa_calibrate_both_legs(tmp_path, capsys):
     assert summary["left"]["calibration_source"] == summary["right"]["calibration_source"] != "motion"
 
 
-def test_one_leg_of_a_bilateral_csv_and_convert_both(tmp_path, capsys, even_session):
+def test_one_leg_of_a_bilateral_csv_and_convert_both(tmp_path, capsys, short_walk):
     both = tmp_path / "both.csv"
-    write_bilateral_csv(even_session["walking"].recording, both)
+    write_bilateral_csv(short_walk.recording, both)
     out_both, out_left = tmp_path / "b.csv", tmp_path / "l.csv"
     assert main(["process", str(both), "--side", "both", "-o", str(out_both)]) == 0
     assert main(["process", str(both), "--side", "left", "-o", str(out_left)]) == 0
     assert np.array_equal(pd.read_csv(out_both)["knee_flexion_left_deg"], pd.read_csv(out_left)["knee_flexion_deg"])
     # four files -> one bilateral CSV -> the same angles as processing the four files
-    rec = even_session["walking"].recording
+    rec = short_walk.recording
     files = []
     for leg in ("left", "right"):
         for seg in ("thigh", "shank"):
@@ -215,13 +221,14 @@ def test_one_leg_of_a_bilateral_csv_and_convert_both(tmp_path, capsys, even_sess
                          columns=["t", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"]).to_csv(path, index=False)
             files += [f"--{leg}-{seg}", str(path)]
     conv, direct, via = tmp_path / "conv.csv", tmp_path / "direct.csv", tmp_path / "via.csv"
+    files += ["--sync", "start"]  # the files start together (and the hinge scan of each pair is slow)
     assert main(["convert", "--side", "both", *files, "-o", str(conv)]) == 0
     assert read_bilateral_csv(conv).t_s[0] == 0.0
     assert main(["process", "--side", "both", *files, "-o", str(direct)]) == 0
     assert main(["process", str(conv), "--side", "both", "-o", str(via)]) == 0
     assert np.allclose(pd.read_csv(direct).to_numpy(), pd.read_csv(via).to_numpy(), atol=1e-5)
     capsys.readouterr()
-    assert main(["convert", *files[:2], "-o", str(conv)]) == 1
+    assert main(["convert", *files[:2], "-o", str(conv)]) == 1  # --left-thigh without --side both
     assert "add --side both" in capsys.readouterr().err
 
 
@@ -240,20 +247,22 @@ def test_both_legs_from_one_file_of_several_sensors(tmp_path, capsys):
     assert "right_thigh" in capsys.readouterr().err
 
 
-def test_legs_at_different_rates_meet_on_the_faster_rate(tmp_path, even_session):
-    rec = even_session["walking"].recording
+def test_legs_at_different_rates_meet_on_the_faster_rate(tmp_path, short_walk):
+    rec = short_walk.recording
     files = {}
     for leg in ("left", "right"):
         for seg in ("thigh", "shank"):
             r = rec.leg(leg)
-            step = 2 if leg == "left" else 1  # the left leg's loggers at 100 Hz, the right's at 200 Hz
+            step = 2 if leg == "left" else 1  # the left leg's loggers at 50 Hz, the right's at 100 Hz
             df = pd.DataFrame(np.column_stack([r.t_s, r.acc(seg), r.gyr(seg)])[::step],
                               columns=["t", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"])
             files[f"{leg}_{seg}"] = tmp_path / f"{leg}_{seg}.csv"
             df.to_csv(files[f"{leg}_{seg}"], index=False)
-    both, report = load_bilateral(files)
-    assert both.sampling_rate_hz == pytest.approx(RATE_HZ)
-    assert report["legs"]["left"]["rate_hz"] == pytest.approx(RATE_HZ)
+    from kneetrack.io.options import ReadOptions
+
+    both, report = load_bilateral(files, ReadOptions(sync="start"))
+    assert both.sampling_rate_hz == pytest.approx(100.0)
+    assert report["legs"]["left"]["rate_hz"] == pytest.approx(100.0)
 
 
 def test_legs_on_separate_clocks_are_aligned_by_their_turns():
