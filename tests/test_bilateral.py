@@ -177,6 +177,12 @@ def test_cli_process_both_and_simulate_both(tmp_path, capsys):
     swing = summary["symmetry"]["overall"]["metrics"]["peak_swing_flexion_deg"]
     assert swing["flagged"] and swing["si_pct"] < -20.0  # Robinson: right - left, the right knee limps
     assert summary["symmetry"]["definition"] == "robinson_1987"
+    capsys.readouterr()
+    assert main(["evaluate", str(out), str(wt), "--side", "left", "--json"]) == 0  # one knee of both
+    assert json.loads(capsys.readouterr().out)["rmse_deg"] == pytest.approx(
+        _rmse(est["knee_flexion_left_deg"], truth["knee_flexion_left_deg"]), abs=0.2)
+    assert main(["evaluate", str(out), str(wt)]) == 1
+    assert "--side left or --side right" in capsys.readouterr().err
     assert summary["left"]["strides"]["count"] >= 10
     cyc_l, cyc_r = summary["left"]["cycle"], summary["right"]["cycle"]
     assert len(cyc_l["mean_deg"]) == len(cyc_r["pct"]) == 101

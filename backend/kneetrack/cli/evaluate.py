@@ -18,7 +18,8 @@ def register(sub: Any) -> None:
     p.add_argument("--column", default=None, help="the reference's knee-angle column (deg; default knee_flexion_deg, "
                                                   "or an OpenSim file's knee_angle_r/_l)")
     p.add_argument("--side", choices=("left", "right"), default=None,
-                   help="which knee of an OpenSim file with both (knee_angle_l / knee_angle_r)")
+                   help="which knee of a file with both: an OpenSim file (knee_angle_l / knee_angle_r), or an "
+                        "estimate or truth of both knees (t,knee_flexion_left_deg,knee_flexion_right_deg)")
     p.add_argument("--no-time-align", action="store_true", help="do not estimate and remove a time offset")
     p.add_argument("--max-lag", type=float, default=0.5, help="largest time offset searched, s (default 0.5)")
     p.add_argument("--window", type=float, default=None, help="also score consecutive windows of this length (s)")
@@ -29,12 +30,28 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    from kneetrack.evaluation import compare, windowed
+def _read_estimate(path: str, side: str | None):
+    """``t,knee_flexion_deg``, or one knee of ``t,knee_flexion_left_deg,knee_flexion_right_deg``."""
+    from kneetrack.columns import BILATERAL_ANGLE_COLUMNS
+    from kneetrack.errors import InputError
     from kneetrack.io.native_csv import read_angle_csv
     from kneetrack.io.reference import read_reference
 
-    t_e, e = read_angle_csv(args.estimate)
+    with open(path, encoding="utf-8-sig", errors="replace") as fh:
+        header = {c.strip() for c in fh.readline().split(",")}
+    if not set(BILATERAL_ANGLE_COLUMNS) <= header:
+        return read_angle_csv(path)
+    if side is None:
+        raise InputError(f"{path} holds both knees; say which to score with --side left or --side right.")
+    t, a, _ = read_reference(path, column=f"knee_flexion_{side}_deg")
+    return t, a
+
+
+def run(args: argparse.Namespace) -> int:
+    from kneetrack.evaluation import compare, windowed
+    from kneetrack.io.reference import read_reference
+
+    t_e, e = _read_estimate(args.estimate, args.side)
     t_r, r, _ = read_reference(args.reference, column=args.column, side=args.side)
     kw = {"align_time": not args.no_time_align, "max_lag_s": args.max_lag, "max_gap_s": args.max_gap}
     res = compare(t_e, e, t_r, r, **kw)
