@@ -20,6 +20,7 @@ from kneetrack.errors import InputError
 def register(sub: Any) -> None:
     from kneetrack import estimators
     from kneetrack.cli.convert import add_calibration_range_arguments, add_input_arguments
+    from kneetrack.cli.process_bilateral import add_bilateral_arguments
     from kneetrack.vocab import Side
 
     p = sub.add_parser("process", help="compute the knee angle of a trial",
@@ -34,7 +35,10 @@ def register(sub: Any) -> None:
     add_calibration_range_arguments(p)
     p.add_argument("--method", choices=estimators.names(), default=estimators.default(),
                    help=f"estimator (default {estimators.default()})")
-    p.add_argument("--side", choices=Side.values(), default=Side.RIGHT.value, help="which leg (default right)")
+    p.add_argument("--side", choices=Side.values(), default=Side.RIGHT.value,
+                   help="which leg (default right); both: a bilateral recording (four sensors), output "
+                        "t,knee_flexion_left_deg,knee_flexion_right_deg")
+    add_bilateral_arguments(p)
     p.add_argument("--aa-axes", action="store_true",
                    help="fusion with still + AA: keep the AA-rotation's flexion axes as they are (by default they are "
                         "refined with the trial's own motion when its hinge fit agrees with them; docs/method.md)")
@@ -51,10 +55,21 @@ def run(args: argparse.Namespace) -> int:
     out_dir = Path(args.output).resolve().parent
     if not out_dir.is_dir():  # before the work, not after it
         raise InputError(f"the output folder {out_dir} does not exist; create it or give -o another path.")
+    from kneetrack.cli.process_bilateral import one_leg_of_bilateral, refuse_leg_files, run_bilateral
+
+    if args.side == "both":
+        return run_bilateral(args)
+    refuse_leg_files(args)
     options = read_options(args)
-    trial, conversion = load_input(args, "trial", options)
-    still, _ = load_input(args, "still", options)
-    aa, _ = load_input(args, "aa", options)
+    one_leg = one_leg_of_bilateral(args)  # one leg of a bilateral CSV
+    if one_leg is not None:
+        trial, still, aa, conversion = one_leg
+        still = still if still is not None else load_input(args, "still", options)[0]
+        aa = aa if aa is not None else load_input(args, "aa", options)[0]
+    else:
+        trial, conversion = load_input(args, "trial", options)
+        still, _ = load_input(args, "still", options)
+        aa, _ = load_input(args, "aa", options)
     params: dict[str, Any] = {}
     if args.calibration == "auto" or args.still_range or args.aa_range:
         if still is not None or aa is not None:
