@@ -28,6 +28,7 @@ from kneetrack.service.api.routes import (
     recordings,
     sessions,
     users,
+    videos,
 )
 from kneetrack.service.auth.access import current_user
 from kneetrack.service.auth.ratelimit import LoginLimiter, storage_uri
@@ -131,7 +132,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     opened.include_router(auth.open_router)
     app.include_router(opened)
     api = APIRouter(prefix="/api", dependencies=[Depends(current_user)])
-    for module in (auth, users, athletes, export, sessions, recordings, methods, gateway_tokens, audit):
+    for module in (auth, users, athletes, export, sessions, recordings, videos, methods, gateway_tokens, audit):
         api.include_router(module.router)
     app.include_router(api)
     app.include_router(live_rest_router, dependencies=[Depends(current_user)])

@@ -1,4 +1,4 @@
-"""Deleting an athlete (with every session, recording, stored file, method result, reference and
+"""Deleting an athlete (with every session, recording, stored file, method result, reference, video and
 live stream), a session or a recording: the athlete's right to erasure.
 
 An athlete's own log-in (a user with role athlete linked to them) is deleted with them, its tokens
@@ -45,8 +45,8 @@ class Deleted:
 
     def add_recording(self, r: Recording) -> None:
         self.recording_ids.append(r.id)
-        self.n_files += len(r.files)
-        self.n_bytes += sum(int(f.size_bytes or 0) for f in r.files)
+        self.n_files += len(r.files) + len(r.videos)  # the videos go with the recording's folder
+        self.n_bytes += sum(int(f.size_bytes or 0) for f in [*r.files, *r.videos])
 
     def add_session(self, s: Session) -> None:
         self.session_ids.append(s.id)

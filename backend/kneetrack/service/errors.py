@@ -47,6 +47,19 @@ class UploadTooLarge(ServiceError):
         )
 
 
+class VideoTooLarge(ServiceError):
+    status_code = 413
+
+    def __init__(self, limit_bytes: int):
+        mb = limit_bytes / (1024 * 1024)
+        super().__init__(f"The video is larger than the server's limit for videos ({mb:g} MB). Trim it to the "
+                         "part you need on the phone, or ask the administrator to raise the video limit.")
+
+
+class UnsupportedMedia(ServiceError):
+    status_code = 415
+
+
 class FormTooLarge(ServiceError):
     """Too many text fields in an upload form, or too many bytes of them."""
 

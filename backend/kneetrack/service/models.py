@@ -196,6 +196,9 @@ class Recording(Base):
     method_results: Mapped[list[MethodResult]] = relationship(
         back_populates="recording", cascade="all, delete-orphan", order_by="MethodResult.id"
     )
+    videos: Mapped[list[Video]] = relationship(
+        back_populates="recording", cascade="all, delete-orphan", order_by="Video.id"
+    )
 
     @property
     def input_files(self) -> list[StoredFile]:
@@ -252,3 +255,34 @@ class StoredFile(Base):
     @property
     def is_input(self) -> bool:
         return self.role in FileRole.values()
+
+
+class Video(Base):
+    """A video of a recording (a phone's MP4/MOV or a WebM), kept as received under the recording's
+    folder. ``offset_s`` places it on the sensors' clock: video time = recording time + offset_s
+    (``synced_at``: when a coach last set it). The frame rate is read from the file's headers at
+    upload (null when they do not say it). ``uploaded_by`` keeps the name: the video outlives its
+    uploader's account."""
+
+    __tablename__ = "videos"
+    __table_args__ = NEVER_REUSE_IDS
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    recording_id: Mapped[int] = mapped_column(ForeignKey("recordings.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(255))
+    rel_path: Mapped[str] = mapped_column(String(500))
+    size_bytes: Mapped[int] = mapped_column(BigInteger)
+    sha256: Mapped[str] = mapped_column(String(64))
+    container: Mapped[str] = mapped_column(String(10))  # mp4, mov, webm, mkv (from the file's first bytes)
+    media_type: Mapped[str] = mapped_column(String(40))
+    frame_rate_hz: Mapped[float | None] = mapped_column(Float, nullable=True)
+    duration_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    width_px: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    height_px: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    offset_s: Mapped[float] = mapped_column(Float, default=0.0)
+    synced_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    uploaded_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"), nullable=True)
+    uploaded_by: Mapped[str] = mapped_column(String(100), default="")
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    recording: Mapped[Recording] = relationship(back_populates="videos")

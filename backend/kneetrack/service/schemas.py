@@ -171,6 +171,51 @@ class ReferencePublic(BaseModel):
     metrics: dict[str, Any]
 
 
+# ------------------------------------------------------------------ videos (docs/api.md, "Videos")
+class VideoPublic(BaseModel):
+    id: int
+    recording_id: int
+    name: str
+    size_bytes: int
+    sha256: str
+    container: Literal["mp4", "mov", "webm"]
+    media_type: str
+    frame_rate_hz: float | None
+    duration_s: float | None
+    width_px: int | None
+    height_px: int | None
+    offset_s: float = Field(description="video time = recording time + offset_s")
+    synced_at: dt.datetime | None
+    uploaded_by: str
+    created_at: dt.datetime
+    content_url: str
+
+
+class VideoUpdate(_Strict):
+    offset_s: float | None = Field(default=None, ge=-86_400.0, le=86_400.0,
+                                   description="video time = recording time + offset_s")
+    frame_rate_hz: float | None = Field(default=None, ge=1.0, le=1000.0)
+
+
+class ImpactPublic(BaseModel):
+    contact_t_s: float
+    peak_t_s: float
+    peak_m_s2: float
+    landing: bool
+
+
+class SyncSuggestion(BaseModel):
+    video_id: int
+    recording_id: int
+    sensor: str
+    impacts: list[ImpactPublic]
+    best: int
+    event_t_s: float
+    offset_s: float
+    video_t_s: float
+    frame_rate_hz: float | None
+
+
 class ProgressPoint(BaseModel):
     session_id: int
     date: dt.date

@@ -53,6 +53,8 @@ class Settings(BaseSettings):
     data_dir: Path = Field(default=Path("./kneetrack-data"), description="Uploaded files, results, SQLite db.")
     database_url: str = Field(default="", description="SQLAlchemy URL; default SQLite in data_dir.")
     max_upload_mb: float = Field(default=600.0, gt=0, description="Largest accepted upload (all files of one request).")
+    max_video_mb: float = Field(default=4096.0, gt=0, description="Largest accepted video (a phone's minutes "
+                                "of 4K are a few GB); streamed to disk, never held in memory.")
     frontend_dir: Path = Field(default_factory=_default_frontend_dir)
     workers: int = Field(default=1, ge=1, le=16, description="Background processing threads.")
     database_schema: str | None = Field(default=None, description="PostgreSQL schema (tests use a private one).")
@@ -143,6 +145,10 @@ class Settings(BaseSettings):
     @property
     def max_upload_bytes(self) -> int:
         return int(self.max_upload_mb * 1024 * 1024)
+
+    @property
+    def max_video_bytes(self) -> int:
+        return int(self.max_video_mb * 1024 * 1024)
 
     @property
     def database_kind(self) -> str:

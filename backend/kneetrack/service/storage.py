@@ -10,6 +10,7 @@ Layout under ``data_dir`` (FileStore owns every name; nothing else builds one)::
                                 with: kept if a reprocess fails), and per-method comparisons
                                 knee_angle.<method>.g<generation>.npy
     recordings/<id>/reference/  reference angle files as received (<nnn>__<name>)
+    recordings/<id>/video/      videos as received (<video id>__<name>)
 """
 
 from __future__ import annotations
@@ -299,8 +300,12 @@ class FileStore:
         """Where the ``number``-th reference file (from 1) uploaded as ``filename`` is kept."""
         return self.reference_dir(recording_id) / f"{number:03d}__{filename}"
 
+    def video_path(self, recording_id: int, video_id: int, filename: str) -> Path:
+        """Where the recording's video ``video_id`` uploaded as ``filename`` is kept."""
+        return self.recording_dir(recording_id) / "video" / f"{int(video_id)}__{filename}"
+
     def remove_recording(self, recording_id: int) -> None:
-        """Remove everything kept of a recording (inputs, results, references): it was deleted."""
+        """Remove everything kept of a recording (inputs, results, references, videos): it was deleted."""
         shutil.rmtree(self.recording_dir(recording_id), ignore_errors=True)
 
     def abspath(self, rel_path: str) -> Path:
@@ -371,6 +376,14 @@ class FileStore:
 
     def load_strides(self, recording_id: int) -> dict[str, Any] | None:
         path = self.results_dir(recording_id) / self.STRIDES
+        return json.loads(path.read_text()) if path.exists() else None
+
+    def save_json(self, recording_id: int, name: str, obj: Any) -> None:
+        """A small JSON result ``name`` in the recording's results folder (e.g. the impacts found)."""
+        self._save_json(self.results_dir(recording_id) / name, obj)
+
+    def load_json(self, recording_id: int, name: str) -> Any | None:
+        path = self.results_dir(recording_id) / name
         return json.loads(path.read_text()) if path.exists() else None
 
     @staticmethod
