@@ -52,7 +52,7 @@ class VideoTooLarge(ServiceError):
 
     def __init__(self, limit_bytes: int):
         mb = limit_bytes / (1024 * 1024)
-        super().__init__(f"The video is larger than the server's limit for videos ({mb:g} MB). Trim it to the "
+        super().__init__(f"The video is larger than the server's limit for videos ({mb:.4g} MB). Trim it to the "
                          "part you need on the phone, or ask the administrator to raise the video limit.")
 
 
