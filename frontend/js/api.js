@@ -158,6 +158,11 @@ export const api = {
     return request("POST", `/api/recordings/${id}/reference`, { form });
   },
   reference: (id) => request("GET", `/api/recordings/${id}/reference`),
+  // videos of a recording (docs/api.md, "Videos"); the upload: uploadForm(`/api/recordings/${id}/videos`, ...)
+  listVideos: (recordingId) => request("GET", `/api/recordings/${recordingId}/videos`),
+  updateVideo: (id, body) => request("PATCH", `/api/videos/${id}`, { json: body }),
+  videoSync: (id) => request("GET", `/api/videos/${id}/sync`),
+  deleteVideo: (id) => request("DELETE", `/api/videos/${id}`),
   progress: (athleteId, motion, metric) =>
     request("GET", `/api/athletes/${athleteId}/progress`, { query: { motion, metric } }),
   // accounts (docs/api.md, "Accounts")

@@ -5,6 +5,7 @@ import { api, ApiError } from "../api.js";
 import { can } from "../auth.js";
 import { qualityList } from "../components/quality.js";
 import { methodTwin, recordingTitle } from "../components/recording.js";
+import { videoPanel } from "../components/video.js";
 import { h, mount } from "../dom.js";
 import { cleanMessage, date, duration, meanSd, num, progressBar, ROLE_LABELS, statusBadge } from "../format.js";
 import { loadMethods, methodLabel, otherMethods } from "../methods.js";
@@ -52,7 +53,7 @@ export function strideTable(strides) {
       gait ? [h("th", { scope: "col", class: "num" }, "Stride time (s)"), h("th", { scope: "col", class: "num" }, "Stance peak (°)"),
         h("th", { scope: "col", class: "num" }, "Swing peak (°)")] : h("th", { scope: "col", class: "num" }, "Peak flexion (°)"),
       h("th", { scope: "col", class: "num" }, "ROM (°)"))),
-    h("tbody", {}, strides.items.map((s) => h("tr", {}, h("td", {}, String(s.index + 1)), h("td", { class: "num" }, num(s.t_start_s, 2)),
+    h("tbody", {}, strides.items.map((s, i) => h("tr", { "data-stride-index": String(i) }, h("td", {}, String(s.index + 1)), h("td", { class: "num" }, num(s.t_start_s, 2)),
       gait ? [h("td", { class: "num" }, num(s.stride_time_s, 2)), h("td", { class: "num" }, num(s.peak_stance_flexion_deg)),
         h("td", { class: "num" }, num(s.peak_swing_flexion_deg))] : h("td", { class: "num" }, num(s.peak_flexion_deg)),
       h("td", { class: "num" }, num(s.range_of_motion_deg)))))));
@@ -148,6 +149,7 @@ export async function recordingView(root, route, ctx) {
     "aria-label": `Knee flexion angle over ${duration(rec.summary && rec.summary.duration_s)}${reference ? ", with the reference angle and the error" : ""}` });
   const agreementPlot = h("div", { class: "plot", id: "agreement-plot", role: "img",
     "aria-label": "Bland–Altman plot: estimate minus reference over their mean, with the bias and the limits of agreement" });
+  const videoSlot = h("div", { class: "video-slot", id: "video-slot" });
   const cyclePlot = h("div", { class: "plot", id: "cycle-plot", role: "img", "aria-label": "Knee flexion over the normalised cycle, mean plus or minus SD" });
 
   const refInput = h("input", { type: "file", id: "reference-file", class: "file-input", accept: ".csv,text/csv,.mot,.sto,.txt" });
@@ -203,7 +205,7 @@ export async function recordingView(root, route, ctx) {
     h("section", { class: "card", "aria-labelledby": "angle-title" },
       h("div", { class: "card-head" }, h("h2", { id: "angle-title" }, "Knee angle over time"),
         reference ? h("div", { class: "reference-head" }, h("span", { class: "reference-label" }, "vs reference (mocap)"), referenceStats(reference.metrics || rec.reference)) : null),
-      anglePlot,
+      h("div", { class: "angle-with-video" }, anglePlot, videoSlot),
       h("p", { class: "hint" }, "Drag to zoom, double-click to reset, drag the slider below the plot to pan.",
         angle.decimated ? ` Showing ${angle.t.length.toLocaleString()} of ${angle.n_total.toLocaleString()} samples (peaks kept); the CSV export has them all.` : "")),
     reference ? h("section", { class: "card", "aria-labelledby": "agreement-title" },
@@ -227,7 +229,9 @@ export async function recordingView(root, route, ctx) {
           h("label", { class: "btn file-button" }, rec.reference ? "Replace reference…" : "Upload reference…", refInput), refErr),
         rec.health ? h("section", { class: "card" }, h("h2", {}, "Sensor health"), qualityList(rec.health)) : null)));
 
-  draw(anglePlot, angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference));
+  const plotReady = draw(anglePlot, angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference));
+  videoPanel(videoSlot, { recording: rec, plot: anglePlot, plotReady, strides, tableRoot: root, ctx })
+    .catch((e) => ctx.toast(e.message, "error"));
   if (reference) draw(agreementPlot, blandAltmanFigure(reference, reference.metrics || rec.reference));
   if (strides && strides.cycle) {
     draw(cyclePlot, cycleFigure([{ name: rec.motion || "cycle", ...strides.cycle }],
