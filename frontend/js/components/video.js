@@ -74,6 +74,7 @@ export async function videoPanel(slot, { recording, plot, plotReady, strides, ta
   }
   await plotReady;
   mount(slot, player(list[list.length - 1], { plot, strides, tableRoot, ctx }));
+  if (window.Plotly && plot.layout) await window.Plotly.Plots.resize(plot); // the plot now shares its row
 }
 
 function attachForm(recording, ctx) {
