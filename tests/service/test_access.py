@@ -78,7 +78,10 @@ def _club_b_ids(coach_b_client, sample_files):
     s = coach_b_client.post("/api/sessions", json={"athlete_id": a["id"], "date": "2026-03-02"}).json()
     rec = wait_for(coach_b_client, upload(coach_b_client, s["id"], sample_files["still"], "still").json()["id"])
     tok = coach_b_client.post(f"/api/sessions/{s['id']}/gateway-tokens", json={}).json()
-    return {"athlete_id": a["id"], "session_id": s["id"], "recording_id": rec["id"], "token_id": tok["id"]}
+    video = coach_b_client.post(f"/api/recordings/{rec['id']}/videos",
+                                files={"file": ("b.mp4", b"\x00\x00\x00\x18ftypisom" + bytes(64), "video/mp4")}).json()
+    return {"athlete_id": a["id"], "session_id": s["id"], "recording_id": rec["id"], "token_id": tok["id"],
+            "video_id": video["id"]}
 
 
 def test_a_coach_of_club_a_gets_404_for_every_id_of_club_b(client, coach_b_client, sample_files):
