@@ -193,3 +193,27 @@ def test_video_synchronised_scrubbed_and_played_beside_the_angle(server, page, j
     assert any(s > 0 for s in starts), media
     assert all(cr and cr.endswith(f"/{len(data)}") for _, _, cr in media), media
     assert not page.js_errors, page.js_errors
+
+
+def test_the_video_panel_s_frame_arithmetic(server, page):
+    """components/video.js's pure functions, run in Chromium; the expected values computed here."""
+    page.goto(f"{server.url}/#/athletes")
+    page.wait_for_selector("h1")
+
+    def js(body: str, arg=None):
+        return page.evaluate(f"async (arg) => {{ const m = await import('/js/components/video.js'); {body} }}", arg)
+
+    fps = 29.97
+    for t in (0.0, 1.0, 12.345, 100.0):
+        k = js("return m.frameAt(arg[0], arg[1]);", [t, fps])
+        assert k / fps <= t + 1e-6 < (k + 1) / fps
+        assert js("return m.frameAt(m.frameSeekTime(arg[0], arg[1]), arg[1]);", [k, fps]) == k  # seeking shows frame k
+    assert js("return m.frameAt(arg, 30);", 2.0) == 60  # exactly on a frame's start: that frame
+    assert js("return m.offsetFor(337, 30, 10.4452);") == pytest.approx(337 / 30 - 10.4452)
+    assert js("return [m.toVideo(5, 0.75), m.toRecording(5.75, 0.75)];") == [5.75, 5.0]
+    items = [{"t_start_s": 1.0, "t_end_s": 2.0}, {"t_start_s": 2.0, "t_end_s": 3.5}]
+    assert js("return [0.5, 1.0, 1.99, 2.0, 3.5].map(t => m.strideAt(arg, t));", items) == [-1, 0, 0, 1, -1]
+    times = [i / 59.94 for i in range(30)]
+    assert js("return m.measuredFps(arg);", times) == pytest.approx(59.94, abs=1e-3)
+    assert js("return m.measuredFps(arg);", times[:5]) is None
+    assert not page.js_errors, page.js_errors

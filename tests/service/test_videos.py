@@ -250,3 +250,16 @@ def test_deleting_the_video_the_recording_or_the_athlete_removes_the_file(client
     assert client.delete(f"/api/athletes/{aid}").status_code == 204
     assert client.get(f"/api/videos/{vid}").status_code == 404
     assert not (_data_dir(client) / "recordings" / str(rid)).exists()
+
+
+def test_opening_the_video_is_audited_once_not_at_every_seek(client, jumps):
+    from kneetrack.service.models import AuditEvent
+
+    rid = _recording(client, jumps)
+    v = _post_video(client, rid, "clip.mp4", FAKE_MP4, "video/mp4").json()
+    for header in ("bytes=0-", "bytes=100-199", "bytes=-10", "bytes=5000-"):
+        assert client.get(v["content_url"], headers={"Range": header}).status_code == 206
+    with client.app.state.sessionmaker() as db:
+        views = db.query(AuditEvent).filter(AuditEvent.target == f"video {v['id']}",
+                                            AuditEvent.action == "view").count()
+    assert views == 1

@@ -72,6 +72,12 @@ def delete_video(db: DbSession, store: FileStore, v: Video) -> None:
     path.unlink(missing_ok=True)
 
 
+def opens_the_video(range_header: str | None) -> bool:
+    """A request for the whole video or from its first byte (a player opening it), not a later range
+    (a seek or the next piece while it plays)."""
+    return range_header is None or range_header.replace(" ", "").lower().startswith("bytes=0-")
+
+
 def content_path(db: DbSession, user: User, store: FileStore, video_id: int) -> tuple[Path, Video]:
     v = get_video(db, user, video_id)
     path = store.abspath(v.rel_path)

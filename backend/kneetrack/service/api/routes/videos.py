@@ -48,10 +48,11 @@ def get_video(video_id: Id, user: CurrentUser, db: DbDep):
             responses={200: {"content": {"video/mp4": {}, "video/webm": {}, "video/quicktime": {}}},
                        206: {"description": "The byte range asked for (Range: bytes=...)"},
                        416: {"description": "The range is outside the file"}})
-def video_content(video_id: Id, user: CurrentUser, db: DbDep, store: StoreDep, audit: AuditDep):
+def video_content(video_id: Id, user: CurrentUser, request: Request, db: DbDep, store: StoreDep, audit: AuditDep):
     """The video's bytes; answers ``Range`` requests with 206 (a player seeks without downloading)."""
     path, v = videos.content_path(db, user, store, video_id)
-    audit(db, AuditAction.VIEW, athlete_id=v.recording.session.athlete_id, target=f"video {v.id}")
+    if videos.opens_the_video(request.headers.get("range")):  # one audit event per viewing, not per seek
+        audit(db, AuditAction.VIEW, athlete_id=v.recording.session.athlete_id, target=f"video {v.id}")
     return FileResponse(path, media_type=v.media_type, filename=v.name, content_disposition_type="inline",
                         headers={"Cache-Control": "private, max-age=3600"})
 
