@@ -213,7 +213,5 @@ def test_the_video_panel_s_frame_arithmetic(server, page):
     assert js("return [m.toVideo(5, 0.75), m.toRecording(5.75, 0.75)];") == [5.75, 5.0]
     items = [{"t_start_s": 1.0, "t_end_s": 2.0}, {"t_start_s": 2.0, "t_end_s": 3.5}]
     assert js("return [0.5, 1.0, 1.99, 2.0, 3.5].map(t => m.strideAt(arg, t));", items) == [-1, 0, 0, 1, -1]
-    times = [i / 59.94 for i in range(30)]
-    assert js("return m.measuredFps(arg);", times) == pytest.approx(59.94, abs=1e-3)
-    assert js("return m.measuredFps(arg);", times[:5]) is None
     assert not page.js_errors, page.js_errors
+

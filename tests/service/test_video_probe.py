@@ -54,3 +54,19 @@ def test_probe_of_a_file_it_cannot_read_gives_nothing(tmp_path):
     path = tmp_path / "broken.mp4"
     path.write_bytes(b"\x00\x00\x00\x18ftypisom\x00\x00\x02\x00isomiso2" + b"\xff" * 100)
     assert probe(path, "mp4").frame_rate_hz is None
+
+
+def test_a_webm_without_a_frame_duration_gets_its_rate_from_the_frames_timestamps(ffmpeg, tmp_path):
+    path = tmp_path / "recorded.webm"
+    subprocess.run(["ffmpeg", "-hide_banner", "-loglevel", "error", "-f", "lavfi", "-i",
+                    "testsrc2=size=176x144:rate=24", "-t", "6", "-c:v", "libvpx", str(path)], check=True, timeout=120)
+    data = bytearray(path.read_bytes())
+    # as a browser's MediaRecorder writes it: the track's DefaultDuration (ID 23 E3 83, 4-byte value) is
+    # replaced by a Void element of the same 8 bytes
+    at = data.index(b"\x23\xe3\x83\x84")
+    data[at:at + 8] = b"\xec\x86" + bytes(6)
+    assert b"\x23\xe3\x83" not in data
+    path.write_bytes(bytes(data))
+    info = probe(path, "webm")
+    assert info.frame_rate_hz == pytest.approx(24.0, rel=1e-3)
+    assert (info.width_px, info.height_px) == (176, 144)

@@ -5,8 +5,9 @@ skipped by their sizes, never read). No ffmpeg needed.
 
 - MP4 / MOV (ISO base media): the video track's ``mdhd`` time scale and its ``stts`` table (the
   mean rate: frames / duration, for a phone's variable frame rate too);
-- WebM: the video track's ``DefaultDuration`` (ns per frame). A WebM without it (a browser's
-  MediaRecorder writes none) has no frame rate here: the dashboard measures it while playing.
+- WebM: the video track's ``DefaultDuration`` (ns per frame); a WebM without it (a browser's
+  MediaRecorder writes none) from the timestamps of its first ``_MAX_BLOCKS`` frames (the block
+  headers: 4 bytes each are read, not the pictures).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ _NOT_VIDEO_BRANDS = {b"heic", b"heix", b"heim", b"heis", b"hevc", b"mif1", b"msf
 _QUICKTIME_ATOMS = {b"moov", b"mdat", b"wide", b"free", b"skip", b"pnot"}  # an old QuickTime file without ftyp
 EBML_MAGIC = b"\x1a\x45\xdf\xa3"
 _MATROSKA_VIDEO_TRACK = 1  # TrackType of a video track
+_MAX_BLOCKS = 300  # frames whose timestamps give a WebM's rate when its header does not say it
 
 
 def sniff_container(head: bytes) -> str | None:
@@ -162,7 +164,28 @@ def _webm(parser: Any) -> VideoInfo:
         if _value(entry, "TrackType/enum") != _MATROSKA_VIDEO_TRACK:
             continue
         per_frame_ns = _value(entry, "DefaultDuration/unsigned")
+        rate = 1e9 / per_frame_ns if per_frame_ns else _block_rate_hz(parser, segment, _value(
+            entry, "TrackNumber/unsigned") or 1, scale_ns)
         width, height = _value(entry, "Video/PixelWidth/unsigned"), _value(entry, "Video/PixelHeight/unsigned")
-        return VideoInfo(1e9 / per_frame_ns if per_frame_ns else None, duration_s,
-                         int(width) if width else None, int(height) if height else None)
+        return VideoInfo(rate, duration_s, int(width) if width else None, int(height) if height else None)
     return VideoInfo(duration_s=duration_s)
+
+
+def _block_rate_hz(parser: Any, segment: Any, track: int, scale_ns: int) -> float | None:
+    """The rate from the timestamps of the track's first frames (SimpleBlock headers: the track
+    number as a 1-byte EBML number, then the time relative to the cluster as a signed 16-bit)."""
+    times: list[int] = []
+    for cluster in (f for f in segment if f.name.startswith("Cluster")):
+        base = _value(cluster, "Timecode/unsigned") or 0
+        for block in (f for f in cluster if f.name.startswith("SimpleBlock")):
+            head = parser.stream.readBytes(block["block"].absolute_address, 3)
+            if head[0] & 0x80 and head[0] & 0x7F == track:
+                times.append(base + int.from_bytes(head[1:3], "big", signed=True))
+            if len(times) >= _MAX_BLOCKS:
+                break
+        if len(times) >= _MAX_BLOCKS:
+            break
+    times = sorted(set(times))
+    if len(times) < 3 or times[-1] == times[0]:
+        return None
+    return (len(times) - 1) / ((times[-1] - times[0]) * scale_ns / 1e9)

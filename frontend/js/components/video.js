@@ -37,18 +37,6 @@ export function strideAt(items, t) {
   return (items || []).findIndex((s) => s.t_start_s <= t && t < s.t_end_s);
 }
 
-/** The frame rate from successive frames' media times (s), the median interval (pure); null if too few. */
-export function measuredFps(mediaTimes) {
-  const d = [];
-  for (let i = 1; i < mediaTimes.length; i += 1) {
-    const dt = mediaTimes[i] - mediaTimes[i - 1];
-    if (dt > 0) d.push(dt);
-  }
-  if (d.length < 10) return null;
-  d.sort((a, b) => a - b);
-  return Math.round(1000 / d[Math.floor(d.length / 2)]) / 1000;
-}
-
 /** Add (once) the vertical cursor line to a drawn Plotly plot; returns its index in layout.shapes. */
 function addCursor(plot) {
   const shapes = [...((plot.layout && plot.layout.shapes) || [])];
@@ -98,8 +86,8 @@ function attachForm(recording, ctx) {
 
 function player(video, { plot, strides, tableRoot, ctx }) {
   let offset = video.offset_s;
-  let fps = video.frame_rate_hz || ASSUMED_FPS;
-  let fpsKnown = Boolean(video.frame_rate_hz);
+  const fps = video.frame_rate_hz || ASSUMED_FPS;
+  const fpsKnown = Boolean(video.frame_rate_hz);
   let cursorIndex = null;
   let pending = false;
   let sync = null; // GET /sync's body once asked
@@ -113,7 +101,7 @@ function player(video, { plot, strides, tableRoot, ctx }) {
 
   const showOffset = () => {
     offsetNote.textContent = `Offset ${num(offset, 3)} s${video.synced_at ? "" : " (not synchronised yet)"}`;
-    fpsNote.textContent = fpsKnown ? `${num(fps, 2)} fps` : `frame rate unknown (${ASSUMED_FPS} fps assumed until it is measured)`;
+    fpsNote.textContent = fpsKnown ? `${num(fps, 2)} fps` : `frame rate unknown (${ASSUMED_FPS} fps assumed)`;
   };
   const update = () => {
     pending = false;
@@ -131,20 +119,8 @@ function player(video, { plot, strides, tableRoot, ctx }) {
   const seekVideo = (t) => { el.currentTime = Math.min(Math.max(0, t), Number.isFinite(el.duration) ? el.duration : t); };
   const step = (n) => { el.pause(); seekVideo(frameSeekTime(frameAt(el.currentTime, fps) + n, fps)); };
 
-  // the cursor follows every frame while playing (requestVideoFrameCallback), and every seek
-  const times = [];
-  const onFrame = (_now, meta) => {
-    if (!fpsKnown && !el.paused) {
-      times.push(meta.mediaTime);
-      const measured = times.length >= 40 ? measuredFps(times) : null;
-      if (measured) {
-        fps = measured; fpsKnown = true; showOffset();
-        if (can("write")) api.updateVideo(video.id, { frame_rate_hz: measured }).catch(() => {});
-      }
-    }
-    schedule();
-    el.requestVideoFrameCallback(onFrame);
-  };
+  // the cursor follows every frame shown while playing (requestVideoFrameCallback), and every seek
+  const onFrame = () => { schedule(); el.requestVideoFrameCallback(onFrame); };
   if (el.requestVideoFrameCallback) el.requestVideoFrameCallback(onFrame);
   for (const ev of ["seeked", "timeupdate", "loadedmetadata", "ratechange"]) el.addEventListener(ev, schedule);
 
