@@ -263,3 +263,19 @@ def test_opening_the_video_is_audited_once_not_at_every_seek(client, jumps):
         views = db.query(AuditEvent).filter(AuditEvent.target == f"video {v['id']}",
                                             AuditEvent.action == "view").count()
     assert views == 1
+
+
+def test_the_athlete_s_export_holds_the_video_as_received(client, jumps, webm):
+    import io
+    import json
+    import zipfile
+
+    rid = _recording(client, jumps)
+    v = _post_video(client, rid, "phone clip.webm", webm.read_bytes()).json()
+    client.patch(f"/api/videos/{v['id']}", json={"offset_s": 0.5})
+    sid = client.get(f"/api/recordings/{rid}").json()["session_id"]
+    aid = client.get(f"/api/sessions/{sid}").json()["athlete_id"]
+    z = zipfile.ZipFile(io.BytesIO(client.get(f"/api/athletes/{aid}/export").content))
+    (video,) = json.loads(z.read("metadata.json"))["sessions"][0]["recordings"][0]["videos"]
+    assert video["offset_s"] == 0.5 and video["sha256"] == v["sha256"]
+    assert z.read(video["zip_path"]) == webm.read_bytes()

@@ -4,6 +4,7 @@ right to their data). Layout::
     metadata.json                                  athlete, sessions (calibration), recordings
     session-<sid>/recording-<rid>/<name>           the files as uploaded, under their original names
     session-<sid>/recording-<rid>/reference/<name> reference angle files as uploaded
+    session-<sid>/recording-<rid>/video/<name>     videos as uploaded (their offset etc. in metadata.json)
     session-<sid>/recording-<rid>/knee_angle.csv   the result, t,knee_flexion_deg (as ?format=csv)
     session-<sid>/recording-<rid>/strides.json     the strides or repetitions found
     session-<sid>/recording-<rid>/live_meta.json   what a live session said of a recording it stored
@@ -27,7 +28,7 @@ from fastapi.responses import StreamingResponse
 from sqlalchemy.orm import Session as DbSession
 from starlette.concurrency import run_in_threadpool
 
-from kneetrack.service import crud, results
+from kneetrack.service import crud, results, videos
 from kneetrack.service.api.deps import CurrentUser
 from kneetrack.service.api.params import Id
 from kneetrack.service.audit import AuditDep
@@ -89,6 +90,11 @@ def _recording(z: _Zip, store: FileStore, rec: Recording, folder: str) -> dict[s
          "zip_path": z.file(f"{folder}/reference/{_unique(f.name, ref_taken, str(i + 1))}",
                             store.abspath(f.rel_path))}
         for i, f in enumerate(refs)]
+    video_taken: set[str] = set()
+    meta["videos"] = [
+        {**jsonable_encoder(videos.video_public(v)),
+         "zip_path": z.file(f"{folder}/video/{_unique(v.name, video_taken, str(v.id))}", store.abspath(v.rel_path))}
+        for v in rec.videos]
     try:
         meta["knee_angle_csv"] = z.chunks(f"{folder}/knee_angle.csv", results.knee_angle_csv(store, rec))
     except ServiceError:  # not processed (yet), failed, or a calibration recording without an angle
