@@ -193,6 +193,12 @@ def test_video_synchronised_scrubbed_and_played_beside_the_angle(server, page, j
     starts = [int(rng.split("=")[1].split("-")[0]) for _, rng, _ in media if rng]
     assert any(s > 0 for s in starts), media
     assert all(cr and cr.endswith(f"/{len(data)}") for _, _, cr in media), media
+
+    # the coach removes the video: the page offers to attach one again
+    page.click("#delete-video")
+    page.click("#confirm-yes")
+    page.wait_for_selector("#video-file", state="attached")
+    assert api_call(req, "GET", f"{server.url}/api/recordings/{rid}/videos").json() == []
     assert not page.js_errors, page.js_errors
 
 

@@ -5,6 +5,7 @@
 // by frame to the contact in the video, save the offset (video time = recording time + offset).
 import { api, uploadForm } from "../api.js";
 import { can } from "../auth.js";
+import { confirmDialog } from "./dialog.js";
 import { h, mount } from "../dom.js";
 import { bytes, num } from "../format.js";
 
@@ -152,7 +153,14 @@ function player(video, { plot, strides, tableRoot, ctx }) {
     el, readout,
     h("div", { class: "video-controls" }, stepBack, stepFwd, h("span", { class: "video-rates", role: "group", "aria-label": "Playback speed" }, rateButtons)),
     h("p", { class: "hint" }, video.name, " · ", fpsNote, " · ", offsetNote, ". Click the plot to see that moment; keys , and . step one frame."),
-    can("write") ? syncBox : null);
+    can("write") ? syncBox : null,
+    can("delete") ? h("p", {}, h("button", { type: "button", class: "btn btn-danger-outline btn-small", id: "delete-video",
+      onclick: async () => {
+        const done = await confirmDialog({ title: `Remove the video ${video.name}?`,
+          message: "This deletes the video and its synchronisation from the server; the recording stays. It cannot be undone.",
+          confirmLabel: "Remove video", action: () => api.deleteVideo(video.id) });
+        if (done) { ctx.toast("Video removed."); ctx.rerender(); }
+      } }, "Remove video…")) : null);
   panel.addEventListener("keydown", (ev) => {
     if (ev.target instanceof HTMLInputElement || ev.target instanceof HTMLSelectElement) return;
     if (ev.key === "," || (ev.key === "ArrowLeft" && ev.target !== el)) { step(-1); ev.preventDefault(); }
