@@ -2,13 +2,13 @@
 clock, who uploaded it), deleted with the recording
 
 Revision ID: 0005_video
-Revises: 0004
+Revises: 0005_recording_notes
 """
 import sqlalchemy as sa
 from alembic import op
 
 revision = '0005_video'
-down_revision = '0004'
+down_revision = '0005_recording_notes'
 branch_labels = None
 depends_on = None
 
