@@ -19,6 +19,7 @@ _COMMAND_MODULES = {
     "serve": "kneetrack.cli.serve",
     "demo": "kneetrack.cli.serve",
     "stream": "kneetrack.cli.stream",
+    "gateway": "kneetrack.cli.gateway",
     "users": "kneetrack.cli.users",
     "worker": "kneetrack.cli.worker",
 }

@@ -106,7 +106,8 @@ def check_estimator(estimator: Any) -> None:
         raise TypeError(f"the {estimator.name} estimator's params_type must be a dataclass")
 
 
-def in_packets(step: Callable[..., Any], rec: Recording, report: Progress, n_packets: int = 20) -> Any:
+def in_packets(step: Callable[..., Any], rec: Recording, report: Progress, n_packets: int = 20,
+               with_time: bool = False) -> Any:
     """``step(thigh_acc, thigh_gyr, shank_acc, shank_gyr)`` over the recording in about
     ``n_packets`` packets (of at least 10 000 samples), reporting progress. One packet (a short
     recording, or ``n_packets=1``): its result as it is; else the list of results, or their
@@ -114,11 +115,12 @@ def in_packets(step: Callable[..., Any], rec: Recording, report: Progress, n_pac
     size = max(10_000, -(-len(rec) // n_packets))
     arrays = (rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s)
     if size >= len(rec):
-        out = step(*arrays)
+        out = step(*arrays, t_s=rec.t_s) if with_time else step(*arrays)
         report(1.0)
         return out
     out = []
     for start in range(0, len(rec), size):
-        out.append(step(*(a[start:start + size] for a in arrays)))
+        part = (a[start:start + size] for a in arrays)
+        out.append(step(*part, t_s=rec.t_s[start:start + size]) if with_time else step(*part))
         report(min(1.0, (start + size) / len(rec)))
     return np.concatenate(out) if isinstance(out[0], np.ndarray) else out

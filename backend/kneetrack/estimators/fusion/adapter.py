@@ -56,7 +56,7 @@ def with_calibration(trial: Recording, calibration: Calibration, fusion_params: 
     if progress is None:
         angle_deg = est.batch(trial)
     else:  # packets give the same numbers as one batch, and let the caller see progress
-        angle_deg = in_packets(est.step, trial, lambda f: report(0.2 + 0.75 * f))
+        angle_deg = in_packets(est.step, trial, lambda f: report(0.2 + 0.75 * f), with_time=True)
     warnings: list[str] = []
     if cal.source == "motion":  # a calibration from the motion passed in
         from kneetrack.estimators.fusion.motion_calibration import finalize_motion_angle
@@ -84,7 +84,8 @@ def calibrated_from_motion(trial: Recording, fp: FusionParams, report: Progress,
     coarse = block_average(trial)
     _, bias1, bias2 = standing_bias(coarse)
     filters = SensorVerticals(trial.sampling_rate_hz, fp, bias1, bias2, bias_from_standing=True)
-    parts = in_packets(filters.step, trial, lambda f: report(0.75 * f), n_packets=20 if packets else 1)
+    parts = in_packets(filters.step, trial, lambda f: report(0.75 * f), n_packets=20 if packets else 1,
+                       with_time=True)
     g1, g2 = (parts if isinstance(parts, tuple) else
               (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])))
     k = max(1, int(round(trial.sampling_rate_hz / coarse.sampling_rate_hz)))

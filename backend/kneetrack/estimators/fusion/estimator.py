@@ -61,13 +61,14 @@ class StreamingKneeEstimator:
         self.last_flags: dict[str, np.ndarray] = {}
 
     def step(self, thigh_acc_m_s2: np.ndarray, thigh_gyr_rad_s: np.ndarray, shank_acc_m_s2: np.ndarray,
-             shank_gyr_rad_s: np.ndarray) -> np.ndarray:
-        """Knee flexion (deg) for each sample of the packet, (n,)."""
+             shank_gyr_rad_s: np.ndarray, t_s: np.ndarray | None = None) -> np.ndarray:
+        """Knee flexion (deg) for each sample of the packet, (n,). With the samples' times ``t_s``,
+        holes in the stream are integrated over their length (``SensorVerticals.step``)."""
         ta, tg, sa, sg = (np.asarray(v, dtype=np.float64).reshape(-1, 3) for v in
                           (thigh_acc_m_s2, thigh_gyr_rad_s, shank_acc_m_s2, shank_gyr_rad_s))
         if len(ta) == 0:
             return np.empty(0)
-        g1, g2 = self.filters.step(ta, tg, sa, sg)
+        g1, g2 = self.filters.step(ta, tg, sa, sg, t_s=t_s)
         return self.angles(g1, g2, ta, sa)
 
     def angles(self, g_thigh_sensor: np.ndarray, g_shank_sensor: np.ndarray, thigh_acc_m_s2: np.ndarray,
@@ -140,4 +141,4 @@ class StreamingKneeEstimator:
 
     def batch(self, rec: Recording) -> np.ndarray:
         """The whole recording in one packet (same numbers as any packetisation)."""
-        return self.step(rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s)
+        return self.step(rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s, rec.t_s)

@@ -67,8 +67,11 @@ class SegmentVertical:
         self._hold_samples = int(round(params.moving_start_bias_hold_s * sampling_rate_hz))
         self._max_rest_samples = max(1, int(round(params.rest_max_average_s * sampling_rate_hz)))
 
-    def step(self, acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """The world vertical in the levelled frame for each sample, (n, 3) (into ``out`` if given)."""
+    def step(self, acc_m_s2: np.ndarray, gyr_rad_s: np.ndarray, out: np.ndarray | None = None,
+             spans: np.ndarray | None = None) -> np.ndarray:
+        """The world vertical in the levelled frame for each sample, (n, 3) (into ``out`` if given).
+        ``spans`` (n,): each sample's interval in sample periods where a stream has holes
+        (:func:`interval_spans`; None: all 1)."""
         n = len(acc_m_s2)
         if n == 0:
             return np.empty((0, 3))
@@ -80,7 +83,10 @@ class SegmentVertical:
             self._find_rest_end(base, acc_m_s2, gyr_rad_s)
         for sl in self._chunks(base, n):  # chunks: the filter's temporaries are reused, not faulted in anew
             self._switch(base + sl.start)
-            q = self.vqf.updateBatch(self._interval_rates(_rotate_rows(self.R_level, gyr_rad_s[sl])),
+            rates = self._interval_rates(_rotate_rows(self.R_level, gyr_rad_s[sl]))
+            if spans is not None:  # across a hole the mean rate acts for the hole's whole length
+                rates *= spans[sl, None]
+            q = self.vqf.updateBatch(rates,
                                      _rotate_rows(self.R_level, acc_m_s2[sl]))["quat6D"]  # -> earth
             w, x, y, z, out = q[:, 0], q[:, 1], q[:, 2], q[:, 3], g[sl]
             np.multiply(x, z, out=out[:, 0])
@@ -242,15 +248,26 @@ class SensorVerticals:
     def __init__(self, sampling_rate_hz: float, params: FusionParams, gyr_bias_thigh_rad_s: np.ndarray | None = None,
                  gyr_bias_shank_rad_s: np.ndarray | None = None, bias_from_standing: bool = False):
         self.params = params
+        self.sampling_rate_hz = float(sampling_rate_hz)
+        self._last_t: float | None = None  # the last sample's time, when times are given (holes)
         self.thigh = SegmentVertical(sampling_rate_hz, params, gyr_bias_thigh_rad_s, bias_from_standing)
         self.shank = SegmentVertical(sampling_rate_hz, params, gyr_bias_shank_rad_s, bias_from_standing)
 
-    def step(self, ta: np.ndarray, tg: np.ndarray, sa: np.ndarray, sg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, ta: np.ndarray, tg: np.ndarray, sa: np.ndarray, sg: np.ndarray,
+             t_s: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """With the samples' times ``t_s``, a hole in the stream (samples that never arrived, a
+        reported gap of a live stream) is integrated over its real length (:func:`interval_spans`)
+        instead of as one sample period: no sample is made up, the rotation during the hole is the
+        mean rate of its two ends times its length."""
+        spans = None
+        if t_s is not None and len(t_s):
+            spans = interval_spans(np.asarray(t_s, float), self._last_t, self.sampling_rate_hz)
+            self._last_t = float(t_s[-1])
         if len(ta) >= self.params.parallel_min_samples and _can_fork():
-            return self._in_parallel(ta, tg, sa, sg)
-        return self.thigh.step(ta, tg), self.shank.step(sa, sg)
+            return self._in_parallel(ta, tg, sa, sg, spans)
+        return self.thigh.step(ta, tg, spans=spans), self.shank.step(sa, sg, spans=spans)
 
-    def _in_parallel(self, ta, tg, sa, sg) -> tuple[np.ndarray, np.ndarray]:
+    def _in_parallel(self, ta, tg, sa, sg, spans=None) -> tuple[np.ndarray, np.ndarray]:
         """The shank filter in a forked child while the thigh runs here (VQF holds the GIL, so
         threads would not overlap). Same arithmetic as the serial path, so the same numbers. The
         child writes the verticals into shared memory and hands back the shank filter's state
@@ -264,7 +281,7 @@ class SensorVerticals:
         pid = os.fork()
         if pid == 0:  # child: compute, send, leave without running any parent cleanup
             try:
-                self.shank.step(sa, sg, out=g2)
+                self.shank.step(sa, sg, out=g2, spans=spans)
                 payload = pickle.dumps(self.shank.get_state(), protocol=5)
                 with os.fdopen(w, "wb") as fh:
                     fh.write(payload)
@@ -272,7 +289,7 @@ class SensorVerticals:
                 os._exit(0)
         os.close(w)
         try:
-            g1 = self.thigh.step(ta, tg)
+            g1 = self.thigh.step(ta, tg, spans=spans)
             with os.fdopen(r, "rb") as fh:
                 payload = fh.read()
         finally:
@@ -280,16 +297,32 @@ class SensorVerticals:
         try:
             state = pickle.loads(payload)
         except Exception:  # the child failed: the shank filter here is untouched, run it here
-            return g1, self.shank.step(sa, sg)
+            return g1, self.shank.step(sa, sg, spans=spans)
         self.shank.set_state(state)
         return g1, g2
 
     def get_state(self) -> dict[str, Any]:
-        return {"thigh": self.thigh.get_state(), "shank": self.shank.get_state()}
+        return {"thigh": self.thigh.get_state(), "shank": self.shank.get_state(), "last_t": self._last_t}
 
     def set_state(self, state: dict[str, Any]) -> None:
         self.thigh.set_state(state["thigh"])
         self.shank.set_state(state["shank"])
+        self._last_t = state.get("last_t")
+
+
+MAX_SPAN_S = 0.5  # a longer hole is not bridged (the filters start over from what follows, as before)
+
+
+def interval_spans(t_s: np.ndarray, last_t_s: float | None, sampling_rate_hz: float) -> np.ndarray | None:
+    """Each sample's interval since the one before it, in sample periods, where that is a hole
+    (more than 1.5 periods, at most ``MAX_SPAN_S``): (n,) with 1 elsewhere; None when there is no
+    hole (the filters then run exactly as without times)."""
+    prev = t_s[0] - 1.0 / sampling_rate_hz if last_t_s is None else last_t_s
+    dt_periods = np.diff(t_s, prepend=prev) * sampling_rate_hz
+    hole = (dt_periods > 1.5) & (dt_periods <= MAX_SPAN_S * sampling_rate_hz)
+    if not hole.any():
+        return None
+    return np.where(hole, dt_periods, 1.0)
 
 
 def _can_fork() -> bool:

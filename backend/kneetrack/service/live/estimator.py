@@ -73,7 +73,7 @@ class LiveEstimator:
             split = len(rows) if resume else live_from
             old, backlog = rows[:split], rows[split:]
             if len(old):
-                est.step(*sensor_arrays(old))
+                est.step(*sensor_arrays(old), t_s=old[:, T])
             return est, mover, backlog, n_read, rate
 
         try:
@@ -123,7 +123,7 @@ class LiveEstimator:
     def _step_and_emit(self, est, rows: np.ndarray, skip: int = 0) -> None:
         """Rows at their time stamps through the estimator; the angles of all but the first ``skip``
         (samples from before the live start that the mover held back: stepped, not sent) go out."""
-        deg = np.asarray(est.step(*sensor_arrays(rows)), float)
+        deg = np.asarray(est.step(*sensor_arrays(rows), t_s=rows[:, T]), float)
         flags = est.last_flags
         skip = min(skip, len(rows))
         if skip:

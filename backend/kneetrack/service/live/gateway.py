@@ -12,6 +12,7 @@ club's deployment), a connection that fails moves on to the next one.
 from __future__ import annotations
 
 import asyncio
+import bisect
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -48,14 +49,22 @@ def packetize(rec: Recording, packet_ms: float) -> list[tuple[np.ndarray, np.nda
 
 
 class Gateway:
-    def __init__(self, rec: Recording, url: str | Sequence[str], *, rate: float = 1.0, packet_ms: float = 20.0,
+    def __init__(self, rec: Recording | None, url: str | Sequence[str], *, rate: float = 1.0, packet_ms: float = 20.0,
                  binary: bool = False, max_unacked: int = 500, retries: int = 20,
                  drop_after_packets: int | None = None, on_event: Callable[[dict], None] | None = None,
                  devices: dict | None = None, side: str | None = None, sample_timing: str = AT_TIME_STAMPS,
-                 token: str | None = None):
+                 token: str | None = None, sample_rate_hz: float | None = None, gateway_name: str = "kneetrack stream",
+                 status: Callable[[], str | None] | None = None, status_interval_s: float = 1.0):
+        """``rec`` None: a live feed, whose packets come from :meth:`add_packet` (``sample_rate_hz``
+        given) until :meth:`finish`; ``status`` builds the ``status`` message sent after each
+        ``welcome`` and every ``status_interval_s`` (``kneetrack gateway``)."""
         if rate < 0:
             raise ValueError("rate must be >= 0 (0 = as fast as possible)")
         self.rec = rec
+        self.sample_rate_hz = float(rec.sampling_rate_hz if rec is not None else sample_rate_hz)
+        self.gateway_name = gateway_name
+        self.status = status
+        self.status_interval_s = status_interval_s
         self.urls = [url] if isinstance(url, str) else list(url)
         if not self.urls:
             raise ValueError("give at least one ingest URL")
@@ -70,25 +79,54 @@ class Gateway:
         self.devices = devices or {"thigh": "replay-thigh", "shank": "replay-shank"}
         self.side = side  # None: let the server use the session's side
         self.sample_timing = sample_timing  # what the values are (kneetrack.io.timing); the server moves interval means
-        self.packets = packetize(rec, packet_ms)
-        self.report = StreamReport(n_packets=len(self.packets), n_samples=len(rec))
+        self.packets = packetize(rec, packet_ms) if rec is not None else []
+        # packet i has seq first_seq + _offsets[i]; a live feed leaves numbers out where its sensors
+        # delivered nothing (the server reports those as a gap), a recording numbers them 0, 1, 2 ...
+        self._offsets: list[int] = list(range(len(self.packets)))
+        self._finished = rec is not None
+        self._more = asyncio.Event()
+        self.report = StreamReport(n_packets=len(self.packets), n_samples=len(rec) if rec is not None else 0)
         self._acked_index = -1  # highest packet index acked
         self._ack_event = asyncio.Event()
         self._t0_wall: float | None = None
+
+    def add_packet(self, t_s: np.ndarray, values: np.ndarray, *, skip_before: int = 0) -> None:
+        """A live feed's next packet ((n,) t_s, (n, 12) SI values); ``skip_before`` seq numbers are
+        left out before it (samples the sensors never delivered: a gap for the session)."""
+        offset = (self._offsets[-1] + 1 if self._offsets else 0) + skip_before
+        self.packets.append((t_s, values))
+        self._offsets.append(offset)
+        self.report.n_packets += 1
+        self.report.n_samples += len(t_s)
+        self._more.set()
+
+    def finish(self) -> None:
+        """A live feed has no more packets: send ``bye`` once everything is acked."""
+        self._finished = True
+        self._more.set()
 
     @property
     def url(self) -> str:
         """The URL connected to now (the next one in ``urls`` after a failed connection)."""
         return self.urls[self._url_index]
 
-    # seq of packet i is first_seq + i
     def _index(self, seq: int | None) -> int:
-        return -1 if seq is None else seq - self.report.first_seq
+        """The highest packet index whose seq is <= ``seq`` (-1: none)."""
+        if seq is None:
+            return -1
+        return bisect.bisect_right(self._offsets, seq - self.report.first_seq) - 1
+
+    def _seq(self, i: int) -> int:
+        return self.report.first_seq + self._offsets[i]
+
+    @property
+    def n_acked_packets(self) -> int:
+        return self._acked_index + 1
 
     def _encode(self, i: int) -> str | bytes:
         t, v = self.packets[i]
         t = t + self.report.time_offset_s
-        seq = self.report.first_seq + i
+        seq = self._seq(i)
         return P.encode_binary_samples(seq, t, v) if self.binary else P.encode_samples_json(seq, t, v)
 
     async def run(self) -> StreamReport:
@@ -131,15 +169,26 @@ class Gateway:
 
     async def _session(self, ws) -> bool:
         """One connection: hello/welcome, then send from the resume point. True when all acked."""
-        await ws.send(P.hello_message(self.rec.sampling_rate_hz, self.side, devices=self.devices,
-                                      gateway="kneetrack stream", sample_timing=self.sample_timing))
+        await ws.send(P.hello_message(self.sample_rate_hz, self.side, devices=self.devices,
+                                      gateway=self.gateway_name, sample_timing=self.sample_timing))
         welcome = await self._read_welcome(ws)
         self._apply_welcome(welcome)
-        start_index = self._acked_index + 1
+        i = self._acked_index + 1
         receiver = asyncio.create_task(self._receive(ws))
+        status = asyncio.create_task(self._send_status(ws)) if self.status is not None else None
         try:
             sent_here = 0
-            for i in range(start_index, len(self.packets)):
+            while True:
+                if i >= len(self.packets):
+                    if self._finished:
+                        break
+                    self._more.clear()
+                    await asyncio.wait([receiver, asyncio.create_task(self._more.wait())],
+                                       return_when=asyncio.FIRST_COMPLETED, timeout=1.0)
+                    if receiver.done():
+                        receiver.result()
+                        return False
+                    continue
                 await self._pace(i)
                 while i - self._acked_index > self.max_unacked and not receiver.done():
                     self._ack_event.clear()
@@ -148,12 +197,13 @@ class Gateway:
                 if receiver.done():
                     receiver.result()  # raises the connection error
                     return False
-                seq = self.report.first_seq + i
-                self.report.send_times.setdefault(seq, time.time())
+                self.report.send_times.setdefault(self._seq(i), time.time())
                 await ws.send(self._encode(i))
                 self.report.packets_sent += 1
                 sent_here += 1
-                if self.drop_after_packets and sent_here >= self.drop_after_packets and i < len(self.packets) - 1:
+                i += 1
+                if self.drop_after_packets and sent_here >= self.drop_after_packets and (
+                        i < len(self.packets) or not self._finished):
                     self.drop_after_packets = None  # drop once, as a flaky network would
                     ws.transport.abort()
                     return False
@@ -162,6 +212,16 @@ class Gateway:
             return self._acked_index >= len(self.packets) - 1
         finally:
             receiver.cancel()
+            if status is not None:
+                status.cancel()
+
+    async def _send_status(self, ws) -> None:
+        """The sensors' battery, signal and rate, now and every ``status_interval_s``."""
+        while True:
+            msg = self.status()
+            if msg is not None:
+                await ws.send(msg)
+            await asyncio.sleep(self.status_interval_s)
 
     async def _read_welcome(self, ws) -> dict:
         while True:
@@ -177,9 +237,10 @@ class Gateway:
         if self.report.first_seq is None:  # a new stream continues the session's numbering
             self.report.first_seq = int(server_next or 0)
             last_t = welcome.get("t_s")
-            if last_t is not None and welcome.get("n_samples", 0) > 0 and self.rec.t_s[0] <= last_t:
-                dt = 1.0 / self.rec.sampling_rate_hz
-                self.report.time_offset_s = float(last_t + dt - self.rec.t_s[0])
+            t0 = self.packets[0][0][0] if self.packets else None
+            if last_t is not None and t0 is not None and welcome.get("n_samples", 0) > 0 and t0 <= last_t:
+                dt = 1.0 / self.sample_rate_hz
+                self.report.time_offset_s = float(last_t + dt - t0)
                 self.on_event({"type": "time_offset", "time_offset_s": self.report.time_offset_s})
         self._acked_index = max(self._acked_index, self._index(server_next - 1 if server_next is not None else None))
 

@@ -285,7 +285,8 @@ class LiveHub:
     @staticmethod
     def _opening(sess: LiveSession) -> list[str]:
         calibration = sess.calibration_message()
-        return [sess.phase_message()] + ([calibration] if calibration is not None else [])
+        status = sess.last_status  # the gateway's last word on its sensors
+        return [sess.phase_message()] + [m for m in (calibration, status) if m is not None]
 
     async def _discard_here(self, session_id: int) -> None:
         async with self._open_lock:

@@ -228,6 +228,9 @@ class IngestConnection:
                 if isinstance(item, P.SampleBatch):
                     batches.append(item)
                     continue
+                if isinstance(item, P.Status):  # the sensors' battery, signal, rate: to the viewers
+                    sess.set_status(item)
+                    continue
                 await self._samples(batches)
                 batches = []
                 if not sess.is_gateway(self):

@@ -71,6 +71,7 @@ class LiveSession:
         self.db_side: str | None = None  # the session's side in the service database, if known
         self.gateway_connected = False
         self._gateway: GatewayConnection | None = None  # the connection whose packets count
+        self.last_status: str | None = None  # the gateway's last `status` message (viewers joining get it)
         self._lock = asyncio.Lock()  # serialises packet handling between a gateway and its replacement
         self._tasks: set[asyncio.Task] = set()
         self._strides = LiveStrides(publish)
@@ -137,6 +138,12 @@ class LiveSession:
             "n_gaps": len(st.gaps),
             "rejected_packets": st.rejected,
         }
+
+    def set_status(self, status: P.Status) -> None:
+        """The gateway's word on its sensors (checked by the protocol): kept for viewers that come
+        later, and sent to the viewers now."""
+        self.last_status = status.message()
+        self.publish(self.last_status)
 
     def phase_message(self) -> str:
         return P.dumps(P.json_safe({"type": "phase", **self.snapshot()}))

@@ -1,0 +1,71 @@
+"""The sensor-source interface and its registry.
+
+A source is one sensor family (x-io NGIMU over UDP, Movella DOT over Bluetooth LE, a CSV line
+stream). It finds the sensors it can reach, and while it runs it hands every sample and every
+battery/signal reading to a :class:`Sink`. It knows nothing about sessions, clocks or packets.
+A new family is one module in ``kneetrack/gateway/sources/`` that calls :func:`register` and its
+name in ``_MODULES`` below.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+from kneetrack.errors import InputError
+
+_MODULES = ("ngimu", "dot", "line")
+
+
+class Sink(Protocol):
+    """Where a source puts what its sensors deliver (the runner's)."""
+
+    def now(self) -> float:
+        """The gateway's clock (s), for a sample that comes without a device time."""
+
+    def sample(self, sensor_id: str, role: str | None, device_s: float, acc_m_s2, gyr_rad_s) -> None:
+        """One sample: device time (s), acceleration (3,) in m/s^2 (gravity included), angular rate
+        (3,) in rad/s. ``role`` is "thigh"/"shank" when the source knows it, else None."""
+
+    def info(self, sensor_id: str, *, battery_pct: float | None = None, rssi_dbm: float | None = None,
+             connected: bool | None = None) -> None:
+        """A battery level (0-100 %), a radio signal strength (dBm) or a (dis)connection."""
+
+
+class Source(Protocol):
+    name: str
+
+    async def run(self, sink: Sink) -> None:
+        """Stream until cancelled (stop the sensors cleanly on the way out)."""
+
+
+@dataclass(frozen=True)
+class SourceFamily:
+    name: str
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    build: Callable[[argparse.Namespace], Source]  # thigh/shank ids are args.thigh / args.shank
+
+
+_FAMILIES: dict[str, SourceFamily] = {}
+
+
+def register(family: SourceFamily) -> None:
+    _FAMILIES[family.name] = family
+
+
+def families() -> dict[str, SourceFamily]:
+    """Every sensor family, in listing order (their modules imported on first use)."""
+    for mod in _MODULES:
+        importlib.import_module(f"kneetrack.gateway.sources.{mod}")
+    return dict(_FAMILIES)
+
+
+def family(name: str) -> SourceFamily:
+    fams = families()
+    if name not in fams:
+        raise InputError(f"unknown sensor source {name!r}; use one of {', '.join(fams)}.")
+    return fams[name]

@@ -1,0 +1,114 @@
+"""Two emulated NGIMUs (documented OSC over UDP on loopback; independent clocks with drift, 1 % loss,
+reordering, duplicates) -> `kneetrack gateway ngimu` (its own process) -> a real live session that
+calibrates from the motion: the live angle equals offline processing of the stored stream and
+follows the truth; every hole is a reported gap; the status reaches the viewers."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+
+import numpy as np
+
+from kneetrack import simulate as sim
+from kneetrack.calibration import Calibration
+from kneetrack.io.native_csv import read_native_csv
+from kneetrack.pipeline import process
+from tests.live.conftest import ViewerLog, get_state, post_phase, wait_phase
+
+from .conftest import GatewayProcess, free_udp_port
+from .ngimu_emulator import Device, NgimuEmulator
+
+
+def _walk():
+    trial = sim.simulate_continuous(seed=4, motions=("walking",), sampling_rate_hz=1000.0, motion_s=14.0)
+    seg = {label: (t0, t1) for label, t0, t1 in trial.segments}
+    t_from = seg["aa"][1] + 0.2  # the standing before the walk
+    keep = trial.recording.t_s >= t_from
+    return trial.recording.slice_time(t_from, 1e9), trial.knee_flexion_deg[keep]
+
+
+def _devices(rec, ports):
+    thigh = Device(ports[0], rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rate_hz=100.0,
+                   offset_s=1.79e9 + 3.21, drift=150e-6, battery_pct=76.0, rssi_dbm=-52.0)
+    shank = Device(ports[1], rec.shank_acc_m_s2, rec.shank_gyr_rad_s, rate_hz=200.0,
+                   offset_s=1.79e9 - 41.7, drift=-120e-6, battery_pct=12.0, rssi_dbm=-71.0)
+    return [thigh, shank]
+
+
+def _truth_error(t_live, a_live, t_true0, wall_start, truth_t, truth_deg):
+    """Live angle against the truth on the emulator's time (gateway time - its start), best lag in ±30 ms."""
+    best = None
+    for lag in np.arange(-0.03, 0.0305, 0.001):
+        tt = t_live - wall_start + t_true0 + lag
+        ok = (tt >= truth_t[0]) & (tt <= truth_t[-1])
+        err = a_live[ok] - np.interp(tt[ok], truth_t, truth_deg)
+        rms = float(np.sqrt(np.mean((err - err.mean()) ** 2)))
+        if best is None or rms < best[1]:
+            best = (lag, rms, float(np.sqrt(np.mean(err ** 2))))
+    return best
+
+
+def test_two_ngimus_through_the_gateway_into_a_live_session(live_server):
+    rec, truth = _walk()
+    ports = [free_udp_port(), free_udp_port()]
+    sid = 41
+    emu = NgimuEmulator(rec.t_s, _devices(rec, ports), loss=0.01, reorder=0.01, duplicate=0.005, seed=7)
+
+    async def main():
+        async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
+            assert (await post_phase(live_server.http, sid, "motion")).status_code == 200
+            gw = GatewayProcess(["ngimu", "--thigh-port", str(ports[0]), "--shank-port", str(ports[1]),
+                                 "--listen", "127.0.0.1", "--url", live_server.ws(f"/ws/sessions/{sid}/ingest")],
+                                wait_udp_ports=ports)
+            try:
+                emu.start()
+                await asyncio.to_thread(emu.join, 120)
+                await asyncio.sleep(0.5)
+            finally:
+                rc, summary, err = await asyncio.to_thread(gw.stop)
+            assert rc == 0, err
+            await wait_phase(live_server.http, sid, "live")
+            state = await get_state(live_server.http, sid)
+            await v.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - state["t_s"]) < 1e-5)
+            await post_phase(live_server.http, sid, "stop")
+            await v.wait_for(lambda m: m["type"] == "phase" and m["phase"] == "stopped")
+            return v, state, summary, err
+
+    v, state, summary, err = asyncio.run(main())
+    print(json.dumps(summary), err, {k: state[k] for k in ("n_samples", "n_gaps", "rejected_packets")})
+    assert emu.n_lost > 0
+    # what the gateway sent is what the session stored; each hole a gap, none invented
+    assert summary["samples"] == state["n_samples"], (summary, err)
+    assert summary["rate_hz"] == 200.0
+    assert summary["gaps_left_out"] >= 1
+    assert state["n_gaps"] == summary["gaps_left_out"]
+    assert summary["sensors"]["thigh"]["duplicates"] > 0 and summary["sensors"]["shank"]["duplicates"] > 0
+    for role, drift in (("thigh", 150.0), ("shank", -120.0)):  # the clocks' drift against the gateway's
+        assert abs(summary["sensors"][role]["drift_ppm"] - drift) < 40.0, summary["sensors"]
+
+    stored = read_native_csv(live_server.data_dir / "live" / f"session-{sid}" / "live-000.csv")
+    dt = np.diff(stored.t_s)
+    assert np.all(dt > 0)
+    regular = np.abs(dt - 1 / 200.0) < 1e-6
+    assert regular.mean() > 0.98  # a regular 200 Hz grid, apart from the holes
+    assert np.all(dt[~regular] > 1 / 200.0)  # a hole is missing time, never squeezed samples
+
+    t_live, a_live = v.angles()
+    cal = Calibration.from_dict(json.loads((live_server.data_dir / "live" / f"session-{sid}" / "state.json")
+                                           .read_text())["calibration"])
+    offline = process(stored, calibration=cal)
+    on_live = np.isin(np.round(stored.t_s, 6), np.round(t_live, 6))
+    assert on_live.sum() == len(t_live)
+    assert np.max(np.abs(offline.knee_flexion_deg[on_live] - a_live)) < 0.1
+
+    lag, rms_centred, rms = _truth_error(t_live, a_live, rec.t_s[0], emu.wall_start, rec.t_s, truth)
+    assert abs(lag) <= 0.01, lag  # the two clocks are on the emulator's time within 10 ms
+    assert rms_centred < 1.5 and rms < 3.0, (lag, rms_centred, rms)
+
+    status = v.of("status")
+    assert status
+    last = status[-1]["sensors"]
+    assert 75.0 < last["thigh"]["battery_pct"] <= 76.0 and 11.0 < last["shank"]["battery_pct"] <= 12.0
+    assert last["thigh"]["rssi_dbm"] == -52.0 and last["shank"]["signal_pct"] == 58.0
+    assert abs(last["thigh"]["rate_hz"] - 100.0) < 1.0 and abs(last["shank"]["rate_hz"] - 200.0) < 2.0
