@@ -93,7 +93,7 @@ class NgimuEmulator:
         return self
 
     def _run(self, events) -> None:
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in self.devices]  # one per device
         try:
             self.wall_start = time.time() + 0.05
             mono_start = time.monotonic() + 0.05
@@ -111,19 +111,21 @@ class NgimuEmulator:
                 if is_sample:
                     dev.sent.append(t_true)
                 addr = (self.host, dev.port)
+                sock = socks[i]
                 if held is None and is_sample and self.rng.random() < self.reorder:
-                    held = (dgram, addr)
+                    held = (dgram, addr, i)
                     continue
                 sock.sendto(dgram, addr)
                 if is_sample and self.rng.random() < self.duplicate:
                     sock.sendto(dgram, addr)
                 if held is not None:
-                    sock.sendto(*held)
+                    socks[held[2]].sendto(held[0], held[1])
                     held = None
             if held is not None:
-                sock.sendto(*held)
+                socks[held[2]].sendto(held[0], held[1])
         finally:
-            sock.close()
+            for sock in socks:
+                sock.close()
 
     def join(self, timeout: float | None = None) -> None:
         self._thread.join(timeout)

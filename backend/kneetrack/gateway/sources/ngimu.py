@@ -9,8 +9,8 @@ device's time of the measurement):
 * ``/rssi``: the Wi-Fi signal strength (dBm)[, %], when the device sends it.
 
 Each NGIMU is set (in its settings) to send to this computer on its own UDP port: one port for the
-thigh sensor, one for the shank (``--thigh-port 8001 --shank-port 8002``). A sensor's id is the
-address it sends from. Messages other than these are ignored (an NGIMU sends many: /quaternion,
+thigh sensor, one for the shank (``--thigh-port 8001 --shank-port 8002``). A sensor's id is
+``ngimu-PORT@ADDRESS`` (the port it sends to, the address it sends from). Messages other than these are ignored (an NGIMU sends many: /quaternion,
 /euler, /temperature, ...); datagrams that are not OSC are counted and dropped.
 """
 
@@ -63,13 +63,14 @@ def _numbers(args: list) -> list[float]:
 
 
 class NgimuProtocol(asyncio.DatagramProtocol):
-    def __init__(self, role: str, sink: Sink):
+    def __init__(self, role: str, port: int, sink: Sink):
         self.role = role
+        self.port = port
         self.sink = sink
         self.n_bad = 0
 
     def datagram_received(self, data: bytes, addr) -> None:
-        sensor_id = f"ngimu@{addr[0]}:{addr[1]}"
+        sensor_id = f"ngimu-{self.port}@{addr[0]}"  # the port it sends to, from where
         try:
             messages = decode_datagram(data)
         except ValueError:
@@ -112,7 +113,7 @@ class NgimuSource:
             for role, port in self.ports.items():
                 try:
                     tr, proto = await loop.create_datagram_endpoint(
-                        lambda role=role: NgimuProtocol(role, sink), local_addr=(self.host, port))
+                        lambda role=role, port=port: NgimuProtocol(role, port, sink), local_addr=(self.host, port))
                 except OSError as exc:
                     raise InputError(f"cannot listen on UDP port {port} for the {role} NGIMU ({exc.strerror}); "
                                      "another program uses it, or pick another port.") from None
