@@ -112,3 +112,40 @@ def test_two_ngimus_through_the_gateway_into_a_live_session(live_server):
     assert 75.0 < last["thigh"]["battery_pct"] <= 76.0 and 11.0 < last["shank"]["battery_pct"] <= 12.0
     assert last["thigh"]["rssi_dbm"] == -52.0 and last["shank"]["signal_pct"] == 58.0
     assert abs(last["thigh"]["rate_hz"] - 100.0) < 1.0 and abs(last["shank"]["rate_hz"] - 200.0) < 2.0
+
+
+def test_a_server_restart_mid_stream_loses_nothing(tmp_path):
+    """The server goes away for 2 s and comes back (same port, same data): the gateway keeps what the
+    sensors deliver meanwhile, reconnects, resumes from resume_from_seq; the session holds every sample
+    the gateway made, and no gaps but the sensors' own."""
+    from kneetrack.service.live.app import create_live_app
+    from tests.live.conftest import Server
+
+    trial = sim.simulate_trial("walking", 9.0, 1000.0, seed=3)
+    rec = trial.recording
+    ports = [free_udp_port(), free_udp_port()]
+    emu = NgimuEmulator(rec.t_s, _devices(rec, ports), loss=0.01, reorder=0.01, duplicate=0.0, seed=3)
+    data = tmp_path / "data"
+    srv = Server(create_live_app(data)).start()
+    port, sid = srv.port, 42
+    gw = GatewayProcess(["ngimu", "--thigh-port", str(ports[0]), "--shank-port", str(ports[1]), "--listen",
+                         "127.0.0.1", "--url", srv.ws(f"/ws/sessions/{sid}/ingest")], wait_udp_ports=ports)
+    try:
+        emu.start()
+        import time
+
+        time.sleep(3.5)
+        srv.stop()
+        time.sleep(2.0)
+        srv = Server(create_live_app(data), port).start()
+        emu.join(60)
+        time.sleep(0.5)
+        rc, summary, err = gw.stop()
+        state = asyncio.run(get_state(srv.http, sid))
+    finally:
+        gw.stop()
+        srv.stop()
+    assert rc == 0, err
+    assert summary["reconnects"] >= 1, summary
+    assert summary["samples"] == state["n_samples"] > 8 * 200 - 100, (summary, state["n_samples"])
+    assert state["n_gaps"] == summary["gaps_left_out"]
