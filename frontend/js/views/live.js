@@ -5,6 +5,7 @@ import { api } from "../api.js";
 import { can } from "../auth.js";
 import { gatewayPanel } from "../components/gateway.js";
 import { qualityList } from "../components/quality.js";
+import { sensorsPanel } from "../components/sensors.js";
 import { h, mount, svg } from "../dom.js";
 import { date, num } from "../format.js";
 import { countdown, decimate, healthView, LiveClient, motionCalibrationNote, phaseView, STEPS } from "../live.js";
@@ -296,10 +297,12 @@ export async function liveView(root, route, ctx) {
     }
   }
 
+  const sensors = sensorsPanel(id);
   const client = new LiveClient(id, {
     onOpen: () => { st.connected = true; renderPanel(); ctx.announce("Connected to the live session"); },
     onClose: () => { st.connected = false; renderPanel(); },
     onPhase: (msg) => {
+      sensors.onPhase(msg);
       const changed = msg.phase !== st.phase;
       st.snapshot = msg;
       st.rate = msg.sample_rate_hz || st.rate;
@@ -325,7 +328,8 @@ export async function liveView(root, route, ctx) {
     },
     onAngle,
     onStride,
-    onError: (msg) => { showError(msg.message || "The live session reported an error."); ctx.announce(`Error: ${msg.message}`); },
+    onStatus: sensors.onStatus,
+    onError: (msg) => { if (msg.code === "gap") { sensors.onGap(msg); return; } showError(msg.message || "The live session reported an error."); ctx.announce(`Error: ${msg.message}`); },
     onUnknown: (msg) => { console.warn("unknown live message", msg); },
   });
   function renderBannerOnly() {
@@ -338,12 +342,12 @@ export async function liveView(root, route, ctx) {
     const title = banner.querySelector(".live-title");
     if (title) title.textContent = pv.title;
   }
-  ctx.onCleanup(() => { client.close(); if (frame) cancelAnimationFrame(frame); });
+  ctx.onCleanup(() => { client.close(); sensors.close(); if (frame) cancelAnimationFrame(frame); });
 
   mount(root,
     h("div", { class: "page-head page-head-compact" }, h("h1", {}, `Live — ${session.athlete_name || "athlete"}`,
       h("span", { class: "lede" }, ` · ${date(session.date)} · ${side} leg`))),
-    banner, stepsSlot, errorSlot, panel, liveArea, control ? gatewayPanel(id, ctx) : null);
+    banner, stepsSlot, errorSlot, panel, liveArea, sensors.el, control ? gatewayPanel(id, ctx) : null);
   renderPanel();
   client.connect();
 }

@@ -1,0 +1,62 @@
+"""The live page with real-sensor traffic: two emulated NGIMUs -> `kneetrack gateway ngimu` -> the
+session; the page shows the gateway connected, both sensors' battery, signal and rate beside their
+names, warns about the low battery, and gives the exact `kneetrack gateway ...` command with a token."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.gateway.conftest import GatewayProcess, free_udp_port
+from tests.gateway.ngimu_emulator import Device, NgimuEmulator
+
+from .conftest import SCREENSHOTS
+from .test_live_page import live_session
+
+pytestmark = pytest.mark.browser
+
+
+def test_live_page_shows_both_sensors_battery(server, page):
+    from kneetrack import simulate as sim
+
+    sid = live_session(server, page, "Gateway Athlete", "2026-12-20")
+    page.goto(f"{server.url}/#/sessions/{sid}/live")
+    page.wait_for_selector("#sensors-panel")
+    assert page.locator("#sensors-gateway").get_attribute("data-connected") == "false"
+    command = page.locator("#gateway-command").inner_text()
+    assert command.startswith("kneetrack gateway ngimu --thigh-port 8001 --shank-port 8002 --url ws://")
+    assert f"/ws/sessions/{sid}/ingest --token TOKEN" in command
+
+    page.locator("#gateway-tokens summary").click()
+    page.locator("#gateway-token-form button[type=submit]").click()
+    token = page.locator("#new-token-text").inner_text()
+    page.wait_for_function("t => document.getElementById('gateway-command').textContent.endsWith('--token ' + t)", arg=token)
+
+    rec = sim.simulate_trial("walking", 8.0, 1000.0, seed=2).recording
+    ports = [free_udp_port(), free_udp_port()]
+    devices = [Device(ports[0], rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rate_hz=100.0, offset_s=5000.0,
+                      drift=80e-6, battery_pct=76.0, rssi_dbm=-52.0),
+               Device(ports[1], rec.shank_acc_m_s2, rec.shank_gyr_rad_s, rate_hz=100.0, offset_s=90.0,
+                      drift=-50e-6, battery_pct=12.0, rssi_dbm=-71.0)]
+    emu = NgimuEmulator(rec.t_s, devices, loss=0.01, seed=1)
+    gw = GatewayProcess(["ngimu", "--thigh-port", str(ports[0]), "--shank-port", str(ports[1]), "--listen", "127.0.0.1",
+                         "--url", f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest", "--token", token],
+                        wait_udp_ports=ports)
+    try:
+        emu.start()
+        page.wait_for_selector("#sensors-gateway[data-connected=true]", timeout=20_000)
+        page.wait_for_selector("#sensor-list li[data-role=thigh]:has-text('battery 76 %')", timeout=20_000)
+        page.wait_for_selector("#sensor-list li[data-role=shank]:has-text('battery 12 %')", timeout=20_000)
+        thigh = page.locator("#sensor-list li[data-role=thigh]").inner_text()
+        assert "signal 96 %" in thigh and "100 Hz" in thigh and f"ngimu-{ports[0]}@127.0.0.1" in thigh
+        assert "Shank sensor battery 12 %" in page.locator("#battery-warning").inner_text()
+        assert page.locator("#sensor-list li[data-role=thigh].sensor-low").count() == 0
+        page.wait_for_selector("#sensor-gaps:has-text('in the stream so far')", timeout=20_000)  # 1 % lost
+        assert page.locator(".big-error").count() == 0  # holes are counted there, not shouted
+        SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+        page.locator("#sensors-panel").screenshot(path=str(SCREENSHOTS / "live-sensors.png"))
+        emu.join(30)
+    finally:
+        emu.stop()
+        rc, summary, err = gw.stop()
+    assert rc == 0, err
+    page.wait_for_selector("#sensors-gateway[data-connected=false]", timeout=20_000)
