@@ -29,7 +29,9 @@ def _fmt(val, unit: str) -> str:
 def _list(args, fam) -> int:
     from kneetrack.gateway.runner import list_sensors
 
-    rows = asyncio.run(list_sensors(fam.build(args), args.list_s))
+    source = fam.build(args)
+    own = getattr(source, "list", None)  # a source that must scan and connect (Bluetooth) lists itself
+    rows = asyncio.run(own(args.list_s) if own is not None else list_sensors(source, args.list_s))
     if not rows:
         print(f"kneetrack gateway: no {fam.name} sensor heard within {args.list_s:g} s; are they on, and sending "
               "to this computer?", file=sys.stderr)
