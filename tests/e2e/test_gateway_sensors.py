@@ -5,7 +5,6 @@ names, warns about the low battery, and gives the exact `kneetrack gateway ...` 
 from __future__ import annotations
 
 import pytest
-
 from tests.gateway.conftest import GatewayProcess, free_udp_port
 from tests.gateway.ngimu_emulator import Device, NgimuEmulator
 

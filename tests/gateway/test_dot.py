@@ -192,3 +192,43 @@ def test_dot_adapter_replays_reconnects_and_stops_cleanly():
     assert len(rate_writes) == 1 and rate_writes[0][0] == 0x10 and rate_writes[0][24:26] == bytes([60, 0])
     starts = [w for w in dot.writes if w == (B.MEASUREMENT_CONTROL, B.start_message())]
     assert len(starts) == 2 and dot.writes[-1] == (B.MEASUREMENT_CONTROL, B.stop_message())  # stopped cleanly
+
+
+def test_two_fake_dots_through_the_gateway_into_a_live_session(live_server):
+    """The whole gateway in this process with two fake DOTs (own clocks; the shank drops out for 0.1 s
+    and reconnects): the session gets an interval-mean stream at 60 Hz with the drop-out as a gap."""
+    from tests.live.conftest import ViewerLog, get_state
+
+    import kneetrack.gateway.sources.dot as dotmod
+    from kneetrack import simulate as sim
+    from kneetrack.gateway.runner import GatewayOptions, Runner
+
+    dotmod.RECONNECT_S = 0.05
+    rec = sim.simulate_trial("walking", 5.0, 1000.0, seed=4).recording
+    thigh, _, _ = _payloads(rec, 5_000_000, 60, 100e-6)
+    shank, _, _ = _payloads(rec, 4_000_000_000, 60, -80e-6)  # wraps during the stream
+    dots = {"D1:00": FakeDot(thigh, battery=81), "D2:00": FakeDot(shank, battery=9, drop_after=150)}
+    sid = 71
+    runner = Runner(GatewayOptions(urls=[live_server.ws(f"/ws/sessions/{sid}/ingest")], thigh_id="D1:00",
+                                   shank_id="D2:00", sample_timing="interval_mean"))
+    src = DotSource({"thigh": "D1:00", "shank": "D2:00"}, rate_hz=60,
+                    client_factory=lambda addr, cb: FakeClient(dots[addr], cb))
+
+    async def main():
+        async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
+            task = asyncio.create_task(runner.run(src))
+            while any(d.sent < len(d.payloads) for d in dots.values()):
+                await asyncio.sleep(0.05)
+            await asyncio.sleep(0.6)
+            runner.stop()
+            report = await task
+            await v.wait_for(lambda m: m["type"] == "status" and m["sensors"]["shank"]["battery_pct"] == 9.0)
+            return report, await get_state(live_server.http, sid), v
+
+    report, state, v = asyncio.run(main())
+    assert dots["D2:00"].connects == 2 and dots["D1:00"].connects == 1
+    assert state["sample_rate_hz"] == 60.0 and state["sample_timing"] == "interval_mean"
+    assert report.n_samples == state["n_samples"] > 4 * 60
+    assert state["n_gaps"] == runner.aligner.n_gaps >= 1
+    for d in dots.values():
+        assert d.writes[-1] == (B.MEASUREMENT_CONTROL, B.stop_message())  # both stopped cleanly

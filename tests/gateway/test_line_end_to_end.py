@@ -10,11 +10,11 @@ import threading
 import time
 
 import numpy as np
+from tests.live.conftest import ViewerLog, get_state, post_phase
 
 from kneetrack import simulate as sim
 from kneetrack.gateway.sources.line import LineParser
 from kneetrack.io.native_csv import read_native_csv
-from tests.live.conftest import ViewerLog, get_state, post_phase
 
 from .conftest import GatewayProcess, free_udp_port
 

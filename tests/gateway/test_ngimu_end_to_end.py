@@ -9,12 +9,12 @@ import asyncio
 import json
 
 import numpy as np
+from tests.live.conftest import ViewerLog, get_state, post_phase, wait_phase
 
 from kneetrack import simulate as sim
 from kneetrack.calibration import Calibration
 from kneetrack.io.native_csv import read_native_csv
 from kneetrack.pipeline import process
-from tests.live.conftest import ViewerLog, get_state, post_phase, wait_phase
 
 from .conftest import GatewayProcess, free_udp_port
 from .ngimu_emulator import Device, NgimuEmulator
@@ -118,8 +118,9 @@ def test_a_server_restart_mid_stream_loses_nothing(tmp_path):
     """The server goes away for 2 s and comes back (same port, same data): the gateway keeps what the
     sensors deliver meanwhile, reconnects, resumes from resume_from_seq; the session holds every sample
     the gateway made, and no gaps but the sensors' own."""
-    from kneetrack.service.live.app import create_live_app
     from tests.live.conftest import Server
+
+    from kneetrack.service.live.app import create_live_app
 
     trial = sim.simulate_trial("walking", 9.0, 1000.0, seed=3)
     rec = trial.recording

@@ -7,10 +7,10 @@ import asyncio
 import json
 
 import pytest
+from tests.live.conftest import ViewerLog
 
 from kneetrack.gateway.status import SensorStatus
 from kneetrack.service.live import protocol as P
-from tests.live.conftest import ViewerLog
 
 GOOD = {"id": "ngimu-8001@10.0.0.7", "connected": True, "battery_pct": 76.5, "signal_pct": 58.0,
         "rssi_dbm": -71.0, "rate_hz": 100.0}
@@ -67,17 +67,17 @@ def test_status_reaches_the_viewers_and_a_late_one(live_server):
     sid = 51
 
     async def main():
-        async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as early:
-            async with connect(live_server.ws(f"/ws/sessions/{sid}/ingest")) as ws:
-                await ws.send(P.hello_message(100.0))
-                assert json.loads(await ws.recv())["type"] == "welcome"
-                await ws.send(json.dumps({"type": "status", "sensors": {"thigh": GOOD, "shank": {**GOOD, "battery_pct": 9}}}))
-                await ws.send(json.dumps({"type": "status", "sensors": {"thigh": {**GOOD, "battery_pct": 900}}}))
-                err = json.loads(await ws.recv())
-                await early.wait_for(lambda m: m["type"] == "status")
-                async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as late:
-                    await late.wait_for(lambda m: m["type"] == "status")
-                    return early, late, err
+        async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as early, \
+                connect(live_server.ws(f"/ws/sessions/{sid}/ingest")) as ws:
+            await ws.send(P.hello_message(100.0))
+            assert json.loads(await ws.recv())["type"] == "welcome"
+            await ws.send(json.dumps({"type": "status", "sensors": {"thigh": GOOD, "shank": {**GOOD, "battery_pct": 9}}}))
+            await ws.send(json.dumps({"type": "status", "sensors": {"thigh": {**GOOD, "battery_pct": 900}}}))
+            err = json.loads(await ws.recv())
+            await early.wait_for(lambda m: m["type"] == "status")
+            async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as late:
+                await late.wait_for(lambda m: m["type"] == "status")
+                return early, late, err
 
     early, late, err = asyncio.run(main())
     assert err["type"] == "error" and err["code"] == "bad_status" and not err["fatal"]

@@ -61,7 +61,7 @@ class DotSensor:
         """Stream; after a disconnect, connect again (the DOT's clock goes on: no gap is made up)."""
         while True:
             gone = asyncio.Event()
-            client = self.client_factory(self.address, lambda _c: gone.set())
+            client = self.client_factory(self.address, lambda _c, gone=gone: gone.set())
             try:
                 await self._stream(client, gone)
             except asyncio.CancelledError:
