@@ -150,3 +150,23 @@ def test_a_server_restart_mid_stream_loses_nothing(tmp_path):
     assert summary["reconnects"] >= 1, summary
     assert summary["samples"] == state["n_samples"] > 8 * 200 - 100, (summary, state["n_samples"])
     assert state["n_gaps"] == summary["gaps_left_out"]
+
+
+def test_list_shows_the_ngimus_with_battery_and_rate():
+    trial = sim.simulate_trial("walking", 4.0, 1000.0, seed=6)
+    rec = trial.recording
+    ports = [free_udp_port(), free_udp_port()]
+    emu = NgimuEmulator(rec.t_s, _devices(rec, ports), loss=0.0, reorder=0.0, duplicate=0.0, seed=1)
+    gw = GatewayProcess(["ngimu", "--list", "--list-s", "2.5", "--thigh-port", str(ports[0]), "--shank-port",
+                         str(ports[1]), "--listen", "127.0.0.1"], wait_udp_ports=ports)
+    emu.start()
+    try:
+        out, err = gw.proc.communicate(timeout=30)
+    finally:
+        emu.stop()
+    assert gw.proc.returncode == 0, err
+    rows = {line.split()[0]: line.split() for line in out.splitlines()[1:]}
+    thigh, shank = rows[f"ngimu-{ports[0]}@127.0.0.1"], rows[f"ngimu-{ports[1]}@127.0.0.1"]
+    assert thigh[1:3] == ["thigh", "76%"] and shank[1:3] == ["shank", "12%"]
+    assert thigh[3] == "-52dBm" and abs(float(thigh[4].rstrip("Hz")) - 100.0) < 2.0
+    assert abs(float(shank[4].rstrip("Hz")) - 200.0) < 4.0

@@ -22,8 +22,8 @@ def _print_event(ev: dict) -> None:
         print_stream_event(ev)
 
 
-def _fmt(val, unit: str) -> str:
-    return "-" if val is None else f"{val:g}{unit}"
+def _fmt(val, unit: str, digits: int = 0) -> str:
+    return "-" if val is None else f"{val:.{digits}f}{unit}"
 
 
 def _list(args, fam) -> int:
@@ -39,7 +39,7 @@ def _list(args, fam) -> int:
     print(f"{'id':<32} {'role':<6} {'battery':>8} {'signal':>8} {'rate':>9}")
     for r in rows:
         print(f"{r['id']:<32} {r['role'] or '-':<6} {_fmt(r['battery_pct'], '%'):>8} "
-              f"{_fmt(r['rssi_dbm'], 'dBm'):>8} {_fmt(r['rate_hz'], 'Hz'):>9}")
+              f"{_fmt(r['rssi_dbm'], 'dBm'):>8} {_fmt(r['rate_hz'], 'Hz', 1):>9}")
     return 0
 
 

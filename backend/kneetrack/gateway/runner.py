@@ -56,8 +56,10 @@ class Runner:
 
     # ------------------------------------------------------------------ Sink
     def _role(self, sensor_id: str, role: str | None) -> str | None:
-        if self.options.thigh_id is not None or self.options.shank_id is not None:
-            role = {self.options.thigh_id: "thigh", self.options.shank_id: "shank"}.get(sensor_id)
+        """The --thigh/--shank ids decide; a sensor they do not name keeps the role its source gave
+        (an NGIMU's by the port it sends to), if any."""
+        named = {self.options.thigh_id: "thigh", self.options.shank_id: "shank"}.get(sensor_id)
+        role = named or role
         if role is not None:
             self.roles.setdefault(sensor_id, role)
         return role
