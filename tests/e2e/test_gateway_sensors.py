@@ -8,7 +8,7 @@ import pytest
 from tests.gateway.conftest import GatewayProcess, free_udp_port
 from tests.gateway.ngimu_emulator import Device, NgimuEmulator
 
-from .conftest import SCREENSHOTS
+from .conftest import SCREENSHOTS, log_in
 from .test_live_page import live_session
 
 pytestmark = pytest.mark.browser
@@ -59,3 +59,38 @@ def test_live_page_shows_both_sensors_battery(server, page):
         rc, summary, err = gw.stop()
     assert rc == 0, err
     page.wait_for_selector("#sensors-gateway[data-connected=false]", timeout=20_000)
+
+
+def test_sensor_panel_pure_functions_and_status_dispatch(server, browser):
+    context = log_in(browser.new_context(), server)
+    page = context.new_page()
+    page.goto(f"{server.url}/#/athletes")
+    page.wait_for_selector("h1")
+
+    def js(module, body, arg=None):
+        return page.evaluate(f"async (arg) => {{ const m = await import('/js/{module}'); {body} }}", arg)
+
+    try:
+        line = js("components/sensors.js", "return m.sensorLine('Thigh', arg);",
+                  {"id": "D1", "battery_pct": 14.6, "signal_pct": 80.2, "rate_hz": 60.0, "connected": True})
+        assert line == {"name": "Thigh (D1)", "text": "battery 15 % · signal 80 % · 60.0 Hz", "low": True, "connected": True}
+        off = js("components/sensors.js", "return m.sensorLine('Shank', arg);",
+                 {"id": None, "battery_pct": None, "signal_pct": None, "rate_hz": 200.0, "connected": False})
+        assert off["text"] == "battery – · signal – · 200 Hz · not sending" and not off["connected"]
+        warns = js("components/sensors.js", "return m.batteryWarnings(arg);",
+                   {"sensors": {"thigh": {"battery_pct": 15.0}, "shank": {"battery_pct": 3.0}}})
+        assert len(warns) == 1 and warns[0].startswith("Shank sensor battery 3 %")
+        assert js("components/sensors.js", "return m.gatewayCommand('ws://h:1/ws/sessions/3/ingest', null);") == (
+            "kneetrack gateway ngimu --thigh-port 8001 --shank-port 8002 --url ws://h:1/ws/sessions/3/ingest --token TOKEN")
+        assert js("components/sensors.js", "return m.gatewayCommand('ws://h/x', 'abc', 'dot');") == (
+            "kneetrack gateway dot --thigh ID --shank ID --url ws://h/x --token abc")
+        got = js("live.js", """
+            const seen = [];
+            const c = new m.LiveClient(1, {onStatus: (msg) => seen.push(msg.sensors.thigh.battery_pct),
+                                           onUnknown: (msg) => seen.push('unknown ' + msg.type)});
+            c.dispatch(JSON.stringify({type: 'status', sensors: {thigh: {battery_pct: 50}}}));
+            c.dispatch(JSON.stringify({type: 'bogus'}));
+            return [seen, m.MESSAGE_TYPES.includes('status')];""")
+        assert got == [[50, "unknown bogus"], True]
+    finally:
+        context.close()

@@ -69,9 +69,21 @@ def run(args: argparse.Namespace) -> int:
 
     async def main():
         loop = asyncio.get_running_loop()
+        task = asyncio.current_task()
+        stops = []
+
+        def on_signal():  # the first Ctrl-C sends what is left; a second one leaves at once
+            stops.append(1)
+            if len(stops) == 1:
+                print("kneetrack gateway: stopping: sending what the sensors delivered (Ctrl-C again to leave now)",
+                      file=sys.stderr)
+                runner.stop()
+            else:
+                task.cancel()
+
         for sig in (signal.SIGINT, signal.SIGTERM):
             try:
-                loop.add_signal_handler(sig, runner.stop)
+                loop.add_signal_handler(sig, on_signal)
             except (NotImplementedError, RuntimeError):  # (Windows)
                 pass
         return await runner.run(source)
@@ -81,6 +93,10 @@ def run(args: argparse.Namespace) -> int:
     except ConnectionError as exc:
         print(f"kneetrack gateway: error: {exc}", file=sys.stderr)
         return 1
+    except asyncio.CancelledError:
+        print("kneetrack gateway: left before the server had stored everything (the session has a gap at the end)",
+              file=sys.stderr)
+        return 130
     if report is None:
         print("kneetrack gateway: the two sensors never both delivered samples; nothing was sent "
               "(kneetrack gateway SOURCE --list shows what it hears).", file=sys.stderr)
