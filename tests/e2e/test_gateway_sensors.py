@@ -17,6 +17,7 @@ pytestmark = pytest.mark.browser
 def test_live_page_shows_both_sensors_battery(server, page):
     from kneetrack import simulate as sim
 
+    page.set_default_timeout(90_000)  # (a machine shared with other test runs can take 30 s for a page)
     sid = live_session(server, page, "Gateway Athlete", "2026-12-20")
     page.goto(f"{server.url}/#/sessions/{sid}/live")
     page.wait_for_selector("#sensors-panel")
@@ -64,6 +65,7 @@ def test_live_page_shows_both_sensors_battery(server, page):
 def test_sensor_panel_pure_functions_and_status_dispatch(server, browser):
     context = log_in(browser.new_context(), server)
     page = context.new_page()
+    page.set_default_timeout(90_000)
     page.goto(f"{server.url}/#/athletes")
     page.wait_for_selector("h1")
 

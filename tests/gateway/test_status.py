@@ -11,13 +11,14 @@ from tests.live.conftest import ViewerLog
 
 from kneetrack.gateway.status import SensorStatus
 from kneetrack.service.live import protocol as P
+from kneetrack.service.live.status_message import parse_status
 
 GOOD = {"id": "ngimu-8001@10.0.0.7", "connected": True, "battery_pct": 76.5, "signal_pct": 58.0,
         "rssi_dbm": -71.0, "rate_hz": 100.0}
 
 
 def test_parse_status_keeps_checked_fields():
-    st = P.parse_status({"type": "status", "sensors": {"thigh": GOOD, "shank": {"id": None, "battery_pct": None}}})
+    st = parse_status({"type": "status", "sensors": {"thigh": GOOD, "shank": {"id": None, "battery_pct": None}}})
     assert st.sensors["thigh"] == GOOD
     assert st.sensors["shank"] == {"id": None, "connected": None, "battery_pct": None, "signal_pct": None,
                                    "rssi_dbm": None, "rate_hz": None}
@@ -39,7 +40,7 @@ def test_parse_status_keeps_checked_fields():
 ])
 def test_parse_status_refuses_what_it_cannot_vouch_for(sensors, words):
     with pytest.raises(P.ProtocolError) as exc:
-        P.parse_status({"type": "status", "sensors": sensors})
+        parse_status({"type": "status", "sensors": sensors})
     assert exc.value.code == "bad_status" and words in str(exc.value)
 
 

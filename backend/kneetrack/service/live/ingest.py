@@ -18,6 +18,7 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.flood import CLOSE_POLICY, InvalidFrames
 from kneetrack.service.live.session import LiveSession
+from kneetrack.service.live.status_message import Status
 
 log = logging.getLogger(__name__)
 
@@ -228,7 +229,7 @@ class IngestConnection:
                 if isinstance(item, P.SampleBatch):
                     batches.append(item)
                     continue
-                if isinstance(item, P.Status):  # the sensors' battery, signal, rate: to the viewers
+                if isinstance(item, Status):  # the sensors' battery, signal, rate: to the viewers
                     sess.set_status(item)
                     continue
                 await self._samples(batches)

@@ -139,9 +139,9 @@ class LiveSession:
             "rejected_packets": st.rejected,
         }
 
-    def set_status(self, status: P.Status) -> None:
-        """The gateway's word on its sensors (checked by the protocol): kept for viewers that come
-        later, and sent to the viewers now."""
+    def set_status(self, status) -> None:
+        """The gateway's word on its sensors (a checked ``status_message.Status``): kept for viewers
+        that come later, and sent to the viewers now."""
         self.last_status = status.message()
         self.publish(self.last_status)
 
