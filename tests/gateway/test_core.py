@@ -30,6 +30,21 @@ def test_clock_map_finds_offset_and_drift_under_jitter():
     np.testing.assert_allclose(est - t[-1000:], 0.003, atol=3e-4)  # the minimum latency stays in the offset
 
 
+def test_a_stalled_gateway_does_not_tilt_the_clock_line():
+    """A busy laptop: for 1.5 s in every 5 s all arrivals are 20-300 ms late (a least-squares fit
+    through the window minima was 2000 ppm off on a loaded machine)."""
+    rng = np.random.default_rng(3)
+    cm = ClockMap()
+    t = np.arange(0, 40, 0.005)
+    d = 77.0 + t * (1 - 80e-6)
+    stall = (t % 5.0) > 3.5
+    arrival = t + 0.001 + rng.exponential(0.002, len(t)) + np.where(stall, rng.uniform(0.02, 0.3, len(t)), 0.0)
+    for di, ai in zip(d, arrival):
+        cm.add(di, ai)
+    assert cm.line.drift == pytest.approx(80e-6 / (1 - 80e-6), abs=10e-6)
+    np.testing.assert_allclose(cm.line.to_gateway(d[-2000:]) - t[-2000:], 0.001, atol=3e-4)
+
+
 def test_clock_map_resets_when_the_device_restarts():
     cm = ClockMap()
     for k in range(300):

@@ -3,8 +3,9 @@
 A sample measured at device time ``d`` reaches the gateway at ``h = offset + (1 + drift) d + latency``
 with a latency that is never negative and, now and then, close to its minimum. The lower envelope of
 ``h - d`` is therefore the clock's line: per window of ``window_s`` of device time the smallest
-``h - d`` is kept, and a straight line is fitted through the last ``n_windows`` minima (offset and
-drift; before three windows exist, the smallest ``h - d`` so far and no drift). The constant
+``h - d`` is kept, and the line under the last ``n_windows`` minima that lies closest to them is
+taken (offset and drift; before four windows exist, the smallest ``h - d`` so far and no drift). A
+gateway that stalls (a busy laptop) delays arrivals: that only raises minima, never tilts the line. The constant
 minimum latency stays in the offset: it is the same for two sensors on one network, so it does not
 move one against the other. No I/O: times come in as numbers.
 """
@@ -15,7 +16,10 @@ import math
 from collections import OrderedDict
 from dataclasses import dataclass
 
+import numpy as np
+
 RESET_JUMP_S = 5.0  # a device time this far from the line: the device restarted (or its clock was set)
+MIN_WINDOWS_FOR_DRIFT = 4  # windows (s of device time) before a drift is estimated
 
 
 @dataclass(frozen=True)
@@ -69,22 +73,26 @@ class ClockMap:
         return reset
 
     def _fit(self) -> None:
-        pts = list(self._minima.values())
-        if len(pts) < 3:  # the current (still filling) window only tightens the offset
-            d, diff = min(pts, key=lambda p: p[1])
-            self._line = ClockLine(diff, 0.0, d)
+        """The line under all window minima that lies closest to them (the lower envelope: a
+        linear programme over the lines through two minima). A stall of the gateway only raises
+        some minima, so it cannot tilt the line, unlike a least-squares fit through them."""
+        pts = np.array(list(self._minima.values()))
+        if len(pts) < MIN_WINDOWS_FOR_DRIFT:  # too short a span for a drift: the lowest point, no drift
+            d, diff = pts[np.argmin(pts[:, 1])]
+            self._line = ClockLine(float(diff), 0.0, float(d))
             return
-        # the last window is still filling (its minimum may fall): fit the complete ones, and
-        # let the line pass no higher than the newest window's minimum
-        full = pts[:-1]
-        n = len(full)
-        md = sum(p[0] for p in full) / n
-        mo = sum(p[1] for p in full) / n
-        sdd = sum((p[0] - md) ** 2 for p in full)
-        k = sum((p[0] - md) * (p[1] - mo) for p in full) / sdd if sdd > 0 else 0.0
-        line = ClockLine(mo, k, md)
-        last_d, last_diff = pts[-1]
-        excess = (line.to_gateway(last_d) - last_d) - last_diff
-        if excess > 0:
-            line = ClockLine(mo - excess, k, md)
-        self._line = line
+        ref = pts[-1, 0]
+        x, y = pts[:, 0] - ref, pts[:, 1]
+        i, j = np.triu_indices(len(x), k=1)
+        far = (x[j] - x[i]) >= (MIN_WINDOWS_FOR_DRIFT - 1) * self.window_s * 0.5
+        i, j = i[far], j[far]
+        k = (y[j] - y[i]) / (x[j] - x[i])
+        a = y[i] - k * x[i]
+        gaps = y[None, :] - (a[:, None] + k[:, None] * x[None, :])
+        ok = gaps.min(axis=1) >= -1e-9
+        if not ok.any():  # (rounding): the least-squares line, lowered under every point
+            k0 = float(np.polyfit(x, y, 1)[0])
+            self._line = ClockLine(float(np.min(y - k0 * x)), k0, float(ref))
+            return
+        best = np.flatnonzero(ok)[np.argmin(gaps[ok].sum(axis=1))]
+        self._line = ClockLine(float(a[best]), float(k[best]), float(ref))

@@ -84,6 +84,7 @@ class Gateway:
         # delivered nothing (the server reports those as a gap), a recording numbers them 0, 1, 2 ...
         self._offsets: list[int] = list(range(len(self.packets)))
         self._finished = rec is not None
+        self._released = 0  # packets before this index are acked and forgotten (live feed)
         self._more = asyncio.Event()
         self.report = StreamReport(n_packets=len(self.packets), n_samples=len(rec) if rec is not None else 0)
         self._acked_index = -1  # highest packet index acked
@@ -99,6 +100,15 @@ class Gateway:
         self.report.n_packets += 1
         self.report.n_samples += len(t_s)
         self._more.set()
+
+    def _release(self) -> None:
+        """A live feed forgets the samples of acked packets (the server has them; a resend starts
+        after them): hours at the treadmill must not fill the laptop's memory."""
+        if self.rec is not None:
+            return
+        for i in range(self._released, self._acked_index + 1):
+            self.packets[i] = None
+        self._released = max(self._released, self._acked_index + 1)
 
     def finish(self) -> None:
         """A live feed has no more packets: send ``bye`` once everything is acked."""
@@ -197,7 +207,8 @@ class Gateway:
                 if receiver.done():
                     receiver.result()  # raises the connection error
                     return False
-                self.report.send_times.setdefault(self._seq(i), time.time())
+                if self.rec is not None:  # (benchmarks; a live feed runs for hours)
+                    self.report.send_times.setdefault(self._seq(i), time.time())
                 await ws.send(self._encode(i))
                 self.report.packets_sent += 1
                 sent_here += 1
@@ -267,6 +278,7 @@ class Gateway:
         kind = msg.get("type")
         if kind == "ack":
             self._acked_index = max(self._acked_index, self._index(msg["seq"]))
+            self._release()
             self.report.last_acked_seq = msg["seq"]
             self.report.server_n_samples = msg.get("n_samples")
             self._ack_event.set()
