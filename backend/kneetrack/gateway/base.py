@@ -36,6 +36,10 @@ class Sink(Protocol):
 
 
 class Source(Protocol):
+    """A sensor family's adapter. One that must scan and connect to see its sensors (Bluetooth) may
+    also have ``async list(seconds) -> [{"id", "role", "battery_pct", "rssi_dbm", "rate_hz"}]`` for
+    ``--list``; otherwise ``--list`` runs it for that long and reports what its sink saw."""
+
     name: str
 
     async def run(self, sink: Sink) -> None:
