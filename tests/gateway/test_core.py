@@ -83,13 +83,13 @@ def test_two_clocks_resampled_onto_one_grid_are_exact_for_linear_signals():
     t = np.concatenate([p.t_s for p in packets])
     v = np.concatenate([p.values for p in packets])
     assert al.n_gaps == 0 and all(p.skip_before == 0 for p in packets)
-    np.testing.assert_allclose(np.diff(t), 1 / 200.0, atol=1e-9)  # one regular grid
+    np.testing.assert_allclose(np.diff(t), 1 / 200.0, atol=1.5e-5)  # one regular grid (on the thigh's clock, slewed)
     assert all(len(p.t_s) <= 4 for p in packets)  # 20 ms packets at 200 Hz
-    true_t = t - lat  # the grid on the sensors' own (true) time: the minimum latency is in the base
+    true_t = t / (1 - 300e-6)  # the stamps are the thigh's device time: its true time
     # each value column i is (i + 1) t - i: its error over its slope is the time error of that sample
     err_thigh_s = (v[:, :6] - _linear(true_t)) / np.arange(1, 7)
     err_shank_s = (v[:, 6:] / 2 - _linear(true_t)) / np.arange(1, 7)
-    settled = true_t > true_t[0] + 4.0  # three 1 s windows give the drift; before, only the offset is known
+    settled = true_t > true_t[0] + 5.0  # four 1 s windows give the drift (and 0.5 s to slew to it)
     assert np.abs(err_thigh_s[~settled]).max() < 1.5e-3 and np.abs(err_shank_s[~settled]).max() < 1.5e-3
     assert np.abs(err_thigh_s[settled]).max() < 1.5e-4 and np.abs(err_shank_s[settled]).max() < 1.5e-4
     assert al.sensors["thigh"].stats.rate_hz == pytest.approx(100.0, rel=1e-6)
@@ -119,12 +119,12 @@ def test_a_lost_sample_is_a_hole_and_a_skipped_seq_never_a_made_up_value():
     assert len(skipped) == al.n_gaps == 1
     grid = np.round(np.arange(t[0], t[-1] + 1e-9, 0.01), 6)
     missing = sorted(set(grid) - set(np.round(t, 6)))
-    assert missing == [2.5, 2.51]  # the grid times whose thigh device time (t - 1 ms) falls in the hole
-    assert skipped[0].t_s[0] == pytest.approx(2.52)  # the packet after the hole, one seq further on
+    assert missing == [2.499, 2.509]  # the grid times (on the thigh's clock) that fall in the hole
+    assert skipped[0].t_s[0] == pytest.approx(2.519)  # the packet after the hole, one seq further on
     # every value sent is interpolated between two neighbouring samples of each sensor: exact here
     v = np.concatenate([p.values for p in packets])
-    np.testing.assert_allclose(v[:, 0], t - 0.001, atol=1e-9)
-    np.testing.assert_allclose(v[:, 6], t + 0.002, atol=1e-9)
+    np.testing.assert_allclose(v[:, 0], t, atol=1e-9)  # the thigh's value is its device time
+    np.testing.assert_allclose(v[:, 6], t + 0.003, atol=1e-9)
     st = al.sensors["thigh"].stats
     assert st.duplicates == 1 and st.late == 1
 

@@ -98,7 +98,7 @@ def test_line_stream_over_udp_into_a_live_session(live_server):
     last = v.of("status")[-1]["sensors"]
     assert last["thigh"]["id"] == "esp-thigh" and last["thigh"]["battery_pct"] == 64.0
     stored = read_native_csv(live_server.data_dir / "live" / f"session-{sid}" / "live-000.csv")
-    np.testing.assert_allclose(np.diff(stored.t_s), 0.01, atol=1e-6)
+    np.testing.assert_allclose(np.diff(stored.t_s), 0.01, atol=3e-5)  # on the thigh's clock (250 ppm fast)
     # the shank's values are the sender's signals at the thigh's grid times: compare the gyro norms'
     # time courses (both sensors on one base: the best lag against the truth is ~0)
     n = np.linalg.norm(stored.shank_gyr_rad_s, axis=1)

@@ -36,11 +36,12 @@ def _devices(rec, ports):
     return [thigh, shank]
 
 
-def _truth_error(t_live, a_live, t_true0, wall_start, truth_t, truth_deg):
-    """Live angle against the truth on the emulator's time (gateway time - its start), best lag in ±30 ms."""
+def _truth_error(t_live, a_live, thigh, truth_t, truth_deg):
+    """Live angle against the truth: the session's time stamps are the thigh NGIMU's device time, whose
+    true time the emulator knows; the best lag in ±30 ms."""
     best = None
     for lag in np.arange(-0.03, 0.0305, 0.001):
-        tt = t_live - wall_start + t_true0 + lag
+        tt = (t_live - thigh.offset_s) / (1.0 + thigh.drift) + lag
         ok = (tt >= truth_t[0]) & (tt <= truth_t[-1])
         err = a_live[ok] - np.interp(tt[ok], truth_t, truth_deg)
         rms = float(np.sqrt(np.mean((err - err.mean()) ** 2)))
@@ -53,7 +54,8 @@ def test_two_ngimus_through_the_gateway_into_a_live_session(live_server):
     rec, truth = _walk()
     ports = [free_udp_port(), free_udp_port()]
     sid = 41
-    emu = NgimuEmulator(rec.t_s, _devices(rec, ports), loss=0.01, reorder=0.01, duplicate=0.005, seed=7)
+    devices = _devices(rec, ports)
+    emu = NgimuEmulator(rec.t_s, devices, loss=0.01, reorder=0.01, duplicate=0.005, seed=7)
 
     async def main():
         async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
@@ -90,7 +92,7 @@ def test_two_ngimus_through_the_gateway_into_a_live_session(live_server):
     stored = read_native_csv(live_server.data_dir / "live" / f"session-{sid}" / "live-000.csv")
     dt = np.diff(stored.t_s)
     assert np.all(dt > 0)
-    regular = np.abs(dt - 1 / 200.0) < 1e-6
+    regular = np.abs(dt - 1 / 200.0 * (1 + 150e-6)) < 2e-5  # on the thigh's clock (150 ppm fast)
     assert regular.mean() > 0.98  # a regular 200 Hz grid, apart from the holes
     assert np.all(dt[~regular] > 1 / 200.0)  # a hole is missing time, never squeezed samples
 
@@ -102,8 +104,8 @@ def test_two_ngimus_through_the_gateway_into_a_live_session(live_server):
     assert on_live.sum() == len(t_live)
     assert np.max(np.abs(offline.knee_flexion_deg[on_live] - a_live)) < 0.1
 
-    lag, rms_centred, rms = _truth_error(t_live, a_live, rec.t_s[0], emu.wall_start, rec.t_s, truth)
-    assert abs(lag) <= 0.01, lag  # the two clocks are on the emulator's time within 10 ms
+    lag, rms_centred, rms = _truth_error(t_live, a_live, devices[0], rec.t_s, truth)
+    assert abs(lag) <= 0.01, lag  # the stamps are the thigh's clock within 10 ms
     assert rms_centred < 1.5 and rms < 3.0, (lag, rms_centred, rms)
 
     status = v.of("status")

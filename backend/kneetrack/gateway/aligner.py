@@ -3,7 +3,8 @@
 The core of ``kneetrack gateway`` (no I/O: samples and the gateway's clock come in as numbers).
 
 * Each sensor's device time is mapped to the gateway's clock by its :class:`~.clock.ClockMap`
-  (offset and drift, learnt as it goes). The common time base is the gateway's clock.
+  (offset and drift, learnt as it goes). The grid is laid on the gateway's clock; the time stamps
+  sent are the grid times on the thigh sensor's own clock (its device time stamps).
 * The output is a regular grid ``t_k = t_0 + k / rate_hz`` on that base. A grid time is decided
   once both sensors have sent samples ``reorder_s`` past it (late and reordered UDP packets are
   in by then), or ``max_wait_s`` after it at the latest (a sensor that went silent).
@@ -27,6 +28,7 @@ from kneetrack.gateway.clock import ClockMap
 
 ROLES = ("thigh", "shank")
 PACKET_S = 0.02
+MAX_SLEW = 2e-3  # the time stamps follow a refitted clock line by at most 2 ms per s
 MIN_RATE_HZ = 10.0
 
 
@@ -43,7 +45,7 @@ class SensorStats:
 
 @dataclass(frozen=True)
 class Packet:
-    """Samples to send: (n,) t_s on the common base, (n, 12) SI values in the protocol's column order
+    """Samples to send: (n,) t_s on the thigh sensor's clock, (n, 12) SI values in the protocol's column order
     (thigh acc, thigh gyr, shank acc, shank gyr); ``skip_before``: seq numbers left out before it."""
 
     t_s: np.ndarray
@@ -82,6 +84,10 @@ class Aligner:
         self._pending_t: list[float] = []
         self._pending_v: list[np.ndarray] = []
         self._skip = 0  # seq numbers to leave out before the next packet
+        self._t_shift = 0.0  # added to the thigh's device time (after a restart of the thigh sensor)
+        self._last_stamp: float | None = None
+        self._last_grid = 0.0
+        self._resets_seen = 0
         self._n_packets = 0
         self.n_missing_grid = 0
         self.n_gaps = 0
@@ -164,9 +170,31 @@ class Aligner:
             vals.append(v)
             ok &= good
         values = np.concatenate(vals, axis=1)
+        stamps = self._stamps(t)
         self._k = k_end
         self._trim()
-        return self._packets(k, t, values, ok)
+        return self._packets(k, stamps, values, ok)
+
+    def _stamps(self, t: np.ndarray) -> np.ndarray:
+        """The grid times (the gateway's clock) as the session's time stamps: on the thigh sensor's
+        own clock (its device time stamps). The stamps follow the thigh's clock line, slewed by at most
+        ``MAX_SLEW`` when a refit moves it (so they stay a regular grid to a few µs); after a restart of
+        the thigh sensor its new clock is shifted to go on where the old one was."""
+        th = self.sensors["thigh"]
+        line = th.clock.line
+        target = line.to_device(t) + self._t_shift
+        if self._last_stamp is None:
+            out = target
+        else:
+            if th.stats.clock_resets != self._resets_seen:
+                self._resets_seen = th.stats.clock_resets
+                self._t_shift += self._last_stamp + (t[0] - self._last_grid) / (1.0 + line.drift) - target[0]
+                target = line.to_device(t) + self._t_shift
+            pred = self._last_stamp + (t - self._last_grid) / (1.0 + line.drift)
+            room = MAX_SLEW * (t - self._last_grid)
+            out = pred + np.clip(target - pred, -room, room)
+        self._last_stamp, self._last_grid = float(out[-1]), float(t[-1])
+        return out
 
     def _interpolate(self, s: _Sensor, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         out = np.zeros((len(t), 6))
