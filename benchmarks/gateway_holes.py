@@ -55,7 +55,8 @@ def main() -> None:
     v = np.concatenate([p.values for p in packets])
     out = Recording(t_s=t, thigh_acc_m_s2=v[:, 0:3], thigh_gyr_rad_s=v[:, 3:6], shank_acc_m_s2=v[:, 6:9],
                     shank_gyr_rad_s=v[:, 9:12])
-    err = process(out).knee_flexion_deg - np.interp(t, rec.t_s, truth)
+    true_t = (t - 3.21) / (1 + 150e-6)  # the stamps are the thigh's device clock
+    err = process(out).knee_flexion_deg - np.interp(true_t, rec.t_s, truth)
     print(f"loss {args.loss:.3f}  spans {'off' if args.no_spans else 'on'}  samples {len(t)}  grid samples missing "
           f"{al.n_missing_grid}  gaps {al.n_gaps}  RMSE offset-aligned {np.sqrt(np.mean((err - err.mean()) ** 2)):.2f} deg  "
           f"raw {np.sqrt(np.mean(err ** 2)):.2f} deg")
