@@ -7,6 +7,7 @@ import { gatewayPanel } from "../components/gateway.js";
 import { boutList } from "../components/live_strides.js";
 import { beep, checkTarget, loadTarget, targetEditor } from "../components/targets.js";
 import { qualityList } from "../components/quality.js";
+import { sensorsPanel } from "../components/sensors.js";
 import { h, mount, svg } from "../dom.js";
 import { date, num } from "../format.js";
 import { countdown, decimate, healthView, LiveClient, motionCalibrationNote, phaseView, STEPS } from "../live.js";
@@ -295,10 +296,12 @@ export async function liveView(root, route, ctx) {
     }
   }
 
+  const sensors = sensorsPanel(id);
   const client = new LiveClient(id, {
     onOpen: () => { st.connected = true; renderPanel(); ctx.announce("Connected to the live session"); },
     onClose: () => { st.connected = false; renderPanel(); },
     onPhase: (msg) => {
+      sensors.onPhase(msg);
       const changed = msg.phase !== st.phase;
       if (st.snapshot.n_samples !== undefined && (msg.n_samples > st.snapshot.n_samples || msg.t_s !== st.snapshot.t_s)) lastDataMs = Date.now();
       if (changed && EXPECTS_DATA.has(msg.phase)) waitSinceMs = Date.now();
@@ -326,7 +329,8 @@ export async function liveView(root, route, ctx) {
     },
     onAngle,
     onStride,
-    onError: (msg) => { showError(msg.message || "The live session reported an error."); ctx.announce(`Error: ${msg.message}`); },
+    onStatus: sensors.onStatus,
+    onError: (msg) => { if (msg.code === "gap") { sensors.onGap(msg); return; } showError(msg.message || "The live session reported an error."); ctx.announce(`Error: ${msg.message}`); },
     onUnknown: (msg) => { console.warn("unknown live message", msg); },
   });
   function renderBannerOnly() { paintBanner(false); } // keep the panel (and focus): refresh the banner
@@ -366,12 +370,12 @@ export async function liveView(root, route, ctx) {
     return n ? `${n.toLocaleString()} samples received since ${st.snapshot.recording_id ? "the last recording" : "the start"}` : "";
   }
   const troubleTimer = setInterval(() => paintBanner(false), 250);
-  ctx.onCleanup(() => { client.close(); clearInterval(troubleTimer); if (frame) cancelAnimationFrame(frame); });
+  ctx.onCleanup(() => { client.close(); sensors.close(); clearInterval(troubleTimer); if (frame) cancelAnimationFrame(frame); });
 
   mount(root,
     h("div", { class: "page-head page-head-compact" }, h("h1", {}, `Live — ${session.athlete_name || "athlete"}`,
       h("span", { class: "lede" }, ` · ${date(session.date)} · ${side} leg`))),
-    banner, stepsSlot, errorSlot, panel, liveArea, targets, control ? gatewayPanel(id, ctx) : null);
+    banner, stepsSlot, errorSlot, panel, liveArea, sensors.el, targets, control ? gatewayPanel(id, ctx) : null);
   renderPanel();
   client.connect();
 }

@@ -281,8 +281,9 @@ def _scale_in_place(values: np.ndarray, hello: Hello) -> np.ndarray:
     return values
 
 
-def parse_ingest_text(text: str, hello: Hello | None) -> Hello | SampleBatch | Bye:
-    """Parse one text frame from a gateway. ``hello`` is None until the gateway has sent one."""
+def parse_ingest_text(text: str, hello: Hello | None):
+    """Parse one text frame from a gateway (``hello`` is None until the gateway has sent one) -> a
+    Hello, SampleBatch, Bye or Status (:mod:`kneetrack.service.live.status_message`)."""
     obj = parse_json_object(text)
     kind = obj["type"]
     if kind == "hello":
@@ -294,7 +295,13 @@ def parse_ingest_text(text: str, hello: Hello | None) -> Hello | SampleBatch | B
         return parse_samples_json(obj, hello)
     if kind == "bye":
         return Bye()
-    raise ProtocolError(f"unknown message type {show(kind)}; a gateway sends hello, samples or bye.",
+    if kind == "status":
+        if hello is None:
+            raise ProtocolError("send a 'hello' before status.", code="no_hello")
+        from kneetrack.service.live.status_message import parse_status  # (it imports this module)
+
+        return parse_status(obj)
+    raise ProtocolError(f"unknown message type {show(kind)}; a gateway sends hello, samples, status or bye.",
                         code="unknown_type")
 
 

@@ -73,6 +73,7 @@ class LiveSession(PhaseRequests):
         self.db_side: str | None = None  # the session's side in the service database, if known
         self.gateway_connected = False
         self._gateway: GatewayConnection | None = None  # the connection whose packets count
+        self.last_status: str | None = None  # the gateway's last `status` message (viewers joining get it)
         self._lock = asyncio.Lock()  # serialises packet handling between a gateway and its replacement
         self._tasks: set[asyncio.Task] = set()
         self._strides = LiveStrides(publish)
@@ -143,6 +144,12 @@ class LiveSession(PhaseRequests):
             "live_t0_s": self._live_t0_s,
             "n_strides": self._strides.count,
         }
+
+    def set_status(self, status) -> None:
+        """The gateway's word on its sensors (a checked ``status_message.Status``): kept for viewers
+        that come later, and sent to the viewers now."""
+        self.last_status = status.message()
+        self.publish(self.last_status)
 
     def phase_message(self) -> str:
         return P.dumps(P.json_safe({"type": "phase", **self.snapshot()}))
