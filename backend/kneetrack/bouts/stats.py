@@ -121,3 +121,22 @@ def pool(bouts: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
 def without_series(bout: dict[str, Any]) -> dict[str, Any]:
     """The bout without its items and cycle (for lists)."""
     return {k: v for k, v in bout.items() if k not in ("items", "cycle")}
+
+
+def as_strides(bouts: list[dict[str, Any]]) -> dict[str, Any]:
+    """A recording's strides result (``strides.analyse``'s shape) from its bouts, for a recording
+    whose label says nothing of one motion (a live session, a file named anyhow): every bout's
+    cycles, each item with its ``bout_index`` and ``activity``; ``kind`` "gait" or "repetitions"
+    when all cycles are of one kind, else "bouts"; the cycle and summary of the activity with the
+    most cycles (never one cycle mixed from several activities)."""
+    items = [{**it, "bout_index": b["index"], "activity": b["activity"]} for b in bouts for it in b.get("items") or []]
+    for k, it in enumerate(items):
+        it["index"] = k
+    kinds = {b["cycle_kind"] for b in bouts if b.get("cycle_kind")}
+    kind = {"stride": "gait", "repetition": "repetitions"}.get(next(iter(kinds)), "bouts") if len(kinds) == 1 else (
+        "bouts" if kinds else "none")
+    pooled = [p for p in pool(bouts).values() if p["n_cycles"]]
+    main = max(pooled, key=lambda p: p["n_cycles"], default=None)
+    return json_safe({"kind": kind, "items": items, "cycle": main["cycle"] if main else None,
+                      "summary": main["summary"] if main else None, "activity": main["activity"] if main else None,
+                      "from_bouts": True})

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from kneetrack import estimators, strides
+from kneetrack import bouts, estimators, strides
 from kneetrack.calibration import Calibration, calibrate
 from kneetrack.errors import CalibrationError, InputError, KneetrackError
 from kneetrack.evaluation import compare
@@ -54,6 +54,8 @@ class JobOutput:
     health: dict[str, Any] | None = None
     warnings: list[str] = field(default_factory=list)
     conversion: dict[str, Any] | None = None
+    bout_signals: np.ndarray | None = None  # kneetrack.bouts.BoutSignals.to_array() (None: no bouts)
+    bout_spans: list[dict[str, Any]] | None = None  # the bouts the detector found
 
 
 # ------------------------------------------------------------------ reading
@@ -161,9 +163,31 @@ def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
     progress(0.92)
     kind = motion_kind(job.motion) if not job.role.is_calibration else "none"
     t_s, angle = np.asarray(result.t_s, float), np.asarray(result.knee_flexion_deg, float)
-    cycles = (analyse_cycles(kind, t_s, angle, rec, _shank_axis(result.calibration)) if kind != "none"
-              else {"kind": "none", "items": [], "cycle": None, "summary": None})
-    return _output(result, rec, cycles, warnings, conversion)
+    found = None if job.role.is_calibration else find_bouts(rec, t_s, angle, _shank_axis(result.calibration))
+    if kind == "auto" and found is not None:  # the label names no one motion: the bouts are the analysis
+        cycles = bouts.stats.as_strides(bouts.analyse_spans(found[0], found[1]))
+    elif kind != "none":
+        cycles = analyse_cycles(kind, t_s, angle, rec, _shank_axis(result.calibration))
+    else:
+        cycles = {"kind": "none", "items": [], "cycle": None, "summary": None}
+    out = _output(result, rec, cycles, warnings, conversion)
+    if found is not None:
+        out.bout_signals = found[0].to_array()
+        out.bout_spans = [{"activity": s.activity, "t_start_s": s.t_start_s, "t_end_s": s.t_end_s, "pace": s.pace,
+                           "source": s.source} for s in found[1]]
+    return out
+
+
+def find_bouts(rec: Recording, t_s: np.ndarray, angle_deg: np.ndarray, shank_axis: np.ndarray | None
+               ) -> tuple[bouts.BoutSignals, list[bouts.Span]] | None:
+    """The recording's signals for the bouts and the bouts found in them (None without a usable angle)."""
+    if len(t_s) < 10 or not np.isfinite(angle_deg).any():
+        return None
+    try:
+        sig = bouts.from_recording(rec, t_s, angle_deg, shank_axis)
+        return sig, bouts.detect(sig)
+    except KneetrackError:
+        return None
 
 
 def _output(result: KneeAngleResult, rec: Recording, cycles: dict[str, Any], warnings: list[str],

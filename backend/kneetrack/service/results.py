@@ -139,7 +139,8 @@ def knee_angle_csv(store: FileStore, r: Recording, method: str | None = None) ->
 def strides_json(store: FileStore, r: Recording) -> dict[str, Any]:
     require_done(r)
     data = store.load_strides(r.id) or {"kind": "none", "items": [], "cycle": None}
-    return {"kind": data.get("kind", "none"), "items": data.get("items", []), "cycle": data.get("cycle")}
+    return {"kind": data.get("kind", "none"), "items": data.get("items", []), "cycle": data.get("cycle"),
+            "activity": data.get("activity")}
 
 
 def reference_json(store: FileStore, r: Recording) -> dict[str, Any]:
@@ -170,10 +171,11 @@ def progress_json(db: DbSession, user: User, store: FileStore, athlete_id: int, 
                    Recording.role.in_((Role.TRIAL, Role.CONTINUOUS)))
             .order_by(Session.date, Recording.id))
     points = []
+    wanted = (motion or "").strip().lower()
     for rec, ses in db.execute(stmt).all():
-        if motion and (rec.motion or "").strip().lower() != motion.strip().lower():
+        items = _progress_items(store, rec, wanted)
+        if items is None:
             continue
-        items = (store.load_strides(rec.id) or {}).get("items", [])
         values = np.array([_metric_value(it, metric) for it in items], dtype=float)
         values = values[np.isfinite(values)]
         if not len(values):
@@ -182,6 +184,28 @@ def progress_json(db: DbSession, user: User, store: FileStore, athlete_id: int, 
                        "motion": rec.motion or "", "mean": float(values.mean()),
                        "sd": float(values.std(ddof=1)) if len(values) > 1 else 0.0, "n": int(len(values))})
     return {"athlete_id": athlete_id, "motion": motion, "metric": metric, "points": points}
+
+
+def _progress_items(store: FileStore, rec: Recording, wanted: str) -> list[dict[str, Any]] | None:
+    """The cycles of ``rec`` that count for ``wanted``: an activity (walking, running, squats,
+    jumps; "jogging": running bouts at a jogging pace) takes the cycles of the recording's bouts of
+    that activity, whatever the recording's label (a live session's running counts as running);
+    any other word, the recording labelled so. None: the recording does not count."""
+    from kneetrack.bouts import Activity, Pace
+    from kneetrack.service import bouts_results
+
+    labelled = (rec.motion or "").strip().lower() == wanted
+    strides = store.load_strides(rec.id) or {}
+    if labelled and not strides.get("from_bouts"):  # the recording's own analysis, by its label
+        return strides.get("items", [])
+    found = bouts_results.load(store, rec.id) if wanted in Activity.values() + (Pace.JOGGING.value,) else None
+    if found is not None:
+        match = [b for b in found["bouts"] if (b["activity"] == wanted if wanted != Pace.JOGGING else
+                                                 b["activity"] == Activity.RUNNING and b.get("pace") == Pace.JOGGING)]
+        return [it for b in match for it in b.get("items") or []] or None
+    if wanted and not labelled:
+        return None
+    return strides.get("items", [])
 
 
 def _metric_value(item: dict[str, Any], metric: str) -> float:

@@ -158,9 +158,23 @@ class CyclePublic(BaseModel):
 
 
 class StridesPublic(BaseModel):
-    kind: Literal["gait", "repetitions", "none"]
+    kind: Literal["gait", "repetitions", "bouts", "none"]  # bouts: cycles of several activities (see the bouts)
     items: list[StrideItem]
     cycle: CyclePublic | None
+    activity: str | None = None  # from the bouts: the activity whose cycle this is
+
+
+class BoutCorrection(BaseModel):
+    """One correction of a recording's bouts (docs/api.md, "Bouts")."""
+
+    op: Literal["relabel", "split", "merge", "trim", "reset"] | None = Field(
+        None, description="required; optional here only so that a recording not found answers 404 first")
+    bout_index: int | None = Field(None, ge=0, description="the bout as listed now (from 0); or give t_s")
+    t_s: float | None = Field(None, description="a time inside the bout (s); for split: where to split")
+    activity: Literal["standing", "walking", "running", "squats", "jumps", "other"] | None = None
+    pace: Literal["jogging", "running"] | None = None
+    t_start_s: float | None = Field(None, description="trim: keep from here (s); null: the start")
+    t_end_s: float | None = Field(None, description="trim: keep to here (s); null: the end")
 
 
 class ReferencePublic(BaseModel):
