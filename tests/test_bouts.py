@@ -162,6 +162,8 @@ def test_corrections_that_no_longer_fit_are_reported_not_applied():
         edit.check_edit({"op": "relabel", "t_s": 1.0, "activity": "swimming"})
     with pytest.raises(InputError, match="at least 1 s"):
         edit.check_trim(5.0, 5.5, 0.0, 20.0)
+    assert edit.check_trim(2.0, 20.04, 0.0, 19.99) == {"t_start_s": 2.0, "t_end_s": 19.99}  # a rounded end
+    assert edit.check_trim(-1.0, None, 0.0, 19.99) is None
 
 
 def test_signals_round_trip_through_storage(session):

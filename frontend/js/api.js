@@ -151,6 +151,8 @@ export const api = {
     request("GET", `/api/recordings/${id}/knee-angle`, { query: { max_points: maxPoints, method } }),
   kneeAngleCsvUrl: (id) => `/api/recordings/${id}/knee-angle?format=csv`,
   strides: (id) => request("GET", `/api/recordings/${id}/strides`),
+  bouts: (id) => request("GET", `/api/recordings/${id}/bouts`),
+  correctBouts: (id, body) => request("POST", `/api/recordings/${id}/bouts/corrections`, { json: body }),
   reprocess: (id, method, params) => request("POST", `/api/recordings/${id}/reprocess`, { json: params ? { method, params } : { method } }),
   uploadReference: (id, file) => {
     const form = new FormData();

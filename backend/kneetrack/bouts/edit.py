@@ -56,9 +56,11 @@ def check_edit(edit: dict[str, Any]) -> dict[str, Any]:
 
 
 def check_trim(t_start_s: float | None, t_end_s: float | None, t_first_s: float, t_last_s: float) -> dict | None:
-    a = t_first_s if t_start_s is None else float(t_start_s)
-    b = t_last_s if t_end_s is None else float(t_end_s)
-    if not (t_first_s <= a < b <= t_last_s) or b - a < 1.0:
+    """The trim window as stored (None: the whole recording). Times beyond the recording's ends are
+    its ends (a rounded "to 77.0 s" of a recording ending at 76.99 s means to its end)."""
+    a = t_first_s if t_start_s is None else min(max(float(t_start_s), t_first_s), t_last_s)
+    b = t_last_s if t_end_s is None else min(max(float(t_end_s), t_first_s), t_last_s)
+    if b - a < 1.0:
         raise InputError(f"the trimmed recording must keep at least 1 s between {t_first_s:.1f} s and {t_last_s:.1f} s "
                          f"(asked: {a:.1f} s to {b:.1f} s).")
     return None if (a, b) == (t_first_s, t_last_s) else {"t_start_s": a, "t_end_s": b}

@@ -25,13 +25,25 @@ export function motionsOf(recordings) {
   return [...counts.entries()].sort((x, y) => y[1] - x[1]).map(([m]) => m);
 }
 
+// Activities found in every recording's bouts (a live session's running counts as running)
+export const ACTIVITY_CHOICES = {
+  walking: "Walking", running: "Running (incl. jogging)", jogging: "Jogging only", squats: "Squats", jumps: "Jumps",
+};
+
+/** The Progress page's choices: the activities first, then the recordings' own labels that are not one (pure). */
+export function progressChoices(labels) {
+  return [...Object.keys(ACTIVITY_CHOICES), ...labels.filter((m) => !ACTIVITY_CHOICES[m])];
+}
+
 export async function progressView(root, route, ctx) {
   const athlete = await api.getAthlete(route.params.id);
   ctx.setCrumbs([{ label: "Athletes", href: href("/athletes") }, { label: athlete.name, href: href(`/athletes/${athlete.id}`) }, { label: "Progress" }]);
   const sessions = await Promise.all((athlete.sessions || []).map((s) => api.getSession(s.id)));
-  const motions = motionsOf(sessions.flatMap((s) => s.recordings || []));
-  const motionSelect = h("select", { id: "progress-motion" }, (motions.length ? motions : ["walking"]).map((m) =>
-    h("option", { value: m, selected: m === (route.query.motion || motions[0]) }, m)));
+  const labels = motionsOf(sessions.flatMap((s) => s.recordings || []));
+  const motions = progressChoices(labels);
+  const wanted = route.query.motion || (ACTIVITY_CHOICES[labels[0]] ? labels[0] : "walking");
+  const motionSelect = h("select", { id: "progress-motion" }, motions.map((m) =>
+    h("option", { value: m, selected: m === wanted }, ACTIVITY_CHOICES[m] || `labelled “${m}”`)));
   const metricSelect = h("select", { id: "progress-metric" }, Object.entries(PROGRESS_METRICS).map(([k, label]) =>
     h("option", { value: k, selected: k === (route.query.metric || "peak_swing_flexion_deg") }, label)));
   const plot = h("div", { class: "plot", id: "progress-plot", role: "img", "aria-label": "Metric by session date" });
@@ -46,7 +58,7 @@ export async function progressView(root, route, ctx) {
       if (!points.length) {
         plot.hidden = true;
         mount(summarySlot);
-        mount(tableSlot, h("p", { class: "empty" }, `No processed “${motionSelect.value}” recordings with this metric yet.`));
+        mount(tableSlot, h("p", { class: "empty" }, `No processed recordings with ${motionSelect.selectedOptions[0]?.textContent || motionSelect.value} and this metric yet.`));
         return;
       }
       plot.hidden = false;
@@ -72,7 +84,7 @@ export async function progressView(root, route, ctx) {
   metricSelect.addEventListener("change", refresh);
   mount(root,
     h("div", { class: "page-head" }, h("div", {}, h("h1", {}, `${athlete.name}: progress`),
-      h("p", { class: "lede" }, "Per-stride metrics of each session: mean ± SD over the strides of each recording."))),
+      h("p", { class: "lede" }, "Per-stride metrics of each session: mean ± SD over the strides (or repetitions) of each recording's bouts of that activity, whatever the recording was labelled."))),
     h("section", { class: "card" },
       h("div", { class: "inline-form" }, h("label", { for: "progress-motion" }, "Motion"), motionSelect,
         h("label", { for: "progress-metric" }, "Metric"), metricSelect, summarySlot),

@@ -3,6 +3,7 @@
 // reference (mocap) comparison with RMSE and r, CSV export, reprocess, compare.
 import { api, ApiError } from "../api.js";
 import { can } from "../auth.js";
+import { mountBouts } from "../components/bouts.js";
 import { qualityList } from "../components/quality.js";
 import { methodTwin, recordingTitle } from "../components/recording.js";
 import { h, mount } from "../dom.js";
@@ -148,6 +149,7 @@ export async function recordingView(root, route, ctx) {
     "aria-label": `Knee flexion angle over ${duration(rec.summary && rec.summary.duration_s)}${reference ? ", with the reference angle and the error" : ""}` });
   const agreementPlot = h("div", { class: "plot", id: "agreement-plot", role: "img",
     "aria-label": "Bland–Altman plot: estimate minus reference over their mean, with the bias and the limits of agreement" });
+  const boutsSlot = h("div", { id: "bouts", "aria-live": "polite" });
   const cyclePlot = h("div", { class: "plot", id: "cycle-plot", role: "img", "aria-label": "Knee flexion over the normalised cycle, mean plus or minus SD" });
 
   const refInput = h("input", { type: "file", id: "reference-file", class: "file-input", accept: ".csv,text/csv,.mot,.sto,.txt" });
@@ -206,6 +208,8 @@ export async function recordingView(root, route, ctx) {
       anglePlot,
       h("p", { class: "hint" }, "Drag to zoom, double-click to reset, drag the slider below the plot to pan.",
         angle.decimated ? ` Showing ${angle.t.length.toLocaleString()} of ${angle.n_total.toLocaleString()} samples (peaks kept); the CSV export has them all.` : "")),
+    h("section", { class: "card", id: "bouts-card", "aria-labelledby": "bouts-title" },
+      h("h2", { id: "bouts-title" }, "Bouts of activity"), boutsSlot),
     reference ? h("section", { class: "card", "aria-labelledby": "agreement-title" },
       h("h2", { id: "agreement-title" }, "Agreement with the reference (Bland–Altman)"), agreementPlot,
       h("p", { class: "hint" }, "Each point is one sample: the difference over the mean of the two angles. ",
@@ -228,6 +232,8 @@ export async function recordingView(root, route, ctx) {
         rec.health ? h("section", { class: "card" }, h("h2", {}, "Sensor health"), qualityList(rec.health)) : null)));
 
   draw(anglePlot, angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference));
+  if (rec.role === "trial" || rec.role === "continuous") mountBouts(boutsSlot, id, anglePlot, ctx);
+  else mount(boutsSlot, h("p", { class: "muted" }, "A calibration recording has no bouts."));
   if (reference) draw(agreementPlot, blandAltmanFigure(reference, reference.metrics || rec.reference));
   if (strides && strides.cycle) {
     draw(cyclePlot, cycleFigure([{ name: rec.motion || "cycle", ...strides.cycle }],
