@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import pytest
 
+from kneetrack.bouts import Span
 from kneetrack.io.native_csv import write_native_csv
+from kneetrack.service.processing import label_warnings
 from kneetrack.simulate.treadmill import simulate_treadmill_session
 
 from .conftest import new_session, upload, wait_for
@@ -94,3 +96,12 @@ def test_the_raw_file_is_never_changed(client, treadmill_file, tmp_path):
     before = client.get(f"/api/recordings/{rid}/files/0").content
     client.post(f"/api/recordings/{rid}/bouts/corrections", json={"op": "relabel", "bout_index": 0, "activity": "other"})
     assert client.get(f"/api/recordings/{rid}/files/0").content == before == treadmill_file[0].read_bytes()
+
+
+def test_a_label_the_bouts_do_not_show_is_named_in_a_warning():
+    spans = [Span("standing", 0, 5), Span("walking", 5, 30), Span("standing", 30, 32)]
+    (w,) = label_warnings("squats", "squats", spans)
+    assert "Labelled “squats”" in w and "walking (25 s)" in w
+    assert label_warnings("walk", "gait", spans) == []
+    assert label_warnings("live", "auto", spans) == []
+    assert label_warnings("jumps", "jumps", [Span("standing", 0, 5)]) == []  # nothing moved: nothing to say

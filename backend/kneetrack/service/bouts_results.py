@@ -3,7 +3,8 @@ bouts with the corrections applied (the statistics recomputed from the kept sign
 is read from the raw files or computed again by the estimator).
 
 Files, under the recording's folder (docs/service.md, "Files"):
-* ``results/bout_signals.npy``: the signals the statistics need (kneetrack.bouts.signals);
+* ``results/bout_signals.npz``: the signals the statistics need (kneetrack.bouts.signals; time in
+  float64, the series in float32);
 * ``results/bouts_auto.json``: the spans the detector found (rewritten by each processing);
 * ``corrections/bouts.json``: the coach's corrections (kneetrack.bouts.edit), outside ``results/``
   so that no processing touches them: they survive every reprocessing and apply to its new spans;
@@ -31,7 +32,7 @@ from kneetrack.bouts.detect import Span
 from kneetrack.errors import InputError
 from kneetrack.service.storage import FileStore
 
-SIGNALS, AUTO, FINAL = "bout_signals.npy", "bouts_auto.json", "bouts.json"
+SIGNALS, AUTO, FINAL = "bout_signals.npz", "bouts_auto.json", "bouts.json"
 _LOCK = threading.Lock()  # one correction at a time in this process (read, change, write)
 
 
@@ -62,8 +63,9 @@ def save_detection(store: FileStore, recording_id: int, signals: np.ndarray | No
             (res / name).unlink(missing_ok=True)
         return
     res.mkdir(parents=True, exist_ok=True)
-    tmp = res / "bout_signals.tmp.npy"
-    np.save(tmp, np.asarray(signals, np.float64))
+    tmp = res / "bout_signals.tmp.npz"
+    signals = np.asarray(signals, np.float64)
+    np.savez(tmp, t_s=signals[0], series=signals[1:].astype(np.float32))  # float32: 1e-5 deg, half the size
     os.replace(tmp, res / SIGNALS)
     _write_json(res / AUTO, spans)
 
@@ -75,7 +77,8 @@ def refresh(store: FileStore, recording_id: int) -> dict[str, Any] | None:
     spans = _json(res / AUTO)
     if spans is None or not (res / SIGNALS).exists():
         return None
-    sig = bouts.BoutSignals.from_array(np.load(res / SIGNALS))
+    with np.load(res / SIGNALS) as data:
+        sig = bouts.BoutSignals.from_array(np.vstack([data["t_s"], data["series"].astype(np.float64)]))
     corrections = load_corrections(store, recording_id)
     final, skipped = edit.apply_corrections([Span(**s) for s in spans], corrections)
     found = bouts.analyse_spans(sig, final)
@@ -128,7 +131,7 @@ def correct(store: FileStore, recording_id: int, request: dict[str, Any]) -> dic
         else:
             body = dict(request)
             if body.get("t_s") is None and body.get("bout_index") is not None:
-                body["t_s"] = _time_of(current["bouts"], int(body["bout_index"]), op)
+                body["t_s"] = _time_of(current["bouts"], int(body["bout_index"]))
             checked = edit.check_edit(body)
             final, _ = edit.apply_corrections([Span(**s) for s in _json(store.results_dir(recording_id) / AUTO)],
                                               corrections)
@@ -138,13 +141,9 @@ def correct(store: FileStore, recording_id: int, request: dict[str, Any]) -> dic
         return public(recording_id, refresh(store, recording_id))
 
 
-def _time_of(current: list[dict[str, Any]], index: int, op: str | None) -> float:
+def _time_of(current: list[dict[str, Any]], index: int) -> float:
     if not 0 <= index < len(current):
         raise InputError(f"there is no bout {index + 1}: this recording has {len(current)} bouts.")
     b = current[index]
     return 0.5 * (b["t_start_s"] + b["t_end_s"])
 
-
-def spans_json(spans: list[Span]) -> list[dict[str, Any]]:
-    return [{"activity": s.activity, "t_start_s": s.t_start_s, "t_end_s": s.t_end_s, "pace": s.pace, "source": s.source}
-            for s in spans]

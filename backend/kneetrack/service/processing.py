@@ -170,12 +170,33 @@ def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
         cycles = analyse_cycles(kind, t_s, angle, rec, _shank_axis(result.calibration))
     else:
         cycles = {"kind": "none", "items": [], "cycle": None, "summary": None}
+    if found is not None:
+        warnings.extend(label_warnings(job.motion, kind, found[1]))
     out = _output(result, rec, cycles, warnings, conversion)
     if found is not None:
         out.bout_signals = found[0].to_array()
         out.bout_spans = [{"activity": s.activity, "t_start_s": s.t_start_s, "t_end_s": s.t_end_s, "pace": s.pace,
                            "source": s.source} for s in found[1]]
     return out
+
+
+_EXPECTED = {"gait": ("walking", "running"), "squats": ("squats",), "jumps": ("jumps",)}
+
+
+def label_warnings(motion: str, kind: str, spans: list[bouts.Span]) -> list[str]:
+    """A word when the label names a motion the bouts do not show (the label is a hint)."""
+    expected = _EXPECTED.get(kind)
+    if not expected:
+        return []
+    seconds: dict[str, float] = {}
+    for s in spans:
+        if s.activity != "standing":
+            seconds[s.activity] = seconds.get(s.activity, 0.0) + s.t_end_s - s.t_start_s
+    if any(seconds.get(a, 0.0) > 0 for a in expected) or not seconds:
+        return []
+    found = ", ".join(f"{a} ({v:.0f} s)" for a, v in sorted(seconds.items(), key=lambda x: -x[1]))
+    return [f"Labelled “{motion}”, but no {' or '.join(expected)} was found in it: its bouts are {found}. The strides "
+            "follow the label; the bouts follow what was found. Correct a bout on the review page if it is wrong."]
 
 
 def find_bouts(rec: Recording, t_s: np.ndarray, angle_deg: np.ndarray, shank_axis: np.ndarray | None
