@@ -11,8 +11,8 @@ jumping or doing something else, from the signals alone (pure numpy, no I/O).
      ``walk_max_cadence`` and ``run_min_cadence``: running bends the knee in stance, walking
      hardly), else running. A gait burst whose strides change between walking and running for at
      least ``min_run_strides`` strides is split there (a treadmill sped up without a pause). A
-     running bout's pace is jogging when its median cadence is below
-     ``JOG_MAX_CADENCE_STEPS_PER_MIN``, else running; bouts are not split by pace;
+     running bout's pace is jogging or running by its median cadence and swing flexion
+     (``vocab.pace_of``); bouts are not split by pace;
    * jumps, when both sensors are in free fall (|acc| below ``flight_acc_m_s2``) for at least
      ``min_flight_s``: a flight, which running's short, swinging one never is;
    * squats, when the knee makes repetitions (``strides.repetitions``) of at least
@@ -36,7 +36,7 @@ import numpy as np
 
 from kneetrack import strides
 from kneetrack.bouts.signals import BoutSignals
-from kneetrack.bouts.vocab import JOG_MAX_CADENCE_STEPS_PER_MIN, Activity, Pace, Source
+from kneetrack.bouts.vocab import Activity, Source, pace_of
 
 
 @dataclass(frozen=True)
@@ -237,12 +237,13 @@ def _stride_activity(item: dict, params: DetectParams) -> str:
 
 
 def _pace(activity: str, items: list[dict]) -> str | None:
-    """A running bout's pace by its median cadence (a bout is not split by pace: the treadmill's
-    speed changes continuously, the activity does not)."""
+    """A running bout's pace by its median cadence and swing flexion (``vocab.pace_of``; a bout is
+    not split by pace: the treadmill's speed changes continuously, the activity does not)."""
     if activity != Activity.RUNNING:
         return None
     cadence = float(np.median([it["cadence_steps_per_min"] for it in items]))
-    return (Pace.JOGGING if cadence < JOG_MAX_CADENCE_STEPS_PER_MIN else Pace.RUNNING).value
+    swings = [it["peak_swing_flexion_deg"] for it in items if it.get("peak_swing_flexion_deg") is not None]
+    return pace_of(cadence, float(np.median(swings)) if swings else None)
 
 
 def _label_runs(labels: list, min_run: int) -> list[tuple[object, int, int]]:

@@ -32,7 +32,7 @@ from kneetrack.bouts.detect import Span
 from kneetrack.errors import InputError
 from kneetrack.service.storage import FileStore
 
-SIGNALS, AUTO, FINAL = "bout_signals.npz", "bouts_auto.json", "bouts.json"
+SIGNALS, AUTO, FINAL = FileStore.BOUT_SIGNALS, FileStore.BOUTS_AUTO, FileStore.BOUTS
 _LOCK = threading.Lock()  # one correction at a time in this process (read, change, write)
 
 
@@ -48,7 +48,7 @@ def _write_json(path: Path, obj: Any) -> None:
 
 
 def corrections_path(store: FileStore, recording_id: int) -> Path:
-    return store.recording_dir(recording_id) / "corrections" / "bouts.json"
+    return store.bout_corrections_path(recording_id)
 
 
 def load_corrections(store: FileStore, recording_id: int) -> dict[str, Any]:

@@ -8,7 +8,9 @@ Layout under ``data_dir`` (FileStore owns every name; nothing else builds one)::
     recordings/<id>/input/      the files as received (<role>__<name>); live_meta.json (live)
     recordings/<id>/results/    knee_angle.npy, strides.json, settings.json (what they were computed
                                 with: kept if a reprocess fails), and per-method comparisons
-                                knee_angle.<method>.g<generation>.npy
+                                knee_angle.<method>.g<generation>.npy; the bouts: bout_signals.npz,
+                                bouts_auto.json (found), bouts.json (corrections applied; bouts_results.py)
+    recordings/<id>/corrections/ bouts.json: a coach's corrections of the bouts (no processing touches it)
     recordings/<id>/reference/  reference angle files as received (<nnn>__<name>)
 """
 
@@ -249,6 +251,7 @@ class FileStore:
     ANGLE = "knee_angle.npy"
     STRIDES = "strides.json"
     RESULT_SETTINGS = "settings.json"  # the method, format and options the stored result was computed with
+    BOUT_SIGNALS, BOUTS_AUTO, BOUTS = "bout_signals.npz", "bouts_auto.json", "bouts.json"
 
     def __init__(self, data_dir: Path):
         self.data_dir = Path(data_dir)
@@ -291,6 +294,10 @@ class FileStore:
 
     def results_dir(self, recording_id: int) -> Path:
         return self.recording_dir(recording_id) / "results"
+
+    def bout_corrections_path(self, recording_id: int) -> Path:
+        """A coach's corrections of the bouts: beside the results, never rewritten by processing."""
+        return self.recording_dir(recording_id) / "corrections" / "bouts.json"
 
     def reference_dir(self, recording_id: int) -> Path:
         return self.recording_dir(recording_id) / "reference"
