@@ -53,6 +53,9 @@ def test_a_live_session_is_analysed_by_its_bouts_and_counts_on_progress(client, 
                                                                     "metric": "peak_swing_flexion_deg"}).json()
     assert [p["recording_id"] for p in prog["points"]] == [rid] and prog["points"][0]["n"] == run["n_cycles"]
     assert prog["points"][0]["mean"] == pytest.approx(run["peak_swing_flexion_deg"])
+    pooled = client.get(f"/api/sessions/{sid}/bouts").json()["pooled"]
+    assert pooled["running"]["n_cycles"] == run["n_cycles"] and pooled["running"]["recordings"] == [rid]
+    assert pooled["walking"]["cycle"]["mean_deg"] == pytest.approx(body["pooled"]["walking"]["cycle"]["mean_deg"])
     sq = client.get(f"/api/athletes/{athlete}/progress", params={"motion": "squats", "metric": "peak_flexion_deg"})
     assert sq.json()["points"][0]["n"] == next(b for b in body["bouts"] if b["activity"] == "squats")["n_cycles"]
 

@@ -111,6 +111,23 @@ def public(recording_id: int, data: dict[str, Any] | None) -> dict[str, Any]:
             "t_first_s": data.get("t_first_s"), "t_last_s": data.get("t_last_s")}
 
 
+def session_pooled(store: FileStore, recordings: list[Any]) -> dict[str, Any]:
+    """The bouts of one activity pooled across a session's processed recordings: activity ->
+    {activity, n_bouts, duration_s, cycle_kind, n_cycles, summary, cycle (mean +- SD), recordings: [ids]}."""
+    found: list[dict[str, Any]] = []
+    used: dict[str, list[int]] = {}
+    for rec in recordings:
+        data = load(store, rec.id)
+        for b in (data or {}).get("bouts", []):
+            found.append(b)
+            ids = used.setdefault(b["activity"], [])
+            if rec.id not in ids:
+                ids.append(rec.id)
+    pooled = bouts.pool(found)
+    return {k: {**p, "cycle": None if p["cycle"] is None else {c: v for c, v in p["cycle"].items() if c != "curves_deg"},
+                "recordings": used[k]} for k, p in pooled.items()}
+
+
 def correct(store: FileStore, recording_id: int, request: dict[str, Any]) -> dict[str, Any]:
     """Add one correction (``op`` relabel | split | merge | trim | reset), apply, return the bouts.
     A bout is named by ``bout_index`` (as shown now) or by a time ``t_s`` inside it."""

@@ -37,6 +37,26 @@ export function boutRow(b) {
     b.range_of_motion_deg == null ? "–" : num(b.range_of_motion_deg), b.source === "coach" ? "coach" : "auto"];
 }
 
+/** One row per activity of the pooled bouts (pure): activity, bouts, time, cycles, cadence, peaks. */
+export function pooledRows(pooled) {
+  return ACTIVITIES.filter((a) => pooled[a]).map((a) => {
+    const p = pooled[a], s = p.summary || {};
+    const gait = p.cycle_kind === "stride";
+    return [activityLabel({ activity: a }), String(p.n_bouts), duration(p.duration_s),
+      p.n_cycles ? `${p.n_cycles} ${gait ? "strides" : "reps"}` : "–", gait ? num(s.cadence_steps_per_min, 0) : "–",
+      gait ? num(s.peak_stance_flexion_deg_mean) : "–", gait ? num(s.peak_swing_flexion_deg_mean) : (p.n_cycles ? `${num(s.peak_flexion_deg_mean)} (peak)` : "–"),
+      gait ? num(s.range_of_motion_deg_mean) : "–"];
+  });
+}
+
+function pooledTable(pooled) {
+  const heads = ["Activity", "Bouts", "Time", "Strides / reps", "Cadence (steps/min)", "Peak stance flexion (°)", "Peak swing flexion (°)", "Range of motion (°)"];
+  return h("details", {}, h("summary", {}, "All bouts of each activity together"),
+    h("div", { class: "table-scroll" }, h("table", { class: "table compact", id: "bout-pooled", "aria-label": "Bouts pooled per activity" },
+      h("thead", {}, h("tr", {}, heads.map((x, i) => h("th", { scope: "col", class: i >= 4 ? "num" : null }, x)))),
+      h("tbody", {}, pooledRows(pooled).map((cells) => h("tr", {}, cells.map((c, i) => h("td", { class: i >= 4 ? "num" : null }, c))))))));
+}
+
 const HEADS = ["#", "Activity", "Time", "Duration", "Strides / reps", "Cadence (steps/min)", "Peak stance flexion (°)",
   "Peak swing flexion (°)", "Range of motion (°)", "Found by"];
 
@@ -123,6 +143,7 @@ export async function mountBouts(slot, id, anglePlot, ctx) {
       h("p", { class: "hint", id: "bout-legend" }, ACTIVITIES.filter((a) => data.bouts.some((x) => x.activity === a)).map((a) =>
         h("span", { style: "margin-right:1em;white-space:nowrap" }, h("span", { style: `background:${ACTIVITY_COLORS[a]};display:inline-block;width:0.8em;height:0.8em;margin-right:0.3em;border-radius:2px` }), activityLabel({ activity: a })))),
       boutTable(data.bouts, selected, (k) => { selected = k; render(); }),
+      pooledTable(data.pooled || {}),
       data.skipped && data.skipped.length ? h("ul", { class: "reference-warnings" }, data.skipped.map((s) => h("li", {}, `⚠ ${s}`))) : null,
       h("div", { class: "grid-2-1" },
         h("div", {}, h("h3", { id: "bout-detail-title" }, `Bout ${b.index + 1}: ${activityLabel(b)}, ${duration(b.duration_s)}`),

@@ -236,7 +236,7 @@ export async function recordingView(root, route, ctx) {
   else mount(boutsSlot, h("p", { class: "muted" }, "A calibration recording has no bouts."));
   if (reference) draw(agreementPlot, blandAltmanFigure(reference, reference.metrics || rec.reference));
   if (strides && strides.cycle) {
-    draw(cyclePlot, cycleFigure([{ name: rec.motion || "cycle", ...strides.cycle }],
+    draw(cyclePlot, cycleFigure([{ name: strides.activity || rec.motion || "cycle", ...strides.cycle }],
       { xTitle: strides.kind === "repetitions" ? "Repetition (%)" : "Gait cycle (%)" }));
   }
 }

@@ -10,12 +10,12 @@ from kneetrack.service import bouts_results, crud, schemas
 from kneetrack.service.api.deps import CoachUser, CurrentUser, DbDep, StoreDep
 from kneetrack.service.api.params import Id
 from kneetrack.service.audit import AuditDep
-from kneetrack.vocab import AuditAction
+from kneetrack.vocab import AuditAction, JobStatus, Role
 
-router = APIRouter(prefix="/recordings", tags=["bouts"])
+router = APIRouter(tags=["bouts"])
 
 
-@router.get("/{recording_id}/bouts")
+@router.get("/recordings/{recording_id}/bouts")
 def get_bouts(recording_id: Id, user: CurrentUser, db: DbDep, store: StoreDep, audit: AuditDep) -> dict[str, Any]:
     """The bouts (standing, walking, running, squats, jumps, other) with their strides or repetitions,
     statistics and mean +- SD cycle; the bouts of each activity pooled; the coach's corrections."""
@@ -26,7 +26,7 @@ def get_bouts(recording_id: Id, user: CurrentUser, db: DbDep, store: StoreDep, a
 
 
 # a plain def: FastAPI runs it in a worker thread (the statistics are recomputed, numpy work)
-@router.post("/{recording_id}/bouts/corrections")
+@router.post("/recordings/{recording_id}/bouts/corrections")
 def correct_bouts(recording_id: Id, body: schemas.BoutCorrection, user: CoachUser, db: DbDep, store: StoreDep,
                   audit: AuditDep) -> dict[str, Any]:
     """Relabel a bout, split it at a time, merge it with the next, trim the recording's start/end, or
@@ -38,3 +38,13 @@ def correct_bouts(recording_id: Id, body: schemas.BoutCorrection, user: CoachUse
     audit(db, AuditAction.CHANGE, athlete_id=rec.session.athlete_id, target=f"recording {rec.id} bouts",
           detail={k: v for k, v in body.model_dump().items() if v is not None})
     return out
+
+
+@router.get("/sessions/{session_id}/bouts")
+def session_bouts(session_id: Id, user: CurrentUser, db: DbDep, store: StoreDep, audit: AuditDep) -> dict[str, Any]:
+    """The bouts of each activity pooled across the session's processed recordings (trials and
+    continuous ones; corrections applied)."""
+    ses = crud.get_session(db, user, session_id)
+    recs = [r for r in ses.recordings if r.status == JobStatus.DONE and r.role in (Role.TRIAL, Role.CONTINUOUS)]
+    audit(db, AuditAction.VIEW, athlete_id=ses.athlete_id, target=f"session {ses.id} bouts")
+    return {"session_id": ses.id, "pooled": bouts_results.session_pooled(store, recs)}
