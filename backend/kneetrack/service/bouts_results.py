@@ -3,8 +3,7 @@ bouts with the corrections applied (the statistics recomputed from the kept sign
 is read from the raw files or computed again by the estimator).
 
 Files, under the recording's folder (docs/service.md, "Files"):
-* ``results/bout_signals.npz``: the signals the statistics need (kneetrack.bouts.signals; time in
-  float64, the series in float32);
+* ``results/bout_signals.npz``: the signals the statistics need (kneetrack.bouts.signals, float64);
 * ``results/bouts_auto.json``: the spans the detector found (rewritten by each processing);
 * ``corrections/bouts.json``: the coach's corrections (kneetrack.bouts.edit), outside ``results/``
   so that no processing touches them: they survive every reprocessing and apply to its new spans;
@@ -65,7 +64,8 @@ def save_detection(store: FileStore, recording_id: int, signals: np.ndarray | No
     res.mkdir(parents=True, exist_ok=True)
     tmp = res / "bout_signals.tmp.npz"
     signals = np.asarray(signals, np.float64)
-    np.savez(tmp, t_s=signals[0], series=signals[1:].astype(np.float32))  # float32: 1e-5 deg, half the size
+    # float64 as computed: the bouts' statistics equal to the last digit what the job computed from them
+    np.savez(tmp, t_s=signals[0], series=signals[1:])
     os.replace(tmp, res / SIGNALS)
     _write_json(res / AUTO, spans)
 

@@ -189,23 +189,21 @@ def progress_json(db: DbSession, user: User, store: FileStore, athlete_id: int, 
 def _progress_items(store: FileStore, rec: Recording, wanted: str) -> list[dict[str, Any]] | None:
     """The cycles of ``rec`` that count for ``wanted``: an activity (walking, running, squats,
     jumps; "jogging": running bouts at a jogging pace) takes the cycles of the recording's bouts of
-    that activity, whatever the recording's label (a live session's running counts as running);
-    any other word, the recording labelled so. None: the recording does not count."""
+    that activity, whatever the recording's label (a live session's running counts as running), with
+    the coach's corrections applied; any other word (and a recording processed before bouts existed),
+    the recording labelled so. None: the recording does not count."""
     from kneetrack.bouts import Activity, Pace
     from kneetrack.service import bouts_results
 
     labelled = (rec.motion or "").strip().lower() == wanted
-    strides = store.load_strides(rec.id) or {}
-    if labelled and not strides.get("from_bouts"):  # the recording's own analysis, by its label
-        return strides.get("items", [])
     found = bouts_results.load(store, rec.id) if wanted in Activity.values() + (Pace.JOGGING.value,) else None
     if found is not None:
         match = [b for b in found["bouts"] if (b["activity"] == wanted if wanted != Pace.JOGGING else
                                                  b["activity"] == Activity.RUNNING and b.get("pace") == Pace.JOGGING)]
         return [it for b in match for it in b.get("items") or []] or None
-    if wanted and not labelled:
+    if wanted and not labelled:  # a recording processed before bouts existed counts by its label
         return None
-    return strides.get("items", [])
+    return (store.load_strides(rec.id) or {}).get("items", [])
 
 
 def _metric_value(item: dict[str, Any], metric: str) -> float:
