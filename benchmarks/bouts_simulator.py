@@ -3,7 +3,10 @@ treadmill session (still, AA, walking, jogging, running, squats, jumps, with pau
 calibrated from the still + AA inside it) for several athletes, and the real walks in
 ../shared/data where present. Deterministic: prints markdown tables (docs/accuracy.md, "Bouts").
 
-    python benchmarks/bouts_simulator.py [--athletes 10] [--first-seed 0] [--rate 100]
+    python benchmarks/bouts_simulator.py [--athletes 10] [--first-seed 0] [--rate 100] [--hard]
+
+--hard: athletes whose sensors turn on the skin (soft-tissue rotation, scale 1) and whose gyro
+biases moved since the calibration and drift (with_gyro_bias_drift's defaults).
 """
 
 from __future__ import annotations
@@ -22,11 +25,16 @@ from kneetrack.pipeline import process  # noqa: E402
 from kneetrack.simulate.treadmill import simulate_treadmill_session  # noqa: E402
 
 
-def simulated(n: int, first: int, rate_hz: float) -> None:
+def simulated(n: int, first: int, rate_hz: float, hard: bool = False) -> None:
+    from kneetrack.simulate import random_athlete, with_gyro_bias_drift, with_soft_tissue_rotation
+
     errors: dict[str, list[float]] = {}
     right = total = sessions_right = 0
     for seed in range(first, first + n):
-        trial, truth = simulate_treadmill_session(seed=seed, sampling_rate_hz=rate_hz)
+        athlete = random_athlete(seed)
+        if hard:
+            athlete = with_gyro_bias_drift(with_soft_tissue_rotation(athlete, seed, 1.0), seed)
+        trial, truth = simulate_treadmill_session(athlete=athlete, seed=seed, sampling_rate_hz=rate_hz)
         res = process(trial.recording, params={"calibration": "auto"})
         found = bouts.find_bouts(bouts.from_recording(trial.recording, res.t_s, res.knee_flexion_deg))
         labels_ok = [(b["activity"], b["pace"]) for b in found] == [(b.activity, b.pace) for b in truth]
@@ -40,7 +48,8 @@ def simulated(n: int, first: int, rate_hz: float) -> None:
                 continue
             key = want.motion if want.activity != "standing" else "standing"
             errors.setdefault(key, []).extend([abs(got["t_start_s"] - want.t_start_s), abs(got["t_end_s"] - want.t_end_s)])
-    print(f"Simulator, {n} athletes (seeds {first}-{first + n - 1}), {rate_hz:g} Hz: {sessions_right}/{n} sessions with "
+    what = ", soft-tissue rotation and moving gyro biases" if hard else ""
+    print(f"Simulator{what}, {n} athletes (seeds {first}-{first + n - 1}), {rate_hz:g} Hz: {sessions_right}/{n} sessions with "
           f"every bout's activity right ({right}/{total} bouts)\n")
     print("| bout | boundaries | mean error (s) | worst (s) |")
     print("|---|---|---|---|")
@@ -86,9 +95,11 @@ def main() -> None:
     ap.add_argument("--athletes", type=int, default=10)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--rate", type=float, default=100.0)
+    ap.add_argument("--hard", action="store_true", help="soft-tissue rotation and moving gyro biases")
     args = ap.parse_args()
-    simulated(args.athletes, args.first_seed, args.rate)
-    real()
+    simulated(args.athletes, args.first_seed, args.rate, args.hard)
+    if not args.hard:
+        real()
 
 
 if __name__ == "__main__":
