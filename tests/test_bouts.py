@@ -178,3 +178,19 @@ def test_true_bouts_merge_neighbouring_standing():
     out = true_bouts([("still", 0, 10), ("standing", 10, 12), ("aa", 12, 20), ("standing", 20, 21)])
     assert [(b.activity, b.t_start_s, b.t_end_s) for b in out] == [
         ("standing", 0, 12), ("other", 12, 20), ("standing", 20, 21)]
+
+
+def test_the_command_line_writes_the_treadmill_session_and_its_bouts(tmp_path):
+    import json
+
+    from kneetrack.cli import main
+    from kneetrack.io.native_csv import read_native_csv
+
+    try:
+        main(["simulate", "--treadmill", "--rate", "50", "--seed", "4", "-o", str(tmp_path / "s.csv")])
+    except SystemExit as exc:
+        assert not exc.code
+    info = json.loads((tmp_path / "bouts.json").read_text())
+    _, truth = simulate_treadmill_session(seed=4, sampling_rate_hz=50.0)
+    assert [b["activity"] for b in info["bouts"]] == [b.activity for b in truth]
+    assert info["bouts"][-1]["t_end_s"] == pytest.approx(read_native_csv(tmp_path / "s.csv").t_s[-1], abs=0.05)

@@ -20,7 +20,7 @@ def test_a_stopped_live_treadmill_session_is_reviewed_by_its_bouts(service):  # 
     a = httpx.post(f"{base}/api/athletes", json={"name": "Treadmill", "side": "right"}, headers=h).json()
     sid = httpx.post(f"{base}/api/sessions", json={"athlete_id": a["id"], "date": "2026-12-01", "side": "right"},
                      headers=h).json()["id"]
-    trial, truth = simulate_treadmill_session(seed=3, sampling_rate_hz=100.0, aa_s=22.0)  # the AA phase takes 20 s
+    trial, truth = simulate_treadmill_session(seed=3, sampling_rate_hz=100.0)  # AA 12-34 s: the AA phase takes 20 s
     rec = trial.recording
     aa_end = 34.0  # still 0-10 s, standing 10-12 s, the AA part 12-34 s
 

@@ -5,6 +5,7 @@
                        [--truth walk_truth.csv]
     kneetrack simulate --session DIR [--seed N] [--rate R]     # all seven motions + athlete.json
     kneetrack simulate --continuous -o session.csv [--truth truth.csv] [--segments segments.json]
+    kneetrack simulate --treadmill -o session.csv [--truth truth.csv] [--segments bouts.json]
 """
 
 from __future__ import annotations
@@ -42,6 +43,9 @@ def register(sub: Any) -> None:
     what.add_argument("--session", metavar="DIR", help="write all seven motions, their truth and athlete.json to DIR")
     what.add_argument("--continuous", action="store_true",
                       help="one recording: still, AA, then walking, jogging, running, squats, jumps (needs -o)")
+    what.add_argument("--treadmill", action="store_true",
+                      help="a coach's treadmill session as one recording: still, AA, then walking, jogging, running, "
+                           "squats and jumps with standing pauses; its true bouts go to --segments (needs -o)")
     p.add_argument("--duration", type=float, default=None,
                    help="trial duration in s (default: still 10, aa 20, others 30; with --session or "
                         "--continuous: the duration of each motion other than still and aa)")
@@ -58,8 +62,8 @@ def register(sub: Any) -> None:
                         "0 none (default). The truth stays the bones' angle")
     p.add_argument("-o", "--output", help="output native CSV (--motion, --continuous)")
     p.add_argument("--truth", help="also write the true angle as CSV t,knee_flexion_deg")
-    p.add_argument("--segments", help="--continuous: where to write the parts' time ranges "
-                                      "(default: segments.json beside the output)")
+    p.add_argument("--segments", help="--continuous: where to write the parts' time ranges (default: segments.json "
+                                      "beside the output); --treadmill: the true bouts (default: bouts.json)")
     p.set_defaults(func=run)
 
 
@@ -119,7 +123,23 @@ def run(args: argparse.Namespace) -> int:
         }, indent=1))
         print(f"wrote {seg_path}")
         return 0
+    if args.treadmill:
+        return _treadmill(args, athlete, truth)
     write_session(Path(args.session), athlete, args.seed, args.rate, args.duration)
+    return 0
+
+
+def _treadmill(args: argparse.Namespace, athlete, truth: Path | None) -> int:
+    from dataclasses import asdict
+
+    from kneetrack.simulate.treadmill import simulate_treadmill_session
+
+    out = _require_output(args)
+    trial, bouts = simulate_treadmill_session(athlete, args.seed, sampling_rate_hz=args.rate)
+    _write_trial(trial, out, truth)
+    path = Path(args.segments) if args.segments else out.parent / "bouts.json"
+    path.write_text(json.dumps({"recording": out.name, "bouts": [asdict(b) for b in bouts]}, indent=1))
+    print(f"wrote {path}")
     return 0
 
 

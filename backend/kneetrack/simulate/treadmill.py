@@ -39,8 +39,9 @@ class TrueBout:
 def simulate_treadmill_session(athlete: Athlete | None = None, seed: int = 0, sampling_rate_hz: float = 100.0,
                                parts: Sequence[tuple[str, float]] = TREADMILL_PARTS,
                                pauses_s: Sequence[float] = TREADMILL_PAUSES_S, still_s: float = 10.0,
-                               aa_s: float = 16.0) -> tuple[SimulatedTrial, list[TrueBout]]:
-    """The session as one recording and its true bouts (time order, covering the recording)."""
+                               aa_s: float = 22.0) -> tuple[SimulatedTrial, list[TrueBout]]:
+    """The session as one recording and its true bouts (time order, covering the recording). The AA
+    part lasts 22 s so that a live session's 20 s AA phase fits inside it when the file is streamed."""
     seed = _check_seed(seed)
     if athlete is None:
         athlete = random_athlete(seed)
