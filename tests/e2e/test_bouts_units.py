@@ -56,3 +56,10 @@ def test_rows_read_as_a_coach_reads_them(js):
 def test_progress_offers_the_activities_then_the_other_labels(js):
     got = js("views/progress.js", "return m.progressChoices(arg);", ["live", "running", "s02"])
     assert got[:5] == ["walking", "running", "jogging", "squats", "jumps"] and got[5:] == ["live", "s02"]
+
+
+def test_labels_name_the_jogging_pace_only(js):
+    got = js("components/bouts.js", "return arg.map(m.activityLabel);",
+             [{"activity": "running", "pace": "jogging"}, {"activity": "running", "pace": "running"},
+              {"activity": "walking", "pace": None}])
+    assert got == ["Running (jogging)", "Running", "Walking"]

@@ -13,10 +13,10 @@ export const ACTIVITY_COLORS = {
   standing: "#8a8f98", walking: "#2b8a3e", running: "#c85a00", squats: "#7a3db8", jumps: "#1f5fbf", other: "#b08900",
 };
 
-/** The label a coach reads: "Running (jogging)", "Walking" (pure). */
+/** The label a coach reads: "Running (jogging)", "Running", "Walking" (pure). */
 export function activityLabel(bout) {
   const name = bout.activity.charAt(0).toUpperCase() + bout.activity.slice(1);
-  return bout.activity === "running" && bout.pace ? `${name} (${bout.pace})` : name;
+  return bout.activity === "running" && bout.pace === "jogging" ? `${name} (jogging)` : name;
 }
 
 /** Plotly rectangle shapes, one band per bout, spanning the plot's height (pure). */
