@@ -21,6 +21,7 @@ _COMMAND_MODULES = {
     "stream": "kneetrack.cli.stream",
     "users": "kneetrack.cli.users",
     "worker": "kneetrack.cli.worker",
+    "report": "kneetrack.cli.report",
 }
 
 

@@ -26,6 +26,7 @@ from kneetrack.service.api.routes import (
     health,
     methods,
     recordings,
+    session_files,
     sessions,
     users,
 )
@@ -131,7 +132,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     opened.include_router(auth.open_router)
     app.include_router(opened)
     api = APIRouter(prefix="/api", dependencies=[Depends(current_user)])
-    for module in (auth, users, athletes, export, sessions, recordings, methods, gateway_tokens, audit):
+    for module in (auth, users, athletes, export, sessions, session_files, recordings, methods, gateway_tokens, audit):
         api.include_router(module.router)
     app.include_router(api)
     app.include_router(live_rest_router, dependencies=[Depends(current_user)])

@@ -116,8 +116,12 @@ async def _delete(state: Any, plan: Callable[[DbSession, User, int], tuple[Delet
 
 
 def _remove_files(store: FileStore, deleted: Deleted) -> None:
+    from kneetrack.service.report.store import ReportStore
+
     for rid in deleted.recording_ids:
         store.remove_recording(rid)
+    for sid in deleted.session_ids:
+        ReportStore(store.data_dir).remove_session(sid)
 
 
 async def delete_athlete(state: Any, user: User, athlete_id: int, audit: RequestAudit) -> Deleted:

@@ -73,6 +73,8 @@ class JobActors:
                                       queue_name=QUEUE)
         self.compare = dramatiq.actor(self._compare, broker=broker, actor_name="kneetrack_compare",
                                       queue_name=QUEUE)
+        self.report = dramatiq.actor(self._report, broker=broker, actor_name="kneetrack_report",
+                                     queue_name=QUEUE)
 
     def serve(self, work: JobWork) -> None:
         self.work = work
@@ -82,6 +84,12 @@ class JobActors:
 
     def send_method(self, recording_id: int, generation: int, method: str) -> None:
         self.compare.send(int(recording_id), int(generation), str(method))
+
+    def send_report(self, session_id: int, fingerprint: str) -> None:
+        self.report.send(int(session_id), str(fingerprint))
+
+    def _report(self, session_id: int, fingerprint: str) -> None:
+        self._work().report(session_id, fingerprint)  # never raises: a failure is kept as the report's state
 
     def _process(self, recording_id: int) -> None:
         try:
@@ -115,6 +123,9 @@ class DramatiqJobRunner:
 
     def submit_method(self, recording_id: int, generation: int, method: str) -> None:
         self.actors.send_method(recording_id, generation, method)
+
+    def submit_report(self, session_id: int, fingerprint: str) -> None:
+        self.actors.send_report(session_id, fingerprint)
 
     def resume_unfinished(self) -> list[int]:
         """Enqueue every recording and comparison left queued, or processing with no progress for

@@ -116,6 +116,13 @@ class JobWork:
         self._fail(recording_id, exhausted, _stopped_message(exhausted.attempt))
         return None
 
+    # ---------------------------------------------------------- reports
+    def report(self, session_id: int, fingerprint: str) -> None:
+        """Render the session's report (report/jobs.py: its state is kept beside the PDF)."""
+        from kneetrack.service.report import jobs as report_jobs
+
+        report_jobs.build(self.factory, self.store, session_id, fingerprint)
+
     # ---------------------------------------------------- method comparisons
     def compare(self, recording_id: int, generation: int, method: str) -> None:
         """The angle of generation ``generation`` of the recording by ``method``, into its MethodResult."""

@@ -59,6 +59,9 @@ class JobRunner(Protocol):
         """Compute generation ``generation`` of the recording with ``method`` (its MethodResult row
         must be queued)."""
 
+    def submit_report(self, session_id: int, fingerprint: str) -> None:
+        """Render the session's report (as it is at ``fingerprint``: report/content.py)."""
+
     def resume_unfinished(self) -> list[int]:
         """Queue again what was left queued or processing; returns the recordings' ids."""
 
@@ -114,6 +117,9 @@ class ThreadJobRunner:
     def submit_method(self, recording_id: int, generation: int, method: str) -> None:
         self._submit(("method", recording_id, generation, method), self.work.compare, recording_id, generation,
                      method)
+
+    def submit_report(self, session_id: int, fingerprint: str) -> None:
+        self._submit(("report", session_id, fingerprint), self.work.report, session_id, fingerprint)
 
     def _submit(self, key: tuple, fn, *args) -> None:
         with self._lock:

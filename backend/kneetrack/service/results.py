@@ -163,6 +163,12 @@ def compute_reference(store: FileStore, r: Recording) -> dict[str, Any]:
 def progress_json(db: DbSession, user: User, store: FileStore, athlete_id: int, motion: str | None, metric: str
                   ) -> dict[str, Any]:
     get_athlete(db, user, athlete_id)
+    return athlete_progress(db, store, athlete_id, motion, metric)
+
+
+def athlete_progress(db: DbSession, store: FileStore, athlete_id: int, motion: str | None, metric: str
+                     ) -> dict[str, Any]:
+    """:func:`progress_json` for an athlete already checked (the session report, the command line)."""
     if metric not in STRIDE_METRICS:
         raise BadRequest(f"Unknown metric '{metric}'. Use one of {', '.join(STRIDE_METRICS)}.")
     stmt = (select(Recording, Session).join(Session, Recording.session_id == Session.id)

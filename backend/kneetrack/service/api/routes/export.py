@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import tempfile
 import zipfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -128,19 +128,28 @@ async def export_athlete(athlete_id: Id, user: CurrentUser, request: Request, au
     recording's knee angle as CSV, and metadata.json (athlete, sessions, recordings, calibration
     qualities, summaries, reference metrics)."""
     state = request.app.state
-    spool = tempfile.SpooledTemporaryFile(max_size=_SPOOL_BYTES)
 
-    def build() -> None:
+    def build(spool) -> None:
         with session_scope(state.sessionmaker) as db:
             a = crud.get_athlete(db, user, athlete_id)
             n = build_export(db, state.store, state.live_hub.root, a, spool)
-            size = spool.tell()
             audit(db, AuditAction.EXPORT, athlete_id=a.id, target=f"athlete {a.id}",
-                  detail={"files": n, "bytes": size})
+                  detail={"files": n, "bytes": spool.tell()})
+
+    return await zip_response(build, f"athlete-{athlete_id}-export.zip")
+
+
+async def zip_response(build: Callable[[Any], None], filename: str) -> StreamingResponse:
+    """``build(fileobj)`` run in a worker thread into a spooled file (memory up to 32 MB, then a
+    temporary file), then streamed as ``filename``."""
+    spool = tempfile.SpooledTemporaryFile(max_size=_SPOOL_BYTES)
+
+    def run() -> None:
+        build(spool)
         spool.seek(0)
 
     try:
-        await run_in_threadpool(build)
+        await run_in_threadpool(run)
     except BaseException:
         spool.close()
         raise
@@ -152,4 +161,4 @@ async def export_athlete(athlete_id: Id, user: CurrentUser, request: Request, au
             spool.close()
 
     return StreamingResponse(chunks(), media_type="application/zip", headers={
-        "Content-Disposition": f'attachment; filename="athlete-{athlete_id}-export.zip"'})
+        "Content-Disposition": f'attachment; filename="{filename}"'})
