@@ -197,6 +197,7 @@ export async function recordingView(root, route, ctx) {
           session ? ` · ${session.athlete_name || ""} · ${date(session.date)}` : "")),
       h("div", { class: "head-actions" }, statusBadge(rec),
         h("a", { class: "btn", id: "export-csv", href: api.kneeAngleCsvUrl(id), download: `knee_angle_recording_${id}.csv` }, "↓ Export CSV"),
+        h("a", { class: "btn", id: "export-session-xlsx", href: `/api/sessions/${rec.session_id}/tables.xlsx`, download: "" }, "↓ Strides table (Excel)"),
         deleteButton)),
     warnings,
     metricGrid(metricCards(rec.summary)),

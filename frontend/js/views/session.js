@@ -3,6 +3,7 @@ import { api } from "../api.js";
 import { can } from "../auth.js";
 import { calibrationText } from "../components/calibration.js";
 import { confirmDialog } from "../components/dialog.js";
+import { exportsCard } from "../components/exports.js";
 import { qualityList } from "../components/quality.js";
 import { uploadPanel } from "../components/upload.js";
 import { h, mount } from "../dom.js";
@@ -206,6 +207,7 @@ export async function sessionView(root, route, ctx) {
     h("section", { class: "card", "aria-labelledby": "recordings-title" },
       h("div", { class: "card-head" }, h("h2", { id: "recordings-title" }, "Recordings"), compareButton),
       tableSlot),
+    exportsCard(session, ctx),
     upload ? h("div", { class: "grid-2-1" }, upload, calSlot) : calSlot);
 }
 
