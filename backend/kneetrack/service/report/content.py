@@ -82,6 +82,12 @@ def recording_parts(store: FileStore, r: Recording, *, with_angle: bool = True) 
     strides = results.strides_json(store, r)
     angle = (results.knee_angle_json(store, r, TRACE_POINTS, cap=TRACE_POINTS) if with_angle
              else {"t": [], "knee_flexion_deg": []})
+    return split_bouts(rec, strides, angle)
+
+
+def split_bouts(rec: dict[str, Any], strides: dict[str, Any], angle: dict[str, Any]) -> list[Part]:
+    """The parts of one recording (its API answers): a part per bout of ``summary["bouts"]`` with
+    the strides that start inside it, else one part, the whole recording."""
     label = rec["motion"] or f"Recording {rec['id']}"
     bouts = (rec.get("summary") or {}).get("bouts") or []
     if not bouts:
