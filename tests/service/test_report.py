@@ -110,7 +110,7 @@ def test_report_numbers_equal_the_api(report, demo):
             assert numbers(row) == [str(st["count"]), f(st["cadence_steps_per_min"], "cadence"),
                                     f(st["peak_stance_flexion_deg_mean"], "deg"),
                                     f(st["peak_swing_flexion_deg_mean"], "deg"),
-                                    f(st["range_of_motion_deg_mean"], "deg")], row
+                                    f(st["range_of_motion_deg_mean"], "deg"), f(s["range_deg"], "deg")], row
             expected = [[str(it["index"] + 1), f(it["t_start_s"], "s"), f(it["stride_time_s"], "s"),
                          f(it["cadence_steps_per_min"], "cadence"), f(it["peak_stance_flexion_deg"], "deg"),
                          f(it["peak_swing_flexion_deg"], "deg"), f(it["range_of_motion_deg"], "deg")]
@@ -118,7 +118,7 @@ def test_report_numbers_equal_the_api(report, demo):
         else:
             rep = s["repetitions"]
             assert numbers(row) == [str(rep["count"]), f(rep["peak_flexion_deg_mean"], "deg"),
-                                    f(s["range_deg"], "deg")], row
+                                    f(s["range_deg"], "deg")], row  # no per-repetition mean in the summary
             expected = [[str(it["index"] + 1), f(it["t_start_s"], "s"), f(it["t_end_s"], "s"),
                          f(it["peak_flexion_deg"], "deg"), f(it["range_of_motion_deg"], "deg")]
                         for it in strides["items"]]

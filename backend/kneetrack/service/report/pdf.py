@@ -71,9 +71,12 @@ class _Pdf(FPDF):
     def svg(self, data: bytes, w: float, x: float | None = None, y: float | None = None):
         return self.image(io.BytesIO(data), x=x, y=y, w=w)
 
-    def table_of(self, header: list[str], rows: list[list[str]], widths: tuple | None = None) -> None:
+    def table_of(self, header: list[str], rows: list[list[str]], widths: tuple | None = None,
+                 numbers: bool = True) -> None:
+        """Text in the first column (all columns: ``numbers=False``) left-aligned, numbers right-aligned."""
         self.set_font("dejavu", size=7.5)
-        with self.table(col_widths=widths, text_align="RIGHT", headings_style=_HEAD, line_height=4.2,
+        align = ("LEFT",) + ("RIGHT" if numbers else "LEFT",) * (len(header) - 1)
+        with self.table(col_widths=widths, text_align=align, headings_style=_HEAD, line_height=4.2,
                         first_row_as_headings=True) as table:
             for row in [header, *rows]:
                 r = table.row()
@@ -112,8 +115,11 @@ def _front_page(pdf: _Pdf, c: Content) -> None:
         pdf.para("No movement of this session has been processed yet.")
     else:
         pdf.table_of(["Activity", "Count", "Cadence (steps/min)", "Peak flexion in stance (°)",
-                      "Peak flexion in swing (°)", "Peak flexion (°)", "Range of motion (°)"],
-                     [_overview_row(p) for p in c.parts], widths=(26, 12, 16, 18, 18, 16, 16))
+                      "Peak flexion in swing (°)", "Peak flexion (°)", "Range of motion per stride (°)",
+                      "Knee angle range (°)"],
+                     [_overview_row(p) for p in c.parts], widths=(26, 12, 16, 18, 18, 16, 20, 18))
+        pdf.para("Means over the strides or repetitions of each activity; the knee angle range is from the "
+                 "least to the most flexed moment of the whole recording.", 8)
     for r in c.other_recordings:
         pdf.para(f"{r['motion'] or 'Recording ' + str(r['id'])}: not in this report "
                  f"({'it could not be processed' if r['status'] == 'failed' else 'still being processed'}).")
@@ -141,7 +147,7 @@ def _calibration(pdf: _Pdf, c: Content) -> None:
                      f"swing range {fmt(aa.get('range_deg'), 'deg')}°, axis consistency "
                      f"{fmt(aa.get('axis_consistency'), 'r')}"])
     if rows:
-        pdf.table_of(["Recording", "Duration", "Quality"], rows, widths=(30, 20, 130))
+        pdf.table_of(["Recording", "Duration", "Quality"], rows, widths=(30, 20, 130), numbers=False)
     for w in q.get("warnings") or []:
         pdf.para(f"Note: {w}")
     pdf.ln(1)
@@ -157,8 +163,7 @@ def _overview_row(p: Part) -> list[str]:
     count = st.get("count", rep.get("count"))
     return [p.label, fmt(count, None), fmt(st.get("cadence_steps_per_min"), "cadence"),
             fmt(st.get("peak_stance_flexion_deg_mean"), "deg"), fmt(st.get("peak_swing_flexion_deg_mean"), "deg"),
-            fmt(rep.get("peak_flexion_deg_mean"), "deg"),
-            fmt(st.get("range_of_motion_deg_mean"), "deg") if st else
+            fmt(rep.get("peak_flexion_deg_mean"), "deg"), fmt(st.get("range_of_motion_deg_mean"), "deg"),
             fmt((p.summary or {}).get("range_deg"), "deg")]
 
 
