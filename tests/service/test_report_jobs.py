@@ -128,3 +128,21 @@ def test_bouts_split_a_recording_into_parts_and_table_rows():
                                                (13, None, "13"), (101.049, "cadence", "101.0"), (1.18754, "s", "1.19")])
 def test_report_number_format(value, unit, text):
     assert pdf.fmt(value, unit) == text
+
+
+def test_one_report_job_at_a_time_per_session(client, sample_files, monkeypatch):
+    """Polled while the job runs and the session changes: no second job until the first is done,
+    then one for the new state."""
+    athlete = client.post("/api/athletes", json={"name": "Busy Session"}).json()
+    sid = session_with_walking(client, sample_files, athlete["id"], "2026-03-01")
+    submitted = []
+    monkeypatch.setattr(client.app.state.jobs, "submit_report", lambda *args: submitted.append(args))
+    assert client.get(f"/api/sessions/{sid}/report.pdf").status_code == 202
+    assert wait_for(client, upload(client, sid, sample_files["walking"], "trial", "walking2").json()["id"])
+    assert client.get(f"/api/sessions/{sid}/report.pdf").status_code == 202
+    assert len(submitted) == 1  # the first job is still queued: no second one
+    monkeypatch.undo()
+    jobs.build(client.app.state.sessionmaker, client.app.state.store, *submitted[0])  # the job runs
+    r = get_report(client, sid)
+    assert r.status_code == 200
+    assert "walking2" in " ".join(pdf_words(r.content)) if shutil.which("pdftotext") else True

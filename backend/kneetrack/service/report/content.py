@@ -124,9 +124,11 @@ def fingerprint(db: DbSession, s: Session) -> str:
                       .join(Session, Recording.session_id == Session.id)
                       .where(Session.athlete_id == s.athlete_id, Session.date <= s.date)
                       .order_by(Recording.id)).all()
+    pending = {JobStatus.QUEUED, JobStatus.PROCESSING}
     key = {"session": [s.id, s.date.isoformat(), s.notes, str(s.side), s.calibration_version,
                        s.athlete.name, s.athlete.notes, str(s.athlete.side)],
-           "recordings": [[str(v) for v in row] for row in rows], "format": 1}
+           # a recording being processed: not its updated_at, which every progress report moves
+           "recordings": [[str(v) for v in (row[:3] if row[2] in pending else row)] for row in rows], "format": 1}
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:24]
 
 

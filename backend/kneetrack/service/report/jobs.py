@@ -46,12 +46,11 @@ def request_report(db: DbSession, store: FileStore, submit, s: Session) -> Path 
     path = reports.ready(s.id, fp)
     if path is not None:
         return path
-    state = reports.state(s.id)
-    if state and state.get("fingerprint") == fp:
-        if state.get("status") == FAILED:
-            raise Unprocessable(state.get("error") or "The report could not be made.")
-        if state.get("status") == QUEUED and time.time() - float(state.get("at", 0)) < STALE_S:
-            return Pending(s.id, QUEUED)
+    state = reports.state(s.id) or {}
+    if state.get("fingerprint") == fp and state.get("status") == FAILED:
+        raise Unprocessable(state.get("error") or "The report could not be made.")
+    if state.get("status") == QUEUED and time.time() - float(state.get("at", 0)) < STALE_S:
+        return Pending(s.id, QUEUED)  # one job at a time per session; a change meanwhile: the next after it
     reports.set_state(s.id, fp, QUEUED)
     submit(s.id, fp)
     return Pending(s.id, QUEUED)
@@ -83,7 +82,9 @@ def build(factory: sessionmaker[DbSession], store: FileStore, session_id: int, f
             if s is None:  # deleted meanwhile
                 reports.remove_session(session_id)
                 return
-            if reports.ready(session_id, content.fingerprint(db, s)):
+            current = content.fingerprint(db, s)
+            if reports.ready(session_id, current):  # made meanwhile (the zip, the command line)
+                reports.set_state(session_id, current, DONE)
                 return
             fp, data = render_session(db, store, s)
         reports.save_pdf(session_id, fp, data)
