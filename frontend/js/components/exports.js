@@ -44,7 +44,7 @@ function save(blob, filename) {
 }
 
 export function reportButton(session, ctx) {
-  const label = "⎙ Report (PDF)";
+  const label = "↓ Report (PDF)";
   const button = h("button", { type: "button", class: "btn btn-primary", id: "session-report" }, label);
   button.addEventListener("click", async () => {
     button.disabled = true;
