@@ -94,7 +94,7 @@ def test_report_numbers_equal_the_api(report, demo):
     session = demo.get(f"/api/sessions/{demo.session_id}").json()
     athlete = demo.get(f"/api/athletes/{session['athlete_id']}").json()
     trials = [x for x in session["recordings"] if x["role"] == "trial"]
-    assert len(pages) == 1 + len(trials)  # the front page, then a page per recording
+    assert len(pages) == 1 + len(trials)  # the front page, then a page per recording (its table fits)
     front = pages[0]
     assert athlete["name"] in front and session["date"] in front and "Right knee" in front
     assert " ".join(session["notes"].split()[:4]) in " ".join(front.split())
@@ -127,6 +127,8 @@ def test_report_numbers_equal_the_api(report, demo):
                  if re.fullmatch(r"\s*\d+(\s+-?\d+\.\d+)+\s*", line)]
         assert table == expected, rec["motion"]
         assert f"from {f(s['min_deg'], 'deg')}° to {f(s['max_deg'], 'deg')}°" in page
+        assert s["calibration_source"] == "still+aa"
+        assert "Calibrated with the session's standing + knee-swing recordings." in " ".join(page.split())
         ref = rec["reference"]
         assert (f"RMSE {f(ref['rmse_deg'], 'rmse')}°, {f(ref['rmse_offset_aligned_deg'], 'rmse')}°"
                 in " ".join(page.split())), rec["motion"]

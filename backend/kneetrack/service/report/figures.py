@@ -34,7 +34,7 @@ def _floats(values) -> np.ndarray:
 
 def trace_svg(t_s: list, knee_deg: list, width_in: float = 7.0) -> bytes:
     with _LOCK, plt.rc_context(_STYLE):
-        fig, ax = plt.subplots(figsize=(width_in, 1.9))
+        fig, ax = plt.subplots(figsize=(width_in, 1.6))
         ax.plot(_floats(t_s), _floats(knee_deg), color=_LINE, lw=0.7)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("knee flexion (°)")

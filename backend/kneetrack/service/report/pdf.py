@@ -20,6 +20,8 @@ _FONTS = Path(matplotlib.get_data_path()) / "fonts" / "ttf"
 PRECISION = {"deg": 1, "s": 2, "cadence": 1, "r": 3, "rmse": 2}
 SIDE_WORDS = {"left": "Left knee", "right": "Right knee"}
 KIND_WORDS = {"gait": "strides", "repetitions": "repetitions", "none": "no strides or repetitions found"}
+CALIBRATION_WORDS = {"still+aa": "Calibrated with the session's standing + knee-swing recordings.",
+                     "motion": "Calibrated from the movement itself (no standing + knee-swing recordings used)."}
 _HEAD = FontFace(emphasis="BOLD", fill_color=(232, 238, 246))
 
 # the stride table's columns: header, the item's field, precision
@@ -174,19 +176,19 @@ def _part(pdf: _Pdf, c: Content, p: Part) -> None:
     s = p.summary or {}
     pdf.para(f"{fmt(s.get('duration_s'), 's')} s recorded; knee flexion from {fmt(s.get('min_deg'), 'deg')}° "
              f"to {fmt(s.get('max_deg'), 'deg')}°; {fmt(st.get('count', rep.get('count', 0)), None)} "
-             f"{KIND_WORDS.get(p.kind, p.kind)}.")
+             f"{KIND_WORDS.get(p.kind, p.kind)}. {CALIBRATION_WORDS.get(s.get('calibration_source'), '')}".strip())
     pdf.ln(1)
     pdf.svg(figures.trace_svg(p.angle["t"], p.angle["knee_flexion_deg"]), w=180)
     pdf.ln(1)
-    y = pdf.get_y()
+    y, bottom = pdf.get_y(), pdf.get_y()
     cycle = p.strides.get("cycle")
     if cycle:
-        pdf.svg(figures.cycle_svg(cycle, p.kind), w=88, x=15, y=y)
+        bottom = max(bottom, y + pdf.svg(figures.cycle_svg(cycle, p.kind), w=88, x=15, y=y).rendered_height)
     prog = c.progress.get(p.recording["motion"])
     if prog and prog["points"]:
         label = "peak flexion in swing (°)" if prog["metric"] == "peak_swing_flexion_deg" else "peak flexion (°)"
-        pdf.svg(figures.progress_svg(prog["points"], label), w=88, x=107, y=y)
-    pdf.set_y(y + 58 if (cycle or prog) else y)
+        bottom = max(bottom, y + pdf.svg(figures.progress_svg(prog["points"], label), w=88, x=107, y=y).rendered_height)
+    pdf.set_y(bottom + 1)
     if cycle or (prog and prog["points"]):
         words = []
         if cycle:
