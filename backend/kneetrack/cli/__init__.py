@@ -22,6 +22,7 @@ _COMMAND_MODULES = {
     "gateway": "kneetrack.cli.gateway",
     "users": "kneetrack.cli.users",
     "worker": "kneetrack.cli.worker",
+    "report": "kneetrack.cli.report",
 }
 
 
