@@ -59,12 +59,18 @@ def test_two_ngimus_through_the_gateway_into_a_live_session(live_server):
 
     async def main():
         async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
-            assert (await post_phase(live_server.http, sid, "motion")).status_code == 200
             gw = GatewayProcess(["ngimu", "--thigh-port", str(ports[0]), "--shank-port", str(ports[1]),
                                  "--listen", "127.0.0.1", "--url", live_server.ws(f"/ws/sessions/{sid}/ingest")],
                                 wait_udp_ports=ports)
             try:
                 emu.start()
+                # the coach presses "Find it from the motion" once the page says the sensors are connected
+                # (before, the server refuses: nothing would be recorded)
+                for _ in range(400):
+                    if (await get_state(live_server.http, sid))["connected_gateway"]:
+                        break
+                    await asyncio.sleep(0.025)
+                assert (await post_phase(live_server.http, sid, "motion")).status_code == 200
                 await asyncio.to_thread(emu.join, 120)
                 await asyncio.sleep(0.5)
             finally:
