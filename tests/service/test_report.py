@@ -89,49 +89,53 @@ def test_report_is_a_background_job_then_the_pdf(report, demo):
 
 
 def test_report_numbers_equal_the_api(report, demo):
+    """A part per activity bout with strides or repetitions (GET /api/recordings/{id}/bouts), each
+    number at the printed precision; the reference agreement is the whole recording's."""
     _, _, path = report
     pages = pdf_text(path)
     session = demo.get(f"/api/sessions/{demo.session_id}").json()
     athlete = demo.get(f"/api/athletes/{session['athlete_id']}").json()
     trials = [x for x in session["recordings"] if x["role"] == "trial"]
-    assert len(pages) == 1 + len(trials)  # the front page, then a page per recording (its table fits)
+    parts = [(rec, b) for rec in trials for b in demo.get(f"/api/recordings/{rec['id']}/bouts").json()["bouts"]
+             if b["n_cycles"]]
+    assert len(parts) >= len(trials)  # every sample trial has at least one bout of its motion
+    assert len(pages) == 1 + len(parts)  # the front page, then a page per bout (its table fits)
     front = pages[0]
     assert athlete["name"] in front and session["date"] in front and "Right knee" in front
     assert " ".join(session["notes"].split()[:4]) in " ".join(front.split())
     q = session["calibration"]["quality"]
     assert f"{f(q['still']['thigh_gyr_rms_deg_s'], 's')} °/s" in front
     assert f"swing range {f(q['aa']['range_deg'], 'deg')}°" in front
-    for rec, page in zip(trials, pages[1:]):
-        s = rec["summary"]
-        row = next(line for line in front.splitlines() if line.strip().startswith(rec["motion"] + " "))
-        strides = demo.get(f"/api/recordings/{rec['id']}/strides").json()
-        if strides["kind"] == "gait":
-            st = s["strides"]
-            assert numbers(row) == [str(st["count"]), f(st["cadence_steps_per_min"], "cadence"),
-                                    f(st["peak_stance_flexion_deg_mean"], "deg"),
-                                    f(st["peak_swing_flexion_deg_mean"], "deg"),
-                                    f(st["range_of_motion_deg_mean"], "deg"), f(s["range_deg"], "deg")], row
+    for (rec, b), page in zip(parts, pages[1:]):
+        label = (b["pace"] or b["activity"]) + f" (bout {b['index'] + 1})"
+        row = next((line for line in front.splitlines() if line.strip().startswith(label)), None)
+        assert row is not None, (label, front)
+        s = b["summary"]
+        if b["cycle_kind"] == "stride":
+            assert numbers(row.split(label, 1)[1]) == [
+                str(s["count"]), f(s["cadence_steps_per_min"], "cadence"), f(s["peak_stance_flexion_deg_mean"], "deg"),
+                f(s["peak_swing_flexion_deg_mean"], "deg"), f(s["range_of_motion_deg_mean"], "deg"),
+                f(b["range_of_motion_deg"], "deg")], row
             expected = [[str(it["index"] + 1), f(it["t_start_s"], "s"), f(it["stride_time_s"], "s"),
                          f(it["cadence_steps_per_min"], "cadence"), f(it["peak_stance_flexion_deg"], "deg"),
                          f(it["peak_swing_flexion_deg"], "deg"), f(it["range_of_motion_deg"], "deg")]
-                        for it in strides["items"]]
+                        for it in b["items"]]
         else:
-            rep = s["repetitions"]
-            assert numbers(row) == [str(rep["count"]), f(rep["peak_flexion_deg_mean"], "deg"),
-                                    f(s["range_deg"], "deg")], row  # no per-repetition mean in the summary
+            assert numbers(row.split(label, 1)[1]) == [str(s["count"]), f(s["peak_flexion_deg_mean"], "deg"),
+                                                       f(b["range_of_motion_deg"], "deg")], row
             expected = [[str(it["index"] + 1), f(it["t_start_s"], "s"), f(it["t_end_s"], "s"),
                          f(it["peak_flexion_deg"], "deg"), f(it["range_of_motion_deg"], "deg")]
-                        for it in strides["items"]]
+                        for it in b["items"]]
         assert len(expected) > 0
         table = [numbers(line) for line in page.splitlines()
                  if re.fullmatch(r"\s*\d+(\s+-?\d+\.\d+)+\s*", line)]
-        assert table == expected, rec["motion"]
-        assert f"from {f(s['min_deg'], 'deg')}° to {f(s['max_deg'], 'deg')}°" in page
-        assert s["calibration_source"] == "still+aa"
+        assert table == expected, label
+        assert f"to {f(b['peak_flexion_deg'], 'deg')}°" in page
+        assert rec["summary"]["calibration_source"] == "still+aa"
         assert "Calibrated with the session's standing + knee-swing recordings." in " ".join(page.split())
         ref = rec["reference"]
-        assert (f"RMSE {f(ref['rmse_deg'], 'rmse')}°, {f(ref['rmse_offset_aligned_deg'], 'rmse')}°"
-                in " ".join(page.split())), rec["motion"]
+        assert (f"over the whole recording #{rec['id']}: RMSE {f(ref['rmse_deg'], 'rmse')}°, "
+                f"{f(ref['rmse_offset_aligned_deg'], 'rmse')}°" in " ".join(page.split())), label
         assert f"r = {f(ref['pearson_r'], 'r')}" in page
 
 

@@ -3,10 +3,11 @@ athlete and recordings as their public schemas give them (crud), the strides and
 results.py serves them, the progress as ``GET /api/athletes/{id}/progress`` answers. Nothing is
 computed here that the API does not already answer, so every number of the report is the API's.
 
-A report's *parts* are the activity bouts of the session's trials: a recording's results may list
-``bouts`` (``summary["bouts"]``: items with ``t_start_s``/``t_end_s`` and optionally ``label``,
-``motion`` and their own ``summary``); until they do, each processed trial is one part, the whole
-recording."""
+A report's *parts* are the activity bouts of the session's trials, as ``GET /api/recordings/{id}/bouts``
+answers them (the coach's corrections applied): one part per bout with strides or repetitions
+(walking, running, squats, jumps; standing has none), with that bout's strides, cycle and statistics.
+A recording without bouts (processed before they existed) is one part, the whole recording; a
+result's own ``summary["bouts"]`` list is split the same way (``split_bouts``)."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from fastapi.encoders import jsonable_encoder
 from sqlalchemy import select
 from sqlalchemy.orm import Session as DbSession
 
-from kneetrack.service import crud, results
+from kneetrack.service import bouts_results, crud, results
 from kneetrack.service.models import Recording, Session
 from kneetrack.service.storage import FileStore
 from kneetrack.vocab import JobStatus, Role
@@ -41,6 +42,7 @@ class Part:
     t_end_s: float | None = None
     summary: dict[str, Any] | None = None  # the bout's summary (the recording's for a whole recording)
     bout: int | None = None            # 1, 2, ... of the recording's bouts; None: the whole recording
+    activity: str | None = None        # the bout's activity (walking, running, ...): its progress chart
 
     @property
     def kind(self) -> str:
@@ -82,7 +84,34 @@ def recording_parts(store: FileStore, r: Recording, *, with_angle: bool = True) 
     strides = results.strides_json(store, r)
     angle = (results.knee_angle_json(store, r, TRACE_POINTS, cap=TRACE_POINTS) if with_angle
              else {"t": [], "knee_flexion_deg": []})
+    found = bouts_results.public(r.id, bouts_results.load(store, r.id))["bouts"]
+    if any(b.get("n_cycles") for b in found):
+        return bout_parts(rec, found, angle)
     return split_bouts(rec, strides, angle)
+
+
+_CYCLE_KIND = {"stride": ("gait", "strides"), "repetition": ("repetitions", "repetitions")}
+
+
+def bout_parts(rec: dict[str, Any], found: list[dict[str, Any]], angle: dict[str, Any]) -> list[Part]:
+    """A part per bout with cycles (the API's bouts of one recording): its strides, cycle and
+    statistics as the bouts route answers them, the recording's angle points inside it."""
+    out = []
+    for b in found:
+        if not b.get("n_cycles") or b.get("cycle_kind") not in _CYCLE_KIND:
+            continue
+        kind, key = _CYCLE_KIND[b["cycle_kind"]]
+        t0, t1 = float(b["t_start_s"]), float(b["t_end_s"])
+        inside = [(t, y) for t, y in zip(angle.get("t") or [], angle.get("knee_flexion_deg") or []) if t0 <= t <= t1]
+        ys = [y for _, y in inside if y is not None]
+        summary = {"duration_s": b["duration_s"], "min_deg": min(ys) if ys else None,
+                   "max_deg": b.get("peak_flexion_deg"), "range_deg": b.get("range_of_motion_deg"),
+                   "calibration_source": (rec.get("summary") or {}).get("calibration_source"), key: b.get("summary")}
+        word = b.get("pace") or b["activity"]  # a running bout at a jogging pace: "jogging"
+        out.append(Part(rec, {"kind": kind, "items": b.get("items") or [], "cycle": b.get("cycle")},
+                        {"t": [t for t, _ in inside], "knee_flexion_deg": [y for _, y in inside]},
+                        f"{word} (bout {b['index'] + 1})", t0, t1, summary, b["index"] + 1, b["activity"]))
+    return out
 
 
 def split_bouts(rec: dict[str, Any], strides: dict[str, Any], angle: dict[str, Any]) -> list[Part]:
@@ -107,7 +136,7 @@ def progress(db: DbSession, store: FileStore, s: Session, parts: list[Part]) -> 
     ``GET /api/athletes/{id}/progress?motion=&metric=`` answers), up to this session's date."""
     out: dict[str, dict[str, Any]] = {}
     for p in parts:
-        motion, metric = p.recording["motion"], PROGRESS_METRIC.get(p.kind)
+        motion, metric = p.activity or p.recording["motion"], PROGRESS_METRIC.get(p.kind)
         if not motion or metric is None or motion in out:
             continue
         answer = jsonable_encoder(results.athlete_progress(db, store, s.athlete_id, motion, metric))

@@ -184,7 +184,7 @@ def _part(pdf: _Pdf, c: Content, p: Part) -> None:
     cycle = p.strides.get("cycle")
     if cycle:
         bottom = max(bottom, y + pdf.svg(figures.cycle_svg(cycle, p.kind), w=88, x=15, y=y).rendered_height)
-    prog = c.progress.get(p.recording["motion"])
+    prog = c.progress.get(p.activity or p.recording["motion"])
     if prog and prog["points"]:
         label = "peak flexion in swing (°)" if prog["metric"] == "peak_swing_flexion_deg" else "peak flexion (°)"
         bottom = max(bottom, y + pdf.svg(figures.progress_svg(prog["points"], label), w=88, x=107, y=y).rendered_height)
@@ -204,10 +204,11 @@ def _part(pdf: _Pdf, c: Content, p: Part) -> None:
 
 
 def _agreement(pdf: _Pdf, p: Part) -> None:
-    ref = p.recording.get("reference") if p.bout is None else None
+    ref = p.recording.get("reference")
     if not ref:
         return
-    pdf.para(f"Agreement with the reference (e.g. motion capture): RMSE {fmt(ref.get('rmse_deg'), 'rmse')}°, "
+    whole = "" if p.bout is None else f" over the whole recording #{p.recording['id']}"
+    pdf.para(f"Agreement with the reference (e.g. motion capture){whole}: RMSE {fmt(ref.get('rmse_deg'), 'rmse')}°, "
              f"{fmt(ref.get('rmse_offset_aligned_deg'), 'rmse')}° once the constant offset is removed; "
              f"correlation r = {fmt(ref.get('pearson_r'), 'r')}.")
     pdf.ln(1)
