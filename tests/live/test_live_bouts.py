@@ -11,7 +11,7 @@ import httpx
 from kneetrack.service.live.gateway import Gateway
 from kneetrack.simulate.treadmill import simulate_treadmill_session
 
-from .conftest import post_phase, wait_phase
+from .conftest import post_phase, press, wait_phase
 from .test_service_integration import _wait_done, service  # noqa: F401  (the fixture)
 
 
@@ -24,15 +24,13 @@ def test_a_stopped_live_treadmill_session_is_reviewed_by_its_bouts(service):  # 
     rec = trial.recording
     aa_end = 34.0  # still 0-10 s, standing 10-12 s, the AA part 12-34 s
 
-    async def stream(part):
-        return await Gateway(part, service.ws(f"/ws/sessions/{sid}/ingest"), rate=0, token=service.token).run()
+    async def stream(part, **kw):
+        return await Gateway(part, service.ws(f"/ws/sessions/{sid}/ingest"), rate=0, token=service.token, **kw).run()
 
     async def main():
-        await post_phase(base, sid, "still", h)
-        await stream(rec.slice_time(0.0, 10.5))
+        await stream(rec.slice_time(0.0, 10.5), once_connected=press(base, sid, "still", h))
         await wait_phase(base, sid, "still_done", headers=h)
-        await post_phase(base, sid, "aa", h)
-        await stream(rec.slice_time(10.5, aa_end))
+        await stream(rec.slice_time(10.5, aa_end), once_connected=press(base, sid, "aa", h))
         await wait_phase(base, sid, "review", headers=h)
         await post_phase(base, sid, "accept", h)
         await post_phase(base, sid, "live", h)
