@@ -26,6 +26,10 @@ export function dataFlow({ nowMs, lastDataMs, sinceMs, phase, gatewayConnected }
   if (!EXPECTS_DATA.has(phase)) return { trouble: false };
   const ref = typeof lastDataMs === "number" ? Math.max(lastDataMs, sinceMs || 0) : sinceMs;
   const sinceS = typeof ref === "number" ? Math.max(0, (nowMs - ref) / 1000) : 0;
+  if (!gatewayConnected && typeof lastDataMs !== "number") {
+    return { trouble: true, sinceS, title: "Waiting for the sensors: not connected yet",
+      advice: "Start the sensor gateway (its command is below). This step begins by itself once the sensors send data; Cancel leaves it." };
+  }
   if (!gatewayConnected) {
     return { trouble: true, sinceS, title: `Sensors disconnected — no data for ${clockText(sinceS)}`,
       advice: "The sensor gateway is not connected. Check that it is running and on the network; the page carries on by itself when it reconnects." };

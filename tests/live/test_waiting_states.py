@@ -18,15 +18,20 @@ from .conftest import ViewerLog, get_state, post_phase, press, wait_phase
 from .synth import continuous_session
 
 
-def test_still_aa_and_motion_without_sensors_are_refused_with_why(live_server):
+def test_still_without_sensors_is_refused_with_why_motion_waits_for_them(live_server):
     async def main():
-        out = {p: await post_phase(live_server.http, 41, p) for p in ("still", "motion")}
-        return out, await get_state(live_server.http, 41)
+        still = await post_phase(live_server.http, 41, "still")
+        idle = await get_state(live_server.http, 41)
+        motion = await post_phase(live_server.http, 41, "motion")  # not timed: it waits for the motion
+        cancelled = await post_phase(live_server.http, 41, "redo")
+        return still, idle, motion, cancelled
 
-    out, state = asyncio.run(main())
-    for r in out.values():
-        assert r.status_code == 409 and "sensors are not connected" in r.json()["detail"]
-    assert state["phase"] == "idle"  # nothing started, no countdown waiting for ever
+    still, idle, motion, cancelled = asyncio.run(main())
+    assert still.status_code == 409 and "sensors are not connected" in still.json()["detail"]
+    assert idle["phase"] == "idle"  # nothing started, no countdown waiting for ever
+    assert motion.status_code == 200 and motion.json()["phase"] == "motion_calibrating"
+    assert not motion.json()["connected_gateway"]  # the page says it waits for the sensors
+    assert cancelled.json()["phase"] == "idle"  # and Cancel is the way out
 
 
 def test_a_timed_step_can_be_cancelled_when_the_sensors_stop(live_server):

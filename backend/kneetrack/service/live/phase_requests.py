@@ -18,8 +18,10 @@ log = logging.getLogger(__name__)
 
 NO_SENSORS = ("the sensors are not connected, so there is nothing to record: start the sensor gateway "
               "and wait until the page says the sensors are connected, then press Start again.")
-# requests that record the sensors from now on: refused, with why, when no gateway is connected
-_NEED_SENSORS = frozenset({PhaseRequest.STILL, PhaseRequest.AA, PhaseRequest.MOTION})
+# timed steps that record the sensors from the request on: refused, with why, when no gateway is
+# connected (a countdown that cannot run). The calibration from the motion is not timed: it waits for
+# the motion, so it may be asked for before the sensors connect (the page says it waits for them).
+_NEED_SENSORS = frozenset({PhaseRequest.STILL, PhaseRequest.AA})
 
 
 class PhaseRequests:
