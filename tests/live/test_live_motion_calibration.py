@@ -35,15 +35,12 @@ def test_live_calibrated_from_the_motion(live_server):
 
     async def main():
         async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
-            assert (await post_phase(live_server.http, sid, "motion")).status_code == 409  # no sensors yet
-
-            async def pressed():
-                r = await post_phase(live_server.http, sid, "motion")
-                assert r.status_code == 200 and r.json()["phase"] == "motion_calibrating"
-                again = await post_phase(live_server.http, sid, "motion")
-                assert again.status_code == 409
-
-            await _stream(live_server, sid, rec, once_connected=pressed)
+            # asked for before the sensors connect: not timed, it waits for the motion
+            r = await post_phase(live_server.http, sid, "motion")
+            assert r.status_code == 200 and r.json()["phase"] == "motion_calibrating"
+            again = await post_phase(live_server.http, sid, "motion")
+            assert again.status_code == 409
+            await _stream(live_server, sid, rec)
             await wait_phase(live_server.http, sid, "live")
             await v.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - rec.t_s[-1]) < 1e-6)
             state = (await post_phase(live_server.http, sid, "stop")).json()
