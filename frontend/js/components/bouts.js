@@ -22,7 +22,7 @@ export function activityLabel(bout) {
 /** Plotly rectangle shapes, one band per bout, spanning the plot's height (pure). */
 export function boutShapes(bouts, selected = null) {
   return bouts.map((b) => ({
-    type: "rect", xref: "x", yref: "paper", x0: b.t_start_s, x1: b.t_end_s, y0: 0, y1: 1, layer: "below",
+    type: "rect", name: `bout-${b.index}`, xref: "x", yref: "paper", x0: b.t_start_s, x1: b.t_end_s, y0: 0, y1: 1, layer: "below",
     line: { width: b.index === selected ? 2 : 0, color: ACTIVITY_COLORS[b.activity] || "#888" },
     fillcolor: hexToRgba(ACTIVITY_COLORS[b.activity] || "#888888", b.activity === "standing" ? 0.08 : 0.18),
   }));
@@ -151,7 +151,11 @@ export async function mountBouts(slot, id, anglePlot, ctx) {
           h("details", { open: true }, h("summary", {}, b.cycle_kind === "repetition" ? "Repetitions of this bout" : "Strides of this bout"), cycleTable(b))),
         can("write") ? h("div", {}, h("h3", {}, "Correct the bouts"), correctionForm(data, b, apply), error) : null));
     if (b.cycle) draw(cyclePlot, cycleFigure([{ name: activityLabel(b), ...b.cycle }], { showCurves: false, xTitle: b.cycle_kind === "repetition" ? "Repetition (%)" : "Gait cycle (%)" }));
-    if (window.Plotly && anglePlot && anglePlot.data) window.Plotly.relayout(anglePlot, { shapes: boutShapes(data.bouts, selected) });
+    if (window.Plotly && anglePlot && anglePlot.data) {
+      // the bands replace the bands, and keep what others drew (the video's cursor)
+      const others = ((anglePlot.layout && anglePlot.layout.shapes) || []).filter((s) => !String(s.name || "").startsWith("bout-"));
+      window.Plotly.relayout(anglePlot, { shapes: [...boutShapes(data.bouts, selected), ...others] });
+    }
   };
   render();
 }

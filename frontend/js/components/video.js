@@ -108,7 +108,10 @@ function player(video, { plot, strides, tableRoot, ctx }) {
     pending = false;
     const t = toRecording(el.currentTime, offset);
     readout.textContent = `Video ${num(el.currentTime, 3)} s · frame ${frameAt(el.currentTime, fps)} · recording ${num(t, 3)} s`;
-    if (cursorIndex !== null) window.Plotly.relayout(plot, { [`shapes[${cursorIndex}].x0`]: t, [`shapes[${cursorIndex}].x1`]: t });
+    if (cursorIndex !== null) { // found by name: another layer (the bout bands) may have redrawn the shapes
+      cursorIndex = addCursor(plot);
+      window.Plotly.relayout(plot, { [`shapes[${cursorIndex}].x0`]: t, [`shapes[${cursorIndex}].x1`]: t });
+    }
     const i = strideAt(items, t);
     for (const row of (tableRoot || document).querySelectorAll("tr[data-stride-index]")) {
       const on = Number(row.dataset.strideIndex) === i;
