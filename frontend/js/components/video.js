@@ -143,10 +143,11 @@ function player(video, { plot, strides, tableRoot, ctx }) {
     });
   }
 
+  const pressRate = (rate) => rateButtons.forEach((b) => b.setAttribute("aria-pressed", Number(b.dataset.rate) === rate ? "true" : "false"));
+  // the button shows the new rate at once (the "ratechange" event comes later; it also covers other changes)
   const rateButtons = RATES.map((r) => h("button", { type: "button", class: "btn btn-small", "data-rate": String(r),
-    "aria-pressed": r === 1 ? "true" : "false", onclick: () => { el.playbackRate = r; } }, `${r}×`));
-  el.addEventListener("ratechange", () => rateButtons.forEach((b) => b.setAttribute("aria-pressed",
-    Number(b.dataset.rate) === el.playbackRate ? "true" : "false")));
+    "aria-pressed": r === 1 ? "true" : "false", onclick: () => { el.playbackRate = r; pressRate(r); } }, `${r}×`));
+  el.addEventListener("ratechange", () => pressRate(el.playbackRate));
   const stepBack = h("button", { type: "button", class: "btn btn-small", id: "frame-back", title: "One frame back (,)",
     "aria-label": "One frame back", onclick: () => step(-1) }, "◀ 1 frame");
   const stepFwd = h("button", { type: "button", class: "btn btn-small", id: "frame-forward", title: "One frame forward (.)",
