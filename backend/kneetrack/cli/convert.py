@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -190,13 +191,15 @@ def run_convert(args: argparse.Namespace) -> int:
     from kneetrack.io.native_csv import write_native_csv
 
     write_native_csv(rec, out)
+    return _report(args, report, out, format_summary)
+
+
+def _report(args: argparse.Namespace, report: dict, out: Path, summary: Callable[[dict], str]) -> int:
+    """The conversion report: to ``--report`` if given, on stdout as JSON or as readable lines."""
     report["output"] = str(out)
     if args.report:
         Path(args.report).write_text(json.dumps(report, indent=2))
-    if args.json:
-        print(json.dumps(report, indent=2))
-    else:
-        print(format_summary(report))
+    print(json.dumps(report, indent=2) if args.json else summary(report))
     return 0
 
 
@@ -211,19 +214,15 @@ def _convert_both(args: argparse.Namespace) -> int:
     rec, report = load_bilateral_trial(args)
     out = Path(args.output)
     write_bilateral_csv(rec, out)
-    report["output"] = str(out)
-    if args.report:
-        Path(args.report).write_text(json.dumps(report, indent=2))
-    if args.json:
-        print(json.dumps(report, indent=2))
-    else:
-        sync = report.get("legs_sync") or {}
-        print(f"legs: {sync.get('method')} ({sync.get('clock_reason')})")
-        print(f"output: {out}: {report.get('n_samples')} samples at {report.get('rate_hz', 0):g} Hz, "
-              f"{report.get('duration_s', 0):.2f} s, both legs")
-        for w in report.get("warnings") or []:
-            print(f"warning: {w}")
-    return 0
+    return _report(args, report, out, _both_summary)
+
+
+def _both_summary(report: dict) -> str:
+    sync = report.get("legs_sync") or {}
+    lines = [f"legs: {sync.get('method')} ({sync.get('clock_reason')})",
+             f"output: {report['output']}: {report.get('n_samples')} samples at {report.get('rate_hz', 0):g} Hz, "
+             f"{report.get('duration_s', 0):.2f} s, both legs"]
+    return "\n".join(lines + [f"warning: {w}" for w in report.get("warnings") or []])
 
 
 def format_summary(report: dict) -> str:

@@ -80,12 +80,17 @@ def run(args: argparse.Namespace) -> int:
         params["refine_axes"] = False
     result = process(trial, still, aa, method=args.method, params=params)
     write_angle_csv(result.t_s, result.knee_flexion_deg, args.output)
-    # the reader's warnings (files named for the other leg, thigh and shank swapped, orientation-only
-    # exports, clocks) come first, then the estimator's
+    return report_result(result, conversion, as_json=args.json)
+
+
+def report_result(result: Any, conversion: dict | None, *, as_json: bool) -> int:
+    """The warnings on stderr (so a --json summary on stdout stays machine-readable): the reader's
+    (files named for the other leg, thigh and shank swapped, orientation-only exports, clocks) first,
+    then the estimator's; with ``as_json`` the result's summary on stdout. One leg or both."""
     warnings = list((conversion or {}).get("warnings") or []) + list(result.warnings)
-    for w in warnings:  # on stderr, so a --json summary on stdout stays machine-readable
+    for w in warnings:
         print(f"warning: {w}", file=sys.stderr)
-    if args.json:
+    if as_json:
         summary = result.summary()
         summary["warnings"] = warnings
         summary["conversion"] = conversion

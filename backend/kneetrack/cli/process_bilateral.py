@@ -10,8 +10,6 @@ turn in one file) or, without them, from each leg's motion.
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from typing import Any
 
 from kneetrack.errors import InputError
@@ -92,16 +90,9 @@ def run_bilateral(args: argparse.Namespace) -> int:
     result = process_bilateral(trial, still, aa, method=args.method, params=params,
                                symmetry_params=SymmetryParams(threshold_pct=args.symmetry_threshold))
     write_bilateral_angle_csv(result.t_s, result.left.knee_flexion_deg, result.right.knee_flexion_deg, args.output)
-    warnings = list((conversion or {}).get("warnings") or []) + list(result.warnings)
-    for w in warnings:
-        print(f"warning: {w}", file=sys.stderr)
-    if args.json:
-        summary = result.summary()
-        summary["warnings"] = warnings
-        summary["conversion"] = conversion
-        json.dump(summary, sys.stdout, indent=2, default=str)
-        print()
-    return 0
+    from kneetrack.cli.process import report_result
+
+    return report_result(result, conversion, as_json=args.json)
 
 
 def one_leg_of_bilateral(args: argparse.Namespace) -> tuple[Any, Any, Any, dict] | None:
