@@ -57,10 +57,19 @@ CALIBRATION_ROLES = (Role.STILL, Role.AA)
 
 
 class FileRole(_Words):
-    """What an uploaded file is in its recording: one file holding both sensors, or one sensor's."""
+    """What an uploaded file is in its recording: one file holding both sensors (both legs' four in a
+    bilateral session), one sensor's of a one-leg pair, or one of a bilateral session's four sensors."""
     FILE = "file"
     THIGH = "thigh"
     SHANK = "shank"
+    LEFT_THIGH = "left_thigh"
+    LEFT_SHANK = "left_shank"
+    RIGHT_THIGH = "right_thigh"
+    RIGHT_SHANK = "right_shank"
+
+
+PAIR_FILE_ROLES = (FileRole.THIGH, FileRole.SHANK)  # one leg's two sensor files
+BILATERAL_FILE_ROLES = (FileRole.LEFT_THIGH, FileRole.LEFT_SHANK, FileRole.RIGHT_THIGH, FileRole.RIGHT_SHANK)
 
 
 class JobStatus(_Words):

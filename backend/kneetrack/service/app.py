@@ -21,6 +21,7 @@ from kneetrack.service.api.routes import (
     athletes,
     audit,
     auth,
+    bilateral,
     bouts,
     export,
     gateway_tokens,
@@ -134,7 +135,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     opened.include_router(auth.open_router)
     app.include_router(opened)
     api = APIRouter(prefix="/api", dependencies=[Depends(current_user)])
-    for module in (auth, users, athletes, export, sessions, session_files, recordings, videos, bouts, methods, gateway_tokens, audit):
+    for module in (auth, users, athletes, export, sessions, session_files, recordings, videos, bouts, methods, gateway_tokens, audit,
+                   bilateral):
         api.include_router(module.router)
     app.include_router(api)
     app.include_router(live_rest_router, dependencies=[Depends(current_user)])

@@ -16,6 +16,7 @@ from kneetrack import estimators
 from kneetrack.io import registry
 from kneetrack.service import schemas
 from kneetrack.service.auth.access import athlete_visible
+from kneetrack.service.bilateral_inputs import check_bilateral_files
 from kneetrack.service.errors import BadRequest, Conflict, NotFound
 from kneetrack.service.job_inputs import mark_queued
 from kneetrack.service.models import Athlete, Recording, Session, StoredFile, User
@@ -26,7 +27,10 @@ from kneetrack.service.reader_options import (
     validate_reader_options,
 )
 from kneetrack.service.storage import FileStore, ReceivedForm
-from kneetrack.vocab import FileRole, JobStatus, Role, UserRole
+from kneetrack.symmetry import SymmetryParams
+from kneetrack.vocab import BILATERAL_FILE_ROLES, FileRole, JobStatus, Role, Side, UserRole
+
+DEFAULT_SYMMETRY_THRESHOLD_PCT = SymmetryParams().threshold_pct
 
 
 def _utc(value: dt.datetime) -> dt.datetime:
@@ -85,12 +89,14 @@ def session_public(db: DbSession, s: Session) -> schemas.SessionPublic:
                                         aa_recording_id=s.calibration_aa_id, quality=s.calibration_quality or {})
     return schemas.SessionPublic(id=s.id, athlete_id=s.athlete_id, athlete_name=s.athlete.name, date=s.date,
                                  notes=s.notes or "", side=s.side, created_at=_utc(s.created_at),
-                                 calibration=cal, n_recordings=n)
+                                 calibration=cal, n_recordings=n,
+                                 symmetry_threshold_pct=s.symmetry_threshold_pct or DEFAULT_SYMMETRY_THRESHOLD_PCT)
 
 
 def create_session(db: DbSession, user: User, body: schemas.SessionCreate) -> Session:
     get_athlete(db, user, body.athlete_id)
-    s = Session(athlete_id=body.athlete_id, date=body.date, notes=body.notes, side=body.side)
+    s = Session(athlete_id=body.athlete_id, date=body.date, notes=body.notes, side=body.side,
+                symmetry_threshold_pct=body.symmetry_threshold_pct)
     db.add(s)
     db.flush()
     return s
@@ -147,8 +153,9 @@ def check_format(fmt: str) -> str:
     return fmt[:40]
 
 
-def validate_upload_form(form: ReceivedForm) -> dict[str, Any]:
-    """Check the form fields and files of an upload; returns the recording's settings."""
+def validate_upload_form(form: ReceivedForm, side: Side = Side.RIGHT) -> dict[str, Any]:
+    """Check the form fields and files of an upload to a session on ``side``; returns the
+    recording's settings."""
     f = form.fields
     role = f.get("role", "").strip().lower()
     if not role:
@@ -161,11 +168,16 @@ def validate_upload_form(form: ReceivedForm) -> dict[str, Any]:
         raise BadRequest(f"Unknown method '{method}'. Use {estimators.choices_text()}.")
     fields = {x.field for x in form.files}
     pair = {FileRole.THIGH, FileRole.SHANK}
-    if not form.files:
+    if Side(side).is_bilateral:
+        check_bilateral_files(fields)
+    elif fields & set(BILATERAL_FILE_ROLES):
+        raise BadRequest("This session is of one leg: send its thigh + shank pair as 'thigh' and 'shank' (or one "
+                         "file as 'file'). Four sensor files are for a session of both legs.")
+    elif not form.files:
         raise BadRequest("No file received. Send one file as 'file', or the two sensors as 'thigh' and 'shank'.")
-    if FileRole.FILE in fields and fields & pair:
+    elif FileRole.FILE in fields and fields & pair:
         raise BadRequest("Send either one file ('file') or a thigh + shank pair, not both.")
-    if FileRole.FILE not in fields and fields != pair:
+    elif FileRole.FILE not in fields and fields != pair:
         missing = str((pair - fields).pop())
         raise BadRequest(f"The {missing} file is missing: a sensor pair needs both 'thigh' and 'shank'.")
     empty = [x.filename for x in form.files if x.size_bytes == 0]

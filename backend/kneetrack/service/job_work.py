@@ -29,7 +29,7 @@ from sqlalchemy.orm import Session as DbSession
 from sqlalchemy.orm import sessionmaker
 
 from kneetrack.errors import CalibrationError, KneetrackError
-from kneetrack.service import bouts_results, processing, session_calibration
+from kneetrack.service import bilateral_results, bouts_results, processing, session_calibration
 from kneetrack.service.db import session_scope
 from kneetrack.service.job_inputs import job_input, load_reference, mark_queued, reference_file, trial_calibration
 from kneetrack.service.messages import coach_message
@@ -256,6 +256,7 @@ class JobWork:
         self.store.clear_method_angles(recording_id)  # per-method comparisons of the previous result
         self.store.save_angle(recording_id, out.t_s, out.knee_flexion_deg)
         self.store.save_strides(recording_id, out.strides)
+        bilateral_results.save(self.store, recording_id, out.t_s, out.bilateral)  # both legs, or none
         bouts_results.save_detection(self.store, recording_id, out.bout_signals, out.bout_spans)
         bouts_results.refresh(self.store, recording_id)  # the coach's corrections, if any, applied anew
         self.store.save_result_settings(recording_id, settings)
@@ -305,6 +306,9 @@ class JobWork:
         if path is None or not np.isfinite(out.knee_flexion_deg).any():
             return None
         try:
+            if out.bilateral is not None:
+                return bilateral_results.reference_metrics(path, out.t_s, out.knee_flexion_deg,
+                                                           out.bilateral["knee_flexion_right_deg"])
             t_ref, ref = load_reference(rec, path)
             return processing.reference_metrics(out.t_s, out.knee_flexion_deg, t_ref, ref)
         except Exception as exc:  # keep the angle; say why the comparison is missing

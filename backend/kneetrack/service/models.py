@@ -150,6 +150,8 @@ class Session(Base):
     calibration_aa_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
     # Incremented on every accepted calibration; trials remember the version they used.
     calibration_version: Mapped[int] = mapped_column(Integer, default=0)
+    # Both legs: |symmetry index| above this flags a stride metric (None: the default 10 %).
+    symmetry_threshold_pct: Mapped[float | None] = mapped_column(Float, nullable=True)
 
     athlete: Mapped[Athlete] = relationship(back_populates="sessions")
     recordings: Mapped[list[Recording]] = relationship(

@@ -56,6 +56,7 @@ class JobOutput:
     conversion: dict[str, Any] | None = None
     bout_signals: np.ndarray | None = None  # kneetrack.bouts.BoutSignals.to_array() (None: no bouts)
     bout_spans: list[dict[str, Any]] | None = None  # the bouts the detector found
+    bilateral: dict[str, Any] | None = None  # a session of both legs: bilateral_job.output
 
 
 # ------------------------------------------------------------------ reading
@@ -122,6 +123,10 @@ def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
     """Process one stored recording according to its role (see the module doc of jobs.py)."""
     if job.role not in Role.values():
         raise InputError(f"unknown role {job.role!r}; use one of {', '.join(Role.values())}.")
+    if Side(job.side).is_bilateral:
+        from kneetrack.service import bilateral_job
+
+        return bilateral_job.run(job, progress)
     estimator = estimators.get(job.method)  # an unknown method: InputError
     progress(0.02)
     rec, conversion = load_recording(job.files, job.format, job.side, job.reader_options)
@@ -230,7 +235,12 @@ def _output(result: KneeAngleResult, rec: Recording, cycles: dict[str, Any], war
 
 
 def calibrate_from_files(still: JobInput, aa: JobInput, side: str) -> Any:
-    """Calibration from a session's still and AA recordings (raises CalibrationError)."""
+    """Calibration from a session's still and AA recordings (raises CalibrationError); of each leg
+    for a session of both (bilateral_job.calibrate_session)."""
+    if Side(side).is_bilateral:
+        from kneetrack.service import bilateral_job
+
+        return bilateral_job.calibrate_session(still, aa)
     still_rec, _ = load_recording(still.files, still.format, side, still.reader_options)
     aa_rec, _ = load_recording(aa.files, aa.format, side, aa.reader_options)
     return calibrate(still_rec, aa_rec, side=side)

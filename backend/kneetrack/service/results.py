@@ -13,7 +13,7 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session as DbSession
 
-from kneetrack.service import processing
+from kneetrack.service import bilateral_results, processing
 from kneetrack.service.crud import get_athlete, require_done
 from kneetrack.service.errors import BadRequest, NotFound, Unprocessable
 from kneetrack.service.job_inputs import load_reference, reference_file
@@ -110,6 +110,10 @@ def knee_angle_json(store: FileStore, r: Recording, max_points: int | None, meth
                     cap: int) -> dict[str, Any]:
     """The angle as JSON, at most ``max_points`` points and never more than ``cap`` (the full
     resolution of a long recording is the CSV)."""
+    if method is None and bilateral_results.is_bilateral(r):
+        require_done(r)
+        return {"recording_id": r.id, "method": r.result_method or r.method,
+                **bilateral_results.angle_fields(store, r, min(max_points or cap, cap))}
     t, y, used = angle_by_method(store, r, method)
     n_total = len(t)
     td, yd, decimated = decimate_minmax(t, y, min(max_points or cap, cap))
@@ -123,6 +127,8 @@ _CSV_CHUNK_ROWS = 50_000
 def knee_angle_csv(store: FileStore, r: Recording, method: str | None = None) -> Iterator[str]:
     """The angle at full resolution as CSV text in chunks (for a StreamingResponse: a long recording
     is never one string in memory). Missing results raise here, before the answer starts."""
+    if method is None and bilateral_results.is_bilateral(r):
+        return bilateral_results.angle_csv(store, r, _CSV_CHUNK_ROWS)
     t, y, _ = angle_by_method(store, r, method)
 
     def chunks() -> Iterator[str]:
@@ -148,6 +154,10 @@ def reference_json(store: FileStore, r: Recording) -> dict[str, Any]:
     if path is None:
         raise NotFound("Reference of recording", r.id)
     t, y = load_angle(store, r)
+    if bilateral_results.is_bilateral(r):  # the left leg's here; each leg's metrics: /symmetry
+        t_ref, ref, _ = bilateral_results.read_reference(path, side="left")
+        metrics = (r.reference_metrics or {}).get("left") or processing.reference_metrics(t, y, t_ref, ref)
+        return processing.reference_series(t, y, t_ref, ref, metrics)
     t_ref, ref = load_reference(r, path)
     metrics = r.reference_metrics or processing.reference_metrics(t, y, t_ref, ref)
     return processing.reference_series(t, y, t_ref, ref, metrics)
@@ -156,6 +166,9 @@ def reference_json(store: FileStore, r: Recording) -> dict[str, Any]:
 def compute_reference(store: FileStore, r: Recording) -> dict[str, Any]:
     """Metrics for the newest reference file (raises FormatError for a bad file)."""
     path = reference_file(r, store)
+    if bilateral_results.is_bilateral(r):
+        d = bilateral_results.load(store, r)
+        return bilateral_results.reference_metrics(path, d["t"], d["left"], d["right"])
     t_ref, ref = load_reference(r, path)
     t, y = store.load_angle(r.id)
     return processing.reference_metrics(t, y, t_ref, ref)

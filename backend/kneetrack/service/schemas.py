@@ -56,11 +56,17 @@ class AthletePublic(BaseModel):
 
 
 # ------------------------------------------------------------------ sessions
+_THRESHOLD = Field(default=None, gt=0, le=100, description=(
+    "Both legs: a stride metric is flagged where its limb symmetry index exceeds this many percent "
+    "(null: the default 10 %); a change re-flags without processing again"))
+
+
 class SessionCreate(_Strict):
     athlete_id: int = Field(ge=1, le=MAX_ID)
     date: dt.date
     notes: str = Field(default="", max_length=10_000)
     side: Side = Side.RIGHT
+    symmetry_threshold_pct: float | None = _THRESHOLD
 
 
 class SessionUpdate(_Strict):
@@ -68,6 +74,7 @@ class SessionUpdate(_Strict):
     date: dt.date | None = None
     notes: str | None = Field(default=None, max_length=10_000)
     side: Side | None = None
+    symmetry_threshold_pct: float | None = _THRESHOLD
 
 
 class CalibrationPublic(BaseModel):
@@ -87,6 +94,7 @@ class SessionPublic(BaseModel):
     created_at: dt.datetime
     calibration: CalibrationPublic | None
     n_recordings: int
+    symmetry_threshold_pct: float  # both legs: the threshold in use (the default 10 % when none was set)
 
 
 # ---------------------------------------------------------------- recordings
@@ -165,9 +173,12 @@ class KneeAngleSeries(BaseModel):
     recording_id: int
     method: str
     t: list[float]
-    knee_flexion_deg: list[float | None]
+    knee_flexion_deg: list[float | None]  # both legs: the left leg's
     decimated: bool
     n_total: int
+    side: Literal["both"] | None = None  # a recording of both legs: the two fields below
+    knee_flexion_left_deg: list[float | None] | None = None
+    knee_flexion_right_deg: list[float | None] | None = None
 
 
 class StrideItem(BaseModel):

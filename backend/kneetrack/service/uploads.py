@@ -34,11 +34,11 @@ def _limits(settings: Settings) -> dict[str, int]:
 
 async def upload_recording(request: Request, session_id: int) -> dict[str, Any]:
     state, user = request.app.state, request.state.user
-    await _in_db(request, crud.get_session, user, session_id)  # 404 before reading the body
+    side = await _in_db(request, lambda db: crud.get_session(db, user, session_id).side)  # 404 before the body
     form = await receive_multipart(request.headers, request.stream(), state.store.new_staging_dir(),
                                    file_fields=FileRole.values(), **_limits(state.settings))
     try:
-        options = crud.validate_upload_form(form)
+        options = crud.validate_upload_form(form, side)
         rec_id = await _in_db(request, lambda db: crud.create_recording(db, user, state.store, session_id,
                                                                          form, options).id)
     finally:
