@@ -178,3 +178,40 @@ def test_symmetry_progress_over_sessions(client, limp_files):
     assert all(p["flagged"] and p["right"] > p["left"] for p in prog["points"])
     assert client.get(f"/api/athletes/{aid}/symmetry-progress", params={"metric": "nope"}).status_code == 400
     assert client.get(f"/api/athletes/{aid}/symmetry-progress", params={"motion": "squats"}).json()["points"] == []
+
+
+def test_exports_and_report_carry_both_legs(client, limp_files, tmp_path):
+    import io
+    import shutil
+    import subprocess
+    import time
+
+    files, _ = limp_files
+    sid = _both_session(client)
+    rid = upload(client, sid, files["walking"], "trial", "walking").json()["id"]
+    assert wait_for(client, rid)["status"] == "done"
+    sym = client.get(f"/api/recordings/{rid}/symmetry").json()
+    strides = pd.read_csv(io.StringIO(client.get(f"/api/sessions/{sid}/strides.csv").text))
+    assert list(strides.columns[:5]) == ["Recording", "Motion", "Bout", "Kind", "Leg"]
+    for leg in ("left", "right"):
+        mine = strides[strides["Leg"] == leg]
+        assert len(mine) == len(sym["legs"][leg]["strides"])
+        assert np.allclose(mine["Peak swing flexion (deg)"], [s["peak_swing_flexion_deg"] for s in sym["legs"][leg]["strides"]])
+    summary = pd.read_csv(io.StringIO(client.get(f"/api/sessions/{sid}/summary.csv").text))
+    assert sorted(summary["Leg"]) == ["left", "right"]
+
+    deadline = time.monotonic() + 120
+    while (r := client.get(f"/api/sessions/{sid}/report.pdf")).status_code == 202:
+        assert time.monotonic() < deadline
+        time.sleep(0.2)
+    assert r.status_code == 200 and r.content.startswith(b"%PDF-"), r.text
+    if shutil.which("pdftotext") is None:
+        pytest.skip("needs Debian's poppler-utils (pdftotext) to read the report")
+    (tmp_path / "r.pdf").write_bytes(r.content)
+    text = subprocess.run(["pdftotext", "-layout", str(tmp_path / "r.pdf"), "-"], check=True, capture_output=True,
+                          text=True).stdout
+    assert "Left–right symmetry" in text and "walking — left leg" in text and "walking — right leg" in text
+    swing = sym["symmetry"]["overall"]["metrics"]["peak_swing_flexion_deg"]
+    line = next(ln for ln in text.splitlines() if ln.strip().startswith("Peak flexion in swing (°)") and "%" in ln)
+    assert f"{swing['left']:.1f}" in line and f"{swing['right']:.1f}" in line and f"{swing['si_pct']:+.1f} %" in line
+    assert "FLAGGED" in line

@@ -21,8 +21,9 @@ from fastapi.encoders import jsonable_encoder
 from sqlalchemy import select
 from sqlalchemy.orm import Session as DbSession
 
-from kneetrack.service import bouts_results, crud, results
+from kneetrack.service import bilateral_results, bouts_results, crud, results
 from kneetrack.service.models import Recording, Session
+from kneetrack.service.report import bilateral
 from kneetrack.service.storage import FileStore
 from kneetrack.vocab import JobStatus, Role
 
@@ -43,6 +44,7 @@ class Part:
     summary: dict[str, Any] | None = None  # the bout's summary (the recording's for a whole recording)
     bout: int | None = None            # 1, 2, ... of the recording's bouts; None: the whole recording
     activity: str | None = None        # the bout's activity (walking, running, ...): its progress chart
+    leg: str | None = None             # a session of both legs: the leg of this part (report/bilateral.py)
 
     @property
     def kind(self) -> str:
@@ -57,6 +59,7 @@ class Content:
     calibration_recordings: list[dict[str, Any]]
     other_recordings: list[dict[str, Any]]  # trials not processed (failed, still queued): named, not shown
     progress: dict[str, dict[str, Any]] = field(default_factory=dict)  # motion -> GET .../progress answer
+    symmetry: list[dict[str, Any]] = field(default_factory=list)  # both legs: GET .../symmetry per trial
 
 
 def trial_recordings(s: Session) -> list[Recording]:
@@ -76,11 +79,14 @@ def gather(db: DbSession, store: FileStore, s: Session, *, with_angle: bool = Tr
     athlete = jsonable_encoder(crud.athlete_public(db, s.athlete))
     out = Content(session, athlete, parts, cals, others)
     out.progress = progress(db, store, s, parts)
+    out.symmetry = bilateral.session_symmetry(store, [r for r in trial_recordings(s) if r.status == JobStatus.DONE])
     return out
 
 
 def recording_parts(store: FileStore, r: Recording, *, with_angle: bool = True) -> list[Part]:
     rec = jsonable_encoder(crud.recording_public(r))
+    if bilateral_results.is_bilateral(r):
+        return bilateral.leg_parts(store, r, rec, with_angle, Part, TRACE_POINTS)
     strides = results.strides_json(store, r)
     angle = (results.knee_angle_json(store, r, TRACE_POINTS, cap=TRACE_POINTS) if with_angle
              else {"t": [], "knee_flexion_deg": []})
@@ -154,7 +160,7 @@ def fingerprint(db: DbSession, s: Session) -> str:
                       .where(Session.athlete_id == s.athlete_id, Session.date <= s.date)
                       .order_by(Recording.id)).all()
     pending = {JobStatus.QUEUED, JobStatus.PROCESSING}
-    key = {"session": [s.id, s.date.isoformat(), s.notes, str(s.side), s.calibration_version,
+    key = {"session": [s.id, s.date.isoformat(), s.notes, str(s.side), s.calibration_version, s.symmetry_threshold_pct,
                        s.athlete.name, s.athlete.notes, str(s.athlete.side)],
            # a recording being processed: not its updated_at, which every progress report moves
            "recordings": [[str(v) for v in (row[:3] if row[2] in pending else row)] for row in rows], "format": 1}

@@ -12,13 +12,13 @@ import matplotlib
 from fpdf import FPDF
 from fpdf.fonts import FontFace
 
-from kneetrack.service.report import figures
+from kneetrack.service.report import bilateral, figures
 from kneetrack.service.report.content import Content, Part
 
 logging.getLogger("fpdf.svg").setLevel(logging.ERROR)  # it names each SVG tag it skips (metadata)
 _FONTS = Path(matplotlib.get_data_path()) / "fonts" / "ttf"
 PRECISION = {"deg": 1, "s": 2, "cadence": 1, "r": 3, "rmse": 2}
-SIDE_WORDS = {"left": "Left knee", "right": "Right knee"}
+SIDE_WORDS = {"left": "Left knee", "right": "Right knee", "both": "Both knees"}
 KIND_WORDS = {"gait": "strides", "repetitions": "repetitions", "none": "no strides or repetitions found"}
 CALIBRATION_WORDS = {"still+aa": "Calibrated with the session's standing + knee-swing recordings.",
                      "motion": "Calibrated from the movement itself (no standing + knee-swing recordings used)."}
@@ -94,6 +94,7 @@ def render(content: Content, generated_on: str) -> bytes:
     pdf = _Pdf(f"kneetrack · {a['name']} · {s['date']} · made {generated_on}")
     pdf.add_page()
     _front_page(pdf, content)
+    bilateral.section(pdf, content.symmetry, fmt)
     for part in content.parts:
         _part(pdf, content, part)
     return bytes(pdf.output())
@@ -135,10 +136,17 @@ def _calibration(pdf: _Pdf, c: Content) -> None:
                  "movement itself.")
         pdf.ln(2)
         return
-    q = cal.get("quality") or {}
+    quality = cal.get("quality") or {}
+    legs = [("Left leg: ", quality["left"] or {}), ("Right leg: ", quality["right"] or {})] if set(quality) == {
+        "left", "right"} else [("", quality)]  # a session of both legs: each leg's calibration
+    for leg_words, q in legs:
+        _calibration_of(pdf, q, leg_words)
+
+
+def _calibration_of(pdf: _Pdf, q: dict, leg_words: str) -> None:
     still, aa = q.get("still") or {}, q.get("aa") or {}
     verdict = {"ok": "good"}.get(str(q.get("status")), str(q.get("status") or "not rated"))
-    pdf.para(f"Standing still and knee-swing recordings, quality: {verdict}.")
+    pdf.para(f"{leg_words}Standing still and knee-swing recordings, quality: {verdict}.")
     rows = []
     if still:
         rows.append(["Standing still", f"{fmt(still.get('duration_s'), 's')} s",

@@ -80,7 +80,12 @@ def summary_table(content: Content) -> pd.DataFrame:
 
 
 def tables(content: Content) -> dict[str, pd.DataFrame]:
-    return {"strides": stride_table(content), "summary": summary_table(content)}
+    """Both tables; a session of both legs has a ``Leg`` column after ``Kind`` (one leg's: none)."""
+    out = {"strides": stride_table(content), "summary": summary_table(content)}
+    if any(p.leg for p in content.parts):
+        out["strides"].insert(4, "Leg", [p.leg for p in content.parts for _ in p.strides.get("items", [])])
+        out["summary"].insert(4, "Leg", [p.leg for p in content.parts])
+    return out
 
 
 def to_csv(frame: pd.DataFrame) -> str:
