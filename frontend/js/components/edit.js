@@ -4,7 +4,7 @@
 import { api } from "../api.js";
 import { h } from "../dom.js";
 
-const SIDES = [["right", "Right leg"], ["left", "Left leg"]];
+const SIDES = [["right", "Right leg"], ["left", "Left leg"], ["both", "Both legs"]];
 
 /** The fields of each kind of record: [key, label, kind, options]. */
 export const EDITABLE = {

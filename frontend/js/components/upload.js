@@ -15,7 +15,7 @@ let nextItemId = 1;
 
 /** A pending upload: {files: {file} | {thigh, shank}, role, motion, side, method, reference?}. */
 export function makeItem(files, defaults) {
-  const first = files.file || files.thigh || files.shank;
+  const first = files.file || files.thigh || files.shank || files.left_thigh;
   const guess = first ? guessFromFilename(first.name) : { role: "trial", motion: "" };
   return { key: nextItemId++, files, role: guess.role, motion: guess.motion, side: defaults.side || "right",
     method: defaults.method, reference: null, state: "pending", error: null, progressPct: 0, recordingId: null };
@@ -40,6 +40,7 @@ export function planDroppedFiles(fileList, defaults) {
 export function itemFormData(item, method = item.method) {
   const form = new FormData();
   if (item.files.file) form.append("file", item.files.file);
+  else if (item.files.left_thigh) FOUR_SENSORS.forEach(([role]) => form.append(role, item.files[role]));
   else { form.append("thigh", item.files.thigh); form.append("shank", item.files.shank); }
   form.append("role", item.role);
   form.append("motion", item.motion || item.role);
@@ -48,6 +49,28 @@ export function itemFormData(item, method = item.method) {
   form.append("format", "auto");
   return form;
 }
+
+// ---- both legs (a session whose leg is "both"): four sensor files, one per field (docs/api.md, "Both legs")
+export const FOUR_SENSORS = [["left_thigh", "Left thigh"], ["left_shank", "Left shank"], ["right_thigh", "Right thigh"], ["right_shank", "Right shank"]];
+
+/** The file names and total size of an item's files (pure). */
+export function itemFiles(item) {
+  const list = item.files.file ? [item.files.file] : item.files.left_thigh ? FOUR_SENSORS.map(([r]) => item.files[r]) : [item.files.thigh, item.files.shank];
+  return { names: list.map((f) => f.name).join(" + "), size: list.reduce((n, f) => n + f.size, 0) };
+}
+
+function fourSensorZones(state, defaults, render) {
+  state.four = state.four || {};
+  return h("div", { class: "pair-zones four-zones" }, FOUR_SENSORS.map(([role, label]) => dropzone({ id: `drop-${role}`, multiple: false,
+    title: state.four[role] ? `${label}: ${state.four[role].name}` : `Drop the ${label.toLowerCase()} sensor file`,
+    hint: state.four[role] ? bytes(state.four[role].size) : `The file recorded by the ${label.toLowerCase()} IMU.`,
+    onFiles: (files) => {
+      state.four[role] = files[0];
+      if (FOUR_SENSORS.every(([r]) => state.four[r])) { state.items.push(makeItem({ ...state.four }, defaults)); state.four = {}; }
+      render();
+    } })));
+}
+// ---- end of both legs
 
 function select(id, options, value, onChange) {
   const el = h("select", { id }, Object.entries(options).map(([v, text]) =>
@@ -80,13 +103,15 @@ function dropzone({ id, title, hint, multiple, onFiles }) {
  */
 export function uploadPanel(session, { methods, onUploaded }) {
   const defaults = { side: session.side || "right", method: defaultMethod(methods) };
+  const bothLegs = session.side === "both";
   const state = { mode: "single", items: [], pair: { thigh: null, shank: null }, notice: "" };
   const itemsSlot = h("div", { class: "upload-items", "aria-live": "polite" });
   const zoneSlot = h("div", { class: "zone-slot" });
   const uploadButton = h("button", { type: "button", class: "btn btn-primary", id: "upload-all", disabled: true }, "Upload");
 
   function renderZones() {
-    if (state.mode === "single") {
+    if (state.mode === "four") mount(zoneSlot, fourSensorZones(state, defaults, render));
+    else if (state.mode === "single") {
       mount(zoneSlot, dropzone({ id: "drop-single", multiple: true, title: "Drop recording files here",
         hint: "One file per recording with both sensors (e.g. still.csv, aa.csv, walking.csv). A matching walking_truth.csv is attached as the reference angle.",
         onFiles: (files) => {
@@ -112,8 +137,7 @@ export function uploadPanel(session, { methods, onUploaded }) {
   }
 
   function itemRow(item) {
-    const names = item.files.file ? item.files.file.name : `${item.files.thigh.name} + ${item.files.shank.name}`;
-    const size = item.files.file ? item.files.file.size : item.files.thigh.size + item.files.shank.size;
+    const { names, size } = itemFiles(item);
     const base = `item-${item.key}`;
     const fileLine = h("div", { class: "item-file" }, h("span", { class: "file-name" }, names), h("span", { class: "muted" }, ` ${bytes(size)}`),
       item.reference ? h("span", { class: "chip" }, "+ reference ", item.reference.name) : null);
@@ -131,7 +155,7 @@ export function uploadPanel(session, { methods, onUploaded }) {
       h("div", { class: "item-fields" },
         labelled("Role", select(`${base}-role`, ROLE_LABELS, item.role, (v) => { item.role = v; })),
         labelled("Motion", motion),
-        labelled("Leg", select(`${base}-side`, { right: "Right", left: "Left" }, item.side, (v) => { item.side = v; })),
+        labelled("Leg", select(`${base}-side`, bothLegs ? { both: "Both" } : { right: "Right", left: "Left" }, item.side, (v) => { item.side = v; })),
         labelled("Method", select(`${base}-method`, uploadMethodOptions(methods), item.method, (v) => { item.method = v; })),
         h("button", { type: "button", class: "btn btn-small btn-ghost item-remove", "aria-label": `Remove ${names}`,
           onclick: () => { state.items = state.items.filter((x) => x !== item); render(); } }, "✕ Remove")),
@@ -185,7 +209,7 @@ export function uploadPanel(session, { methods, onUploaded }) {
   return h("section", { class: "card", "aria-labelledby": "upload-title", id: "upload" },
     h("h2", { id: "upload-title" }, "Add recordings"),
     h("fieldset", { class: "segmented" }, h("legend", {}, "Files"),
-      modeRadio("single", "One file per recording"), modeRadio("pair", "Thigh + shank pair")),
+      modeRadio("single", "One file per recording"), bothLegs ? modeRadio("four", "Four sensor files (both legs)") : modeRadio("pair", "Thigh + shank pair")),
     zoneSlot, itemsSlot,
     h("div", { class: "form-actions" }, uploadButton,
       h("p", { class: "hint" }, "Upload a still and an AA recording first: trials then use the session's calibration.")));

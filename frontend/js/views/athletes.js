@@ -73,7 +73,7 @@ export async function athletesView(root, route, ctx) {
   const search = h("input", { id: "athlete-search", type: "search", placeholder: "Search by name…", autocomplete: "off", value: route.query.q || "" });
   const nameInput = h("input", { id: "athlete-name", name: "name", required: true, autocomplete: "off", maxlength: 200 });
   const sideSelect = h("select", { id: "athlete-side", name: "side" },
-    h("option", { value: "right" }, "Right"), h("option", { value: "left" }, "Left"));
+    h("option", { value: "right" }, "Right"), h("option", { value: "left" }, "Left"), h("option", { value: "both" }, "Both (four sensors)"));
   const notesInput = h("textarea", { id: "athlete-notes", name: "notes", rows: 2 });
   const err = errorSlot("athlete-error");
 
@@ -129,8 +129,9 @@ export async function athleteView(root, route, ctx) {
   const today = new Date().toISOString().slice(0, 10);
   const dateInput = h("input", { id: "session-date", type: "date", required: true, value: today });
   const sideSelect = h("select", { id: "session-side" },
-    h("option", { value: "right", selected: athlete.side !== "left" }, "Right"),
-    h("option", { value: "left", selected: athlete.side === "left" }, "Left"));
+    h("option", { value: "right", selected: athlete.side !== "left" && athlete.side !== "both" }, "Right"),
+    h("option", { value: "left", selected: athlete.side === "left" }, "Left"),
+    h("option", { value: "both", selected: athlete.side === "both" }, "Both (four sensors)"));
   const notesInput = h("input", { id: "session-notes", placeholder: "e.g. treadmill, new shoes", autocomplete: "off" });
   const err = errorSlot("session-error");
   const form = h("form", { class: "card form", "aria-labelledby": "new-session-title", novalidate: true },

@@ -1,6 +1,7 @@
 // One athlete's per-stride metrics across sessions (e.g. peak swing flexion
 // when running, week by week).
 import { api } from "../api.js";
+import { mountSymmetryProgress } from "../components/symmetry.js";
 import { h, mount } from "../dom.js";
 import { date, num } from "../format.js";
 import { draw, progressFigure } from "../plots.js";
@@ -49,6 +50,9 @@ export async function progressView(root, route, ctx) {
   const plot = h("div", { class: "plot", id: "progress-plot", role: "img", "aria-label": "Metric by session date" });
   const tableSlot = h("div", { "aria-live": "polite" });
   const summarySlot = h("div", {});
+  // sessions of both legs: their left-right symmetry below (components/symmetry.js)
+  const symSlot = sessions.some((s) => s.side === "both")
+    ? h("section", { class: "card", id: "symmetry-progress", "aria-labelledby": "symmetry-progress-title" }) : null;
 
   async function refresh() {
     try {
@@ -88,6 +92,8 @@ export async function progressView(root, route, ctx) {
     h("section", { class: "card" },
       h("div", { class: "inline-form" }, h("label", { for: "progress-motion" }, "Motion"), motionSelect,
         h("label", { for: "progress-metric" }, "Metric"), metricSelect, summarySlot),
-      plot, tableSlot));
+      plot, tableSlot),
+    symSlot);
   await refresh();
+  if (symSlot) await mountSymmetryProgress(symSlot, { athleteId: athlete.id, motionSelect, metricSelect });
 }

@@ -3,6 +3,7 @@
 // reference (mocap) comparison with RMSE and r, CSV export, reprocess, compare.
 import { api, ApiError } from "../api.js";
 import { can } from "../auth.js";
+import { bilateralReview } from "../components/bilateral.js";
 import { editButton } from "../components/edit.js";
 import { mountBouts } from "../components/bouts.js";
 import { qualityList } from "../components/quality.js";
@@ -142,6 +143,10 @@ export async function recordingView(root, route, ctx) {
   }
 
   // done
+  if (session && session.side === "both" && (rec.role === "trial" || rec.role === "continuous")) {
+    await bilateralReview(root, { rec, session, methods, ctx, deleteButton, parts: { metricCards, metricGrid, strideTable, referenceStats } });
+    return;
+  }
   const [angle, strides, reference] = await Promise.all([
     api.kneeAngle(id, 8000),
     api.strides(id).catch(() => null),

@@ -197,7 +197,7 @@ export async function sessionView(root, route, ctx) {
   mount(root,
     h("div", { class: "page-head" },
       h("div", {}, h("h1", {}, `${session.athlete_name || "Athlete"} — ${date(session.date)}`),
-        h("p", { class: "lede" }, `${session.side === "left" ? "Left" : "Right"} leg${session.notes ? ` · ${session.notes}` : ""}`)),
+        h("p", { class: "lede" }, `${{ left: "Left leg", both: "Both legs" }[session.side] || "Right leg"}${session.notes ? ` · ${session.notes}` : ""}`)),
       h("div", { class: "head-actions" }, can("write") ? editButton("session", session, (s) => {
         ctx.toast(s.side !== session.side ? `Saved: the session is for the ${s.side} leg now; its recordings are processed again.` : "Saved.");
         ctx.rerender();

@@ -1,0 +1,104 @@
+"""Both knees in Chromium: a session of both legs is created in the dashboard (Leg: Both), a
+simulated walk of an athlete whose left knee limps is uploaded as one bilateral CSV (two sessions),
+the review page shows two knee traces (Left / Right), the overlaid left and right cycles and the
+symmetry table with the limp's row flagged, the threshold control re-flags it, and the Progress
+page shows the symmetry over the two sessions."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from .conftest import api_call, screenshot
+
+pytestmark = pytest.mark.browser
+
+DATES = ("2026-11-07", "2026-11-21")
+
+
+def _walk(tmp_path):
+    from kneetrack.io.bilateral import write_bilateral_csv
+    from kneetrack.simulate.bilateral import bilateral_athletes, simulate_bilateral_trial
+
+    athletes = bilateral_athletes(5, limp_side="left", limp_swing_deg=15.0)
+    trial = simulate_bilateral_trial("walking", 15.0, 100.0, athletes=athletes, seed=5)
+    path = tmp_path / "walking_both.csv"
+    write_bilateral_csv(trial.recording, path)
+    return path
+
+
+def test_bilateral_review_and_progress(server, page, tmp_path):
+    path = _walk(tmp_path)
+    req = page.request
+    athlete = req.post(f"{server.url}/api/athletes", data={"name": "Two Knees", "side": "both"}).json()
+
+    # the dashboard offers Leg: Both when creating a session
+    page.goto(f"{server.url}/#/athletes/{athlete['id']}")
+    page.wait_for_selector("#session-side")
+    assert page.locator("#session-side").input_value() == "both"
+    page.fill("#session-date", DATES[0])
+    page.click("#new-session-title ~ button[type=submit]")
+    page.wait_for_url("**/#/sessions/*")
+    first_sid = int(page.url.rsplit("/", 1)[1])
+    assert api_call(req, "GET", f"{server.url}/api/sessions/{first_sid}").json()["side"] == "both"
+    second = api_call(req, "POST", f"{server.url}/api/sessions",
+                      data={"athlete_id": athlete["id"], "date": DATES[1], "side": "both"}).json()
+
+    rec_ids = []
+    for sid in (first_sid, second["id"]):
+        resp = api_call(req, "POST", f"{server.url}/api/sessions/{sid}/recordings",
+                        multipart={"file": {"name": path.name, "mimeType": "text/csv", "buffer": path.read_bytes()},
+                                   "role": "trial", "motion": "walking"})
+        assert resp.status == 202, resp.text()
+        rec_ids.append(resp.json()["id"])
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        statuses = [api_call(req, "GET", f"{server.url}/api/recordings/{i}").json()["status"] for i in rec_ids]
+        if all(s in ("done", "failed") for s in statuses):
+            break
+        time.sleep(0.5)
+    assert statuses == ["done", "done"], statuses
+    sym = req.get(f"{server.url}/api/recordings/{rec_ids[0]}/symmetry").json()
+    swing = sym["symmetry"]["overall"]["metrics"]["peak_swing_flexion_deg"]
+    assert swing["flagged"], swing
+
+    page.goto(f"{server.url}/#/recordings/{rec_ids[0]}")
+    page.wait_for_selector("#angle-plot .main-svg")
+    traces = page.evaluate("(() => document.getElementById('angle-plot').data.map((d) => ({name: d.name, n: d.y.length, "
+                           "color: d.line.color})))()")
+    assert [t["name"] for t in traces] == ["Left knee", "Right knee"]
+    assert traces[0]["color"] != traces[1]["color"] and min(t["n"] for t in traces) > 100
+    legend = page.locator("#angle-plot g.legend").text_content()
+    assert "Left knee" in legend and "Right knee" in legend
+
+    page.wait_for_selector("#cycle-plot .main-svg")
+    means = page.evaluate("(() => document.getElementById('cycle-plot').data.filter((d) => d.name.endsWith('mean'))"
+                          ".map((d) => ({name: d.name, peak: Math.max(...d.y)})))()")
+    assert [m["name"] for m in means] == ["Left mean", "Right mean"]
+    assert means[1]["peak"] - means[0]["peak"] > 8  # the left knee flexes less in swing
+
+    overall = page.locator('#symmetry-bouts tr[data-bout="all"]')
+    assert overall.get_attribute("data-flagged") == "true" and "flagged" in overall.inner_text()
+    cell = overall.locator('td[data-metric="peak_swing_flexion_deg"]')
+    assert cell.get_attribute("data-flagged") == "true" and f"{swing['si_pct']:.1f} %" in cell.inner_text()
+    assert page.locator("#symmetry-pairs tbody tr").count() == len(sym["symmetry"]["pairs"])
+    screenshot(page, "bilateral-review", full_page=True)
+
+    # the threshold above the limp's index: nothing flagged any more, without processing again
+    page.fill("#symmetry-threshold", str(round(abs(swing["si_pct"]) + 20)))
+    page.click("#symmetry-threshold-save")
+    page.wait_for_function("() => document.querySelector('#symmetry-bouts tr[data-bout=\"all\"] "
+                           "td[data-metric=\"peak_swing_flexion_deg\"]').dataset.flagged === 'false'")
+    assert api_call(req, "GET", f"{server.url}/api/recordings/{rec_ids[0]}").json()["status"] == "done"
+    assert not page.js_errors, page.js_errors
+
+    page.goto(f"{server.url}/#/athletes/{athlete['id']}/progress")
+    page.wait_for_selector("#symmetry-progress-table tbody tr")
+    rows = page.locator("#symmetry-progress-table tbody tr")
+    assert rows.count() == 2
+    assert rows.nth(0).get_attribute("data-flagged") == "false"  # the first session's threshold was raised
+    assert rows.nth(1).get_attribute("data-flagged") == "true"
+    plotted = page.evaluate("(() => document.getElementById('symmetry-progress-plot').data.map((d) => d.name))()")
+    assert plotted[:2] == ["Left", "Right"]
+    assert not page.js_errors, page.js_errors
