@@ -102,3 +102,52 @@ def test_bilateral_review_and_progress(server, page, tmp_path):
     plotted = page.evaluate("(() => document.getElementById('symmetry-progress-plot').data.map((d) => d.name))()")
     assert plotted[:2] == ["Left", "Right"]
     assert not page.js_errors, page.js_errors
+
+
+def test_four_sensor_upload_form_and_symmetry_table_units(server, browser):
+    """The pure functions: an item of four sensor files is sent as the four fields; the symmetry
+    table marks the rows over the threshold."""
+    from .conftest import log_in
+
+    context = log_in(browser.new_context(), server)
+    page = context.new_page()
+    errors = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    page.goto(f"{server.url}/#/athletes")
+    page.wait_for_selector("h1")
+
+    def js(module: str, body: str, arg=None):
+        return page.evaluate(f"async (arg) => {{ const m = await import('/js/{module}'); {body} }}", arg)
+
+    roles = ["left_thigh", "left_shank", "right_thigh", "right_shank"]
+    fields = js("components/upload.js", """
+        const files = Object.fromEntries(arg.map((r) => [r, new File(['t,x'], r + '.csv')]));
+        const item = m.makeItem(files, {side: 'both', method: 'fusion'});
+        const form = m.itemFormData(item);
+        return {keys: [...form.keys()], names: arg.map((r) => form.get(r).name), side: form.get('side'),
+                listed: m.itemFiles(item).names};""", roles)
+    assert fields["keys"][:4] == roles and "thigh" not in fields["keys"] and "file" not in fields["keys"]
+    assert fields["names"] == [f"{r}.csv" for r in roles] and fields["side"] == "both"
+    assert fields["listed"] == " + ".join(f"{r}.csv" for r in roles)
+
+    def metrics(si_swing):
+        out = {k: {"left": 10.0, "right": 10.0, "si_pct": 0.0, "flagged": False}
+               for k in ("peak_stance_flexion_deg", "range_of_motion_deg", "stride_time_s")}
+        out["peak_swing_flexion_deg"] = {"left": 45.0, "right": 45.0 * (1 + si_swing / 100), "si_pct": si_swing,
+                                         "flagged": abs(si_swing) > 10}
+        return out
+    sym = {"overall": {"n_pairs": 2, "metrics": metrics(25.0)},
+           "bouts": [{"index": 0, "n_pairs": 2, "t_start_s": 1, "t_end_s": 3, "metrics": metrics(25.0)}],
+           "pairs": [{"left_index": 0, "right_index": 0, "t_start_s": 1, "metrics": metrics(25.0)},
+                     {"left_index": 1, "right_index": 1, "t_start_s": 2, "metrics": metrics(3.0)}],
+           "strides": {"paired": 2, "unpaired_left": 0, "unpaired_right": 0}}
+    got = js("components/symmetry.js", """
+        const el = m.symmetryTables(arg);
+        return {rows: [...el.querySelectorAll('#symmetry-pairs tbody tr')].map((r) => r.dataset.flagged),
+                overall: el.querySelector('tr[data-bout="all"]').dataset.flagged,
+                text: el.querySelector('tr[data-pair="0"] td[data-metric="peak_swing_flexion_deg"]').textContent,
+                si: [m.siText(-3.25), m.siText(null)]};""", sym)
+    assert got["rows"] == ["true", "false"] and got["overall"] == "true"
+    assert got["text"].startswith("+25.0 %") and got["si"] == ["-3.3 %", "–"]
+    context.close()
+    assert not errors, errors

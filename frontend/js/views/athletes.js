@@ -165,7 +165,7 @@ export async function athleteView(root, route, ctx) {
   mount(root,
     h("div", { class: "page-head" },
       h("div", {}, h("h1", {}, athlete.name),
-        h("p", { class: "lede" }, `${athlete.side ? `${athlete.side[0].toUpperCase()}${athlete.side.slice(1)} leg` : ""}${athlete.notes ? ` · ${athlete.notes}` : ""}`)),
+        h("p", { class: "lede" }, `${athlete.side ? ({ both: "Both legs" }[athlete.side] || `${athlete.side[0].toUpperCase()}${athlete.side.slice(1)} leg`) : ""}${athlete.notes ? ` · ${athlete.notes}` : ""}`)),
       h("div", { class: "head-actions" },
         h("a", { class: "btn", href: href(`/athletes/${athlete.id}/progress`) }, "↗ Progress across sessions"),
         writer ? editButton("athlete", athlete, (a) => { ctx.toast(`Saved ${a.name}.`); ctx.rerender(); }) : null,
