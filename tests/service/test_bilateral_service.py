@@ -188,6 +188,7 @@ def test_exports_and_report_carry_both_legs(client, limp_files, tmp_path):
 
     files, _ = limp_files
     sid = _both_session(client)
+    _calibrate(client, sid, files)
     rid = upload(client, sid, files["walking"], "trial", "walking").json()["id"]
     assert wait_for(client, rid)["status"] == "done"
     sym = client.get(f"/api/recordings/{rid}/symmetry").json()
@@ -211,6 +212,7 @@ def test_exports_and_report_carry_both_legs(client, limp_files, tmp_path):
     text = subprocess.run(["pdftotext", "-layout", str(tmp_path / "r.pdf"), "-"], check=True, capture_output=True,
                           text=True).stdout
     assert "Left–right symmetry" in text and "walking — left leg" in text and "walking — right leg" in text
+    assert "Left leg: Standing still and knee-swing recordings" in text and "Right leg: Standing still" in text
     swing = sym["symmetry"]["overall"]["metrics"]["peak_swing_flexion_deg"]
     line = next(ln for ln in text.splitlines() if ln.strip().startswith("Peak flexion in swing (°)") and "%" in ln)
     assert f"{swing['left']:.1f}" in line and f"{swing['right']:.1f}" in line and f"{swing['si_pct']:+.1f} %" in line
