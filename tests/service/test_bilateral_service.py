@@ -217,3 +217,33 @@ def test_exports_and_report_carry_both_legs(client, limp_files, tmp_path):
     line = next(ln for ln in text.splitlines() if ln.strip().startswith("Peak flexion in swing (°)") and "%" in ln)
     assert f"{swing['left']:.1f}" in line and f"{swing['right']:.1f}" in line and f"{swing['si_pct']:+.1f} %" in line
     assert "FLAGGED" in line
+
+
+def test_a_recording_of_both_legs_in_a_session_of_one_leg_is_that_leg(client, limp_files):
+    """A native bilateral CSV in a session of the left leg: the left knee (its calibration from the
+    still and that leg's own AA); the four files of a session changed to the right leg: the right knee."""
+    files, walk = limp_files
+    aid = client.post("/api/athletes", json={"name": "One of two"}).json()["id"]
+    sid = client.post("/api/sessions", json={"athlete_id": aid, "date": "2026-03-01", "side": "left"}).json()["id"]
+    for role in ("still", "aa"):
+        assert wait_for(client, upload(client, sid, files[role], role).json()["id"])["status"] == "done"
+    assert client.get(f"/api/sessions/{sid}").json()["calibration"] is not None
+    rid = upload(client, sid, files["walking"], "trial", "walking").json()["id"]
+    body = wait_for(client, rid)
+    assert body["status"] == "done" and body["summary"]["calibration_source"] == "still+aa", body
+    ang = client.get(f"/api/recordings/{rid}/knee-angle").json()
+    t = np.array(ang["t"])
+    est = np.array(ang["knee_flexion_deg"], dtype=float)
+    assert _rmse(est[100:-100], np.interp(t, walk.t_s, walk.knee_flexion_deg["left"])[100:-100]) < 3.0
+
+    both = _both_session(client, athlete_id=aid)
+    rid4 = _four(client, both, files).json()["id"]
+    assert wait_for(client, rid4)["status"] == "done"
+    assert client.patch(f"/api/sessions/{both}", json={"side": "right"}).status_code == 200
+    body = wait_for(client, rid4)
+    assert body["status"] == "done", body
+    ang = client.get(f"/api/recordings/{rid4}/knee-angle").json()
+    assert ang.get("side") is None  # one leg's now
+    t, est = np.array(ang["t"]), np.array(ang["knee_flexion_deg"], dtype=float)
+    assert _rmse(est[100:-100], np.interp(t, walk.t_s, walk.knee_flexion_deg["right"])[100:-100]) < 3.0
+    assert client.get(f"/api/recordings/{rid4}/symmetry").status_code == 400

@@ -8,9 +8,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from kneetrack.bilateral import BilateralRecording
+from kneetrack.bilateral import BilateralRecording, aa_of_leg
+from kneetrack.columns import BILATERAL_COLUMNS
 from kneetrack.errors import InputError
-from kneetrack.io.bilateral import is_bilateral_csv, load_bilateral, load_bilateral_multi
+from kneetrack.io.bilateral import load_bilateral, load_bilateral_multi
 from kneetrack.io.options import ReadOptions
 from kneetrack.jsonsafe import json_safe
 from kneetrack.service.errors import BadRequest
@@ -37,6 +38,17 @@ def check_bilateral_files(fields: set[str]) -> None:
                          f"{'file is' if len(four - fields) == 1 else 'files are'} missing.")
 
 
+def is_bilateral_csv(path: Path, head_bytes: int = 1 << 16) -> bool:
+    """Whether a stored file is a native bilateral CSV: its first line (within ``head_bytes``, so a
+    large binary logger file is never read whole) holds the 25 column names."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(head_bytes).decode("utf-8-sig", errors="replace")
+    except OSError:
+        return False
+    return set(BILATERAL_COLUMNS) <= {f.strip().strip('"') for f in head.splitlines()[0].split(",")} if head else False
+
+
 def read_options(fmt: str, reader_options: Mapping[str, Any]) -> ReadOptions:
     """The reading options of a stored recording (its ``side`` is each leg's, set by the reader)."""
     return ReadOptions.from_dict({**dict(reader_options or {}), "format": fmt, "side": "left"})
@@ -60,3 +72,20 @@ def load_stored(files: Mapping[FileRole, Path], fmt: str, reader_options: Mappin
     else:
         rec, report = load_bilateral({str(r): files[r] for r in BILATERAL_FILE_ROLES}, options)
     return rec, json_safe(report or {})
+
+
+def one_leg_of_stored(files: Mapping[FileRole, Path], fmt: str, reader_options: Mapping[str, Any], side: str,
+                      aa: bool = False) -> tuple[Any, dict[str, Any]] | None:
+    """A recording of both legs stored in a session of one leg (a native bilateral CSV uploaded there, or
+    the four files of a session whose leg was changed from both): that leg's recording, the leg's own AA
+    found in an AA recording (``aa``); None for one leg's files (read as one leg's)."""
+    single = files.get(FileRole.FILE)
+    four = all(r in files for r in BILATERAL_FILE_ROLES)
+    if not four and not (single is not None and is_bilateral_csv(single)):
+        return None
+    rec, report = load_stored(files, fmt, reader_options)
+    leg = rec.leg(side)
+    if aa:
+        leg = aa_of_leg(rec, side)
+    return leg, report | {"side": side, "leg_of_bilateral": True}
+

@@ -60,9 +60,15 @@ class JobOutput:
 
 
 # ------------------------------------------------------------------ reading
-def load_recording(files: dict[str, Path], fmt: str, side: str, reader_options: dict[str, Any]
+def load_recording(files: dict[str, Path], fmt: str, side: str, reader_options: dict[str, Any], *, aa: bool = False
                    ) -> tuple[Recording, dict[str, Any]]:
-    """Read stored input files into a Recording (+ the reader's conversion report)."""
+    """Read stored input files into a Recording (+ the reader's conversion report); of a recording of
+    both legs, the session's leg (its own AA when ``aa``: bilateral_inputs.one_leg_of_stored)."""
+    from kneetrack.service.bilateral_inputs import one_leg_of_stored
+
+    leg = one_leg_of_stored(files, fmt, reader_options, side, aa=aa)
+    if leg is not None:
+        return leg
     rec, report = loaders.load_recording(files, ReadOptions.from_dict({**reader_options, "format": fmt, "side": side}))
     return rec, json_safe(report or {})
 
@@ -129,7 +135,7 @@ def run_job(job: JobInput, progress: Callable[[float], None]) -> JobOutput:
         return bilateral_job.run(job, progress)
     estimator = estimators.get(job.method)  # an unknown method: InputError
     progress(0.02)
-    rec, conversion = load_recording(job.files, job.format, job.side, job.reader_options)
+    rec, conversion = load_recording(job.files, job.format, job.side, job.reader_options, aa=job.role == Role.AA)
     progress(0.10)
 
     def sub_progress(frac: float) -> None:
@@ -242,7 +248,7 @@ def calibrate_from_files(still: JobInput, aa: JobInput, side: str) -> Any:
 
         return bilateral_job.calibrate_session(still, aa)
     still_rec, _ = load_recording(still.files, still.format, side, still.reader_options)
-    aa_rec, _ = load_recording(aa.files, aa.format, side, aa.reader_options)
+    aa_rec, _ = load_recording(aa.files, aa.format, side, aa.reader_options, aa=True)
     return calibrate(still_rec, aa_rec, side=side)
 
 
