@@ -83,6 +83,9 @@ def test_bilateral_review_and_progress(server, page, tmp_path):
     cell = overall.locator('td[data-metric="peak_swing_flexion_deg"]')
     assert cell.get_attribute("data-flagged") == "true" and f"{swing['si_pct']:.1f} %" in cell.inner_text()
     assert page.locator("#symmetry-pairs tbody tr").count() == len(sym["symmetry"]["pairs"])
+    for leg in ("left", "right"):  # each leg's bouts of activity (kneetrack.bouts)
+        assert page.locator(f"#bouts-{leg} tbody tr").count() == len(sym["legs"][leg]["bouts"])
+        assert page.locator(f'#bouts-{leg} tr[data-activity="walking"]').count() >= 1
     screenshot(page, "bilateral-review", full_page=True)
 
     # the threshold above the limp's index: nothing flagged any more, without processing again

@@ -5,7 +5,7 @@
 import { api } from "../api.js";
 import { can } from "../auth.js";
 import { h, mount } from "../dom.js";
-import { date, duration, ROLE_LABELS, statusBadge } from "../format.js";
+import { date, duration, num, ROLE_LABELS, statusBadge } from "../format.js";
 import { methodLabel } from "../methods.js";
 import { angleFigure, cycleFigure, draw } from "../plots.js";
 import { mountSymmetry, symmetryApi } from "./symmetry.js";
@@ -23,6 +23,16 @@ export function bothKneeSeries(angle) {
 export function bothCycles(sym) {
   return ["left", "right"].filter((leg) => sym.legs[leg].cycle)
     .map((leg) => ({ name: LEG_NAMES[leg], ...sym.legs[leg].cycle }));
+}
+
+/** A leg's activity bouts (kneetrack.bouts) as a short table (pure). */
+export function legBoutsTable(leg, bouts) {
+  if (!bouts || !bouts.length) return h("p", { class: "muted" }, "No bouts of activity found.");
+  return h("table", { class: "table compact", id: `bouts-${leg}`, "aria-label": `${LEG_NAMES[leg]} knee: bouts of activity` },
+    h("thead", {}, h("tr", {}, ["Activity", "From (s)", "To (s)", "Cycles", "Peak swing (°)"].map((c) => h("th", { scope: "col" }, c)))),
+    h("tbody", {}, bouts.map((b) => h("tr", { "data-activity": b.activity },
+      h("td", {}, b.pace || b.activity), h("td", { class: "num" }, num(b.t_start_s, 1)), h("td", { class: "num" }, num(b.t_end_s, 1)),
+      h("td", { class: "num" }, String(b.n_cycles ?? 0)), h("td", { class: "num" }, num(b.peak_swing_flexion_deg))))));
 }
 
 /**
@@ -55,6 +65,7 @@ export async function bilateralReview(root, { rec, session, methods, ctx, parts,
       body.reference ? h("div", { class: "reference-head" }, h("span", { class: "reference-label" }, "vs reference (mocap)"),
         parts.referenceStats(body.reference)) : null,
       body.strides_error ? h("p", { class: "muted" }, body.strides_error) : null,
+      h("details", {}, h("summary", {}, "Bouts of activity"), legBoutsTable(leg, body.bouts)),
       h("details", {}, h("summary", {}, "Per-stride table"), parts.strideTable({ kind: "gait", items: body.strides })),
       h("details", {}, h("summary", {}, "Calibration quality"), qualityList(body.calibration_quality)));
   };
