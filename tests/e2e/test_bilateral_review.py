@@ -152,5 +152,9 @@ def test_four_sensor_upload_form_and_symmetry_table_units(server, browser):
                 si: [m.siText(-3.25), m.siText(null)]};""", sym)
     assert got["rows"] == ["true", "false"] and got["overall"] == "true"
     assert got["text"].startswith("+25.0 %") and got["si"] == ["-3.3 %", "–"]
+    cell = js("views/session.js", "return m.keyMetrics({id: 1, summary: arg});",
+              {"side": "both", "left": {"strides": {"count": 8, "peak_swing_flexion_deg_mean": 44.54}},
+               "right": {"strides": {"count": 8, "peak_swing_flexion_deg_mean": 60.36}}})
+    assert cell == "swing peak left 44.5° · right 60.4°"
     context.close()
     assert not errors, errors

@@ -54,6 +54,10 @@ export function keyMetrics(rec, calibration = null) {
     return "✓ used for the session's calibration";
   }
   if (!s) return "";
+  if (s.side === "both" && s.left && s.right) { // both legs: each knee's swing peak
+    const leg = (x) => (x.strides && x.strides.count ? `${num(x.strides.peak_swing_flexion_deg_mean)}°` : "–");
+    return `swing peak left ${leg(s.left)} · right ${leg(s.right)}`;
+  }
   if (s.strides && s.strides.count) {
     return `${s.strides.count} strides · swing peak ${meanSd(s.strides.peak_swing_flexion_deg_mean, s.strides.peak_swing_flexion_deg_sd)}°`;
   }
