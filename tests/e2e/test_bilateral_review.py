@@ -158,3 +158,51 @@ def test_four_sensor_upload_form_and_symmetry_table_units(server, browser):
     assert cell == "swing peak left 44.5° · right 60.4°"
     context.close()
     assert not errors, errors
+
+
+def test_four_sensor_files_uploaded_in_the_dashboard(server, page, tmp_path):
+    """A session of both legs: the upload panel's 'Four sensor files' mode sends the four files of a
+    walk; the recording is processed and its review shows both knees."""
+    import numpy as np
+    import pandas as pd
+
+    from kneetrack.simulate.bilateral import simulate_bilateral_trial
+
+    trial = simulate_bilateral_trial("walking", 12.0, 100.0, seed=8)
+    paths = {}
+    for leg in ("left", "right"):
+        for seg in ("thigh", "shank"):
+            r = trial.recording.leg(leg)
+            paths[f"{leg}_{seg}"] = tmp_path / f"walk_{leg}_{seg}.csv"
+            pd.DataFrame(np.column_stack([r.t_s, r.acc(seg), r.gyr(seg)]),
+                         columns=["t", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"]).to_csv(paths[f"{leg}_{seg}"], index=False)
+    req = page.request
+    athlete = req.post(f"{server.url}/api/athletes", data={"name": "Four Sensors", "side": "both"}).json()
+    session = api_call(req, "POST", f"{server.url}/api/sessions",
+                       data={"athlete_id": athlete["id"], "date": "2026-11-28", "side": "both"}).json()
+    page.goto(f"{server.url}/#/sessions/{session['id']}")
+    page.wait_for_selector("text=Both legs")
+    assert page.locator("text=Thigh + shank pair").count() == 0  # one leg's pair is not offered
+    page.click("text=Four sensor files (both legs)")
+    for role, path in paths.items():
+        page.set_input_files(f"#drop-{role}-input", [str(path)])
+    names = " + ".join(p.name for p in paths.values())
+    item = page.locator(f'.upload-item[data-file="{names}"]')
+    item.wait_for()
+    assert item.locator('select[id$="-side"]').input_value() == "both"
+    item.locator('input[id$="-motion"]').fill("walking")
+    page.click("#upload-all")
+    item.locator(".badge-done").wait_for()
+    rec_id = int(item.locator(".badge-done").inner_text().split("#")[1].split()[0])
+    deadline = time.monotonic() + 120
+    while (status := api_call(req, "GET", f"{server.url}/api/recordings/{rec_id}").json()["status"]) not in ("done", "failed"):
+        assert time.monotonic() < deadline
+        time.sleep(0.5)
+    rec = api_call(req, "GET", f"{server.url}/api/recordings/{rec_id}").json()
+    assert status == "done", rec
+    assert sorted(f["name"] for f in rec["files"]) == sorted(p.name for p in paths.values())
+    page.goto(f"{server.url}/#/recordings/{rec_id}")
+    page.wait_for_selector("#angle-plot .main-svg")
+    names = page.evaluate("(() => document.getElementById('angle-plot').data.map((d) => d.name))()")
+    assert names == ["Left knee", "Right knee"]
+    assert not page.js_errors, page.js_errors
