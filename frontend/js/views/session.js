@@ -54,6 +54,10 @@ export function keyMetrics(rec, calibration = null) {
     return "✓ used for the session's calibration";
   }
   if (!s) return "";
+  if (s.side === "both" && s.left && s.right) { // both legs: each knee's swing peak
+    const leg = (x) => (x.strides && x.strides.count ? `${num(x.strides.peak_swing_flexion_deg_mean)}°` : "–");
+    return `swing peak left ${leg(s.left)} · right ${leg(s.right)}`;
+  }
   if (s.strides && s.strides.count) {
     return `${s.strides.count} strides · swing peak ${meanSd(s.strides.peak_swing_flexion_deg_mean, s.strides.peak_swing_flexion_deg_sd)}°`;
   }
@@ -197,7 +201,7 @@ export async function sessionView(root, route, ctx) {
   mount(root,
     h("div", { class: "page-head" },
       h("div", {}, h("h1", {}, `${session.athlete_name || "Athlete"} — ${date(session.date)}`),
-        h("p", { class: "lede" }, `${session.side === "left" ? "Left" : "Right"} leg${session.notes ? ` · ${session.notes}` : ""}`)),
+        h("p", { class: "lede" }, `${{ left: "Left leg", both: "Both legs" }[session.side] || "Right leg"}${session.notes ? ` · ${session.notes}` : ""}`)),
       h("div", { class: "head-actions" }, can("write") ? editButton("session", session, (s) => {
         ctx.toast(s.side !== session.side ? `Saved: the session is for the ${s.side} leg now; its recordings are processed again.` : "Saved.");
         ctx.rerender();
