@@ -9,8 +9,13 @@ four sensor files as a user would (calibration from the motion), and each leg is
 ``kneetrack process --thigh --shank --side LEG`` on that leg's pair: the angles must be the same,
 and so their scores against the reference (``kneetrack.evaluation.compare``). Then the left-right
 symmetry: for every stride pair the bilateral run found (``symmetry.pairs``), the peak swing and
-stance flexion and the range of motion of the reference in the same stride windows, and the
-left-right difference of the estimate against the reference's (the issue's target: within 2 deg).
+stance flexion and the range of motion of the estimate and of the reference in the same stride
+windows (the left stride's for the left knee, the right stride's for the right), both by one function,
+``kneetrack.symmetry.window_metrics`` (the definition of kneetrack.strides; it is checked to give the
+estimate's values of the symmetry output). The difference of a metric is right - left per stride pair;
+the table gives its mean over the pairs inside the reference's window (the symmetry's recording-level
+``difference`` over those pairs) for the estimate and the reference, and the error of the estimate's
+(the issue's target: within 2 deg). Why the near-ankle pair misses: bilateral_peak_diagnostics.py.
 Last, the legs as if their loggers shared no clock (the right leg's clock 3.21 s ahead): the offset
 the turn of the walk gives (kneetrack.io.legs_sync) against the shared clock's.
 """
@@ -30,11 +35,15 @@ import pandas as pd
 from kneetrack.evaluation import compare
 from kneetrack.io.legs_sync import legs_offset_from_turns
 from kneetrack.io.loaders import read_recording
+from kneetrack.symmetry import window_metrics
 
 THIGHS = {"left": "00B40C45", "right": "00B40C3C"}
 SHANKS = {"mid-shank": {"left": "00B40BA5", "right": "00B40C35"},
           "near ankle": {"left": "00B40C44", "right": "00B40C47"}}
-SPLIT_PCT = 40  # kneetrack.strides' stance window: the stance peak in the first 40 % of the cycle
+DEFINITION = ("per stride pair, right - left of each knee's metric over its own stride (peak swing: the "
+              "maximum from 40 % of the stride resampled to 0-100 %; peak stance: the largest local maximum "
+              "up to 40 %; range of motion: max - min), averaged over the pairs inside the reference's window; "
+              "the estimate and the reference by the same function (kneetrack.symmetry.window_metrics)")
 
 
 def _file(d: Path, sensor: str) -> str:
@@ -44,17 +53,6 @@ def _file(d: Path, sensor: str) -> str:
 def _run(args: list[str]) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "kneetrack.cli", "process", *args], check=True,
                           capture_output=True, text=True)
-
-
-def _window_metrics(t: np.ndarray, a: np.ndarray, t0: float, t1: float) -> dict[str, float] | None:
-    """Peak swing, peak stance and range of motion of ``a`` over one stride (as kneetrack.strides:
-    the cycle resampled to 0-100 %), or None when the series does not cover the stride."""
-    if t0 < t[0] or t1 > t[-1]:
-        return None
-    curve = np.interp(np.linspace(t0, t1, 101), t, a)
-    return {"peak_swing_flexion_deg": float(curve[SPLIT_PCT:].max()),
-            "peak_stance_flexion_deg": float(curve[: SPLIT_PCT + 1].max()),
-            "range_of_motion_deg": float(np.ptp(curve))}
 
 
 def main() -> None:
@@ -68,6 +66,7 @@ def main() -> None:
     t_ref = ref["t_s"].to_numpy()
     tmp = Path(tempfile.mkdtemp(prefix="kt-bilateral-"))
     acc_rows, sym_rows, pair_rows, turn_rows = [], [], [], []
+    deviation = 0.0  # largest difference between window_metrics on the written angle and the symmetry's values
     for where, shanks in SHANKS.items():
         out = tmp / f"both_{where.replace(' ', '_')}.csv"
         proc = _run(["--side", "both", "--left-thigh", _file(d, THIGHS["left"]), "--left-shank", _file(d, shanks["left"]),
@@ -91,17 +90,18 @@ def main() -> None:
         for q in summary["symmetry"]["pairs"]:
             lw = (q["t_start_s"], q["left_t_end_s"])
             rw = (q["right_t_start_s"], q["right_t_start_s"] + q["metrics"]["stride_time_s"]["right"])
-            ref_l = _window_metrics(t_ref, ref["knee_flexion_left_deg"].to_numpy(), *lw)
-            ref_r = _window_metrics(t_ref, ref["knee_flexion_right_deg"].to_numpy(), *rw)
+            est_l = window_metrics(t_est, both["knee_flexion_left_deg"].to_numpy(), *lw)
+            est_r = window_metrics(t_est, both["knee_flexion_right_deg"].to_numpy(), *rw)
+            for leg, est in (("left", est_l), ("right", est_r)):  # the symmetry output's own values
+                deviation = max(deviation, *(abs(est[m] - q["metrics"][m][leg]) for m in est))
+            ref_l = window_metrics(t_ref, ref["knee_flexion_left_deg"].to_numpy(), *lw)
+            ref_r = window_metrics(t_ref, ref["knee_flexion_right_deg"].to_numpy(), *rw)
             if ref_l is None or ref_r is None:
                 continue
-            for m in ref_l:
-                est_d = q["metrics"][m]["right"] - q["metrics"][m]["left"]
-                ref_d = ref_r[m] - ref_l[m]
-                diffs.setdefault(m, []).append((est_d, ref_d))
-            pair_rows.append((where, lw, rw, {m: (q["metrics"][m]["right"] - q["metrics"][m]["left"],
-                                                  ref_r[m] - ref_l[m]) for m in ref_l}))
-        del t_est
+            md = {m: (est_r[m] - est_l[m], ref_r[m] - ref_l[m]) for m in ref_l}
+            for m, v in md.items():
+                diffs.setdefault(m, []).append(v)
+            pair_rows.append((where, lw, rw, md))
         sym_rows.append((where, summary["symmetry"]["strides"], diffs))
         legs = {leg: read_recording(thigh=_file(d, THIGHS[leg]), shank=_file(d, shanks[leg]), side=leg)[0]
                 for leg in ("left", "right")}
@@ -119,7 +119,8 @@ def main() -> None:
         print(f"| {where} | {leg} | {a['rmse_deg']:.2f} | {b['rmse_deg']:.2f} | {a['rmse_offset_aligned_deg']:.2f} | "
               f"{b['rmse_offset_aligned_deg']:.2f} | {a['pearson_r']:.4f} | {b['pearson_r']:.4f} | {md:.2g} |")
     print("\nLeft-right differences (right - left) in the stride pairs inside the reference's window: the estimate "
-          "against the reference, in the same stride windows (target: within 2 deg).\n")
+          "against the reference, in the same stride windows (target: within 2 deg). The difference: "
+          f"{DEFINITION}; on the estimate it gives the symmetry output's values within {deviation:.1g} deg.\n")
     print("| shank sensors | strides L/R (paired) | metric | pairs | mean diff est° | mean diff ref° | error of the "
           "mean diff° | largest per-pair error° |")
     print("|---|---|---|---|---|---|---|---|")

@@ -157,10 +157,11 @@ def main() -> None:
     print("\n".join(filter_rows))
 
 
-def _onboard_filter(d: Path, rec, th: str, sh: str, r: np.ndarray, ref: pd.DataFrame, side: str, where: str) -> str:
+def onboard_angle_deg(d: Path, rec, th: str, sh: str, res) -> np.ndarray:
+    """The hinge angle (deg) with the axes of ``res`` (a ``kneetrack.pipeline.process`` result) from the
+    verticals of the Xsens on-board filter (9-D, magnetometer-aided) of sensors ``th`` and ``sh``."""
     from kneetrack.estimators.fusion.estimator import flexion_from_sensor_verticals
 
-    res = process(rec)
     cal = res.calibration
     ups = []  # the world's up in each sensor frame: the third row of the sensor -> world matrix
     for sid in (th, sh):
@@ -169,7 +170,12 @@ def _onboard_filter(d: Path, rec, th: str, sh: str, r: np.ndarray, ref: pd.DataF
         ups.append(_sensor_to_world(q)[:, 2, :])
     onboard = np.degrees(flexion_from_sensor_verticals(ups[0], ups[1], np.asarray(cal.R_jcs_thigh),
                                                        np.asarray(cal.R_jcs_shank))[0])
-    onboard = np.sign(np.corrcoef(onboard, res.knee_flexion_deg)[0, 1]) * onboard  # the same sign as ours
+    return np.sign(np.corrcoef(onboard, res.knee_flexion_deg)[0, 1]) * onboard  # the same sign as ours
+
+
+def _onboard_filter(d: Path, rec, th: str, sh: str, r: np.ndarray, ref: pd.DataFrame, side: str, where: str) -> str:
+    res = process(rec)
+    onboard = onboard_angle_deg(d, rec, th, sh, res)
     cells = []
     for est in (res.knee_flexion_deg, onboard):
         m = compare(res.t_s, est, ref["t_s"].to_numpy(), r)
@@ -181,8 +187,10 @@ def _onboard_filter(d: Path, rec, th: str, sh: str, r: np.ndarray, ref: pd.DataF
     return f"| {side} | {where} | " + " | ".join(cells) + " |"
 
 
-def _reference_definition(rec, cal: Calibration, r: np.ndarray, ref: pd.DataFrame, side: str, where: str) -> str:
-    """Check 5 for one pair: a row of the table (offline, whole-walk statistics: a diagnostic only)."""
+def reference_definition_angle_deg(rec, cal: Calibration, r: np.ndarray) -> np.ndarray:
+    """Check 5's angle (deg, on the IMU time base): the reference's definition of flexion (the dominant
+    axis of the relative rotation over the reference's window ``r``) on the two IMUs' relative rotation
+    (offline, whole-walk statistics: a diagnostic only)."""
     from scipy.ndimage import uniform_filter1d
     from scipy.spatial.transform import Rotation
 
@@ -200,7 +208,12 @@ def _reference_definition(rec, cal: Calibration, r: np.ndarray, ref: pd.DataFram
     rv = (rel * rel[200:1000].mean().inv()).as_rotvec()  # from the standing posture
     walk = slice(FIRST_REF_ROW, FIRST_REF_ROW + len(r))
     flex = np.degrees(rv @ np.linalg.svd(rv[walk], full_matrices=False)[2][0])
-    flex *= np.sign(np.corrcoef(flex[walk], r)[0, 1])
+    return flex * np.sign(np.corrcoef(flex[walk], r)[0, 1])
+
+
+def _reference_definition(rec, cal: Calibration, r: np.ndarray, ref: pd.DataFrame, side: str, where: str) -> str:
+    """Check 5 for one pair: a row of the table."""
+    flex = reference_definition_angle_deg(rec, cal, r)
     m = compare(rec.t_s, flex, ref["t_s"].to_numpy(), r)
     lagged = flex[FIRST_REF_ROW + LAG: FIRST_REF_ROW + LAG + len(r)]
     return (f"| {side} | {where} | {np.polyfit(r, lagged, 1)[0]:.3f} | {m['rmse_offset_aligned_deg']:.2f} | "

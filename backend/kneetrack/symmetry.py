@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from kneetrack.errors import InputError
+from kneetrack.strides import CYCLE_POINTS, local_maxima
 
 METRICS = ("peak_swing_flexion_deg", "peak_stance_flexion_deg", "range_of_motion_deg", "stride_time_s")
 DEFINITION = "robinson_1987"
@@ -64,6 +65,29 @@ def symmetry_index_pct(left: float, right: float, min_mean: float = 1e-9) -> flo
     if not np.isfinite(mean) or abs(mean) < min_mean:
         return None
     return float(100.0 * (right - left) / mean)
+
+
+def window_metrics(t_s: np.ndarray, angle_deg: np.ndarray, t0_s: float, t1_s: float,
+                   stance_window_pct: float = 40.0) -> dict[str, float] | None:
+    """Peak swing flexion, peak stance flexion and range of motion of ``angle_deg`` over the stride
+    ``[t0_s, t1_s]``, defined as :func:`kneetrack.strides.gait_strides` defines them: the stride resampled
+    to 0-100 % (101 points, linear interpolation), peak swing the maximum from ``stance_window_pct`` on,
+    peak stance the largest local maximum up to it (its maximum if it has none), range of motion max - min.
+    The same function scores any series (an estimate, a reference, the truth) in the same stride windows.
+    None when the series does not cover the stride."""
+    t = np.asarray(t_s, dtype=float)
+    a = np.asarray(angle_deg, dtype=float)
+    if len(t) < 2 or not t1_s > t0_s or t0_s < t[0] or t1_s > t[-1]:
+        return None
+    curve = np.interp(np.linspace(t0_s, t1_s, CYCLE_POINTS), t, a)
+    if not np.all(np.isfinite(curve)):
+        return None
+    split = int(round(stance_window_pct))
+    stance = curve[: split + 1]
+    peaks = local_maxima(stance)
+    return {"peak_swing_flexion_deg": float(curve[split:].max()),
+            "peak_stance_flexion_deg": float(stance[peaks].max() if len(peaks) else stance.max()),
+            "range_of_motion_deg": float(curve.max() - curve.min())}
 
 
 def pair_strides(left: Sequence[dict[str, Any]], right: Sequence[dict[str, Any]],
