@@ -6,7 +6,7 @@ limping athlete must have the swing flexion flagged, and an even athlete no metr
 A run that fails, or finds no stride pair, counts as a miss.
 
     python benchmarks/accuracy_bilateral_cli.py [--athletes 4] [--first-seed 901] [--rates 100,200,1000]
-                                                [--mounting arbitrary] [--tissue-rotation 0] [--limp-deg 15] [--rows]
+                                                [--mounting arbitrary] [--limp-deg 15] [--rows]
 
 Seeds 901 on were not looked at while building the symmetry. Per rate, calibration and motion: the
 limping runs with the swing flagged and the least |swing SI| among them (Robinson et al. 1987, the
@@ -36,7 +36,7 @@ SWING = "peak_swing_flexion_deg"
 def _athlete(seed: int, rate: float, limp: str | None, args: argparse.Namespace, root: Path) -> list[tuple]:
     d = root / f"a{seed}-{rate:g}-{limp or 'even'}"
     cmd = KT + ["simulate", "--both", "--session", str(d), "--seed", str(seed), "--rate", f"{rate:g}",
-                "--mounting", args.mounting, "--tissue-rotation", f"{args.tissue_rotation:g}", "--duration", "20"]
+                "--mounting", args.mounting, "--duration", "20"]
     if limp:
         cmd += ["--limp", limp, "--limp-deg", f"{args.limp_deg:g}"]
     subprocess.run(cmd, check=True, capture_output=True)
@@ -68,7 +68,6 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=901)
     ap.add_argument("--rates", default="100,200,1000")
     ap.add_argument("--mounting", choices=["default", "aligned", "arbitrary"], default="arbitrary")
-    ap.add_argument("--tissue-rotation", type=float, default=0.0, metavar="SCALE")
     ap.add_argument("--limp-deg", type=float, default=15.0)
     ap.add_argument("--rows", action="store_true", help="also print every run")
     args = ap.parse_args()
@@ -80,7 +79,7 @@ def main() -> None:
         results = list(pool.map(lambda j: _athlete(*j, args, Path(tmp)), jobs))
     print(f"Simulated bilateral athletes through the CLI (seeds {args.first_seed}-{args.first_seed + args.athletes - 1}, "
           f"each even and with a limp of {args.limp_deg:g} deg less swing flexion, alternately left and right; "
-          f"mounting {args.mounting}, tissue rotation {args.tissue_rotation:g}, 20 s per motion).\n")
+          f"mounting {args.mounting}, 20 s per motion).\n")
     rows = [r for rows in results for r in rows]
     if args.rows:
         _print_rows(rows)

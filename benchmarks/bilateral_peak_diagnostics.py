@@ -14,10 +14,11 @@ error is that of the estimate minus that of the reference.
    and the error of the left-right difference, for angles that do not share our estimator's parts:
    ours; the same hinge angle from the Xsens on-board (magnetometer-aided) filter's verticals with our
    axes; the reference's own definition of flexion (the dominant axis of the relative rotation) on the
-   two IMUs (real_reference_diagnostics.py, check 5), which uses neither our filter nor our axes; and,
-   near the ankle, ours with the ankle sensor's flexion axis carried over from the mid-shank sensor on
-   the same shank (the rotation between the two found from their gyros), which removes the ankle
-   sensor's own axis estimate.
+   two IMUs (real_reference_diagnostics.py, check 5), which uses neither our filter nor our axes; ours
+   with each accelerometer moved to the knee centre by the rigid-body lever-arm terms (the lever arms
+   the calibration from the motion fits); and, near the ankle, ours with the ankle sensor's flexion axis
+   carried over from the mid-shank sensor on the same shank (the rotation between the two found from
+   their gyros), which removes the ankle sensor's own axis estimate.
 2. Peak picking, pairing, time: the same error with each leg's own strides inside the reference's
    window (no pairing), with every swing peak of the continuous curves (no strides), and with the
    reference 2 samples later (the lag of the data README).
@@ -25,25 +26,30 @@ error is that of the estimate minus that of the reference.
    the swing difference they predict at the mean reference peaks.
 4. Rigid shank: two sensors on one rigid segment measure the same angular velocity (in their own
    frames: one constant rotation apart), wherever they sit. Per leg, the ankle sensor's rate against
-   the mid-shank sensor's after the best rotation: the scale, the rms residual, and the shank rotation
-   about the flexion axis the ankle sensor sees more than the mid-shank one from the start of each
-   paired stride to its swing peak.
+   the mid-shank sensor's after the best rotation (below 6 Hz): the scale and the rms residual; then,
+   over the walk, the ankle pair's angle minus the mid-shank pair's against what the two shank gyros
+   alone integrate differently about the flexion axis. Where the angles part and the gyros do not, the
+   difference is in the inclination the accelerometers give the filters.
+5. The lever arms of table 1's knee-centre accelerations, and what they do to each leg's RMSE.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from scipy.integrate import cumulative_trapezoid
-from scipy.signal import find_peaks
+from scipy.signal import butter, filtfilt, find_peaks
 
 from kneetrack.bilateral import BilateralRecording
 from kneetrack.bilateral_pipeline import process_bilateral
 from kneetrack.calibration import Calibration
+from kneetrack.estimators.fusion.motion_axes import segment_rotation
+from kneetrack.evaluation import compare
 from kneetrack.io.loaders import read_recording
 from kneetrack.pipeline import process
 from kneetrack.symmetry import window_metrics
@@ -57,6 +63,12 @@ SHANKS = {"mid-shank": {"left": "00B40BA5", "right": "00B40C35"},
 LEGS = ("left", "right")
 SWING, STANCE = "peak_swing_flexion_deg", "peak_stance_flexion_deg"
 LAG_S = 0.02  # the IMUs trail the reference by ~2 samples (data README)
+SPANS_S = ((0, 10), (11, 13), (13, 15), (15, 17), (17, 19), (19, 21), (22.5, 25))  # standing, the walk, standing
+
+
+def _lowpass(x: np.ndarray, rate_hz: float = 100.0, cutoff_hz: float = 6.0) -> np.ndarray:
+    b, a = butter(2, cutoff_hz / (rate_hz / 2))
+    return filtfilt(b, a, x, axis=0)
 
 
 def _file(d: Path, sensor: str) -> str:
@@ -91,11 +103,32 @@ def _lr(err: dict[str, dict[str, np.ndarray]], m: str) -> float:
     return float(np.mean(err["right"][m][ok] - err["left"][m][ok]))
 
 
-def _carried_axis_calibration(mid_cal: Calibration, own_cal: Calibration, rot: np.ndarray) -> Calibration:
-    """The ankle pair's calibration with its shank frame taken from the mid-shank sensor's: v_mid = R^T v_ankle."""
-    return Calibration(np.asarray(own_cal.R_jcs_thigh), np.asarray(mid_cal.R_jcs_shank) @ rot.T, side=own_cal.side,
-                       quality=dict(own_cal.quality), source="motion", gyr_bias_thigh_rad_s=own_cal.gyr_bias_thigh_rad_s,
+def _carried_axis_calibration(rec, mid_cal: Calibration, own_cal: Calibration, rot: np.ndarray) -> Calibration:
+    """The ankle pair's calibration with the shank's flexion axis carried over from the mid-shank sensor
+    (``rot`` maps mid-shank sensor coordinates to the ankle sensor's); the rest built as the calibration from
+    the motion builds it (the segment frame from the axis and the standing vertical)."""
+    j = rot @ np.asarray(mid_cal.flexion_axis_shank, float)
+    own_r = np.asarray(own_cal.R_jcs_shank)
+    r2 = segment_rotation(np.sign(j @ own_r[0]) * j, rec.shank_acc_m_s2[:1000].mean(0))
+    r2 = np.diag([np.sign(r2[1] @ own_r[1])] * 2 + [1.0]) @ r2
+    return Calibration(np.asarray(own_cal.R_jcs_thigh), r2, side=own_cal.side, quality=dict(own_cal.quality),
+                       source="motion", gyr_bias_thigh_rad_s=own_cal.gyr_bias_thigh_rad_s,
                        gyr_bias_shank_rad_s=own_cal.gyr_bias_shank_rad_s)
+
+
+def _at_knee_centre(rec, cal: Calibration):
+    """The recording with each accelerometer moved to the knee centre, as a rigid segment would have it:
+    f_knee = f_sensor + alpha x r + omega x (omega x r), r the lever arm the calibration from the motion
+    fitted (along the standing vertical: docs/method.md, the sign test), alpha by central differences."""
+    arms = cal.quality["knee_lever_arm_m"]
+    new = {}
+    for seg, arm in zip(("thigh", "shank"), arms):
+        acc, gyr = rec.acc(seg), rec.gyr(seg)
+        up = acc[:1000].mean(0)
+        r_m = arm * up / np.linalg.norm(up)
+        alpha = np.gradient(gyr, rec.t_s, axis=0)
+        new[f"{seg}_acc_m_s2"] = acc + np.cross(alpha, r_m) + np.cross(gyr, np.cross(gyr, r_m))
+    return dataclasses.replace(rec, **new)
 
 
 def main() -> None:
@@ -112,10 +145,13 @@ def main() -> None:
         recs[where] = {leg: read_recording(thigh=_file(d, THIGHS[leg]), shank=_file(d, shanks[leg]), side=leg)[0]
                        for leg in LEGS}
         runs[where] = process_bilateral(BilateralRecording(recs[where]["left"], recs[where]["right"]))
-    rots = {leg: _kabsch(*(recs[w][leg].shank_gyr_rad_s[np.linalg.norm(recs["mid-shank"][leg].shank_gyr_rad_s, axis=1)
-                                                         > 0.5] for w in SHANKS)) for leg in LEGS}
+    rots = {}  # mid-shank sensor -> ankle sensor coordinates, from their rates below 6 Hz
+    for leg in LEGS:
+        low = [_lowpass(recs[w][leg].shank_gyr_rad_s) for w in SHANKS]
+        moving = np.linalg.norm(low[0], axis=1) > 0.5
+        rots[leg] = _kabsch(low[0][moving], low[1][moving])
 
-    rows1, rows2, rows3 = [], [], []
+    rows1, rows2, rows3, rows5 = [], [], [], []
     for where, res in runs.items():
         t = res.t_s
         win = {leg: _windows(res.symmetry["pairs"], leg) for leg in LEGS}
@@ -126,10 +162,19 @@ def main() -> None:
                    "reference's definition on the IMUs": {
                        leg: reference_definition_angle_deg(recs[where][leg], res.leg(leg).calibration, r[leg])
                        for leg in LEGS}}
+        moved = {leg: _at_knee_centre(recs[where][leg], res.leg(leg).calibration) for leg in LEGS}
+        at_knee = process_bilateral(BilateralRecording(moved["left"], moved["right"]), analysis="none")
+        sources["ours, accelerometers moved to the knee centre"] = {leg: at_knee.leg(leg).knee_flexion_deg
+                                                                    for leg in LEGS}
+        for leg in LEGS:
+            rows5.append((where, leg, res.leg(leg).calibration.quality["knee_lever_arm_m"],
+                          *(compare(t, a, t_ref, r[leg])["rmse_offset_aligned_deg"]
+                            for a in (res.leg(leg).knee_flexion_deg, at_knee.leg(leg).knee_flexion_deg))))
         if where == "near ankle":
             sources["ours, ankle sensor's axis from the mid-shank sensor"] = {
                 leg: process(recs[where][leg], calibration=_carried_axis_calibration(
-                    runs["mid-shank"].leg(leg).calibration, res.leg(leg).calibration, rots[leg])).knee_flexion_deg
+                    recs[where][leg], runs["mid-shank"].leg(leg).calibration, res.leg(leg).calibration,
+                    rots[leg])).knee_flexion_deg
                 for leg in LEGS}
         for name, angles in sources.items():
             err = {leg: _leg_errors(t, angles[leg], t_ref, r[leg], win[leg]) for leg in LEGS}
@@ -185,28 +230,44 @@ def main() -> None:
     for where, fit, predicted, measured in rows3:
         print(f"| {where} | {fit['left'][0]:.3f} | {fit['left'][1]:+.2f} | {fit['right'][0]:.3f} | "
               f"{fit['right'][1]:+.2f} | {predicted:+.2f} | {measured:+.2f} |")
-    print("\n4. Two sensors on one shank: the ankle sensor's rate against the mid-shank sensor's (best rotation)\n")
-    print("| leg | scale | rms residual °/s | rms rate °/s | ankle minus mid-shank rotation, stride start to swing peak° |")
-    print("|---|---|---|---|---|")
+    _rigid_shank(recs, runs, rots)
+    print("\n5. The accelerometers moved to the knee centre: the lever arms (thigh, shank; knee centre from the "
+          "sensor along its standing vertical) and each leg's offset-aligned RMSE against the reference\n")
+    print("| shank sensors | leg | lever arms m | RMSE as is° | RMSE at the knee centre° |\n|---|---|---|---|---|")
+    for where, leg, arms, a, b in rows5:
+        print(f"| {where} | {leg} | {arms[0]:+.2f}, {arms[1]:+.2f} | {a:.2f} | {b:.2f} |")
+
+
+def _rigid_shank(recs: dict, runs: dict, rots: dict) -> None:
+    print("\n4. Two sensors on one shank, below 6 Hz: the angle between the ankle sensor's flexion axis and the "
+          "mid-shank sensor's carried over; the ankle sensor's rate against the mid-shank sensor's after the "
+          "best rotation (scale, rms residual, its part about each mid-shank sensor axis, x along the shank), and "
+          "over the walk the ankle pair's angle minus the mid-shank pair's (ours) against the shank's rotation about "
+          "the flexion axis the ankle sensor's gyro integrates more than the mid-shank's (the gyros alone)\n")
+    print("| leg | own vs carried axis ° | scale | rms residual °/s (x, y, z) | rms rate °/s | " + " | ".join(
+        f"{a:g}-{b:g} s angle / gyros°" for a, b in SPANS_S) + " |")
+    print("|---|---|---|---|---|" + "---|" * len(SPANS_S))
     for leg in LEGS:
-        wm, wa = recs["mid-shank"][leg].shank_gyr_rad_s, recs["near ankle"][leg].shank_gyr_rad_s
+        wm, wa = (_lowpass(recs[w][leg].shank_gyr_rad_s - recs[w][leg].shank_gyr_rad_s[:1000].mean(0)) for w in SHANKS)
         moving = np.linalg.norm(wm, axis=1) > 0.5
         wm_a = wm @ rots[leg].T
         scale = np.sum(wa[moving] * wm_a[moving]) / np.sum(wm_a[moving] ** 2)
-        resid = np.degrees(np.sqrt(np.mean(np.sum((wa[moving] - wm_a[moving]) ** 2, axis=1))))
+        resid = np.degrees(np.sqrt(np.mean((wa[moving] @ rots[leg] - wm[moving]) ** 2, axis=0)))
         rms = np.degrees(np.sqrt(np.mean(np.sum(wm[moving] ** 2, axis=1))))
         j = np.asarray(runs["mid-shank"].leg(leg).calibration.flexion_axis_shank, float)
         t = runs["mid-shank"].t_s
-        extra = np.degrees(cumulative_trapezoid(wa @ (rots[leg] @ j) - wm @ j, t, initial=0.0))
-        res = runs["near ankle"]
+        raw = {w: recs[w][leg].shank_gyr_rad_s - recs[w][leg].shank_gyr_rad_s[:1000].mean(0) for w in SHANKS}
+        gyros = np.degrees(cumulative_trapezoid(raw["near ankle"] @ (rots[leg] @ j) - raw["mid-shank"] @ j, t,
+                                                initial=0.0))
+        angle = runs["near ankle"].leg(leg).knee_flexion_deg - runs["mid-shank"].leg(leg).knee_flexion_deg
         cells = []
-        for t0, t1 in _windows(res.symmetry["pairs"], leg):
-            i0, i1 = np.searchsorted(t, [t0, t1])
-            k = i0 + (i1 - i0) * 40 // 100
-            ip = k + int(np.argmax(res.leg(leg).knee_flexion_deg[k:i1 + 1]))
-            cells.append(f"{extra[ip] - extra[i0]:+.1f}")
-        print(f"| {leg} | {scale:.3f} | {resid:.0f} | {rms:.0f} | {', '.join(cells)} |")
-
+        for a, b in SPANS_S:
+            m = (t >= a) & (t < b)
+            cells.append(f"{angle[m].mean():+.2f} / {gyros[m].mean():+.2f}")
+        own = np.asarray(runs["near ankle"].leg(leg).calibration.flexion_axis_shank, float)
+        apart = np.degrees(np.arccos(min(1.0, abs(own @ (rots[leg] @ j)))))
+        print(f"| {leg} | {apart:.1f} | {scale:.3f} | {np.linalg.norm(resid):.0f} ({resid[0]:.0f}, {resid[1]:.0f}, {resid[2]:.0f}) | "
+              f"{rms:.0f} | " + " | ".join(cells) + " |")
 
 if __name__ == "__main__":
     main()

@@ -54,7 +54,7 @@ SIMULATED = {
 }
 ON_SHARED_DATA = {"real": "accuracy_real.py", "live_motion_calibration": "live_motion_calibration.py",
                   "sign_test_real": "sign_test_real.py", "sync_offset": "sync_offset.py",
-                  "bilateral_real": "accuracy_bilateral_real.py"}
+                  "bilateral_real": "accuracy_bilateral_real.py", "bilateral_peaks": "bilateral_peak_diagnostics.py"}
 
 
 @pytest.mark.slow

@@ -13,6 +13,7 @@ from kneetrack.bilateral_pipeline import process_bilateral
 from kneetrack.io.bilateral import load_bilateral
 from kneetrack.io.loaders import read_recording
 from kneetrack.pipeline import process
+from kneetrack.symmetry import window_metrics
 
 pytestmark = pytest.mark.realdata
 
@@ -53,8 +54,11 @@ def test_both_legs_as_one_leg_each_and_the_left_right_difference(walk):
         for leg, t0, t1 in (("left", q["t_start_s"], q["left_t_end_s"]),
                             ("right", q["right_t_start_s"],
                              q["right_t_start_s"] + q["metrics"]["stride_time_s"]["right"])):
-            curve = np.interp(np.linspace(t0, t1, 101), ref["t_s"], ref[f"knee_flexion_{leg}_deg"])
-            peaks[leg] = curve[40:].max()
+            # the reference by the definition of the estimate's stride metrics, in the same window
+            est_m = window_metrics(res.t_s, res.leg(leg).knee_flexion_deg, t0, t1)
+            assert est_m["peak_swing_flexion_deg"] == pytest.approx(q["metrics"]["peak_swing_flexion_deg"][leg])
+            peaks[leg] = window_metrics(ref["t_s"].to_numpy(), ref[f"knee_flexion_{leg}_deg"].to_numpy(),
+                                        t0, t1)["peak_swing_flexion_deg"]
         est = q["metrics"]["peak_swing_flexion_deg"]
         err.append((est["right"] - est["left"]) - (peaks["right"] - peaks["left"]))
     assert abs(float(np.mean(err))) < 2.0  # the target on the mid-shank sensors (benchmark: -0.77)

@@ -1,12 +1,16 @@
 """Left-right symmetry (kneetrack.symmetry): known answers for the index, the pairing by gait
-events (missing strides, a leg that starts later), bouts and the threshold."""
+events (missing strides, a leg that starts later), bouts and the threshold, and the stride metrics of
+any series in a stride window (the definition the benchmarks apply to a reference or the truth)."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from kneetrack.errors import InputError
-from kneetrack.symmetry import SymmetryParams, pair_strides, symmetry, symmetry_index_pct
+from kneetrack.simulate.bilateral import simulate_bilateral_session
+from kneetrack.strides import gait_strides
+from kneetrack.symmetry import SymmetryParams, pair_strides, symmetry, symmetry_index_pct, window_metrics
 
 
 def _strides(t0: float, n: int, stride_s: float = 1.0, swing: float = 60.0, stance: float = 18.0,
@@ -93,3 +97,44 @@ def test_a_long_break_starts_a_new_bout_with_its_own_values():
 def test_stride_items_without_the_metrics_are_refused():
     with pytest.raises(InputError, match="lacks"):
         symmetry([{"t_start_s": 0.0, "t_end_s": 1.0}], [])
+
+
+def _stride_shape(t: np.ndarray, t0: float, stride_s: float = 1.0) -> np.ndarray:
+    """Piecewise linear over one stride from t0 (knots on whole percents): 30 deg at contact falling to 10,
+    a stance peak of 18 at 20 %, 5 at 40 %, the swing peak 62 at 70 %, 5 at the end."""
+    pct = [0, 10, 20, 30, 40, 70, 100]
+    deg = [30.0, 10.0, 18.0, 8.0, 5.0, 62.0, 5.0]
+    return np.interp(100.0 * (t - t0) / stride_s, pct, deg)
+
+
+def test_window_metrics_known_answers():
+    t = np.arange(0.0, 3.0, 0.001)
+    m = window_metrics(t, _stride_shape(t, 1.0), 1.0, 2.0)
+    assert m["peak_swing_flexion_deg"] == pytest.approx(62.0)
+    # the stance peak is the largest local maximum before 40 %, not the value at contact (30)
+    assert m["peak_stance_flexion_deg"] == pytest.approx(18.0)
+    assert m["range_of_motion_deg"] == pytest.approx(57.0)
+    # another stride time and amplitude, the same shape: the same percentages
+    m2 = window_metrics(t, 2.0 * _stride_shape(t, 0.5, 1.6), 0.5, 2.1)
+    assert (m2["peak_swing_flexion_deg"], m2["peak_stance_flexion_deg"]) == pytest.approx((124.0, 36.0))
+    # a 30 % stance window moves the split: the stance bump stays, the swing is still the later maximum
+    assert window_metrics(t, _stride_shape(t, 1.0), 1.0, 2.0, stance_window_pct=30.0)["peak_stance_flexion_deg"] \
+        == pytest.approx(18.0)
+
+
+def test_window_metrics_outside_the_series_is_none():
+    t = np.arange(0.0, 3.0, 0.01)
+    assert window_metrics(t, np.zeros_like(t), 2.5, 3.5) is None
+    assert window_metrics(t, np.zeros_like(t), 1.0, 1.0) is None
+
+
+def test_window_metrics_is_the_definition_of_the_strides():
+    s = simulate_bilateral_session(7, 100.0, motions=("walking",))["walking"]
+    rec = s.recording.left
+    truth = s.knee_flexion_deg["left"]
+    items = gait_strides(rec.t_s, truth, rec.shank_gyr_rad_s, shank_acc_m_s2=rec.shank_acc_m_s2)["items"]
+    assert len(items) >= 10
+    for it in items:
+        m = window_metrics(rec.t_s, truth, it["t_start_s"], it["t_end_s"])
+        for k, v in m.items():
+            assert v == pytest.approx(it[k], abs=1e-6), k
