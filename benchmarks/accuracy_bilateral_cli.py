@@ -11,7 +11,8 @@ A run that fails, or finds no stride pair, counts as a miss.
 Seeds 901 on were not looked at while building the symmetry. Per rate, calibration and motion: the
 limping runs with the swing flagged and the least |swing SI| among them (Robinson et al. 1987, the
 recording's value; threshold 10 %), the even runs with nothing flagged, their largest |swing SI| and
-the metrics flagged on any, the worst per-leg RMSE of the written angle against the written truth
+the metrics flagged on any (the truth's SI is taken in the estimate's stride windows by the same
+definition, kneetrack.symmetry.window_metrics: a limp near the threshold may be below it in the truth too), the worst per-leg RMSE of the written angle against the written truth
 (nothing removed), and the runs that failed or printed a warning (these are correct inputs).
 """
 
@@ -27,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from kneetrack.symmetry import symmetry_index_pct, window_metrics
 
 KT = [sys.executable, "-m", "kneetrack.cli"]
 MOTIONS = ("walking", "jogging", "running")
@@ -58,8 +61,22 @@ def _athlete(seed: int, rate: float, limp: str | None, args: argparse.Namespace,
             if sym is None or sym["overall"] is None:
                 rows.append((seed, rate, limp, motion, cal, None, ["no stride pair found", *warnings]))
                 continue
+            sym["truth_swing_si_pct"] = _truth_swing_si(truth, sym["pairs"])
             rows.append((seed, rate, limp, motion, cal, (rmse, sym), warnings))
     return rows
+
+
+def _truth_swing_si(truth: pd.DataFrame, pairs: list[dict]) -> float:
+    """The truth's swing SI in the estimate's stride windows (the same definition: window_metrics)."""
+    t = truth["t"].to_numpy()
+    peaks = {"left": [], "right": []}
+    for q in pairs:
+        for leg, w in (("left", (q["t_start_s"], q["left_t_end_s"])),
+                       ("right", (q["right_t_start_s"], q["right_t_start_s"] + q["metrics"]["stride_time_s"]["right"]))):
+            m = window_metrics(t, truth[f"knee_flexion_{leg}_deg"].to_numpy(), *w)
+            if m:
+                peaks[leg].append(m[SWING])
+    return symmetry_index_pct(float(np.mean(peaks["left"])), float(np.mean(peaks["right"])))
 
 
 def main() -> None:
@@ -83,31 +100,45 @@ def main() -> None:
     rows = [r for rows in results for r in rows]
     if args.rows:
         _print_rows(rows)
-    print("| Hz | calibration | motion | limp: swing flagged | limp: least swing SI % | even: nothing flagged | "
-          "even: largest swing SI % | even: flagged | RMSE° (worst leg) | failed | runs with warnings |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    total = {"limp": [0, 0], "even": [0, 0]}
+    print("| Hz | calibration | motion | limp: swing flagged | limp: least swing SI % (truth) | limp: flag as the truth's | "
+          "even: nothing flagged | even: largest swing SI % | even: flagged | RMSE° (worst leg) | failed | "
+          "runs with warnings |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    total = {"limp": [0, 0], "as_truth": [0, 0], "even": [0, 0]}
     for rate in rates:
         for cal in ("motion", "still + AA"):
             for motion in MOTIONS:
-                sel = [r for r in rows if r[1] == rate and r[4] == cal and r[3] == motion]
-                ok = [r for r in sel if r[5] is not None]
-                limp = [r for r in ok if r[2]]
-                even = [r for r in ok if not r[2]]
-                swing_si = {id(r): abs(r[5][1]["overall"]["metrics"][SWING]["si_pct"]) for r in ok}
-                n_limp = sum(SWING in r[5][1]["overall"]["flagged"] for r in limp)
-                n_even = sum(not r[5][1]["overall"]["flagged"] for r in even)
-                even_flags = sorted({m for r in even for m in r[5][1]["overall"]["flagged"]})
-                total["limp"][0] += n_limp
-                total["limp"][1] += sum(1 for r in sel if r[2])
-                total["even"][0] += n_even
-                total["even"][1] += sum(1 for r in sel if not r[2])
-                print(f"| {rate:g} | {cal} | {motion} | {n_limp}/{sum(1 for r in sel if r[2])} | "
-                      f"{min((swing_si[id(r)] for r in limp), default=float('nan')):.1f} | {n_even}/{sum(1 for r in sel if not r[2])} | "
-                      f"{max((swing_si[id(r)] for r in even), default=float('nan')):.1f} | {', '.join(even_flags) or '-'} | "
-                      f"{max((max(r[5][0]) for r in ok), default=float('nan')):.2f} | {len(sel) - len(ok)} | {sum(bool(r[6]) for r in ok)} |")
-    print(f"\nLimping athletes with the swing flagged: {total['limp'][0]}/{total['limp'][1]}; even athletes with nothing "
-          f"flagged: {total['even'][0]}/{total['even'][1]}.")
+                cells, counts = _summary([r for r in rows if r[1] == rate and r[4] == cal and r[3] == motion])
+                for k, (n, of) in counts.items():
+                    total[k][0] += n
+                    total[k][1] += of
+                print(f"| {rate:g} | {cal} | {motion} | " + " | ".join(cells) + " |")
+    print(f"\nLimping athletes with the swing flagged: {total['limp'][0]}/{total['limp'][1]} (as the truth's "
+          f"{total['as_truth'][0]}/{total['as_truth'][1]}); even athletes with nothing flagged: "
+          f"{total['even'][0]}/{total['even'][1]}.")
+
+
+def _summary(sel: list[tuple]) -> tuple[list[str], dict[str, tuple[int, int]]]:
+    """The summary cells of one rate, calibration and motion, and its counts (hits, runs)."""
+    ok = [r for r in sel if r[5] is not None]
+    limp, even = [r for r in ok if r[2]], [r for r in ok if not r[2]]
+    n_limp, n_even = sum(1 for r in sel if r[2]), sum(1 for r in sel if not r[2])
+    sym = {id(r): r[5][1] for r in ok}
+    si = {k: abs(v["overall"]["metrics"][SWING]["si_pct"]) for k, v in sym.items()}
+    flagged = {k: SWING in v["overall"]["flagged"] for k, v in sym.items()}
+    truth_flag = {k: abs(v["truth_swing_si_pct"]) > v["params"]["threshold_pct"] for k, v in sym.items()}
+    hits = sum(flagged[id(r)] for r in limp)
+    as_truth = sum(flagged[id(r)] == truth_flag[id(r)] for r in limp)
+    clean = sum(not sym[id(r)]["overall"]["flagged"] for r in even)
+    least = min(limp, key=lambda r: si[id(r)], default=None)
+    even_flags = sorted({m for r in even for m in sym[id(r)]["overall"]["flagged"]})
+    cells = [f"{hits}/{n_limp}",
+             f"{si[id(least)]:.1f} ({abs(sym[id(least)]['truth_swing_si_pct']):.1f})" if least else "-",
+             f"{as_truth}/{n_limp}", f"{clean}/{n_even}",
+             f"{max((si[id(r)] for r in even), default=float('nan')):.1f}", ", ".join(even_flags) or "-",
+             f"{max((max(r[5][0]) for r in ok), default=float('nan')):.2f}", f"{len(sel) - len(ok)}",
+             f"{sum(bool(r[6]) for r in ok)}"]
+    return cells, {"limp": (hits, n_limp), "as_truth": (as_truth, n_limp), "even": (clean, n_even)}
 
 
 def _print_rows(rows: list[tuple]) -> None:

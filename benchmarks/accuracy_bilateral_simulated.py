@@ -19,11 +19,12 @@ import numpy as np
 
 from kneetrack.bilateral_pipeline import process_bilateral
 from kneetrack.simulate.bilateral import simulate_bilateral_session
-from kneetrack.symmetry import symmetry_index_pct
+from kneetrack.symmetry import symmetry_index_pct, window_metrics
 
 
 def _truth_peak(t: np.ndarray, a: np.ndarray, t0: float, t1: float) -> float:
-    return float(np.interp(np.linspace(t0, t1, 101), t, a)[40:].max())
+    """The truth's peak swing flexion in a stride window, by the estimate's definition."""
+    return window_metrics(t, a, t0, t1)["peak_swing_flexion_deg"]
 
 
 def main() -> None:
