@@ -11,12 +11,12 @@ metric is right - left per stride pair, averaged over the pairs inside the refer
 error is that of the estimate minus that of the reference.
 
 1. Which peak, which leg: per leg the mean error (estimate - reference) of the swing and stance peaks,
-   and the error of the left-right difference, for angles that do not share our estimator's parts:
+   and the error of the left-right difference, for angles that share fewer and fewer of our estimator's parts:
    ours; the same hinge angle from the Xsens on-board (magnetometer-aided) filter's verticals with our
    axes; the reference's own definition of flexion (the dominant axis of the relative rotation) on the
-   two IMUs (real_reference_diagnostics.py, check 5), which uses neither our filter nor our axes; ours
-   with each accelerometer moved to the knee centre by the rigid-body lever-arm terms (the lever arms
-   the calibration from the motion fits); and, near the ankle, ours with the ankle sensor's flexion axis
+   two IMUs (real_reference_diagnostics.py, check 5), which projects on its own axis (ours only align the
+   headings); ours with each accelerometer moved to the knee centre by the rigid-body lever-arm terms
+   (the lever arms the calibration from the motion fits); and, near the ankle, ours with the ankle sensor's flexion axis
    carried over from the mid-shank sensor on the same shank (the rotation between the two found from
    their gyros), which removes the ankle sensor's own axis estimate.
 2. Peak picking, pairing, time: the same error with each leg's own strides inside the reference's
