@@ -28,9 +28,12 @@ error is that of the estimate minus that of the reference.
    frames: one constant rotation apart), wherever they sit. Per leg, the ankle sensor's rate against
    the mid-shank sensor's after the best rotation (below 6 Hz): the scale and the rms residual; then,
    over the walk, the ankle pair's angle minus the mid-shank pair's against what the two shank gyros
-   alone integrate differently about the flexion axis. Where the angles part and the gyros do not, the
-   difference is in the inclination the accelerometers give the filters.
+   alone integrate differently about the flexion axis (a one-axis integral: it ignores the other axes).
 5. The lever arms of table 1's knee-centre accelerations, and what they do to each leg's RMSE.
+6. Accelerometers or gyros: the ankle-minus-mid-shank angle with VQF's accelerometer time constant at
+   1, 3 and 10 s (a pull of the accelerometers grows as the constant shrinks; an error of the
+   integrated rotation lasts longer as it grows), and the relative rotation of the two shank sensors
+   integrated from their gyros alone (zero on a rigid shank, whatever the motion).
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ import numpy as np
 import pandas as pd
 from scipy.integrate import cumulative_trapezoid
 from scipy.signal import butter, filtfilt, find_peaks
+from scipy.spatial.transform import Rotation
 
 from kneetrack.bilateral import BilateralRecording
 from kneetrack.bilateral_pipeline import process_bilateral
@@ -236,6 +240,7 @@ def main() -> None:
     print("| shank sensors | leg | lever arms m | RMSE as is° | RMSE at the knee centre° |\n|---|---|---|---|---|")
     for where, leg, arms, a, b in rows5:
         print(f"| {where} | {leg} | {arms[0]:+.2f}, {arms[1]:+.2f} | {a:.2f} | {b:.2f} |")
+    _time_constant_and_rotation(recs, runs, rots)
 
 
 def _rigid_shank(recs: dict, runs: dict, rots: dict) -> None:
@@ -268,6 +273,45 @@ def _rigid_shank(recs: dict, runs: dict, rots: dict) -> None:
         apart = np.degrees(np.arccos(min(1.0, abs(own @ (rots[leg] @ j)))))
         print(f"| {leg} | {apart:.1f} | {scale:.3f} | {np.linalg.norm(resid):.0f} ({resid[0]:.0f}, {resid[1]:.0f}, {resid[2]:.0f}) | "
               f"{rms:.0f} | " + " | ".join(cells) + " |")
+
+
+def _relative_rotation_deg(w_mid: np.ndarray, w_ankle_in_mid: np.ndarray, dt_s: float) -> np.ndarray:
+    """Rotation vectors (deg, mid-shank sensor frame) of the ankle sensor's gyro-integrated orientation
+    relative to the mid-shank sensor's, both from the first sample (a rigid shank: zero throughout)."""
+    out = np.zeros((len(w_mid), 3))
+    rm = ra = Rotation.identity()
+    for k in range(1, len(w_mid)):  # a diagnostic, not a product loop
+        rm = rm * Rotation.from_rotvec(0.5 * (w_mid[k - 1] + w_mid[k]) * dt_s)
+        ra = ra * Rotation.from_rotvec(0.5 * (w_ankle_in_mid[k - 1] + w_ankle_in_mid[k]) * dt_s)
+        out[k] = (rm.inv() * ra).as_rotvec()
+    return np.degrees(out)
+
+
+def _time_constant_and_rotation(recs: dict, runs: dict, rots: dict) -> None:
+    print("\n6. Accelerometers or gyros? The ankle pair's angle minus the mid-shank pair's (ours) with VQF's "
+          "accelerometer time constant at 1, 3 (ours) and 10 s; and the two shank sensors' orientations integrated "
+          "from their gyros alone (biases of the first standing removed, the ankle sensor's rates turned into the "
+          "mid-shank sensor's frame): their relative rotation, about the shank's long axis / the flexion axis, "
+          "which a rigid shank keeps at zero\n")
+    print("| leg | angle or rotation | " + " | ".join(f"{a:g}-{b:g} s°" for a, b in SPANS_S[1:]) + " |")
+    print("|---|---|" + "---|" * (len(SPANS_S) - 1))
+    for leg in LEGS:
+        t = runs["mid-shank"].t_s
+        spans = [(t >= a) & (t < b) for a, b in SPANS_S[1:]]
+        for tau in (1.0, 3.0, 10.0):
+            p = {"fusion": {"tau_acc_s": tau}}
+            diff = (process(recs["near ankle"][leg], params=p).knee_flexion_deg
+                    - process(recs["mid-shank"][leg], params=p).knee_flexion_deg)
+            print(f"| {leg} | angle, time constant {tau:g} s | " + " | ".join(f"{diff[m].mean():+.2f}" for m in spans) + " |")
+        w = {k: recs[k][leg].shank_gyr_rad_s - recs[k][leg].shank_gyr_rad_s[:1000].mean(0) for k in SHANKS}
+        e = _relative_rotation_deg(w["mid-shank"], w["near ankle"] @ rots[leg], float(np.median(np.diff(t))))
+        j = np.asarray(runs["mid-shank"].leg(leg).calibration.flexion_axis_shank, float)
+        x = recs["mid-shank"][leg].shank_acc_m_s2[:1000].mean(0)
+        x = x - (x @ j) * j
+        x /= np.linalg.norm(x)
+        print(f"| {leg} | gyros, about the long axis / the flexion axis | " + " | ".join(
+            f"{e[m].mean(0) @ x:+.1f} / {e[m].mean(0) @ j:+.1f}" for m in spans) + " |")
+
 
 if __name__ == "__main__":
     main()
