@@ -17,6 +17,7 @@ from kneetrack.columns import BILATERAL_COLUMNS
 from kneetrack.errors import CalibrationError, FormatError, InputError
 from kneetrack.io.bilateral import load_bilateral, read_bilateral_csv, write_bilateral_csv
 from kneetrack.pipeline import process
+from kneetrack.recording import Recording
 from kneetrack.simulate.bilateral import simulate_bilateral_session, simulate_bilateral_trial
 from kneetrack.vocab import Side
 
@@ -108,6 +109,31 @@ def test_each_legs_aa_is_found_in_one_file(limp_session):
     reps_r = [r for r in aa.events["right"]["repetitions"]]
     assert windows["left"][0] <= reps_l[0][0] + 0.6 and windows["left"][1] >= reps_l[-1][1] - 0.6
     assert windows["right"][0] <= reps_r[0][0] + 0.6 and windows["right"][1] >= reps_r[-1][1] - 0.6
+
+
+def test_each_legs_aa_is_found_in_either_order_and_calibrates_as_before(limp_session):
+    """The right leg's AA first, then the left's (the two halves of the file swapped): the windows swap,
+    and each leg's angle with still + AA is what the original order gives."""
+    aa = limp_session["aa"].recording
+    w = leg_aa_windows(aa)
+    cut = 0.5 * (w["left"][1] + w["right"][0])
+    t = aa.t_s
+    order = np.r_[np.flatnonzero(t >= cut), np.flatnonzero(t < cut)]
+    dt = float(np.median(np.diff(t)))
+
+    def swapped(rec):
+        return Recording(t_s=t[0] + dt * np.arange(len(order)), side=rec.side, meta=rec.meta,
+                         **{f"{seg}_{q}": getattr(rec, f"{seg}_{q}")[order]
+                            for seg in ("thigh", "shank") for q in ("acc_m_s2", "gyr_rad_s")})
+
+    other = BilateralRecording(swapped(aa.left), swapped(aa.right))
+    w2 = leg_aa_windows(other)
+    assert w2["right"][1] <= w2["left"][0]  # the right leg's AA now comes first
+    assert w2["right"][1] - w2["right"][0] == pytest.approx(w["right"][1] - w["right"][0], abs=0.6)
+    trial, still = limp_session["walking"].recording, limp_session["still"].recording
+    a, b = process_bilateral(trial, still, aa, analysis="none"), process_bilateral(trial, still, other, analysis="none")
+    for leg in ("left", "right"):
+        assert _rmse(a.leg(leg).knee_flexion_deg, b.leg(leg).knee_flexion_deg) < 0.1
 
 
 def test_an_aa_file_without_one_legs_aa_is_refused(limp_session):
