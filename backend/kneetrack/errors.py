@@ -25,6 +25,18 @@ class FormatError(InputError):
     """A file could not be read as the format it claims (or was detected) to be."""
 
 
+class SensorChoiceError(FormatError):
+    """A file holds several sensors and nothing says which is on the thigh and which on the shank.
+
+    ``sensor_labels`` are the sensors it holds (the labels to choose from); ``file_format`` the
+    format it was read as."""
+
+    def __init__(self, message: str, *, sensor_labels: list[str], file_format: str, source: str | None = None):
+        self.sensor_labels = list(sensor_labels)
+        self.file_format = file_format
+        super().__init__(message, source=source)
+
+
 class CalibrationError(KneetrackError):
     """A calibration motion (still standing, AA-rotation) is unusable."""
 

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kneetrack.errors import FormatError
+from kneetrack.io.cut_end import CUT_NOTE
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -194,7 +195,7 @@ def parse_table(
     notes: list[str] = []
     if len(kept) >= 2 and text and text[-1] not in "\r\n" and _looks_cut(kept[-1][1], kept[-2][1], delim):
         # no line break at the end and a shorter last number: the file was cut inside that number
-        notes.append(f"the last line ({kept[-1][0]}) has no line break and a shortened value (file cut?); dropped")
+        notes.append(f"the last line ({kept[-1][0]}) has no line break and a shortened value ({CUT_NOTE}); dropped")
         kept = kept[:-1]
     if not kept:
         raise FormatError(
@@ -234,7 +235,7 @@ def parse_table(
             )
     if len(short):
         if len(short) == 1 and short[0] == len(rows) - 1:
-            notes.append(f"last line {int(line_numbers[-1])} is incomplete (truncated file?); it was dropped")
+            notes.append(f"last line {int(line_numbers[-1])} is incomplete ({CUT_NOTE}); it was dropped")
         else:
             notes.append(
                 f"{len(short)} line(s) have fewer fields than the header (first: line {int(line_numbers[short[0]])}); "

@@ -20,7 +20,7 @@ import numpy as np
 
 from kneetrack.errors import FormatError
 from kneetrack.io import _text
-from kneetrack.io.reader import Files, Head, Reader, SensorRequest, labelled_pair
+from kneetrack.io.reader import Files, Head, Reader, SensorRequest, labelled_pair, several_sensors_error
 from kneetrack.io.stream import SensorStream, build_stream
 from kneetrack.units import ACC_UNITS, GYR_UNITS, normalise_unit
 
@@ -149,12 +149,11 @@ def read_apdm(path: str | Path, *, sensor: str | None = None, acc_unit: str | No
     if sensor is None:
         if len(usable) == 1:
             sensor = usable[0]
+        elif usable:
+            raise several_sensors_error("apdm", usable, src)
         else:
-            raise FormatError(
-                f"this APDM file holds {len(sensors)} sensors ({choices}); say which is which with "
-                f"--columns thigh=LABEL,shank=LABEL (e.g. thigh={usable[0] if usable else 'Upper'}).",
-                source=src,
-            )
+            raise FormatError(f"this APDM file holds {len(sensors)} sensors ({choices}), none with a complete "
+                              "accelerometer + gyroscope (X, Y, Z).", source=src)
     label = _match(sensors, sensor)
     if label is None:
         raise FormatError(f"no sensor {sensor!r} in this APDM file; it holds {choices}.", source=src)
@@ -189,6 +188,12 @@ def _sniff(head: Head) -> bool:
     ) or any(ln.startswith("time,") and "/angular velocity/" in ln for ln in low[:10])
 
 
+def sensor_labels(path: Path) -> list[str]:
+    """The labels of the sensors of an APDM file that have an accelerometer and a gyroscope."""
+    _table, sensors, _info = _parse(path)
+    return [k for k, s in sensors.items() if len(s["acc"]) == 3 and len(s["gyr"]) == 3]
+
+
 def _read(path: Path, request: SensorRequest) -> SensorStream:
     return read_apdm(path, sensor=request.sensor, acc_unit=request.acc_unit, gyr_unit=request.gyr_unit)
 
@@ -196,6 +201,6 @@ def _read(path: Path, request: SensorRequest) -> SensorStream:
 READERS = (
     Reader(
         name="apdm", description="an APDM export", sniff=_sniff, sniff_order=20, read=_read,
-        files=Files.ONE_OR_PER_SENSOR, read_pair=partial(labelled_pair, "apdm", _read),
+        files=Files.ONE_OR_PER_SENSOR, read_pair=partial(labelled_pair, "apdm", _read, sensor_labels),
     ),
 )

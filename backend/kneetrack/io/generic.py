@@ -27,7 +27,7 @@ import numpy as np
 from kneetrack.errors import FormatError, InputError
 from kneetrack.io import _text
 from kneetrack.io._text import norm_name, unit_in_name
-from kneetrack.io.reader import Files, Reader, SensorRequest
+from kneetrack.io.reader import Files, Reader, SensorRequest, several_sensors_error
 from kneetrack.io.stream import SensorStream, build_stream
 from kneetrack.units import ACC_UNITS, GYR_UNITS, normalise_unit
 
@@ -112,6 +112,22 @@ def guess_mapping(column_names: list[str]) -> dict[str, str]:
     return mapping
 
 
+def sensor_groups(column_names: list[str]) -> dict[str, dict[str, str]]:
+    """The sensors of a file of several (``LFemur_AccX, ..., RTibia_GyrZ``): label -> {acc_x: column, ...}
+    for every label (the text before the accelerometer/gyroscope word) with all six channels; empty
+    when the file holds fewer than two such sensors."""
+    groups: dict[str, dict[str, str]] = {}
+    for c in column_names:
+        kind = _kind_of(c)
+        ax = _axis_of(c) if kind else None
+        m = re.search(r"acc|gyr|angular|rate.?of.?turn|omega", c, re.IGNORECASE) if ax else None
+        label = c[:m.start()].strip(" _-/:.") if m else ""
+        if label:
+            groups.setdefault(label, {}).setdefault(f"{kind}_{ax}", c)
+    full = {k: v for k, v in groups.items() if set(v) == set(_SENSOR_KEYS)}
+    return full if len(full) >= 2 else {}
+
+
 def _time_unit_from_name(name: str) -> str | None:
     n = name.lower().replace(" ", "")
     for pat, u in ((r"\(s\)|\[s\]|_s$|sec", "s"), (r"\(ms\)|\[ms\]|_?ms$", "ms"),
@@ -168,6 +184,7 @@ def read_generic(
 
 def stream_from_table(table, mapping, *, acc_unit=None, gyr_unit=None, segment=None, fmt="generic") -> SensorStream:
     src = table.source
+    mapping = _with_sensor_columns(table, mapping)
     keys = _resolve_keys(table, mapping, segment)
     acc_u_opt = acc_unit or mapping.get("acc_unit")
     gyr_u_opt = gyr_unit or mapping.get("gyr_unit")
@@ -198,6 +215,19 @@ def stream_from_table(table, mapping, *, acc_unit=None, gyr_unit=None, segment=N
         gyr_scale=GYR_UNITS[gyr_u] if gyr is not None else 1.0,
         notes=table.notes + notes,
     )
+
+
+def _with_sensor_columns(table, mapping: dict[str, str]) -> dict[str, str]:
+    """``mapping`` with the channels of its ``sensor=LABEL`` (a file of several sensors) added."""
+    label = mapping.get("sensor")
+    if not label:
+        return mapping
+    groups = sensor_groups(table.columns)
+    match = next((k for k in groups if k.lower() == label.strip().lower()), None)
+    if match is None:
+        raise FormatError(f"no sensor {label!r} in this file; it holds {', '.join(groups) or 'one sensor'}.",
+                          source=table.source)
+    return {**groups[match], **mapping}
 
 
 def _resolve_keys(table, mapping: dict[str, str], segment: str | None) -> dict[str, str]:
@@ -298,14 +328,18 @@ def for_segment(mapping: dict[str, str], segment: str) -> dict[str, str]:
 def _read_pair(path: Path, request: SensorRequest) -> tuple[SensorStream, SensorStream]:
     """Thigh and shank from one generic CSV mapped with ``thigh_acc_x=...`` keys."""
     mapping = request.mapping
-    if not any(k.startswith(("thigh_", "shank_")) for k in mapping):
+    table = read_table_file(path)
+    groups = sensor_groups(table.columns)
+    if groups and not any(k.startswith(("thigh_", "shank_")) for k in mapping):
+        if "thigh" not in mapping or "shank" not in mapping:
+            raise several_sensors_error("generic CSV", list(groups), path)
+    elif not any(k.startswith(("thigh_", "shank_")) for k in mapping):
         raise FormatError(
             "a single generic CSV must say which columns belong to which segment: --columns "
             "'t=Time,thigh_acc_x=...,thigh_gyr_z=...,shank_acc_x=...,shank_gyr_z=...'. For one file per "
             "sensor use --thigh FILE --shank FILE.",
             source=str(path),
         )
-    table = read_table_file(path)
     units = {"acc_unit": request.acc_unit, "gyr_unit": request.gyr_unit}
     return (stream_from_table(table, for_segment(mapping, "thigh"), segment="thigh", **units),
             stream_from_table(table, for_segment(mapping, "shank"), segment="shank", **units))

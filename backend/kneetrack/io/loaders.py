@@ -18,6 +18,7 @@ import numpy as np
 from kneetrack.errors import FormatError, InputError
 from kneetrack.io import registry
 from kneetrack.io._text import norm_name
+from kneetrack.io.cut_end import cut_end_warning, cut_in_notes
 from kneetrack.io.generic import for_segment, parse_columns
 from kneetrack.io.options import DEFAULT_MAX_GAP_S, ReadOptions
 from kneetrack.io.reader import RAW_DATA_HINT, Files, SensorRequest
@@ -170,7 +171,9 @@ def read_recording(
     rebuilt = [f"{seg} ({Path(st.source).name}): {REBUILT_NOTE.format(what=st.meta['units']['rebuilt_from_orientation'])}"
                for seg, st in (("thigh", thigh_s), ("shank", shank_s))
                if (st.meta.get("units") or {}).get("rebuilt_from_orientation")]
-    report["warnings"] = name_warnings + rebuilt + pair.report["warnings"] + physics_warnings
+    cut = [cut_end_warning(float(st.t_s[-1] - pair.report["t0_device_s"])) for st in (thigh_s, shank_s)
+           if cut_in_notes(st.meta.get("cleaning") or [])][:1]  # the logger stopped mid-line: said once
+    report["warnings"] = cut + name_warnings + rebuilt + pair.report["warnings"] + physics_warnings
     rec = Recording(
         t_s=pair.t_s, thigh_acc_m_s2=pair.thigh_acc_m_s2, thigh_gyr_rad_s=pair.thigh_gyr_rad_s,
         shank_acc_m_s2=pair.shank_acc_m_s2, shank_gyr_rad_s=pair.shank_gyr_rad_s, side=side,  # type: ignore[arg-type]

@@ -13,6 +13,7 @@ import numpy as np
 
 from kneetrack.columns import ANGLE_COLUMNS, NATIVE_COLUMNS, segment_columns
 from kneetrack.errors import FormatError
+from kneetrack.io.cut_end import cut_end_warning, cut_time_s, trailing_cut_rows
 from kneetrack.io.reader import Files, Head, Reader, SensorRequest
 from kneetrack.io.stream import SensorStream
 from kneetrack.recording import Recording, Side
@@ -138,14 +139,16 @@ def read_native_csv(path: str | Path, side: Side = "right") -> Recording:
             f"column {col} is not numeric (first bad value {df[col][bad].iloc[0]!r} on line {line}).",
             source=str(path),
         )
+    arrays = {"t": df["t"].to_numpy(np.float64)} | {
+        f"{s}_{k}": df[segment_columns(s, k)].to_numpy(np.float64) for s in ("thigh", "shank") for k in ("acc", "gyr")}
+    meta: dict[str, Any] = {"source": str(path), "format": "native"}
+    n_cut = trailing_cut_rows(arrays["t"], [v for k, v in arrays.items() if k != "t"])
+    if n_cut:  # the logger stopped mid-line: keep everything before it
+        meta["cut_end"] = {"t_s": cut_time_s(arrays["t"], n_cut), "rows_dropped": n_cut}
+        arrays = {k: v[:-n_cut] for k, v in arrays.items()}
     return Recording(
-        t_s=df["t"].to_numpy(np.float64),
-        thigh_acc_m_s2=df[segment_columns("thigh", "acc")].to_numpy(np.float64),
-        thigh_gyr_rad_s=df[segment_columns("thigh", "gyr")].to_numpy(np.float64),
-        shank_acc_m_s2=df[segment_columns("shank", "acc")].to_numpy(np.float64),
-        shank_gyr_rad_s=df[segment_columns("shank", "gyr")].to_numpy(np.float64),
-        side=side,
-        meta={"source": str(path), "format": "native"},
+        t_s=arrays["t"], thigh_acc_m_s2=arrays["thigh_acc"], thigh_gyr_rad_s=arrays["thigh_gyr"],
+        shank_acc_m_s2=arrays["shank_acc"], shank_gyr_rad_s=arrays["shank_gyr"], side=side, meta=meta,
     )
 
 
@@ -278,8 +281,13 @@ def _read_pair(path: Path, request: SensorRequest) -> tuple[SensorStream, Sensor
 
 def _read_whole(path: Path, side: str) -> tuple[Recording, dict]:
     rec = read_native_csv(path, side=side)  # type: ignore[arg-type]
-    return rec, {"format": "native", "source": str(path), "side": side, "n_samples": len(rec),
-                 "rate_hz": rec.sampling_rate_hz, "duration_s": rec.duration_s, "warnings": []}
+    cut = rec.meta.get("cut_end")
+    report = {"format": "native", "source": str(path), "side": side, "n_samples": len(rec),
+              "rate_hz": rec.sampling_rate_hz, "duration_s": rec.duration_s,
+              "warnings": [cut_end_warning(cut["t_s"])] if cut else []}
+    if cut:
+        report["cut_end"] = cut
+    return rec, report
 
 
 READERS = (

@@ -63,6 +63,11 @@ def read_opensense_sto(path: str | Path, *, sensor: str | None = None) -> Sensor
     return SensorStream(t, None, None, meta)
 
 
+def sensor_labels(path: Path) -> list[str]:
+    """The sensor columns of a .sto table (every column after time)."""
+    return list(read_opensense_sto(path).meta["sensors_in_file"])
+
+
 def _read(path: Path, request: SensorRequest) -> SensorStream:
     return read_opensense_sto(path, sensor=request.sensor)
 
@@ -71,7 +76,7 @@ READERS = (
     Reader(
         name="opensense_sto", aliases=("sto", "opensense"), description="an OpenSense .sto table",
         sniff=lambda head: "endheader" in head.low, sniff_order=10, read=_read,
-        files=Files.ONE_OR_PER_SENSOR, read_pair=partial(labelled_pair, "opensense_sto", _read),
+        files=Files.ONE_OR_PER_SENSOR, read_pair=partial(labelled_pair, "opensense_sto", _read, sensor_labels),
         hint="use the raw sensor exports the orientations were computed from",
     ),
 )

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from kneetrack.errors import FormatError
+from kneetrack.errors import SensorChoiceError
 from kneetrack.io.stream import SensorStream
 
 if TYPE_CHECKING:
@@ -100,17 +100,22 @@ class Reader:
             raise ValueError(f"reader {self.name!r}: read_pair is needed exactly when a file may hold both sensors")
 
 
-def labelled_pair(fmt: str, read: ReadOne, path: Path, request: SensorRequest) -> tuple[SensorStream, SensorStream]:
+def several_sensors_error(fmt: str, labels: list[str], path: Path | str) -> SensorChoiceError:
+    """The error of a file of several sensors read without saying which is which: it lists them."""
+    return SensorChoiceError(
+        f"this {fmt} file holds {len(labels)} sensors ({', '.join(labels)}); say which is the thigh and which "
+        "the shank with --columns thigh=LABEL,shank=LABEL.",
+        sensor_labels=labels, file_format=fmt, source=str(path))
+
+
+def labelled_pair(fmt: str, read: ReadOne, labels: Callable[[Path], list[str]], path: Path,
+                  request: SensorRequest) -> tuple[SensorStream, SensorStream]:
     """Thigh and shank from a file of several labelled sensors, named by ``--columns thigh=A,shank=B``
-    (for ``read_pair`` of such formats: ``functools.partial(labelled_pair, NAME, read)``)."""
+    (for ``read_pair`` of such formats: ``functools.partial(labelled_pair, NAME, read, LABELS)``, where
+    ``LABELS(path)`` lists the sensors the file holds)."""
     mapping = request.mapping
     if "thigh" not in mapping or "shank" not in mapping:
-        raise FormatError(
-            f"this {fmt} file holds several sensors; say which is the thigh and which the shank with "
-            "--columns thigh=LABEL,shank=LABEL (labels are listed in the conversion error below or in "
-            "docs/formats.md).",
-            source=str(path),
-        )
+        raise several_sensors_error(fmt, labels(path), path)
     units = {"acc_unit": request.acc_unit, "gyr_unit": request.gyr_unit}
     return (read(path, SensorRequest(sensor=mapping["thigh"], **units)),
             read(path, SensorRequest(sensor=mapping["shank"], **units)))

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from kneetrack.errors import FormatError
+from kneetrack.io.cut_end import CUT_NOTE, trailing_cut_rows
 
 
 @dataclass(frozen=True)
@@ -75,6 +76,9 @@ def build_stream(
     t = np.array(t_s, dtype=np.float64, copy=True)
     acc = None if acc is None else np.array(acc, dtype=np.float64, copy=True) * acc_scale
     gyr = None if gyr is None else np.array(gyr, dtype=np.float64, copy=True) * gyr_scale
+    n_cut = trailing_cut_rows(t, [a for a in (acc, gyr) if a is not None])
+    if n_cut:
+        cleaning.append(f"the last {n_cut} row(s) are partial ({CUT_NOTE}); dropped")
     keep = np.isfinite(t)
     if (~keep).any():
         cleaning.append(f"{int((~keep).sum())} row(s) without a time stamp/counter dropped")

@@ -128,7 +128,16 @@ def recording_public(r: Recording) -> schemas.RecordingPublic:
                for f in r.input_files],
         calibration_quality=r.calibration_quality, conversion=r.conversion, summary=r.summary,
         health=r.health, warnings=[str(w) for w in (r.warnings or [])], reference=r.reference_metrics,
+        **_sensor_choice(r),
     )
+
+
+def _sensor_choice(r: Recording) -> dict[str, Any]:
+    """A recording that failed because its file holds several sensors: the labels to choose from."""
+    found = r.conversion or {}
+    if r.status != JobStatus.FAILED or not found.get("sensor_labels"):
+        return {}
+    return {"sensor_labels": [str(x) for x in found["sensor_labels"]], "sensor_format": str(found.get("format") or "")}
 
 
 def get_recording(db: DbSession, user: User, recording_id: int) -> Recording:

@@ -28,11 +28,11 @@ from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session as DbSession
 from sqlalchemy.orm import sessionmaker
 
-from kneetrack.errors import CalibrationError, KneetrackError
+from kneetrack.errors import CalibrationError, KneetrackError, SensorChoiceError
 from kneetrack.service import bouts_results, processing, session_calibration
 from kneetrack.service.db import session_scope
 from kneetrack.service.job_inputs import job_input, load_reference, mark_queued, reference_file, trial_calibration
-from kneetrack.service.messages import coach_message
+from kneetrack.service.messages import coach_message, sensor_choice_message
 from kneetrack.service.models import MethodResult, Recording, utcnow
 from kneetrack.service.storage import FileStore
 from kneetrack.vocab import JobStatus, Role
@@ -83,6 +83,10 @@ class JobWork:
         except JobCancelled:
             self._release(Recording, where)
             raise
+        except SensorChoiceError as exc:  # the coach picks the sensors: the dashboard offers the labels
+            self._fail(recording_id, claim, sensor_choice_message(exc),
+                       conversion={"sensor_labels": exc.sensor_labels, "format": exc.file_format})
+            return
         except KneetrackError as exc:
             self._fail(recording_id, claim, coach_message(str(exc), job.display_names()),
                        exc.quality if isinstance(exc, CalibrationError) else None)
@@ -226,7 +230,8 @@ class JobWork:
         with session_scope(self.factory) as db:
             return db.get(Recording, recording_id) is None
 
-    def _fail(self, recording_id: int, claim: Claim, message: str, quality: dict | None = None) -> None:
+    def _fail(self, recording_id: int, claim: Claim, message: str, quality: dict | None = None,
+              conversion: dict | None = None) -> None:
         with session_scope(self.factory) as db:
             rec = db.get(Recording, recording_id)
             if rec is None or (rec.job_generation, rec.job_attempts) != (claim.generation, claim.attempt):
@@ -234,6 +239,7 @@ class JobWork:
             if self._keep_previous_result(rec, message):
                 return
             rec.status, rec.error, rec.progress_pct = JobStatus.FAILED, message, 0.0
+            rec.conversion = conversion  # what the reader found that the coach must choose from, else nothing
             if quality:
                 rec.calibration_quality = processing.json_safe(quality)
 

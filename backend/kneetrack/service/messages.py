@@ -10,6 +10,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from kneetrack.errors import SensorChoiceError
+
 # Longest first: a flag that begins another is replaced after it.
 _CLI_TO_FORM = (
     ("kneetrack evaluate --column NAME, or --side", "name that column knee_flexion_deg, or set the session's leg"),
@@ -49,3 +51,9 @@ def coach_message(message: str, names: dict[Path, str] | None = None) -> str:
     for flag, field_name in _CLI_TO_FORM:
         message = message.replace(flag, field_name)
     return _ANY_FLAG.sub(r"\1", message)
+
+
+def sensor_choice_message(exc: SensorChoiceError) -> str:
+    """A file of several sensors, in the upload form's words (it offers the labels in two pickers)."""
+    return (f"This file holds {len(exc.sensor_labels)} sensors ({', '.join(exc.sensor_labels)}). Choose which one "
+            "was on the thigh and which on the shank, then try again.")

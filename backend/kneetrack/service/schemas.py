@@ -127,6 +127,10 @@ class RecordingPublic(BaseModel):
     health: dict[str, Any] | None
     warnings: list[str]
     reference: dict[str, Any] | None
+    sensor_labels: list[str] | None = Field(
+        default=None, description="A failed file of several sensors: the sensors it holds, to choose the thigh "
+        "and the shank from (reprocess with reader_options columns 'thigh=LABEL,shank=LABEL').")
+    sensor_format: str | None = Field(default=None, description="The format of that file (with sensor_labels).")
 
 
 class AthleteDetail(AthletePublic):

@@ -1,0 +1,106 @@
+"""Uploads a coach can finish alone (issue 25), through the API: a file of several sensors fails
+with the labels it holds (``sensor_labels``) and the reprocess with the coach's choice succeeds; a
+file cut mid-line keeps everything before the cut with a warning; filled-in samples are said and
+their stretches carried."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from . import synth
+from .conftest import new_session, upload, wait_for
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+def _several_sensors_csv(path: Path) -> tuple[Path, np.ndarray]:
+    """A generic CSV of three sensors (Pelvis, LFemur, LTibia), the thigh's and the shank's those of a
+    simulated walk; returns it and the walk's angle by the core from the native file."""
+    from kneetrack.pipeline import process
+
+    walk, _ = synth.walking()
+    cols = {"Time": walk.t_s}
+    for label, acc, gyr in (("Pelvis", walk.thigh_acc_m_s2 * 0.5, walk.thigh_gyr_rad_s * 0.2),
+                            ("LFemur", walk.thigh_acc_m_s2, walk.thigh_gyr_rad_s),
+                            ("LTibia", walk.shank_acc_m_s2, walk.shank_gyr_rad_s)):
+        for q, arr in (("Acc", acc), ("Gyr", gyr)):
+            for j, a in enumerate("XYZ"):
+                cols[f"{label}_{q}{a}"] = arr[:, j]
+    header = ",".join(cols)
+    np.savetxt(path, np.column_stack(list(cols.values())), delimiter=",", header=header, comments="", fmt="%.9g")
+    return path, process(walk).knee_flexion_deg
+
+
+def test_generic_csv_of_several_sensors_offers_its_labels_and_the_choice_succeeds(client, tmp_path):
+    path, expected = _several_sensors_csv(tmp_path / "three_sensors.csv")
+    sid = new_session(client)
+    rid = upload(client, sid, path, "trial", "walking").json()["id"]
+    failed = wait_for(client, rid)
+    assert failed["status"] == "failed"
+    assert failed["sensor_labels"] == ["Pelvis", "LFemur", "LTibia"] and failed["sensor_format"] == "generic CSV"
+    assert "--" not in failed["error"] and "columns" not in failed["error"]
+    assert "Pelvis, LFemur, LTibia" in failed["error"] and "thigh" in failed["error"]
+    r = client.post(f"/api/recordings/{rid}/reprocess",
+                    json={"method": failed["method"], "reader_options": {"columns": "thigh=LFemur,shank=LTibia"}})
+    assert r.status_code == 202, r.text
+    done = wait_for(client, rid)
+    assert done["status"] == "done", done
+    assert done["sensor_labels"] is None  # nothing left to choose
+    angle = client.get(f"/api/recordings/{rid}/knee-angle").json()["knee_flexion_deg"]
+    np.testing.assert_allclose(angle, expected, atol=1e-3)  # the thigh and shank chosen, not the pelvis
+
+
+def test_real_apdm_file_lists_its_sensors(client):
+    sid = new_session(client)
+    rid = upload(client, sid, DATA / "apdm_csv" / "imuData01.csv", "trial", "walking").json()["id"]
+    failed = wait_for(client, rid)
+    assert failed["status"] == "failed"
+    assert failed["sensor_labels"] == ["Static", "Upper", "Middle", "Lower"] and failed["sensor_format"] == "apdm"
+    r = client.post(f"/api/recordings/{rid}/reprocess",
+                    json={"method": "fusion", "reader_options": {"columns": "thigh=Upper,shank=Middle"}})
+    assert r.status_code == 202
+    after = wait_for(client, rid)
+    # the pendulum file reads with the choice: whatever the knee analysis says, not the sensor question again
+    assert after["sensor_labels"] is None
+    assert after["status"] == "done" or "sensors (" not in (after["error"] or ""), after
+
+
+def test_real_opensense_sto_lists_its_sensors(client):
+    sid = new_session(client)
+    path = DATA / "opensense_sto" / "myComplexTasksTrial_orientations.sto"
+    failed = wait_for(client, upload(client, sid, path, "trial", "walking").json()["id"])
+    assert failed["sensor_labels"] == ["pelvis_imu", "tibia_r_imu", "femur_r_imu", "tibia_l_imu", "femur_l_imu",
+                                       "calcn_l_imu", "calcn_r_imu"]
+
+
+def _cut(src: Path, dst: Path, n_fields: int) -> float:
+    """``src`` cut inside its last line after ``n_fields`` fields; returns that line's time."""
+    lines = src.read_text().rstrip("\n").split("\n")
+    last = lines[-1].split(",")
+    dst.write_text("\n".join(lines[:-1]) + "\n" + ",".join(last[:n_fields]))
+    return float(last[0])
+
+
+def test_file_cut_mid_line_keeps_what_came_before(client, sample_files, tmp_path):
+    t_cut = _cut(sample_files["walking"], tmp_path / "walking_cut.csv", 5)
+    sid = new_session(client)
+    rec = wait_for(client, upload(client, sid, tmp_path / "walking_cut.csv", "trial", "walking").json()["id"])
+    assert rec["status"] == "done", rec
+    n_full = len(sample_files["walking"].read_text().strip().split("\n")) - 1
+    assert rec["summary"]["n_samples"] == n_full - 1
+    assert f"The file ends mid-line at {t_cut:.2f} s (the logger may have stopped); the last partial sample " \
+           "was dropped." in rec["warnings"]
+
+
+def test_non_finite_values_in_the_middle_are_still_refused(client, sample_files, tmp_path):
+    text = sample_files["walking"].read_text().rstrip("\n").split("\n")
+    row = text[len(text) // 2].split(",")
+    row[2] = "nan"
+    text[len(text) // 2] = ",".join(row)
+    bad = tmp_path / "walking_nan.csv"
+    bad.write_text("\n".join(text) + "\n")
+    sid = new_session(client)
+    failed = wait_for(client, upload(client, sid, bad, "trial", "walking").json()["id"])
+    assert failed["status"] == "failed" and "non-finite" in failed["error"]
