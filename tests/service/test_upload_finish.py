@@ -104,3 +104,18 @@ def test_non_finite_values_in_the_middle_are_still_refused(client, sample_files,
     sid = new_session(client)
     failed = wait_for(client, upload(client, sid, bad, "trial", "walking").json()["id"])
     assert failed["status"] == "failed" and "non-finite" in failed["error"]
+
+
+def test_real_dot_pair_says_its_filled_in_samples_and_carries_where(client):
+    sid = new_session(client, side="left")
+    thigh, shank = DATA / "xsens_dot_csv" / "LFemur_20210820_202113_831.csv", DATA / "xsens_dot_csv" / "LTibia_20210820_202113_811.csv"
+    with open(thigh, "rb") as ft, open(shank, "rb") as fs:
+        r = client.post(f"/api/sessions/{sid}/recordings", data={"role": "trial", "motion": "walking"},
+                        files={"thigh": (thigh.name, ft), "shank": (shank.name, fs)})
+    rec = wait_for(client, r.json()["id"])
+    assert rec["status"] == "done", rec
+    assert any(w.startswith("157 of 352 samples (45 %) were not measured (lost packets: thigh 157)")
+               for w in rec["warnings"]), rec["warnings"]
+    spans = rec["conversion"]["interpolated_intervals_s"]
+    assert spans and rec["conversion"]["interpolated_samples"]["n_filled"] == 157
+    assert all(0 <= a < b <= rec["summary"]["duration_s"] + 0.02 for a, b in spans)

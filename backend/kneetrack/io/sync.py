@@ -24,6 +24,7 @@ import numpy as np
 
 from kneetrack.errors import FormatError, InputError
 from kneetrack.hinge_fit import fit_gyro_hinge, gyro_hinge_start, perp_rate, principal_axis
+from kneetrack.io.filled import filled_report, filled_warning
 from kneetrack.io.options import DEFAULT_MAX_GAP_S, LONG_GAP_POLICIES, SYNC_MODES
 from kneetrack.io.stream import SensorStream
 
@@ -429,6 +430,9 @@ def _assemble(thigh, shank, shank_t, rate_hz, max_gap_s, on_long_gap, sync, warn
         "thigh": _interpolated_gaps(thigh, thigh.t_s, lo, hi, max_gap_s),
         "shank": _interpolated_gaps(shank, shank_t, lo, hi, max_gap_s),
     }
+    filled = filled_report(grid, lo, rate, {"thigh": (thigh.t_s, thigh.sampling_rate_hz),
+                                            "shank": (shank_t, shank.sampling_rate_hz)})
+    warnings.extend(w for w in [filled_warning(filled)] if w)
     report = {
         "sync": sync,
         "gaps": gap_report,
@@ -442,6 +446,8 @@ def _assemble(thigh, shank, shank_t, rate_hz, max_gap_s, on_long_gap, sync, warn
             "native_rates_hz": {"thigh": thigh.sampling_rate_hz, "shank": shank.sampling_rate_hz},
         },
         "t0_device_s": float(lo),
+        "interpolated_samples": {k: v for k, v in filled.items() if k != "intervals_s"},
+        "interpolated_intervals_s": filled["intervals_s"],
         "warnings": warnings,
     }
     return SyncedPair(grid - lo, report=report, **out)

@@ -5,6 +5,7 @@ import { api, ApiError } from "../api.js";
 import { can } from "../auth.js";
 import { editButton } from "../components/edit.js";
 import { mountBouts } from "../components/bouts.js";
+import { filledNote, withFilledBands } from "../components/filled.js";
 import { qualityList } from "../components/quality.js";
 import { methodTwin, recordingTitle } from "../components/recording.js";
 import { videoPanel } from "../components/video.js";
@@ -215,7 +216,7 @@ export async function recordingView(root, route, ctx) {
       h("div", { class: "card-head" }, h("h2", { id: "angle-title" }, "Knee angle over time"),
         reference ? h("div", { class: "reference-head" }, h("span", { class: "reference-label" }, "vs reference (mocap)"), referenceStats(reference.metrics || rec.reference)) : null),
       h("div", { class: "angle-with-video" }, anglePlot, videoSlot),
-      h("p", { class: "hint" }, "Drag to zoom, double-click to reset, drag the slider below the plot to pan.",
+      h("p", { class: "hint" }, "Drag to zoom, double-click to reset, drag the slider below the plot to pan.", filledNote(rec.conversion),
         angle.decimated ? ` Showing ${angle.t.length.toLocaleString()} of ${angle.n_total.toLocaleString()} samples (peaks kept); the CSV export has them all.` : "")),
     h("section", { class: "card", id: "bouts-card", "aria-labelledby": "bouts-title" },
       h("h2", { id: "bouts-title" }, "Bouts of activity"), boutsSlot),
@@ -240,10 +241,10 @@ export async function recordingView(root, route, ctx) {
           h("label", { class: "btn file-button" }, rec.reference ? "Replace reference…" : "Upload reference…", refInput), refErr),
         rec.health ? h("section", { class: "card" }, h("h2", {}, "Sensor health"), qualityList(rec.health)) : null)));
 
-  const plotReady = draw(anglePlot, angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference));
+  const plotReady = draw(anglePlot, withFilledBands(angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference), rec.conversion));
   videoPanel(videoSlot, { recording: rec, plot: anglePlot, plotReady, strides, tableRoot: root, ctx })
     .catch((e) => ctx.toast(e.message, "error"));
-  draw(anglePlot, angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference));
+  draw(anglePlot, withFilledBands(angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference), rec.conversion));
   if (rec.role === "trial" || rec.role === "continuous") mountBouts(boutsSlot, id, anglePlot, ctx);
   else mount(boutsSlot, h("p", { class: "muted" }, "A calibration recording has no bouts."));
   if (reference) draw(agreementPlot, blandAltmanFigure(reference, reference.metrics || rec.reference));
