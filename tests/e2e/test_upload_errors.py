@@ -33,12 +33,13 @@ def test_pair_upload_failure_is_explained(server, page, sample_dir, tmp_path):
     item.wait_for()
     assert item.locator('select[id$="-side"]').input_value() == "left"  # the session's leg
     page.click("#upload-all")
-    page.wait_for_selector('.upload-item[data-file="run_thigh.csv + run_shank.csv"] .badge-done, '
-                           '.upload-item[data-file="run_thigh.csv + run_shank.csv"] .file-error')
-    if item.locator(".file-error").count():  # refused at upload: the reason is next to the files
-        assert len(item.locator(".file-error").inner_text()) > 20
+    page.wait_for_selector('.upload-item[data-file="run_thigh.csv + run_shank.csv"][data-state="failed"], '
+                           '.upload-item[data-file="run_thigh.csv + run_shank.csv"].state-error', timeout=60_000)
+    assert len(item.locator(".file-error").inner_text()) > 20  # the reason is next to the files
+    assert "✓" not in item.inner_text()  # a failed upload never looks uploaded
+    if not item.locator(".badge-failed").count():  # refused at upload
         return
-    rid = int(item.locator(".badge-done").inner_text().split("#")[1].split()[0])
+    rid = int(item.locator(".badge-failed a").first.inner_text().lstrip("#"))
     rec = api_call(req, "GET", f"{server.url}/api/recordings/{rid}").json()
     assert sorted(f["name"] for f in rec["files"]) == ["run_shank.csv", "run_thigh.csv"]  # sent as thigh + shank
 

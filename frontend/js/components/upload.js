@@ -5,20 +5,39 @@ import { api } from "../api.js";
 import { h, mount } from "../dom.js";
 import { bytes, cleanMessage, guessFromFilename, referenceTarget, ROLE_LABELS } from "../format.js";
 import { defaultMethod, methodOptions } from "../methods.js";
+import { itemStatusView, retryWithSensors, watchItem } from "./upload_status.js";
 
-/** The "method" choices of an upload: each method, and all of them at once to compare (pure). */
-export function uploadMethodOptions(methods) {
-  return { ...methodOptions(methods), both: (methods || []).length === 2 ? "Both (to compare)" : "All (to compare)" };
+/**
+ * The "method" choices of an upload (pure): the methods that can run in this session — one that needs the
+ * still + AA calibration only once the session has it — and all of them at once to compare when more than one can.
+ */
+export function uploadMethodOptions(methods, calibrated = true) {
+  const usable = (methods || []).filter((m) => calibrated || !m.needs_calibration);
+  const options = methodOptions(usable);
+  if (usable.length > 1) options.both = usable.length === 2 ? "Both (to compare)" : "All (to compare)";
+  return options;
+}
+
+/** Why a method is not offered (pure): "" when every method can run. */
+export function methodsNote(methods, calibrated) {
+  const waiting = calibrated ? [] : (methods || []).filter((m) => m.needs_calibration);
+  return waiting.map((m) => `${m.label} needs the still-standing and AA recordings of this session: upload them first.`).join(" ");
+}
+
+/** Whether a session's still + AA calibration is there (pure). */
+export function sessionCalibrated(session) {
+  return Boolean(session && session.calibration && session.calibration.status === "accepted");
 }
 
 let nextItemId = 1;
+const SENT_STATES = ["uploading", "processing", "done", "failed"];
 
 /** A pending upload: {files: {file} | {thigh, shank}, role, motion, side, method, reference?}. */
 export function makeItem(files, defaults) {
   const first = files.file || files.thigh || files.shank;
   const guess = first ? guessFromFilename(first.name) : { role: "trial", motion: "" };
   return { key: nextItemId++, files, role: guess.role, motion: guess.motion, side: defaults.side || "right",
-    method: defaults.method, reference: null, state: "pending", error: null, progressPct: 0, recordingId: null };
+    method: defaults.method, reference: null, state: "pending", error: null, progressPct: 0, recordings: [] };
 }
 
 /** Split dropped files into recordings and reference (mocap) files matched by name. */
@@ -80,7 +99,8 @@ function dropzone({ id, title, hint, multiple, onFiles }) {
  */
 export function uploadPanel(session, { methods, onUploaded }) {
   const defaults = { side: session.side || "right", method: defaultMethod(methods) };
-  const state = { mode: "single", items: [], pair: { thigh: null, shank: null }, notice: "" };
+  const state = { mode: "single", items: [], pair: { thigh: null, shank: null }, notice: "", calibrated: sessionCalibrated(session) };
+  const methodNote = h("p", { class: "hint", id: "upload-method-note" });
   const itemsSlot = h("div", { class: "upload-items", "aria-live": "polite" });
   const zoneSlot = h("div", { class: "zone-slot" });
   const uploadButton = h("button", { type: "button", class: "btn btn-primary", id: "upload-all", disabled: true }, "Upload");
@@ -117,12 +137,12 @@ export function uploadPanel(session, { methods, onUploaded }) {
     const base = `item-${item.key}`;
     const fileLine = h("div", { class: "item-file" }, h("span", { class: "file-name" }, names), h("span", { class: "muted" }, ` ${bytes(size)}`),
       item.reference ? h("span", { class: "chip" }, "+ reference ", item.reference.name) : null);
-    if (item.state === "done" || item.state === "uploading") {
-      return h("li", { class: `upload-item compact state-${item.state}`, "data-file": names }, fileLine,
-        h("div", { class: "item-status", id: `${base}-status` }, item.state === "done"
-          ? h("span", { class: "badge badge-done" }, "✓ Uploaded as recording #", String(item.recordingId), ` · ${ROLE_LABELS[item.role]}`)
-          : h("span", { class: "badge badge-processing" }, "⇪ Uploading ", `${Math.round(item.progressPct)} %`)));
+    if (SENT_STATES.includes(item.state)) {
+      return h("li", { class: `upload-item compact state-${item.state}`, "data-file": names, "data-state": item.state }, fileLine,
+        h("div", { class: "item-status", id: `${base}-status` }, itemStatusView(item, base, retry)));
     }
+    const offered = uploadMethodOptions(methods, state.calibrated);
+    if (!(item.method in offered)) item.method = defaults.method;
     const labelled = (label, control) => h("div", { class: "item-field" }, h("label", { for: control.id }, label), control);
     const motion = h("input", { id: `${base}-motion`, value: item.motion, placeholder: "walking", size: 10 });
     motion.addEventListener("input", () => { item.motion = motion.value.trim(); });
@@ -132,7 +152,7 @@ export function uploadPanel(session, { methods, onUploaded }) {
         labelled("Role", select(`${base}-role`, ROLE_LABELS, item.role, (v) => { item.role = v; })),
         labelled("Motion", motion),
         labelled("Leg", select(`${base}-side`, { right: "Right", left: "Left" }, item.side, (v) => { item.side = v; })),
-        labelled("Method", select(`${base}-method`, uploadMethodOptions(methods), item.method, (v) => { item.method = v; })),
+        labelled("Method", select(`${base}-method`, offered, item.method, (v) => { item.method = v; })),
         h("button", { type: "button", class: "btn btn-small btn-ghost item-remove", "aria-label": `Remove ${names}`,
           onclick: () => { state.items = state.items.filter((x) => x !== item); render(); } }, "✕ Remove")),
       h("div", { class: "item-status", id: `${base}-status` },
@@ -144,12 +164,14 @@ export function uploadPanel(session, { methods, onUploaded }) {
     const pending = state.items.filter((it) => it.state === "pending" || it.state === "error");
     uploadButton.disabled = pending.length === 0;
     uploadButton.textContent = pending.length > 1 ? `Upload ${pending.length} recordings` : "Upload";
-    const finished = state.items.filter((it) => it.state === "done");
+    const finished = state.items.filter((it) => it.state === "done" || it.state === "failed");
+    methodNote.textContent = methodsNote(methods, state.calibrated);
+    methodNote.hidden = !methodNote.textContent;
     mount(itemsSlot,
       state.notice ? h("p", { class: "hint" }, state.notice) : null,
       state.items.length ? h("ul", { class: "upload-list" }, state.items.map(itemRow)) : null,
       finished.length ? h("button", { type: "button", class: "btn btn-small btn-ghost", id: "clear-finished",
-        onclick: () => { state.items = state.items.filter((it) => it.state !== "done"); render(); } }, `Clear ${finished.length} uploaded`) : null);
+        onclick: () => { state.items = state.items.filter((it) => !finished.includes(it)); render(); } }, `Clear ${finished.length} finished`) : null);
   }
 
   async function uploadAll() {
@@ -163,15 +185,32 @@ export function uploadPanel(session, { methods, onUploaded }) {
         for (const [k, method] of names.entries()) {
           const response = await api.uploadRecording(session.id, itemFormData(item, method),
             (f) => { item.progressPct = (100 * (k + f)) / names.length; render(); });
-          ids.push(response.id);
+          ids.push({ id: response.id, status: response.status, method });
           onUploaded && onUploaded(item, response);
         }
-        item.state = "done"; item.recordingId = ids.join(" and #");
+        item.recordings = ids; item.state = "processing";
+        follow(item);
       } catch (e) {
         item.state = "error"; item.error = cleanMessage(e.message);
       }
       render();
     }
+  }
+
+  // After the upload: the item follows its recordings to done or failed (never "uploaded" alone).
+  function follow(item) {
+    watchItem(item, async (it) => {
+      if (it.state === "done" && ["still", "aa"].includes(it.role) && !state.calibrated) {
+        state.calibrated = sessionCalibrated(await api.getSession(session.id).catch(() => null));
+      }
+      render();
+    }, () => panel.isConnected);
+  }
+
+  async function retry(item, choice) {
+    try { await retryWithSensors(item, choice); } catch (e) { item.recordings[0].error = cleanMessage(e.message); }
+    render();
+    follow(item);
   }
   uploadButton.addEventListener("click", uploadAll);
 
@@ -182,11 +221,12 @@ export function uploadPanel(session, { methods, onUploaded }) {
     return h("label", { class: "radio", for: `${modeName}-${value}` }, input, " ", label);
   };
   render();
-  return h("section", { class: "card", "aria-labelledby": "upload-title", id: "upload" },
+  const panel = h("section", { class: "card", "aria-labelledby": "upload-title", id: "upload" },
     h("h2", { id: "upload-title" }, "Add recordings"),
     h("fieldset", { class: "segmented" }, h("legend", {}, "Files"),
       modeRadio("single", "One file per recording"), modeRadio("pair", "Thigh + shank pair")),
     zoneSlot, itemsSlot,
     h("div", { class: "form-actions" }, uploadButton,
-      h("p", { class: "hint" }, "Upload a still and an AA recording first: trials then use the session's calibration.")));
+      h("p", { class: "hint" }, "Upload a still and an AA recording first: trials then use the session's calibration."), methodNote));
+  return panel;
 }
