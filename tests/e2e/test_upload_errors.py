@@ -39,7 +39,7 @@ def test_pair_upload_failure_is_explained(server, page, sample_dir, tmp_path):
     assert "✓" not in item.inner_text()  # a failed upload never looks uploaded
     if not item.locator(".badge-failed").count():  # refused at upload
         return
-    rid = int(item.locator(".badge-failed a").first.inner_text().lstrip("#"))
+    rid = int(item.locator(".item-recordings a").first.inner_text().lstrip("#"))
     rec = api_call(req, "GET", f"{server.url}/api/recordings/{rid}").json()
     assert sorted(f["name"] for f in rec["files"]) == ["run_shank.csv", "run_thigh.csv"]  # sent as thigh + shank
 

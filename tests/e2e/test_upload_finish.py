@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from .conftest import api_call, screenshot
+from .conftest import SCREENSHOTS, api_call
 
 pytestmark = pytest.mark.browser
 
@@ -68,12 +68,13 @@ def test_several_sensors_are_offered_and_the_choice_is_remembered(server, page, 
     assert item.locator('button[id$="-retry"]').is_disabled()  # one sensor cannot be both
     assert item.locator("text=Choose two different sensors.").is_visible()
     shank.select_option("S3")
-    screenshot(page, "upload-sensor-choice")
+    item.scroll_into_view_if_needed()
+    item.screenshot(path=str(SCREENSHOTS / "upload-sensor-choice.png"))
     item.locator('button[id$="-retry"]').click()
     page.wait_for_selector('.upload-item[data-state="done"]', timeout=90_000)
     done = page.locator('.upload-item[data-state="done"]')
-    assert "✓ Done: recording #" in done.inner_text()
-    rid = int(done.locator("a").first.inner_text().lstrip("#"))
+    assert done.locator(".badge-done").inner_text() == "✓ Done"
+    rid = int(done.locator(".item-recordings a").first.inner_text().lstrip("#"))
     rec = api_call(page.request, "GET", f"{server.url}/api/recordings/{rid}").json()
     assert rec["status"] == "done" and rec["summary"]["range_deg"] > 20  # the knee of S2 + S3, moving
     stored = page.evaluate("() => Object.entries(localStorage).filter(([k]) => k.startsWith('kneetrack.sensor-choice:'))")
@@ -85,6 +86,12 @@ def test_several_sensors_are_offered_and_the_choice_is_remembered(server, page, 
     page.wait_for_selector('.upload-item[data-state="failed"] select[id$="-thigh-sensor"]', timeout=60_000)
     assert again.locator('select[id$="-thigh-sensor"]').input_value() == "S2"
     assert again.locator('select[id$="-shank-sensor"]').input_value() == "S3"
+    # the recording's own page asks the same, with the same choice preselected, and its retry reads it
+    again.locator(".item-recordings a").first.click()
+    page.wait_for_selector(".error-card select[id$='-thigh-sensor']")
+    assert page.locator(".error-card select[id$='-thigh-sensor']").input_value() == "S2"
+    page.locator(".error-card button[id$='-retry']").click()
+    page.wait_for_selector("#angle-plot .main-svg", timeout=90_000)
     assert not page.js_errors, page.js_errors
 
 
@@ -97,15 +104,17 @@ def test_failed_upload_looks_failed_and_done_waits_for_processing(server, page, 
     item = _drop(page, bad)
     page.wait_for_selector('.upload-item[data-state="failed"]', timeout=60_000)
     text = item.inner_text()
-    assert "✕ Processing failed" in text and "✓" not in text and "Uploaded" not in text
+    assert item.locator(".badge-failed").inner_text() == "✕ Processing failed"
+    assert "✓" not in text and "Uploaded" not in text
     assert len(item.locator(".file-error").inner_text()) > 20  # the reason, in words
-    screenshot(page, "upload-failed")
+    item.scroll_into_view_if_needed()
+    item.screenshot(path=str(SCREENSHOTS / "upload-failed.png"))
 
     good = _drop(page, sample_dir / "walking.csv")
     page.wait_for_selector('.upload-item[data-file="walking.csv"][data-state="processing"], '
                            '.upload-item[data-file="walking.csv"][data-state="done"]', timeout=30_000)
     page.wait_for_selector('.upload-item[data-file="walking.csv"][data-state="done"]', timeout=90_000)
-    rid = int(good.locator("a").first.inner_text().lstrip("#"))
+    rid = int(good.locator(".item-recordings a").first.inner_text().lstrip("#"))
     assert api_call(page.request, "GET", f"{server.url}/api/recordings/{rid}").json()["status"] == "done"
     assert not page.js_errors, page.js_errors
 
@@ -120,7 +129,7 @@ def test_cut_file_is_kept_with_a_warning(server, page, sample_dir, tmp_path):
     page.wait_for_selector("text=No recordings yet")
     item = _drop(page, cut)
     page.wait_for_selector('.upload-item[data-state="done"]', timeout=90_000)
-    item.locator("a").first.click()
+    item.locator(".item-recordings a").first.click()
     card = page.locator(".warn-card")
     card.wait_for(timeout=30_000)
     assert f"The file ends mid-line at {t_cut:.2f} s (the logger may have stopped)" in card.inner_text()
@@ -137,10 +146,10 @@ def test_filled_in_samples_are_said_and_shaded(server, page):
     page.locator(".upload-item").first.wait_for()
     page.click("#upload-all")
     page.wait_for_selector('.upload-item[data-state="done"]', timeout=90_000)
-    page.locator('.upload-item[data-state="done"] a').first.click()
+    page.locator('.upload-item[data-state="done"] .item-recordings a').first.click()
     page.wait_for_selector("#angle-plot .main-svg", timeout=60_000)
     assert "157 of 352 samples (45 %) were not measured" in page.locator(".warn-card").inner_text()
-    assert "Grey bands: 157 samples filled in" in page.locator("section:has(#angle-title) .hint").inner_text()
+    assert "Grey bands: 157 samples filled in" in page.locator("#filled-note").inner_text()
     count = "() => (document.getElementById('angle-plot').layout.shapes || []).filter((s) => String(s.name).startsWith('filled-')).length"
     page.wait_for_function(f"({count})() > 0")
     page.wait_for_selector("#bouts table, #bouts .muted, #bouts p", timeout=60_000)  # the bout bands keep them

@@ -107,7 +107,9 @@ function sensorPickers(item, base, onRetry) {
 }
 
 function recordingLinks(item) {
-  return item.recordings.flatMap((r, k) => [k ? " and " : "", h("a", { href: href(`/recordings/${r.id}`) }, `#${r.id}`)]);
+  return h("span", { class: "item-recordings" }, item.recordings.length > 1 ? " Recordings " : " Recording ",
+    ...item.recordings.flatMap((r, k) => [k ? " and " : "", h("a", { href: href(`/recordings/${r.id}`) }, `#${r.id}`)]),
+    ` · ${ROLE_LABELS[item.role] || item.role}`);
 }
 
 /** The status part of an item row once it is sent. */
@@ -118,14 +120,27 @@ export function itemStatusView(item, base, onRetry) {
   if (item.state === "processing") {
     const running = item.recordings.filter((r) => r.status === "processing");
     const text = running.length ? `⟳ Processing… ${Math.round(Math.min(...running.map((r) => r.progress_pct || 0)))} %` : "◷ Waiting to be processed";
-    return h("span", {}, h("span", { class: "badge badge-processing", "data-state": "processing" }, text), " Recording ", ...recordingLinks(item));
+    return h("span", {}, h("span", { class: "badge badge-processing" }, text), recordingLinks(item));
   }
   if (item.state === "done") {
-    return h("span", { class: "badge badge-done", "data-state": "done" }, "✓ Done: recording ", ...recordingLinks(item), ` · ${ROLE_LABELS[item.role]}`);
+    return h("span", {}, h("span", { class: "badge badge-done" }, "✓ Done"), recordingLinks(item));
   }
   const failed = item.recordings.filter((r) => r.status === "failed");
   return h("div", {},
-    h("span", { class: "badge badge-failed", "data-state": "failed" }, "✕ Processing failed: recording ", ...recordingLinks(item)),
+    h("span", { class: "badge badge-failed" }, "✕ Processing failed"), recordingLinks(item),
     ...failed.slice(0, 1).map((r) => h("p", { class: "form-error file-error", role: "alert" }, "⚠ ", cleanMessage(r.error || "Processing failed."))),
     failed.some((r) => r.sensor_labels) ? sensorPickers(item, base, onRetry) : null);
+}
+
+/**
+ * The Thigh / Shank pickers for one failed recording of several sensors (its own page), or null when it
+ * asks for nothing; `onRetried()` once it is queued again with the choice.
+ */
+export function recordingSensorChoice(rec, side, onRetried) {
+  if (rec.status !== "failed" || !rec.sensor_labels) return null;
+  const item = { recordings: [{ ...rec }], side, role: rec.role, state: "failed" };
+  const error = h("p", { class: "form-error", role: "alert", hidden: true });
+  return h("div", {}, sensorPickers(item, `recording-${rec.id}`, async (it, choice) => {
+    try { await retryWithSensors(it, choice); onRetried(); } catch (e) { error.textContent = `⚠ ${cleanMessage(e.message)}`; error.hidden = false; }
+  }), error);
 }

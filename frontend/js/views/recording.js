@@ -8,6 +8,7 @@ import { mountBouts } from "../components/bouts.js";
 import { filledNote, withFilledBands } from "../components/filled.js";
 import { qualityList } from "../components/quality.js";
 import { methodTwin, recordingTitle } from "../components/recording.js";
+import { recordingSensorChoice } from "../components/upload_status.js";
 import { videoPanel } from "../components/video.js";
 import { h, mount } from "../dom.js";
 import { cleanMessage, date, duration, meanSd, num, progressBar, ROLE_LABELS, statusBadge } from "../format.js";
@@ -136,6 +137,7 @@ export async function recordingView(root, route, ctx) {
     mount(root, h("div", { class: "page-head" }, h("h1", {}, recordingTitle(rec))),
       h("section", { class: "card error-card", role: "alert" }, h("h2", {}, statusBadge(rec)),
         h("p", { class: "error-text" }, cleanMessage(rec.error) || "Processing failed."),
+        can("write") ? recordingSensorChoice(rec, session ? session.side : "right", () => ctx.rerender()) : null,
         h("p", {}, "The uploaded files are kept on the server: ", (rec.files || []).map((f) => f.name).join(", ") || "–",
           ".", reprocessBox ? " After fixing the cause (e.g. the session's calibration), reprocess:" : ""), reprocessBox,
         deleteButton ? h("p", {}, deleteButton) : null));
@@ -216,7 +218,7 @@ export async function recordingView(root, route, ctx) {
       h("div", { class: "card-head" }, h("h2", { id: "angle-title" }, "Knee angle over time"),
         reference ? h("div", { class: "reference-head" }, h("span", { class: "reference-label" }, "vs reference (mocap)"), referenceStats(reference.metrics || rec.reference)) : null),
       h("div", { class: "angle-with-video" }, anglePlot, videoSlot),
-      h("p", { class: "hint" }, "Drag to zoom, double-click to reset, drag the slider below the plot to pan.", filledNote(rec.conversion),
+      h("p", { class: "hint" }, "Drag to zoom, double-click to reset, drag the slider below the plot to pan.", h("span", { id: "filled-note" }, filledNote(rec.conversion)),
         angle.decimated ? ` Showing ${angle.t.length.toLocaleString()} of ${angle.n_total.toLocaleString()} samples (peaks kept); the CSV export has them all.` : "")),
     h("section", { class: "card", id: "bouts-card", "aria-labelledby": "bouts-title" },
       h("h2", { id: "bouts-title" }, "Bouts of activity"), boutsSlot),
