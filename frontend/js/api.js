@@ -4,10 +4,11 @@
 // localStorage); a 401 from any API call sends the browser to the log-in page.
 
 export class ApiError extends Error {
-  constructor(status, message) {
+  constructor(status, message, body = null) {
     super(message);
     this.name = "ApiError";
     this.status = status;
+    this.body = body; // the answer's JSON (e.g. a 409's `question`), or null
   }
 }
 
@@ -86,7 +87,7 @@ async function requestOnce(method, path, { json, form, query } = {}) {
   if (response.status === 204) return null;
   const body = await parseBody(response).catch(() => null);
   if (response.status === 401) onUnauthorized(path);
-  if (!response.ok) throw new ApiError(response.status, detailMessage(body, response.status));
+  if (!response.ok) throw new ApiError(response.status, detailMessage(body, response.status), body);
   return body;
 }
 

@@ -194,3 +194,44 @@ def test_method_needing_calibration_is_offered_only_with_one(server, page, sampl
     assert values == [m["name"] for m in methods] + (["both"] if len(methods) > 1 else [])
     assert page.locator("#upload-method-note").is_hidden()
     assert not page.js_errors, page.js_errors
+
+
+def test_reference_of_the_other_leg_is_asked_about(server, page, sample_dir, tmp_path):
+    req = page.request
+    session = _session(req, server, "Rita Other Leg")
+    path = sample_dir / "walking.csv"
+    rid = api_call(req, "POST", f"{server.url}/api/sessions/{session['id']}/recordings",
+                   multipart={"file": {"name": path.name, "mimeType": "text/csv", "buffer": path.read_bytes()},
+                              "role": "trial", "motion": "walking"}).json()["id"]
+    page.goto(f"{server.url}/#/recordings/{rid}")
+    page.wait_for_selector("#angle-plot .main-svg", timeout=90_000)
+    page.set_input_files("#reference-file", str(sample_dir / "walking_truth.csv"))
+    page.wait_for_selector(".reference-head", timeout=30_000)
+    first = api_call(req, "GET", f"{server.url}/api/recordings/{rid}").json()
+    stride_s = first["summary"]["strides"]["stride_time_s_mean"]
+    truth = np.genfromtxt(sample_dir / "walking_truth.csv", delimiter=",", names=True)
+    other = tmp_path / "other_knee.csv"  # the same curve half a stride later: how the other knee walks
+    np.savetxt(other, np.column_stack([truth["t"], np.interp(truth["t"] - stride_s / 2, truth["t"], truth["knee_flexion_deg"])]),
+               delimiter=",", header="t,knee_flexion_deg", comments="", fmt="%.6f")
+
+    page.set_input_files("#reference-file", str(other))
+    question = page.locator(".reference-question")
+    question.wait_for(timeout=30_000)
+    text = question.inner_text()
+    assert "other_knee.csv looks like the left knee's angle" in text and "half a stride later" in text
+    assert "previous reference is kept" in text
+    assert api_call(req, "GET", f"{server.url}/api/recordings/{rid}").json()["reference"] == first["reference"]
+    page.click("#reference-keep")
+    question.wait_for(state="detached")
+
+    page.set_input_files("#reference-file", str(other))
+    page.click("#reference-use-anyway")
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        now = api_call(req, "GET", f"{server.url}/api/recordings/{rid}").json()["reference"]
+        if now != first["reference"]:
+            break
+        page.wait_for_timeout(200)
+    assert now != first["reference"], "confirmed, the reference is used"
+    page.wait_for_selector(".reference-head")
+    assert not page.js_errors, page.js_errors

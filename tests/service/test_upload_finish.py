@@ -119,3 +119,51 @@ def test_real_dot_pair_says_its_filled_in_samples_and_carries_where(client):
     spans = rec["conversion"]["interpolated_intervals_s"]
     assert spans and rec["conversion"]["interpolated_samples"]["n_filled"] == 157
     assert all(0 <= a < b <= rec["summary"]["duration_s"] + 0.02 for a, b in spans)
+
+
+def _shifted_truth(src: Path, dst: Path, shift_s: float) -> Path:
+    """The reference angle of ``src`` as the other knee would draw it: the same curve ``shift_s`` later."""
+    data = np.genfromtxt(src, delimiter=",", names=True)
+    t, y = data["t"], data["knee_flexion_deg"]
+    np.savetxt(dst, np.column_stack([t, np.interp(t - shift_s, t, y, period=None)]), delimiter=",",
+               header="t,knee_flexion_deg", comments="", fmt="%.6f")
+    return dst
+
+
+def test_reference_of_the_other_leg_is_asked_about_and_the_old_one_kept(client, sample_files, tmp_path):
+    sid = new_session(client)
+    rid = upload(client, sid, sample_files["walking"], "trial", "walking").json()["id"]
+    assert wait_for(client, rid)["status"] == "done"
+    with open(sample_files["walking_truth"], "rb") as fh:
+        good = client.post(f"/api/recordings/{rid}/reference", files={"file": ("walking_truth.csv", fh)})
+    assert good.status_code == 200 and good.json()["pearson_r"] > 0.9
+    other = _shifted_truth(sample_files["walking_truth"], tmp_path / "other_knee.csv", 1.1 / 2)  # synth stride 1.1 s
+    with open(other, "rb") as fh:
+        asked = client.post(f"/api/recordings/{rid}/reference", files={"file": ("other_knee.csv", fh)})
+    assert asked.status_code == 409 and asked.json()["question"] == "other_leg"
+    detail = asked.json()["detail"]
+    assert detail.startswith("other_knee.csv looks like the left knee's angle: it matches this knee best half a stride")
+    assert "previous reference is kept" in detail and "--" not in detail
+    rec = client.get(f"/api/recordings/{rid}").json()
+    assert rec["reference"]["pearson_r"] == good.json()["pearson_r"]  # unchanged
+    assert client.get(f"/api/recordings/{rid}/reference").json()["metrics"]["pearson_r"] == good.json()["pearson_r"]
+    with open(other, "rb") as fh:  # the coach says it is this knee's after all
+        used = client.post(f"/api/recordings/{rid}/reference", files={"file": ("other_knee.csv", fh)},
+                           data={"confirm_other_leg": "yes"})
+    assert used.status_code == 200 and abs(used.json()["time_offset_s"]) > 0.3  # used: aligned far off
+    assert client.get(f"/api/recordings/{rid}").json()["reference"]["time_offset_s"] == used.json()["time_offset_s"]
+
+
+def test_reference_named_for_the_other_leg_is_asked_about(client, sample_files, tmp_path):
+    sid = new_session(client)
+    rid = upload(client, sid, sample_files["walking"], "trial", "walking").json()["id"]
+    wait_for(client, rid)
+    data = np.genfromtxt(sample_files["walking_truth"], delimiter=",", names=True)
+    path = tmp_path / "mocap.csv"
+    np.savetxt(path, np.column_stack([data["t"], data["knee_flexion_deg"]]), delimiter=",",
+               header="time,LKneeFlexion", comments="", fmt="%.6f")
+    with open(path, "rb") as fh:
+        asked = client.post(f"/api/recordings/{rid}/reference", files={"file": ("mocap.csv", fh)})
+    assert asked.status_code == 409 and "its name (LKneeFlexion) says left" in asked.json()["detail"]
+    assert "previous reference" not in asked.json()["detail"]  # there was none
+    assert client.get(f"/api/recordings/{rid}").json()["reference"] is None

@@ -70,10 +70,22 @@ class Conflict(ServiceError):
     status_code = 409
 
 
+class NeedsConfirmation(Conflict):
+    """A request that may be what the user wants, or a mistake: they are asked (``question`` names what
+    to confirm; the answer carries it besides ``detail``) and nothing changed."""
+
+    def __init__(self, message: str, question: str):
+        self.question = question
+        super().__init__(message)
+
+
 def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(ServiceError)
     async def _service_error(_: Request, exc: ServiceError) -> JSONResponse:
-        return JSONResponse({"detail": exc.message}, status_code=exc.status_code)
+        body = {"detail": exc.message}
+        if isinstance(exc, NeedsConfirmation):
+            body["question"] = exc.question
+        return JSONResponse(body, status_code=exc.status_code)
 
     @app.exception_handler(KneetrackError)
     async def _kneetrack_error(_: Request, exc: KneetrackError) -> JSONResponse:

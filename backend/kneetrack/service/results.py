@@ -13,6 +13,8 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session as DbSession
 
+from kneetrack.io.reference import read_reference
+from kneetrack.other_leg import other_leg_reason
 from kneetrack.service import processing
 from kneetrack.service.crud import get_athlete, require_done
 from kneetrack.service.errors import BadRequest, NotFound, Unprocessable
@@ -159,6 +161,14 @@ def compute_reference(store: FileStore, r: Recording) -> dict[str, Any]:
     t_ref, ref = load_reference(r, path)
     t, y = store.load_angle(r.id)
     return processing.reference_metrics(t, y, t_ref, ref)
+
+
+def other_leg_doubt(store: FileStore, r: Recording, file_name: str) -> str | None:
+    """Why the newest reference looks like the other knee's (kneetrack.other_leg), or None."""
+    side = r.session.side if r.session else None
+    t_ref, ref, info = read_reference(reference_file(r, store), side=side)
+    t, y = store.load_angle(r.id)
+    return other_leg_reason(str(side), [file_name, str(info.get("column") or "")], t, y, t_ref, ref)
 
 
 def progress_json(db: DbSession, user: User, store: FileStore, athlete_id: int, motion: str | None, metric: str

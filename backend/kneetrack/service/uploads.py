@@ -11,12 +11,23 @@ from starlette.concurrency import run_in_threadpool
 from kneetrack.errors import KneetrackError
 from kneetrack.service import crud, results
 from kneetrack.service.db import session_scope
-from kneetrack.service.errors import Unprocessable
+from kneetrack.service.errors import NeedsConfirmation, Unprocessable
 from kneetrack.service.messages import coach_message
 from kneetrack.service.models import StoredFile
 from kneetrack.service.settings import Settings
 from kneetrack.service.storage import receive_multipart
 from kneetrack.vocab import FileRole, JobStatus
+
+OTHER_LEG = "other_leg"  # the question of a reference that looks like the other knee's
+CONFIRM_OTHER_LEG = "confirm_other_leg"  # the form field that answers it: use it anyway
+
+
+def other_leg_question(rec, file_name: str, doubt: str) -> str:
+    side = rec.session.side
+    other = "left" if side == "right" else "right"
+    kept = " Its previous reference is kept." if rec.reference_metrics else ""
+    return (f"{file_name} looks like the {other} knee's angle: {doubt}. This recording is of the {side} knee, so "
+            f"the reference was not used.{kept} If it is the {side} knee's, use it anyway.")
 
 
 def _in_db(request: Request, fn, *args):
@@ -53,6 +64,8 @@ async def upload_reference(request: Request, recording_id: int) -> dict[str, Any
     form = await receive_multipart(request.headers, request.stream(), state.store.new_staging_dir(),
                                    file_fields=(FileRole.FILE,), **_limits(state.settings))
 
+    confirmed = form.fields.get(CONFIRM_OTHER_LEG, "").strip().lower() in ("1", "yes", "true")
+
     def store_and_score(db):
         rec = crud.get_recording(db, user, recording_id)
         stored = crud.add_reference(db, state.store, rec, form)
@@ -67,6 +80,11 @@ async def upload_reference(request: Request, recording_id: int) -> dict[str, Any
             db.commit()
             names = {state.store.abspath(stored.rel_path): stored.name}
             raise Unprocessable(f"The reference file could not be used: {coach_message(str(exc), names)}") from None
+        doubt = None if confirmed else results.other_leg_doubt(state.store, rec, stored.name)
+        if doubt:  # kept as received, not used: the previous reference stays until the coach confirms
+            stored.role = StoredFile.REFERENCE_REJECTED
+            db.commit()
+            raise NeedsConfirmation(other_leg_question(rec, stored.name, doubt), question=OTHER_LEG)
         rec.reference_metrics = metrics
         return metrics
 

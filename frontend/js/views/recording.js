@@ -8,6 +8,7 @@ import { mountBouts } from "../components/bouts.js";
 import { filledNote, withFilledBands } from "../components/filled.js";
 import { qualityList } from "../components/quality.js";
 import { methodTwin, recordingTitle } from "../components/recording.js";
+import { sendReference } from "../components/reference_upload.js";
 import { recordingSensorChoice } from "../components/upload_status.js";
 import { videoPanel } from "../components/video.js";
 import { h, mount } from "../dom.js";
@@ -160,11 +161,15 @@ export async function recordingView(root, route, ctx) {
 
   const refInput = h("input", { type: "file", id: "reference-file", class: "file-input", accept: ".csv,text/csv,.mot,.sto,.txt" });
   const refErr = h("p", { class: "form-error", role: "alert", hidden: true });
+  const refQuestion = h("div", { id: "reference-question" });
   refInput.addEventListener("change", async () => {
     if (!refInput.files.length) return;
+    const file = refInput.files[0];
+    refInput.value = ""; // the same file may be chosen again
     refErr.hidden = true;
-    try { await api.uploadReference(id, refInput.files[0]); ctx.toast("Reference attached."); ctx.rerender(); }
-    catch (e) { refErr.textContent = `⚠ ${refInput.files[0].name}: ${e.message}`; refErr.hidden = false; }
+    await sendReference(id, file, { questionSlot: refQuestion,
+      onUsed: () => { ctx.toast("Reference attached."); ctx.rerender(); },
+      onError: (message) => { refErr.textContent = `⚠ ${file.name}: ${message}`; refErr.hidden = false; } });
   });
 
   // Other done recordings of the athlete for "compare with"
@@ -240,7 +245,7 @@ export async function recordingView(root, route, ctx) {
           reprocessBox),
         !can("write") ? null : h("section", { class: "card", "aria-labelledby": "ref-title" }, h("h2", { id: "ref-title" }, "Reference angle (mocap)"),
           h("p", { class: "hint" }, "CSV with columns t,knee_flexion_deg at any rate (or a time column and the session's knee column, e.g. RKneeFlexion, RKneeAngles_X), or an OpenSim .mot/.sto (knee_angle_r or _l); it is aligned in time and compared."),
-          h("label", { class: "btn file-button" }, rec.reference ? "Replace reference…" : "Upload reference…", refInput), refErr),
+          h("label", { class: "btn file-button" }, rec.reference ? "Replace reference…" : "Upload reference…", refInput), refErr, refQuestion),
         rec.health ? h("section", { class: "card" }, h("h2", {}, "Sensor health"), qualityList(rec.health)) : null)));
 
   const plotReady = draw(anglePlot, withFilledBands(angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference), rec.conversion));
