@@ -235,3 +235,47 @@ def test_reference_of_the_other_leg_is_asked_about(server, page, sample_dir, tmp
     assert now != first["reference"], "confirmed, the reference is used"
     page.wait_for_selector(".reference-head")
     assert not page.js_errors, page.js_errors
+
+
+def test_upload_pure_functions(server, page):
+    page.goto(f"{server.url}/#/athletes")
+    page.wait_for_selector("h1")
+
+    def js(module: str, body: str, arg=None):
+        return page.evaluate(f"async (arg) => {{ const m = await import('/js/{module}'); {body} }}", arg)
+
+    served = js("api.js", "return m.request('GET', '/api/methods');")
+    free = [x["name"] for x in served if not x["needs_calibration"]]
+    assert list(js("components/upload.js", "return m.uploadMethodOptions(arg, false);", served)) == free
+    assert list(js("components/upload.js", "return m.uploadMethodOptions(arg, true);", served)) == \
+        [x["name"] for x in served] + ["both"]
+    note = js("components/upload.js", "return [m.methodsNote(arg, false), m.methodsNote(arg, true)];", served)
+    needing = [x["label"] for x in served if x["needs_calibration"]]
+    assert note == [" ".join(f"{label} needs the still-standing and AA recordings of this session: upload them first."
+                             for label in needing), ""]
+    assert js("components/upload.js", "return arg.map(m.sessionCalibrated);",
+              [None, {"calibration": None}, {"calibration": {"status": "accepted"}}]) == [False, False, True]
+    sides = js("components/upload_status.js", "return arg.map(m.labelSide);",
+               ["LFemur", "femur_r_imu", "Right Ankle", "Lumbar", "S1", "tibia_l_imu", "Lower"])
+    assert sides == ["left", "right", "right", None, None, "left", None]
+    choices = js("components/upload_status.js", """
+        const store = new Map(); const storage = { getItem: (k) => store.get(k) ?? null, setItem: (k, v) => store.set(k, v) };
+        const guess = [m.initialChoice('apdm', ['Static', 'Upper', 'Middle', 'Lower'], 'right', storage),
+                       m.initialChoice('opensense_sto', ['pelvis_imu', 'tibia_r_imu', 'femur_r_imu', 'tibia_l_imu', 'femur_l_imu'], 'left', storage)];
+        m.rememberChoice('apdm', ['Static', 'Upper', 'Middle', 'Lower'], {thigh: 'Middle', shank: 'Lower'}, storage);
+        return [...guess, m.initialChoice('apdm', ['Lower', 'Middle', 'Upper', 'Static'], 'right', storage),
+                m.initialChoice('apdm', ['Upper', 'Lower'], 'right', storage), [...store.keys()]];""")
+    assert choices[0] == {"thigh": "Upper", "shank": "Lower"}
+    assert choices[1] == {"thigh": "femur_l_imu", "shank": "tibia_l_imu"}
+    assert choices[2] == {"thigh": "Middle", "shank": "Lower"}  # remembered, whatever the order of the labels
+    assert choices[3] == {"thigh": "Upper", "shank": "Lower"}  # another set of sensors: guessed
+    assert choices[4] == ["kneetrack.sensor-choice:apdm:Lower|Middle|Static|Upper"]
+    states = js("components/upload_status.js", "return arg.map(m.itemState);",
+                [[{"status": "done"}, {"status": "processing"}], [{"status": "done"}, {"status": "failed"}],
+                 [{"status": "done"}], [{"status": "queued"}]])
+    assert states == ["processing", "failed", "done", "processing"]
+    shapes = js("components/filled.js", "return [m.filledShapes(arg), m.filledShapes(null), m.filledNote(arg)];",
+                {"interpolated_intervals_s": [[0.5, 1.25], [3, 3.5]], "interpolated_samples": {"n_filled": 12}})
+    assert [(s["name"], s["x0"], s["x1"]) for s in shapes[0]] == [("filled-0", 0.5, 1.25), ("filled-1", 3, 3.5)]
+    assert shapes[1] == [] and shapes[2] == " Grey bands: 12 samples filled in where a sensor lost packets."
+    assert not page.js_errors, page.js_errors
