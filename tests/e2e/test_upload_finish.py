@@ -279,3 +279,29 @@ def test_upload_pure_functions(server, page):
     assert [(s["name"], s["x0"], s["x1"]) for s in shapes[0]] == [("filled-0", 0.5, 1.25), ("filled-1", 3, 3.5)]
     assert shapes[1] == [] and shapes[2] == " Grey bands: 12 samples filled in where a sensor lost packets."
     assert not page.js_errors, page.js_errors
+
+
+def test_reference_dropped_with_its_recording_is_not_used_when_it_looks_like_the_other_knee(server, page, sample_dir,
+                                                                                           tmp_path):
+    from kneetrack.other_leg import stride_time_s
+
+    session = _session(page.request, server, "Otto Dropped")
+    truth = np.genfromtxt(sample_dir / "walking_truth.csv", delimiter=",", names=True)
+    stride_s = stride_time_s(truth["t"], truth["knee_flexion_deg"])
+    folder = tmp_path / "drop"
+    folder.mkdir()
+    walk = folder / "walking.csv"
+    walk.write_bytes((sample_dir / "walking.csv").read_bytes())
+    np.savetxt(folder / "walking_truth.csv",
+               np.column_stack([truth["t"], np.interp(truth["t"] - stride_s / 2, truth["t"], truth["knee_flexion_deg"])]),
+               delimiter=",", header="t,knee_flexion_deg", comments="", fmt="%.6f")
+    page.goto(f"{server.url}/#/sessions/{session['id']}")
+    page.wait_for_selector("text=No recordings yet")
+    page.set_input_files("#drop-single-input", [str(walk), str(folder / "walking_truth.csv")])
+    item = page.locator('.upload-item[data-file="walking.csv"]')
+    assert "walking_truth.csv" in item.locator(".chip").inner_text()
+    page.click("#upload-all")
+    page.wait_for_selector("text=Reference: not used, it looks like the other knee's", timeout=120_000)
+    rid = int(item.locator(".item-recordings a").first.inner_text().lstrip("#"))
+    assert api_call(page.request, "GET", f"{server.url}/api/recordings/{rid}").json()["reference"] is None
+    assert not page.js_errors, page.js_errors

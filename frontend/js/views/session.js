@@ -38,7 +38,10 @@ async function sendReadyReferences() {
       await api.uploadReference(id, pending.file);
       pending.state = "attached";
     } catch (e) {
-      pending.state = "failed"; pending.error = e.message;
+      // a file the server doubts (the other knee's?) is not used: the recording's page asks whether to use it anyway
+      const doubted = e.body && e.body.question === "other_leg";
+      pending.state = doubted ? "not used, it looks like the other knee's (attach it on the recording's page to use it anyway)" : "failed";
+      pending.error = e.message;
     }
     pending.onState && pending.onState(pending);
   }
