@@ -149,7 +149,7 @@ def test_filled_in_samples_are_said_and_shaded(server, page):
     page.locator('.upload-item[data-state="done"] .item-recordings a').first.click()
     page.wait_for_selector("#angle-plot .main-svg", timeout=60_000)
     assert "157 of 352 samples (45 %) were not measured" in page.locator(".warn-card").inner_text()
-    assert "Grey bands: 157 samples filled in" in page.locator("#filled-note").inner_text()
+    assert "dark strip along the top: 157 samples filled in" in page.locator("#filled-note").inner_text()
     count = "() => (document.getElementById('angle-plot').layout.shapes || []).filter((s) => String(s.name).startsWith('filled-')).length"
     page.wait_for_function(f"({count})() > 0")
     page.wait_for_selector("#bouts table, #bouts .muted, #bouts p", timeout=60_000)  # the bout bands keep them
@@ -157,6 +157,9 @@ def test_filled_in_samples_are_said_and_shaded(server, page):
     while time.monotonic() < deadline and page.evaluate(count) == 0:
         page.wait_for_timeout(200)
     assert page.evaluate(count) >= 1
+    card = page.locator("section:has(#angle-title)")
+    card.scroll_into_view_if_needed()
+    card.screenshot(path=str(SCREENSHOTS / "recording-filled-in.png"))
     assert not page.js_errors, page.js_errors
 
 
@@ -276,8 +279,10 @@ def test_upload_pure_functions(server, page):
     assert states == ["processing", "failed", "done", "processing"]
     shapes = js("components/filled.js", "return [m.filledShapes(arg), m.filledShapes(null), m.filledNote(arg)];",
                 {"interpolated_intervals_s": [[0.5, 1.25], [3, 3.5]], "interpolated_samples": {"n_filled": 12}})
-    assert [(s["name"], s["x0"], s["x1"]) for s in shapes[0]] == [("filled-0", 0.5, 1.25), ("filled-1", 3, 3.5)]
-    assert shapes[1] == [] and shapes[2] == " Grey bands: 12 samples filled in where a sensor lost packets."
+    assert [(s["name"], s["x0"], s["x1"], s["y0"]) for s in shapes[0]] == [
+        ("filled-0", 0.5, 1.25, 0), ("filled-0-strip", 0.5, 1.25, 0.97), ("filled-1", 3, 3.5, 0), ("filled-1-strip", 3, 3.5, 0.97)]
+    assert shapes[1] == [] and shapes[2] == (" Grey, with a dark strip along the top: 12 samples filled in where a "
+                                             "sensor lost packets.")
     assert not page.js_errors, page.js_errors
 
 
