@@ -62,9 +62,8 @@ def test_real_apdm_file_lists_its_sensors(client):
                     json={"method": "fusion", "reader_options": {"columns": "thigh=Upper,shank=Middle"}})
     assert r.status_code == 202
     after = wait_for(client, rid)
-    # the pendulum file reads with the choice: whatever the knee analysis says, not the sensor question again
-    assert after["sensor_labels"] is None
-    assert after["status"] == "done" or "sensors (" not in (after["error"] or ""), after
+    assert after["status"] == "done" and after["sensor_labels"] is None, after  # the pendulum file, read with the choice
+    assert after["summary"]["n_samples"] > 100
 
 
 def test_real_opensense_sto_lists_its_sensors(client):
