@@ -46,7 +46,8 @@ def test_real_dot_pair_counts_its_filled_samples_and_the_cli_says_so(tmp_path):
 
     thigh, shank = DOT / "LFemur_20210820_202113_831.csv", DOT / "LTibia_20210820_202113_811.csv"
     rec, report = read_recording(thigh=thigh, shank=shank, side="left")
-    assert report["interpolated_samples"] == {"n_filled": 157, "n_samples": 352, "per_segment": {"thigh": 157, "shank": 0}}
+    assert report["interpolated_samples"] == {"n_filled": 157, "n_samples": 352, "per_segment": {"thigh": 157, "shank": 0},
+                                              "n_stretches": 1}
     spans = report["interpolated_intervals_s"]
     assert spans and all(0 <= a < b <= rec.t_s[-1] + 1e-9 for a, b in spans)
     out = subprocess.run([sys.executable, "-m", "kneetrack", "convert", "--thigh", str(thigh), "--shank", str(shank),
@@ -68,3 +69,12 @@ def test_cut_native_file_warns_in_the_cli(tmp_path):
     assert (f"warning: The file ends mid-line at {t_cut:.2f} s (the logger may have stopped); the last partial "
             "sample was dropped.") in out.stderr
     assert len((tmp_path / "angle.csv").read_text().strip().split("\n")) == len(lines) - 1  # header + all but the cut
+
+
+def test_many_stretches_are_capped_and_counted():
+    grid = np.arange(20_000) / 100.0
+    lost = np.arange(5, 20_000, 50)  # 400 single lost samples, far apart
+    report = filled_report(grid, 0.0, 100.0, {"thigh": (np.delete(grid, lost), 100.0)})
+    assert report["n_filled"] == 400 and report["n_stretches"] == 400 and len(report["intervals_s"]) == 200
+    assert report["intervals_s"][:2] == [[0.045, 0.055], [0.545, 0.555]]
+    assert filled_warning(report).endswith(" and 397 more.")

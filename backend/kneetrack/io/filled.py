@@ -37,26 +37,29 @@ def filled_intervals_s(mask: np.ndarray, t_rel_s: np.ndarray, rate_hz: float) ->
     half = 0.5 / rate_hz
     t_end = float(t_rel_s[-1])
     return [[round(max(0.0, float(t_rel_s[a]) - half), 6), round(min(t_end, float(t_rel_s[b]) + half), 6)]
-            for a, b in zip(starts[:MAX_INTERVALS], ends[:MAX_INTERVALS])]
+            for a, b in zip(starts, ends)]
 
 
 def filled_report(grid_s: np.ndarray, lo_s: float, rate_hz: float,
                   sensors: dict[str, tuple[np.ndarray, float]]) -> dict:
-    """What was filled in: ``{"n_filled", "n_samples", "per_segment": {seg: n}, "intervals_s"}`` for the
-    grid (device time ``grid_s``, starting at ``lo_s``, at ``rate_hz``) of ``sensors`` ({seg: (t_s, rate_hz)})."""
+    """What was filled in: ``{"n_filled", "n_samples", "per_segment": {seg: n}, "n_stretches", "intervals_s"}``
+    (the first ``MAX_INTERVALS`` stretches) for the grid (device time ``grid_s``, starting at ``lo_s``, at
+    ``rate_hz``) of ``sensors`` ({seg: (t_s, rate_hz)})."""
     masks = {seg: filled_mask(grid_s, t, r) for seg, (t, r) in sensors.items()}
     union = np.logical_or.reduce(list(masks.values()))
+    spans = filled_intervals_s(union, np.asarray(grid_s) - lo_s, rate_hz)
     return {"n_filled": int(union.sum()), "n_samples": int(len(grid_s)),
             "per_segment": {seg: int(m.sum()) for seg, m in masks.items()},
-            "intervals_s": filled_intervals_s(union, np.asarray(grid_s) - lo_s, rate_hz)}
+            "n_stretches": len(spans), "intervals_s": spans[:MAX_INTERVALS]}
 
 
 def filled_warning(report: dict) -> str | None:
     """The warning of a pair with filled-in samples (how many, of which sensor, where), or None."""
     n, total, spans = report["n_filled"], report["n_samples"], report["intervals_s"]
+    n_spans = report.get("n_stretches", len(spans))
     if not n:
         return None
     where = " and ".join(f"{seg} {k}" for seg, k in report["per_segment"].items() if k)
-    at = ", ".join(f"{a:.2f}-{b:.2f} s" for a, b in spans[:3]) + (f" and {len(spans) - 3} more" if len(spans) > 3 else "")
+    at = ", ".join(f"{a:.2f}-{b:.2f} s" for a, b in spans[:3]) + (f" and {n_spans - 3} more" if n_spans > 3 else "")
     return (f"{n} of {total} samples ({100 * n / total:.0f} %) were not measured (lost packets: {where}) and were "
             f"filled in from the samples around them, at {at}.")
