@@ -6,8 +6,11 @@ import { can } from "../auth.js";
 import { bilateralReview } from "../components/bilateral.js";
 import { editButton } from "../components/edit.js";
 import { mountBouts } from "../components/bouts.js";
+import { filledNote, withFilledBands } from "../components/filled.js";
 import { qualityList } from "../components/quality.js";
 import { methodTwin, recordingTitle } from "../components/recording.js";
+import { sendReference } from "../components/reference_upload.js";
+import { recordingSensorChoice } from "../components/upload_status.js";
 import { videoPanel } from "../components/video.js";
 import { h, mount } from "../dom.js";
 import { cleanMessage, date, duration, meanSd, num, progressBar, ROLE_LABELS, statusBadge } from "../format.js";
@@ -136,6 +139,7 @@ export async function recordingView(root, route, ctx) {
     mount(root, h("div", { class: "page-head" }, h("h1", {}, recordingTitle(rec))),
       h("section", { class: "card error-card", role: "alert" }, h("h2", {}, statusBadge(rec)),
         h("p", { class: "error-text" }, cleanMessage(rec.error) || "Processing failed."),
+        can("write") ? recordingSensorChoice(rec, session ? session.side : "right", () => ctx.rerender()) : null,
         h("p", {}, "The uploaded files are kept on the server: ", (rec.files || []).map((f) => f.name).join(", ") || "–",
           ".", reprocessBox ? " After fixing the cause (e.g. the session's calibration), reprocess:" : ""), reprocessBox,
         deleteButton ? h("p", {}, deleteButton) : null));
@@ -162,11 +166,15 @@ export async function recordingView(root, route, ctx) {
 
   const refInput = h("input", { type: "file", id: "reference-file", class: "file-input", accept: ".csv,text/csv,.mot,.sto,.txt" });
   const refErr = h("p", { class: "form-error", role: "alert", hidden: true });
+  const refQuestion = h("div", { id: "reference-question" });
   refInput.addEventListener("change", async () => {
     if (!refInput.files.length) return;
+    const file = refInput.files[0];
+    refInput.value = ""; // the same file may be chosen again
     refErr.hidden = true;
-    try { await api.uploadReference(id, refInput.files[0]); ctx.toast("Reference attached."); ctx.rerender(); }
-    catch (e) { refErr.textContent = `⚠ ${refInput.files[0].name}: ${e.message}`; refErr.hidden = false; }
+    await sendReference(id, file, { questionSlot: refQuestion,
+      onUsed: () => { ctx.toast("Reference attached."); ctx.rerender(); },
+      onError: (message) => { refErr.textContent = `⚠ ${file.name}: ${message}`; refErr.hidden = false; } });
   });
 
   // Other done recordings of the athlete for "compare with"
@@ -220,7 +228,7 @@ export async function recordingView(root, route, ctx) {
       h("div", { class: "card-head" }, h("h2", { id: "angle-title" }, "Knee angle over time"),
         reference ? h("div", { class: "reference-head" }, h("span", { class: "reference-label" }, "vs reference (mocap)"), referenceStats(reference.metrics || rec.reference)) : null),
       h("div", { class: "angle-with-video" }, anglePlot, videoSlot),
-      h("p", { class: "hint" }, "Drag to zoom, double-click to reset, drag the slider below the plot to pan.",
+      h("p", { class: "hint" }, "Drag to zoom, double-click to reset, drag the slider below the plot to pan.", h("span", { id: "filled-note" }, filledNote(rec.conversion)),
         angle.decimated ? ` Showing ${angle.t.length.toLocaleString()} of ${angle.n_total.toLocaleString()} samples (peaks kept); the CSV export has them all.` : "")),
     h("section", { class: "card", id: "bouts-card", "aria-labelledby": "bouts-title" },
       h("h2", { id: "bouts-title" }, "Bouts of activity"), boutsSlot),
@@ -242,13 +250,13 @@ export async function recordingView(root, route, ctx) {
           reprocessBox),
         !can("write") ? null : h("section", { class: "card", "aria-labelledby": "ref-title" }, h("h2", { id: "ref-title" }, "Reference angle (mocap)"),
           h("p", { class: "hint" }, "CSV with columns t,knee_flexion_deg at any rate (or a time column and the session's knee column, e.g. RKneeFlexion, RKneeAngles_X), or an OpenSim .mot/.sto (knee_angle_r or _l); it is aligned in time and compared."),
-          h("label", { class: "btn file-button" }, rec.reference ? "Replace reference…" : "Upload reference…", refInput), refErr),
+          h("label", { class: "btn file-button" }, rec.reference ? "Replace reference…" : "Upload reference…", refInput), refErr, refQuestion),
         rec.health ? h("section", { class: "card" }, h("h2", {}, "Sensor health"), qualityList(rec.health)) : null)));
 
-  const plotReady = draw(anglePlot, angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference));
+  const plotReady = draw(anglePlot, withFilledBands(angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference), rec.conversion));
   videoPanel(videoSlot, { recording: rec, plot: anglePlot, plotReady, strides, tableRoot: root, ctx })
     .catch((e) => ctx.toast(e.message, "error"));
-  draw(anglePlot, angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference));
+  draw(anglePlot, withFilledBands(angleFigure([{ name: `Estimate (${rec.method})`, t: angle.t, y: angle.knee_flexion_deg }], reference), rec.conversion));
   if (rec.role === "trial" || rec.role === "continuous") mountBouts(boutsSlot, id, anglePlot, ctx);
   else mount(boutsSlot, h("p", { class: "muted" }, "A calibration recording has no bouts."));
   if (reference) draw(agreementPlot, blandAltmanFigure(reference, reference.metrics || rec.reference));
