@@ -177,7 +177,10 @@ def compute_reference(store: FileStore, r: Recording) -> dict[str, Any]:
 
 
 def other_leg_doubt(store: FileStore, r: Recording, file_name: str) -> str | None:
-    """Why the newest reference looks like the other knee's (kneetrack.other_leg), or None."""
+    """Why the newest reference looks like the other knee's (kneetrack.other_leg), or None.
+    A recording of both knees has each leg's reference column by name: nothing to doubt."""
+    if bilateral_results.is_bilateral(r):
+        return None
     side = r.session.side if r.session else None
     t_ref, ref, info = read_reference(reference_file(r, store), side=side)
     t, y = store.load_angle(r.id)
