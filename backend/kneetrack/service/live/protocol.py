@@ -9,18 +9,32 @@ the same batch without the JSON cost at 1000 Hz.
 from __future__ import annotations
 
 import json
-import math
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from kneetrack.errors import InputError
-from kneetrack.io.timing import AT_TIME_STAMPS, declared_timing
+from kneetrack.io.timing import AT_TIME_STAMPS
 from kneetrack.jsonsafe import json_safe
-from kneetrack.recording import MIN_RATE_HZ
-from kneetrack.units import acc_scale, gyr_scale
+from kneetrack.service.live.hello import (  # noqa: F401  (the hello's names are kept here too)
+    _ACC_SCALE,
+    _GYR_SCALE,
+    BILATERAL_CHANNELS,
+    BILATERAL_SENSORS,
+    CHANNELS,
+    MAX_SAMPLE_RATE_HZ,
+    MIN_SAMPLE_RATE_HZ,
+    N_BILATERAL_CHANNELS,
+    N_CHANNELS,
+    ONE_LEG_SENSORS,
+    Hello,
+    ProtocolError,
+    _is_scalar,
+    _number,
+    parse_hello,
+    show,
+)
 from kneetrack.vocab import PhaseRequest
 
 try:  # optional: ~7x faster parsing of 1000 Hz JSON packets; the standard library otherwise
@@ -29,90 +43,19 @@ except ImportError:  # pragma: no cover - depends on the environment
     _orjson = None
 
 # ------------------------------------------------------------------ constants
-CHANNELS = ("thigh_acc", "thigh_gyr", "shank_acc", "shank_gyr")
-N_CHANNELS = 12  # 4 sensors quantities x 3 axes, in CHANNELS order
 MAX_BATCH_SAMPLES = 20_000
-MAX_SAMPLE_RATE_HZ = 4000.0
-MIN_SAMPLE_RATE_HZ = MIN_RATE_HZ  # the recordings' time check: what is stored must also process
 MAX_SEQ = 2**53 - 1  # exact in JSON for every client (JavaScript numbers)
 MAX_ABS_T_S = 1e10  # |device time| in s: Unix time in s fits (until 2286); 1e300 is no device time
 
 BINARY_MAGIC = b"KTB1"
-# magic (4s), seq (uint64), n samples (uint32); then n float64 t, then n x 12 float32 values
+# magic (4s), seq (uint64), n samples (uint32); then n float64 t, then n x 12 float32 values (24: both knees)
 _BINARY_HEADER = struct.Struct("<4sQI")
 BINARY_HEADER_BYTES = _BINARY_HEADER.size  # 16
-
-_ACC_SCALE = {u: acc_scale(u) for u in ("m/s^2", "m/s2", "g")}  # the units a gateway may declare
-_GYR_SCALE = {u: gyr_scale(u) for u in ("rad/s", "deg/s")}
 
 PHASE_REQUESTS = PhaseRequest.values()
 
 
-def show(val: Any) -> str:
-    """A client's value for an error message: short, and never a recursion through a nested value."""
-    if isinstance(val, (list, dict)):
-        return f"a JSON {'array' if isinstance(val, list) else 'object'}"
-    text = repr(val)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-class ProtocolError(ValueError):
-    """A message that cannot be understood; ``code`` is machine-readable, the text is for people."""
-
-    def __init__(self, message: str, *, code: str = "bad_message", seq: int | None = None):
-        self.code = code
-        self.seq = seq
-        super().__init__(message)
-
-
 # ------------------------------------------------------------------ gateway -> server
-@dataclass(frozen=True)
-class Hello:
-    """The first message of an ingest connection."""
-
-    sample_rate_hz: float
-    side: str | None = None  # None: the session's side (default right)
-    acc_unit: str = "m/s^2"
-    gyr_unit: str = "rad/s"
-    devices: dict = field(default_factory=dict)
-    gateway: str | None = None
-    sample_timing: str = AT_TIME_STAMPS  # or INTERVAL_MEAN: the server moves the values (kneetrack.io.timing)
-
-    def to_meta(self) -> dict:
-        return {
-            "sample_rate_hz": self.sample_rate_hz,
-            "side": self.side,
-            "sample_timing": self.sample_timing,
-            "units": {"acc": self.acc_unit, "gyr": self.gyr_unit},
-            "devices": dict(self.devices),
-            "gateway": self.gateway,
-        }
-
-    def check_continues(self, meta: dict | None, *, db_side: str | None, has_samples: bool) -> None:
-        """A gateway (re)connecting must describe the same stream as before (``meta``, what
-        :meth:`to_meta` gave when the stream began) and the session's leg (``db_side``)."""
-        if self.side and db_side and self.side != db_side:
-            raise ProtocolError(
-                f"the gateway says the {self.side} leg but this session is for the {db_side} leg; "
-                "fix the gateway's side (or leave it out to use the session's).", code="hello_mismatch")
-        if meta is None or not has_samples:
-            return
-        if abs(self.sample_rate_hz - meta["sample_rate_hz"]) > 1e-6 * meta["sample_rate_hz"]:
-            raise ProtocolError(
-                f"this session's stream runs at {meta['sample_rate_hz']} Hz; the gateway now says "
-                f"{self.sample_rate_hz} Hz. Stop the session (phase stop) before changing the rate.",
-                code="hello_mismatch")
-        if self.side and self.side != meta["side"]:
-            raise ProtocolError(
-                f"this session's stream is for the {meta['side']} leg; the gateway now says {self.side}.",
-                code="hello_mismatch")
-        timing = meta.get("sample_timing", AT_TIME_STAMPS)
-        if self.sample_timing != timing:
-            raise ProtocolError(
-                f"this session's stream has sample_timing {timing!r}; the gateway now says "
-                f"{self.sample_timing!r}. Stop the session (phase stop) before changing it.", code="hello_mismatch")
-
-
 @dataclass(frozen=True)
 class SampleBatch:
     """One packet of samples, converted to SI units.
@@ -120,7 +63,8 @@ class SampleBatch:
     Attributes:
         seq: the gateway's packet sequence number.
         t_s: (n,) device time in s, strictly increasing.
-        values: (n, 12) thigh_acc xyz (m/s^2), thigh_gyr xyz (rad/s), shank_acc xyz, shank_gyr xyz.
+        values: (n, 12) thigh_acc xyz (m/s^2), thigh_gyr xyz (rad/s), shank_acc xyz, shank_gyr xyz; (n, 24)
+            for both knees: the left leg's 12, then the right's (:data:`BILATERAL_CHANNELS`).
     """
 
     seq: int
@@ -132,7 +76,7 @@ class SampleBatch:
 
     @property
     def rows(self) -> np.ndarray:
-        """(n, 13) t_s then the 12 values: the layout of the raw store (computed once)."""
+        """(n, 13) t_s then the 12 values (n, 25 for both knees): the layout of the raw store (computed once)."""
         cached = self.__dict__.get("_rows")
         if cached is None:
             cached = np.column_stack([self.t_s, self.values])
@@ -159,60 +103,6 @@ class SampleBatch:
 @dataclass(frozen=True)
 class Bye:
     """The gateway has sent everything (end of file / session over)."""
-
-
-def _number(obj: dict, key: str, *, required: bool = True, default: Any = None) -> Any:
-    if key not in obj:
-        if required:
-            raise ProtocolError(f"'{key}' is missing from the {show(obj.get('type'))} message.")
-        return default
-    val = obj[key]
-    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
-        raise ProtocolError(f"'{key}' must be a finite number, got {show(val)}.")
-    return val
-
-
-def parse_hello(obj: dict) -> Hello:
-    rate = float(_number(obj, "sample_rate_hz"))
-    if not MIN_SAMPLE_RATE_HZ <= rate <= MAX_SAMPLE_RATE_HZ:
-        raise ProtocolError(f"sample_rate_hz must be between {MIN_SAMPLE_RATE_HZ:.0f} and {MAX_SAMPLE_RATE_HZ:.0f} "
-                            f"(a knee angle needs at least {MIN_SAMPLE_RATE_HZ:.0f} Hz), got {rate}.")
-    side = obj.get("side")
-    if side not in ("left", "right", None):
-        raise ProtocolError(f"side must be 'left' or 'right', got {show(side)}.")
-    units = obj.get("units") or {}
-    if not isinstance(units, dict):
-        raise ProtocolError("units must be an object like {\"acc\": \"m/s^2\", \"gyr\": \"rad/s\"}.")
-    acc_unit = units.get("acc", "m/s^2")
-    gyr_unit = units.get("gyr", "rad/s")
-    if not isinstance(acc_unit, str) or acc_unit not in _ACC_SCALE:
-        raise ProtocolError(f"units.acc must be one of {sorted(_ACC_SCALE)}, got {show(acc_unit)}.", code="bad_units")
-    if not isinstance(gyr_unit, str) or gyr_unit not in _GYR_SCALE:
-        raise ProtocolError(f"units.gyr must be one of {sorted(_GYR_SCALE)}, got {show(gyr_unit)}.", code="bad_units")
-    devices = obj.get("devices") or {}
-    if not isinstance(devices, dict) or not all(_is_scalar(v) for v in devices.values()):
-        raise ProtocolError("devices must be an object like {\"thigh\": \"id\", \"shank\": \"id\"}.")
-    gateway = obj.get("gateway")
-    if not _is_scalar(gateway):
-        raise ProtocolError("gateway must be a name (a string), like \"pixel-7\".")
-    timing = obj.get("sample_timing")
-    timing = timing if _is_scalar(timing) else show(timing)
-    try:
-        timing = declared_timing(None if timing is None else str(timing))
-    except InputError:
-        raise ProtocolError(f"sample_timing must be 'at_time_stamps' (each value is the signal at its time stamp) or "
-                            "'interval_mean' (the mean over the interval before it, as Xsens devices send them), "
-                            f"got {show(timing)}.", code="bad_timing") from None
-    return Hello(
-        sample_rate_hz=rate, side=side, acc_unit=acc_unit, gyr_unit=gyr_unit,
-        devices={str(k): str(v) for k, v in devices.items()},
-        gateway=str(gateway) if gateway is not None else None,
-        sample_timing=timing or AT_TIME_STAMPS,
-    )
-
-
-def _is_scalar(val: Any) -> bool:
-    return not isinstance(val, (list, dict))
 
 
 def _seq(obj: dict) -> int:
@@ -245,39 +135,44 @@ def check_batch(seq: int, t_s: np.ndarray, values: np.ndarray) -> None:
 
 def parse_samples_json(obj: dict, hello: Hello) -> SampleBatch:
     seq = _seq(obj)
+    channels = hello.channels
     try:
         t_s = np.asarray(obj["t"], dtype=np.float64)
-        cols = [np.asarray(obj[c], dtype=np.float64) for c in CHANNELS]
+        cols = [np.asarray(obj[c], dtype=np.float64) for c in channels]
     except KeyError as exc:
         raise ProtocolError(f"samples message is missing {exc.args[0]!r}; it needs t, "
-                            + ", ".join(CHANNELS) + ".", code="bad_samples", seq=seq) from None
+                            + ", ".join(channels) + ".", code="bad_samples", seq=seq) from None
     except (TypeError, ValueError):
         raise ProtocolError("t and the sensor arrays must hold numbers only.", code="bad_samples", seq=seq) from None
     n = len(t_s) if t_s.ndim == 1 else -1
     if n < 0:
         raise ProtocolError("t must be a flat list of times in s.", code="bad_samples", seq=seq)
-    for name, c in zip(CHANNELS, cols):
+    for name, c in zip(channels, cols):
         if c.shape != (n, 3):
             raise ProtocolError(f"{name} must be {n} rows of [x, y, z] (one per time stamp), got shape "
                                 f"{c.shape}.", code="bad_samples", seq=seq)
-    values = np.concatenate(cols, axis=1) if n else np.zeros((0, N_CHANNELS))
+    values = np.concatenate(cols, axis=1) if n else np.zeros((0, hello.n_channels))
     check_batch(seq, t_s, values)
     return SampleBatch(seq, t_s, to_si(values, hello))
 
 
 def to_si(values: np.ndarray, hello: Hello) -> np.ndarray:
-    """Scale (n, 12) values from the gateway's units to m/s^2 and rad/s (returns a new array)."""
+    """Scale (n, 12) (or (n, 24), both knees) values from the gateway's units to m/s^2 and rad/s
+    (returns a new array)."""
     acc, gyr = _ACC_SCALE[hello.acc_unit], _GYR_SCALE[hello.gyr_unit]
     if acc == 1.0 and gyr == 1.0:
         return np.array(values, dtype=np.float64, copy=True)
-    scale = np.array([acc] * 3 + [gyr] * 3 + [acc] * 3 + [gyr] * 3)
-    return values * scale
+    return values * _scale(acc, gyr, values.shape[1] // 6)
+
+
+def _scale(acc: float, gyr: float, n_sensors: int) -> np.ndarray:
+    return np.array(([acc] * 3 + [gyr] * 3) * n_sensors)
 
 
 def _scale_in_place(values: np.ndarray, hello: Hello) -> np.ndarray:
     acc, gyr = _ACC_SCALE[hello.acc_unit], _GYR_SCALE[hello.gyr_unit]
     if acc != 1.0 or gyr != 1.0:
-        values *= np.array([acc] * 3 + [gyr] * 3 + [acc] * 3 + [gyr] * 3)
+        values *= _scale(acc, gyr, values.shape[1] // 6)
     return values
 
 
@@ -334,13 +229,15 @@ def parse_binary_samples(data: bytes, hello: Hello | None) -> SampleBatch:
         raise ProtocolError(f"binary frame must start with {BINARY_MAGIC!r}, got {magic!r}.", code="bad_binary")
     if seq > MAX_SEQ:
         raise ProtocolError(f"'seq' must be an integer from 0 to 2^53 - 1, got {seq}.", code="bad_seq")
-    want = BINARY_HEADER_BYTES + n * 8 + n * N_CHANNELS * 4
+    n_channels = hello.n_channels  # 12, or 24 for both knees
+    want = BINARY_HEADER_BYTES + n * 8 + n * n_channels * 4
     if len(data) != want:
-        raise ProtocolError(f"binary frame for {n} samples must be {want} bytes, got {len(data)}.",
+        layout = " (both knees: 24 values per sample)" if hello.bilateral else ""
+        raise ProtocolError(f"binary frame for {n} samples must be {want} bytes{layout}, got {len(data)}.",
                             code="bad_binary", seq=seq)
-    rows = np.empty((n, 1 + N_CHANNELS))  # the raw store's row layout (t_s and values are views): no column_stack
+    rows = np.empty((n, 1 + n_channels))  # the raw store's row layout (t_s and values are views): no column_stack
     rows[:, 0] = np.frombuffer(data, dtype="<f8", count=n, offset=BINARY_HEADER_BYTES)
-    rows[:, 1:] = np.frombuffer(data, dtype="<f4", count=n * N_CHANNELS, offset=BINARY_HEADER_BYTES + 8 * n).reshape(n, -1)
+    rows[:, 1:] = np.frombuffer(data, dtype="<f4", count=n * n_channels, offset=BINARY_HEADER_BYTES + 8 * n).reshape(n, -1)
     check_batch(seq, rows[:, 0], rows[:, 1:])
     batch = SampleBatch(seq, rows[:, 0], _scale_in_place(rows[:, 1:], hello))  # (scaled in place: rows too)
     object.__setattr__(batch, "_rows", rows)
@@ -349,29 +246,37 @@ def parse_binary_samples(data: bytes, hello: Hello | None) -> SampleBatch:
 
 # ------------------------------------------------------------------ client-side encoders
 def encode_binary_samples(seq: int, t_s: np.ndarray, values: np.ndarray) -> bytes:
-    """Binary frame: b"KTB1", uint64 seq, uint32 n (little-endian), n float64 t, n x 12 float32."""
+    """Binary frame: b"KTB1", uint64 seq, uint32 n (little-endian), n float64 t, n x 12 float32
+    (n x 24 for a both-knees stream)."""
     t_s = np.ascontiguousarray(t_s, dtype="<f8")
     values = np.ascontiguousarray(values, dtype="<f4")
-    if values.shape != (len(t_s), N_CHANNELS):
-        raise ValueError(f"values must be (n, {N_CHANNELS}), got {values.shape}")
+    if values.ndim != 2 or values.shape[0] != len(t_s) or values.shape[1] not in (N_CHANNELS, N_BILATERAL_CHANNELS):
+        raise ValueError(f"values must be (n, {N_CHANNELS}) or (n, {N_BILATERAL_CHANNELS}), got {values.shape}")
     return _BINARY_HEADER.pack(BINARY_MAGIC, seq, len(t_s)) + t_s.tobytes() + values.tobytes()
 
 
 def encode_samples_json(seq: int, t_s: np.ndarray, values: np.ndarray) -> str:
-    """The JSON ``samples`` message for (n,) t and (n, 12) values."""
+    """The JSON ``samples`` message for (n,) t and (n, 12) values ((n, 24): both knees' keys)."""
     msg: dict[str, Any] = {"type": "samples", "seq": int(seq), "t": np.asarray(t_s, float).tolist()}
     values = np.asarray(values, float)
-    for i, name in enumerate(CHANNELS):
+    channels = BILATERAL_CHANNELS if values.shape[1] == N_BILATERAL_CHANNELS else CHANNELS
+    for i, name in enumerate(channels):
         msg[name] = values[:, 3 * i:3 * i + 3].tolist()
     return json.dumps(msg, separators=(",", ":"))
 
 
 def hello_message(sample_rate_hz: float, side: str | None = None, *, devices: dict | None = None,
-                  gateway: str | None = None, sample_timing: str = AT_TIME_STAMPS) -> str:
+                  gateway: str | None = None, sample_timing: str = AT_TIME_STAMPS,
+                  sensors: tuple[str, ...] | None = None) -> str:
+    """``sensors`` :data:`BILATERAL_SENSORS` (or side ``both``): a both-knees stream."""
+    if side == "both" and sensors is None:
+        sensors = BILATERAL_SENSORS
     msg = {"type": "hello", "sample_rate_hz": sample_rate_hz, "side": side,
            "units": {"acc": "m/s^2", "gyr": "rad/s"}, "devices": devices or {}, "gateway": gateway}
     if sample_timing != AT_TIME_STAMPS:
         msg["sample_timing"] = sample_timing
+    if sensors is not None and tuple(sensors) != ONE_LEG_SENSORS:
+        msg["sensors"] = list(sensors)
     return dumps(msg)
 
 

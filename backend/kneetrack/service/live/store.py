@@ -5,6 +5,9 @@
     b"KTR1", uint64 seq, uint32 n, uint32 crc32(payload)   (20-byte header, little-endian)
     payload: n x 13 float64 rows  t_s, thigh_acc xyz, thigh_gyr xyz, shank_acc xyz, shank_gyr xyz (SI)
 
+A both-knees stream's records start with ``b"KTR2"`` and hold n x 25 rows: t_s, then the left leg's
+12 values and the right leg's (the native bilateral CSV's columns, kneetrack.columns.BILATERAL_COLUMNS).
+
 Each packet is written (one ``write`` syscall, so it is in the OS page cache and survives a crash of
 the server process) before anything else is done with it; ``fsync`` runs at most every
 ``fsync_interval_s``, in a worker thread. On open, a torn last record (the process died mid-write) is cut off.
@@ -31,6 +34,9 @@ from kneetrack.service.live.rows import N_COLUMNS, SHANK_ACC, SHANK_GYR, THIGH_A
 _MAGIC = b"KTR1"
 _HEADER = struct.Struct("<4sQII")
 _ROW = N_COLUMNS  # t_s and the 12 values (kneetrack.service.live.rows)
+BILATERAL_ROW = 1 + 24  # t_s and both legs' 12 values
+_MAGIC_OF_WIDTH = {_ROW: _MAGIC, BILATERAL_ROW: b"KTR2"}
+_WIDTH_OF_MAGIC = {m: w for w, m in _MAGIC_OF_WIDTH.items()}
 # one writer thread for fsync and state files: off the event loop, and state writes stay in order
 _WRITER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="live-writer")
 
@@ -44,6 +50,7 @@ class StreamStore:
         self.path = self.directory / "stream.bin"
         self.state_path = self.directory / "state.json"
         self.fsync_interval_s = fsync_interval_s
+        self.row_width = _ROW  # of an empty read (13, or BILATERAL_ROW once the session knows it is both knees)
         self.n_samples = 0
         self.last_seq: int | None = None
         self.last_t_s: float | None = None
@@ -63,7 +70,8 @@ class StreamStore:
         payload = rows.astype("<f8", copy=False).tobytes()
         if self._fh is None:
             self._fh = open(self.path, "ab", buffering=0)
-        self._fh.write(_HEADER.pack(_MAGIC, seq, len(t_s), zlib.crc32(payload)) + payload)
+        magic = _MAGIC_OF_WIDTH[rows.shape[1]]
+        self._fh.write(_HEADER.pack(magic, seq, len(t_s), zlib.crc32(payload)) + payload)
         self.n_samples += len(t_s)
         self.last_seq = seq
         if self.first_t_s is None:
@@ -104,13 +112,16 @@ class StreamStore:
         pos = 0
         while pos + _HEADER.size <= len(data):
             magic, seq, n, crc = _HEADER.unpack_from(data, pos)
-            end = pos + _HEADER.size + n * _ROW * 8
-            if magic != _MAGIC or end > len(data):
+            width = _WIDTH_OF_MAGIC.get(magic)
+            if width is None:
+                return
+            end = pos + _HEADER.size + n * width * 8
+            if end > len(data):
                 return
             payload = data[pos + _HEADER.size:end]
             if zlib.crc32(payload) != crc:
                 return
-            yield end, seq, np.frombuffer(payload, dtype="<f8").reshape(n, _ROW)
+            yield end, seq, np.frombuffer(payload, dtype="<f8").reshape(n, width)
             pos = end
 
     def _recover(self) -> None:
@@ -132,14 +143,14 @@ class StreamStore:
             self.last_write_wall = self.path.stat().st_mtime
 
     def read_rows(self, start_sample: int = 0) -> np.ndarray:
-        """All stored samples from ``start_sample`` on, as an (n, 13) float64 array."""
+        """All stored samples from ``start_sample`` on, as an (n, 13) float64 array ((n, 25): both knees)."""
         try:
             data = self.path.read_bytes()  # appends are unbuffered: everything written is in the file
         except FileNotFoundError:
             data = b""
         chunks = [rows for _, _, rows in self._records(data)]
         if not chunks:
-            return np.zeros((0, _ROW))
+            return np.zeros((0, self.row_width))
         return np.concatenate(chunks)[start_sample:]
 
     def read_recording(self, side: str, meta: dict | None = None, start_sample: int = 0) -> Recording | None:
