@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from kneetrack.bilateral import BilateralRecording
 from kneetrack.errors import KneetrackError
 from kneetrack.io.timing import AT_TIME_STAMPS
 from kneetrack.recording import Recording
@@ -58,26 +59,35 @@ class StreamReport:
     send_times: dict = field(default_factory=dict)  # seq -> wall time of the first send (benchmarks)
 
 
-def packetize(rec: Recording, packet_ms: float) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Split a recording into (t_s, (n, 12) values) packets of ``packet_ms`` of samples."""
+def _values(rec: Recording) -> list[np.ndarray]:
+    return [rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s]
+
+
+def packetize(rec: Recording | BilateralRecording, packet_ms: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Split a recording into (t_s, (n, 12) values) packets of ``packet_ms`` of samples ((n, 24) for
+    both knees: the left leg's 12 values, then the right's)."""
     n_per = max(1, int(round(packet_ms / 1000.0 * rec.sampling_rate_hz)))
-    values = np.column_stack([rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2, rec.shank_gyr_rad_s])
+    if isinstance(rec, BilateralRecording):
+        values = np.column_stack(_values(rec.left) + _values(rec.right))
+    else:
+        values = np.column_stack(_values(rec))
     return [(rec.t_s[i:i + n_per], values[i:i + n_per]) for i in range(0, len(rec), n_per)]
 
 
 class Gateway:
-    def __init__(self, rec: Recording | None, url: str | Sequence[str], *, rate: float = 1.0, packet_ms: float = 20.0,
+    def __init__(self, rec: Recording | BilateralRecording | None, url: str | Sequence[str], *, rate: float = 1.0, packet_ms: float = 20.0,
                  binary: bool = False, max_unacked: int = 500, retries: int = 20,
                  drop_after_packets: int | None = None, on_event: Callable[[dict], None] | None = None,
                  devices: dict | None = None, side: str | None = None, sample_timing: str = AT_TIME_STAMPS,
                  token: str | None = None, sample_rate_hz: float | None = None, gateway_name: str = "kneetrack stream",
                  status: Callable[[], str | None] | None = None, status_interval_s: float = 1.0,
-                 once_connected: Callable[[], Awaitable[Any]] | None = None):
+                 once_connected: Callable[[], Awaitable[Any]] | None = None, sensors: Sequence[str] | None = None):
         """``rec`` None: a live feed, whose packets come from :meth:`add_packet` (``sample_rate_hz``
         given) until :meth:`finish`; ``status`` builds the ``status`` message sent after each
         ``welcome`` and every ``status_interval_s`` (``kneetrack gateway``). ``once_connected``: awaited
         once, when the server has welcomed the stream and before the first packet goes (what a coach
-        does at the treadmill: press Still once the sensors are connected)."""
+        does at the treadmill: press Still once the sensors are connected). A :class:`BilateralRecording`
+        (or ``sensors`` = the four of both knees, for a live feed) streams both knees: side ``both``."""
         if rate < 0:
             raise ValueError("rate must be >= 0 (0 = as fast as possible)")
         self.rec = rec
@@ -96,8 +106,10 @@ class Gateway:
         self.retries = retries
         self.drop_after_packets = drop_after_packets
         self.on_event = on_event or (lambda ev: None)
-        self.devices = devices or {"thigh": "replay-thigh", "shank": "replay-shank"}
-        self.side = side  # None: let the server use the session's side
+        both = isinstance(rec, BilateralRecording) or (sensors is not None and tuple(sensors) == P.BILATERAL_SENSORS)
+        self.sensors = P.BILATERAL_SENSORS if both else P.ONE_LEG_SENSORS
+        self.devices = devices or {s: f"replay-{s.replace('_', '-')}" for s in self.sensors}
+        self.side = "both" if both else side  # None: let the server use the session's side
         self.sample_timing = sample_timing  # what the values are (kneetrack.io.timing); the server moves interval means
         self.packets = packetize(rec, packet_ms) if rec is not None else []
         # packet i has seq first_seq + _offsets[i]; a live feed leaves numbers out where its sensors
@@ -201,7 +213,8 @@ class Gateway:
     async def _session(self, ws) -> bool:
         """One connection: hello/welcome, then send from the resume point. True when all acked."""
         await ws.send(P.hello_message(self.sample_rate_hz, self.side, devices=self.devices,
-                                      gateway=self.gateway_name, sample_timing=self.sample_timing))
+                                      gateway=self.gateway_name, sample_timing=self.sample_timing,
+                                      sensors=self.sensors))
         welcome = await self._read_welcome(ws)
         self._apply_welcome(welcome)
         if self._once_connected is not None:

@@ -10,6 +10,7 @@ from collections.abc import Awaitable, Callable
 
 from kneetrack.service.live import phases
 from kneetrack.service.live import protocol as P
+from kneetrack.service.live.both_calibration import aa_prompt
 from kneetrack.service.live.phases import PhaseConflict
 from kneetrack.service.live.state import CalibrationStatus
 from kneetrack.vocab import Phase, PhaseRequest
@@ -39,13 +40,15 @@ class PhaseRequests:
 
     async def _req_still(self) -> None:
         self._still_aa.begin_still()
-        self.set_phase(Phase.STILL, "Stand still with straight legs for 10 s.")
+        self.set_phase(Phase.STILL, "Stand still on both straight legs for 10 s (once for both knees)." if self.bilateral
+                       else "Stand still with straight legs for 10 s.")
 
     async def _req_aa(self) -> None:
         if self._still_aa.still_cal is None:
             raise PhaseConflict(phases.RULES[PhaseRequest.AA].refusal)
-        self._still_aa.begin_aa()
-        self.set_phase(Phase.AA, "Straight leg: lift it sideways and back, about 30 deg, for 20 s.")
+        leg = self._still_aa.begin_aa()  # both knees: the left leg's AA, then the right's
+        self.set_phase(Phase.AA, aa_prompt(leg) if self.bilateral else
+                       "Straight leg: lift it sideways and back, about 30 deg, for 20 s.")
 
     async def _req_accept(self) -> None:
         if self.state.calibration is None:
@@ -74,7 +77,7 @@ class PhaseRequests:
             return
         if self.state.calibration is None or self.state.calibration_status != CalibrationStatus.ACCEPTED:
             info = await asyncio.to_thread(self.hooks.session_info, self.session_id) or {}
-            if info.get("calibration"):
+            if info.get("calibration") and (not self.bilateral or "legs" in info["calibration"]):
                 self.state.calibration, self.state.calibration_status = info["calibration"], CalibrationStatus.ACCEPTED
             else:
                 raise PhaseConflict("there is no accepted calibration: run Still and AA and press Accept "

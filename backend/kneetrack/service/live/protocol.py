@@ -292,18 +292,32 @@ def error_message(code: str, message: str, *, fatal: bool = False, **extra: Any)
 def angle_message(t_s: np.ndarray, knee_flexion_deg: np.ndarray, flags: dict[str, int] | None = None) -> str:
     """``{"type":"angle","t":[...],"knee_flexion_deg":[...]}``; t to 1 us, angle to 1e-4 deg;
     with ``flags``, ``"flags": {name: number of these samples flagged}`` (the estimator's health
-    flags: ``acc_rejected``, ``converging``, ``axis_ill_defined``).
+    flags: ``acc_rejected``, ``converging``, ``axis_ill_defined``). Both knees: ``knee_flexion_deg``
+    (n, 2) (left, right) -> ``knee_flexion_left_deg`` and ``knee_flexion_right_deg`` instead (a flag
+    counts a sample when either leg has it).
 
     A non-finite angle (the estimator could not tell) is sent as null."""
     # what np.round(x, 6) and (x, 4) compute (x * 10^d, rint, / 10^d): the same bits at 2/3 of its call cost
     t, deg = np.rint(np.asarray(t_s, float) * 1e6) / 1e6, np.rint(np.asarray(knee_flexion_deg, float) * 1e4) / 1e4
-    msg: dict[str, Any] = {"type": "angle", "t": t, "knee_flexion_deg": deg}
+    msg: dict[str, Any] = {"type": "angle", "t": t, **angle_fields(deg)}
     if flags is not None:
         msg["flags"] = {str(k): int(v) for k, v in flags.items()}
     if _orjson is not None and np.isfinite(deg).all():
         return _orjson.dumps(msg, option=_orjson.OPT_SERIALIZE_NUMPY).decode()
-    msg["t"], msg["knee_flexion_deg"] = t.tolist(), json_safe(deg.tolist())
+    msg["t"] = t.tolist()
+    for key, val in angle_fields(deg).items():
+        msg[key] = json_safe(val.tolist())
     return dumps(msg)
+
+
+BOTH_ANGLE_KEYS = ("knee_flexion_left_deg", "knee_flexion_right_deg")
+
+
+def angle_fields(deg: np.ndarray) -> dict[str, np.ndarray]:
+    """The angle message's angle keys: ``knee_flexion_deg`` of (n,) angles, or both knees' of (n, 2)."""
+    if deg.ndim == 2:
+        return {BOTH_ANGLE_KEYS[0]: np.ascontiguousarray(deg[:, 0]), BOTH_ANGLE_KEYS[1]: np.ascontiguousarray(deg[:, 1])}
+    return {"knee_flexion_deg": deg}
 
 
 def parse_phase_request(body: Any) -> str:

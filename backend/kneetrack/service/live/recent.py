@@ -48,8 +48,8 @@ class RecentAngles:
             step = max(1, int(round((len(t) - 1) / (t[-1] - t[0]) / HISTORY_HZ)))
             # every step-th sample counted back from the newest, so the last angle is the current one
             t, deg = t[::-1][::step][::-1], deg[::-1][::step][::-1]
-        return P.dumps(P.json_safe({"type": "angle", "history": True, "t": np.round(t, 6).tolist(),
-                                    "knee_flexion_deg": np.round(deg, 4).tolist()}))
+        angles = {k: np.round(v, 4).tolist() for k, v in P.angle_fields(deg).items()}  # (both knees: two keys)
+        return P.dumps(P.json_safe({"type": "angle", "history": True, "t": np.round(t, 6).tolist(), **angles}))
 
 
 class RecentStrides:

@@ -44,8 +44,9 @@ class StillAACalibration:
     def begin_still(self) -> None:
         self._buf, self._buf_t0, self.still_cal = [], None, None
 
-    def begin_aa(self) -> None:
+    def begin_aa(self) -> str | None:
         self._buf, self._buf_t0 = [], None
+        return None  # (one leg: no leg to name)
 
     def collect(self, rows: np.ndarray) -> None:
         """Stored rows during the still or aa phase."""

@@ -63,8 +63,9 @@ class LiveStrides:
     random in (0, ``RUN_EVERY_S``], so that sessions started together do not segment all at once)."""
 
     def __init__(self, publish: Callable[[str], None], segment: Callable[..., list[dict]] = segment_window,
-                 first_end_s: float | None = None):
+                 first_end_s: float | None = None, extra: dict | None = None):
         self.publish = publish
+        self.extra = dict(extra or {})  # fields every stride message carries (both knees: its "leg")
         self.segment = segment
         self.first_end_s = first_end_s
         self.shank_axis: np.ndarray | None = None  # flexion axis in shank-sensor coordinates
@@ -199,6 +200,6 @@ class LiveStrides:
             if self._last_end_t + SAME_END_S < item["t_end_s"] <= limit:
                 self._last_end_t = item["t_end_s"]
                 self.count += 1
-                msg = P.dumps(P.json_safe({"type": "stride", **item, "index": self.count - 1}))
+                msg = P.dumps(P.json_safe({"type": "stride", **item, "index": self.count - 1, **self.extra}))
                 self.recent.add(msg)
                 self.publish(msg)

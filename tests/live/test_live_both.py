@@ -1,0 +1,167 @@
+"""Both knees live over a real server: a simulated bilateral athlete with a limp (kneetrack.simulate)
+streams four sensors; still once -> AA left -> AA right -> review -> accept -> live -> stop. Both legs'
+live angles against the truth, the symmetry finds the limp, the stored recording is a native
+bilateral CSV with every sample; a one-leg hello to a both-knees session is refused."""
+
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+import pytest
+
+from kneetrack.bilateral import LEGS, BilateralRecording
+from kneetrack.io.bilateral import is_bilateral_csv, read_bilateral_csv
+from kneetrack.service.live import protocol as P
+from kneetrack.service.live.gateway import Gateway, StreamRefused
+from kneetrack.simulate.bilateral import simulate_bilateral_session
+
+from .conftest import ViewerLog, get_state, post_phase, press, wait_phase
+from .synth import continuous_session
+
+RATE_HZ = 200.0
+LIMP_DEG = 15.0
+
+
+def _joined(trials) -> tuple[BilateralRecording, dict, dict]:
+    """The trials one after the other on one clock -> (recording, {motion: (t0, t1)}, truth {leg: deg})."""
+    ts, sensors, truth, spans, t0 = [], {}, {leg: [] for leg in LEGS}, {}, 0.0
+    for motion in ("still", "aa", "walking"):
+        tr = trials[motion]
+        t = tr.t_s - tr.t_s[0] + t0
+        spans[motion] = (float(t[0]), float(t[-1]))
+        ts.append(t)
+        for leg in LEGS:
+            r = tr.recording.leg(leg)
+            for seg in ("thigh", "shank"):
+                acc, gyr = sensors.setdefault(f"{leg}_{seg}", ([], []))
+                acc.append(r.acc(seg))
+                gyr.append(r.gyr(seg))
+            truth[leg].append(tr.knee_flexion_deg[leg])
+        t0 = float(t[-1]) + 1.0 / RATE_HZ
+    arrays = {k: (np.concatenate(a), np.concatenate(g)) for k, (a, g) in sensors.items()}
+    rec = BilateralRecording.from_arrays(np.concatenate(ts), arrays, {"source": "test"})
+    return rec, spans, {leg: np.concatenate(v) for leg, v in truth.items()}
+
+
+async def _stream(srv, sid, rec, **kw):
+    return await Gateway(rec, srv.ws(f"/ws/sessions/{sid}/ingest"), rate=0, **kw).run()
+
+
+@pytest.fixture(scope="module")
+def limping_athlete():
+    trials = simulate_bilateral_session(seed=3, sampling_rate_hz=RATE_HZ, limp_side="left", limp_swing_deg=LIMP_DEG,
+                                        durations={"still": 11.0, "aa": 21.0, "walking": 16.0},
+                                        motions=("still", "aa", "walking"))
+    return _joined(trials)
+
+
+def test_both_knees_live_session(live_server, limping_athlete):
+    rec, spans, truth = limping_athlete
+    sid = 31
+    srv = live_server
+    aa0, aa1 = spans["aa"]
+    aa_mid = 0.5 * (aa0 + aa1)  # the left leg's AA, then the right's
+    live_from = spans["walking"][0]
+
+    async def main():
+        async with ViewerLog(srv.ws(f"/ws/sessions/{sid}/live")) as v:
+            await _stream(srv, sid, rec.slice_time(0.0, aa0), once_connected=press(srv.http, sid, "still"))
+            st = await wait_phase(srv.http, sid, "still_done")
+            assert st["side"] == "both" and st["aa_leg"] == "left"
+            await _stream(srv, sid, rec.slice_time(aa0, aa_mid), binary=True, once_connected=press(srv.http, sid, "aa"))
+            st = await wait_phase(srv.http, sid, "still_done")
+            assert st["aa_leg"] == "right" and "right" in st["message"].lower()
+            await _stream(srv, sid, rec.slice_time(aa_mid, live_from), once_connected=press(srv.http, sid, "aa"))
+            await wait_phase(srv.http, sid, "review")
+            assert (await post_phase(srv.http, sid, "accept")).status_code == 200
+            assert (await post_phase(srv.http, sid, "live")).json()["phase"] == "live"
+            await _stream(srv, sid, rec.slice_time(live_from, 1e9), binary=True)
+            t_end = float(rec.t_s[-1])
+            await v.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - t_end) < 1e-6)
+            stop = await post_phase(srv.http, sid, "stop")
+            assert stop.status_code == 200 and stop.json()["phase"] == "stopped", stop.text
+            return v, await get_state(srv.http, sid)
+
+    v, state = asyncio.run(main())
+    # the wizard named each leg's AA
+    aa_msgs = [m for m in v.of("calibration") if m.get("stage") == "aa" and m.get("amplitude_deg") is not None]
+    assert {m["leg"] for m in aa_msgs} == {"left", "right"}
+    prompts = [m["message"] for m in v.of("phase") if m["phase"] == "aa"]
+    assert any("Left leg" in p for p in prompts) and any("Right leg" in p for p in prompts)
+    assert set(state["calibration"]["quality"]) == {"left", "right"}
+
+    # both legs' angles, every live sample once, close to the truth
+    live = [m for m in v.of("angle") if not m.get("history")]
+    t = np.concatenate([m["t"] for m in live])
+    live_t = rec.t_s[rec.t_s >= live_from]
+    np.testing.assert_array_equal(t, np.round(live_t, 6))
+    settle = live_t >= live_from + 2.0  # the filters' first seconds of gait
+    for leg in LEGS:
+        deg = np.concatenate([m[f"knee_flexion_{leg}_deg"] for m in live])
+        err = deg - truth[leg][rec.t_s >= live_from]
+        rmse = float(np.sqrt(np.mean(err[settle] ** 2)))
+        assert rmse < 1.5, (leg, rmse)  # measured 0.31 (left) and 0.17 deg (right)
+
+    # strides per leg, and the symmetry sees the limp (left swing peak 15 deg lower)
+    strides = v.of("stride")
+    assert {s["leg"] for s in strides} == {"left", "right"}
+    sym = v.of("symmetry")
+    assert sym, "no symmetry message"
+    swing = sym[-1]["metrics"]["peak_swing_flexion_deg"]
+    assert abs(swing["difference"] - LIMP_DEG) < 3.0  # measured 15.2 deg
+    assert swing["si_pct"] > 10 and swing["flagged"] and "peak_swing_flexion_deg" in sym[-1]["flagged"]
+    assert abs(sym[-1]["metrics"]["stride_time_s"]["si_pct"]) < 10
+
+    # the stored recording: a native bilateral CSV with every sample of the stream
+    path = srv.data_dir / "live" / f"session-{sid}" / "live-000.csv"
+    assert is_bilateral_csv(path)
+    stored = read_bilateral_csv(path)
+    np.testing.assert_allclose(stored.t_s, rec.t_s, atol=1e-6)
+    for leg in LEGS:
+        np.testing.assert_allclose(stored.leg(leg).shank_gyr_rad_s, rec.leg(leg).shank_gyr_rad_s, atol=1e-5)
+        np.testing.assert_allclose(stored.leg(leg).thigh_acc_m_s2, rec.leg(leg).thigh_acc_m_s2, atol=1e-4)
+
+
+def test_one_leg_hello_to_a_both_session_is_refused(live_server):
+    sid = 32
+    both, _ = continuous_session(rate_hz=100.0, motion_s=1.0)
+
+    async def main():
+        from kneetrack.bilateral import BilateralRecording as BR
+
+        legs = {f"{leg}_{seg}": (both.acc(seg), both.gyr(seg)) for leg in LEGS for seg in ("thigh", "shank")}
+        await _stream(live_server, sid, BR.from_arrays(both.t_s[:50], {k: (a[:50], g[:50]) for k, (a, g) in legs.items()}))
+        with pytest.raises(StreamRefused) as exc:
+            await _stream(live_server, sid, both.slice_time(both.t_s[60], both.t_s[-1]))
+        return exc.value
+
+    err = asyncio.run(main())
+    assert err.code == "hello_mismatch" and "four" in str(err)
+
+
+def test_hello_sensors_parse_and_check():
+    hello = P.parse_hello({"sample_rate_hz": 100, "sensors": list(reversed(P.BILATERAL_SENSORS))})
+    assert hello.bilateral and hello.side == "both" and hello.n_channels == 24
+    with pytest.raises(P.ProtocolError, match="four sensors"):
+        P.parse_hello({"sample_rate_hz": 100, "side": "both", "sensors": ["thigh", "shank"]})
+    with pytest.raises(P.ProtocolError, match="both knees"):
+        P.parse_hello({"sample_rate_hz": 100, "side": "left", "sensors": list(P.BILATERAL_SENSORS)})
+    one = P.parse_hello({"sample_rate_hz": 100})
+    with pytest.raises(P.ProtocolError, match="four sensors") as exc:
+        one.check_continues(None, db_side="both", has_samples=False)
+    assert exc.value.code == "hello_mismatch"
+    with pytest.raises(P.ProtocolError, match="both knees"):
+        hello.check_continues(None, db_side="right", has_samples=False)
+    # JSON and binary frames of both knees carry the same values; the binary is 16 + 104 n bytes
+    t = np.array([1.0, 1.01])
+    values = np.arange(48, dtype=float).reshape(2, 24) / 7
+    js = P.parse_ingest_text(P.encode_samples_json(3, t, values), hello)
+    frame = P.encode_binary_samples(3, t, values)
+    assert len(frame) == 16 + 104 * 2
+    bi = P.parse_binary_samples(frame, hello)
+    np.testing.assert_allclose(js.values, values)
+    np.testing.assert_allclose(bi.values, values, rtol=1e-6)
+    assert js.rows.shape == (2, 25)
+    with pytest.raises(P.ProtocolError, match="24 values"):  # a one-leg frame on a both-knees stream
+        P.parse_binary_samples(P.encode_binary_samples(3, t, values[:, :12]), hello)
