@@ -1,5 +1,6 @@
 """``kneetrack gateway SOURCE --thigh ID --shank ID --url ws://HOST:PORT/ws/sessions/ID/ingest [--token T]``:
-stream two real sensors to a live session (docs/gateway.md); ``--list`` shows the sensors it can see."""
+stream two real sensors to a live session (docs/gateway.md); both knees with ``--left-thigh ID
+--left-shank ID --right-thigh ID --right-shank ID``; ``--list`` shows the sensors it can see."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ def _print_event(ev: dict) -> None:
     from kneetrack.cli.stream import _print_event as print_stream_event
 
     if ev.get("type") == "started":
-        print(f"kneetrack gateway: both sensors delivering; streaming at {ev['rate_hz']:g} Hz", file=sys.stderr)
+        print(f"kneetrack gateway: all sensors delivering; streaming at {ev['rate_hz']:g} Hz", file=sys.stderr)
     else:
         print_stream_event(ev)
 
@@ -44,7 +45,7 @@ def _list(args, fam) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kneetrack.gateway.base import family
+    from kneetrack.gateway.base import family, sensor_ids
     from kneetrack.gateway.runner import GatewayOptions, Runner
 
     fam = family(args.source)
@@ -56,12 +57,14 @@ def run(args: argparse.Namespace) -> int:
     for url in args.url:
         if not url.startswith(("ws://", "wss://")):
             raise InputError(f"--url must be a WebSocket URL like ws://127.0.0.1:8000/ws/sessions/1/ingest, got {url!r}.")
-    if (args.thigh is None) != (args.shank is None):
-        raise InputError("give both --thigh ID and --shank ID (kneetrack gateway SOURCE --list shows the ids).")
+    ids = sensor_ids(args)  # --thigh/--shank, or the four of both knees
+    if len(ids) == 4 and args.side not in (None, "both"):
+        raise InputError(f"four sensors are both knees; leave out --side {args.side} (or say --side both).")
     if args.rate_hz is not None and not 10 <= args.rate_hz <= 4000:
         raise InputError("--rate-hz must be between 10 and 4000.")
     options = GatewayOptions(urls=args.url, token=args.token or os.environ.get("KNEETRACK_TOKEN") or None,
-                             thigh_id=args.thigh, shank_id=args.shank, rate_hz=args.rate_hz, side=args.side,
+                             thigh_id=args.thigh, shank_id=args.shank, rate_hz=args.rate_hz,
+                             side="both" if len(ids) == 4 else args.side, sensor_ids=ids if len(ids) == 4 else {},
                              retries=args.retries, duration_s=args.duration,
                              sample_timing="interval_mean" if fam.name == "dot" else "at_time_stamps")
     source = fam.build(args)
@@ -98,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 130
     if report is None:
-        print("kneetrack gateway: the two sensors never both delivered samples; nothing was sent "
+        print("kneetrack gateway: the sensors never all delivered samples; nothing was sent "
               "(kneetrack gateway SOURCE --list shows what it hears).", file=sys.stderr)
         return 1
     a = runner.aligner
@@ -132,12 +135,16 @@ def register(subparsers) -> None:
     p.add_argument("--list-s", type=float, default=3.0, help="how long --list listens/scans (default 3 s)")
     p.add_argument("--thigh", metavar="ID", help="the thigh sensor's id (as --list shows it)")
     p.add_argument("--shank", metavar="ID", help="the shank sensor's id")
+    for role in ("left_thigh", "left_shank", "right_thigh", "right_shank"):
+        p.add_argument("--" + role.replace("_", "-"), dest=role, metavar="ID",
+                       help=f"both knees: the {role.replace('_', ' ')} sensor's id (give all four)")
     p.add_argument("--url", action="append", help="ws://HOST:PORT/ws/sessions/ID/ingest; repeat it for the "
                    "server processes of a club's deployment")
     p.add_argument("--token", default=None, help="the session's gateway token (the live page shows it; "
                    "default $KNEETRACK_TOKEN)")
     p.add_argument("--rate-hz", type=float, default=None, help="output rate (default: the faster sensor's rate)")
-    p.add_argument("--side", choices=("left", "right"), default=None, help="measured leg (default: the session's)")
+    p.add_argument("--side", choices=("left", "right", "both"), default=None,
+                   help="measured leg (default: the session's; four sensors are both knees)")
     p.add_argument("--retries", type=int, default=10**9, help="reconnect attempts in a row before giving up "
                    "(default: never give up)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop by itself after S seconds")

@@ -14,11 +14,24 @@ from kneetrack.io.options import SYNC_MODES
 
 
 def _read(args: argparse.Namespace):
-    """The recording to replay: one file, or a --thigh/--shank pair, read like `kneetrack process` does."""
+    """The recording to replay: one file, or a --thigh/--shank pair, read like `kneetrack process` does;
+    with --side both, both knees (a native bilateral CSV, or the four sensor files)."""
     from kneetrack.cli.convert import input_files
+    from kneetrack.io.bilateral import bilateral_files, is_bilateral_csv, load_bilateral
     from kneetrack.io.loaders import load_recording
     from kneetrack.io.options import ReadOptions
 
+    four = {r: getattr(args, r, None) for r in ("left_thigh", "left_shank", "right_thigh", "right_shank")}
+    if args.side == "both" or any(four.values()):
+        if args.side not in (None, "both"):
+            raise InputError(f"four sensor files are both knees; leave out --side {args.side} (or say --side both).")
+        options = ReadOptions(format=args.format or "auto", columns=args.columns, acc_unit=args.acc_unit,
+                              gyr_unit=args.gyr_unit, sync=args.sync)
+        rec, _report = load_bilateral(bilateral_files(args.file, four), options)
+        return rec
+    if args.file and is_bilateral_csv(args.file):
+        raise InputError(f"{args.file} holds both knees (a native bilateral CSV): add --side both, and stream it "
+                         "to a session of both knees.")
     options = ReadOptions(format=args.format or "auto", side=args.side or "right", columns=args.columns,
                           acc_unit=args.acc_unit, gyr_unit=args.gyr_unit, sync=args.sync)
     rec, _report = load_recording(input_files(args.file, args.thigh, args.shank), options)
@@ -91,8 +104,12 @@ def register(subparsers) -> None:
     p.add_argument("--gyr-unit", choices=("rad/s", "deg/s"), help="gyroscope unit, if not the format's")
     p.add_argument("--sync", default="auto", choices=SYNC_MODES,
                    help="how to put two sensor files on one time base (default auto)")
-    p.add_argument("--side", choices=("left", "right"), default=None,
-                   help="measured leg (default: the session's side)")
+    p.add_argument("--side", choices=("left", "right", "both"), default=None,
+                   help="measured leg (default: the session's side); both: a native bilateral CSV (or the four "
+                        "--left-thigh ... --right-shank files), four sensors to a session of both knees")
+    for role in ("left_thigh", "left_shank", "right_thigh", "right_shank"):
+        p.add_argument("--" + role.replace("_", "-"), dest=role, metavar="FILE",
+                       help=f"both knees: the {role.replace('_', ' ')} sensor's export (give all four)")
     p.add_argument("--retries", type=int, default=20, help="reconnect attempts in a row before giving up")
     p.add_argument("--drop-after", type=int, default=None, metavar="N",
                    help="testing aid: cut the connection once after N packets, then reconnect and resume")

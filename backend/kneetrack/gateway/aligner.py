@@ -1,4 +1,5 @@
-"""Two sensors with their own clocks on one time base, resampled to one rate, in 20 ms packets.
+"""Two sensors (or four: both knees) with their own clocks on one time base, resampled to one rate,
+in 20 ms packets.
 
 The core of ``kneetrack gateway`` (no I/O: samples and the gateway's clock come in as numbers).
 
@@ -27,6 +28,7 @@ import numpy as np
 from kneetrack.gateway.clock import ClockMap
 
 ROLES = ("thigh", "shank")
+BILATERAL_ROLES = ("left_thigh", "left_shank", "right_thigh", "right_shank")  # both knees, the protocol's order
 PACKET_S = 0.02
 MAX_SLEW = 2e-3  # the time stamps follow a refitted clock line by at most 2 ms per s
 MIN_RATE_HZ = 10.0
@@ -46,7 +48,8 @@ class SensorStats:
 @dataclass(frozen=True)
 class Packet:
     """Samples to send: (n,) t_s on the thigh sensor's clock, (n, 12) SI values in the protocol's column order
-    (thigh acc, thigh gyr, shank acc, shank gyr); ``skip_before``: seq numbers left out before it."""
+    (thigh acc, thigh gyr, shank acc, shank gyr; both knees: (n, 24), the left leg's then the right's, time on
+    the left thigh's clock); ``skip_before``: seq numbers left out before it."""
 
     t_s: np.ndarray
     values: np.ndarray
@@ -68,7 +71,8 @@ class Aligner:
     """Feed samples with :meth:`add`, call :meth:`tick` now and then; it returns the packets due."""
 
     def __init__(self, *, rate_hz: float | None = None, packet_s: float = PACKET_S, reorder_s: float = 0.1,
-                 max_wait_s: float = 0.5, max_spacing: float = 1.5, warmup_samples: int = 50):
+                 max_wait_s: float = 0.5, max_spacing: float = 1.5, warmup_samples: int = 50,
+                 roles: tuple[str, ...] = ROLES):
         if rate_hz is not None and rate_hz < MIN_RATE_HZ:
             raise ValueError(f"the output rate must be at least {MIN_RATE_HZ:g} Hz")
         self.rate_hz = rate_hz  # None: the faster sensor's rate, rounded to whole Hz, once known
@@ -77,7 +81,8 @@ class Aligner:
         self.max_wait_s = max_wait_s
         self.max_spacing = max_spacing
         self.warmup_samples = warmup_samples
-        self.sensors = {role: _Sensor() for role in ROLES}
+        self.roles = tuple(roles)  # the first one's clock gives the time stamps
+        self.sensors = {role: _Sensor() for role in self.roles}
         self._k = 0  # next grid index to decide
         self._t0: float | None = None
         self._per_packet = 1
@@ -165,7 +170,7 @@ class Aligner:
         k = np.arange(self._k, k_end)
         t = self._t0 + k / self.rate_hz
         vals, ok = [], np.ones(len(k), bool)
-        for role in ROLES:
+        for role in self.roles:
             v, good = self._interpolate(self.sensors[role], t)
             vals.append(v)
             ok &= good
@@ -180,7 +185,7 @@ class Aligner:
         own clock (its device time stamps). The stamps follow the thigh's clock line, slewed by at most
         ``MAX_SLEW`` when a refit moves it (so they stay a regular grid to a few µs); after a restart of
         the thigh sensor its new clock is shifted to go on where the old one was."""
-        th = self.sensors["thigh"]
+        th = self.sensors[self.roles[0]]
         line = th.clock.line
         target = line.to_device(t) + self._t_shift
         if self._last_stamp is None:

@@ -68,6 +68,29 @@ def families() -> dict[str, SourceFamily]:
     return dict(_FAMILIES)
 
 
+ONE_LEG_ROLES = ("thigh", "shank")
+BILATERAL_ROLES = ("left_thigh", "left_shank", "right_thigh", "right_shank")
+
+
+def sensor_ids(args: argparse.Namespace) -> dict[str, str]:
+    """The sensor ids the command line names, by role: ``--thigh/--shank`` (one leg) or
+    ``--left-thigh/--left-shank/--right-thigh/--right-shank`` (both knees); {} when none is given."""
+    one = {r: getattr(args, r, None) for r in ONE_LEG_ROLES}
+    both = {r: getattr(args, r, None) for r in BILATERAL_ROLES}
+    given_one, given_both = [r for r, v in one.items() if v], [r for r, v in both.items() if v]
+    if given_one and given_both:
+        raise InputError("give either --thigh and --shank (one leg) or the four --left-thigh, --left-shank, "
+                         "--right-thigh, --right-shank (both knees), not both kinds.")
+    if given_both:
+        if len(given_both) < 4:
+            missing = ", ".join("--" + r.replace("_", "-") for r in BILATERAL_ROLES if r not in given_both)
+            raise InputError(f"both knees need four sensors: also give {missing} (--list shows the ids).")
+        return both
+    if len(given_one) == 1:
+        raise InputError("give both --thigh ID and --shank ID (kneetrack gateway SOURCE --list shows the ids).")
+    return one if given_one else {}
+
+
 def family(name: str) -> SourceFamily:
     fams = families()
     if name not in fams:

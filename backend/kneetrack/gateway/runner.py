@@ -10,7 +10,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from kneetrack.gateway.aligner import ROLES, Aligner
+from kneetrack.gateway.aligner import BILATERAL_ROLES, ROLES, Aligner
 from kneetrack.gateway.base import Source
 from kneetrack.gateway.status import SensorStatus, status_message
 
@@ -39,6 +39,17 @@ class GatewayOptions:
     retries: int = 10**9
     sample_timing: str = "at_time_stamps"
     duration_s: float | None = None  # stop by itself after this long (tests, unattended runs)
+    sensor_ids: dict[str, str] = field(default_factory=dict)  # role -> id; the four roles: both knees
+
+    @property
+    def roles(self) -> tuple[str, ...]:
+        return BILATERAL_ROLES if set(self.sensor_ids) == set(BILATERAL_ROLES) else ROLES
+
+    def wanted(self, role: str) -> str | None:
+        """The id the command line gave the ``role`` sensor (None: the source's own assignment)."""
+        if role in self.sensor_ids:
+            return self.sensor_ids[role]
+        return {"thigh": self.thigh_id, "shank": self.shank_id}.get(role)
 
 
 class Runner:
@@ -48,9 +59,10 @@ class Runner:
         self.options = options
         self.on_event = on_event or (lambda ev: None)
         self.now = _Clock()
-        self.aligner = Aligner(rate_hz=options.rate_hz)
+        self.roles = options.roles
+        self.aligner = Aligner(rate_hz=options.rate_hz, roles=self.roles)
         self.status: dict[str, SensorStatus] = {}  # by sensor id
-        self.roles: dict[str, str] = {}  # sensor id -> role
+        self.role_of: dict[str, str] = {}  # sensor id -> role
         self.gateway = None
         self._stop = asyncio.Event()
 
@@ -58,10 +70,10 @@ class Runner:
     def _role(self, sensor_id: str, role: str | None) -> str | None:
         """The --thigh/--shank ids decide; a sensor they do not name keeps the role its source gave
         (an NGIMU's by the port it sends to), if any."""
-        named = {self.options.thigh_id: "thigh", self.options.shank_id: "shank"}.get(sensor_id)
+        named = {self.options.wanted(r): r for r in self.roles}.get(sensor_id)
         role = named or role
         if role is not None:
-            self.roles.setdefault(sensor_id, role)
+            self.role_of.setdefault(sensor_id, role)
         return role
 
     def _status(self, sensor_id: str) -> SensorStatus:
@@ -72,7 +84,7 @@ class Runner:
         st = self._status(sensor_id)
         st.note_sample(arrival, float(device_s), SIGNAL_WINDOW_S)
         role = self._role(sensor_id, role)
-        if role not in ROLES:
+        if role not in self.roles:
             return
         self.aligner.add(role, float(device_s), acc_m_s2, gyr_rad_s, arrival)
         st.rate_hz = self.aligner.sensors[role].stats.rate_hz
@@ -90,9 +102,9 @@ class Runner:
     def sensors_status(self) -> dict[str, dict]:
         now = self.now()
         out = {}
-        for role in ROLES:
-            ids = [i for i, r in self.roles.items() if r == role]
-            want = self.options.thigh_id if role == "thigh" else self.options.shank_id
+        for role in self.roles:
+            ids = [i for i, r in self.role_of.items() if r == role]
+            want = self.options.wanted(role)
             sid = ids[-1] if ids else want
             st = self.status.get(sid) if sid is not None else None
             dt = self.aligner.sensors[role].dt_s
@@ -130,7 +142,7 @@ class Runner:
                             on_event=self.on_event, side=self.options.side, token=self.options.token,
                             sample_rate_hz=self.aligner.rate_hz, gateway_name="kneetrack gateway",
                             devices=self._devices(), status=self.status_message,
-                            sample_timing=self.options.sample_timing, max_unacked=1500)
+                            sample_timing=self.options.sample_timing, max_unacked=1500, sensors=self.roles)
                         gw_task = asyncio.create_task(self.gateway.run())
                         self.on_event({"type": "started", "rate_hz": self.aligner.rate_hz})
                     self.gateway.add_packet(pkt.t_s, pkt.values, skip_before=pkt.skip_before)
@@ -153,7 +165,7 @@ class Runner:
         return await gw_task
 
     def _devices(self) -> dict:
-        return {role: str(sid) for role, sid in ((r, self.sensors_status()[r]["id"]) for r in ROLES) if sid}
+        return {role: str(sid) for role, sid in ((r, self.sensors_status()[r]["id"]) for r in self.roles) if sid}
 
 
 async def list_sensors(source: Source, seconds: float) -> list[dict]:
@@ -175,6 +187,6 @@ async def list_sensors(source: Source, seconds: float) -> list[dict]:
         d = st.to_dict(now, None)
         ds = sorted(dev for _, dev in st.recent)
         rate = (len(ds) - 1) / (ds[-1] - ds[0]) if len(ds) > 2 and ds[-1] > ds[0] else None
-        rows.append({"id": sid, "role": runner.roles.get(sid), "battery_pct": d["battery_pct"],
+        rows.append({"id": sid, "role": runner.role_of.get(sid), "battery_pct": d["battery_pct"],
                      "rssi_dbm": d["rssi_dbm"], "rate_hz": None if rate is None else round(rate, 1)})
     return rows

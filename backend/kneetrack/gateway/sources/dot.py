@@ -13,7 +13,7 @@ import math
 from collections.abc import Callable
 
 from kneetrack.errors import InputError
-from kneetrack.gateway.base import Sink, SourceFamily, register
+from kneetrack.gateway.base import Sink, SourceFamily, register, sensor_ids
 from kneetrack.gateway.sources import dot_ble as B
 
 DEG = math.pi / 180.0
@@ -149,10 +149,11 @@ def _add_arguments(p) -> None:
 
 
 def _build(args) -> DotSource:
-    if not args.list and (args.thigh is None or args.shank is None):
-        raise InputError("the dot source needs --thigh ADDRESS --shank ADDRESS (kneetrack gateway dot --list "
-                         "shows the DOTs in range).")
-    return DotSource({"thigh": args.thigh, "shank": args.shank}, rate_hz=args.dot_rate)
+    ids = sensor_ids(args)
+    if not args.list and not ids:
+        raise InputError("the dot source needs --thigh ADDRESS --shank ADDRESS (or the four --left-thigh ... "
+                         "--right-shank for both knees; kneetrack gateway dot --list shows the DOTs in range).")
+    return DotSource(ids or {"thigh": args.thigh, "shank": args.shank}, rate_hz=args.dot_rate)
 
 
 register(SourceFamily("dot", "Movella DOT over Bluetooth LE (bleak)", _add_arguments, _build))

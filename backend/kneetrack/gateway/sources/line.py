@@ -8,7 +8,7 @@ One CSV line per sample per sensor::
 acceleration in m/s^2 (or ``--acc-unit g``), angular rate in rad/s (or ``--gyr-unit deg/s``), and
 optionally its battery level in %. Lines starting with ``#`` and empty lines are skipped; a line that
 does not parse is counted and skipped. Over UDP a datagram may hold several lines. Roles come from
-``--thigh ID --shank ID``.
+``--thigh ID --shank ID`` (or, both knees, ``--left-thigh ID --left-shank ID --right-thigh ID --right-shank ID``).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import asyncio
 import math
 
 from kneetrack.errors import InputError
-from kneetrack.gateway.base import Sink, SourceFamily, register
+from kneetrack.gateway.base import Sink, SourceFamily, register, sensor_ids
 from kneetrack.units import acc_scale, gyr_scale
 
 
@@ -133,9 +133,10 @@ def _add_arguments(p) -> None:
 
 
 def _build(args) -> LineSource:
-    if not args.list and (args.thigh is None or args.shank is None):
-        raise InputError("the line source needs --thigh ID --shank ID: the sensor names at the start of "
-                         "their lines (kneetrack gateway line --udp-port N --list shows them).")
+    if not args.list and not sensor_ids(args):
+        raise InputError("the line source needs --thigh ID --shank ID (or the four --left-thigh ... --right-shank "
+                         "for both knees): the sensor names at the start of their lines (kneetrack gateway line "
+                         "--udp-port N --list shows them).")
     return LineSource(udp_port=args.udp_port, serial=args.serial, baud=args.baud, host=args.listen,
                       acc_unit=args.acc_unit, gyr_unit=args.gyr_unit)
 

@@ -23,7 +23,7 @@ from pythonosc import osc_bundle, osc_message
 from pythonosc.parsing import osc_types
 
 from kneetrack.errors import InputError
-from kneetrack.gateway.base import Sink, SourceFamily, register
+from kneetrack.gateway.base import Sink, SourceFamily, register, sensor_ids
 from kneetrack.units import STANDARD_GRAVITY_M_S2
 
 DEG = math.pi / 180.0
@@ -134,6 +134,9 @@ def _add_arguments(p) -> None:
 
 
 def _build(args) -> NgimuSource:
+    if len(sensor_ids(args)) == 4:
+        raise InputError("the ngimu source streams one leg (a port for the thigh, one for the shank); for both "
+                         "knees use the dot or line source with --left-thigh ... --right-shank.")
     return NgimuSource({"thigh": args.thigh_port, "shank": args.shank_port}, host=args.listen)
 
 

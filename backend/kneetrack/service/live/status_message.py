@@ -21,20 +21,24 @@ class Status:
 
 
 STATUS_ROLES = ("thigh", "shank")
+BILATERAL_STATUS_ROLES = ("left_thigh", "left_shank", "right_thigh", "right_shank")  # a both-knees gateway's
 _STATUS_RANGES = {"battery_pct": (0.0, 100.0), "signal_pct": (0.0, 100.0), "rssi_dbm": (-150.0, 0.0),
                   "rate_hz": (0.0, MAX_SAMPLE_RATE_HZ)}
 MAX_DEVICE_ID_CHARS = 64
 
 
 def parse_status(obj: dict) -> Status:
-    """``{"type": "status", "sensors": {"thigh": {...}, "shank": {...}}}``: each sensor's ``id`` (a
+    """``{"type": "status", "sensors": {"thigh": {...}, "shank": {...}}}`` (a both-knees gateway: the four
+    roles ``left_thigh`` ... ``right_shank``): each sensor's ``id`` (a
     string of at most 64 characters, or null), ``connected`` (bool), ``battery_pct`` and ``signal_pct``
     (0-100), ``rssi_dbm`` (-150-0) and ``rate_hz`` (0-4000), each a number or null. Anything else
     (another role, another field, a value out of its range) is refused: nothing a gateway says reaches
     the viewers unchecked."""
     sensors = obj.get("sensors")
-    if not isinstance(sensors, dict) or not sensors or not set(sensors) <= set(STATUS_ROLES):
-        raise ProtocolError("status needs 'sensors': an object with 'thigh' and/or 'shank'.", code="bad_status")
+    if not isinstance(sensors, dict) or not sensors or not (
+            set(sensors) <= set(STATUS_ROLES) or set(sensors) <= set(BILATERAL_STATUS_ROLES)):
+        raise ProtocolError("status needs 'sensors': an object with 'thigh' and/or 'shank' (both knees: "
+                            "left_thigh, left_shank, right_thigh, right_shank).", code="bad_status")
     out = {}
     for role, info in sensors.items():
         if not isinstance(info, dict):
