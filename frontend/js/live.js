@@ -1,6 +1,6 @@
 // Live session client: the viewer WebSocket (/ws/sessions/{id}/live), message
 // dispatch and the pure mapping from the server's phase to what the wizard shows.
-// Messages (docs/protocol.md): phase, calibration, angle, stride, status, error.
+// Messages (docs/protocol.md): phase, calibration, angle, stride, symmetry (both knees), status, error.
 import { loginHash } from "./api.js";
 
 /** Wizard steps in order. */
@@ -81,14 +81,14 @@ export function motionCalibrationNote(quality) {
   return [`Calibrated from the motion${conf}.`, ...warnings].join(" ");
 }
 
-export const MESSAGE_TYPES = ["phase", "calibration", "angle", "stride", "status", "error"];
+export const MESSAGE_TYPES = ["phase", "calibration", "angle", "stride", "symmetry", "status", "error"];
 
 // the close code of a WebSocket refused for want of credentials (the HTTP 401 of a socket)
 export const UNAUTHORIZED_CLOSE = 4401;
 
 /**
  * A reconnecting viewer socket. `handlers` has one function per message type
- * (onPhase, onCalibration, onAngle, onStride, onStatus, onError) plus onOpen/onClose and
+ * (onPhase, onCalibration, onAngle, onStride, onSymmetry, onStatus, onError) plus onOpen/onClose and
  * onUnknown for a type this page does not know (an error, reported, not ignored).
  */
 export class LiveClient {
@@ -135,6 +135,7 @@ export class LiveClient {
       case "calibration": h.onCalibration && h.onCalibration(msg); break;
       case "angle": h.onAngle && h.onAngle(msg); break;
       case "stride": h.onStride && h.onStride(msg); break;
+      case "symmetry": h.onSymmetry && h.onSymmetry(msg); break;
       case "status": h.onStatus && h.onStatus(msg); break;
       case "error": h.onError && h.onError(msg); break;
       default: h.onUnknown && h.onUnknown(msg);

@@ -170,15 +170,20 @@ export function progressFigure(points, metricLabel) {
   };
 }
 
+/** The live plot's layout (one knee, or both: `extra` adds the legend). */
+export function baseLayoutLive(windowS = 10, extra = {}) {
+  return baseLayout({
+    xaxis: axis("Time (s)", { range: [0, windowS] }),
+    yaxis: axis("Knee flexion (°)", { range: [-10, 100] }),
+    showlegend: false, hovermode: false, margin: { l: 64, r: 16, t: 8, b: 44 }, ...extra,
+  });
+}
+
 /** Empty live trace, filled with Plotly.extendTraces. */
 export function liveFigure(windowS = 10) {
   return {
     data: [{ type: "scatter", mode: "lines", name: "Knee flexion", x: [], y: [], line: { color: COLORS[0], width: 3 } }],
-    layout: baseLayout({
-      xaxis: axis("Time (s)", { range: [0, windowS] }),
-      yaxis: axis("Knee flexion (°)", { range: [-10, 100] }),
-      showlegend: false, hovermode: false, margin: { l: 64, r: 16, t: 8, b: 44 },
-    }),
+    layout: baseLayoutLive(windowS),
   };
 }
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from kneetrack.bilateral import LEGS, BilateralRecording
 from kneetrack.recording import Recording
 
 G = np.array([0.0, 0.0, 9.81])
@@ -56,3 +57,36 @@ def continuous_session(rate_hz: float = 500.0, motion_s: float = 12.0, seed: int
     rec = Recording(t, out["thigh"][0], out["thigh"][1], out["shank"][0], out["shank"][1], side="right")
     seg["truth_deg"] = np.degrees(knee)
     return rec, seg
+
+
+def _joined(trials, rate_hz: float) -> tuple[BilateralRecording, dict, dict]:
+    """The trials one after the other on one clock -> (recording, {motion: (t0, t1)}, truth {leg: deg})."""
+    ts, sensors, truth, spans, t0 = [], {}, {leg: [] for leg in LEGS}, {}, 0.0
+    for motion in ("still", "aa", "walking"):
+        tr = trials[motion]
+        t = tr.t_s - tr.t_s[0] + t0
+        spans[motion] = (float(t[0]), float(t[-1]))
+        ts.append(t)
+        for leg in LEGS:
+            r = tr.recording.leg(leg)
+            for seg in ("thigh", "shank"):
+                acc, gyr = sensors.setdefault(f"{leg}_{seg}", ([], []))
+                acc.append(r.acc(seg))
+                gyr.append(r.gyr(seg))
+            truth[leg].append(tr.knee_flexion_deg[leg])
+        t0 = float(t[-1]) + 1.0 / rate_hz
+    arrays = {k: (np.concatenate(a), np.concatenate(g)) for k, (a, g) in sensors.items()}
+    rec = BilateralRecording.from_arrays(np.concatenate(ts), arrays, {"source": "test"})
+    return rec, spans, {leg: np.concatenate(v) for leg, v in truth.items()}
+
+
+def limping_stream(rate_hz: float = 200.0, limp_deg: float = 15.0, walking_s: float = 16.0):
+    """A simulated bilateral athlete (kneetrack.simulate) limping on the left (swing peak ``limp_deg``
+    lower): still 11 s, the left leg's AA then the right's (21 s each), walking, on one clock
+    -> (BilateralRecording, {motion: (t0, t1)}, true knee angles {leg: (N,)})."""
+    from kneetrack.simulate.bilateral import simulate_bilateral_session
+
+    trials = simulate_bilateral_session(seed=3, sampling_rate_hz=rate_hz, limp_side="left", limp_swing_deg=limp_deg,
+                                        durations={"still": 11.0, "aa": 21.0, "walking": walking_s},
+                                        motions=("still", "aa", "walking"))
+    return _joined(trials, rate_hz)

@@ -10,38 +10,16 @@ import asyncio
 import numpy as np
 import pytest
 
-from kneetrack.bilateral import LEGS, BilateralRecording
+from kneetrack.bilateral import LEGS
 from kneetrack.io.bilateral import is_bilateral_csv, read_bilateral_csv
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.gateway import Gateway, StreamRefused
-from kneetrack.simulate.bilateral import simulate_bilateral_session
 
 from .conftest import ViewerLog, get_state, post_phase, press, wait_phase
-from .synth import continuous_session
+from .synth import continuous_session, limping_stream
 
 RATE_HZ = 200.0
 LIMP_DEG = 15.0
-
-
-def _joined(trials) -> tuple[BilateralRecording, dict, dict]:
-    """The trials one after the other on one clock -> (recording, {motion: (t0, t1)}, truth {leg: deg})."""
-    ts, sensors, truth, spans, t0 = [], {}, {leg: [] for leg in LEGS}, {}, 0.0
-    for motion in ("still", "aa", "walking"):
-        tr = trials[motion]
-        t = tr.t_s - tr.t_s[0] + t0
-        spans[motion] = (float(t[0]), float(t[-1]))
-        ts.append(t)
-        for leg in LEGS:
-            r = tr.recording.leg(leg)
-            for seg in ("thigh", "shank"):
-                acc, gyr = sensors.setdefault(f"{leg}_{seg}", ([], []))
-                acc.append(r.acc(seg))
-                gyr.append(r.gyr(seg))
-            truth[leg].append(tr.knee_flexion_deg[leg])
-        t0 = float(t[-1]) + 1.0 / RATE_HZ
-    arrays = {k: (np.concatenate(a), np.concatenate(g)) for k, (a, g) in sensors.items()}
-    rec = BilateralRecording.from_arrays(np.concatenate(ts), arrays, {"source": "test"})
-    return rec, spans, {leg: np.concatenate(v) for leg, v in truth.items()}
 
 
 async def _stream(srv, sid, rec, **kw):
@@ -50,10 +28,7 @@ async def _stream(srv, sid, rec, **kw):
 
 @pytest.fixture(scope="module")
 def limping_athlete():
-    trials = simulate_bilateral_session(seed=3, sampling_rate_hz=RATE_HZ, limp_side="left", limp_swing_deg=LIMP_DEG,
-                                        durations={"still": 11.0, "aa": 21.0, "walking": 16.0},
-                                        motions=("still", "aa", "walking"))
-    return _joined(trials)
+    return limping_stream(RATE_HZ, LIMP_DEG)
 
 
 def test_both_knees_live_session(live_server, limping_athlete):

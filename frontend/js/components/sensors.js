@@ -6,6 +6,9 @@ import { num } from "../format.js";
 
 export const LOW_BATTERY_PCT = 15; // warn below this: at treadmill rates a DOT/NGIMU has minutes left
 export const ROLES = [["thigh", "Thigh"], ["shank", "Shank"]];
+// a both-knees session's four sensors (the status message's roles)
+export const BOTH_ROLES = [["left_thigh", "Left thigh"], ["left_shank", "Left shank"], ["right_thigh", "Right thigh"],
+  ["right_shank", "Right shank"]];
 
 /** The ingest WebSocket address of a session on this server (pure apart from `loc`). */
 export function ingestUrl(sessionId, loc = location) {
@@ -13,7 +16,12 @@ export function ingestUrl(sessionId, loc = location) {
 }
 
 /** The command a coach runs at the treadmill (pure). Without a token, TOKEN stands in for it. */
-export function gatewayCommand(url, token, source = "ngimu") {
+export function gatewayCommand(url, token, source = "ngimu", both = false) {
+  if (both) {
+    const four = "--left-thigh ID --left-shank ID --right-thigh ID --right-shank ID";
+    const args = source === "line" ? `line --udp-port 9000 ${four}` : `${source === "ngimu" ? "dot" : source} ${four}`;
+    return `kneetrack gateway ${args} --url ${url} --token ${token || "TOKEN"}`;
+  }
   const sourceArgs = {
     ngimu: "ngimu --thigh-port 8001 --shank-port 8002",
     dot: "dot --thigh ID --shank ID",
@@ -35,9 +43,9 @@ export function sensorLine(label, s) {
 }
 
 /** The warnings to show for a status message: one per sensor whose battery is low (pure). */
-export function batteryWarnings(status) {
+export function batteryWarnings(status, roles = ROLES) {
   const sensors = (status && status.sensors) || {};
-  return ROLES.filter(([role]) => {
+  return roles.filter(([role]) => {
     const b = sensors[role] && sensors[role].battery_pct;
     return typeof b === "number" && b < LOW_BATTERY_PCT;
   }).map(([role, label]) => `${label} sensor battery ${num(sensors[role].battery_pct, 0)} %: charge it or swap it `
@@ -51,7 +59,8 @@ export function gapText(n) {
 }
 
 /** The panel; feed it the viewer socket's `phase` and `status` messages. */
-export function sensorsPanel(sessionId) {
+export function sensorsPanel(sessionId, { both = false } = {}) {
+  const roles = both ? BOTH_ROLES : ROLES;
   const state = { status: null, connected: false, token: null, gaps: 0 };
   const gatewayLine = h("p", { class: "sensors-gateway", id: "sensors-gateway" });
   const rows = h("ul", { class: "sensor-list", id: "sensor-list" });
@@ -64,14 +73,14 @@ export function sensorsPanel(sessionId) {
     gatewayLine.textContent = state.connected ? "● Gateway connected" : "◌ Gateway not connected";
     gatewayLine.dataset.connected = String(state.connected);
     const sensors = (state.status && state.status.sensors) || {};
-    mount(rows, ...ROLES.map(([role, label]) => {
+    mount(rows, ...roles.map(([role, label]) => {
       const line = sensorLine(label, state.status ? sensors[role] : null);
       return h("li", { class: `sensor${line.low ? " sensor-low" : ""}${line.connected ? "" : " sensor-off"}`, "data-role": role },
         h("strong", {}, line.name), " ", h("span", { class: "sensor-values" }, line.text));
     }));
-    mount(warn, ...batteryWarnings(state.status).map((w) => h("p", { class: "form-error battery-warning" }, "⚠ ", w)));
+    mount(warn, ...batteryWarnings(state.status, roles).map((w) => h("p", { class: "form-error battery-warning" }, "⚠ ", w)));
     gapLine.textContent = state.gaps ? gapText(state.gaps) : "";
-    command.textContent = gatewayCommand(ingestUrl(sessionId), state.token);
+    command.textContent = gatewayCommand(ingestUrl(sessionId), state.token, both ? "dot" : "ngimu", both);
     commandHint.textContent = state.token
       ? "With the token just created. Other sensors: dot (Movella DOT over Bluetooth) or line (CSV lines); see docs/gateway.md."
       : "TOKEN: create a gateway token below (Gateway tokens); the command then appears here with it.";

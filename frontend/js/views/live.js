@@ -8,56 +8,17 @@ import { boutList } from "../components/live_strides.js";
 import { beep, checkTarget, loadTarget, targetEditor } from "../components/targets.js";
 import { qualityList } from "../components/quality.js";
 import { sensorsPanel } from "../components/sensors.js";
-import { h, mount, svg } from "../dom.js";
+import { bothAngleCard, liveFigureBoth, symmetryCard } from "../components/live_both.js";
+import { athleteIllustration, BOTH_STEPS, stepsList } from "../components/wizard.js";
+import { h, mount } from "../dom.js";
 import { date, num } from "../format.js";
-import { countdown, decimate, healthView, LiveClient, motionCalibrationNote, phaseView, STEPS } from "../live.js";
+import { countdown, decimate, healthView, LiveClient, motionCalibrationNote, phaseView } from "../live.js";
 import { clockText, dataFlow, EXPECTS_DATA } from "../live_signal.js";
 import { draw, liveFigure } from "../plots.js";
 import { href } from "../router.js";
 
 const WINDOW_S = 10;
 const DISPLAY_HZ = 100;
-
-/** Front-view athlete with the two sensors; in "aa" the measured leg swings sideways. */
-export function athleteIllustration(mode, side = "right") {
-  const legSign = side === "left" ? 1 : -1; // the athlete's right leg is on the viewer's left
-  const hipX = 100 + legSign * 14;
-  const otherHipX = 100 - legSign * 14;
-  const leg = svg("g", { class: mode === "aa" ? "leg-swing" : "", style: `transform-origin:${hipX}px 150px; --swing:${legSign * 22}deg` },
-    svg("line", { x1: hipX, y1: 150, x2: hipX, y2: 215, class: "limb limb-measured" }),
-    svg("line", { x1: hipX, y1: 215, x2: hipX, y2: 280, class: "limb limb-measured" }),
-    svg("rect", { x: hipX - 9, y: 172, width: 18, height: 22, rx: 3, class: "sensor" }),
-    svg("rect", { x: hipX - 9, y: 236, width: 18, height: 22, rx: 3, class: "sensor" }),
-    svg("circle", { cx: hipX, cy: 215, r: 5, class: "joint" }));
-  const children = [
-    svg("title", {}, mode === "aa"
-      ? "Keep the knee straight and swing the measured leg sideways (out and back in) for 20 seconds."
-      : "Stand upright and still on both legs for 10 seconds."),
-    svg("circle", { cx: 100, cy: 40, r: 18, class: "body" }),
-    svg("line", { x1: 100, y1: 58, x2: 100, y2: 150, class: "limb" }),
-    svg("line", { x1: 100, y1: 78, x2: 66, y2: 140, class: "limb" }),
-    svg("line", { x1: 100, y1: 78, x2: 134, y2: 140, class: "limb" }),
-    svg("line", { x1: otherHipX, y1: 150, x2: otherHipX, y2: 280, class: "limb" }),
-    svg("line", { x1: 86, y1: 150, x2: 114, y2: 150, class: "limb" }),
-    leg,
-  ];
-  if (mode === "aa") {
-    const tipX = hipX + legSign * 52;
-    children.push(svg("path", { d: `M ${hipX} 292 Q ${hipX + legSign * 30} 294 ${tipX} 274`, class: "arrow" }));
-    children.push(svg("path", { d: `M ${tipX} 274 l ${-legSign * 2} 10 M ${tipX} 274 l ${-legSign * 10} 2`, class: "arrow" }));
-  }
-  return svg("svg", { viewBox: "0 0 200 310", class: `illustration illustration-${mode}`, role: "img",
-    "aria-label": mode === "aa" ? "AA rotation: straight leg, out to the side and back" : "Stand still" }, ...children);
-}
-
-export function stepsList(currentStep) {
-  const idx = STEPS.findIndex((s) => s.key === currentStep);
-  return h("ol", { class: "steps", "aria-label": "Calibration steps" }, STEPS.map((s, i) => h("li", {
-    class: `step ${i < idx ? "step-done" : ""} ${i === idx ? "step-current" : ""}`, "aria-current": i === idx ? "step" : null },
-  h("span", { class: "step-num", "aria-hidden": "true" }, i < idx ? "✓" : String(i + 1)),
-  h("span", { class: "step-label" }, s.label, i < idx ? h("span", { class: "visually-hidden" }, " (done)") : null),
-  h("span", { class: "step-short" }, s.short))));
-}
 
 export async function liveView(root, route, ctx) {
   const id = route.params.id;
@@ -66,13 +27,16 @@ export async function liveView(root, route, ctx) {
     { label: session.athlete_name || "Athlete", href: href(`/athletes/${session.athlete_id}`) },
     { label: `Session ${date(session.date)}`, href: href(`/sessions/${id}`) }, { label: "Live" }]);
   const side = session.side || "right";
+  const both = side === "both"; // four sensors: two numbers, two traces, the symmetry, an AA per leg
   const st = { phase: null, snapshot: {}, connected: false, still: {}, aa: {}, motion: {}, result: null, error: null, strides: [], rate: null };
 
   const banner = h("div", { class: "live-status", id: "live-status", role: "status", "aria-live": "polite" });
   const stepsSlot = h("div", {});
   const panel = h("section", { class: "card live-panel", id: "live-panel", "aria-live": "polite" });
   const errorSlot = h("div", { class: "live-error", id: "live-error", role: "alert" });
-  const angleNumber = h("div", { class: "angle-number", id: "current-angle", "aria-live": "off" }, "–");
+  const bothCard = both ? bothAngleCard() : null;
+  const symCard = both ? symmetryCard() : null;
+  const angleNumber = both ? bothCard.el : h("div", { class: "angle-number", id: "current-angle", "aria-live": "off" }, "–");
   const healthLine = h("p", { class: "hint live-health", id: "live-health" }, "");
   const lastSampleLine = h("p", { class: "live-last-sample", id: "last-sample", hidden: true });
   const liveCounts = h("p", { class: "live-counts", id: "live-counts" });
@@ -84,7 +48,8 @@ export async function liveView(root, route, ctx) {
     h("div", { class: "card live-plot-card" }, plot),
     h("div", { class: "live-side" },
       h("div", { class: "card angle-card", id: "angle-card" }, h("div", { class: "metric-label" }, "Knee flexion now"),
-        h("div", { class: "angle-row" }, angleNumber, h("span", { class: "angle-unit" }, "°")), lastSampleLine, liveCounts, healthLine),
+        both ? angleNumber : h("div", { class: "angle-row" }, angleNumber, h("span", { class: "angle-unit" }, "°")),
+        lastSampleLine, liveCounts, healthLine),
       h("div", { class: "card strides-card" }, strideTitle,
         h("p", { class: "hint" }, "Large: swing peak (or a repetition's peak). Newest first."),
         strideBody)));
@@ -92,7 +57,8 @@ export async function liveView(root, route, ctx) {
     targetEditor(session.athlete_id, (t) => { target = t; renderStrides(); })) : null;
 
   // --- live trace: points are buffered and drawn once per animation frame
-  let pending = { t: [], y: [] }, frame = null, lastAngle = null, tLast = null, plotted = false;
+  const empty = () => (both ? { t: [], y: [], y2: [] } : { t: [], y: [] });
+  let pending = empty(), frame = null, lastAngle = null, lastAngles = null, tLast = null, plotted = false;
   let health = null, healthText = "";
   // when the page last saw new samples, and since when it waits for them (trouble is said from there)
   let lastDataMs = null, waitSinceMs = Date.now();
@@ -100,26 +66,32 @@ export async function liveView(root, route, ctx) {
   function flushPlot() {
     frame = null;
     if (!pending.t.length || !window.Plotly) return;
-    if (!plotted) { draw(plot, liveFigure(WINDOW_S), { staticPlot: true, responsive: true }); plotted = true; }
+    if (!plotted) { draw(plot, both ? liveFigureBoth(WINDOW_S) : liveFigure(WINDOW_S), { staticPlot: true, responsive: true }); plotted = true; }
     const maxPoints = WINDOW_S * DISPLAY_HZ * 1.2;
-    window.Plotly.extendTraces(plot, { x: [pending.t], y: [pending.y] }, [0], maxPoints);
+    if (both) window.Plotly.extendTraces(plot, { x: [pending.t, pending.t], y: [pending.y, pending.y2] }, [0, 1], maxPoints);
+    else window.Plotly.extendTraces(plot, { x: [pending.t], y: [pending.y] }, [0], maxPoints);
     window.Plotly.relayout(plot, { "xaxis.range": [Math.max(0, tLast - WINDOW_S), Math.max(WINDOW_S, tLast)] });
-    pending = { t: [], y: [] };
-    angleNumber.textContent = num(lastAngle, 0);
+    pending = empty();
+    if (both) bothCard.set(lastAngles[0], lastAngles[1]);
+    else angleNumber.textContent = num(lastAngle, 0);
     if (healthLine.textContent !== healthText) healthLine.textContent = healthText;
   }
   function onAngle(msg) {
     if (!msg.t || !msg.t.length) return;
     if (msg.history) { // the last seconds, sent when the page (re)opens: they replace what is drawn
-      pending = { t: [], y: [] }; plotted = false;
+      pending = empty(); plotted = false;
       if (window.Plotly) window.Plotly.purge(plot);
     } else {
       lastDataMs = Date.now();
     }
-    const d = decimate(msg.t, msg.knee_flexion_deg, st.rate || st.snapshot.sample_rate_hz, DISPLAY_HZ);
+    const rate = st.rate || st.snapshot.sample_rate_hz;
+    const first = both ? msg.knee_flexion_left_deg : msg.knee_flexion_deg;
+    const d = decimate(msg.t, first, rate, DISPLAY_HZ);
     pending.t.push(...d.t); pending.y.push(...d.y);
+    if (both) pending.y2.push(...decimate(msg.t, msg.knee_flexion_right_deg, rate, DISPLAY_HZ).y);
     tLast = msg.t[msg.t.length - 1];
-    lastAngle = msg.knee_flexion_deg[msg.knee_flexion_deg.length - 1];
+    lastAngle = first[first.length - 1];
+    if (both) lastAngles = [lastAngle, msg.knee_flexion_right_deg[msg.knee_flexion_right_deg.length - 1]];
     ({ health, text: healthText } = healthView(health, msg.flags, tLast));
     if (liveArea.hidden) { liveArea.hidden = false; }
     if (!frame) frame = requestAnimationFrame(flushPlot);
@@ -127,10 +99,15 @@ export async function liveView(root, route, ctx) {
   function renderStrides() {
     const last = st.strides[st.strides.length - 1];
     strideTitle.textContent = last && last.kind === "repetition" ? "Peak flexion per repetition" : "Peak flexion per stride";
+    if (both) { // each leg's own list, left then right
+      mount(strideBody, ...[["left", "Left"], ["right", "Right"]].map(([leg, label]) => h("div", { class: "strides-leg", id: `strides-${leg}` },
+        h("h3", {}, `${label} leg`), ...boutList(st.strides.filter((s) => s.leg === leg), target))));
+      return;
+    }
     mount(strideBody, boutList(st.strides, target));
   }
   function onStride(msg) {
-    if (st.strides.some((s) => s.index === msg.index)) return; // sent again when the socket reopens
+    if (st.strides.some((s) => s.index === msg.index && s.leg === msg.leg)) return; // sent again when the socket reopens
     st.strides.push(msg);
     renderStrides();
     const verdict = checkTarget(msg, target);
@@ -161,7 +138,9 @@ export async function liveView(root, route, ctx) {
   const refs = {};
   function renderPanel() {
     const pv = paintBanner(true);
-    mount(stepsSlot, stepsList(pv.step));
+    const aaLeg = st.snapshot.aa_leg || "left"; // both knees: the leg whose AA runs now, or comes next
+    const Leg = aaLeg === "left" ? "Left" : "Right";
+    mount(stepsSlot, both ? stepsList(pv.step === "aa" ? `aa_${aaLeg}` : pv.step, BOTH_STEPS) : stepsList(pv.step));
     const streaming = ["live", "stopping", "stopped"].includes(st.phase);
     stepsSlot.hidden = streaming || st.phase === "motion_calibrating"; // live: the trace gets the room; no still/AA steps
     panel.classList.toggle("compact", streaming);
@@ -203,10 +182,12 @@ export async function liveView(root, route, ctx) {
             h("div", { class: "button-row" }, btn("Cancel", "redo", { id: "btn-cancel" }))))];
         break;
       case "still_done":
-        focus = btn("Start: AA rotation (20 s)", "aa", { primary: true });
-        content = [h("div", { class: "wizard" }, athleteIllustration("aa", side),
-          h("div", { class: "wizard-text" }, h("h2", {}, "2 · AA rotation"),
-            h("p", { class: "big-text" }, "Knee straight: lift the measured leg out to the side (about 30°) and back, again and again, for 20 seconds."),
+        focus = btn(both ? `Start: AA rotation of the ${aaLeg} leg (20 s)` : "Start: AA rotation (20 s)", "aa", { primary: true });
+        content = [h("div", { class: "wizard" }, athleteIllustration("aa", both ? aaLeg : side),
+          h("div", { class: "wizard-text" }, h("h2", { id: "aa-title" }, both ? `${aaLeg === "left" ? 2 : 3} · AA rotation, ${aaLeg} leg` : "2 · AA rotation"),
+            h("p", { class: "big-text" }, both
+              ? `${Leg} knee straight: standing on the other leg, lift the ${aaLeg} leg out to the side (about 30°) and back, again and again, for 20 seconds.`
+              : "Knee straight: lift the measured leg out to the side (about 30°) and back, again and again, for 20 seconds."),
             h("div", { class: "button-row" }, focus, btn("Redo still standing", "redo"))))];
         break;
       case "aa":
@@ -214,8 +195,8 @@ export async function liveView(root, route, ctx) {
         refs.amp = h("div", { class: "meter", id: "aa-amplitude" });
         refs.axis = h("div", { class: "meter", id: "aa-axis" });
         refs.hint = h("p", { class: "feedback", id: "aa-hint", "aria-live": "polite" }, "Swing the straight leg sideways…");
-        content = [h("div", { class: "wizard" }, athleteIllustration("aa", side),
-          h("div", { class: "wizard-text" }, h("h2", {}, "2 · AA rotation"),
+        content = [h("div", { class: "wizard" }, athleteIllustration("aa", both ? aaLeg : side),
+          h("div", { class: "wizard-text" }, h("h2", { id: "aa-title" }, both ? `AA rotation, ${aaLeg} leg` : "2 · AA rotation"),
             h("div", { class: "countdown-row" }, refs.count, h("span", { class: "big-text" }, "seconds left")),
             refs.amp, refs.axis, refs.hint,
             h("div", { class: "button-row" }, btn("Cancel", "redo", { id: "btn-cancel" }))))];
@@ -296,7 +277,7 @@ export async function liveView(root, route, ctx) {
     }
   }
 
-  const sensors = sensorsPanel(id);
+  const sensors = sensorsPanel(id, { both });
   const client = new LiveClient(id, {
     onOpen: () => { st.connected = true; renderPanel(); ctx.announce("Connected to the live session"); },
     onClose: () => { st.connected = false; renderPanel(); },
@@ -311,8 +292,9 @@ export async function liveView(root, route, ctx) {
       if (msg.phase === "aa" && changed) st.aa = {};
       if (msg.phase === "motion_calibrating" && changed) st.motion = {};
       if (msg.phase === "live" && changed && st.phase !== "live") {
-        tLast = null; lastAngle = null; plotted = false; pending = { t: [], y: [] }; st.strides = [];
+        tLast = null; lastAngle = null; plotted = false; pending = empty(); st.strides = [];
         renderStrides();
+        if (symCard) symCard.clear();
         if (window.Plotly) window.Plotly.purge(plot);
       }
       st.phase = msg.phase;
@@ -322,13 +304,14 @@ export async function liveView(root, route, ctx) {
     },
     onCalibration: (msg) => {
       if (msg.stage === "still") Object.assign(st.still, msg);
-      else if (msg.stage === "aa") Object.assign(st.aa, msg);
+      else if (msg.stage === "aa" && (!both || msg.leg === st.snapshot.aa_leg)) Object.assign(st.aa, msg);
       else if (msg.stage === "motion") Object.assign(st.motion, msg);
       else if (msg.stage === "result") { st.result = msg; if (st.phase === "review" || st.phase === "live") renderPanel(); }
       updateFeedback();
     },
     onAngle,
     onStride,
+    onSymmetry: (msg) => { if (symCard) symCard.onSymmetry(msg); },
     onStatus: sensors.onStatus,
     onError: (msg) => { if (msg.code === "gap") { sensors.onGap(msg); return; } showError(msg.message || "The live session reported an error."); ctx.announce(`Error: ${msg.message}`); },
     onUnknown: (msg) => { console.warn("unknown live message", msg); },
@@ -357,7 +340,7 @@ export async function liveView(root, route, ctx) {
       if (n) n.textContent = samplesText();
     }
     if (flow.trouble !== lastTrouble) { lastTrouble = flow.trouble; ctx.announce(flow.trouble ? flow.title : "Sensor data flowing again"); }
-    angleNumber.classList.toggle("stale", flow.trouble);
+    if (both) bothCard.stale(flow.trouble); else angleNumber.classList.toggle("stale", flow.trouble);
     lastSampleLine.hidden = !flow.trouble;
     if (flow.trouble) lastSampleLine.textContent = lastDataMs === null ? "No sample yet" : `Last sample ${clockText((Date.now() - lastDataMs) / 1000)} ago`;
     const elapsed = st.phase === "live" && typeof st.snapshot.live_t0_s === "number" && tLast !== null ? tLast - st.snapshot.live_t0_s : null;
@@ -374,8 +357,8 @@ export async function liveView(root, route, ctx) {
 
   mount(root,
     h("div", { class: "page-head page-head-compact" }, h("h1", {}, `Live — ${session.athlete_name || "athlete"}`,
-      h("span", { class: "lede" }, ` · ${date(session.date)} · ${side} leg`))),
-    banner, stepsSlot, errorSlot, panel, liveArea, sensors.el, targets, control ? gatewayPanel(id, ctx) : null);
+      h("span", { class: "lede" }, ` · ${date(session.date)} · ${both ? "both knees" : `${side} leg`}`))),
+    banner, stepsSlot, errorSlot, panel, liveArea, symCard ? symCard.el : null, sensors.el, targets, control ? gatewayPanel(id, ctx) : null);
   renderPanel();
   client.connect();
 }

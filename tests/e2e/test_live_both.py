@@ -1,0 +1,85 @@
+"""The live page of a both-knees session in headless Chromium: a simulated athlete limping on the
+left streams four sensors (the test plays the gateway and presses the timed steps once the sensors
+are connected, as a coach at the treadmill would); the page shows the wizard's AA step of each leg in
+turn, then two big numbers (Left, Right), two traces in two colours and the symmetry below it, with
+the limp flagged."""
+
+from __future__ import annotations
+
+import asyncio
+from concurrent.futures import ThreadPoolExecutor
+
+import httpx
+import pytest
+
+from .conftest import api_call, screenshot
+
+pytestmark = pytest.mark.browser
+
+
+def _both_session(server, page) -> int:
+    athlete = page.request.post(f"{server.url}/api/athletes", data={"name": "Both Knees", "side": "right"}).json()
+    return api_call(page.request, "POST", f"{server.url}/api/sessions",
+                    data={"athlete_id": athlete["id"], "date": "2026-12-20", "side": "both"}).json()["id"]
+
+
+def _stream(server, sid: int, rec, press: str | None = None) -> None:
+    """Replay ``rec`` (as fast as acks allow); ``press``: the phase the coach asks for once connected."""
+    from kneetrack.service.live.gateway import Gateway
+
+    headers = {"Authorization": f"Bearer {server.token}"}
+
+    async def pressed():
+        async with httpx.AsyncClient(base_url=server.url, headers=headers, timeout=30) as c:
+            r = await c.post(f"/api/sessions/{sid}/live/phase", json={"phase": press})
+            assert r.status_code == 200, r.text
+
+    url = f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest"
+    gateway = Gateway(rec, url, rate=0, binary=True, token=server.token, once_connected=pressed if press else None)
+    with ThreadPoolExecutor(1) as pool:  # (the page's Playwright loop runs in this thread)
+        report = pool.submit(asyncio.run, gateway.run()).result(timeout=120)
+    assert report.last_acked_seq is not None
+
+
+def test_live_page_shows_both_knees_and_the_symmetry(server, page):
+    from tests.live.synth import limping_stream
+
+    rec, spans, _truth = limping_stream(rate_hz=100.0, walking_s=20.0)
+    aa0, aa1 = spans["aa"]
+    live_from = spans["walking"][0]
+    sid = _both_session(server, page)
+    page.goto(f"{server.url}/#/sessions/{sid}/live")
+    page.wait_for_selector("#btn-still")
+    assert "both knees" in page.locator("h1").inner_text()
+
+    _stream(server, sid, rec.slice_time(0.0, aa0), press="still")
+    page.wait_for_selector("#aa-title:has-text('left leg')", timeout=30_000)  # the wizard names the leg
+    assert "left leg" in page.locator("#btn-aa").inner_text()
+    assert page.locator(".steps .step-current .step-label").inner_text() == "AA left leg"
+    _stream(server, sid, rec.slice_time(aa0, 0.5 * (aa0 + aa1)), press="aa")
+    page.wait_for_selector("#aa-title:has-text('right leg')", timeout=30_000)
+    assert page.locator(".steps .step-current .step-label").inner_text() == "AA right leg"
+    screenshot(page, "live-both-aa-right")
+    _stream(server, sid, rec.slice_time(0.5 * (aa0 + aa1), live_from), press="aa")
+    page.click("#btn-accept", timeout=60_000)
+    page.click("#btn-live", timeout=20_000)
+    page.wait_for_selector("#btn-stop", timeout=20_000)  # live (the sensors come next: the banner waits for them)
+
+    _stream(server, sid, rec.slice_time(live_from, 1e9))
+    # two traces, in two colours, each filled; two big numbers; the symmetry with the limp flagged
+    page.wait_for_function("() => { const p = document.getElementById('live-plot'); return p && p.data && p.data.length === 2"
+                           " && p.data[0].x.length > 100 && p.data[1].x.length === p.data[0].x.length; }", timeout=30_000)
+    colors = page.evaluate("document.getElementById('live-plot').data.map(d => d.line.color)")
+    assert len(set(colors)) == 2
+    names = page.evaluate("document.getElementById('live-plot').data.map(d => d.name)")
+    assert names == ["Left knee", "Right knee"]
+    for leg in ("left", "right"):
+        page.wait_for_function(f"() => /^-?\\d+$/.test(document.getElementById('current-angle-{leg}').textContent)")
+    page.wait_for_selector("#symmetry-list li.symmetry-flagged[data-metric='peak_swing_flexion_deg']", timeout=30_000)
+    swing = page.locator("#symmetry-list li[data-metric='peak_swing_flexion_deg']").inner_text()
+    assert "left" in swing and "right" in swing and "%" in swing and "⚑" in swing
+    assert "⚑" not in page.locator("#symmetry-list li[data-metric='stride_time_s']").inner_text()
+    assert page.locator("#strides-left li").count() > 0 and page.locator("#strides-right li").count() > 0
+    assert page.locator("#sensor-list li").count() == 4
+    screenshot(page, "live-both")
+    assert not page.js_errors, page.js_errors
