@@ -140,3 +140,25 @@ def test_hello_sensors_parse_and_check():
     assert js.rows.shape == (2, 25)
     with pytest.raises(P.ProtocolError, match="24 values"):  # a one-leg frame on a both-knees stream
         P.parse_binary_samples(P.encode_binary_samples(3, t, values[:, :12]), hello)
+
+
+def test_both_knees_rows_known_answers():
+    """A 25-column row is t, the left leg's 12 values, the right's (the bilateral CSV's order); each leg's
+    cut is that leg's one-leg row; interval means are moved column by column, the same for both layouts."""
+    from kneetrack.columns import BILATERAL_COLUMNS, NATIVE_COLUMNS
+    from kneetrack.io.timing import INTERVAL_MEAN
+    from kneetrack.service.live.legs import leg_rows, rows_to_bilateral
+    from kneetrack.service.live.rows import at_time_stamps
+
+    rng = np.random.default_rng(1)
+    rows = np.column_stack([np.arange(50) / 100.0, rng.normal(size=(50, 24))])
+    for k, name in enumerate(BILATERAL_COLUMNS[1:], start=1):
+        leg, rest = name.split("_", 1)
+        assert leg_rows(rows, leg)[:, NATIVE_COLUMNS.index(rest)].tolist() == rows[:, k].tolist()
+    rec = rows_to_bilateral(rows)
+    np.testing.assert_array_equal(rec.right.shank_gyr_rad_s, rows[:, 22:25])
+    np.testing.assert_array_equal(rec.left.thigh_acc_m_s2, rows[:, 1:4])
+    moved = at_time_stamps(rows, INTERVAL_MEAN, 100.0)
+    assert not np.allclose(moved[:, 13:], rows[:, 13:])  # the right leg's values are moved too
+    for leg in LEGS:
+        np.testing.assert_allclose(leg_rows(moved, leg), at_time_stamps(leg_rows(rows, leg), INTERVAL_MEAN, 100.0))

@@ -40,7 +40,8 @@ def at_time_stamps(rows: np.ndarray, sample_timing: str, sample_rate_hz: float |
     so the live estimator's :class:`IntervalMeanMover` gives the same values)."""
     if sample_timing != INTERVAL_MEAN or len(rows) < 2:
         return rows
-    moved = interval_means_to_time_stamps(rows[:, T], rows[:, VALUES], 1.0 / float(sample_rate_hz))
+    # every value column: the one-leg row's 12, or a both-knees row's 24 (kneetrack.service.live.legs)
+    moved = interval_means_to_time_stamps(rows[:, T], rows[:, T + 1:], 1.0 / float(sample_rate_hz))
     return np.column_stack([rows[:, T], moved])
 
 

@@ -27,24 +27,15 @@ import numpy as np
 from kneetrack.io.timing import AT_TIME_STAMPS
 from kneetrack.service.live import phases
 from kneetrack.service.live import protocol as P
-from kneetrack.service.live.both_calibration import BothStillAA
-from kneetrack.service.live.both_estimators import BothEstimators
-from kneetrack.service.live.both_motion import BothMotionCalibration
-from kneetrack.service.live.both_strides import BothStrides
 from kneetrack.service.live.bounds import check_jump
-from kneetrack.service.live.estimator import LiveEstimator, side_check
 from kneetrack.service.live.hooks import DEFAULT_HOOKS, Hooks
-from kneetrack.service.live.legs import N_BILATERAL_COLUMNS
-from kneetrack.service.live.motion_calibration import MotionCalibration
-from kneetrack.service.live.pacer import AnglePacer
 from kneetrack.service.live.phase_requests import PhaseRequests
 from kneetrack.service.live.recorder import Recorder
-from kneetrack.service.live.rows import N_COLUMNS, SHANK_ACC, SHANK_GYR, T, at_time_stamps
+from kneetrack.service.live.rooms import Rooms
+from kneetrack.service.live.rows import T, at_time_stamps
 from kneetrack.service.live.sequencer import Sequencer
 from kneetrack.service.live.state import LiveState
-from kneetrack.service.live.still_aa import StillAACalibration
 from kneetrack.service.live.store import StreamStore
-from kneetrack.service.live.strides_live import LiveStrides
 from kneetrack.service.messages import coach_message
 from kneetrack.vocab import Phase
 
@@ -60,7 +51,7 @@ class GatewayConnection(Protocol):
     async def close(self, code: int, reason: str) -> None: ...
 
 
-class LiveSession(PhaseRequests):
+class LiveSession(Rooms, PhaseRequests):
     """State of one session's live stream. ``publish`` fans a text message out to its viewers.
 
     The work is done by its rooms (``_still_aa``, ``_motion``, ``_estimator``, ``_pacer``,
@@ -92,44 +83,10 @@ class LiveSession(PhaseRequests):
         self._resume_live = self.state.phase == Phase.LIVE
         self.abandoned = False  # another server process owns the session now: nothing is written any more
 
-    def _build_rooms(self, bilateral: bool) -> None:
-        """The rooms of a one-leg stream, or of both knees (docs/live.md, "Both knees")."""
-        self._rooms_bilateral = bilateral
-        self.store.row_width = N_BILATERAL_COLUMNS if bilateral else N_COLUMNS
-        if bilateral:
-            self._strides = BothStrides(self.publish)
-            self._still_aa = BothStillAA(self)
-            self._motion = BothMotionCalibration(self)
-            self._estimator = BothEstimators(self, self._strides, self._emit_both)
-        else:
-            self._strides = LiveStrides(self.publish)
-            self._still_aa = StillAACalibration(self)
-            self._motion = MotionCalibration(self)
-            self._estimator = LiveEstimator(self, self._emit_angles, self._estimator_started)
-        self._pacer = AnglePacer(self.publish, on_flush=lambda: self._strides.maybe_run(self.spawn))
-        if self.phase == Phase.MOTION_CALIBRATING:  # asked for before the sensors said what they are
-            self._motion.begin()
-
     # ------------------------------------------------------------------ state
     @property
     def phase(self) -> Phase:
         return self.state.phase
-
-    @property
-    def bilateral(self) -> bool:
-        """Both knees: four sensors (the stream's hello, or the session's side ``both``)."""
-        side = (self.state.meta or {}).get("side") if self.state.meta is not None else None
-        return side == "both" if side is not None else self.db_side == "both"
-
-    @property
-    def db_side(self) -> str | None:
-        return self._db_side
-
-    @db_side.setter
-    def db_side(self, side: str | None) -> None:
-        self._db_side = side
-        if self.bilateral != self._rooms_bilateral and self.store.n_samples == 0:
-            self._build_rooms(self.bilateral)
 
     @property
     def side(self) -> str:
@@ -379,23 +336,6 @@ class LiveSession(PhaseRequests):
                 self._estimator.feed(batch.rows)
 
     # ------------------------------------------------------------------ angles
-    def _emit_angles(self, t_s: np.ndarray, deg: np.ndarray, rows: np.ndarray,
-                     flags: dict[str, np.ndarray] | None = None) -> None:
-        if self._live_t0_s is None and len(t_s):
-            self._live_t0_s = float(t_s[0])
-        self._strides.add(t_s, deg, rows[:, SHANK_GYR], rows[:, SHANK_ACC])
-        self._pacer.push(t_s, deg, flags)
-
-    def _emit_both(self, t_s: np.ndarray, deg_lr: np.ndarray, flags: dict[str, np.ndarray]) -> None:
-        """Both knees' angles ((n, 2): left, right) of the same samples."""
-        if self._live_t0_s is None and len(t_s):
-            self._live_t0_s = float(t_s[0])
-        self._pacer.push(t_s, deg_lr, flags)
-
-    def _estimator_started(self, cal) -> None:
-        self._strides.shank_axis = cal.flexion_axis_shank
-        self._strides.on_window = side_check(cal, lambda msg: self.error("side_mismatch", msg, fatal=False))
-
     def flush_angles(self) -> None:
         """Send the angles waiting for the pacer now."""
         self._pacer.flush()
