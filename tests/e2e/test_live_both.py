@@ -82,4 +82,6 @@ def test_live_page_shows_both_knees_and_the_symmetry(server, page):
     assert page.locator("#strides-left li").count() > 0 and page.locator("#strides-right li").count() > 0
     assert page.locator("#sensor-list li").count() == 4
     screenshot(page, "live-both")
+    page.click("#btn-stop")  # the stream is stored as a recording (a native bilateral CSV)
+    page.locator("#stopped-recording").wait_for(timeout=30_000)
     assert not page.js_errors, page.js_errors

@@ -162,3 +162,28 @@ def test_both_knees_rows_known_answers():
     assert not np.allclose(moved[:, 13:], rows[:, 13:])  # the right leg's values are moved too
     for leg in LEGS:
         np.testing.assert_allclose(leg_rows(moved, leg), at_time_stamps(leg_rows(rows, leg), INTERVAL_MEAN, 100.0))
+
+
+def test_stream_cli_side_both_replays_a_bilateral_csv(live_server, tmp_path, capsys):
+    """`kneetrack stream FILE --side both`: a native bilateral CSV into a both-knees session, stored
+    exactly; without --side both the file is refused with the line that says so."""
+    import json
+
+    from kneetrack.cli import main
+    from kneetrack.io.bilateral import write_bilateral_csv
+    from kneetrack.service.live.store import StreamStore
+    from kneetrack.simulate.bilateral import simulate_bilateral_trial
+
+    rec = simulate_bilateral_trial("walking", 2.0, 200.0, seed=2).recording
+    path = tmp_path / "both.csv"
+    write_bilateral_csv(rec, path)
+    url = live_server.ws("/ws/sessions/33/ingest")
+    assert main(["stream", str(path), "--side", "both", "--url", url, "--rate", "0", "--binary"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["server_n_samples"] == len(rec) and summary["gaps"] == 0
+    rows = StreamStore(live_server.data_dir / "live" / "session-33").read_rows()
+    assert rows.shape == (len(rec), 25)
+    np.testing.assert_allclose(rows[:, 0], rec.t_s)
+    np.testing.assert_allclose(rows[:, 13:16], rec.right.thigh_acc_m_s2, rtol=1e-6, atol=1e-5)  # float32 frames
+    assert main(["stream", str(path), "--url", url, "--rate", "0"]) != 0
+    assert "--side both" in capsys.readouterr().err
