@@ -85,3 +85,34 @@ def test_live_page_shows_both_knees_and_the_symmetry(server, page):
     page.click("#btn-stop")  # the stream is stored as a recording (a native bilateral CSV)
     page.locator("#stopped-recording").wait_for(timeout=30_000)
     assert not page.js_errors, page.js_errors
+
+
+def test_both_knees_page_parts_known_answers(server, page):
+    """The symmetry line's words and flag, the two-trace figure, the four-sensor gateway command (pure)."""
+    page.goto(f"{server.url}/#/athletes")
+    page.wait_for_selector("h1")
+    got = page.evaluate("""async () => {
+        const b = await import('/js/components/live_both.js');
+        const s = await import('/js/components/sensors.js');
+        const w = await import('/js/components/wizard.js');
+        const m = {left: 44.25, right: 59.45, difference: 15.2, si_pct: 29.3, flagged: true};
+        const t = {left: 1.0975, right: 1.1006, difference: 0.003, si_pct: 0.28, flagged: false};
+        const fig = b.liveFigureBoth(10);
+        return {swing: b.symmetryLine('peak_swing_flexion_deg', m, 10), time: b.symmetryLine('stride_time_s', t, 10),
+                none: b.symmetryLine('range_of_motion_deg', null, 10),
+                traces: fig.data.map(d => [d.name, d.line.color]), legend: fig.layout.showlegend,
+                cmd: s.gatewayCommand('ws://h/ws/sessions/3/ingest', 'T', 'dot', true),
+                one: s.gatewayCommand('ws://h/ws/sessions/3/ingest', 'T', 'dot'),
+                steps: w.BOTH_STEPS.map(x => x.key),
+                stepsEl: w.stepsList('aa_right', w.BOTH_STEPS).querySelector('.step-current .step-label').textContent};
+    }""")
+    assert got["swing"] == {"label": "Peak swing flexion", "flagged": True,
+                            "text": "left 44° · right 59° · index +29 % ⚑ over 10 %"}
+    assert got["time"] == {"label": "Stride time", "flagged": False, "text": "left 1.10 s · right 1.10 s · index +0 %"}
+    assert got["none"]["text"] == "–" and not got["none"]["flagged"]
+    assert [t[0] for t in got["traces"]] == ["Left knee", "Right knee"] and got["traces"][0][1] != got["traces"][1][1]
+    assert got["legend"] is True
+    assert got["cmd"] == ("kneetrack gateway dot --left-thigh ID --left-shank ID --right-thigh ID --right-shank ID "
+                          "--url ws://h/ws/sessions/3/ingest --token T")
+    assert got["one"] == "kneetrack gateway dot --thigh ID --shank ID --url ws://h/ws/sessions/3/ingest --token T"
+    assert got["steps"] == ["still", "aa_left", "aa_right", "review", "live"] and got["stepsEl"] == "AA right leg"
