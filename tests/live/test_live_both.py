@@ -187,3 +187,32 @@ def test_stream_cli_side_both_replays_a_bilateral_csv(live_server, tmp_path, cap
     np.testing.assert_allclose(rows[:, 13:16], rec.right.thigh_acc_m_s2, rtol=1e-6, atol=1e-5)  # float32 frames
     assert main(["stream", str(path), "--url", url, "--rate", "0"]) != 0
     assert "--side both" in capsys.readouterr().err
+
+
+def test_both_knees_calibrated_from_the_motion(live_server):
+    """No still/AA: `motion` calibrates each leg from the walk and goes live with both knees' angles
+    from the request on."""
+    from kneetrack.simulate.bilateral import simulate_bilateral_trial
+
+    trial = simulate_bilateral_trial("walking", 25.0, RATE_HZ, seed=6)
+    rec, sid = trial.recording, 34
+
+    async def main():
+        async with ViewerLog(live_server.ws(f"/ws/sessions/{sid}/live")) as v:
+            await _stream(live_server, sid, rec, once_connected=press(live_server.http, sid, "motion"))
+            st = await wait_phase(live_server.http, sid, "live")
+            await v.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - float(rec.t_s[-1])) < 1e-6)
+            return v, st
+
+    v, st = asyncio.run(main())
+    assert st["calibration"]["status"] == "accepted" and set(st["calibration"]["quality"]) == {"left", "right"}
+    motion = [m for m in v.of("calibration") if m.get("stage") == "motion"]
+    assert motion and {m["leg"] for m in motion} <= {"left", "right"}
+    live = [m for m in v.of("angle") if not m.get("history")]
+    t = np.concatenate([m["t"] for m in live])
+    np.testing.assert_array_equal(t, np.round(rec.t_s, 6))  # from the request on: every sample
+    late = rec.t_s >= 10.0  # once the fit has settled
+    for leg in LEGS:
+        deg = np.concatenate([m[f"knee_flexion_{leg}_deg"] for m in live])
+        rmse = float(np.sqrt(np.mean((deg - trial.knee_flexion_deg[leg])[late] ** 2)))
+        assert rmse < 1.5, (leg, rmse)  # measured 0.13 (left), 0.28 deg (right)
