@@ -216,3 +216,22 @@ def test_both_knees_calibrated_from_the_motion(live_server):
         deg = np.concatenate([m[f"knee_flexion_{leg}_deg"] for m in live])
         rmse = float(np.sqrt(np.mean((deg - trial.knee_flexion_deg[leg])[late] ** 2)))
         assert rmse < 1.5, (leg, rmse)  # measured 0.13 (left), 0.28 deg (right)
+
+
+def test_store_keeps_both_knees_rows_across_a_reopen(tmp_path):
+    """25-column records (KTR2) are read back as they were, after a reopen too; a torn last one is cut off."""
+    from kneetrack.service.live.store import StreamStore
+
+    rows = np.column_stack([np.arange(30) / 100.0, np.arange(30 * 24, dtype=float).reshape(30, 24)])
+    store = StreamStore(tmp_path)
+    store.append(0, rows[:20, 0], rows[:20, 1:])
+    store.append(1, rows[20:, 0], rows[20:, 1:])
+    store.close()
+    import struct
+
+    with open(tmp_path / "stream.bin", "ab") as fh:  # a write of 5 rows cut short by a crash
+        fh.write(struct.pack("<4sQII", b"KTR2", 2, 5, 0) + b"\x00" * 100)
+    again = StreamStore(tmp_path)
+    assert again.n_samples == 30 and again.last_seq == 1
+    np.testing.assert_array_equal(again.read_rows(), rows)
+    np.testing.assert_array_equal(again.read_rows(25), rows[25:])
