@@ -61,7 +61,10 @@ def test_live_page_shows_both_knees_and_the_symmetry(server, page):
     assert page.locator(".steps .step-current .step-label").inner_text() == "AA right leg"
     screenshot(page, "live-both-aa-right")
     _stream(server, sid, rec.slice_time(0.5 * (aa0 + aa1), live_from), press="aa")
-    page.click("#btn-accept", timeout=60_000)
+    page.wait_for_selector("#btn-accept", timeout=60_000)
+    for leg in ("left", "right"):  # each leg's calibration quality
+        assert "AA: amplitude" in page.locator(f"#quality-{leg}").inner_text()
+    page.click("#btn-accept")
     page.click("#btn-live", timeout=20_000)
     page.wait_for_selector("#btn-stop", timeout=20_000)  # live (the sensors come next: the banner waits for them)
 

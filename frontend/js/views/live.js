@@ -210,7 +210,9 @@ export async function liveView(root, route, ctx) {
         content = [h("h2", {}, "3 · Check the calibration"),
           h("p", { class: "big-text" }, "Accept if the athlete did both tasks as asked; otherwise redo."),
           h("div", { class: "button-row" }, focus, btn("↺ Redo", "redo")),
-          h("details", { open: true }, h("summary", {}, "Quality report"), qualityList(q))];
+          ...(both && q && q.left ? [["left", "Left leg"], ["right", "Right leg"]].map(([leg, label]) => h("details",
+            { open: true, id: `quality-${leg}` }, h("summary", {}, `Quality report: ${label.toLowerCase()}`), qualityList(q[leg])))
+            : [h("details", { open: true }, h("summary", {}, "Quality report"), qualityList(q))])];
         break;
       }
       case "ready":
