@@ -11,20 +11,40 @@ leg's to its strides."""
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from kneetrack.bilateral import LEGS
-from kneetrack.service.live.estimator import LiveEstimator, side_check
+from kneetrack.service.live.estimator import LiveEstimator
 from kneetrack.service.live.legs import LegView
 from kneetrack.service.live.rows import SHANK_ACC, SHANK_GYR
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
-
     from kneetrack.service.live.both_strides import BothStrides
     from kneetrack.service.live.session import LiveSession
+
+
+def _side_check(cal, warn: Callable[[str], None]) -> Callable[[np.ndarray], None]:
+    """Once per live segment and leg: the angle bends the wrong way (both knees: a leg's sensors are
+    probably the other leg's; the one-leg check, :func:`kneetrack.service.live.estimator.side_check`,
+    with the advice of a both-knees session)."""
+    from kneetrack.checks import mirrored_side_warning
+
+    told = False
+
+    def check(deg: np.ndarray) -> None:
+        nonlocal told
+        if told:
+            return
+        message = mirrored_side_warning(deg, cal, fix="check that the left and right sensors are not swapped "
+                                        "(the gateway's --left-... and --right-... ids), then run Still and AA again")
+        if message:
+            told = True
+            warn(message)
+
+    return check
 
 
 class _Joiner:
@@ -81,8 +101,8 @@ class BothEstimators:
         def started(cal) -> None:
             s = self.strides.legs[leg]
             s.shank_axis = cal.flexion_axis_shank
-            s.on_window = side_check(cal, lambda msg: self.sess.error("side_mismatch", f"{leg} leg: {msg}",
-                                                                      fatal=False, leg=leg))
+            s.on_window = _side_check(cal, lambda msg: self.sess.error("side_mismatch", f"{leg.capitalize()} knee: {msg}",
+                                                                       fatal=False, leg=leg))
         return started
 
     def discard(self) -> None:
