@@ -235,3 +235,50 @@ def test_store_keeps_both_knees_rows_across_a_reopen(tmp_path):
     assert again.n_samples == 30 and again.last_seq == 1
     np.testing.assert_array_equal(again.read_rows(), rows)
     np.testing.assert_array_equal(again.read_rows(25), rows[25:])
+
+
+def test_both_knees_page_opened_late_and_a_server_restart(tmp_path):
+    """A viewer opening mid-stream gets both knees' last seconds, each leg's strides and the last
+    symmetry; after a server restart in live the session rebuilds both estimators and goes on."""
+    from kneetrack.service.live.app import create_live_app
+    from kneetrack.simulate.bilateral import simulate_bilateral_trial
+
+    from .conftest import running
+
+    trial = simulate_bilateral_trial("walking", 24.0, RATE_HZ, seed=6)
+    rec, sid, data, split = trial.recording, 35, tmp_path / "data", 16.0
+
+    async def first(srv):
+        await _stream(srv, sid, rec.slice_time(0.0, split), once_connected=press(srv.http, sid, "motion"))
+        await wait_phase(srv.http, sid, "live")
+        async with ViewerLog(srv.ws(f"/ws/sessions/{sid}/live")) as late:
+            await late.wait_for(lambda m: m["type"] == "symmetry")
+            return late
+
+    async def second(srv):
+        async with ViewerLog(srv.ws(f"/ws/sessions/{sid}/live")) as v:
+            assert (await get_state(srv.http, sid))["phase"] == "live"
+            await _stream(srv, sid, rec.slice_time(split, 1e9))
+            await v.wait_for(lambda m: m["type"] == "angle" and abs(m["t"][-1] - float(rec.t_s[-1])) < 1e-6)
+            assert (await post_phase(srv.http, sid, "stop")).json()["phase"] == "stopped"
+            return v
+
+    with running(create_live_app(data)) as srv:
+        late = asyncio.run(first(srv))
+        port = srv.port
+    hist = late.of("angle")[0]
+    assert hist["history"] and len(hist["knee_flexion_left_deg"]) == len(hist["t"]) == len(hist["knee_flexion_right_deg"])
+    assert hist["t"][-1] - hist["t"][0] == pytest.approx(10.0, abs=0.05)
+    assert {s["leg"] for s in late.of("stride")} == {"left", "right"}
+    with running(create_live_app(data), port=port) as srv:
+        v = asyncio.run(second(srv))
+    live = [m for m in v.of("angle") if not m.get("history")]
+    t = np.concatenate([m["t"] for m in live])
+    after = rec.t_s[rec.t_s >= split]
+    np.testing.assert_array_equal(t, np.round(after, 6))  # only the new packets' angles
+    for leg in LEGS:
+        deg = np.concatenate([m[f"knee_flexion_{leg}_deg"] for m in live])
+        rmse = float(np.sqrt(np.mean((deg - trial.knee_flexion_deg[leg][rec.t_s >= split]) ** 2)))
+        assert rmse < 1.5, (leg, rmse)
+    stored = read_bilateral_csv(data / "live" / f"session-{sid}" / "live-000.csv")
+    np.testing.assert_allclose(stored.t_s, rec.t_s, atol=1e-6)
