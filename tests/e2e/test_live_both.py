@@ -23,8 +23,9 @@ def _both_session(server, page) -> int:
                     data={"athlete_id": athlete["id"], "date": "2026-12-20", "side": "both"}).json()["id"]
 
 
-def _stream(server, sid: int, rec, press: str | None = None) -> None:
-    """Replay ``rec`` (as fast as acks allow); ``press``: the phase the coach asks for once connected."""
+def _stream(server, sid: int, rec, press: str | None = None, rate: float = 0.0, wait: bool = True):
+    """Replay ``rec`` (``rate`` 0: as fast as acks allow); ``press``: the phase the coach asks for once
+    connected. ``wait`` False: in the background (-> the pool and the replay's future)."""
     from kneetrack.service.live.gateway import Gateway
 
     headers = {"Authorization": f"Bearer {server.token}"}
@@ -35,10 +36,15 @@ def _stream(server, sid: int, rec, press: str | None = None) -> None:
             assert r.status_code == 200, r.text
 
     url = f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest"
-    gateway = Gateway(rec, url, rate=0, binary=True, token=server.token, once_connected=pressed if press else None)
-    with ThreadPoolExecutor(1) as pool:  # (the page's Playwright loop runs in this thread)
-        report = pool.submit(asyncio.run, gateway.run()).result(timeout=120)
-    assert report.last_acked_seq is not None
+    gateway = Gateway(rec, url, rate=rate, binary=True, token=server.token, once_connected=pressed if press else None)
+    pool = ThreadPoolExecutor(1)  # (the page's Playwright loop runs in this thread)
+    future = pool.submit(asyncio.run, gateway.run())
+    if not wait:
+        return pool, future
+    try:
+        assert future.result(timeout=120).last_acked_seq is not None
+    finally:
+        pool.shutdown()
 
 
 def test_live_page_shows_both_knees_and_the_symmetry(server, page):
@@ -68,7 +74,8 @@ def test_live_page_shows_both_knees_and_the_symmetry(server, page):
     page.click("#btn-live", timeout=20_000)
     page.wait_for_selector("#btn-stop", timeout=20_000)  # live (the sensors come next: the banner waits for them)
 
-    _stream(server, sid, rec.slice_time(live_from, 1e9))
+    # the walk in real time x2: the page is looked at while the sensors stream
+    pool, replay = _stream(server, sid, rec.slice_time(live_from, 1e9), rate=2.0, wait=False)
     # two traces, in two colours, each filled; two big numbers; the symmetry with the limp flagged
     page.wait_for_function("() => { const p = document.getElementById('live-plot'); return p && p.data && p.data.length === 2"
                            " && p.data[0].x.length > 100 && p.data[1].x.length === p.data[0].x.length; }", timeout=30_000)
@@ -84,7 +91,9 @@ def test_live_page_shows_both_knees_and_the_symmetry(server, page):
     assert "⚑" not in page.locator("#symmetry-list li[data-metric='stride_time_s']").inner_text()
     assert page.locator("#strides-left li").count() > 0 and page.locator("#strides-right li").count() > 0
     assert page.locator("#sensor-list li").count() == 4
-    screenshot(page, "live-both")
+    screenshot(page, "live-both", full_page=True)
+    assert replay.result(timeout=120).last_acked_seq is not None
+    pool.shutdown()
     page.click("#btn-stop")  # the stream is stored as a recording (a native bilateral CSV)
     page.locator("#stopped-recording").wait_for(timeout=30_000)
     assert not page.js_errors, page.js_errors

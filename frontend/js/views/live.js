@@ -101,7 +101,7 @@ export async function liveView(root, route, ctx) {
     strideTitle.textContent = last && last.kind === "repetition" ? "Peak flexion per repetition" : "Peak flexion per stride";
     if (both) { // each leg's own list, left then right
       mount(strideBody, ...[["left", "Left"], ["right", "Right"]].map(([leg, label]) => h("div", { class: "strides-leg", id: `strides-${leg}` },
-        h("h3", {}, `${label} leg`), ...boutList(st.strides.filter((s) => s.leg === leg), target))));
+        h("h3", {}, `${label} leg`), ...boutList(st.strides.filter((s) => s.leg === leg), target, 4))));
       return;
     }
     mount(strideBody, boutList(st.strides, target));
@@ -346,7 +346,8 @@ export async function liveView(root, route, ctx) {
     lastSampleLine.hidden = !flow.trouble;
     if (flow.trouble) lastSampleLine.textContent = lastDataMs === null ? "No sample yet" : `Last sample ${clockText((Date.now() - lastDataMs) / 1000)} ago`;
     const elapsed = st.phase === "live" && typeof st.snapshot.live_t0_s === "number" && tLast !== null ? tLast - st.snapshot.live_t0_s : null;
-    const nStrides = st.strides.length ? st.strides[st.strides.length - 1].index + 1 : st.snapshot.n_strides || 0;
+    const nStrides = both ? st.strides.length || st.snapshot.n_strides || 0
+      : st.strides.length ? st.strides[st.strides.length - 1].index + 1 : st.snapshot.n_strides || 0;
     liveCounts.textContent = elapsed === null ? "" : `Elapsed ${clockText(elapsed)} · ${nStrides} ${st.strides.length && st.strides[st.strides.length - 1].kind === "repetition" ? "repetitions" : "strides"}`;
     return pv;
   }
