@@ -87,3 +87,19 @@ def test_four_sensors_over_udp_into_a_both_knees_session(live_server):
                     for src in ("left", "right")}
             other = "right" if leg == "left" else "left"
             assert errs[leg] < 0.05 and errs[other] > 3 * errs[leg], (leg, seg, errs)
+
+
+def test_gateway_cli_refuses_a_mixed_or_incomplete_set_of_sensors(capsys):
+    """Both kinds of ids, three of the four, or --side both with two: one line saying what to give."""
+    from kneetrack.cli import main
+
+    url = ["--url", "ws://127.0.0.1:9/ws/sessions/1/ingest"]
+    cases = [(["--thigh", "a", "--shank", "b", "--left-thigh", "c"], "not both kinds"),
+             (["--left-thigh", "a", "--left-shank", "b", "--right-thigh", "c"], "--right-shank"),
+             (["--thigh", "a", "--shank", "b", "--side", "both"], "four sensors"),
+             (["--left-thigh", "a", "--left-shank", "b", "--right-thigh", "c", "--right-shank", "d", "--side", "left"],
+              "both knees")]
+    for ids, words in cases:
+        assert main(["gateway", "line", "--udp-port", "9", *ids, *url]) != 0
+        err = capsys.readouterr().err
+        assert words in err and "Traceback" not in err, err

@@ -37,9 +37,9 @@ def _list(args, fam) -> int:
         print(f"kneetrack gateway: no {fam.name} sensor heard within {args.list_s:g} s; are they on, and sending "
               "to this computer?", file=sys.stderr)
         return 1
-    print(f"{'id':<32} {'role':<6} {'battery':>8} {'signal':>8} {'rate':>9}")
+    print(f"{'id':<32} {'role':<11} {'battery':>8} {'signal':>8} {'rate':>9}")
     for r in rows:
-        print(f"{r['id']:<32} {r['role'] or '-':<6} {_fmt(r['battery_pct'], '%'):>8} "
+        print(f"{r['id']:<32} {r['role'] or '-':<11} {_fmt(r['battery_pct'], '%'):>8} "
               f"{_fmt(r['rssi_dbm'], 'dBm'):>8} {_fmt(r['rate_hz'], 'Hz', 1):>9}")
     return 0
 
@@ -60,6 +60,9 @@ def run(args: argparse.Namespace) -> int:
     ids = sensor_ids(args)  # --thigh/--shank, or the four of both knees
     if len(ids) == 4 and args.side not in (None, "both"):
         raise InputError(f"four sensors are both knees; leave out --side {args.side} (or say --side both).")
+    if args.side == "both" and len(ids) != 4:
+        raise InputError("--side both streams four sensors: give --left-thigh ID --left-shank ID --right-thigh ID "
+                         "--right-shank ID (kneetrack gateway SOURCE --list shows the ids).")
     if args.rate_hz is not None and not 10 <= args.rate_hz <= 4000:
         raise InputError("--rate-hz must be between 10 and 4000.")
     options = GatewayOptions(urls=args.url, token=args.token or os.environ.get("KNEETRACK_TOKEN") or None,
