@@ -17,6 +17,7 @@ from kneetrack.service.live.legs import N_BILATERAL_COLUMNS
 from kneetrack.service.live.motion_calibration import MotionCalibration
 from kneetrack.service.live.pacer import AnglePacer
 from kneetrack.service.live.rows import N_COLUMNS, SHANK_ACC, SHANK_GYR
+from kneetrack.service.live.state import CalibrationStatus
 from kneetrack.service.live.still_aa import StillAACalibration
 from kneetrack.service.live.strides_live import LiveStrides
 from kneetrack.vocab import Phase
@@ -29,6 +30,9 @@ class Rooms:
         """The rooms of a one-leg stream, or of both knees (docs/live.md, "Both knees")."""
         self._rooms_bilateral = bilateral
         self.store.row_width = N_BILATERAL_COLUMNS if bilateral else N_COLUMNS
+        cal = self.state.calibration
+        if cal is not None and ("legs" in cal) != bilateral:  # a calibration of the other kind of stream
+            self.state.calibration, self.state.calibration_status = None, CalibrationStatus.NONE
         if bilateral:
             self._strides = BothStrides(self.publish)
             self._still_aa = BothStillAA(self)
