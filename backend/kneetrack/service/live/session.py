@@ -135,7 +135,7 @@ class LiveSession(Rooms, PhaseRequests):
             "rejected_packets": st.rejected,
             "live_t0_s": self._live_t0_s,
             "n_strides": self._strides.count,
-            "side": "both" if self.bilateral else self.side,
+            "side": "both" if self.bilateral else self.side if self.state.meta else (self.db_side or self.side),
             "aa_leg": getattr(self._still_aa, "aa_leg", None) if self.bilateral else None,  # both knees: the AA's leg, now or next
         }
 
