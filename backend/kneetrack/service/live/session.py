@@ -28,18 +28,14 @@ from kneetrack.io.timing import AT_TIME_STAMPS
 from kneetrack.service.live import phases
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.bounds import check_jump
-from kneetrack.service.live.estimator import LiveEstimator, side_check
 from kneetrack.service.live.hooks import DEFAULT_HOOKS, Hooks
-from kneetrack.service.live.motion_calibration import MotionCalibration
-from kneetrack.service.live.pacer import AnglePacer
 from kneetrack.service.live.phase_requests import PhaseRequests
 from kneetrack.service.live.recorder import Recorder
-from kneetrack.service.live.rows import SHANK_ACC, SHANK_GYR, T, at_time_stamps
+from kneetrack.service.live.rooms import Rooms
+from kneetrack.service.live.rows import T, at_time_stamps
 from kneetrack.service.live.sequencer import Sequencer
 from kneetrack.service.live.state import LiveState
-from kneetrack.service.live.still_aa import StillAACalibration
 from kneetrack.service.live.store import StreamStore
-from kneetrack.service.live.strides_live import LiveStrides
 from kneetrack.service.messages import coach_message
 from kneetrack.vocab import Phase
 
@@ -55,7 +51,7 @@ class GatewayConnection(Protocol):
     async def close(self, code: int, reason: str) -> None: ...
 
 
-class LiveSession(PhaseRequests):
+class LiveSession(Rooms, PhaseRequests):
     """State of one session's live stream. ``publish`` fans a text message out to its viewers.
 
     The work is done by its rooms (``_still_aa``, ``_motion``, ``_estimator``, ``_pacer``,
@@ -70,17 +66,13 @@ class LiveSession(PhaseRequests):
         self.state = LiveState.load(self.store)
         last_seq = self.store.last_seq if self.store.last_seq is not None else self.state.last_seq
         self._sequencer = Sequencer(last_seq, last_t_s=self.store.last_t_s)
-        self.db_side: str | None = None  # the session's side in the service database, if known
+        self._db_side: str | None = None  # the session's side in the service database, if known
         self.gateway_connected = False
         self._gateway: GatewayConnection | None = None  # the connection whose packets count
         self.last_status: str | None = None  # the gateway's last `status` message (viewers joining get it)
         self._lock = asyncio.Lock()  # serialises packet handling between a gateway and its replacement
         self._tasks: set[asyncio.Task] = set()
-        self._strides = LiveStrides(publish)
-        self._pacer = AnglePacer(publish, on_flush=lambda: self._strides.maybe_run(self.spawn))
-        self._still_aa = StillAACalibration(self)
-        self._motion = MotionCalibration(self)
-        self._estimator = LiveEstimator(self, self._emit_angles, self._estimator_started)
+        self._build_rooms(self.bilateral)
         self._recorder = Recorder(self)
         self._live_t0_s: float | None = None  # device time of the first live angle
         self._last_tick_s = 0.0  # monotonic time of the last phase message sent while streaming
@@ -143,6 +135,8 @@ class LiveSession(PhaseRequests):
             "rejected_packets": st.rejected,
             "live_t0_s": self._live_t0_s,
             "n_strides": self._strides.count,
+            "side": "both" if self.bilateral else self.side if self.state.meta else (self.db_side or self.side),
+            "aa_leg": getattr(self._still_aa, "aa_leg", None) if self.bilateral else None,  # both knees: the AA's leg, now or next
         }
 
     def set_status(self, status) -> None:
@@ -263,6 +257,8 @@ class LiveSession(PhaseRequests):
             if self.state.meta is None or self.store.n_samples == 0:
                 self.state.meta = hello.to_meta()
                 self.state.meta["side"] = hello.side or self.db_side or "right"
+                if self.bilateral != self._rooms_bilateral:
+                    self._build_rooms(self.bilateral)
                 self.save()
             self._sequencer.reset_pending()
 
@@ -340,17 +336,6 @@ class LiveSession(PhaseRequests):
                 self._estimator.feed(batch.rows)
 
     # ------------------------------------------------------------------ angles
-    def _emit_angles(self, t_s: np.ndarray, deg: np.ndarray, rows: np.ndarray,
-                     flags: dict[str, np.ndarray] | None = None) -> None:
-        if self._live_t0_s is None and len(t_s):
-            self._live_t0_s = float(t_s[0])
-        self._strides.add(t_s, deg, rows[:, SHANK_GYR], rows[:, SHANK_ACC])
-        self._pacer.push(t_s, deg, flags)
-
-    def _estimator_started(self, cal) -> None:
-        self._strides.shank_axis = cal.flexion_axis_shank
-        self._strides.on_window = side_check(cal, lambda msg: self.error("side_mismatch", msg, fatal=False))
-
     def flush_angles(self) -> None:
         """Send the angles waiting for the pacer now."""
         self._pacer.flush()
