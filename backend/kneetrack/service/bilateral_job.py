@@ -106,9 +106,9 @@ def _leg_bouts(result: BilateralResult, rec, leg: str) -> list[dict[str, Any]]:
     if found is None:
         return []
     out = []
-    for b in bouts.analyse_spans(found[0], found[1]):
-        out.append({k: v for k, v in b.items() if k not in ("items", "cycle")}
-                   | {"n_cycles": len(b.get("items") or [])})
+    for b in bouts.analyse_spans(found[0], found[1]):  # a gait bout keeps its strides: the symmetry pairs them
+        keep = ("cycle",) if b.get("cycle_kind") == "stride" else ("items", "cycle")
+        out.append({k: v for k, v in b.items() if k not in keep} | {"n_cycles": len(b.get("items") or [])})
     return json_safe(out)
 
 

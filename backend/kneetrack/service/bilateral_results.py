@@ -78,12 +78,22 @@ def load(store: FileStore, rec: Recording) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------- symmetry
+def gait_strides(data: dict[str, Any], leg: str) -> list[dict[str, Any]]:
+    """A leg's gait strides: the recording's when it was analysed as gait (its motion label), else those
+    of its gait bouts (walking, running: a live session or a mixed recording; kneetrack.bouts)."""
+    st = (data.get("strides") or {}).get(leg) or {}
+    if st.get("kind") == "gait":
+        return st.get("items") or []
+    return [s for b in (data.get("bouts") or {}).get(leg) or [] if b.get("cycle_kind") == "stride"
+            for s in b.get("items") or []]
+
+
 def symmetry_of(data: dict[str, Any], threshold: float) -> dict[str, Any] | None:
     """The symmetry of the stored strides at ``threshold`` % (None when a leg has no gait strides)."""
-    st = data.get("strides") or {}
-    if not all((st.get(leg) or {}).get("kind") == "gait" for leg in LEGS):
+    left, right = (gait_strides(data, leg) for leg in LEGS)
+    if not (left and right):
         return None
-    return symmetry(st["left"]["items"], st["right"]["items"], SymmetryParams(threshold_pct=threshold))
+    return symmetry(left, right, SymmetryParams(threshold_pct=threshold))
 
 
 def _cycle(strides: dict[str, Any] | None) -> dict[str, Any] | None:

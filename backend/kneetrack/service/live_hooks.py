@@ -17,6 +17,16 @@ from kneetrack.service.storage import FileStore, sha256_file
 from kneetrack.vocab import FileRole, Role
 
 
+def live_calibration(stored: dict | None) -> dict | None:
+    """A session's stored calibration in the live session's shape: one leg's as it is; both legs'
+    (``{"bilateral": true, "left": ..., "right": ...}``, service.bilateral_job) as the live
+    ``{"side": "both", "legs": {leg: ...}, "quality": {leg: ...}}`` (service.live.both_calibration)."""
+    if not stored or not stored.get("bilateral"):
+        return stored
+    legs = {leg: stored[leg] for leg in ("left", "right")}
+    return {"side": "both", "legs": legs, "quality": {leg: (legs[leg] or {}).get("quality") for leg in legs}}
+
+
 class ServiceLiveHooks:
     def __init__(self, factory, store: FileStore, jobs: JobRunner):
         self.factory, self.store, self.jobs = factory, store, jobs
@@ -26,7 +36,7 @@ class ServiceLiveHooks:
             s = db.get(Session, session_id)
             if s is None:
                 return None
-            return {"side": s.side, "calibration": s.calibration}
+            return {"side": s.side, "calibration": live_calibration(s.calibration)}
 
     def store_recording(self, session_id: int, csv_path: Path, *, role: str = "trial", motion: str = "live",
                         meta: dict[str, Any] | None = None) -> int | None:
