@@ -192,8 +192,8 @@ def test_four_sensor_files_uploaded_in_the_dashboard(server, page, tmp_path):
     assert item.locator('select[id$="-side"]').input_value() == "both"
     item.locator('input[id$="-motion"]').fill("walking")
     page.click("#upload-all")
-    item.locator(".badge-done").wait_for()
-    rec_id = int(item.locator(".badge-done").inner_text().split("#")[1].split()[0])
+    page.wait_for_selector(f'.upload-item[data-file="{names}"][data-state="done"]', timeout=120_000)
+    rec_id = int(item.locator('a[href*="/recordings/"]').first.inner_text().lstrip("#"))
     deadline = time.monotonic() + 120
     while (status := api_call(req, "GET", f"{server.url}/api/recordings/{rec_id}").json()["status"]) not in ("done", "failed"):
         assert time.monotonic() < deadline
