@@ -51,18 +51,10 @@ const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
 
 /**
  * fetch + JSON + error mapping. `json` is sent as a JSON body, `form` as multipart.
- * `retryNotFound`: a GET of something just created may briefly answer 404 while
- * the server is still committing it; retry a few times before showing "not found".
+ * A 404 is final: the server commits before it answers a create (api/deps.py), so what is not
+ * found is not there, and the page says so at once (no retries).
  */
-export async function request(method, path, { json, form, query, retryNotFound = false } = {}) {
-  for (let attempt = 0; retryNotFound && attempt < 4; attempt += 1) {
-    try {
-      return await requestOnce(method, path, { json, form, query });
-    } catch (e) {
-      if (!(e instanceof ApiError) || e.status !== 404) throw e;
-      await sleep(250 * (attempt + 1));
-    }
-  }
+export function request(method, path, { json, form, query } = {}) {
   return requestOnce(method, path, { json, form, query });
 }
 
@@ -138,13 +130,13 @@ export const api = {
   health: () => request("GET", "/health"),
   listAthletes: (q) => request("GET", "/api/athletes", { query: { q } }),
   createAthlete: (body) => request("POST", "/api/athletes", { json: body }),
-  getAthlete: (id) => request("GET", `/api/athletes/${id}`, { retryNotFound: true }),
+  getAthlete: (id) => request("GET", `/api/athletes/${id}`),
   listSessions: (athleteId) => request("GET", "/api/sessions", { query: { athlete_id: athleteId } }),
   createSession: (body) => request("POST", "/api/sessions", { json: body }),
-  getSession: (id) => request("GET", `/api/sessions/${id}`, { retryNotFound: true }),
+  getSession: (id) => request("GET", `/api/sessions/${id}`),
   uploadRecording: (sessionId, form, onProgress) =>
     uploadForm(`/api/sessions/${sessionId}/recordings`, form, onProgress),
-  getRecording: (id) => request("GET", `/api/recordings/${id}`, { retryNotFound: true }),
+  getRecording: (id) => request("GET", `/api/recordings/${id}`),
   methods: () => request("GET", "/api/methods"),
   /** The stored angle; with `method` (another method) a 202 body while it is computed: see kneeAngleByMethod. */
   kneeAngle: (id, maxPoints = 6000, method) =>

@@ -99,11 +99,17 @@ function setCrumbs(items) {
       : h("span", { "aria-current": i === items.length - 1 ? "page" : null }, item.label)))));
 }
 
-async function render() {
+let renders = 0;
+
+/** Render the page of the location's hash; `navigation`: a new page, so the old one goes at once
+ * (a re-render after a save keeps it on screen until the new one is ready). */
+async function render({ navigation = false } = {}) {
   for (const fn of cleanups) { try { fn(); } catch { /* a view's cleanup must not block the next */ } }
   cleanups = [];
+  const mine = ++renders;
   let route = parseHash(location.hash);
   const root = document.getElementById("app");
+  if (navigation) mount(root, h("p", { class: "loading" }, "Loading…"));
   if (auth.setupRequired && route.name !== "setup") route = { name: "setup", params: {}, query: {}, path: "/setup" };
   if (!OPEN.has(route.name) && !auth.userLoaded) {
     try {
@@ -144,7 +150,8 @@ async function render() {
   try {
     await view(root, route, ctx);
   } catch (e) {
-    mount(root, h("section", { class: "card error-card", role: "alert" },
+    if (mine !== renders) return; // the coach has moved on: this page's error is not theirs
+    mount(root, h("section", { class: "card error-card", role: "alert", id: e.status === 404 ? "not-found" : null },
       h("h1", {}, e.status === 404 ? "Not found" : "Something went wrong"),
       h("p", { class: "error-text" }, e.message || String(e)),
       h("p", {}, h("a", { href: "#/athletes" }, "Back to the athletes list"))));
@@ -166,7 +173,7 @@ async function checkServer() {
   }
 }
 
-window.addEventListener("hashchange", () => { render(); document.getElementById("app").focus({ preventScroll: true }); });
+window.addEventListener("hashchange", () => { render({ navigation: true }); document.getElementById("app").focus({ preventScroll: true }); });
 window.addEventListener("DOMContentLoaded", async () => {
   if (!location.hash) history.replaceState(null, "", "#/athletes");
   await loadStatus();

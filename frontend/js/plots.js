@@ -155,6 +155,22 @@ export function cycleFigure(cycles, { showCurves = true, xTitle = "Gait cycle (%
 }
 
 /** Progress of one metric across sessions: mean with ± SD error bars. */
+const DAY_MS = 86400000;
+const isoDay = (ms) => new Date(ms).toISOString().slice(0, 10);
+
+/** A date axis for session dates ("YYYY-MM-DD"), one session or many: at least two weeks wide,
+ * padded either side, whole-day ticks labelled as dates, never as times of day (pure). */
+export function sessionDateAxis(dates) {
+  const days = dates.map((d) => Date.parse(`${String(d).slice(0, 10)}T00:00:00Z`)).filter(Number.isFinite);
+  if (!days.length) return { type: "date", tickformat: "%-d %b %Y" };
+  const lo = Math.min(...days), hi = Math.max(...days);
+  const pad = Math.max(3 * DAY_MS, (hi - lo) * 0.08, (14 * DAY_MS - (hi - lo)) / 2);
+  const spanDays = (hi - lo + 2 * pad) / DAY_MS;
+  const stepDays = [1, 2, 7, 14, 30.4375, 91.3125, 182.625, 365.25].find((k) => spanDays / k <= 8) || 365.25;
+  const dtick = stepDays >= 30 ? `M${Math.round(stepDays / 30.4375)}` : stepDays * DAY_MS;
+  return { type: "date", range: [isoDay(lo - pad), isoDay(hi + pad)], dtick, tickformat: "%-d %b %Y", hoverformat: "%-d %b %Y" };
+}
+
 export function progressFigure(points, metricLabel) {
   const sorted = [...points].sort((a, b) => String(a.date).localeCompare(String(b.date)));
   return {
@@ -166,7 +182,7 @@ export function progressFigure(points, metricLabel) {
       text: sorted.map((p) => `n = ${p.n}`),
       hovertemplate: "%{x}: %{y:.1f} (%{text})<extra></extra>",
     }],
-    layout: baseLayout({ xaxis: axis("Session date", { type: "date" }), yaxis: axis(metricLabel), hovermode: "closest" }),
+    layout: baseLayout({ xaxis: axis("Session date", sessionDateAxis(sorted.map((p) => p.date))), yaxis: axis(metricLabel), hovermode: "closest" }),
   };
 }
 

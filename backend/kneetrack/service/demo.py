@@ -33,6 +33,12 @@ DEMO_COACH = "demo-coach"
 
 
 def _marker(folder: Path) -> str:
+    """The demo session's notes, in the coach's words (the dashboard shows them)."""
+    return f"Simulated sample session ({folder.name}) loaded by the demo: not a real athlete."
+
+
+def _old_marker(folder: Path) -> str:
+    """The notes the demo wrote before (data folders made then are still found, not loaded twice)."""
     return f"Simulated sample session loaded from sample_sessions/{folder.name} by `kneetrack demo`."
 
 
@@ -65,7 +71,7 @@ def load_sample_session(app: FastAPI, folder: Path, timeout_s: float = 300.0) ->
     marker = _marker(folder)
     with session_scope(factory) as db:
         coach = demo_coach(db)
-        existing = db.scalars(select(Session).join(Athlete).where(Session.notes == marker,
+        existing = db.scalars(select(Session).join(Athlete).where(Session.notes.in_((marker, _old_marker(folder))),
                                                                   Athlete.club_id == coach.club_id)).first()
         if existing is not None:
             return existing.id

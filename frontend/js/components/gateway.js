@@ -52,9 +52,10 @@ export function newTokenBox(created) {
     h("div", {}, "Token: ", h("code", { class: "token-text", id: "new-token-text" }, created.token), " ", copy),
     h("div", { class: "hint" }, "Ingest link: ", h("code", { class: "token-text" }, link)),
     qr ? h("div", { class: "qr-code", id: "new-token-qr" }, qr) : null,
-    h("p", { class: "hint" }, "Sensors: ", h("code", { class: "token-text", id: "new-token-gateway-command" },
-      `kneetrack gateway ngimu --thigh-port 8001 --shank-port 8002 --url ${created.ingest_url} --token ${created.token}`)),
-    h("p", { class: "hint" }, "Or replay a file: ", h("code", {}, `kneetrack stream FILE --url ${created.ingest_url} --token TOKEN`)));
+    h("details", { class: "raw-details" }, h("summary", {}, "Details: the gateway commands"),
+      h("p", { class: "hint" }, "Sensors: ", h("code", { class: "token-text", id: "new-token-gateway-command" },
+        `kneetrack gateway ngimu --thigh-port 8001 --shank-port 8002 --url ${created.ingest_url} --token ${created.token}`)),
+      h("p", { class: "hint" }, "Or replay a file: ", h("code", {}, `kneetrack stream FILE --url ${created.ingest_url} --token TOKEN`))));
 }
 
 export function gatewayPanel(sessionId, ctx) {

@@ -73,7 +73,7 @@ export function sensorsPanel(sessionId) {
     gapLine.textContent = state.gaps ? gapText(state.gaps) : "";
     command.textContent = gatewayCommand(ingestUrl(sessionId), state.token);
     commandHint.textContent = state.token
-      ? "With the token just created. Other sensors: dot (Movella DOT over Bluetooth) or line (CSV lines); see docs/gateway.md."
+      ? "With the token just created. Other sensors: Movella DOT over Bluetooth, or a stream of text lines (the gateway guide)."
       : "TOKEN: create a gateway token below (Gateway tokens); the command then appears here with it.";
   }
   // a token created in the Gateway tokens panel (components/gateway.js) fills in the command
@@ -82,7 +82,9 @@ export function sensorsPanel(sessionId) {
 
   const el = h("section", { class: "card sensors-panel", id: "sensors-panel", "aria-label": "Sensors" },
     h("h2", { class: "card-title" }, "Sensors"), gatewayLine, rows, warn, gapLine,
-    h("p", { class: "hint" }, "At the treadmill, run:"), h("p", {}, command), commandHint);
+    h("p", { class: "hint" }, "No sensors yet? Start the sensor gateway on the computer beside the treadmill."),
+    h("details", { class: "raw-details", id: "gateway-setup" }, h("summary", {}, "Details: the gateway command"),
+      h("p", {}, command), commandHint));
   render();
   return {
     el,

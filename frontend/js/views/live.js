@@ -177,8 +177,9 @@ export async function liveView(root, route, ctx) {
         content = [h("div", { class: "wizard" }, athleteIllustration("still", side),
           h("div", { class: "wizard-text" }, h("h2", {}, "1 · Stand still"),
             h("p", { class: "big-text" }, "Athlete stands upright, legs straight, weight on both feet, and does not move for 10 seconds."),
-            !st.snapshot.connected_gateway ? h("p", { class: "hint" }, "Waiting for the sensor gateway. Without sensors, replay a file: ",
-              h("code", {}, `kneetrack stream FILE --url ws://${location.host}/ws/sessions/${id}/ingest`)) : null,
+            !st.snapshot.connected_gateway ? h("div", { class: "hint" }, "Waiting for the sensors: start the sensor gateway (the Sensors panel says how).",
+              h("details", { class: "raw-details" }, h("summary", {}, "Details: replay a file instead"),
+                h("code", {}, `kneetrack stream FILE --url ws://${location.host}/ws/sessions/${id}/ingest`))) : null,
             h("div", { class: "button-row" }, focus,
               calibrated && control ? h("button", { type: "button", class: "btn btn-large", id: "btn-skip", onclick: () => request("live") }, "Use the session's calibration and go live") : null),
             !control ? null : h("p", { class: "hint" }, "No time for the calibration? ",
@@ -229,7 +230,7 @@ export async function liveView(root, route, ctx) {
         content = [h("h2", {}, "3 · Check the calibration"),
           h("p", { class: "big-text" }, "Accept if the athlete did both tasks as asked; otherwise redo."),
           h("div", { class: "button-row" }, focus, btn("↺ Redo", "redo")),
-          h("details", { open: true }, h("summary", {}, "Quality report"), qualityList(q))];
+          qualityList(q)];
         break;
       }
       case "ready":

@@ -5,6 +5,7 @@ import { api, ApiError } from "../api.js";
 import { can } from "../auth.js";
 import { editButton } from "../components/edit.js";
 import { mountBouts } from "../components/bouts.js";
+import { coachMessage } from "../coach.js";
 import { qualityList } from "../components/quality.js";
 import { methodTwin, recordingTitle } from "../components/recording.js";
 import { videoPanel } from "../components/video.js";
@@ -84,7 +85,7 @@ export function referenceStats(ref) {
   const warnings = ref.warnings || [];
   if (!warnings.length) return stats;
   return h("div", {}, stats, h("ul", { class: "reference-warnings", role: "alert" },
-    warnings.map((w) => h("li", {}, `⚠ ${w.charAt(0).toUpperCase()}${w.slice(1)}`))));
+    warnings.map((w) => h("li", {}, "⚠ ", coachMessage(w)))));
 }
 
 export async function recordingView(root, route, ctx) {
@@ -134,7 +135,7 @@ export async function recordingView(root, route, ctx) {
   if (rec.status === "failed") {
     mount(root, h("div", { class: "page-head" }, h("h1", {}, recordingTitle(rec))),
       h("section", { class: "card error-card", role: "alert" }, h("h2", {}, statusBadge(rec)),
-        h("p", { class: "error-text" }, cleanMessage(rec.error) || "Processing failed."),
+        rec.error ? coachMessage(cleanMessage(rec.error), "p", { class: "error-text" }) : h("p", { class: "error-text" }, "Processing failed."),
         h("p", {}, "The uploaded files are kept on the server: ", (rec.files || []).map((f) => f.name).join(", ") || "–",
           ".", reprocessBox ? " After fixing the cause (e.g. the session's calibration), reprocess:" : ""), reprocessBox,
         deleteButton ? h("p", {}, deleteButton) : null));
@@ -161,7 +162,7 @@ export async function recordingView(root, route, ctx) {
     if (!refInput.files.length) return;
     refErr.hidden = true;
     try { await api.uploadReference(id, refInput.files[0]); ctx.toast("Reference attached."); ctx.rerender(); }
-    catch (e) { refErr.textContent = `⚠ ${refInput.files[0].name}: ${e.message}`; refErr.hidden = false; }
+    catch (e) { mount(refErr, `⚠ ${refInput.files[0].name}: `, coachMessage(e.message)); refErr.hidden = false; }
   });
 
   // Other done recordings of the athlete for "compare with"
@@ -193,7 +194,7 @@ export async function recordingView(root, route, ctx) {
       : h("span", { class: "hint" }, "A calibration recording has one angle: there is no other method to compare.");
 
   const warnings = rec.warnings && rec.warnings.length ? h("section", { class: "card warn-card", role: "note" },
-    h("h2", {}, "⚠ Warnings"), h("ul", {}, rec.warnings.map((w) => h("li", {}, w)))) : null;
+    h("h2", {}, "⚠ Warnings"), h("ul", {}, rec.warnings.map((w) => coachMessage(w, "li")))) : null;
 
   mount(root,
     h("div", { class: "page-head" },

@@ -6,6 +6,7 @@ import { confirmDialog } from "../components/dialog.js";
 import { editButton } from "../components/edit.js";
 import { exportsCard } from "../components/exports.js";
 import { qualityList } from "../components/quality.js";
+import { coachMessage } from "../coach.js";
 import { uploadPanel } from "../components/upload.js";
 import { h, mount } from "../dom.js";
 import { cleanMessage, date, duration, meanSd, num, progressBar, ROLE_LABELS, statusBadge } from "../format.js";
@@ -88,7 +89,7 @@ export function recordingsTable(recordings, { selected = new Set(), onSelect, on
         h("td", { class: "opt" }, r.method || "–"),
         h("td", { class: "status-cell" }, statusBadge(r),
           r.status === "processing" || r.status === "queued" ? progressBar(r.progress_pct, `Recording ${r.id} processing`) : null,
-          r.status === "failed" && r.error ? h("p", { class: "form-error small" }, cleanMessage(r.error)) : null,
+          r.status === "failed" && r.error ? coachMessage(cleanMessage(r.error), "p", { class: "form-error small" }) : null,
           refState ? h("p", { class: "hint" }, `Reference: ${refState}`) : null),
         h("td", { class: "num opt" }, r.summary ? duration(r.summary.duration_s) : "–"),
         h("td", {}, keyMetrics(r, calibration)),
