@@ -18,7 +18,9 @@ FORBIDDEN = {
     "a command-line flag": re.compile(r"(?<![\w-])--[a-z]"),
     "a kneetrack command": re.compile(r"\bkneetrack [a-z]"),
     "a server path": re.compile(r"/work/|/tmp/|\.venv"),
-    "a raw key": re.compile(r"\b[a-z]+_[a-z_]+\b"),
+    # a file name the coach uploaded (walking_truth.csv) is theirs, not a key
+    "a raw key": re.compile(r"\b[a-z]+_[a-z_]+\b(?!\.[A-Za-z0-9]+\b)"),
+    "an internal file name": re.compile(r"\b(?:\d{3}|[a-z]+)__\w"),
 }
 # the columns a coach's reference file may have: the dashboard names them on purpose (docs/formats.md)
 ALLOWED_KEYS = {"knee_flexion_deg", "knee_angle_r", "knee_angle_l"}
@@ -40,6 +42,8 @@ def test_the_forbidden_patterns_catch_what_they_should():
     assert violations("pass --side right")
     assert violations("stored at /work/data/recordings/3/thigh__LFemur.csv")
     assert violations("hinge_fit_rms_deg_s 0.3")
+    assert violations("thigh__LFemur_imu.txt could not be read")
+    assert not violations("walking_truth.csv is attached as the reference")
     assert not violations("Name the column knee_flexion_deg. Mean ± SD 61.2 - 3.4 (−12.0 to 70.1°).")
 
 
