@@ -34,7 +34,7 @@ const PAREN_CLI = /\s*\([^()]*(?:kneetrack [a-z]|--[a-z])[^()]*\)/g;
 const FLAG = /(?<![\w-])--([a-z][a-z-]*)(?:\s+[A-Z_]+\b)?/g;
 const PATH = /(?:\/[\w.+@-]+){2,}\/([\w.+@-]+)/g;
 const STORED_NAME = /\b(?:\d{3}|[a-z]+)__(?=[\w.])/g;
-const RAW_KEY = /\b([a-z]+)_([a-z_]+)\b(?!\.[a-z0-9]+\b)/g; // not a file name (walking_truth.csv)
+const RAW_KEY = /\b([a-z]+)_([a-z0-9_]+)\b(?!\.[a-z0-9]+\b)/g; // not a file name (walking_truth.csv)
 const KEPT_KEYS = new Set(["knee_flexion_deg", "knee_angle_r", "knee_angle_l"]); // reference columns, named on purpose
 
 /** A raw key as words: "hinge_fit_rms_deg_s" -> "hinge fit rms (°/s)" (pure). */

@@ -19,7 +19,7 @@ FORBIDDEN = {
     "a kneetrack command": re.compile(r"\bkneetrack [a-z]"),
     "a server path": re.compile(r"/work/|/tmp/|\.venv"),
     # a file name the coach uploaded (walking_truth.csv) is theirs, not a key
-    "a raw key": re.compile(r"\b[a-z]+_[a-z_]+\b(?!\.[A-Za-z0-9]+\b)"),
+    "a raw key": re.compile(r"\b[a-z]+_[a-z0-9_]+\b(?!\.[A-Za-z0-9]+\b)"),
     "an internal file name": re.compile(r"\b(?:\d{3}|[a-z]+)__\w"),
 }
 # the columns a coach's reference file may have: the dashboard names them on purpose (docs/formats.md)
@@ -42,6 +42,7 @@ def test_the_forbidden_patterns_catch_what_they_should():
     assert violations("pass --side right")
     assert violations("stored at /work/data/recordings/3/thigh__LFemur.csv")
     assert violations("hinge_fit_rms_deg_s 0.3")
+    assert violations("axis sign: axis_sign_residual_m_s2")
     assert violations("thigh__LFemur_imu.txt could not be read")
     assert not violations("walking_truth.csv is attached as the reference")
     assert not violations("Name the column knee_flexion_deg. Mean ± SD 61.2 - 3.4 (−12.0 to 70.1°).")
