@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from .conftest import api_call
+from .conftest import api_call, screenshot
 
 pytestmark = pytest.mark.browser
 
@@ -131,6 +131,12 @@ def test_the_judged_treadmill_run(server, page, treadmill, tmp_path):
                                timeout=5_000)
         xs = page.evaluate("document.getElementById('live-plot').data[0].x")
         assert all(b > a for a, b in zip(xs, xs[1:])) and xs[-1] - xs[0] > 1.5
+        # the live page at the treadmill's laptop and on an upright tablet (docs/screenshots/)
+        screenshot(page, "live-1280x800")
+        page.set_viewport_size({"width": 800, "height": 1280})
+        page.wait_for_function("() => document.getElementById('live-plot').getBoundingClientRect().width <= 800")
+        screenshot(page, "live-800x1280")
+        page.set_viewport_size({"width": 1280, "height": 800})
 
         # the whole session streamed, then stopped
         thread.join(timeout=120)

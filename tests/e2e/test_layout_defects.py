@@ -57,6 +57,16 @@ def test_calibration_quality_values_stay_on_one_line(server, coach, demo):
     assert not tall_values(coach, "section:has(#cal-title) .quality > dl dd")
 
 
+def test_metric_cards_keep_their_values_inside(server, coach, demo):
+    coach.goto(f"{server.url}/#/recordings/{demo.recording_ids['running']}")
+    coach.wait_for_selector('[data-metric="cadence"] .metric-value', timeout=30_000)
+    out = coach.evaluate("""() => [...document.querySelectorAll('.metric')].map((card) => {
+        const box = card.getBoundingClientRect();
+        const spill = [...card.querySelectorAll('*')].filter((el) => el.getBoundingClientRect().right > box.right + 0.5);
+        return spill.length ? `${card.dataset.metric}: ${spill.map((el) => `${el.className} ${el.getBoundingClientRect().right.toFixed(1)} > ${box.right.toFixed(1)}`)}` : null; }).filter(Boolean)""")
+    assert not out, f"values outside their card: {out}"
+
+
 def test_progress_of_one_session_has_a_date_axis(server, coach, demo):
     coach.goto(f"{server.url}/#/athletes/{demo.athlete_id}/progress?motion=walking")
     coach.wait_for_selector("#progress-plot .xtick text", timeout=30_000)
