@@ -88,8 +88,11 @@ def test_reference_stats_show_agreement_when_present(js):
     gappy = new | {"reference_gaps": {"count": 2, "total_s": 1.5, "max_gap_s": 0.015}}
     assert "Reference gaps (left out)2 (1.50 s)" in js("views/recording.js", "return m.referenceStats(arg).textContent;", gappy)
     flipped = new | {"warnings": ["the reference and the estimate run in opposite directions (r = 0.99 with ...)"]}
-    assert "⚠ The reference and the estimate run in opposite directions" in js(
-        "views/recording.js", "return m.referenceStats(arg).textContent;", flipped)
+    # said in the coach's words (frontend/js/coach.js), the server's text behind the closed Details toggle
+    shown = js("views/recording.js", """const el = m.referenceStats(arg); document.body.append(el);
+        const r = [el.innerText, el.querySelector('.reference-warnings details').textContent]; el.remove(); return r;""", flipped)
+    assert "⚠ The reference counts flexion the other way round" in shown[0]
+    assert "run in opposite directions" not in shown[0] and "run in opposite directions" in shown[1]
 
 
 def test_file_names_give_roles_and_references(js):

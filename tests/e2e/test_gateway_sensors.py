@@ -22,6 +22,7 @@ def test_live_page_shows_both_sensors_battery(server, page):
     page.goto(f"{server.url}/#/sessions/{sid}/live")
     page.wait_for_selector("#sensors-panel")
     assert page.locator("#sensors-gateway").get_attribute("data-connected") == "false"
+    page.locator("#gateway-setup summary").click()  # the command, for whoever starts the sensors, is behind Details
     command = page.locator("#gateway-command").inner_text()
     assert command.startswith("kneetrack gateway ngimu --thigh-port 8001 --shank-port 8002 --url ws://")
     assert f"/ws/sessions/{sid}/ingest --token TOKEN" in command
