@@ -186,6 +186,14 @@ export function progressFigure(points, metricLabel) {
   };
 }
 
+/** The live plot's top (°): 100, raised in steps of 10 to keep the highest angle seen in view
+ * (a running swing or a deep squat goes past 100°); it never comes down, so the axis stays still (pure). */
+export function liveYTop(top, values) {
+  let hi = -Infinity;
+  for (const v of values) if (Number.isFinite(v) && v > hi) hi = v;
+  return Math.max(top, 100, Number.isFinite(hi) ? Math.ceil((hi + 5) / 10) * 10 : 100);
+}
+
 /** Empty live trace, filled with Plotly.extendTraces. */
 export function liveFigure(windowS = 10) {
   return {

@@ -111,3 +111,8 @@ def test_the_progress_date_axis_of_one_session_and_of_many(js):
     lo, hi = (date.fromisoformat(d) for d in axis["range"])
     assert lo < date(2026, 1, 1) and hi > date.fromisoformat(many[-1])
     assert isinstance(axis["dtick"], str) and axis["dtick"].startswith("M")  # monthly ticks over a year
+
+
+def test_the_live_plot_grows_to_keep_the_highest_angle_in_view(js):
+    got = js("plots.js", "return [m.liveYTop(100, [10, 60]), m.liveYTop(100, [112.3]), m.liveYTop(120, [40]), m.liveYTop(100, [NaN])];")
+    assert got == [100, 120, 120, 100]  # 112.3 + 5 margin -> 120; never down again; nothing finite: as it was

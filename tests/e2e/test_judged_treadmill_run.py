@@ -14,6 +14,7 @@ import time
 import pytest
 
 from .conftest import api_call, screenshot
+from .test_coach_language import violations, visible_text
 
 pytestmark = pytest.mark.browser
 
@@ -131,6 +132,10 @@ def test_the_judged_treadmill_run(server, page, treadmill, tmp_path):
                                timeout=5_000)
         xs = page.evaluate("document.getElementById('live-plot').data[0].x")
         assert all(b > a for a, b in zip(xs, xs[1:])) and xs[-1] - xs[0] > 1.5
+        # the running's swing (past 100°) stays in view
+        top, high = page.evaluate("() => { const p = document.getElementById('live-plot'); "
+                                  "return [p.layout.yaxis.range[1], Math.max(...p.data[0].y)]; }")
+        assert top >= high, (top, high)
         # the live page at the treadmill's laptop and on an upright tablet (docs/screenshots/)
         screenshot(page, "live-1280x800")
         page.set_viewport_size({"width": 800, "height": 1280})
@@ -142,6 +147,7 @@ def test_the_judged_treadmill_run(server, page, treadmill, tmp_path):
         thread.join(timeout=120)
         assert not thread.is_alive(), "the stream did not finish"
         assert not errors, errors
+        assert not violations(visible_text(page)), violations(visible_text(page))
         page.click("#btn-stop")
         link = page.locator("#stopped-recording")
         link.wait_for(timeout=30_000)
@@ -165,6 +171,7 @@ def test_the_judged_treadmill_run(server, page, treadmill, tmp_path):
         assert abs(b["t_start_s"] - tb.t_start_s) <= 1.5 and abs(b["t_end_s"] - tb.t_end_s) <= 1.5, (b, tb)
     jog = [b.get("pace") for b, tb in zip(bouts, truth) if tb.motion == "jogging"]
     assert jog == ["jogging"], jog
+    assert not violations(visible_text(page)), violations(visible_text(page))
     rows = page.locator("#bout-table tbody").inner_text()
     assert "Walking" in rows and "Running (jogging)" in rows and "Squats" in rows
 

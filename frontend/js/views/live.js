@@ -12,7 +12,7 @@ import { h, mount, svg } from "../dom.js";
 import { date, num } from "../format.js";
 import { countdown, decimate, healthView, LiveClient, motionCalibrationNote, phaseView, STEPS } from "../live.js";
 import { clockText, dataFlow, EXPECTS_DATA } from "../live_signal.js";
-import { draw, liveFigure } from "../plots.js";
+import { draw, liveFigure, liveYTop } from "../plots.js";
 import { href } from "../router.js";
 
 const WINDOW_S = 10;
@@ -92,7 +92,7 @@ export async function liveView(root, route, ctx) {
     targetEditor(session.athlete_id, (t) => { target = t; renderStrides(); })) : null;
 
   // --- live trace: points are buffered and drawn once per animation frame
-  let pending = { t: [], y: [] }, frame = null, lastAngle = null, tLast = null, plotted = false;
+  let pending = { t: [], y: [] }, frame = null, lastAngle = null, tLast = null, plotted = false, yTop = 100;
   let health = null, healthText = "";
   // when the page last saw new samples, and since when it waits for them (trouble is said from there)
   let lastDataMs = null, waitSinceMs = Date.now();
@@ -103,7 +103,8 @@ export async function liveView(root, route, ctx) {
     if (!plotted) { draw(plot, liveFigure(WINDOW_S), { staticPlot: true, responsive: true }); plotted = true; }
     const maxPoints = WINDOW_S * DISPLAY_HZ * 1.2;
     window.Plotly.extendTraces(plot, { x: [pending.t], y: [pending.y] }, [0], maxPoints);
-    window.Plotly.relayout(plot, { "xaxis.range": [Math.max(0, tLast - WINDOW_S), Math.max(WINDOW_S, tLast)] });
+    yTop = liveYTop(yTop, pending.y);
+    window.Plotly.relayout(plot, { "xaxis.range": [Math.max(0, tLast - WINDOW_S), Math.max(WINDOW_S, tLast)], "yaxis.range": [-10, yTop] });
     pending = { t: [], y: [] };
     angleNumber.textContent = num(lastAngle, 0);
     if (healthLine.textContent !== healthText) healthLine.textContent = healthText;
