@@ -42,6 +42,9 @@ def test_dashboard_review_and_progress_at_laptop_and_tablet_sizes(server, browse
         page.goto(f"{server.url}/#/sessions/{demo.session_id}")
         page.wait_for_selector("tr[data-recording-id]")
         assert not overflowing(page), overflowing(page)
+        sideways = page.evaluate("() => [...document.querySelectorAll('#app .table-wrap, #app .table-scroll')]"
+                                 ".filter((el) => el.offsetParent !== null && el.scrollWidth > el.clientWidth + 1).length")
+        assert sideways == 0, "the recordings table scrolls sideways: its buttons are cut"
         screenshot(page, f"session-{tag}")
 
         page.goto(f"{server.url}/#/recordings/{demo.recording_ids['running']}")
