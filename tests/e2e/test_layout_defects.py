@@ -73,6 +73,7 @@ def test_progress_of_one_session_has_a_date_axis(server, coach, demo):
     assert coach.locator("#progress-table tbody tr").count() >= 1
     dates = {d for d in coach.eval_on_selector_all("#progress-table tbody tr td:first-child", "tds => tds.map(t => t.textContent)")}
     assert len(dates) == 1, "the demo athlete has one session"
+    assert coach.locator("#progress-trend").count() == 0, "no trend over time from one day"
     ticks = coach.eval_on_selector_all("#progress-plot .xtick text", "ts => ts.map(t => t.textContent)")
     assert ticks, "the date axis has ticks"
     assert not [t for t in ticks if re.search(r"\d:\d\d", t)], f"ticks at times of day: {ticks}"

@@ -66,8 +66,10 @@ export async function progressView(root, route, ctx) {
       const sorted = [...points].sort((a, b) => String(a.date).localeCompare(String(b.date)));
       const first = sorted[0], last = sorted[sorted.length - 1];
       const change = last.mean - first.mean;
-      mount(summarySlot, sorted.length > 1 ? h("p", { class: "trend", id: "progress-trend" },
-        `Latest (${date(last.date)}): `, h("strong", {}, num(last.mean)), ` · ${change >= 0 ? "▲ +" : "▼ "}${num(change)} since ${date(first.date)} (${sorted.length} sessions)`) : null);
+      // a trend needs two session dates (two recordings of one day are not a change over time)
+      const nSessions = new Set(sorted.map((p) => p.session_id)).size;
+      mount(summarySlot, String(first.date) !== String(last.date) ? h("p", { class: "trend", id: "progress-trend" },
+        `Latest (${date(last.date)}): `, h("strong", {}, num(last.mean)), ` · ${change >= 0 ? "▲ +" : "▼ "}${num(change)} since ${date(first.date)} (${nSessions} sessions)`) : null);
       mount(tableSlot, h("table", { class: "table compact", id: "progress-table" },
         h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "Session"), h("th", { scope: "col" }, "Recording"),
           h("th", { scope: "col", class: "num" }, "Mean"), h("th", { scope: "col", class: "num" }, "SD"), h("th", { scope: "col", class: "num" }, "n"))),
