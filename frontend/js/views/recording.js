@@ -43,7 +43,8 @@ export function metricGrid(cards) {
   return h("div", { class: "metrics", role: "list" }, cards.map((c) => h("div", { class: "metric", role: "listitem", "data-metric": c.key },
     h("div", { class: "metric-label" }, c.label),
     h("div", { class: "metric-value" }, c.value, c.sd ? h("span", { class: "metric-sd" }, ` ± ${c.sd}`) : null,
-      c.unit ? [" ", h("span", { class: "metric-unit" }, c.unit)] : null),
+      // a word unit (steps/min) may go under the number in a narrow card; a sign (°) stays with it
+      c.unit ? (/[a-z]/i.test(c.unit) ? [" ", h("span", { class: "metric-unit" }, c.unit)] : h("span", { class: "metric-unit" }, `\u00a0${c.unit}`)) : null),
     h("div", { class: "metric-detail" }, c.detail))));
 }
 
