@@ -156,8 +156,10 @@ async function render({ navigation = false } = {}) {
       h("p", { class: "error-text" }, e.message || String(e)),
       h("p", {}, h("a", { href: "#/athletes" }, "Back to the athletes list"))));
   } finally {
-    root.removeAttribute("aria-busy");
-    root.dataset.view = route.name;
+    if (mine === renders) { // (a page the coach has left does not mark the current one done)
+      root.removeAttribute("aria-busy");
+      root.dataset.view = route.name;
+    }
   }
 }
 
