@@ -117,13 +117,16 @@ def test_the_judged_treadmill_run(server, page, treadmill, tmp_path):
         page.wait_for_function("() => document.getElementById('live-status').dataset.state === 'trouble'", timeout=60_000)
         assert gw.paused_at_wall is not None, "trouble shown before the sensors went quiet"
         trouble_at = min(t for s, t in page.evaluate("window.__states") if s == "trouble") / 1000
+        print(f"dropout shown {trouble_at - gw.paused_at_wall:.2f} s after the sensors went quiet")
         assert trouble_at - gw.paused_at_wall <= LOUD_WITHIN_S, trouble_at - gw.paused_at_wall
         assert "No data from the sensors" in page.locator("#live-status").inner_text()
         assert "stale" in page.locator("#current-angle").get_attribute("class")
         # ... and back to live by itself when the data flows again
         page.wait_for_function("() => document.getElementById('live-status').dataset.state === 'live'", timeout=15_000)
         live_again = max(t for s, t in page.evaluate("window.__states") if s == "live") / 1000
-        assert gw.resumed_at_wall is not None and live_again - gw.resumed_at_wall <= LOUD_WITHIN_S
+        assert gw.resumed_at_wall is not None
+        print(f"live again {live_again - gw.resumed_at_wall:.2f} s after the data came back")
+        assert live_again - gw.resumed_at_wall <= LOUD_WITHIN_S
         assert "stale" not in (page.locator("#current-angle").get_attribute("class") or "")
 
         # a reload keeps the plot (filled from the stored stream at once)
@@ -165,6 +168,8 @@ def test_the_judged_treadmill_run(server, page, treadmill, tmp_path):
     shown = page.eval_on_selector_all("#bout-table tbody tr", "rs => rs.map(r => r.dataset.activity)")
     assert shown == [b["activity"] for b in bouts]
     assert [b["activity"] for b in bouts] == [b.activity for b in truth]
+    worst = max(max(abs(b["t_start_s"] - tb.t_start_s), abs(b["t_end_s"] - tb.t_end_s)) for b, tb in zip(bouts, truth))
+    print(f"{len(bouts)} bouts as the truth, worst boundary {worst:.2f} s off")
     assert {"walking", "running", "squats", "standing"} <= set(shown)
     # the stored recording's clock is the stream's: each boundary within the 1.5 s of the truth
     for b, tb in zip(bouts, truth):

@@ -98,6 +98,7 @@ def test_a_recording_not_found_is_said_at_once_and_the_old_page_goes(server, coa
     t0 = coach.evaluate("performance.now()")
     coach.wait_for_selector("#not-found", timeout=5_000)
     elapsed_ms = coach.evaluate("performance.now()") - t0
+    print(f"not found shown {elapsed_ms:.0f} ms after the navigation")
     assert elapsed_ms < 1000, f"'not found' took {elapsed_ms:.0f} ms"
     assert "Not found" in coach.locator("#not-found h1").inner_text()
     assert len(asked) == 1, f"a 404 is final, asked {len(asked)} times"
