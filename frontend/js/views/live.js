@@ -14,7 +14,7 @@ import { h, mount } from "../dom.js";
 import { date, num } from "../format.js";
 import { countdown, decimate, healthView, LiveClient, motionCalibrationNote, phaseView } from "../live.js";
 import { clockText, dataFlow, EXPECTS_DATA } from "../live_signal.js";
-import { draw, liveFigure } from "../plots.js";
+import { draw, liveFigure, liveYTop } from "../plots.js";
 import { href } from "../router.js";
 
 const WINDOW_S = 10;
@@ -58,7 +58,7 @@ export async function liveView(root, route, ctx) {
 
   // --- live trace: points are buffered and drawn once per animation frame
   const empty = () => (both ? { t: [], y: [], y2: [] } : { t: [], y: [] });
-  let pending = empty(), frame = null, lastAngle = null, lastAngles = null, tLast = null, plotted = false;
+  let pending = empty(), frame = null, lastAngle = null, lastAngles = null, tLast = null, plotted = false, yTop = 100;
   let health = null, healthText = "";
   // when the page last saw new samples, and since when it waits for them (trouble is said from there)
   let lastDataMs = null, waitSinceMs = Date.now();
@@ -70,7 +70,8 @@ export async function liveView(root, route, ctx) {
     const maxPoints = WINDOW_S * DISPLAY_HZ * 1.2;
     if (both) window.Plotly.extendTraces(plot, { x: [pending.t, pending.t], y: [pending.y, pending.y2] }, [0, 1], maxPoints);
     else window.Plotly.extendTraces(plot, { x: [pending.t], y: [pending.y] }, [0], maxPoints);
-    window.Plotly.relayout(plot, { "xaxis.range": [Math.max(0, tLast - WINDOW_S), Math.max(WINDOW_S, tLast)] });
+    yTop = liveYTop(yTop, both ? pending.y.concat(pending.y2) : pending.y);
+    window.Plotly.relayout(plot, { "xaxis.range": [Math.max(0, tLast - WINDOW_S), Math.max(WINDOW_S, tLast)], "yaxis.range": [-10, yTop] });
     pending = empty();
     if (both) bothCard.set(lastAngles[0], lastAngles[1]);
     else angleNumber.textContent = num(lastAngle, 0);
@@ -156,8 +157,9 @@ export async function liveView(root, route, ctx) {
         content = [h("div", { class: "wizard" }, athleteIllustration("still", side),
           h("div", { class: "wizard-text" }, h("h2", {}, "1 · Stand still"),
             h("p", { class: "big-text" }, "Athlete stands upright, legs straight, weight on both feet, and does not move for 10 seconds."),
-            !st.snapshot.connected_gateway ? h("p", { class: "hint" }, "Waiting for the sensor gateway. Without sensors, replay a file: ",
-              h("code", {}, `kneetrack stream FILE --url ws://${location.host}/ws/sessions/${id}/ingest`)) : null,
+            !st.snapshot.connected_gateway ? h("div", { class: "hint" }, "Waiting for the sensors: start the sensor gateway (the Sensors panel says how).",
+              h("details", { class: "raw-details" }, h("summary", {}, "Details: replay a file instead"),
+                h("code", {}, `kneetrack stream FILE --url ws://${location.host}/ws/sessions/${id}/ingest`))) : null,
             h("div", { class: "button-row" }, focus,
               calibrated && control ? h("button", { type: "button", class: "btn btn-large", id: "btn-skip", onclick: () => request("live") }, "Use the session's calibration and go live") : null),
             !control ? null : h("p", { class: "hint" }, "No time for the calibration? ",
@@ -212,7 +214,7 @@ export async function liveView(root, route, ctx) {
           h("div", { class: "button-row" }, focus, btn("↺ Redo", "redo")),
           ...(both && q && q.left ? [["left", "Left leg"], ["right", "Right leg"]].map(([leg, label]) => h("details",
             { open: true, id: `quality-${leg}` }, h("summary", {}, `Quality report: ${label.toLowerCase()}`), qualityList(q[leg])))
-            : [h("details", { open: true }, h("summary", {}, "Quality report"), qualityList(q))])];
+            : [qualityList(q)])];
         break;
       }
       case "ready":

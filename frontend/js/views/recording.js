@@ -7,6 +7,7 @@ import { bilateralReview } from "../components/bilateral.js";
 import { editButton } from "../components/edit.js";
 import { mountBouts } from "../components/bouts.js";
 import { filledNote, withFilledBands } from "../components/filled.js";
+import { coachMessage } from "../coach.js";
 import { qualityList } from "../components/quality.js";
 import { methodTwin, recordingTitle } from "../components/recording.js";
 import { sendReference } from "../components/reference_upload.js";
@@ -46,7 +47,8 @@ export function metricGrid(cards) {
   return h("div", { class: "metrics", role: "list" }, cards.map((c) => h("div", { class: "metric", role: "listitem", "data-metric": c.key },
     h("div", { class: "metric-label" }, c.label),
     h("div", { class: "metric-value" }, c.value, c.sd ? h("span", { class: "metric-sd" }, ` ± ${c.sd}`) : null,
-      c.unit ? h("span", { class: "metric-unit" }, ` ${c.unit}`) : null),
+      // a word unit (steps/min) may go under the number in a narrow card; a sign (°) stays with it
+      c.unit ? (/[a-z]/i.test(c.unit) ? [" ", h("span", { class: "metric-unit" }, c.unit)] : h("span", { class: "metric-unit" }, `\u00a0${c.unit}`)) : null),
     h("div", { class: "metric-detail" }, c.detail))));
 }
 
@@ -88,7 +90,7 @@ export function referenceStats(ref) {
   const warnings = ref.warnings || [];
   if (!warnings.length) return stats;
   return h("div", {}, stats, h("ul", { class: "reference-warnings", role: "alert" },
-    warnings.map((w) => h("li", {}, `⚠ ${w.charAt(0).toUpperCase()}${w.slice(1)}`))));
+    warnings.map((w) => h("li", {}, "⚠ ", coachMessage(w)))));
 }
 
 export async function recordingView(root, route, ctx) {
@@ -138,7 +140,7 @@ export async function recordingView(root, route, ctx) {
   if (rec.status === "failed") {
     mount(root, h("div", { class: "page-head" }, h("h1", {}, recordingTitle(rec))),
       h("section", { class: "card error-card", role: "alert" }, h("h2", {}, statusBadge(rec)),
-        h("p", { class: "error-text" }, cleanMessage(rec.error) || "Processing failed."),
+        rec.error ? coachMessage(cleanMessage(rec.error), "p", { class: "error-text" }) : h("p", { class: "error-text" }, "Processing failed."),
         can("write") ? recordingSensorChoice(rec, session ? session.side : "right", () => ctx.rerender()) : null,
         h("p", {}, "The uploaded files are kept on the server: ", (rec.files || []).map((f) => f.name).join(", ") || "–",
           ".", reprocessBox ? " After fixing the cause (e.g. the session's calibration), reprocess:" : ""), reprocessBox,
@@ -174,7 +176,7 @@ export async function recordingView(root, route, ctx) {
     refErr.hidden = true;
     await sendReference(id, file, { questionSlot: refQuestion,
       onUsed: () => { ctx.toast("Reference attached."); ctx.rerender(); },
-      onError: (message) => { refErr.textContent = `⚠ ${file.name}: ${message}`; refErr.hidden = false; } });
+      onError: (message) => { mount(refErr, `⚠ ${file.name}: `, coachMessage(message)); refErr.hidden = false; } });
   });
 
   // Other done recordings of the athlete for "compare with"
@@ -206,7 +208,7 @@ export async function recordingView(root, route, ctx) {
       : h("span", { class: "hint" }, "A calibration recording has one angle: there is no other method to compare.");
 
   const warnings = rec.warnings && rec.warnings.length ? h("section", { class: "card warn-card", role: "note" },
-    h("h2", {}, "⚠ Warnings"), h("ul", {}, rec.warnings.map((w) => h("li", {}, w)))) : null;
+    h("h2", {}, "⚠ Warnings"), h("ul", {}, rec.warnings.map((w) => coachMessage(w, "li")))) : null;
 
   mount(root,
     h("div", { class: "page-head" },
