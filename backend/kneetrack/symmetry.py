@@ -113,7 +113,9 @@ def pair_strides(left: Sequence[dict[str, Any]], right: Sequence[dict[str, Any]]
     return pairs
 
 
-def _compare(left: float, right: float, p: SymmetryParams, metric: str) -> dict[str, Any]:
+def compare(left: float, right: float, p: SymmetryParams, metric: str) -> dict[str, Any]:
+    """``{left, right, difference (right - left), si_pct, flagged}`` of one metric (an angle metric,
+    named ``..._deg``, gets no SI under ``p.min_mean_deg``)."""
     si = symmetry_index_pct(left, right, p.min_mean_deg if metric.endswith("_deg") else 1e-9)
     return {"left": float(left), "right": float(right), "difference": float(right - left), "si_pct": si,
             "flagged": bool(si is not None and abs(si) > p.threshold_pct)}
@@ -124,7 +126,7 @@ def _summary(pairs: list[dict[str, Any]], p: SymmetryParams) -> dict[str, Any]:
     for m in METRICS:
         lv = [q["metrics"][m]["left"] for q in pairs]
         rv = [q["metrics"][m]["right"] for q in pairs]
-        metrics[m] = _compare(float(np.mean(lv)), float(np.mean(rv)), p, m)
+        metrics[m] = compare(float(np.mean(lv)), float(np.mean(rv)), p, m)
     return {"n_pairs": len(pairs), "t_start_s": pairs[0]["t_start_s"], "t_end_s": pairs[-1]["t_end_s"],
             "right_phase_pct": float(np.mean([q["right_phase_pct"] for q in pairs])), "metrics": metrics,
             "flagged": [m for m in METRICS if metrics[m]["flagged"]]}
@@ -163,7 +165,7 @@ def symmetry(left_strides: Sequence[dict[str, Any]], right_strides: Sequence[dic
             "t_start_s": float(ls["t_start_s"]), "t_end_s": float(max(ls["t_end_s"], rs["t_end_s"])),
             "left_t_end_s": float(ls["t_end_s"]), "right_t_start_s": float(rs["t_start_s"]),
             "right_phase_pct": float(100.0 * (rs["t_start_s"] - ls["t_start_s"]) / (ls["t_end_s"] - ls["t_start_s"])),
-            "metrics": {m: _compare(float(ls[m]), float(rs[m]), params, m) for m in METRICS},
+            "metrics": {m: compare(float(ls[m]), float(rs[m]), params, m) for m in METRICS},
         })
     bouts = []
     for k, members in enumerate(_bouts(pairs, params)):

@@ -67,6 +67,9 @@ def register(sub: Any) -> None:
                    help="--both: this knee flexes less in swing (by --limp-deg)")
     p.add_argument("--limp-deg", type=float, default=15.0, metavar="DEG",
                    help="--both --limp: how much less the limping knee flexes at its swing peak (default 15)")
+    p.add_argument("--limp-depth-deg", type=float, default=0.0, metavar="DEG",
+                   help="--both --limp: the limping knee also squats DEG shallower and bends DEG less on "
+                        "landing from a jump (default 0: squats and jumps alike on both legs)")
     p.add_argument("-o", "--output", help="output native CSV (--motion, --continuous)")
     p.add_argument("--truth", help="also write the true angle as CSV t,knee_flexion_deg")
     p.add_argument("--segments", help="--continuous: where to write the parts' time ranges (default: segments.json "
@@ -110,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--duration must be a positive number of seconds, got {args.duration}.")
     if not 0 < args.rate <= 20000:
         raise InputError(f"--rate must be a sampling rate in Hz between 0 and 20000, got {args.rate}.")
-    if args.both or args.limp:
+    if args.both or args.limp or args.limp_depth_deg:
         from kneetrack.cli.simulate_bilateral import run_both
 
         return run_both(args)

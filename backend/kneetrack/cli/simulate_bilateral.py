@@ -3,6 +3,7 @@
     kneetrack simulate --both --motion walking [--duration 30] [--limp left --limp-deg 15] -o walk.csv
                        [--truth walk_truth.csv]
     kneetrack simulate --both --session DIR [--limp right]   # still, aa (each leg in turn), the five motions
+    kneetrack simulate --both --motion squats --limp right --limp-depth-deg 15 -o squats.csv  # shallower squats
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from pathlib import Path
 
 from kneetrack.errors import InputError
 from kneetrack.io.bilateral import write_bilateral_angle_csv, write_bilateral_csv
-from kneetrack.simulate.bilateral import BilateralTrial, bilateral_athletes, simulate_bilateral_trial
+from kneetrack.simulate.bilateral import BilateralTrial, bilateral_athletes, limp_info, simulate_bilateral_trial
 from kneetrack.simulate.session import DEFAULT_DURATIONS_S, MOTIONS
 
 
@@ -45,8 +46,11 @@ def run_both(args: argparse.Namespace) -> int:
     seed = args.seed if args.athlete_seed is None else args.athlete_seed
     if seed < 0 or args.seed < 0:
         raise InputError("--seed and --athlete-seed must be non-negative integers.")
-    athletes = bilateral_athletes(seed, args.mounting, args.limp, args.limp_deg)
-    limp = {"side": args.limp, "swing_deg": float(args.limp_deg)} if args.limp else None
+    depth = float(getattr(args, "limp_depth_deg", 0.0) or 0.0)
+    if depth and not args.limp:
+        raise InputError("--limp-depth-deg is how much shallower the limping knee squats: add --limp left or right.")
+    athletes = bilateral_athletes(seed, args.mounting, args.limp, args.limp_deg, depth)
+    limp = limp_info(args.limp, args.limp_deg, depth)
     if args.motion:
         if not args.output:
             raise InputError("give the output file with -o/--output (e.g. -o walk.csv).")

@@ -7,7 +7,10 @@ left cycle, as in walking and running); squats, jumps and the still standing are
 legs together; the AA rotation is done by each leg in turn (left first, the other leg standing).
 
 A limp: the involved leg's knee flexes ``limp_swing_deg`` less at its swing peak, in every gait
-(knee_swing_peak_deg lowered), the rest of its motion unchanged. Pure numpy, no I/O.
+(knee_swing_peak_deg lowered), the rest of its motion unchanged; with ``limp_depth_deg`` (0 by
+default: squats and jumps symmetric) that knee also squats ``limp_depth_deg`` shallower
+(squat_knee_deg) and bends that much less on landing (jump_landing_knee_deg), as an operated knee
+unloaded onto the other leg does. Pure numpy, no I/O.
 """
 
 from __future__ import annotations
@@ -51,14 +54,19 @@ class BilateralTrial:
 
 
 def bilateral_athletes(seed: int, mounting: str = "default", limp_side: str | None = None,
-                       limp_swing_deg: float = 15.0) -> dict[str, Athlete]:
+                       limp_swing_deg: float = 15.0, limp_depth_deg: float = 0.0) -> dict[str, Athlete]:
     """{"left": Athlete, "right": Athlete}: one body and gait, each leg's own sensors; with
-    ``limp_side``, that leg's swing peak ``limp_swing_deg`` lower in every gait."""
+    ``limp_side``, that leg's swing peak ``limp_swing_deg`` lower in every gait, and its squat depth
+    and landing flexion ``limp_depth_deg`` lower."""
     seed = _check_seed(seed)
     if limp_side not in (None, *LEGS):
         raise InputError(f"the limping leg is 'left' or 'right', got {limp_side!r}.")
     if limp_side and not 0 < limp_swing_deg < 40:
         raise InputError(f"the limp's loss of swing flexion must be between 0 and 40 deg, got {limp_swing_deg}.")
+    if not 0 <= limp_depth_deg < 35:
+        raise InputError(f"the limp's loss of squat depth must be between 0 and 35 deg, got {limp_depth_deg}.")
+    if limp_depth_deg and not limp_side:
+        raise InputError("a loss of squat depth needs the limping leg (limp_side 'left' or 'right').")
     right = random_athlete(seed, "right", mounting)  # type: ignore[arg-type]
     left = random_athlete(seed, "left", mounting)  # type: ignore[arg-type]
     sensors = random_athlete(seed + _SENSOR_SEED_OFFSET, "left", mounting)  # type: ignore[arg-type]
@@ -68,8 +76,21 @@ def bilateral_athletes(seed: int, mounting: str = "default", limp_side: str | No
     if limp_side:
         a = athletes[limp_side]
         gaits = {k: replace(g, knee_swing_peak_deg=g.knee_swing_peak_deg - limp_swing_deg) for k, g in a.gaits.items()}
-        athletes[limp_side] = replace(a, gaits=gaits, extra=dict(a.extra, limp_swing_deg=float(limp_swing_deg)))
+        extra = dict(a.extra, limp_swing_deg=float(limp_swing_deg))
+        ex = a.exercise
+        if limp_depth_deg:
+            ex = replace(ex, squat_knee_deg=ex.squat_knee_deg - limp_depth_deg,
+                         jump_landing_knee_deg=ex.jump_landing_knee_deg - limp_depth_deg)
+            extra["limp_depth_deg"] = float(limp_depth_deg)
+        athletes[limp_side] = replace(a, gaits=gaits, exercise=ex, extra=extra)
     return athletes
+
+
+def limp_info(side: str | None, swing_deg: float, depth_deg: float = 0.0) -> dict[str, Any] | None:
+    """The trial's ``limp`` ({"side", "swing_deg"} and "depth_deg" when the squats are shallower too)."""
+    if not side:
+        return None
+    return {"side": side, "swing_deg": float(swing_deg)} | ({"depth_deg": float(depth_deg)} if depth_deg else {})
 
 
 def _parts(motion: str, duration_s: float, athletes: dict[str, Athlete]) -> dict[str, list[tuple[str, str, float]]]:
@@ -112,12 +133,12 @@ def simulate_bilateral_trial(motion: str, duration_s: float, sampling_rate_hz: f
 
 
 def simulate_bilateral_session(seed: int = 0, sampling_rate_hz: float = 1000.0, *, limp_side: str | None = None,
-                               limp_swing_deg: float = 15.0, mounting: str = "default",
+                               limp_swing_deg: float = 15.0, limp_depth_deg: float = 0.0, mounting: str = "default",
                                durations: dict[str, float] | None = None,
                                motions: tuple[str, ...] = MOTIONS) -> dict[str, BilateralTrial]:
     """motion -> BilateralTrial for ``motions`` (still 10 s, each leg's AA 20 s, the others 30 s
     unless ``durations`` says otherwise), of one athlete (a limp on ``limp_side``, if given)."""
-    athletes = bilateral_athletes(seed, mounting, limp_side, limp_swing_deg)
-    limp = {"side": limp_side, "swing_deg": float(limp_swing_deg)} if limp_side else None
+    athletes = bilateral_athletes(seed, mounting, limp_side, limp_swing_deg, limp_depth_deg)
+    limp = limp_info(limp_side, limp_swing_deg, limp_depth_deg)
     durs = dict(DEFAULT_DURATIONS_S) | dict(durations or {})
     return {m: simulate_bilateral_trial(m, durs[m], sampling_rate_hz, athletes, seed, limp) for m in motions}
