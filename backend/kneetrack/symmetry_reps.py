@@ -9,7 +9,8 @@ missed repetition never shifts the pairs after it.
 
 Per pair, per bout and per activity: peak flexion (the depth of a squat; of a jump, the deepest of
 the countermovement and the landing, as :func:`kneetrack.strides.repetitions` gives it), range of
-motion and repetition duration, left and right, their difference (right - left) and the symmetry
+motion and repetition duration (of jumps also the peak landing flexion, :func:`landing_flexion_deg`,
+when both legs' repetitions have it), left and right, their difference (right - left) and the symmetry
 index of Robinson et al. (1987) with the same flagging as the gait symmetry (:mod:`kneetrack.symmetry`):
 ``SI = 100 (right - left) / (0.5 (right + left))``, flagged where |SI| > ``threshold_pct``. A bout's
 and an activity's values are the means of their pairs' left and right values, and their SI is that
@@ -30,6 +31,9 @@ from kneetrack.errors import InputError
 from kneetrack.symmetry import DEFINITION, FORMULA, SymmetryParams, compare
 
 METRICS = ("peak_flexion_deg", "range_of_motion_deg", "duration_s")
+LANDING = "peak_landing_flexion_deg"  # jumps: compared when both repetitions of a pair have it
+LANDING_FRACTION = 0.15  # of the repetition's range: above it the knee is bent (countermovement, landing)
+LANDING_SEARCH_S = 1.2  # a landing shallower than the repetition threshold is searched this long after it
 _NEEDED = ("t_start_s", "t_end_s", "peak_flexion_deg", "range_of_motion_deg")
 
 
@@ -65,17 +69,53 @@ def pair_repetitions(left: Sequence[dict[str, Any]], right: Sequence[dict[str, A
     return sorted(pairs)
 
 
+def landing_flexion_deg(t_s: np.ndarray, angle_deg: np.ndarray, t0_s: float, t1_s: float) -> float | None:
+    """The peak flexion of a jump's landing: the jump repetition ``[t0_s, t1_s]`` bends the knee twice
+    (countermovement, then landing) with the flight (knee extended) between; the landing is the last
+    stretch above ``LANDING_FRACTION`` of the repetition's range. None when it bends only once."""
+    t, a = np.asarray(t_s, float), np.asarray(angle_deg, float)
+    m = (t >= t0_s) & (t <= t1_s) & np.isfinite(a)
+    seg = a[m]
+    if len(seg) < 5:
+        return None
+    above = seg > seg.min() + LANDING_FRACTION * (seg.max() - seg.min())
+    starts = np.flatnonzero(np.diff(above.astype(np.int8)) == 1) + 1
+    if above[0]:
+        starts = np.r_[0, starts]
+    if len(starts) < 2:
+        return None
+    return float(seg[starts[-1]:].max())
+
+
+def with_landing(items: Sequence[dict[str, Any]], t_s: np.ndarray, angle_deg: np.ndarray) -> list[dict[str, Any]]:
+    """Jump repetitions with their ``peak_landing_flexion_deg`` (:func:`landing_flexion_deg` from the
+    repetition's start to ``LANDING_SEARCH_S`` after its end, never into the next repetition: a landing
+    shallower than the repetition threshold is not inside the repetition; None where not found); new
+    dicts, the caller's untouched."""
+    out = []
+    for k, it in enumerate(items):
+        t1 = float(it["t_end_s"]) + LANDING_SEARCH_S
+        if k + 1 < len(items):
+            t1 = min(t1, float(items[k + 1]["t_start_s"]))
+        out.append({**it, LANDING: landing_flexion_deg(t_s, angle_deg, float(it["t_start_s"]), t1)})
+    return out
+
+
 def _values(item: dict[str, Any]) -> dict[str, float]:
-    return {"peak_flexion_deg": float(item["peak_flexion_deg"]),
-            "range_of_motion_deg": float(item["range_of_motion_deg"]),
-            "duration_s": float(item["t_end_s"]) - float(item["t_start_s"])}
+    out = {"peak_flexion_deg": float(item["peak_flexion_deg"]),
+           "range_of_motion_deg": float(item["range_of_motion_deg"]),
+           "duration_s": float(item["t_end_s"]) - float(item["t_start_s"])}
+    if item.get(LANDING) is not None:
+        out[LANDING] = float(item[LANDING])
+    return out
 
 
 def _summary(pairs: list[dict[str, Any]], p: SymmetryParams) -> dict[str, Any]:
+    names = [m for m in (*METRICS, LANDING) if all(m in q["metrics"] for q in pairs)]
     metrics = {m: compare(float(np.mean([q["metrics"][m]["left"] for q in pairs])),
-                          float(np.mean([q["metrics"][m]["right"] for q in pairs])), p, m) for m in METRICS}
+                          float(np.mean([q["metrics"][m]["right"] for q in pairs])), p, m) for m in names}
     return {"n_pairs": len(pairs), "t_start_s": pairs[0]["t_start_s"], "t_end_s": max(q["t_end_s"] for q in pairs),
-            "metrics": metrics, "flagged": [m for m in METRICS if metrics[m]["flagged"]]}
+            "metrics": metrics, "flagged": [m for m in names if metrics[m]["flagged"]]}
 
 
 def _group(pairs: list[dict[str, Any]], p: SymmetryParams) -> list[list[dict[str, Any]]]:
@@ -96,13 +136,14 @@ def _group(pairs: list[dict[str, Any]], p: SymmetryParams) -> list[list[dict[str
 
 
 def repetition_symmetry(left_reps: Sequence[dict[str, Any]], right_reps: Sequence[dict[str, Any]],
-                        params: SymmetryParams = SymmetryParams()) -> dict[str, Any]:
+                        params: SymmetryParams | None = None) -> dict[str, Any]:
     """The symmetry of the repetitions of both legs (items of :func:`kneetrack.strides.repetitions`, or
     of bouts with ``bout_index`` and ``activity``). See the module doc.
 
     Returns ``{"definition", "formula", "params", "metrics", "pairs", "bouts", "activities",
     "repetitions"}``; ``activities`` maps each activity (``"repetitions"`` for items without one) to
     the summary of its pairs."""
+    params = params or SymmetryParams()
     for name, items in (("left", left_reps), ("right", right_reps)):
         for it in items:
             missing = [k for k in _NEEDED if k not in it]
@@ -113,13 +154,13 @@ def repetition_symmetry(left_reps: Sequence[dict[str, Any]], right_reps: Sequenc
     for i, j, f in pair_repetitions(left_reps, right_reps, params.min_overlap_fraction):
         lr, rr = left_reps[i], right_reps[j]
         lv, rv = _values(lr), _values(rr)
-        metrics = {m: compare(lv[m], rv[m], params, m) for m in METRICS}
+        metrics = {m: compare(lv[m], rv[m], params, m) for m in (*METRICS, LANDING) if m in lv and m in rv}
         pairs.append({
             "left_index": int(lr.get("index", i)), "right_index": int(rr.get("index", j)),
             "t_start_s": float(min(lr["t_start_s"], rr["t_start_s"])),
             "t_end_s": float(max(lr["t_end_s"], rr["t_end_s"])), "overlap_fraction": float(f),
             "activity": str(lr.get("activity") or "repetitions"), "bout_index": lr.get("bout_index"),
-            "metrics": metrics, "flagged": [m for m in METRICS if metrics[m]["flagged"]],
+            "metrics": metrics, "flagged": [m for m in metrics if metrics[m]["flagged"]],
         })
     bouts = []
     for k, members in enumerate(_group(pairs, params)):
@@ -137,13 +178,18 @@ def repetition_symmetry(left_reps: Sequence[dict[str, Any]], right_reps: Sequenc
                             "unpaired_left": n_l - len(pairs), "unpaired_right": n_r - len(pairs)}}
 
 
-def bout_repetitions(bouts: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+def bout_repetitions(bouts: Sequence[dict[str, Any]], t_s: np.ndarray | None = None,
+                     angle_deg: np.ndarray | None = None) -> list[dict[str, Any]]:
     """The repetitions of a leg's squat and jump bouts (``kneetrack.bouts`` dicts that kept their
-    ``items``), each with its ``bout_index`` and ``activity``, in time order."""
+    ``items``), each with its ``bout_index`` and ``activity``, in time order; with the leg's angle,
+    the jumps' repetitions with their landing flexion (:func:`with_landing`)."""
     out = []
     for b in bouts:
         if b.get("cycle_kind") != "repetition":
             continue
-        for it in b.get("items") or []:
+        items = b.get("items") or []
+        if b.get("activity") == "jumps" and t_s is not None and angle_deg is not None:
+            items = with_landing(items, t_s, angle_deg)
+        for it in items:
             out.append({**it, "bout_index": int(b["index"]), "activity": b["activity"]})
     return sorted(out, key=lambda it: float(it["t_start_s"]))
