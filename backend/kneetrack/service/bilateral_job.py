@@ -24,6 +24,7 @@ from kneetrack.errors import CalibrationError
 from kneetrack.jsonsafe import json_safe
 from kneetrack.service import processing
 from kneetrack.service.bilateral_inputs import load_stored
+from kneetrack.symmetry_reps import with_landing
 from kneetrack.vocab import Role
 
 
@@ -98,7 +99,9 @@ def run(job: processing.JobInput, progress: Callable[[float], None]) -> processi
 
 
 def _leg_bouts(result: BilateralResult, rec, leg: str) -> list[dict[str, Any]]:
-    """The leg's bouts (kneetrack.bouts, as a one-leg result), each without its per-sample arrays."""
+    """The leg's bouts (kneetrack.bouts, as a one-leg result), each without its per-sample arrays; a
+    squat or jump bout keeps its repetitions (``items``, a jump's with its landing flexion), whose
+    left-right symmetry :mod:`bilateral_results` computes on each read."""
     r = result.leg(leg)
     axis = np.asarray(r.calibration.flexion_axis_shank, float)
     found = processing.find_bouts(rec.leg(leg), result.t_s, r.knee_flexion_deg,
@@ -107,8 +110,13 @@ def _leg_bouts(result: BilateralResult, rec, leg: str) -> list[dict[str, Any]]:
         return []
     out = []
     for b in bouts.analyse_spans(found[0], found[1]):
-        out.append({k: v for k, v in b.items() if k not in ("items", "cycle")}
-                   | {"n_cycles": len(b.get("items") or [])})
+        kept = {k: v for k, v in b.items() if k not in ("items", "cycle")} | {"n_cycles": len(b.get("items") or [])}
+        if b.get("cycle_kind") == "repetition":
+            items = b.get("items") or []
+            if b.get("activity") == bouts.Activity.JUMPS:
+                items = with_landing(items, result.t_s, r.knee_flexion_deg)
+            kept["items"] = items
+        out.append(kept)
     return json_safe(out)
 
 

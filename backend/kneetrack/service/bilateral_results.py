@@ -6,7 +6,9 @@ threshold re-flags every recording of the session without processing an angle ag
 Files in ``recordings/<id>/results/`` (FileStore owns the folder): ``knee_angle.npy`` holds the
 left leg (the one-leg bookkeeping works unchanged), ``knee_angle_right.npy`` the right leg on the
 same time base, ``bilateral.json`` each leg's strides (``kneetrack.strides``) and bouts
-(``kneetrack.bouts``, without per-sample arrays) and each leg's calibration quality.
+(``kneetrack.bouts``, without per-sample arrays; a squat or jump bout with its repetitions) and each
+leg's calibration quality. The symmetry of squats and jumps (:mod:`kneetrack.symmetry_reps`) is that
+of the repetitions of each leg's squat and jump bouts, also computed on each read.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from kneetrack.service.errors import NotFound
 from kneetrack.service.models import Recording, Session
 from kneetrack.service.storage import FileStore
 from kneetrack.symmetry import SymmetryParams, symmetry
+from kneetrack.symmetry_reps import bout_repetitions, repetition_symmetry
 from kneetrack.vocab import Side
 
 DEFAULT_THRESHOLD_PCT = SymmetryParams().threshold_pct
@@ -86,6 +89,20 @@ def symmetry_of(data: dict[str, Any], threshold: float) -> dict[str, Any] | None
     return symmetry(st["left"]["items"], st["right"]["items"], SymmetryParams(threshold_pct=threshold))
 
 
+def repetition_symmetry_of(data: dict[str, Any], threshold: float) -> dict[str, Any] | None:
+    """The symmetry of the repetitions of the stored squat and jump bouts of both legs at ``threshold`` %
+    (None when a leg has none, e.g. a walk, or a recording processed before bouts kept their repetitions)."""
+    legs_bouts = data.get("bouts") or {}
+    reps = {leg: bout_repetitions(legs_bouts.get(leg) or []) for leg in LEGS}
+    if not all(reps[leg] for leg in LEGS):
+        return None
+    return repetition_symmetry(reps["left"], reps["right"], SymmetryParams(threshold_pct=threshold))
+
+
+def _listed(bouts: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [{k: v for k, v in b.items() if k != "items"} for b in bouts]
+
+
 def _cycle(strides: dict[str, Any] | None) -> dict[str, Any] | None:
     c = (strides or {}).get("cycle")
     return {k: c.get(k) for k in ("pct", "mean_deg", "sd_deg")} if c else None
@@ -98,10 +115,11 @@ def symmetry_json(store: FileStore, rec: Recording) -> dict[str, Any]:
     st = data.get("strides") or {}
     return json_safe({
         "recording_id": rec.id, "threshold_pct": threshold, "symmetry": symmetry_of(data, threshold),
+        "repetition_symmetry": repetition_symmetry_of(data, threshold),
         "legs": {leg: {"strides": (st.get(leg) or {}).get("items") or [],
                        "stride_summary": (st.get(leg) or {}).get("summary"),
                        "strides_error": (st.get(leg) or {}).get("error"),
-                       "cycle": _cycle(st.get(leg)), "bouts": (data.get("bouts") or {}).get(leg) or [],
+                       "cycle": _cycle(st.get(leg)), "bouts": _listed((data.get("bouts") or {}).get(leg) or []),
                        "calibration_quality": (data.get("calibration_quality") or {}).get(leg),
                        "reference": (rec.reference_metrics or {}).get(leg) if (rec.reference_metrics or {}).get(
                            "bilateral") else None}

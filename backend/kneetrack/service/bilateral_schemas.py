@@ -27,6 +27,8 @@ class SymmetryPublic(BaseModel):
     recording_id: int
     threshold_pct: float
     symmetry: dict[str, Any] | None  # kneetrack.symmetry.symmetry(); None without gait strides of both legs
+    # kneetrack.symmetry_reps.repetition_symmetry() of the squat and jump bouts; None without repetitions of both legs
+    repetition_symmetry: dict[str, Any] | None = None
     legs: LegsPublic
 
 
