@@ -206,3 +206,40 @@ def test_four_sensor_files_uploaded_in_the_dashboard(server, page, tmp_path):
     names = page.evaluate("(() => document.getElementById('angle-plot').data.map((d) => d.name))()")
     assert names == ["Left knee", "Right knee"]
     assert not page.js_errors, page.js_errors
+
+
+def test_squat_symmetry_row_in_the_review(server, page, tmp_path):
+    """A bilateral squat recording whose right knee squats 15 deg shallower: the review's squat
+    table shows left, right and the flagged depth index."""
+    from kneetrack.io.bilateral import write_bilateral_csv
+    from kneetrack.simulate.bilateral import bilateral_athletes, simulate_bilateral_trial
+
+    athletes = bilateral_athletes(4, limp_side="right", limp_depth_deg=15.0)
+    path = tmp_path / "squats_both.csv"
+    write_bilateral_csv(simulate_bilateral_trial("squats", 15.0, 100.0, athletes=athletes, seed=4).recording, path)
+    req = page.request
+    athlete = req.post(f"{server.url}/api/athletes", data={"name": "Squat Knees", "side": "both"}).json()
+    sid = api_call(req, "POST", f"{server.url}/api/sessions",
+                   data={"athlete_id": athlete["id"], "date": DATES[0], "side": "both"}).json()["id"]
+    resp = api_call(req, "POST", f"{server.url}/api/sessions/{sid}/recordings",
+                    multipart={"file": {"name": path.name, "mimeType": "text/csv", "buffer": path.read_bytes()},
+                               "role": "trial", "motion": "squats"})
+    assert resp.status == 202, resp.text()
+    rid = resp.json()["id"]
+    deadline = time.monotonic() + 120
+    while (status := api_call(req, "GET", f"{server.url}/api/recordings/{rid}").json()["status"]) not in ("done", "failed"):
+        assert time.monotonic() < deadline
+        time.sleep(0.5)
+    assert status == "done"
+    depth = req.get(f"{server.url}/api/recordings/{rid}/symmetry").json()[
+        "repetition_symmetry"]["activities"]["squats"]["metrics"]["peak_flexion_deg"]
+    assert depth["flagged"], depth
+
+    page.goto(f"{server.url}/#/recordings/{rid}")
+    overall = page.locator('#symmetry-reps-squats tr[data-bout="all"]')
+    overall.wait_for(state="visible")
+    assert overall.get_attribute("data-flagged") == "true" and "All squats" in overall.inner_text()
+    cell = overall.locator('td[data-metric="peak_flexion_deg"]')
+    assert cell.get_attribute("data-flagged") == "true" and f"{depth['si_pct']:.1f} %" in cell.inner_text()
+    assert page.locator("#symmetry-none").count() == 0
+    assert not page.js_errors, page.js_errors

@@ -15,6 +15,15 @@ export const SYMMETRY_METRICS = {
   stride_time_s: ["Stride time", "s", 2],
 };
 
+// squats and jumps: repetitions of both legs paired by their overlap in time (kneetrack.symmetry_reps)
+export const REPETITION_METRICS = {
+  peak_flexion_deg: ["Peak flexion (depth)", "°", 1],
+  range_of_motion_deg: ["Range of motion", "°", 1],
+  duration_s: ["Repetition duration", "s", 2],
+  peak_landing_flexion_deg: ["Peak landing flexion", "°", 1],
+};
+const ACTIVITY_WORDS = { squats: "Squats", jumps: "Jumps", repetitions: "Repetitions" };
+
 export const symmetryApi = {
   recording: (id) => request("GET", `/api/recordings/${id}/symmetry`),
   progress: (athleteId, motion, metric) =>
@@ -28,32 +37,33 @@ export function siText(si) {
 }
 
 /** A row's cells for one summary (overall, a bout or a pair): metric by metric (pure). */
-function metricCells(metrics) {
-  return Object.entries(SYMMETRY_METRICS).flatMap(([key, [, , digits]]) => {
+function metricCells(metrics, names = SYMMETRY_METRICS) {
+  return Object.entries(names).flatMap(([key, [, , digits]]) => {
     const m = metrics[key];
+    if (!m) return [h("td", { class: "num" }, "–"), h("td", { class: "num" }, "–"), h("td", { class: "num", "data-metric": key }, "–")];
     return [h("td", { class: "num" }, num(m.left, digits)), h("td", { class: "num" }, num(m.right, digits)),
       h("td", { class: `num${m.flagged ? " si-flagged" : ""}`, "data-metric": key, "data-flagged": String(m.flagged) },
         siText(m.si_pct), m.flagged ? h("span", { class: "flag-mark", title: "over the threshold" }, " ⚑") : null)];
   });
 }
 
-function head(first) {
+function head(first, names = SYMMETRY_METRICS) {
   return h("thead", {},
     h("tr", {}, h("th", { scope: "col", rowspan: 2 }, first),
-      Object.values(SYMMETRY_METRICS).map(([label, unit]) => h("th", { scope: "colgroup", colspan: 3 }, `${label} (${unit})`))),
-    h("tr", {}, Object.keys(SYMMETRY_METRICS).flatMap(() => [h("th", { scope: "col", class: "num" }, "Left"),
+      Object.values(names).map(([label, unit]) => h("th", { scope: "colgroup", colspan: 3 }, `${label} (${unit})`))),
+    h("tr", {}, Object.keys(names).flatMap(() => [h("th", { scope: "col", class: "num" }, "Left"),
       h("th", { scope: "col", class: "num" }, "Right"), h("th", { scope: "col", class: "num" }, "Index")])));
 }
 
-function row(label, summary, attrs = {}) {
-  const flagged = Object.keys(SYMMETRY_METRICS).some((k) => summary.metrics[k].flagged);
+function row(label, summary, attrs = {}, names = SYMMETRY_METRICS) {
+  const flagged = Object.keys(names).some((k) => summary.metrics[k]?.flagged);
   return h("tr", { class: flagged ? "flagged" : "", "data-flagged": String(flagged), ...attrs },
-    h("th", { scope: "row" }, label, flagged ? h("span", { class: "flag-badge" }, " ⚑ flagged") : null), metricCells(summary.metrics));
+    h("th", { scope: "row" }, label, flagged ? h("span", { class: "flag-badge" }, " ⚑ flagged") : null), metricCells(summary.metrics, names));
 }
 
 /** The per-bout table (the whole recording first) and the per-stride-pair list (pure). */
 export function symmetryTables(sym) {
-  if (!sym) return h("p", { class: "muted", id: "symmetry-none" }, "No symmetry: it needs gait strides of both legs (a walk or a run).");
+  if (!sym) return h("p", { class: "muted", id: "symmetry-none" }, "No symmetry: it needs gait strides of both legs (a walk or a run), or squats or jumps of both legs.");
   const overall = sym.overall;
   const bouts = h("table", { class: "table compact symmetry-table", id: "symmetry-bouts", "aria-label": "Symmetry per bout" },
     head("Bout"), h("tbody", {},
@@ -70,13 +80,47 @@ export function symmetryTables(sym) {
     h("details", { id: "symmetry-pairs-details" }, h("summary", {}, "Per stride pair"), h("div", { class: "table-scroll" }, pairs)));
 }
 
+/** A table per activity of squats and jumps (the activity's pairs first, then each bout), and each
+ * activity's repetition pairs (pure). Null without repetitions of both legs. */
+export function repetitionTables(reps) {
+  if (!reps || !reps.pairs || !reps.pairs.length) return null;
+  const tables = Object.entries(reps.activities).map(([activity, summary]) => {
+    const names = Object.fromEntries(Object.entries(REPETITION_METRICS).filter(([k]) => reps.pairs.some((p) => p.activity === activity && p.metrics[k])));
+    const words = ACTIVITY_WORDS[activity] || activity;
+    const bouts = reps.bouts.filter((b) => b.activity === activity);
+    const pairs = reps.pairs.filter((p) => p.activity === activity);
+    const table = h("table", { class: "table compact symmetry-table", id: `symmetry-reps-${activity}`, "aria-label": `Symmetry of ${words.toLowerCase()}` },
+      head(words, names), h("tbody", {},
+        row(`All ${words.toLowerCase()} (${summary.n_pairs} pairs)`, summary, { "data-bout": "all", "data-activity": activity }, names),
+        bouts.length > 1 ? bouts.map((b) => row(`Bout ${b.index + 1}: ${num(b.t_start_s, 1)}–${num(b.t_end_s, 1)} s (${b.n_pairs} pairs)`, b,
+          { "data-bout": String(b.index), "data-activity": activity }, names)) : null));
+    const pairTable = h("table", { class: "table compact symmetry-table", id: `symmetry-reps-pairs-${activity}`, "aria-label": `Symmetry per repetition pair, ${words.toLowerCase()}` },
+      head("Repetition pair", names), h("tbody", {}, pairs.map((p, i) =>
+        row(`${i + 1}: L${p.left_index + 1} / R${p.right_index + 1} at ${num(p.t_start_s, 1)} s`, p, { "data-pair": String(i) }, names))));
+    return h("div", { class: "symmetry-activity", "data-activity": activity },
+      h("h3", {}, `${words}: left and right`), h("div", { class: "table-scroll" }, table),
+      h("details", {}, h("summary", {}, `Per repetition pair (${words.toLowerCase()})`), h("div", { class: "table-scroll" }, pairTable)));
+  });
+  const r = reps.repetitions || {};
+  return h("div", { id: "symmetry-reps" }, tables,
+    h("p", { class: "hint" }, `${r.paired ?? reps.pairs.length} repetition pairs (a left and a right repetition paired by their overlap in time)`,
+      r.unpaired_left || r.unpaired_right ? `; unpaired: ${r.unpaired_left} left, ${r.unpaired_right} right` : "", "."));
+}
+
+/** The gait table (walking, running) and the squats' and jumps' tables of one /symmetry answer (pure). */
+export function allSymmetryTables(answer) {
+  const reps = repetitionTables(answer.repetition_symmetry);
+  if (!answer.symmetry && reps) return reps;
+  return h("div", {}, answer.symmetry && reps ? h("h3", {}, "Walking and running: left and right") : null, symmetryTables(answer.symmetry), reps);
+}
+
 /** Mount the symmetry card's content: threshold control + tables; a new threshold re-flags (no reprocessing). */
 export function mountSymmetry(slot, { recordingId, sessionId, initial, ctx }) {
   const body = h("div", { id: "symmetry-body" });
   const input = h("input", { id: "symmetry-threshold", type: "number", min: "0.5", max: "100", step: "0.5", value: String(initial.threshold_pct) });
   const err = h("p", { class: "form-error", role: "alert", hidden: true });
   const button = h("button", { type: "button", class: "btn", id: "symmetry-threshold-save" }, "Apply");
-  const render = (s) => mount(body, symmetryTables(s.symmetry));
+  const render = (s) => mount(body, allSymmetryTables(s));
   button.addEventListener("click", async () => {
     err.hidden = true;
     const pct = Number(input.value);
@@ -85,7 +129,7 @@ export function mountSymmetry(slot, { recordingId, sessionId, initial, ctx }) {
       await symmetryApi.setThreshold(sessionId, pct);
       const s = await symmetryApi.recording(recordingId);
       render(s);
-      ctx.toast(`Threshold ${num(pct, 1)} %: the strides are flagged again (the angles are unchanged).`);
+      ctx.toast(`Threshold ${num(pct, 1)} %: the strides and repetitions are flagged again (the angles are unchanged).`);
     } catch (e) { err.textContent = `⚠ ${e.message}`; err.hidden = false; }
   });
   const control = can("write")
