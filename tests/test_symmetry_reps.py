@@ -137,3 +137,16 @@ def test_cli_simulated_shallower_squats_and_landings_are_flagged(tmp_path, capsy
     assert json.loads(capsys.readouterr().out)["repetition_symmetry"]["activities"]["squats"]["flagged"] == []
     assert main(["simulate", "--both", "--motion", "squats", "--limp-depth-deg", "15", "-o", str(f)]) == 1
     assert "add --limp left or right" in capsys.readouterr().err
+
+
+def test_pipeline_squats_analysis_names_the_activity():
+    from kneetrack.bilateral_pipeline import process_bilateral
+    from kneetrack.simulate.bilateral import simulate_bilateral_session
+
+    trial = simulate_bilateral_session(4, 100.0, limp_side="left", limp_depth_deg=12.0, motions=("squats",),
+                                       durations={"squats": 15.0})["squats"]
+    for analysis in ("squats", "gait"):  # the whole recording's repetitions, or those of its squat bouts
+        rs = process_bilateral(trial.recording, analysis=analysis).repetition_symmetry
+        depth = rs["activities"]["squats"]["metrics"]["peak_flexion_deg"]
+        assert depth["difference"] == pytest.approx(12.0, abs=2.0) and depth["flagged"]  # right - left: left shallower
+    assert process_bilateral(trial.recording, analysis="none").repetition_symmetry is None

@@ -105,16 +105,17 @@ def leg_bouts(t_s: np.ndarray, angle_deg: np.ndarray, rec: Recording, calibratio
 
 def repetitions_of_both(legs_strides: Mapping[str, dict[str, Any]], legs_bouts: Mapping[str, list[dict[str, Any]]],
                         params: SymmetryParams, t_s: np.ndarray | None = None,
-                        angles: Mapping[str, np.ndarray] | None = None, jumps: bool = False) -> dict[str, Any] | None:
+                        angles: Mapping[str, np.ndarray] | None = None, activity: str = "repetitions"
+                        ) -> dict[str, Any] | None:
     """The repetition symmetry: of each leg's repetitions when both legs were analysed as repetitions
-    (``jumps``: with their landing flexion), else of the repetitions of each leg's squat and jump
-    bouts; None when a leg has none. ``angles``: each leg's knee flexion on ``t_s`` (for the landings)."""
+    (of ``activity``, "squats" or "jumps"; jumps with their landing flexion), else of the repetitions of
+    each leg's squat and jump bouts; None when a leg has none. ``angles``: each leg's knee flexion on
+    ``t_s`` (for the landings)."""
     angles = angles or {}
     if all((legs_strides.get(leg) or {}).get("kind") == "repetitions" for leg in LEGS):
-        reps = {leg: legs_strides[leg]["items"] for leg in LEGS}
-        if jumps and t_s is not None and all(leg in angles for leg in LEGS):
-            reps = {leg: [{**it, "activity": "jumps"} for it in with_landing(reps[leg], t_s, angles[leg])]
-                    for leg in LEGS}
+        reps = {leg: [{**it, "activity": activity} for it in legs_strides[leg]["items"]] for leg in LEGS}
+        if activity == "jumps" and t_s is not None and all(leg in angles for leg in LEGS):
+            reps = {leg: with_landing(reps[leg], t_s, angles[leg]) for leg in LEGS}
     else:
         reps = {leg: bout_repetitions(legs_bouts.get(leg) or [], t_s, angles.get(leg)) for leg in LEGS}
     if not all(reps[leg] for leg in LEGS):
@@ -156,7 +157,8 @@ def process_bilateral(trial: BilateralRecording, still: BilateralRecording | Non
         if all(s.get("kind") == "gait" for s in legs_strides.values()):
             sym = symmetry(legs_strides["left"]["items"], legs_strides["right"]["items"], sp)
         rep_sym = repetitions_of_both(legs_strides, legs_bouts, sp, trial.t_s,
-                                      {leg: results[leg].knee_flexion_deg for leg in LEGS}, analysis == "jumps")
+                                      {leg: results[leg].knee_flexion_deg for leg in LEGS},
+                                      analysis if analysis in ("squats", "jumps") else "repetitions")
     report(1.0)
     return BilateralResult(trial.t_s, results["left"], results["right"], legs_strides, sym, rep_sym, legs_bouts,
                            warnings)

@@ -103,13 +103,15 @@ def _leg_bouts(result: BilateralResult, rec, leg: str) -> list[dict[str, Any]]:
     squat or jump bout keeps its repetitions (``items``, a jump's with its landing flexion), whose
     left-right symmetry :mod:`bilateral_results` computes on each read."""
     r = result.leg(leg)
-    axis = np.asarray(r.calibration.flexion_axis_shank, float)
-    found = processing.find_bouts(rec.leg(leg), result.t_s, r.knee_flexion_deg,
-                                  axis if np.all(np.isfinite(axis)) else None)
-    if found is None:
-        return []
+    if leg in result.bouts:  # the pipeline found them already (kneetrack.bilateral_pipeline.leg_bouts)
+        analysed = result.bouts[leg]
+    else:
+        axis = np.asarray(r.calibration.flexion_axis_shank, float)
+        found = processing.find_bouts(rec.leg(leg), result.t_s, r.knee_flexion_deg,
+                                      axis if np.all(np.isfinite(axis)) else None)
+        analysed = [] if found is None else bouts.analyse_spans(found[0], found[1])
     out = []
-    for b in bouts.analyse_spans(found[0], found[1]):
+    for b in analysed:
         kept = {k: v for k, v in b.items() if k not in ("items", "cycle")} | {"n_cycles": len(b.get("items") or [])}
         if b.get("cycle_kind") == "repetition":
             items = b.get("items") or []
