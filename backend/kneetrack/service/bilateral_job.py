@@ -128,7 +128,8 @@ def output(result: BilateralResult, rec, conversion: dict[str, Any], warnings: l
     :mod:`bilateral_results` stores and serves)."""
     t_s = np.asarray(result.t_s, float)
     summary = processing.basic_summary(t_s, None, len(t_s)) | result.summary()
-    summary.pop("symmetry", None)  # computed on each read at the session's threshold (bilateral_results)
+    for key in ("symmetry", "repetition_symmetry"):  # computed on each read at the session's threshold
+        summary.pop(key, None)  # (bilateral_results)
     legs_strides = {leg: json_safe(result.strides.get(leg) or {"kind": "none", "items": [], "cycle": None,
                                                                  "summary": None}) for leg in LEGS}
     bilateral = {
