@@ -24,6 +24,7 @@ from kneetrack.errors import CalibrationError
 from kneetrack.jsonsafe import json_safe
 from kneetrack.service import processing
 from kneetrack.service.bilateral_inputs import load_stored
+from kneetrack.symmetry_reps import with_landing
 from kneetrack.vocab import Role
 
 
@@ -98,17 +99,29 @@ def run(job: processing.JobInput, progress: Callable[[float], None]) -> processi
 
 
 def _leg_bouts(result: BilateralResult, rec, leg: str) -> list[dict[str, Any]]:
-    """The leg's bouts (kneetrack.bouts, as a one-leg result), each without its per-sample arrays."""
+    """The leg's bouts (kneetrack.bouts, as a one-leg result), each without its per-sample arrays; a
+    gait bout keeps its strides (``items``: the symmetry of a recording not labelled gait pairs them), a
+    squat or jump bout its repetitions (``items``, a jump's with its landing flexion), whose
+    left-right symmetry :mod:`bilateral_results` computes on each read."""
     r = result.leg(leg)
-    axis = np.asarray(r.calibration.flexion_axis_shank, float)
-    found = processing.find_bouts(rec.leg(leg), result.t_s, r.knee_flexion_deg,
-                                  axis if np.all(np.isfinite(axis)) else None)
-    if found is None:
-        return []
+    if leg in result.bouts:  # the pipeline found them already (kneetrack.bilateral_pipeline.leg_bouts)
+        analysed = result.bouts[leg]
+    else:
+        axis = np.asarray(r.calibration.flexion_axis_shank, float)
+        found = processing.find_bouts(rec.leg(leg), result.t_s, r.knee_flexion_deg,
+                                      axis if np.all(np.isfinite(axis)) else None)
+        analysed = [] if found is None else bouts.analyse_spans(found[0], found[1])
     out = []
-    for b in bouts.analyse_spans(found[0], found[1]):  # a gait bout keeps its strides: the symmetry pairs them
-        keep = ("cycle",) if b.get("cycle_kind") == "stride" else ("items", "cycle")
-        out.append({k: v for k, v in b.items() if k not in keep} | {"n_cycles": len(b.get("items") or [])})
+    for b in analysed:  # a gait bout keeps its strides, a squat or jump bout its repetitions: the symmetry pairs them
+        kept = {k: v for k, v in b.items() if k not in ("items", "cycle")} | {"n_cycles": len(b.get("items") or [])}
+        if b.get("cycle_kind") == "stride":
+            kept["items"] = b.get("items") or []
+        elif b.get("cycle_kind") == "repetition":
+            items = b.get("items") or []
+            if b.get("activity") == bouts.Activity.JUMPS:
+                items = with_landing(items, result.t_s, r.knee_flexion_deg)
+            kept["items"] = items
+        out.append(kept)
     return json_safe(out)
 
 
@@ -118,7 +131,8 @@ def output(result: BilateralResult, rec, conversion: dict[str, Any], warnings: l
     :mod:`bilateral_results` stores and serves)."""
     t_s = np.asarray(result.t_s, float)
     summary = processing.basic_summary(t_s, None, len(t_s)) | result.summary()
-    summary.pop("symmetry", None)  # computed on each read at the session's threshold (bilateral_results)
+    for key in ("symmetry", "repetition_symmetry"):  # computed on each read at the session's threshold
+        summary.pop(key, None)  # (bilateral_results)
     legs_strides = {leg: json_safe(result.strides.get(leg) or {"kind": "none", "items": [], "cycle": None,
                                                                  "summary": None}) for leg in LEGS}
     bilateral = {
