@@ -53,7 +53,7 @@ class LiveEstimator:
         another server process): the angles of what is stored went out already (or to nobody), so
         the catch-up sends none of them; the viewers get the angles of new packets only."""
         from kneetrack.calibration import Calibration
-        from kneetrack.estimators.fusion import StreamingKneeEstimator
+        from kneetrack.estimators.fusion.compiled import CompiledKneeEstimator  # (numba: the live path only)
 
         sess = self.sess
         self._pending = []
@@ -66,7 +66,7 @@ class LiveEstimator:
             n_read = len(rows)  # raw stored samples (the mover holds its last two back)
             # offline processing uses the recording's median sample interval: so does live
             rate = 1.0 / float(np.median(np.diff(rows[:, T]))) if len(rows) >= 100 else declared_hz
-            est = StreamingKneeEstimator(cal, rate)
+            est = CompiledKneeEstimator(cal, rate)  # the numbers of StreamingKneeEstimator, compiled
             mover = IntervalMeanMover(1.0 / declared_hz) if sess.sample_timing == INTERVAL_MEAN else None
             if mover is not None:  # the stream is moved as a whole; the last two wait for the next packet
                 rows = push_rows(mover, rows)
