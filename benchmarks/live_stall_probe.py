@@ -6,7 +6,8 @@ to ``LIVE_PROBE_DIR/server<pid>.jsonl``:
 - ``stall``: the loop had not run for 50 ms, with the loop thread's stack at that moment;
 - ``gc``: a garbage collection (generation, duration, objects collected), from ``gc.callbacks``;
 - ``strides``: a stride segmentation in the worker thread (start, duration);
-- ``recheck``: a socket's token re-check (start, duration, through the thread pool).
+- ``recheck``: a socket's token re-check (start, duration, through the thread pool);
+- ``append``: a raw-store append (the packet's write) that took more than 2 ms.
 
     LIVE_PROBE_DIR=/tmp/probe LIVE_BENCH_SERVER_PREFIX=benchmarks/live_stall_probe.py \\
         LIVE_BENCH_DUMP=/tmp/probe/client.csv python benchmarks/live_latency.py --sessions 20 --client-cpu 1
@@ -118,6 +119,19 @@ def install(out: Path) -> Probe:
     gc.callbacks.append(probe.on_gc)
     strides.analyse = _timed(probe, "strides", strides.analyse)
     access.SocketRecheck.problem = _timed_async(probe, "recheck", access.SocketRecheck.problem)
+    from kneetrack.service.live.store import StreamStore
+
+    append = StreamStore.append
+
+    def timed_append(self, *args, **kwargs):
+        t0 = time.monotonic()
+        try:
+            return append(self, *args, **kwargs)
+        finally:
+            if (ms := (time.monotonic() - t0) * 1e3) > 2.0:
+                probe.add("append", t=t0, ms=ms)
+
+    StreamStore.append = timed_append
     start = LiveHub.start
 
     async def hub_start(self):

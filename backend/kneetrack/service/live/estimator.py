@@ -53,7 +53,7 @@ class LiveEstimator:
         another server process): the angles of what is stored went out already (or to nobody), so
         the catch-up sends none of them; the viewers get the angles of new packets only."""
         from kneetrack.calibration import Calibration
-        from kneetrack.estimators.fusion.compiled import CompiledKneeEstimator  # (numba: the live path only)
+        from kneetrack.estimators.fusion.compiled import CompiledKneeEstimator  # loaded by preload()
 
         sess = self.sess
         self._pending = []
@@ -132,6 +132,13 @@ class LiveEstimator:
             if len(rows) == 0:
                 return
         self.emit(rows[:, T], deg, rows, flags)
+
+
+def preload() -> None:
+    """Import the compiled estimator (numba and its cached kernels: ~1 s) at server start, not in
+    the first session's live start on the event loop; a module-level import would also burden
+    every importer of the live package (``kneetrack gateway`` on a small computer)."""
+    import kneetrack.estimators.fusion.compiled  # noqa: F401
 
 
 def side_check(cal: Calibration, warn: Callable[[str], None]) -> Callable[[np.ndarray], None]:

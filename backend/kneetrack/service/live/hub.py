@@ -20,6 +20,7 @@ from typing import Any
 
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.cluster import Bus, Cluster, LocalBus, NotOwner
+from kneetrack.service.live.estimator import preload as preload_estimator
 from kneetrack.service.live.hooks import DEFAULT_HOOKS, Hooks
 from kneetrack.service.live.ingest import CLOSE_MOVED, HELLO_TIMEOUT_S
 from kneetrack.service.live.session import LiveSession
@@ -99,6 +100,8 @@ class LiveHub:
         # live path's latency low at a negligible cost in throughput.
         if sys.getswitchinterval() > LOOP_SWITCH_INTERVAL_S:
             sys.setswitchinterval(LOOP_SWITCH_INTERVAL_S)
+        # The live estimator's compiled kernels (numba) load now, not on the loop at a first live start.
+        preload_estimator()
         # A full garbage collection of a process holding FastAPI, SQLAlchemy and numpy stalls the
         # loop for 50-130 ms (measured): freeze what exists at startup out of the collector's view.
         gc.freeze()

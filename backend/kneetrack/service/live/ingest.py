@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import random
 import time
 from typing import Protocol
 
@@ -136,8 +137,13 @@ class IngestConnection:
 
     async def _watch_token(self) -> None:
         """Returns (ending the connection) once the token that let the socket in is revoked or expired."""
+        # The first check at a random point of the interval: sockets opened together (a row of
+        # treadmills, a server restart) would otherwise all re-check at once, every interval (a
+        # burst of database reads through the thread pool that delayed every session's angles).
+        wait_s = random.uniform(0.0, self.recheck.interval_s)
         while True:
-            await asyncio.sleep(self.recheck.interval_s)
+            await asyncio.sleep(wait_s)
+            wait_s = self.recheck.interval_s
             try:
                 problem = await self.recheck.problem()
             except Exception:  # the database hiccuped: the stream goes on, checked again next time
