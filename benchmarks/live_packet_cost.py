@@ -152,15 +152,24 @@ def main(argv=None) -> int:
                                                                     rows[k]), n_packets, args.rounds)
         store.close()
 
-    def step_all() -> list:
-        est = StreamingKneeEstimator(cal, 1000.0)
-        return [np.asarray(est.step(*sensor_arrays(r)), float) for r in rows]
+    live_cls = _live_estimator_class()
+
+    def step_all(cls) -> list:  # as live/estimator.py steps it: the rows' views and their times
+        est = cls(cal, 1000.0)
+        return [np.asarray(est.step(*sensor_arrays(r), t_s=r[:, T]), float) for r in rows]
 
     deg: list = []
-    res["estimator step"] = _median_of_rounds(lambda: deg.__setitem__(slice(None), step_all()), n_packets,
-                                              args.rounds)
-    whole = StreamingKneeEstimator(cal, 1000.0).step(*sensor_arrays(np.concatenate(rows)))
+    res[f"estimator step ({live_cls.__name__})"] = _median_of_rounds(
+        lambda: deg.__setitem__(slice(None), step_all(live_cls)), n_packets, args.rounds)
+    allrows = np.concatenate(rows)
+    whole = live_cls(cal, 1000.0).step(*sensor_arrays(allrows), t_s=allrows[:, T])
     max_diff = float(np.max(np.abs(np.concatenate(deg) - whole)))
+    ref_diff = None
+    if live_cls is not StreamingKneeEstimator:
+        ref: list = []
+        res["(for comparison: the numpy StreamingKneeEstimator step)"] = _median_of_rounds(
+            lambda: ref.__setitem__(slice(None), step_all(StreamingKneeEstimator)), n_packets, args.rounds)
+        ref_diff = float(np.max(np.abs(np.concatenate(deg) - np.concatenate(ref))))
     est = StreamingKneeEstimator(cal, 1000.0)
     flags = []
     for r in rows:
@@ -197,7 +206,20 @@ def main(argv=None) -> int:
     binary_total = sum(v for k, v in res.items() if k != "decode JSON frame" and not k.startswith("(for comparison"))
     print(f"| total (binary frames) | {binary_total:.1f} |")
     print(f"estimator packet by packet vs in one piece: max |difference| {max_diff:.2e} deg")
+    if ref_diff is not None:
+        print(f"compiled vs numpy estimator, packet by packet: max |difference| {ref_diff:.2e} deg")
     return 0
+
+
+def _live_estimator_class():
+    """The estimator class the live server steps (the compiled one where the code measured has it)."""
+    try:
+        from kneetrack.estimators.fusion.compiled import CompiledKneeEstimator
+    except ImportError:
+        from kneetrack.estimators.fusion import StreamingKneeEstimator
+
+        return StreamingKneeEstimator
+    return CompiledKneeEstimator
 
 
 def _has_uvloop() -> bool:

@@ -107,3 +107,30 @@ def test_compiled_step_packet_by_packet_equals_one_piece():
     whole = _run(CompiledKneeEstimator, cal, rec, None)[0]
     assert np.array_equal(packets, whole) and np.array_equal(odd, whole)
 
+
+
+def test_every_kind_of_packet_runs_on_the_kernels_compiled_at_import():
+    """Writable C arrays, strided views of the stored rows and read-only views of a decoded
+    binary frame all run on the one signature per kernel compiled at import (nothing compiles
+    on the event loop at a session's first packet), with the same angles."""
+    from kneetrack.estimators.fusion import packet_kernels as K
+
+    cal, rec = _simulated()
+    rows = np.column_stack([rec.t_s, rec.thigh_acc_m_s2, rec.thigh_gyr_rad_s, rec.shank_acc_m_s2,
+                            rec.shank_gyr_rad_s])[:4000]
+    frozen = np.frombuffer(rows.tobytes(), dtype=np.float64).reshape(rows.shape)  # read-only, like a frame
+    assert not frozen.flags.writeable
+    out = []
+    contiguous = [np.ascontiguousarray(rows[:, c]) for c in (slice(1, 4), slice(4, 7), slice(7, 10), slice(10, 13), 0)]
+    for r in (rows, frozen):
+        est = CompiledKneeEstimator(cal, rec.sampling_rate_hz)
+        parts = [est.step(r[a:a + PACKET, 1:4], r[a:a + PACKET, 4:7], r[a:a + PACKET, 7:10], r[a:a + PACKET, 10:13],
+                          t_s=r[a:a + PACKET, 0]) for a in range(0, len(r), PACKET)]
+        out.append(np.concatenate(parts))
+    est = CompiledKneeEstimator(cal, rec.sampling_rate_hz)
+    out.append(np.concatenate([est.step(*(c[a:a + PACKET] for c in contiguous[:4]), t_s=contiguous[4][a:a + PACKET])
+                               for a in range(0, len(rows), PACKET)]))
+    assert rows.flags.writeable and all(c.flags.writeable for c in contiguous)  # the caller's arrays are left as they were
+    assert np.array_equal(out[0], out[1]) and np.array_equal(out[0], out[2])
+    for kernel in (K.interval_spans_kernel, K.levelled_inputs_kernel, K.angles_kernel):
+        assert len(kernel.signatures) == 1

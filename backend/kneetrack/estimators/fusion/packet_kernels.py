@@ -14,15 +14,18 @@ import math
 
 import numba
 import numpy as np
+from numba import types
 
 DEG_PER_RAD = 180.0 / np.pi  # np.degrees' factor
-# Explicit signatures (any layout: packets are views of the stored rows): compiled, or loaded from
-# the cache, when this module is imported at server start, never on the event loop at a session's
-# first packet.
-_M, _V = "float64[:, :]", "float64[:]"
+# Explicit signatures, compiled (or loaded from the cache) when this module is imported at server
+# start, never on the event loop at a session's first packet. The samples come as read-only views
+# of any layout (the adapter makes them read-only: a decoded binary frame already is), the
+# kernels' own arrays are writable.
+_RO_M, _RO_V = types.Array(types.float64, 2, "A", readonly=True), types.Array(types.float64, 1, "A", readonly=True)
+_M, _V = types.float64[:, :], types.float64[:]
+_F, _B = types.float64, types.boolean
 
-
-@numba.njit(f"Tuple(({_V}, boolean))({_V}, float64, float64, float64)", cache=True, fastmath=False, nogil=True)
+@numba.njit(types.Tuple((_V, _B))(_RO_V, _F, _F, _F), cache=True, fastmath=False, nogil=True)
 def interval_spans_kernel(t_s, prev_t_s, sampling_rate_hz, max_span_s):  # pragma: no cover - compiled
     """``verticals.interval_spans`` in one pass: (spans (n,), any hole). ``prev_t_s`` NaN: no
     sample before (the first interval is then one period)."""
@@ -40,7 +43,7 @@ def interval_spans_kernel(t_s, prev_t_s, sampling_rate_hz, max_span_s):  # pragm
     return spans, hole
 
 
-@numba.njit(f"({_M}, {_M}, {_M}, {_V}, boolean, {_V}, boolean)", cache=True, fastmath=False, nogil=True)
+@numba.njit((_M, _RO_M, _RO_M, _V, _B, _V, _B), cache=True, fastmath=False, nogil=True)
 def levelled_inputs_kernel(R_level, gyr, acc, prev_gyr, has_prev, spans, has_spans):  # pragma: no cover - compiled
     """What ``SegmentVertical.step`` hands VQF for a chunk: the accelerations and the mean rates
     over each sample interval (trapezoid; times the hole's length where ``spans`` says so), both
@@ -71,8 +74,7 @@ def levelled_inputs_kernel(R_level, gyr, acc, prev_gyr, has_prev, spans, has_spa
     return rates, acc_l, last
 
 
-@numba.njit(f"({_M}, {_M}, {_M}, {_M}, {_M}, {_M}, float64, float64, float64, int64)", cache=True, fastmath=False,
-            nogil=True)
+@numba.njit((_M, _M, _M, _M, _RO_M, _RO_M, _F, _F, _F, types.int64), cache=True, fastmath=False, nogil=True)
 def angles_kernel(q_thigh, q_shank, R_thigh, R_shank, thigh_acc, shank_acc, impact_sq, free_fall_sq,
                   min_tilt_sq, n_converging):  # pragma: no cover - compiled
     """Knee flexion and health flags from the two filters' quaternions (levelled frame -> earth,
