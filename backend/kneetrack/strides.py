@@ -425,7 +425,24 @@ def repetitions(t_s: np.ndarray, knee_flexion_deg: np.ndarray,
 
 def _hysteresis_spans(x: np.ndarray, enter: float, leave: float) -> list[tuple[int, int]]:
     """(start, end) index pairs: from the last upward crossing of ``leave`` before the
-    signal exceeds ``enter``, to where it falls below ``leave`` again."""
+    signal exceeds ``enter``, to where it falls below ``leave`` again.
+
+    With ``enter >= leave`` (the parameters' normal case) each such span is a run of samples at or
+    above ``leave`` that holds one at or above ``enter``: found with array operations (the sample
+    loop below cost ~2 ms of every live stride window, a third of its segmentation)."""
+    n = len(x)
+    if n == 0 or not enter >= leave:
+        return _hysteresis_spans_loop(x, enter, leave)
+    above = np.concatenate(([False], x >= leave, [False]))
+    edges = np.flatnonzero(above[1:] != above[:-1])  # run k: samples edges[2k] .. edges[2k+1] - 1
+    starts, stops = edges[0::2], edges[1::2]
+    hits = np.concatenate(([0], np.cumsum(x >= enter)))
+    keep = (hits[stops] > hits[starts]) & (starts > 0) & (stops < n)  # cut by the recording's edge: skipped
+    return [(int(a), int(b)) for a, b in zip(starts[keep], stops[keep])]
+
+
+def _hysteresis_spans_loop(x: np.ndarray, enter: float, leave: float) -> list[tuple[int, int]]:
+    """``_hysteresis_spans`` sample by sample (any thresholds)."""
     spans = []
     above_leave = x >= leave
     i, n = 0, len(x)
