@@ -30,7 +30,7 @@ class CompiledKneeEstimator(StreamingKneeEstimator):
         n = len(ta)
         if n == 0:
             return np.empty(0)
-        t = None if t_s is None else _read_only(np.asarray(t_s, dtype=np.float64))
+        t = None if t_s is None else np.asarray(t_s, dtype=np.float64)
         if n <= CHUNK:
             return self._block(ta, tg, sa, sg, t)
         # a long stretch (the live catch-up) in blocks: the same numbers for any split
@@ -67,17 +67,9 @@ class CompiledKneeEstimator(StreamingKneeEstimator):
 
 
 def _as_rows(v) -> np.ndarray:
-    """(n, 3) float64, a read-only view (the kernels' one signature; the caller's array is untouched)."""
+    """(n, 3) float64 (a view where it can be; the kernels take read-only and writable arrays alike)."""
     a = np.asarray(v, dtype=np.float64)
-    return _read_only(a if a.ndim == 2 and a.shape[1] == 3 else a.reshape(-1, 3))
-
-
-def _read_only(a: np.ndarray) -> np.ndarray:
-    if not a.flags.writeable:
-        return a
-    view = a.view()
-    view.flags.writeable = False
-    return view
+    return a if a.ndim == 2 and a.shape[1] == 3 else a.reshape(-1, 3)
 
 
 def _quaternions(seg: SegmentVertical, acc: np.ndarray, gyr: np.ndarray, spans: np.ndarray | None) -> np.ndarray:

@@ -18,9 +18,9 @@ from numba import types
 
 DEG_PER_RAD = 180.0 / np.pi  # np.degrees' factor
 # Explicit signatures, compiled (or loaded from the cache) when this module is imported at server
-# start, never on the event loop at a session's first packet. The samples come as read-only views
-# of any layout (the adapter makes them read-only: a decoded binary frame already is), the
-# kernels' own arrays are writable.
+# start, never on the event loop at a session's first packet. The samples are typed as read-only
+# arrays of any layout, which takes writable ones too (stored rows, JSON) and read-only ones (a
+# decoded binary frame's views) without a second compilation; the kernels' own arrays are writable.
 _RO_M, _RO_V = types.Array(types.float64, 2, "A", readonly=True), types.Array(types.float64, 1, "A", readonly=True)
 _M, _V = types.float64[:, :], types.float64[:]
 _F, _B = types.float64, types.boolean
