@@ -21,11 +21,14 @@ DEG_PER_RAD = 180.0 / np.pi  # np.degrees' factor
 # start, never on the event loop at a session's first packet. The samples are typed as read-only
 # arrays of any layout, which takes writable ones too (stored rows, JSON) and read-only ones (a
 # decoded binary frame's views) without a second compilation; the kernels' own arrays are writable.
+# They keep the GIL (nogil=False): on the event loop's thread, giving it up for a microsecond per
+# call can let a worker thread (stride segmentation, the store's writer) take it, and the loop
+# would wait up to the switch interval to get it back, three times per packet.
 _RO_M, _RO_V = types.Array(types.float64, 2, "A", readonly=True), types.Array(types.float64, 1, "A", readonly=True)
 _M, _V = types.float64[:, :], types.float64[:]
 _F, _B = types.float64, types.boolean
 
-@numba.njit(types.Tuple((_V, _B))(_RO_V, _F, _F, _F), cache=True, fastmath=False, nogil=True)
+@numba.njit(types.Tuple((_V, _B))(_RO_V, _F, _F, _F), cache=True, fastmath=False, nogil=False)
 def interval_spans_kernel(t_s, prev_t_s, sampling_rate_hz, max_span_s):  # pragma: no cover - compiled
     """``verticals.interval_spans`` in one pass: (spans (n,), any hole). ``prev_t_s`` NaN: no
     sample before (the first interval is then one period)."""
@@ -43,7 +46,7 @@ def interval_spans_kernel(t_s, prev_t_s, sampling_rate_hz, max_span_s):  # pragm
     return spans, hole
 
 
-@numba.njit((_M, _RO_M, _RO_M, _V, _B, _V, _B), cache=True, fastmath=False, nogil=True)
+@numba.njit((_M, _RO_M, _RO_M, _V, _B, _V, _B), cache=True, fastmath=False, nogil=False)
 def levelled_inputs_kernel(R_level, gyr, acc, prev_gyr, has_prev, spans, has_spans):  # pragma: no cover - compiled
     """What ``SegmentVertical.step`` hands VQF for a chunk: the accelerations and the mean rates
     over each sample interval (trapezoid; times the hole's length where ``spans`` says so), both
@@ -74,7 +77,7 @@ def levelled_inputs_kernel(R_level, gyr, acc, prev_gyr, has_prev, spans, has_spa
     return rates, acc_l, last
 
 
-@numba.njit((_M, _M, _M, _M, _RO_M, _RO_M, _F, _F, _F, types.int64), cache=True, fastmath=False, nogil=True)
+@numba.njit((_M, _M, _M, _M, _RO_M, _RO_M, _F, _F, _F, types.int64), cache=True, fastmath=False, nogil=False)
 def angles_kernel(q_thigh, q_shank, R_thigh, R_shank, thigh_acc, shank_acc, impact_sq, free_fall_sq,
                   min_tilt_sq, n_converging):  # pragma: no cover - compiled
     """Knee flexion and health flags from the two filters' quaternions (levelled frame -> earth,
