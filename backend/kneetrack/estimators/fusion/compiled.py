@@ -88,7 +88,7 @@ def _quaternions(seg: SegmentVertical, acc: np.ndarray, gyr: np.ndarray, spans: 
     for sl in seg._chunks(base, n):
         seg._switch(base + sl.start)
         prev = seg._prev_gyr
-        rates, acc_l, last = levelled_inputs_kernel(R, gyr[sl], acc[sl], _NO_SPANS[:0] if prev is None else prev,
+        rates, acc_l, last = levelled_inputs_kernel(R, gyr[sl], acc[sl], _NO_SPANS if prev is None else prev,
                                                     prev is not None, sp[sl] if has_spans else sp, has_spans)
         seg._prev_gyr = last
         qs = seg.vqf.updateBatch(rates, acc_l)["quat6D"]
