@@ -190,7 +190,7 @@ async def _stream_cli(rec, path: Path, urls: list[str], token: str, rate: float,
     from kneetrack.io.native_csv import write_native_csv
 
     write_native_csv(rec, path)
-    args = [str(path), *[a for u in urls for a in ("--url", u)], "--token", token, "--rate", str(rate), "--retries", "40"]
+    args = [str(path), *[a for u in urls for a in ("--url", u)], f"--token={token}", "--rate", str(rate), "--retries", "40"]
     return await asyncio.create_subprocess_exec(sys.executable, "-m", "kneetrack.cli", "stream", *args,
                                                 env={**os.environ, "PYTHONPATH": str(REPO / "backend")},
                                                 stdout=asyncio.subprocess.PIPE, stderr=open(log, "wb"))

@@ -25,12 +25,12 @@ def test_live_page_shows_both_sensors_battery(server, page):
     page.locator("#gateway-setup summary").click()  # the command, for whoever starts the sensors, is behind Details
     command = page.locator("#gateway-command").inner_text()
     assert command.startswith("kneetrack gateway ngimu --thigh-port 8001 --shank-port 8002 --url ws://")
-    assert f"/ws/sessions/{sid}/ingest --token TOKEN" in command
+    assert f"/ws/sessions/{sid}/ingest --token=TOKEN" in command
 
     page.locator("#gateway-tokens summary").click()
     page.locator("#gateway-token-form button[type=submit]").click()
     token = page.locator("#new-token-text").inner_text()
-    page.wait_for_function("t => document.getElementById('gateway-command').textContent.endsWith('--token ' + t)", arg=token)
+    page.wait_for_function("t => document.getElementById('gateway-command').textContent.endsWith('--token=' + t)", arg=token)
 
     rec = sim.simulate_trial("walking", 8.0, 1000.0, seed=2).recording
     ports = [free_udp_port(), free_udp_port()]
@@ -40,7 +40,7 @@ def test_live_page_shows_both_sensors_battery(server, page):
                       drift=-50e-6, battery_pct=12.0, rssi_dbm=-71.0)]
     emu = NgimuEmulator(rec.t_s, devices, loss=0.01, seed=1)
     gw = GatewayProcess(["ngimu", "--thigh-port", str(ports[0]), "--shank-port", str(ports[1]), "--listen", "127.0.0.1",
-                         "--url", f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest", "--token", token],
+                         "--url", f"ws://127.0.0.1:{server.port}/ws/sessions/{sid}/ingest", f"--token={token}"],
                         wait_udp_ports=ports)
     try:
         emu.start()
@@ -84,9 +84,9 @@ def test_sensor_panel_pure_functions_and_status_dispatch(server, browser):
                    {"sensors": {"thigh": {"battery_pct": 15.0}, "shank": {"battery_pct": 3.0}}})
         assert len(warns) == 1 and warns[0].startswith("Shank sensor battery 3 %")
         assert js("components/sensors.js", "return m.gatewayCommand('ws://h:1/ws/sessions/3/ingest', null);") == (
-            "kneetrack gateway ngimu --thigh-port 8001 --shank-port 8002 --url ws://h:1/ws/sessions/3/ingest --token TOKEN")
+            "kneetrack gateway ngimu --thigh-port 8001 --shank-port 8002 --url ws://h:1/ws/sessions/3/ingest --token=TOKEN")
         assert js("components/sensors.js", "return m.gatewayCommand('ws://h/x', 'abc', 'dot');") == (
-            "kneetrack gateway dot --thigh ID --shank ID --url ws://h/x --token abc")
+            "kneetrack gateway dot --thigh ID --shank ID --url ws://h/x --token=abc")
         got = js("live.js", """
             const seen = [];
             const c = new m.LiveClient(1, {onStatus: (msg) => seen.push(msg.sensors.thigh.battery_pct),

@@ -125,6 +125,6 @@ def test_both_knees_page_parts_known_answers(server, page):
     assert [t[0] for t in got["traces"]] == ["Left knee", "Right knee"] and got["traces"][0][1] != got["traces"][1][1]
     assert got["legend"] is True
     assert got["cmd"] == ("kneetrack gateway dot --left-thigh ID --left-shank ID --right-thigh ID --right-shank ID "
-                          "--url ws://h/ws/sessions/3/ingest --token T")
-    assert got["one"] == "kneetrack gateway dot --thigh ID --shank ID --url ws://h/ws/sessions/3/ingest --token T"
+                          "--url ws://h/ws/sessions/3/ingest --token=T")
+    assert got["one"] == "kneetrack gateway dot --thigh ID --shank ID --url ws://h/ws/sessions/3/ingest --token=T"
     assert got["steps"] == ["still", "aa_left", "aa_right", "review", "live"] and got["stepsEl"] == "AA right leg"

@@ -53,7 +53,7 @@ def stream_file(tmp_path, sample_dir) -> Path:
 def stream_command(path, url: str, token: str, rate: float = RATE) -> list[str]:
     exe = shutil.which("kneetrack")
     base = [exe] if exe else [sys.executable, "-m", "kneetrack.cli"]
-    return base + ["stream", str(path), "--url", url, "--token", token, "--rate", str(rate)]
+    return base + ["stream", str(path), "--url", url, f"--token={token}", "--rate", str(rate)]
 
 
 def live_session(server, page, athlete_name: str, day: str) -> int:

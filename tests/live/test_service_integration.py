@@ -135,7 +135,7 @@ def test_stream_to_a_session_that_does_not_exist_is_the_users_error(service, tmp
     path = tmp_path / "session.csv"
     write_native_csv(continuous_session(motion_s=2.0)[0], path)
     url = service.ws("/ws/sessions/999/ingest")
-    assert main(["stream", str(path), "--url", url, "--token", service.token, "--rate", "0"]) == 1
+    assert main(["stream", str(path), "--url", url, f"--token={service.token}", "--rate", "0"]) == 1
     err = capsys.readouterr().err
     assert "session 999 does not exist" in err and "session number in the URL" in err
     assert "internal error" not in err and "bug" not in err

@@ -54,8 +54,8 @@ export function newTokenBox(created) {
     qr ? h("div", { class: "qr-code", id: "new-token-qr" }, qr) : null,
     h("details", { class: "raw-details" }, h("summary", {}, "Details: the gateway commands"),
       h("p", { class: "hint" }, "Sensors: ", h("code", { class: "token-text", id: "new-token-gateway-command" },
-        `kneetrack gateway ngimu --thigh-port 8001 --shank-port 8002 --url ${created.ingest_url} --token ${created.token}`)),
-      h("p", { class: "hint" }, "Or replay a file: ", h("code", {}, `kneetrack stream FILE --url ${created.ingest_url} --token TOKEN`))));
+        `kneetrack gateway ngimu --thigh-port 8001 --shank-port 8002 --url ${created.ingest_url} --token=${created.token}`)),
+      h("p", { class: "hint" }, "Or replay a file: ", h("code", {}, `kneetrack stream FILE --url ${created.ingest_url} --token=TOKEN`))));
 }
 
 export function gatewayPanel(sessionId, ctx) {

@@ -20,14 +20,14 @@ export function gatewayCommand(url, token, source = "ngimu", both = false) {
   if (both) {
     const four = "--left-thigh ID --left-shank ID --right-thigh ID --right-shank ID";
     const args = source === "line" ? `line --udp-port 9000 ${four}` : `${source === "ngimu" ? "dot" : source} ${four}`;
-    return `kneetrack gateway ${args} --url ${url} --token ${token || "TOKEN"}`;
+    return `kneetrack gateway ${args} --url ${url} --token=${token || "TOKEN"}`;
   }
   const sourceArgs = {
     ngimu: "ngimu --thigh-port 8001 --shank-port 8002",
     dot: "dot --thigh ID --shank ID",
     line: "line --udp-port 9000 --thigh ID --shank ID",
   }[source] || source;
-  return `kneetrack gateway ${sourceArgs} --url ${url} --token ${token || "TOKEN"}`;
+  return `kneetrack gateway ${sourceArgs} --url ${url} --token=${token || "TOKEN"}`;
 }
 
 /** One sensor's line: {name, text, low, connected} (pure). */
