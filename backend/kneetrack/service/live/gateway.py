@@ -33,6 +33,9 @@ _REFUSAL_HINTS = {
 }
 
 
+CLOSE_UNKNOWN_SESSION = 4404  # the server's close code for a session that does not exist (live/routes.py)
+
+
 class StreamRefused(KneetrackError):
     """The server refused the stream for a reason in the user's hands (a session that does not exist,
     a hello that does not match the stream): retrying would not help, the input needs fixing."""
@@ -194,6 +197,9 @@ class Gateway:
                 if status in (401, 403):  # refused credentials: retrying will not help
                     raise ConnectionError(f"the server refused the credentials for {self.url} (HTTP {status}); "
                                           "pass a valid gateway token with --token") from None
+                if getattr(getattr(exc, "rcvd", None), "code", None) == CLOSE_UNKNOWN_SESSION:
+                    raise StreamRefused({"code": "unknown_session",
+                                         "message": f"the session of {self.url} does not exist."}) from None
                 if type(exc).__module__.startswith("websockets"):
                     self._fail_or_wait(attempts, exc)
                 else:
@@ -212,9 +218,14 @@ class Gateway:
 
     async def _session(self, ws) -> bool:
         """One connection: hello/welcome, then send from the resume point. True when all acked."""
-        await ws.send(P.hello_message(self.sample_rate_hz, self.side, devices=self.devices,
-                                      gateway=self.gateway_name, sample_timing=self.sample_timing,
-                                      sensors=self.sensors))
+        from websockets.exceptions import ConnectionClosed
+
+        try:
+            await ws.send(P.hello_message(self.sample_rate_hz, self.side, devices=self.devices,
+                                          gateway=self.gateway_name, sample_timing=self.sample_timing,
+                                          sensors=self.sensors))
+        except ConnectionClosed:
+            pass  # refused before the hello (an unknown session): the reason is among the messages received
         welcome = await self._read_welcome(ws)
         self._apply_welcome(welcome)
         if self._once_connected is not None:
