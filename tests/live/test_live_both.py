@@ -246,11 +246,22 @@ def test_both_knees_page_opened_late_and_a_server_restart(tmp_path):
     from .conftest import running
 
     trial = simulate_bilateral_trial("walking", 24.0, RATE_HZ, seed=6)
-    rec, sid, data, split = trial.recording, 35, tmp_path / "data", 16.0
+    rec, sid, data = trial.recording, 35, tmp_path / "data"
+    split = 12.0
 
     async def first(srv):
+        # the calibration from the motion is tried about once a second of device time, in a thread: a
+        # replay at full speed outruns it by a number of attempts that depends on the machine, so the
+        # stream goes on in 2 s pieces until the session is live (what is tested here is the restart)
+        nonlocal split
         await _stream(srv, sid, rec.slice_time(0.0, split), once_connected=press(srv.http, sid, "motion"))
-        await wait_phase(srv.http, sid, "live")
+        while (await get_state(srv.http, sid))["phase"] != "live":
+            assert split < 20.0, "the calibration from the motion did not go live within 20 s of walking"
+            await asyncio.sleep(0.5)
+            if (await get_state(srv.http, sid))["phase"] == "live":
+                break
+            await _stream(srv, sid, rec.slice_time(split, split + 2.0))
+            split += 2.0
         async with ViewerLog(srv.ws(f"/ws/sessions/{sid}/live")) as late:
             await late.wait_for(lambda m: m["type"] == "symmetry")
             return late

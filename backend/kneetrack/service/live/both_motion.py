@@ -40,9 +40,12 @@ class BothMotionCalibration:
     def begin(self) -> None:
         self._next_attempt_t, self._previous, self._found = float("-inf"), {}, {}
 
-    def attempt(self, t_last: float) -> None:
+    def attempt(self, t_last: float, *, new_samples: bool = False) -> None:
+        """An attempt about once a second of device time; ``new_samples``: right after the last attempt,
+        on the samples that came in while it ran (a replay faster than the attempts, whose last
+        samples would otherwise never be tried once the stream ends)."""
         sess = self.sess
-        if self._running or t_last < self._next_attempt_t:
+        if self._running or (t_last < self._next_attempt_t and not new_samples):
             return
         if sess.store.n_samples - sess.state.live_from_sample < MOTION_ATTEMPT_MIN_SAMPLES:
             return
@@ -57,6 +60,7 @@ class BothMotionCalibration:
         limits, start = EarlyCalibrationLimits(), sess.state.live_from_sample
         todo = [leg for leg in LEGS if leg not in self._found]
         previous = dict(self._previous)
+        n_tried = sess.store.n_samples
 
         def work():
             rows = sess.at_time_stamps(sess.store.read_rows(start))
@@ -97,4 +101,4 @@ class BothMotionCalibration:
             sess.error("calibration_failed", msg)
             sess.set_phase(Phase.IDLE, msg)
         elif sess.store.last_t_s is not None:  # samples that came in meanwhile (a fast replay)
-            self.attempt(float(sess.store.last_t_s))
+            self.attempt(float(sess.store.last_t_s), new_samples=sess.store.n_samples > n_tried)
