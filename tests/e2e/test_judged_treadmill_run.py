@@ -16,6 +16,15 @@ import pytest
 from .conftest import api_call, screenshot
 from .test_coach_language import violations, visible_text
 
+# the cards whose right edge passes the window's or their live area's (a column too narrow for its content)
+OVERFLOWING = ("() => { const w = document.documentElement.clientWidth; const out = [];"
+               " for (const area of document.querySelectorAll('.live-area')) {"
+               "  const edge = Math.min(w, area.getBoundingClientRect().right);"
+               "  for (const e of area.querySelectorAll('.card')) {"
+               "   const r = e.getBoundingClientRect().right;"
+               "   if (r > edge + 0.5) out.push((e.id || e.className) + ' ' + Math.round(r) + ' > ' + Math.round(edge)); } }"
+               " return out; }")
+
 pytestmark = pytest.mark.browser
 
 RATE = 6.0  # the stream's speed: six times real time (about 20 s of wall time for the session)
@@ -139,10 +148,13 @@ def test_the_judged_treadmill_run(server, page, treadmill, tmp_path):
         top, high = page.evaluate("() => { const p = document.getElementById('live-plot'); "
                                   "return [p.layout.yaxis.range[1], Math.max(...p.data[0].y)]; }")
         assert top >= high, (top, high)
-        # the live page at the treadmill's laptop and on an upright tablet (docs/screenshots/)
+        # the live page at the treadmill's laptop and on an upright tablet (docs/screenshots/), no card
+        # running past the window's or its column's right edge
+        assert page.evaluate(OVERFLOWING) == []
         screenshot(page, "live-1280x800")
         page.set_viewport_size({"width": 800, "height": 1280})
         page.wait_for_function("() => document.getElementById('live-plot').getBoundingClientRect().width <= 800")
+        assert page.evaluate(OVERFLOWING) == []
         screenshot(page, "live-800x1280")
         page.set_viewport_size({"width": 1280, "height": 800})
 
