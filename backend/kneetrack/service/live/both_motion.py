@@ -8,15 +8,13 @@ session as :class:`kneetrack.service.live.motion_calibration.MotionCalibration`.
 
 from __future__ import annotations
 
-import asyncio
-import logging
 from typing import TYPE_CHECKING
 
 from kneetrack.bilateral import LEGS
 from kneetrack.service.live import protocol as P
 from kneetrack.service.live.both_calibration import both_calibration_dict
 from kneetrack.service.live.legs import leg_rows
-from kneetrack.service.live.motion_calibration import MOTION_ATTEMPT_INTERVAL_S, MOTION_ATTEMPT_MIN_SAMPLES
+from kneetrack.service.live.motion_calibration import MotionAttempts
 from kneetrack.service.live.state import CalibrationStatus
 from kneetrack.service.live.store import rows_to_recording
 from kneetrack.vocab import Phase
@@ -24,34 +22,17 @@ from kneetrack.vocab import Phase
 if TYPE_CHECKING:
     from kneetrack.service.live.session import LiveSession
 
-log = logging.getLogger(__name__)
 
-
-class BothMotionCalibration:
+class BothMotionCalibration(MotionAttempts):
     """Attempts on both legs while the session is ``motion_calibrating``."""
 
     def __init__(self, sess: LiveSession):
-        self.sess = sess
-        self._next_attempt_t = 0.0
-        self._running = False
+        super().__init__(sess)
         self._previous: dict = {}
         self._found: dict = {}  # leg -> its confident calibration
 
     def begin(self) -> None:
         self._next_attempt_t, self._previous, self._found = float("-inf"), {}, {}
-
-    def attempt(self, t_last: float, *, new_samples: bool = False) -> None:
-        """An attempt about once a second of device time; ``new_samples``: right after the last attempt,
-        on the samples that came in while it ran (a replay faster than the attempts, whose last
-        samples would otherwise never be tried once the stream ends)."""
-        sess = self.sess
-        if self._running or (t_last < self._next_attempt_t and not new_samples):
-            return
-        if sess.store.n_samples - sess.state.live_from_sample < MOTION_ATTEMPT_MIN_SAMPLES:
-            return
-        self._next_attempt_t = t_last + MOTION_ATTEMPT_INTERVAL_S
-        self._running = True
-        sess.spawn(self._attempt_task())
 
     async def _attempt_task(self) -> None:
         from kneetrack.estimators.fusion.early_calibration import EarlyCalibrationLimits, try_early_calibration
@@ -60,26 +41,15 @@ class BothMotionCalibration:
         limits, start = EarlyCalibrationLimits(), sess.state.live_from_sample
         todo = [leg for leg in LEGS if leg not in self._found]
         previous = dict(self._previous)
-        n_tried = sess.store.n_samples
 
         def work():
             rows = sess.at_time_stamps(sess.store.read_rows(start))
             return {leg: try_early_calibration(rows_to_recording(leg_rows(rows, leg), leg), limits, previous.get(leg))
                     for leg in todo}
 
-        try:
-            statuses = await asyncio.to_thread(work)
-        except Exception as exc:  # a bug, not the athlete: still say something useful
-            log.exception("calibration of both legs from the motion crashed")
-            if sess.phase == Phase.MOTION_CALIBRATING:
-                sess.error("calibration_failed", f"calibration from the motion failed unexpectedly ({exc}); "
-                           "run Still and AA instead.")
-                sess.set_phase(Phase.IDLE, "Calibration from the motion failed; run Still and AA instead.")
+        statuses = await self._in_thread(work, "calibration of both legs from the motion")
+        if statuses is None:
             return
-        finally:
-            self._running = False
-        if sess.phase != Phase.MOTION_CALIBRATING or sess.state.live_from_sample != start:
-            return  # stopped or restarted meanwhile: the result is stale
         give_up = False
         for leg, status in statuses.items():
             self._previous[leg] = status.reference_for_next(previous.get(leg), limits)
@@ -100,5 +70,5 @@ class BothMotionCalibration:
             msg = f"No confident calibration of both legs from the motion ({give_up}) Run Still and AA instead."
             sess.error("calibration_failed", msg)
             sess.set_phase(Phase.IDLE, msg)
-        elif sess.store.last_t_s is not None:  # samples that came in meanwhile (a fast replay)
-            self.attempt(float(sess.store.last_t_s), new_samples=sess.store.n_samples > n_tried)
+        else:
+            self._try_again()

@@ -24,18 +24,16 @@ MOTION_ATTEMPT_INTERVAL_S = 1.0  # device time between attempts to calibrate fro
 MOTION_ATTEMPT_MIN_SAMPLES = 10  # an attempt needs at least this many samples since the request
 
 
-class MotionCalibration:
-    """Attempts while the session is ``motion_calibrating``; ``on_calibrated()`` goes live."""
+class MotionAttempts:
+    """When an attempt runs, and running one in a worker thread (shared by the one-leg and the
+    both-knees calibration from the motion): about once a second of device time, one at a time.
+    (A replay faster than the attempts gets fewer of them; once it ends, none: the stream's own
+    packets schedule them, as a live stream's do.)"""
 
     def __init__(self, sess: LiveSession):
         self.sess = sess
         self._next_attempt_t = 0.0
         self._running = False
-        self._previous = None  # the last fit the next attempt compares with
-
-    def begin(self) -> None:
-        """A new request: the next stored packet may try at once, with nothing to compare with."""
-        self._next_attempt_t, self._previous = float("-inf"), None
 
     def attempt(self, t_last: float) -> None:
         """Called with the device time of the last stored sample; starts an attempt when one is due."""
@@ -47,6 +45,47 @@ class MotionCalibration:
         self._next_attempt_t = t_last + MOTION_ATTEMPT_INTERVAL_S
         self._running = True
         sess.spawn(self._attempt_task())
+
+    def _try_again(self) -> None:
+        """After an attempt without a confident calibration: the samples that came in meanwhile (a fast
+        replay), when an attempt is due for them."""
+        if self.sess.store.last_t_s is not None:
+            self.attempt(float(self.sess.store.last_t_s))
+
+    async def _in_thread(self, work, what: str):
+        """``work()`` in a worker thread -> its result; None when it crashed (said to the coach) or the
+        session left this calibration meanwhile (the result is stale)."""
+        sess = self.sess
+        start = sess.state.live_from_sample
+        try:
+            return_value = await asyncio.to_thread(work)
+        except Exception as exc:  # a bug, not the athlete: still say something useful
+            log.exception("%s crashed", what)
+            if sess.phase == Phase.MOTION_CALIBRATING:
+                sess.error("calibration_failed", f"calibration from the motion failed unexpectedly ({exc}); "
+                           "run Still and AA instead.")
+                sess.set_phase(Phase.IDLE, "Calibration from the motion failed; run Still and AA instead.")
+            return None
+        finally:
+            self._running = False
+        if sess.phase != Phase.MOTION_CALIBRATING or sess.state.live_from_sample != start:
+            return None
+        return return_value
+
+    async def _attempt_task(self) -> None:
+        raise NotImplementedError
+
+
+class MotionCalibration(MotionAttempts):
+    """Attempts while the session is ``motion_calibrating``; a confident one goes live."""
+
+    def __init__(self, sess: LiveSession):
+        super().__init__(sess)
+        self._previous = None  # the last fit the next attempt compares with
+
+    def begin(self) -> None:
+        """A new request: the next stored packet may try at once, with nothing to compare with."""
+        self._next_attempt_t, self._previous = float("-inf"), None
 
     async def _attempt_task(self) -> None:
         """One attempt on the stream since the request (in a thread); a confident calibration goes
@@ -61,19 +100,9 @@ class MotionCalibration:
             rows = sess.at_time_stamps(sess.store.read_rows(start))
             return try_early_calibration(rows_to_recording(rows, side), limits, previous)
 
-        try:
-            status = await asyncio.to_thread(work)
-        except Exception as exc:  # a bug, not the athlete: still say something useful
-            log.exception("calibration from the motion crashed")
-            if sess.phase == Phase.MOTION_CALIBRATING:
-                sess.error("calibration_failed", f"calibration from the motion failed unexpectedly ({exc}); "
-                           "run Still and AA instead.")
-                sess.set_phase(Phase.IDLE, "Calibration from the motion failed; run Still and AA instead.")
+        status = await self._in_thread(work, "calibration from the motion")
+        if status is None:
             return
-        finally:
-            self._running = False
-        if sess.phase != Phase.MOTION_CALIBRATING or sess.state.live_from_sample != start:
-            return  # stopped or restarted meanwhile: the result is stale
         self._previous = status.reference_for_next(previous, limits)
         if status.calibration is None:
             sess.publish(P.dumps(P.json_safe({"type": "calibration", "stage": "motion", "quality": None,
@@ -83,8 +112,8 @@ class MotionCalibration:
                        "Run Still and AA instead.")
                 sess.error("calibration_failed", msg)
                 sess.set_phase(Phase.IDLE, msg)
-            elif sess.store.last_t_s is not None:  # samples that came in meanwhile (a fast replay)
-                self.attempt(float(sess.store.last_t_s))
+            else:
+                self._try_again()
             return
         sess.state.calibration = P.json_safe(status.calibration.to_dict())
         sess.state.calibration_status = CalibrationStatus.ACCEPTED
