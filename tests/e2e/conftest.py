@@ -156,6 +156,29 @@ def page(browser, server):
     context.close()
 
 
+def module_runner(page):
+    """``run(module, body, arg)``: ``body`` run in ``page`` with ``m`` the frontend module ``/js/<module>``
+    (how the tests call the frontend's pure functions)."""
+    def run(module: str, body: str, arg=None):
+        return page.evaluate(f"async (arg) => {{ const m = await import('/js/{module}'); {body} }}", arg)
+    return run
+
+
+@pytest.fixture(scope="module")
+def js(server, browser):
+    """A logged-in dashboard page for the frontend's pure functions: ``js(module, body, arg)``
+    (:func:`module_runner`); a page error on it fails the module's tests."""
+    context = log_in(browser.new_context(), server)
+    page = context.new_page()
+    errors = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    page.goto(f"{server.url}/#/athletes")
+    page.wait_for_selector("h1")
+    yield module_runner(page)
+    context.close()
+    assert not errors, errors
+
+
 def screenshot(page, name: str, full_page: bool = False) -> Path:
     """Save docs/screenshots/<name>.png (the README shows them)."""
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)

@@ -110,7 +110,7 @@ def test_bilateral_review_and_progress(server, page, tmp_path):
 def test_four_sensor_upload_form_and_symmetry_table_units(server, browser):
     """The pure functions: an item of four sensor files is sent as the four fields; the symmetry
     table marks the rows over the threshold."""
-    from .conftest import log_in
+    from .conftest import log_in, module_runner
 
     context = log_in(browser.new_context(), server)
     page = context.new_page()
@@ -119,8 +119,7 @@ def test_four_sensor_upload_form_and_symmetry_table_units(server, browser):
     page.goto(f"{server.url}/#/athletes")
     page.wait_for_selector("h1")
 
-    def js(module: str, body: str, arg=None):
-        return page.evaluate(f"async (arg) => {{ const m = await import('/js/{module}'); {body} }}", arg)
+    js = module_runner(page)
 
     roles = ["left_thigh", "left_shank", "right_thigh", "right_shank"]
     fields = js("components/upload.js", """

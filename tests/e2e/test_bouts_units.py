@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import pytest
 
-from .conftest import log_in
-
 pytestmark = pytest.mark.browser
 
 BOUTS = [
@@ -20,20 +18,6 @@ BOUTS = [
      "cycle_kind": "repetition", "n_cycles": 5, "cadence_steps_per_min": None, "peak_stance_flexion_deg": None,
      "peak_swing_flexion_deg": None, "range_of_motion_deg": 90.0, "peak_flexion_deg": 91.0, "source": "auto"},
 ]
-
-
-@pytest.fixture(scope="module")
-def js(server, browser):
-    context = log_in(browser.new_context(), server)
-    page = context.new_page()
-    page.goto(f"{server.url}/#/athletes")
-    page.wait_for_selector("h1")
-
-    def run(module: str, body: str, arg=None):
-        return page.evaluate(f"async (arg) => {{ const m = await import('/js/{module}'); {body} }}", arg)
-
-    yield run
-    context.close()
 
 
 def test_bands_span_each_bout(js):

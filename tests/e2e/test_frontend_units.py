@@ -9,26 +9,7 @@ import statistics
 
 import pytest
 
-from .conftest import log_in
-
 pytestmark = pytest.mark.browser
-
-
-@pytest.fixture(scope="module")
-def js(server, browser):
-    context = log_in(browser.new_context(), server)
-    page = context.new_page()
-    errors = []
-    page.on("pageerror", lambda exc: errors.append(str(exc)))
-    page.goto(f"{server.url}/#/athletes")
-    page.wait_for_selector("h1")
-
-    def run(module: str, body: str, arg=None):
-        return page.evaluate(f"async (arg) => {{ const m = await import('/js/{module}'); {body} }}", arg)
-
-    yield run
-    context.close()
-    assert not errors, errors
 
 
 def test_router_parses_every_page(js):

@@ -8,7 +8,7 @@ import pytest
 from tests.gateway.conftest import GatewayProcess, free_udp_port
 from tests.gateway.ngimu_emulator import Device, NgimuEmulator
 
-from .conftest import SCREENSHOTS, log_in
+from .conftest import SCREENSHOTS, log_in, module_runner
 from .test_live_page import live_session
 
 pytestmark = pytest.mark.browser
@@ -70,8 +70,7 @@ def test_sensor_panel_pure_functions_and_status_dispatch(server, browser):
     page.goto(f"{server.url}/#/athletes")
     page.wait_for_selector("h1")
 
-    def js(module, body, arg=None):
-        return page.evaluate(f"async (arg) => {{ const m = await import('/js/{module}'); {body} }}", arg)
+    js = module_runner(page)
 
     try:
         line = js("components/sensors.js", "return m.sensorLine('Thigh', arg);",

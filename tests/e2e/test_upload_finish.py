@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from .conftest import SCREENSHOTS, api_call
+from .conftest import SCREENSHOTS, api_call, module_runner
 
 pytestmark = pytest.mark.browser
 
@@ -244,8 +244,7 @@ def test_upload_pure_functions(server, page):
     page.goto(f"{server.url}/#/athletes")
     page.wait_for_selector("h1")
 
-    def js(module: str, body: str, arg=None):
-        return page.evaluate(f"async (arg) => {{ const m = await import('/js/{module}'); {body} }}", arg)
+    js = module_runner(page)
 
     served = js("api.js", "return m.request('GET', '/api/methods');")
     free = [x["name"] for x in served if not x["needs_calibration"]]
