@@ -1,5 +1,5 @@
-"""The repetitions' hysteresis spans (strides._hysteresis_spans) found with array operations are
-the spans of the sample loop they replaced (kept as ``_hysteresis_spans_loop``, also for
+"""The repetitions' hysteresis spans (peaks.hysteresis_spans) found with array operations are
+the spans of the sample loop they replaced (kept as ``hysteresis_spans_loop``, also for
 thresholds with enter < leave): random signals, plateaus at the thresholds, NaN, the edges."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kneetrack.strides import _hysteresis_spans, _hysteresis_spans_loop
+from kneetrack.peaks import hysteresis_spans, hysteresis_spans_loop
 
 
 def _signals():
@@ -28,7 +28,7 @@ def _signals():
 def test_array_spans_equal_the_sample_loop(enter, leave, min_spans):
     n_spans = 0
     for x in _signals():
-        got, want = _hysteresis_spans(x, enter, leave), _hysteresis_spans_loop(x, enter, leave)
+        got, want = hysteresis_spans(x, enter, leave), hysteresis_spans_loop(x, enter, leave)
         assert got == want, x
         assert all(isinstance(i, int) for span in got for i in span)
         n_spans += len(want)
@@ -37,4 +37,4 @@ def test_array_spans_equal_the_sample_loop(enter, leave, min_spans):
 
 def test_enter_below_leave_keeps_the_loop():
     x = np.array([0.0, 0.6, 0.4, 0.6, 0.0])
-    assert _hysteresis_spans(x, 0.3, 0.5) == _hysteresis_spans_loop(x, 0.3, 0.5)
+    assert hysteresis_spans(x, 0.3, 0.5) == hysteresis_spans_loop(x, 0.3, 0.5)

@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from kneetrack.errors import InputError
-from kneetrack.strides import CYCLE_POINTS, local_maxima
+from kneetrack.peaks import local_maxima
+from kneetrack.strides import CYCLE_POINTS
 
 METRICS = ("peak_swing_flexion_deg", "peak_stance_flexion_deg", "range_of_motion_deg", "stride_time_s")
 DEFINITION = "robinson_1987"
