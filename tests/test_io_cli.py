@@ -105,3 +105,15 @@ def test_convert_a_native_csv_and_process_reports_its_conversion(tmp_path: Path,
     assert "input: " in capsys.readouterr().out and len(read_native_csv(again)) == 3511
     rec, report = load_input(_parser().parse_args([str(native), "--side", "left"]), "trial")
     assert rec.side == "left" and report["format"] == "native" and report["n_samples"] == 3511
+
+
+def test_process_a_recording_of_three_samples_is_the_users_error(tmp_path: Path, capsys) -> None:
+    """A real APDM export holding three samples (tests/data/apdm_csv): processed from the motion it
+    has too little knee motion, said as such (it was an internal error: the quiet periods' 0.2 s
+    window was longer than the recording)."""
+    out = tmp_path / "angle.csv"
+    code = main(["process", str(DATA / "apdm_csv" / "apdm_format7.csv"), "--columns",
+                 "thigh=Right Ankle,shank=Right Foot", "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code != 0 and "too little knee motion" in err and "internal error" not in err, err
+    assert not out.exists()

@@ -29,7 +29,7 @@ def quiet_periods(rec: Recording, min_duration_s: float = 1.0, max_gyr_rad_s: fl
                   max_acc_dev_m_s2: float = 1.5) -> list[tuple[float, float]]:
     """Every period of at least ``min_duration_s`` where both sensors are quiet, in order."""
     fs = rec.sampling_rate_hz
-    w = max(1, int(0.2 * fs))
+    w = max(1, min(int(0.2 * fs), len(rec)))  # (a recording shorter than the window: the window is all of it)
     kernel = np.ones(w) / w
     quiet = np.ones(len(rec), bool)
     for seg in ("thigh", "shank"):
