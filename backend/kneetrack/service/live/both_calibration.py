@@ -28,6 +28,7 @@ from kneetrack.service.live.still_aa import (
     STILL_DURATION_S,
     STILL_WINDOW_S,
     aa_feedback_numbers,
+    buffer_window,
 )
 from kneetrack.service.live.store import rows_to_recording
 from kneetrack.vocab import Phase
@@ -72,15 +73,7 @@ class BothStillAA:
         sess = self.sess
         phase = sess.phase
         duration = STILL_DURATION_S if phase == Phase.STILL else AA_DURATION_S
-        if self._buf_t0 is None:
-            self._buf_t0 = float(rows[0, T])
-            self._next_feedback_t = self._buf_t0
-        rows = rows[rows[:, T] < self._buf_t0 + duration]
-        if len(rows):
-            self._buf.append(rows)
-        t_last = float(self._buf[-1][-1, T]) if self._buf else self._buf_t0
-        elapsed = t_last - self._buf_t0
-        done = len(rows) == 0 or elapsed >= duration - 1.5 / (sess.sample_rate_hz or 1000.0)
+        done, t_last, elapsed = buffer_window(self, rows, duration, sess.sample_rate_hz)
         if phase == Phase.STILL and not self._still_ok(t_last, elapsed):
             return
         if done:

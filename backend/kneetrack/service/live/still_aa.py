@@ -29,6 +29,21 @@ FEEDBACK_INTERVAL_S = 0.25  # device time between calibration feedback messages
 STILL_WINDOW_S = 1.0  # motion check window during still
 
 
+def buffer_window(owner, rows: np.ndarray, duration_s: float, rate_hz: float | None) -> tuple[bool, float, float]:
+    """Adds stored ``rows`` to ``owner``'s window (``_buf``, ``_buf_t0``, ``_next_feedback_t``: the
+    one-leg and the both-knees still/AA steps) up to ``duration_s`` of device time from its first
+    sample -> (done, t of the last sample kept, seconds collected)."""
+    if owner._buf_t0 is None:
+        owner._buf_t0 = float(rows[0, T])
+        owner._next_feedback_t = owner._buf_t0
+    rows = rows[rows[:, T] < owner._buf_t0 + duration_s]
+    if len(rows):
+        owner._buf.append(rows)
+    t_last = float(owner._buf[-1][-1, T]) if owner._buf else owner._buf_t0
+    elapsed = t_last - owner._buf_t0
+    return len(rows) == 0 or elapsed >= duration_s - 1.5 / (rate_hz or 1000.0), t_last, elapsed
+
+
 class StillAACalibration:
     """The session's still and AA collection, from ``begin_still()`` to the review."""
 
@@ -53,15 +68,7 @@ class StillAACalibration:
         sess = self.sess
         phase = sess.phase
         duration = STILL_DURATION_S if phase == Phase.STILL else AA_DURATION_S
-        if self._buf_t0 is None:
-            self._buf_t0 = float(rows[0, T])
-            self._next_feedback_t = self._buf_t0
-        rows = rows[rows[:, T] < self._buf_t0 + duration]
-        if len(rows):
-            self._buf.append(rows)
-        t_last = float(self._buf[-1][-1, T]) if self._buf else self._buf_t0
-        elapsed = t_last - self._buf_t0
-        done = len(rows) == 0 or elapsed >= duration - 1.5 / (sess.sample_rate_hz or 1000.0)
+        done, t_last, elapsed = buffer_window(self, rows, duration, sess.sample_rate_hz)
         if phase == Phase.STILL and not self._still_motion_ok(t_last, elapsed):
             return
         if done:
