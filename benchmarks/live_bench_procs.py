@@ -89,7 +89,9 @@ def start_server(data_dir: Path, port: int, ws_impl: str = "auto", *, index: int
     script.write_text(
         "import uvicorn\nfrom kneetrack.service.app import create_app\n"
         "from kneetrack.service.settings import Settings\n"
-        f"uvicorn.run(create_app(Settings(data_dir={str(data_dir)!r}, database_url={database_url!r}, workers=2)), "
+        # (guarded: the stride segmentation's helper process imports this main module again)
+        "if __name__ == '__main__':\n"
+        f"    uvicorn.run(create_app(Settings(data_dir={str(data_dir)!r}, database_url={database_url!r}, workers=2)), "
         f"host='127.0.0.1', port={port}, log_level='warning', ws={ws_impl!r})\n"
     )
     # e.g. "-m cProfile -o /tmp/prof.out" ({i}: the server's index, one file per process)
@@ -113,9 +115,21 @@ def start_server(data_dir: Path, port: int, ws_impl: str = "auto", *, index: int
 
 
 def cpu_seconds(pid: int) -> float:
-    """utime + stime of a process (all its threads), from /proc/<pid>/stat."""
+    """utime + stime of a process (all its threads) and of its live child processes (a server's stride
+    segmentation helper), from /proc."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    own = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return own + sum(cpu_seconds(child) for child in _children(pid))
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            out += [int(c) for c in (task / "children").read_text().split()]
+        except (FileNotFoundError, ProcessLookupError):  # a thread or process gone meanwhile
+            pass
+    return out
 
 
 def stored_samples(directory: Path) -> int:

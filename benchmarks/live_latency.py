@@ -12,8 +12,9 @@ to server i % M for its gateway, its viewer and its phase requests (``--broker-u
 KNEETRACK_BROKER_URL to the servers, which then queue processing for ``kneetrack worker``
 processes: ``--workers K`` of them are started, 2 by default with a broker). Each session is calibrated through the live phases (still,
 aa, accept; simulated athlete, replayed as fast as acked), goes ``live`` and then receives
-simulated running in real time; only that part is measured. The gateways start staggered over
-one packet interval (independent treadmills), not in lock-step.
+simulated running in real time; only that part is measured. Every gateway and viewer is first
+connected (and its packets encoded); then all start together, staggered over one packet interval
+(independent treadmills), not in lock-step.
 
 Reported: p50/p90/p95/p99/max latency, samples lost in storage (counted in the servers' stream
 files after they stopped) and at the viewers, and the CPU of every server process and of this
@@ -147,7 +148,7 @@ def setup_sessions(ports: list[int], n: int, calib, token: str) -> list[int]:
 
 
 async def run_session(base_ws: str, sid: int, run, packet_ms: float, binary: bool, compression: bool,
-                      results: dict, token: str, start_at: float) -> None:
+                      results: dict, token: str, start: StartLine, offset_s: float) -> None:
     from websockets.asyncio.client import connect
 
     from kneetrack.service.live import protocol as P
@@ -192,7 +193,8 @@ async def run_session(base_ws: str, sid: int, run, packet_ms: float, binary: boo
         n0 = welcome["n_samples"]
         wt = asyncio.create_task(watch())
         at = asyncio.create_task(acker())
-        await asyncio.sleep(max(0.0, start_at - time.monotonic()))
+        start_at = await start.ready()  # every session connected and welcomed: all start together
+        await asyncio.sleep(max(0.0, start_at + offset_s - time.monotonic()))
         t0 = time.monotonic()
         for k, frame in enumerate(frames):
             due = t0 + (k + 1) * packet_ms / 1000.0  # a packet leaves once its last sample exists
@@ -217,13 +219,34 @@ async def run_session(base_ws: str, sid: int, run, packet_ms: float, binary: boo
                     "n_acked": acks["n"] - n0, "n0": n0, "missing_packets": sum(t not in recv for t in last_t)}
 
 
+class StartLine:
+    """The sessions' common start: once the last one is connected and welcomed (connecting many at
+    once is not what is measured; a fixed delay let the first few stream seconds before the rest)."""
+
+    def __init__(self, n: int):
+        self.n, self.waiting, self.t0 = n, 0, time.monotonic()
+        self.event = asyncio.Event()
+        self.at = 0.0
+        self.connect_s = 0.0
+
+    async def ready(self) -> float:
+        self.waiting += 1
+        if self.waiting == self.n:
+            self.connect_s = time.monotonic() - self.t0
+            self.at = time.monotonic() + 0.2
+            self.event.set()
+        await self.event.wait()
+        return self.at
+
+
 async def run_all(ports: list[int], sids: list[int], run, packet_ms: float, binary: bool, compression: bool,
                   token: str) -> dict:
     results: dict = {}
-    start = time.monotonic() + 0.5  # every connection open by then; gateway i starts i/N of a packet later
+    start = StartLine(len(sids))  # gateway i starts i/N of a packet after the common start
     await asyncio.gather(*(run_session(f"ws://127.0.0.1:{ports[i % len(ports)]}", sid, run, packet_ms, binary,
-                                       compression, results, token, start + packet_ms / 1000.0 * i / len(sids))
+                                       compression, results, token, start, packet_ms / 1000.0 * i / len(sids))
                            for i, sid in enumerate(sids)))
+    print(f"connecting every gateway and viewer and encoding their packets: {start.connect_s:.2f} s", file=sys.stderr)
     return results
 
 

@@ -105,6 +105,10 @@ class Settings(BaseSettings):
         default=3.0, gt=0.2, le=60.0,
         description="How long a server process's claim on a live session lasts without renewal (renewed every "
                     "third of it): a dead process's live sessions move to another one after at most this.")
+    live_strides_process: bool = Field(
+        default=True,
+        description="Segment the live strides in a helper process beside each server process (its numpy work then "
+                    "never holds the server's GIL while live angles wait); false: in a thread of the server.")
     # accounts (kneetrack.service.auth)
     session_hours: float = Field(default=12.0, gt=0, description="How long a log-in lasts.")
     gateway_token_days: float = Field(default=30.0, gt=0, description="How long a gateway's ingest token lasts.")

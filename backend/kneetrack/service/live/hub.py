@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from kneetrack.service.live import protocol as P
+from kneetrack.service.live import strides_pool
 from kneetrack.service.live.cluster import Bus, Cluster, LocalBus, NotOwner
 from kneetrack.service.live.estimator import preload as preload_estimator
 from kneetrack.service.live.hooks import DEFAULT_HOOKS, Hooks
@@ -102,6 +103,9 @@ class LiveHub:
             sys.setswitchinterval(LOOP_SWITCH_INTERVAL_S)
         # The live estimator's compiled kernels (numba) load now, not on the loop at a first live start.
         preload_estimator()
+        # The stride segmentation's helper process starts now (its imports take ~0.5 s).
+        strides_pool.use_process = bool(getattr(settings, "live_strides_process", True))
+        strides_pool.warm()
         # A full garbage collection of a process holding FastAPI, SQLAlchemy and numpy stalls the
         # loop for 50-130 ms (measured): freeze what exists at startup out of the collector's view.
         gc.freeze()

@@ -13,7 +13,6 @@ import asyncio
 import logging
 import random
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -21,14 +20,13 @@ import numpy as np
 # imported here, not in the first worker thread: that import stalled every live session once
 from kneetrack import strides as S
 from kneetrack.service.live import protocol as P
+from kneetrack.service.live import strides_pool
 from kneetrack.service.live.recent import RecentStrides
 
 log = logging.getLogger(__name__)
 
 WINDOW_S = 8.0  # seconds of stream segmented each time
 RUN_EVERY_S = 2.0  # device time between window ends (a stride is reported 0.3-2.3 s after it ends)
-# one shared thread: segmentations of many sessions queue up instead of fighting the event loop for the GIL
-_POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="live-strides")
 MAX_RATE_HZ = 250.0  # each window is decimated to at most this rate (CPU: 20 sessions on 2 cores)
 MARGIN_S = 0.3  # a stride ending this close to the window's end may still change: wait
 RUNS_PER_JOB = 4  # windows per worker job; a backlog goes in several jobs so other sessions get turns
@@ -54,6 +52,24 @@ def decimate(t_s: np.ndarray, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:
         step = max(1, int(round((len(t_s) - 1) / (t_s[-1] - t_s[0]) / MAX_RATE_HZ)))
         return tuple(x[::step] for x in (t_s, *arrays))
     return (t_s, *arrays)
+
+
+def windows(t_s: np.ndarray, knee_deg: np.ndarray, shank_gyr_rad_s: np.ndarray, shank_acc_m_s2: np.ndarray,
+            due: list[tuple[float, float]]) -> list[tuple[tuple[np.ndarray, ...], float]]:
+    """Each due window's samples (its ``WINDOW_S`` up to its end, ``t_s`` increasing), decimated, with
+    the latest stride end it may publish; windows of fewer than 3 samples are left out."""
+    out = []
+    for end, limit in due:
+        i0, i1 = np.searchsorted(t_s, end - WINDOW_S, "left"), np.searchsorted(t_s, end, "right")
+        if i1 - i0 > 2:
+            out.append((decimate(t_s[i0:i1], knee_deg[i0:i1], shank_gyr_rad_s[i0:i1], shank_acc_m_s2[i0:i1]), limit))
+    return out
+
+
+def segment_windows(segment: Callable[..., list[dict]], shank_axis: np.ndarray | None,
+                    runs: list[tuple[tuple[np.ndarray, ...], float]]) -> list[tuple[list[dict], float]]:
+    """Each window's strides with the end they may reach (run in ``strides_pool``'s helper process)."""
+    return [(segment(*arrays, shank_axis), limit) for arrays, limit in runs]
 
 
 class LiveStrides:
@@ -163,22 +179,14 @@ class LiveStrides:
             self._idle.clear()
             await self._run(*window, due=due, chain=False)
 
-    def _segment_runs(self, t: np.ndarray, d: np.ndarray, g: np.ndarray, a: np.ndarray,
-                      due: list[tuple[float, float]]) -> list[tuple[list[dict], float]]:
-        """Each window's strides (its ``WINDOW_S`` up to its end, decimated) and the end they may reach."""
-        out = []
-        for end, limit in due:
-            sel = (t >= end - WINDOW_S) & (t <= end)
-            if sel.sum() > 2:
-                out.append((self.segment(*decimate(t[sel], d[sel], g[sel], a[sel]), self.shank_axis), limit))
-        return out
 
     async def _run(self, t: np.ndarray, d: np.ndarray, g: np.ndarray, a: np.ndarray,
                    due: list[tuple[float, float]], chain: bool = True) -> None:
         started_next, generation = False, self._generation
         try:
             try:
-                runs = await asyncio.get_running_loop().run_in_executor(_POOL, self._segment_runs, t, d, g, a, due)
+                runs = await strides_pool.run(segment_windows, self.segment, self.shank_axis,
+                                              windows(t, d, g, a, due))
             except Exception:
                 log.exception("live stride segmentation failed")
                 runs = []
