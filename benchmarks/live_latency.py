@@ -235,6 +235,8 @@ class StartLine:
             self.connect_s = time.monotonic() - self.t0
             self.at = time.monotonic() + 0.2
             self.event.set()
+            print(f"connecting every gateway and viewer and encoding their packets: {self.connect_s:.2f} s; "
+                  "streaming", file=sys.stderr, flush=True)
         await self.event.wait()
         return self.at
 
@@ -246,7 +248,6 @@ async def run_all(ports: list[int], sids: list[int], run, packet_ms: float, bina
     await asyncio.gather(*(run_session(f"ws://127.0.0.1:{ports[i % len(ports)]}", sid, run, packet_ms, binary,
                                        compression, results, token, start, packet_ms / 1000.0 * i / len(sids))
                            for i, sid in enumerate(sids)))
-    print(f"connecting every gateway and viewer and encoding their packets: {start.connect_s:.2f} s", file=sys.stderr)
     return results
 
 

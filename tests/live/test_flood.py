@@ -142,3 +142,42 @@ def test_the_count_is_of_the_last_window_only():
 def test_the_limit_is_the_frame_that_closes(limit):
     frames = InvalidFrames(limit=limit, clock=lambda: 0.0)
     assert [frames.add() is not None for _ in range(limit)] == [False] * (limit - 1) + [True]
+
+
+def test_packets_in_flight_when_the_session_moved_close_1012_not_1008(live_server):
+    """A process that lost the session's lease (another one owns it now) refuses what it still gets.
+    Those refusals are not the gateway's fault: with a backlog in flight (a replay, a catch-up after a
+    reconnect) they must not add up to the 1008 flood close, after which a gateway would not reconnect;
+    the first one closes with 1012 ``moved``, which tells the gateway to reconnect and resume."""
+    from kneetrack.service.live.ingest import CLOSE_MOVED
+
+    hub = live_server.server.config.app.state.live_hub
+    url = live_server.ws("/ws/sessions/7/ingest")
+
+    async def main():
+        from websockets.asyncio.client import connect
+        from websockets.exceptions import ConnectionClosed
+
+        async with connect(url) as ws:
+            await ws.send(P.hello_message(1000.0))
+            assert json.loads(await ws.recv())["type"] == "welcome"
+            await ws.send(_pkt(0, 0.0))
+            while json.loads(await ws.recv())["type"] != "ack":
+                pass
+            hub._sessions[7].abandoned = True  # the lease is lost; the hub's 1012 close has not come yet
+            for k in range(1, MAX_INVALID_FRAMES + 10):
+                try:
+                    await ws.send(_pkt(k, 0.004 * k))
+                except ConnectionClosed:
+                    break
+            replies = []
+            try:
+                while True:
+                    replies.append(json.loads(await asyncio.wait_for(ws.recv(), 10)))
+            except ConnectionClosed:
+                return replies, ws.close_code
+
+    replies, code = asyncio.run(main())
+    errors = [r for r in replies if r["type"] == "error"]
+    assert code == CLOSE_MOVED and errors[-1]["code"] == "moved" and errors[-1]["fatal"] is True
+    assert not any(e["code"] == FLOOD_CODE for e in errors) and len(errors) < MAX_INVALID_FRAMES

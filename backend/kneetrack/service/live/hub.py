@@ -23,7 +23,7 @@ from kneetrack.service.live import strides_pool
 from kneetrack.service.live.cluster import Bus, Cluster, LocalBus, NotOwner
 from kneetrack.service.live.estimator import preload as preload_estimator
 from kneetrack.service.live.hooks import DEFAULT_HOOKS, Hooks
-from kneetrack.service.live.ingest import CLOSE_MOVED, HELLO_TIMEOUT_S
+from kneetrack.service.live.ingest import CLOSE_MOVED, HELLO_TIMEOUT_S, MOVED_REASON
 from kneetrack.service.live.session import LiveSession
 from kneetrack.service.live.state import LiveState
 from kneetrack.service.live.store import StreamStore
@@ -328,7 +328,7 @@ class LiveHub:
             self._users.pop(session_id, None)
         if sess is not None:
             await sess.abandon()
-            await sess.disconnect_gateway((CLOSE_MOVED, "this session moved to another server process; reconnect"))
+            await sess.disconnect_gateway((CLOSE_MOVED, MOVED_REASON))
 
     async def close(self) -> None:
         for sess in list(self._sessions.values()):

@@ -28,6 +28,7 @@ MAX_GROUP_FRAMES = 64  # frames handled as one group when the server is behind
 ACK_INTERVAL_S = 0.05  # acks are cumulative: at most ~20 per second, and always within 50 ms
 CLOSE_REPLACED = 4409
 CLOSE_MOVED = 1012  # "service restart": the session moved to another server process, reconnect
+MOVED_REASON = "this session moved to another server process; reconnect"
 CLOSE_PROTOCOL = 4400
 CLOSE_HELLO_TIMEOUT = 4408
 HELLO_TIMEOUT_S = 10.0  # a socket is a gateway only after a valid hello, which must come this soon
@@ -329,6 +330,10 @@ class IngestConnection:
                 log.exception("live processing failed for session %s", self.sess.session_id)
                 self.sess.publish(P.error_message("processing_failed", f"live processing failed ({exc}); "
                                                   "samples are still being stored."))
+        if self.sess.abandoned:  # the lease was lost meanwhile (the hub closes us with 1012 soon): not the
+            # gateway's fault, so its packets in flight must not count as invalid frames (1008, no reconnect)
+            await self.close(CLOSE_MOVED, MOVED_REASON)
+            raise _Closed()
         for g in gaps:
             await self.send(P.dumps({"type": "gap", "first_missing_seq": g[0], "last_missing_seq": g[1]}))
         for msg in refused:
