@@ -160,3 +160,32 @@ def test_a_session_that_moved_closes_its_gateway_with_1012_and_says_so():
     asyncio.run(IngestConnection(replaced, None).replaced())
     assert moved.closed_with[0] == 1012 and moved.sent[0]["code"] == "moved" and moved.sent[0]["fatal"]
     assert replaced.closed_with[0] == 4409 and replaced.sent[0]["code"] == "replaced"
+
+
+def test_a_lost_lease_drops_the_session_even_when_redis_fails_the_unsubscribe(tmp_path, namespace):
+    """A process that stalled long enough to lose its lease often finds its Redis connection broken
+    too: the session must still be dropped (nothing more written by this process)."""
+    async def main():
+        a, b = await _hubs(tmp_path, namespace)
+        async with a.use(8) as sess:
+            gateway = FakeGateway()
+            await sess.attach_gateway(gateway)
+        unsubscribe = a.cluster.bus.unsubscribe
+
+        async def broken(channel):
+            if channel == a.cluster._ctl_channel(8):
+                raise ConnectionError("Connection closed by the server before write")
+            await unsubscribe(channel)
+
+        a.cluster.bus.unsubscribe = broken
+        redis = aioredis()
+        await redis.set(a.cluster.leases.key(8), "intruder", px=60_000)
+        await _wait(lambda: 8 not in a._sessions)
+        assert sess.abandoned and gateway.closed_with[0] == CLOSE_MOVED
+        a.cluster.bus.unsubscribe = unsubscribe
+        await redis.delete(a.cluster.leases.key(8))
+        await redis.aclose()
+        await a.close()
+        await b.close()
+
+    asyncio.run(main())

@@ -117,9 +117,13 @@ class Cluster:
         await self.bus.unsubscribe(self._ctl_channel(session_id))
 
     async def _lost(self, session_id: int) -> None:
-        await self.bus.unsubscribe(self._ctl_channel(session_id))
-        if self._on_lost is not None:
-            await self._on_lost(session_id)
+        # the session is dropped first: if Redis fails the unsubscribe (it does when the process stalled
+        # long enough to lose the lease), this process must still stop writing the session
+        try:
+            if self._on_lost is not None:
+                await self._on_lost(session_id)
+        finally:
+            await self.bus.unsubscribe(self._ctl_channel(session_id))
 
     async def take_over(self, session_id: int) -> None:
         """Own the session (for a gateway that connected here): the owner is asked to hand it over;
