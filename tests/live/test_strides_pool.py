@@ -103,3 +103,39 @@ def test_the_helper_process_gives_the_strides_the_thread_gives(monkeypatch):
     assert len([s for s in in_thread if s["kind"] == "gait"]) >= 6
     assert in_helper == in_thread
     assert np.all(np.diff([s["t_end_s"] for s in in_helper]) > 0)
+
+
+_SERVER = """
+import asyncio, os, sys
+from kneetrack.service.live import strides_pool
+print(asyncio.run(strides_pool.run(os.getpid)), flush=True)
+sys.stdin.read()
+"""
+
+
+def test_a_helper_exits_when_its_server_is_killed(tmp_path):
+    """A server process killed with SIGKILL (a failover) leaves no helper process waiting forever."""
+    import subprocess
+    import sys
+    import time
+
+    server = subprocess.Popen([sys.executable, "-c", _SERVER], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              text=True, cwd=tmp_path)
+    try:
+        helper = int(server.stdout.readline())
+        assert helper != server.pid and os.path.exists(f"/proc/{helper}")
+    finally:
+        server.kill()
+        server.wait(10)
+    deadline = time.monotonic() + 10  # (it checks every second)
+    while _running(helper) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _running(helper)
+
+
+def _running(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"  # (a zombie has exited)
+    except FileNotFoundError:
+        return False

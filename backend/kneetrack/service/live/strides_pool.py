@@ -20,6 +20,7 @@ import multiprocessing
 import os
 import pickle
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -28,6 +29,7 @@ from typing import Any
 log = logging.getLogger(__name__)
 
 NICE = 5  # the helper yields the CPU to the server's event loop: strides may wait, angles should not
+PARENT_CHECK_S = 1.0  # how often the helper checks that its server process still runs
 
 _THREAD = ThreadPoolExecutor(max_workers=1, thread_name_prefix="live-strides")
 _lock = threading.Lock()
@@ -36,11 +38,21 @@ _picklable: dict[Any, bool] = {}
 use_process = True  # the setting live_strides_process (LiveHub sets it)
 
 
-def _init_helper() -> None:
+def _init_helper(server_pid: int) -> None:
     try:
         os.nice(NICE)
     except OSError:  # not allowed here: it runs at the server's priority
         pass
+    threading.Thread(target=_exit_with_server, args=(server_pid,), daemon=True, name="server-watch").start()
+
+
+def _exit_with_server(server_pid: int) -> None:
+    """A server killed with SIGKILL cannot stop its helper, which would wait for work forever (the
+    executor's queue never reports the end: the helper holds a writer of it too): it exits itself."""
+    while True:
+        time.sleep(PARENT_CHECK_S)
+        if os.getppid() != server_pid:
+            os._exit(0)
 
 
 def _can_pickle(fn: Callable) -> bool:
@@ -61,7 +73,7 @@ def _process_pool() -> ProcessPoolExecutor | None:
         if _process is None:
             try:  # spawn, not fork: the server has threads (and locks held in them)
                 _process = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                                               initializer=_init_helper)
+                                               initializer=_init_helper, initargs=(os.getpid(),))
             except Exception as exc:  # pragma: no cover - e.g. no /dev/shm
                 log.warning("live strides: no helper process (%s); segmenting in a thread", exc)
                 return None
