@@ -62,18 +62,15 @@ def _loop_hops(n_packets: int, *, wait_for: bool) -> None:
     """n packets through the server's event-loop path, without the work: a receiver task puts
     each frame into a bounded inbox and waits for the next one (the socket's readiness, here the
     relay's signal), the handler takes it with a timeout (an ack is due most of the time) through
-    live/ingest.py's ``_next_frame`` (or ``asyncio.wait_for``, as before it, with ``wait_for``),
+    live/ingest.py's frame wait (``_server_frame_wait``; ``asyncio.wait_for``, as before it, with ``wait_for``),
     holds the session lock and publishes a message into a viewer queue, whose relay task takes it.
     Three task wake-ups per packet, as in the server."""
     from kneetrack.service.live.hub import Viewer
 
-    next_frame = _server_next_frame()
-    if wait_for or next_frame is None:
-        def next_frame(inbox, timeout):
-            return asyncio.wait_for(inbox.get(), timeout)
+    _, make_inbox, next_frame = _WAIT_FOR if wait_for else _server_frame_wait()
 
     async def run() -> None:
-        inbox: asyncio.Queue = asyncio.Queue(64)
+        inbox = make_inbox()
         viewer, lock, sent = Viewer(), asyncio.Lock(), asyncio.Event()
 
         async def receiver() -> None:
@@ -101,11 +98,20 @@ def _loop_hops(n_packets: int, *, wait_for: bool) -> None:
     _event_loop_run(run())
 
 
-def _server_next_frame():
-    """live/ingest.py's frame wait, where the code measured has it."""
+_WAIT_FOR = ("wait_for", lambda: asyncio.Queue(64), lambda inbox, timeout: asyncio.wait_for(inbox.get(), timeout))
+
+
+def _server_frame_wait():
+    """live/ingest.py's frame wait, where the code measured has it -> (name, the inbox, the wait):
+    ``Inbox.next_frame`` (one armed timer per deadline), ``_next_frame`` (``asyncio.timeout`` per
+    frame; stop 33) or ``asyncio.wait_for`` (before)."""
     from kneetrack.service.live import ingest
 
-    return getattr(ingest, "_next_frame", None)
+    if hasattr(ingest, "Inbox"):
+        return "ingest.Inbox", lambda: ingest.Inbox(64), lambda inbox, timeout: inbox.next_frame(timeout)
+    if hasattr(ingest, "_next_frame"):
+        return "ingest._next_frame", lambda: asyncio.Queue(64), ingest._next_frame
+    return _WAIT_FOR
 
 
 def _event_loop_run(coro):
@@ -191,7 +197,7 @@ def main(argv=None) -> int:
     res["strides segmentation (per packet: one 8 s window every 2 s)"] = seg_us / 100
 
     loop = "uvloop" if _has_uvloop() else "asyncio"
-    server_wait = "wait_for" if _server_next_frame() is None else "ingest._next_frame"
+    server_wait = _server_frame_wait()[0]
     res[f"event-loop hops ({loop}, 3 task wake-ups; frame wait: {server_wait})"] = _median_of_rounds(
         lambda: _loop_hops(n_packets, wait_for=False), n_packets, args.rounds)
     if server_wait != "wait_for":

@@ -60,26 +60,63 @@ async def _receiver(ws: WebSocket, inbox: asyncio.Queue) -> None:
         await inbox.put({"type": "websocket.disconnect"})
 
 
-async def _next_frame(inbox: asyncio.Queue, timeout: float | None) -> dict:
-    """The next frame, or TimeoutError after ``timeout`` s. Per packet this is the hot path:
-    ``asyncio.wait_for`` wraps the get in a new Task each time (Python < 3.12), which cost about
-    as much as the other two hops of a packet together (benchmarks/live_packet_cost.py);
-    ``asyncio.timeout`` (3.11+) does not, and a frame already waiting needs no wait at all.
-    As with ``wait_for``, a timeout already reached (<= 0) wins over a waiting frame: a due
-    expiry or ack is not put off by a busy inbox."""
-    if timeout is not None and timeout <= 0:
-        raise TimeoutError
-    if not inbox.empty():
-        return inbox.get_nowait()
-    if timeout is None:
-        return await inbox.get()
-    if _timeout is None:  # Python 3.10
-        return await asyncio.wait_for(inbox.get(), timeout)
-    async with _timeout(timeout):
-        return await inbox.get()
+TIMER_SLACK_S = 0.001  # an armed wake-up this much after a new deadline is kept (uvloop's timers: 1 ms)
+TICK = {"type": "kneetrack.tick"}  # an inbox's wake-up at a deadline (never a client's frame)
 
 
-_timeout = getattr(asyncio, "timeout", None)
+class Inbox(asyncio.Queue):
+    """A connection's received frames, and the wait for the next one or a deadline (the next ack or
+    expiry). Per packet this is the hot path. ``asyncio.wait_for`` wrapped each get in a new Task
+    (Python < 3.12); ``asyncio.timeout``, used next, still made and cancelled two timer handles per
+    packet, ~7 % of the loop's CPU at 20 sessions (py-spy). Here a deadline arms one timer, kept while
+    frames come sooner (an ack is due every 50 ms, packets come every 20 ms); when it fires on an
+    empty inbox it puts :data:`TICK`, which the wait turns into ``TimeoutError``. A tick that comes
+    after its deadline moved (a spurious timeout) only makes the caller check what is due."""
+
+    def __init__(self, maxsize: int = 0):
+        super().__init__(maxsize)
+        self._timer: asyncio.TimerHandle | None = None
+        self._timer_at = 0.0
+
+    def _tick(self) -> None:
+        self._timer = None
+        if self.empty():
+            self.put_nowait(TICK)
+
+    def _arm(self, timeout: float) -> None:
+        loop = asyncio.get_running_loop()
+        at = loop.time() + timeout
+        if self._timer is not None:
+            if self._timer_at <= at + TIMER_SLACK_S:  # one armed no later (within the loop's 1 ms resolution)
+                return
+            self._timer.cancel()
+        self._timer, self._timer_at = loop.call_at(at, self._tick), at
+
+    async def next_frame(self, timeout: float | None) -> dict:
+        """The next frame, or TimeoutError after ``timeout`` s. As with ``wait_for``, a timeout
+        already reached (<= 0) wins over a waiting frame: a due expiry or ack is not put off by a
+        busy inbox."""
+        if timeout is not None and timeout <= 0:
+            raise TimeoutError
+        if self.empty() and timeout is not None:
+            self._arm(timeout)
+        msg = self.get_nowait() if not self.empty() else await self.get()
+        if msg is TICK:
+            raise TimeoutError
+        return msg
+
+    def waiting_frame(self) -> dict | None:
+        """A frame already waiting (ticks skipped), else None."""
+        while not self.empty():
+            msg = self.get_nowait()
+            if msg is not TICK:
+                return msg
+        return None
+
+    def close(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
 
 
 class IngestConnection:
@@ -112,7 +149,7 @@ class IngestConnection:
             raise _Closed()
 
     async def run(self) -> None:
-        inbox: asyncio.Queue = asyncio.Queue(INBOX_FRAMES)
+        inbox = Inbox(INBOX_FRAMES)
         receiver = asyncio.create_task(_receiver(self.ws, inbox))
         serve = asyncio.create_task(self._serve(inbox))
         tasks = [serve] + ([asyncio.create_task(self._watch_token())] if self.recheck is not None else [])
@@ -122,11 +159,12 @@ class IngestConnection:
             for task in (*tasks, receiver):
                 task.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)
+            inbox.close()
             await self.sess.detach_gateway(self)
         if not serve.cancelled() and serve.exception() is not None:
             raise serve.exception()
 
-    async def _serve(self, inbox: asyncio.Queue) -> None:
+    async def _serve(self, inbox: Inbox) -> None:
         try:
             hello = await self._first_hello(inbox)
             if hello is not None:  # the socket is the session's gateway from its valid hello on
@@ -158,7 +196,7 @@ class IngestConnection:
                 await self._close(CLOSE_TOKEN_ENDED, problem[:120])
                 return
 
-    async def _first_hello(self, inbox: asyncio.Queue) -> P.Hello | None:
+    async def _first_hello(self, inbox: Inbox) -> P.Hello | None:
         """Answer frames until a valid hello (-> it) or a disconnect (-> None); close the socket
         (4408) when none comes within ``hello_timeout_s``. Touches nothing of the session."""
         deadline = time.monotonic() + self.hello_timeout_s
@@ -203,21 +241,21 @@ class IngestConnection:
         except Exception:  # already gone
             pass
 
-    async def _loop(self, inbox: asyncio.Queue) -> None:
+    async def _loop(self, inbox: Inbox) -> None:
         """Frames waiting in the inbox are taken together: a server that falls behind processes
         bigger groups (one estimator step, one angle message, one ack), so it catches up."""
         sess = self.sess
         while sess.is_gateway(self):
             timeout = self._timeout(time.monotonic())
             try:
-                msg = await _next_frame(inbox, timeout)
+                msg = await inbox.next_frame(timeout)
             except (asyncio.TimeoutError, TimeoutError):
                 await self._expire(force=False)
                 await self._send_ack_if_due()
                 continue
             msgs = [msg]
-            while len(msgs) < MAX_GROUP_FRAMES and not inbox.empty():
-                msgs.append(inbox.get_nowait())
+            while len(msgs) < MAX_GROUP_FRAMES and (more := inbox.waiting_frame()) is not None:
+                msgs.append(more)
             batches: list[P.SampleBatch] = []
             for msg in msgs:
                 if msg["type"] == "websocket.disconnect":
