@@ -134,6 +134,9 @@ def main(argv=None) -> int:
     from kneetrack.service.live.store import StreamStore
     from kneetrack.service.live.strides_live import LiveStrides, segment_window
 
+    from kneetrack.service.live.estimator import preload
+
+    preload()  # what the live hub loads at server start (the compiled estimator, and frame kernel where there is one)
     cal, run = _simulated()
     values = np.column_stack([run.thigh_acc_m_s2, run.thigh_gyr_rad_s, run.shank_acc_m_s2, run.shank_gyr_rad_s])
     n_packets = len(run) // N_PER

@@ -180,8 +180,10 @@ def test_serve_two_workers_on_postgresql_and_redis_starts_answers_and_stops(tmp_
                                  "--data-dir", str(tmp_path / "data")], env=env, cwd=tmp_path,
                                 stdout=out, stderr=subprocess.STDOUT)
     try:
-        deadline, pids, answered = time.monotonic() + 90, set(), False
-        while time.monotonic() < deadline and not (answered and len(pids) == 2):
+        deadline, pids, answered, text = time.monotonic() + 90, set(), False, ""
+        # (both processes' start-up complete: one answering /health does not mean the other is done)
+        while time.monotonic() < deadline and not (answered and len(pids) == 2
+                                                   and text.count("Application startup complete") == 2):
             assert proc.poll() is None, f"serve exited with {proc.returncode}: {log.read_text()[-2000:]}"
             try:
                 body = httpx.get(f"http://127.0.0.1:{port}/health", timeout=2).json()

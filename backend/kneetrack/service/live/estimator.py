@@ -135,10 +135,13 @@ class LiveEstimator:
 
 
 def preload() -> None:
-    """Import the compiled estimator (numba and its cached kernels: ~1 s) at server start, not in
+    """Import the compiled estimator and frame kernel (numba and its cached kernels: ~1 s) at server start, not in
     the first session's live start on the event loop; a module-level import would also burden
     every importer of the live package (``kneetrack gateway`` on a small computer)."""
     import kneetrack.estimators.fusion.compiled  # noqa: F401
+    from kneetrack.service.live import frame_kernel
+
+    frame_kernel.install()  # the binary frames' rows and checks in one compiled call
 
 
 def side_check(cal: Calibration, warn: Callable[[str], None]) -> Callable[[np.ndarray], None]:

@@ -236,12 +236,35 @@ def parse_binary_samples(data: bytes, hello: Hello | None) -> SampleBatch:
         raise ProtocolError(f"binary frame for {n} samples must be {want} bytes{layout}, got {len(data)}.",
                             code="bad_binary", seq=seq)
     rows = np.empty((n, 1 + n_channels))  # the raw store's row layout (t_s and values are views): no column_stack
-    rows[:, 0] = np.frombuffer(data, dtype="<f8", count=n, offset=BINARY_HEADER_BYTES)
-    rows[:, 1:] = np.frombuffer(data, dtype="<f4", count=n * n_channels, offset=BINARY_HEADER_BYTES + 8 * n).reshape(n, -1)
-    check_batch(seq, rows[:, 0], rows[:, 1:])
+    t_s = np.frombuffer(data, dtype="<f8", count=n, offset=BINARY_HEADER_BYTES)
+    values = np.frombuffer(data, dtype="<f4", count=n * n_channels, offset=BINARY_HEADER_BYTES + 8 * n)
+    if not (0 < n <= MAX_BATCH_SAMPLES and _compiled_rows(t_s, values, rows)):  # else: the numpy path's answer
+        rows[:, 0] = t_s
+        rows[:, 1:] = values.reshape(n, -1)
+        check_batch(seq, rows[:, 0], rows[:, 1:])
     batch = SampleBatch(seq, rows[:, 0], _scale_in_place(rows[:, 1:], hello))  # (scaled in place: rows too)
     object.__setattr__(batch, "_rows", rows)
     return batch
+
+
+_rows_kernel = None  # live.frame_kernel.rows_kernel once the live hub installed it (server start)
+
+
+def use_rows_kernel(kernel) -> None:
+    global _rows_kernel
+    _rows_kernel = kernel
+
+
+def _compiled_rows(t_s: np.ndarray, values: np.ndarray, rows: np.ndarray) -> bool:
+    """True when the compiled kernel filled ``rows`` and every check passed; False (the numpy path
+    then fills, checks and raises) without a kernel, for a frame that fails a check, or for arrays the
+    kernel does not take (a buffer not 8-byte aligned)."""
+    if _rows_kernel is None:
+        return False
+    try:
+        return _rows_kernel(t_s, values, rows, MAX_ABS_T_S) == 0
+    except TypeError:
+        return False
 
 
 # ------------------------------------------------------------------ client-side encoders
