@@ -130,11 +130,10 @@ def main(argv=None) -> int:
 
     from kneetrack.estimators.fusion import StreamingKneeEstimator
     from kneetrack.service.live import protocol as P
+    from kneetrack.service.live.estimator import preload
     from kneetrack.service.live.rows import SHANK_ACC, SHANK_GYR, T, sensor_arrays
     from kneetrack.service.live.store import StreamStore
     from kneetrack.service.live.strides_live import LiveStrides, segment_window
-
-    from kneetrack.service.live.estimator import preload
 
     preload()  # what the live hub loads at server start (the compiled estimator, and frame kernel where there is one)
     cal, run = _simulated()
