@@ -14,7 +14,6 @@ of the repetitions of each leg's squat and jump bouts, also computed on each rea
 from __future__ import annotations
 
 import io
-import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -29,7 +28,7 @@ from kneetrack.jsonsafe import json_safe
 from kneetrack.service.crud import require_done
 from kneetrack.service.errors import NotFound
 from kneetrack.service.models import Recording, Session
-from kneetrack.service.storage import FileStore
+from kneetrack.service.storage import FileStore, write_atomic
 from kneetrack.symmetry import SymmetryParams, symmetry
 from kneetrack.symmetry_reps import bout_repetitions, repetition_symmetry
 from kneetrack.vocab import Side
@@ -59,10 +58,8 @@ def save(store: FileStore, recording_id: int, t_s: np.ndarray, bilateral: dict[s
         for name in (RIGHT_ANGLE, BILATERAL):
             (folder / name).unlink(missing_ok=True)
         return
-    folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / "knee_angle_right.tmp.npy"
-    np.save(tmp, np.vstack([np.asarray(t_s, float), np.asarray(bilateral["knee_flexion_right_deg"], float)]))
-    os.replace(tmp, folder / RIGHT_ANGLE)
+    series = np.vstack([np.asarray(t_s, float), np.asarray(bilateral["knee_flexion_right_deg"], float)])
+    write_atomic(folder / RIGHT_ANGLE, lambda tmp: np.save(tmp, series), ".npy")
     store.save_json(recording_id, BILATERAL, json_safe({k: v for k, v in bilateral.items()
                                                         if k != "knee_flexion_right_deg"}))
 

@@ -18,7 +18,6 @@ export) reads the applied ``bouts.json``, never the corrections themselves.
 from __future__ import annotations
 
 import json
-import os
 import threading
 from pathlib import Path
 from typing import Any
@@ -29,7 +28,7 @@ from kneetrack import bouts
 from kneetrack.bouts import edit
 from kneetrack.bouts.detect import Span
 from kneetrack.errors import InputError
-from kneetrack.service.storage import FileStore
+from kneetrack.service.storage import FileStore, write_atomic
 
 SIGNALS, AUTO, FINAL = FileStore.BOUT_SIGNALS, FileStore.BOUTS_AUTO, FileStore.BOUTS
 _LOCK = threading.Lock()  # one correction at a time in this process (read, change, write)
@@ -40,10 +39,7 @@ def _json(path: Path) -> Any:
 
 
 def _write_json(path: Path, obj: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.name}.tmp")
-    tmp.write_text(json.dumps(obj))
-    os.replace(tmp, path)
+    write_atomic(path, lambda tmp: tmp.write_text(json.dumps(obj)))
 
 
 def corrections_path(store: FileStore, recording_id: int) -> Path:
@@ -61,12 +57,9 @@ def save_detection(store: FileStore, recording_id: int, signals: np.ndarray | No
         for name in (SIGNALS, AUTO, FINAL):
             (res / name).unlink(missing_ok=True)
         return
-    res.mkdir(parents=True, exist_ok=True)
-    tmp = res / "bout_signals.tmp.npz"
     signals = np.asarray(signals, np.float64)
     # float64 as computed: the bouts' statistics equal to the last digit what the job computed from them
-    np.savez(tmp, t_s=signals[0], series=signals[1:])
-    os.replace(tmp, res / SIGNALS)
+    write_atomic(res / SIGNALS, lambda tmp: np.savez(tmp, t_s=signals[0], series=signals[1:]), ".npz")
     _write_json(res / AUTO, spans)
 
 

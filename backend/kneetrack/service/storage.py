@@ -24,7 +24,7 @@ import re
 import shutil
 import time
 import uuid
-from collections.abc import AsyncIterator, Iterable
+from collections.abc import AsyncIterator, Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -246,6 +246,20 @@ def sha256_file(path: Path, chunk_bytes: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
+def write_atomic(path: Path, write: Callable[[Path], Any], ext: str = "") -> None:
+    """``write(tmp)`` into a temporary file of its own beside ``path`` (ending in ``ext``, for numpy's
+    savers), then renamed over ``path``: a reader sees the old file or the new one, never half of
+    one. The name is unique, so two writers of one result at once (two claims of one job: the
+    same numbers) do not rename each other's file away."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.{uuid.uuid4().hex[:12]}.tmp{ext}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 class FileStore:
     """Every path under the data directory, and the small file helpers around them."""
 
@@ -395,10 +409,8 @@ class FileStore:
 
     @staticmethod
     def _save_series(path: Path, t_s: np.ndarray, values: np.ndarray) -> Path:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.stem}.tmp.npy")
-        np.save(tmp, np.vstack([np.asarray(t_s, float), np.asarray(values, float)]))
-        os.replace(tmp, path)
+        series = np.vstack([np.asarray(t_s, float), np.asarray(values, float)])
+        write_atomic(path, lambda tmp: np.save(tmp, series), ".npy")
         return path
 
     @staticmethod
@@ -410,7 +422,4 @@ class FileStore:
 
     @staticmethod
     def _save_json(path: Path, obj: Any) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.name}.tmp")
-        tmp.write_text(json.dumps(obj))
-        os.replace(tmp, path)
+        write_atomic(path, lambda tmp: tmp.write_text(json.dumps(obj)))
